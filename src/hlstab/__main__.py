@@ -1,0 +1,3 @@
+from hlstab.cli import main
+
+main()

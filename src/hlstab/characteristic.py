@@ -1,0 +1,133 @@
+"""The characteristic function in its affine form (MODEL.md section 6).
+
+Every model variant has the characteristic equation ``1 + Gamma(s) K(s) = 0``
+with ``Gamma = G0hat + 1/(M s^2)`` (guideway plus vehicle compliance) and
+``K`` the interface impedance.  Cleared of poles it is
+
+    chi(s) = A(s) + (p + d s) B(s)
+
+with ``p``, ``d`` the two parameters of the gain plane.  For the PD-controlled
+magnet (``K = b (Kp - Kp_min + Kd s) / (s + a)``):
+
+    A(s) = den_G(s) M s^2 (s + a),   B(s) = b den_G(s) (1 + M s^2 G0hat(s)),
+    p = Kp - Kp_min,                  d = Kd,
+
+which for the beam (``den_G = 1``) is MODEL.md's
+``chi = M s^2 (s + a) + b (Kd s + Kp - Kp_min)(1 + M s^2 G0hat)``.
+``den_G`` is the polynomial that clears the guideway's poles (1 for the beam).
+
+Because ``chi`` is affine in ``(p, d)``, a root crosses the imaginary axis at
+``s = i omega`` exactly when ``p = Re Z(omega)`` and ``d = Im Z(omega)/omega``
+with ``Z = -A/B`` at ``s = i omega`` (the D-decomposition of section 7).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .guideway import Beam, Guideway
+from .suspension import MagnetSuspension
+
+__all__ = ["Characteristic"]
+
+Complex = NDArray[np.complex128]
+
+
+@dataclass(frozen=True)
+class Characteristic:
+    """``chi(s) = A(s) + (p + d s) B(s)`` of one model at one speed ``v`` (m/s).
+
+    ``a_poly`` is the polynomial part of ``A`` (highest power first, before the
+    factor ``den_G``); ``beta`` scales ``B``; the user's gains are
+    ``(p + p_offset, d)``.  ``chi ~ lead * s**order`` for ``|s| -> infinity``
+    in ``Re s >= 0``.
+    """
+
+    guideway: Guideway
+    v: float
+    M: float
+    a_poly: NDArray[np.float64]
+    beta: float
+    p_offset: float
+    order: float
+    lead: float
+
+    @classmethod
+    def magnet(cls, suspension: MagnetSuspension, guideway: Guideway, v: float) -> Characteristic:
+        """The PD-controlled electromagnet on ``guideway`` at speed ``v``; gains ``(Kp, Kd)``."""
+        den = np.atleast_1d(np.asarray(guideway.denominator, dtype=float))
+        M, a = suspension.M, suspension.a
+        return cls(
+            guideway=guideway,
+            v=float(v),
+            M=M,
+            a_poly=np.array([M, M * a, 0.0, 0.0]),
+            beta=suspension.b,
+            p_offset=suspension.Kp_min,
+            order=3.0 + (len(den) - 1),
+            lead=M * float(den[0]),
+        )
+
+    # ---- evaluation
+    def _den(self) -> NDArray[np.float64]:
+        return np.atleast_1d(np.asarray(self.guideway.denominator, dtype=float))
+
+    def parts(self, s: ArrayLike, kappa: Complex | None = None) -> tuple[Complex, Complex, Complex | None]:
+        """``A(s)``, ``B(s)`` and (for the beam) the wavenumbers used."""
+        A, _, B, _, kappa = self.parts_and_derivatives(s, kappa, derivative=False)
+        return A, B, kappa
+
+    def parts_and_derivatives(
+        self, s: ArrayLike, kappa: Complex | None = None, derivative: bool = True
+    ) -> tuple[Complex, Complex, Complex, Complex, Complex | None]:
+        """``A, dA/ds, B, dB/ds`` at ``s``; ``kappa`` optionally seeds the beam's roots.
+
+        With ``kappa`` given (roots at a nearby ``s``) the beam's quartic is only
+        Newton-polished instead of solved afresh: the cheap path for Newton
+        iterations on ``chi``.  The caller must check the result (see
+        :func:`hlstab.stability.refine_roots`).
+        """
+        s = np.asarray(s, dtype=np.complex128)
+        den = self._den()
+        dden = np.polyder(den) if len(den) > 1 else np.array([0.0])
+        Dg, dDg = np.polyval(den, s), np.polyval(dden, s)
+        Ap, dAp = np.polyval(self.a_poly, s), np.polyval(np.polyder(self.a_poly), s)
+        gw = self.guideway
+        if isinstance(gw, Beam):
+            if kappa is None:
+                kappa = gw.wavenumbers(s, self.v)
+            else:
+                kappa = gw.polish_wavenumbers(kappa, s, self.v)
+            res = gw.receptance_from_wavenumbers(kappa, s, self.v, derivative=derivative)
+            G, dG = res if derivative else (res, None)
+        elif derivative:
+            G, dG = gw.receptance_and_derivative(s, self.v)
+        else:
+            G, dG = gw.receptance(s, self.v), None
+        M = self.M
+        A = Dg * Ap
+        B = self.beta * (Dg + M * s * s * Dg * G)
+        if not derivative:
+            return A, None, B, None, kappa  # type: ignore[return-value]
+        dA = dDg * Ap + Dg * dAp
+        dB = self.beta * (dDg + M * (2.0 * s * Dg * G + s * s * (dDg * G + Dg * dG)))
+        return A, dA, B, dB, kappa
+
+    def __call__(self, s: ArrayLike, p_gain: ArrayLike, d_gain: ArrayLike) -> Complex:
+        """``chi(s)`` at user gains (e.g. ``Kp`` in V/m, ``Kd`` in V s/m); broadcasts."""
+        s = np.asarray(s, dtype=np.complex128)
+        A, B, _ = self.parts(s)
+        return A + (np.asarray(p_gain) - self.p_offset + np.asarray(d_gain) * s) * B
+
+    def boundary(self, omega: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """D-decomposition curve at ``s = i omega`` (omega > 0): the user gains on it.
+
+        ``Kp = Kp_min + Re Z``, ``Kd = Im Z / omega`` with ``Z = -A/B`` (MODEL.md section 7).
+        """
+        omega = np.asarray(omega, dtype=float)
+        A, B, _ = self.parts(1j * omega)
+        Z = -A / B
+        return self.p_offset + Z.real, Z.imag / omega

@@ -1,0 +1,145 @@
+"""The `hlstab` command line (a thin layer: parse, call the library, report).
+
+Every user error (bad config, bad path, bad option) ends with one line on
+stderr naming the file, the field and the problem, and exit code 2.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from collections.abc import Callable
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+import typer
+
+from . import __version__
+from .config import Config, load_config, read_config_file
+from .errors import UserError
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+app = typer.Typer(
+    name="hlstab",
+    help=(
+        "Stability of an electromagnetically suspended vehicle on a flexible guideway "
+        "(infinite beam on a viscoelastic foundation, PD-controlled magnet).\n\n"
+        "Start with `hlstab info` (the published case) or `hlstab init my.toml`, then "
+        "`hlstab sweep my.toml` and `hlstab plot results.h5`. Every command works with no "
+        "config: the published Hyperloop case is the built-in default."
+    ),
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+)
+
+
+def fail(message: str) -> None:
+    """Print one error line and exit with code 2."""
+    typer.echo(f"hlstab: error: {message}", err=True)
+    raise typer.Exit(2)
+
+
+def user_errors(func: F) -> F:
+    """Turn :class:`UserError` (and friends) into one line on stderr, exit code 2."""
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return func(*args, **kwargs)
+        except UserError as exc:
+            fail(str(exc))
+
+    return wrapper  # type: ignore[return-value]
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"hlstab {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit."),
+    ] = False,
+) -> None:
+    """Stability charts and time histories for maglev vehicles on flexible guideways."""
+
+
+ConfigArg = Annotated[
+    Path | None,
+    typer.Argument(
+        help="Config file (TOML or YAML). Omit it for the built-in published case.",
+        show_default=False,
+    ),
+]
+
+
+def load(path: Path | None) -> tuple[Config, dict[str, Any], str]:
+    """The validated config, its raw mapping and a name for messages."""
+    if path is None:
+        return Config(), {}, "built-in default (the published Hyperloop case)"
+    return load_config(path), read_config_file(path), str(path)
+
+
+@app.command()
+@user_errors
+def info(
+    config: ConfigArg = None,
+    v_ratio: Annotated[
+        float, typer.Option("--v-ratio", help="Speed v/c_cr for the steady state (default: at rest).")
+    ] = 0.0,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print one JSON object in SI units instead of text.")
+    ] = False,
+) -> None:
+    """Show the parameters (as given and in SI) and the derived quantities.
+
+    Derived: critical speed c_cr, steady current and voltage, Kp_min, coil time
+    constant, steady deflections w0_ss and u_ss, and the rigid-guideway
+    Routh-Hurwitz verdict for the configured gains.
+    """
+    from .info import derived, format_report, parameter_rows
+
+    if v_ratio < 0:
+        fail(f"--v-ratio: speeds must be >= 0, got {v_ratio:g}")
+    cfg, raw, source = load(config)
+    if as_json:
+        out = derived(cfg, v_ratio)
+        out["parameters"] = {f"{s}.{k}": v for s, k, _, v, _ in parameter_rows(cfg, raw)}
+        out["source"] = source
+        typer.echo(json.dumps(out, indent=2))
+    else:
+        typer.echo(format_report(cfg, raw, source, v_ratio))
+
+
+@app.command()
+@user_errors
+def init(
+    path: Annotated[Path, typer.Argument(help="Where to write the starter config.", show_default=False)],
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing file.")] = False,
+) -> None:
+    """Write a commented starter config (the published case, every key spelled out)."""
+    if path.exists() and not force:
+        fail(f"{path}: file exists; use --force to overwrite it")
+    if not path.parent.exists():
+        fail(f"{path}: directory {path.parent} does not exist")
+    text = resources.files("hlstab").joinpath("data/paper.toml").read_text(encoding="utf-8")
+    path.write_text(text, encoding="utf-8")
+    typer.echo(f"wrote {path}; next: hlstab info {path}")
+
+
+def main() -> None:
+    """Entry point of the `hlstab` console script."""
+    try:
+        app()
+    except KeyboardInterrupt:  # pragma: no cover - interactive
+        typer.echo("hlstab: interrupted", err=True)
+        sys.exit(130)

@@ -1,0 +1,309 @@
+"""Guideway receptance at the contact point, ``G0hat(s)`` (MODEL.md section 5).
+
+The guideway is seen by the rest of hlstab only through its point receptance
+in the frame moving with the vehicle: the Laplace transform of the beam
+displacement under the vehicle due to a unit upward impulse.  Three models
+share one interface (:class:`Guideway`):
+
+* :class:`Beam` - the infinite Euler-Bernoulli beam on a viscoelastic
+  foundation, evaluated exactly by residues of the quartic dispersion
+  relation ``D(kappa, s) = 0``;
+* :class:`RigidGuideway` - ``G0hat = 0``;
+* :class:`LumpedGuideway` - one mass-spring-damper, ``1/(m_g s^2 + c_g s + k_g)``.
+
+Every function takes complex arrays of any shape and is vectorised.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "Beam",
+    "Guideway",
+    "LumpedGuideway",
+    "RigidGuideway",
+    "depressed_quartic_roots",
+]
+
+Complex = NDArray[np.complex128]
+
+
+# --------------------------------------------------------------------------- quartic
+
+
+def depressed_quartic_roots(p: ArrayLike, q: ArrayLike, r: ArrayLike, polish: int = 2) -> Complex:
+    """All four roots of ``x^4 + p x^2 + q x + r = 0`` for complex arrays (Ferrari).
+
+    Returns an array of shape ``broadcast(p, q, r).shape + (4,)``.  The
+    resolvent cubic root is chosen to maximise ``|2y - p|`` (the stable
+    branch), and the roots are polished by ``polish`` Newton steps on the
+    quartic itself, which brings them to machine precision except at
+    (near-)double roots, where the roots are ill-conditioned anyway.
+    """
+    p, q, r = np.broadcast_arrays(
+        np.asarray(p, dtype=np.complex128),
+        np.asarray(q, dtype=np.complex128),
+        np.asarray(r, dtype=np.complex128),
+    )
+    # Resolvent: 8 y^3 - 4 p y^2 - 8 r y + (4 p r - q^2) = 0, monic and depressed (y = t + p/6)
+    a2 = -0.5 * p
+    a1 = -r
+    a0 = (4.0 * p * r - q * q) / 8.0
+    pc = a1 - a2 * a2 / 3.0
+    qc = 2.0 * a2**3 / 27.0 - a2 * a1 / 3.0 + a0
+    disc = np.sqrt(qc * qc / 4.0 + pc**3 / 27.0)
+    u1 = -0.5 * qc + disc
+    u2 = -0.5 * qc - disc
+    u = np.where(np.abs(u1) >= np.abs(u2), u1, u2)
+    c = u ** (1.0 / 3.0)
+    rot = np.exp(2j * np.pi / 3.0) ** np.arange(3)
+    ck = c[..., None] * rot
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(ck == 0, 0.0, ck - pc[..., None] / (3.0 * ck))
+    ys = t - a2[..., None] / 3.0
+    alpha2 = 2.0 * ys - p[..., None]
+    pick = np.argmax(np.abs(alpha2), axis=-1)[..., None]
+    y = np.take_along_axis(ys, pick, axis=-1)[..., 0]
+    alpha = np.sqrt(np.take_along_axis(alpha2, pick, axis=-1)[..., 0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h = np.where(alpha == 0, 0.0, q / (2.0 * alpha))
+    # x^4 + p x^2 + q x + r = (x^2 - alpha x + y + h)(x^2 + alpha x + y - h)
+    d1 = np.sqrt(alpha * alpha - 4.0 * (y + h))
+    d2 = np.sqrt(alpha * alpha - 4.0 * (y - h))
+    x = np.stack([(alpha + d1) / 2, (alpha - d1) / 2, (-alpha + d2) / 2, (-alpha - d2) / 2], -1)
+    return _polish_quartic(x, p[..., None], q[..., None], r[..., None], polish)
+
+
+def _polish_quartic(x: Complex, p: Complex, q: Complex, r: Complex, steps: int) -> Complex:
+    for _ in range(steps):
+        f = ((x * x + p) * x + q) * x + r
+        df = (4.0 * x * x + 2.0 * p) * x + q
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = x - np.where(df != 0, f / df, 0.0)
+    return x
+
+
+# --------------------------------------------------------------------------- interface
+
+
+class Guideway(Protocol):
+    """What the stability engine and the simulation need of a guideway model."""
+
+    def receptance(self, s: ArrayLike, v: float) -> Complex:
+        """``G0hat(s)`` at speed ``v`` (m/s), on the physical sheet."""
+        ...
+
+    def receptance_and_derivative(self, s: ArrayLike, v: float) -> tuple[Complex, Complex]:
+        """``G0hat(s)`` and ``dG0hat/ds``."""
+        ...
+
+    @property
+    def denominator(self) -> NDArray[np.float64]:
+        """Polynomial (highest power first) that clears the poles of ``G0hat``.
+
+        Multiplying the characteristic function by it keeps the latter free of
+        poles, so that the argument principle counts zeros only. ``[1.0]`` for
+        models without poles.
+        """
+        ...
+
+
+# --------------------------------------------------------------------------- beam
+
+
+@dataclass(frozen=True)
+class Beam:
+    """Infinite Euler-Bernoulli beam on a viscoelastic (Kelvin) foundation.
+
+    Parameters are MODEL.md's ``EI`` (N m^2), ``rho`` (kg/m), ``k_d`` (N/m^2)
+    and ``c_d`` (N s/m^2).
+    """
+
+    EI: float
+    rho: float
+    k_d: float
+    c_d: float
+
+    # ---- derived scales (MODEL.md section 4)
+    @property
+    def critical_speed(self) -> float:
+        """``c_cr = (4 EI k_d / rho^2)^(1/4)``: the minimum phase speed of free waves (m/s)."""
+        return float((4.0 * self.EI * self.k_d / self.rho**2) ** 0.25)
+
+    @property
+    def wavenumber_scale(self) -> float:
+        """``lambda = (k_d / 4 EI)^(1/4)`` (1/m)."""
+        return float((self.k_d / (4.0 * self.EI)) ** 0.25)
+
+    @property
+    def denominator(self) -> NDArray[np.float64]:
+        return np.array([1.0])
+
+    def static_receptance(self) -> float:
+        """``G0hat(0)`` at rest: ``lambda / (2 k_d)`` (m/N)."""
+        return self.wavenumber_scale / (2.0 * self.k_d)
+
+    def moving_load_receptance(self, v: float) -> float:
+        """Undamped quasi-static receptance below ``c_cr``: ``lambda/(2 k_d sqrt(1-(v/c_cr)^2))``."""
+        alpha = v / self.critical_speed
+        if not 0 <= alpha < 1:
+            raise ValueError("the moving-load closed form holds for 0 <= v < c_cr")
+        return self.static_receptance() / np.sqrt(1.0 - alpha * alpha)
+
+    def high_frequency_receptance(self, s: ArrayLike) -> Complex:
+        """Leading term for ``|s| -> infinity``: ``1 / (2 sqrt(2) EI^(1/4) (rho s^2)^(3/4))``."""
+        s = np.asarray(s, dtype=np.complex128)
+        return 1.0 / (2.0 * np.sqrt(2.0) * self.EI**0.25 * self.rho**0.75 * s**1.5)
+
+    # ---- dispersion relation
+    def _scaled_coefficients(self, s: Complex, v: float) -> tuple[Complex, Complex, Complex]:
+        """``D / (EI lambda^4) = x^4 + P x^2 + Q x + R`` with ``kappa = lambda x``."""
+        lam = self.wavenumber_scale
+        scale = self.EI * lam**4  # = k_d / 4
+        P = np.full(s.shape, -self.rho * v * v * lam**2 / scale, dtype=np.complex128)
+        Q = -1j * v * (2.0 * self.rho * s + self.c_d) * lam / scale
+        R = (self.rho * s * s + self.c_d * s + self.k_d) / scale
+        return P, Q, R
+
+    def wavenumbers(self, s: ArrayLike, v: float) -> Complex:
+        """The four roots ``kappa`` (1/m) of ``D(kappa, s) = 0``, shape ``s.shape + (4,)``.
+
+        ``D = EI kappa^4 + rho (s - i kappa v)^2 + c_d (s - i kappa v) + k_d``.
+        """
+        s = np.asarray(s, dtype=np.complex128)
+        P, Q, R = self._scaled_coefficients(s, v)
+        return self.wavenumber_scale * depressed_quartic_roots(P, Q, R)
+
+    def polish_wavenumbers(self, kappa: Complex, s: ArrayLike, v: float, steps: int = 3) -> Complex:
+        """Newton-polish roots ``kappa`` known approximately (e.g. at a nearby ``s``)."""
+        s = np.asarray(s, dtype=np.complex128)
+        P, Q, R = self._scaled_coefficients(s, v)
+        lam = self.wavenumber_scale
+        x = _polish_quartic(kappa / lam, P[..., None], Q[..., None], R[..., None], steps)
+        return lam * x
+
+    def _dD_dkappa(self, kappa: Complex, s: Complex, v: float) -> Complex:
+        return (
+            4.0 * self.EI * kappa**3
+            - 2.0 * self.rho * v * v * kappa
+            - 1j * v * (2.0 * self.rho * s[..., None] + self.c_d)
+        )
+
+    def receptance_from_wavenumbers(
+        self, kappa: Complex, s: ArrayLike, v: float, derivative: bool = False
+    ) -> Complex | tuple[Complex, Complex]:
+        """Residue sum ``G0hat = i sum_{Im kappa_j > 0} 1 / D_kappa(kappa_j)`` (and ``dG0hat/ds``).
+
+        The rule "roots with ``Im kappa > 0``" is applied for every ``s``: this is
+        the physical sheet of MODEL.md section 5, equal to the Fourier integral
+        over real ``kappa`` wherever no root is real.
+        """
+        s = np.asarray(s, dtype=np.complex128)
+        upper = kappa.imag > 0
+        dD = self._dD_dkappa(kappa, s, v)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = np.where(upper, 1.0 / dD, 0.0)
+        g = 1j * inv.sum(axis=-1)
+        if not derivative:
+            return g
+        # d/ds of 1/D_k(kappa(s), s) = -(D_kk kappa' + D_ks) / D_k^2, kappa' = -D_s / D_k
+        D_s = 2.0 * self.rho * (s[..., None] - 1j * kappa * v) + self.c_d
+        D_kk = 12.0 * self.EI * kappa * kappa - 2.0 * self.rho * v * v
+        D_ks = -2j * self.rho * v
+        with np.errstate(divide="ignore", invalid="ignore"):
+            term = np.where(upper, (D_kk * (-D_s / dD) + D_ks) * inv * inv, 0.0)
+        dg = -1j * term.sum(axis=-1)
+        return g, dg
+
+    def receptance(self, s: ArrayLike, v: float) -> Complex:
+        """``G0hat(s)`` (m/N) at speed ``v`` (m/s) on the physical sheet (MODEL.md section 5)."""
+        s = np.asarray(s, dtype=np.complex128)
+        return self.receptance_from_wavenumbers(self.wavenumbers(s, v), s, v)  # type: ignore[return-value]
+
+    def receptance_and_derivative(self, s: ArrayLike, v: float) -> tuple[Complex, Complex]:
+        """``G0hat(s)`` and its analytic derivative ``dG0hat/ds`` (m/(N s^-1))."""
+        s = np.asarray(s, dtype=np.complex128)
+        return self.receptance_from_wavenumbers(self.wavenumbers(s, v), s, v, derivative=True)  # type: ignore[return-value]
+
+    # ---- singular set of the physical sheet
+    def branch_points(self, v: float) -> Complex:
+        """The ``s`` where ``D`` has a double root in ``kappa`` (discriminant zero), sorted.
+
+        For ``v > 0`` there are six (the discriminant is a degree-6 polynomial
+        in ``s``); at rest the three-fold roots of ``rho s^2 + c_d s + k_d``.
+        """
+        lam = self.wavenumber_scale
+        scale = self.EI * lam**4
+        P = np.array([-self.rho * v * v * lam**2 / scale + 0j])
+        Q = np.array([-1j * v * self.c_d * lam / scale, -2j * v * self.rho * lam / scale])
+        R = np.array([self.k_d, self.c_d, self.rho], dtype=np.complex128) / scale
+        pm = np.polynomial.polynomial
+        if v == 0:
+            roots = pm.polyroots(R)
+        else:
+            R2, R3, Q2 = pm.polymul(R, R), pm.polymul(pm.polymul(R, R), R), pm.polymul(Q, Q)
+            Q4 = pm.polymul(Q2, Q2)
+            disc = pm.polyadd(256 * R3, -128 * P[0] ** 2 * R2)
+            disc = pm.polyadd(disc, 144 * P[0] * pm.polymul(Q2, R))
+            disc = pm.polyadd(disc, -27 * Q4)
+            disc = pm.polyadd(disc, 16 * P[0] ** 4 * R)
+            disc = pm.polyadd(disc, -4 * P[0] ** 3 * Q2)
+            roots = pm.polyroots(disc)
+        return roots[np.lexsort((roots.imag, roots.real))]
+
+    def cut(self, kappa: ArrayLike, v: float) -> Complex:
+        """The continuous spectrum in the moving frame: ``s = i kappa v + sigma(kappa)``.
+
+        ``rho sigma^2 + c_d sigma + EI kappa^4 + k_d = 0``; returns both branches,
+        shape ``kappa.shape + (2,)``.  The receptance jumps across these curves.
+        """
+        kappa = np.asarray(kappa, dtype=float)
+        disc = np.sqrt(self.c_d**2 - 4.0 * self.rho * (self.EI * kappa**4 + self.k_d) + 0j)
+        sigma = np.stack([(-self.c_d + disc), (-self.c_d - disc)], -1) / (2.0 * self.rho)
+        return 1j * kappa[..., None] * v + sigma
+
+
+# --------------------------------------------------------------------------- comparison models
+
+
+@dataclass(frozen=True)
+class RigidGuideway:
+    """A guideway that does not move: ``G0hat = 0``."""
+
+    @property
+    def denominator(self) -> NDArray[np.float64]:
+        return np.array([1.0])
+
+    def receptance(self, s: ArrayLike, v: float = 0.0) -> Complex:
+        return np.zeros(np.shape(s), dtype=np.complex128)
+
+    def receptance_and_derivative(self, s: ArrayLike, v: float = 0.0) -> tuple[Complex, Complex]:
+        z = np.zeros(np.shape(s), dtype=np.complex128)
+        return z, z.copy()
+
+
+@dataclass(frozen=True)
+class LumpedGuideway:
+    """One mass-spring-damper: ``G0hat = 1 / (m_g s^2 + c_g s + k_g)`` (speed-independent)."""
+
+    m_g: float
+    k_g: float
+    c_g: float
+
+    @property
+    def denominator(self) -> NDArray[np.float64]:
+        return np.array([self.m_g, self.c_g, self.k_g])
+
+    def receptance(self, s: ArrayLike, v: float = 0.0) -> Complex:
+        s = np.asarray(s, dtype=np.complex128)
+        return 1.0 / (self.m_g * s * s + self.c_g * s + self.k_g)
+
+    def receptance_and_derivative(self, s: ArrayLike, v: float = 0.0) -> tuple[Complex, Complex]:
+        s = np.asarray(s, dtype=np.complex128)
+        den = self.m_g * s * s + self.c_g * s + self.k_g
+        return 1.0 / den, -(2.0 * self.m_g * s + self.c_g) / den**2

@@ -1,0 +1,102 @@
+"""Derived quantities of a configuration (`hlstab info`)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .config import Config
+from .model import build_model
+from .units import registry
+
+__all__ = ["derived", "format_report", "parameter_rows"]
+
+#: (section, key) of every physical parameter shown by `hlstab info`, with its SI unit.
+PARAMETERS: list[tuple[str, str, str]] = [
+    ("guideway", "EI", "N*m^2"),
+    ("guideway", "rho", "kg/m"),
+    ("guideway", "k_d", "N/m^2"),
+    ("guideway", "c_d", "N*s/m^2"),
+    ("vehicle", "M", "kg"),
+    ("magnet", "C", "N*m^2/A^2"),
+    ("magnet", "R", "ohm"),
+    ("magnet", "gap", "m"),
+    ("magnet", "g", "m/s^2"),
+    ("control", "Kp", "V/m"),
+    ("control", "Kd", "V*s/m"),
+]
+
+
+def derived(config: Config, v_ratio: float = 0.0) -> dict[str, Any]:
+    """Derived quantities in SI (MODEL.md section 4) at ``v = v_ratio c_cr``.
+
+    Keys: ``c_cr`` (m/s), ``v_ratio``, ``v`` (m/s), ``I_ss`` (A), ``U_ss`` (V),
+    ``Kp_min`` (V/m), ``a`` (1/s), ``coil_time_constant`` (s), ``b`` (A/m),
+    ``k_i`` (N/A), ``k_e`` (N/m), ``G0hat_0`` (m/N), ``w0_ss``, ``u_ss`` (m),
+    ``Kp``, ``Kd``, ``R``, and the rigid-guideway Routh-Hurwitz check
+    ``rigid_stable`` with its bound ``rigid_Kd_min`` (V s/m).
+    """
+    model = build_model(config)
+    sus = model.suspension
+    ss = model.steady_state(v_ratio)
+    Kp, Kd = config.control.Kp, config.control.Kd
+    return {
+        "c_cr": model.critical_speed,
+        "v_ratio": float(v_ratio),
+        "v": model.speed(v_ratio),
+        "I_ss": sus.I_ss,
+        "U_ss": sus.U_ss,
+        "Kp_min": sus.Kp_min,
+        "a": sus.a,
+        "coil_time_constant": 1.0 / sus.a,
+        "b": sus.b,
+        "k_i": sus.k_i,
+        "k_e": sus.k_e,
+        "G0hat_0": -ss.w0_ss / ss.force,
+        "w0_ss": ss.w0_ss,
+        "u_ss": ss.u_ss,
+        "Kp": Kp,
+        "Kd": Kd,
+        "R": sus.R,
+        "rigid_stable": bool(sus.rigid_stable(Kp, Kd)),
+        "rigid_Kd_min": float(sus.rigid_kd_min(Kp)),
+    }
+
+
+def parameter_rows(config: Config, raw: dict[str, Any]) -> list[tuple[str, str, str, float, str]]:
+    """``(section, key, as given, SI value, SI unit)`` for every physical parameter."""
+    rows = []
+    for section, key, unit in PARAMETERS:
+        given = raw.get(section, {}).get(key) if isinstance(raw.get(section), dict) else None
+        shown = "(default)" if given is None else str(given)
+        rows.append((section, key, shown, float(getattr(getattr(config, section), key)), unit))
+    return rows
+
+
+def format_report(config: Config, raw: dict[str, Any], source: str, v_ratio: float) -> str:
+    """The human-readable `hlstab info` text."""
+    d = derived(config, v_ratio)
+    ureg = registry()
+    lines = [f"hlstab configuration: {source}", "", "Parameters (as given -> SI)"]
+    for section, key, given, value, unit in parameter_rows(config, raw):
+        lines.append(f"  [{section}] {key:<4} {given:>18}  ->  {value:<12.6g} {unit}")
+    kmh = ureg.Quantity(d["c_cr"], "m/s").to("km/h").magnitude
+    speed = "at rest" if d["v_ratio"] == 0 else f"v = {d['v_ratio']:g} c_cr = {d['v']:.2f} m/s"
+    lines += [
+        "",
+        f"Derived quantities ({speed})",
+        f"  critical speed c_cr      {d['c_cr']:.2f} m/s  ({kmh:.0f} km/h)",
+        f"  steady current I_ss      {d['I_ss']:.4f} A",
+        f"  steady voltage U_ss      {d['U_ss']:.4f} V",
+        f"  Kp_min = R I_ss/gap      {d['Kp_min'] / 1e3:.4f} kV/m",
+        f"  coil time constant 1/a   {d['coil_time_constant']:.4f} s   (a = {d['a']:.4f} 1/s)",
+        f"  static receptance G0(0)  {d['G0hat_0']:.6g} m/N",
+        f"  beam deflection w0_ss    {d['w0_ss'] * 1e3:.5f} mm",
+        f"  vehicle position u_ss    {d['u_ss'] * 1e3:.5f} mm",
+        "",
+        f"Rigid guideway, Kp = {d['Kp'] / 1e3:g} kV/m, Kd = {d['Kd'] / 1e3:g} kV s/m: "
+        + ("STABLE" if d["rigid_stable"] else "UNSTABLE"),
+        f"  Routh-Hurwitz: Kp > Kp_min = {d['Kp_min'] / 1e3:.4f} kV/m and "
+        f"Kd > (Kp - Kp_min)/a = {d['rigid_Kd_min'] / 1e3:.4f} kV s/m",
+        f"  coil resistance R = {d['R']:g} ohm (not given in the published study; configurable)",
+    ]
+    return "\n".join(lines)
