@@ -94,7 +94,7 @@ class Section(BaseModel):
             value = getattr(self, name)
             if value is None:
                 continue
-            out[name] = value.table() if isinstance(value, Section) else value
+            out[name] = value.table() if isinstance(value, Section | GridAxis) else value
         return out
 
 

@@ -1,0 +1,139 @@
+"""HDF5 result files: provenance, atomic writing, self-describing datasets.
+
+Every hlstab output file carries, as root attributes, ``hlstab_version``,
+``kind`` (``"sweep"`` or ``"simulation"``), ``created`` (ISO 8601 UTC),
+``config`` (the fully resolved config as TOML text) and the versions of the
+libraries that computed it.  Every dataset carries ``units`` and ``dims``.
+Files are written to a temporary name and renamed only when complete, so a
+result file is never half written.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import os
+import platform
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from . import __version__
+from .config import Config
+from .errors import UserError
+
+__all__ = [
+    "KINDS",
+    "atomic_output",
+    "check_output_path",
+    "provenance",
+    "read_kind",
+    "write_dataset",
+    "write_provenance",
+]
+
+KINDS = ("sweep", "simulation")
+
+
+def library_versions() -> dict[str, str]:
+    """Versions of the libraries that compute and write results."""
+    import joblib
+    import scipy
+
+    return {
+        "python_version": platform.python_version(),
+        "numpy_version": np.__version__,
+        "scipy_version": scipy.__version__,
+        "h5py_version": h5py.__version__,
+        "hdf5_version": h5py.version.hdf5_version,
+        "joblib_version": joblib.__version__,
+        "platform": platform.platform(),
+    }
+
+
+def provenance(config: Config, kind: str) -> dict[str, str]:
+    """Root attributes of a result file of ``kind`` computed from ``config``."""
+    if kind not in KINDS:
+        raise ValueError(f"unknown result kind {kind!r}")
+    created = _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat().replace("+00:00", "Z")
+    return {
+        "hlstab_version": __version__,
+        "kind": kind,
+        "created": created,
+        "config": config.to_toml(),
+        **library_versions(),
+    }
+
+
+def write_provenance(file: h5py.File, config: Config, kind: str) -> None:
+    """Write :func:`provenance` as root attributes of ``file``."""
+    for key, value in provenance(config, kind).items():
+        file.attrs[key] = value
+
+
+def write_dataset(
+    group: h5py.Group,
+    name: str,
+    data: Any,
+    units: str,
+    dims: Sequence[str],
+    description: str = "",
+    **kwargs: Any,
+) -> h5py.Dataset:
+    """Create ``group[name]`` with attributes ``units``, ``dims`` (comma-separated) and
+    ``description``; extra keyword arguments go to :meth:`h5py.Group.create_dataset`."""
+    ds = group.create_dataset(name, data=data, **kwargs)
+    ds.attrs["units"] = units
+    ds.attrs["dims"] = ",".join(dims)
+    if description:
+        ds.attrs["description"] = description
+    return ds
+
+
+def check_output_path(path: Path) -> Path:
+    """Fail with a :class:`UserError` if ``path`` cannot be written (missing directory...)."""
+    path = Path(path)
+    if path.is_dir():
+        raise UserError(f"{path}: is a directory, not a result file")
+    if not path.parent.exists():
+        raise UserError(f"{path}: directory {path.parent} does not exist")
+    if not os.access(path.parent, os.W_OK):
+        raise UserError(f"{path}: directory {path.parent} is not writable")
+    return path
+
+
+@contextlib.contextmanager
+def atomic_output(path: Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; rename it to ``path`` on success.
+
+    On any exception the temporary file is removed and ``path`` is untouched.
+    """
+    path = check_output_path(Path(path))
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+
+
+def read_kind(path: Path) -> str:
+    """The ``kind`` attribute of an hlstab result file, or a :class:`UserError`."""
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"{path}: result file does not exist")
+    try:
+        with h5py.File(path, "r") as f:
+            kind = f.attrs.get("kind")
+            version = f.attrs.get("hlstab_version")
+    except OSError:
+        raise UserError(f"{path}: not an HDF5 file (not an hlstab result)") from None
+    if isinstance(kind, bytes):
+        kind = kind.decode()
+    if version is None or kind not in KINDS:
+        raise UserError(f"{path}: not an hlstab result file (no hlstab 'kind' attribute)")
+    return str(kind)
