@@ -136,6 +136,67 @@ def init(
     typer.echo(f"wrote {path}; next: hlstab info {path}")
 
 
+@app.command()
+@user_errors
+def plot(
+    results: Annotated[
+        Path,
+        typer.Argument(help="An hlstab result file (sweep or simulation).", show_default=False),
+    ],
+    output: Annotated[
+        Path | None,
+        typer.Option(
+            "-o", "--output",
+            help="Chart file: .png, .pdf or .svg (default: RESULTS with suffix .png beside it).",
+            show_default=False,
+        ),
+    ] = None,
+    speeds: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--speeds",
+            help=(
+                "Gain-plane sweeps: the speeds to chart, by v/c_cr (nearest grid speed): "
+                "'0.5,1.3', a range '1.2:2' or repeated options. Default: all."
+            ),
+            show_default=False,
+        ),
+    ] = None,
+    layout: Annotated[
+        str | None,
+        typer.Option(
+            "--layout",
+            help=(
+                "Gain-plane sweeps: 'panels' (one chart per speed, default) or 'overlay' "
+                "(boundaries of many speeds on one axes, split at 1.1 c_cr)."
+            ),
+            show_default=False,
+        ),
+    ] = None,
+    field: Annotated[
+        str | None,
+        typer.Option(
+            "--field",
+            help=(
+                "Gain-plane panels: 'verdict' (grey = unstable, default) or 'abscissa' "
+                "(spectral abscissa, diverging colours centred on zero)."
+            ),
+            show_default=False,
+        ),
+    ] = None,
+) -> None:
+    """Chart a result file; the chart follows the file's kind.
+
+    Gain-plane sweep: stability charts per speed (or overlaid boundaries).
+    Speed sweep at one gain pair: eigenvalues versus v/c_cr. Simulation: time
+    histories and a phase portrait. Plotting only reads the file.
+    """
+    from .plotting import plot_file
+
+    out = plot_file(results, output, speeds=speeds, layout=layout, field=field)
+    typer.echo(f"wrote {out}")
+
+
 def main() -> None:
     """Entry point of the `hlstab` console script."""
     try:

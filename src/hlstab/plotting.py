@@ -1,0 +1,1253 @@
+"""Charts of hlstab result files (``hlstab plot``).
+
+Plotting only *reads* result files: it never imports the physics modules and
+never recomputes a verdict, an eigenvalue or a boundary.  Everything drawn is
+in the file (derived display quantities, such as a gap rate from the sampled
+gap, are finite differences of stored data).
+
+The functions here are pure: they take the data read from a file and return a
+:class:`matplotlib.figure.Figure` (created without pyplot, so they are
+headless and leave no global state).  :func:`plot_file` recognises a file's
+kind and writes the default chart for it.
+
+Charts
+------
+* gain-plane sweep (``kind = "sweep"``, several ``Kp`` and ``Kd``):
+  :func:`gain_plane_figure` (one chart per speed, ``field`` verdict or
+  spectral abscissa) and :func:`gain_plane_overlay_figure` (the boundaries of
+  many speeds on one axes, as in the published two-panel figure);
+* speed sweep at one gain pair (``Kp`` and ``Kd`` of length 1):
+  :func:`eigenvalue_figure`;
+* simulation (``kind = "simulation"``): :func:`simulation_figure`.
+
+Units shown to users: gains in kV/m and kV s/m, speeds as ``v/c_cr``,
+eigenvalues in 1/s (real part) and rad/s (imaginary part).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import matplotlib as mpl
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.colors import BoundaryNorm, ListedColormap, TwoSlopeNorm, to_rgba
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+from numpy.typing import NDArray
+
+from . import __version__
+from .errors import UserError
+from .results import atomic_output, read_kind
+
+__all__ = [
+    "Boundary",
+    "LAYOUTS",
+    "FIELDS",
+    "SimulationData",
+    "SweepData",
+    "clip_polyline",
+    "default_output",
+    "eigenvalue_figure",
+    "find_jumps",
+    "gain_plane_figure",
+    "gain_plane_overlay_figure",
+    "plot_file",
+    "read_simulation",
+    "read_sweep",
+    "select_speeds",
+    "simulation_figure",
+    "style",
+]
+
+Float = NDArray[np.float64]
+
+LAYOUTS = ("panels", "overlay")
+FIELDS = ("verdict", "abscissa")
+FORMATS = ("png", "pdf", "svg")
+
+#: Speeds up to this ``v/c_cr`` go in the first panel of the overlay layout, the
+#: rest in the second (the published two-panel figure: 0.1-1.1 and 1.2-2 c_cr).
+OVERLAY_SPLIT = 1.1
+
+# Colours: unstable grey, an Okabe-Ito palette (colour-blind safe) for lines.
+GREY = "#a8a8a8"
+STABLE = "#ffffff"
+MARGINAL = "#e69f00"
+NO_DATA = "#d9d9d9"
+BLUE, VERMILION, GREEN, ORANGE, SKY, PURPLE = (
+    "#0072b2", "#d55e00", "#009e73", "#e69f00", "#56b4e9", "#cc79a7",
+)
+CURRENT_ZERO = "#f3d9a6"
+UNSTABLE_ALL = "#8a8a8a"
+SAVE_DPI = 200
+
+_STYLE: dict[str, Any] = {
+    "font.family": "DejaVu Sans",
+    "font.size": 9.0,
+    "axes.titlesize": 9.5,
+    "axes.labelsize": 9.0,
+    "xtick.labelsize": 8.0,
+    "ytick.labelsize": 8.0,
+    "legend.fontsize": 8.0,
+    "legend.frameon": False,
+    "figure.titlesize": 11.0,
+    "axes.linewidth": 0.8,
+    "lines.linewidth": 1.3,
+    "xtick.direction": "in",
+    "ytick.direction": "in",
+    "xtick.top": True,
+    "ytick.right": True,
+    "xtick.major.size": 3.5,
+    "ytick.major.size": 3.5,
+    "xtick.minor.visible": True,
+    "ytick.minor.visible": True,
+    "mathtext.fontset": "dejavusans",
+    "axes.formatter.use_mathtext": True,
+    "figure.dpi": 100.0,
+    "savefig.dpi": SAVE_DPI,
+    "svg.hashsalt": "hlstab",
+    "image.interpolation": "nearest",
+    "pdf.fonttype": 42,
+}
+
+KP_LABEL = r"$K_p$ (kV/m)"
+KD_LABEL = r"$K_d$ (kV s/m)"
+V_LABEL = r"$v/c_\mathrm{cr}$"
+
+
+@contextmanager
+def style() -> Iterator[None]:
+    """The rc settings of every hlstab chart (a context, so nothing global changes)."""
+    with mpl.rc_context(_STYLE):
+        yield
+
+
+def _new_figure(width: float, height: float) -> Figure:
+    fig = Figure(figsize=(width, height), layout="constrained")
+    fig.get_layout_engine().set(h_pad=0.04, w_pad=0.04, hspace=0.02, wspace=0.02)  # type: ignore[union-attr]
+    return fig
+
+
+# =========================================================================== reading
+
+
+@dataclass(frozen=True)
+class Boundary:
+    """The D-decomposition curve at one speed (SI: V/m, V s/m, rad/s); NaN rows split pieces."""
+
+    v_ratio: float
+    kp_min: float
+    kp: Float
+    kd: Float
+    omega: Float
+
+
+@dataclass(frozen=True)
+class SweepData:
+    """What the charts need from a sweep file (SI units; arrays ordered v_ratio, kd, kp)."""
+
+    path: Path
+    v_ratio: Float
+    kp: Float
+    kd: Float
+    n_unstable: NDArray[np.int8]
+    c_cr: float
+    R: float
+    Kp_min: float
+    spectral_abscissa: Float | None = None
+    eigenvalues: NDArray[np.complex128] | None = None
+    boundaries: dict[int, Boundary] = field(default_factory=dict)
+
+    @property
+    def is_speed_sweep(self) -> bool:
+        """One gain pair and several speeds: the eigenvalue-versus-speed chart."""
+        return self.kp.size == 1 and self.kd.size == 1 and self.v_ratio.size > 1
+
+    @property
+    def is_gain_plane(self) -> bool:
+        return self.kp.size > 1 and self.kd.size > 1
+
+
+def _attr(obj: h5py.File | h5py.Group | h5py.Dataset, name: str, path: Path) -> Any:
+    if name not in obj.attrs:
+        raise UserError(
+            f"{path}: incomplete hlstab result: attribute {name!r} missing on {obj.name}"
+        )
+    value = obj.attrs[name]
+    if isinstance(value, bytes):
+        value = value.decode()
+    return value
+
+
+def _read(f: h5py.File, name: str, dims: Sequence[str], path: Path) -> NDArray[Any]:
+    """Dataset ``name`` as an array with its axes in the order ``dims`` (checked against
+    its ``dims`` attribute, transposed if stored in another order)."""
+    if name not in f:
+        raise UserError(f"{path}: incomplete hlstab result: dataset /{name} missing")
+    ds = f[name]
+    if not isinstance(ds, h5py.Dataset):
+        raise UserError(f"{path}: /{name} is not a dataset")
+    data = ds[()]
+    stored = ds.attrs.get("dims")
+    if isinstance(stored, bytes):
+        stored = stored.decode()
+    if stored is not None:
+        have = [d.strip() for d in str(stored).split(",")]
+        if have != list(dims):
+            if sorted(have) != sorted(dims) or len(have) != np.ndim(data):
+                raise UserError(
+                    f"{path}: /{name} has dims ({', '.join(have)}), expected ({', '.join(dims)})"
+                )
+            data = np.transpose(data, [have.index(d) for d in dims])
+    if np.ndim(data) != len(dims):
+        raise UserError(f"{path}: /{name} has {np.ndim(data)} dimensions, expected {len(dims)}")
+    return np.asarray(data)
+
+
+def read_sweep(
+    path: str | Path,
+    eigenvalues: bool = False,
+    boundaries: Sequence[int] | None = None,
+) -> SweepData:
+    """Read a sweep file (``kind = "sweep"``).
+
+    ``eigenvalues`` also loads the eigenvalue array (large for gain planes);
+    ``boundaries`` lists the speed indices whose D-decomposition curves to load
+    (``None``: all).  Raises :class:`UserError` for anything that is not a
+    complete sweep file.
+    """
+    path = Path(path)
+    kind = read_kind(path)
+    if kind != "sweep":
+        raise UserError(f"{path}: a {kind} file, not a sweep")
+    with h5py.File(path, "r") as f:
+        v = _read(f, "stability/v_ratio", ["v_ratio"], path).astype(float)
+        kp = _read(f, "stability/kp", ["kp"], path).astype(float)
+        kd = _read(f, "stability/kd", ["kd"], path).astype(float)
+        grid = ["v_ratio", "kd", "kp"]
+        n = _read(f, "stability/n_unstable", grid, path).astype(np.int8)
+        if n.shape != (v.size, kd.size, kp.size):
+            raise UserError(
+                f"{path}: /stability/n_unstable has shape {n.shape}, "
+                f"expected {(v.size, kd.size, kp.size)}"
+            )
+        absc = None
+        if "stability/spectral_abscissa" in f:
+            absc = _read(f, "stability/spectral_abscissa", grid, path).astype(float)
+        ev = None
+        if eigenvalues and "stability/eigenvalues" in f:
+            ev = _read(f, "stability/eigenvalues", [*grid, "mode"], path).astype(np.complex128)
+        bounds: dict[int, Boundary] = {}
+        wanted = range(v.size) if boundaries is None else boundaries
+        if "boundaries" in f:
+            for i in wanted:
+                key = f"boundaries/{i}"
+                if key not in f:
+                    continue
+                g = f[key]
+                bounds[int(i)] = Boundary(
+                    v_ratio=float(g.attrs.get("v_ratio", v[i])),
+                    kp_min=float(g.attrs.get("kp_min", f.attrs.get("Kp_min", np.nan))),
+                    kp=np.asarray(g["kp"][()], dtype=float),
+                    kd=np.asarray(g["kd"][()], dtype=float),
+                    omega=np.asarray(g["omega"][()], dtype=float),
+                )
+        return SweepData(
+            path=path,
+            v_ratio=v,
+            kp=kp,
+            kd=kd,
+            n_unstable=n,
+            c_cr=float(_attr(f, "c_cr", path)),
+            R=float(_attr(f, "R", path)),
+            Kp_min=float(_attr(f, "Kp_min", path)),
+            spectral_abscissa=absc,
+            eigenvalues=ev,
+            boundaries=bounds,
+        )
+
+
+@dataclass(frozen=True)
+class SimulationData:
+    """A nonlinear time history (SI units)."""
+
+    path: Path
+    time: Float
+    gap: Float
+    force: Float
+    current: Float
+    voltage: Float
+    w0: Float
+    u: Float
+    gap_rate: Float | None = None
+    attrs: dict[str, Any] = field(default_factory=dict)
+
+    def attr(self, *names: str, default: Any = None) -> Any:
+        """The first of ``names`` present among the root attributes."""
+        for name in names:
+            if name in self.attrs:
+                return self.attrs[name]
+        return default
+
+
+SIMULATION_DATASETS = ("time", "gap", "force", "current", "voltage", "w0", "u")
+
+
+def read_simulation(path: str | Path) -> SimulationData:
+    """Read a simulation file (``kind = "simulation"``)."""
+    path = Path(path)
+    kind = read_kind(path)
+    if kind != "simulation":
+        raise UserError(f"{path}: a {kind} file, not a simulation")
+    with h5py.File(path, "r") as f:
+        arrays: dict[str, Float] = {}
+        for name in SIMULATION_DATASETS:
+            arrays[name] = _read(f, name, ["time"], path).astype(float)
+        n = arrays["time"].size
+        for name, a in arrays.items():
+            if a.size != n:
+                raise UserError(f"{path}: /{name} has {a.size} samples, /time has {n}")
+        rate = None
+        if "gap_rate" in f:
+            rate = _read(f, "gap_rate", ["time"], path).astype(float)
+        attrs = {}
+        for key, value in f.attrs.items():
+            attrs[key] = value.decode() if isinstance(value, bytes) else value
+    return SimulationData(path=path, gap_rate=rate, attrs=attrs, **arrays)
+
+
+# =========================================================================== helpers
+
+
+def select_speeds(requested: Sequence[float | str] | None, grid: Float) -> list[int]:
+    """Indices into ``grid`` (the file's ``v/c_cr`` values) for the requested speeds.
+
+    Each item is a number, a comma-separated list (``"0.5,1.3"``) or an
+    inclusive range ``"a:b"``; a number selects the nearest grid speed and is an
+    error if it is far (more than a quarter of the grid spacing) from every
+    grid speed.  ``None`` selects every speed.  The result is sorted.
+    """
+    grid = np.asarray(grid, dtype=float)
+    if requested is None or len(requested) == 0:
+        return list(range(grid.size))
+    steps = np.diff(grid)
+    tol = 0.25 * float(steps.min()) if grid.size > 1 else 0.01
+    tol = max(tol, 1e-9)
+    have = ", ".join(f"{x:g}" for x in grid) if grid.size <= 12 else (
+        f"{grid.size} speeds from {grid[0]:g} to {grid[-1]:g}"
+    )
+    chosen: set[int] = set()
+
+    def number(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise UserError(f"--speeds: {text!r} is not a number (v/c_cr)") from None
+        if not math.isfinite(value):
+            raise UserError(f"--speeds: {text!r} is not a finite number")
+        return value
+
+    items: list[str] = []
+    for item in requested:
+        items.extend(p.strip() for p in str(item).split(",") if p.strip())
+    if not items:
+        raise UserError("--speeds: no speed given")
+    for item in items:
+        if ":" in item:
+            lo_text, _, hi_text = item.partition(":")
+            lo, hi = number(lo_text), number(hi_text)
+            if hi < lo:
+                raise UserError(
+                    f"--speeds: empty range {item!r} (the upper end is below the lower)"
+                )
+            hits = np.flatnonzero((grid >= lo - tol) & (grid <= hi + tol))
+            if hits.size == 0:
+                raise UserError(f"--speeds: no speed of the file in {item} (the file has {have})")
+            chosen.update(int(i) for i in hits)
+        else:
+            value = number(item)
+            i = int(np.argmin(np.abs(grid - value)))
+            if abs(grid[i] - value) > tol:
+                raise UserError(
+                    f"--speeds: v/c_cr = {value:g} is not a speed of the file (the file has {have})"
+                )
+            chosen.add(i)
+    return sorted(chosen)
+
+
+def clip_polyline(
+    x: Float, y: Float, xlim: tuple[float, float], ylim: tuple[float, float]
+) -> tuple[Float, Float]:
+    """The polyline ``(x, y)`` clipped to the box ``xlim x ylim``, pieces split by NaN.
+
+    Segments that leave the box end on its edge (exact straight-line clipping,
+    Liang-Barsky), so a curve that runs far outside the chart is drawn
+    identically inside it without sending huge coordinates to the renderer.
+    NaN in the input separates pieces.
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if x.size < 2:
+        return np.empty(0), np.empty(0)
+    x0, x1, y0, y1 = x[:-1], x[1:], y[:-1], y[1:]
+    dx, dy = x1 - x0, y1 - y0
+    t0 = np.zeros(dx.shape)
+    t1 = np.ones(dx.shape)
+    ok = np.isfinite(x0) & np.isfinite(x1) & np.isfinite(y0) & np.isfinite(y1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sides = ((-dx, x0 - xlim[0]), (dx, xlim[1] - x0), (-dy, y0 - ylim[0]), (dy, ylim[1] - y0))
+        for p, q in sides:
+            par = p == 0
+            ok &= ~(par & (q < 0))
+            r = q / p
+            enter = ~par & (p < 0)
+            leave = ~par & (p > 0)
+            t0 = np.where(enter, np.maximum(t0, r), t0)
+            t1 = np.where(leave, np.minimum(t1, r), t1)
+    ok &= t0 <= t1
+    n = dx.size
+    # slots per segment: [separator, start point, end point]
+    px = np.full((n, 3), np.nan)
+    py = np.full((n, 3), np.nan)
+    px[:, 1], py[:, 1] = x0 + t0 * dx, y0 + t0 * dy
+    px[:, 2], py[:, 2] = x0 + t1 * dx, y0 + t1 * dy
+    prev_joined = np.zeros(n, dtype=bool)
+    prev_joined[1:] = ok[:-1] & (t1[:-1] >= 1.0) & (t0[1:] <= 0.0)
+    keep = np.zeros((n, 3), dtype=bool)
+    keep[:, 0] = ok & ~prev_joined
+    keep[:, 1] = ok & ~prev_joined
+    keep[:, 2] = ok
+    keep[int(np.argmax(ok)), 0] = False  # no separator before the first piece
+    return px[keep], py[keep]
+
+
+def find_jumps(
+    values: NDArray[np.complex128], x: Float | None = None, factor: float = 6.0
+) -> NDArray[np.bool_]:
+    """``jump[i]`` is True where the step from sample ``i`` to ``i + 1`` is a jump.
+
+    A jump (an eigenvalue crossing a cut of the physical sheet, MODEL.md
+    section 5) is a step whose rate ``|ds| / dx`` is much larger (``factor``
+    times) than the median rate of the steps around it (four on each side);
+    such steps are not joined by lines.  ``x`` (the speeds) defaults to the
+    sample index.  Steps touching a NaN are not jumps (the line breaks there
+    anyway).
+    """
+    z = np.asarray(values, dtype=np.complex128)
+    xs = np.arange(z.size, dtype=float) if x is None else np.asarray(x, dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rate = np.abs(np.diff(z)) / np.abs(np.diff(xs))
+    jump = np.zeros(rate.shape, dtype=bool)
+    finite = np.isfinite(rate)
+    if finite.sum() < 3:
+        return jump
+    scale = float(np.nanmax(np.abs(z[np.isfinite(z)])))
+    floor = 1e-9 * max(scale, 1e-300) / max(float(np.nanmax(np.abs(np.diff(xs)))), 1e-300)
+    for i in np.flatnonzero(finite):
+        lo, hi = max(0, i - 4), min(rate.size, i + 5)
+        around = np.concatenate([rate[lo:i], rate[i + 1 : hi]])
+        around = around[np.isfinite(around)]
+        if around.size == 0:
+            continue
+        if rate[i] > factor * max(float(np.median(around)), floor):
+            jump[i] = True
+    return jump
+
+
+def _broken_line(
+    x: Float, y: Float, breaks: NDArray[np.bool_]
+) -> tuple[Float, Float]:
+    """``x, y`` with NaN inserted after every ``i`` where ``breaks[i]``."""
+    idx = np.flatnonzero(breaks) + 1
+    xs, ys = np.asarray(x, float), np.asarray(y, float)
+    return np.insert(xs, idx, np.nan), np.insert(ys, idx, np.nan)
+
+
+def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """Inclusive index ranges ``(first, last)`` of the True runs of ``mask``."""
+    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    d = np.diff(m.astype(int))
+    starts = np.flatnonzero(d == 1)
+    ends = np.flatnonzero(d == -1) - 1
+    return list(zip(starts.tolist(), ends.tolist(), strict=True))
+
+
+def _edges(c: Float) -> Float:
+    """Cell edges around the centres ``c`` (midpoints; half a step beyond the ends)."""
+    c = np.asarray(c, dtype=float)
+    mid = 0.5 * (c[1:] + c[:-1])
+    return np.concatenate([[c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]])
+
+
+def _is_uniform(c: Float) -> bool:
+    d = np.diff(c)
+    return bool(np.allclose(d, d[0], rtol=1e-6, atol=0.0))
+
+
+def _draw_cells(ax: Axes, kp: Float, kd: Float, rgba: NDArray[np.float64], **kw: Any) -> None:
+    """Draw an image of cells centred on the grid points (kV units on the axes)."""
+    x, y = kp / 1e3, kd / 1e3
+    if _is_uniform(x) and _is_uniform(y):
+        ex, ey = _edges(x), _edges(y)
+        ax.imshow(
+            rgba, origin="lower", extent=(ex[0], ex[-1], ey[0], ey[-1]), aspect="auto",
+            interpolation="nearest", **kw,
+        )
+    else:
+        ax.pcolormesh(_edges(x), _edges(y), rgba, shading="flat", rasterized=True, **kw)
+
+
+def _verdict_rgba(n: NDArray[np.int8]) -> NDArray[np.float64]:
+    """White where stable, grey where ``n_unstable > 0``, the marginal colour where -1."""
+    out = np.empty(n.shape + (4,))
+    out[...] = to_rgba(STABLE)
+    out[n > 0] = to_rgba(GREY)
+    out[n < 0] = to_rgba(MARGINAL)
+    return out
+
+
+def _fmt_kv(value: float) -> str:
+    return f"{value / 1e3:.3g}"
+
+
+def _parameter_line(data: SweepData) -> str:
+    return (
+        rf"$R$ = {data.R:g} $\Omega$,  $K_{{p,\min}}$ = {data.Kp_min / 1e3:.3g} kV/m,  "
+        rf"$c_\mathrm{{cr}}$ = {data.c_cr:.0f} m/s"
+    )
+
+
+def _gain_axes(ax: Axes, data: SweepData, left: bool, bottom: bool) -> None:
+    ax.set_xlim(data.kp[0] / 1e3, data.kp[-1] / 1e3)
+    ax.set_ylim(data.kd[0] / 1e3, data.kd[-1] / 1e3)
+    if left:
+        ax.set_ylabel(KD_LABEL)
+    else:
+        ax.tick_params(labelleft=False)
+    if bottom:
+        ax.set_xlabel(KP_LABEL)
+    else:
+        ax.tick_params(labelbottom=False)
+
+
+def _draw_boundary(ax: Axes, data: SweepData, b: Boundary, **kw: Any) -> None:
+    """The boundary curve clipped to (a margin around) the chart window."""
+    xr = (data.kp[-1] - data.kp[0]) / 1e3
+    yr = (data.kd[-1] - data.kd[0]) / 1e3
+    xlim = (data.kp[0] / 1e3 - 0.05 * xr, data.kp[-1] / 1e3 + 0.05 * xr)
+    ylim = (data.kd[0] / 1e3 - 0.05 * yr, data.kd[-1] / 1e3 + 0.05 * yr)
+    x, y = clip_polyline(b.kp / 1e3, b.kd / 1e3, xlim, ylim)
+    if x.size:
+        ax.plot(x, y, solid_capstyle="round", **kw)
+
+
+def _grid_shape(n: int) -> tuple[int, int]:
+    ncols = n if n <= 4 else math.ceil(math.sqrt(1.25 * n))
+    return math.ceil(n / ncols), ncols
+
+
+def _v_title(v: float) -> str:
+    return rf"$v/c_\mathrm{{cr}}$ = {v:.3g}"
+
+
+# =========================================================================== gain plane
+
+
+def gain_plane_figure(
+    data: SweepData, indices: Sequence[int] | None = None, field: str = "verdict"
+) -> Figure:
+    """One chart per speed of a gain-plane sweep.
+
+    ``field = "verdict"``: grey where ``n_unstable > 0``, marginal cells marked,
+    the D-decomposition boundary on top, ``Kp_min`` dashed.  ``field =
+    "abscissa"``: the spectral abscissa on a diverging colour map centred on
+    zero (one scale for all charts), with its zero contour.
+    Axes are labelled ``v_ratio=<value>`` (used by tests to find them).
+    """
+    if field not in FIELDS:
+        raise UserError(f"--field: {field!r} is not one of {', '.join(FIELDS)}")
+    if not data.is_gain_plane:
+        raise UserError(f"{data.path}: not a gain-plane sweep (needs several Kp and Kd values)")
+    idx = list(range(data.v_ratio.size)) if indices is None else list(indices)
+    if field == "abscissa" and data.spectral_abscissa is None:
+        raise UserError(
+            f"{data.path}: no spectral abscissa in this file (a verdicts-only sweep); "
+            "use --field verdict or rerun the sweep without --verdicts-only"
+        )
+    nrows, ncols = _grid_shape(len(idx))
+    panel = 2.55 if len(idx) > 4 else 3.1
+    extra = 0.9 if field == "verdict" else 0.55
+    fig = _new_figure(panel * ncols + (0.9 if field == "abscissa" else 0.35),
+                      panel * nrows + extra)
+    axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey=True)
+    norm = None
+    if field == "abscissa":
+        sel = data.spectral_abscissa[idx]  # type: ignore[index]
+        norm = _abscissa_norm(sel)
+    any_marginal = False
+    image = None
+    for k, ax in enumerate(axes.flat):
+        if k >= len(idx):
+            ax.set_visible(False)
+            continue
+        i = idx[k]
+        row, col = divmod(k, ncols)
+        last_in_col = row == nrows - 1 or (row + 1) * ncols + col >= len(idx)
+        n = data.n_unstable[i]
+        if field == "verdict":
+            _draw_cells(ax, data.kp, data.kd, _verdict_rgba(n), zorder=0)
+            marg = n < 0
+            if marg.any():
+                any_marginal = True
+                jj, kk = np.nonzero(marg)
+                ax.plot(data.kp[kk] / 1e3, data.kd[jj] / 1e3, "x", color=MARGINAL, ms=3.5,
+                        mew=1.0, zorder=4, clip_on=True)
+            b = data.boundaries.get(i)
+            if b is not None:
+                _draw_boundary(ax, data, b, color="black", lw=1.0, zorder=3)
+        else:
+            sigma = data.spectral_abscissa[i]  # type: ignore[index]
+            image = _draw_abscissa(ax, data, sigma, norm)  # type: ignore[arg-type]
+        kp_min = data.boundaries[i].kp_min if i in data.boundaries else data.Kp_min
+        ax.axvline(kp_min / 1e3, color="black", ls=(0, (4, 2.5)), lw=1.0, zorder=3)
+        _gain_axes(ax, data, left=col == 0, bottom=last_in_col)
+        ax.set_title(_v_title(data.v_ratio[i]), pad=3)
+        ax.set_label(f"v_ratio={data.v_ratio[i]:.12g}")
+    if field == "verdict":
+        handles = [
+            Patch(facecolor=GREY, edgecolor="none", label=r"unstable ($n_\mathrm{unstable} > 0$)"),
+            Patch(facecolor=STABLE, edgecolor="0.4", lw=0.6, label="stable"),
+            Line2D([], [], color="black", lw=1.0, label="D-decomposition boundary"),
+            Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)), label=r"$K_p = K_{p,\min}$"),
+        ]
+        if any_marginal:
+            handles.append(Line2D([], [], color=MARGINAL, marker="x", ls="none", ms=5,
+                                  label="marginal (on a boundary)"))
+        fig.legend(handles=handles, loc="outside lower center", ncols=len(handles),
+                   handlelength=2.2, columnspacing=1.6)
+        fig.suptitle("Linear stability in the gain plane\n" + _parameter_line(data))
+    else:
+        cb = fig.colorbar(image, ax=axes[axes_visible(axes, len(idx))], shrink=0.9,
+                          extend="both", aspect=40 if nrows > 2 else 25)
+        cb.set_label(r"spectral abscissa $\max\,\mathrm{Re}\,s$ (1/s)")
+        cb.set_ticks(_two_sided_ticks(norm.vmin, norm.vmax))  # type: ignore[union-attr]
+        cb.minorticks_off()
+        cb.ax.axhline(0.0, color="black", lw=1.2)
+        fig.suptitle(
+            "Spectral abscissa in the gain plane (red: unstable; black line: zero contour)\n"
+            + _parameter_line(data)
+        )
+    return fig
+
+
+def axes_visible(axes: NDArray[Any], n: int) -> Any:
+    """Boolean mask of the first ``n`` axes of a grid (the ones in use)."""
+    mask = np.zeros(axes.shape, dtype=bool)
+    mask.flat[:n] = True
+    return mask
+
+
+def _abscissa_norm(sigma: Float) -> TwoSlopeNorm:
+    """A norm centred on zero, each side scaled to a robust (2 %/98 %) extreme."""
+    finite = sigma[np.isfinite(sigma)]
+    if finite.size == 0:
+        return TwoSlopeNorm(vcenter=0.0, vmin=-1.0, vmax=1.0)
+    lo = float(np.percentile(finite, 2.0))
+    hi = float(np.percentile(finite, 98.0))
+    span = max(abs(lo), abs(hi), 1e-12)
+    lo = min(lo, -0.02 * span)
+    hi = max(hi, 0.02 * span)
+    return TwoSlopeNorm(vcenter=0.0, vmin=lo, vmax=hi)
+
+
+def _two_sided_ticks(lo: float, hi: float) -> Float:
+    """Nice ticks on both sides of zero for a colour bar centred on zero."""
+    from matplotlib.ticker import MaxNLocator
+
+    loc = MaxNLocator(nbins=4, steps=[1, 2, 2.5, 5, 10])
+    neg = -loc.tick_values(0.0, -lo)
+    pos = loc.tick_values(0.0, hi)
+    ticks = np.concatenate([neg[(neg >= lo) & (neg < 0)], [0.0], pos[(pos <= hi) & (pos > 0)]])
+    return np.unique(ticks)
+
+
+def _draw_abscissa(ax: Axes, data: SweepData, sigma: Float, norm: TwoSlopeNorm) -> Any:
+    cmap = mpl.colormaps["RdBu_r"].with_extremes(bad=NO_DATA)
+    x, y = data.kp / 1e3, data.kd / 1e3
+    masked = np.ma.masked_invalid(sigma)
+    if _is_uniform(x) and _is_uniform(y):
+        ex, ey = _edges(x), _edges(y)
+        image = ax.imshow(masked, origin="lower", extent=(ex[0], ex[-1], ey[0], ey[-1]),
+                          aspect="auto", cmap=cmap, norm=norm, interpolation="nearest", zorder=0)
+    else:
+        image = ax.pcolormesh(_edges(x), _edges(y), masked, cmap=cmap, norm=norm,
+                              shading="flat", rasterized=True, zorder=0)
+    finite = np.isfinite(sigma)
+    if finite.any() and np.nanmin(sigma) < 0 < np.nanmax(sigma):
+        ax.contour(x, y, np.where(finite, sigma, np.nan), levels=[0.0], colors="black",
+                   linewidths=1.0, zorder=3)
+    return image
+
+
+def gain_plane_overlay_figure(data: SweepData, indices: Sequence[int] | None = None) -> Figure:
+    """The boundaries of many speeds on one axes, coloured by speed.
+
+    Speeds up to ``OVERLAY_SPLIT`` (1.1 c_cr) and above it go in separate panels
+    (the published two-panel figure).  The grey level of a cell is the share of
+    the panel's speeds at which it is unstable (black-grey: unstable at all).
+    """
+    if not data.is_gain_plane:
+        raise UserError(f"{data.path}: not a gain-plane sweep (needs several Kp and Kd values)")
+    idx = list(range(data.v_ratio.size)) if indices is None else list(indices)
+    groups = [
+        [i for i in idx if data.v_ratio[i] <= OVERLAY_SPLIT + 1e-9],
+        [i for i in idx if data.v_ratio[i] > OVERLAY_SPLIT + 1e-9],
+    ]
+    groups = [g for g in groups if g]
+    fig = _new_figure(4.3 * len(groups) + 0.2, 4.5)
+    axes = fig.subplots(1, len(groups), squeeze=False, sharey=True)[0]
+    grey = mpl.colors.LinearSegmentedColormap.from_list("unstable", ["#ffffff", UNSTABLE_ALL])
+    cmap = mpl.colormaps["viridis"]
+    for k, (ax, group) in enumerate(zip(axes, groups, strict=True)):
+        share = np.mean([data.n_unstable[i] > 0 for i in group], axis=0)
+        rgba = grey(share)
+        _draw_cells(ax, data.kp, data.kd, rgba, zorder=0)
+        vs = data.v_ratio[group]
+        colours = _speed_colours(vs, cmap)
+        for i, c in zip(group, colours, strict=True):
+            b = data.boundaries.get(i)
+            if b is not None:
+                _draw_boundary(ax, data, b, color=c, lw=1.1, zorder=3)
+        kp_mins = {round(data.boundaries[i].kp_min if i in data.boundaries else data.Kp_min, 6)
+                   for i in group}
+        for kpm in kp_mins:
+            ax.axvline(kpm / 1e3, color="black", ls=(0, (4, 2.5)), lw=1.0, zorder=4)
+        _gain_axes(ax, data, left=k == 0, bottom=True)
+        ax.set_title(rf"$v/c_\mathrm{{cr}}$ = {vs[0]:.3g} to {vs[-1]:.3g}" if len(vs) > 1
+                     else _v_title(vs[0]), pad=3)
+        ax.set_label(f"v_ratio={vs[0]:.12g}..{vs[-1]:.12g}")
+        sm, norm = _speed_mappable(vs, cmap)
+        cb = fig.colorbar(sm, ax=ax, location="right", pad=0.02, shrink=0.92, aspect=30)
+        cb.set_label(V_LABEL)
+        if len(vs) > 1:
+            cb.set_ticks(vs if len(vs) <= 11 else vs[:: math.ceil(len(vs) / 10)])
+            cb.minorticks_off()
+            cb.ax.tick_params(labelsize=7.5)
+    handles = [
+        Patch(facecolor=UNSTABLE_ALL, edgecolor="none",
+              label="unstable at every speed of the panel"),
+        Patch(facecolor=grey(0.4), edgecolor="none", label="unstable at some of them"),
+        Line2D([], [], color=cmap(0.5), lw=1.1, label="boundary at each speed (colour)"),
+        Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)), label=r"$K_p = K_{p,\min}$"),
+    ]
+    fig.legend(handles=handles, loc="outside lower center", ncols=2 if len(groups) == 1 else 4,
+               handlelength=2.2, columnspacing=1.4)
+    fig.suptitle("Stability boundaries in the gain plane\n" + _parameter_line(data))
+    return fig
+
+
+def _speed_colours(vs: Float, cmap: Any) -> list[Any]:
+    if len(vs) == 1:
+        return [cmap(0.5)]
+    return [cmap(t) for t in np.linspace(0.0, 1.0, len(vs))]
+
+
+def _speed_mappable(vs: Float, cmap: Any) -> tuple[Any, Any]:
+    """A discrete colour scale with one colour per speed."""
+    colours = _speed_colours(vs, cmap)
+    lc = ListedColormap(colours)
+    if len(vs) == 1:
+        bounds = np.array([vs[0] - 0.05, vs[0] + 0.05])
+    else:
+        bounds = _edges(np.asarray(vs, float))
+    norm = BoundaryNorm(bounds, lc.N)
+    return mpl.cm.ScalarMappable(norm=norm, cmap=lc), norm
+
+
+# =========================================================================== eigenvalues
+
+
+@dataclass(frozen=True)
+class Crossing:
+    """An eigenvalue crossing ``Re s = 0`` between two speed samples (linear interpolation)."""
+
+    v_ratio: float
+    omega: float
+    mode: int
+    destabilising: bool
+
+
+def axis_crossings(
+    v: Float, ev: NDArray[np.complex128], jumps: NDArray[np.bool_]
+) -> list[Crossing]:
+    """Sign changes of ``Re s`` of one mode between consecutive speeds (not across jumps)."""
+    out: list[Crossing] = []
+    re = ev.real
+    for i in range(v.size - 1):
+        a, b = re[i], re[i + 1]
+        if not (np.isfinite(a) and np.isfinite(b)) or jumps[i]:
+            continue
+        if (a < 0 <= b) or (a >= 0 > b) or (a <= 0 < b) or (a > 0 >= b):
+            if a == b:
+                continue
+            t = a / (a - b)
+            vv = v[i] + t * (v[i + 1] - v[i])
+            w = ev.imag[i] + t * (ev.imag[i + 1] - ev.imag[i])
+            out.append(Crossing(float(vv), float(w), -1, bool(b > a)))
+    return out
+
+
+def _mode_roles(ev: NDArray[np.complex128]) -> tuple[int | None, int | None]:
+    """``(real, upper)``: the modes holding the real eigenvalue and the upper member of the
+    complex pair, when the file's first three modes have that structure (MODEL.md
+    section 6: one real eigenvalue and a complex pair); ``(None, None)`` otherwise."""
+    if ev.shape[1] < 3:
+        return None, None
+    veh = ev[:, :3]
+    finite = np.isfinite(veh)
+    if not finite.any():
+        return None, None
+    scale = float(np.nanmax(np.abs(veh[finite])))
+    tol = 1e-9 * max(scale, 1e-300)
+    real_ok = np.all(np.abs(veh[:, 1].imag[np.isfinite(veh[:, 1])]) <= tol)
+    up = veh[:, 2]
+    pair_ok = np.all(up.imag[np.isfinite(up)] > tol)
+    return (1, 2) if real_ok and pair_ok else (None, None)
+
+
+def _cluster(values: Sequence[float], gap: float) -> list[float]:
+    """Means of groups of sorted values closer than ``gap``."""
+    out: list[list[float]] = []
+    for x in sorted(values):
+        if out and x - out[-1][-1] <= gap:
+            out[-1].append(x)
+        else:
+            out.append([x])
+    return [float(np.mean(g)) for g in out]
+
+
+def eigenvalue_figure(data: SweepData) -> Figure:
+    """Eigenvalues versus ``v/c_cr`` at one gain pair (a speed sweep).
+
+    Three panels sharing the speed axis: (a) real parts, (b) imaginary parts
+    of the complex pair (its conjugate is not drawn), (c) the real eigenvalue
+    zoomed (its change from the lowest speed).  ``c_cr`` is marked, speeds
+    where the file reports ``n_unstable > 0`` shaded, Hopf crossings
+    annotated; jumps (cut crossings) are not joined by lines.  If the file's
+    first three modes are not one real eigenvalue and a complex pair, every
+    mode is drawn as it is.
+    """
+    if data.eigenvalues is None:
+        raise UserError(
+            f"{data.path}: no eigenvalues in this file (a verdicts-only sweep); "
+            "rerun the sweep without --verdicts-only"
+        )
+    v = data.v_ratio
+    ev = data.eigenvalues[:, 0, 0, :]
+    n_unst = data.n_unstable[:, 0, 0]
+    n_modes = ev.shape[1]
+    n_vehicle = min(3, n_modes)
+    real_mode, upper = _mode_roles(ev)
+    structured = real_mode is not None
+
+    fig = _new_figure(6.8, 7.6)
+    gs = fig.add_gridspec(3, 1, height_ratios=[1.3, 0.9, 0.8])
+    ax_re = fig.add_subplot(gs[0])
+    ax_im = fig.add_subplot(gs[1], sharex=ax_re)
+    ax_zoom = fig.add_subplot(gs[2], sharex=ax_re)
+    panels = (ax_re, ax_im, ax_zoom)
+
+    # unstable speeds from the file's verdicts (run edges at the sample midpoints)
+    edges = _edges(v)
+    for first, last in _runs(n_unst > 0):
+        for ax in panels:
+            ax.axvspan(edges[first], edges[last + 1], color="#e8e8e8", lw=0, zorder=0)
+    for ax in panels:
+        ax.axvline(1.0, color="0.35", ls=(0, (1, 1.5)), lw=1.0, zorder=1)
+    ax_re.axhline(0.0, color="black", lw=0.7, zorder=1)
+
+    pair_colour, real_colour = BLUE, VERMILION
+    line_kw: dict[str, Any] = dict(lw=1.3, marker="o", ms=1.8, mew=0, zorder=3)
+    crossings: list[Crossing] = []
+    jump_at: list[tuple[float, float]] = []
+    if structured:
+        drawn = [m for m in (upper, real_mode) if m is not None]
+    else:
+        drawn = list(range(n_vehicle))
+    for m in drawn:
+        z = ev[:, m]
+        if not np.isfinite(z).any():
+            continue
+        jumps = find_jumps(z, v)
+        colour = real_colour if m == real_mode else (pair_colour if structured else
+                                                     (BLUE, VERMILION, GREEN)[m % 3])
+        xr, yr = _broken_line(v, z.real, jumps)
+        ax_re.plot(xr, yr, color=colour, **line_kw)
+        if m != real_mode:
+            xi, yi = _broken_line(v, z.imag, jumps)
+            ax_im.plot(xi, yi, color=colour, **line_kw)
+            for i in np.flatnonzero(jumps):
+                jump_at.append((0.5 * (v[i] + v[i + 1]), 0.5 * (z.real[i] + z.real[i + 1])))
+            if not structured or m == upper:
+                crossings += axis_crossings(v, z, jumps)
+        if m == real_mode or (not structured and m == 1):
+            ref_i = int(np.flatnonzero(np.isfinite(z))[0])
+            ref = float(z.real[ref_i])
+            dev = yr - ref
+            big = float(np.nanmax(np.abs(dev))) if np.isfinite(dev).any() else 0.0
+            e = int(math.floor(math.log10(big))) if big > 0 else 0
+            e = e if abs(e) >= 3 else 0
+            ax_zoom.plot(xr, dev / 10.0**e, color=colour, **line_kw)
+            unit = "1/s" if e == 0 else rf"$10^{{{e}}}$/s"
+            ax_zoom.set_ylabel(rf"$\mathrm{{Re}}\,s - ({ref:.5g})$ ({unit})")
+            zoom_ref_v = v[ref_i]
+    if n_modes > n_vehicle:
+        extra = ev[:, n_vehicle:]
+        if np.isfinite(extra).any():
+            vv = np.broadcast_to(v[:, None], extra.shape)
+            ax_re.plot(vv.ravel(), extra.real.ravel(), ls="none", marker="o", ms=2.5, color=GREEN,
+                       zorder=3)
+            pos = extra.imag > 0
+            ax_im.plot(vv[pos], extra.imag[pos], ls="none", marker="o", ms=2.5, color=GREEN,
+                       zorder=3)
+
+    _annotate_crossings(ax_re, crossings)
+    step = float(np.median(np.diff(v))) if v.size > 1 else 0.0
+    for vj in _cluster([a for a, _ in jump_at], 3.5 * step):
+        near = [y for a, y in jump_at if abs(a - vj) <= 3.5 * step]
+        ax_re.annotate("jump\n(cut crossing)", xy=(vj, float(np.mean(near))), xytext=(9, 0),
+                       textcoords="offset points", ha="left", va="center", fontsize=7.5,
+                       color="0.2")
+
+    ax_re.set_ylabel(r"$\mathrm{Re}\,s$ (1/s)")
+    ax_im.set_ylabel(r"$\mathrm{Im}\,s$ (rad/s)")
+    ax_zoom.set_xlabel(V_LABEL)
+    ax_zoom.ticklabel_format(axis="y", useOffset=False)
+    for ax in (ax_re, ax_im):
+        ax.tick_params(labelbottom=False)
+    ax_re.set_xlim(min(0.0, float(v[0])), float(v[-1]))
+    ax_re.set_title("(a) real parts", loc="left", pad=3, fontsize=9)
+    if structured:
+        ax_im.set_title("(b) imaginary part of the complex pair (its conjugate not drawn)",
+                        loc="left", pad=3, fontsize=9)
+        ax_zoom.set_title(
+            "(c) the real eigenvalue: change from its value at "
+            rf"$v/c_\mathrm{{cr}}$ = {zoom_ref_v:.3g}",
+            loc="left", pad=3, fontsize=9)
+    else:
+        ax_im.set_title("(b) imaginary parts", loc="left", pad=3, fontsize=9)
+        ax_zoom.set_title("(c) mode 1: change from the lowest speed", loc="left", pad=3,
+                          fontsize=9)
+    ax_re.annotate(r"$c_\mathrm{cr}$", xy=(1.0, 1.0), xycoords=("data", "axes fraction"),
+                   xytext=(0, 2), textcoords="offset points", ha="center", va="bottom",
+                   fontsize=8.5, color="0.25")
+
+    if structured:
+        handles = [
+            Line2D([], [], color=pair_colour, lw=1.3, label="complex pair"),
+            Line2D([], [], color=real_colour, lw=1.3, label="real eigenvalue"),
+        ]
+    else:
+        handles = [Line2D([], [], color=c, lw=1.3, label=f"mode {m}")
+                   for m, c in zip(drawn, (BLUE, VERMILION, GREEN), strict=False)]
+    if n_modes > n_vehicle and np.isfinite(ev[:, n_vehicle:]).any():
+        handles.append(Line2D([], [], color=GREEN, marker="o", ls="none", ms=3,
+                              label=r"further zeros of $\chi$"))
+    handles.append(Line2D([], [], color="0.35", ls=(0, (1, 1.5)), label=r"$v = c_\mathrm{cr}$"))
+    handles.append(Patch(facecolor="#e8e8e8", label=r"unstable ($n_\mathrm{unstable} > 0$)"))
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 3),
+               handlelength=2.2, columnspacing=1.4)
+    fig.suptitle(
+        rf"Eigenvalues versus speed at $K_p$ = {_fmt_kv(float(data.kp[0]))} kV/m, "
+        rf"$K_d$ = {_fmt_kv(float(data.kd[0]))} kV s/m" + "\n" + _parameter_line(data)
+    )
+    return fig
+
+
+def _annotate_crossings(ax: Axes, crossings: list[Crossing]) -> None:
+    x0, x1 = ax.get_xlim()
+    for c in sorted(crossings, key=lambda c: c.v_ratio):
+        kind = "Hopf" if abs(c.omega) > 0 else "real root"
+        what = "loss of stability" if c.destabilising else "stability regained"
+        text = f"{kind}: {what}\n" + rf"$v/c_\mathrm{{cr}}$ = {c.v_ratio:.3g}"
+        if abs(c.omega) > 0:
+            text += rf", $\omega$ = {abs(c.omega):.3g} rad/s"
+        ax.plot([c.v_ratio], [0.0], "o", mfc="white", mec="black", ms=5, mew=1.0, zorder=5)
+        left = (c.v_ratio - x0) / max(x1 - x0, 1e-300) > 0.55
+        above = c.destabilising
+        ax.annotate(
+            text, xy=(c.v_ratio, 0.0), xytext=(-14 if left else 14, 18 if above else -18),
+            textcoords="offset points", ha="right" if left else "left",
+            va="bottom" if above else "top",
+            fontsize=7.5,
+            arrowprops=dict(arrowstyle="-", color="black", lw=0.7, shrinkA=0, shrinkB=3),
+            bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.85), zorder=6,
+        )
+
+
+# =========================================================================== simulation
+
+
+def current_zero_mask(current: Float, rel: float = 1e-6) -> NDArray[np.bool_]:
+    """Samples where the (unidirectional) current sits at zero."""
+    ref = float(np.nanmax(np.abs(current))) if current.size else 0.0
+    return np.asarray(current <= rel * max(ref, 1e-300))
+
+
+def _zoom_window(sim: SimulationData) -> tuple[float, float]:
+    """The last three periods (or the last tenth of the history without a period)."""
+    t0, t1 = float(sim.time[0]), float(sim.time[-1])
+    period = sim.attr("period")
+    width = 0.1 * (t1 - t0)
+    if period is not None and np.isfinite(float(period)) and float(period) > 0:
+        width = min(3.0 * float(period), 0.5 * (t1 - t0))
+    return max(t0, t1 - width), t1
+
+
+def simulation_figure(sim: SimulationData) -> Figure:
+    """Time histories of gap, force, current, voltage, w0 and u, and a phase portrait.
+
+    Current-zero intervals (no magnet force: free fall) are shaded; a collision
+    is marked where the history ends.  The right column adds the phase
+    portrait (gap versus gap rate, coloured by time), a zoom on the last
+    periods of force and current, and the outcome stored in the file.
+    """
+    from matplotlib.collections import LineCollection
+
+    t = sim.time
+    rate = sim.gap_rate if sim.gap_rate is not None else np.gradient(sim.gap, t)
+    outcome = str(sim.attr("outcome", default="?"))
+    t_coll = sim.attr("collision_time", "t_collision", "collision_t")
+    if t_coll is not None and not np.isfinite(float(t_coll)):
+        t_coll = None
+    if outcome == "collision" and t_coll is None:
+        t_coll = float(t[-1])
+    zero = current_zero_mask(sim.current)
+
+    fig = _new_figure(10.5, 7.4)
+    left, right = fig.subfigures(1, 2, width_ratios=[2.0, 1.0], wspace=0.0)
+    series = [
+        (sim.gap * 1e3, r"air gap $\Delta$ (mm)", BLUE),
+        (sim.force / 1e3, r"magnet force $F$ (kN)", VERMILION),
+        (sim.current, r"current $I$ (A)", GREEN),
+        (sim.voltage, r"voltage $U$ (V)", PURPLE),
+        (sim.w0 * 1e3, r"beam under vehicle $w_0$ (mm)", SKY),
+        (sim.u * 1e3, r"vehicle $u$ (mm)", ORANGE),
+    ]
+    axes = left.subplots(3, 2, sharex=True)
+    for ax, (y, label, colour) in zip(axes.flat, series, strict=True):
+        _shade_zero_current(ax, t, zero)
+        ax.plot(t, y, color=colour, lw=0.8, zorder=2)
+        ax.set_ylabel(label)
+        if t_coll is not None:
+            ax.axvline(float(t_coll), color=VERMILION, lw=1.0, ls=(0, (4, 2)), zorder=3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time $t$ (s)")
+    axes[0, 0].set_xlim(float(t[0]), float(t[-1]))
+    if t_coll is not None:
+        axes[0, 0].axhline(0.0, color="black", lw=0.7, zorder=1)
+
+    ax_ph, ax_zoom, ax_txt = right.subplots(
+        3, 1, gridspec_kw=dict(height_ratios=[1.45, 0.85, 0.55])
+    )
+    points = np.column_stack([sim.gap * 1e3, rate * 1e3])
+    segs = np.stack([points[:-1], points[1:]], axis=1)
+    lc = LineCollection(segs, cmap="viridis", linewidths=0.8, zorder=2)
+    lc.set_array(0.5 * (t[:-1] + t[1:]))
+    ax_ph.add_collection(lc)
+    ax_ph.autoscale_view()
+    ax_ph.plot(points[0, 0], points[0, 1], "o", color="black", ms=4, zorder=4)
+    if t_coll is not None:
+        ax_ph.plot(points[-1, 0], points[-1, 1], "X", color=VERMILION, ms=7, zorder=4)
+        axes[0, 0].plot([t[-1]], [points[-1, 0]], "X", color=VERMILION, ms=7, zorder=4,
+                        clip_on=False)
+    ax_ph.set_xlabel(r"air gap $\Delta$ (mm)")
+    ax_ph.set_ylabel(r"gap rate $\dot\Delta$ (mm/s)")
+    cb = right.colorbar(lc, ax=ax_ph, location="top", pad=0.01, aspect=30, shrink=0.9)
+    cb.set_label("phase portrait, coloured by time $t$ (s)", labelpad=3)
+
+    z0, z1 = _zoom_window(sim)
+    sel = (t >= z0) & (t <= z1)
+    _shade_zero_current(ax_zoom, t[sel], zero[sel])
+    ax_zoom.plot(t[sel], sim.force[sel] / 1e3, color=VERMILION, lw=1.1, zorder=2)
+    ax_zoom.set_ylabel(r"$F$ (kN)", color=VERMILION)
+    ax_zoom.set_xlabel("time $t$ (s)")
+    ax_zoom.set_xlim(z0, z1)
+    ax_zoom.tick_params(axis="y", colors=VERMILION, right=False)
+    ax_cur = ax_zoom.twinx()
+    ax_cur.plot(t[sel], sim.current[sel], color=GREEN, lw=1.1, zorder=2)
+    ax_cur.set_ylabel(r"$I$ (A)", color=GREEN)
+    ax_cur.tick_params(axis="y", colors=GREEN)
+    ax_zoom.set_title("force and current, end of the history", pad=3)
+
+    ax_txt.axis("off")
+    lines = _simulation_summary(sim, outcome, t_coll, zero)
+    ax_txt.text(0.0, 1.0, "\n".join(lines), va="top", ha="left", fontsize=8.5,
+                transform=ax_txt.transAxes, linespacing=1.45)
+    handles: list[Any] = [
+        Patch(facecolor=CURRENT_ZERO, label="current at zero (no magnet force)"),
+        Line2D([], [], color="black", marker="o", ls="none", ms=4, label="start"),
+    ]
+    if t_coll is not None:
+        handles.append(Line2D([], [], color=VERMILION, marker="X", ls=(0, (4, 2)), ms=6,
+                              label="collision"))
+    left.legend(handles=handles, loc="outside lower center", ncols=len(handles))
+    fig.suptitle(_simulation_title(sim))
+    return fig
+
+
+def _shade_zero_current(ax: Axes, t: Float, zero: NDArray[np.bool_]) -> None:
+    for a, b in _runs(zero):
+        ax.axvspan(t[a], t[min(b + 1, t.size - 1)], color=CURRENT_ZERO, lw=0, zorder=0)
+
+
+def _config_value(sim: SimulationData, section: str, key: str) -> float | None:
+    import tomllib
+
+    try:
+        cfg = tomllib.loads(str(sim.attrs.get("config", "")))
+        return float(cfg[section][key])
+    except (KeyError, TypeError, ValueError, tomllib.TOMLDecodeError):
+        return None
+
+
+def _simulation_title(sim: SimulationData) -> str:
+    v = sim.attr("v_ratio", default=_config_value(sim, "simulation", "v_ratio"))
+    kp = sim.attr("Kp", default=_config_value(sim, "control", "Kp"))
+    kd = sim.attr("Kd", default=_config_value(sim, "control", "Kd"))
+    R = sim.attr("R", default=_config_value(sim, "magnet", "R"))
+    parts = []
+    if v is not None:
+        parts.append(rf"$v/c_\mathrm{{cr}}$ = {float(v):.3g}")
+    if kp is not None:
+        parts.append(rf"$K_p$ = {_fmt_kv(float(kp))} kV/m")
+    if kd is not None:
+        parts.append(rf"$K_d$ = {_fmt_kv(float(kd))} kV s/m")
+    if R is not None:
+        parts.append(rf"$R$ = {float(R):g} $\Omega$")
+    return "Nonlinear time history\n" + ",  ".join(parts)
+
+
+def _simulation_summary(
+    sim: SimulationData, outcome: str, t_coll: Any, zero: NDArray[np.bool_]
+) -> list[str]:
+    lines = [f"outcome: {outcome.replace('_', ' ')}"]
+    amp = sim.attr("amplitude")
+    if amp is not None and np.isfinite(float(amp)):
+        lines.append(f"gap amplitude: {float(amp) * 1e3:.3g} mm")
+    period = sim.attr("period")
+    if period is not None and np.isfinite(float(period)):
+        lines.append(f"period: {float(period) * 1e3:.3g} ms")
+    if t_coll is not None:
+        lines.append(f"collision at t = {float(t_coll):.4g} s")
+    if zero.any():
+        dt = float(np.median(np.diff(sim.time))) if sim.time.size > 1 else 0.0
+        lines.append(f"current at zero: {zero.sum() * dt:.3g} s in total")
+    lines.append(f"duration: {sim.time[-1] - sim.time[0]:.3g} s")
+    return lines
+
+
+# =========================================================================== entry
+
+
+def default_output(path: str | Path) -> Path:
+    """``RESULTS.h5`` -> ``RESULTS.png`` beside it."""
+    return Path(path).with_suffix(".png")
+
+
+def _check_options(kind: str, speeds: Any, layout: str | None, field: str | None) -> None:
+    if layout is not None and layout not in LAYOUTS:
+        raise UserError(f"--layout: {layout!r} is not one of {', '.join(LAYOUTS)}")
+    if field is not None and field not in FIELDS:
+        raise UserError(f"--field: {field!r} is not one of {', '.join(FIELDS)}")
+    if kind == "simulation":
+        for name, value in (("--speeds", speeds), ("--layout", layout), ("--field", field)):
+            if value:
+                raise UserError(f"{name} applies to gain-plane sweeps, not to a simulation file")
+
+
+def build_figure(
+    path: str | Path,
+    speeds: Sequence[float | str] | None = None,
+    layout: str | None = None,
+    field: str | None = None,
+) -> Figure:
+    """The default chart of the result file at ``path`` (see :func:`plot_file`)."""
+    path = Path(path)
+    kind = read_kind(path)
+    _check_options(kind, speeds, layout, field)
+    if kind == "simulation":
+        return simulation_figure(read_simulation(path))
+    with h5py.File(path, "r") as f:
+        nv = f["stability/v_ratio"].shape[0] if "stability/v_ratio" in f else 0
+        nkp = f["stability/kp"].shape[0] if "stability/kp" in f else 0
+        nkd = f["stability/kd"].shape[0] if "stability/kd" in f else 0
+    if nkp == 1 and nkd == 1 and nv > 1:
+        for name, value in (("--speeds", speeds), ("--layout", layout), ("--field", field)):
+            if value:
+                raise UserError(
+                    f"{name} applies to gain-plane sweeps; {path} is a speed sweep at one gain pair"
+                )
+        return eigenvalue_figure(read_sweep(path, eigenvalues=True))
+    if nkp < 2 or nkd < 2:
+        raise UserError(
+            f"{path}: nothing to chart: {nv} speed(s) x {nkp} Kp x {nkd} Kd values; "
+            "hlstab plot draws gain planes (several Kp and Kd) or speed sweeps at one gain pair"
+        )
+    data = read_sweep(path, boundaries=[])
+    idx = select_speeds(speeds, data.v_ratio)
+    data = read_sweep(path, boundaries=idx)
+    layout = layout or "panels"
+    if layout == "overlay":
+        if field == "abscissa":
+            raise UserError("--field abscissa needs --layout panels (one colour scale per chart)")
+        return gain_plane_overlay_figure(data, idx)
+    return gain_plane_figure(data, idx, field or "verdict")
+
+
+def plot_file(
+    path: str | Path,
+    out: str | Path | None = None,
+    speeds: Sequence[float | str] | None = None,
+    layout: str | None = None,
+    field: str | None = None,
+) -> Path:
+    """Chart the hlstab result file ``path`` into ``out`` (.png, .pdf or .svg).
+
+    The file's kind decides the chart: a gain-plane sweep gives one stability
+    chart per speed (``layout="panels"``, the default; ``field="verdict"`` or
+    ``"abscissa"``) or the boundaries of many speeds overlaid
+    (``layout="overlay"``); a speed sweep at one gain pair gives eigenvalues
+    versus speed; a simulation gives time histories and a phase portrait.
+    ``speeds`` selects speeds of a gain-plane sweep by ``v/c_cr`` (see
+    :func:`select_speeds`).  ``out`` defaults to ``path`` with suffix ``.png``.
+    The output is written atomically.  Returns the output path.
+    """
+    path = Path(path)
+    out = default_output(path) if out is None else Path(out)
+    fmt = out.suffix.lower().lstrip(".")
+    if fmt not in FORMATS:
+        raise UserError(f"{out}: unknown chart format {out.suffix or '(none)'!r}; "
+                        "use .png, .pdf or .svg")
+    if out.exists() and path.exists() and out.resolve() == path.resolve():
+        raise UserError(f"{out}: the output would overwrite the result file")
+    with style():
+        fig = build_figure(path, speeds=speeds, layout=layout, field=field)
+        metadata: dict[str, Any] = {"Creator": f"hlstab {__version__}"}
+        if fmt == "png":
+            metadata = {"Software": f"hlstab {__version__} (matplotlib {mpl.__version__})"}
+        elif fmt == "pdf":
+            metadata["CreationDate"] = None
+        elif fmt == "svg":
+            metadata["Date"] = None
+        with atomic_output(out) as tmp:
+            fig.savefig(tmp, format=fmt, dpi=SAVE_DPI, metadata=metadata)
+    return out
