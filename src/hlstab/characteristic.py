@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .guideway import Beam, Guideway
+from .guideway import Guideway
 from .suspension import MagnetSuspension
 
 __all__ = ["Characteristic"]
@@ -75,51 +75,41 @@ class Characteristic:
     def _den(self) -> NDArray[np.float64]:
         return np.atleast_1d(np.asarray(self.guideway.denominator, dtype=float))
 
-    def parts(self, s: ArrayLike, kappa: Complex | None = None) -> tuple[Complex, Complex, Complex | None]:
-        """``A(s)``, ``B(s)`` and (for the beam) the wavenumbers used."""
-        A, _, B, _, kappa = self.parts_and_derivatives(s, kappa, derivative=False)
-        return A, B, kappa
-
-    def parts_and_derivatives(
-        self, s: ArrayLike, kappa: Complex | None = None, derivative: bool = True
-    ) -> tuple[Complex, Complex, Complex, Complex, Complex | None]:
-        """``A, dA/ds, B, dB/ds`` at ``s``; ``kappa`` optionally seeds the beam's roots.
-
-        With ``kappa`` given (roots at a nearby ``s``) the beam's quartic is only
-        Newton-polished instead of solved afresh: the cheap path for Newton
-        iterations on ``chi``.  The caller must check the result (see
-        :func:`hlstab.stability.refine_roots`).
-        """
+    def parts(self, s: ArrayLike) -> tuple[Complex, Complex]:
+        """``A(s)`` and ``B(s)`` (guideway receptance on the physical sheet)."""
         s = np.asarray(s, dtype=np.complex128)
+        A, _, B, _ = self.assemble(s, self.guideway.receptance(s, self.v))
+        return A, B
+
+    def parts_and_derivatives(self, s: ArrayLike) -> tuple[Complex, Complex, Complex, Complex]:
+        """``A, dA/ds, B, dB/ds`` at ``s`` with the analytic ``dG0hat/ds``."""
+        s = np.asarray(s, dtype=np.complex128)
+        G, dG = self.guideway.receptance_and_derivative(s, self.v)
+        return self.assemble(s, G, dG)  # type: ignore[return-value]
+
+    def assemble(
+        self, s: Complex, G: Complex, dG: Complex | None = None
+    ) -> tuple[Complex, Complex | None, Complex, Complex | None]:
+        """``A, dA/ds, B, dB/ds`` from the guideway receptance ``G`` (and ``dG/ds``) at ``s``."""
         den = self._den()
         dden = np.polyder(den) if len(den) > 1 else np.array([0.0])
-        Dg, dDg = np.polyval(den, s), np.polyval(dden, s)
-        Ap, dAp = np.polyval(self.a_poly, s), np.polyval(np.polyder(self.a_poly), s)
-        gw = self.guideway
-        if isinstance(gw, Beam):
-            if kappa is None:
-                kappa = gw.wavenumbers(s, self.v)
-            else:
-                kappa = gw.polish_wavenumbers(kappa, s, self.v)
-            res = gw.receptance_from_wavenumbers(kappa, s, self.v, derivative=derivative)
-            G, dG = res if derivative else (res, None)
-        elif derivative:
-            G, dG = gw.receptance_and_derivative(s, self.v)
-        else:
-            G, dG = gw.receptance(s, self.v), None
+        Dg = np.polyval(den, s)
+        Ap = np.polyval(self.a_poly, s)
         M = self.M
         A = Dg * Ap
         B = self.beta * (Dg + M * s * s * Dg * G)
-        if not derivative:
-            return A, None, B, None, kappa  # type: ignore[return-value]
+        if dG is None:
+            return A, None, B, None
+        dDg = np.polyval(dden, s)
+        dAp = np.polyval(np.polyder(self.a_poly), s)
         dA = dDg * Ap + Dg * dAp
         dB = self.beta * (dDg + M * (2.0 * s * Dg * G + s * s * (dDg * G + Dg * dG)))
-        return A, dA, B, dB, kappa
+        return A, dA, B, dB
 
     def __call__(self, s: ArrayLike, p_gain: ArrayLike, d_gain: ArrayLike) -> Complex:
         """``chi(s)`` at user gains (e.g. ``Kp`` in V/m, ``Kd`` in V s/m); broadcasts."""
         s = np.asarray(s, dtype=np.complex128)
-        A, B, _ = self.parts(s)
+        A, B = self.parts(s)
         return A + (np.asarray(p_gain) - self.p_offset + np.asarray(d_gain) * s) * B
 
     def boundary(self, omega: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -128,6 +118,6 @@ class Characteristic:
         ``Kp = Kp_min + Re Z``, ``Kd = Im Z / omega`` with ``Z = -A/B`` (MODEL.md section 7).
         """
         omega = np.asarray(omega, dtype=float)
-        A, B, _ = self.parts(1j * omega)
+        A, B = self.parts(1j * omega)
         Z = -A / B
         return self.p_offset + Z.real, Z.imag / omega

@@ -138,6 +138,65 @@ def init(
 
 @app.command()
 @user_errors
+def sweep(
+    config: ConfigArg = None,
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="Result file (HDF5).")
+    ] = Path("results.h5"),
+    jobs: Annotated[
+        int, typer.Option("--jobs", "-j", help="Parallel workers (-1: all cores).")
+    ] = -1,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Continue an interrupted sweep into the same file.")
+    ] = False,
+    verdicts_only: Annotated[
+        bool,
+        typer.Option("--verdicts-only", help="Only n_unstable and the boundaries (no eigenvalues)."),
+    ] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar or summary.")] = False,
+) -> None:
+    """Certified stability over the [sweep] grids of v/c_cr, Kp and Kd; writes HDF5.
+
+    For each speed: the number of unstable eigenvalues at every (Kp, Kd) by the
+    argument principle (-1 = marginal), the eigenvalues and spectral abscissa,
+    the exact D-decomposition boundary curves and the branch points. With no
+    CONFIG the published chart set runs (20 speeds x 201 x 201 gains).
+    """
+    import time
+
+    from .sweep import parts_dir, run_sweep
+
+    if jobs == 0 or jobs < -1:
+        fail(f"--jobs: must be a positive number of workers or -1 (all cores), got {jobs}")
+    cfg, _, source = load(config)
+    start = time.perf_counter()
+    try:
+        path = run_sweep(cfg, output, jobs=jobs, verdicts_only=verdicts_only, resume=resume,
+                         quiet=quiet, source=source)
+    except KeyboardInterrupt:
+        again = " ".join(["hlstab sweep", *([str(config)] if config else []), "-o", str(output)])
+        typer.echo(
+            f"hlstab: interrupted; finished speeds are kept in {parts_dir(output)}. "
+            f"Resume with: {again} --resume",
+            err=True,
+        )
+        raise typer.Exit(130) from None
+    if not quiet:
+        import h5py
+        import numpy as np
+
+        with h5py.File(path, "r") as f:
+            n = f["stability/n_unstable"][...]
+            kind = "verdicts only" if verdicts_only else "verdicts and eigenvalues"
+        typer.echo(
+            f"wrote {path}: {n.shape[0]} speeds x {n.shape[1]} Kd x {n.shape[2]} Kp ({kind}) in "
+            f"{time.perf_counter() - start:.1f} s; unstable {np.mean(n > 0):.1%}, marginal "
+            f"{np.mean(n < 0):.2%} of points; R = {cfg.magnet.R:g} ohm"
+        )
+
+
+@app.command()
+@user_errors
 def plot(
     results: Annotated[
         Path,

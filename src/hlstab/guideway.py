@@ -28,6 +28,7 @@ __all__ = [
     "LumpedGuideway",
     "RigidGuideway",
     "depressed_quartic_roots",
+    "match_roots",
 ]
 
 Complex = NDArray[np.complex128]
@@ -86,6 +87,23 @@ def _polish_quartic(x: Complex, p: Complex, q: Complex, r: Complex, steps: int) 
         with np.errstate(divide="ignore", invalid="ignore"):
             x = x - np.where(df != 0, f / df, 0.0)
     return x
+
+
+_PERMUTATIONS = np.array(
+    [p for p in __import__("itertools").permutations(range(4))], dtype=np.intp
+)
+
+
+def match_roots(new: Complex, previous: Complex) -> Complex:
+    """Reorder each row of ``new`` (shape ``(..., 4)``) to follow ``previous`` continuously.
+
+    Picks, per row, the permutation of the four roots with the least total
+    distance to ``previous``; used to carry root labels along a path in ``s``.
+    """
+    cand = new[..., _PERMUTATIONS]  # (..., 24, 4)
+    cost = np.abs(cand - previous[..., None, :]).sum(axis=-1)
+    best = np.argmin(cost, axis=-1)
+    return np.take_along_axis(cand, best[..., None, None], axis=-2)[..., 0, :]
 
 
 # --------------------------------------------------------------------------- interface
@@ -195,16 +213,24 @@ class Beam:
         )
 
     def receptance_from_wavenumbers(
-        self, kappa: Complex, s: ArrayLike, v: float, derivative: bool = False
+        self,
+        kappa: Complex,
+        s: ArrayLike,
+        v: float,
+        derivative: bool = False,
+        upper: NDArray[np.bool_] | None = None,
     ) -> Complex | tuple[Complex, Complex]:
         """Residue sum ``G0hat = i sum_{Im kappa_j > 0} 1 / D_kappa(kappa_j)`` (and ``dG0hat/ds``).
 
         The rule "roots with ``Im kappa > 0``" is applied for every ``s``: this is
         the physical sheet of MODEL.md section 5, equal to the Fourier integral
-        over real ``kappa`` wherever no root is real.
+        over real ``kappa`` wherever no root is real.  Passing ``upper`` (which
+        roots to sum) instead evaluates an analytic continuation: the labels of
+        roots tracked continuously from a point where they were the upper ones.
         """
         s = np.asarray(s, dtype=np.complex128)
-        upper = kappa.imag > 0
+        if upper is None:
+            upper = kappa.imag > 0
         dD = self._dD_dkappa(kappa, s, v)
         with np.errstate(divide="ignore", invalid="ignore"):
             inv = np.where(upper, 1.0 / dD, 0.0)
