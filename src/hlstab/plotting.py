@@ -88,6 +88,9 @@ BLUE, VERMILION, GREEN, ORANGE, SKY, PURPLE = (
 CURRENT_ZERO = "#f3d9a6"
 UNSTABLE_ALL = "#8a8a8a"
 SAVE_DPI = 200
+#: Marginal cells are also marked with a cross when there are at most this many in a
+#: chart (isolated cells are smaller than a pixel; large marginal areas show as colour).
+MAX_MARGINAL_MARKERS = 200
 
 _STYLE: dict[str, Any] = {
     "font.family": "DejaVu Sans",
@@ -288,6 +291,7 @@ class SimulationData:
     w0: Float
     u: Float
     gap_rate: Float | None = None
+    current_off: Float | None = None  #: (n, 2) [start, end] of current-zero intervals (s)
     attrs: dict[str, Any] = field(default_factory=dict)
 
     def attr(self, *names: str, default: Any = None) -> Any:
@@ -318,10 +322,15 @@ def read_simulation(path: str | Path) -> SimulationData:
         rate = None
         if "gap_rate" in f:
             rate = _read(f, "gap_rate", ["time"], path).astype(float)
+        off = None
+        if "current_off" in f:
+            off = _read(f, "current_off", ["interval", "bound"], path).astype(float)
+            if off.ndim != 2 or off.shape[1] != 2:
+                raise UserError(f"{path}: /current_off must have shape (n, 2), got {off.shape}")
         attrs = {}
         for key, value in f.attrs.items():
             attrs[key] = value.decode() if isinstance(value, bytes) else value
-    return SimulationData(path=path, gap_rate=rate, attrs=attrs, **arrays)
+    return SimulationData(path=path, gap_rate=rate, current_off=off, attrs=attrs, **arrays)
 
 
 # =========================================================================== helpers
@@ -554,8 +563,16 @@ def _grid_shape(n: int) -> tuple[int, int]:
     return math.ceil(n / ncols), ncols
 
 
+def _v_text(v: float) -> str:
+    """A speed ratio with as few decimals as it needs (at least one): 2.0, 0.25, 1.3."""
+    for d in range(1, 5):
+        if abs(round(v, d) - v) <= 1e-9 * max(1.0, abs(v)):
+            return f"{v:.{d}f}"
+    return f"{v:.4g}"
+
+
 def _v_title(v: float) -> str:
-    return rf"$v/c_\mathrm{{cr}}$ = {v:.3g}"
+    return rf"$v/c_\mathrm{{cr}}$ = {_v_text(v)}"
 
 
 # =========================================================================== gain plane
@@ -607,9 +624,10 @@ def gain_plane_figure(
             marg = n < 0
             if marg.any():
                 any_marginal = True
-                jj, kk = np.nonzero(marg)
-                ax.plot(data.kp[kk] / 1e3, data.kd[jj] / 1e3, "x", color=MARGINAL, ms=3.5,
-                        mew=1.0, zorder=4, clip_on=True)
+                if marg.sum() <= MAX_MARGINAL_MARKERS:  # isolated cells: too small to see
+                    jj, kk = np.nonzero(marg)
+                    ax.plot(data.kp[kk] / 1e3, data.kd[jj] / 1e3, "x", color=MARGINAL, ms=3.5,
+                            mew=1.0, zorder=4, clip_on=True)
             b = data.boundaries.get(i)
             if b is not None:
                 _draw_boundary(ax, data, b, color="black", lw=1.0, zorder=3)
@@ -629,8 +647,8 @@ def gain_plane_figure(
             Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)), label=r"$K_p = K_{p,\min}$"),
         ]
         if any_marginal:
-            handles.append(Line2D([], [], color=MARGINAL, marker="x", ls="none", ms=5,
-                                  label="marginal (on a boundary)"))
+            handles.append(Line2D([], [], color=MARGINAL, marker="s", ls="none", ms=6,
+                                  mec=MARGINAL, label=r"marginal ($n_\mathrm{unstable} = -1$)"))
         fig.legend(handles=handles, loc="outside lower center", ncols=len(handles),
                    handlelength=2.2, columnspacing=1.6)
         fig.suptitle("Linear stability in the gain plane\n" + _parameter_line(data))
@@ -702,7 +720,8 @@ def gain_plane_overlay_figure(data: SweepData, indices: Sequence[int] | None = N
 
     Speeds up to ``OVERLAY_SPLIT`` (1.1 c_cr) and above it go in separate panels
     (the published two-panel figure).  The grey level of a cell is the share of
-    the panel's speeds at which it is unstable (black-grey: unstable at all).
+    the panel's speeds at which it is unstable (darkest: unstable at all of them);
+    cells marginal at any of them are tinted with the marginal colour.
     """
     if not data.is_gain_plane:
         raise UserError(f"{data.path}: not a gain-plane sweep (needs several Kp and Kd values)")
@@ -716,9 +735,14 @@ def gain_plane_overlay_figure(data: SweepData, indices: Sequence[int] | None = N
     axes = fig.subplots(1, len(groups), squeeze=False, sharey=True)[0]
     grey = mpl.colors.LinearSegmentedColormap.from_list("unstable", ["#ffffff", UNSTABLE_ALL])
     cmap = mpl.colormaps["viridis"]
+    any_marginal = False
     for k, (ax, group) in enumerate(zip(axes, groups, strict=True)):
         share = np.mean([data.n_unstable[i] > 0 for i in group], axis=0)
         rgba = grey(share)
+        marginal = np.any([data.n_unstable[i] < 0 for i in group], axis=0)
+        if marginal.any():
+            any_marginal = True
+            rgba[marginal] = 0.55 * rgba[marginal] + 0.45 * np.array(to_rgba(MARGINAL))
         _draw_cells(ax, data.kp, data.kd, rgba, zorder=0)
         vs = data.v_ratio[group]
         colours = _speed_colours(vs, cmap)
@@ -731,14 +755,15 @@ def gain_plane_overlay_figure(data: SweepData, indices: Sequence[int] | None = N
         for kpm in kp_mins:
             ax.axvline(kpm / 1e3, color="black", ls=(0, (4, 2.5)), lw=1.0, zorder=4)
         _gain_axes(ax, data, left=k == 0, bottom=True)
-        ax.set_title(rf"$v/c_\mathrm{{cr}}$ = {vs[0]:.3g} to {vs[-1]:.3g}" if len(vs) > 1
-                     else _v_title(vs[0]), pad=3)
+        ax.set_title(rf"$v/c_\mathrm{{cr}}$ = {_v_text(vs[0])} to {_v_text(vs[-1])}"
+                     if len(vs) > 1 else _v_title(vs[0]), pad=3)
         ax.set_label(f"v_ratio={vs[0]:.12g}..{vs[-1]:.12g}")
         sm, norm = _speed_mappable(vs, cmap)
         cb = fig.colorbar(sm, ax=ax, location="right", pad=0.02, shrink=0.92, aspect=30)
         cb.set_label(V_LABEL)
         if len(vs) > 1:
-            cb.set_ticks(vs if len(vs) <= 11 else vs[:: math.ceil(len(vs) / 10)])
+            ticks = vs if len(vs) <= 11 else vs[:: math.ceil(len(vs) / 10)]
+            cb.set_ticks(ticks, labels=[_v_text(float(x)) for x in ticks])
             cb.minorticks_off()
             cb.ax.tick_params(labelsize=7.5)
     handles = [
@@ -748,6 +773,9 @@ def gain_plane_overlay_figure(data: SweepData, indices: Sequence[int] | None = N
         Line2D([], [], color=cmap(0.5), lw=1.1, label="boundary at each speed (colour)"),
         Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)), label=r"$K_p = K_{p,\min}$"),
     ]
+    if any_marginal:
+        handles.append(Patch(facecolor=MARGINAL, alpha=0.6, edgecolor="none",
+                             label="marginal at some speed of the panel"))
     fig.legend(handles=handles, loc="outside lower center", ncols=2 if len(groups) == 1 else 4,
                handlelength=2.2, columnspacing=1.4)
     fig.suptitle("Stability boundaries in the gain plane\n" + _parameter_line(data))
@@ -906,8 +934,9 @@ def eigenvalue_figure(data: SweepData) -> Figure:
             e = int(math.floor(math.log10(big))) if big > 0 else 0
             e = e if abs(e) >= 3 else 0
             ax_zoom.plot(xr, dev / 10.0**e, color=colour, **line_kw)
-            unit = "1/s" if e == 0 else rf"$10^{{{e}}}$/s"
-            ax_zoom.set_ylabel(rf"$\mathrm{{Re}}\,s - ({ref:.5g})$ ({unit})")
+            unit = "1/s" if e == 0 else rf"$10^{{{e}}}$ 1/s"
+            sign = "+" if ref < 0 else "-"
+            ax_zoom.set_ylabel(rf"$\mathrm{{Re}}\,s {sign} {abs(ref):.5g}$ ({unit})")
             zoom_ref_v = v[ref_i]
     if n_modes > n_vehicle:
         extra = ev[:, n_vehicle:]
@@ -923,8 +952,8 @@ def eigenvalue_figure(data: SweepData) -> Figure:
     step = float(np.median(np.diff(v))) if v.size > 1 else 0.0
     for vj in _cluster([a for a, _ in jump_at], 3.5 * step):
         near = [y for a, y in jump_at if abs(a - vj) <= 3.5 * step]
-        ax_re.annotate("jump\n(cut crossing)", xy=(vj, float(np.mean(near))), xytext=(9, 0),
-                       textcoords="offset points", ha="left", va="center", fontsize=7.5,
+        ax_re.annotate("jump (cut crossing)", xy=(vj, float(np.mean(near))), xytext=(-9, -3),
+                       textcoords="offset points", ha="right", va="center", fontsize=7.5,
                        color="0.2")
 
     ax_re.set_ylabel(r"$\mathrm{Re}\,s$ (1/s)")
@@ -1002,6 +1031,25 @@ def current_zero_mask(current: Float, rel: float = 1e-6) -> NDArray[np.bool_]:
     return np.asarray(current <= rel * max(ref, 1e-300))
 
 
+def current_zero_intervals(sim: SimulationData) -> list[tuple[float, float]]:
+    """``[(start, end)]`` (s) of the intervals with the current at zero.
+
+    From the file's ``/current_off`` intervals when present (an open end,
+    NaN, runs to the end of the history), else from the samples where the
+    current is zero (each run extended to the next sample).
+    """
+    t = sim.time
+    if sim.current_off is not None:
+        out = []
+        for a, b in sim.current_off:
+            if not np.isfinite(a):
+                continue
+            out.append((float(a), float(b) if np.isfinite(b) else float(t[-1])))
+        return out
+    zero = current_zero_mask(sim.current)
+    return [(float(t[a]), float(t[min(b + 1, t.size - 1)])) for a, b in _runs(zero)]
+
+
 def _zoom_window(sim: SimulationData) -> tuple[float, float]:
     """The last three periods (or the last tenth of the history without a period)."""
     t0, t1 = float(sim.time[0]), float(sim.time[-1])
@@ -1030,7 +1078,7 @@ def simulation_figure(sim: SimulationData) -> Figure:
         t_coll = None
     if outcome == "collision" and t_coll is None:
         t_coll = float(t[-1])
-    zero = current_zero_mask(sim.current)
+    off = current_zero_intervals(sim)
 
     fig = _new_figure(10.5, 7.4)
     left, right = fig.subfigures(1, 2, width_ratios=[2.0, 1.0], wspace=0.0)
@@ -1044,7 +1092,7 @@ def simulation_figure(sim: SimulationData) -> Figure:
     ]
     axes = left.subplots(3, 2, sharex=True)
     for ax, (y, label, colour) in zip(axes.flat, series, strict=True):
-        _shade_zero_current(ax, t, zero)
+        _shade_zero_current(ax, off)
         ax.plot(t, y, color=colour, lw=0.8, zorder=2)
         ax.set_ylabel(label)
         if t_coll is not None:
@@ -1076,7 +1124,7 @@ def simulation_figure(sim: SimulationData) -> Figure:
 
     z0, z1 = _zoom_window(sim)
     sel = (t >= z0) & (t <= z1)
-    _shade_zero_current(ax_zoom, t[sel], zero[sel])
+    _shade_zero_current(ax_zoom, [(a, b) for a, b in off if b >= z0])
     ax_zoom.plot(t[sel], sim.force[sel] / 1e3, color=VERMILION, lw=1.1, zorder=2)
     ax_zoom.set_ylabel(r"$F$ (kN)", color=VERMILION)
     ax_zoom.set_xlabel("time $t$ (s)")
@@ -1089,7 +1137,7 @@ def simulation_figure(sim: SimulationData) -> Figure:
     ax_zoom.set_title("force and current, end of the history", pad=3)
 
     ax_txt.axis("off")
-    lines = _simulation_summary(sim, outcome, t_coll, zero)
+    lines = _simulation_summary(sim, outcome, t_coll, off)
     ax_txt.text(0.0, 1.0, "\n".join(lines), va="top", ha="left", fontsize=8.5,
                 transform=ax_txt.transAxes, linespacing=1.45)
     handles: list[Any] = [
@@ -1104,9 +1152,9 @@ def simulation_figure(sim: SimulationData) -> Figure:
     return fig
 
 
-def _shade_zero_current(ax: Axes, t: Float, zero: NDArray[np.bool_]) -> None:
-    for a, b in _runs(zero):
-        ax.axvspan(t[a], t[min(b + 1, t.size - 1)], color=CURRENT_ZERO, lw=0, zorder=0)
+def _shade_zero_current(ax: Axes, intervals: Sequence[tuple[float, float]]) -> None:
+    for a, b in intervals:
+        ax.axvspan(a, b, color=CURRENT_ZERO, lw=0, zorder=0)
 
 
 def _config_value(sim: SimulationData, section: str, key: str) -> float | None:
@@ -1137,7 +1185,7 @@ def _simulation_title(sim: SimulationData) -> str:
 
 
 def _simulation_summary(
-    sim: SimulationData, outcome: str, t_coll: Any, zero: NDArray[np.bool_]
+    sim: SimulationData, outcome: str, t_coll: Any, off: Sequence[tuple[float, float]]
 ) -> list[str]:
     lines = [f"outcome: {outcome.replace('_', ' ')}"]
     amp = sim.attr("amplitude")
@@ -1146,11 +1194,17 @@ def _simulation_summary(
     period = sim.attr("period")
     if period is not None and np.isfinite(float(period)):
         lines.append(f"period: {float(period) * 1e3:.3g} ms")
+    mean_gap = sim.attr("mean_gap")
+    if mean_gap is not None and np.isfinite(float(mean_gap)):
+        lines.append(f"mean gap: {float(mean_gap) * 1e3:.3g} mm")
     if t_coll is not None:
         lines.append(f"collision at t = {float(t_coll):.4g} s")
-    if zero.any():
-        dt = float(np.median(np.diff(sim.time))) if sim.time.size > 1 else 0.0
-        lines.append(f"current at zero: {zero.sum() * dt:.3g} s in total")
+        impact = sim.attr("impact_speed")
+        if impact is not None and np.isfinite(float(impact)):
+            lines.append(f"impact speed: {abs(float(impact)):.3g} m/s")
+    if off:
+        total = sum(b - a for a, b in off)
+        lines.append(f"current at zero: {total:.3g} s in {len(off)} intervals")
     lines.append(f"duration: {sim.time[-1] - sim.time[0]:.3g} s")
     return lines
 
