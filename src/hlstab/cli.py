@@ -200,20 +200,22 @@ def sweep(
 def plot(
     results: Annotated[
         Path,
-        typer.Argument(help="An hlstab result file (sweep or simulation).", show_default=False),
+        typer.Argument(help="An hlstab result file (sweep or simulation).", show_default=False,
+                       metavar="RESULTS"),
     ],
     output: Annotated[
         Path | None,
         typer.Option(
             "-o", "--output",
             help="Chart file: .png, .pdf or .svg (default: RESULTS with suffix .png beside it).",
-            show_default=False,
+            show_default=False, metavar="OUT",
         ),
     ] = None,
     speeds: Annotated[
         list[str] | None,
         typer.Option(
             "--speeds",
+            metavar="V[,V...]|A:B",
             help=(
                 "Gain-plane sweeps: the speeds to chart, by v/c_cr (nearest grid speed): "
                 "'0.5,1.3', a range '1.2:2' or repeated options. Default: all."
@@ -225,6 +227,7 @@ def plot(
         str | None,
         typer.Option(
             "--layout",
+            metavar="panels|overlay",
             help=(
                 "Gain-plane sweeps: 'panels' (one chart per speed, default) or 'overlay' "
                 "(boundaries of many speeds on one axes, split at 1.1 c_cr)."
@@ -236,6 +239,7 @@ def plot(
         str | None,
         typer.Option(
             "--field",
+            metavar="verdict|abscissa",
             help=(
                 "Gain-plane panels: 'verdict' (grey = unstable, default) or 'abscissa' "
                 "(spectral abscissa, diverging colours centred on zero)."
