@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .guideway import Guideway
+from .guideway import Beam, Guideway
 from .suspension import MagnetSuspension
 
 __all__ = ["Characteristic"]
@@ -71,6 +71,31 @@ class Characteristic:
             lead=M * float(den[0]),
         )
 
+    @classmethod
+    def spring(cls, M: float, guideway: Guideway, v: float) -> Characteristic:
+        """A linear spring-dashpot contact ``K = k_c + c_c s`` (the moving oscillator); gains
+        ``(k_c, c_c)``: ``chi = den_G [M s^2 + (k_c + c_c s)(1 + M s^2 G0hat)]``."""
+        den = np.atleast_1d(np.asarray(guideway.denominator, dtype=float))
+        return cls(guideway=guideway, v=float(v), M=M, a_poly=np.array([M, 0.0, 0.0]), beta=1.0,
+                   p_offset=0.0, order=2.0 + (len(den) - 1), lead=M * float(den[0]))
+
+    @classmethod
+    def moving_mass(cls, M: float, guideway: Guideway, v: float) -> Characteristic:
+        """A rigid contact (``K -> infinity``): ``chi = den_G (1 + M s^2 G0hat)``, evaluated at
+        the fixed "gains" ``(p, d) = (1, 0)``.
+
+        For the beam ``chi ~ M s^2 / (2 sqrt(2) EI^(1/4) (rho s^2)^(3/4)) ~ s^(1/2)``.
+        """
+        den = np.atleast_1d(np.asarray(guideway.denominator, dtype=float))
+        if isinstance(guideway, Beam):
+            order, lead = 0.5, M / (2.0 * np.sqrt(2.0) * guideway.EI**0.25 * guideway.rho**0.75)
+        elif len(den) > 1:  # lumped: den + M s^2
+            order, lead = 2.0, float(den[0]) + M
+        else:  # rigid: chi = 1
+            order, lead = 0.0, 1.0
+        return cls(guideway=guideway, v=float(v), M=M, a_poly=np.array([0.0]), beta=1.0,
+                   p_offset=0.0, order=order, lead=float(lead))
+
     # ---- evaluation
     def _den(self) -> NDArray[np.float64]:
         return np.atleast_1d(np.asarray(self.guideway.denominator, dtype=float))
@@ -105,6 +130,20 @@ class Characteristic:
         dA = dDg * Ap + Dg * dAp
         dB = self.beta * (dDg + M * (2.0 * s * Dg * G + s * s * (dDg * G + Dg * dG)))
         return A, dA, B, dB
+
+    def term_scale(self, s: ArrayLike, p_gain: ArrayLike, d_gain: ArrayLike) -> NDArray[np.float64]:
+        """Sum of the magnitudes of the terms of ``chi`` that can cancel at a zero:
+        ``|A| + (|Kp| + |p_offset| + |d s|) beta (|den_G| + M |s|^2 |den_G G0hat|)``.
+
+        ``|chi| / term_scale`` is the relative (backward) residual used to accept zeros.
+        """
+        s = np.asarray(s, dtype=np.complex128)
+        G = self.guideway.receptance(s, self.v)
+        Dg = np.polyval(self._den(), s)
+        A = Dg * np.polyval(self.a_poly, s)
+        b_terms = self.beta * (np.abs(Dg) + self.M * np.abs(s) ** 2 * np.abs(Dg * G))
+        gains = np.abs(np.asarray(p_gain)) + abs(self.p_offset) + np.abs(np.asarray(d_gain) * s)
+        return np.abs(A) + gains * b_terms
 
     def __call__(self, s: ArrayLike, p_gain: ArrayLike, d_gain: ArrayLike) -> Complex:
         """``chi(s)`` at user gains (e.g. ``Kp`` in V/m, ``Kd`` in V s/m); broadcasts."""

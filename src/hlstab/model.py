@@ -7,19 +7,32 @@ from dataclasses import dataclass
 
 from .characteristic import Characteristic
 from .config import Config
-from .guideway import Beam, Guideway
+from .guideway import Beam, Guideway, LumpedGuideway, RigidGuideway
 from .suspension import MagnetSuspension, SteadyState
 
 __all__ = ["Model", "build_model"]
 
 
+#: names and SI units of the two gain-plane parameters of each interface kind
+GAIN_AXES: dict[str, tuple[tuple[str, str], tuple[str, str]]] = {
+    "ems": (("kp", "V/m"), ("kd", "V*s/m")),
+    "spring": (("k_c", "N/m"), ("c_c", "N*s/m")),
+    "mass": (("k_c", "N/m"), ("c_c", "N*s/m")),
+}
+
+
 @dataclass(frozen=True)
 class Model:
-    """Guideway, suspension and the beam used to define ``c_cr`` (speeds are ``v/c_cr``)."""
+    """Guideway, suspension and the beam used to define ``c_cr`` (speeds are ``v/c_cr``).
+
+    ``interface`` is ``"ems"`` (the magnet, gains ``Kp``, ``Kd``), ``"spring"``
+    (gains ``k_c``, ``c_c``) or ``"mass"`` (rigid contact, no gains).
+    """
 
     guideway: Guideway
     suspension: MagnetSuspension
     beam: Beam
+    interface: str = "ems"
 
     @property
     def critical_speed(self) -> float:
@@ -32,7 +45,12 @@ class Model:
 
     def characteristic(self, v_ratio: float) -> Characteristic:
         """``chi`` of this model at ``v = v_ratio * c_cr``."""
-        return Characteristic.magnet(self.suspension, self.guideway, self.speed(v_ratio))
+        v = self.speed(v_ratio)
+        if self.interface == "spring":
+            return Characteristic.spring(self.suspension.M, self.guideway, v)
+        if self.interface == "mass":
+            return Characteristic.moving_mass(self.suspension.M, self.guideway, v)
+        return Characteristic.magnet(self.suspension, self.guideway, v)
 
     def steady_state(self, v_ratio: float = 0.0) -> SteadyState:
         v = self.speed(v_ratio)
@@ -44,6 +62,26 @@ def build_model(config: Config) -> Model:
     """Physics objects (SI) for ``config``."""
     gw = config.guideway
     beam = Beam(EI=gw.EI, rho=gw.rho, k_d=gw.k_d, c_d=gw.c_d)
+    guideway: Guideway = beam
+    if gw.model == "rigid":
+        guideway = RigidGuideway()
+    elif gw.model == "lumped":
+        guideway = lumped_equivalent(beam, gw.m_g, gw.k_g, gw.c_g)
     mg = config.magnet
     suspension = MagnetSuspension(M=config.vehicle.M, C=mg.C, R=mg.R, gap=mg.gap, g=mg.g)
-    return Model(guideway=beam, suspension=suspension, beam=beam)
+    return Model(guideway=guideway, suspension=suspension, beam=beam,
+                 interface=config.suspension.kind)
+
+
+def lumped_equivalent(
+    beam: Beam, m_g: float | None = None, k_g: float | None = None, c_g: float | None = None
+) -> LumpedGuideway:
+    """The one-degree-of-freedom guideway; unset values default to the beam's equivalent with
+    the same static receptance (``k_g = 2 k_d / lambda = 1/G0hat(0)``) and the same cut-on
+    frequency and damping ratio (``m_g = 2 rho / lambda``, ``c_g = 2 c_d / lambda``)."""
+    length = 2.0 / beam.wavenumber_scale
+    return LumpedGuideway(
+        m_g=beam.rho * length if m_g is None else m_g,
+        k_g=beam.k_d * length if k_g is None else k_g,
+        c_g=beam.c_d * length if c_g is None else c_g,
+    )

@@ -379,13 +379,10 @@ EXTRA_SLOTS = 2
 
 
 def sheet_residual(char: Characteristic, s: Complex, Kp: ArrayLike, Kd: ArrayLike) -> Float:
-    """``|chi(s)| / (|A| + |p B| + |d s B|)`` on the physical sheet (0 at a zero)."""
+    """``|chi(s)| / term_scale`` on the physical sheet (0 at a zero; see
+    :meth:`Characteristic.term_scale`)."""
     s = np.asarray(s, dtype=np.complex128)
-    p = np.asarray(Kp, dtype=float) - char.p_offset
-    d = np.asarray(Kd, dtype=float)
-    A, B = char.parts(s)
-    chi = A + (p + d * s) * B
-    return np.abs(chi) / (np.abs(A) + (np.abs(p) + np.abs(d * s)) * np.abs(B))
+    return np.abs(char(s, Kp, Kd)) / char.term_scale(s, Kp, Kd)
 
 
 def refine_roots(
@@ -409,8 +406,10 @@ def refine_roots(
     sheet is rejected, so that the caller re-seeds and never silently
     converges onto another root.
 
-    ``known`` (shape ``s0.shape + (m,)``, NaN-padded) deflates roots already
-    found.  Returns the roots and the mask of accepted ones.
+    ``known`` (shape ``s0.shape + (m,)``, NaN-padded) holds roots already found:
+    they are deflated while fewer than ``char.order`` are known (so that the
+    deflated function still grows at infinity) and converging onto one of them
+    is rejected.  Returns the roots and the mask of accepted ones.
     """
     s = np.array(s0, dtype=np.complex128, copy=True)
     shape = s.shape
@@ -448,7 +447,12 @@ def refine_roots(
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = dchi / chi
             if kn is not None:
-                ratio = ratio - np.nansum(1.0 / (sa[:, None] - kn[idx]), axis=-1)
+                # deflate the known roots, but only while the deflated function still grows
+                # at infinity (fewer known roots than the order of chi): otherwise Newton
+                # runs off to infinity, and known roots are only rejected as duplicates
+                r = kn[idx]
+                use = (np.isfinite(r).sum(axis=-1) < char.order)[:, None]
+                ratio = ratio - np.nansum(np.where(use, 1.0 / (sa[:, None] - r), np.nan), axis=-1)
             step = 1.0 / ratio
         step = np.where(np.isfinite(step), step, 0.0)
         limit = 0.3 * (np.abs(sa) + 10.0)
@@ -514,6 +518,13 @@ def _rigid_seeds(char: Characteristic, Kp: Float, Kd: Float) -> Complex:
     den = np.atleast_1d(np.asarray(char.guideway.denominator, dtype=float))
     if len(den) > 1:  # lumped: A and B are polynomials; the roots are exact
         return _polynomial_roots(char, Kp, Kd)
+    if not np.any(char.a_poly):  # rigid contact: no vehicle polynomial
+        if isinstance(char.guideway, Beam):
+            # the mass on the beam's static stiffness: 1 + M s^2 G0hat(0) = 0
+            g0 = complex(char.guideway.receptance(0.0, char.v)).real
+            w = 1.0 / np.sqrt(char.M * g0)
+            return np.tile(np.array([-0.01 * w - 1j * w, -0.01 * w + 1j * w]), (Kp.size, 1))
+        return np.empty((Kp.size, 0), dtype=np.complex128)
     p = Kp - char.p_offset
     coeffs = np.zeros((p.size, len(char.a_poly)))
     coeffs[:] = char.a_poly  # M s^3 + M a s^2 (+ 0 s + 0)
@@ -539,11 +550,15 @@ def _polynomial_roots(char: Characteristic, Kp: Float, Kd: Float) -> Complex:
     Bp = char.beta * np.polyadd(den, char.M * np.array([1.0, 0.0, 0.0]))
     p = np.atleast_1d(Kp - char.p_offset)
     d = np.atleast_1d(Kd)
-    n = len(A)
+    n = max(len(A), len(Bp) + 1)
     coeffs = np.zeros((p.size, n))
-    coeffs[:] = A
+    coeffs[:, n - len(A) :] += A
     coeffs[:, n - len(Bp) - 1 : n - 1] += d[:, None] * Bp
     coeffs[:, n - len(Bp) :] += p[:, None] * Bp
+    while coeffs.shape[1] > 1 and not np.any(coeffs[:, 0]):  # degree lower than the padding
+        coeffs = coeffs[:, 1:]
+    if coeffs.shape[1] < 2:
+        return np.empty((p.size, 0), dtype=np.complex128)
     return _batched_roots(coeffs)
 
 

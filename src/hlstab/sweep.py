@@ -32,7 +32,7 @@ from . import __version__
 from .config import Config, NumericsConfig
 from .errors import UserError
 from .guideway import Beam
-from .model import Model, build_model
+from .model import GAIN_AXES, Model, build_model
 from .results import atomic_output, check_output_path, write_dataset, write_provenance
 from .stability import GainPlane, count_gain_plane, eigenvalues_gain_plane
 
@@ -140,51 +140,99 @@ def evaluate_slice(
 
 
 @dataclass(frozen=True)
-class SweepPlan:
-    """The grids of a sweep: outer axis ``v_ratio`` and the gain plane."""
+class Axis:
+    """One axis of a sweep file: its name (HDF5 dimension), SI values, unit and description."""
 
-    v_ratio: NDArray[np.float64]
-    plane: GainPlane
+    name: str
+    values: NDArray[np.float64]
+    units: str
+    description: str
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """The grids of a sweep: outer axes (``v_ratio`` first, then swept parameters) and the
+    gain plane of the configured interface (``Kp``/``Kd``, or ``k_c``/``c_c``)."""
+
+    outer: tuple[Axis, ...]
+    gain_p: Axis  # first gain (columns): kp or k_c
+    gain_d: Axis  # second gain (rows): kd or c_c
+    plane: GainPlane  # the values the engine evaluates
+
+    @property
+    def outer_shape(self) -> tuple[int, ...]:
+        return tuple(ax.values.size for ax in self.outer)
 
     @property
     def n_slices(self) -> int:
-        return int(self.v_ratio.size)
+        return int(np.prod(self.outer_shape))
+
+    def point(self, i: int) -> tuple[float, dict[str, float]]:
+        """``(v_ratio, {parameter: value})`` of slice ``i`` (C order over the outer axes)."""
+        idx = np.unravel_index(i, self.outer_shape)
+        values = {ax.name: float(ax.values[k]) for ax, k in zip(self.outer, idx, strict=True)}
+        return values.pop("v_ratio"), values
+
+    def order(self) -> list[int]:
+        """Slice indices with ``v_ratio`` varying fastest (for continuation in speed)."""
+        grid = np.arange(self.n_slices).reshape(self.outer_shape)
+        return [int(i) for i in np.moveaxis(grid, 0, -1).ravel()]
 
     def chunks(self, jobs: int, todo: list[int]) -> list[list[int]]:
-        """Runs of consecutive slice indices (for continuation), about 2 per worker."""
+        """``todo`` (in :meth:`order`) cut into pieces, about two per worker."""
         if not todo:
             return []
-        runs: list[list[int]] = [[todo[0]]]
-        for i in todo[1:]:
-            if i == runs[-1][-1] + 1:
-                runs[-1].append(i)
-            else:
-                runs.append([i])
         target = max(1, -(-len(todo) // max(1, 2 * jobs)))
-        out: list[list[int]] = []
-        for run in runs:
-            out.extend(run[k : k + target] for k in range(0, len(run), target))
-        return out
+        return [todo[k : k + target] for k in range(0, len(todo), target)]
 
 
 def plan_sweep(config: Config) -> SweepPlan:
+    """The axes of ``config``'s sweep."""
     sw = config.sweep
-    return SweepPlan(v_ratio=sw.v_ratio.array, plane=GainPlane(sw.Kp.array, sw.Kd.array))
+    outer = [Axis("v_ratio", sw.v_ratio.array, "1", "vehicle speed v / c_cr")]
+    for name, grid in sw.parameter_axes():
+        unit = type(sw).model_fields[name].json_schema_extra["unit"]  # type: ignore[index]
+        outer.append(Axis(name, grid.array, unit, f"swept parameter {name}"))
+    kind = config.suspension.kind
+    (p_name, p_unit), (d_name, d_unit) = GAIN_AXES[kind]
+    if kind == "ems":
+        gp, gd = sw.Kp.array, sw.Kd.array
+        plane = GainPlane(gp, gd)
+        desc = ("proportional gain Kp", "derivative gain Kd")
+    elif kind == "spring":
+        gp, gd = sw.k_c.array, sw.c_c.array
+        plane = GainPlane(gp, gd)
+        desc = ("contact stiffness k_c", "contact damping c_c")
+    else:  # rigid contact: one point, k_c = infinity (the engine evaluates chi = den_G H)
+        gp, gd = np.array([np.inf]), np.array([0.0])
+        plane = GainPlane(np.array([1.0]), np.array([0.0]))
+        desc = ("contact stiffness k_c (rigid contact)", "contact damping c_c")
+    return SweepPlan(
+        outer=tuple(outer),
+        gain_p=Axis(p_name, gp, p_unit, desc[0]),
+        gain_d=Axis(d_name, gd, d_unit, desc[1]),
+        plane=plane,
+    )
 
 
 def _run_chunk(
     config: Config, indices: list[int], verdicts_only: bool
 ) -> list[tuple[int, dict[str, NDArray]]]:
-    """Worker: evaluate consecutive slices, continuing eigenvalues in speed."""
-    model = build_model(config)
+    """Worker: evaluate slices in order, continuing eigenvalues in speed."""
     plan = plan_sweep(config)
+    models: dict[tuple[tuple[str, float], ...], Model] = {}
     out = []
     previous = None
+    last_params = None
     for i in indices:
-        res = evaluate_slice(
-            model, float(plan.v_ratio[i]), plan.plane, config.numerics, verdicts_only, previous
-        )
-        previous = res.eigenvalues
+        v_ratio, params = plan.point(i)
+        key = tuple(sorted(params.items()))
+        if key not in models:
+            models[key] = build_model(config.with_parameters(params) if params else config)
+        if key != last_params:
+            previous = None
+        res = evaluate_slice(models[key], v_ratio, plan.plane, config.numerics, verdicts_only, previous)
+        previous, last_params = res.eigenvalues, key
         out.append((i, res.arrays()))
     return out
 
@@ -247,91 +295,101 @@ class PartsStore:
 
 def _write_file(path: Path, config: Config, plan: SweepPlan, store: PartsStore,
                 verdicts_only: bool, model: Model) -> None:
-    nv, nkd, nkp = plan.v_ratio.size, plan.plane.kd.size, plan.plane.kp.size
+    outer_shape = plan.outer_shape
+    outer_dims = tuple(ax.name for ax in plan.outer)
+    nkd, nkp = plan.gain_d.values.size, plan.gain_p.values.size
+    dims3 = outer_dims + (plan.gain_d.name, plan.gain_p.name)
+    shape3 = outer_shape + (nkd, nkp)
+    one = (1,) * len(outer_shape)
     first = store.load(0)
     n_modes = 0
     if not verdicts_only:
-        n_modes = max(store.load(i).eigenvalues.shape[-1] for i in range(nv))  # type: ignore[union-attr]
+        n_modes = max(1, *(store.load(i).eigenvalues.shape[-1] for i in range(plan.n_slices)))  # type: ignore[union-attr]
     with h5py.File(path, "w") as f:
         write_provenance(f, config, "sweep")
         f.attrs["c_cr"] = model.critical_speed
         f.attrs["R"] = model.suspension.R
         f.attrs["Kp_min"] = first.kp_min
         f.attrs["verdicts_only"] = bool(verdicts_only)
-        f.attrs["v_ratio_count"] = nv
-        f.attrs["guideway_model"] = type(model.guideway).__name__.lower()
+        f.attrs["v_ratio_count"] = plan.outer[0].values.size
+        f.attrs["guideway_model"] = config.guideway.model
+        f.attrs["interface"] = config.suspension.kind
+        f.attrs["axes"] = ",".join(dims3)
         st = f.create_group("stability")
         grid = f.create_group("grid")
         scales = {}
-        for name, values, units, desc in (
-            ("v_ratio", plan.v_ratio, "1", "vehicle speed v / c_cr"),
-            ("kd", plan.plane.kd, "V*s/m", "derivative gain Kd"),
-            ("kp", plan.plane.kp, "V/m", "proportional gain Kp"),
-        ):
-            ds = write_dataset(st, name, values, units, (name,), desc)
-            ds.make_scale(name)
-            grid[name] = ds  # hard link: /grid/<name> is the same dataset
-            scales[name] = ds
-        dims3 = ("v_ratio", "kd", "kp")
-        n_ds = write_dataset(
-            st, "n_unstable", np.zeros((nv, nkd, nkp), np.int8), "1", dims3,
-            "number of eigenvalues with Re s > 0 (argument principle); -1 = marginal",
-            chunks=(1, nkd, nkp),
-        )
-        n_ds.attrs["marginal_value"] = -1
+        for ax in (*plan.outer, plan.gain_d, plan.gain_p):
+            ds = write_dataset(st, ax.name, ax.values, ax.units, (ax.name,), ax.description)
+            ds.make_scale(ax.name)
+            grid[ax.name] = ds  # hard link: /grid/<name> is the same dataset
+            scales[ax.name] = ds
         bp_scale = write_dataset(st, "branch", np.arange(6), "1", ("branch",), "branch point index")
         bp_scale.make_scale("branch")
-        bp_ds = write_dataset(
-            st, "branch_points", np.full((nv, 6), np.nan + 0j), "1/s", ("v_ratio", "branch"),
-            "s where the dispersion quartic has a double root (not eigenvalues)",
+        scales["branch"] = bp_scale
+        n_ds = write_dataset(
+            st, "n_unstable", np.zeros(shape3, np.int8), "1", dims3,
+            "number of eigenvalues with Re s > 0 (argument principle); -1 = marginal",
+            chunks=one + (nkd, nkp),
         )
-        datasets = [(n_ds, dims3), (bp_ds, ("v_ratio", "branch"))]
+        n_ds.attrs["marginal_value"] = -1
+        bp_ds = write_dataset(
+            st, "branch_points", np.full(outer_shape + (6,), np.nan + 0j), "1/s",
+            outer_dims + ("branch",),
+            "s where the dispersion quartic has a double root (not eigenvalues; NaN: none)",
+        )
+        kpm_ds = write_dataset(
+            st, "kp_min", np.zeros(outer_shape), plan.gain_p.units, outer_dims,
+            "the omega = 0 boundary: Kp_min = R I_ss / gap (0 for a contact spring)",
+        )
+        datasets = [(n_ds, dims3), (bp_ds, outer_dims + ("branch",)), (kpm_ds, outer_dims)]
         if not verdicts_only:
             mode = write_dataset(st, "mode", np.arange(n_modes), "1", ("mode",), "eigenvalue slot")
             mode.make_scale("mode")
             scales["mode"] = mode
-            scales["branch"] = bp_scale
             eig_ds = write_dataset(
-                st, "eigenvalues", np.full((nv, nkd, nkp, n_modes), np.nan + 0j), "1/s",
+                st, "eigenvalues", np.full(shape3 + (n_modes,), np.nan + 0j), "1/s",
                 dims3 + ("mode",),
                 "zeros of chi on the physical sheet: vehicle modes sorted by Im s, then further "
-                "zeros; NaN-padded", chunks=(1, nkd, nkp, n_modes),
+                "zeros; NaN-padded", chunks=one + (nkd, nkp, n_modes),
             )
             sa_ds = write_dataset(
-                st, "spectral_abscissa", np.full((nv, nkd, nkp), np.nan), "1/s", dims3,
-                "largest real part of the located eigenvalues", chunks=(1, nkd, nkp),
+                st, "spectral_abscissa", np.full(shape3, np.nan), "1/s", dims3,
+                "largest real part of the located eigenvalues", chunks=one + (nkd, nkp),
             )
             loc_ds = write_dataset(
-                st, "n_located_unstable", np.zeros((nv, nkd, nkp), np.int8), "1", dims3,
+                st, "n_located_unstable", np.zeros(shape3, np.int8), "1", dims3,
                 "located eigenvalues with Re s > 0 (equals n_unstable where not marginal)",
             )
             datasets += [(eig_ds, dims3 + ("mode",)), (sa_ds, dims3), (loc_ds, dims3)]
-        scales["branch"] = bp_scale
         for ds, dims in datasets:
             for k, name in enumerate(dims):
                 ds.dims[k].attach_scale(scales[name])
         bgroup = f.create_group("boundaries")
         bgroup.attrs["description"] = (
-            "D-decomposition curves chi(i omega) = 0 per speed index; NaN rows separate pieces; "
-            "the line Kp = kp_min (omega = 0) is not included"
+            "D-decomposition curves chi(i omega) = 0 per slice (flat index over the outer axes, "
+            "C order); NaN rows separate pieces; the line at kp_min (omega = 0) is not included"
         )
-        for i in range(nv):
+        for i in range(plan.n_slices):
             res = store.load(i)
-            n_ds[i] = res.n_unstable
-            bp_ds[i] = res.branch_points
+            idx = np.unravel_index(i, outer_shape)
+            n_ds[idx] = res.n_unstable
+            bp_ds[idx] = res.branch_points
+            kpm_ds[idx] = res.kp_min
             g = bgroup.create_group(str(i))
-            g.attrs["v_ratio"] = float(plan.v_ratio[i])
+            for ax, k in zip(plan.outer, idx, strict=True):
+                g.attrs[ax.name] = float(ax.values[k])
             g.attrs["kp_min"] = res.kp_min
-            for col, (name, units) in enumerate((("kp", "V/m"), ("kd", "V*s/m"), ("omega", "rad/s"))):
+            names = (("kp", plan.gain_p.units), ("kd", plan.gain_d.units), ("omega", "rad/s"))
+            for col, (name, units) in enumerate(names):
                 write_dataset(g, name, res.boundary[:, col], units, ("sample",))
             if not verdicts_only and res.eigenvalues is not None:
                 e = np.full((nkd, nkp, n_modes), np.nan + 0j)
                 e[..., : res.eigenvalues.shape[-1]] = res.eigenvalues
-                eig_ds[i] = e
+                eig_ds[idx] = e
                 with np.errstate(invalid="ignore"):
                     re = np.where(np.isfinite(e), e.real, -np.inf).max(axis=-1)
-                sa_ds[i] = np.where(np.isfinite(re), re, np.nan)
-                loc_ds[i] = res.n_located
+                sa_ds[idx] = np.where(np.isfinite(re), re, np.nan)
+                loc_ds[idx] = res.n_located
 
 
 # --------------------------------------------------------------------------- driver
@@ -358,7 +416,8 @@ def run_sweep(
     finished slices stay in ``PATH.parts`` for ``resume=True``.
     """
     path = check_output_path(Path(path))
-    if config.guideway.c_d == 0:
+    c_d_grid = config.sweep.c_d.values if config.sweep.c_d is not None else ()
+    if config.guideway.model == "beam" and (config.guideway.c_d == 0 or 0.0 in c_d_grid):
         raise UserError(
             f"{source}: [guideway] c_d: the stability engine needs c_d > 0 (with c_d = 0 the "
             "beam's continuous spectrum lies on the imaginary axis: every point is marginal)"
@@ -367,7 +426,8 @@ def run_sweep(
     plan = plan_sweep(config)
     store = PartsStore(parts_dir(path))
     store.start(config_digest(config, verdicts_only), config, resume, source)
-    todo = sorted(set(range(plan.n_slices)) - store.done())
+    done = store.done()
+    todo = [i for i in plan.order() if i not in done]
     jobs = (os.cpu_count() or 1) if jobs == -1 else max(1, jobs)
     bar = _progress_bar(plan.n_slices, plan.n_slices - len(todo), quiet)
     try:
