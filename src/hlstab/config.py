@@ -42,6 +42,7 @@ __all__ = [
     "MagnetConfig",
     "NumericsConfig",
     "SimulationConfig",
+    "SuspensionConfig",
     "SweepConfig",
     "VehicleConfig",
     "load_config",
@@ -102,12 +103,41 @@ class Section(BaseModel):
 
 
 class GuidewayConfig(Section):
-    """Infinite Euler-Bernoulli beam on a viscoelastic foundation (MODEL.md section 1)."""
+    """The guideway: the infinite Euler-Bernoulli beam on a viscoelastic foundation
+    (MODEL.md section 1), or a comparison model (``model = "rigid"`` or ``"lumped"``).
 
+    ``c_cr`` is always that of the beam parameters, so speeds ``v/c_cr`` mean the
+    same for every model.  The lumped model defaults to the single-degree-of-freedom
+    equivalent of the beam: the same static receptance and cut-on frequency
+    (``k_g = 2 k_d/lambda``, ``m_g = 2 rho/lambda``, ``c_g = 2 c_d/lambda``).
+    """
+
+    model: Literal["beam", "rigid", "lumped"] = Field(
+        "beam", description="guideway model: 'beam' (MODEL.md), 'rigid' (G0hat = 0) or 'lumped'"
+    )
     EI: SI("N*m^2") = quantity(2.5e10, "N*m^2", "bending stiffness EI", gt=0)
     rho: SI("kg/m") = quantity(1400.0, "kg/m", "beam mass per unit length rho", gt=0)
     k_d: SI("N/m^2") = quantity(2.8e7, "N/m^2", "foundation stiffness per length k_d", gt=0)
     c_d: SI("N*s/m^2") = quantity(2.0e4, "N*s/m^2", "foundation damping per length c_d", ge=0)
+    m_g: SI("kg") | None = quantity(None, "kg", "lumped model: mass m_g (none: 2 rho/lambda)", gt=0)
+    k_g: SI("N/m") | None = quantity(None, "N/m", "lumped model: stiffness k_g (none: 2 k_d/lambda)", gt=0)
+    c_g: SI("N*s/m") | None = quantity(None, "N*s/m", "lumped model: damping c_g (none: 2 c_d/lambda)", ge=0)
+
+
+class SuspensionConfig(Section):
+    """The interface between vehicle and guideway (MODEL.md section 6).
+
+    ``"ems"``: the PD-controlled electromagnet of [magnet] and [control];
+    ``"spring"``: a linear spring-dashpot ``k_c``, ``c_c`` (the moving oscillator,
+    the wave-induced mechanism alone); ``"mass"``: a rigid contact, the moving mass
+    (characteristic function ``1 + M s^2 G0hat = 0``).
+    """
+
+    kind: Literal["ems", "spring", "mass"] = Field(
+        "ems", description="'ems' (PD-controlled magnet), 'spring' (k_c, c_c) or 'mass' (rigid contact)"
+    )
+    k_c: SI("N/m") = quantity(1.0e7, "N/m", "contact spring stiffness k_c (kind = 'spring')", gt=0)
+    c_c: SI("N*s/m") = quantity(0.0, "N*s/m", "contact dashpot c_c (kind = 'spring')", ge=0)
 
 
 class VehicleConfig(Section):
@@ -237,6 +267,33 @@ class SweepConfig(Section):
         json_schema_extra={"unit": "V*s/m"},
     )
 
+    k_c: Grid("N/m") = Field(
+        {"start": 1.0e6, "stop": 1.0e9, "num": 61, "spacing": "log"},
+        description="contact stiffness grid (the gain plane when [suspension] kind = 'spring')",
+        json_schema_extra={"unit": "N/m"},
+    )
+    c_c: Grid("N*s/m") = Field(
+        {"start": 0.0, "stop": 2.0e5, "num": 41},
+        description="contact damping grid (the gain plane when [suspension] kind = 'spring')",
+        json_schema_extra={"unit": "N*s/m"},
+    )
+    # further outer axes: any scalar physical parameter (none by default)
+    EI: Grid("N*m^2") | None = Field(None, description="outer axis over EI", json_schema_extra={"unit": "N*m^2"})
+    rho: Grid("kg/m") | None = Field(None, description="outer axis over rho", json_schema_extra={"unit": "kg/m"})
+    k_d: Grid("N/m^2") | None = Field(None, description="outer axis over k_d", json_schema_extra={"unit": "N/m^2"})
+    c_d: Grid("N*s/m^2") | None = Field(
+        None, description="outer axis over c_d", json_schema_extra={"unit": "N*s/m^2"}
+    )
+    M: Grid("kg") | None = Field(None, description="outer axis over M", json_schema_extra={"unit": "kg"})
+    C: Grid("N*m^2/A^2") | None = Field(
+        None, description="outer axis over C", json_schema_extra={"unit": "N*m^2/A^2"}
+    )
+    R: Grid("ohm") | None = Field(None, description="outer axis over R", json_schema_extra={"unit": "ohm"})
+    gap: Grid("m") | None = Field(None, description="outer axis over the gap", json_schema_extra={"unit": "m"})
+    m_g: Grid("kg") | None = Field(None, description="outer axis over m_g", json_schema_extra={"unit": "kg"})
+    k_g: Grid("N/m") | None = Field(None, description="outer axis over k_g", json_schema_extra={"unit": "N/m"})
+    c_g: Grid("N*s/m") | None = Field(None, description="outer axis over c_g", json_schema_extra={"unit": "N*s/m"})
+
     @field_validator("v_ratio")
     @classmethod
     def _speeds_non_negative(cls, axis: GridAxis) -> GridAxis:
@@ -244,32 +301,86 @@ class SweepConfig(Section):
             raise ValueError(f"speeds must be >= 0, got v_ratio = {min(axis.values):g}")
         return axis
 
+    @field_validator("EI", "rho", "k_d", "M", "C", "R", "gap", "m_g", "k_g")
+    @classmethod
+    def _positive(cls, axis: GridAxis | None) -> GridAxis | None:
+        if axis is not None and min(axis.values) <= 0:
+            raise ValueError(f"values must be > 0, got {min(axis.values):g}")
+        return axis
+
+    @field_validator("c_d", "c_g")
+    @classmethod
+    def _non_negative(cls, axis: GridAxis | None) -> GridAxis | None:
+        if axis is not None and min(axis.values) < 0:
+            raise ValueError(f"values must be >= 0, got {min(axis.values):g}")
+        return axis
+
+    def parameter_axes(self) -> list[tuple[str, GridAxis]]:
+        """The outer axes besides ``v_ratio``: ``(parameter name, grid)`` in schema order."""
+        return [(name, getattr(self, name)) for name in SWEEPABLE if getattr(self, name) is not None]
+
+
+#: parameters that may be sweep axes, with the config section that holds them
+SWEEPABLE: dict[str, str] = {
+    "EI": "guideway", "rho": "guideway", "k_d": "guideway", "c_d": "guideway",
+    "M": "vehicle", "C": "magnet", "R": "magnet", "gap": "magnet",
+    "m_g": "guideway", "k_g": "guideway", "c_g": "guideway",
+}
+
 
 # --------------------------------------------------------------------------- simulation
 
 
 class SimulationConfig(Section):
-    """One nonlinear time history (`hlstab simulate`), MODEL.md section 8."""
+    """One nonlinear time history (`hlstab simulate`), MODEL.md sections 2 and 8.
+
+    The run starts from the steady state at ``v_ratio`` with the offsets below
+    (gap larger by ``gap_offset``: the vehicle displaced downward; vehicle
+    velocity ``velocity_offset``, up positive; current ``I_ss + current_offset``).
+    """
 
     v_ratio: float = Field(1.3, ge=0, description="vehicle speed v / c_cr", json_schema_extra={"unit": "1"})
     duration: SI("s") = quantity(10.0, "s", "simulated time", gt=0)
     output_step: SI("s") = quantity(1e-3, "s", "spacing of the written samples", gt=0)
-    gap_offset: SI("m") = quantity(1e-3, "m", "initial perturbation of the air gap")
-    velocity_offset: SI("m/s") = quantity(0.0, "m/s", "initial perturbation of the vehicle velocity")
+    gap_offset: SI("m") = quantity(1e-3, "m", "initial perturbation of the air gap (positive: larger gap)")
+    velocity_offset: SI("m/s") = quantity(0.0, "m/s", "initial vehicle velocity (up positive)")
     current_offset: SI("A") = quantity(0.0, "A", "initial perturbation of the magnet current")
     voltage_limit: SI("V") | None = quantity(None, "V", "power-stage limit |U| <= U_max (none: unlimited)", gt=0)
     solver: Literal["fast", "reference"] = Field(
         "fast", description="'fast' (rational state-space guideway) or 'reference' (exact convolution)"
     )
-    time_step: SI("s") = quantity(2e-4, "s", "time step of the reference solver", gt=0)
+    time_step: SI("s") = quantity(
+        2e-4, "s", "time step of the reference solver (rounded down to divide output_step)", gt=0
+    )
     rtol: float = Field(1e-8, gt=0, lt=1, description="relative tolerance of the fast solver's ODE integrator")
-    atol: float = Field(1e-11, gt=0, description="absolute tolerance of the fast solver (SI units of the states)")
+    atol: float = Field(
+        1e-11, gt=0,
+        description="absolute tolerance of the fast solver on displacements (m); velocities use "
+        "100 1/s times it, the flux state b/Delta_ss times it",
+    )
     fit_tolerance: float = Field(1e-4, gt=0, lt=1, description="bound on the relative error of the rational guideway fit")
+    fit_band: SI("rad/s") | None = quantity(
+        None, "rad/s",
+        "upper end of the band 0..fit_band where the fit error is bounded (none: 10 x the beam's "
+        "highest feature frequency, at least 20 x the vehicle's and 1000 rad/s)", gt=0,
+    )
+    max_gap: SI("m") | None = quantity(
+        None, "m", "stop the run when the gap exceeds this (the vehicle is lost; none: 20 x gap)", gt=0
+    )
+    settle_tolerance: float = Field(
+        0.01, gt=0, lt=1,
+        description="relative change of the cycle amplitude over the end of the run below which "
+        "an oscillation counts as a settled limit cycle",
+    )
 
     @model_validator(mode="after")
     def _steps_fit(self) -> Self:
         if self.output_step > self.duration:
             raise ValueError("output_step must not exceed duration")
+        if self.duration / self.output_step > 5e7:
+            raise ValueError("more than 5e7 output samples: increase output_step")
+        if self.solver == "reference" and self.duration / min(self.time_step, self.output_step) > 5e7:
+            raise ValueError("more than 5e7 reference steps: increase time_step")
         return self
 
 
@@ -307,12 +418,21 @@ class Config(Section):
     """The whole hlstab configuration (every section optional; defaults: the published case)."""
 
     guideway: GuidewayConfig = Field(default_factory=GuidewayConfig)
+    suspension: SuspensionConfig = Field(default_factory=SuspensionConfig)
     vehicle: VehicleConfig = Field(default_factory=VehicleConfig)
     magnet: MagnetConfig = Field(default_factory=MagnetConfig)
     control: ControlConfig = Field(default_factory=ControlConfig)
     sweep: SweepConfig = Field(default_factory=SweepConfig)
     simulation: SimulationConfig = Field(default_factory=SimulationConfig)
     numerics: NumericsConfig = Field(default_factory=NumericsConfig)
+
+    def with_parameters(self, values: dict[str, float]) -> Config:
+        """A copy with scalar parameters replaced (``{"k_d": 3e7, "R": 6.0}``; SI values)."""
+        sections: dict[str, dict[str, float]] = {}
+        for name, value in values.items():
+            sections.setdefault(SWEEPABLE[name], {})[name] = float(value)
+        update = {sec: getattr(self, sec).model_copy(update=vals) for sec, vals in sections.items()}
+        return self.model_copy(update=update)
 
     def to_toml(self) -> str:
         """The fully resolved config as TOML text (SI numbers), loadable again."""
