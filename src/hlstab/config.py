@@ -278,9 +278,15 @@ class SweepConfig(Section):
         json_schema_extra={"unit": "N*s/m"},
     )
     # further outer axes: any scalar physical parameter (none by default)
-    EI: Grid("N*m^2") | None = Field(None, description="outer axis over EI", json_schema_extra={"unit": "N*m^2"})
-    rho: Grid("kg/m") | None = Field(None, description="outer axis over rho", json_schema_extra={"unit": "kg/m"})
-    k_d: Grid("N/m^2") | None = Field(None, description="outer axis over k_d", json_schema_extra={"unit": "N/m^2"})
+    EI: Grid("N*m^2") | None = Field(
+        None, description="outer axis over EI", json_schema_extra={"unit": "N*m^2"}
+    )
+    rho: Grid("kg/m") | None = Field(
+        None, description="outer axis over rho", json_schema_extra={"unit": "kg/m"}
+    )
+    k_d: Grid("N/m^2") | None = Field(
+        None, description="outer axis over k_d", json_schema_extra={"unit": "N/m^2"}
+    )
     c_d: Grid("N*s/m^2") | None = Field(
         None, description="outer axis over c_d", json_schema_extra={"unit": "N*s/m^2"}
     )
@@ -289,10 +295,16 @@ class SweepConfig(Section):
         None, description="outer axis over C", json_schema_extra={"unit": "N*m^2/A^2"}
     )
     R: Grid("ohm") | None = Field(None, description="outer axis over R", json_schema_extra={"unit": "ohm"})
-    gap: Grid("m") | None = Field(None, description="outer axis over the gap", json_schema_extra={"unit": "m"})
+    gap: Grid("m") | None = Field(
+        None, description="outer axis over the gap", json_schema_extra={"unit": "m"}
+    )
     m_g: Grid("kg") | None = Field(None, description="outer axis over m_g", json_schema_extra={"unit": "kg"})
-    k_g: Grid("N/m") | None = Field(None, description="outer axis over k_g", json_schema_extra={"unit": "N/m"})
-    c_g: Grid("N*s/m") | None = Field(None, description="outer axis over c_g", json_schema_extra={"unit": "N*s/m"})
+    k_g: Grid("N/m") | None = Field(
+        None, description="outer axis over k_g", json_schema_extra={"unit": "N/m"}
+    )
+    c_g: Grid("N*s/m") | None = Field(
+        None, description="outer axis over c_g", json_schema_extra={"unit": "N*s/m"}
+    )
 
     @field_validator("v_ratio")
     @classmethod
