@@ -210,13 +210,36 @@ def _realify(M: Complex) -> Float:
 
 
 def _lstsq(A: Float, b: Float) -> Float:
-    """Column-scaled least squares (QR with column pivoting: ``gelsy``)."""
-    from scipy.linalg import lstsq
+    """Column-scaled least squares by Householder QR.
+
+    Written with ``einsum`` (numpy's own loops) instead of LAPACK: the problems
+    are small (a few thousand rows, tens of columns) and multithreaded BLAS on
+    a loaded machine made ``lstsq`` up to 50 times slower than this.
+    """
+    from scipy.linalg import solve_triangular
 
     scale = np.linalg.norm(A, axis=0)
     scale[scale == 0] = 1.0
-    x, *_ = lstsq(A / scale, b, lapack_driver="gelsy", check_finite=False)
-    return x / scale
+    R = A / scale
+    y = np.array(b, dtype=float)
+    m, n = R.shape
+    for k in range(n):
+        x = R[k:, k]
+        norm = math.sqrt(float(np.einsum("i,i->", x, x)))
+        if norm == 0.0:
+            continue
+        v = x.copy()
+        v[0] += math.copysign(norm, x[0])
+        vv = float(np.einsum("i,i->", v, v))
+        w = np.einsum("i,ij->j", v, R[k:, k:]) * (2.0 / vv)
+        R[k:, k:] -= v[:, None] * w[None, :]
+        y[k:] -= v * (2.0 * float(np.einsum("i,i->", v, y[k:])) / vv)
+    diag = np.abs(np.diag(R[:n, :n]))
+    keep = diag > 1e-14 * diag.max()
+    coef = np.zeros(n)
+    idx = np.nonzero(keep)[0]
+    coef[idx] = solve_triangular(np.triu(R[:n, :n])[np.ix_(idx, idx)], y[idx], check_finite=False)
+    return coef / scale
 
 
 def _clean_poles(z: Complex, min_damping: float) -> Complex:
