@@ -154,6 +154,14 @@ def sweep(
         typer.Option("--verdicts-only", help="Only n_unstable and the boundaries (no eigenvalues)."),
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar or summary.")] = False,
+    backend: Annotated[
+        str, typer.Option("--backend", help="'loky' (local processes) or 'dask' (a dask.distributed cluster).")
+    ] = "loky",
+    scheduler: Annotated[
+        str | None,
+        typer.Option("--scheduler", help="Address of the dask scheduler (with --backend dask).",
+                     metavar="ADDRESS"),
+    ] = None,
 ) -> None:
     """Certified stability over the [sweep] grids of v/c_cr, Kp and Kd; writes HDF5.
 
@@ -172,7 +180,7 @@ def sweep(
     start = time.perf_counter()
     try:
         path = run_sweep(cfg, output, jobs=jobs, verdicts_only=verdicts_only, resume=resume,
-                         quiet=quiet, source=source)
+                         quiet=quiet, source=source, backend=backend, scheduler=scheduler)
     except KeyboardInterrupt:
         again = " ".join(["hlstab sweep", *([str(config)] if config else []), "-o", str(output)])
         typer.echo(
@@ -186,13 +194,68 @@ def sweep(
         import numpy as np
 
         with h5py.File(path, "r") as f:
-            n = f["stability/n_unstable"][...]
+            ds = f["stability/n_unstable"]
+            n = ds[...]
+            dims = str(ds.attrs["dims"]).split(",")
             kind = "verdicts only" if verdicts_only else "verdicts and eigenvalues"
+        shape = " x ".join(f"{size} {name}" for name, size in zip(dims, n.shape, strict=True))
         typer.echo(
-            f"wrote {path}: {n.shape[0]} speeds x {n.shape[1]} Kd x {n.shape[2]} Kp ({kind}) in "
+            f"wrote {path}: {shape} ({kind}) in "
             f"{time.perf_counter() - start:.1f} s; unstable {np.mean(n > 0):.1%}, marginal "
             f"{np.mean(n < 0):.2%} of points; R = {cfg.magnet.R:g} ohm"
         )
+
+
+@app.command()
+@user_errors
+def simulate(
+    config: ConfigArg = None,
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="Result file (HDF5, kind 'simulation').")
+    ] = Path("run.h5"),
+    csv: Annotated[
+        Path | None,
+        typer.Option("--csv", help="Also write the time series as a CSV table.", show_default=False,
+                     metavar="FILE"),
+    ] = None,
+    solver: Annotated[
+        str | None,
+        typer.Option("--solver", metavar="fast|reference",
+                     help="Override [simulation] solver.", show_default=False),
+    ] = None,
+) -> None:
+    """Nonlinear time history of the [simulation] case; writes HDF5 (and CSV).
+
+    Starts from the steady state at v_ratio with the configured gap, velocity
+    and current offsets. The fast solver (default) integrates one ODE with a
+    stable rational fit of the guideway; the reference solver the exact
+    convolution. The current never reverses; a collision stops the run. Prints
+    the outcome (decays, limit_cycle, grows, collision), the final cycle's
+    amplitude and period, the fit error and R.
+    """
+    import time
+
+    from .results import check_output_path
+    from .simulate import run_simulation
+
+    if solver is not None and solver not in ("fast", "reference"):
+        fail(f"--solver: must be 'fast' or 'reference', got {solver!r}")
+    cfg, _, _ = load(config)
+    check_output_path(output)
+    if csv is not None:
+        check_output_path(csv)
+        if csv.resolve() == output.resolve():
+            fail(f"--csv: {csv} is also the HDF5 output file")
+    if solver is not None:
+        cfg = cfg.model_copy(update={"simulation": cfg.simulation.model_copy(update={"solver": solver})})
+    start = time.perf_counter()
+    result = run_simulation(cfg)
+    result.save(output, cfg)
+    written = str(output)
+    if csv is not None:
+        result.to_csv(csv)
+        written += f" and {csv}"
+    typer.echo(f"wrote {written} in {time.perf_counter() - start:.1f} s; {result.summary_line()}")
 
 
 @app.command()

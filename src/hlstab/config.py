@@ -277,6 +277,10 @@ class SweepConfig(Section):
         description="contact damping grid (the gain plane when [suspension] kind = 'spring')",
         json_schema_extra={"unit": "N*s/m"},
     )
+    guideway_model: tuple[Literal["beam", "rigid", "lumped"], ...] | None = Field(
+        None, description="outer axis over guideway models, e.g. ['beam', 'lumped', 'rigid'] "
+        "(compares them on the same speeds and gains)",
+    )
     # further outer axes: any scalar physical parameter (none by default)
     EI: Grid("N*m^2") | None = Field(
         None, description="outer axis over EI", json_schema_extra={"unit": "N*m^2"}
@@ -327,9 +331,22 @@ class SweepConfig(Section):
             raise ValueError(f"values must be >= 0, got {min(axis.values):g}")
         return axis
 
+    @field_validator("guideway_model")
+    @classmethod
+    def _distinct_models(cls, models: tuple[str, ...] | None) -> tuple[str, ...] | None:
+        if models is not None and (len(models) == 0 or len(set(models)) != len(models)):
+            raise ValueError("give a non-empty list of distinct models")
+        return models
+
     def parameter_axes(self) -> list[tuple[str, GridAxis]]:
         """The outer axes besides ``v_ratio``: ``(parameter name, grid)`` in schema order."""
         return [(name, getattr(self, name)) for name in SWEEPABLE if getattr(self, name) is not None]
+
+    def table(self) -> dict[str, Any]:
+        out = super().table()
+        if self.guideway_model is not None:
+            out["guideway_model"] = list(self.guideway_model)
+        return out
 
 
 #: parameters that may be sweep axes, with the config section that holds them
@@ -438,11 +455,15 @@ class Config(Section):
     simulation: SimulationConfig = Field(default_factory=SimulationConfig)
     numerics: NumericsConfig = Field(default_factory=NumericsConfig)
 
-    def with_parameters(self, values: dict[str, float]) -> Config:
-        """A copy with scalar parameters replaced (``{"k_d": 3e7, "R": 6.0}``; SI values)."""
-        sections: dict[str, dict[str, float]] = {}
+    def with_parameters(self, values: dict[str, float | str]) -> Config:
+        """A copy with parameters replaced (``{"k_d": 3e7, "R": 6.0}`` in SI, or
+        ``{"guideway_model": "lumped"}``)."""
+        sections: dict[str, dict[str, float | str]] = {}
         for name, value in values.items():
-            sections.setdefault(SWEEPABLE[name], {})[name] = float(value)
+            if name == "guideway_model":
+                sections.setdefault("guideway", {})["model"] = str(value)
+            else:
+                sections.setdefault(SWEEPABLE[name], {})[name] = float(value)
         update = {sec: getattr(self, sec).model_copy(update=vals) for sec, vals in sections.items()}
         return self.model_copy(update=update)
 

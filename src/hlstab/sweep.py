@@ -144,7 +144,7 @@ class Axis:
     """One axis of a sweep file: its name (HDF5 dimension), SI values, unit and description."""
 
     name: str
-    values: NDArray[np.float64]
+    values: NDArray  # float64, or object (strings) for a categorical axis
     units: str
     description: str
 
@@ -170,8 +170,9 @@ class SweepPlan:
     def point(self, i: int) -> tuple[float, dict[str, float]]:
         """``(v_ratio, {parameter: value})`` of slice ``i`` (C order over the outer axes)."""
         idx = np.unravel_index(i, self.outer_shape)
-        values = {ax.name: float(ax.values[k]) for ax, k in zip(self.outer, idx, strict=True)}
-        return values.pop("v_ratio"), values
+        values = {ax.name: ax.values[k] if ax.values.dtype == object else float(ax.values[k])
+                  for ax, k in zip(self.outer, idx, strict=True)}
+        return float(values.pop("v_ratio")), values
 
     def order(self) -> list[int]:
         """Slice indices with ``v_ratio`` varying fastest (for continuation in speed)."""
@@ -190,6 +191,9 @@ def plan_sweep(config: Config) -> SweepPlan:
     """The axes of ``config``'s sweep."""
     sw = config.sweep
     outer = [Axis("v_ratio", sw.v_ratio.array, "1", "vehicle speed v / c_cr")]
+    if sw.guideway_model is not None:
+        outer.append(Axis("guideway_model", np.array(sw.guideway_model, dtype=object), "1",
+                          "guideway model (beam: MODEL.md; rigid: G0hat = 0; lumped: 1 DOF)"))
     for name, grid in sw.parameter_axes():
         unit = type(sw).model_fields[name].json_schema_extra["unit"]  # type: ignore[index]
         outer.append(Axis(name, grid.array, unit, f"swept parameter {name}"))
@@ -220,7 +224,7 @@ def _run_chunk(
 ) -> list[tuple[int, dict[str, NDArray]]]:
     """Worker: evaluate slices in order, continuing eigenvalues in speed."""
     plan = plan_sweep(config)
-    models: dict[tuple[tuple[str, float], ...], Model] = {}
+    models: dict[tuple[tuple[str, float | str], ...], Model] = {}
     out = []
     previous = None
     last_params = None
@@ -319,7 +323,10 @@ def _write_file(path: Path, config: Config, plan: SweepPlan, store: PartsStore,
         grid = f.create_group("grid")
         scales = {}
         for ax in (*plan.outer, plan.gain_d, plan.gain_p):
-            ds = write_dataset(st, ax.name, ax.values, ax.units, (ax.name,), ax.description)
+            values = ax.values
+            if values.dtype == object:
+                values = np.array(values.tolist(), dtype=h5py.string_dtype())
+            ds = write_dataset(st, ax.name, values, ax.units, (ax.name,), ax.description)
             ds.make_scale(ax.name)
             grid[ax.name] = ds  # hard link: /grid/<name> is the same dataset
             scales[ax.name] = ds
@@ -377,7 +384,7 @@ def _write_file(path: Path, config: Config, plan: SweepPlan, store: PartsStore,
             kpm_ds[idx] = res.kp_min
             g = bgroup.create_group(str(i))
             for ax, k in zip(plan.outer, idx, strict=True):
-                g.attrs[ax.name] = float(ax.values[k])
+                g.attrs[ax.name] = ax.values[k] if ax.values.dtype == object else float(ax.values[k])
             g.attrs["kp_min"] = res.kp_min
             names = (("kp", plan.gain_p.units), ("kd", plan.gain_d.units), ("omega", "rad/s"))
             for col, (name, units) in enumerate(names):
@@ -408,13 +415,30 @@ def run_sweep(
     quiet: bool = True,
     source: str = "<config>",
     progress: Callable[[int, int], None] | None = None,
+    backend: str = "loky",
+    scheduler: str | None = None,
 ) -> Path:
     """Run the sweep of ``config`` and write the HDF5 file ``path``.
 
-    ``jobs`` parallel workers (joblib; ``-1`` = all cores).  Raises
-    :class:`UserError` for unusable input; on ``KeyboardInterrupt`` the
-    finished slices stay in ``PATH.parts`` for ``resume=True``.
+    ``jobs`` parallel workers (joblib; ``-1`` = all cores).  With
+    ``backend="dask"`` the slices run on the dask.distributed cluster whose
+    scheduler is at ``scheduler``, through joblib's dask backend; the file,
+    resume and progress behaviour are the same.  Raises :class:`UserError` for
+    unusable input; on ``KeyboardInterrupt`` the finished slices stay in
+    ``PATH.parts`` for ``resume=True``.
     """
+    if backend not in ("loky", "dask"):
+        raise UserError(f"--backend: must be 'loky' or 'dask', got {backend!r}")
+    with contextlib.ExitStack() as stack:
+        if backend == "dask":
+            jobs = stack.enter_context(dask_client(scheduler))
+        return _run(config, Path(path), jobs, verdicts_only, resume, quiet, source, progress, backend)
+
+
+def _run(
+    config: Config, path: Path, jobs: int, verdicts_only: bool, resume: bool, quiet: bool,
+    source: str, progress: Callable[[int, int], None] | None, backend: str,
+) -> Path:
     path = check_output_path(Path(path))
     c_d_grid = config.sweep.c_d.values if config.sweep.c_d is not None else ()
     if config.guideway.model == "beam" and (config.guideway.c_d == 0 or 0.0 in c_d_grid):
@@ -431,7 +455,7 @@ def run_sweep(
     jobs = (os.cpu_count() or 1) if jobs == -1 else max(1, jobs)
     bar = _progress_bar(plan.n_slices, plan.n_slices - len(todo), quiet)
     try:
-        for i, arrays in _execute(config, plan.chunks(jobs, todo), jobs, verdicts_only):
+        for i, arrays in _execute(config, plan.chunks(jobs, todo), jobs, verdicts_only, backend):
             store.save(i, arrays)
             bar.update(1)
             if progress is not None:
@@ -445,19 +469,43 @@ def run_sweep(
 
 
 def _execute(
-    config: Config, chunks: list[list[int]], jobs: int, verdicts_only: bool
+    config: Config, chunks: list[list[int]], jobs: int, verdicts_only: bool,
+    backend: str = "loky",
 ) -> Iterator[tuple[int, dict[str, NDArray]]]:
+    """Run the chunks: in-process, on local joblib workers, or on a dask cluster (the
+    caller has connected a ``distributed.Client``); results stream back as they finish."""
     if not chunks:
         return
-    if jobs == 1 or len(chunks) == 1:
+    if backend == "loky" and (jobs == 1 or len(chunks) == 1):
         for chunk in chunks:
             yield from _run_chunk(config, chunk, verdicts_only)
         return
-    from joblib import Parallel, delayed
+    from joblib import Parallel, delayed, parallel_config
 
-    parallel = Parallel(n_jobs=jobs, return_as="generator_unordered")
-    for result in parallel(delayed(_run_chunk)(config, c, verdicts_only) for c in chunks):
-        yield from result
+    with parallel_config(backend=backend):
+        parallel = Parallel(n_jobs=jobs if backend == "loky" else -1, return_as="generator_unordered")
+        for result in parallel(delayed(_run_chunk)(config, c, verdicts_only) for c in chunks):
+            yield from result
+
+
+@contextlib.contextmanager
+def dask_client(scheduler: str | None) -> Iterator[int]:
+    """Connect to the dask scheduler at ``scheduler``; yields the number of worker threads."""
+    if not scheduler:
+        raise UserError("--backend dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
+    try:
+        from distributed import Client
+    except ImportError:
+        raise UserError("--backend dask needs dask.distributed: pip install 'hlstab[dask]'") from None
+    try:
+        client = Client(scheduler, timeout="20s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise UserError(f"--scheduler {scheduler}: cannot connect to a dask scheduler ({exc})") from None
+    try:
+        workers = client.scheduler_info().get("workers", {})
+        yield max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
+    finally:
+        client.close()
 
 
 class _NoBar:
