@@ -155,7 +155,8 @@ def sweep(
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar or summary.")] = False,
     backend: Annotated[
-        str, typer.Option("--backend", help="'loky' (local processes) or 'dask' (a dask.distributed cluster).")
+        str,
+        typer.Option("--backend", help="'loky' (local processes) or 'dask' (a dask.distributed cluster)."),
     ] = "loky",
     scheduler: Annotated[
         str | None,
