@@ -241,7 +241,7 @@ def simulate(
 
     if solver is not None and solver not in ("fast", "reference"):
         fail(f"--solver: must be 'fast' or 'reference', got {solver!r}")
-    cfg, _, _ = load(config)
+    cfg, _, source = load(config)
     check_output_path(output)
     if csv is not None:
         check_output_path(csv)
@@ -250,7 +250,10 @@ def simulate(
     if solver is not None:
         cfg = cfg.model_copy(update={"simulation": cfg.simulation.model_copy(update={"solver": solver})})
     start = time.perf_counter()
-    result = run_simulation(cfg)
+    try:
+        result = run_simulation(cfg)
+    except UserError as exc:  # name the config in the one-line message
+        raise UserError(f"{source}: {exc}") from None
     result.save(output, cfg)
     written = str(output)
     if csv is not None:
