@@ -27,6 +27,7 @@ eigenvalues in 1/s (real part) and rad/s (imaginary part).
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -121,8 +122,6 @@ _STYLE: dict[str, Any] = {
     "pdf.fonttype": 42,
 }
 
-KP_LABEL = r"$K_p$ (kV/m)"
-KD_LABEL = r"$K_d$ (kV s/m)"
 V_LABEL = r"$v/c_\mathrm{cr}$"
 
 
@@ -144,7 +143,7 @@ def _new_figure(width: float, height: float) -> Figure:
 
 @dataclass(frozen=True)
 class Boundary:
-    """The D-decomposition curve at one speed (SI: V/m, V s/m, rad/s); NaN rows split pieces."""
+    """The D-decomposition curve of one slice (SI gains, rad/s); NaN rows split pieces."""
 
     v_ratio: float
     kp_min: float
@@ -153,21 +152,109 @@ class Boundary:
     omega: Float
 
 
+#: display of the gain axes: symbol, SI unit of the file -> (unit shown, factor)
+_GAIN_DISPLAY: dict[str, tuple[str, dict[str, tuple[str, float]]]] = {
+    "kp": (r"$K_p$", {"V/m": ("kV/m", 1e-3)}),
+    "kd": (r"$K_d$", {"V*s/m": ("kV s/m", 1e-3)}),
+    "k_c": (r"$k_c$", {}),
+    "c_c": (r"$c_c$", {}),
+}
+
+
+def _unit_text(unit: str) -> str:
+    """An SI unit string of the file as shown to users ("N*s/m" -> "N s/m", ohm -> Omega)."""
+    text = unit.replace("*", " ").replace("ohm", r"$\Omega$")
+    return "" if text in ("1", "") else text
+
+
+@dataclass(frozen=True)
+class GainAxis:
+    """One axis of the gain plane: its name in the file, SI values and SI unit."""
+
+    name: str
+    values: Float
+    units: str
+
+    @property
+    def symbol(self) -> str:
+        return _GAIN_DISPLAY.get(self.name, (self.name, {}))[0]
+
+    @property
+    def _shown(self) -> tuple[str, float]:
+        fixed = _GAIN_DISPLAY.get(self.name, ("", {}))[1]
+        if self.units in fixed:
+            return fixed[self.units]
+        # other gains (contact stiffness, damping): an SI prefix for values of 1-1000
+        big = float(np.nanmax(np.abs(self.values))) if self.values.size else 0.0
+        for prefix, factor in (("G", 1e-9), ("M", 1e-6), ("k", 1e-3)):
+            if big * factor >= 1.0:
+                return prefix + _unit_text(self.units), factor
+        return _unit_text(self.units), 1.0
+
+    @property
+    def unit_text(self) -> str:
+        return self._shown[0]
+
+    @property
+    def factor(self) -> float:
+        """Multiply SI values by this to get the shown unit."""
+        return self._shown[1]
+
+    @property
+    def label(self) -> str:
+        return f"{self.symbol} ({self.unit_text})"
+
+    def shown(self, values: Any) -> Any:
+        return np.asarray(values, dtype=float) * self.factor
+
+    def text(self, value: float) -> str:
+        return f"{self.symbol} = {value * self.factor:.3g} {self.unit_text}"
+
+
 @dataclass(frozen=True)
 class SweepData:
-    """What the charts need from a sweep file (SI units; arrays ordered v_ratio, kd, kp)."""
+    """What the charts need from a sweep file, in SI units.
+
+    The file's outer axes (``v_ratio`` first, then any swept parameter) are
+    flattened into *slices* in C order, the order of ``/boundaries/<i>``:
+    ``n_unstable`` has shape ``(slices, n_d, n_p)``, ``v_ratio[i]`` and
+    ``params[i]`` (``{name: value}``) say what slice ``i`` is.  ``p`` (columns,
+    ``Kp``) and ``d`` (rows, ``Kd``) are the gain axes.
+    """
 
     path: Path
     v_ratio: Float
-    kp: Float
-    kd: Float
+    p: GainAxis
+    d: GainAxis
     n_unstable: NDArray[np.int8]
     c_cr: float
     R: float
     Kp_min: float
+    interface: str = "ems"
+    params: tuple[dict[str, float], ...] = ()
+    param_units: dict[str, str] = field(default_factory=dict)
+    kp_min: Float | None = None  #: per slice
     spectral_abscissa: Float | None = None
     eigenvalues: NDArray[np.complex128] | None = None
     boundaries: dict[int, Boundary] = field(default_factory=dict)
+
+    @property
+    def kp(self) -> Float:
+        return self.p.values
+
+    @property
+    def kd(self) -> Float:
+        return self.d.values
+
+    @property
+    def speeds(self) -> Float:
+        """The distinct speeds ``v/c_cr`` of the file, increasing."""
+        return np.unique(self.v_ratio)
+
+    @property
+    def n_combinations(self) -> int:
+        """How many value combinations of the swept parameters besides the speed."""
+        return len({tuple(sorted(p.items())) for p in self.params}) if self.params else 1
 
     @property
     def is_speed_sweep(self) -> bool:
@@ -177,6 +264,34 @@ class SweepData:
     @property
     def is_gain_plane(self) -> bool:
         return self.kp.size > 1 and self.kd.size > 1
+
+    @property
+    def has_kp_min_line(self) -> bool:
+        """The magnet's omega = 0 boundary ``Kp = Kp_min`` (not for a contact spring)."""
+        return self.interface == "ems"
+
+    def slice_kp_min(self, i: int) -> float:
+        if i in self.boundaries and np.isfinite(self.boundaries[i].kp_min):
+            return self.boundaries[i].kp_min
+        if self.kp_min is not None:
+            return float(self.kp_min[i])
+        return self.Kp_min
+
+    def param_text(self, i: int) -> str:
+        """``"R = 4 ohm, ..."`` for the swept parameters of slice ``i`` ('' if none)."""
+        if not self.params:
+            return ""
+        parts = []
+        for name, value in self.params[i].items():
+            sym = f"${name}$" if len(name) <= 3 else name
+            unit = _unit_text(self.param_units.get(name, ""))
+            parts.append(f"{sym} = {value:.4g}" + (f" {unit}" if unit else ""))
+        return ", ".join(parts)
+
+    def slice_label(self, i: int) -> str:
+        """The label of slice ``i``'s axes (``v_ratio=0.5``; the parameters appended)."""
+        extra = "".join(f",{k}={v:.12g}" for k, v in (self.params[i] if self.params else {}).items())
+        return f"v_ratio={self.v_ratio[i]:.12g}{extra}"
 
 
 def _attr(obj: h5py.File | h5py.Group | h5py.Dataset, name: str, path: Path) -> Any:
@@ -188,6 +303,11 @@ def _attr(obj: h5py.File | h5py.Group | h5py.Dataset, name: str, path: Path) -> 
     if isinstance(value, bytes):
         value = value.decode()
     return value
+
+
+def _text_attr(obj: h5py.File | h5py.Group | h5py.Dataset, name: str, default: str) -> str:
+    value = obj.attrs.get(name, default)
+    return value.decode() if isinstance(value, bytes) else str(value)
 
 
 def _read(f: h5py.File, name: str, dims: Sequence[str], path: Path) -> NDArray[Any]:
@@ -215,6 +335,14 @@ def _read(f: h5py.File, name: str, dims: Sequence[str], path: Path) -> NDArray[A
     return np.asarray(data)
 
 
+def sweep_axes(f: h5py.File) -> tuple[list[str], str, str]:
+    """``(outer axes, gain row axis, gain column axis)`` of an open sweep file."""
+    axes = [a.strip() for a in _text_attr(f, "axes", "v_ratio,kd,kp").split(",") if a.strip()]
+    if len(axes) < 3 or axes[0] != "v_ratio":
+        raise UserError(f"{f.filename}: unreadable sweep axes {','.join(axes)!r}")
+    return axes[:-2], axes[-2], axes[-1]
+
+
 def read_sweep(
     path: str | Path,
     eigenvalues: bool = False,
@@ -223,7 +351,7 @@ def read_sweep(
     """Read a sweep file (``kind = "sweep"``).
 
     ``eigenvalues`` also loads the eigenvalue array (large for gain planes);
-    ``boundaries`` lists the speed indices whose D-decomposition curves to load
+    ``boundaries`` lists the slices whose D-decomposition curves to load
     (``None``: all).  Raises :class:`UserError` for anything that is not a
     complete sweep file.
     """
@@ -232,24 +360,42 @@ def read_sweep(
     if kind != "sweep":
         raise UserError(f"{path}: a {kind} file, not a sweep")
     with h5py.File(path, "r") as f:
-        v = _read(f, "stability/v_ratio", ["v_ratio"], path).astype(float)
-        kp = _read(f, "stability/kp", ["kp"], path).astype(float)
-        kd = _read(f, "stability/kd", ["kd"], path).astype(float)
-        grid = ["v_ratio", "kd", "kp"]
-        n = _read(f, "stability/n_unstable", grid, path).astype(np.int8)
-        if n.shape != (v.size, kd.size, kp.size):
-            raise UserError(
-                f"{path}: /stability/n_unstable has shape {n.shape}, "
-                f"expected {(v.size, kd.size, kp.size)}"
-            )
+        outer, d_name, p_name = sweep_axes(f)
+        coords: dict[str, Float] = {}
+        units: dict[str, str] = {}
+        for name in (*outer, d_name, p_name):
+            coords[name] = _read(f, f"stability/{name}", [name], path).astype(float)
+            units[name] = _text_attr(f[f"stability/{name}"], "units", "")
+        outer_shape = tuple(coords[a].size for a in outer)
+        n_slices = int(np.prod(outer_shape))
+        nd, np_ = coords[d_name].size, coords[p_name].size
+        grid = [*outer, d_name, p_name]
+
+        def sliced(name: str, extra: Sequence[str] = ()) -> NDArray[Any]:
+            a = _read(f, f"stability/{name}", [*grid, *extra], path)
+            want = (*outer_shape, nd, np_)
+            if a.shape[: len(want)] != want:
+                raise UserError(f"{path}: /stability/{name} has shape {a.shape}, expected {want}")
+            return a.reshape((n_slices, nd, np_, *a.shape[len(want):]))
+
+        n = sliced("n_unstable").astype(np.int8)
+        idx = np.unravel_index(np.arange(n_slices), outer_shape) if outer_shape else ()
+        v = coords["v_ratio"][idx[0]] if outer else np.empty(0)
+        params = tuple(
+            {a: float(coords[a][idx[k][i]]) for k, a in enumerate(outer) if k > 0}
+            for i in range(n_slices)
+        ) if len(outer) > 1 else ()
         absc = None
         if "stability/spectral_abscissa" in f:
-            absc = _read(f, "stability/spectral_abscissa", grid, path).astype(float)
+            absc = sliced("spectral_abscissa").astype(float)
         ev = None
         if eigenvalues and "stability/eigenvalues" in f:
-            ev = _read(f, "stability/eigenvalues", [*grid, "mode"], path).astype(np.complex128)
+            ev = sliced("eigenvalues", ["mode"]).astype(np.complex128)
+        kp_min = None
+        if "stability/kp_min" in f:
+            kp_min = _read(f, "stability/kp_min", outer, path).astype(float).reshape(n_slices)
         bounds: dict[int, Boundary] = {}
-        wanted = range(v.size) if boundaries is None else boundaries
+        wanted = range(n_slices) if boundaries is None else boundaries
         if "boundaries" in f:
             for i in wanted:
                 key = f"boundaries/{i}"
@@ -258,20 +404,24 @@ def read_sweep(
                 g = f[key]
                 bounds[int(i)] = Boundary(
                     v_ratio=float(g.attrs.get("v_ratio", v[i])),
-                    kp_min=float(g.attrs.get("kp_min", f.attrs.get("Kp_min", np.nan))),
+                    kp_min=float(g.attrs.get("kp_min", np.nan)),
                     kp=np.asarray(g["kp"][()], dtype=float),
                     kd=np.asarray(g["kd"][()], dtype=float),
                     omega=np.asarray(g["omega"][()], dtype=float),
                 )
         return SweepData(
             path=path,
-            v_ratio=v,
-            kp=kp,
-            kd=kd,
+            v_ratio=np.asarray(v, dtype=float),
+            p=GainAxis(p_name, coords[p_name], units[p_name]),
+            d=GainAxis(d_name, coords[d_name], units[d_name]),
             n_unstable=n,
             c_cr=float(_attr(f, "c_cr", path)),
             R=float(_attr(f, "R", path)),
             Kp_min=float(_attr(f, "Kp_min", path)),
+            interface=_text_attr(f, "interface", "ems"),
+            params=params,
+            param_units={a: units[a] for a in outer[1:]},
+            kp_min=kp_min,
             spectral_abscissa=absc,
             eigenvalues=ev,
             boundaries=bounds,
@@ -501,9 +651,9 @@ def _is_uniform(c: Float) -> bool:
     return bool(np.allclose(d, d[0], rtol=1e-6, atol=0.0))
 
 
-def _draw_cells(ax: Axes, kp: Float, kd: Float, rgba: NDArray[np.float64], **kw: Any) -> None:
-    """Draw an image of cells centred on the grid points (kV units on the axes)."""
-    x, y = kp / 1e3, kd / 1e3
+def _draw_cells(ax: Axes, data: SweepData, rgba: NDArray[np.float64], **kw: Any) -> None:
+    """Draw an image of cells centred on the grid points (in the axes' display units)."""
+    x, y = data.p.shown(data.kp), data.d.shown(data.kd)
     if _is_uniform(x) and _is_uniform(y):
         ex, ey = _edges(x), _edges(y)
         ax.imshow(
@@ -523,39 +673,69 @@ def _verdict_rgba(n: NDArray[np.int8]) -> NDArray[np.float64]:
     return out
 
 
-def _fmt_kv(value: float) -> str:
-    return f"{value / 1e3:.3g}"
+INTERFACES = {"spring": "spring-dashpot contact", "mass": "rigid contact (moving mass)"}
 
 
 def _parameter_line(data: SweepData) -> str:
-    return (
-        rf"$R$ = {data.R:g} $\Omega$,  $K_{{p,\min}}$ = {data.Kp_min / 1e3:.3g} kV/m,  "
-        rf"$c_\mathrm{{cr}}$ = {data.c_cr:.0f} m/s"
-    )
+    """The file-wide parameters for a chart's title (a swept parameter is not file-wide)."""
+    swept = set(data.params[0]) if data.params else set()
+    parts = []
+    if data.interface == "ems":
+        if "R" not in swept:
+            parts.append(rf"$R$ = {data.R:g} $\Omega$")
+        kp_mins = [data.slice_kp_min(i) for i in range(data.v_ratio.size)]
+        if kp_mins and np.allclose(kp_mins, kp_mins[0], rtol=1e-9, atol=0.0):
+            parts.append(rf"$K_{{p,\min}}$ = {kp_mins[0] / 1e3:.3g} kV/m")
+    else:
+        parts.append(INTERFACES.get(data.interface, data.interface))
+    if not swept & {"EI", "rho", "k_d"}:
+        parts.append(rf"$c_\mathrm{{cr}}$ = {data.c_cr:.0f} m/s")
+    return ",  ".join(parts)
 
 
 def _gain_axes(ax: Axes, data: SweepData, left: bool, bottom: bool) -> None:
-    ax.set_xlim(data.kp[0] / 1e3, data.kp[-1] / 1e3)
-    ax.set_ylim(data.kd[0] / 1e3, data.kd[-1] / 1e3)
+    ax.set_xlim(*data.p.shown([data.kp[0], data.kp[-1]]))
+    ax.set_ylim(*data.d.shown([data.kd[0], data.kd[-1]]))
     if left:
-        ax.set_ylabel(KD_LABEL)
+        ax.set_ylabel(data.d.label)
     else:
         ax.tick_params(labelleft=False)
     if bottom:
-        ax.set_xlabel(KP_LABEL)
+        ax.set_xlabel(data.p.label)
     else:
         ax.tick_params(labelbottom=False)
 
 
+def _kp_min_line(ax: Axes, data: SweepData, i: int, **kw: Any) -> None:
+    if data.has_kp_min_line:
+        ax.axvline(float(data.p.shown(data.slice_kp_min(i))), color="black", ls=(0, (4, 2.5)),
+                   lw=1.0, **kw)
+
+
 def _draw_boundary(ax: Axes, data: SweepData, b: Boundary, **kw: Any) -> None:
     """The boundary curve clipped to (a margin around) the chart window."""
-    xr = (data.kp[-1] - data.kp[0]) / 1e3
-    yr = (data.kd[-1] - data.kd[0]) / 1e3
-    xlim = (data.kp[0] / 1e3 - 0.05 * xr, data.kp[-1] / 1e3 + 0.05 * xr)
-    ylim = (data.kd[0] / 1e3 - 0.05 * yr, data.kd[-1] / 1e3 + 0.05 * yr)
-    x, y = clip_polyline(b.kp / 1e3, b.kd / 1e3, xlim, ylim)
+    x0, x1 = data.p.shown([data.kp[0], data.kp[-1]])
+    y0, y1 = data.d.shown([data.kd[0], data.kd[-1]])
+    xr, yr = x1 - x0, y1 - y0
+    xlim = (x0 - 0.05 * xr, x1 + 0.05 * xr)
+    ylim = (y0 - 0.05 * yr, y1 + 0.05 * yr)
+    x, y = clip_polyline(data.p.shown(b.kp), data.d.shown(b.kd), xlim, ylim)
     if x.size:
         ax.plot(x, y, solid_capstyle="round", **kw)
+
+
+def _legend_columns(handles: Sequence[Any], width: float) -> int:
+    """The most legend columns whose entries fit across ``width`` inches (8 pt text)."""
+    def plain(label: str) -> str:
+        label = re.sub(r"\\(mathrm|min|max|,)", "", label)
+        return re.sub(r"[${}_\\]", "", label)
+
+    sizes = np.array([0.06 * len(plain(str(h.get_label()))) + 0.55 for h in handles])
+    for ncols in range(len(handles), 1, -1):
+        columns = np.array_split(sizes, ncols)  # as matplotlib splits the entries
+        if sum(float(c.max()) for c in columns if c.size) <= width - 0.3:
+            return ncols
+    return 1
 
 
 def _grid_shape(n: int) -> tuple[int, int]:
@@ -600,10 +780,9 @@ def gain_plane_figure(
             "use --field verdict or rerun the sweep without --verdicts-only"
         )
     nrows, ncols = _grid_shape(len(idx))
-    panel = 2.55 if len(idx) > 4 else 3.1
-    extra = 0.9 if field == "verdict" else 0.55
-    fig = _new_figure(panel * ncols + (0.9 if field == "abscissa" else 0.35),
-                      panel * nrows + extra)
+    panel = 2.55 if len(idx) > 4 else (3.1 if len(idx) > 1 else 4.4)
+    width = panel * ncols + (0.9 if field == "abscissa" else 0.35)
+    fig = _new_figure(width, panel * nrows + 0.9)
     axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey=True)
     norm = None
     if field == "abscissa":
@@ -620,53 +799,62 @@ def gain_plane_figure(
         last_in_col = row == nrows - 1 or (row + 1) * ncols + col >= len(idx)
         n = data.n_unstable[i]
         if field == "verdict":
-            _draw_cells(ax, data.kp, data.kd, _verdict_rgba(n), zorder=0)
+            _draw_cells(ax, data, _verdict_rgba(n), zorder=0)
             marg = n < 0
             if marg.any():
                 any_marginal = True
                 if marg.sum() <= MAX_MARGINAL_MARKERS:  # isolated cells: too small to see
                     jj, kk = np.nonzero(marg)
-                    ax.plot(data.kp[kk] / 1e3, data.kd[jj] / 1e3, "x", color=MARGINAL, ms=3.5,
-                            mew=1.0, zorder=4, clip_on=True)
+                    ax.plot(data.p.shown(data.kp[kk]), data.d.shown(data.kd[jj]), "x",
+                            color=MARGINAL, ms=3.5, mew=1.0, zorder=4, clip_on=True)
             b = data.boundaries.get(i)
             if b is not None:
                 _draw_boundary(ax, data, b, color="black", lw=1.0, zorder=3)
         else:
             sigma = data.spectral_abscissa[i]  # type: ignore[index]
             image = _draw_abscissa(ax, data, sigma, norm)  # type: ignore[arg-type]
-        kp_min = data.boundaries[i].kp_min if i in data.boundaries else data.Kp_min
-        ax.axvline(kp_min / 1e3, color="black", ls=(0, (4, 2.5)), lw=1.0, zorder=3)
+        _kp_min_line(ax, data, i, zorder=3)
         _gain_axes(ax, data, left=col == 0, bottom=last_in_col)
-        ax.set_title(_v_title(data.v_ratio[i]), pad=3)
-        ax.set_label(f"v_ratio={data.v_ratio[i]:.12g}")
+        extra = data.param_text(i)
+        ax.set_title(_v_title(data.v_ratio[i]) + (f",  {extra}" if extra else ""), pad=3)
+        ax.set_label(data.slice_label(i))
     if field == "verdict":
         handles = [
             Patch(facecolor=GREY, edgecolor="none", label=r"unstable ($n_\mathrm{unstable} > 0$)"),
             Patch(facecolor=STABLE, edgecolor="0.4", lw=0.6, label="stable"),
             Line2D([], [], color="black", lw=1.0, label="D-decomposition boundary"),
-            Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)), label=r"$K_p = K_{p,\min}$"),
         ]
+        if data.has_kp_min_line:
+            handles.append(Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)),
+                                  label=r"$K_p = K_{p,\min}$"))
         if any_marginal:
             handles.append(Line2D([], [], color=MARGINAL, marker="s", ls="none", ms=6,
                                   mec=MARGINAL, label=r"marginal ($n_\mathrm{unstable} = -1$)"))
-        fig.legend(handles=handles, loc="outside lower center", ncols=len(handles),
-                   handlelength=2.2, columnspacing=1.6)
+        fig.legend(handles=handles, loc="outside lower center",
+                   ncols=_legend_columns(handles, width), handlelength=2.2, columnspacing=1.6)
         fig.suptitle("Linear stability in the gain plane\n" + _parameter_line(data))
     else:
-        cb = fig.colorbar(image, ax=axes[axes_visible(axes, len(idx))], shrink=0.9,
+        cb = fig.colorbar(image, ax=axes[_axes_in_use(axes, len(idx))], shrink=0.9,
                           extend="both", aspect=40 if nrows > 2 else 25)
         cb.set_label(r"spectral abscissa $\max\,\mathrm{Re}\,s$ (1/s)")
         cb.set_ticks(_two_sided_ticks(norm.vmin, norm.vmax))  # type: ignore[union-attr]
         cb.minorticks_off()
         cb.ax.axhline(0.0, color="black", lw=1.2)
-        fig.suptitle(
-            "Spectral abscissa in the gain plane (red: unstable; black line: zero contour)\n"
-            + _parameter_line(data)
-        )
+        handles = [
+            Line2D([], [], color="black", lw=1.0, label=r"zero contour ($\max\,\mathrm{Re}\,s = 0$)"),
+        ]
+        if data.has_kp_min_line:
+            handles.append(Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)),
+                                  label=r"$K_p = K_{p,\min}$"))
+        if not np.isfinite(data.spectral_abscissa[idx]).all():  # type: ignore[index]
+            handles.append(Patch(facecolor=NO_DATA, label="no eigenvalue located"))
+        fig.legend(handles=handles, loc="outside lower center",
+                   ncols=_legend_columns(handles, width), handlelength=2.2, columnspacing=1.6)
+        fig.suptitle("Spectral abscissa in the gain plane (red: unstable)\n" + _parameter_line(data))
     return fig
 
 
-def axes_visible(axes: NDArray[Any], n: int) -> Any:
+def _axes_in_use(axes: NDArray[Any], n: int) -> Any:
     """Boolean mask of the first ``n`` axes of a grid (the ones in use)."""
     mask = np.zeros(axes.shape, dtype=bool)
     mask.flat[:n] = True
@@ -699,7 +887,7 @@ def _two_sided_ticks(lo: float, hi: float) -> Float:
 
 def _draw_abscissa(ax: Axes, data: SweepData, sigma: Float, norm: TwoSlopeNorm) -> Any:
     cmap = mpl.colormaps["RdBu_r"].with_extremes(bad=NO_DATA)
-    x, y = data.kp / 1e3, data.kd / 1e3
+    x, y = data.p.shown(data.kp), data.d.shown(data.kd)
     masked = np.ma.masked_invalid(sigma)
     if _is_uniform(x) and _is_uniform(y):
         ex, ey = _edges(x), _edges(y)
@@ -731,7 +919,8 @@ def gain_plane_overlay_figure(data: SweepData, indices: Sequence[int] | None = N
         [i for i in idx if data.v_ratio[i] > OVERLAY_SPLIT + 1e-9],
     ]
     groups = [g for g in groups if g]
-    fig = _new_figure(4.3 * len(groups) + 0.2, 4.5)
+    width = 4.3 * len(groups) + 0.2 if len(groups) > 1 else 6.0
+    fig = _new_figure(width, 4.5 if len(groups) > 1 else 5.6)
     axes = fig.subplots(1, len(groups), squeeze=False, sharey=True)[0]
     grey = mpl.colors.LinearSegmentedColormap.from_list("unstable", ["#ffffff", UNSTABLE_ALL])
     cmap = mpl.colormaps["viridis"]
@@ -743,17 +932,19 @@ def gain_plane_overlay_figure(data: SweepData, indices: Sequence[int] | None = N
         if marginal.any():
             any_marginal = True
             rgba[marginal] = 0.55 * rgba[marginal] + 0.45 * np.array(to_rgba(MARGINAL))
-        _draw_cells(ax, data.kp, data.kd, rgba, zorder=0)
+        _draw_cells(ax, data, rgba, zorder=0)
         vs = data.v_ratio[group]
         colours = _speed_colours(vs, cmap)
         for i, c in zip(group, colours, strict=True):
             b = data.boundaries.get(i)
             if b is not None:
                 _draw_boundary(ax, data, b, color=c, lw=1.1, zorder=3)
-        kp_mins = {round(data.boundaries[i].kp_min if i in data.boundaries else data.Kp_min, 6)
-                   for i in group}
-        for kpm in kp_mins:
-            ax.axvline(kpm / 1e3, color="black", ls=(0, (4, 2.5)), lw=1.0, zorder=4)
+        drawn: set[float] = set()
+        for i in group:
+            kpm = round(data.slice_kp_min(i), 6)
+            if kpm not in drawn:
+                drawn.add(kpm)
+                _kp_min_line(ax, data, i, zorder=4)
         _gain_axes(ax, data, left=k == 0, bottom=True)
         ax.set_title(rf"$v/c_\mathrm{{cr}}$ = {_v_text(vs[0])} to {_v_text(vs[-1])}"
                      if len(vs) > 1 else _v_title(vs[0]), pad=3)
@@ -761,22 +952,23 @@ def gain_plane_overlay_figure(data: SweepData, indices: Sequence[int] | None = N
         sm, norm = _speed_mappable(vs, cmap)
         cb = fig.colorbar(sm, ax=ax, location="right", pad=0.02, shrink=0.92, aspect=30)
         cb.set_label(V_LABEL)
-        if len(vs) > 1:
-            ticks = vs if len(vs) <= 11 else vs[:: math.ceil(len(vs) / 10)]
-            cb.set_ticks(ticks, labels=[_v_text(float(x)) for x in ticks])
-            cb.minorticks_off()
-            cb.ax.tick_params(labelsize=7.5)
+        ticks = vs if len(vs) <= 11 else vs[:: math.ceil(len(vs) / 10)]
+        cb.set_ticks(ticks, labels=[_v_text(float(x)) for x in ticks])
+        cb.minorticks_off()
+        cb.ax.tick_params(labelsize=7.5)
     handles = [
         Patch(facecolor=UNSTABLE_ALL, edgecolor="none",
               label="unstable at every speed of the panel"),
         Patch(facecolor=grey(0.4), edgecolor="none", label="unstable at some of them"),
         Line2D([], [], color=cmap(0.5), lw=1.1, label="boundary at each speed (colour)"),
-        Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)), label=r"$K_p = K_{p,\min}$"),
     ]
+    if data.has_kp_min_line:
+        handles.append(Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)),
+                              label=r"$K_p = K_{p,\min}$"))
     if any_marginal:
         handles.append(Patch(facecolor=MARGINAL, alpha=0.6, edgecolor="none",
                              label="marginal at some speed of the panel"))
-    fig.legend(handles=handles, loc="outside lower center", ncols=2 if len(groups) == 1 else 4,
+    fig.legend(handles=handles, loc="outside lower center", ncols=_legend_columns(handles, width),
                handlelength=2.2, columnspacing=1.4)
     fig.suptitle("Stability boundaries in the gain plane\n" + _parameter_line(data))
     return fig
@@ -992,11 +1184,11 @@ def eigenvalue_figure(data: SweepData) -> Figure:
                               label=r"further zeros of $\chi$"))
     handles.append(Line2D([], [], color="0.35", ls=(0, (1, 1.5)), label=r"$v = c_\mathrm{cr}$"))
     handles.append(Patch(facecolor="#e8e8e8", label=r"unstable ($n_\mathrm{unstable} > 0$)"))
-    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 3),
+    fig.legend(handles=handles, loc="outside lower center", ncols=_legend_columns(handles, 6.8),
                handlelength=2.2, columnspacing=1.4)
     fig.suptitle(
-        rf"Eigenvalues versus speed at $K_p$ = {_fmt_kv(float(data.kp[0]))} kV/m, "
-        rf"$K_d$ = {_fmt_kv(float(data.kd[0]))} kV s/m" + "\n" + _parameter_line(data)
+        f"Eigenvalues versus speed at {data.p.text(float(data.kp[0]))}, "
+        f"{data.d.text(float(data.kd[0]))}" + "\n" + _parameter_line(data)
     )
     return fig
 
@@ -1176,9 +1368,9 @@ def _simulation_title(sim: SimulationData) -> str:
     if v is not None:
         parts.append(rf"$v/c_\mathrm{{cr}}$ = {float(v):.3g}")
     if kp is not None:
-        parts.append(rf"$K_p$ = {_fmt_kv(float(kp))} kV/m")
+        parts.append(rf"$K_p$ = {float(kp) / 1e3:.3g} kV/m")
     if kd is not None:
-        parts.append(rf"$K_d$ = {_fmt_kv(float(kd))} kV s/m")
+        parts.append(rf"$K_d$ = {float(kd) / 1e3:.3g} kV s/m")
     if R is not None:
         parts.append(rf"$R$ = {float(R):g} $\Omega$")
     return "Nonlinear time history\n" + ",  ".join(parts)
@@ -1241,28 +1433,43 @@ def build_figure(
     if kind == "simulation":
         return simulation_figure(read_simulation(path))
     with h5py.File(path, "r") as f:
-        nv = f["stability/v_ratio"].shape[0] if "stability/v_ratio" in f else 0
-        nkp = f["stability/kp"].shape[0] if "stability/kp" in f else 0
-        nkd = f["stability/kd"].shape[0] if "stability/kd" in f else 0
-    if nkp == 1 and nkd == 1 and nv > 1:
+        outer, d_name, p_name = sweep_axes(f)
+        shape = {a: f[f"stability/{a}"].shape[0] if f"stability/{a}" in f else 0
+                 for a in (*outer, d_name, p_name)}
+    nv, n_p, n_d = shape["v_ratio"], shape[p_name], shape[d_name]
+    combos = int(np.prod([shape[a] for a in outer[1:]])) if len(outer) > 1 else 1
+    swept = ", ".join(f"{a} ({shape[a]} values)" for a in outer[1:] if shape[a] > 1)
+    if n_p == 1 and n_d == 1 and nv > 1:
         for name, value in (("--speeds", speeds), ("--layout", layout), ("--field", field)):
             if value:
                 raise UserError(
                     f"{name} applies to gain-plane sweeps; {path} is a speed sweep at one gain pair"
                 )
+        if combos > 1:
+            raise UserError(
+                f"{path}: a speed sweep over several parameter values ({swept}); the eigenvalue "
+                "chart takes one: sweep one value at a time"
+            )
         return eigenvalue_figure(read_sweep(path, eigenvalues=True))
-    if nkp < 2 or nkd < 2:
+    if n_p < 2 or n_d < 2:
         raise UserError(
-            f"{path}: nothing to chart: {nv} speed(s) x {nkp} Kp x {nkd} Kd values; "
-            "hlstab plot draws gain planes (several Kp and Kd) or speed sweeps at one gain pair"
+            f"{path}: nothing to chart: {nv} speed(s) x {n_p} {p_name} x {n_d} {d_name} values; "
+            f"hlstab plot draws gain planes (several {p_name} and {d_name}) or speed sweeps at "
+            "one gain pair"
         )
     data = read_sweep(path, boundaries=[])
-    idx = select_speeds(speeds, data.v_ratio)
+    chosen = {float(data.speeds[i]) for i in select_speeds(speeds, data.speeds)}
+    idx = [i for i, v in enumerate(data.v_ratio) if float(v) in chosen]
     data = read_sweep(path, boundaries=idx)
     layout = layout or "panels"
     if layout == "overlay":
         if field == "abscissa":
             raise UserError("--field abscissa needs --layout panels (one colour scale per chart)")
+        if combos > 1:
+            raise UserError(
+                f"--layout overlay needs one value of each swept parameter; {path} sweeps "
+                f"{swept}: use --layout panels"
+            )
         return gain_plane_overlay_figure(data, idx)
     return gain_plane_figure(data, idx, field or "verdict")
 
