@@ -47,6 +47,7 @@ __all__ = [
     "VehicleConfig",
     "load_config",
     "read_config_file",
+    "reference_table",
     "config_from_dict",
 ]
 
@@ -472,6 +473,41 @@ class Config(Section):
         from .tomlwriter import dumps
 
         return dumps(self.table())
+
+
+# --------------------------------------------------------------------------- reference
+
+
+def _format_default(value: Any) -> str:
+    if value is None:
+        return "none"
+    if isinstance(value, GridAxis):
+        tab = value.table()
+        if isinstance(tab, dict):
+            inner = ", ".join(f"{k} = {_format_default(v)}" for k, v in tab.items())
+            return "{ " + inner + " }"
+        return str(tab)
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, str):
+        return f'"{value}"'
+    return str(value)
+
+
+def reference_table() -> str:
+    """The config reference as a Markdown table (every key, SI unit, default, meaning)."""
+    rows = ["| key | unit (SI) | default | meaning |", "| --- | --- | --- | --- |"]
+    defaults = Config()
+    for section in Config.model_fields:
+        model = getattr(defaults, section)
+        for name, info in type(model).model_fields.items():
+            extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
+            unit = str(extra.get("unit", "")) or "-"
+            desc = (info.description or "").replace("|", "\\|")
+            rows.append(
+                f"| `[{section}] {name}` | {unit} | `{_format_default(getattr(model, name))}` | {desc} |"
+            )
+    return "\n".join(rows)
 
 
 # --------------------------------------------------------------------------- loading
