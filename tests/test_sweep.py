@@ -173,14 +173,19 @@ def _wait_for_parts(parts: Path, count: int, proc: subprocess.Popen, limit: floa
     raise AssertionError("no slices were saved in time")
 
 
+def _kill_midway(cfg: Path, out: Path, slices: int) -> None:
+    """Start a sweep and SIGKILL it once ``slices`` speeds have been saved."""
+    proc = subprocess.Popen([sys.executable, "-m", "hlstab", "sweep", str(cfg), "-o", str(out),
+                             "--jobs", "1", "--quiet"])
+    _wait_for_parts(out.with_name(out.name + ".parts"), slices, proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+
+
 def test_resume_after_sigkill_gives_the_uninterrupted_result(tmp_path: Path) -> None:
     cfg = write(tmp_path / "c.toml", SMALL.format(n=12, m=65))
     out = tmp_path / "r.h5"
-    proc = subprocess.Popen([sys.executable, "-m", "hlstab", "sweep", str(cfg), "-o", str(out),
-                             "--jobs", "1", "--quiet"])
-    _wait_for_parts(tmp_path / "r.h5.parts", 3, proc)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    _kill_midway(cfg, out, 3)
     assert not out.exists()
     saved = len(list((tmp_path / "r.h5.parts").glob("slice-*.npz")))
     assert 3 <= saved < 12
@@ -213,11 +218,7 @@ def test_ctrl_c_leaves_a_resumable_sweep_and_says_how(tmp_path: Path) -> None:
 def test_resume_refuses_a_different_config(tmp_path: Path) -> None:
     cfg = write(tmp_path / "c.toml", SMALL.format(n=12, m=65))
     out = tmp_path / "r.h5"
-    proc = subprocess.Popen([sys.executable, "-m", "hlstab", "sweep", str(cfg), "-o", str(out),
-                             "--jobs", "1", "--quiet"])
-    _wait_for_parts(tmp_path / "r.h5.parts", 1, proc)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    _kill_midway(cfg, out, 1)
     before = sorted(p.name for p in (tmp_path / "r.h5.parts").iterdir())
     other = write(tmp_path / "other.toml", SMALL.format(n=12, m=65) + "\n[magnet]\nR = \"6 ohm\"\n")
     res = hlstab("sweep", str(other), "-o", str(out), "--resume")
