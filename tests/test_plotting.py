@@ -69,13 +69,13 @@ def speed_sweep(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return real_sweep(path, v, "20 kV/m", "40 kV*s/m")
 
 
-def write_simulation(path: Path, collision: bool = False) -> Path:
+def write_simulation(path: Path, collision: bool = False, duration: float = 2.0) -> Path:
     """A simulation file in the issue-5 layout (kind = "simulation", /time, /gap, ...).
 
     The values are a made-up oscillation with the current clipped at zero:
     plotting must draw what the file holds, whatever produced it.
     """
-    t = np.arange(0.0, 2.0, 1e-3)
+    t = np.arange(0.0, duration, 1e-3)
     amp = 3e-3 * (1.0 - np.exp(-t / 0.4))
     gap = 0.015 + amp * np.sin(75.0 * t)
     current = np.maximum(18.4 * (1.0 + 1.5 * (amp / 3e-3) * np.sin(75.0 * t + 0.6)), 0.0)
@@ -563,6 +563,33 @@ def test_simulation_chart_without_current_intervals(tmp_path: Path, collision: b
         assert any(np.allclose(ln.get_xdata(), t[-1]) for ln in gap_ax.get_lines())
     else:
         assert "limit cycle" in texts
+
+
+def test_long_simulation_drawn_as_cycle_ranges(tmp_path: Path) -> None:
+    """Too many cycles to draw one by one: each panel shows every cycle's range."""
+    path = write_simulation(tmp_path / "long.h5", duration=8.0)  # about 95 cycles
+    with style():
+        fig = build_figure(path)
+    render(fig)
+    with h5py.File(path, "r") as f:
+        t = f["time"][()]
+        gap = f["gap"][()] * 1e3
+    rate = np.gradient(gap, t)
+    minima = np.flatnonzero((rate[:-1] < 0) & (rate[1:] >= 0)) + 1
+    assert len(minima) > 60
+    gap_ax = next(ax for ax in fig.axes if ax.get_ylabel().startswith("air gap"))
+    band = gap_ax.collections[0].get_paths()[0].vertices
+    # the band spans exactly the data's range, cycle by cycle
+    assert band[:, 1].max() == pytest.approx(gap.max())
+    assert band[:, 1].min() == pytest.approx(gap.min())
+    k = len(minima) // 2
+    a, b = minima[k], minima[k + 1]
+    mid = 0.5 * (t[a] + t[b - 1])
+    at_mid = band[np.isclose(band[:, 0], mid), 1]
+    np.testing.assert_allclose(sorted(at_mid), [gap[a:b].min(), gap[a:b].max()])
+    legends = [*fig.legends, *(leg for sub in fig.subfigs for leg in sub.legends)]
+    legend = " ".join(t.get_text() for leg in legends for t in leg.get_texts())
+    assert f"range of each of the {len(minima)} cycles" in legend
 
 
 def test_simulation_rejects_sweep_options(tmp_path: Path) -> None:

@@ -87,7 +87,14 @@ BLUE, VERMILION, GREEN, ORANGE, SKY, PURPLE = (
     "#0072b2", "#d55e00", "#009e73", "#e69f00", "#56b4e9", "#cc79a7",
 )
 CURRENT_ZERO = "#f3d9a6"
+CURRENT_ZERO_BAR = "#e3a83a"
 UNSTABLE_ALL = "#8a8a8a"
+#: with more current-zero intervals than this, the full-history panels mark them with a
+#: bar at their foot instead of shading (the zoom always shades)
+MAX_SHADED_INTERVALS = 12
+#: with more oscillation cycles than this, the full histories show each cycle's range
+#: (a band) instead of the individual cycles, which would only draw moire
+MAX_DRAWN_CYCLES = 60
 SAVE_DPI = 200
 #: Marginal cells are also marked with a cross when there are at most this many in a
 #: chart (isolated cells are smaller than a pixel; large marginal areas show as colour).
@@ -1255,13 +1262,14 @@ def _zoom_window(sim: SimulationData) -> tuple[float, float]:
 def simulation_figure(sim: SimulationData) -> Figure:
     """Time histories of gap, force, current, voltage, w0 and u, and a phase portrait.
 
-    Current-zero intervals (no magnet force: free fall) are shaded; a collision
-    is marked where the history ends.  The right column adds the phase
-    portrait (gap versus gap rate, coloured by time), a zoom on the last
-    periods of force and current, and the outcome stored in the file.
+    With more than ``MAX_DRAWN_CYCLES`` cycles the full histories show the range of
+    each cycle as a band (:func:`cycle_ranges`); the zoom shows the cycles themselves.
+    Current-zero intervals (no magnet force: free fall) are shaded (a bar at
+    the foot of each panel when there are too many to shade); a collision is
+    marked where the history ends.  The right column adds the phase portrait
+    (gap versus gap rate: the whole history, and its end in bold), a zoom on
+    the last periods of force and current, and the outcome stored in the file.
     """
-    from matplotlib.collections import LineCollection
-
     t = sim.time
     rate = sim.gap_rate if sim.gap_rate is not None else np.gradient(sim.gap, t)
     outcome = str(sim.attr("outcome", default="?"))
@@ -1283,9 +1291,16 @@ def simulation_figure(sim: SimulationData) -> Figure:
         (sim.u * 1e3, r"vehicle $u$ (mm)", ORANGE),
     ]
     axes = left.subplots(3, 2, sharex=True)
+    rug = len(off) > MAX_SHADED_INTERVALS
+    bounds = cycle_bounds(rate)
+    dense = bounds.size > MAX_DRAWN_CYCLES
     for ax, (y, label, colour) in zip(axes.flat, series, strict=True):
-        _shade_zero_current(ax, off)
-        ax.plot(t, y, color=colour, lw=0.8, zorder=2)
+        _shade_zero_current(ax, off, rug=rug)
+        if dense:  # one band per cycle: the cycles are too many to draw one by one
+            tm, lo, hi = cycle_ranges(t, y, bounds)
+            ax.fill_between(tm, lo, hi, color=colour, lw=0.6, ec=colour, zorder=2)
+        else:
+            ax.plot(t, y, color=colour, lw=0.9, zorder=2)
         ax.set_ylabel(label)
         if t_coll is not None:
             ax.axvline(float(t_coll), color=VERMILION, lw=1.0, ls=(0, (4, 2)), zorder=3)
@@ -1298,12 +1313,13 @@ def simulation_figure(sim: SimulationData) -> Figure:
     ax_ph, ax_zoom, ax_txt = right.subplots(
         3, 1, gridspec_kw=dict(height_ratios=[1.45, 0.85, 0.55])
     )
+    z0, z1 = _zoom_window(sim)
+    sel = (t >= z0) & (t <= z1)
     points = np.column_stack([sim.gap * 1e3, rate * 1e3])
-    segs = np.stack([points[:-1], points[1:]], axis=1)
-    lc = LineCollection(segs, cmap="viridis", linewidths=0.8, zorder=2)
-    lc.set_array(0.5 * (t[:-1] + t[1:]))
-    ax_ph.add_collection(lc)
-    ax_ph.autoscale_view()
+    ax_ph.plot(points[:, 0], points[:, 1], color="0.62", lw=0.35 if dense else 0.8, zorder=2,
+               label="whole history")
+    ax_ph.plot(points[sel, 0], points[sel, 1], color=BLUE, lw=1.5, zorder=3,
+               label="end of the history")
     ax_ph.plot(points[0, 0], points[0, 1], "o", color="black", ms=4, zorder=4)
     if t_coll is not None:
         ax_ph.plot(points[-1, 0], points[-1, 1], "X", color=VERMILION, ms=7, zorder=4)
@@ -1311,11 +1327,10 @@ def simulation_figure(sim: SimulationData) -> Figure:
                         clip_on=False)
     ax_ph.set_xlabel(r"air gap $\Delta$ (mm)")
     ax_ph.set_ylabel(r"gap rate $\dot\Delta$ (mm/s)")
-    cb = right.colorbar(lc, ax=ax_ph, location="top", pad=0.01, aspect=30, shrink=0.9)
-    cb.set_label("phase portrait, coloured by time $t$ (s)", labelpad=3)
+    ax_ph.set_title("phase portrait", pad=16)
+    ax_ph.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncols=2, borderaxespad=0.2,
+                 handlelength=1.6, columnspacing=1.2)
 
-    z0, z1 = _zoom_window(sim)
-    sel = (t >= z0) & (t <= z1)
     _shade_zero_current(ax_zoom, [(a, b) for a, b in off if b >= z0])
     ax_zoom.plot(t[sel], sim.force[sel] / 1e3, color=VERMILION, lw=1.1, zorder=2)
     ax_zoom.set_ylabel(r"$F$ (kN)", color=VERMILION)
@@ -1334,19 +1349,51 @@ def simulation_figure(sim: SimulationData) -> Figure:
                 transform=ax_txt.transAxes, linespacing=1.45)
     handles: list[Any] = [
         Patch(facecolor=CURRENT_ZERO, label="current at zero (no magnet force)"),
-        Line2D([], [], color="black", marker="o", ls="none", ms=4, label="start"),
     ]
+    if rug:
+        handles.append(Patch(facecolor=CURRENT_ZERO_BAR, label="the same, in the full histories"))
+    if dense:
+        handles.append(Patch(facecolor="0.55", label=f"range of each of the {bounds.size} cycles"))
+    handles.append(Line2D([], [], color="black", marker="o", ls="none", ms=4, label="start"))
     if t_coll is not None:
         handles.append(Line2D([], [], color=VERMILION, marker="X", ls=(0, (4, 2)), ms=6,
                               label="collision"))
-    left.legend(handles=handles, loc="outside lower center", ncols=len(handles))
+    left.legend(handles=handles, loc="outside lower center", ncols=_legend_columns(handles, 7.0))
     fig.suptitle(_simulation_title(sim))
     return fig
 
 
-def _shade_zero_current(ax: Axes, intervals: Sequence[tuple[float, float]]) -> None:
+def cycle_bounds(rate: Float) -> NDArray[np.intp]:
+    """Sample indices of the gap's minima (the gap rate turning from - to +): the bounds
+    of the oscillation's cycles, whatever its mean does."""
+    r = np.asarray(rate, dtype=float)
+    return np.flatnonzero((r[:-1] < 0) & (r[1:] >= 0)) + 1
+
+
+def cycle_ranges(t: Float, y: Float, bounds: NDArray[np.intp]) -> tuple[Float, Float, Float]:
+    """``(t_mid, y_min, y_max)`` of ``y`` over each cycle between consecutive ``bounds``
+    (the stretches before the first and after the last bound included)."""
+    edges = np.unique(np.concatenate([[0], bounds, [t.size]]))
+    mids, lo, hi = [], [], []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        if b - a < 1:
+            continue
+        seg = y[a:b]
+        mids.append(0.5 * (t[a] + t[b - 1]))
+        lo.append(float(np.min(seg)))
+        hi.append(float(np.max(seg)))
+    return np.asarray(mids), np.asarray(lo), np.asarray(hi)
+
+
+def _shade_zero_current(
+    ax: Axes, intervals: Sequence[tuple[float, float]], rug: bool = False
+) -> None:
+    """Shade ``intervals`` over the full height, or (``rug``) as a bar at the panel's foot."""
     for a, b in intervals:
-        ax.axvspan(a, b, color=CURRENT_ZERO, lw=0, zorder=0)
+        if rug:
+            ax.axvspan(a, b, ymin=0.0, ymax=0.045, color=CURRENT_ZERO_BAR, lw=0, zorder=4)
+        else:
+            ax.axvspan(a, b, color=CURRENT_ZERO, lw=0, zorder=0)
 
 
 def _config_value(sim: SimulationData, section: str, key: str) -> float | None:
