@@ -592,6 +592,18 @@ def test_long_simulation_drawn_as_cycle_ranges(tmp_path: Path) -> None:
     assert f"range of each of the {len(minima)} cycles" in legend
 
 
+def test_lost_vehicle_reported(tmp_path: Path) -> None:
+    path = write_simulation(tmp_path / "lost.h5")
+    with h5py.File(path, "r+") as f:
+        f.attrs["outcome"] = "grows"
+        f.attrs["stop_reason"] = "lost"
+        f.attrs["stop_time"] = 1.25
+    with style():
+        fig = build_figure(path)
+    texts = " ".join(t.get_text() for ax in fig.axes for t in ax.texts)
+    assert "outcome: grows" in texts and "vehicle lost (gap above the limit) at t = 1.25 s" in texts
+
+
 def test_simulation_rejects_sweep_options(tmp_path: Path) -> None:
     path = write_simulation(tmp_path / "sim.h5")
     with pytest.raises(UserError, match="--layout applies to gain-plane sweeps"):

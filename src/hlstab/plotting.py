@@ -1441,6 +1441,9 @@ def _simulation_summary(
         impact = sim.attr("impact_speed")
         if impact is not None and np.isfinite(float(impact)):
             lines.append(f"impact speed: {abs(float(impact)):.3g} m/s")
+    if str(sim.attr("stop_reason", default="")) == "lost":
+        stop = sim.attr("stop_time", default=float(sim.time[-1]))
+        lines.append(f"vehicle lost (gap above the limit) at t = {float(stop):.4g} s")
     if off:
         total = sum(b - a for a, b in off)
         lines.append(f"current at zero: {total:.3g} s in {len(off)} intervals")
