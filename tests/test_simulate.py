@@ -106,6 +106,13 @@ def test_published_case_settles_on_a_limit_cycle_with_free_fall(published) -> No
     settled = [(a, b) for a, b in cycles(t, gap, level) if t[a] >= 5.0]
     assert all(force[a : b + 1].min() == 0.0 for a, b in settled)
     assert len(run.trajectory.current_off) >= len(settled)
+    # the verdict does not need the whole 20 s: the cycle amplitude has settled after a few
+    for end in (5.0, 10.0):
+        early = t <= end
+        c = classify(t[early], gap[early], GAP)
+        assert c.outcome == "limit_cycle" and c.amplitude == pytest.approx(amp, rel=0.01)
+    # while the oscillation is still building up, it grows
+    assert classify(t[t <= 2.5], gap[t <= 2.5], GAP).outcome == "grows"
 
 
 def test_large_gain_collides_well_under_a_second() -> None:
@@ -326,6 +333,22 @@ def test_bad_initial_states_are_user_errors() -> None:
         run_simulation(config(current_offset=-30.0))
 
 
+def test_admissible_root_of_the_gap_cubic() -> None:
+    """The reference scheme's gap: the largest real root of D^3 - alpha D^2 + eps (np.roots)."""
+    from hlstab.simulate import _admissible_gap
+
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        alpha = rng.uniform(1e-4, 0.03)
+        eps = rng.uniform(0, 4 * alpha**3 / 27) * rng.choice([1e-9, 1e-3, 0.5, 0.999])
+        roots = np.roots([1.0, -alpha, 0.0, eps])
+        real = roots[np.abs(roots.imag) < 1e-9 * alpha].real
+        assert _admissible_gap(alpha, eps) == pytest.approx(real.max(), rel=1e-6)
+    assert math.isnan(_admissible_gap(0.01, 1.01 * 4 * 0.01**3 / 27))  # snaps shut: no root
+    assert math.isnan(_admissible_gap(-1e-4, 0.0))
+    assert _admissible_gap(0.01, 0.0) == 0.01
+
+
 # ----------------------------------------------------------------- outcome classification
 
 
@@ -342,6 +365,10 @@ def test_classify_synthetic_histories() -> None:
     assert classify(t, GAP + 1e-6 * np.exp(0.3 * t) * np.sin(w * t), GAP).outcome == "grows"
     assert classify(t, GAP + 1e-3 * np.exp(-t), GAP).outcome == "decays"  # no oscillation
     assert classify(t, GAP + 0 * t, GAP).outcome == "decays"
+    # a limit cycle whose mean is still drifting (the slow real mode) is still a limit cycle
+    drift = lc - 3e-3 * np.exp(-0.7 * t)
+    c = classify(t, drift, GAP)
+    assert c.outcome == "limit_cycle" and c.amplitude == pytest.approx(4e-3, rel=2e-3)
     col = classify(t, lc, GAP, stop="collision")
     assert col.outcome == "collision" and math.isnan(col.amplitude)
     assert classify(t, lc, GAP, stop="lost").outcome == "grows"

@@ -433,12 +433,12 @@ def simulate_fast(
 # --------------------------------------------------------------------------- reference solver
 
 
-def _admissible_gap(alpha: float, eps: float, start: float) -> float:
+def _admissible_gap(alpha: float, eps: float) -> float:
     """Largest real root of ``D^3 - alpha D^2 + eps = 0`` (``eps >= 0``), or ``nan`` if none > 0.
 
     The cubic ``f`` is convex for ``D > alpha/3`` with ``f(alpha) = eps >= 0`` and its minimum at
     ``2 alpha/3``; a positive root exists iff ``eps <= 4 alpha^3 / 27``.  Newton from
-    ``max(alpha, start)`` descends monotonically onto it.
+    the first-order root ``alpha - eps/alpha^2`` converges onto it in a few steps.
     """
     if alpha <= 0.0 or eps > 4.0 * alpha**3 / 27.0:
         return math.nan
@@ -553,7 +553,7 @@ def simulate_reference(
         collided = False
         for _ in range(50):
             iters += 1
-            D = _admissible_gap(alpha, gam * Cm * I_it * I_it, D_prev)
+            D = _admissible_gap(alpha, gam * Cm * I_it * I_it)
             if not D > 0:
                 collided = True
                 break
@@ -574,11 +574,14 @@ def simulate_reference(
                 break
             I_it = I_new
         if collided or not D > 0:
+            # contact inside the step: interpolate the gap predicted with the force of t_{n-1}
             D_lin = alpha - gam * F_prev
-            frac = D_prev / max(D_prev - D_lin, 1e-300)
-            stop, stop_time = "collision", (n - 1 + min(max(frac, 0.0), 1.0)) * h
+            frac = min(max(D_prev / max(D_prev - D_lin, 1e-300), 0.0), 1.0)
+            stop, stop_time = "collision", (n - 1 + frac) * h
             impact = (D_prev - D_lin) / h
-            z, w, D, Dp, I, F = z_prev, 0.0, 0.0, -impact, 0.0, F_prev
+            w += frac * (H - W0 * (F_prev - Mg) - w)  # w: still w_{n-1} here
+            z, D, Dp, I, F = gap + w, 0.0, -impact, I_prev, F_prev
+            U_raw = Kp * (D - gap) + Kd * Dp + Uss
             n_last = n
             break
         I = I_it
@@ -607,13 +610,10 @@ def simulate_reference(
     wall = _time.perf_counter() - wall
     t = output_step * np.arange(j)  # the same sample times as the fast solver's
     arrays = {k: a[:j] for k, a in rec.items()}
-    if stop is not None:
+    if stop is not None:  # the stop event is the last sample
         t = np.append(t, stop_time)
-        if stop == "collision":
-            w = float(arrays["w"][-1]) if j else 0.0
-            z = plant.gap + w  # gap = 0 at contact
-        for key, val in (("z", z), ("w", w), ("D", 0.0 if stop == "collision" else D),
-                         ("Dp", Dp), ("I", I), ("F", F), ("U", clip(U_raw))):
+        for key, val in (("z", z), ("w", w), ("D", D), ("Dp", Dp), ("I", I), ("F", F),
+                         ("U", clip(U_raw))):
             arrays[key] = np.append(arrays[key], val)
     if len(off_end) < len(off_start):
         off_end.append(math.nan)
@@ -659,42 +659,62 @@ def classify(time: Float, gap: Float, gap_ss: float, stop: str | None = None,
 
     * ``collision`` if the run stopped on one; ``grows`` if the vehicle was lost
       (gap above its maximum);
-    * otherwise the half peak-to-peak of the gap over the last window ``A_end``
-      is compared with that over the window before, ``A_prev`` (windows of 10 %
-      of the run, at least two cycles): ``decays`` when the motion has died out
-      (``A_end`` below ``1e-9`` of the gap or ``1e-6`` of the first window's) or
-      ``A_end < A_prev`` by more than ``settle_tolerance``, ``grows`` when it is
-      larger by more than that, and ``limit_cycle`` in between.
+    * an oscillating end (at least three cycles, i.e. upward crossings of the
+      mean gap of the last 20 % of the run, in the last ``max(20 % of the run,
+      4 periods)``): the amplitude (half the peak-to-peak) of the last cycle is
+      compared with that of the first cycle of that stretch: within
+      ``settle_tolerance`` it is a ``limit_cycle``, otherwise it ``decays`` or
+      ``grows``.  Cycle by cycle, so a drifting mean gap does not count;
+    * otherwise the half peak-to-peak of the gap over the last 10 % of the run
+      against the 10 % before: ``decays`` if smaller, ``grows`` if larger (by
+      more than ``settle_tolerance``), ``limit_cycle`` in between.
+
+    A motion that has died out (below ``1e-9`` of the gap, or ``1e-6`` of the
+    first window's) ``decays``.
     """
     t = np.asarray(time, dtype=float)
     y = np.asarray(gap, dtype=float)
     T = float(t[-1] - t[0]) if t.size > 1 else 0.0
-    # final cycle: upward crossings of the mean gap over the last 20 %
     tail = t >= t[-1] - 0.2 * T
     level = float(y[tail].mean()) if tail.any() else float(y[-1])
     s = y - level
     up = np.nonzero((s[:-1] < 0) & (s[1:] >= 0))[0]
     tc = t[up] + (t[up + 1] - t[up]) * (-s[up]) / (s[up + 1] - s[up])
+    amps: list[float] = []
+    for i0, i1 in zip(up[:-1], up[1:], strict=True):
+        amps.append(_half_range(y[i0 : i1 + 2]))
     amplitude = period = mean_gap = math.nan
-    if tc.size >= 2:
-        a, b = tc[-2], tc[-1]
-        cyc = (t >= a) & (t <= b)
-        if cyc.sum() >= 3:
-            amplitude = _half_range(y[cyc])
-            period = float(b - a)
-            mean_gap = float(np.trapezoid(y[cyc], t[cyc]) / (t[cyc][-1] - t[cyc][0]))
+    if len(amps) >= 1:
+        i0, i1 = up[-2], up[-1]
+        amplitude = amps[-1]
+        period = float(tc[-1] - tc[-2])
+        seg = slice(i0, i1 + 2)
+        mean_gap = float(np.trapezoid(y[seg], t[seg]) / (t[seg][-1] - t[seg][0]))
     if stop == "collision":  # a history cut short by the contact has no final cycle
         return Cycle("collision", math.nan, math.nan, math.nan, math.nan, math.nan)
     if stop == "lost":
         return Cycle("grows", amplitude, period, mean_gap, math.nan, math.nan)
+    first = t <= t[0] + 0.1 * T
+    A_first = _half_range(y[first])
+    if len(amps) >= 2:
+        win = max(0.2 * T, 4.0 * period)
+        starts = tc[:-1]
+        recent = np.nonzero(starts >= t[-1] - win)[0]
+        if len(recent) >= 3:
+            A_old, A_end = amps[recent[0]], amps[recent[-1]]
+            change = (A_end - A_old) / max(A_end, A_old, 1e-300)
+            if A_end <= 1e-9 * gap_ss or A_end <= 1e-6 * A_first:
+                verdict = "decays"
+            elif abs(change) <= settle_tolerance:
+                verdict = "limit_cycle"
+            else:
+                verdict = "decays" if change < 0 else "grows"
+            return Cycle(verdict, amplitude, period, mean_gap, float(change), float(win))
+    # no oscillation to speak of at the end: compare the spread of two windows
     win = 0.1 * T
-    if math.isfinite(period):
-        win = max(win, 2.0 * period)
-    win = min(win, 0.5 * T)
     end = t >= t[-1] - win
     prev = (t >= t[-1] - 2.0 * win) & ~end
-    first = t <= t[0] + win
-    A_end, A_prev, A_first = _half_range(y[end]), _half_range(y[prev]), _half_range(y[first])
+    A_end, A_prev = _half_range(y[end]), _half_range(y[prev])
     if not (A_prev > 0):
         A_prev = A_first
     change = (A_end - A_prev) / max(A_end, A_prev, 1e-300)
