@@ -215,6 +215,30 @@ def test_ctrl_c_leaves_a_resumable_sweep_and_says_how(tmp_path: Path) -> None:
     assert res.returncode == 0 and out.exists()
 
 
+def test_sigterm_shuts_the_workers_down_and_leaves_a_resumable_sweep(tmp_path: Path) -> None:
+    cfg = write(tmp_path / "c.toml", SMALL.format(n=12, m=65))
+    out = tmp_path / "r.h5"
+    proc = subprocess.Popen([sys.executable, "-m", "hlstab", "sweep", str(cfg), "-o", str(out),
+                             "--jobs", "2", "--quiet"], stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    _wait_for_parts(tmp_path / "r.h5.parts", 1, proc)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "--resume" in err and "Traceback" not in err
+    # no worker of the sweep's process group survives it
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.2)
+    else:
+        os.killpg(proc.pid, signal.SIGKILL)
+        raise AssertionError("worker processes outlived the sweep")
+    assert hlstab("sweep", str(cfg), "-o", str(out), "--resume", "--quiet").returncode == 0
+
+
 def test_resume_refuses_a_different_config(tmp_path: Path) -> None:
     cfg = write(tmp_path / "c.toml", SMALL.format(n=12, m=65))
     out = tmp_path / "r.h5"

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import json
+import signal
 import sys
 from collections.abc import Callable
 from importlib import resources
@@ -179,6 +180,9 @@ def sweep(
         fail(f"--jobs: must be a positive number of workers or -1 (all cores), got {jobs}")
     cfg, _, source = load(config)
     start = time.perf_counter()
+    # SIGTERM (kill, a batch scheduler's time limit) ends the sweep like Ctrl-C: the
+    # workers are shut down and the finished speeds stay resumable
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         path = run_sweep(cfg, output, jobs=jobs, verdicts_only=verdicts_only, resume=resume,
                          quiet=quiet, source=source, backend=backend, scheduler=scheduler)
@@ -190,6 +194,8 @@ def sweep(
             err=True,
         )
         raise typer.Exit(130) from None
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     if not quiet:
         import h5py
         import numpy as np
@@ -325,6 +331,10 @@ def plot(
 
     out = plot_file(results, output, speeds=speeds, layout=layout, field=field)
     typer.echo(f"wrote {out}")
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 def main() -> None:
