@@ -227,7 +227,7 @@ def test_info_works_for_each_model(tmp_path: Path) -> None:
 
 
 def test_dask_backend_equals_the_local_run_bit_for_bit(tmp_path: Path) -> None:
-    distributed = pytest.importorskip("distributed")
+    import distributed
     cfg = config_from_dict({"sweep": {"v_ratio": {"start": 0.2, "stop": 1.8, "num": 4},
                                       "Kp": {"start": 0, "stop": 6e4, "num": 65},
                                       "Kd": {"start": 0, "stop": 1e5, "num": 65}}})

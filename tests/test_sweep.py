@@ -119,7 +119,7 @@ def test_file_layout_units_dims_and_provenance(chart_set: Path) -> None:
 
 
 def test_xarray_opens_the_stability_group_with_coordinates(chart_set: Path) -> None:
-    xr = pytest.importorskip("xarray")
+    import xarray as xr
     ds = xr.open_dataset(chart_set, group="stability", engine="h5netcdf")
     try:
         assert ds["n_unstable"].dims == ("v_ratio", "kd", "kp")
