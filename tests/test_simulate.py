@@ -326,6 +326,20 @@ def test_other_interfaces_are_refused() -> None:
         run_simulation(cfg)
 
 
+def test_initial_offsets_are_applied_in_both_solvers() -> None:
+    model = build_model(config())
+    ss = model.steady_state(1.3)
+    for solver in ("fast", "reference"):
+        run = run_simulation(config(duration=0.05, gap_offset=2e-3, velocity_offset=0.05,
+                                    current_offset=1.5, solver=solver))
+        tr = run.trajectory
+        assert tr.gap[0] == pytest.approx(GAP + 2e-3)
+        assert tr.u[0] == pytest.approx(ss.u_ss - 2e-3) and tr.w0[0] == pytest.approx(ss.w0_ss)
+        assert tr.gap_rate[0] == pytest.approx(-0.05)  # the vehicle moves up, the beam is at rest
+        assert tr.current[0] == pytest.approx(ss.I_ss + 1.5)
+        assert tr.force[0] == pytest.approx(0.05 * (ss.I_ss + 1.5) ** 2 / (GAP + 2e-3) ** 2)
+
+
 def test_bad_initial_states_are_user_errors() -> None:
     with pytest.raises(SimulationError, match="closes the gap"):
         run_simulation(config(gap_offset=-0.02))
