@@ -375,20 +375,26 @@ class SimulationConfig(Section):
     gap_offset: SI("m") = quantity(1e-3, "m", "initial perturbation of the air gap (positive: larger gap)")
     velocity_offset: SI("m/s") = quantity(0.0, "m/s", "initial vehicle velocity (up positive)")
     current_offset: SI("A") = quantity(0.0, "A", "initial perturbation of the magnet current")
-    voltage_limit: SI("V") | None = quantity(None, "V", "power-stage limit |U| <= U_max (none: unlimited)", gt=0)
+    voltage_limit: SI("V") | None = quantity(
+        None, "V", "power-stage limit |U| <= U_max (none: unlimited)", gt=0
+    )
     solver: Literal["fast", "reference"] = Field(
         "fast", description="'fast' (rational state-space guideway) or 'reference' (exact convolution)"
     )
     time_step: SI("s") = quantity(
         2e-4, "s", "time step of the reference solver (rounded down to divide output_step)", gt=0
     )
-    rtol: float = Field(1e-8, gt=0, lt=1, description="relative tolerance of the fast solver's ODE integrator")
+    rtol: float = Field(
+        1e-8, gt=0, lt=1, description="relative tolerance of the fast solver's ODE integrator"
+    )
     atol: float = Field(
         1e-11, gt=0,
         description="absolute tolerance of the fast solver on displacements (m); velocities use "
         "100 1/s times it, the flux state b/Delta_ss times it",
     )
-    fit_tolerance: float = Field(1e-4, gt=0, lt=1, description="bound on the relative error of the rational guideway fit")
+    fit_tolerance: float = Field(
+        1e-4, gt=0, lt=1, description="bound on the relative error of the rational guideway fit"
+    )
     fit_band: SI("rad/s") | None = quantity(
         None, "rad/s",
         "upper end of the band 0..fit_band where the fit error is bounded (none: 10 x the beam's "
