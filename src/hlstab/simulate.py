@@ -42,6 +42,7 @@ and returns a :class:`SimulationResult` (``.save`` writes the HDF5 file,
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import math
 import time as _time
@@ -53,6 +54,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import UserError
+from .suspension import MagnetSuspension
 
 if TYPE_CHECKING:
     from .config import Config
@@ -113,18 +115,23 @@ class Plant:
         """``M g`` (N)."""
         return self.M * self.g
 
+    @functools.cached_property
+    def suspension(self) -> MagnetSuspension:
+        """The magnet's steady state and derived constants (one place for their formulas)."""
+        return MagnetSuspension(M=self.M, C=self.C, R=self.R, gap=self.gap, g=self.g)
+
     @property
     def b(self) -> float:
         """``b = I_ss / Delta_ss = sqrt(M g / C)``: the steady value of ``q = I/Delta`` (A/m)."""
-        return math.sqrt(self.M * self.g / self.C)
+        return self.suspension.b
 
     @property
     def I_ss(self) -> float:
-        return self.gap * self.b
+        return self.suspension.I_ss
 
     @property
     def U_ss(self) -> float:
-        return self.R * self.I_ss
+        return self.suspension.U_ss
 
     def voltage(self, gap: Any, gap_rate: Any) -> Any:
         """``U = Kp (Delta - Delta_ss) + Kd dDelta/dt + U_ss``, clipped to ``|U| <= U_max`` (V)."""
