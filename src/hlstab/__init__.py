@@ -16,4 +16,6 @@ try:
 except PackageNotFoundError:  # pragma: no cover - running from a source tree
     __version__ = "0.0.0+unknown"
 
-__all__ = ["__version__"]
+from .api import open_result  # noqa: E402  (cheap: it imports the plotting module when called)
+
+__all__ = ["__version__", "open_result"]

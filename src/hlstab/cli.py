@@ -303,7 +303,8 @@ def plot(
             metavar="panels|overlay",
             help=(
                 "Gain-plane sweeps: 'panels' (one chart per speed, default) or 'overlay' "
-                "(boundaries of many speeds on one axes, split at 1.1 c_cr)."
+                "(boundaries of many speeds on one axes, split at 1.1 c_cr). A sweep over "
+                "guideway_model: 'overlay' (default) compares the models on one axes per speed."
             ),
             show_default=False,
         ),
@@ -320,16 +321,44 @@ def plot(
             show_default=False,
         ),
     ] = None,
+    axes: Annotated[
+        str | None,
+        typer.Option(
+            "--axes",
+            metavar="X,Y",
+            help=(
+                "Sweeps: chart n_unstable over any two axes of the file, e.g. 'v_ratio,kd' or "
+                "'v_ratio,guideway_model'; fix every other axis with --at."
+            ),
+            show_default=False,
+        ),
+    ] = None,
+    at: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--at",
+            metavar="NAME=VALUE",
+            help=(
+                "Fix an axis of a sweep at its nearest grid value (SI, as in the file: "
+                "'kp=20e3', 'guideway_model=beam'); repeat for several. With --axes: every "
+                "axis not charted that has several values."
+            ),
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
     """Chart a result file; the chart follows the file's kind.
 
     Gain-plane sweep: stability charts per speed (or overlaid boundaries).
+    Sweep over guideway_model: the models compared, one axes per speed.
     Speed sweep at one gain pair: eigenvalues versus v/c_cr. Simulation: time
-    histories and a phase portrait. Plotting only reads the file.
+    histories and a phase portrait. --axes X,Y: n_unstable over any two axes.
+    Plotting only reads the file.
     """
     from .plotting import plot_file
 
-    out = plot_file(results, output, speeds=speeds, layout=layout, field=field)
+    out = plot_file(results, output, speeds=speeds, layout=layout, field=field, axes=axes,
+                    at=at)
     typer.echo(f"wrote {out}")
 
 

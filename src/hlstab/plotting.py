@@ -28,9 +28,9 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -54,12 +54,17 @@ __all__ = [
     "FIELDS",
     "SimulationData",
     "SweepData",
+    "axes_figure",
     "clip_polyline",
+    "comparison_categories",
     "default_output",
     "eigenvalue_figure",
+    "figure_for",
     "find_jumps",
     "gain_plane_figure",
     "gain_plane_overlay_figure",
+    "guideway_comparison_figure",
+    "open_result",
     "plot_file",
     "read_simulation",
     "read_sweep",
@@ -165,12 +170,27 @@ _GAIN_DISPLAY: dict[str, tuple[str, dict[str, tuple[str, float]]]] = {
     "kd": (r"$K_d$", {"V*s/m": ("kV s/m", 1e-3)}),
     "k_c": (r"$k_c$", {}),
     "c_c": (r"$c_c$", {}),
+    # the other axes a sweep may have (speed, swept parameters)
+    "v_ratio": (r"$v/c_\mathrm{cr}$", {}),
+    "EI": (r"$EI$", {}),
+    "rho": (r"$\rho$", {}),
+    "k_d": (r"$k_d$", {}),
+    "c_d": (r"$c_d$", {}),
+    "M": (r"$M$", {}),
+    "C": (r"$C$", {}),
+    "R": (r"$R$", {}),
+    "gap": (r"$\Delta_\mathrm{ss}$", {"m": ("mm", 1e3)}),
+    "m_g": (r"$m_g$", {}),
+    "k_g": (r"$k_g$", {}),
+    "c_g": (r"$c_g$", {}),
 }
 
 
 def _unit_text(unit: str) -> str:
-    """An SI unit string of the file as shown to users ("N*s/m" -> "N s/m", ohm -> Omega)."""
+    """An SI unit string of the file as shown to users ("N*s/m" -> "N s/m", ohm -> Omega,
+    "m^2" -> m with a superscript 2)."""
     text = unit.replace("*", " ").replace("ohm", r"$\Omega$")
+    text = re.sub(r"\^(-?\d+)", r"$^{\1}$", text)
     return "" if text in ("1", "") else text
 
 
@@ -192,10 +212,13 @@ class GainAxis:
         if self.units in fixed:
             return fixed[self.units]
         # other gains (contact stiffness, damping): an SI prefix for values of 1-1000
-        big = float(np.nanmax(np.abs(self.values))) if self.values.size else 0.0
-        for prefix, factor in (("G", 1e-9), ("M", 1e-6), ("k", 1e-3)):
-            if big * factor >= 1.0:
-                return prefix + _unit_text(self.units), factor
+        values = np.abs(np.asarray(self.values, dtype=float))
+        values = values[np.isfinite(values)]
+        big = float(values.max()) if values.size else 0.0
+        if self.units not in ("1", "") and not self.units.startswith("kg"):
+            for prefix, factor in (("G", 1e-9), ("M", 1e-6), ("k", 1e-3)):
+                if big * factor >= 1.0:
+                    return prefix + _unit_text(self.units), factor
         return _unit_text(self.units), 1.0
 
     @property
@@ -209,13 +232,17 @@ class GainAxis:
 
     @property
     def label(self) -> str:
-        return f"{self.symbol} ({self.unit_text})"
+        return f"{self.symbol} ({self.unit_text})" if self.unit_text else self.symbol
 
     def shown(self, values: Any) -> Any:
         return np.asarray(values, dtype=float) * self.factor
 
     def text(self, value: float) -> str:
-        return f"{self.symbol} = {value * self.factor:.3g} {self.unit_text}"
+        if not math.isfinite(value):
+            return f"{self.symbol} = " + (r"$\infty$" if value > 0 else r"$-\infty$")
+        if self.name == "v_ratio":
+            return f"{self.symbol} = {_v_text(value)}"
+        return f"{self.symbol} = {value * self.factor:.3g} {self.unit_text}".rstrip()
 
 
 @dataclass(frozen=True)
@@ -226,7 +253,12 @@ class SweepData:
     flattened into *slices* in C order, the order of ``/boundaries/<i>``:
     ``n_unstable`` has shape ``(slices, n_d, n_p)``, ``v_ratio[i]`` and
     ``params[i]`` (``{name: value}``) say what slice ``i`` is.  ``p`` (columns,
-    ``Kp``) and ``d`` (rows, ``Kd``) are the gain axes.
+    ``Kp``) and ``d`` (rows, ``Kd``) are the gain axes.  ``outer_axes`` and
+    ``outer_coords`` keep the grid of the outer axes (a string coordinate such
+    as ``guideway_model`` is an object array of ``str``), so that :meth:`grid`
+    gives any per-point array back with the file's dimensions.
+
+    :meth:`plot` draws the chart ``hlstab plot`` would (see :func:`figure_for`).
     """
 
     path: Path
@@ -238,12 +270,101 @@ class SweepData:
     R: float
     Kp_min: float
     interface: str = "ems"
-    params: tuple[dict[str, float], ...] = ()
+    params: tuple[dict[str, float | str], ...] = ()
     param_units: dict[str, str] = field(default_factory=dict)
     kp_min: Float | None = None  #: per slice
     spectral_abscissa: Float | None = None
     eigenvalues: NDArray[np.complex128] | None = None
     boundaries: dict[int, Boundary] = field(default_factory=dict)
+    outer_axes: tuple[str, ...] = ("v_ratio",)
+    outer_coords: dict[str, NDArray[Any]] = field(default_factory=dict)
+
+    def plot(
+        self,
+        speeds: Sequence[float | str] | float | str | None = None,
+        layout: str | None = None,
+        field: str | None = None,
+        axes: str | Sequence[str] | None = None,
+        at: Mapping[str, float | str] | Sequence[str] | None = None,
+    ) -> Figure:
+        """The chart of this sweep, as ``hlstab plot`` draws it, with the same options
+        (``speeds``, ``layout``, ``field``, ``axes``, ``at``: see :func:`figure_for`)."""
+        with style():
+            return figure_for(self, speeds=speeds, layout=layout, field=field, axes=axes, at=at)
+
+    # ------------------------------------------------------------------ the file's grid
+
+    @property
+    def dims(self) -> tuple[str, ...]:
+        """Every dimension of the file's per-point arrays (outer axes, then row and column)."""
+        return (*self.outer_axes, self.d.name, self.p.name)
+
+    def coord(self, name: str) -> NDArray[Any]:
+        """The coordinate values of dimension ``name`` (SI; ``str`` for a text coordinate)."""
+        if name == self.p.name:
+            return self.p.values
+        if name == self.d.name:
+            return self.d.values
+        if name in self.outer_coords:
+            return self.outer_coords[name]
+        if name == "v_ratio":
+            return self.speeds
+        raise KeyError(name)
+
+    def units_of(self, name: str) -> str:
+        if name == self.p.name:
+            return self.p.units
+        if name == self.d.name:
+            return self.d.units
+        return self.param_units.get(name, "1")
+
+    @property
+    def outer_shape(self) -> tuple[int, ...]:
+        return tuple(self.coord(a).size for a in self.outer_axes)
+
+    def grid(self, per_slice: NDArray[Any]) -> NDArray[Any]:
+        """``per_slice`` (slices first, as ``n_unstable``) with the outer axes unflattened:
+        the dimensions :attr:`dims` (then any trailing ones)."""
+        return per_slice.reshape(self.outer_shape + per_slice.shape[1:])
+
+    def slice_index(self, **index: int) -> int:
+        """The flat slice number of the outer-axis indices ``index`` (missing ones: 0)."""
+        unknown = set(index) - set(self.outer_axes)
+        if unknown:
+            raise KeyError(", ".join(sorted(unknown)))
+        at = tuple(index.get(a, 0) for a in self.outer_axes)
+        return int(np.ravel_multi_index(at, self.outer_shape))
+
+    @property
+    def models(self) -> list[str]:
+        """The guideway models of a ``guideway_model`` axis ([] without one)."""
+        if "guideway_model" not in self.outer_coords:
+            return []
+        return [str(m) for m in self.outer_coords["guideway_model"]]
+
+    def take(self, keep: Mapping[str, Sequence[int]]) -> SweepData:
+        """The sweep restricted to the outer-axis indices ``keep`` (``{axis: [indices]}``;
+        axes not named are kept whole), with the slices renumbered."""
+        flat = np.arange(self.v_ratio.size).reshape(self.outer_shape)
+        sel = tuple(np.asarray(keep.get(a, range(flat.shape[k])), dtype=int)
+                    for k, a in enumerate(self.outer_axes))
+        old = flat[np.ix_(*sel)].ravel() if sel else flat.ravel()
+
+        def pick(a: NDArray[Any] | None) -> Any:
+            return None if a is None else a[old]
+
+        return replace(
+            self,
+            v_ratio=self.v_ratio[old],
+            n_unstable=self.n_unstable[old],
+            params=tuple(self.params[i] for i in old) if self.params else (),
+            kp_min=pick(self.kp_min),
+            spectral_abscissa=pick(self.spectral_abscissa),
+            eigenvalues=pick(self.eigenvalues),
+            boundaries={k: self.boundaries[int(i)] for k, i in enumerate(old)
+                        if int(i) in self.boundaries},
+            outer_coords={a: self.coord(a)[s] for a, s in zip(self.outer_axes, sel, strict=True)},
+        )
 
     @property
     def kp(self) -> Float:
@@ -290,6 +411,9 @@ class SweepData:
             return ""
         parts = []
         for name, value in self.params[i].items():
+            if isinstance(value, str):
+                parts.append(f"{value} guideway" if name == "guideway_model" else f"{name} = {value}")
+                continue
             sym = f"${name}$" if len(name) <= 3 else name
             unit = _unit_text(self.param_units.get(name, ""))
             parts.append(f"{sym} = {value:.4g}" + (f" {unit}" if unit else ""))
@@ -297,7 +421,8 @@ class SweepData:
 
     def slice_label(self, i: int) -> str:
         """The label of slice ``i``'s axes (``v_ratio=0.5``; the parameters appended)."""
-        extra = "".join(f",{k}={v:.12g}" for k, v in (self.params[i] if self.params else {}).items())
+        extra = "".join(f",{k}={v}" if isinstance(v, str) else f",{k}={v:.12g}"
+                        for k, v in (self.params[i] if self.params else {}).items())
         return f"v_ratio={self.v_ratio[i]:.12g}{extra}"
 
 
@@ -342,6 +467,22 @@ def _read(f: h5py.File, name: str, dims: Sequence[str], path: Path) -> NDArray[A
     return np.asarray(data)
 
 
+def _coordinate(values: NDArray[Any], name: str, path: Path) -> NDArray[Any]:
+    """A coordinate of the file: float64, or (string coordinates such as
+    ``guideway_model``) an object array of ``str``."""
+    if values.dtype.kind in "OSU":
+        return np.array([v.decode() if isinstance(v, bytes) else str(v) for v in values.ravel()],
+                        dtype=object)
+    try:
+        return values.astype(float)
+    except (TypeError, ValueError):
+        raise UserError(f"{path}: /stability/{name} is neither numeric nor text") from None
+
+
+def _scalar(value: Any) -> float | str:
+    return value if isinstance(value, str) else float(value)
+
+
 def sweep_axes(f: h5py.File) -> tuple[list[str], str, str]:
     """``(outer axes, gain row axis, gain column axis)`` of an open sweep file."""
     axes = [a.strip() for a in _text_attr(f, "axes", "v_ratio,kd,kp").split(",") if a.strip()]
@@ -352,12 +493,13 @@ def sweep_axes(f: h5py.File) -> tuple[list[str], str, str]:
 
 def read_sweep(
     path: str | Path,
-    eigenvalues: bool = False,
+    eigenvalues: bool | None = None,
     boundaries: Sequence[int] | None = None,
 ) -> SweepData:
     """Read a sweep file (``kind = "sweep"``).
 
-    ``eigenvalues`` also loads the eigenvalue array (large for gain planes);
+    ``eigenvalues`` also loads the eigenvalue array (large for gain planes;
+    ``None``: only for a speed sweep at one gain pair, which charts them);
     ``boundaries`` lists the slices whose D-decomposition curves to load
     (``None``: all).  Raises :class:`UserError` for anything that is not a
     complete sweep file.
@@ -368,11 +510,14 @@ def read_sweep(
         raise UserError(f"{path}: a {kind} file, not a sweep")
     with h5py.File(path, "r") as f:
         outer, d_name, p_name = sweep_axes(f)
-        coords: dict[str, Float] = {}
+        coords: dict[str, NDArray[Any]] = {}
         units: dict[str, str] = {}
         for name in (*outer, d_name, p_name):
-            coords[name] = _read(f, f"stability/{name}", [name], path).astype(float)
+            coords[name] = _coordinate(_read(f, f"stability/{name}", [name], path), name, path)
             units[name] = _text_attr(f[f"stability/{name}"], "units", "")
+        for name in (d_name, p_name, "v_ratio"):
+            if coords[name].dtype == object:
+                raise UserError(f"{path}: /stability/{name} must be numeric")
         outer_shape = tuple(coords[a].size for a in outer)
         n_slices = int(np.prod(outer_shape))
         nd, np_ = coords[d_name].size, coords[p_name].size
@@ -389,12 +534,14 @@ def read_sweep(
         idx = np.unravel_index(np.arange(n_slices), outer_shape) if outer_shape else ()
         v = coords["v_ratio"][idx[0]] if outer else np.empty(0)
         params = tuple(
-            {a: float(coords[a][idx[k][i]]) for k, a in enumerate(outer) if k > 0}
+            {a: _scalar(coords[a][idx[k][i]]) for k, a in enumerate(outer) if k > 0}
             for i in range(n_slices)
         ) if len(outer) > 1 else ()
         absc = None
         if "stability/spectral_abscissa" in f:
             absc = sliced("spectral_abscissa").astype(float)
+        if eigenvalues is None:
+            eigenvalues = nd == 1 and np_ == 1 and coords["v_ratio"].size > 1
         ev = None
         if eigenvalues and "stability/eigenvalues" in f:
             ev = sliced("eigenvalues", ["mode"]).astype(np.complex128)
@@ -428,6 +575,8 @@ def read_sweep(
             interface=_text_attr(f, "interface", "ems"),
             params=params,
             param_units={a: units[a] for a in outer[1:]},
+            outer_axes=tuple(outer),
+            outer_coords={a: coords[a] for a in outer},
             kp_min=kp_min,
             spectral_abscissa=absc,
             eigenvalues=ev,
@@ -450,6 +599,18 @@ class SimulationData:
     gap_rate: Float | None = None
     current_off: Float | None = None  #: (n, 2) [start, end] of current-zero intervals (s)
     attrs: dict[str, Any] = field(default_factory=dict)
+
+    def plot(self, **options: Any) -> Figure:
+        """The time histories and phase portrait, as ``hlstab plot`` draws them.  The
+        sweep options (``speeds``, ``layout``, ``field``, ``axes``, ``at``) do not
+        apply: giving one raises :class:`UserError`."""
+        unknown = set(options) - {"speeds", "layout", "field", "axes", "at"}
+        if unknown:
+            raise TypeError(f"plot() got unexpected keyword arguments {', '.join(sorted(unknown))}")
+        _check_options("simulation", *(options.get(k) for k in
+                                       ("speeds", "layout", "field", "axes", "at")))
+        with style():
+            return simulation_figure(self)
 
     def attr(self, *names: str, default: Any = None) -> Any:
         """The first of ``names`` present among the root attributes."""
@@ -488,6 +649,19 @@ def read_simulation(path: str | Path) -> SimulationData:
         for key, value in f.attrs.items():
             attrs[key] = value.decode() if isinstance(value, bytes) else value
     return SimulationData(path=path, gap_rate=rate, current_off=off, attrs=attrs, **arrays)
+
+
+def open_result(path: str | Path) -> SweepData | SimulationData:
+    """The hlstab result file at ``path``: a :class:`SweepData` or a
+    :class:`SimulationData`, each with a ``.plot(**options)`` method returning a
+    :class:`~matplotlib.figure.Figure` (the options of ``hlstab plot``)."""
+    path = Path(path)
+    kind = read_kind(path)
+    if kind == "simulation":
+        return read_simulation(path)
+    if kind == "sweep":
+        return read_sweep(path)
+    raise UserError(f"{path}: a {kind} file; hlstab can chart sweeps and simulations")
 
 
 # =========================================================================== helpers
@@ -999,6 +1173,536 @@ def _speed_mappable(vs: Float, cmap: Any) -> tuple[Any, Any]:
     return mpl.cm.ScalarMappable(norm=norm, cmap=lc), norm
 
 
+# =========================================================================== guideway comparison
+
+#: Fills of the guideway comparison: the verdicts of every model at a cell, seen from the
+#: reference model (the beam): what the simpler models miss stands out in vermilion.
+COMPARE_STABLE = "#ffffff"
+COMPARE_UNSTABLE_ALL = GREY
+COMPARE_REF_ONLY = "#e1662a"  #: unstable on the beam, stable on every simpler model
+COMPARE_REF_SOME = "#f6c6a6"  #: unstable on the beam and on some simpler models
+COMPARE_OTHERS_ONLY = "#c4dcef"  #: stable on the beam, unstable on a simpler model
+COMPARE_MARGINAL = MARGINAL
+#: category codes of :func:`comparison_categories`
+(CAT_STABLE, CAT_UNSTABLE_ALL, CAT_REF_ONLY, CAT_REF_SOME, CAT_OTHERS_ONLY,
+ CAT_MARGINAL) = range(6)
+COMPARE_FILLS = (COMPARE_STABLE, COMPARE_UNSTABLE_ALL, COMPARE_REF_ONLY, COMPARE_REF_SOME,
+                 COMPARE_OTHERS_ONLY, COMPARE_MARGINAL)
+#: boundary colours of the models (the reference, the beam, in black)
+MODEL_COLOURS = {"beam": "black", "lumped": BLUE, "rigid": GREEN}
+_EXTRA_MODEL_COLOURS = (PURPLE, SKY, ORANGE)
+MODEL_NAMES = {"beam": "beam", "lumped": "lumped (1 DOF)", "rigid": "rigid"}
+
+
+def reference_model(models: Sequence[str]) -> int:
+    """Index of the reference model of a comparison: the beam if swept, else the first."""
+    return list(models).index("beam") if "beam" in models else 0
+
+
+def comparison_categories(n: NDArray[np.int8], ref: int = 0) -> NDArray[np.int8]:
+    """Per cell, how the models' verdicts relate to the reference model's.
+
+    ``n`` has shape ``(models, ...)`` (the file's ``n_unstable``); the result has
+    ``n.shape[1:]`` and holds :data:`CAT_STABLE` (stable on every model),
+    :data:`CAT_UNSTABLE_ALL`, :data:`CAT_REF_ONLY` (unstable on the reference
+    only: every other model misses the instability), :data:`CAT_REF_SOME`
+    (unstable on the reference and some, not all, others),
+    :data:`CAT_OTHERS_ONLY` (stable on the reference, unstable on another) or
+    :data:`CAT_MARGINAL` (marginal on some model).
+    """
+    n = np.asarray(n)
+    unstable = n > 0
+    ref_u = unstable[ref]
+    others = np.delete(unstable, ref, axis=0)
+    any_o, all_o = others.any(axis=0), others.all(axis=0)
+    out = np.full(n.shape[1:], CAT_STABLE, dtype=np.int8)
+    out[ref_u & all_o] = CAT_UNSTABLE_ALL
+    out[ref_u & ~any_o] = CAT_REF_ONLY
+    out[ref_u & any_o & ~all_o] = CAT_REF_SOME
+    out[~ref_u & any_o] = CAT_OTHERS_ONLY
+    out[(n < 0).any(axis=0)] = CAT_MARGINAL
+    return out
+
+
+def _model_colour(models: Sequence[str], k: int) -> Any:
+    name = models[k]
+    if name in MODEL_COLOURS:
+        return MODEL_COLOURS[name]
+    extra = [m for m in models if m not in MODEL_COLOURS]
+    return _EXTRA_MODEL_COLOURS[extra.index(name) % len(_EXTRA_MODEL_COLOURS)]
+
+
+def _model_name(name: str) -> str:
+    return MODEL_NAMES.get(name, name)
+
+
+def _joined(names: Sequence[str]) -> str:
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+
+
+def _comparison_labels(models: Sequence[str], ref: int,
+                       subsets: dict[int, set[tuple[str, ...]]]) -> dict[int, str]:
+    """Legend text of each category; ``subsets[cat]`` holds the sets of non-reference
+    models that are unstable in the cells of that category (to name them when unique)."""
+    r = models[ref]
+    the = "the beam" if r == "beam" else f"the {r} model"
+    others = [m for k, m in enumerate(models) if k != ref]
+    labels = {
+        CAT_STABLE: "stable on every model",
+        CAT_UNSTABLE_ALL: "unstable on every model",
+        CAT_REF_ONLY: f"unstable on {the} only: missed by {_joined(others)}",
+        CAT_REF_SOME: f"unstable on {the} and some simpler models",
+        CAT_OTHERS_ONLY: f"stable on {the}, unstable on a simpler model",
+        CAT_MARGINAL: r"marginal on some model ($n_\mathrm{unstable} = -1$)",
+    }
+    if len(subsets.get(CAT_REF_SOME, ())) == 1:
+        (u,) = subsets[CAT_REF_SOME]
+        missed = [m for m in others if m not in u]
+        labels[CAT_REF_SOME] = f"unstable on {the} and {_joined(list(u))}, missed by {_joined(missed)}"
+    if len(subsets.get(CAT_OTHERS_ONLY, ())) == 1:
+        (u,) = subsets[CAT_OTHERS_ONLY]
+        labels[CAT_OTHERS_ONLY] = f"stable on {the}, unstable on {_joined(list(u))}"
+    return labels
+
+
+def guideway_comparison_figure(data: SweepData, speeds: Sequence[int] | None = None) -> Figure:
+    """The guideway models of a ``guideway_model`` sweep axis compared, one axes per speed.
+
+    Each axes overlays the D-decomposition boundaries of the models (the beam in
+    black, the lumped model blue, the rigid one green) over a categorical map of
+    :func:`comparison_categories`: white where every model is stable, grey where
+    every model is unstable, vermilion where only the beam is unstable (the
+    wave-induced instability the simpler models miss), pale vermilion where the
+    beam and some simpler models are, pale blue where the beam is stable and a
+    simpler model is not; ``Kp = Kp_min`` dashed.  The right of each title gives
+    the share of the chart unstable on the beam only.  ``speeds`` are indices
+    into :attr:`SweepData.speeds` (default: all).  Every outer axis other than
+    the speed and the model must have one value (:meth:`SweepData.take`).
+    Axes are labelled ``compare:v_ratio=<value>``.
+    """
+    models = data.models
+    if len(models) < 2:
+        raise UserError(f"{data.path}: the comparison chart needs a guideway_model axis with "
+                        "two or more models")
+    if not data.is_gain_plane:
+        raise UserError(f"{data.path}: not a gain-plane sweep (needs several Kp and Kd values)")
+    multi = [a for a in data.outer_axes if a not in ("v_ratio", "guideway_model")
+             and data.coord(a).size > 1]
+    if multi:
+        raise UserError(f"{data.path}: the comparison chart takes one value of {', '.join(multi)}; "
+                        f"fix it with --at {multi[0]}=VALUE")
+    grid = data.coord("v_ratio")
+    chosen = list(range(grid.size)) if speeds is None else list(speeds)
+    ref = reference_model(models)
+    order = [ref] + [k for k in range(len(models)) if k != ref]
+    n_all = data.grid(data.n_unstable)  # (v_ratio, guideway_model, [1, ...], kd, kp)
+    n_all = n_all.reshape(n_all.shape[:2] + n_all.shape[-2:]) if n_all.ndim > 4 else n_all
+    cats = {iv: comparison_categories(n_all[iv], ref) for iv in chosen}
+    subsets: dict[int, set[tuple[str, ...]]] = {CAT_REF_SOME: set(), CAT_OTHERS_ONLY: set()}
+    for iv in chosen:
+        unstable = n_all[iv] > 0
+        for cat in subsets:
+            mask = cats[iv] == cat
+            if mask.any():
+                others = [k for k in order[1:]]
+                pattern = unstable[others][:, mask]
+                for col in np.unique(pattern, axis=1).T:
+                    subsets[cat].add(tuple(models[k] for k, u in zip(others, col, strict=True) if u))
+    labels = _comparison_labels(models, ref, subsets)
+    present = set().union(*(set(np.unique(c).tolist()) for c in cats.values()))
+
+    npan = len(chosen)
+    ncols = min(npan, 3)
+    nrows = math.ceil(npan / ncols)
+    panel = 4.4 if npan > 1 else 5.0
+    width = panel * ncols + 0.3 if npan > 1 else 7.0
+    fig = _new_figure(width, (panel - 0.3) * nrows + 1.7)
+    axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey=True)
+    palette = np.array([to_rgba(c) for c in COMPARE_FILLS])
+    the = "beam" if models[ref] == "beam" else models[ref]
+    for k, ax in enumerate(axes.flat):
+        if k >= npan:
+            ax.set_visible(False)
+            continue
+        iv = chosen[k]
+        row, col = divmod(k, ncols)
+        last_in_col = row == nrows - 1 or (row + 1) * ncols + col >= npan
+        c = cats[iv]
+        _draw_cells(ax, data, palette[c], zorder=0)
+        marg = c == CAT_MARGINAL
+        if 0 < marg.sum() <= MAX_MARGINAL_MARKERS:
+            jj, kk = np.nonzero(marg)
+            ax.plot(data.p.shown(data.kp[kk]), data.d.shown(data.kd[jj]), "x",
+                    color=MARGINAL, ms=3.5, mew=1.0, zorder=4, clip_on=True)
+        drawn: set[float] = set()
+        for m in reversed(order):  # the reference last, on top
+            i = data.slice_index(v_ratio=iv, guideway_model=m)
+            b = data.boundaries.get(i)
+            if b is not None:
+                _draw_boundary(ax, data, b, color=_model_colour(models, m),
+                               lw=1.6 if m == ref else 1.4, zorder=3 + (m == ref))
+            kpm = round(data.slice_kp_min(i), 6)
+            if kpm not in drawn:
+                drawn.add(kpm)
+                _kp_min_line(ax, data, i, zorder=5)
+        _gain_axes(ax, data, left=col == 0, bottom=last_in_col)
+        ax.set_title(_v_title(float(grid[iv])), loc="left", pad=3)
+        share = float(np.mean(c == CAT_REF_ONLY))
+        ax.set_title(f"unstable on the {the} only: {100 * share:.1f} % of the chart", loc="right",
+                     pad=3, fontsize=8.0, color="#a0410f" if share > 0 else "0.3")
+        ax.set_label(f"compare:v_ratio={float(grid[iv]):.12g}")
+
+    fills = [CAT_STABLE, CAT_UNSTABLE_ALL, CAT_REF_ONLY] + [
+        cat for cat in (CAT_REF_SOME, CAT_OTHERS_ONLY, CAT_MARGINAL) if cat in present]
+    region_handles = [
+        Patch(facecolor=COMPARE_FILLS[cat], edgecolor="0.4" if cat == CAT_STABLE else "none",
+              lw=0.6, label=labels[cat]) for cat in fills]
+    line_handles: list[Any] = [
+        Line2D([], [], color=_model_colour(models, m), lw=1.6 if m == ref else 1.4,
+               label=f"boundary, {_model_name(models[m])}") for m in order]
+    if data.has_kp_min_line:
+        line_handles.append(Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)),
+                                   label=r"$K_p = K_{p,\min}$"))
+    # one legend below the axes: the regions in the left column, the lines in the right
+    rows = max(len(region_handles), len(line_handles))
+
+    def blank() -> Line2D:
+        return Line2D([], [], ls="none", label=" ")
+
+    handles = (region_handles + [blank() for _ in range(rows - len(region_handles))]
+               + line_handles + [blank() for _ in range(rows - len(line_handles))])
+    fig.legend(handles=handles, loc="outside lower center", ncols=2, handlelength=2.2,
+               columnspacing=2.5)
+    names = ", ".join(_model_name(models[m]) for m in order)
+    fig.suptitle(f"Guideway models compared: {names}\n" + _parameter_line(data))
+    return fig
+
+
+# =========================================================================== any two axes
+
+
+#: how ``--axes`` / ``--at`` may also spell the gains (the config's names)
+_AXIS_ALIASES = {"Kp": "kp", "Kd": "kd"}
+_CATEGORY_LABELS = {"guideway_model": "guideway model"}
+#: a chart axis with at most this many grid values has its ticks at the values
+MAX_LABELLED_VALUES = 8
+
+
+def parse_at(at: Mapping[str, float | str] | Sequence[str] | str | None) -> dict[str, float | str]:
+    """``--at`` values as ``{name: value}``: from a mapping, or from ``"name=value"`` items."""
+    if at is None:
+        return {}
+    if isinstance(at, Mapping):
+        return {_AXIS_ALIASES.get(str(k), str(k)): v for k, v in at.items()}
+    items = [at] if isinstance(at, str) else list(at)
+    out: dict[str, float | str] = {}
+    for item in items:
+        name, sep, value = str(item).partition("=")
+        name, value = name.strip(), value.strip()
+        if not sep or not name or not value:
+            raise UserError(f"--at: {item!r} is not NAME=VALUE (e.g. --at kp=20e3)")
+        name = _AXIS_ALIASES.get(name, name)
+        if name in out:
+            raise UserError(f"--at: {name} is fixed twice")
+        out[name] = value
+    return out
+
+
+def parse_axes(axes: str | Sequence[str], data: SweepData) -> tuple[str, str]:
+    """``(x, y)`` dimension names of ``--axes X,Y``, checked against the file."""
+    parts = [p.strip() for p in axes.split(",")] if isinstance(axes, str) else [
+        str(p).strip() for p in axes]
+    if len(parts) != 2 or not all(parts):
+        raise UserError(f"--axes: give two axes of the file as X,Y (e.g. v_ratio,kd), got "
+                        f"{','.join(parts)!r}")
+    x, y = (_AXIS_ALIASES.get(p, p) for p in parts)
+    for name in (x, y):
+        if name not in data.dims:
+            raise UserError(f"--axes: {name!r} is not an axis of {data.path}; its axes are "
+                            f"{', '.join(data.dims)}")
+    if x == y:
+        raise UserError(f"--axes: give two different axes, got {x} twice")
+    for name in (x, y):
+        if data.coord(name).size < 2:
+            raise UserError(f"--axes: {name} has one value in {data.path} "
+                            f"({_value_text(data, name, data.coord(name)[0])}); chart an axis "
+                            "with several values")
+    return x, y
+
+
+def _value_text(data: SweepData, name: str, value: Any) -> str:
+    """``value`` of dimension ``name`` as shown in titles (display units)."""
+    if isinstance(value, str):
+        return f"{value} guideway" if name == "guideway_model" else f"{name} = {value}"
+    return _dim_axis(data, name).text(float(value))
+
+
+def _dim_axis(data: SweepData, name: str) -> GainAxis:
+    return GainAxis(name, np.asarray(data.coord(name), dtype=float), data.units_of(name))
+
+
+def _grid_text(data: SweepData, name: str) -> str:
+    values = data.coord(name)
+    if values.dtype == object:
+        return ", ".join(str(v) for v in values)
+    unit = data.units_of(name)
+    unit = "" if unit in ("1", "") else f" {unit}"
+    if values.size <= 6:
+        return ", ".join(f"{v:.6g}" for v in values) + unit
+    return f"{values.size} values from {values[0]:.6g} to {values[-1]:.6g}{unit}"
+
+
+def nearest_index(data: SweepData, name: str, value: float | str) -> int:
+    """Index of the grid value of ``name`` nearest to ``value`` (SI, as in the file, or a
+    quantity with units such as ``"20 kV/m"``; a model name for a text axis)."""
+    values = data.coord(name)
+    if values.dtype == object:
+        text = str(value).strip()
+        hits = [k for k, v in enumerate(values) if str(v) == text]
+        if not hits:
+            raise UserError(f"--at: {name}={text!r} is not in {data.path} "
+                            f"(it has {_grid_text(data, name)})")
+        return hits[0]
+    unit = data.units_of(name)
+    if isinstance(value, str):
+        try:
+            number = float(value)
+        except ValueError:
+            from .units import UnitError, to_si
+
+            try:
+                number = to_si(value, unit if unit not in ("", "1") else "dimensionless")
+            except UnitError as exc:
+                raise UserError(f"--at: {name}: {exc}") from None
+    else:
+        number = float(value)
+    if not math.isfinite(number):
+        raise UserError(f"--at: {name}={value!r} is not a finite number")
+    v = np.asarray(values, dtype=float)
+    k = int(np.argmin(np.abs(v - number)))
+    if v.size == 1:
+        ok = abs(number - v[0]) <= 1e-6 * max(abs(v[0]), abs(number)) + 1e-12
+    else:
+        lo = v[0] - 0.5 * abs(v[1] - v[0])
+        hi = v[-1] + 0.5 * abs(v[-1] - v[-2])
+        ok = min(lo, hi) <= number <= max(lo, hi)
+    if not ok:
+        raise UserError(f"--at: {name}={value} is outside the file's grid "
+                        f"({_grid_text(data, name)}; values in SI, as in the file)")
+    return k
+
+
+def resolve_at(data: SweepData, at: Mapping[str, float | str],
+               chart: Sequence[str] = ()) -> dict[str, int]:
+    """``{dimension: grid index}`` of the ``--at`` values (not the chart's own axes)."""
+    out: dict[str, int] = {}
+    for name, value in at.items():
+        if name not in data.dims:
+            raise UserError(f"--at: {name!r} is not an axis of {data.path}; its axes are "
+                            f"{', '.join(data.dims)}")
+        if name in chart:
+            raise UserError(f"--at: {name} is an axis of the chart; fix only the other axes")
+        out[name] = nearest_index(data, name, value)
+    return out
+
+
+def _is_log_uniform(c: Float) -> bool:
+    c = np.asarray(c, dtype=float)
+    if c.size < 3 or np.any(c <= 0) or not np.all(np.isfinite(c)):
+        return False
+    return _is_uniform(np.log(c)) and c[-1] / c[0] > 20.0
+
+
+def _log_edges(c: Float) -> Float:
+    return np.exp(_edges(np.log(np.asarray(c, dtype=float))))
+
+
+@dataclass(frozen=True)
+class _ChartAxis:
+    """A dimension of the file as an axis of :func:`axes_figure`, in display units."""
+
+    centres: Float  #: a text axis: positions 0, 1, ...
+    edges: Float
+    scale: str
+    label: str
+    uniform: bool
+    factor: float  #: display value = SI value x factor
+    categories: tuple[str, ...] = ()  #: tick labels of an axis of equal cells, one per value
+
+
+def _chart_axis(data: SweepData, name: str) -> _ChartAxis:
+    """A text coordinate, or a numeric one with at most :data:`MAX_LABELLED_VALUES`
+    values (a list such as ``v_ratio = [0.5, 1.3]``), gives equal cells labelled
+    with the values; a finer grid a numeric axis (log-scaled if log-spaced)."""
+    values = data.coord(name)
+    pos = np.arange(values.size, dtype=float)
+    cells = np.arange(values.size + 1) - 0.5
+    if values.dtype == object:
+        return _ChartAxis(pos, cells, "linear", _CATEGORY_LABELS.get(name, name), True, 1.0,
+                          tuple(_model_name(str(v)) for v in values))
+    ax = _dim_axis(data, name)
+    if values.size <= MAX_LABELLED_VALUES:
+        return _ChartAxis(pos, cells, "linear", ax.label, True, ax.factor,
+                          tuple(f"{v:.4g}" for v in ax.shown(values)))
+    if _is_log_uniform(values):  # a log axis: the SI unit itself, decades as ticks
+        unit = _unit_text(ax.units)
+        shown = np.asarray(values, dtype=float)
+        return _ChartAxis(shown, _log_edges(shown), "log",
+                          f"{ax.symbol} ({unit})" if unit else ax.symbol, False, 1.0)
+    shown = ax.shown(values)
+    return _ChartAxis(shown, _edges(shown), "linear", ax.label, _is_uniform(shown), ax.factor)
+
+
+def axes_figure(data: SweepData, x: str, y: str, at: Mapping[str, int] | None = None,
+                field: str = "verdict") -> Figure:
+    """``n_unstable`` (or the spectral abscissa) over any two dimensions ``x``, ``y`` of
+    the file, every other dimension fixed at the grid index ``at[name]``.
+
+    Grey where unstable, white where stable, marginal cells in orange (marked with
+    a cross when few); ``v = c_cr`` dotted when the speed is an axis; on the gain
+    plane itself the file's boundary and ``Kp = Kp_min``.  Text axes (the guideway
+    model) are categorical; a log-spaced axis is drawn on a log scale.  The axes is
+    labelled ``axes=<x>,<y>``.
+    """
+    if field not in FIELDS:
+        raise UserError(f"--field: {field!r} is not one of {', '.join(FIELDS)}")
+    at = dict(at or {})
+    index: list[Any] = []
+    for name in data.dims:
+        if name in (x, y):
+            index.append(slice(None))
+        elif name in at:
+            index.append(at[name])
+        elif data.coord(name).size == 1:
+            index.append(0)
+            at[name] = 0
+        else:
+            raise UserError(f"--axes {x},{y}: fix {name} ({_grid_text(data, name)}) with "
+                            f"--at {name}=VALUE")
+    if field == "abscissa":
+        if data.spectral_abscissa is None:
+            raise UserError(f"{data.path}: no spectral abscissa in this file (a verdicts-only "
+                            "sweep); use --field verdict or rerun the sweep without "
+                            "--verdicts-only")
+        values = data.grid(data.spectral_abscissa)[tuple(index)]
+    else:
+        values = data.grid(data.n_unstable)[tuple(index)]
+    dims_left = [d for d in data.dims if d in (x, y)]
+    if dims_left != [y, x]:
+        values = values.T  # rows: y, columns: x
+    cx_, cy_ = _chart_axis(data, x), _chart_axis(data, y)
+    xc, xe, xscale, xlabel, xuni = cx_.centres, cx_.edges, cx_.scale, cx_.label, cx_.uniform
+    yc, ye, yscale, ylabel, yuni = cy_.centres, cy_.edges, cy_.scale, cy_.label, cy_.uniform
+
+    fig = _new_figure(6.0, 5.4)
+    ax = fig.add_subplot()
+    image = None
+    norm = None
+    if field == "verdict":
+        rgba = _verdict_rgba(values)
+        if xuni and yuni:
+            ax.imshow(rgba, origin="lower", extent=(xe[0], xe[-1], ye[0], ye[-1]), aspect="auto",
+                      interpolation="nearest", zorder=0)
+        else:
+            ax.pcolormesh(xe, ye, rgba, shading="flat", rasterized=True, zorder=0)
+    else:
+        norm = _abscissa_norm(values)
+        cmap = mpl.colormaps["RdBu_r"].with_extremes(bad=NO_DATA)
+        masked = np.ma.masked_invalid(values)
+        if xuni and yuni:
+            image = ax.imshow(masked, origin="lower", extent=(xe[0], xe[-1], ye[0], ye[-1]),
+                              aspect="auto", cmap=cmap, norm=norm, interpolation="nearest",
+                              zorder=0)
+        else:
+            image = ax.pcolormesh(xe, ye, masked, cmap=cmap, norm=norm, shading="flat",
+                                  rasterized=True, zorder=0)
+    ax.set_xscale(xscale)
+    ax.set_yscale(yscale)
+    ax.set_xlim(xe[0], xe[-1])
+    ax.set_ylim(ye[0], ye[-1])
+    for spec, axis in ((cx_, ax.xaxis), (cy_, ax.yaxis)):
+        if spec.categories:
+            axis.set_ticks(spec.centres, labels=list(spec.categories))
+            axis.set_minor_locator(mpl.ticker.NullLocator())
+            axis.set_tick_params(which="both", length=0)
+            for k in range(1, spec.centres.size):  # the values as separate columns (rows)
+                (ax.axvline if axis is ax.xaxis else ax.axhline)(k - 0.5, color="white", lw=2.5,
+                                                                  zorder=2)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+
+    handles: list[Any] = []
+    if field == "verdict":
+        handles += [
+            Patch(facecolor=GREY, edgecolor="none", label=r"unstable ($n_\mathrm{unstable} > 0$)"),
+            Patch(facecolor=STABLE, edgecolor="0.4", lw=0.6, label="stable"),
+        ]
+        marg = values < 0
+        if marg.any():
+            handles.append(Line2D([], [], color=MARGINAL, marker="s", ls="none", ms=6,
+                                  mec=MARGINAL, label=r"marginal ($n_\mathrm{unstable} = -1$)"))
+            if marg.sum() <= MAX_MARGINAL_MARKERS:
+                jj, kk = np.nonzero(marg)
+                ax.plot(xc[kk], yc[jj], "x", color=MARGINAL, ms=3.5, mew=1.0, zorder=4)
+    for name, spec, line in ((x, cx_, ax.axvline), (y, cy_, ax.axhline)):
+        if (name == "v_ratio" and not spec.categories
+                and data.coord(name)[0] <= 1.0 <= data.coord(name)[-1]):
+            line(1.0, color="0.25", ls=(0, (1, 1.5)), lw=1.0, zorder=3)
+            if not any(h.get_label() == r"$v = c_\mathrm{cr}$" for h in handles):
+                handles.append(Line2D([], [], color="0.25", ls=(0, (1, 1.5)),
+                                      label=r"$v = c_\mathrm{cr}$"))
+    if {x, y} == {data.p.name, data.d.name} and not (cx_.categories or cy_.categories):
+        i = data.slice_index(**{a: at[a] for a in data.outer_axes})
+        b = data.boundaries.get(i)
+        swap = x == data.d.name
+        if b is not None and field == "verdict":
+            bx, by = (b.kd, b.kp) if swap else (b.kp, b.kd)
+            xr, yr = xe[-1] - xe[0], ye[-1] - ye[0]
+            cx, cy = clip_polyline(bx * cx_.factor, by * cy_.factor,
+                                   (xe[0] - 0.05 * xr, xe[-1] + 0.05 * xr),
+                                   (ye[0] - 0.05 * yr, ye[-1] + 0.05 * yr))
+            ax.plot(cx, cy, color="black", lw=1.0, zorder=3)
+            handles.append(Line2D([], [], color="black", lw=1.0, label="D-decomposition boundary"))
+        if data.has_kp_min_line:
+            kpm = data.slice_kp_min(i) * (cy_.factor if swap else cx_.factor)
+            (ax.axhline if swap else ax.axvline)(kpm, color="black", ls=(0, (4, 2.5)), lw=1.0,
+                                                 zorder=3)
+            handles.append(Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)),
+                                  label=r"$K_p = K_{p,\min}$"))
+    if field == "abscissa":
+        cb = fig.colorbar(image, ax=ax, shrink=0.92, extend="both", aspect=30)
+        cb.set_label(r"spectral abscissa $\max\,\mathrm{Re}\,s$ (1/s)")
+        cb.set_ticks(_two_sided_ticks(norm.vmin, norm.vmax))  # type: ignore[union-attr]
+        cb.minorticks_off()
+        finite = np.isfinite(values)
+        if finite.any() and np.nanmin(values) < 0 < np.nanmax(values):
+            ax.contour(xc, yc, np.where(finite, values, np.nan), levels=[0.0], colors="black",
+                       linewidths=1.0, zorder=3)
+            handles.insert(0, Line2D([], [], color="black", lw=1.0,
+                                     label=r"zero contour ($\max\,\mathrm{Re}\,s = 0$)"))
+        if not finite.all():
+            handles.append(Patch(facecolor=NO_DATA, label="no eigenvalue located"))
+    if handles:
+        fig.legend(handles=handles, loc="outside lower center",
+                   ncols=_legend_columns(handles, 6.0), handlelength=2.2, columnspacing=1.4)
+    ax.set_label(f"axes={x},{y}")
+    order = [*data.outer_axes, data.p.name, data.d.name]
+    fixed = [_value_text(data, d, data.coord(d)[at[d]]) for d in order if d not in (x, y)]
+    what = "Linear stability" if field == "verdict" else "Spectral abscissa (red: unstable)"
+    lines = [f"{what} over {_axis_symbol(data, x)} and {_axis_symbol(data, y)}"]
+    if fixed:
+        lines.append("at " + ",  ".join(fixed))
+    lines.append(_parameter_line(data))
+    fig.suptitle("\n".join(line for line in lines if line))
+    return fig
+
+
+def _axis_symbol(data: SweepData, name: str) -> str:
+    if data.coord(name).dtype == object:
+        return _CATEGORY_LABELS.get(name, name)
+    return _dim_axis(data, name).symbol
+
+
 # =========================================================================== eigenvalues
 
 
@@ -1459,85 +2163,178 @@ def default_output(path: str | Path) -> Path:
     return Path(path).with_suffix(".png")
 
 
-def _check_options(kind: str, speeds: Any, layout: str | None, field: str | None) -> None:
+def _check_options(kind: str, speeds: Any, layout: str | None, field: str | None,
+                   axes: Any = None, at: Any = None) -> None:
     if layout is not None and layout not in LAYOUTS:
         raise UserError(f"--layout: {layout!r} is not one of {', '.join(LAYOUTS)}")
     if field is not None and field not in FIELDS:
         raise UserError(f"--field: {field!r} is not one of {', '.join(FIELDS)}")
     if kind == "simulation":
-        for name, value in (("--speeds", speeds), ("--layout", layout), ("--field", field)):
+        for name, value in (("--speeds", speeds), ("--layout", layout), ("--field", field),
+                            ("--axes", axes), ("--at", at)):
             if value:
-                raise UserError(f"{name} applies to gain-plane sweeps, not to a simulation file")
+                what = "sweeps" if name in ("--axes", "--at") else "gain-plane sweeps"
+                raise UserError(f"{name} applies to {what}, not to a simulation file")
 
 
-def build_figure(
-    path: str | Path,
-    speeds: Sequence[float | str] | None = None,
+def _speed_list(speeds: Sequence[float | str] | float | str | None) -> list[float | str] | None:
+    if speeds is None:
+        return None
+    if isinstance(speeds, str | int | float):
+        return [speeds]
+    return list(speeds)
+
+
+def _multi_valued(data: SweepData, names: Sequence[str]) -> list[str]:
+    return [a for a in names if data.coord(a).size > 1]
+
+
+def figure_for(
+    data: SweepData,
+    speeds: Sequence[float | str] | float | str | None = None,
     layout: str | None = None,
     field: str | None = None,
+    axes: str | Sequence[str] | None = None,
+    at: Mapping[str, float | str] | Sequence[str] | None = None,
 ) -> Figure:
-    """The default chart of the result file at ``path`` (see :func:`plot_file`)."""
-    path = Path(path)
-    kind = read_kind(path)
-    _check_options(kind, speeds, layout, field)
-    if kind == "simulation":
-        return simulation_figure(read_simulation(path))
-    with h5py.File(path, "r") as f:
-        outer, d_name, p_name = sweep_axes(f)
-        shape = {a: f[f"stability/{a}"].shape[0] if f"stability/{a}" in f else 0
-                 for a in (*outer, d_name, p_name)}
-    nv, n_p, n_d = shape["v_ratio"], shape[p_name], shape[d_name]
-    combos = int(np.prod([shape[a] for a in outer[1:]])) if len(outer) > 1 else 1
-    swept = ", ".join(f"{a} ({shape[a]} values)" for a in outer[1:] if shape[a] > 1)
+    """The chart of a sweep for the options of ``hlstab plot``.
+
+    * ``axes="X,Y"``: :func:`axes_figure`, ``n_unstable`` over any two
+      dimensions, the others fixed by ``at`` (``{name: value}`` or
+      ``["name=value", ...]``; SI values as in the file, nearest grid value).
+    * otherwise ``at`` selects one value of any outer axis (the speed, a
+      swept parameter, the guideway model) and the file's kind decides:
+      a sweep with a ``guideway_model`` axis: the guideway comparison
+      (:func:`guideway_comparison_figure`, default speeds: those above
+      ``c_cr``, else all; ``layout="panels"`` gives one chart per model);
+      a gain plane: one chart per speed (``layout="panels"``, ``field``
+      verdict or abscissa) or the overlay (``layout="overlay"``); a speed sweep
+      at one gain pair: eigenvalues versus speed; any other sweep with exactly
+      two axes of several values: the map over those two.
+    """
+    if layout is not None and layout not in LAYOUTS:
+        raise UserError(f"--layout: {layout!r} is not one of {', '.join(LAYOUTS)}")
+    if field is not None and field not in FIELDS:
+        raise UserError(f"--field: {field!r} is not one of {', '.join(FIELDS)}")
+    speeds = _speed_list(speeds)
+    fixed = parse_at(at)
+    path = data.path
+    if axes is not None and axes != "":
+        if speeds:
+            raise UserError("--speeds does not apply with --axes; fix the speed with "
+                            "--at v_ratio=VALUE")
+        if layout:
+            raise UserError("--layout does not apply with --axes (the chart has one axes)")
+        x, y = parse_axes(axes, data)
+        return axes_figure(data, x, y, resolve_at(data, fixed, (x, y)), field or "verdict")
+    if fixed:
+        idx = resolve_at(data, fixed)
+        gains = [a for a in idx if a in (data.p.name, data.d.name)]
+        if gains:
+            raise UserError(f"--at {gains[0]}: this chart shows every {gains[0]}; to fix a gain, "
+                            "choose the chart's axes with --axes X,Y")
+        if "v_ratio" in idx and speeds:
+            raise UserError("--speeds and --at v_ratio both choose speeds; give one of them")
+        data = data.take({a: [k] for a, k in idx.items()})
+    nv, n_p, n_d = data.speeds.size, data.kp.size, data.kd.size
+    params = [a for a in data.outer_axes[1:]]
+    multi = _multi_valued(data, params)
     if n_p == 1 and n_d == 1 and nv > 1:
         for name, value in (("--speeds", speeds), ("--layout", layout), ("--field", field)):
             if value:
                 raise UserError(
                     f"{name} applies to gain-plane sweeps; {path} is a speed sweep at one gain pair"
                 )
-        if combos > 1:
+        if len(multi) == 1:  # the verdicts over speed and that parameter
+            return axes_figure(data, "v_ratio", multi[0])
+        if multi:
+            swept = ", ".join(f"{a} ({data.coord(a).size} values)" for a in multi)
             raise UserError(
                 f"{path}: a speed sweep over several parameter values ({swept}); the eigenvalue "
-                "chart takes one: sweep one value at a time"
+                f"chart takes one: fix them with --at {multi[0]}=VALUE, or chart the verdicts "
+                f"with --axes v_ratio,{multi[0]} --at ..."
             )
-        return eigenvalue_figure(read_sweep(path, eigenvalues=True))
+        return eigenvalue_figure(data)
     if n_p < 2 or n_d < 2:
+        several = _multi_valued(data, data.dims)
+        if len(several) == 2 and not speeds and not layout:
+            x, y = several if several[0] == "v_ratio" else several[::-1]
+            return axes_figure(data, x, y, field=field or "verdict")
         raise UserError(
-            f"{path}: nothing to chart: {nv} speed(s) x {n_p} {p_name} x {n_d} {d_name} values; "
-            f"hlstab plot draws gain planes (several {p_name} and {d_name}) or speed sweeps at "
-            "one gain pair"
+            f"{path}: nothing to chart by default: {nv} speed(s) x {n_p} {data.p.name} x {n_d} "
+            f"{data.d.name} values; chart two axes of the file with --axes X,Y (its axes are "
+            f"{', '.join(data.dims)})"
         )
-    data = read_sweep(path, boundaries=[])
-    chosen = {float(data.speeds[i]) for i in select_speeds(speeds, data.speeds)}
-    idx = [i for i, v in enumerate(data.v_ratio) if float(v) in chosen]
-    data = read_sweep(path, boundaries=idx)
-    layout = layout or "panels"
-    if layout == "overlay":
+    if len(data.models) > 1 and layout != "panels":
+        if field == "abscissa":
+            raise UserError("--field abscissa: the guideway comparison shows verdicts; use "
+                            "--layout panels for one abscissa chart per model")
+        others = [a for a in multi if a != "guideway_model"]
+        if others:
+            raise UserError(
+                f"the guideway comparison takes one value of each other swept parameter; {path} "
+                f"sweeps {', '.join(others)} ({_grid_text(data, others[0])}): fix it with --at "
+                f"{others[0]}=VALUE, or use --layout panels"
+            )
+        grid = data.speeds
+        if speeds:
+            chosen = select_speeds(speeds, grid)
+        else:
+            fast = [k for k, v in enumerate(grid) if v > 1.0 + 1e-9]
+            chosen = fast or list(range(grid.size))
+        return guideway_comparison_figure(data, chosen)
+    chosen_v = {float(data.speeds[i]) for i in select_speeds(speeds, data.speeds)}
+    idx_slices = [i for i, v in enumerate(data.v_ratio) if float(v) in chosen_v]
+    if (layout or "panels") == "overlay":
         if field == "abscissa":
             raise UserError("--field abscissa needs --layout panels (one colour scale per chart)")
-        if combos > 1:
+        if multi:
+            swept = ", ".join(f"{a} ({data.coord(a).size} values)" for a in multi)
             raise UserError(
                 f"--layout overlay needs one value of each swept parameter; {path} sweeps "
-                f"{swept}: use --layout panels"
+                f"{swept}: fix them with --at {multi[0]}=VALUE, or use --layout panels"
             )
-        return gain_plane_overlay_figure(data, idx)
-    return gain_plane_figure(data, idx, field or "verdict")
+        return gain_plane_overlay_figure(data, idx_slices)
+    return gain_plane_figure(data, idx_slices, field or "verdict")
+
+
+def build_figure(
+    path: str | Path,
+    speeds: Sequence[float | str] | float | str | None = None,
+    layout: str | None = None,
+    field: str | None = None,
+    axes: str | Sequence[str] | None = None,
+    at: Mapping[str, float | str] | Sequence[str] | None = None,
+) -> Figure:
+    """The chart of the result file at ``path`` for the options of ``hlstab plot``
+    (see :func:`figure_for`; a simulation takes no options)."""
+    path = Path(path)
+    kind = read_kind(path)
+    _check_options(kind, speeds, layout, field, axes, at)
+    if kind == "simulation":
+        return simulation_figure(read_simulation(path))
+    return figure_for(read_sweep(path), speeds=speeds, layout=layout, field=field, axes=axes,
+                      at=at)
 
 
 def plot_file(
     path: str | Path,
     out: str | Path | None = None,
-    speeds: Sequence[float | str] | None = None,
+    speeds: Sequence[float | str] | float | str | None = None,
     layout: str | None = None,
     field: str | None = None,
+    axes: str | Sequence[str] | None = None,
+    at: Mapping[str, float | str] | Sequence[str] | None = None,
 ) -> Path:
     """Chart the hlstab result file ``path`` into ``out`` (.png, .pdf or .svg).
 
     The file's kind decides the chart: a gain-plane sweep gives one stability
     chart per speed (``layout="panels"``, the default; ``field="verdict"`` or
     ``"abscissa"``) or the boundaries of many speeds overlaid
-    (``layout="overlay"``); a speed sweep at one gain pair gives eigenvalues
-    versus speed; a simulation gives time histories and a phase portrait.
+    (``layout="overlay"``); a sweep over ``guideway_model`` compares the models;
+    a speed sweep at one gain pair gives eigenvalues versus speed; a simulation
+    gives time histories and a phase portrait.  ``axes="X,Y"`` charts
+    ``n_unstable`` over any two axes of a sweep, the others fixed by ``at``.
     ``speeds`` selects speeds of a gain-plane sweep by ``v/c_cr`` (see
     :func:`select_speeds`).  ``out`` defaults to ``path`` with suffix ``.png``.
     The output is written atomically.  Returns the output path.
@@ -1551,7 +2348,7 @@ def plot_file(
     if out.exists() and path.exists() and out.resolve() == path.resolve():
         raise UserError(f"{out}: the output would overwrite the result file")
     with style():
-        fig = build_figure(path, speeds=speeds, layout=layout, field=field)
+        fig = build_figure(path, speeds=speeds, layout=layout, field=field, axes=axes, at=at)
         metadata: dict[str, Any] = {"Creator": f"hlstab {__version__}"}
         if fmt == "png":
             metadata = {"Software": f"hlstab {__version__} (matplotlib {mpl.__version__})"}
