@@ -20,7 +20,7 @@ import json
 import os
 import shutil
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -414,7 +414,6 @@ def run_sweep(
     resume: bool = False,
     quiet: bool = True,
     source: str = "<config>",
-    progress: Callable[[int, int], None] | None = None,
     backend: str = "loky",
     scheduler: str | None = None,
 ) -> Path:
@@ -432,12 +431,12 @@ def run_sweep(
     with contextlib.ExitStack() as stack:
         if backend == "dask":
             jobs = stack.enter_context(dask_client(scheduler))
-        return _run(config, Path(path), jobs, verdicts_only, resume, quiet, source, progress, backend)
+        return _run(config, Path(path), jobs, verdicts_only, resume, quiet, source, backend)
 
 
 def _run(
     config: Config, path: Path, jobs: int, verdicts_only: bool, resume: bool, quiet: bool,
-    source: str, progress: Callable[[int, int], None] | None, backend: str,
+    source: str, backend: str,
 ) -> Path:
     path = check_output_path(Path(path))
     c_d_grid = config.sweep.c_d.values if config.sweep.c_d is not None else ()
@@ -458,8 +457,6 @@ def _run(
         for i, arrays in _execute(config, plan.chunks(jobs, todo), jobs, verdicts_only, backend):
             store.save(i, arrays)
             bar.update(1)
-            if progress is not None:
-                progress(plan.n_slices - len(todo), plan.n_slices)
     finally:
         bar.close()
     with atomic_output(path) as tmp:
