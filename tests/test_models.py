@@ -97,6 +97,7 @@ def test_beam_misses_nothing_the_simple_models_see_but_they_miss_the_wave_instab
         v = f["grid/v_ratio"][...]
         kp, kd = f["grid/kp"][...], f["grid/kd"][...]
         assert f["stability/n_unstable"].attrs["dims"] == "v_ratio,guideway_model,kd,kp"
+        assert f.attrs["guideway_model"] == "beam,lumped,rigid"  # provenance names every model
     beam, lumped, rigid = (n[:, models.index(m)] for m in ("beam", "lumped", "rigid"))
     hi = int(np.argmin(abs(v - 1.3)))
     i20, i20d = np.argmin(abs(kp - 2e4)), np.argmin(abs(kd - 2e4))

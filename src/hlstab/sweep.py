@@ -316,7 +316,9 @@ def _write_file(path: Path, config: Config, plan: SweepPlan, store: PartsStore,
         f.attrs["Kp_min"] = first.kp_min
         f.attrs["verdicts_only"] = bool(verdicts_only)
         f.attrs["v_ratio_count"] = plan.outer[0].values.size
-        f.attrs["guideway_model"] = config.guideway.model
+        # the model of every slice: the swept list when guideway_model is an axis
+        models = config.sweep.guideway_model or (config.guideway.model,)
+        f.attrs["guideway_model"] = ",".join(models)
         f.attrs["interface"] = config.suspension.kind
         f.attrs["axes"] = ",".join(dims3)
         st = f.create_group("stability")
