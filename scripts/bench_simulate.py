@@ -15,8 +15,6 @@ Usage: python scripts/bench_simulate.py [--repeat 3] [--duration 10]
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -25,26 +23,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-import scipy
 
-from hlstab import __version__
 from hlstab.config import config_from_dict
+from hlstab.results import machine_description
 from hlstab.simulate import run_simulation
-
-
-def machine() -> str:
-    cpu = platform.processor() or ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    threads = os.environ.get("OPENBLAS_NUM_THREADS", "unset")
-    return (f"{cpu}; {os.cpu_count()} cores; load average {os.getloadavg()[0]:.2f}; Python "
-            f"{platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
-            f"hlstab {__version__}; OPENBLAS_NUM_THREADS={threads}")
 
 
 def case(duration: float, **sim: object) -> dict:
@@ -58,7 +40,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--duration", type=float, default=10.0, help="simulated time (s)")
     args = ap.parse_args()
-    print(f"machine: {machine()}")
+    print(f"machine: {machine_description()}")
     print(f"case: v = 1.3 c_cr, Kp = 20 kV/m, Kd = 20 kV s/m, 1 mm offset, {args.duration:g} s")
 
     cfg = config_from_dict(case(args.duration))

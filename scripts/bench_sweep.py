@@ -13,8 +13,6 @@ Usage: python scripts/bench_sweep.py [--jobs 2] [--skip-full]
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import resource
 import subprocess
 import sys
@@ -23,26 +21,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-import scipy
 from scipy.optimize import fsolve
 
-from hlstab import __version__
 from hlstab.config import Config
 from hlstab.model import build_model
+from hlstab.results import machine_description
 from hlstab.stability import GainPlane, count_gain_plane
-
-
-def machine() -> str:
-    cpu = platform.processor() or ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return (f"{cpu}; {os.cpu_count()} cores; Python {platform.python_version()}, numpy "
-            f"{np.__version__}, scipy {scipy.__version__}, hlstab {__version__}")
 
 
 def timed_sweep(args: list[str]) -> tuple[float, float]:
@@ -83,7 +67,7 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--skip-full", action="store_true", help="only the fsolve comparison")
     args = ap.parse_args()
-    print(f"machine: {machine()}")
+    print(f"machine: {machine_description()}")
     if not args.skip_full:
         wall, peak = timed_sweep(["--jobs", str(args.jobs)])
         print(f"published chart set, verdicts + eigenvalues ({args.jobs} jobs): {wall:.1f} s wall, "

@@ -8,27 +8,20 @@ from pathlib import Path
 import h5py
 import matplotlib
 import pytest
-from typer.testing import CliRunner
 
 matplotlib.use("Agg")
 
-from hlstab.cli import app  # noqa: E402
-from hlstab.config import config_from_dict  # noqa: E402
+from clihelp import cli_invoke, cli_user_error  # noqa: E402
 
-runner = CliRunner()
+from hlstab.config import config_from_dict  # noqa: E402
 
 
 def invoke(*args: str | Path) -> tuple[int, str, str]:
-    res = runner.invoke(app, ["plot", *map(str, args)])
-    return res.exit_code, res.stdout, res.stderr
+    return cli_invoke("plot", *args)
 
 
 def assert_user_error(args: tuple[str | Path, ...], *words: str) -> None:
-    code, out, err = invoke(*args)
-    assert code == 2, (code, out, err)
-    assert err.startswith("hlstab: error: ") and err.count("\n") == 1, err
-    for word in words:
-        assert word in err, (word, err)
+    cli_user_error("plot", args, *words)
 
 
 @pytest.fixture(scope="module")

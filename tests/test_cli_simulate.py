@@ -9,26 +9,19 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from typer.testing import CliRunner
+from clihelp import cli_invoke, cli_user_error  # noqa: E402
 
-from hlstab.cli import app
 from hlstab.config import load_config
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
-runner = CliRunner()
 
 
 def invoke(*args: str | Path) -> tuple[int, str, str]:
-    res = runner.invoke(app, ["simulate", *map(str, args)])
-    return res.exit_code, res.stdout, res.stderr
+    return cli_invoke("simulate", *args)
 
 
 def assert_user_error(args: tuple[str | Path, ...], *words: str) -> None:
-    code, out, err = invoke(*args)
-    assert code == 2, (code, out, err)
-    assert err.startswith("hlstab: error: ") and err.count("\n") == 1, err
-    for word in words:
-        assert word in err, (word, err)
+    cli_user_error("simulate", args, *words)
 
 
 def write(tmp_path: Path, text: str, name: str = "case.toml") -> Path:

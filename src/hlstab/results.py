@@ -29,6 +29,7 @@ __all__ = [
     "KINDS",
     "atomic_output",
     "check_output_path",
+    "machine_description",
     "provenance",
     "read_kind",
     "write_dataset",
@@ -52,6 +53,24 @@ def library_versions() -> dict[str, str]:
         "joblib_version": joblib.__version__,
         "platform": platform.platform(),
     }
+
+
+def machine_description() -> str:
+    """One line naming the processor, cores, load and library versions (for benchmarks)."""
+    cpu = platform.processor() or "unknown processor"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import scipy
+
+    threads = os.environ.get("OPENBLAS_NUM_THREADS", "unset")
+    return (f"{cpu}; {os.cpu_count()} cores; load average {os.getloadavg()[0]:.2f}; Python "
+            f"{platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
+            f"hlstab {__version__}; OPENBLAS_NUM_THREADS={threads}")
 
 
 def provenance(config: Config, kind: str) -> dict[str, str]:
