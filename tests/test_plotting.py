@@ -4,7 +4,6 @@ reads the file only (it never recomputes physics)."""
 
 from __future__ import annotations
 
-import io
 import shutil
 import subprocess
 import sys
@@ -18,7 +17,8 @@ import pytest
 
 matplotlib.use("Agg")
 
-from matplotlib.image import AxesImage, imread  # noqa: E402
+from matplotlib.image import AxesImage  # noqa: E402
+from pixelhelp import distance_to_polyline, render, to_pixels  # noqa: E402
 
 from hlstab import plotting  # noqa: E402
 from hlstab.config import config_from_dict  # noqa: E402
@@ -105,39 +105,10 @@ def write_simulation(path: Path, collision: bool = False, duration: float = 2.0)
 # --------------------------------------------------------------------------- rendering helpers
 
 
-def render(fig: matplotlib.figure.Figure) -> np.ndarray:
-    """Save ``fig`` as PNG at its own dpi and read the pixels back (rows top to bottom)."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=fig.dpi)
-    buf.seek(0)
-    return imread(buf)[..., :3]
-
-
 def axes_by_label(fig: matplotlib.figure.Figure, v: float) -> matplotlib.axes.Axes:
     hits = [ax for ax in fig.axes if ax.get_label() == f"v_ratio={v:.12g}"]
     assert len(hits) == 1, [ax.get_label() for ax in fig.axes]
     return hits[0]
-
-
-def to_pixels(ax: matplotlib.axes.Axes, x: np.ndarray, y: np.ndarray, height: int) -> np.ndarray:
-    """Data coordinates -> (column, row) of the rendered image."""
-    disp = ax.transData.transform(np.column_stack([x, y]))
-    return np.column_stack([disp[:, 0], height - disp[:, 1]])
-
-
-def distance_to_polyline(p: np.ndarray, line: np.ndarray) -> np.ndarray:
-    """Distance of points ``p`` (n, 2) to the polyline ``line`` (m, 2; NaN rows split it)."""
-    a, b = line[:-1], line[1:]
-    ok = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
-    a, b = a[ok], b[ok]
-    if len(a) == 0:
-        return np.full(len(p), np.inf)
-    ab = b - a
-    t = np.einsum("mk,nmk->nm", ab, p[:, None, :] - a[None]) / np.maximum(
-        np.einsum("mk,mk->m", ab, ab), 1e-300)
-    t = np.clip(t, 0.0, 1.0)
-    closest = a[None] + t[..., None] * ab[None]
-    return np.min(np.linalg.norm(p[:, None, :] - closest, axis=-1), axis=1)
 
 
 def deep_cells(n: np.ndarray, unstable: bool) -> list[tuple[int, int]]:

@@ -8,7 +8,6 @@ verdicts the file stores.
 
 from __future__ import annotations
 
-import io
 import subprocess
 import sys
 import textwrap
@@ -18,20 +17,17 @@ import h5py
 import matplotlib
 import numpy as np
 import pytest
-from typer.testing import CliRunner
 
 matplotlib.use("Agg")
 
+from clihelp import cli_invoke, cli_user_error  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.image import imread  # noqa: E402
+from pixelhelp import distance_to_polyline, render, to_pixels  # noqa: E402
 
 import hlstab  # noqa: E402
 from hlstab import plotting  # noqa: E402
-from hlstab.cli import app  # noqa: E402
 from hlstab.errors import UserError  # noqa: E402
 from hlstab.plotting import build_figure, style  # noqa: E402
-
-runner = CliRunner()
 
 COMPARE_TOML = """\
 [sweep]
@@ -51,9 +47,8 @@ c_c = 0
 """
 
 
-def hlstab_cli(*args: str | Path) -> tuple[int, str, str]:
-    res = runner.invoke(app, [str(a) for a in args])
-    return res.exit_code, res.stdout, res.stderr
+def hlstab_cli(command: str, *args: str | Path) -> tuple[int, str, str]:
+    return cli_invoke(command, *args)
 
 
 def swept(tmp: Path, name: str, toml: str) -> Path:
@@ -92,31 +87,6 @@ def simulation(tmp_path_factory: pytest.TempPathFactory) -> Path:
 # --------------------------------------------------------------------------- helpers
 
 
-def render(fig: Figure) -> np.ndarray:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=fig.dpi)
-    buf.seek(0)
-    return imread(buf)[..., :3]
-
-
-def to_pixels(ax: matplotlib.axes.Axes, x: np.ndarray, y: np.ndarray, height: int) -> np.ndarray:
-    disp = ax.transData.transform(np.column_stack([x, y]))
-    return np.column_stack([disp[:, 0], height - disp[:, 1]])
-
-
-def distance_to_polyline(p: np.ndarray, line: np.ndarray) -> np.ndarray:
-    a, b = line[:-1], line[1:]
-    ok = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
-    a, b = a[ok], b[ok]
-    if len(a) == 0:
-        return np.full(len(p), np.inf)
-    ab = b - a
-    t = np.einsum("mk,nmk->nm", ab, p[:, None, :] - a[None]) / np.maximum(
-        np.einsum("mk,mk->m", ab, ab), 1e-300)
-    closest = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
-    return np.min(np.linalg.norm(p[:, None, :] - closest, axis=-1), axis=1)
-
-
 def interior(mask: np.ndarray) -> np.ndarray:
     """Cells whose 3x3 neighbourhood is all in ``mask`` (away from every edge)."""
     out = np.zeros_like(mask)
@@ -130,11 +100,7 @@ def rgb(colour: str) -> np.ndarray:
 
 
 def assert_one_line_error(args: tuple[str | Path, ...], *words: str) -> None:
-    code, out, err = hlstab_cli("plot", *args)
-    assert code == 2, (code, out, err)
-    assert err.startswith("hlstab: error: ") and err.count("\n") == 1, err
-    for word in words:
-        assert word in err, (word, err)
+    cli_user_error("plot", args, *words)
 
 
 # --------------------------------------------------------------------------- the comparison

@@ -1,0 +1,42 @@
+"""Shared helpers of the pixel tests: render a figure and map data to image pixels."""
+
+from __future__ import annotations
+
+import io
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.image import imread  # noqa: E402
+
+
+def render(fig: Figure) -> np.ndarray:
+    """Save ``fig`` as PNG at its own dpi and read the pixels back (rows top to bottom)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=fig.dpi)
+    buf.seek(0)
+    return imread(buf)[..., :3]
+
+
+def to_pixels(ax: Axes, x: np.ndarray, y: np.ndarray, height: int) -> np.ndarray:
+    """Data coordinates -> (column, row) of the rendered image."""
+    disp = ax.transData.transform(np.column_stack([x, y]))
+    return np.column_stack([disp[:, 0], height - disp[:, 1]])
+
+
+def distance_to_polyline(p: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """Distance of points ``p`` (n, 2) to the polyline ``line`` (m, 2; NaN rows split it)."""
+    a, b = line[:-1], line[1:]
+    ok = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
+    a, b = a[ok], b[ok]
+    if len(a) == 0:
+        return np.full(len(p), np.inf)
+    ab = b - a
+    t = np.einsum("mk,nmk->nm", ab, p[:, None, :] - a[None]) / np.maximum(
+        np.einsum("mk,mk->m", ab, ab), 1e-300)
+    closest = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
+    return np.min(np.linalg.norm(p[:, None, :] - closest, axis=-1), axis=1)
