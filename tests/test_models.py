@@ -251,3 +251,15 @@ def test_dask_backend_needs_a_reachable_scheduler(tmp_path: Path) -> None:
     assert res.returncode == 2 and "--scheduler" in res.stderr
     res = hlstab("sweep", "--backend", "spark", "-o", str(tmp_path / "x.h5"))
     assert res.returncode == 2 and "--backend" in res.stderr
+
+
+def test_vehicle_eigenvalues_has_one_mode_per_rigid_seed() -> None:
+    from hlstab.stability import sheet_residual, vehicle_eigenvalues
+
+    cases = ((model(suspension={"kind": "spring"}), 1e7, 2e3, 2),
+             (model(), 2e4, 4e4, 3), (model(guideway={"model": "lumped"}), 2e4, 4e4, 5))
+    for m, p, d, n in cases:
+        char = m.characteristic(0.5)
+        eig = vehicle_eigenvalues(char, p, d)
+        assert eig.shape == (n,) and np.isfinite(eig).all()
+        assert sheet_residual(char, eig, p, d).max() < 1e-9

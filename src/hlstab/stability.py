@@ -575,13 +575,13 @@ def vehicle_eigenvalues(char: Characteristic, Kp: float, Kd: float) -> Complex:
     """The vehicle eigenvalues (1/s) at one gain pair, sorted by imaginary part.
 
     Zeros of ``chi`` on the physical sheet continued from the rigid-guideway
-    cubic (three for the beam; all five for a lumped guideway). A zero that
-    could not be located is NaN.
+    seeds (three for the magnet on a beam, five on a lumped guideway, two for a
+    contact spring). A zero that could not be located is NaN.
     """
     plane = GainPlane(np.array([float(Kp)]), np.array([float(Kd)]))
     eig, _ = eigenvalues_gain_plane(char, plane)
-    n = np.atleast_1d(char.guideway.denominator).size + 2
-    return eig[0, 0, :n]
+    m = _rigid_seeds(char, plane.kp, plane.kd).shape[1]  # the vehicle modes: one per seed
+    return eig[0, 0, :m]
 
 
 def _merge_distinct(found: Complex, new: Complex, slots: slice | None = None) -> Complex:
