@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import io
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
 
 import matplotlib
 
@@ -40,3 +44,20 @@ def distance_to_polyline(p: np.ndarray, line: np.ndarray) -> np.ndarray:
         np.einsum("mk,mk->m", ab, ab), 1e-300)
     closest = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
     return np.min(np.linalg.norm(p[:, None, :] - closest, axis=-1), axis=1)
+
+
+#: modules that plotting must never import (it reads result files only)
+PHYSICS_MODULES = ("hlstab.guideway", "hlstab.characteristic", "hlstab.stability",
+                   "hlstab.sweep", "hlstab.model", "hlstab.suspension", "hlstab.simulate")
+
+
+def assert_charts_without_physics(body: str, png: Path) -> None:
+    """Run ``body`` in a fresh interpreter; it must load no physics module and write ``png``."""
+    code = ("import sys\n" + textwrap.dedent(body)
+            + f"\nloaded = [m for m in {PHYSICS_MODULES!r} if m in sys.modules]"
+            + "\nassert not loaded, loaded\nprint('ok')\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={"MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin"}, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "ok"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

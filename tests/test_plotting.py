@@ -5,9 +5,6 @@ reads the file only (it never recomputes physics)."""
 from __future__ import annotations
 
 import shutil
-import subprocess
-import sys
-import textwrap
 from pathlib import Path
 
 import h5py
@@ -18,7 +15,12 @@ import pytest
 matplotlib.use("Agg")
 
 from matplotlib.image import AxesImage  # noqa: E402
-from pixelhelp import distance_to_polyline, render, to_pixels  # noqa: E402
+from pixelhelp import (  # noqa: E402
+    assert_charts_without_physics,
+    distance_to_polyline,
+    render,
+    to_pixels,
+)
 
 from hlstab import plotting  # noqa: E402
 from hlstab.config import config_from_dict  # noqa: E402
@@ -199,22 +201,11 @@ def test_chart_shows_the_file_not_a_recomputation(plane: Path, tmp_path: Path) -
 def test_plotting_imports_no_physics(plane: Path, tmp_path: Path) -> None:
     """In a fresh interpreter, charting a file loads none of the physics modules."""
     out = tmp_path / "chart.png"
-    code = textwrap.dedent(f"""
-        import sys
+    assert_charts_without_physics(f"""
         from hlstab.plotting import plot_file
         plot_file({str(plane)!r}, {str(out)!r})
         plot_file({str(plane)!r}, {str(out)!r}, field="abscissa")
-        physics = ("hlstab.guideway", "hlstab.characteristic", "hlstab.stability",
-                   "hlstab.sweep", "hlstab.model", "hlstab.suspension", "hlstab.simulate")
-        loaded = [m for m in physics if m in sys.modules]
-        assert not loaded, loaded
-        print("ok")
-    """)
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         env={"MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin"}, timeout=60)
-    assert res.returncode == 0, res.stderr
-    assert res.stdout.strip() == "ok"
-    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    """, out)
 
 
 # --------------------------------------------------------------------------- gain plane

@@ -8,9 +8,6 @@ verdicts the file stores.
 
 from __future__ import annotations
 
-import subprocess
-import sys
-import textwrap
 from pathlib import Path
 
 import h5py
@@ -22,7 +19,12 @@ matplotlib.use("Agg")
 
 from clihelp import cli_invoke, cli_user_error  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
-from pixelhelp import distance_to_polyline, render, to_pixels  # noqa: E402
+from pixelhelp import (  # noqa: E402
+    assert_charts_without_physics,
+    distance_to_polyline,
+    render,
+    to_pixels,
+)
 
 import hlstab  # noqa: E402
 from hlstab import plotting  # noqa: E402
@@ -338,8 +340,7 @@ def test_import_hlstab_is_light_and_charts_import_no_physics(compare: Path, tmp_
     """``import hlstab`` loads no matplotlib; charting the comparison and an --axes map
     loads none of the physics modules."""
     out = tmp_path / "c.png"
-    code = textwrap.dedent(f"""
-        import sys
+    assert_charts_without_physics(f"""
         import hlstab
         assert "matplotlib" not in sys.modules, "import hlstab loaded matplotlib"
         assert "hlstab.plotting" not in sys.modules
@@ -347,14 +348,4 @@ def test_import_hlstab_is_light_and_charts_import_no_physics(compare: Path, tmp_
         res = hlstab.open_result({str(compare)!r})
         res.plot().savefig({str(out)!r})
         res.plot(axes="guideway_model,kd", at={{"v_ratio": 1.3, "kp": "20 kV/m"}})
-        physics = ("hlstab.guideway", "hlstab.characteristic", "hlstab.stability",
-                   "hlstab.sweep", "hlstab.model", "hlstab.suspension", "hlstab.simulate")
-        loaded = [m for m in physics if m in sys.modules]
-        assert not loaded, loaded
-        print("ok")
-    """)
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         env={"MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin"}, timeout=60)
-    assert res.returncode == 0, res.stderr
-    assert res.stdout.strip() == "ok"
-    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    """, out)
