@@ -1,0 +1,35 @@
+"""The published chart set and the limit-cycle run are bit-identical to the reference
+digests in tests/data (made by scripts/make_reference_digests.py before the package was
+reorganised): a refactoring must not change one stored bit."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from h5digest import digests
+
+ROOT = Path(__file__).resolve().parents[1]
+REFERENCE = json.loads((ROOT / "tests" / "data" / "reference-digests.json").read_text())
+
+
+def _differences(expected: dict[str, str], got: dict[str, str]) -> list[str]:
+    keys = sorted(set(expected) | set(got))
+    return [k for k in keys if expected.get(k) != got.get(k)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("name", "args"),
+    [
+        ("chart-set", ["sweep", "--quiet"]),
+        ("limit-cycle", ["simulate", str(ROOT / "configs" / "limit-cycle.toml")]),
+    ],
+)
+def test_bit_identical_to_reference(tmp_path: Path, name: str, args: list[str]) -> None:
+    out = tmp_path / f"{name}.h5"
+    subprocess.run([sys.executable, "-m", "hlstab", *args, "-o", str(out)], check=True, cwd=tmp_path)
+    assert _differences(REFERENCE[name], digests(out)) == []
