@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hlstab.config import config_from_dict
-from hlstab.results import machine_description
-from hlstab.simulate import run_simulation
+from hlstab.config.schema import config_from_dict
+from hlstab.nonlinear.simulate import run_simulation
+from hlstab.results.io import machine_description
 
 
 def case(duration: float, **sim: object) -> dict:

@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import fsolve
 
-from hlstab.config import Config
-from hlstab.model import build_model
-from hlstab.results import machine_description
-from hlstab.stability import GainPlane, count_gain_plane
+from hlstab.config.schema import Config
+from hlstab.linear.counting import GainPlane, count_gain_plane
+from hlstab.model.bridge import build_model
+from hlstab.results.io import machine_description
 
 
 def timed_sweep(args: list[str]) -> tuple[float, float]:

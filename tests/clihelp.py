@@ -6,7 +6,7 @@ from pathlib import Path
 
 from typer.testing import CliRunner
 
-from hlstab.cli import app
+from hlstab.cli.app import app
 
 runner = CliRunner()
 

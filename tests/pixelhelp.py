@@ -47,8 +47,8 @@ def distance_to_polyline(p: np.ndarray, line: np.ndarray) -> np.ndarray:
 
 
 #: modules that plotting must never import (it reads result files only)
-PHYSICS_MODULES = ("hlstab.guideway", "hlstab.characteristic", "hlstab.stability",
-                   "hlstab.sweep", "hlstab.model", "hlstab.suspension", "hlstab.simulate")
+PHYSICS_MODULES = ("hlstab.model.guideway", "hlstab.model.characteristic", "hlstab.linear.eigenvalues", "hlstab.linear.counting",
+                   "hlstab.runs.sweep", "hlstab.model.bridge", "hlstab.model.suspension", "hlstab.nonlinear.simulate")
 
 
 def assert_charts_without_physics(body: str, png: Path) -> None:

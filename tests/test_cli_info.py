@@ -19,10 +19,10 @@ import pytest
 from scipy.integrate import quad
 from typer.testing import CliRunner
 
-from hlstab.cli import app
-from hlstab.config import Config, load_config
-from hlstab.guideway import Beam
-from hlstab.info import derived
+from hlstab.cli.app import app
+from hlstab.cli.info import derived
+from hlstab.config.schema import Config, load_config
+from hlstab.model.guideway import Beam
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = REPO / "configs" / "paper.toml"
@@ -199,7 +199,7 @@ def test_init_writes_a_loadable_config_and_respects_force(tmp_path: Path) -> Non
     assert code == 0, err
     assert path.is_file() and str(path) in out
     assert load_config(path) == Config()
-    assert path.read_bytes() == (REPO / "src" / "hlstab" / "data" / "paper.toml").read_bytes()
+    assert path.read_bytes() == (REPO / "src" / "hlstab" / "config" / "paper.toml").read_bytes()
     # refuses to overwrite
     path.write_text("[magnet]\nR = 9\n", encoding="utf-8")
     code, out, err = invoke("init", path)

@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 
 from clihelp import cli_invoke, cli_user_error  # noqa: E402
 
-from hlstab.config import config_from_dict  # noqa: E402
+from hlstab.config.schema import config_from_dict  # noqa: E402
 
 
 def invoke(*args: str | Path) -> tuple[int, str, str]:
@@ -27,7 +27,7 @@ def assert_user_error(args: tuple[str | Path, ...], *words: str) -> None:
 @pytest.fixture(scope="module")
 def plane(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A small real gain-plane sweep (3 speeds x 11 x 11 gains)."""
-    from hlstab.sweep import run_sweep
+    from hlstab.runs.sweep import run_sweep
 
     cfg = config_from_dict({"sweep": {
         "v_ratio": [0.5, 1.0, 1.5],

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from clihelp import cli_invoke, cli_user_error  # noqa: E402
 
-from hlstab.config import load_config
+from hlstab.config.schema import load_config
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 

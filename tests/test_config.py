@@ -11,7 +11,14 @@ import pytest
 import yaml
 from pydantic import ValidationError
 
-from hlstab.config import Config, ConfigError, GridAxis, config_from_dict, load_config, read_config_file
+from hlstab.config.schema import (
+    Config,
+    ConfigError,
+    GridAxis,
+    config_from_dict,
+    load_config,
+    read_config_file,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 SWEEP_SECTION = "sweep"
@@ -73,7 +80,7 @@ def test_defaults_are_the_published_case() -> None:
 
 
 def test_packaged_and_repository_paper_configs_are_identical_and_the_default(tmp_path: Path) -> None:
-    packaged = REPO / "src" / "hlstab" / "data" / "paper.toml"
+    packaged = REPO / "src" / "hlstab" / "config" / "paper.toml"
     repo_copy = REPO / "configs" / "paper.toml"
     assert packaged.read_bytes() == repo_copy.read_bytes()
     assert load_config(packaged) == Config()

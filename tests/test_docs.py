@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from hlstab.config import reference_table
+from hlstab.config.schema import reference_table
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
@@ -30,7 +30,7 @@ def test_ci_runs_the_readme_test_command() -> None:
 
 
 def test_every_config_in_configs_loads() -> None:
-    from hlstab.config import load_config
+    from hlstab.config.schema import load_config
 
     for path in sorted((ROOT / "configs").glob("*.toml")):
         load_config(path)

@@ -17,7 +17,7 @@ import pytest
 from numpy.typing import NDArray
 from scipy.integrate import IntegrationWarning, quad
 
-from hlstab.guideway import Beam, LumpedGuideway, RigidGuideway, depressed_quartic_roots
+from hlstab.model.guideway import Beam, LumpedGuideway, RigidGuideway, depressed_quartic_roots
 
 EI, RHO, K_D, C_D = 2.5e10, 1400.0, 2.8e7, 2.0e4
 BEAM = Beam(EI=EI, rho=RHO, k_d=K_D, c_d=C_D)

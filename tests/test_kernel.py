@@ -14,9 +14,9 @@ import math
 import numpy as np
 import pytest
 
-from hlstab import kernel as K
-from hlstab.guideway import Beam, LumpedGuideway, RigidGuideway
-from hlstab.rational import StateSpaceGuideway, state_space_of_lumped
+from hlstab.model.guideway import Beam, LumpedGuideway, RigidGuideway
+from hlstab.nonlinear import kernel as K
+from hlstab.nonlinear.rational import StateSpaceGuideway, state_space_of_lumped
 
 BEAM = Beam(EI=2.5e10, rho=1400.0, k_d=2.8e7, c_d=2.0e4)
 C_CR = BEAM.critical_speed

@@ -11,11 +11,11 @@ import h5py
 import numpy as np
 import pytest
 
-from hlstab.config import config_from_dict
-from hlstab.guideway import Beam, LumpedGuideway, RigidGuideway
-from hlstab.model import build_model, lumped_equivalent
-from hlstab.stability import GainPlane, count_direct, count_gain_plane
-from hlstab.sweep import run_sweep
+from hlstab.config.schema import config_from_dict
+from hlstab.linear.counting import GainPlane, count_direct, count_gain_plane
+from hlstab.model.bridge import build_model, lumped_equivalent
+from hlstab.model.guideway import Beam, LumpedGuideway, RigidGuideway
+from hlstab.runs.sweep import run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 ONE = GainPlane(np.array([1.0]), np.array([0.0]))  # the fixed point of the moving mass
@@ -254,7 +254,7 @@ def test_dask_backend_needs_a_reachable_scheduler(tmp_path: Path) -> None:
 
 
 def test_vehicle_eigenvalues_has_one_mode_per_rigid_seed() -> None:
-    from hlstab.stability import sheet_residual, vehicle_eigenvalues
+    from hlstab.linear.eigenvalues import sheet_residual, vehicle_eigenvalues
 
     cases = ((model(suspension={"kind": "spring"}), 1e7, 2e3, 2),
              (model(), 2e4, 4e4, 3), (model(guideway={"model": "lumped"}), 2e4, 4e4, 5))

@@ -1,4 +1,4 @@
-"""Charts (hlstab.plotting): every chart type renders headless from real result files;
+"""Charts (hlstab.plot.plotting): every chart type renders headless from real result files;
 the rendered gain-plane map shows exactly the verdicts the file reports; plotting
 reads the file only (it never recomputes physics)."""
 
@@ -22,10 +22,10 @@ from pixelhelp import (  # noqa: E402
     to_pixels,
 )
 
-from hlstab import plotting  # noqa: E402
-from hlstab.config import config_from_dict  # noqa: E402
+from hlstab.config.schema import config_from_dict  # noqa: E402
 from hlstab.errors import UserError  # noqa: E402
-from hlstab.plotting import (  # noqa: E402
+from hlstab.plot import plotting  # noqa: E402
+from hlstab.plot.plotting import (  # noqa: E402
     build_figure,
     clip_polyline,
     find_jumps,
@@ -34,7 +34,7 @@ from hlstab.plotting import (  # noqa: E402
     select_speeds,
     style,
 )
-from hlstab.results import write_dataset, write_provenance  # noqa: E402
+from hlstab.results.io import write_dataset, write_provenance  # noqa: E402
 
 GREY_RGB = np.array(matplotlib.colors.to_rgb(plotting.GREY))
 
@@ -45,7 +45,7 @@ GREY_RGB = np.array(matplotlib.colors.to_rgb(plotting.GREY))
 def real_sweep(path: Path, v_ratio: list[float] | dict, kp: object, kd: object,
                verdicts_only: bool = False) -> Path:
     """A real sweep file computed by the engine (hlstab.sweep.run_sweep)."""
-    from hlstab.sweep import run_sweep
+    from hlstab.runs.sweep import run_sweep
 
     cfg = config_from_dict({"sweep": {"v_ratio": v_ratio, "Kp": kp, "Kd": kd}})
     return run_sweep(cfg, path, jobs=1, verdicts_only=verdicts_only, quiet=True)
@@ -202,7 +202,7 @@ def test_plotting_imports_no_physics(plane: Path, tmp_path: Path) -> None:
     """In a fresh interpreter, charting a file loads none of the physics modules."""
     out = tmp_path / "chart.png"
     assert_charts_without_physics(f"""
-        from hlstab.plotting import plot_file
+        from hlstab.plot.plotting import plot_file
         plot_file({str(plane)!r}, {str(out)!r})
         plot_file({str(plane)!r}, {str(out)!r}, field="abscissa")
     """, out)
@@ -457,7 +457,7 @@ def test_eigenvalue_chart_needs_eigenvalues(tmp_path: Path) -> None:
 
 def real_simulation(path: Path, kp: str, kd: str, duration: str = "1.5 s") -> Path:
     """A real nonlinear run (hlstab.simulate.run_simulation) at 1.3 c_cr."""
-    from hlstab.simulate import run_simulation
+    from hlstab.nonlinear.simulate import run_simulation
 
     cfg = config_from_dict({"control": {"Kp": kp, "Kd": kd},
                             "simulation": {"v_ratio": 1.3, "duration": duration}})
@@ -577,7 +577,7 @@ def test_simulation_rejects_sweep_options(tmp_path: Path) -> None:
 
 def test_swept_parameter_gives_one_chart_per_slice(tmp_path: Path) -> None:
     """A sweep over R as well as the speed: one chart per (v, R), each with its own Kp_min."""
-    from hlstab.sweep import run_sweep
+    from hlstab.runs.sweep import run_sweep
 
     cfg = config_from_dict({"sweep": {
         "v_ratio": [0.5, 1.3], "R": ["5 ohm", "8 ohm"],
@@ -625,7 +625,7 @@ def test_swept_parameter_gives_one_chart_per_slice(tmp_path: Path) -> None:
 
 
 def test_contact_spring_axes(tmp_path: Path) -> None:
-    from hlstab.sweep import run_sweep
+    from hlstab.runs.sweep import run_sweep
 
     cfg = config_from_dict({"suspension": {"kind": "spring"}, "sweep": {
         "v_ratio": [1.3],

@@ -27,9 +27,9 @@ from pixelhelp import (  # noqa: E402
 )
 
 import hlstab  # noqa: E402
-from hlstab import plotting  # noqa: E402
 from hlstab.errors import UserError  # noqa: E402
-from hlstab.plotting import build_figure, style  # noqa: E402
+from hlstab.plot import plotting  # noqa: E402
+from hlstab.plot.plotting import build_figure, style  # noqa: E402
 
 COMPARE_TOML = """\
 [sweep]
@@ -343,7 +343,7 @@ def test_import_hlstab_is_light_and_charts_import_no_physics(compare: Path, tmp_
     assert_charts_without_physics(f"""
         import hlstab
         assert "matplotlib" not in sys.modules, "import hlstab loaded matplotlib"
-        assert "hlstab.plotting" not in sys.modules
+        assert "hlstab.plot.plotting" not in sys.modules
         assert callable(hlstab.open_result) and "open_result" in hlstab.__all__
         res = hlstab.open_result({str(compare)!r})
         res.plot().savefig({str(out)!r})

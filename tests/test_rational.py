@@ -9,10 +9,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hlstab import kernel as K
 from hlstab.errors import UserError
-from hlstab.guideway import Beam, LumpedGuideway, RigidGuideway
-from hlstab.rational import (
+from hlstab.model.guideway import Beam, LumpedGuideway, RigidGuideway
+from hlstab.nonlinear import kernel as K
+from hlstab.nonlinear.rational import (
     FitError,
     StateSpaceGuideway,
     feature_frequency,

@@ -1,6 +1,7 @@
 """The published chart set and the limit-cycle run are bit-identical to the reference
 digests in tests/data (made by scripts/make_reference_digests.py before the package was
-reorganised): a refactoring must not change one stored bit."""
+reorganised): a refactoring must not change one stored bit. Datasets and attributes
+added later (for example the Hopf criticality along the boundaries) are allowed."""
 
 from __future__ import annotations
 
@@ -17,8 +18,8 @@ REFERENCE = json.loads((ROOT / "tests" / "data" / "reference-digests.json").read
 
 
 def _differences(expected: dict[str, str], got: dict[str, str]) -> list[str]:
-    keys = sorted(set(expected) | set(got))
-    return [k for k in keys if expected.get(k) != got.get(k)]
+    """Reference entries that are missing or changed (new datasets may be added)."""
+    return [k for k in sorted(expected) if expected[k] != got.get(k)]
 
 
 @pytest.mark.slow

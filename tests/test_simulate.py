@@ -16,13 +16,14 @@ import h5py
 import numpy as np
 import pytest
 
-from hlstab.config import config_from_dict
+from hlstab.config.schema import config_from_dict
 from hlstab.errors import UserError
-from hlstab.guideway import LumpedGuideway, RigidGuideway
-from hlstab.kernel import kernel_weights
-from hlstab.model import build_model
-from hlstab.rational import StateSpaceGuideway, state_space_of_lumped
-from hlstab.simulate import (
+from hlstab.linear.eigenvalues import vehicle_eigenvalues
+from hlstab.model.bridge import build_model
+from hlstab.model.guideway import LumpedGuideway, RigidGuideway
+from hlstab.nonlinear.kernel import kernel_weights
+from hlstab.nonlinear.rational import StateSpaceGuideway, state_space_of_lumped
+from hlstab.nonlinear.simulate import (
     FastSystem,
     InitialState,
     Plant,
@@ -32,7 +33,6 @@ from hlstab.simulate import (
     simulate_fast,
     simulate_reference,
 )
-from hlstab.stability import vehicle_eigenvalues
 
 GAP = 0.015
 
@@ -171,7 +171,7 @@ def test_linearisation_of_the_fast_model_has_the_exact_eigenvalues() -> None:
         cfg = config(v_ratio=v_ratio, Kp=Kp, Kd=Kd)
         model = build_model(cfg)
         plant = Plant.from_model(model, Kp, Kd, v_ratio)
-        from hlstab.rational import fit_receptance
+        from hlstab.nonlinear.rational import fit_receptance
 
         fit = fit_receptance(model.guideway, model.speed(v_ratio), 2500.0, 1e-4)
         eig = np.linalg.eigvals(FastSystem(plant, fit.model).linearisation())
@@ -182,7 +182,7 @@ def test_linearisation_of_the_fast_model_has_the_exact_eigenvalues() -> None:
 def test_jacobian_matches_finite_differences() -> None:
     cfg = config(voltage_limit=400.0)
     model = build_model(cfg)
-    from hlstab.rational import fit_receptance
+    from hlstab.nonlinear.rational import fit_receptance
 
     fit = fit_receptance(model.guideway, model.speed(1.3), 2500.0, 1e-4)
     for U_max in (math.inf, 400.0):
@@ -349,7 +349,7 @@ def test_bad_initial_states_are_user_errors() -> None:
 
 def test_admissible_root_of_the_gap_cubic() -> None:
     """The reference scheme's gap: the largest real root of D^3 - alpha D^2 + eps (np.roots)."""
-    from hlstab.simulate import _admissible_gap
+    from hlstab.nonlinear.simulate import _admissible_gap
 
     rng = np.random.default_rng(11)
     for _ in range(200):

@@ -5,21 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hlstab.characteristic import Characteristic
-from hlstab.config import Config
-from hlstab.guideway import Beam, LumpedGuideway, RigidGuideway
-from hlstab.model import build_model
-from hlstab.stability import (
-    GainPlane,
-    count_direct,
-    count_gain_plane,
+from hlstab.config.schema import Config
+from hlstab.linear.counting import GainPlane, count_direct, count_gain_plane, sample_axis
+from hlstab.linear.eigenvalues import (
     eigenvalues_gain_plane,
     refine_roots,
-    sample_axis,
     sheet_residual,
     vehicle_eigenvalues,
 )
-from hlstab.suspension import MagnetSuspension
+from hlstab.model.bridge import build_model
+from hlstab.model.characteristic import Characteristic
+from hlstab.model.guideway import Beam, LumpedGuideway, RigidGuideway
+from hlstab.model.suspension import MagnetSuspension
 
 MODEL = build_model(Config())
 SUS = MODEL.suspension

@@ -14,11 +14,11 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from hlstab.characteristic import Characteristic
-from hlstab.config import Config, config_from_dict
-from hlstab.guideway import Beam, LumpedGuideway, RigidGuideway
-from hlstab.model import build_model
-from hlstab.suspension import MagnetSuspension
+from hlstab.config.schema import Config, config_from_dict
+from hlstab.model.bridge import build_model
+from hlstab.model.characteristic import Characteristic
+from hlstab.model.guideway import Beam, LumpedGuideway, RigidGuideway
+from hlstab.model.suspension import MagnetSuspension
 
 M, C, R, GAP, G = 7650.0, 0.05, 5.0, 0.015, 9.81
 SUS = MagnetSuspension(M=M, C=C, R=R, gap=GAP, g=G)

@@ -14,9 +14,9 @@ import h5py
 import numpy as np
 import pytest
 
-from hlstab.config import Config, config_from_dict
-from hlstab.model import build_model
-from hlstab.sweep import run_sweep
+from hlstab.config.schema import Config, config_from_dict
+from hlstab.model.bridge import build_model
+from hlstab.runs.sweep import run_sweep
 
 HERE = Path(__file__).resolve().parent
 

@@ -1,12 +1,15 @@
 """hlstab: certified stability of electromagnetically suspended vehicles on flexible guideways.
 
-The physics is specified in MODEL.md; the modules are
+The physics is specified in MODEL.md. The subpackages follow the flow of data:
 
-* :mod:`hlstab.guideway` - guideway receptance ``G0hat(s)`` (beam, rigid, lumped);
-* :mod:`hlstab.suspension` - the PD-controlled magnet: steady state, impedance;
-* :mod:`hlstab.characteristic` - ``chi(s) = A(s) + (p + d s) B(s)``;
-* :mod:`hlstab.stability` - certified counts, eigenvalues, D-decomposition;
-* :mod:`hlstab.config` - the validated configuration schema.
+* :mod:`hlstab.config` - the validated configuration (schema, units);
+* :mod:`hlstab.model` - pure physics: guideway receptance, magnet, ``chi(s)``;
+* :mod:`hlstab.linear` - certified counts, eigenvalues, D-decomposition boundaries;
+* :mod:`hlstab.nonlinear` - kernel, rational fit, time-domain solvers, classification;
+* :mod:`hlstab.runs` - parallel sweeps, parts store, resume;
+* :mod:`hlstab.results` - result files and provenance;
+* :mod:`hlstab.plot` - charts of results;
+* :mod:`hlstab.cli` - the ``hlstab`` command line.
 """
 
 from importlib.metadata import PackageNotFoundError, version

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
-    from .plotting import SimulationData, SweepData
+    from .plot.plotting import SimulationData, SweepData
 
 __all__ = ["open_result"]
 
@@ -32,6 +32,6 @@ def open_result(path: str | Path) -> SweepData | SimulationData:
 
     A file that is not an hlstab result raises :class:`hlstab.errors.UserError`.
     """
-    from .plotting import open_result as _open_result
+    from .plot.plotting import open_result as _open_result
 
     return _open_result(path)

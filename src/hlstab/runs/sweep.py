@@ -28,112 +28,17 @@ import h5py
 import numpy as np
 from numpy.typing import NDArray
 
-from . import __version__
-from .config import Config, NumericsConfig
-from .errors import UserError
-from .guideway import Beam
-from .model import GAIN_AXES, Model, build_model
-from .results import atomic_output, check_output_path, write_dataset, write_provenance
-from .stability import GainPlane, count_gain_plane, eigenvalues_gain_plane
+from .. import __version__
+from ..config.schema import Config
+from ..errors import UserError
+from ..linear.counting import GainPlane
+from ..linear.plane import SliceResult, evaluate_slice
+from ..model.bridge import GAIN_AXES, Model, build_model
+from ..results.io import atomic_output, check_output_path, write_dataset, write_provenance
 
-__all__ = ["SliceResult", "SweepPlan", "evaluate_slice", "plan_sweep", "run_sweep"]
+__all__ = ["SweepPlan", "plan_sweep", "run_sweep"]
 
 PARTS_FORMAT = 1
-#: largest gain plane for which eigenvalues are continued from the previous speed
-CONTINUATION_MAX_POINTS = 4096
-
-
-# --------------------------------------------------------------------------- one slice
-
-
-@dataclass
-class SliceResult:
-    """Everything computed for one gain plane at one speed."""
-
-    n_unstable: NDArray[np.int8]  # (nkd, nkp), -1 marginal
-    boundary: NDArray[np.float64]  # (n, 3): Kp (V/m), Kd (V s/m), omega (rad/s); NaN rows split
-    branch_points: NDArray[np.complex128]  # (6,) 1/s, NaN-padded
-    kp_min: float
-    eigenvalues: NDArray[np.complex128] | None = None  # (nkd, nkp, modes)
-    n_located: NDArray[np.int8] | None = None  # located eigenvalues with Re s > 0
-
-    def arrays(self) -> dict[str, NDArray]:
-        out: dict[str, NDArray] = {
-            "n_unstable": self.n_unstable,
-            "boundary": self.boundary,
-            "branch_points": self.branch_points,
-            "kp_min": np.array(self.kp_min),
-        }
-        if self.eigenvalues is not None and self.n_located is not None:
-            out["eigenvalues"] = self.eigenvalues
-            out["n_located"] = self.n_located
-        return out
-
-    @classmethod
-    def from_arrays(cls, data: dict[str, NDArray]) -> SliceResult:
-        return cls(
-            n_unstable=data["n_unstable"],
-            boundary=data["boundary"],
-            branch_points=data["branch_points"],
-            kp_min=float(data["kp_min"]),
-            eigenvalues=data.get("eigenvalues"),
-            n_located=data.get("n_located"),
-        )
-
-
-def _boundary_pieces(kp: NDArray, kd: NDArray, omega: NDArray, plane: GainPlane) -> NDArray:
-    """The D-decomposition samples near the chart, pieces separated by NaN rows."""
-    lo_p, hi_p = plane.kp.min(), plane.kp.max()
-    lo_d, hi_d = plane.kd.min(), plane.kd.max()
-    wp = max(hi_p - lo_p, abs(hi_p), 1.0)
-    wd = max(hi_d - lo_d, abs(hi_d), 1.0)
-    near = (kp > lo_p - wp) & (kp < hi_p + wp) & (kd > lo_d - wd) & (kd < hi_d + wd)
-    keep = near.copy()
-    keep[:-1] |= near[1:]  # keep one sample beyond each end so lines reach the frame
-    keep[1:] |= near[:-1]
-    rows = []
-    prev = -2
-    for j in np.nonzero(keep)[0]:
-        if j != prev + 1 and rows:
-            rows.append((np.nan, np.nan, np.nan))
-        rows.append((kp[j], kd[j], omega[j]))
-        prev = j
-    return np.array(rows, dtype=float).reshape(-1, 3)
-
-
-def evaluate_slice(
-    model: Model,
-    v_ratio: float,
-    plane: GainPlane,
-    numerics: NumericsConfig,
-    verdicts_only: bool = False,
-    previous: NDArray[np.complex128] | None = None,
-) -> SliceResult:
-    """Count, boundary, branch points (and eigenvalues) of one gain plane at ``v_ratio``."""
-    char = model.characteristic(v_ratio)
-    count = count_gain_plane(char, plane, numerics)
-    smp = count.sampling
-    boundary = _boundary_pieces(smp.kp, smp.kd, smp.omega, plane)
-    bp = np.full(6, np.nan + 0j)
-    if isinstance(model.guideway, Beam):
-        pts = model.guideway.branch_points(char.v)
-        bp[: pts.size] = pts
-    result = SliceResult(
-        n_unstable=count.n_unstable, boundary=boundary, branch_points=bp, kp_min=char.p_offset
-    )
-    if not verdicts_only:
-        # continuation in speed: worth its cost on small planes (speed sweeps), where
-        # the speed steps are fine; large planes are seeded well enough coarse-to-fine
-        prev = None
-        if (previous is not None and previous.shape[:2] == count.n_unstable.shape
-                and count.n_unstable.size <= CONTINUATION_MAX_POINTS):
-            prev = previous
-        eig, _ = eigenvalues_gain_plane(
-            char, plane, numerics, n_unstable=count.n_unstable, previous=prev, count=count
-        )
-        result.eigenvalues = eig
-        result.n_located = np.sum(np.isfinite(eig) & (eig.real > 0), axis=-1).astype(np.int8)
-    return result
 
 
 # --------------------------------------------------------------------------- the plan
@@ -235,7 +140,9 @@ def _run_chunk(
             models[key] = build_model(config.with_parameters(params) if params else config)
         if key != last_params:
             previous = None
-        res = evaluate_slice(models[key], v_ratio, plan.plane, config.numerics, verdicts_only, previous)
+        res = evaluate_slice(
+            models[key], v_ratio, plan.plane, config.numerics.to_numerics(), verdicts_only, previous
+        )
         previous, last_params = res.eigenvalues, key
         out.append((i, res.arrays()))
     return out

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from .config import Config
-from .model import build_model
-from .units import registry
+from ..config.schema import Config
+from ..config.units import registry
+from ..model.bridge import build_model
 
 __all__ = ["derived", "format_report", "parameter_rows"]
 

@@ -35,11 +35,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import UserError
-from .guideway import Beam, LumpedGuideway, RigidGuideway
+from ..errors import UserError
+from ..model.guideway import Beam, LumpedGuideway, RigidGuideway
 
 if TYPE_CHECKING:
-    from .guideway import Guideway
+    from ..model.guideway import Guideway
 
 __all__ = [
     "FitError",

@@ -28,8 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .guideway import Beam, Guideway
-from .suspension import MagnetSuspension
+from ..model.guideway import Beam, Guideway
+from ..model.suspension import MagnetSuspension
 
 __all__ = ["Characteristic"]
 

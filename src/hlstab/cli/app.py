@@ -17,9 +17,9 @@ from typing import Annotated, Any, TypeVar
 
 import typer
 
-from . import __version__
-from .config import Config, load_config, read_config_file
-from .errors import UserError
+from .. import __version__
+from ..config.schema import Config, load_config, read_config_file
+from ..errors import UserError
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -107,7 +107,7 @@ def info(
     constant, steady deflections w0_ss and u_ss, and the rigid-guideway
     Routh-Hurwitz verdict for the configured gains.
     """
-    from .info import derived, format_report, parameter_rows
+    from ..cli.info import derived, format_report, parameter_rows
 
     if v_ratio < 0:
         fail(f"--v-ratio: speeds must be >= 0, got {v_ratio:g}")
@@ -132,7 +132,7 @@ def init(
         fail(f"{path}: file exists; use --force to overwrite it")
     if not path.parent.exists():
         fail(f"{path}: directory {path.parent} does not exist")
-    text = resources.files("hlstab").joinpath("data/paper.toml").read_text(encoding="utf-8")
+    text = resources.files("hlstab").joinpath("config/paper.toml").read_text(encoding="utf-8")
     path.write_text(text, encoding="utf-8")
     typer.echo(f"wrote {path}; next: hlstab info {path}")
 
@@ -174,7 +174,7 @@ def sweep(
     """
     import time
 
-    from .sweep import parts_dir, run_sweep
+    from ..runs.sweep import parts_dir, run_sweep
 
     if jobs == 0 or jobs < -1:
         fail(f"--jobs: must be a positive number of workers or -1 (all cores), got {jobs}")
@@ -242,8 +242,8 @@ def simulate(
     """
     import time
 
-    from .results import check_output_path
-    from .simulate import run_simulation
+    from ..nonlinear.simulate import run_simulation
+    from ..results.io import check_output_path
 
     if solver is not None and solver not in ("fast", "reference"):
         fail(f"--solver: must be 'fast' or 'reference', got {solver!r}")
@@ -355,7 +355,7 @@ def plot(
     histories and a phase portrait. --axes X,Y: n_unstable over any two axes.
     Plotting only reads the file.
     """
-    from .plotting import plot_file
+    from ..plot.plotting import plot_file
 
     out = plot_file(results, output, speeds=speeds, layout=layout, field=field, axes=axes,
                     at=at)

@@ -17,7 +17,7 @@ import functools
 import math
 import tomllib
 from pathlib import Path
-from typing import Annotated, Any, Literal, Self
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Self
 
 import numpy as np
 from pydantic import (
@@ -30,8 +30,11 @@ from pydantic import (
     model_validator,
 )
 
-from .errors import UserError
+from ..errors import UserError
 from .units import UnitError, to_si
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from ..linear.numerics import Numerics
 
 __all__ = [
     "Config",
@@ -445,6 +448,12 @@ class NumericsConfig(Section):
         1e-11, gt=0, lt=1e-3, description="relative step tolerance of the eigenvalue Newton iteration"
     )
     newton_maxiter: int = Field(60, ge=5, le=500, description="Newton iteration limit")
+
+    def to_numerics(self) -> Numerics:
+        """The same settings as the linear engine's plain :class:`~hlstab.linear.Numerics`."""
+        from ..linear.numerics import Numerics
+
+        return Numerics(**self.model_dump())
 
 
 # --------------------------------------------------------------------------- root

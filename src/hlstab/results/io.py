@@ -21,9 +21,9 @@ from typing import Any
 import h5py
 import numpy as np
 
-from . import __version__
-from .config import Config
-from .errors import UserError
+from .. import __version__
+from ..config.schema import Config
+from ..errors import UserError
 
 __all__ = [
     "KINDS",

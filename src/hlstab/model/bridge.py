@@ -5,10 +5,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .characteristic import Characteristic
-from .config import Config
-from .guideway import Beam, Guideway, LumpedGuideway, RigidGuideway
-from .suspension import MagnetSuspension, SteadyState
+from ..config.schema import Config
+from ..model.characteristic import Characteristic
+from ..model.guideway import Beam, Guideway, LumpedGuideway, RigidGuideway
+from ..model.suspension import MagnetSuspension, SteadyState
 
 __all__ = ["Model", "build_model"]
 

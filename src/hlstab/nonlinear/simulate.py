@@ -53,15 +53,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import UserError
-from .suspension import MagnetSuspension
+from ..errors import UserError
+from ..model.suspension import MagnetSuspension
 
 if TYPE_CHECKING:
-    from .config import Config
-    from .guideway import Guideway
-    from .kernel import ConvolutionWeights
-    from .model import Model
-    from .rational import RationalFit, StateSpaceGuideway
+    from ..config.schema import Config
+    from ..model.bridge import Model
+    from ..model.guideway import Guideway
+    from ..nonlinear.kernel import ConvolutionWeights
+    from ..nonlinear.rational import RationalFit, StateSpaceGuideway
 
 __all__ = [
     "OUTCOMES",
@@ -320,9 +320,12 @@ class FastSystem:
         x = Y[:n]
         q = np.where(on, p.b + Y[self.iq], 0.0)
         F = p.C * q * q
-        w = g.C @ x if n else np.zeros(Y.shape[1])
+        # row sums, not BLAS products: dgemv's summation order depends on memory
+        # alignment, and stored results must not change between equal runs
+        w = (g.C[:, None] * x).sum(axis=0) if n else np.zeros(Y.shape[1])
         D = p.gap + w - Y[self.iz]
-        Dp = (g.CA @ x if n else 0.0) + g.direct_derivative * (p.weight - F) - Y[self.iv]
+        rate = (g.CA[:, None] * x).sum(axis=0) if n else 0.0
+        Dp = rate + g.direct_derivative * (p.weight - F) - Y[self.iv]
         return {"gap": D, "gap_rate": Dp, "u": p.u_ss + Y[self.iz], "w0": p.w0_ss + w,
                 "current": q * D, "voltage": p.voltage(D, Dp), "force": F}
 
@@ -845,7 +848,7 @@ class SimulationResult:
         """Write the HDF5 file (``kind = "simulation"``) atomically, with provenance."""
         import h5py
 
-        from .results import atomic_output, write_dataset, write_provenance
+        from ..results.io import atomic_output, write_dataset, write_provenance
 
         path = Path(path)
         tr = self.trajectory
@@ -869,7 +872,7 @@ class SimulationResult:
 
     def to_csv(self, path: str | Path) -> Path:
         """The time series as a CSV table (header row with units), written atomically."""
-        from .results import atomic_output
+        from ..results.io import atomic_output
 
         path = Path(path)
         tr = self.trajectory
@@ -892,7 +895,7 @@ def automatic_band(guideway: Guideway, v: float, plant: Plant) -> float:
     The vehicle's frequency is the largest root modulus of the rigid-guideway
     cubic ``M s^3 + M a s^2 + b Kd s + b (Kp - Kp_min)``.
     """
-    from .rational import feature_frequency
+    from ..nonlinear.rational import feature_frequency
 
     a = plant.gap * plant.R / (2.0 * plant.C)
     kp_min = plant.R * plant.b
@@ -903,9 +906,9 @@ def automatic_band(guideway: Guideway, v: float, plant: Plant) -> float:
 
 def run_simulation(config: Config, solver: str | None = None) -> SimulationResult:
     """Simulate ``config`` ([simulation], with [control] gains) and classify the outcome."""
-    from .kernel import kernel_weights
-    from .model import build_model
-    from .rational import state_space_guideway
+    from ..model.bridge import build_model
+    from ..nonlinear.kernel import kernel_weights
+    from ..nonlinear.rational import state_space_guideway
 
     sim = config.simulation
     solver = solver or sim.solver

@@ -44,9 +44,9 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from numpy.typing import NDArray
 
-from . import __version__
-from .errors import UserError
-from .results import atomic_output, read_kind
+from .. import __version__
+from ..errors import UserError
+from ..results.io import atomic_output, read_kind
 
 __all__ = [
     "Boundary",
@@ -1468,7 +1468,7 @@ def nearest_index(data: SweepData, name: str, value: float | str) -> int:
         try:
             number = float(value)
         except ValueError:
-            from .units import UnitError, to_si
+            from ..config.units import UnitError, to_si
 
             try:
                 number = to_si(value, unit if unit not in ("", "1") else "dimensionless")

@@ -44,11 +44,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import special
 
-from .guideway import Beam, LumpedGuideway, RigidGuideway
+from ..model.guideway import Beam, LumpedGuideway, RigidGuideway
 
 if TYPE_CHECKING:
-    from .guideway import Guideway
-    from .rational import StateSpaceGuideway
+    from ..model.guideway import Guideway
+    from ..nonlinear.rational import StateSpaceGuideway
 
 __all__ = [
     "ConvolutionWeights",
@@ -448,7 +448,7 @@ def state_space_weights(ss: StateSpaceGuideway, h: float, n: int) -> Convolution
 
 def kernel_weights(guideway: Guideway, v: float, h: float, n: int) -> ConvolutionWeights:
     """Convolution weights for any supported guideway (beam, lumped, rigid, state space)."""
-    from .rational import StateSpaceGuideway, state_space_of_lumped
+    from ..nonlinear.rational import StateSpaceGuideway, state_space_of_lumped
 
     if isinstance(guideway, Beam):
         return beam_weights(guideway, v, h, n)

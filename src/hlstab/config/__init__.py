@@ -1,0 +1,46 @@
+"""The validated configuration: schema, units and the TOML writer (MODEL.md section 3)."""
+
+from .schema import (
+    SWEEPABLE,
+    Config,
+    ConfigError,
+    ControlConfig,
+    GridAxis,
+    GuidewayConfig,
+    MagnetConfig,
+    NumericsConfig,
+    SimulationConfig,
+    SuspensionConfig,
+    SweepConfig,
+    VehicleConfig,
+    config_from_dict,
+    load_config,
+    parse_grid,
+    read_config_file,
+    reference_table,
+)
+from .units import UnitError, format_quantity, registry, to_si
+
+__all__ = [
+    "SWEEPABLE",
+    "Config",
+    "ConfigError",
+    "ControlConfig",
+    "GridAxis",
+    "GuidewayConfig",
+    "MagnetConfig",
+    "NumericsConfig",
+    "SimulationConfig",
+    "SuspensionConfig",
+    "SweepConfig",
+    "UnitError",
+    "VehicleConfig",
+    "config_from_dict",
+    "format_quantity",
+    "load_config",
+    "parse_grid",
+    "read_config_file",
+    "reference_table",
+    "registry",
+    "to_si",
+]

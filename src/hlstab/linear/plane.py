@@ -1,0 +1,92 @@
+"""The linear analysis of one gain plane at one speed: the certified count, the
+D-decomposition boundary, the branch points and (optionally) the eigenvalues
+(MODEL.md sections 5-7)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..model.bridge import Model
+from ..model.guideway import Beam
+from .boundaries import boundary_pieces
+from .counting import GainPlane, count_gain_plane
+from .eigenvalues import eigenvalues_gain_plane
+from .numerics import Numerics
+
+__all__ = ["CONTINUATION_MAX_POINTS", "SliceResult", "evaluate_slice"]
+
+#: largest gain plane for which eigenvalues are continued from the previous speed
+CONTINUATION_MAX_POINTS = 4096
+
+
+@dataclass
+class SliceResult:
+    """Everything computed for one gain plane at one speed."""
+
+    n_unstable: NDArray[np.int8]  # (nkd, nkp), -1 marginal
+    boundary: NDArray[np.float64]  # (n, 3): Kp (V/m), Kd (V s/m), omega (rad/s); NaN rows split
+    branch_points: NDArray[np.complex128]  # (6,) 1/s, NaN-padded
+    kp_min: float
+    eigenvalues: NDArray[np.complex128] | None = None  # (nkd, nkp, modes)
+    n_located: NDArray[np.int8] | None = None  # located eigenvalues with Re s > 0
+
+    def arrays(self) -> dict[str, NDArray]:
+        out: dict[str, NDArray] = {
+            "n_unstable": self.n_unstable,
+            "boundary": self.boundary,
+            "branch_points": self.branch_points,
+            "kp_min": np.array(self.kp_min),
+        }
+        if self.eigenvalues is not None and self.n_located is not None:
+            out["eigenvalues"] = self.eigenvalues
+            out["n_located"] = self.n_located
+        return out
+
+    @classmethod
+    def from_arrays(cls, data: dict[str, NDArray]) -> SliceResult:
+        return cls(
+            n_unstable=data["n_unstable"],
+            boundary=data["boundary"],
+            branch_points=data["branch_points"],
+            kp_min=float(data["kp_min"]),
+            eigenvalues=data.get("eigenvalues"),
+            n_located=data.get("n_located"),
+        )
+
+
+def evaluate_slice(
+    model: Model,
+    v_ratio: float,
+    plane: GainPlane,
+    numerics: Numerics,
+    verdicts_only: bool = False,
+    previous: NDArray[np.complex128] | None = None,
+) -> SliceResult:
+    """Count, boundary, branch points (and eigenvalues) of one gain plane at ``v_ratio``."""
+    char = model.characteristic(v_ratio)
+    count = count_gain_plane(char, plane, numerics)
+    smp = count.sampling
+    boundary = boundary_pieces(smp.kp, smp.kd, smp.omega, plane)
+    bp = np.full(6, np.nan + 0j)
+    if isinstance(model.guideway, Beam):
+        pts = model.guideway.branch_points(char.v)
+        bp[: pts.size] = pts
+    result = SliceResult(
+        n_unstable=count.n_unstable, boundary=boundary, branch_points=bp, kp_min=char.p_offset
+    )
+    if not verdicts_only:
+        # continuation in speed: worth its cost on small planes (speed sweeps), where
+        # the speed steps are fine; large planes are seeded well enough coarse-to-fine
+        prev = None
+        if (previous is not None and previous.shape[:2] == count.n_unstable.shape
+                and count.n_unstable.size <= CONTINUATION_MAX_POINTS):
+            prev = previous
+        eig, _ = eigenvalues_gain_plane(
+            char, plane, numerics, n_unstable=count.n_unstable, previous=prev, count=count
+        )
+        result.eigenvalues = eig
+        result.n_located = np.sum(np.isfinite(eig) & (eig.real > 0), axis=-1).astype(np.int8)
+    return result

@@ -1,0 +1,21 @@
+"""Pure physics (MODEL.md sections 1-6): guideway receptances, the magnet, the
+characteristic function, and the one bridge from a validated config."""
+
+from .bridge import GAIN_AXES, Model, build_model, lumped_equivalent
+from .characteristic import Characteristic
+from .guideway import Beam, Guideway, LumpedGuideway, RigidGuideway
+from .suspension import MagnetSuspension, SteadyState
+
+__all__ = [
+    "GAIN_AXES",
+    "Beam",
+    "Characteristic",
+    "Guideway",
+    "LumpedGuideway",
+    "MagnetSuspension",
+    "Model",
+    "RigidGuideway",
+    "SteadyState",
+    "build_model",
+    "lumped_equivalent",
+]

@@ -1,0 +1,1 @@
+"""Charts of hlstab results. Imports :mod:`hlstab.results`, never the physics."""
