@@ -421,3 +421,47 @@ def test_lumped_guideway_against_partial_fractions() -> None:
     s0, h = 3.0 + 40.0j, 1e-4
     fd = (lumped.receptance(s0 + h) - lumped.receptance(s0 - h)) / (2 * h)
     assert complex(lumped.receptance_and_derivative(s0)[1]) == pytest.approx(complex(fd), rel=1e-8)
+
+
+# ---- the Guideway protocol: what every caller may ask of any guideway model
+
+
+def _every_guideway():
+    from hlstab.model import Beam, RigidGuideway, lumped_equivalent
+
+    beam = Beam(EI=2.5e10, rho=1400.0, k_d=2.8e7, c_d=2.0e4)
+    return {"beam": beam, "lumped": lumped_equivalent(beam), "rigid": RigidGuideway()}
+
+
+@pytest.mark.parametrize("name", ["beam", "lumped", "rigid"])
+def test_moving_mass_asymptote_matches_large_s(name: str) -> None:
+    """den_G (1 + M s^2 G0hat) ~ lead s^order along the positive real axis and i omega."""
+    gw = _every_guideway()[name]
+    M = 7650.0
+    order, lead = gw.moving_mass_asymptote(M)
+    v = 0.5 * 1093.27
+    for direction in (1.0, 1j, np.exp(0.25j * np.pi)):
+        s = direction * np.array([1e8, 1e10])
+        den = np.polyval(gw.denominator, s)
+        chi = den * (1.0 + M * s * s * gw.receptance(s, v))
+        ratio = chi / (lead * s**order)
+        assert np.allclose(ratio[-1], 1.0, rtol=1e-3), (name, direction, ratio)
+        assert abs(ratio[-1] - 1) <= abs(ratio[0] - 1) + 1e-12  # the corrections decay
+
+
+@pytest.mark.parametrize("name", ["lumped", "rigid"])
+def test_rational_receptance_reproduces_receptance(name: str) -> None:
+    gw = _every_guideway()[name]
+    num, den = gw.rational_receptance()
+    s = np.array([0.3 + 2.0j, -1.0 + 40.0j, 5.0])
+    assert np.allclose(np.polyval(num, s) / np.polyval(den, s), gw.receptance(s, 0.0), rtol=1e-14)
+    assert gw.branch_points(100.0).size == 0 and not gw.has_cuts
+
+
+def test_beam_protocol() -> None:
+    gw = _every_guideway()["beam"]
+    assert gw.rational_receptance() is None and gw.has_cuts
+    v = 1.3 * gw.critical_speed
+    bp = gw.branch_points(v)
+    assert gw.feature_frequency(v) == pytest.approx(max(np.sqrt(gw.k_d / gw.rho), np.abs(bp.imag).max()))
+    assert gw.feature_frequency(v) >= np.sqrt(gw.k_d / gw.rho)

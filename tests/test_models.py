@@ -263,3 +263,15 @@ def test_vehicle_eigenvalues_has_one_mode_per_rigid_seed() -> None:
         eig = vehicle_eigenvalues(char, p, d)
         assert eig.shape == (n,) and np.isfinite(eig).all()
         assert sheet_residual(char, eig, p, d).max() < 1e-9
+
+
+def test_interface_kinds_are_classes() -> None:
+    """Model.coupling is the interface kind as an object; chi is built by it."""
+    from hlstab.model import GAIN_AXES, INTERFACES, ContactSpring, Magnet, RigidContact
+
+    assert set(INTERFACES) == {"ems", "spring", "mass"} == set(GAIN_AXES)
+    for kind, cls in (("ems", Magnet), ("spring", ContactSpring), ("mass", RigidContact)):
+        m = model(suspension={"kind": kind})
+        assert isinstance(m.coupling, cls) and m.coupling.name == kind
+        assert GAIN_AXES[kind] == cls.gain_axes
+    assert Magnet.nonlinear and not ContactSpring.nonlinear and not RigidContact.nonlinear

@@ -10,7 +10,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..model.bridge import Model
-from ..model.guideway import Beam
 from .boundaries import boundary_pieces
 from .counting import GainPlane, count_gain_plane
 from .eigenvalues import eigenvalues_gain_plane
@@ -71,9 +70,8 @@ def evaluate_slice(
     smp = count.sampling
     boundary = boundary_pieces(smp.kp, smp.kd, smp.omega, plane)
     bp = np.full(6, np.nan + 0j)
-    if isinstance(model.guideway, Beam):
-        pts = model.guideway.branch_points(char.v)
-        bp[: pts.size] = pts
+    pts = model.guideway.branch_points(char.v)
+    bp[: pts.size] = pts
     result = SliceResult(
         n_unstable=count.n_unstable, boundary=boundary, branch_points=bp, kp_min=char.p_offset
     )

@@ -9,15 +9,14 @@ from ..config.schema import Config
 from ..model.characteristic import Characteristic
 from ..model.guideway import Beam, Guideway, LumpedGuideway, RigidGuideway
 from ..model.suspension import MagnetSuspension, SteadyState
+from .interface import INTERFACES, Interface, Magnet
 
 __all__ = ["Model", "build_model"]
 
 
 #: names and SI units of the two gain-plane parameters of each interface kind
 GAIN_AXES: dict[str, tuple[tuple[str, str], tuple[str, str]]] = {
-    "ems": (("kp", "V/m"), ("kd", "V*s/m")),
-    "spring": (("k_c", "N/m"), ("c_c", "N*s/m")),
-    "mass": (("k_c", "N/m"), ("c_c", "N*s/m")),
+    name: cls.gain_axes for name, cls in INTERFACES.items()
 }
 
 
@@ -25,8 +24,9 @@ GAIN_AXES: dict[str, tuple[tuple[str, str], tuple[str, str]]] = {
 class Model:
     """Guideway, suspension and the beam used to define ``c_cr`` (speeds are ``v/c_cr``).
 
-    ``interface`` is ``"ems"`` (the magnet, gains ``Kp``, ``Kd``), ``"spring"``
-    (gains ``k_c``, ``c_c``) or ``"mass"`` (rigid contact, no gains).
+    ``interface`` names the interface kind (:data:`hlstab.model.interface.INTERFACES`):
+    ``"ems"`` (the magnet, gains ``Kp``, ``Kd``), ``"spring"`` (gains ``k_c``, ``c_c``)
+    or ``"mass"`` (rigid contact, no gains); :attr:`coupling` is that kind as an object.
     """
 
     guideway: Guideway
@@ -43,14 +43,16 @@ class Model:
         """Speed in m/s for ``v / c_cr``."""
         return float(v_ratio) * self.critical_speed
 
+    @property
+    def coupling(self) -> Interface:
+        """The interface kind named by :attr:`interface`, as an object."""
+        if self.interface == Magnet.name:
+            return Magnet(self.suspension)
+        return INTERFACES[self.interface](self.suspension.M)  # type: ignore[arg-type]
+
     def characteristic(self, v_ratio: float) -> Characteristic:
         """``chi`` of this model at ``v = v_ratio * c_cr``."""
-        v = self.speed(v_ratio)
-        if self.interface == "spring":
-            return Characteristic.spring(self.suspension.M, self.guideway, v)
-        if self.interface == "mass":
-            return Characteristic.moving_mass(self.suspension.M, self.guideway, v)
-        return Characteristic.magnet(self.suspension, self.guideway, v)
+        return self.coupling.characteristic(self.guideway, self.speed(v_ratio))
 
     def steady_state(self, v_ratio: float = 0.0) -> SteadyState:
         v = self.speed(v_ratio)

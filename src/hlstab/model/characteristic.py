@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..model.guideway import Beam, Guideway
+from ..model.guideway import Guideway
 from ..model.suspension import MagnetSuspension
 
 __all__ = ["Characteristic"]
@@ -86,13 +86,7 @@ class Characteristic:
 
         For the beam ``chi ~ M s^2 / (2 sqrt(2) EI^(1/4) (rho s^2)^(3/4)) ~ s^(1/2)``.
         """
-        den = np.atleast_1d(np.asarray(guideway.denominator, dtype=float))
-        if isinstance(guideway, Beam):
-            order, lead = 0.5, M / (2.0 * np.sqrt(2.0) * guideway.EI**0.25 * guideway.rho**0.75)
-        elif len(den) > 1:  # lumped: den + M s^2
-            order, lead = 2.0, float(den[0]) + M
-        else:  # rigid: chi = 1
-            order, lead = 0.0, 1.0
+        order, lead = guideway.moving_mass_asymptote(M)
         return cls(guideway=guideway, v=float(v), M=M, a_poly=np.array([0.0]), beta=1.0,
                    p_offset=0.0, order=order, lead=float(lead))
 

@@ -130,6 +130,30 @@ class Guideway(Protocol):
         """
         ...
 
+    @property
+    def has_cuts(self) -> bool:
+        """Whether ``G0hat`` has cuts (a continuous spectrum) on the physical sheet
+        (MODEL.md section 5): zeros must then be checked against the sheet."""
+        ...
+
+    def branch_points(self, v: float) -> Complex:
+        """Branch points of ``G0hat`` at speed ``v`` (empty for rational receptances)."""
+        ...
+
+    def feature_frequency(self, v: float) -> float:
+        """The highest frequency (rad/s) at which ``G0hat(i omega)`` has structure."""
+        ...
+
+    def rational_receptance(self) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        """``(numerator, denominator)`` polynomials (highest power first) when ``G0hat``
+        is rational and speed-independent; ``None`` for the beam."""
+        ...
+
+    def moving_mass_asymptote(self, M: float) -> tuple[float, float]:
+        """``(order, lead)`` with ``den_G (1 + M s^2 G0hat) ~ lead s^order`` as
+        ``|s| -> infinity`` in ``Re s >= 0`` (the rigid contact of MODEL.md section 6)."""
+        ...
+
 
 # --------------------------------------------------------------------------- beam
 
@@ -293,6 +317,24 @@ class Beam:
         sigma = np.stack([(-self.c_d + disc), (-self.c_d - disc)], -1) / (2.0 * self.rho)
         return 1j * kappa[..., None] * v + sigma
 
+    # ---- the Guideway protocol
+    @property
+    def has_cuts(self) -> bool:
+        return True
+
+    def feature_frequency(self, v: float) -> float:
+        """The cut-on ``sqrt(k_d/rho)`` or the largest imaginary part of a branch point
+        (where the receptance varies on the scale of the damping), whichever is larger."""
+        bp = self.branch_points(v)
+        return float(max(np.sqrt(self.k_d / self.rho), np.abs(bp.imag).max()))
+
+    def rational_receptance(self) -> None:
+        return None
+
+    def moving_mass_asymptote(self, M: float) -> tuple[float, float]:
+        """``1 + M s^2 G0hat ~ M s^2 / (2 sqrt(2) EI^(1/4) (rho s^2)^(3/4)) ~ s^(1/2)``."""
+        return 0.5, float(M / (2.0 * np.sqrt(2.0) * self.EI**0.25 * self.rho**0.75))
+
 
 # --------------------------------------------------------------------------- comparison models
 
@@ -311,6 +353,21 @@ class RigidGuideway:
     def receptance_and_derivative(self, s: ArrayLike, v: float = 0.0) -> tuple[Complex, Complex]:
         z = np.zeros(np.shape(s), dtype=np.complex128)
         return z, z.copy()
+
+    has_cuts = False
+
+    def branch_points(self, v: float = 0.0) -> Complex:
+        return np.zeros(0, dtype=np.complex128)
+
+    def feature_frequency(self, v: float = 0.0) -> float:
+        return 1.0
+
+    def rational_receptance(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        return np.array([0.0]), np.array([1.0])
+
+    def moving_mass_asymptote(self, M: float) -> tuple[float, float]:
+        """``chi = 1``: the vehicle cannot move against a rigid contact on a rigid guideway."""
+        return 0.0, 1.0
 
 
 @dataclass(frozen=True)
@@ -333,3 +390,19 @@ class LumpedGuideway:
         s = np.asarray(s, dtype=np.complex128)
         den = self.m_g * s * s + self.c_g * s + self.k_g
         return 1.0 / den, -(2.0 * self.m_g * s + self.c_g) / den**2
+
+    has_cuts = False
+
+    def branch_points(self, v: float = 0.0) -> Complex:
+        return np.zeros(0, dtype=np.complex128)
+
+    def feature_frequency(self, v: float = 0.0) -> float:
+        """The undamped natural frequency ``sqrt(k_g / m_g)``."""
+        return float(np.sqrt(self.k_g / self.m_g))
+
+    def rational_receptance(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        return np.array([1.0]), self.denominator
+
+    def moving_mass_asymptote(self, M: float) -> tuple[float, float]:
+        """``den_G + M s^2 ~ (m_g + M) s^2``."""
+        return 2.0, float(self.m_g + M)
