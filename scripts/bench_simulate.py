@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from hlstab.config.schema import config_from_dict
-from hlstab.nonlinear.simulate import run_simulation
 from hlstab.results.io import machine_description
+from hlstab.runs.simulation import run_simulation
 
 
 def case(duration: float, **sim: object) -> dict:

@@ -48,7 +48,7 @@ def distance_to_polyline(p: np.ndarray, line: np.ndarray) -> np.ndarray:
 
 #: modules that plotting must never import (it reads result files only)
 PHYSICS_MODULES = ("hlstab.model.guideway", "hlstab.model.characteristic", "hlstab.linear.eigenvalues", "hlstab.linear.counting",
-                   "hlstab.runs.sweep", "hlstab.model.bridge", "hlstab.model.suspension", "hlstab.nonlinear.simulate")
+                   "hlstab.runs.sweep", "hlstab.model.bridge", "hlstab.model.suspension", "hlstab.nonlinear.plant", "hlstab.nonlinear.solvers")
 
 
 def assert_charts_without_physics(body: str, png: Path) -> None:

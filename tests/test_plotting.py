@@ -457,7 +457,7 @@ def test_eigenvalue_chart_needs_eigenvalues(tmp_path: Path) -> None:
 
 def real_simulation(path: Path, kp: str, kd: str, duration: str = "1.5 s") -> Path:
     """A real nonlinear run (hlstab.simulate.run_simulation) at 1.3 c_cr."""
-    from hlstab.nonlinear.simulate import run_simulation
+    from hlstab.runs.simulation import run_simulation
 
     cfg = config_from_dict({"control": {"Kp": kp, "Kd": kd},
                             "simulation": {"v_ratio": 1.3, "duration": duration}})

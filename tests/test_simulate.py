@@ -21,18 +21,13 @@ from hlstab.errors import UserError
 from hlstab.linear.eigenvalues import vehicle_eigenvalues
 from hlstab.model.bridge import build_model
 from hlstab.model.guideway import LumpedGuideway, RigidGuideway
+from hlstab.nonlinear.classify import classify
 from hlstab.nonlinear.kernel import kernel_weights
+from hlstab.nonlinear.plant import InitialState, Plant, SimulationError
 from hlstab.nonlinear.rational import StateSpaceGuideway, state_space_of_lumped
-from hlstab.nonlinear.simulate import (
-    FastSystem,
-    InitialState,
-    Plant,
-    SimulationError,
-    classify,
-    run_simulation,
-    simulate_fast,
-    simulate_reference,
-)
+from hlstab.nonlinear.solvers.fast import FastOptions, FastSystem, simulate_fast
+from hlstab.nonlinear.solvers.reference import ReferenceOptions, _admissible_gap, simulate_reference
+from hlstab.runs.simulation import run_simulation
 
 GAP = 0.015
 
@@ -213,8 +208,10 @@ def test_rigid_guideway_rates_match_the_cubic() -> None:
     plant = Plant(M=sus.M, C=sus.C, R=sus.R, gap=sus.gap, g=sus.g, Kp=Kp, Kd=Kd, w0_ss=0.0,
                   u_ss=-sus.gap)
     init = InitialState(gap_offset=1e-6)
-    runs = [simulate_fast(plant, StateSpaceGuideway.empty(), init, 6.0, 2e-3, rtol=1e-10, atol=1e-14),
-            simulate_reference(plant, kernel_weights(RigidGuideway(), 0.0, 2e-4, 10), init, 6.0, 2e-3)]
+    runs = [simulate_fast(plant, StateSpaceGuideway.empty(), init, 6.0,
+                          FastOptions(output_step=2e-3, rtol=1e-10, atol=1e-14)),
+            simulate_reference(plant, kernel_weights(RigidGuideway(), 0.0, 2e-4, 10), init, 6.0,
+                               ReferenceOptions(output_step=2e-3))]
     for tr in runs:
         sel = tr.time >= 1.0
         s, a = matrix_pencil(tr.time[sel][::2], tr.gap[sel][::2] - GAP)
@@ -233,8 +230,8 @@ def test_lumped_guideway_solvers_agree() -> None:
     plant = Plant(M=sus.M, C=sus.C, R=sus.R, gap=sus.gap, g=sus.g, Kp=2e4, Kd=2e4, w0_ss=w0_ss,
                   u_ss=w0_ss - sus.gap)
     init = InitialState(gap_offset=1e-3)
-    fast = simulate_fast(plant, state_space_of_lumped(g), init, 3.0, 1e-3)
-    ref = simulate_reference(plant, kernel_weights(g, 0.0, 1e-4, 30002), init, 3.0, 1e-3)
+    fast = simulate_fast(plant, state_space_of_lumped(g), init, 3.0)
+    ref = simulate_reference(plant, kernel_weights(g, 0.0, 1e-4, 30002), init, 3.0)
     assert np.abs(fast.gap - ref.gap).max() < 2e-3 * np.ptp(ref.gap)
     assert np.abs(fast.w0 - ref.w0).max() < 2e-3 * np.ptp(ref.w0)
 
@@ -349,8 +346,6 @@ def test_bad_initial_states_are_user_errors() -> None:
 
 def test_admissible_root_of_the_gap_cubic() -> None:
     """The reference scheme's gap: the largest real root of D^3 - alpha D^2 + eps (np.roots)."""
-    from hlstab.nonlinear.simulate import _admissible_gap
-
     rng = np.random.default_rng(11)
     for _ in range(200):
         alpha = rng.uniform(1e-4, 0.03)

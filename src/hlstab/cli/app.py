@@ -242,8 +242,8 @@ def simulate(
     """
     import time
 
-    from ..nonlinear.simulate import run_simulation
     from ..results.io import check_output_path
+    from ..runs.simulation import run_simulation
 
     if solver is not None and solver not in ("fast", "reference"):
         fail(f"--solver: must be 'fast' or 'reference', got {solver!r}")

@@ -1,0 +1,178 @@
+"""The plant of the nonlinear simulation: vehicle, magnet and controller (MODEL.md sections 2, 4, 8).
+
+The model (MODEL.md section 2), with ``Delta = w0 - u`` the air gap:
+
+    M u''  = F - M g,                 F = C I^2 / Delta^2
+    dI/dt  = (Delta / 2C) (U - R I + (2 C I / Delta^2) dDelta/dt)
+    U      = Kp (Delta - Delta_ss) + Kd dDelta/dt + U_ss       (optionally |U| <= U_max)
+    w0(t)  = w0_ss - int_0^t G0(t - tau) (F(tau) - M g) dtau   (MODEL.md section 8)
+
+from the steady state of section 4 at the speed ``v``, perturbed by the
+initial offsets (:class:`InitialState`).  Both solvers
+(:mod:`hlstab.nonlinear.solvers`) carry the current through the variable
+``q = I / Delta`` (A/m): the current equation is Kirchhoff's law for the flux
+linkage ``L I = 2 C q``, so ``2 C q' = U - R q Delta`` and ``F = C q^2``; the force
+is a function of the state and stays finite as the gap closes.  Physical limits
+(section 8): the power stage is unidirectional, ``I >= 0`` - when ``q`` reaches
+0 while ``U < 0`` the current stays at zero (``F = 0``: free fall) until ``U``
+turns positive; a gap reaching 0 is a collision, which stops the run and is
+reported with its time and impact speed.  A solver returns a
+:class:`Trajectory`; :func:`hlstab.nonlinear.classify.classify` gives its verdict.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import UserError
+from ..model.suspension import MagnetSuspension
+
+if TYPE_CHECKING:
+    from ..model.bridge import Model
+    from .rational import RationalFit
+
+__all__ = [
+    "Float",
+    "InitialState",
+    "Plant",
+    "SimulationError",
+    "Trajectory",
+    "output_times",
+    "resolve_max_gap",
+]
+
+Float = NDArray[np.float64]
+
+
+class SimulationError(UserError):
+    """A simulation that cannot be run as configured (one line for the user)."""
+
+
+@dataclass(frozen=True)
+class Plant:
+    """Vehicle, magnet and controller around the steady state (MODEL.md sections 2, 4), SI.
+
+    ``w0_ss`` and ``u_ss`` are the steady beam deflection and vehicle position
+    at the simulated speed ``v`` (m/s; the speed at which the solvers evaluate
+    the guideway); ``U_max = inf`` means no voltage limit.
+    """
+
+    M: float
+    C: float
+    R: float
+    gap: float
+    g: float
+    Kp: float
+    Kd: float
+    w0_ss: float
+    u_ss: float
+    U_max: float = math.inf
+    v: float = 0.0
+
+    @property
+    def weight(self) -> float:
+        """``M g`` (N)."""
+        return self.M * self.g
+
+    @functools.cached_property
+    def suspension(self) -> MagnetSuspension:
+        """The magnet's steady state and derived constants (one place for their formulas)."""
+        return MagnetSuspension(M=self.M, C=self.C, R=self.R, gap=self.gap, g=self.g)
+
+    @property
+    def b(self) -> float:
+        """``b = I_ss / Delta_ss = sqrt(M g / C)``: the steady value of ``q = I/Delta`` (A/m)."""
+        return self.suspension.b
+
+    @property
+    def I_ss(self) -> float:
+        return self.suspension.I_ss
+
+    @property
+    def U_ss(self) -> float:
+        return self.suspension.U_ss
+
+    def voltage(self, gap: Any, gap_rate: Any) -> Any:
+        """``U = Kp (Delta - Delta_ss) + Kd dDelta/dt + U_ss``, clipped to ``|U| <= U_max`` (V)."""
+        U = self.Kp * (np.asarray(gap) - self.gap) + self.Kd * np.asarray(gap_rate) + self.U_ss
+        return np.clip(U, -self.U_max, self.U_max) if math.isfinite(self.U_max) else U
+
+    @classmethod
+    def from_model(cls, model: Model, Kp: float, Kd: float, v_ratio: float,
+                   U_max: float | None = None) -> Plant:
+        sus = model.suspension
+        ss = model.steady_state(v_ratio)
+        return cls(M=sus.M, C=sus.C, R=sus.R, gap=sus.gap, g=sus.g, Kp=float(Kp), Kd=float(Kd),
+                   w0_ss=ss.w0_ss, u_ss=ss.u_ss,
+                   U_max=math.inf if U_max is None else float(U_max), v=float(model.speed(v_ratio)))
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Offsets from the steady state at ``t = 0``; the beam starts at its steady state.
+
+    ``gap_offset`` (m): the vehicle starts ``gap_offset`` lower (larger gap);
+    ``velocity_offset`` (m/s): vehicle velocity, up positive; ``current_offset`` (A).
+    """
+
+    gap_offset: float = 0.0
+    velocity_offset: float = 0.0
+    current_offset: float = 0.0
+
+    def check(self, plant: Plant) -> None:
+        if plant.gap + self.gap_offset <= 0:
+            raise SimulationError(
+                f"[simulation] gap_offset = {self.gap_offset:g} m closes the gap "
+                f"(nominal {plant.gap:g} m) before the run starts"
+            )
+        if plant.I_ss + self.current_offset < 0:
+            raise SimulationError(
+                f"[simulation] current_offset = {self.current_offset:g} A would reverse the current "
+                f"(I_ss = {plant.I_ss:.6g} A); the power stage is unidirectional"
+            )
+
+
+@dataclass
+class Trajectory:
+    """Raw output of a solver, SI: samples plus how and when the run stopped.
+
+    ``stop`` is ``None`` (ran to the end), ``"collision"`` (gap reached 0 at
+    ``stop_time`` with closing speed ``impact_speed`` > 0) or ``"lost"`` (gap
+    above ``max_gap``).  When the run stopped early the last sample is the
+    stop event itself.  ``current_off`` lists the ``[start, end]`` intervals
+    with the current at zero (end ``nan`` if it never came back).
+    """
+
+    time: Float
+    gap: Float
+    gap_rate: Float
+    u: Float
+    w0: Float
+    current: Float
+    voltage: Float
+    force: Float
+    stop: str | None = None
+    stop_time: float = math.nan
+    impact_speed: float = math.nan
+    current_off: Float = field(default_factory=lambda: np.zeros((0, 2)))
+    stats: dict[str, Any] = field(default_factory=dict)
+    fit: RationalFit | None = None
+    """The validated rational guideway the fast solver integrated (``None``: reference solver,
+    or a state-space guideway given directly)."""
+
+
+def output_times(duration: float, step: float) -> Float:
+    """The sample times ``0, step, 2 step, ... <= duration`` shared by both solvers."""
+    n = int(math.floor(duration / step * (1 + 1e-12)))
+    return step * np.arange(n + 1)
+
+
+def resolve_max_gap(plant: Plant, max_gap: float | None) -> float:
+    """The gap (m) above which the vehicle counts as lost: ``max_gap``, default ``20 Delta_ss``."""
+    return 20.0 * plant.gap if max_gap is None else float(max_gap)

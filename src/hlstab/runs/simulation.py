@@ -1,0 +1,67 @@
+"""The bridge from a :class:`hlstab.config.Config` to one nonlinear simulation (`hlstab simulate`).
+
+:func:`run_simulation` reads ``[simulation]`` (with the ``[control]`` gains),
+builds the model (:func:`hlstab.model.bridge.build_model`), the plant and the
+initial state (:mod:`hlstab.nonlinear.plant`), runs the configured solver
+through the registry (:func:`hlstab.nonlinear.solvers.solve`), classifies the
+end (:func:`hlstab.nonlinear.classify.classify`) and returns a
+:class:`hlstab.results.simulation.SimulationResult`.  The only module of the
+simulation that knows the config.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from ..nonlinear.classify import classify
+from ..nonlinear.plant import InitialState, Plant, SimulationError
+from ..results.simulation import SimulationResult
+
+if TYPE_CHECKING:
+    from ..config.schema import Config, SimulationConfig
+
+__all__ = ["run_simulation", "solver_options"]
+
+
+def solver_options(sim: SimulationConfig, solver: str) -> dict[str, Any]:
+    """The options of ``solver`` (:data:`hlstab.nonlinear.solvers.METHODS`) from ``[simulation]``."""
+    if solver == "fast":
+        return {"output_step": sim.output_step, "rtol": sim.rtol, "atol": sim.atol,
+                "max_gap": sim.max_gap, "fit_band": sim.fit_band, "fit_tolerance": sim.fit_tolerance}
+    if solver == "reference":
+        return {"output_step": sim.output_step, "time_step": sim.time_step, "max_gap": sim.max_gap}
+    raise SimulationError(f"[simulation] solver must be 'fast' or 'reference', got {solver!r}")
+
+
+def run_simulation(config: Config, solver: str | None = None) -> SimulationResult:
+    """Simulate ``config`` ([simulation], with [control] gains) and classify the outcome."""
+    from ..model.bridge import build_model
+    from ..nonlinear.solvers import solve
+
+    sim = config.simulation
+    solver = solver or sim.solver
+    model = build_model(config)
+    if model.interface != "ems":
+        raise SimulationError(
+            f"[suspension] kind = {model.interface!r}: hlstab simulate models the PD-controlled "
+            "electromagnet (kind = 'ems') only"
+        )
+    plant = Plant.from_model(model, config.control.Kp, config.control.Kd, sim.v_ratio,
+                             sim.voltage_limit)
+    initial = InitialState(sim.gap_offset, sim.velocity_offset, sim.current_offset)
+    initial.check(plant)
+    info: dict[str, Any] = {
+        "v_ratio": float(sim.v_ratio), "v": plant.v, "c_cr": model.critical_speed,
+        "Kp": plant.Kp, "Kd": plant.Kd, "R": plant.R, "gap_nominal": plant.gap,
+        "w0_ss": plant.w0_ss, "u_ss": plant.u_ss, "I_ss": plant.I_ss, "U_ss": plant.U_ss,
+        "guideway_model": config.guideway.model,
+        "settle_tolerance": sim.settle_tolerance,
+    }
+    if sim.voltage_limit is not None:
+        info["voltage_limit"] = float(sim.voltage_limit)
+    options = solver_options(sim, solver)
+    if solver == "fast":
+        info.update({"rtol": sim.rtol, "atol": sim.atol})
+    traj = solve(plant, model.guideway, initial, sim.duration, method=solver, **options)
+    cycle = classify(traj.time, traj.gap, plant.gap, traj.stop, sim.settle_tolerance)
+    return SimulationResult(trajectory=traj, cycle=cycle, solver=solver, fit=traj.fit, info=info)
