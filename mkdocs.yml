@@ -1,0 +1,70 @@
+site_name: hlstab
+site_description: Certified stability of electromagnetically suspended vehicles on flexible guideways
+docs_dir: docs
+site_dir: site
+strict: true
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+    - search.highlight
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: google
+            show_source: false
+            show_submodules: false
+            show_root_heading: false
+            members_order: source
+            heading_level: 2
+            filters: ["!^_"]
+
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
+
+nav:
+  - Home: index.md
+  - Method and certification: method.md
+  - Using hlstab:
+      - Stability maps: sweep.md
+      - Simulation: simulation.md
+      - Charts: charts.md
+      - Comparison models: comparison.md
+      - Dask: dask.md
+  - Gallery: gallery.md
+  - Reference:
+      - Config reference: config.md
+      - File layouts: files.md
+  - Accuracy and speed: accuracy.md
+  - Differences from the published study: differences.md
+  - Python API:
+      - Overview and examples: python.md
+      - hlstab.config: api/config.md
+      - hlstab.model: api/model.md
+      - hlstab.linear: api/linear.md
+      - hlstab.nonlinear: api/nonlinear.md
+      - hlstab.runs: api/runs.md
+      - hlstab.results: api/results.md
+      - hlstab.plot: api/plot.md
+  - Development: development.md
