@@ -312,7 +312,7 @@ def test_at_accepts_units_and_nearest_values(compare: Path) -> None:
 
 def test_open_result_plot_for_sweep_and_simulation(compare: Path, simulation: Path) -> None:
     res = hlstab.open_result(compare)
-    assert isinstance(res, plotting.SweepData) and res.models == ["beam", "lumped", "rigid"]
+    assert isinstance(res, hlstab.SweepResult) and res.models == ["beam", "lumped", "rigid"]
     fig = res.plot()
     assert isinstance(fig, Figure)
     assert [a.get_label() for a in fig.axes if a.get_label().startswith("compare:")] == [

@@ -7,18 +7,62 @@ The physics is specified in MODEL.md. The subpackages follow the flow of data:
 * :mod:`hlstab.linear` - certified counts, eigenvalues, D-decomposition boundaries;
 * :mod:`hlstab.nonlinear` - kernel, rational fit, time-domain solvers, classification;
 * :mod:`hlstab.runs` - parallel sweeps, parts store, resume;
-* :mod:`hlstab.results` - result files and provenance;
+* :mod:`hlstab.results` - one class per result kind (computed or read), HDF5, provenance;
 * :mod:`hlstab.plot` - charts of results;
 * :mod:`hlstab.cli` - the ``hlstab`` command line.
+
+The Python API (:mod:`hlstab.api`), imported on first use so that ``import hlstab``
+stays light::
+
+    import hlstab
+    cfg = hlstab.load_config("configs/limit-cycle.toml")
+    hlstab.simulate(cfg, v_ratio=1.3, Kd="20 kV*s/m").plot()
+    hlstab.stability_map(cfg, v_ratio=[1.3]).to_xarray()
 """
 
+from __future__ import annotations
+
 from importlib.metadata import PackageNotFoundError, version
+from typing import TYPE_CHECKING, Any
 
 try:
     __version__ = version("hlstab")
 except PackageNotFoundError:  # pragma: no cover - running from a source tree
     __version__ = "0.0.0+unknown"
 
-from .api import open_result  # noqa: E402  (cheap: it imports the plotting module when called)
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from .api import ParameterError, eigenvalues, load_config, open_result, simulate, stability_map
+    from .config.schema import Config
+    from .nonlinear.simulate import SimulationResult  # moving to results.simulation
+    from .results.sweep import SweepResult
 
-__all__ = ["__version__", "open_result"]
+#: public name -> (module, attribute), imported on first access
+_LAZY = {
+    "load_config": ("hlstab.api", "load_config"),
+    "eigenvalues": ("hlstab.api", "eigenvalues"),
+    "stability_map": ("hlstab.api", "stability_map"),
+    "simulate": ("hlstab.api", "simulate"),
+    "open_result": ("hlstab.api", "open_result"),
+    "ParameterError": ("hlstab.api", "ParameterError"),
+    "Config": ("hlstab.config.schema", "Config"),
+    "SweepResult": ("hlstab.results.sweep", "SweepResult"),
+    "SimulationResult": ("hlstab.nonlinear.simulate", "SimulationResult"),
+}
+
+__all__ = ["Config", "ParameterError", "SimulationResult", "SweepResult", "__version__",
+           "eigenvalues", "load_config", "open_result", "simulate", "stability_map"]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        module, attr = _LAZY[name]
+        value = getattr(importlib.import_module(module), attr)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'hlstab' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

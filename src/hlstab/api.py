@@ -1,28 +1,185 @@
-"""The Python way into result files: ``hlstab.open_result(path).plot(...)``.
+"""The Python API: compute from Python, plot what you computed.
 
-Cheap to import: matplotlib, h5py and the plotting module load only when
-:func:`open_result` is called (``import hlstab`` stays light).
+::
+
+    import hlstab
+    cfg = hlstab.load_config("configs/limit-cycle.toml")
+    run = hlstab.simulate(cfg, v_ratio=1.3, Kd="20 kV*s/m")     # a SimulationResult
+    fig = run.plot()                                            # a matplotlib Figure
+    chart = hlstab.stability_map(cfg, v_ratio=[1.3])            # a SweepResult, in memory
+    ds = chart.to_xarray()
+    hlstab.eigenvalues(cfg, v_ratio=1.3, Kp="20 kV/m", Kd="40 kV*s/m")
+    res = hlstab.open_result("results.h5")                      # what the CLI wrote
+
+Keyword overrides take SI numbers or strings with units; they replace the config's
+value of that name (``v_ratio``, ``Kp``, ``Kd`` of [control] or [simulation] for
+:func:`simulate`, the [sweep] grids for :func:`stability_map`, and any other key of a
+section: ``R``, ``EI``, ``duration`` ...).  Problems raise :class:`ParameterError` (a
+``ValueError``) naming the parameter.
+
+Cheap to import: the physics, matplotlib and h5py load on first use.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .errors import UserError
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
-    from .plot.plotting import SimulationData, SweepData
+    from numpy.typing import NDArray
 
-__all__ = ["open_result"]
+    from .config.schema import Config
+    from .nonlinear.simulate import SimulationResult  # moving to results.simulation
+    from .results.sweep import SweepResult
+
+__all__ = ["ParameterError", "eigenvalues", "load_config", "open_result", "simulate",
+           "stability_map"]
 
 
-def open_result(path: str | Path) -> SweepData | SimulationData:
-    """Read the hlstab result file at ``path`` (a sweep or a simulation).
+class ParameterError(UserError, ValueError):
+    """A parameter of an :mod:`hlstab` call is wrong; the message names it and the problem."""
 
-    Returns a :class:`hlstab.plotting.SweepData` or
-    :class:`hlstab.plotting.SimulationData` (SI units throughout).  Its
-    ``.plot(**options)`` returns a :class:`matplotlib.figure.Figure`, drawn
-    as ``hlstab plot`` draws it and with the same options: ``speeds``,
-    ``layout``, ``field``, ``axes`` and ``at``::
+
+#: where an override name is looked for, by call (first section that has the key wins)
+_SIMULATE_SECTIONS = ("simulation", "control", "magnet", "vehicle", "guideway", "suspension",
+                      "numerics")
+_SWEEP_SECTIONS = ("sweep", "control", "magnet", "vehicle", "guideway", "suspension",
+                   "numerics")
+
+
+def load_config(config: str | Path | Mapping[str, Any] | Config | None = None) -> Config:
+    """A validated :class:`hlstab.Config` from a TOML/YAML file, a mapping of sections
+    (``{"magnet": {"R": "4 ohm"}}``) or ``None`` (the published case)."""
+    from .config.schema import Config, config_from_dict
+    from .config.schema import load_config as _load
+
+    if isinstance(config, Config):
+        return config
+    try:
+        if isinstance(config, Mapping):
+            return config_from_dict(dict(config), source="config")
+        return _load(config)
+    except UserError as exc:
+        raise ParameterError(str(exc)) from None
+
+
+def with_overrides(config: Config | str | Path | Mapping[str, Any] | None,
+                   overrides: Mapping[str, Any], sections: tuple[str, ...]) -> Config:
+    """``config`` with each override ``name=value`` put into the first of ``sections``
+    that has the key ``name`` (values: SI numbers or strings with units)."""
+    from .config.schema import config_from_dict
+
+    cfg = load_config(config)
+    if not overrides:
+        return cfg
+    data = cfg.table()
+    for name, value in overrides.items():
+        section = next((s for s in sections if name in type(getattr(cfg, s)).model_fields), None)
+        if section is None:
+            raise ParameterError(f"{name}: not a parameter of the config (see `hlstab info`)")
+        if isinstance(value, np.ndarray):
+            value = value.tolist()
+        data.setdefault(section, {})[name] = list(value) if isinstance(value, tuple) else value
+    try:
+        return config_from_dict(data, source="overrides")
+    except UserError as exc:
+        message = str(exc).removeprefix("overrides: ")
+        raise ParameterError(message) from None
+
+
+def stability_map(config: Config | str | Path | Mapping[str, Any] | None = None, *,
+                  path: str | Path | None = None, jobs: int = 1, verdicts_only: bool = False,
+                  **overrides: Any) -> SweepResult:
+    """The certified stability sweep of ``config`` (its [sweep] grids, with overrides such as
+    ``v_ratio=[1.3]``, ``Kp={"start": 0, "stop": "60 kV/m", "num": 61}``), in memory.
+
+    Returns a :class:`~hlstab.results.sweep.SweepResult`; with ``path`` it is also
+    written there (the file ``hlstab sweep`` writes).  ``jobs`` parallel workers."""
+    cfg = with_overrides(config, overrides, _SWEEP_SECTIONS)
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs == 0 or jobs < -1:
+        raise ParameterError(f"jobs: must be a positive number of workers or -1, got {jobs!r}")
+    from .runs import sweep as runs
+
+    if cfg.guideway.model == "beam" and (
+            cfg.guideway.c_d == 0 or (cfg.sweep.c_d is not None and 0.0 in cfg.sweep.c_d.values)):
+        raise ParameterError("c_d: the stability engine needs c_d > 0 (with c_d = 0 the beam's "
+                             "continuous spectrum lies on the imaginary axis)")
+    result = _compute_sweep(cfg, runs, jobs, verdicts_only)
+    if path is not None:
+        result.to_hdf5(path)
+    return result
+
+
+def _compute_sweep(cfg: Config, runs: Any, jobs: int, verdicts_only: bool) -> SweepResult:
+    """The slices of ``cfg``'s sweep by the engine of :mod:`hlstab.runs.sweep`, in memory."""
+    import os
+
+    from .linear.plane import SliceResult
+    from .model.bridge import build_model
+    from .results.sweep import Axis, SweepResult, sweep_attributes
+
+    model = build_model(cfg)
+    plan = runs.plan_sweep(cfg)
+    jobs = (os.cpu_count() or 1) if jobs == -1 else jobs
+    slices: dict[int, SliceResult] = {}
+    for i, arrays in runs._execute(cfg, plan.chunks(jobs, plan.order()), jobs, verdicts_only):
+        slices[i] = SliceResult.from_arrays(arrays)
+    ordered = [slices[i] for i in range(plan.n_slices)]
+
+    def axis(ax: Any) -> Axis:
+        return Axis(ax.name, ax.values, ax.units, ax.description)
+
+    outer = tuple(axis(ax) for ax in plan.outer)
+    p, d = axis(plan.gain_p), axis(plan.gain_d)
+    dims = (*(ax.name for ax in outer), d.name, p.name)
+    physics = {"c_cr": model.critical_speed, "R": model.suspension.R,
+               "Kp_min": ordered[0].kp_min}
+    attrs = sweep_attributes(cfg, dims, physics, verdicts_only)
+    return SweepResult.from_slices((outer, p, d), ordered, attrs, verdicts_only)
+
+
+def eigenvalues(config: Config | str | Path | Mapping[str, Any] | None = None, *,
+                v_ratio: float | str, Kp: float | str, Kd: float | str,  # noqa: N803
+                **overrides: Any) -> NDArray[np.complex128]:
+    """The eigenvalues (1/s) of the vehicle on the guideway at one speed and gain pair:
+    the vehicle modes sorted by imaginary part, then the further zeros of ``chi`` on the
+    physical sheet that the sweep locates (MODEL.md sections 5-6); NaN where a mode was
+    not located is dropped."""
+    for name, value in (("v_ratio", v_ratio), ("Kp", Kp), ("Kd", Kd)):
+        if isinstance(value, list | tuple | np.ndarray | Mapping):
+            raise ParameterError(f"{name}: one value, got {value!r} (stability_map takes grids)")
+    res = stability_map(config, v_ratio=[v_ratio], Kp=[Kp], Kd=[Kd], **overrides)
+    assert res.eigenvalues is not None
+    ev = res.eigenvalues[0, 0, 0]
+    return ev[np.isfinite(ev)]
+
+
+def simulate(config: Config | str | Path | Mapping[str, Any] | None = None, *,
+             solver: str | None = None, **overrides: Any) -> SimulationResult:
+    """The nonlinear time history of ``config``'s [simulation] case (overrides such as
+    ``v_ratio=1.3``, ``Kd="20 kV*s/m"``, ``duration="2 s"``), as a
+    :class:`~hlstab.results.simulation.SimulationResult` (``.plot()``, ``.to_hdf5(path)``,
+    ``.to_xarray()``, ``.summary()``)."""
+    if solver is not None and solver not in ("fast", "reference"):
+        raise ParameterError(f"solver: must be 'fast' or 'reference', got {solver!r}")
+    cfg = with_overrides(config, overrides, _SIMULATE_SECTIONS)
+    from .nonlinear.simulate import run_simulation
+
+    return run_simulation(cfg, solver)  # type: ignore[return-value]
+
+
+def open_result(path: str | Path) -> SweepResult | SimulationResult:
+    """Read the hlstab result file at ``path``: a
+    :class:`~hlstab.results.sweep.SweepResult` or a
+    :class:`~hlstab.results.simulation.SimulationResult` (SI units throughout).  Its
+    ``.plot(**options)`` returns a :class:`matplotlib.figure.Figure`, drawn as
+    ``hlstab plot`` draws it and with the same options: ``speeds``, ``layout``,
+    ``field``, ``axes`` and ``at``::
 
         import hlstab
         res = hlstab.open_result("compare.h5")
@@ -32,6 +189,6 @@ def open_result(path: str | Path) -> SweepData | SimulationData:
 
     A file that is not an hlstab result raises :class:`hlstab.errors.UserError`.
     """
-    from .plot.plotting import open_result as _open_result
+    from .results.read import open_result as _open
 
-    return _open_result(path)
+    return _open(path)

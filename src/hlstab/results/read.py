@@ -1,0 +1,27 @@
+"""Reading any hlstab result file into its result kind."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from ..errors import UserError
+from .io import read_kind
+
+__all__ = ["open_result"]
+
+
+def open_result(path: str | Path) -> Any:
+    """The result in the hlstab file ``path``: a
+    :class:`~hlstab.results.sweep.SweepResult` or a simulation result."""
+    path = Path(path)
+    kind = read_kind(path)
+    if kind == "sweep":
+        from .sweep import SweepResult
+
+        return SweepResult.from_hdf5(path)
+    if kind == "simulation":
+        from ..plot.plotting import read_simulation
+
+        return read_simulation(path)
+    raise UserError(f"{path}: a {kind} file; hlstab can read sweeps and simulations")
