@@ -33,7 +33,7 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from .api import ParameterError, eigenvalues, load_config, open_result, simulate, stability_map
     from .config.schema import Config
-    from .nonlinear.simulate import SimulationResult  # moving to results.simulation
+    from .results.simulation import SimulationResult
     from .results.sweep import SweepResult
 
 #: public name -> (module, attribute), imported on first access
@@ -46,7 +46,7 @@ _LAZY = {
     "ParameterError": ("hlstab.api", "ParameterError"),
     "Config": ("hlstab.config.schema", "Config"),
     "SweepResult": ("hlstab.results.sweep", "SweepResult"),
-    "SimulationResult": ("hlstab.nonlinear.simulate", "SimulationResult"),
+    "SimulationResult": ("hlstab.results.simulation", "SimulationResult"),
 }
 
 __all__ = ["Config", "ParameterError", "SimulationResult", "SweepResult", "__version__",

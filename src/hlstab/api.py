@@ -34,7 +34,7 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
     from numpy.typing import NDArray
 
     from .config.schema import Config
-    from .nonlinear.simulate import SimulationResult  # moving to results.simulation
+    from .results.simulation import SimulationResult
     from .results.sweep import SweepResult
 
 __all__ = ["ParameterError", "eigenvalues", "load_config", "open_result", "simulate",
@@ -168,7 +168,7 @@ def simulate(config: Config | str | Path | Mapping[str, Any] | None = None, *,
     if solver is not None and solver not in ("fast", "reference"):
         raise ParameterError(f"solver: must be 'fast' or 'reference', got {solver!r}")
     cfg = with_overrides(config, overrides, _SIMULATE_SECTIONS)
-    from .nonlinear.simulate import run_simulation
+    from .runs.simulation import run_simulation
 
     return run_simulation(cfg, solver)  # type: ignore[return-value]
 
