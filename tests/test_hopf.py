@@ -42,8 +42,9 @@ from hlstab.model.bridge import build_model
 from hlstab.model.characteristic import Characteristic
 from hlstab.model.guideway import LumpedGuideway, RigidGuideway
 from hlstab.model.suspension import MagnetSuspension
+from hlstab.nonlinear.plant import Plant
 from hlstab.nonlinear.rational import state_space_guideway
-from hlstab.nonlinear.simulate import FastSystem, Plant
+from hlstab.nonlinear.solvers.fast import FastSystem
 
 Field = Callable[[np.ndarray], np.ndarray]
 SUS = MagnetSuspension(M=7650.0, C=0.05, R=5.0, gap=0.015)
@@ -324,7 +325,13 @@ def test_linear_interfaces_are_not_applicable(interface: str) -> None:
     with pytest.raises(NotApplicableError, match="not applicable"):
         require_magnet(interface)
     assert issubclass(NotApplicableError, ValueError)
+    model = build_model(Config().model_copy(update={
+        "suspension": Config().suspension.model_copy(update={"kind": interface})}))
+    with pytest.raises(NotApplicableError, match=repr(interface)):
+        MagnetOnGuideway.from_model(model, 1.3)
     require_magnet("ems")
+    m = MagnetOnGuideway.from_model(build_model(Config()), 1.3)
+    assert m.v == pytest.approx(1.3 * build_model(Config()).critical_speed)
 
 
 def test_speed_crossings_are_zeros_of_chi() -> None:

@@ -45,8 +45,10 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..model.bridge import Model
 from ..model.characteristic import Characteristic
 from ..model.guideway import Guideway
+from ..model.interface import INTERFACES
 from ..model.suspension import MagnetSuspension
 
 __all__ = [
@@ -83,12 +85,16 @@ class NotApplicableError(ValueError):
 
 
 def require_magnet(interface: str) -> None:
-    """Raise :class:`NotApplicableError` unless ``interface`` is the magnet (``"ems"``).
+    """Raise :class:`NotApplicableError` unless the interface kind has a nonlinearity.
 
     The linear spring-dashpot (``"spring"``) and the rigid contact (``"mass"``)
     are linear models: a Hopf bifurcation of them has no cubic coefficient.
+    Only the magnet (``"ems"``) has one.
     """
-    if interface != "ems":
+    kind = INTERFACES.get(interface)
+    if kind is None:
+        raise ValueError(f"interface: unknown kind {interface!r}; known: {', '.join(INTERFACES)}")
+    if not kind.nonlinear:
         raise NotApplicableError(
             f"interface {interface!r}: Hopf criticality is not applicable, the model is linear "
             "(only the PD-controlled magnet, 'ems', has a nonlinearity)"
@@ -116,6 +122,13 @@ class MagnetOnGuideway:
 
     def at_speed(self, v: float) -> MagnetOnGuideway:
         return MagnetOnGuideway(self.suspension, self.guideway, float(v), self.zero_hopf_tol)
+
+    @classmethod
+    def from_model(cls, model: Model, v_ratio: float = 0.0) -> MagnetOnGuideway:
+        """The model's magnet and guideway at ``v = v_ratio c_cr``; :class:`NotApplicableError`
+        for an interface without nonlinearity."""
+        require_magnet(model.interface)
+        return cls(model.suspension, model.guideway, model.speed(v_ratio))
 
 
 # --------------------------------------------------------------------------- results
