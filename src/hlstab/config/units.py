@@ -42,7 +42,7 @@ def to_si(value: object, unit: str) -> float:
             raise UnitError(f"expected a quantity in {unit}, got an empty string")
         ureg = registry()
         try:
-            quantity = ureg.Quantity(text)
+            quantity: pint.Quantity | float = ureg.Quantity(text)
         except Exception as exc:  # pint raises several unrelated types for bad text
             raise UnitError(f"cannot read {value!r} as a quantity in {unit} ({exc})") from None
         if not isinstance(quantity, pint.Quantity):  # a bare number in a string

@@ -24,11 +24,11 @@ def boundary_pieces(kp: NDArray, kd: NDArray, omega: NDArray, plane: GainPlane) 
     keep = near.copy()
     keep[:-1] |= near[1:]  # keep one sample beyond each end so lines reach the frame
     keep[1:] |= near[:-1]
-    rows = []
+    rows: list[tuple[float, float, float]] = []
     prev = -2
     for j in np.nonzero(keep)[0]:
         if j != prev + 1 and rows:
             rows.append((np.nan, np.nan, np.nan))
         rows.append((kp[j], kd[j], omega[j]))
-        prev = j
+        prev = int(j)
     return np.array(rows, dtype=float).reshape(-1, 3)

@@ -140,7 +140,9 @@ def sample_axis(
     for level in range(num.max_refinements + 1):
         flag = _refine_flags(omega, B, kp, kd, window, num)
         # extrema of Kd_b near the chart are located by a few parabolic passes
-        extrema = _extremum_candidates(omega, kd, hd, kd_lo, kd_hi, margin) if level < 12 else []
+        extrema: Float | list[float] = (
+            _extremum_candidates(omega, kd, hd, kd_lo, kd_hi, margin) if level < 12 else []
+        )
         if level == num.max_refinements:
             for j in np.nonzero(flag)[0]:
                 unresolved.append((float(min(kd[j], kd[j + 1])), float(max(kd[j], kd[j + 1]))))
