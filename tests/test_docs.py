@@ -4,7 +4,8 @@ the config reference is the schema's, and CI runs the README's test command.
 Each page's Python blocks run in order, in one fresh interpreter (one namespace, as in a
 notebook), in a temporary directory that holds small versions of the files the examples
 read: ``results.h5`` (a gain-plane sweep at 0.5 and 1.3 c_cr), ``compare.h5`` (the same
-over ``guideway_model``) and ``limit-cycle.h5`` (1 s of the limit-cycle case). A block
+over ``guideway_model``), ``limit-cycle.h5`` (1 s of the limit-cycle case) and a copy of
+``configs/``, as in the repository's root. A block
 preceded by ``<!-- docs-test: no-run -->`` (it needs a cluster) is only compiled.
 """
 
@@ -91,6 +92,7 @@ def test_python_examples_run(page: Path, example_files: Path, tmp_path: Path) ->
     blocks = code_blocks(page.read_text(), "python")
     for name in ("results.h5", "compare.h5", "limit-cycle.h5"):
         shutil.copy(example_files / name, tmp_path / name)
+    shutil.copytree(ROOT / "configs", tmp_path / "configs")  # the examples name configs/*.toml
     parts = []
     for i, (code, run) in enumerate(blocks):
         compile(code, f"{_rel(page)} block {i + 1}", "exec")  # every block at least compiles
