@@ -33,6 +33,7 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from .api import ParameterError, eigenvalues, load_config, open_result, simulate, stability_map
     from .config.schema import Config
+    from .results.hopf import HopfResult, hopf_points
     from .results.simulation import SimulationResult
     from .results.sweep import SweepResult
 
@@ -46,11 +47,14 @@ _LAZY = {
     "ParameterError": ("hlstab.api", "ParameterError"),
     "Config": ("hlstab.config.schema", "Config"),
     "SweepResult": ("hlstab.results.sweep", "SweepResult"),
+    "hopf_points": ("hlstab.results.hopf", "hopf_points"),
+    "HopfResult": ("hlstab.results.hopf", "HopfResult"),
     "SimulationResult": ("hlstab.results.simulation", "SimulationResult"),
 }
 
-__all__ = ["Config", "ParameterError", "SimulationResult", "SweepResult", "__version__",
-           "eigenvalues", "load_config", "open_result", "simulate", "stability_map"]
+__all__ = ["Config", "HopfResult", "ParameterError", "SimulationResult", "SweepResult",
+           "__version__", "eigenvalues", "hopf_points", "load_config", "open_result", "simulate",
+           "stability_map"]
 
 
 def __getattr__(name: str) -> Any:

@@ -373,3 +373,6 @@ def main() -> None:
     except KeyboardInterrupt:  # pragma: no cover - interactive
         typer.echo("hlstab: interrupted", err=True)
         sys.exit(130)
+
+
+from . import hopf as _hopf  # noqa: E402,F401  (registers `hlstab hopf`)

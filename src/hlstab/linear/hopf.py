@@ -287,7 +287,7 @@ def hopf_points(m: MagnetOnGuideway, kp: ArrayLike, kd: ArrayLike, omega: ArrayL
         char = m.characteristic()
         s0 = 1j * w
         _, dA, B, dB = char.parts_and_derivatives(s0)
-        chi_d = dA + dk * B + (pk - sus.Kp_min + dk * s0) * dB  # type: ignore[operator]
+        chi_d = dA + dk * B + (pk - sus.Kp_min + dk * s0) * dB
         dlp[ok] = -B / chi_d
     den = np.atleast_1d(np.asarray(guideway.denominator, dtype=float))
     d0 = float(np.polyval(den, 0.0))
@@ -448,7 +448,7 @@ def _solve_crossing(
     bracket: tuple[float, float],
 ) -> tuple[float, float]:
     """``(v, omega)`` with ``Kp_b = kp``, ``Kd_b = kd`` near ``guess = (v, log omega)``."""
-    from scipy.optimize import root as solve  # type: ignore[import-untyped]
+    from scipy.optimize import root as solve
 
     kp, kd = gains
     sus = m.suspension
