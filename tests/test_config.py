@@ -11,7 +11,9 @@ import pytest
 import yaml
 from pydantic import ValidationError
 
+from hlstab.config.parameters import parameter
 from hlstab.config.schema import (
+    SWEEPABLE,
     Config,
     ConfigError,
     GridAxis,
@@ -142,15 +144,19 @@ def test_every_unit_field_is_covered_by_the_generic_checks() -> None:
     assert {("sweep", "Kp"), ("sweep", "Kd"), ("sweep", "v_ratio")} <= {(s, k) for s, k, _, _ in GRID_FIELDS}
 
 
-def _sample_value(default: Any) -> float:
-    return float(default) if isinstance(default, int | float) and default not in (0, 0.0) else 0.25
+def _sample_value(section: str, key: str, default: Any) -> float:
+    """The default, or (none or zero) 0.25 if valid, else a value inside the valid range."""
+    if isinstance(default, int | float) and default not in (0, 0.0):
+        return float(default)
+    valid = parameter(section, key).valid
+    return 0.25 if valid.contains(0.25) else float(np.sqrt(valid.low * valid.high))
 
 
 @pytest.mark.parametrize(("section", "key", "unit", "default"), SCALAR_UNIT_FIELDS)
 def test_every_unit_field_reads_its_own_unit_and_rejects_a_wrong_dimension(
     section: str, key: str, unit: str, default: Any, tmp_path: Path
 ) -> None:
-    value = _sample_value(default)
+    value = _sample_value(section, key, default)
     cfg = config_from_dict({section: {key: f"{value!r} {unit}"}})
     assert getattr(getattr(cfg, section), key) == pytest.approx(value, rel=1e-13)
     path = write(tmp_path, "wrong.toml", f'[{section}]\n{key} = "1 mol"\n')
@@ -342,9 +348,16 @@ def test_grid_from_a_list_and_a_single_value() -> None:
 
 @pytest.mark.parametrize(("section", "key", "unit", "default"), GRID_FIELDS)
 def test_every_grid_reads_units(section: str, key: str, unit: str, default: Any) -> None:
-    text = "0.75" if unit in ("", "1") else f"0.75 {unit}"
-    assert grid(key, text).values == pytest.approx((0.75,), rel=1e-14)
-    assert grid(key, [text, "1.5" if unit in ("", "1") else f"1.5 {unit}"]).values == pytest.approx((0.75, 1.5))
+    row = {"v_ratio": None, "Kp": "control", "Kd": "control", "k_c": "suspension",
+           "c_c": "suspension"}.get(key, SWEEPABLE.get(key))
+    scale = 1.0
+    if row is not None and not all(parameter(row, key).valid.contains(x) for x in (0.75, 1.5)):
+        valid = parameter(row, key).valid
+        scale = float(10 ** np.round(np.log10(np.sqrt(valid.low * valid.high))))
+    a, b = 0.75 * scale, 1.5 * scale
+    text = f"{a!r}" if unit in ("", "1") else f"{a!r} {unit}"
+    assert grid(key, text).values == pytest.approx((a,), rel=1e-14)
+    assert grid(key, [text, f"{b!r}" if unit in ("", "1") else f"{b!r} {unit}"]).values == pytest.approx((a, b))
     with pytest.raises(ConfigError) as exc:
         grid(key, "2 mol")
     assert_one_line_error(exc, f"[sweep] {key}")

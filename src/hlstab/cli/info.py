@@ -4,26 +4,15 @@ from __future__ import annotations
 
 from typing import Any
 
+from ..config.parameters import PARAMETERS as TABLE
 from ..config.schema import Config
 from ..config.units import registry
 from ..model.bridge import build_model
 
 __all__ = ["derived", "format_report", "parameter_rows"]
 
-#: (section, key) of every physical parameter shown by `hlstab info`, with its SI unit.
-PARAMETERS: list[tuple[str, str, str]] = [
-    ("guideway", "EI", "N*m^2"),
-    ("guideway", "rho", "kg/m"),
-    ("guideway", "k_d", "N/m^2"),
-    ("guideway", "c_d", "N*s/m^2"),
-    ("vehicle", "M", "kg"),
-    ("magnet", "C", "N*m^2/A^2"),
-    ("magnet", "R", "ohm"),
-    ("magnet", "gap", "m"),
-    ("magnet", "g", "m/s^2"),
-    ("control", "Kp", "V/m"),
-    ("control", "Kd", "V*s/m"),
-]
+#: (section, key, SI unit) of every physical parameter shown by `hlstab info` (from the table)
+PARAMETERS: list[tuple[str, str, str]] = [(p.section, p.name, p.unit) for p in TABLE if p.info]
 
 
 def derived(config: Config, v_ratio: float = 0.0) -> dict[str, Any]:

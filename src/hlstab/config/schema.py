@@ -3,40 +3,46 @@
 A config file is TOML (or YAML) with the sections below; every section and
 every key is optional and the defaults are the published Hyperloop case
 (MODEL.md section 3).  Values are plain numbers in SI or strings with units;
-they are converted to SI floats at load time (:mod:`hlstab.units`).
+they are converted to SI floats at load time (:mod:`hlstab.config.units`).
+
+Every physical quantity is a row of the parameter table
+(:mod:`hlstab.config.parameters`): its unit, default, description and valid
+range come from there.  The section classes below only name their fields (so
+that readers and type checkers see them); a check at import keeps the class
+bodies and the table in step.
 
 Unknown keys are errors (a typo must never be silently ignored), and so is a
-value of the wrong dimension.  :func:`load_config` turns any problem into a
-:class:`ConfigError` whose message is one line naming the file, the field and
-the problem.
+value of the wrong dimension or outside its valid range.  :func:`load_config`
+turns any problem into a :class:`ConfigError` whose message is one line
+naming the file, the field and the problem.
 """
 
 from __future__ import annotations
 
-import functools
 import math
 import tomllib
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, Literal, Self
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, Self
 
-import numpy as np
 from pydantic import (
     BaseModel,
-    BeforeValidator,
     ConfigDict,
     Field,
     ValidationError,
+    ValidationInfo,
     field_validator,
     model_validator,
 )
 
-from ..errors import UserError
-from .units import UnitError, to_si
+from ..errors import ConfigError
+from .grids import GridAxis, convert, parse_grid
+from .parameters import PARAMETERS, SWEEPABLE, V_RATIO_RANGE, Parameter, parameter
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from ..linear.numerics import Numerics
 
 __all__ = [
+    "SWEEPABLE",
     "Config",
     "ConfigError",
     "ControlConfig",
@@ -48,38 +54,35 @@ __all__ = [
     "SuspensionConfig",
     "SweepConfig",
     "VehicleConfig",
+    "config_from_dict",
     "load_config",
+    "parse_grid",
     "read_config_file",
     "reference_table",
-    "config_from_dict",
 ]
 
-
-class ConfigError(UserError):
-    """A config that cannot be used; ``str(error)`` is one line for the user."""
+_ROWS: dict[tuple[str, str], Parameter] = {(p.section, p.name): p for p in PARAMETERS}
 
 
-def _convert(value: object, unit: str) -> float:
-    try:
-        return to_si(value, unit)
-    except UnitError as exc:
-        raise ValueError(str(exc)) from None
-
-
-def SI(unit: str) -> Any:
-    """The annotated float type of a quantity stored in the SI unit ``unit``."""
-    return Annotated[float, BeforeValidator(functools.partial(_convert, unit=unit))]
-
-
-def quantity(default: float | None, unit: str, description: str, **constraints: Any) -> Any:
-    """A pydantic field for a quantity in ``unit``, documented with its unit."""
-    return Field(default, description=description, json_schema_extra={"unit": unit}, **constraints)
+def quantity(section: str, name: str) -> Any:
+    """The pydantic field of the table row ``[section] name``: default, description, unit
+    and the sign constraint of its valid range (the range itself is checked by
+    :class:`Section`)."""
+    p = parameter(section, name)
+    signed = p.valid.low > 0
+    return Field(p.default, description=p.description, json_schema_extra={"unit": p.unit},
+                 gt=0.0 if signed and not p.valid.zero else None,
+                 ge=0.0 if signed and p.valid.zero else None)
 
 
 class Section(BaseModel):
-    """Base of every config section: frozen, unknown keys rejected with the valid list."""
+    """Base of every config section: frozen, unknown keys rejected with the valid list;
+    table quantities converted to SI and checked against their valid range."""
 
     model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
+
+    #: the name of the section in a config file (its rows of the parameter table)
+    section_name: ClassVar[str] = ""
 
     @model_validator(mode="before")
     @classmethod
@@ -91,6 +94,24 @@ class Section(BaseModel):
                 names = ", ".join(repr(k) for k in unknown)
                 raise ValueError(f"unknown key {names}; valid keys: {valid}")
         return data
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _to_si(cls, value: Any, info: ValidationInfo) -> Any:
+        row = _ROWS.get((cls.section_name, str(info.field_name)))
+        if row is None or value is None:
+            return value
+        return convert(value, row.unit)
+
+    @field_validator("*", mode="after")
+    @classmethod
+    def _in_range(cls, value: Any, info: ValidationInfo) -> Any:
+        row = _ROWS.get((cls.section_name, str(info.field_name)))
+        if row is not None and value is not None:
+            problem = row.range_problem(value)
+            if problem:
+                raise ValueError(problem)
+        return value
 
     def table(self) -> dict[str, Any]:
         """The section as plain values for TOML output (SI numbers)."""
@@ -116,16 +137,17 @@ class GuidewayConfig(Section):
     (``k_g = 2 k_d/lambda``, ``m_g = 2 rho/lambda``, ``c_g = 2 c_d/lambda``).
     """
 
+    section_name = "guideway"
     model: Literal["beam", "rigid", "lumped"] = Field(
-        "beam", description="guideway model: 'beam' (MODEL.md), 'rigid' (G0hat = 0) or 'lumped'"
+        default="beam", description="guideway model: 'beam' (MODEL.md), 'rigid' (G0hat = 0) or 'lumped'"
     )
-    EI: SI("N*m^2") = quantity(2.5e10, "N*m^2", "bending stiffness EI", gt=0)
-    rho: SI("kg/m") = quantity(1400.0, "kg/m", "beam mass per unit length rho", gt=0)
-    k_d: SI("N/m^2") = quantity(2.8e7, "N/m^2", "foundation stiffness per length k_d", gt=0)
-    c_d: SI("N*s/m^2") = quantity(2.0e4, "N*s/m^2", "foundation damping per length c_d", ge=0)
-    m_g: SI("kg") | None = quantity(None, "kg", "lumped model: mass m_g (none: 2 rho/lambda)", gt=0)
-    k_g: SI("N/m") | None = quantity(None, "N/m", "lumped model: stiffness k_g (none: 2 k_d/lambda)", gt=0)
-    c_g: SI("N*s/m") | None = quantity(None, "N*s/m", "lumped model: damping c_g (none: 2 c_d/lambda)", ge=0)
+    EI: float = quantity("guideway", "EI")
+    rho: float = quantity("guideway", "rho")
+    k_d: float = quantity("guideway", "k_d")
+    c_d: float = quantity("guideway", "c_d")
+    m_g: float | None = quantity("guideway", "m_g")
+    k_g: float | None = quantity("guideway", "k_g")
+    c_g: float | None = quantity("guideway", "c_g")
 
 
 class SuspensionConfig(Section):
@@ -137,202 +159,133 @@ class SuspensionConfig(Section):
     (characteristic function ``1 + M s^2 G0hat = 0``).
     """
 
+    section_name = "suspension"
     kind: Literal["ems", "spring", "mass"] = Field(
-        "ems", description="'ems' (PD-controlled magnet), 'spring' (k_c, c_c) or 'mass' (rigid contact)"
+        default="ems",
+        description="'ems' (PD-controlled magnet), 'spring' (k_c, c_c) or 'mass' (rigid contact)"
     )
-    k_c: SI("N/m") = quantity(1.0e7, "N/m", "contact spring stiffness k_c (kind = 'spring')", gt=0)
-    c_c: SI("N*s/m") = quantity(0.0, "N*s/m", "contact dashpot c_c (kind = 'spring')", ge=0)
+    k_c: float = quantity("suspension", "k_c")
+    c_c: float = quantity("suspension", "c_c")
 
 
 class VehicleConfig(Section):
     """The rigid vehicle mass."""
 
-    M: SI("kg") = quantity(7650.0, "kg", "vehicle mass M", gt=0)
+    section_name = "vehicle"
+    M: float = quantity("vehicle", "M")
 
 
 class MagnetConfig(Section):
     """The electromagnet: F = C I^2 / Delta^2, coil inductance 2C/Delta, resistance R."""
 
-    C: SI("N*m^2/A^2") = quantity(0.05, "N*m^2/A^2", "magnet constant C", gt=0)
-    R: SI("ohm") = quantity(5.0, "ohm", "coil resistance R (not in the published study)", gt=0)
-    gap: SI("m") = quantity(0.015, "m", "nominal air gap Delta_ss", gt=0)
-    g: SI("m/s^2") = quantity(9.81, "m/s^2", "gravitational acceleration g", gt=0)
+    section_name = "magnet"
+    C: float = quantity("magnet", "C")
+    R: float = quantity("magnet", "R")
+    gap: float = quantity("magnet", "gap")
+    g: float = quantity("magnet", "g")
 
 
 class ControlConfig(Section):
     """PD control of the magnet voltage: U = Kp (Delta - Delta_ss) + Kd dDelta/dt + U_ss."""
 
-    Kp: SI("V/m") = quantity(2.0e4, "V/m", "proportional gain Kp (user unit kV/m)")
-    Kd: SI("V*s/m") = quantity(4.0e4, "V*s/m", "derivative gain Kd (user unit kV s/m)")
+    section_name = "control"
+    Kp: float = quantity("control", "Kp")
+    Kd: float = quantity("control", "Kd")
 
 
 # --------------------------------------------------------------------------- grids
 
 
-class GridAxis(BaseModel):
-    """One sweep axis: ``{start, stop, num}`` (linear or log spacing), a list, or one value.
-
-    ``values`` holds the resolved, strictly increasing SI values.
-    """
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-    values: tuple[float, ...]
-    start: float | None = None
-    stop: float | None = None
-    num: int | None = None
-    spacing: Literal["linear", "log"] = "linear"
-
-    @property
-    def array(self) -> np.ndarray:
-        return np.asarray(self.values, dtype=float)
-
-    def table(self) -> Any:
-        if self.num is not None:
-            out: dict[str, Any] = {"start": self.start, "stop": self.stop, "num": self.num}
-            if self.spacing != "linear":
-                out["spacing"] = self.spacing
-            return out
-        return list(self.values) if len(self.values) > 1 else self.values[0]
+def _axis_row(name: str) -> Parameter | None:
+    """The table row a sweep grid ``name`` takes its unit and range from (``None``: v_ratio)."""
+    if name in ("Kp", "Kd"):
+        return parameter("control", name)
+    if name in ("k_c", "c_c"):
+        return parameter("suspension", name)
+    if name in SWEEPABLE:
+        return parameter(SWEEPABLE[name], name)
+    return None
 
 
-def parse_grid(value: object, unit: str) -> GridAxis:
-    """Read a grid given as a mapping, a list or a scalar, converting to SI."""
-    if isinstance(value, GridAxis):
-        return value
-    if isinstance(value, dict):
-        allowed = {"start", "stop", "num", "spacing"}
-        unknown = set(value) - allowed
-        if unknown:
-            names = ", ".join(sorted(repr(k) for k in unknown))
-            raise ValueError(f"unknown key {names}; valid keys: start, stop, num, spacing")
-        missing = [k for k in ("start", "stop", "num") if k not in value]
-        if missing:
-            raise ValueError(f"a grid needs start, stop and num; missing {', '.join(missing)}")
-        start = _convert(value["start"], unit)
-        stop = _convert(value["stop"], unit)
-        num = value["num"]
-        if isinstance(num, bool) or not isinstance(num, int | float) or num != int(num):
-            raise ValueError(f"num must be a whole number, got {num!r}")
-        num = int(num)
-        spacing = value.get("spacing", "linear")
-        if spacing not in ("linear", "log"):
-            raise ValueError(f"spacing must be 'linear' or 'log', got {spacing!r}")
-        if num < 1:
-            raise ValueError(f"num must be at least 1, got {num}")
-        if num > 1 and not stop > start:
-            what = "empty" if stop == start else "reversed"
-            raise ValueError(f"{what} grid: stop ({stop:g} {unit}) must exceed start ({start:g})")
-        if num == 1 and stop != start:
-            raise ValueError("num = 1 needs start == stop (or give a single value)")
-        if spacing == "log":
-            if start <= 0:
-                raise ValueError("a log-spaced grid needs start > 0")
-            vals = np.geomspace(start, stop, num)
-        else:
-            vals = np.linspace(start, stop, num)
-        return GridAxis(
-            values=tuple(float(x) for x in vals), start=start, stop=stop, num=num, spacing=spacing
-        )
-    if isinstance(value, list | tuple):
-        if len(value) == 0:
-            raise ValueError("empty grid: the list has no values")
-        vals = [_convert(x, unit) for x in value]
-        if any(b <= a for a, b in zip(vals, vals[1:], strict=False)):
-            raise ValueError("grid values must be strictly increasing")
-        return GridAxis(values=tuple(vals))
-    return GridAxis(values=(_convert(value, unit),))
-
-
-def Grid(unit: str) -> Any:
-    return Annotated[GridAxis, BeforeValidator(functools.partial(parse_grid, unit=unit))]
+def grid_field(name: str, default: dict[str, Any] | None = None, description: str = "") -> Any:
+    """The pydantic field of the sweep grid ``name`` (unit and meaning from the table)."""
+    row = _axis_row(name)
+    unit = row.unit if row is not None else "1"
+    return Field(default, description=description or f"outer axis over {name}",
+                 json_schema_extra={"unit": unit})
 
 
 class SweepConfig(Section):
     """Grids of the linear stability sweep (`hlstab sweep`).
 
     The default is the published chart set: 20 speeds from 0.1 to 2.0 c_cr,
-    201 x 201 gains over 0-60 kV/m and 0-100 kV s/m.
+    201 x 201 gains over 0-60 kV/m and 0-100 kV s/m.  Every parameter of
+    :data:`SWEEPABLE` may be a further outer axis.
     """
 
-    v_ratio: Grid("") = Field(
-        {"start": 0.1, "stop": 2.0, "num": 20},
-        description="vehicle speed v / c_cr (dimensionless)",
-        json_schema_extra={"unit": "1"},
-    )
-    Kp: Grid("V/m") = Field(
-        {"start": 0.0, "stop": 6.0e4, "num": 201},
-        description="proportional gains Kp",
-        json_schema_extra={"unit": "V/m"},
-    )
-    Kd: Grid("V*s/m") = Field(
-        {"start": 0.0, "stop": 1.0e5, "num": 201},
-        description="derivative gains Kd",
-        json_schema_extra={"unit": "V*s/m"},
-    )
+    section_name = "sweep"
+    v_ratio: GridAxis = grid_field("v_ratio", {"start": 0.1, "stop": 2.0, "num": 20},
+                                   "vehicle speed v / c_cr (dimensionless)")
+    Kp: GridAxis = grid_field("Kp", {"start": 0.0, "stop": 6.0e4, "num": 201}, "proportional gains Kp")
+    Kd: GridAxis = grid_field("Kd", {"start": 0.0, "stop": 1.0e5, "num": 201}, "derivative gains Kd")
 
-    k_c: Grid("N/m") = Field(
-        {"start": 1.0e6, "stop": 1.0e9, "num": 61, "spacing": "log"},
-        description="contact stiffness grid (the gain plane when [suspension] kind = 'spring')",
-        json_schema_extra={"unit": "N/m"},
+    k_c: GridAxis = grid_field(
+        "k_c", {"start": 1.0e6, "stop": 1.0e9, "num": 61, "spacing": "log"},
+        "contact stiffness grid (the gain plane when [suspension] kind = 'spring')",
     )
-    c_c: Grid("N*s/m") = Field(
-        {"start": 0.0, "stop": 2.0e5, "num": 41},
-        description="contact damping grid (the gain plane when [suspension] kind = 'spring')",
-        json_schema_extra={"unit": "N*s/m"},
+    c_c: GridAxis = grid_field(
+        "c_c", {"start": 0.0, "stop": 2.0e5, "num": 41},
+        "contact damping grid (the gain plane when [suspension] kind = 'spring')",
     )
     guideway_model: tuple[Literal["beam", "rigid", "lumped"], ...] | None = Field(
-        None, description="outer axis over guideway models, e.g. ['beam', 'lumped', 'rigid'] "
+        default=None, description="outer axis over guideway models, e.g. ['beam', 'lumped', 'rigid'] "
         "(compares them on the same speeds and gains)",
     )
     # further outer axes: any scalar physical parameter (none by default)
-    EI: Grid("N*m^2") | None = Field(
-        None, description="outer axis over EI", json_schema_extra={"unit": "N*m^2"}
-    )
-    rho: Grid("kg/m") | None = Field(
-        None, description="outer axis over rho", json_schema_extra={"unit": "kg/m"}
-    )
-    k_d: Grid("N/m^2") | None = Field(
-        None, description="outer axis over k_d", json_schema_extra={"unit": "N/m^2"}
-    )
-    c_d: Grid("N*s/m^2") | None = Field(
-        None, description="outer axis over c_d", json_schema_extra={"unit": "N*s/m^2"}
-    )
-    M: Grid("kg") | None = Field(None, description="outer axis over M", json_schema_extra={"unit": "kg"})
-    C: Grid("N*m^2/A^2") | None = Field(
-        None, description="outer axis over C", json_schema_extra={"unit": "N*m^2/A^2"}
-    )
-    R: Grid("ohm") | None = Field(None, description="outer axis over R", json_schema_extra={"unit": "ohm"})
-    gap: Grid("m") | None = Field(
-        None, description="outer axis over the gap", json_schema_extra={"unit": "m"}
-    )
-    m_g: Grid("kg") | None = Field(None, description="outer axis over m_g", json_schema_extra={"unit": "kg"})
-    k_g: Grid("N/m") | None = Field(
-        None, description="outer axis over k_g", json_schema_extra={"unit": "N/m"}
-    )
-    c_g: Grid("N*s/m") | None = Field(
-        None, description="outer axis over c_g", json_schema_extra={"unit": "N*s/m"}
-    )
+    EI: GridAxis | None = grid_field("EI")
+    rho: GridAxis | None = grid_field("rho")
+    k_d: GridAxis | None = grid_field("k_d")
+    c_d: GridAxis | None = grid_field("c_d")
+    M: GridAxis | None = grid_field("M")
+    C: GridAxis | None = grid_field("C")
+    R: GridAxis | None = grid_field("R")
+    gap: GridAxis | None = grid_field("gap", description="outer axis over the gap")
+    m_g: GridAxis | None = grid_field("m_g")
+    k_g: GridAxis | None = grid_field("k_g")
+    c_g: GridAxis | None = grid_field("c_g")
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _parse_grid(cls, value: Any, info: ValidationInfo) -> Any:
+        if info.field_name == "guideway_model" or value is None:
+            return value
+        row = _axis_row(str(info.field_name))
+        return parse_grid(value, row.unit if row is not None else "")
 
     @field_validator("v_ratio")
     @classmethod
     def _speeds_non_negative(cls, axis: GridAxis) -> GridAxis:
         if min(axis.values) < 0:
             raise ValueError(f"speeds must be >= 0, got v_ratio = {min(axis.values):g}")
+        if max(axis.values) > V_RATIO_RANGE.high:
+            raise ValueError(f"speeds must be {V_RATIO_RANGE.text('c_cr')}, got v_ratio = "
+                             f"{max(axis.values):g}")
         return axis
 
-    @field_validator("EI", "rho", "k_d", "M", "C", "R", "gap", "m_g", "k_g")
+    @field_validator("*", mode="after")
     @classmethod
-    def _positive(cls, axis: GridAxis | None) -> GridAxis | None:
-        if axis is not None and min(axis.values) <= 0:
-            raise ValueError(f"values must be > 0, got {min(axis.values):g}")
-        return axis
-
-    @field_validator("c_d", "c_g")
-    @classmethod
-    def _non_negative(cls, axis: GridAxis | None) -> GridAxis | None:
-        if axis is not None and min(axis.values) < 0:
-            raise ValueError(f"values must be >= 0, got {min(axis.values):g}")
+    def _grid_in_range(cls, axis: Any, info: ValidationInfo) -> Any:
+        row = _axis_row(str(info.field_name))
+        if row is None or not isinstance(axis, GridAxis):
+            return axis
+        if row.sweepable and row.valid.low > 0:  # the outer axes' historical sign messages
+            bound = ">= 0" if row.valid.zero else "> 0"
+            if min(axis.values) < 0 or (not row.valid.zero and min(axis.values) <= 0):
+                raise ValueError(f"values must be {bound}, got {min(axis.values):g}")
+        values = axis.array
+        ok = ((values >= row.valid.low) & (values <= row.valid.high)) | (row.valid.zero & (values == 0))
+        if not ok.all():
+            raise ValueError(f"values {row.range_problem(float(values[~ok][0]))}")
         return axis
 
     @field_validator("guideway_model")
@@ -353,14 +306,6 @@ class SweepConfig(Section):
         return out
 
 
-#: parameters that may be sweep axes, with the config section that holds them
-SWEEPABLE: dict[str, str] = {
-    "EI": "guideway", "rho": "guideway", "k_d": "guideway", "c_d": "guideway",
-    "M": "vehicle", "C": "magnet", "R": "magnet", "gap": "magnet",
-    "m_g": "guideway", "k_g": "guideway", "c_g": "guideway",
-}
-
-
 # --------------------------------------------------------------------------- simulation
 
 
@@ -372,42 +317,35 @@ class SimulationConfig(Section):
     velocity ``velocity_offset``, up positive; current ``I_ss + current_offset``).
     """
 
-    v_ratio: float = Field(1.3, ge=0, description="vehicle speed v / c_cr", json_schema_extra={"unit": "1"})
-    duration: SI("s") = quantity(10.0, "s", "simulated time", gt=0)
-    output_step: SI("s") = quantity(1e-3, "s", "spacing of the written samples", gt=0)
-    gap_offset: SI("m") = quantity(1e-3, "m", "initial perturbation of the air gap (positive: larger gap)")
-    velocity_offset: SI("m/s") = quantity(0.0, "m/s", "initial vehicle velocity (up positive)")
-    current_offset: SI("A") = quantity(0.0, "A", "initial perturbation of the magnet current")
-    voltage_limit: SI("V") | None = quantity(
-        None, "V", "power-stage limit |U| <= U_max (none: unlimited)", gt=0
-    )
+    section_name = "simulation"
+    v_ratio: float = Field(default=1.3, ge=0, le=V_RATIO_RANGE.high, description="vehicle speed v / c_cr",
+                           json_schema_extra={"unit": "1"})
+    duration: float = quantity("simulation", "duration")
+    output_step: float = quantity("simulation", "output_step")
+    gap_offset: float = quantity("simulation", "gap_offset")
+    velocity_offset: float = quantity("simulation", "velocity_offset")
+    current_offset: float = quantity("simulation", "current_offset")
+    voltage_limit: float | None = quantity("simulation", "voltage_limit")
     solver: Literal["fast", "reference"] = Field(
-        "fast", description="'fast' (rational state-space guideway) or 'reference' (exact convolution)"
+        default="fast",
+        description="'fast' (rational state-space guideway) or 'reference' (exact convolution)"
     )
-    time_step: SI("s") = quantity(
-        2e-4, "s", "time step of the reference solver (rounded down to divide output_step)", gt=0
-    )
+    time_step: float = quantity("simulation", "time_step")
     rtol: float = Field(
-        1e-8, gt=0, lt=1, description="relative tolerance of the fast solver's ODE integrator"
+        default=1e-8, ge=1e-13, lt=1, description="relative tolerance of the fast solver's ODE integrator"
     )
     atol: float = Field(
-        1e-11, gt=0,
+        default=1e-11, ge=1e-16, le=1e-3,
         description="absolute tolerance of the fast solver on displacements (m); velocities use "
         "100 1/s times it, the flux state b/Delta_ss times it",
     )
     fit_tolerance: float = Field(
-        1e-4, gt=0, lt=1, description="bound on the relative error of the rational guideway fit"
+        default=1e-4, gt=0, lt=1, description="bound on the relative error of the rational guideway fit"
     )
-    fit_band: SI("rad/s") | None = quantity(
-        None, "rad/s",
-        "upper end of the band 0..fit_band where the fit error is bounded (none: 10 x the beam's "
-        "highest feature frequency, at least 20 x the vehicle's and 1000 rad/s)", gt=0,
-    )
-    max_gap: SI("m") | None = quantity(
-        None, "m", "stop the run when the gap exceeds this (the vehicle is lost; none: 20 x gap)", gt=0
-    )
+    fit_band: float | None = quantity("simulation", "fit_band")
+    max_gap: float | None = quantity("simulation", "max_gap")
     settle_tolerance: float = Field(
-        0.01, gt=0, lt=1,
+        default=0.01, gt=0, lt=1,
         description="relative change of the cycle amplitude over the end of the run below which "
         "an oscillation counts as a settled limit cycle",
     )
@@ -427,27 +365,33 @@ class SimulationConfig(Section):
 
 
 class NumericsConfig(Section):
-    """Numerical controls of the stability engine (defaults are safe; change with care)."""
+    """Numerical controls of the stability engine (defaults are safe; change with care).
 
+    The lower bounds keep the adaptive sampling finite: at most about 40 times the
+    default number of frequency samples and curve points.
+    """
+
+    section_name = "numerics"
     max_phase_step: float = Field(
-        math.pi / 8, gt=0, le=math.pi / 2,
+        default=math.pi / 8, ge=0.01, le=math.pi / 2,
         description="largest allowed change of arg between frequency samples (rad)",
     )
     curve_resolution: float = Field(
-        0.25, gt=0, le=1,
+        default=0.25, ge=0.01, le=1,
         description="largest step of the D-decomposition curve inside the chart, in grid cells",
     )
     max_refinements: int = Field(
-        40, ge=1, le=60, description="bisection depth limit of the frequency sampling"
+        default=40, ge=1, le=60, description="bisection depth limit of the frequency sampling"
     )
     marginal_rtol: float = Field(
-        1e-9, gt=0, lt=1e-2,
+        default=1e-9, ge=1e-15, lt=1e-2,
         description="relative gain distance to a boundary within which a point is marginal",
     )
     newton_tol: float = Field(
-        1e-11, gt=0, lt=1e-3, description="relative step tolerance of the eigenvalue Newton iteration"
+        default=1e-11, ge=1e-16, lt=1e-3,
+        description="relative step tolerance of the eigenvalue Newton iteration"
     )
-    newton_maxiter: int = Field(60, ge=5, le=500, description="Newton iteration limit")
+    newton_maxiter: int = Field(default=60, ge=5, le=500, description="Newton iteration limit")
 
     def to_numerics(self) -> Numerics:
         """The same settings as the linear engine's plain :class:`~hlstab.linear.Numerics`."""
@@ -462,14 +406,34 @@ class NumericsConfig(Section):
 class Config(Section):
     """The whole hlstab configuration (every section optional; defaults: the published case)."""
 
-    guideway: GuidewayConfig = Field(default_factory=GuidewayConfig)
-    suspension: SuspensionConfig = Field(default_factory=SuspensionConfig)
-    vehicle: VehicleConfig = Field(default_factory=VehicleConfig)
-    magnet: MagnetConfig = Field(default_factory=MagnetConfig)
-    control: ControlConfig = Field(default_factory=ControlConfig)
-    sweep: SweepConfig = Field(default_factory=SweepConfig)
-    simulation: SimulationConfig = Field(default_factory=SimulationConfig)
-    numerics: NumericsConfig = Field(default_factory=NumericsConfig)
+    section_name = "(top level)"
+    guideway: GuidewayConfig = Field(default_factory=lambda: GuidewayConfig())
+    suspension: SuspensionConfig = Field(default_factory=lambda: SuspensionConfig())
+    vehicle: VehicleConfig = Field(default_factory=lambda: VehicleConfig())
+    magnet: MagnetConfig = Field(default_factory=lambda: MagnetConfig())
+    control: ControlConfig = Field(default_factory=lambda: ControlConfig())
+    sweep: SweepConfig = Field(default_factory=lambda: SweepConfig())
+    simulation: SimulationConfig = Field(default_factory=lambda: SimulationConfig())
+    numerics: NumericsConfig = Field(default_factory=lambda: NumericsConfig())
+
+    @model_validator(mode="after")
+    def _gaps_fit(self) -> Self:
+        """The simulation's gaps against the magnet's: ``gap < max_gap`` and the initial gap
+        ``gap + gap_offset`` below ``max_gap`` (a start beyond it would be lost at once)."""
+        gap, sim = self.magnet.gap, self.simulation
+        if sim.max_gap is not None and sim.max_gap <= gap:
+            raise ValueError(
+                f"[simulation] max_gap: must exceed the nominal gap ([magnet] gap = {gap:g} m), "
+                f"got {sim.max_gap:g} m"
+            )
+        max_gap = 20.0 * gap if sim.max_gap is None else sim.max_gap
+        if gap + sim.gap_offset >= max_gap:
+            raise ValueError(
+                f"[simulation] gap_offset: the initial gap gap + gap_offset = "
+                f"{gap + sim.gap_offset:g} m is not below max_gap = {max_gap:g} m "
+                f"(give gap_offset < {max_gap - gap:g} m)"
+            )
+        return self
 
     def with_parameters(self, values: dict[str, float | str]) -> Config:
         """A copy with parameters replaced (``{"k_d": 3e7, "R": 6.0}`` in SI, or
@@ -493,72 +457,88 @@ class Config(Section):
 # --------------------------------------------------------------------------- reference
 
 
-def _format_default(value: Any) -> str:
-    if value is None:
-        return "none"
-    if isinstance(value, GridAxis):
-        tab = value.table()
-        if isinstance(tab, dict):
-            inner = ", ".join(f"{k} = {_format_default(v)}" for k, v in tab.items())
-            return "{ " + inner + " }"
-        return str(tab)
-    if isinstance(value, float):
-        return f"{value:g}"
-    if isinstance(value, str):
-        return f'"{value}"'
-    return str(value)
-
-
 def reference_table() -> str:
-    """The config reference as a Markdown table (every key, SI unit, default, meaning)."""
-    rows = ["| key | unit (SI) | default | meaning |", "| --- | --- | --- | --- |"]
-    defaults = Config()
-    for section in Config.model_fields:
-        model = getattr(defaults, section)
-        for name, info in type(model).model_fields.items():
-            extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
-            unit = str(extra.get("unit", "")) or "-"
-            desc = (info.description or "").replace("|", "\\|")
-            rows.append(
-                f"| `[{section}] {name}` | {unit} | `{_format_default(getattr(model, name))}` | {desc} |"
-            )
-    return "\n".join(rows)
+    """The config reference as a Markdown table (:func:`hlstab.config.reference.reference_table`)."""
+    from .reference import reference_table as table
+
+    return table()
 
 
 # --------------------------------------------------------------------------- loading
 
 
-def _format_location(loc: tuple[Any, ...]) -> str:
+def _location(loc: tuple[Any, ...]) -> tuple[str | None, str | None]:
+    """``(section, field)`` of a pydantic error location (either may be ``None``)."""
     parts = [str(p) for p in loc if not (isinstance(p, str) and p.startswith("function-"))]
     parts = [p for p in parts if p not in ("GridAxis",)]
     if not parts:
-        return "(top level)"
+        return None, None
     if len(parts) == 1:
-        return f"[{parts[0]}]" if parts[0] in Config.model_fields else parts[0]
-    return f"[{parts[0]}] {'.'.join(parts[1:])}"
+        return (parts[0], None) if parts[0] in Config.model_fields else (None, parts[0])
+    return parts[0], ".".join(parts[1:])
 
 
-def _format_validation_error(exc: ValidationError) -> str:
+def _field_info(loc: tuple[Any, ...]) -> Any:
+    model: Any = Config
+    info = None
+    for part in loc:
+        fields = getattr(model, "model_fields", None)
+        if not isinstance(fields, dict) or str(part) not in fields:
+            return None
+        info = fields[str(part)]
+        model = info.annotation
+    return info
+
+
+_BOUNDS = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}
+
+
+def _bounds_problem(err: Any) -> str:
+    """``must be >= 0.01 and <= 1.5708, got 1e-12``: the violated bound and the field's other."""
+    limit = next(iter(err.get("ctx", {}).values()), "?")
+    text = f"{_BOUNDS[err['type']]} {limit:g}" if isinstance(limit, float) else \
+        f"{_BOUNDS[err['type']]} {limit}"
+    loc = tuple(err["loc"])
+    row = _ROWS.get((str(loc[0]), str(loc[-1]))) if len(loc) >= 2 else None
+    if row is not None:  # a sign constraint of a table row: say the whole range
+        unit = "" if row.unit in ("", "1") else f" {row.unit}"
+        return f"must be {text} (valid: {row.valid.text(row.unit)}), got {err.get('input')!r}{unit}"
+    info = _field_info(loc)
+    if info is not None:
+        others = []
+        for item in info.metadata:
+            for attr, sign in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
+                value = getattr(item, attr, None)
+                if value is not None and f"{sign} {value}" != text and sign[0] != text[0]:
+                    others.append(f"{sign} {value:g}" if isinstance(value, float) else f"{sign} {value}")
+        text = " and ".join([text, *others])
+    return f"must be {text}, got {err.get('input')!r}"
+
+
+def validation_error(exc: ValidationError, source: str | None = None) -> ConfigError:
+    """The :class:`ConfigError` of the first problem of ``exc`` (with how many more)."""
     err = exc.errors()[0]
     msg = err["msg"]
     for prefix in ("Value error, ", "Assertion failed, "):
         if msg.startswith(prefix):
             msg = msg[len(prefix) :]
-    loc = _format_location(tuple(err["loc"]))
+    section, field = _location(tuple(err["loc"]))
     if err["type"] == "extra_forbidden":
-        section = err["loc"][:-1]
         model: type[BaseModel] = Config
-        for part in section:
+        for part in err["loc"][:-1]:
             model = model.model_fields[str(part)].annotation  # type: ignore[assignment]
         msg = f"unknown key; valid keys: {', '.join(model.model_fields)}"
-    bounds = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<",
-              "less_than_equal": "<="}
-    if err["type"] in bounds:
-        limit = next(iter(err.get("ctx", {}).values()), "?")
-        msg = f"must be {bounds[err['type']]} {limit}, got {err.get('input')!r}"
+    if err["type"] in _BOUNDS:
+        msg = _bounds_problem(err)
+    if section is None and field is None and msg.startswith("["):
+        # a check across sections names its own "[section] field: problem"
+        where, _, msg = msg.partition(": ")
+        section, _, field = where[1:].partition("] ")
+    elif section is None and field is None:
+        field = "(top level)"
     more = len(exc.errors()) - 1
     suffix = f" (and {more} more problem{'s' if more > 1 else ''})" if more else ""
-    return f"{loc}: {msg}{suffix}"
+    return ConfigError(f"{msg}{suffix}", source=source, section=section, field=field or None)
 
 
 def config_from_dict(data: dict[str, Any], source: str = "<config>") -> Config:
@@ -566,7 +546,7 @@ def config_from_dict(data: dict[str, Any], source: str = "<config>") -> Config:
     try:
         return Config.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(f"{source}: {_format_validation_error(exc)}") from None
+        raise validation_error(exc, source) from None
 
 
 def read_config_file(path: str | Path) -> dict[str, Any]:
