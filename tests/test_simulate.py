@@ -21,7 +21,7 @@ from hlstab.errors import UserError
 from hlstab.linear.eigenvalues import vehicle_eigenvalues
 from hlstab.model.bridge import build_model
 from hlstab.model.guideway import LumpedGuideway, RigidGuideway
-from hlstab.nonlinear.classify import classify
+from hlstab.nonlinear.classify import OUTCOMES, classify
 from hlstab.nonlinear.kernel import kernel_weights
 from hlstab.nonlinear.plant import InitialState, Plant, SimulationError
 from hlstab.nonlinear.rational import StateSpaceGuideway, state_space_of_lumped
@@ -414,3 +414,168 @@ def test_save_and_csv(published, tmp_path) -> None:
     assert np.allclose(data[:, 1], run.gap, rtol=1e-9)
     line = run.summary_line()
     assert "limit_cycle" in line and "R = 5 ohm" in line and "fit error" in line and "\n" not in line
+
+
+# ----------------------------------------------------------------- robustness (issue 11 item 0)
+
+
+def _assert_complete(run, duration: float) -> None:
+    """A run that ended with an outcome: finite series, increasing time, to the end or a stop."""
+    tr = run.trajectory
+    assert run.outcome in OUTCOMES
+    assert np.all(np.diff(tr.time) > 0)
+    for name in ("gap", "gap_rate", "u", "w0", "current", "voltage", "force"):
+        assert np.all(np.isfinite(getattr(tr, name))), name
+    if tr.stop is None:
+        assert tr.time[-1] == pytest.approx(duration)
+    else:
+        assert tr.time[-1] == tr.stop_time <= duration
+
+
+@pytest.mark.slow
+def test_issue11_case_runs_to_an_outcome() -> None:
+    """[control] Kp = 30 kV/m, Kd = 15 kV s/m, [simulation] v_ratio = 0.5, duration = 30 s
+    (default 1 mm offset) crashed in the fast solver: a segment between two current
+    switches held no output sample, and solve_ivp returned its samples as plain lists."""
+    cfg = config_from_dict({"control": {"Kp": "30 kV/m", "Kd": "15 kV*s/m"},
+                            "simulation": {"v_ratio": 0.5, "duration": "30 s"}})
+    run = run_simulation(cfg)
+    _assert_complete(run, 30.0)
+    assert len(run.trajectory.current_off) > 10  # the current really switches
+    assert run.time.size == 30001  # every output sample, none twice
+
+
+@pytest.mark.parametrize("solver", ["fast", "reference"])
+def test_issue11_velocity_offset_collides(solver: str) -> None:
+    cfg = config_from_dict({"control": {"Kp": "30 kV/m", "Kd": "15 kV*s/m"},
+                            "simulation": {"v_ratio": 0.5, "duration": "30 s", "solver": solver,
+                                           "velocity_offset": "100 m/s"}})
+    run = run_simulation(cfg)
+    _assert_complete(run, 30.0)
+    # 100 m/s upward closes the 16 mm gap in about 0.16 ms: a collision at nearly that speed
+    assert run.outcome == "collision"
+    assert run.trajectory.stop_time == pytest.approx(0.016 / 100.0, rel=0.05)
+    assert run.trajectory.impact_speed == pytest.approx(100.0, rel=0.01)
+
+
+def test_segments_without_output_samples_are_kept_exact() -> None:
+    """Coarse output steps leave switching segments without samples: the samples that remain
+    are those of the fine run at the same times (the integrator's steps do not depend on them)."""
+    runs = {step: run_simulation(config(Kp=2e4, Kd=2e4, duration=3.0, gap_offset=3e-3,
+                                        output_step=step)) for step in (1e-3, 0.02)}
+    fine, coarse = runs[1e-3].trajectory, runs[0.02].trajectory
+    assert len(coarse.current_off) == len(fine.current_off) > 5
+    assert np.array_equal(coarse.current_off, fine.current_off)
+    assert coarse.time.size == 151
+    assert np.abs(coarse.gap - np.interp(coarse.time, fine.time, fine.gap)).max() < 1e-9
+
+
+@pytest.fixture(scope="module")
+def scan_model():
+    return build_model(config())
+
+
+SCAN_SPEEDS = (0.1, 0.7, 1.3, 2.0)
+SCAN_GAINS = [(Kp, Kd) for Kp in (1e4, 3e4, 5e4) for Kd in (5e3, 3e4, 6e4)]
+
+
+@pytest.mark.parametrize("v_ratio", SCAN_SPEEDS)
+def test_scan_every_run_ends_with_an_outcome(scan_model, v_ratio: float) -> None:
+    """Speeds 0.1-2 c_cr x gains over the published window (Kp 10-50 kV/m, Kd 5-60 kV s/m),
+    0.6 s from a 4 mm offset with 5 ms samples (switching segments without samples): both
+    solvers end every run with an outcome, never an exception, and agree on most verdicts."""
+    from hlstab.nonlinear.rational import state_space_guideway
+    from hlstab.nonlinear.solvers.fast import automatic_band
+
+    model, duration, step = scan_model, 0.6, 5e-3
+    v = model.speed(v_ratio)
+    widest = Plant.from_model(model, 5e4, 6e4, v_ratio)  # the band for the largest gains
+    fit = state_space_guideway(model.guideway, v, automatic_band(model.guideway, v, widest), 1e-4)
+    weights = kernel_weights(model.guideway, v, 2.5e-4, int(duration / 2.5e-4) + 3)
+    init = InitialState(gap_offset=4e-3)
+    agree = 0
+    for Kp, Kd in SCAN_GAINS:
+        plant = Plant.from_model(model, Kp, Kd, v_ratio)
+        fast = simulate_fast(plant, fit.model, init, duration, FastOptions(output_step=step))
+        ref = simulate_reference(plant, weights, init, duration, ReferenceOptions(output_step=step))
+        outcomes = []
+        for tr in (fast, ref):
+            c = classify(tr.time, tr.gap, plant.gap, tr.stop)
+            assert c.outcome in OUTCOMES
+            assert np.all(np.isfinite(tr.gap)) and np.all(np.diff(tr.time) > 0)
+            assert tr.time[-1] == (tr.stop_time if tr.stop else pytest.approx(duration))
+            outcomes.append(c.outcome)
+        agree += outcomes[0] == outcomes[1]
+    assert agree >= len(SCAN_GAINS) - 1
+
+
+@pytest.mark.parametrize("solver", ["fast", "reference"])
+@pytest.mark.parametrize(("sim", "parameter", "words"), [
+    ({"v_ratio": math.inf}, "v_ratio", "finite"),
+    ({"gap_offset": "1 m"}, "gap_offset", "lost"),
+    ({"gap_offset": "10 mm", "max_gap": "20 mm"}, "gap_offset", "max_gap = 0.02 m"),
+])
+def test_bad_cases_are_refused_naming_the_parameter(solver: str, sim: dict, parameter: str,
+                                                    words: str) -> None:
+    """v_ratio = inf (was a LinAlgError) and a start at or beyond the lost gap (was a
+    'limit_cycle' with amplitude NaN) are ValueErrors naming the parameter and its section."""
+    with pytest.raises(SimulationError, match=words) as exc:
+        run_simulation(config(solver=solver, duration=0.5, **sim))
+    assert isinstance(exc.value, ValueError) and exc.value.parameter == parameter
+    assert str(exc.value).startswith(f"[simulation] {parameter} = ")
+
+
+def test_library_errors_name_the_parameter_without_config_wording(scan_model) -> None:
+    from hlstab.nonlinear.solvers import SolverOptionError, solve
+
+    plant = Plant.from_model(scan_model, 2e4, 2e4, 1.3)
+    for method in ("fast", "reference"):
+        with pytest.raises(SimulationError) as exc:
+            solve(plant, RigidGuideway(), InitialState(gap_offset=1.0), 1.0, method=method)
+        assert exc.value.parameter == "gap_offset" and str(exc.value).startswith("gap_offset = 1 m")
+        with pytest.raises(SimulationError, match="duration"):
+            solve(plant, RigidGuideway(), InitialState(), math.nan, method=method)
+    with pytest.raises(SolverOptionError, match="'time_step' is not an option of the 'fast'"):
+        solve(plant, RigidGuideway(), InitialState(), 1.0, method="fast", time_step=1e-4)
+    with pytest.raises(SolverOptionError, match="method must be one of"):
+        solve(plant, RigidGuideway(), InitialState(), 1.0, method="rk4")
+    with pytest.raises(SimulationError, match="v_ratio"):
+        Plant.from_model(scan_model, 2e4, 2e4, math.inf)
+    with pytest.raises(SimulationError, match="Kp"):
+        Plant.from_model(scan_model, math.nan, 2e4, 1.3)
+
+
+def test_fast_solver_work_is_bounded() -> None:
+    """atol = 1e-300 ran without end (the integrator's step underflows at t = 0); now the
+    work budget ends it at once with an error naming atol.  An explicit small budget too."""
+    import time
+
+    start = time.perf_counter()
+    with pytest.raises(SimulationError, match=r"^\[simulation\] atol = 1e-300") as exc:
+        run_simulation(config(atol=1e-300, duration=30.0))
+    assert exc.value.parameter == "atol"
+    assert time.perf_counter() - start < 30.0
+    model = build_model(config())
+    plant = Plant.from_model(model, 2e4, 2e4, 1.3)
+    with pytest.raises(SimulationError, match="budget of 500 evaluations"):
+        simulate_fast(plant, state_space_of_lumped(LumpedGuideway(m_g=3000.0, k_g=3e7, c_g=3e4)),
+                      InitialState(gap_offset=1e-3), 5.0, FastOptions(max_evaluations=500))
+
+
+def test_reference_work_is_bounded() -> None:
+    model = build_model(config())
+    plant = Plant.from_model(model, 2e4, 2e4, 1.3)
+    from hlstab.nonlinear.solvers import solve
+
+    with pytest.raises(SimulationError, match="time_step") as exc:
+        solve(plant, RigidGuideway(), InitialState(), 1e6, method="reference", time_step=1e-5)
+    assert exc.value.parameter == "time_step"
+
+
+def test_classify_drift_without_a_cycle_is_not_a_limit_cycle() -> None:
+    """A steady drift has equal spreads in the two end windows but no cycle: not a limit cycle."""
+    t = np.linspace(0.0, 10.0, 10001)
+    away = classify(t, GAP + 1e-3 * t, GAP)
+    assert away.outcome == "grows" and math.isnan(away.amplitude)
+    back = classify(t, GAP + 1e-3 * (10.5 - t), GAP)
+    assert back.outcome == "decays"

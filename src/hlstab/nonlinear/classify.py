@@ -43,6 +43,45 @@ def _half_range(y: Float) -> float:
     return 0.5 * float(y.max() - y.min()) if y.size else math.nan
 
 
+def _verdict(A_end: float, A_ref: float, A_first: float, gap_ss: float,
+             settle_tolerance: float) -> tuple[str, float]:
+    """``decays`` | ``limit_cycle`` | ``grows`` from an end spread against a reference spread."""
+    change = (A_end - A_ref) / max(A_end, A_ref, 1e-300)
+    if A_end <= 1e-9 * gap_ss or A_end <= 1e-6 * A_first:
+        return "decays", change
+    if abs(change) <= settle_tolerance:
+        return "limit_cycle", change
+    return ("decays" if change < 0 else "grows"), change
+
+
+@dataclass(frozen=True)
+class _Crossings:
+    """Upward crossings of the end level: their indices, times and the cycles' half ranges."""
+
+    up: NDArray[np.intp]
+    times: Float
+    amps: list[float]
+
+
+def _crossings(t: Float, y: Float, T: float) -> _Crossings:
+    tail = t >= t[-1] - 0.2 * T
+    level = float(y[tail].mean()) if tail.any() else float(y[-1])
+    s = y - level
+    up = np.nonzero((s[:-1] < 0) & (s[1:] >= 0))[0]
+    tc = t[up] + (t[up + 1] - t[up]) * (-s[up]) / (s[up + 1] - s[up])
+    amps = [_half_range(y[i0 : i1 + 2]) for i0, i1 in zip(up[:-1], up[1:], strict=True)]
+    return _Crossings(up, tc, amps)
+
+
+def _final_cycle(t: Float, y: Float, c: _Crossings) -> tuple[float, float, float]:
+    """Amplitude, period and mean gap of the last complete cycle (``nan`` without one)."""
+    if not c.amps:
+        return math.nan, math.nan, math.nan
+    seg = slice(c.up[-2], c.up[-1] + 2)
+    mean_gap = float(np.trapezoid(y[seg], t[seg]) / (t[seg][-1] - t[seg][0]))
+    return c.amps[-1], float(c.times[-1] - c.times[-2]), mean_gap
+
+
 def classify(time: Float, gap: Float, gap_ss: float, stop: str | None = None,
              settle_tolerance: float = 0.01) -> Cycle:
     """Outcome of a run: ``collision`` | ``grows`` | ``limit_cycle`` | ``decays``.
@@ -57,7 +96,10 @@ def classify(time: Float, gap: Float, gap_ss: float, stop: str | None = None,
       ``grows``.  Cycle by cycle, so a drifting mean gap does not count;
     * otherwise the half peak-to-peak of the gap over the last 10 % of the run
       against the 10 % before: ``decays`` if smaller, ``grows`` if larger (by
-      more than ``settle_tolerance``), ``limit_cycle`` in between.
+      more than ``settle_tolerance``); in between, a ``limit_cycle`` only if
+      the run has a complete cycle - a motion without one (a steady drift)
+      ``grows`` if its end is farther from ``gap_ss`` than the window before,
+      else it ``decays``.
 
     A motion that has died out (below ``1e-9`` of the gap, or ``1e-6`` of the
     first window's) ``decays``.
@@ -65,40 +107,19 @@ def classify(time: Float, gap: Float, gap_ss: float, stop: str | None = None,
     t = np.asarray(time, dtype=float)
     y = np.asarray(gap, dtype=float)
     T = float(t[-1] - t[0]) if t.size > 1 else 0.0
-    tail = t >= t[-1] - 0.2 * T
-    level = float(y[tail].mean()) if tail.any() else float(y[-1])
-    s = y - level
-    up = np.nonzero((s[:-1] < 0) & (s[1:] >= 0))[0]
-    tc = t[up] + (t[up + 1] - t[up]) * (-s[up]) / (s[up + 1] - s[up])
-    amps: list[float] = []
-    for i0, i1 in zip(up[:-1], up[1:], strict=True):
-        amps.append(_half_range(y[i0 : i1 + 2]))
-    amplitude = period = mean_gap = math.nan
-    if len(amps) >= 1:
-        i0, i1 = up[-2], up[-1]
-        amplitude = amps[-1]
-        period = float(tc[-1] - tc[-2])
-        seg = slice(i0, i1 + 2)
-        mean_gap = float(np.trapezoid(y[seg], t[seg]) / (t[seg][-1] - t[seg][0]))
+    c = _crossings(t, y, T)
+    amplitude, period, mean_gap = _final_cycle(t, y, c)
     if stop == "collision":  # a history cut short by the contact has no final cycle
         return Cycle("collision", math.nan, math.nan, math.nan, math.nan, math.nan)
     if stop == "lost":
         return Cycle("grows", amplitude, period, mean_gap, math.nan, math.nan)
-    first = t <= t[0] + 0.1 * T
-    A_first = _half_range(y[first])
-    if len(amps) >= 2:
+    A_first = _half_range(y[t <= t[0] + 0.1 * T])
+    if len(c.amps) >= 2:
         win = max(0.2 * T, 4.0 * period)
-        starts = tc[:-1]
-        recent = np.nonzero(starts >= t[-1] - win)[0]
+        recent = np.nonzero(c.times[:-1] >= t[-1] - win)[0]
         if len(recent) >= 3:
-            A_old, A_end = amps[recent[0]], amps[recent[-1]]
-            change = (A_end - A_old) / max(A_end, A_old, 1e-300)
-            if A_end <= 1e-9 * gap_ss or A_end <= 1e-6 * A_first:
-                verdict = "decays"
-            elif abs(change) <= settle_tolerance:
-                verdict = "limit_cycle"
-            else:
-                verdict = "decays" if change < 0 else "grows"
+            verdict, change = _verdict(c.amps[recent[-1]], c.amps[recent[0]], A_first, gap_ss,
+                                       settle_tolerance)
             return Cycle(verdict, amplitude, period, mean_gap, float(change), float(win))
     # no oscillation to speak of at the end: compare the spread of two windows
     win = 0.1 * T
@@ -107,11 +128,9 @@ def classify(time: Float, gap: Float, gap_ss: float, stop: str | None = None,
     A_end, A_prev = _half_range(y[end]), _half_range(y[prev])
     if not (A_prev > 0):
         A_prev = A_first
-    change = (A_end - A_prev) / max(A_end, A_prev, 1e-300)
-    if A_end <= 1e-9 * gap_ss or A_end <= 1e-6 * A_first:
-        verdict = "decays"
-    elif abs(change) <= settle_tolerance:
-        verdict = "limit_cycle"
-    else:
-        verdict = "decays" if change < 0 else "grows"
+    verdict, change = _verdict(A_end, A_prev, A_first, gap_ss, settle_tolerance)
+    if verdict == "limit_cycle" and not math.isfinite(amplitude):  # no cycle: a drift
+        far_end = abs(float(y[end].mean()) - gap_ss) if end.any() else math.nan
+        far_prev = abs(float(y[prev].mean()) - gap_ss) if prev.any() else math.nan
+        verdict = "grows" if far_end > far_prev else "decays"
     return Cycle(verdict, amplitude, period, mean_gap, float(change), float(win))

@@ -44,14 +44,37 @@ __all__ = [
     "SimulationError",
     "Trajectory",
     "output_times",
+    "require_finite",
     "resolve_max_gap",
 ]
 
 Float = NDArray[np.float64]
 
 
-class SimulationError(UserError):
-    """A simulation that cannot be run as configured (one line for the user)."""
+class SimulationError(UserError, ValueError):
+    """A simulation that cannot be run as given: one line naming the parameter and the problem.
+
+    ``parameter`` names the input at fault (``"gap_offset"``, ``"atol"``, ...;
+    ``None`` when no single input is): the caller that knows where it came
+    from (a config section, a flag) adds that.
+    """
+
+    def __init__(self, message: str, parameter: str | None = None) -> None:
+        super().__init__(message)
+        self.parameter = parameter
+
+    def __reduce__(self) -> tuple[Any, ...]:  # picklable across worker processes
+        return (type(self), (str(self), self.parameter))
+
+
+def require_finite(name: str, value: float, minimum: float | None = None) -> float:
+    """``value`` as a float if finite (and ``>= minimum``), else a :class:`SimulationError` naming it."""
+    x = float(value)
+    if not math.isfinite(x):
+        raise SimulationError(f"{name} = {value!r}: must be a finite number", parameter=name)
+    if minimum is not None and x < minimum:
+        raise SimulationError(f"{name} = {value!r}: must be at least {minimum:g}", parameter=name)
+    return x
 
 
 @dataclass(frozen=True)
@@ -106,6 +129,11 @@ class Plant:
     @classmethod
     def from_model(cls, model: Model, Kp: float, Kd: float, v_ratio: float,
                    U_max: float | None = None) -> Plant:
+        """The plant of ``model`` at ``v = v_ratio c_cr`` with the gains (SI); inputs checked finite."""
+        v_ratio = require_finite("v_ratio", v_ratio, 0.0)
+        Kp, Kd = require_finite("Kp", Kp), require_finite("Kd", Kd)
+        if U_max is not None and not (float(U_max) > 0):  # inf: no limit
+            raise SimulationError(f"voltage_limit = {U_max!r}: must be > 0", parameter="voltage_limit")
         sus = model.suspension
         ss = model.steady_state(v_ratio)
         return cls(M=sus.M, C=sus.C, R=sus.R, gap=sus.gap, g=sus.g, Kp=float(Kp), Kd=float(Kd),
@@ -125,16 +153,28 @@ class InitialState:
     velocity_offset: float = 0.0
     current_offset: float = 0.0
 
-    def check(self, plant: Plant) -> None:
-        if plant.gap + self.gap_offset <= 0:
+    def check(self, plant: Plant, max_gap: float | None = None) -> None:
+        """Refuse offsets that are not finite, close the gap, start the vehicle lost (the gap at or
+        above ``max_gap``, default :func:`resolve_max_gap`) or reverse the current."""
+        for name in ("gap_offset", "velocity_offset", "current_offset"):
+            require_finite(name, getattr(self, name))
+        gap0 = plant.gap + self.gap_offset
+        if gap0 <= 0:
             raise SimulationError(
-                f"[simulation] gap_offset = {self.gap_offset:g} m closes the gap "
-                f"(nominal {plant.gap:g} m) before the run starts"
+                f"gap_offset = {self.gap_offset:g} m closes the gap "
+                f"(nominal {plant.gap:g} m) before the run starts", parameter="gap_offset"
+            )
+        gmax = resolve_max_gap(plant, max_gap)
+        if gap0 >= gmax:
+            raise SimulationError(
+                f"gap_offset = {self.gap_offset:g} m starts the gap at {gap0:g} m, at or above the "
+                f"gap at which the vehicle counts as lost (max_gap = {gmax:g} m)", parameter="gap_offset"
             )
         if plant.I_ss + self.current_offset < 0:
             raise SimulationError(
-                f"[simulation] current_offset = {self.current_offset:g} A would reverse the current "
-                f"(I_ss = {plant.I_ss:.6g} A); the power stage is unidirectional"
+                f"current_offset = {self.current_offset:g} A would reverse the current "
+                f"(I_ss = {plant.I_ss:.6g} A); the power stage is unidirectional",
+                parameter="current_offset",
             )
 
 

@@ -33,8 +33,36 @@ def solver_options(sim: SimulationConfig, solver: str) -> dict[str, Any]:
     raise SimulationError(f"[simulation] solver must be 'fast' or 'reference', got {solver!r}")
 
 
+#: the config section of each parameter a simulation error can name (default: simulation)
+SECTIONS = {"Kp": "control", "Kd": "control"}
+
+
+def _in_config(exc: SimulationError) -> SimulationError:
+    """The error naming the config section of its parameter (``[simulation] gap_offset = ...``)."""
+    if exc.parameter is None or exc.parameter not in _CONFIG_FIELDS:
+        return exc
+    return SimulationError(f"[{SECTIONS.get(exc.parameter, 'simulation')}] {exc}", exc.parameter)
+
+
+_CONFIG_FIELDS = frozenset({
+    "Kp", "Kd", "v_ratio", "duration", "output_step", "gap_offset", "velocity_offset",
+    "current_offset", "voltage_limit", "time_step", "rtol", "atol", "fit_tolerance", "fit_band",
+    "max_gap",
+})
+
+
 def run_simulation(config: Config, solver: str | None = None) -> SimulationResult:
-    """Simulate ``config`` ([simulation], with [control] gains) and classify the outcome."""
+    """Simulate ``config`` ([simulation], with [control] gains) and classify the outcome.
+
+    Library errors naming a parameter come back naming its config section too.
+    """
+    try:
+        return _run(config, solver)
+    except SimulationError as exc:
+        raise _in_config(exc) from None
+
+
+def _run(config: Config, solver: str | None) -> SimulationResult:
     from ..model.bridge import build_model
     from ..nonlinear.solvers import solve
 
@@ -49,7 +77,7 @@ def run_simulation(config: Config, solver: str | None = None) -> SimulationResul
     plant = Plant.from_model(model, config.control.Kp, config.control.Kd, sim.v_ratio,
                              sim.voltage_limit)
     initial = InitialState(sim.gap_offset, sim.velocity_offset, sim.current_offset)
-    initial.check(plant)
+    initial.check(plant, sim.max_gap)
     info: dict[str, Any] = {
         "v_ratio": float(sim.v_ratio), "v": plant.v, "c_cr": model.critical_speed,
         "Kp": plant.Kp, "Kd": plant.Kd, "R": plant.R, "gap_nominal": plant.gap,

@@ -17,19 +17,36 @@ from __future__ import annotations
 
 import math
 import time as _time
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..plant import Float, InitialState, Plant, SimulationError, Trajectory, output_times, resolve_max_gap
+from ..plant import (
+    Float,
+    InitialState,
+    Plant,
+    SimulationError,
+    Trajectory,
+    output_times,
+    require_finite,
+    resolve_max_gap,
+)
 
 if TYPE_CHECKING:
     from ...model.guideway import Guideway
     from ..rational import StateSpaceGuideway
 
-__all__ = ["FastOptions", "FastSystem", "automatic_band", "simulate_fast", "solve"]
+__all__ = [
+    "FastOptions",
+    "FastSystem",
+    "automatic_band",
+    "check_options",
+    "evaluation_budget",
+    "simulate_fast",
+    "solve",
+]
 
 
 @dataclass(frozen=True)
@@ -41,7 +58,8 @@ class FastOptions:
     gap above which the vehicle is lost (``None``: 20 x the nominal gap);
     ``method``: the ``solve_ivp`` integrator; ``fit_band`` (rad/s, ``None``:
     :func:`automatic_band`) and ``fit_tolerance``: the rational fit's band and
-    error bound.
+    error bound; ``max_evaluations``: the work budget (``None``:
+    :func:`evaluation_budget`).
     """
 
     output_step: float = 1e-3
@@ -51,6 +69,7 @@ class FastOptions:
     method: str = "LSODA"
     fit_band: float | None = None
     fit_tolerance: float = 1e-4
+    max_evaluations: int | None = None
 
 
 class FastSystem:
@@ -172,6 +191,155 @@ class FastSystem:
                 "current": q * D, "voltage": p.voltage(D, Dp), "force": F}
 
 
+class _Events:
+    """The terminal events of one segment (``solve_ivp`` event functions, ``args = (on,)``).
+
+    The current switches off at ``q = 0`` (decreasing; mode on) and on again at
+    ``U = 0`` (increasing; mode off); the collision ``Delta = 0`` (decreasing)
+    and the lost vehicle ``Delta = max_gap`` (increasing) stop the run.
+    """
+
+    def __init__(self, sysm: FastSystem, gmax: float) -> None:
+        b, iq = sysm.plant.b, sysm.iq
+
+        def current_zero(t: float, y: Float, on: bool) -> float:
+            return float(b + y[iq])
+
+        def voltage_up(t: float, y: Float, on: bool) -> float:
+            return sysm.voltage_off(y)
+
+        def collision(t: float, y: Float, on: bool) -> float:
+            return sysm.gap(y)
+
+        def lost(t: float, y: Float, on: bool) -> float:
+            return sysm.gap(y) - gmax
+
+        for fun, direction in ((current_zero, -1), (voltage_up, 1), (collision, -1), (lost, 1)):
+            fun.terminal, fun.direction = True, direction  # type: ignore[attr-defined]
+        self.on = [current_zero, collision, lost]
+        self.off = [voltage_up, collision, lost]
+
+
+class _Budget(Exception):
+    """Raised inside the right-hand side when the evaluation budget is spent."""
+
+    def __init__(self, t: float) -> None:
+        super().__init__(t)
+        self.t = t
+
+
+#: calls in a row at one time after which the integrator counts as stalled (its step underflowed)
+STALL_CALLS = 5000
+
+
+def evaluation_budget(duration: float) -> int:
+    """Default cap on right-hand-side evaluations: ``200,000 + 20,000`` per simulated second.
+
+    The published limit cycle needs about 2,800 per second; the cap stops
+    tolerances so tight that the integrator would run without end.
+    """
+    return int(200_000 + 20_000 * min(duration, 1e9))
+
+
+@dataclass
+class _Run:
+    """The state of one integration: the samples so far, the mode and the switching record."""
+
+    sysm: FastSystem
+    on: bool
+    ts: list[Float] = field(default_factory=list)
+    ys: list[Float] = field(default_factory=list)
+    modes: list[NDArray[np.bool_]] = field(default_factory=list)
+    off_start: list[float] = field(default_factory=list)
+    off_end: list[float] = field(default_factory=list)
+    stop: str | None = None
+    stop_time: float = math.nan
+    impact: float = math.nan
+
+    def add(self, t: Any, y: Any) -> None:
+        """Append samples (``solve_ivp`` gives plain lists when no output time fell in a segment)."""
+        t = np.asarray(t, dtype=float).reshape(-1)
+        self.ts.append(t)
+        self.ys.append(np.asarray(y, dtype=float).reshape(self.sysm.size, t.size))
+        self.modes.append(np.full(t.size, self.on))
+
+    def event(self, k: int, te: float, ye: Float) -> bool:
+        """Handle the first event of a segment; ``True`` when it stops the run."""
+        if k > 0:  # collision or lost vehicle: stop, with the event as the last sample
+            self.stop = "collision" if k == 1 else "lost"
+            self.stop_time = te
+            self.impact = -self.sysm.gap_rate(ye, self.on) if k == 1 else math.nan
+            self.add([te], ye[:, None])
+            return True
+        ye[self.sysm.iq] = -self.sysm.plant.b  # the current sits exactly at zero at a switch
+        if self.on:
+            if self.sysm.voltage_off(ye) >= 0:  # touches zero with U >= 0: it does not reverse
+                return False
+            self.off_start.append(te)
+        else:
+            self.off_end.append(te)
+        self.on = not self.on
+        return False
+
+    def trajectory(self, stats: dict[str, Any]) -> Trajectory:
+        out = self.sysm.outputs(np.concatenate(self.ys, axis=1), np.concatenate(self.modes))
+        off_end = self.off_end + [math.nan] * (len(self.off_start) - len(self.off_end))
+        return Trajectory(
+            time=np.concatenate(self.ts), gap=out["gap"], gap_rate=out["gap_rate"], u=out["u"],
+            w0=out["w0"], current=out["current"], voltage=out["voltage"], force=out["force"],
+            stop=self.stop, stop_time=self.stop_time, impact_speed=self.impact,
+            current_off=(np.column_stack([self.off_start, off_end]) if self.off_start
+                         else np.zeros((0, 2))),
+            stats=stats,
+        )
+
+
+def _tolerances(sysm: FastSystem, atol: float) -> Float:
+    """Absolute tolerances per state: ``atol`` (m), ``100 atol`` (m/s), ``atol b / Delta_ss`` (A/m)."""
+    atol_v = np.full(sysm.size, atol)
+    atol_v[sysm.iv] = 100.0 * atol
+    atol_v[sysm.iq] = atol * sysm.plant.b / sysm.plant.gap
+    return atol_v
+
+
+def _counted(sysm: FastSystem, budget: int) -> tuple[Any, Any, list[int]]:
+    """``rhs`` and ``jac`` that count their calls and raise :class:`_Budget` past ``budget``
+    (or past :data:`STALL_CALLS` calls in a row at one time: a step that no longer advances)."""
+    rhs, jac = sysm.rhs, sysm.jac
+    calls = [0]
+    last = [math.nan, 0]  # the time of the last call and how many calls in a row had it
+
+    def rhs_counted(t: float, y: Float, on: bool) -> Float:
+        calls[0] += 1
+        if t == last[0]:
+            last[1] += 1
+        else:
+            last[0], last[1] = t, 0
+        if calls[0] > budget or last[1] > STALL_CALLS:
+            raise _Budget(t)
+        return rhs(t, y, on)
+
+    def jac_counted(t: float, y: Float, on: bool) -> Float:
+        calls[0] += 1
+        return jac(t, y, on)
+
+    return rhs_counted, jac_counted, calls
+
+
+def check_options(duration: float, options: FastOptions) -> None:
+    """Refuse settings that are not finite and positive (a :class:`SimulationError` naming them)."""
+    checks = (("duration", duration), ("output_step", options.output_step),
+              ("rtol", options.rtol), ("atol", options.atol))
+    for name, value in checks:
+        if not (math.isfinite(value) and value > 0):
+            raise SimulationError(f"{name} = {value!r}: must be a finite number > 0", parameter=name)
+    if options.rtol >= 1:
+        raise SimulationError(f"rtol = {options.rtol!r}: must be below 1", parameter="rtol")
+    if options.max_evaluations is not None and options.max_evaluations < 1:
+        raise SimulationError(f"max_evaluations = {options.max_evaluations!r}: must be >= 1",
+                              parameter="max_evaluations")
+
+
 def simulate_fast(
     plant: Plant,
     guideway: StateSpaceGuideway,
@@ -179,108 +347,63 @@ def simulate_fast(
     duration: float,
     options: FastOptions | None = None,
 ) -> Trajectory:
-    """Integrate :class:`FastSystem` with ``solve_ivp`` and events (module docstring).
+    """Integrate :class:`FastSystem` with ``solve_ivp`` and events (:class:`_Events`).
 
-    The current switches off at the event ``q = 0`` (decreasing) and on again
-    at ``U = 0`` (increasing); collision (``Delta = 0``) and ``Delta = max_gap``
-    stop the run.  ``options.atol`` is the absolute tolerance on displacements
-    (m), ``100 atol`` on the velocity and ``atol b / Delta_ss`` on ``q``.
+    Segment by segment between the current's switching events; collision and
+    a lost vehicle stop the run, with the event as the last sample.
+    ``options.atol`` is the absolute tolerance on displacements (m), ``100
+    atol`` on the velocity and ``atol b / Delta_ss`` on ``q``.  The work is
+    bounded: past ``options.max_evaluations`` right-hand-side and Jacobian
+    evaluations (default :func:`evaluation_budget`) the run ends with a
+    :class:`SimulationError` naming ``atol``.
     """
     from scipy.integrate import solve_ivp
 
     opts = options or FastOptions()
-    output_step, rtol, atol, max_gap, method = (opts.output_step, opts.rtol, opts.atol,
-                                                opts.max_gap, opts.method)
-    initial.check(plant)
+    check_options(duration, opts)
+    initial.check(plant, opts.max_gap)
     sysm = FastSystem(plant, guideway)
-    b = plant.b
-    gmax = resolve_max_gap(plant, max_gap)
-    iq = sysm.iq
-
-    def ev_current_zero(t: float, y: Float, on: bool) -> float:
-        return b + y[iq]
-
-    def ev_voltage_up(t: float, y: Float, on: bool) -> float:
-        return sysm.voltage_off(y)
-
-    def ev_collision(t: float, y: Float, on: bool) -> float:
-        return sysm.gap(y)
-
-    def ev_lost(t: float, y: Float, on: bool) -> float:
-        return sysm.gap(y) - gmax
-
-    ev_current_zero.terminal, ev_current_zero.direction = True, -1  # type: ignore[attr-defined]
-    ev_voltage_up.terminal, ev_voltage_up.direction = True, 1  # type: ignore[attr-defined]
-    ev_collision.terminal, ev_collision.direction = True, -1  # type: ignore[attr-defined]
-    ev_lost.terminal, ev_lost.direction = True, 1  # type: ignore[attr-defined]
-
+    events = _Events(sysm, resolve_max_gap(plant, opts.max_gap))
+    budget = opts.max_evaluations or evaluation_budget(duration)
+    rhs, jac, calls = _counted(sysm, budget)
+    atol_v = _tolerances(sysm, opts.atol)
     y, on = sysm.initial_state(initial)
-    atol_v = np.full(sysm.size, atol)
-    atol_v[sysm.iv] = 100.0 * atol
-    atol_v[iq] = atol * b / plant.gap
-
-    t_out = output_times(duration, output_step)
-    ts: list[Float] = []
-    ys: list[Float] = []
-    modes: list[NDArray[np.bool_]] = []
+    run = _Run(sysm, on, off_start=[] if on else [0.0])
+    t_out = output_times(duration, opts.output_step)
     t0 = 0.0
-    stop: str | None = None
-    stop_time = impact = math.nan
-    off_start: list[float] = [] if on else [0.0]
-    off_end: list[float] = []
     nfev = njev = segments = tiny = 0
     wall = _time.perf_counter()
     while True:
         sel = t_out[t_out > t0] if segments else t_out
-        events = [ev_current_zero if on else ev_voltage_up, ev_collision, ev_lost]
-        sol = solve_ivp(sysm.rhs, (t0, duration), y, method=method, t_eval=sel, events=events,
-                        rtol=rtol, atol=atol_v, jac=sysm.jac, args=(on,))
+        try:
+            sol = solve_ivp(rhs, (t0, duration), y, method=opts.method, t_eval=sel,
+                            events=events.on if run.on else events.off, rtol=opts.rtol, atol=atol_v,
+                            jac=jac, args=(run.on,))
+        except _Budget as exc:
+            raise SimulationError(
+                f"atol = {opts.atol:g} (rtol = {opts.rtol:g}): the integrator stalled or spent its "
+                f"budget of {budget} evaluations by t = {exc.t:.6g} s of {duration:g} s; the "
+                "tolerances are too tight for this case", parameter="atol") from None
         segments += 1
         nfev += sol.nfev
         njev += getattr(sol, "njev", 0)
         if sol.status == -1:
             raise SimulationError(f"the ODE integrator failed at t = {t0:.6g} s: {sol.message}")
-        ts.append(sol.t)
-        ys.append(sol.y)
-        modes.append(np.full(sol.t.size, on))
+        run.add(sol.t, sol.y)
         if sol.status == 0:
             break
         k = int(np.argmin([te[0] if len(te) else np.inf for te in sol.t_events]))
         te = float(sol.t_events[k][0])
-        ye = np.array(sol.y_events[k][0])
-        if k > 0:  # collision or lost vehicle: stop, with the event as the last sample
-            stop = "collision" if k == 1 else "lost"
-            stop_time = te
-            impact = -sysm.gap_rate(ye, on) if k == 1 else math.nan
-            ts.append(np.array([te]))
-            ys.append(ye[:, None])
-            modes.append(np.array([on]))
+        ye = np.array(sol.y_events[k][0], dtype=float)
+        if run.event(k, te, ye):
             break
         tiny = tiny + 1 if te - t0 < 1e-9 else 0
         if tiny > 50:
             raise SimulationError(f"the current switches on and off without end at t = {te:.6g} s")
         t0, y = te, ye
-        y[iq] = -b  # the current sits exactly at zero at a switch
-        if on:
-            if sysm.voltage_off(y) >= 0:  # touches zero with U >= 0: it does not reverse
-                continue
-            off_start.append(te)
-        else:
-            off_end.append(te)
-        on = not on
     wall = _time.perf_counter() - wall
-
-    out = sysm.outputs(np.concatenate(ys, axis=1), np.concatenate(modes))
-    if len(off_end) < len(off_start):
-        off_end.append(math.nan)
-    return Trajectory(
-        time=np.concatenate(ts), gap=out["gap"], gap_rate=out["gap_rate"], u=out["u"], w0=out["w0"],
-        current=out["current"], voltage=out["voltage"], force=out["force"], stop=stop,
-        stop_time=stop_time, impact_speed=impact,
-        current_off=np.column_stack([off_start, off_end]) if off_start else np.zeros((0, 2)),
-        stats={"nfev": int(nfev), "njev": int(njev), "segments": segments,
-               "wall_time": wall, "method": method},
-    )
+    return run.trajectory({"nfev": int(nfev), "njev": int(njev), "segments": segments,
+                           "wall_time": wall, "method": opts.method, "evaluations": calls[0]})
 
 
 def automatic_band(guideway: Guideway, v: float, plant: Plant) -> float:
@@ -303,6 +426,8 @@ def solve(plant: Plant, guideway: Guideway, initial: InitialState, duration: flo
     """Fit ``guideway`` at ``plant.v`` (band :func:`automatic_band` unless given), then integrate."""
     from ..rational import state_space_guideway
 
+    require_finite("v", plant.v, 0.0)
+    check_options(duration, options)
     band = options.fit_band if options.fit_band is not None else automatic_band(guideway, plant.v, plant)
     fit = state_space_guideway(guideway, plant.v, band, options.fit_tolerance)
     traj = simulate_fast(plant, fit.model, initial, duration, options)

@@ -21,13 +21,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..plant import InitialState, Plant, Trajectory, resolve_max_gap
+from ..plant import InitialState, Plant, SimulationError, Trajectory, require_finite, resolve_max_gap
 
 if TYPE_CHECKING:
     from ...model.guideway import Guideway
     from ..kernel import ConvolutionWeights
 
-__all__ = ["ReferenceOptions", "simulate_reference", "solve", "step_for"]
+__all__ = ["ReferenceOptions", "check_options", "simulate_reference", "solve", "step_for"]
 
 
 @dataclass(frozen=True)
@@ -37,12 +37,14 @@ class ReferenceOptions:
     ``output_step``: spacing of the samples (s); ``time_step``: the largest
     step (s; rounded down to divide ``output_step``, :func:`step_for`);
     ``max_gap``: the gap above which the vehicle is lost (``None``: 20 x the
-    nominal gap).
+    nominal gap); ``max_steps``: the work budget (more steps are refused
+    before the run starts).
     """
 
     output_step: float = 1e-3
     time_step: float = 2e-4
     max_gap: float | None = None
+    max_steps: int = 50_000_000
 
 
 def _admissible_gap(alpha: float, eps: float) -> float:
@@ -89,7 +91,8 @@ def simulate_reference(
     """
     opts = options or ReferenceOptions()
     output_step, max_gap = opts.output_step, opts.max_gap
-    initial.check(plant)
+    check_options(duration, opts)
+    initial.check(plant, max_gap)
     h = weights.h
     stride = output_step / h
     if abs(stride - round(stride)) > 1e-9 * stride:
@@ -241,6 +244,21 @@ def simulate_reference(
     )
 
 
+def check_options(duration: float, options: ReferenceOptions) -> None:
+    """Refuse settings that are not finite and positive, or more than ``max_steps`` steps."""
+    checks = (("duration", duration), ("output_step", options.output_step),
+              ("time_step", options.time_step))
+    for name, value in checks:
+        if not (math.isfinite(value) and value > 0):
+            raise SimulationError(f"{name} = {value!r}: must be a finite number > 0", parameter=name)
+    steps = duration / min(options.time_step, options.output_step)
+    if steps > options.max_steps:
+        raise SimulationError(
+            f"time_step = {options.time_step:g} s: {steps:.3g} steps over {duration:g} s, more than "
+            f"the {options.max_steps:.3g} allowed; increase time_step or shorten the run",
+            parameter="time_step")
+
+
 def step_for(options: ReferenceOptions) -> float:
     """The step: ``time_step`` rounded down to divide ``output_step`` (s)."""
     per_out = max(1, int(math.ceil(options.output_step / options.time_step * (1 - 1e-12))))
@@ -252,6 +270,8 @@ def solve(plant: Plant, guideway: Guideway, initial: InitialState, duration: flo
     """Kernel weights of ``guideway`` at ``plant.v`` and the step of ``options``, then step."""
     from ..kernel import kernel_weights
 
+    require_finite("v", plant.v, 0.0)
+    check_options(duration, options)
     h = step_for(options)
     n_steps = int(math.floor(duration / h * (1 + 1e-12))) + 1
     weights = kernel_weights(guideway, plant.v, h, n_steps + 1)
