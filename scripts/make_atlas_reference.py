@@ -1,0 +1,132 @@
+"""Single-run reference outcomes for the atlas accuracy tests (tests/data/atlas-reference.npz).
+
+Runs the single-run fast solver of ``hlstab simulate`` (``run_simulation`` with
+``solver = "fast"``, its automatic fit band per gain pair) on a 21 x 21 grid of
+the published gain window ([sweep] defaults: Kp 0-60 kV/m, Kd 0-100 kV s/m) at
+1.3 c_cr and at 0.5 c_cr, 30 s from a 1 mm gap offset, every other setting the
+[simulation] default.  One process, one point after the other (the machine is
+shared); about 20-40 minutes.  How it was run for the stored file:
+
+    . /work/venv/bin/activate; PYTHONPATH=src python scripts/make_atlas_reference.py
+
+The file holds, per speed (axis 0) and gain pair (Kp axis 1, Kd axis 2), the
+atlas outcome code (``hlstab.nonlinear.batch.OUTCOME_CODES``), the final-cycle
+figures computed by ``cycle_figures`` from the single run's history (the same
+helper the batched integrator uses), the single run's ``settle_change``, and the
+wall time of every run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hlstab.config.schema import Config
+
+SPEEDS = (1.3, 0.5)
+N = 21
+DURATION = 30.0
+OFFSET = 1e-3
+FIELDS = ("amplitude", "period", "mean_gap", "min_gap", "max_force", "current_off_fraction",
+          "collision_time", "impact_speed", "stop_time", "settle_change", "wall_time")
+
+
+def _patch_solve_ivp() -> None:
+    """Work around the single-run crash (reliability issue, item 1): ``solve_ivp`` returns
+    ``t = []`` (a list) when a terminal event comes before the segment's first output time,
+    and ``simulate_fast`` then fails on ``sol.t.size``.  Empty arrays instead; nothing else
+    changes.  (Left in place harmlessly once the solver converts the result itself.)"""
+    import scipy.integrate as si
+
+    if getattr(si.solve_ivp, "_atlas_patched", False):
+        return
+    original = si.solve_ivp
+
+    def solve_ivp(*args, **kwargs):  # type: ignore[no-untyped-def]
+        sol = original(*args, **kwargs)
+        if not isinstance(sol.t, np.ndarray):
+            sol.t = np.asarray(sol.t, dtype=float)
+            sol.y = np.asarray(sol.y, dtype=float).reshape(len(args[2]), -1)
+        return sol
+
+    solve_ivp._atlas_patched = True  # type: ignore[attr-defined]
+    si.solve_ivp = solve_ivp
+
+
+def run_point(v_ratio: float, Kp: float, Kd: float) -> dict[str, float]:
+    from hlstab.nonlinear.batch import OUTCOME_CODES, cycle_figures, single_outcome
+    from hlstab.nonlinear.simulate import run_simulation
+
+    _patch_solve_ivp()
+    base = Config()
+    cfg = base.model_copy(update={
+        "simulation": base.simulation.model_copy(
+            update={"v_ratio": v_ratio, "duration": DURATION, "gap_offset": OFFSET}),
+        "control": base.control.model_copy(update={"Kp": Kp, "Kd": Kd}),
+    })
+    t0 = time.perf_counter()
+    res = run_simulation(cfg, solver="fast")
+    wall = time.perf_counter() - t0
+    tr, cy = res.trajectory, res.cycle
+    out = single_outcome(cy.outcome, tr.stop)
+    fig = cycle_figures(tr.time, tr.gap, tr.force, out)
+    rec = {"outcome": float(OUTCOME_CODES[out]), **fig,
+           "collision_time": tr.stop_time if tr.stop == "collision" else math.nan,
+           "impact_speed": tr.impact_speed if tr.stop == "collision" else math.nan,
+           "stop_time": tr.stop_time if tr.stop else float(tr.time[-1]),
+           "amplitude": cy.amplitude if out == "limit_cycle" else math.nan,
+           "period": cy.period if out == "limit_cycle" else math.nan,
+           "mean_gap": cy.mean_gap if out == "limit_cycle" else math.nan,
+           "settle_change": cy.settle_change, "wall_time": wall}
+    return rec
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("-o", "--output", default="tests/data/atlas-reference.npz")
+    ap.add_argument("-n", type=int, default=N, help="grid points per gain axis")
+    args = ap.parse_args()
+    sw = Config().sweep
+    Kp = np.linspace(sw.Kp.values[0], sw.Kp.values[-1], args.n)
+    Kd = np.linspace(sw.Kd.values[0], sw.Kd.values[-1], args.n)
+    shape = (len(SPEEDS), len(Kp), len(Kd))
+    data = {k: np.full(shape, np.nan) for k in ("outcome", *FIELDS)}
+    data["done"] = np.zeros(shape)
+    t_start = time.perf_counter()
+    for i, v in enumerate(SPEEDS):
+        for j, kp in enumerate(Kp):
+            for k, kd in enumerate(Kd):
+                try:
+                    rec = run_point(v, float(kp), float(kd))
+                except Exception as exc:  # a failing single run is recorded, not fatal
+                    print(f"v_ratio {v}, Kp {kp:g}, Kd {kd:g}: {exc!r}", file=sys.stderr, flush=True)
+                    rec = {"outcome": -2.0}
+                for key, val in rec.items():
+                    data[key][i, j, k] = val
+            done = i * len(Kp) + j + 1
+            data["done"][i, j, :] = 1.0
+            save(Path(args.output), Kp, Kd, data)
+            print(f"{done}/{len(SPEEDS) * len(Kp)} rows, {time.perf_counter() - t_start:.0f} s",
+                  file=sys.stderr, flush=True)
+    print(f"wrote {args.output} in {time.perf_counter() - t_start:.0f} s", file=sys.stderr)
+    return 0
+
+
+def save(out: Path, Kp: np.ndarray, Kd: np.ndarray, data: dict[str, np.ndarray]) -> None:
+    """Write the file (after every row: an interrupted run keeps its finished rows, ``done``)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".tmp.npz")
+    outcome = np.where(data["done"] > 0, data["outcome"], -1).astype(np.int8)
+    np.savez_compressed(tmp, v_ratio=np.array(SPEEDS), Kp=Kp, Kd=Kd, duration=DURATION,
+                        gap_offset=OFFSET, outcome=outcome, done=data["done"] > 0,
+                        **{k: data[k] for k in FIELDS}, how=np.array(__doc__))
+    tmp.replace(out)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
