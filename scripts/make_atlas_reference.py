@@ -5,9 +5,14 @@ Runs the single-run fast solver of ``hlstab simulate`` (``run_simulation`` with
 the published gain window ([sweep] defaults: Kp 0-60 kV/m, Kd 0-100 kV s/m) at
 1.3 c_cr and at 0.5 c_cr, 30 s from a 1 mm gap offset, every other setting the
 [simulation] default.  One process, one point after the other (the machine is
-shared); about 20-40 minutes.  How it was run for the stored file:
+shared); about 20-40 minutes per speed on a loaded machine.  How it was run for the
+stored file (the two speeds in two processes, to finish in time, then merged):
 
-    . /work/venv/bin/activate; PYTHONPATH=src python scripts/make_atlas_reference.py
+    . /work/venv/bin/activate; export PYTHONPATH=src
+    python scripts/make_atlas_reference.py --speeds 1.3 0.5 -o tests/data/atlas-reference.npz
+    python scripts/make_atlas_reference.py --speeds 0.5 -o /tmp/atlas-ref-0p5.npz
+    python scripts/make_atlas_reference.py --merge tests/data/atlas-reference.npz \
+        /tmp/atlas-ref-0p5.npz -o tests/data/atlas-reference.npz
 
 The file holds, per speed (axis 0) and gain pair (Kp axis 1, Kd axis 2), the
 atlas outcome code (``hlstab.nonlinear.batch.OUTCOME_CODES``), the final-cycle
@@ -60,7 +65,7 @@ def _patch_solve_ivp() -> None:
 
 def run_point(v_ratio: float, Kp: float, Kd: float) -> dict[str, float]:
     from hlstab.nonlinear.batch import OUTCOME_CODES, cycle_figures, single_outcome
-    from hlstab.nonlinear.simulate import run_simulation
+    from hlstab.runs.simulation import run_simulation
 
     _patch_solve_ivp()
     base = Config()
@@ -90,15 +95,21 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-o", "--output", default="tests/data/atlas-reference.npz")
     ap.add_argument("-n", type=int, default=N, help="grid points per gain axis")
+    ap.add_argument("--speeds", type=float, nargs="+", default=list(SPEEDS), help="v / c_cr values")
+    ap.add_argument("--merge", nargs="+", default=None,
+                    help="instead of running: combine files made with --speeds into -o")
     args = ap.parse_args()
+    if args.merge:
+        return merge([Path(p) for p in args.merge], Path(args.output))
+    speeds = tuple(args.speeds)
     sw = Config().sweep
     Kp = np.linspace(sw.Kp.values[0], sw.Kp.values[-1], args.n)
     Kd = np.linspace(sw.Kd.values[0], sw.Kd.values[-1], args.n)
-    shape = (len(SPEEDS), len(Kp), len(Kd))
+    shape = (len(speeds), len(Kp), len(Kd))
     data = {k: np.full(shape, np.nan) for k in ("outcome", *FIELDS)}
     data["done"] = np.zeros(shape)
     t_start = time.perf_counter()
-    for i, v in enumerate(SPEEDS):
+    for i, v in enumerate(speeds):
         for j, kp in enumerate(Kp):
             for k, kd in enumerate(Kd):
                 try:
@@ -110,19 +121,20 @@ def main() -> int:
                     data[key][i, j, k] = val
             done = i * len(Kp) + j + 1
             data["done"][i, j, :] = 1.0
-            save(Path(args.output), Kp, Kd, data)
-            print(f"{done}/{len(SPEEDS) * len(Kp)} rows, {time.perf_counter() - t_start:.0f} s",
+            save(Path(args.output), speeds, Kp, Kd, data)
+            print(f"{done}/{len(speeds) * len(Kp)} rows, {time.perf_counter() - t_start:.0f} s",
                   file=sys.stderr, flush=True)
     print(f"wrote {args.output} in {time.perf_counter() - t_start:.0f} s", file=sys.stderr)
     return 0
 
 
-def save(out: Path, Kp: np.ndarray, Kd: np.ndarray, data: dict[str, np.ndarray]) -> None:
+def save(out: Path, speeds: tuple[float, ...], Kp: np.ndarray, Kd: np.ndarray,
+         data: dict[str, np.ndarray]) -> None:
     """Write the file (after every row: an interrupted run keeps its finished rows, ``done``)."""
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(".tmp.npz")
     outcome = np.where(data["done"] > 0, data["outcome"], -1).astype(np.int8)
-    np.savez_compressed(tmp, v_ratio=np.array(SPEEDS), Kp=Kp, Kd=Kd, duration=DURATION,
+    np.savez_compressed(tmp, v_ratio=np.array(speeds), Kp=Kp, Kd=Kd, duration=DURATION,
                         gap_offset=OFFSET, outcome=outcome, done=data["done"] > 0,
                         **{k: data[k] for k in FIELDS}, how=np.array(__doc__))
     tmp.replace(out)
@@ -130,3 +142,23 @@ def save(out: Path, Kp: np.ndarray, Kd: np.ndarray, data: dict[str, np.ndarray])
 
 if __name__ == "__main__":
     raise SystemExit(main())
+
+
+def merge(parts: list[Path], out: Path) -> int:
+    """One file from several (each speed taken from the first part where it is complete)."""
+    loaded = [dict(np.load(p)) for p in parts]
+    speeds: list[float] = []
+    rows: list[tuple[dict[str, np.ndarray], int]] = []
+    for d in loaded:
+        for i, v in enumerate(d["v_ratio"]):
+            if float(v) not in speeds and bool(d["done"][i].all()):
+                speeds.append(float(v))
+                rows.append((d, i))
+    keys = ("outcome", "done", *FIELDS)
+    merged = {k: np.stack([d[k][i] for d, i in rows]) for k in keys}
+    first = loaded[0]
+    np.savez_compressed(out, v_ratio=np.array(speeds), Kp=first["Kp"], Kd=first["Kd"],
+                        duration=first["duration"], gap_offset=first["gap_offset"],
+                        how=first["how"], **merged)
+    print(f"merged {speeds} into {out}", file=sys.stderr)
+    return 0
