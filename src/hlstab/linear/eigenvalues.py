@@ -16,6 +16,11 @@ from ..model.guideway import Beam, match_roots
 from .counting import CountResult, GainPlane
 from .numerics import Numerics
 
+try:  # the compiled kernels (numba); the numpy iteration below is the fallback
+    from . import _kernels
+except ImportError:  # pragma: no cover - numba is a dependency
+    _kernels = None  # type: ignore[assignment]
+
 __all__ = ["eigenvalues_gain_plane", "refine_roots", "sheet_residual", "vehicle_eigenvalues"]
 
 Float = NDArray[np.float64]
@@ -70,6 +75,9 @@ def refine_roots(
     kn = None if known is None else np.asarray(known).reshape(s.size, -1)
     gw = char.guideway
     beam = isinstance(gw, Beam)
+    if beam and _kernels is not None:
+        out, good = _refine_compiled(char, s, p, d, kn, tol, maxiter)
+        return out.reshape(shape), good.reshape(shape)
     alive = np.isfinite(s)
     done = ~alive
     kappa = upper = None
@@ -92,6 +100,7 @@ def refine_roots(
         else:
             G, dG = gw.receptance_and_derivative(sa, char.v)
         A, dA, B, dB = char.assemble(sa, G, dG)
+        assert dA is not None and dB is not None
         pa, da = p[idx], d[idx]
         chi = A + (pa + da * sa) * B
         dchi = dA + da * B + (pa + da * sa) * dB
@@ -125,6 +134,27 @@ def refine_roots(
         ok[io[~good]] = False
     s = np.where(ok, s, np.nan + 0j)
     return s.reshape(shape), ok.reshape(shape)
+
+
+def _refine_compiled(
+    char: Characteristic, s: Complex, p: Float, d: Float, kn: Complex | None, tol: float,
+    maxiter: int,
+) -> tuple[Complex, NDArray[np.bool_]]:
+    """:func:`refine_roots` for the beam by the compiled per-point kernel."""
+    gw = char.guideway
+    assert isinstance(gw, Beam) and _kernels is not None
+    lam = gw.wavenumber_scale
+    prm = np.array([gw.EI, gw.rho, gw.k_d, gw.c_d, char.v, lam, gw.EI * lam**4])
+    chp = np.array([char.M, char.beta, char.p_offset])
+    a_poly = np.asarray(char.a_poly, dtype=np.complex128)
+    da_poly = np.asarray(np.polyder(char.a_poly) if a_poly.size > 1 else [0.0], dtype=np.complex128)
+    known = np.empty((s.size, 0), dtype=np.complex128) if kn is None else np.ascontiguousarray(
+        kn, dtype=np.complex128)
+    out, ok, _ = _kernels.refine_beam(
+        np.ascontiguousarray(s), np.ascontiguousarray(p), np.ascontiguousarray(d), known,
+        float(char.order), prm, chp, a_poly, da_poly, float(tol), int(maxiter), ZERO_RESIDUAL,
+        _kernels.ROTATIONS, _kernels.PERMUTATIONS)
+    return out, ok
 
 
 def _track_wavenumbers(beam: Beam, previous: Complex, s: Complex, v: float) -> Complex:
@@ -191,7 +221,7 @@ def _batched_roots(coeffs: Float) -> Complex:
     comp[:, 0, :] = -coeffs[:, 1:] / coeffs[:, :1]
     if deg > 1:
         comp[:, np.arange(1, deg), np.arange(deg - 1)] = 1.0
-    return _sort_modes(np.linalg.eigvals(comp))
+    return _sort_modes(np.asarray(np.linalg.eigvals(comp), dtype=np.complex128))
 
 
 def _polynomial_roots(char: Characteristic, Kp: Float, Kd: Float) -> Complex:
@@ -280,14 +310,18 @@ def eigenvalues_gain_plane(
     num = numerics or Numerics()
     KP, KD = np.meshgrid(plane.kp, plane.kd)
     kp_f, kd_f = KP.ravel(), KD.ravel()
-    seeds = _rigid_seeds(char, kp_f, kd_f)
-    m = seeds.shape[1]
-    if not isinstance(char.guideway, Beam):
-        roots = seeds  # rigid: the cubic; lumped: the exact polynomial roots
-    elif min(plane.kp.size, plane.kd.size) > 4 * COARSE_STEP:
-        roots = _coarse_to_fine(char, plane, seeds, num, previous)
+    coarse_to_fine = (isinstance(char.guideway, Beam)
+                      and min(plane.kp.size, plane.kd.size) > 4 * COARSE_STEP)
+    if coarse_to_fine:  # the seeds are needed on the coarse grid (and at a few leftovers) only
+        m = _rigid_seeds(char, kp_f[:1], kd_f[:1]).shape[1]
+        roots = _coarse_to_fine(char, plane, m, num, previous)
     else:
-        roots = _newton_modes(char, seeds, kp_f, kd_f, num, previous, plane)
+        seeds = _rigid_seeds(char, kp_f, kd_f)
+        m = seeds.shape[1]
+        if not isinstance(char.guideway, Beam):
+            roots = seeds  # rigid: the cubic; lumped: the exact polynomial roots
+        else:
+            roots = _newton_modes(char, seeds, kp_f, kd_f, num, previous, plane)
     roots = np.concatenate([_sort_modes(roots[:, :m]), _sort_modes(roots[:, m:])], axis=1)
     eig = roots.reshape(KP.shape + (roots.shape[1],))
     agree = np.ones(KP.shape, dtype=bool)
@@ -306,17 +340,16 @@ def _coarse_indices(n: int) -> NDArray[np.intp]:
 
 
 def _coarse_to_fine(
-    char: Characteristic, plane: GainPlane, seeds: Complex, num: Numerics,
-    previous: Complex | None,
+    char: Characteristic, plane: GainPlane, m: int, num: Numerics, previous: Complex | None,
 ) -> Complex:
     """Robust search on every ``COARSE_STEP``-th grid line, then Newton on the full grid
-    from the nearest coarse node's roots; leftovers fall back to the robust search."""
+    from the nearest coarse node's roots; leftovers fall back to the robust search
+    (``m`` vehicle modes, from the rigid-guideway seeds)."""
     nkd, nkp = plane.kd.size, plane.kp.size
-    m = seeds.shape[1]
     ci, cj = _coarse_indices(nkp), _coarse_indices(nkd)
     coarse = GainPlane(plane.kp[ci], plane.kd[cj])
     ckp, ckd = np.meshgrid(coarse.kp, coarse.kd)
-    cseeds = seeds.reshape(nkd, nkp, m)[np.ix_(cj, ci)].reshape(-1, m)
+    cseeds = _rigid_seeds(char, ckp.ravel(), ckd.ravel())
     cprev = None
     if previous is not None:
         cprev = previous[np.ix_(cj, ci)].reshape(cj.size * ci.size, -1)
@@ -341,7 +374,8 @@ def _coarse_to_fine(
     rows = np.nonzero(short)[0]
     if rows.size:
         sub = GainPlane(kp_f[rows], np.zeros(0))  # no grid structure: no neighbour step
-        again = _newton_modes(char, seeds[rows], kp_f[rows], kd_f[rows], num, found[rows], sub)
+        seeds = _rigid_seeds(char, kp_f[rows], kd_f[rows])
+        again = _newton_modes(char, seeds, kp_f[rows], kd_f[rows], num, found[rows], sub)
         found[rows] = _merge_distinct(found[rows], again[:, :m], slice(0, m))
     return found
 

@@ -1,0 +1,326 @@
+"""Compiled (numba) per-point kernels of the eigenvalue Newton iteration for the beam
+(MODEL.md sections 5-6).
+
+The same iteration as the vectorised numpy code in :mod:`hlstab.linear.eigenvalues`,
+point by point: the four wavenumbers of ``D(kappa, s) = EI kappa^4 + rho (s - i kappa
+v)^2 + c_d (s - i kappa v) + k_d`` carried continuously from one Newton iterate to the
+next (Newton polish of the previous roots, a fresh Ferrari solve with root matching
+where that fails), the residue sum ``G0hat = i sum 1 / D_kappa`` over the roots that
+were in the upper half plane at the seed (the analytic continuation from the seed),
+Newton on ``chi = A + (p + d s) B`` with optional deflation of known roots, and the
+acceptance test on the physical sheet (relative residual ``|chi| / term_scale``).
+
+Compiled with ``cache=True``: the first call in a fresh environment compiles (a few
+seconds, once per machine and numba version); later processes load the cache.
+``error_model="numpy"`` gives numpy's inf/NaN semantics for divisions by zero.
+"""
+
+from __future__ import annotations
+
+import cmath
+import itertools
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["refine_beam"]
+
+#: the permutations of four roots, in itertools order (as :func:`hlstab.model.guideway.match_roots`)
+PERMUTATIONS = np.array(list(itertools.permutations(range(4))), dtype=np.int64)
+#: the cube roots of unity as numpy computes them in ``depressed_quartic_roots``
+ROTATIONS = np.exp(2j * np.pi / 3.0) ** np.arange(3)
+
+_jit = njit(cache=True, error_model="numpy", nogil=True)
+
+
+@_jit
+def _div(a: complex, b: complex) -> complex:
+    """``a / b`` by the textbook formula (no overflow guard: the operands here are far from
+    the limits of double precision), NaN for ``b = 0`` (numba raises where numpy returns
+    inf/NaN)."""
+    n = b.real * b.real + b.imag * b.imag
+    if n == 0:
+        return complex(np.nan, np.nan)
+    return a * complex(b.real / n, -b.imag / n)
+
+
+@_jit
+def _abs2(z: complex) -> float:
+    return z.real * z.real + z.imag * z.imag
+
+
+@_jit
+def _polish(x: np.ndarray, P: complex, Q: complex, R: complex, steps: int) -> None:
+    """Newton steps on ``x^4 + P x^2 + Q x + R`` for the four roots ``x`` (in place)."""
+    for _ in range(steps):
+        for j in range(4):
+            xj = x[j]
+            f = ((xj * xj + P) * xj + Q) * xj + R
+            df = (4.0 * xj * xj + 2.0 * P) * xj + Q
+            if df != 0:
+                x[j] = xj - _div(f, df)
+
+
+@_jit
+def _quartic(P: complex, Q: complex, R: complex, rot: np.ndarray, x: np.ndarray) -> None:
+    """The four roots of ``x^4 + P x^2 + Q x + R`` (Ferrari, as ``depressed_quartic_roots``
+    with two polishing steps) into ``x``."""
+    a2 = -0.5 * P
+    a1 = -R
+    a0 = (4.0 * P * R - Q * Q) / 8.0
+    pc = a1 - a2 * a2 / 3.0
+    qc = 2.0 * a2 * a2 * a2 / 27.0 - a2 * a1 / 3.0 + a0
+    disc = cmath.sqrt(qc * qc / 4.0 + pc * pc * pc / 27.0)
+    u1 = -0.5 * qc + disc
+    u2 = -0.5 * qc - disc
+    u = u1 if abs(u1) >= abs(u2) else u2
+    c = 0j if u == 0 else cmath.exp(cmath.log(u) / 3.0)
+    best = -1.0
+    y = 0j
+    alpha2 = 0j
+    for k in range(3):
+        ck = c * rot[k]
+        t = 0j if ck == 0 else ck - pc / (3.0 * ck)
+        yk = t - a2 / 3.0
+        al2 = 2.0 * yk - P
+        if abs(al2) > best:
+            best = abs(al2)
+            y = yk
+            alpha2 = al2
+    alpha = cmath.sqrt(alpha2)
+    h = 0j if alpha == 0 else Q / (2.0 * alpha)
+    d1 = cmath.sqrt(alpha * alpha - 4.0 * (y + h))
+    d2 = cmath.sqrt(alpha * alpha - 4.0 * (y - h))
+    x[0] = (alpha + d1) / 2
+    x[1] = (alpha - d1) / 2
+    x[2] = (-alpha + d2) / 2
+    x[3] = (-alpha - d2) / 2
+    _polish(x, P, Q, R, 2)
+
+
+@_jit
+def _coefficients(s: complex, prm: np.ndarray) -> tuple[complex, complex, complex]:
+    """``D / (EI lambda^4) = x^4 + P x^2 + Q x + R`` (``Beam._scaled_coefficients``)."""
+    rho, k_d, c_d, v, lam, scale = prm[1], prm[2], prm[3], prm[4], prm[5], prm[6]
+    P = complex(-rho * v * v * lam**2 / scale)
+    Q = -1j * v * (2.0 * rho * s + c_d) * lam / scale
+    R = (rho * s * s + c_d * s + k_d) / scale
+    return P, Q, R
+
+
+@_jit
+def _fresh(s: complex, prm: np.ndarray, rot: np.ndarray, kappa: np.ndarray) -> None:
+    """The four wavenumbers (1/m) at ``s`` into ``kappa`` (``Beam.wavenumbers``)."""
+    P, Q, R = _coefficients(s, prm)
+    _quartic(P, Q, R, rot, kappa)
+    for j in range(4):
+        kappa[j] = prm[5] * kappa[j]
+
+
+@_jit
+def _polish_tracked(x: np.ndarray, P: complex, Q: complex, R: complex) -> None:
+    """Up to four Newton steps per root, stopping once a step is below round-off."""
+    for j in range(4):
+        xj = x[j]
+        for _ in range(4):
+            f = ((xj * xj + P) * xj + Q) * xj + R
+            df = (4.0 * xj * xj + 2.0 * P) * xj + Q
+            if df == 0:
+                break
+            dx = _div(f, df)
+            xj = xj - dx
+            if _abs2(dx) <= 1e-30 * _abs2(xj):
+                break
+        x[j] = xj
+
+
+@_jit
+def _track(s: complex, prm: np.ndarray, rot: np.ndarray, perms: np.ndarray,
+           kappa: np.ndarray, work: np.ndarray, fresh: np.ndarray) -> None:
+    """Continue the wavenumbers ``kappa`` (in place) to ``s`` (``_track_wavenumbers``):
+    Newton-polish the previous roots; where that does not give four distinct accurate
+    roots that moved less than half their separation, solve afresh and match."""
+    lam = prm[5]
+    P, Q, R = _coefficients(s, prm)
+    for j in range(4):
+        work[j] = kappa[j] / lam
+    _polish_tracked(work, P, Q, R)
+    ok = True
+    moved2 = 0.0
+    aP, aQ, aR = abs(P), abs(Q), abs(R)
+    for j in range(4):
+        xj = work[j]
+        x2 = _abs2(xj)
+        res = abs(((xj * xj + P) * xj + Q) * xj + R)
+        size = x2 * x2 + aP * x2 + aQ * math.sqrt(x2) + aR
+        if not res <= 1e-12 * size:
+            ok = False
+        moved2 = max(moved2, _abs2(xj - kappa[j] / lam))
+    gap2 = 100.0
+    for i in range(3):
+        for j in range(i + 1, 4):
+            gap2 = min(gap2, _abs2(work[i] - work[j]))
+    if ok and gap2 > 1e-6 and moved2 < 0.25 * gap2:
+        for j in range(4):
+            kappa[j] = lam * work[j]
+        return
+    _fresh(s, prm, rot, work)
+    best = np.inf
+    pick = 0
+    for n in range(perms.shape[0]):
+        cost = 0.0
+        for j in range(4):
+            cost += abs(work[perms[n, j]] - kappa[j])
+        if cost < best:
+            best = cost
+            pick = n
+    for j in range(4):
+        fresh[j] = work[perms[pick, j]]
+    for j in range(4):
+        kappa[j] = fresh[j]
+
+
+@_jit
+def _receptance(s: complex, kappa: np.ndarray, upper: np.ndarray,
+                prm: np.ndarray) -> tuple[complex, complex]:
+    """Residue sum over the labelled roots, and its ``s``-derivative
+    (``Beam.receptance_from_wavenumbers``)."""
+    EI, rho, c_d, v = prm[0], prm[1], prm[3], prm[4]
+    g = 0j
+    dg = 0j
+    for j in range(4):
+        if not upper[j]:
+            continue
+        k = kappa[j]
+        dD = 4.0 * EI * k * k * k - 2.0 * rho * v * v * k - 1j * v * (2.0 * rho * s + c_d)
+        inv = _div(1.0, dD)
+        D_s = 2.0 * rho * (s - 1j * k * v) + c_d
+        D_kk = 12.0 * EI * k * k - 2.0 * rho * v * v
+        D_ks = -2j * rho * v
+        g += inv
+        dg += (D_kk * (-D_s * inv) + D_ks) * inv * inv
+    return 1j * g, -1j * dg
+
+
+@_jit
+def _horner(c: np.ndarray, s: complex) -> complex:
+    out = 0j
+    for k in range(c.shape[0]):
+        out = out * s + c[k]
+    return out
+
+
+@_jit
+def _sheet_residual(s: complex, p: float, d: float, prm: np.ndarray, chp: np.ndarray,
+                    a_poly: np.ndarray, rot: np.ndarray, kappa: np.ndarray) -> float:
+    """``|chi| / term_scale`` on the physical sheet at user gains ``(p + p_offset, d)``."""
+    M, beta, p_offset = chp[0], chp[1], chp[2]
+    _fresh(s, prm, rot, kappa)
+    EI, rho, c_d, v = prm[0], prm[1], prm[3], prm[4]
+    g = 0j
+    for j in range(4):
+        k = kappa[j]
+        if k.imag > 0:
+            g += _div(1.0, 4.0 * EI * k * k * k - 2.0 * rho * v * v * k
+                      - 1j * v * (2.0 * rho * s + c_d))
+    G = 1j * g
+    A = _horner(a_poly, s)
+    B = beta * (1.0 + M * s * s * G)
+    kp = p + p_offset
+    chi = A + (kp - p_offset + d * s) * B
+    b_terms = beta * (1.0 + M * abs(s) ** 2 * abs(G))
+    gains = abs(kp) + abs(p_offset) + abs(d * s)
+    return abs(chi) / (abs(A) + gains * b_terms)
+
+
+@_jit
+def _isfinite(z: complex) -> bool:
+    return math.isfinite(z.real) and math.isfinite(z.imag)
+
+
+@_jit
+def _newton_point(s: complex, p: float, d: float, known: np.ndarray, deflate: bool,
+                  prm: np.ndarray, chp: np.ndarray, a_poly: np.ndarray, da_poly: np.ndarray,
+                  tol: float, maxiter: int, rot: np.ndarray, perms: np.ndarray,
+                  kappa: np.ndarray, upper: np.ndarray, work: np.ndarray,
+                  fresh: np.ndarray) -> tuple[complex, bool, int]:
+    """Newton on the continuation of ``chi`` from ``s``; returns the iterate and whether
+    the iteration stopped (step below ``tol``, non-finite iterate or ``chi = 0``), and the
+    number of Newton steps."""
+    M, beta = chp[0], chp[1]
+    _fresh(s, prm, rot, kappa)
+    for j in range(4):
+        upper[j] = kappa[j].imag > 0
+    for it in range(maxiter):
+        _track(s, prm, rot, perms, kappa, work, fresh)
+        G, dG = _receptance(s, kappa, upper, prm)
+        A = _horner(a_poly, s)
+        dA = _horner(da_poly, s)
+        B = beta * (1.0 + M * s * s * G)
+        dB = beta * (M * (2.0 * s * G + s * s * dG))
+        chi = A + (p + d * s) * B
+        dchi = dA + d * B + (p + d * s) * dB
+        ratio = _div(dchi, chi)
+        if deflate:
+            for r in known:
+                if _isfinite(r):
+                    ratio = ratio - _div(1.0, s - r)
+        step = _div(1.0, ratio)
+        if not _isfinite(step):
+            step = 0j
+        limit = 0.3 * (abs(s) + 10.0)
+        if abs(step) > limit:
+            step = step * limit / abs(step)
+        new = s - step
+        small = abs(step) <= tol * max(abs(s), 1e-3)
+        s = new
+        if small or not _isfinite(s) or chi == 0:
+            return s, True, it + 1
+    return s, False, maxiter
+
+
+@_jit
+def refine_beam(s0: np.ndarray, p: np.ndarray, d: np.ndarray, known: np.ndarray,
+                order: float, prm: np.ndarray, chp: np.ndarray, a_poly: np.ndarray,
+                da_poly: np.ndarray, tol: float, maxiter: int, zero_residual: float,
+                rot: np.ndarray, perms: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Newton from every seed ``s0[i]`` (NaN: none) at gains ``p[i] = Kp - Kp_min``,
+    ``d[i]``; ``known[i]`` (NaN-padded, possibly zero columns) are deflated while fewer
+    than ``order`` are known, and converging onto one of them is rejected.
+
+    ``prm = (EI, rho, k_d, c_d, v, lambda, EI lambda^4)``, ``chp = (M, beta, p_offset)``.
+    Returns the roots (NaN where rejected), the acceptance mask and the Newton steps taken.
+    """
+    n = s0.shape[0]
+    out = np.full(n, np.nan + 0j)
+    ok = np.zeros(n, dtype=np.bool_)
+    steps = np.zeros(n, dtype=np.int32)
+    kappa = np.empty(4, dtype=np.complex128)
+    work = np.empty(4, dtype=np.complex128)
+    fresh = np.empty(4, dtype=np.complex128)
+    upper = np.empty(4, dtype=np.bool_)
+    for i in range(n):
+        if not _isfinite(s0[i]):
+            continue
+        kn = known[i]
+        nfin = 0
+        for r in kn:
+            if _isfinite(r):
+                nfin += 1
+        s, stopped, steps[i] = _newton_point(s0[i], p[i], d[i], kn, nfin < order, prm, chp, a_poly,
+                                   da_poly, tol, maxiter, rot, perms, kappa, upper, work, fresh)
+        if not (stopped and _isfinite(s)):
+            continue
+        if not _sheet_residual(s, p[i], d[i], prm, chp, a_poly, rot, kappa) <= zero_residual:
+            continue
+        near = np.inf
+        for r in kn:
+            dist = abs(s - r) / (abs(s) + 1e-9)
+            if math.isfinite(dist):
+                near = min(near, dist)
+        if near < 1e-7:
+            continue
+        out[i] = s
+        ok[i] = True
+    return out, ok, steps
