@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import os
 import subprocess
 import sys
 import textwrap
@@ -51,13 +52,22 @@ PHYSICS_MODULES = ("hlstab.model.guideway", "hlstab.model.characteristic", "hlst
                    "hlstab.runs.sweep", "hlstab.model.bridge", "hlstab.model.suspension", "hlstab.nonlinear.plant", "hlstab.nonlinear.solvers")
 
 
+def _clean_env() -> dict[str, str]:
+    """A bare environment (no rc files, no backend choice) that keeps the worktree's
+    PYTHONPATH, so the fresh interpreter runs the code under test."""
+    env = {"MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin"}
+    if "PYTHONPATH" in os.environ:
+        env["PYTHONPATH"] = os.environ["PYTHONPATH"]
+    return env
+
+
 def assert_charts_without_physics(body: str, png: Path) -> None:
     """Run ``body`` in a fresh interpreter; it must load no physics module and write ``png``."""
     code = ("import sys\n" + textwrap.dedent(body)
             + f"\nloaded = [m for m in {PHYSICS_MODULES!r} if m in sys.modules]"
             + "\nassert not loaded, loaded\nprint('ok')\n")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         env={"MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin"}, timeout=60)
+                         env=_clean_env(), timeout=60)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "ok"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

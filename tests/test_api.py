@@ -168,3 +168,67 @@ def test_import_hlstab_is_light() -> None:
             "assert callable(hlstab.simulate) and 'stability_map' in dir(hlstab)\n"
             "assert hlstab.Config.__name__ == 'Config'\n")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+# --------------------------------------------------------------------------- simulations
+
+LIMIT_CYCLE = ROOT / "configs" / "limit-cycle.toml"
+
+
+@pytest.fixture(scope="module")
+def short_run() -> hlstab.SimulationResult:
+    return hlstab.simulate(hlstab.load_config(LIMIT_CYCLE), duration="1.5 s")
+
+
+def test_notebook_lines() -> None:
+    """The two lines of the issue, as a new user types them in a notebook."""
+    fig = hlstab.simulate(hlstab.load_config("configs/limit-cycle.toml")).plot()
+    assert isinstance(fig, Figure)
+    assert any(a.get_ylabel().startswith("air gap") for a in fig.axes)
+    cfg = hlstab.load_config("configs/limit-cycle.toml")
+    ds = hlstab.stability_map(cfg, v_ratio=[1.3], Kp={"start": 0, "stop": "60 kV/m", "num": 5},
+                              Kd={"start": 0, "stop": "100 kV*s/m", "num": 5}).to_xarray()
+    assert ds["n_unstable"].shape == (1, 5, 5) and ds["v_ratio"].attrs["units"] == "1"
+
+
+def test_simulation_round_trip_and_cli_file(short_run: hlstab.SimulationResult,
+                                            tmp_path: Path) -> None:
+    """to_hdf5 of the computed run equals the file of `hlstab simulate` (but for the wall
+    time); reading it back and writing it again changes no bit."""
+    cfg_path = tmp_path / "short.toml"
+    cfg_path.write_text(hlstab.load_config(LIMIT_CYCLE).to_toml().replace(
+        "duration = 20.0", "duration = 1.5"))
+    cli = tmp_path / "cli.h5"
+    run = subprocess.run([sys.executable, "-m", "hlstab", "simulate", str(cfg_path), "-o",
+                          str(cli)], capture_output=True, text=True, check=True)
+    mine = short_run.to_hdf5(tmp_path / "api.h5")
+    assert _differences(digests(cli), digests(mine)) == []
+    back = hlstab.open_result(mine)
+    assert isinstance(back, hlstab.SimulationResult)
+    again = back.to_hdf5(tmp_path / "again.h5")
+    assert _differences(digests(mine), digests(again)) == []
+    np.testing.assert_array_equal(back.gap, short_run.gap)
+    # the summary is the line the CLI prints (after "wrote FILE in T s; ")
+    printed = run.stdout.strip().split(" s; ", 1)[1]
+    assert short_run.summary() == printed == hlstab.open_result(cli).summary()
+
+
+def test_simulation_xarray(short_run: hlstab.SimulationResult) -> None:
+    ds = short_run.to_xarray()
+    assert ds["gap"].dims == ("time",) and ds["gap"].attrs["units"] == "m"
+    assert ds["time"].attrs["units"] == "s"
+    np.testing.assert_array_equal(ds["current"].values, short_run.current)
+    assert ds.attrs["outcome"] == short_run.outcome
+
+
+def test_simulation_overrides_with_units(short_run: hlstab.SimulationResult) -> None:
+    a = hlstab.simulate(hlstab.load_config(LIMIT_CYCLE), v_ratio=1.3, Kd="20 kV*s/m",
+                        duration=1.5)
+    np.testing.assert_array_equal(a.gap, short_run.gap)
+    b = hlstab.simulate(LIMIT_CYCLE, Kd="30 kV*s/m", duration="1.5 s")
+    assert b.info["Kd"] == 30e3 and not np.array_equal(b.gap, short_run.gap)
+
+
+def test_simulation_plot_rejects_sweep_options(short_run: hlstab.SimulationResult) -> None:
+    with pytest.raises(ValueError, match="layout applies to gain-plane sweeps"):
+        short_run.plot(layout="overlay")

@@ -1,4 +1,4 @@
-"""Charts (hlstab.plot.plotting): every chart type renders headless from real result files;
+"""Charts (hlstab.plot): every chart type renders headless from real result files;
 the rendered gain-plane map shows exactly the verdicts the file reports; plotting
 reads the file only (it never recomputes physics)."""
 
@@ -24,19 +24,16 @@ from pixelhelp import (  # noqa: E402
 
 from hlstab.config.schema import config_from_dict  # noqa: E402
 from hlstab.errors import UserError  # noqa: E402
-from hlstab.plot import plotting  # noqa: E402
-from hlstab.plot.plotting import (  # noqa: E402
-    build_figure,
-    clip_polyline,
-    find_jumps,
-    plot_file,
-    read_sweep,
-    select_speeds,
-    style,
-)
+from hlstab.plot import gain_plane  # noqa: E402
+from hlstab.plot.choose import build_figure, plot_file  # noqa: E402
+from hlstab.plot.draw import clip_polyline  # noqa: E402
+from hlstab.plot.options import select_speeds  # noqa: E402
+from hlstab.plot.style import GREY, style  # noqa: E402
+from hlstab.results.derived import find_jumps  # noqa: E402
 from hlstab.results.io import write_dataset, write_provenance  # noqa: E402
+from hlstab.results.sweep import SweepResult  # noqa: E402
 
-GREY_RGB = np.array(matplotlib.colors.to_rgb(plotting.GREY))
+GREY_RGB = np.array(matplotlib.colors.to_rgb(GREY))
 
 
 # --------------------------------------------------------------------------- result files
@@ -202,7 +199,7 @@ def test_plotting_imports_no_physics(plane: Path, tmp_path: Path) -> None:
     """In a fresh interpreter, charting a file loads none of the physics modules."""
     out = tmp_path / "chart.png"
     assert_charts_without_physics(f"""
-        from hlstab.plot.plotting import plot_file
+        from hlstab.plot.choose import plot_file
         plot_file({str(plane)!r}, {str(out)!r})
         plot_file({str(plane)!r}, {str(out)!r}, field="abscissa")
     """, out)
@@ -212,9 +209,9 @@ def test_plotting_imports_no_physics(plane: Path, tmp_path: Path) -> None:
 
 
 def test_gain_plane_panels_titles_units_and_kp_min(plane: Path) -> None:
-    data = read_sweep(plane)
+    data = SweepResult.from_hdf5(plane)
     with style():
-        fig = plotting.gain_plane_figure(data)
+        fig = gain_plane.gain_plane_figure(data)
     for v in data.v_ratio:
         ax = axes_by_label(fig, v)
         title = ax.get_title()
@@ -235,9 +232,9 @@ def test_gain_plane_panels_titles_units_and_kp_min(plane: Path) -> None:
 
 
 def test_boundary_drawn_is_the_file_curve_clipped(plane: Path) -> None:
-    data = read_sweep(plane)
+    data = SweepResult.from_hdf5(plane)
     with style():
-        fig = plotting.gain_plane_figure(data)
+        fig = gain_plane.gain_plane_figure(data)
     for i, v in enumerate(data.v_ratio):
         ax = axes_by_label(fig, v)
         solid = [ln for ln in ax.get_lines() if ln.get_linestyle() == "-"]
@@ -265,9 +262,9 @@ def test_marginal_cells_are_marked(plane: Path, tmp_path: Path) -> None:
         kp = f["stability/kp"][()]
         kd = f["stability/kd"][()]
         v = f["stability/v_ratio"][()]
-    data = read_sweep(fake)
+    data = SweepResult.from_hdf5(fake)
     with style():
-        fig = plotting.gain_plane_figure(data)
+        fig = gain_plane.gain_plane_figure(data)
     ax = axes_by_label(fig, v[0])
     marks = [ln for ln in ax.get_lines() if ln.get_marker() == "x"]
     assert len(marks) == 1
@@ -280,9 +277,9 @@ def test_marginal_cells_are_marked(plane: Path, tmp_path: Path) -> None:
 
 
 def test_abscissa_field_diverging_centred_on_zero(plane: Path) -> None:
-    data = read_sweep(plane)
+    data = SweepResult.from_hdf5(plane)
     with style():
-        fig = plotting.gain_plane_figure(data, field="abscissa")
+        fig = gain_plane.gain_plane_figure(data, field="abscissa")
     render(fig)
     seen = {"pos": 0, "neg": 0}
     for i, v in enumerate(data.v_ratio):
@@ -307,9 +304,9 @@ def test_abscissa_field_diverging_centred_on_zero(plane: Path) -> None:
 
 
 def test_overlay_grey_share_and_speed_colours(plane: Path) -> None:
-    data = read_sweep(plane)
+    data = SweepResult.from_hdf5(plane)
     with style():
-        fig = plotting.gain_plane_overlay_figure(data)
+        fig = gain_plane.gain_plane_overlay_figure(data)
     render(fig)
     panels = [ax for ax in fig.axes if ax.get_label().startswith("v_ratio=")]
     assert len(panels) == 2  # 0.5 (<= 1.1 c_cr) and 1.5 (above): the published split
@@ -333,7 +330,7 @@ def test_speed_selection() -> None:
     assert select_speeds(["1.2:2"], grid) == list(range(11, 20))
     assert select_speeds([0.1, 0.1], grid) == [0]
     for bad in (["1.35"], ["5"], ["x"], ["2:1"], ["2.5:3"], [","]):
-        with pytest.raises(UserError, match="--speeds"):
+        with pytest.raises(UserError, match="speeds"):
             select_speeds(bad, grid)
 
 
@@ -343,7 +340,7 @@ def test_plot_file_speeds_and_formats(plane: Path, tmp_path: Path) -> None:
         assert out.read_bytes()[:4] == magic[:4]
     with pytest.raises(UserError, match="not a speed of the file"):
         plot_file(plane, tmp_path / "x.png", speeds=["1.0"])
-    with pytest.raises(UserError, match="abscissa needs --layout panels"):
+    with pytest.raises(UserError, match="abscissa needs layout panels"):
         plot_file(plane, tmp_path / "x.png", layout="overlay", field="abscissa")
     assert not (tmp_path / "x.png").exists()
 
@@ -415,7 +412,7 @@ def file_crossings(path: Path) -> list[float]:
 
 
 def test_eigenvalue_chart(speed_sweep: Path) -> None:
-    data = read_sweep(speed_sweep, eigenvalues=True)
+    data = SweepResult.from_hdf5(speed_sweep, eigenvalues=True)
     assert data.is_speed_sweep
     with style():
         fig = build_figure(speed_sweep)
@@ -568,7 +565,7 @@ def test_lost_vehicle_reported(tmp_path: Path) -> None:
 
 def test_simulation_rejects_sweep_options(tmp_path: Path) -> None:
     path = write_simulation(tmp_path / "sim.h5")
-    with pytest.raises(UserError, match="--layout applies to gain-plane sweeps"):
+    with pytest.raises(UserError, match="layout applies to gain-plane sweeps"):
         plot_file(path, layout="overlay")
 
 
@@ -620,7 +617,7 @@ def test_swept_parameter_gives_one_chart_per_slice(tmp_path: Path) -> None:
             else:
                 assert np.all(rgb > 0.97), (resistance, i, j, rgb)
     assert "R = 5" not in fig.get_suptitle() and "Omega" not in fig.get_suptitle()
-    with pytest.raises(UserError, match="--layout overlay needs one value"):
+    with pytest.raises(UserError, match="layout overlay needs one value"):
         build_figure(path, layout="overlay")
 
 

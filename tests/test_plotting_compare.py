@@ -28,8 +28,9 @@ from pixelhelp import (  # noqa: E402
 
 import hlstab  # noqa: E402
 from hlstab.errors import UserError  # noqa: E402
-from hlstab.plot import plotting  # noqa: E402
-from hlstab.plot.plotting import build_figure, style  # noqa: E402
+from hlstab.plot import compare as cmp  # noqa: E402
+from hlstab.plot.choose import build_figure  # noqa: E402
+from hlstab.plot.style import GREY, STABLE, style  # noqa: E402
 
 COMPARE_TOML = """\
 [sweep]
@@ -130,9 +131,9 @@ def test_comparison_chart_shows_what_the_beam_alone_makes_unstable(compare: Path
     assert models == ["beam", "lumped", "rigid"]
     beam, lumped, rigid = n > 0
     expected = {
-        plotting.COMPARE_REF_ONLY: beam & ~lumped & ~rigid,
-        plotting.COMPARE_STABLE: ~beam & ~lumped & ~rigid,
-        plotting.COMPARE_UNSTABLE_ALL: beam & lumped & rigid,
+        cmp.COMPARE_REF_ONLY: beam & ~lumped & ~rigid,
+        cmp.COMPARE_STABLE: ~beam & ~lumped & ~rigid,
+        cmp.COMPARE_UNSTABLE_ALL: beam & lumped & rigid,
     }
     jj, kk = np.meshgrid(np.arange(kd.size), np.arange(kp.size), indexing="ij")
     px = to_pixels(ax, kp[kk.ravel()], kd[jj.ravel()], height)
@@ -184,9 +185,9 @@ def test_comparison_categories() -> None:
                   [[2, 0, 0, 2, 0, 0]],   # lumped
                   [[2, 0, 0, 0, 2, 0]]],  # rigid
                  dtype=np.int8)
-    got = plotting.comparison_categories(n, ref=0)[0].tolist()
-    assert got == [plotting.CAT_UNSTABLE_ALL, plotting.CAT_REF_ONLY, plotting.CAT_STABLE,
-                   plotting.CAT_OTHERS_ONLY, plotting.CAT_REF_SOME, plotting.CAT_MARGINAL]
+    got = cmp.comparison_categories(n, ref=0)[0].tolist()
+    assert got == [cmp.CAT_UNSTABLE_ALL, cmp.CAT_REF_ONLY, cmp.CAT_STABLE,
+                   cmp.CAT_OTHERS_ONLY, cmp.CAT_REF_SOME, cmp.CAT_MARGINAL]
 
 
 def test_comparison_from_the_command_line(compare: Path, tmp_path: Path) -> None:
@@ -229,7 +230,7 @@ def test_axes_chart_model_against_kd(compare: Path) -> None:
             col, row = to_pixels(ax, np.array([float(m)]), np.array([kd[j] / 1e3]),
                                  pixels.shape[0])[0]
             got = pixels[int(round(row)), int(round(col))]
-            want = plotting.GREY if n[m, j] > 0 else plotting.STABLE
+            want = GREY if n[m, j] > 0 else STABLE
             if (n[m, j - 1] > 0) == (n[m, j + 1] > 0) == (n[m, j] > 0):  # not at an edge
                 assert np.allclose(got, rgb(want), atol=0.02), (m, j, got)
                 checked += 1
@@ -262,7 +263,7 @@ def test_axes_chart_contact_spring_speed_sweep(spring: Path, tmp_path: Path) -> 
             if abs(v[i] - 1.0) < 0.02:
                 col += 6  # beside the dotted v = c_cr line
             got = pixels[int(round(row)), int(round(col))]
-            want = plotting.GREY if n[i, k] > 0 else plotting.STABLE
+            want = GREY if n[i, k] > 0 else STABLE
             assert np.allclose(got, rgb(want), atol=0.02), (v[i], kc[k], got)
     out = tmp_path / "spring.png"
     code, _, err = hlstab_cli("plot", spring, "--axes", "v_ratio,k_c", "-o", out)
@@ -323,11 +324,11 @@ def test_open_result_plot_for_sweep_and_simulation(compare: Path, simulation: Pa
     fig = res.plot(axes=("v_ratio", "guideway_model"), at={"kp": 20e3, "kd": 20e3})
     assert any(a.get_label() == "axes=v_ratio,guideway_model" for a in fig.axes)
     sim = hlstab.open_result(simulation)
-    assert isinstance(sim, plotting.SimulationData)
+    assert isinstance(sim, hlstab.SimulationResult)
     fig = sim.plot()
     assert isinstance(fig, Figure)
     assert any(a.get_ylabel().startswith("air gap") for a in fig.axes)
-    with pytest.raises(UserError, match="--layout applies"):
+    with pytest.raises(UserError, match="layout applies"):
         sim.plot(layout="overlay")
     with pytest.raises(UserError, match="not an hlstab result"):
         plain = simulation.with_name("plain.h5")
@@ -343,7 +344,7 @@ def test_import_hlstab_is_light_and_charts_import_no_physics(compare: Path, tmp_
     assert_charts_without_physics(f"""
         import hlstab
         assert "matplotlib" not in sys.modules, "import hlstab loaded matplotlib"
-        assert "hlstab.plot.plotting" not in sys.modules
+        assert "hlstab.plot.choose" not in sys.modules
         assert callable(hlstab.open_result) and "open_result" in hlstab.__all__
         res = hlstab.open_result({str(compare)!r})
         res.plot().savefig({str(out)!r})

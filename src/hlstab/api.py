@@ -168,9 +168,15 @@ def simulate(config: Config | str | Path | Mapping[str, Any] | None = None, *,
     if solver is not None and solver not in ("fast", "reference"):
         raise ParameterError(f"solver: must be 'fast' or 'reference', got {solver!r}")
     cfg = with_overrides(config, overrides, _SIMULATE_SECTIONS)
+    from .results.io import provenance
     from .runs.simulation import run_simulation
 
-    return run_simulation(cfg, solver)  # type: ignore[return-value]
+    try:
+        result = run_simulation(cfg, solver)
+    except UserError as exc:  # e.g. an initial state outside the admissible gap
+        raise ParameterError(str(exc)) from None
+    result.provenance = provenance(cfg, "simulation")  # so that to_hdf5 needs no config
+    return result
 
 
 def open_result(path: str | Path) -> SweepResult | SimulationResult:

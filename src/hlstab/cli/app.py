@@ -355,10 +355,14 @@ def plot(
     histories and a phase portrait. --axes X,Y: n_unstable over any two axes.
     Plotting only reads the file.
     """
-    from ..plot.plotting import plot_file
+    from ..plot.choose import plot_file
+    from ..plot.options import OptionError
 
-    out = plot_file(results, output, speeds=speeds, layout=layout, field=field, axes=axes,
-                    at=at)
+    try:
+        out = plot_file(results, output, speeds=speeds, layout=layout, field=field, axes=axes,
+                        at=at)
+    except OptionError as exc:  # the library names the parameter; the CLI names its flag
+        raise UserError(exc.cli_message()) from None
     typer.echo(f"wrote {out}")
 
 

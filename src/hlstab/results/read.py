@@ -21,7 +21,7 @@ def open_result(path: str | Path) -> Any:
 
         return SweepResult.from_hdf5(path)
     if kind == "simulation":
-        from ..plot.plotting import read_simulation
+        from .simulation import SimulationResult
 
-        return read_simulation(path)
+        return SimulationResult.from_hdf5(path)
     raise UserError(f"{path}: a {kind} file; hlstab can read sweeps and simulations")

@@ -12,7 +12,7 @@ from __future__ import annotations
 import csv
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -22,12 +22,16 @@ from numpy.typing import NDArray
 from ..nonlinear.classify import OUTCOMES
 
 if TYPE_CHECKING:
+    import xarray
+    from matplotlib.figure import Figure
+
     from ..config.schema import Config
     from ..nonlinear.classify import Cycle
     from ..nonlinear.plant import Trajectory
     from ..nonlinear.rational import RationalFit
 
-__all__ = ["ATTRIBUTE_UNITS", "SERIES", "SimulationResult"]
+__all__ = ["ATTRIBUTE_UNITS", "SERIES", "SimulationResult", "StoredCycle", "StoredFit",
+           "StoredTrajectory"]
 
 Float = NDArray[np.float64]
 
@@ -54,20 +58,80 @@ ATTRIBUTE_UNITS: dict[str, str] = {
 }
 
 
+#: root attributes written by :meth:`SimulationResult.attributes` from the trajectory, cycle
+#: and fit (the rest of a file's non-provenance attributes are the run's ``info``)
+_DERIVED = {"outcome", "amplitude", "period", "mean_gap", "settle_change", "stop_reason",
+            "stop_time", "collision_time", "impact_speed", "current_off_count", "solver",
+            "wall_time", "fit_max_rel_error", "fit_band_min", "fit_band_max", "fit_states",
+            "fit_exact", "fit_tolerance", "time_step", "attribute_units", "outcomes"}
+
+
+def _is_provenance(name: str) -> bool:
+    return name in ("hlstab_version", "kind", "created", "config", "platform") or name.endswith(
+        "_version")
+
+
+@dataclass(frozen=True)
+class StoredTrajectory:
+    """The time series and stop of a simulation read from a file (the fields of
+    :class:`hlstab.nonlinear.plant.Trajectory` that a file holds)."""
+
+    time: Float
+    gap: Float
+    gap_rate: Float
+    u: Float
+    w0: Float
+    current: Float
+    voltage: Float
+    force: Float
+    stop: str | None = None
+    stop_time: float = math.nan
+    impact_speed: float = math.nan
+    current_off: Float | None = None  #: ``None``: a file without ``/current_off``
+    stats: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class StoredCycle:
+    """The verdict of a simulation read from a file (see :class:`hlstab.nonlinear.classify.Cycle`)."""
+
+    outcome: str
+    amplitude: float
+    period: float
+    mean_gap: float
+    settle_change: float
+
+
+@dataclass(frozen=True)
+class StoredFit:
+    """The rational guideway fit's figures read from a file (no state-space model)."""
+
+    max_rel_error: float
+    omega_max: float
+    n_states: int
+    exact: bool
+    tolerance: float
+
+
 @dataclass
 class SimulationResult:
-    """A simulated time history with its verdict (SI units throughout).
+    """A simulated time history with its verdict (SI units throughout): what
+    :func:`hlstab.simulate` returns and what a simulation file is read back into.
 
     ``trajectory`` holds the arrays; ``cycle`` the outcome and the final
     cycle; ``fit`` the rational guideway of the fast solver (``None`` for the
-    reference solver); ``info`` the run's parameters (speed, gains, R, ...).
+    reference solver); ``info`` the run's parameters (speed, gains, R, ...);
+    ``provenance`` the file's provenance attributes (config TOML, versions), set
+    when read from a file or computed by :func:`hlstab.simulate`.
     """
 
-    trajectory: Trajectory
-    cycle: Cycle
+    trajectory: Trajectory | StoredTrajectory
+    cycle: Cycle | StoredCycle
     solver: str
-    fit: RationalFit | None
+    fit: RationalFit | StoredFit | None
     info: dict[str, Any]
+    provenance: dict[str, Any] = field(default_factory=dict)
+    path: Path | None = None
 
     # ---- convenient views
     @property
@@ -82,7 +146,84 @@ class SimulationResult:
     def gap(self) -> Float:
         return self.trajectory.gap
 
-    def summary(self) -> dict[str, Any]:
+    @property
+    def gap_rate(self) -> Float:
+        return self.trajectory.gap_rate
+
+    @property
+    def force(self) -> Float:
+        return self.trajectory.force
+
+    @property
+    def current(self) -> Float:
+        return self.trajectory.current
+
+    @property
+    def voltage(self) -> Float:
+        return self.trajectory.voltage
+
+    @property
+    def w0(self) -> Float:
+        return self.trajectory.w0
+
+    @property
+    def u(self) -> Float:
+        return self.trajectory.u
+
+    @property
+    def current_off(self) -> Float | None:
+        """``(n, 2)`` ``[start, end]`` (s) of the intervals with the current at zero
+        (``None`` for a file of an early version without them)."""
+        off = self.trajectory.current_off
+        return None if off is None else np.asarray(off, dtype=float).reshape(-1, 2)
+
+    @property
+    def attrs(self) -> dict[str, Any]:
+        """Every root attribute of the file: provenance and :meth:`attributes`."""
+        return {**self.provenance, **self.attributes()}
+
+    def attr(self, *names: str, default: Any = None) -> Any:
+        """The first of ``names`` present among the root attributes (``default`` if none)."""
+        attrs = self.attrs
+        for name in names:
+            if name in attrs:
+                return attrs[name]
+        return default
+
+    def summary(self) -> str:
+        """The line ``hlstab simulate`` prints after ``wrote FILE in T s;``: outcome,
+        amplitude, period, fit error, R."""
+        return self.summary_line()
+
+    def plot(self, **options: Any) -> Figure:
+        """The time histories and phase portrait, as ``hlstab plot`` draws them (a
+        :class:`matplotlib.figure.Figure`).  The sweep options (``speeds``, ``layout``,
+        ``field``, ``axes``, ``at``) do not apply: giving one raises a ``ValueError``."""
+        from ..plot.choose import simulation_plot
+
+        return simulation_plot(self, **options)
+
+    def to_xarray(self) -> xarray.Dataset:
+        """The time series as an :class:`xarray.Dataset` over ``time`` (every variable
+        with ``units``), ``current_off`` over ``(interval, bound)``, the root attributes
+        as attributes."""
+        import xarray as xr
+
+        tr = self.trajectory
+        data: dict[str, Any] = {name: ("time", np.asarray(getattr(tr, name)),
+                                       {"units": units, "description": desc})
+                                for name, units, desc in SERIES}
+        off = self.current_off
+        data["current_off"] = (("interval", "bound"), np.zeros((0, 2)) if off is None else off,
+                               {"units": "s", "description": "[start, end] of each interval "
+                                "with the current at zero (end nan: still off at the end)"})
+        attrs = {k: int(v) if isinstance(v, bool | np.bool_) else v for k, v in self.attrs.items()
+                 if v is not None}
+        return xr.Dataset(data, coords={"time": ("time", np.asarray(tr.time),
+                                                 {"units": "s", "description": "simulated time"})},
+                          attrs=attrs)
+
+    def attributes(self) -> dict[str, Any]:
         """The summary attributes of the HDF5 file (SI; units in :data:`ATTRIBUTE_UNITS`)."""
         tr, cy = self.trajectory, self.cycle
         out: dict[str, Any] = {
@@ -95,7 +236,8 @@ class SimulationResult:
             "stop_time": tr.stop_time if tr.stop else float(tr.time[-1]),
             "collision_time": tr.stop_time if tr.stop == "collision" else math.nan,
             "impact_speed": tr.impact_speed if tr.stop == "collision" else math.nan,
-            "current_off_count": int(len(tr.current_off)),
+            "current_off_count": int(len(self.current_off if self.current_off is not None
+                                         else ())),
             "solver": self.solver,
             "wall_time": float(tr.stats.get("wall_time", math.nan)),
         }
@@ -137,17 +279,64 @@ class SimulationResult:
         return "; ".join(parts)
 
     def save(self, path: str | Path, config: Config) -> Path:
-        """Write the HDF5 file (``kind = "simulation"``) atomically, with provenance."""
+        """Write the HDF5 file (``kind = "simulation"``) atomically, with the provenance of
+        ``config`` (the config of the run)."""
+        from .io import provenance
+
+        self.provenance = provenance(config, "simulation")
+        return self.to_hdf5(path)
+
+    @classmethod
+    def from_hdf5(cls, path: str | Path) -> SimulationResult:
+        """Read the simulation file ``path`` (raises :class:`~hlstab.errors.UserError` for
+        anything that is not a complete simulation file)."""
+        from .simfile import read_simulation_file
+
+        return read_simulation_file(Path(path))
+
+    @classmethod
+    def from_stored(cls, arrays: dict[str, Float], current_off: Float | None, attrs: dict[str, Any],
+                    path: Path | None = None) -> SimulationResult:
+        """The result of a file's ``arrays`` (time and :data:`SERIES`), ``current_off`` and
+        root ``attrs``."""
+        stop = str(attrs.get("stop_reason", "end"))
+        stats = {k: float(attrs[k]) for k in ("wall_time", "time_step") if k in attrs}
+        trajectory = StoredTrajectory(
+            **arrays, stop=None if stop == "end" else stop,
+            stop_time=float(attrs.get("stop_time", math.nan)),
+            impact_speed=float(attrs.get("impact_speed", math.nan)),
+            current_off=current_off, stats=stats)
+        nan = math.nan
+        cycle = StoredCycle(str(attrs.get("outcome", "?")), float(attrs.get("amplitude", nan)),
+                            float(attrs.get("period", nan)), float(attrs.get("mean_gap", nan)),
+                            float(attrs.get("settle_change", nan)))
+        fit = None
+        if "fit_max_rel_error" in attrs:
+            fit = StoredFit(attrs["fit_max_rel_error"], attrs.get("fit_band_max", nan),
+                            attrs.get("fit_states", 0), attrs.get("fit_exact", False),
+                            attrs.get("fit_tolerance", nan))
+        info = {k: v for k, v in attrs.items() if k not in _DERIVED and not _is_provenance(k)}
+        prov = {k: v for k, v in attrs.items() if _is_provenance(k)}
+        return cls(trajectory=trajectory, cycle=cycle, solver=str(attrs.get("solver", "?")),
+                   fit=fit, info=info, provenance=prov, path=path)
+
+    def to_hdf5(self, path: str | Path) -> Path:
+        """Write the HDF5 file (``kind = "simulation"``) atomically, with :attr:`provenance`
+        (set by :func:`hlstab.simulate` and when read from a file)."""
         import h5py
 
-        from .io import atomic_output, write_dataset, write_provenance
+        from .io import atomic_output, write_dataset
 
+        if not self.provenance:
+            raise ValueError("provenance: this result has no provenance (the config of the run); "
+                             "write it with save(path, config)")
         path = Path(path)
         tr = self.trajectory
         with atomic_output(path) as tmp:
             with h5py.File(tmp, "w") as f:
-                write_provenance(f, config, "simulation")
-                for key, value in self.summary().items():
+                for key, value in self.provenance.items():
+                    f.attrs[key] = value
+                for key, value in self.attributes().items():
                     if value is None:
                         continue
                     f.attrs[key] = value
@@ -156,7 +345,8 @@ class SimulationResult:
                 write_dataset(f, "time", tr.time, "s", ("time",), "simulated time")
                 for name, units, desc in SERIES:
                     write_dataset(f, name, getattr(tr, name), units, ("time",), desc)
-                write_dataset(f, "current_off", tr.current_off.reshape(-1, 2), "s",
+                off = self.current_off
+                write_dataset(f, "current_off", np.zeros((0, 2)) if off is None else off, "s",
                               ("interval", "bound"),
                               "[start, end] of each interval with the current at zero "
                               "(end nan: still off at the end)")

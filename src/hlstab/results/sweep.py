@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -204,6 +205,11 @@ class SweepResult:
     # ------------------------------------------------------------------ the file's grid
 
     @property
+    def source(self) -> str:
+        """Where the sweep came from, for messages: its file, or "the sweep" in memory."""
+        return str(self.path) if self.path is not None else "the sweep"
+
+    @property
     def outer_axes(self) -> tuple[str, ...]:
         return tuple(ax.name for ax in self.outer)
 
@@ -256,12 +262,12 @@ class SweepResult:
     def _slice_points(self) -> tuple[NDArray[np.intp], ...]:
         return np.unravel_index(np.arange(self.n_slices), self.outer_shape)
 
-    @property
+    @cached_property
     def v_ratio(self) -> Float:
         """The speed ``v/c_cr`` of each slice."""
         return np.asarray(self.outer[0].values, dtype=float)[self._slice_points()[0]]
 
-    @property
+    @cached_property
     def params(self) -> tuple[dict[str, float | str], ...]:
         """The swept parameters of each slice (``()`` when only the speed is swept)."""
         if len(self.outer) < 2:
@@ -393,10 +399,9 @@ class SweepResult:
         """The chart ``hlstab plot`` draws for this sweep, with the same options
         (``speeds``, ``layout``, ``field``, ``axes``, ``at``: see
         :func:`hlstab.plot.choose.figure_for`), as a :class:`matplotlib.figure.Figure`."""
-        from ..plot import plotting
+        from ..plot.choose import sweep_figure
 
-        with plotting.style():
-            return plotting.figure_for(_sweep_data(self), **options)
+        return sweep_figure(self, **options)
 
     def to_xarray(self) -> xarray.Dataset:
         """The per-point and per-slice arrays as an :class:`xarray.Dataset` (coordinates:
@@ -410,10 +415,11 @@ class SweepResult:
     # ------------------------------------------------------------------ HDF5
 
     @classmethod
-    def from_hdf5(cls, path: str | Path, eigenvalues: bool = True,
+    def from_hdf5(cls, path: str | Path, eigenvalues: bool | None = True,
                   boundaries: Sequence[int] | None = None) -> SweepResult:
         """Read the sweep file ``path``.  ``eigenvalues=False`` skips the eigenvalue array
-        (large for gain planes), ``boundaries`` lists the slices whose curves to load
+        (large for gain planes; ``None``: read it for a speed sweep at one gain pair only),
+        ``boundaries`` lists the slices whose curves to load
         (``None``: all); either makes the result not :attr:`complete`.  Raises
         :class:`~hlstab.errors.UserError` for anything that is not a complete sweep file."""
         from .sweepfile import read_sweep_file
@@ -432,20 +438,6 @@ class SweepResult:
         with atomic_output(path) as tmp:
             write_sweep_file(self, tmp)
         return path
-
-
-def _sweep_data(res: SweepResult) -> Any:
-    """The plotting module's view of ``res`` (until the plot package reads SweepResult)."""
-    from ..plot.plotting import GainAxis, SweepData
-
-    return SweepData(
-        path=res.path or Path("<in memory>"), v_ratio=res.v_ratio,
-        p=GainAxis(res.p.name, res.kp, res.p.units), d=GainAxis(res.d.name, res.kd, res.d.units),
-        n_unstable=res.n_unstable, c_cr=res.c_cr, R=res.R, Kp_min=res.Kp_min,
-        interface=res.interface, params=res.params, param_units=res.param_units,
-        kp_min=res.kp_min, spectral_abscissa=res.spectral_abscissa, eigenvalues=res.eigenvalues,
-        boundaries=res.boundaries, outer_axes=res.outer_axes,  # type: ignore[arg-type]
-        outer_coords=res.outer_coords)
 
 
 def sweep_attributes(config: Config, dims: Sequence[str], physics: Mapping[str, float],

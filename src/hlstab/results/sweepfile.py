@@ -72,7 +72,7 @@ def _read_boundaries(f: h5py.File, wanted: Sequence[int], v: NDArray[Any]) -> di
     return out
 
 
-def read_sweep_file(cls: type[SweepResult], path: Path, eigenvalues: bool,
+def read_sweep_file(cls: type[SweepResult], path: Path, eigenvalues: bool | None,
                     boundaries: Sequence[int] | None) -> SweepResult:
     """Read the sweep file ``path`` into ``cls`` (see :meth:`SweepResult.from_hdf5`)."""
     kind = read_kind(path)
@@ -104,6 +104,8 @@ def read_sweep_file(cls: type[SweepResult], path: Path, eigenvalues: bool,
         if n is None:
             raise UserError(f"{path}: incomplete hlstab result: dataset /stability/n_unstable "
                             "missing")
+        if eigenvalues is None:
+            eigenvalues = d.size == 1 and p.size == 1 and outer[0].size > 1
         ev = sliced("eigenvalues", ["mode"]) if eigenvalues else None
         absc, loc = sliced("spectral_abscissa"), sliced("n_located_unstable")
         kp_min, bp = per_slice("kp_min"), per_slice("branch_points", ["branch"])

@@ -1,0 +1,467 @@
+"""The guideway models compared (a sweep over ``guideway_model``) and the map of
+``n_unstable`` or the spectral abscissa over any two axes of a sweep (``axes="X,Y"``)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import matplotlib as mpl
+import numpy as np
+from matplotlib.colors import to_rgba
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+from numpy.typing import NDArray
+
+from ..errors import UserError
+from ..results.sweep import SweepResult
+from .draw import (
+    _draw_boundary,
+    _draw_cells,
+    _edges,
+    _gain_axes,
+    _is_uniform,
+    _kp_min_line,
+    _parameter_line,
+    _verdict_rgba,
+    clip_polyline,
+)
+from .gain_plane import _abscissa_norm, _two_sided_ticks
+from .options import FIELDS, OptionError, _grid_text, _value_text, opt
+from .style import (
+    BLUE,
+    GREEN,
+    GREY,
+    MARGINAL,
+    MAX_MARGINAL_MARKERS,
+    NO_DATA,
+    ORANGE,
+    PURPLE,
+    SKY,
+    STABLE,
+    _legend_columns,
+    _unit_text,
+    _v_title,
+    dim_axis,
+    new_figure,
+    shown_axis,
+)
+
+__all__ = ["axes_figure", "comparison_categories", "guideway_comparison_figure"]
+
+Float = NDArray[np.float64]
+
+_CATEGORY_LABELS = {"guideway_model": "guideway model"}
+#: a chart axis with at most this many grid values has its ticks at the values
+MAX_LABELLED_VALUES = 8
+
+# =========================================================================== guideway comparison
+
+#: Fills of the guideway comparison: the verdicts of every model at a cell, seen from the
+#: reference model (the beam): what the simpler models miss stands out in vermilion.
+COMPARE_STABLE = "#ffffff"
+COMPARE_UNSTABLE_ALL = GREY
+COMPARE_REF_ONLY = "#e1662a"  #: unstable on the beam, stable on every simpler model
+COMPARE_REF_SOME = "#f6c6a6"  #: unstable on the beam and on some simpler models
+COMPARE_OTHERS_ONLY = "#c4dcef"  #: stable on the beam, unstable on a simpler model
+COMPARE_MARGINAL = MARGINAL
+#: category codes of :func:`comparison_categories`
+(CAT_STABLE, CAT_UNSTABLE_ALL, CAT_REF_ONLY, CAT_REF_SOME, CAT_OTHERS_ONLY,
+ CAT_MARGINAL) = range(6)
+COMPARE_FILLS = (COMPARE_STABLE, COMPARE_UNSTABLE_ALL, COMPARE_REF_ONLY, COMPARE_REF_SOME,
+                 COMPARE_OTHERS_ONLY, COMPARE_MARGINAL)
+#: boundary colours of the models (the reference, the beam, in black)
+MODEL_COLOURS = {"beam": "black", "lumped": BLUE, "rigid": GREEN}
+_EXTRA_MODEL_COLOURS = (PURPLE, SKY, ORANGE)
+MODEL_NAMES = {"beam": "beam", "lumped": "lumped (1 DOF)", "rigid": "rigid"}
+
+
+def reference_model(models: Sequence[str]) -> int:
+    """Index of the reference model of a comparison: the beam if swept, else the first."""
+    return list(models).index("beam") if "beam" in models else 0
+
+
+def comparison_categories(n: NDArray[np.int8], ref: int = 0) -> NDArray[np.int8]:
+    """Per cell, how the models' verdicts relate to the reference model's.
+
+    ``n`` has shape ``(models, ...)`` (the file's ``n_unstable``); the result has
+    ``n.shape[1:]`` and holds :data:`CAT_STABLE` (stable on every model),
+    :data:`CAT_UNSTABLE_ALL`, :data:`CAT_REF_ONLY` (unstable on the reference
+    only: every other model misses the instability), :data:`CAT_REF_SOME`
+    (unstable on the reference and some, not all, others),
+    :data:`CAT_OTHERS_ONLY` (stable on the reference, unstable on another) or
+    :data:`CAT_MARGINAL` (marginal on some model).
+    """
+    n = np.asarray(n)
+    unstable = n > 0
+    ref_u = unstable[ref]
+    others = np.delete(unstable, ref, axis=0)
+    any_o, all_o = others.any(axis=0), others.all(axis=0)
+    out = np.full(n.shape[1:], CAT_STABLE, dtype=np.int8)
+    out[ref_u & all_o] = CAT_UNSTABLE_ALL
+    out[ref_u & ~any_o] = CAT_REF_ONLY
+    out[ref_u & any_o & ~all_o] = CAT_REF_SOME
+    out[~ref_u & any_o] = CAT_OTHERS_ONLY
+    out[(n < 0).any(axis=0)] = CAT_MARGINAL
+    return out
+
+
+def _model_colour(models: Sequence[str], k: int) -> Any:
+    name = models[k]
+    if name in MODEL_COLOURS:
+        return MODEL_COLOURS[name]
+    extra = [m for m in models if m not in MODEL_COLOURS]
+    return _EXTRA_MODEL_COLOURS[extra.index(name) % len(_EXTRA_MODEL_COLOURS)]
+
+
+def _model_name(name: str) -> str:
+    return MODEL_NAMES.get(name, name)
+
+
+def _joined(names: Sequence[str]) -> str:
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+
+
+def _comparison_labels(models: Sequence[str], ref: int,
+                       subsets: dict[int, set[tuple[str, ...]]]) -> dict[int, str]:
+    """Legend text of each category; ``subsets[cat]`` holds the sets of non-reference
+    models that are unstable in the cells of that category (to name them when unique)."""
+    r = models[ref]
+    the = "the beam" if r == "beam" else f"the {r} model"
+    others = [m for k, m in enumerate(models) if k != ref]
+    labels = {
+        CAT_STABLE: "stable on every model",
+        CAT_UNSTABLE_ALL: "unstable on every model",
+        CAT_REF_ONLY: f"unstable on {the} only: missed by {_joined(others)}",
+        CAT_REF_SOME: f"unstable on {the} and some simpler models",
+        CAT_OTHERS_ONLY: f"stable on {the}, unstable on a simpler model",
+        CAT_MARGINAL: r"marginal on some model ($n_\mathrm{unstable} = -1$)",
+    }
+    if len(subsets.get(CAT_REF_SOME, ())) == 1:
+        (u,) = subsets[CAT_REF_SOME]
+        missed = [m for m in others if m not in u]
+        labels[CAT_REF_SOME] = f"unstable on {the} and {_joined(list(u))}, missed by {_joined(missed)}"
+    if len(subsets.get(CAT_OTHERS_ONLY, ())) == 1:
+        (u,) = subsets[CAT_OTHERS_ONLY]
+        labels[CAT_OTHERS_ONLY] = f"stable on {the}, unstable on {_joined(list(u))}"
+    return labels
+
+
+def guideway_comparison_figure(data: SweepResult, speeds: Sequence[int] | None = None) -> Figure:
+    """The guideway models of a ``guideway_model`` sweep axis compared, one axes per speed.
+
+    Each axes overlays the D-decomposition boundaries of the models (the beam in
+    black, the lumped model blue, the rigid one green) over a categorical map of
+    :func:`comparison_categories`: white where every model is stable, grey where
+    every model is unstable, vermilion where only the beam is unstable (the
+    wave-induced instability the simpler models miss), pale vermilion where the
+    beam and some simpler models are, pale blue where the beam is stable and a
+    simpler model is not; ``Kp = Kp_min`` dashed.  The right of each title gives
+    the share of the chart unstable on the beam only.  ``speeds`` are indices
+    into :attr:`SweepResult.speeds` (default: all).  Every outer axis other than
+    the speed and the model must have one value (:meth:`SweepResult.take`).
+    Axes are labelled ``compare:v_ratio=<value>``.
+    """
+    models = data.models
+    if len(models) < 2:
+        raise UserError(f"{data.source}: the comparison chart needs a guideway_model axis with "
+                        "two or more models")
+    if not data.is_gain_plane:
+        raise UserError(f"{data.source}: not a gain-plane sweep (needs several Kp and Kd values)")
+    multi = [a for a in data.outer_axes if a not in ("v_ratio", "guideway_model")
+             and data.coord(a).size > 1]
+    if multi:
+        raise OptionError(f"{data.source}: the comparison chart takes one value of {', '.join(multi)}; "
+                        f"fix it with {opt('at')} {multi[0]}=VALUE")
+    grid = data.coord("v_ratio")
+    chosen = list(range(grid.size)) if speeds is None else list(speeds)
+    ref = reference_model(models)
+    order = [ref] + [k for k in range(len(models)) if k != ref]
+    n_all = data.grid(data.n_unstable)  # (v_ratio, guideway_model, [1, ...], kd, kp)
+    n_all = n_all.reshape(n_all.shape[:2] + n_all.shape[-2:]) if n_all.ndim > 4 else n_all
+    cats = {iv: comparison_categories(n_all[iv], ref) for iv in chosen}
+    subsets: dict[int, set[tuple[str, ...]]] = {CAT_REF_SOME: set(), CAT_OTHERS_ONLY: set()}
+    for iv in chosen:
+        unstable = n_all[iv] > 0
+        for cat in subsets:
+            mask = cats[iv] == cat
+            if mask.any():
+                others = [k for k in order[1:]]
+                pattern = unstable[others][:, mask]
+                for col in np.unique(pattern, axis=1).T:
+                    subsets[cat].add(tuple(models[k] for k, u in zip(others, col, strict=True) if u))
+    labels = _comparison_labels(models, ref, subsets)
+    present = set().union(*(set(np.unique(c).tolist()) for c in cats.values()))
+
+    npan = len(chosen)
+    ncols = min(npan, 3)
+    nrows = math.ceil(npan / ncols)
+    panel = 4.4 if npan > 1 else 5.0
+    width = panel * ncols + 0.3 if npan > 1 else 7.0
+    fig = new_figure(width, (panel - 0.3) * nrows + 1.7)
+    axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey=True)
+    palette = np.array([to_rgba(c) for c in COMPARE_FILLS])
+    the = "beam" if models[ref] == "beam" else models[ref]
+    for k, ax in enumerate(axes.flat):
+        if k >= npan:
+            ax.set_visible(False)
+            continue
+        iv = chosen[k]
+        row, col = divmod(k, ncols)
+        last_in_col = row == nrows - 1 or (row + 1) * ncols + col >= npan
+        c = cats[iv]
+        _draw_cells(ax, data, palette[c], zorder=0)
+        marg = c == CAT_MARGINAL
+        if 0 < marg.sum() <= MAX_MARGINAL_MARKERS:
+            jj, kk = np.nonzero(marg)
+            ax.plot(shown_axis(data.p).shown(data.kp[kk]), shown_axis(data.d).shown(data.kd[jj]), "x",
+                    color=MARGINAL, ms=3.5, mew=1.0, zorder=4, clip_on=True)
+        drawn: set[float] = set()
+        for m in reversed(order):  # the reference last, on top
+            i = data.slice_index(v_ratio=iv, guideway_model=m)
+            b = data.boundaries.get(i)
+            if b is not None:
+                _draw_boundary(ax, data, b, color=_model_colour(models, m),
+                               lw=1.6 if m == ref else 1.4, zorder=3 + (m == ref))
+            kpm = round(data.slice_kp_min(i), 6)
+            if kpm not in drawn:
+                drawn.add(kpm)
+                _kp_min_line(ax, data, i, zorder=5)
+        _gain_axes(ax, data, left=col == 0, bottom=last_in_col)
+        ax.set_title(_v_title(float(grid[iv])), loc="left", pad=3)
+        share = float(np.mean(c == CAT_REF_ONLY))
+        ax.set_title(f"unstable on the {the} only: {100 * share:.1f} % of the chart", loc="right",
+                     pad=3, fontsize=8.0, color="#a0410f" if share > 0 else "0.3")
+        ax.set_label(f"compare:v_ratio={float(grid[iv]):.12g}")
+
+    fills = [CAT_STABLE, CAT_UNSTABLE_ALL, CAT_REF_ONLY] + [
+        cat for cat in (CAT_REF_SOME, CAT_OTHERS_ONLY, CAT_MARGINAL) if cat in present]
+    region_handles = [
+        Patch(facecolor=COMPARE_FILLS[cat], edgecolor="0.4" if cat == CAT_STABLE else "none",
+              lw=0.6, label=labels[cat]) for cat in fills]
+    line_handles: list[Any] = [
+        Line2D([], [], color=_model_colour(models, m), lw=1.6 if m == ref else 1.4,
+               label=f"boundary, {_model_name(models[m])}") for m in order]
+    if data.has_kp_min_line:
+        line_handles.append(Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)),
+                                   label=r"$K_p = K_{p,\min}$"))
+    # one legend below the axes: the regions in the left column, the lines in the right
+    rows = max(len(region_handles), len(line_handles))
+
+    def blank() -> Line2D:
+        return Line2D([], [], ls="none", label=" ")
+
+    handles = (region_handles + [blank() for _ in range(rows - len(region_handles))]
+               + line_handles + [blank() for _ in range(rows - len(line_handles))])
+    fig.legend(handles=handles, loc="outside lower center", ncols=2, handlelength=2.2,
+               columnspacing=2.5)
+    names = ", ".join(_model_name(models[m]) for m in order)
+    fig.suptitle(f"Guideway models compared: {names}\n" + _parameter_line(data))
+    return fig
+
+
+# =========================================================================== any two axes
+
+
+#: how ``--axes`` / ``--at`` may also spell the gains (the config's names)
+
+def _is_log_uniform(c: Float) -> bool:
+    c = np.asarray(c, dtype=float)
+    if c.size < 3 or np.any(c <= 0) or not np.all(np.isfinite(c)):
+        return False
+    return _is_uniform(np.log(c)) and c[-1] / c[0] > 20.0
+
+
+def _log_edges(c: Float) -> Float:
+    return np.exp(_edges(np.log(np.asarray(c, dtype=float))))
+
+
+@dataclass(frozen=True)
+class _ChartAxis:
+    """A dimension of the file as an axis of :func:`axes_figure`, in display units."""
+
+    centres: Float  #: a text axis: positions 0, 1, ...
+    edges: Float
+    scale: str
+    label: str
+    uniform: bool
+    factor: float  #: display value = SI value x factor
+    categories: tuple[str, ...] = ()  #: tick labels of an axis of equal cells, one per value
+
+
+def _chart_axis(data: SweepResult, name: str) -> _ChartAxis:
+    """A text coordinate, or a numeric one with at most :data:`MAX_LABELLED_VALUES`
+    values (a list such as ``v_ratio = [0.5, 1.3]``), gives equal cells labelled
+    with the values; a finer grid a numeric axis (log-scaled if log-spaced)."""
+    values = data.coord(name)
+    pos = np.arange(values.size, dtype=float)
+    cells = np.arange(values.size + 1) - 0.5
+    if values.dtype == object:
+        return _ChartAxis(pos, cells, "linear", _CATEGORY_LABELS.get(name, name), True, 1.0,
+                          tuple(_model_name(str(v)) for v in values))
+    ax = dim_axis(data, name)
+    if values.size <= MAX_LABELLED_VALUES:
+        return _ChartAxis(pos, cells, "linear", ax.label, True, ax.factor,
+                          tuple(f"{v:.4g}" for v in ax.shown(values)))
+    if _is_log_uniform(values):  # a log axis: the SI unit itself, decades as ticks
+        unit = _unit_text(ax.units)
+        shown = np.asarray(values, dtype=float)
+        return _ChartAxis(shown, _log_edges(shown), "log",
+                          f"{ax.symbol} ({unit})" if unit else ax.symbol, False, 1.0)
+    shown = ax.shown(values)
+    return _ChartAxis(shown, _edges(shown), "linear", ax.label, _is_uniform(shown), ax.factor)
+
+
+def axes_figure(data: SweepResult, x: str, y: str, at: Mapping[str, int] | None = None,
+                field: str = "verdict") -> Figure:
+    """``n_unstable`` (or the spectral abscissa) over any two dimensions ``x``, ``y`` of
+    the file, every other dimension fixed at the grid index ``at[name]``.
+
+    Grey where unstable, white where stable, marginal cells in orange (marked with
+    a cross when few); ``v = c_cr`` dotted when the speed is an axis; on the gain
+    plane itself the file's boundary and ``Kp = Kp_min``.  Text axes (the guideway
+    model) are categorical; a log-spaced axis is drawn on a log scale.  The axes is
+    labelled ``axes=<x>,<y>``.
+    """
+    if field not in FIELDS:
+        raise OptionError(f"{opt('field')}: {field!r} is not one of {', '.join(FIELDS)}")
+    at = dict(at or {})
+    index: list[Any] = []
+    for name in data.dims:
+        if name in (x, y):
+            index.append(slice(None))
+        elif name in at:
+            index.append(at[name])
+        elif data.coord(name).size == 1:
+            index.append(0)
+            at[name] = 0
+        else:
+            raise OptionError(f"{opt('axes')} {x},{y}: fix {name} ({_grid_text(data, name)}) with "
+                            f"{opt('at')} {name}=VALUE")
+    if field == "abscissa":
+        if data.spectral_abscissa is None:
+            raise OptionError(f"{data.source}: no spectral abscissa in this file (a verdicts-only "
+                            f"sweep); use {opt('field')} verdict or rerun the sweep without "
+                            f"{opt('verdicts_only')}")
+        values = data.grid(data.spectral_abscissa)[tuple(index)]
+    else:
+        values = data.grid(data.n_unstable)[tuple(index)]
+    dims_left = [d for d in data.dims if d in (x, y)]
+    if dims_left != [y, x]:
+        values = values.T  # rows: y, columns: x
+    cx_, cy_ = _chart_axis(data, x), _chart_axis(data, y)
+    xc, xe, xscale, xlabel, xuni = cx_.centres, cx_.edges, cx_.scale, cx_.label, cx_.uniform
+    yc, ye, yscale, ylabel, yuni = cy_.centres, cy_.edges, cy_.scale, cy_.label, cy_.uniform
+
+    fig = new_figure(6.0, 5.4)
+    ax = fig.add_subplot()
+    image = None
+    norm = None
+    if field == "verdict":
+        rgba = _verdict_rgba(values)
+        if xuni and yuni:
+            ax.imshow(rgba, origin="lower", extent=(xe[0], xe[-1], ye[0], ye[-1]), aspect="auto",
+                      interpolation="nearest", zorder=0)
+        else:
+            ax.pcolormesh(xe, ye, rgba, shading="flat", rasterized=True, zorder=0)
+    else:
+        norm = _abscissa_norm(values)
+        cmap = mpl.colormaps["RdBu_r"].with_extremes(bad=NO_DATA)
+        masked = np.ma.masked_invalid(values)
+        if xuni and yuni:
+            image = ax.imshow(masked, origin="lower", extent=(xe[0], xe[-1], ye[0], ye[-1]),
+                              aspect="auto", cmap=cmap, norm=norm, interpolation="nearest",
+                              zorder=0)
+        else:
+            image = ax.pcolormesh(xe, ye, masked, cmap=cmap, norm=norm, shading="flat",
+                                  rasterized=True, zorder=0)
+    ax.set_xscale(xscale)
+    ax.set_yscale(yscale)
+    ax.set_xlim(xe[0], xe[-1])
+    ax.set_ylim(ye[0], ye[-1])
+    for spec, axis in ((cx_, ax.xaxis), (cy_, ax.yaxis)):
+        if spec.categories:
+            axis.set_ticks(spec.centres, labels=list(spec.categories))
+            axis.set_minor_locator(mpl.ticker.NullLocator())
+            axis.set_tick_params(which="both", length=0)
+            for k in range(1, spec.centres.size):  # the values as separate columns (rows)
+                (ax.axvline if axis is ax.xaxis else ax.axhline)(k - 0.5, color="white", lw=2.5,
+                                                                  zorder=2)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+
+    handles: list[Any] = []
+    if field == "verdict":
+        handles += [
+            Patch(facecolor=GREY, edgecolor="none", label=r"unstable ($n_\mathrm{unstable} > 0$)"),
+            Patch(facecolor=STABLE, edgecolor="0.4", lw=0.6, label="stable"),
+        ]
+        marg = values < 0
+        if marg.any():
+            handles.append(Line2D([], [], color=MARGINAL, marker="s", ls="none", ms=6,
+                                  mec=MARGINAL, label=r"marginal ($n_\mathrm{unstable} = -1$)"))
+            if marg.sum() <= MAX_MARGINAL_MARKERS:
+                jj, kk = np.nonzero(marg)
+                ax.plot(xc[kk], yc[jj], "x", color=MARGINAL, ms=3.5, mew=1.0, zorder=4)
+    for name, spec, line in ((x, cx_, ax.axvline), (y, cy_, ax.axhline)):
+        if (name == "v_ratio" and not spec.categories
+                and data.coord(name)[0] <= 1.0 <= data.coord(name)[-1]):
+            line(1.0, color="0.25", ls=(0, (1, 1.5)), lw=1.0, zorder=3)
+            if not any(h.get_label() == r"$v = c_\mathrm{cr}$" for h in handles):
+                handles.append(Line2D([], [], color="0.25", ls=(0, (1, 1.5)),
+                                      label=r"$v = c_\mathrm{cr}$"))
+    if {x, y} == {data.p.name, data.d.name} and not (cx_.categories or cy_.categories):
+        i = data.slice_index(**{a: at[a] for a in data.outer_axes})
+        b = data.boundaries.get(i)
+        swap = x == data.d.name
+        if b is not None and field == "verdict":
+            bx, by = (b.kd, b.kp) if swap else (b.kp, b.kd)
+            xr, yr = xe[-1] - xe[0], ye[-1] - ye[0]
+            cx, cy = clip_polyline(bx * cx_.factor, by * cy_.factor,
+                                   (xe[0] - 0.05 * xr, xe[-1] + 0.05 * xr),
+                                   (ye[0] - 0.05 * yr, ye[-1] + 0.05 * yr))
+            ax.plot(cx, cy, color="black", lw=1.0, zorder=3)
+            handles.append(Line2D([], [], color="black", lw=1.0, label="D-decomposition boundary"))
+        if data.has_kp_min_line:
+            kpm = data.slice_kp_min(i) * (cy_.factor if swap else cx_.factor)
+            (ax.axhline if swap else ax.axvline)(kpm, color="black", ls=(0, (4, 2.5)), lw=1.0,
+                                                 zorder=3)
+            handles.append(Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)),
+                                  label=r"$K_p = K_{p,\min}$"))
+    if field == "abscissa":
+        cb = fig.colorbar(image, ax=ax, shrink=0.92, extend="both", aspect=30)
+        cb.set_label(r"spectral abscissa $\max\,\mathrm{Re}\,s$ (1/s)")
+        cb.set_ticks(_two_sided_ticks(norm.vmin, norm.vmax))  # type: ignore[union-attr]
+        cb.minorticks_off()
+        finite = np.isfinite(values)
+        if finite.any() and np.nanmin(values) < 0 < np.nanmax(values):
+            ax.contour(xc, yc, np.where(finite, values, np.nan), levels=[0.0], colors="black",
+                       linewidths=1.0, zorder=3)
+            handles.insert(0, Line2D([], [], color="black", lw=1.0,
+                                     label=r"zero contour ($\max\,\mathrm{Re}\,s = 0$)"))
+        if not finite.all():
+            handles.append(Patch(facecolor=NO_DATA, label="no eigenvalue located"))
+    if handles:
+        fig.legend(handles=handles, loc="outside lower center",
+                   ncols=_legend_columns(handles, 6.0), handlelength=2.2, columnspacing=1.4)
+    ax.set_label(f"axes={x},{y}")
+    order = [*data.outer_axes, data.p.name, data.d.name]
+    fixed = [_value_text(data, d, data.coord(d)[at[d]]) for d in order if d not in (x, y)]
+    what = "Linear stability" if field == "verdict" else "Spectral abscissa (red: unstable)"
+    lines = [f"{what} over {_axis_symbol(data, x)} and {_axis_symbol(data, y)}"]
+    if fixed:
+        lines.append("at " + ",  ".join(fixed))
+    lines.append(_parameter_line(data))
+    fig.suptitle("\n".join(line for line in lines if line))
+    return fig
+
+
+def _axis_symbol(data: SweepResult, name: str) -> str:
+    if data.coord(name).dtype == object:
+        return _CATEGORY_LABELS.get(name, name)
+    return dim_axis(data, name).symbol
+
+

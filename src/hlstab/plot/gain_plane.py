@@ -1,0 +1,289 @@
+"""Gain-plane charts of a sweep: one chart per speed (verdicts or the spectral abscissa)
+and the overlay of many speeds' boundaries (the published two-panel figure)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import matplotlib as mpl
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.colors import BoundaryNorm, ListedColormap, TwoSlopeNorm, to_rgba
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+from numpy.typing import NDArray
+
+from ..errors import UserError
+from ..results.sweep import SweepResult
+from .draw import (
+    _draw_boundary,
+    _draw_cells,
+    _edges,
+    _gain_axes,
+    _is_uniform,
+    _kp_min_line,
+    _parameter_line,
+    _verdict_rgba,
+    param_text,
+    slice_label,
+)
+from .options import FIELDS, OptionError, opt
+from .style import (
+    GREY,
+    MARGINAL,
+    MAX_MARGINAL_MARKERS,
+    NO_DATA,
+    OVERLAY_SPLIT,
+    STABLE,
+    UNSTABLE_ALL,
+    V_LABEL,
+    _grid_shape,
+    _legend_columns,
+    _v_text,
+    _v_title,
+    new_figure,
+    shown_axis,
+)
+
+__all__ = ["gain_plane_figure", "gain_plane_overlay_figure"]
+
+Float = NDArray[np.float64]
+
+
+def gain_plane_figure(
+    data: SweepResult, indices: Sequence[int] | None = None, field: str = "verdict"
+) -> Figure:
+    """One chart per speed of a gain-plane sweep.
+
+    ``field = "verdict"``: grey where ``n_unstable > 0``, marginal cells marked,
+    the D-decomposition boundary on top, ``Kp_min`` dashed.  ``field =
+    "abscissa"``: the spectral abscissa on a diverging colour map centred on
+    zero (one scale for all charts), with its zero contour.
+    Axes are labelled ``v_ratio=<value>`` (used by tests to find them).
+    """
+    if field not in FIELDS:
+        raise OptionError(f"{opt('field')}: {field!r} is not one of {', '.join(FIELDS)}")
+    if not data.is_gain_plane:
+        raise UserError(f"{data.source}: not a gain-plane sweep (needs several Kp and Kd values)")
+    idx = list(range(data.v_ratio.size)) if indices is None else list(indices)
+    if field == "abscissa" and data.spectral_abscissa is None:
+        raise OptionError(
+            f"{data.source}: no spectral abscissa in this file (a verdicts-only sweep); "
+            f"use {opt('field')} verdict or rerun the sweep without {opt('verdicts_only')}"
+        )
+    nrows, ncols = _grid_shape(len(idx))
+    panel = 2.55 if len(idx) > 4 else (3.1 if len(idx) > 1 else 4.4)
+    width = panel * ncols + (0.9 if field == "abscissa" else 0.35)
+    fig = new_figure(width, panel * nrows + 0.9)
+    axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey=True)
+    norm = None
+    if field == "abscissa":
+        sel = data.spectral_abscissa[idx]  # type: ignore[index]
+        norm = _abscissa_norm(sel)
+    any_marginal = False
+    image = None
+    for k, ax in enumerate(axes.flat):
+        if k >= len(idx):
+            ax.set_visible(False)
+            continue
+        i = idx[k]
+        row, col = divmod(k, ncols)
+        last_in_col = row == nrows - 1 or (row + 1) * ncols + col >= len(idx)
+        n = data.n_unstable[i]
+        if field == "verdict":
+            _draw_cells(ax, data, _verdict_rgba(n), zorder=0)
+            marg = n < 0
+            if marg.any():
+                any_marginal = True
+                if marg.sum() <= MAX_MARGINAL_MARKERS:  # isolated cells: too small to see
+                    jj, kk = np.nonzero(marg)
+                    ax.plot(shown_axis(data.p).shown(data.kp[kk]), shown_axis(data.d).shown(data.kd[jj]), "x",
+                            color=MARGINAL, ms=3.5, mew=1.0, zorder=4, clip_on=True)
+            b = data.boundaries.get(i)
+            if b is not None:
+                _draw_boundary(ax, data, b, color="black", lw=1.0, zorder=3)
+        else:
+            sigma = data.spectral_abscissa[i]  # type: ignore[index]
+            image = _draw_abscissa(ax, data, sigma, norm)  # type: ignore[arg-type]
+        _kp_min_line(ax, data, i, zorder=3)
+        _gain_axes(ax, data, left=col == 0, bottom=last_in_col)
+        extra = param_text(data, i)
+        ax.set_title(_v_title(data.v_ratio[i]) + (f",  {extra}" if extra else ""), pad=3)
+        ax.set_label(slice_label(data, i))
+    if field == "verdict":
+        handles = [
+            Patch(facecolor=GREY, edgecolor="none", label=r"unstable ($n_\mathrm{unstable} > 0$)"),
+            Patch(facecolor=STABLE, edgecolor="0.4", lw=0.6, label="stable"),
+            Line2D([], [], color="black", lw=1.0, label="D-decomposition boundary"),
+        ]
+        if data.has_kp_min_line:
+            handles.append(Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)),
+                                  label=r"$K_p = K_{p,\min}$"))
+        if any_marginal:
+            handles.append(Line2D([], [], color=MARGINAL, marker="s", ls="none", ms=6,
+                                  mec=MARGINAL, label=r"marginal ($n_\mathrm{unstable} = -1$)"))
+        fig.legend(handles=handles, loc="outside lower center",
+                   ncols=_legend_columns(handles, width), handlelength=2.2, columnspacing=1.6)
+        fig.suptitle("Linear stability in the gain plane\n" + _parameter_line(data))
+    else:
+        cb = fig.colorbar(image, ax=axes[_axes_in_use(axes, len(idx))], shrink=0.9,
+                          extend="both", aspect=40 if nrows > 2 else 25)
+        cb.set_label(r"spectral abscissa $\max\,\mathrm{Re}\,s$ (1/s)")
+        cb.set_ticks(_two_sided_ticks(norm.vmin, norm.vmax))  # type: ignore[union-attr]
+        cb.minorticks_off()
+        cb.ax.axhline(0.0, color="black", lw=1.2)
+        handles = [
+            Line2D([], [], color="black", lw=1.0, label=r"zero contour ($\max\,\mathrm{Re}\,s = 0$)"),
+        ]
+        if data.has_kp_min_line:
+            handles.append(Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)),
+                                  label=r"$K_p = K_{p,\min}$"))
+        if not np.isfinite(data.spectral_abscissa[idx]).all():  # type: ignore[index]
+            handles.append(Patch(facecolor=NO_DATA, label="no eigenvalue located"))
+        fig.legend(handles=handles, loc="outside lower center",
+                   ncols=_legend_columns(handles, width), handlelength=2.2, columnspacing=1.6)
+        fig.suptitle("Spectral abscissa in the gain plane (red: unstable)\n" + _parameter_line(data))
+    return fig
+
+
+def _axes_in_use(axes: NDArray[Any], n: int) -> Any:
+    """Boolean mask of the first ``n`` axes of a grid (the ones in use)."""
+    mask = np.zeros(axes.shape, dtype=bool)
+    mask.flat[:n] = True
+    return mask
+
+
+def _abscissa_norm(sigma: Float) -> TwoSlopeNorm:
+    """A norm centred on zero, each side scaled to a robust (2 %/98 %) extreme."""
+    finite = sigma[np.isfinite(sigma)]
+    if finite.size == 0:
+        return TwoSlopeNorm(vcenter=0.0, vmin=-1.0, vmax=1.0)
+    lo = float(np.percentile(finite, 2.0))
+    hi = float(np.percentile(finite, 98.0))
+    span = max(abs(lo), abs(hi), 1e-12)
+    lo = min(lo, -0.02 * span)
+    hi = max(hi, 0.02 * span)
+    return TwoSlopeNorm(vcenter=0.0, vmin=lo, vmax=hi)
+
+
+def _two_sided_ticks(lo: float, hi: float) -> Float:
+    """Nice ticks on both sides of zero for a colour bar centred on zero."""
+    from matplotlib.ticker import MaxNLocator
+
+    loc = MaxNLocator(nbins=4, steps=[1, 2, 2.5, 5, 10])
+    neg = -loc.tick_values(0.0, -lo)
+    pos = loc.tick_values(0.0, hi)
+    ticks = np.concatenate([neg[(neg >= lo) & (neg < 0)], [0.0], pos[(pos <= hi) & (pos > 0)]])
+    return np.unique(ticks)
+
+
+def _draw_abscissa(ax: Axes, data: SweepResult, sigma: Float, norm: TwoSlopeNorm) -> Any:
+    cmap = mpl.colormaps["RdBu_r"].with_extremes(bad=NO_DATA)
+    x, y = shown_axis(data.p).shown(data.kp), shown_axis(data.d).shown(data.kd)
+    masked = np.ma.masked_invalid(sigma)
+    if _is_uniform(x) and _is_uniform(y):
+        ex, ey = _edges(x), _edges(y)
+        image = ax.imshow(masked, origin="lower", extent=(ex[0], ex[-1], ey[0], ey[-1]),
+                          aspect="auto", cmap=cmap, norm=norm, interpolation="nearest", zorder=0)
+    else:
+        image = ax.pcolormesh(_edges(x), _edges(y), masked, cmap=cmap, norm=norm,
+                              shading="flat", rasterized=True, zorder=0)
+    finite = np.isfinite(sigma)
+    if finite.any() and np.nanmin(sigma) < 0 < np.nanmax(sigma):
+        ax.contour(x, y, np.where(finite, sigma, np.nan), levels=[0.0], colors="black",
+                   linewidths=1.0, zorder=3)
+    return image
+
+
+def gain_plane_overlay_figure(data: SweepResult, indices: Sequence[int] | None = None) -> Figure:
+    """The boundaries of many speeds on one axes, coloured by speed.
+
+    Speeds up to ``OVERLAY_SPLIT`` (1.1 c_cr) and above it go in separate panels
+    (the published two-panel figure).  The grey level of a cell is the share of
+    the panel's speeds at which it is unstable (darkest: unstable at all of them);
+    cells marginal at any of them are tinted with the marginal colour.
+    """
+    if not data.is_gain_plane:
+        raise UserError(f"{data.source}: not a gain-plane sweep (needs several Kp and Kd values)")
+    idx = list(range(data.v_ratio.size)) if indices is None else list(indices)
+    groups = [
+        [i for i in idx if data.v_ratio[i] <= OVERLAY_SPLIT + 1e-9],
+        [i for i in idx if data.v_ratio[i] > OVERLAY_SPLIT + 1e-9],
+    ]
+    groups = [g for g in groups if g]
+    width = 4.3 * len(groups) + 0.2 if len(groups) > 1 else 6.0
+    fig = new_figure(width, 4.5 if len(groups) > 1 else 5.6)
+    axes = fig.subplots(1, len(groups), squeeze=False, sharey=True)[0]
+    grey = mpl.colors.LinearSegmentedColormap.from_list("unstable", ["#ffffff", UNSTABLE_ALL])
+    cmap = mpl.colormaps["viridis"]
+    any_marginal = False
+    for k, (ax, group) in enumerate(zip(axes, groups, strict=True)):
+        share = np.mean([data.n_unstable[i] > 0 for i in group], axis=0)
+        rgba = grey(share)
+        marginal = np.any([data.n_unstable[i] < 0 for i in group], axis=0)
+        if marginal.any():
+            any_marginal = True
+            rgba[marginal] = 0.55 * rgba[marginal] + 0.45 * np.array(to_rgba(MARGINAL))
+        _draw_cells(ax, data, rgba, zorder=0)
+        vs = data.v_ratio[group]
+        colours = _speed_colours(vs, cmap)
+        for i, c in zip(group, colours, strict=True):
+            b = data.boundaries.get(i)
+            if b is not None:
+                _draw_boundary(ax, data, b, color=c, lw=1.1, zorder=3)
+        drawn: set[float] = set()
+        for i in group:
+            kpm = round(data.slice_kp_min(i), 6)
+            if kpm not in drawn:
+                drawn.add(kpm)
+                _kp_min_line(ax, data, i, zorder=4)
+        _gain_axes(ax, data, left=k == 0, bottom=True)
+        ax.set_title(rf"$v/c_\mathrm{{cr}}$ = {_v_text(vs[0])} to {_v_text(vs[-1])}"
+                     if len(vs) > 1 else _v_title(vs[0]), pad=3)
+        ax.set_label(f"v_ratio={vs[0]:.12g}..{vs[-1]:.12g}")
+        sm, norm = _speed_mappable(vs, cmap)
+        cb = fig.colorbar(sm, ax=ax, location="right", pad=0.02, shrink=0.92, aspect=30)
+        cb.set_label(V_LABEL)
+        ticks = vs if len(vs) <= 11 else vs[:: math.ceil(len(vs) / 10)]
+        cb.set_ticks(ticks, labels=[_v_text(float(x)) for x in ticks])
+        cb.minorticks_off()
+        cb.ax.tick_params(labelsize=7.5)
+    handles = [
+        Patch(facecolor=UNSTABLE_ALL, edgecolor="none",
+              label="unstable at every speed of the panel"),
+        Patch(facecolor=grey(0.4), edgecolor="none", label="unstable at some of them"),
+        Line2D([], [], color=cmap(0.5), lw=1.1, label="boundary at each speed (colour)"),
+    ]
+    if data.has_kp_min_line:
+        handles.append(Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)),
+                              label=r"$K_p = K_{p,\min}$"))
+    if any_marginal:
+        handles.append(Patch(facecolor=MARGINAL, alpha=0.6, edgecolor="none",
+                             label="marginal at some speed of the panel"))
+    fig.legend(handles=handles, loc="outside lower center", ncols=_legend_columns(handles, width),
+               handlelength=2.2, columnspacing=1.4)
+    fig.suptitle("Stability boundaries in the gain plane\n" + _parameter_line(data))
+    return fig
+
+
+def _speed_colours(vs: Float, cmap: Any) -> list[Any]:
+    if len(vs) == 1:
+        return [cmap(0.5)]
+    return [cmap(t) for t in np.linspace(0.0, 1.0, len(vs))]
+
+
+def _speed_mappable(vs: Float, cmap: Any) -> tuple[Any, Any]:
+    """A discrete colour scale with one colour per speed."""
+    colours = _speed_colours(vs, cmap)
+    lc = ListedColormap(colours)
+    if len(vs) == 1:
+        bounds = np.array([vs[0] - 0.05, vs[0] + 0.05])
+    else:
+        bounds = _edges(np.asarray(vs, float))
+    norm = BoundaryNorm(bounds, lc.N)
+    return mpl.cm.ScalarMappable(norm=norm, cmap=lc), norm
+
+

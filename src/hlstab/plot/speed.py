@@ -1,0 +1,206 @@
+"""Charts over the speed axis: eigenvalues versus ``v/c_cr`` at one gain pair."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+from numpy.typing import NDArray
+
+from ..results.derived import Crossing, axis_crossings, find_jumps, mode_roles, runs_of
+from ..results.sweep import SweepResult
+from .draw import _edges, _parameter_line
+from .options import OptionError, opt
+from .style import BLUE, GREEN, V_LABEL, VERMILION, _legend_columns, new_figure, shown_axis
+
+__all__ = ["eigenvalue_figure"]
+
+Float = NDArray[np.float64]
+
+
+def _broken_line(
+    x: Float, y: Float, breaks: NDArray[np.bool_]
+) -> tuple[Float, Float]:
+    """``x, y`` with NaN inserted after every ``i`` where ``breaks[i]``."""
+    idx = np.flatnonzero(breaks) + 1
+    xs, ys = np.asarray(x, float), np.asarray(y, float)
+    return np.insert(xs, idx, np.nan), np.insert(ys, idx, np.nan)
+
+
+def _cluster(values: Sequence[float], gap: float) -> list[float]:
+    """Means of groups of sorted values closer than ``gap``."""
+    out: list[list[float]] = []
+    for x in sorted(values):
+        if out and x - out[-1][-1] <= gap:
+            out[-1].append(x)
+        else:
+            out.append([x])
+    return [float(np.mean(g)) for g in out]
+
+
+def eigenvalue_figure(data: SweepResult) -> Figure:
+    """Eigenvalues versus ``v/c_cr`` at one gain pair (a speed sweep).
+
+    Three panels sharing the speed axis: (a) real parts, (b) imaginary parts
+    of the complex pair (its conjugate is not drawn), (c) the real eigenvalue
+    zoomed (its change from the lowest speed).  ``c_cr`` is marked, speeds
+    where the file reports ``n_unstable > 0`` shaded, Hopf crossings
+    annotated; jumps (cut crossings) are not joined by lines.  If the file's
+    first three modes are not one real eigenvalue and a complex pair, every
+    mode is drawn as it is.
+    """
+    if data.eigenvalues is None:
+        raise OptionError(
+            f"{data.source}: no eigenvalues in this file (a verdicts-only sweep); "
+            f"rerun the sweep without {opt('verdicts_only')}"
+        )
+    v = data.v_ratio
+    ev = data.eigenvalues[:, 0, 0, :]
+    n_unst = data.n_unstable[:, 0, 0]
+    n_modes = ev.shape[1]
+    n_vehicle = min(3, n_modes)
+    real_mode, upper = mode_roles(ev)
+    structured = real_mode is not None
+
+    fig = new_figure(6.8, 7.6)
+    gs = fig.add_gridspec(3, 1, height_ratios=[1.3, 0.9, 0.8])
+    ax_re = fig.add_subplot(gs[0])
+    ax_im = fig.add_subplot(gs[1], sharex=ax_re)
+    ax_zoom = fig.add_subplot(gs[2], sharex=ax_re)
+    panels = (ax_re, ax_im, ax_zoom)
+
+    # unstable speeds from the file's verdicts (run edges at the sample midpoints)
+    edges = _edges(v)
+    for first, last in runs_of(n_unst > 0):
+        for ax in panels:
+            ax.axvspan(edges[first], edges[last + 1], color="#e8e8e8", lw=0, zorder=0)
+    for ax in panels:
+        ax.axvline(1.0, color="0.35", ls=(0, (1, 1.5)), lw=1.0, zorder=1)
+    ax_re.axhline(0.0, color="black", lw=0.7, zorder=1)
+
+    pair_colour, real_colour = BLUE, VERMILION
+    line_kw: dict[str, Any] = dict(lw=1.3, marker="o", ms=1.8, mew=0, zorder=3)
+    crossings: list[Crossing] = []
+    jump_at: list[tuple[float, float]] = []
+    if structured:
+        drawn = [m for m in (upper, real_mode) if m is not None]
+    else:
+        drawn = list(range(n_vehicle))
+    for m in drawn:
+        z = ev[:, m]
+        if not np.isfinite(z).any():
+            continue
+        jumps = find_jumps(z, v)
+        colour = real_colour if m == real_mode else (pair_colour if structured else
+                                                     (BLUE, VERMILION, GREEN)[m % 3])
+        xr, yr = _broken_line(v, z.real, jumps)
+        ax_re.plot(xr, yr, color=colour, **line_kw)
+        if m != real_mode:
+            xi, yi = _broken_line(v, z.imag, jumps)
+            ax_im.plot(xi, yi, color=colour, **line_kw)
+            for i in np.flatnonzero(jumps):
+                jump_at.append((0.5 * (v[i] + v[i + 1]), 0.5 * (z.real[i] + z.real[i + 1])))
+            if not structured or m == upper:
+                crossings += axis_crossings(v, z, jumps)
+        if m == real_mode or (not structured and m == 1):
+            ref_i = int(np.flatnonzero(np.isfinite(z))[0])
+            ref = float(z.real[ref_i])
+            dev = yr - ref
+            big = float(np.nanmax(np.abs(dev))) if np.isfinite(dev).any() else 0.0
+            e = int(math.floor(math.log10(big))) if big > 0 else 0
+            e = e if abs(e) >= 3 else 0
+            ax_zoom.plot(xr, dev / 10.0**e, color=colour, **line_kw)
+            unit = "1/s" if e == 0 else rf"$10^{{{e}}}$ 1/s"
+            sign = "+" if ref < 0 else "-"
+            ax_zoom.set_ylabel(rf"$\mathrm{{Re}}\,s {sign} {abs(ref):.5g}$ ({unit})")
+            zoom_ref_v = v[ref_i]
+    if n_modes > n_vehicle:
+        extra = ev[:, n_vehicle:]
+        if np.isfinite(extra).any():
+            vv = np.broadcast_to(v[:, None], extra.shape)
+            ax_re.plot(vv.ravel(), extra.real.ravel(), ls="none", marker="o", ms=2.5, color=GREEN,
+                       zorder=3)
+            pos = extra.imag > 0
+            ax_im.plot(vv[pos], extra.imag[pos], ls="none", marker="o", ms=2.5, color=GREEN,
+                       zorder=3)
+
+    _annotate_crossings(ax_re, crossings)
+    step = float(np.median(np.diff(v))) if v.size > 1 else 0.0
+    for vj in _cluster([a for a, _ in jump_at], 3.5 * step):
+        near = [y for a, y in jump_at if abs(a - vj) <= 3.5 * step]
+        ax_re.annotate("jump (cut crossing)", xy=(vj, float(np.mean(near))), xytext=(-9, -3),
+                       textcoords="offset points", ha="right", va="center", fontsize=7.5,
+                       color="0.2")
+
+    ax_re.set_ylabel(r"$\mathrm{Re}\,s$ (1/s)")
+    ax_im.set_ylabel(r"$\mathrm{Im}\,s$ (rad/s)")
+    ax_zoom.set_xlabel(V_LABEL)
+    ax_zoom.ticklabel_format(axis="y", useOffset=False)
+    for ax in (ax_re, ax_im):
+        ax.tick_params(labelbottom=False)
+    ax_re.set_xlim(min(0.0, float(v[0])), float(v[-1]))
+    ax_re.set_title("(a) real parts", loc="left", pad=3, fontsize=9)
+    if structured:
+        ax_im.set_title("(b) imaginary part of the complex pair (its conjugate not drawn)",
+                        loc="left", pad=3, fontsize=9)
+        ax_zoom.set_title(
+            "(c) the real eigenvalue: change from its value at "
+            rf"$v/c_\mathrm{{cr}}$ = {zoom_ref_v:.3g}",
+            loc="left", pad=3, fontsize=9)
+    else:
+        ax_im.set_title("(b) imaginary parts", loc="left", pad=3, fontsize=9)
+        ax_zoom.set_title("(c) mode 1: change from the lowest speed", loc="left", pad=3,
+                          fontsize=9)
+    ax_re.annotate(r"$c_\mathrm{cr}$", xy=(1.0, 1.0), xycoords=("data", "axes fraction"),
+                   xytext=(0, 2), textcoords="offset points", ha="center", va="bottom",
+                   fontsize=8.5, color="0.25")
+
+    if structured:
+        handles = [
+            Line2D([], [], color=pair_colour, lw=1.3, label="complex pair"),
+            Line2D([], [], color=real_colour, lw=1.3, label="real eigenvalue"),
+        ]
+    else:
+        handles = [Line2D([], [], color=c, lw=1.3, label=f"mode {m}")
+                   for m, c in zip(drawn, (BLUE, VERMILION, GREEN), strict=False)]
+    if n_modes > n_vehicle and np.isfinite(ev[:, n_vehicle:]).any():
+        handles.append(Line2D([], [], color=GREEN, marker="o", ls="none", ms=3,
+                              label=r"further zeros of $\chi$"))
+    handles.append(Line2D([], [], color="0.35", ls=(0, (1, 1.5)), label=r"$v = c_\mathrm{cr}$"))
+    handles.append(Patch(facecolor="#e8e8e8", label=r"unstable ($n_\mathrm{unstable} > 0$)"))
+    fig.legend(handles=handles, loc="outside lower center", ncols=_legend_columns(handles, 6.8),
+               handlelength=2.2, columnspacing=1.4)
+    fig.suptitle(
+        f"Eigenvalues versus speed at {shown_axis(data.p).text(float(data.kp[0]))}, "
+        f"{shown_axis(data.d).text(float(data.kd[0]))}" + "\n" + _parameter_line(data)
+    )
+    return fig
+
+
+def _annotate_crossings(ax: Axes, crossings: list[Crossing]) -> None:
+    x0, x1 = ax.get_xlim()
+    for c in sorted(crossings, key=lambda c: c.v_ratio):
+        kind = "Hopf" if abs(c.omega) > 0 else "real root"
+        what = "loss of stability" if c.destabilising else "stability regained"
+        text = f"{kind}: {what}\n" + rf"$v/c_\mathrm{{cr}}$ = {c.v_ratio:.3g}"
+        if abs(c.omega) > 0:
+            text += rf", $\omega$ = {abs(c.omega):.3g} rad/s"
+        ax.plot([c.v_ratio], [0.0], "o", mfc="white", mec="black", ms=5, mew=1.0, zorder=5)
+        left = (c.v_ratio - x0) / max(x1 - x0, 1e-300) > 0.55
+        above = c.destabilising
+        ax.annotate(
+            text, xy=(c.v_ratio, 0.0), xytext=(-14 if left else 14, 18 if above else -18),
+            textcoords="offset points", ha="right" if left else "left",
+            va="bottom" if above else "top",
+            fontsize=7.5,
+            arrowprops=dict(arrowstyle="-", color="black", lw=0.7, shrinkA=0, shrinkB=3),
+            bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.85), zorder=6,
+        )
+
+
