@@ -76,7 +76,7 @@ def test_solvers_agree_on_published_limit_cycle(published) -> None:
     assert fast.cycle.period == pytest.approx(ref.cycle.period, rel=0.01)
     # the fast solver reports its fit within the bound over the band it used
     assert fast.fit is not None and fast.fit.max_rel_error < 1e-4
-    assert fast.summary()["fit_band_max"] > 1000
+    assert fast.attributes()["fit_band_max"] > 1000
 
 
 # ----------------------------------------------------------------- (d) limit cycle, collision
@@ -121,7 +121,7 @@ def test_large_gain_collides_well_under_a_second() -> None:
         for name in ("gap", "gap_rate", "u", "w0", "current", "voltage", "force"):
             assert np.all(np.isfinite(getattr(tr, name))), name
         assert np.all(tr.gap[:-1] > 0)
-        s = run.summary()
+        s = run.attributes()
         assert s["collision_time"] == tr.stop_time and math.isnan(s["amplitude"])
     tf, tref = runs["fast"].trajectory, runs["reference"].trajectory
     assert tf.stop_time == pytest.approx(tref.stop_time, abs=1e-4)
@@ -284,7 +284,7 @@ def test_voltage_limit_is_honoured_and_solvers_agree() -> None:
     for run in runs.values():
         assert np.abs(run.trajectory.voltage).max() <= U_max * (1 + 1e-12)
         assert np.isclose(np.abs(run.trajectory.voltage).max(), U_max)
-        assert run.summary()["voltage_limit"] == U_max
+        assert run.attributes()["voltage_limit"] == U_max
     f, r = runs["fast"].gap, runs["reference"].gap
     assert np.abs(f - r).max() < 0.01 * np.ptp(r)
     assert np.abs(f - unlimited.gap).max() > 0.05 * np.ptp(r)
@@ -309,7 +309,7 @@ def test_comparison_guideways_from_the_config(model: str) -> None:
                                 "simulation": {"duration": 2.0, "solver": solver, "time_step": 1e-4}})
         runs[solver] = run_simulation(cfg)
     f, r = runs["fast"], runs["reference"]
-    assert f.fit is not None and f.fit.exact and f.summary()["guideway_model"] == model
+    assert f.fit is not None and f.fit.exact and f.attributes()["guideway_model"] == model
     assert np.abs(f.gap - r.gap).max() < 2e-3 * np.ptp(r.gap)
     if model == "rigid":
         assert np.all(f.trajectory.w0 == 0) and np.all(r.trajectory.w0 == 0)
