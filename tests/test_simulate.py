@@ -512,15 +512,19 @@ def test_scan_every_run_ends_with_an_outcome(scan_model, v_ratio: float) -> None
 @pytest.mark.parametrize("solver", ["fast", "reference"])
 @pytest.mark.parametrize(("sim", "parameter", "words"), [
     ({"v_ratio": math.inf}, "v_ratio", "finite"),
-    ({"gap_offset": "1 m"}, "gap_offset", "lost"),
-    ({"gap_offset": "10 mm", "max_gap": "20 mm"}, "gap_offset", "max_gap = 0.02 m"),
+    ({"gap_offset": 1.0}, "gap_offset", "lost"),
+    ({"gap_offset": 0.01, "max_gap": 0.02}, "gap_offset", "max_gap = 0.02 m"),
 ])
 def test_bad_cases_are_refused_naming_the_parameter(solver: str, sim: dict, parameter: str,
                                                     words: str) -> None:
     """v_ratio = inf (was a LinAlgError) and a start at or beyond the lost gap (was a
-    'limit_cycle' with amplitude NaN) are ValueErrors naming the parameter and its section."""
+    'limit_cycle' with amplitude NaN) are ValueErrors naming the parameter and its section.
+    The config's ranges refuse them first; the simulation refuses them too (values set past
+    the config's validation)."""
+    cfg = config(solver=solver, duration=0.5)
+    cfg = cfg.model_copy(update={"simulation": cfg.simulation.model_copy(update=sim)})
     with pytest.raises(SimulationError, match=words) as exc:
-        run_simulation(config(solver=solver, duration=0.5, **sim))
+        run_simulation(cfg)
     assert isinstance(exc.value, ValueError) and exc.value.parameter == parameter
     assert str(exc.value).startswith(f"[simulation] {parameter} = ")
 
@@ -550,9 +554,11 @@ def test_fast_solver_work_is_bounded() -> None:
     work budget ends it at once with an error naming atol.  An explicit small budget too."""
     import time
 
+    cfg = config(duration=30.0)  # the config's range refuses atol = 1e-300; past it:
+    cfg = cfg.model_copy(update={"simulation": cfg.simulation.model_copy(update={"atol": 1e-300})})
     start = time.perf_counter()
     with pytest.raises(SimulationError, match=r"^\[simulation\] atol = 1e-300") as exc:
-        run_simulation(config(atol=1e-300, duration=30.0))
+        run_simulation(cfg)
     assert exc.value.parameter == "atol"
     assert time.perf_counter() - start < 30.0
     model = build_model(config())
