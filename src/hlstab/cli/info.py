@@ -1,15 +1,20 @@
-"""Derived quantities of a configuration (`hlstab info`)."""
+"""`hlstab info`: the parameters (as given and in SI) and the derived quantities."""
 
 from __future__ import annotations
 
-from typing import Any
+import json
+import math
+from typing import Annotated, Any
+
+import typer
 
 from ..config.parameters import PARAMETERS as TABLE
+from ..config.parameters import V_RATIO_RANGE
 from ..config.schema import Config
-from ..config.units import registry
-from ..model.bridge import build_model
+from ..errors import UserError
+from .app import ConfigArg, app, fail, load, user_errors
 
-__all__ = ["derived", "format_report", "parameter_rows"]
+__all__ = ["derived", "format_report", "info", "parameter_rows", "strict_json"]
 
 #: (section, key, SI unit) of every physical parameter shown by `hlstab info` (from the table)
 PARAMETERS: list[tuple[str, str, str]] = [(p.section, p.name, p.unit) for p in TABLE if p.info]
@@ -24,6 +29,8 @@ def derived(config: Config, v_ratio: float = 0.0) -> dict[str, Any]:
     ``Kp``, ``Kd``, ``R``, and the rigid-guideway Routh-Hurwitz check
     ``rigid_stable`` with its bound ``rigid_Kd_min`` (V s/m).
     """
+    from ..model.bridge import build_model
+
     model = build_model(config)
     sus = model.suspension
     ss = model.steady_state(v_ratio)
@@ -63,6 +70,8 @@ def parameter_rows(config: Config, raw: dict[str, Any]) -> list[tuple[str, str, 
 
 def format_report(config: Config, raw: dict[str, Any], source: str, v_ratio: float) -> str:
     """The human-readable `hlstab info` text."""
+    from ..config.units import registry
+
     d = derived(config, v_ratio)
     ureg = registry()
     lines = [f"hlstab configuration: {source}", "", "Parameters (as given -> SI)"]
@@ -89,3 +98,58 @@ def format_report(config: Config, raw: dict[str, Any], source: str, v_ratio: flo
         f"  coil resistance R = {d['R']:g} ohm (not given in the published study; configurable)",
     ]
     return "\n".join(lines)
+
+
+def _finite_or_none(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite_or_none(v) for v in value]
+    return value
+
+
+def strict_json(data: dict[str, Any]) -> str:
+    """``data`` as strict JSON: a value that is not a finite number becomes ``null`` (never
+    ``NaN`` or ``Infinity``, which JSON does not have)."""
+    return json.dumps(_finite_or_none(data), indent=2, allow_nan=False)
+
+
+@app.command()
+@user_errors
+def info(
+    config: ConfigArg = None,
+    v_ratio: Annotated[
+        float, typer.Option("--v-ratio", help="Speed v/c_cr for the steady state (default: at rest).")
+    ] = 0.0,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print one JSON object in SI units instead of text.")
+    ] = False,
+) -> None:
+    """Show the parameters (as given and in SI) and the derived quantities.
+
+    Derived: critical speed c_cr, steady current and voltage, Kp_min, coil time
+    constant, steady deflections w0_ss and u_ss, and the rigid-guideway
+    Routh-Hurwitz verdict for the configured gains.
+    """
+    if not math.isfinite(v_ratio):
+        fail(f"--v-ratio: must be a finite number, got {v_ratio:g}")
+    if v_ratio < 0:
+        fail(f"--v-ratio: speeds must be >= 0, got {v_ratio:g}")
+    if v_ratio > V_RATIO_RANGE.high:
+        fail(f"--v-ratio: speeds must be {V_RATIO_RANGE.text('c_cr')}, got {v_ratio:g}")
+    cfg, raw, source = load(config)
+    try:
+        if as_json:
+            out = derived(cfg, v_ratio)
+            out["parameters"] = {f"{s}.{k}": v for s, k, _, v, _ in parameter_rows(cfg, raw)}
+            out["source"] = source
+            text = strict_json(out)
+        else:
+            text = format_report(cfg, raw, source, v_ratio)
+    except UserError:
+        raise
+    except (ArithmeticError, ValueError) as exc:  # a combination the model cannot evaluate
+        fail(f"{source}: cannot evaluate the derived quantities of this config ({exc})")
+    typer.echo(text)

@@ -435,6 +435,25 @@ class Config(Section):
             )
         return self
 
+    def check_sweep(self) -> None:
+        """Raise :class:`ConfigError` if this config's sweep cannot be certified: a beam with
+        zero foundation damping, however the beam enters the sweep ([guideway] model or a
+        [sweep] guideway_model list) and whatever damping it gets ([guideway] c_d or a swept
+        c_d).  With ``c_d = 0`` the beam's continuous spectrum lies on the imaginary axis
+        and every point of the chart would be marginal."""
+        models = self.sweep.guideway_model or (self.guideway.model,)
+        if "beam" not in models:
+            return
+        swept = self.sweep.c_d
+        damping = swept.values if swept is not None else (self.guideway.c_d,)
+        if 0.0 in damping:
+            via = "" if self.sweep.guideway_model is None else " (the beam of [sweep] guideway_model)"
+            raise ConfigError(
+                "the stability engine needs c_d > 0 for a beam" + via + " (with c_d = 0 the "
+                "beam's continuous spectrum lies on the imaginary axis: every point is marginal)",
+                section="sweep" if swept is not None else "guideway", field="c_d",
+            )
+
     def with_parameters(self, values: dict[str, float | str]) -> Config:
         """A copy with parameters replaced (``{"k_d": 3e7, "R": 6.0}`` in SI, or
         ``{"guideway_model": "lumped"}``)."""
