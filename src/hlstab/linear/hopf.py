@@ -61,6 +61,7 @@ __all__ = [
     "MagnetOnGuideway",
     "NotApplicableError",
     "bautin_points",
+    "boundary_criticality",
     "criticality",
     "hopf_on_curve",
     "hopf_on_line",
@@ -465,3 +466,17 @@ def _solve_crossing(
             and bracket[0] - 0.5 * span <= v <= bracket[1] + 0.5 * span):
         return float("nan"), float("nan")
     return v, float(np.exp(lw))
+
+
+def boundary_criticality(m: MagnetOnGuideway, boundary: Float) -> tuple[Float, NDArray[np.int8], Float]:
+    """``ell``, criticality and Bautin points along a slice's boundary (MODEL.md section 11).
+
+    ``boundary`` is the ``(n, 3)`` array ``(Kp, Kd, omega)`` of D-decomposition samples
+    (NaN rows separate pieces, as :func:`hlstab.linear.boundaries.boundary_pieces` gives).
+    Returns ``ell`` ``(n,)`` (NaN where ``omega <= 0`` or undefined), criticality ``(n,)``
+    int8 and the Bautin points ``(m, 3)`` ``(Kp, Kd, omega)``.
+    """
+    b = np.asarray(boundary, dtype=float).reshape(-1, 3)
+    pts = hopf_points(m, b[:, 0], b[:, 1], b[:, 2])
+    bp = bautin_points(m, pts)
+    return pts.ell, pts.criticality, np.column_stack([bp.kp, bp.kd, bp.omega]).reshape(-1, 3)

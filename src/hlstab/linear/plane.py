@@ -13,6 +13,7 @@ from ..model.bridge import Model
 from .boundaries import boundary_pieces
 from .counting import GainPlane, count_gain_plane
 from .eigenvalues import eigenvalues_gain_plane
+from .hopf import MagnetOnGuideway, boundary_criticality
 from .numerics import Numerics
 
 __all__ = ["CONTINUATION_MAX_POINTS", "SliceResult", "evaluate_slice"]
@@ -31,6 +32,11 @@ class SliceResult:
     kp_min: float
     eigenvalues: NDArray[np.complex128] | None = None  # (nkd, nkp, modes)
     n_located: NDArray[np.int8] | None = None  # located eigenvalues with Re s > 0
+    # Hopf criticality along the boundary (MODEL.md section 11; magnet only): ell (n,)
+    # 1/(s m^2), criticality (n,) int8 (-1 super, +1 sub, 0 undetermined), Bautin (m, 3)
+    boundary_ell: NDArray[np.float64] | None = None
+    boundary_criticality: NDArray[np.int8] | None = None
+    bautin: NDArray[np.float64] | None = None
 
     def arrays(self) -> dict[str, NDArray]:
         out: dict[str, NDArray] = {
@@ -42,6 +48,10 @@ class SliceResult:
         if self.eigenvalues is not None and self.n_located is not None:
             out["eigenvalues"] = self.eigenvalues
             out["n_located"] = self.n_located
+        if self.boundary_ell is not None:
+            out["boundary_ell"] = self.boundary_ell
+            out["boundary_criticality"] = self.boundary_criticality  # type: ignore[assignment]
+            out["bautin"] = self.bautin  # type: ignore[assignment]
         return out
 
     @classmethod
@@ -53,6 +63,9 @@ class SliceResult:
             kp_min=float(data["kp_min"]),
             eigenvalues=data.get("eigenvalues"),
             n_located=data.get("n_located"),
+            boundary_ell=data.get("boundary_ell"),
+            boundary_criticality=data.get("boundary_criticality"),
+            bautin=data.get("bautin"),
         )
 
 
@@ -75,6 +88,9 @@ def evaluate_slice(
     result = SliceResult(
         n_unstable=count.n_unstable, boundary=boundary, branch_points=bp, kp_min=char.p_offset
     )
+    if model.coupling.nonlinear:
+        result.boundary_ell, result.boundary_criticality, result.bautin = boundary_criticality(
+            MagnetOnGuideway.from_model(model, v_ratio), boundary)
     if not verdicts_only:
         # continuation in speed: worth its cost on small planes (speed sweeps), where
         # the speed steps are fine; large planes are seeded well enough coarse-to-fine

@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from ..config.schema import Config
     from ..linear.hopf import HopfPoints
 
-__all__ = ["HopfResult", "hopf_points"]
+__all__ = ["BOUNDARY_DATASETS", "HopfResult", "boundary_arrays", "hopf_points"]
 
 Float = NDArray[np.float64]
 
@@ -254,3 +254,31 @@ def _along_speed(m: Any, c_cr: float, span: tuple[float, float], gains: tuple[fl
     pts = pts.take(order)
     return HopfResult(query="speed", points=pts, v_ratio=pts.v / c_cr,
                       fixed={"kp": gains[0], "kd": gains[1]}, speed_range=span, **common)
+
+
+# --------------------------------------------------------------------------- sweep files
+
+#: (name, units, dims, description) of the Hopf datasets of /boundaries/<i>
+BOUNDARY_DATASETS: tuple[tuple[str, str, tuple[str, ...], str], ...] = (
+    ("ell", "1/(s*m^2)", ("sample",),
+     "Hopf cubic coefficient ell = Re(c1)/4 of dA/dt = mu A + ell A^3 at each boundary sample "
+     "(MODEL.md section 11); NaN where omega = 0 or undefined"),
+    ("criticality", "1", ("sample",),
+     "Hopf criticality: -1 super-critical (ell < 0), +1 sub-critical (ell > 0), 0 undetermined "
+     "(separator rows, near a zero-Hopf point, ell not finite)"),
+    ("bautin_kp", "V/m", ("bautin",), "Kp of the Bautin points (ell = 0 along the curve)"),
+    ("bautin_kd", "V*s/m", ("bautin",), "Kd of the Bautin points (ell = 0 along the curve)"),
+    ("bautin_omega", "rad/s", ("bautin",), "omega of the Bautin points (ell = 0 along the curve)"),
+)
+
+
+def boundary_arrays(
+    ell: Any, criticality: Any, bautin: Any
+) -> dict[str, tuple[Any, str, tuple[str, ...], str]]:
+    """``name -> (data, units, dims, description)`` of the Hopf datasets of one slice's
+    boundary group (from :class:`hlstab.linear.plane.SliceResult`'s ``boundary_ell``,
+    ``boundary_criticality`` and ``bautin``)."""
+    b = np.asarray(bautin, dtype=float).reshape(-1, 3)
+    data = {"ell": np.asarray(ell, dtype=float), "criticality": np.asarray(criticality, np.int8),
+            "bautin_kp": b[:, 0], "bautin_kd": b[:, 1], "bautin_omega": b[:, 2]}
+    return {name: (data[name], units, dims, desc) for name, units, dims, desc in BOUNDARY_DATASETS}

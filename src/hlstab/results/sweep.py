@@ -120,6 +120,16 @@ class SliceLike(Protocol):
     n_located: NDArray[np.int8] | None
 
 
+def _hopf_variables(s: Any) -> dict[str, Variable]:
+    """The slice's Hopf datasets along its boundary (results/hopf.py), if it has them."""
+    if getattr(s, "boundary_ell", None) is None:
+        return {}
+    from .hopf import boundary_arrays
+
+    return {name: Variable(*arr) for name, arr in
+            boundary_arrays(s.boundary_ell, s.boundary_criticality, s.bautin).items()}
+
+
 def _spectral_abscissa(e: NDArray[np.complex128]) -> Float:
     """Largest real part over the last axis (NaN where no eigenvalue is located)."""
     with np.errstate(invalid="ignore"):
@@ -194,7 +204,7 @@ class SweepResult:
             gattrs["kp_min"] = s.kp_min
             b = np.asarray(s.boundary, dtype=float)
             bounds[i] = Boundary(float(gattrs["v_ratio"]), float(s.kp_min), b[:, 0], b[:, 1],
-                                 b[:, 2], gattrs)
+                                 b[:, 2], gattrs, extra=_hopf_variables(s))
         return cls(
             outer=outer, p=p, d=d, n_unstable=n, attrs=dict(attrs),
             kp_min=np.array([float(s.kp_min) for s in slices]),

@@ -34,6 +34,7 @@ from ..errors import UserError
 from ..linear.counting import GainPlane
 from ..linear.plane import SliceResult, evaluate_slice
 from ..model.bridge import GAIN_AXES, Model, build_model
+from ..results.hopf import boundary_arrays
 from ..results.io import atomic_output, check_output_path, write_dataset, write_provenance
 
 __all__ = ["SweepPlan", "plan_sweep", "run_sweep"]
@@ -298,6 +299,10 @@ def _write_file(path: Path, config: Config, plan: SweepPlan, store: PartsStore,
             names = (("kp", plan.gain_p.units), ("kd", plan.gain_d.units), ("omega", "rad/s"))
             for col, (name, units) in enumerate(names):
                 write_dataset(g, name, res.boundary[:, col], units, ("sample",))
+            if res.boundary_ell is not None:  # Hopf criticality (results/hopf.py)
+                for name, arr in boundary_arrays(res.boundary_ell, res.boundary_criticality,
+                                                 res.bautin).items():
+                    write_dataset(g, name, *arr)
             if not verdicts_only and res.eigenvalues is not None:
                 e = np.full((nkd, nkp, n_modes), np.nan + 0j)
                 e[..., : res.eigenvalues.shape[-1]] = res.eigenvalues
