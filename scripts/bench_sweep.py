@@ -62,6 +62,24 @@ def fsolve_verdicts(char, kp: np.ndarray, kd: np.ndarray, guesses: np.ndarray) -
     return out
 
 
+def hopf_time(path: Path) -> float:
+    """CPU time (s) of the Hopf criticality (ell, criticality, Bautin points) on every boundary
+    of a chart-set file: the part of the sweep that MODEL.md section 11 adds."""
+    import h5py
+
+    from hlstab.linear.hopf import MagnetOnGuideway, boundary_criticality
+
+    model = build_model(Config())
+    with h5py.File(path, "r") as f:
+        slices = [(float(f[f"boundaries/{i}"].attrs["v_ratio"]),
+                   np.column_stack([f[f"boundaries/{i}/{c}"][()] for c in ("kp", "kd", "omega")]))
+                  for i in range(len(f["boundaries"]))]
+    start = time.process_time()
+    for v, b in slices:
+        boundary_criticality(MagnetOnGuideway.from_model(model, v), b)
+    return time.process_time() - start
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=2)
@@ -75,6 +93,11 @@ def main() -> None:
         wall_v, _ = timed_sweep(["--jobs", str(args.jobs), "--verdicts-only"])
         print(f"published chart set, verdicts only ({args.jobs} jobs): {wall_v:.1f} s wall")
         per_point = wall / (20 * 201 * 201)
+        ref = Path("/work/ref/chartset.h5")
+        if ref.exists():  # the published chart set's boundaries, stored before this addition
+            t_hopf = hopf_time(ref)
+            print(f"Hopf criticality on its boundaries (20 slices, 1 process): {t_hopf:.2f} s CPU "
+                  f"= {t_hopf / (wall * args.jobs):.1%} of the full run's {args.jobs}-job CPU budget")
     else:
         per_point = float("nan")
 
