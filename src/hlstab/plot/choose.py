@@ -12,6 +12,7 @@ axes of a sweep.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,8 +27,6 @@ from ..results.sweep import SweepResult
 from .compare import axes_figure, guideway_comparison_figure
 from .gain_plane import gain_plane_figure, gain_plane_overlay_figure
 from .options import (
-    FIELDS,
-    LAYOUTS,
     OptionError,
     _check_options,
     _grid_text,
@@ -43,21 +42,33 @@ from .simulation import simulation_figure
 from .speed import eigenvalue_figure
 from .style import SAVE_DPI, style
 
-__all__ = ["FORMATS", "build_figure", "default_output", "figure_for", "plot_file",
+__all__ = ["FORMATS", "ChartOptions", "build_figure", "default_output", "figure_for", "plot_file",
            "simulation_plot", "sweep_figure"]
 
 FORMATS = ("png", "pdf", "svg")
 
 
-def figure_for(
-    data: SweepResult,
-    speeds: Sequence[float | str] | float | str | None = None,
-    layout: str | None = None,
-    field: str | None = None,
-    axes: str | Sequence[str] | None = None,
-    at: Mapping[str, float | str] | Sequence[str] | None = None,
-) -> Figure:
-    """The chart of a sweep for the options of ``hlstab plot``.
+@dataclass(frozen=True)
+class ChartOptions:
+    """The options of ``hlstab plot`` for a sweep (see :func:`figure_for`)."""
+
+    speeds: Sequence[float | str] | float | str | None = None
+    layout: str | None = None
+    field: str | None = None
+    axes: str | Sequence[str] | None = None
+    at: Mapping[str, float | str] | Sequence[str] | None = None
+
+    def check(self, kind: str) -> None:
+        """Check the choices, and that a ``kind = "simulation"`` result gets no option."""
+        _check_options(kind, self.speeds, self.layout, self.field, self.axes, self.at)
+
+    @property
+    def speed_list(self) -> list[float | str] | None:
+        return _speed_list(self.speeds)
+
+
+def figure_for(data: SweepResult, **options: Any) -> Figure:
+    """The chart of a sweep for the options of ``hlstab plot`` (:class:`ChartOptions`).
 
     * ``axes="X,Y"``: :func:`axes_figure`, ``n_unstable`` over any two
       dimensions, the others fixed by ``at`` (``{name: value}`` or
@@ -72,121 +83,138 @@ def figure_for(
       at one gain pair: eigenvalues versus speed; any other sweep with exactly
       two axes of several values: the map over those two.
     """
-    if layout is not None and layout not in LAYOUTS:
-        raise OptionError(f"{opt('layout')}: {layout!r} is not one of {', '.join(LAYOUTS)}")
-    if field is not None and field not in FIELDS:
-        raise OptionError(f"{opt('field')}: {field!r} is not one of {', '.join(FIELDS)}")
-    speeds = _speed_list(speeds)
-    fixed = parse_at(at)
-    path = data.source
-    if axes is not None and axes != "":
-        if speeds:
-            raise OptionError(f"{opt('speeds')} does not apply with {opt('axes')}; fix the speed with "
-                            f"{opt('at')} v_ratio=VALUE")
-        if layout:
-            raise OptionError(f"{opt('layout')} does not apply with {opt('axes')} (the chart has one axes)")
-        x, y = parse_axes(axes, data)
-        return axes_figure(data, x, y, resolve_at(data, fixed, (x, y)), field or "verdict")
+    o = ChartOptions(**options)
+    o.check("sweep")
+    speeds = o.speed_list
+    fixed = parse_at(o.at)
+    if o.axes is not None and o.axes != "":
+        return _axes_chart(data, o, fixed)
     if fixed:
-        idx = resolve_at(data, fixed)
-        gains = [a for a in idx if a in (data.p.name, data.d.name)]
-        if gains:
-            raise OptionError(f"{opt('at')} {gains[0]}: this chart shows every {gains[0]}; to fix a gain, "
-                            f"choose the chart's axes with {opt('axes')} X,Y")
-        if "v_ratio" in idx and speeds:
-            raise OptionError(f"{opt('speeds')} and {opt('at')} v_ratio both choose speeds; give one of them")
-        data = data.take({a: [k] for a, k in idx.items()})
-    nv, n_p, n_d = data.speeds.size, data.kp.size, data.kd.size
-    params = [a for a in data.outer_axes[1:]]
-    multi = _multi_valued(data, params)
-    if n_p == 1 and n_d == 1 and nv > 1:
-        for name, value in ((opt("speeds"), speeds), (opt("layout"), layout), (opt("field"), field)):
-            if value:
-                raise OptionError(
-                    f"{name} applies to gain-plane sweeps; {path} is a speed sweep at one gain pair"
-                )
-        if len(multi) == 1:  # the verdicts over speed and that parameter
-            return axes_figure(data, "v_ratio", multi[0])
-        if multi:
-            swept = ", ".join(f"{a} ({data.coord(a).size} values)" for a in multi)
-            raise OptionError(
-                f"{path}: a speed sweep over several parameter values ({swept}); the eigenvalue "
-                f"chart takes one: fix them with {opt('at')} {multi[0]}=VALUE, or chart the verdicts "
-                f"with {opt('axes')} v_ratio,{multi[0]} {opt('at')} ..."
-            )
-        return eigenvalue_figure(data)
-    if n_p < 2 or n_d < 2:
-        several = _multi_valued(data, data.dims)
-        if len(several) == 2 and not speeds and not layout:
-            x, y = several if several[0] == "v_ratio" else several[::-1]
-            return axes_figure(data, x, y, field=field or "verdict")
+        data = _fixed(data, fixed, speeds)
+    multi = _multi_valued(data, data.outer_axes[1:])
+    if data.kp.size == 1 and data.kd.size == 1 and data.speeds.size > 1:
+        return _speed_chart(data, o, multi)
+    if data.kp.size < 2 or data.kd.size < 2:
+        return _two_axes_chart(data, o)
+    if len(data.models) > 1 and o.layout != "panels":
+        return _comparison_chart(data, o, multi)
+    return _gain_plane_chart(data, o, multi)
+
+
+def _axes_chart(data: SweepResult, o: ChartOptions, fixed: Mapping[str, float | str]) -> Figure:
+    if o.speed_list:
+        raise OptionError(f"{opt('speeds')} does not apply with {opt('axes')}; fix the speed "
+                          f"with {opt('at')} v_ratio=VALUE")
+    if o.layout:
+        raise OptionError(f"{opt('layout')} does not apply with {opt('axes')} (the chart has "
+                          "one axes)")
+    x, y = parse_axes(o.axes, data)  # type: ignore[arg-type]
+    return axes_figure(data, x, y, resolve_at(data, fixed, (x, y)), o.field or "verdict")
+
+
+def _fixed(data: SweepResult, fixed: Mapping[str, float | str],
+           speeds: list[float | str] | None) -> SweepResult:
+    """``data`` at the outer-axis values ``fixed`` (``at`` without ``axes``)."""
+    idx = resolve_at(data, fixed)
+    gains = [a for a in idx if a in (data.p.name, data.d.name)]
+    if gains:
+        raise OptionError(f"{opt('at')} {gains[0]}: this chart shows every {gains[0]}; to fix a "
+                          f"gain, choose the chart's axes with {opt('axes')} X,Y")
+    if "v_ratio" in idx and speeds:
+        raise OptionError(f"{opt('speeds')} and {opt('at')} v_ratio both choose speeds; give one "
+                          "of them")
+    return data.take({a: [k] for a, k in idx.items()})
+
+
+def _swept_text(data: SweepResult, names: Sequence[str]) -> str:
+    return ", ".join(f"{a} ({data.coord(a).size} values)" for a in names)
+
+
+def _speed_chart(data: SweepResult, o: ChartOptions, multi: list[str]) -> Figure:
+    """A speed sweep at one gain pair: eigenvalues versus speed (or the verdicts over the
+    speed and one swept parameter)."""
+    for name, value in (("speeds", o.speed_list), ("layout", o.layout), ("field", o.field)):
+        if value:
+            raise OptionError(f"{opt(name)} applies to gain-plane sweeps; {data.source} is a "
+                              "speed sweep at one gain pair")
+    if len(multi) == 1:  # the verdicts over speed and that parameter
+        return axes_figure(data, "v_ratio", multi[0])
+    if multi:
         raise OptionError(
-            f"{path}: nothing to chart by default: {nv} speed(s) x {n_p} {data.p.name} x {n_d} "
-            f"{data.d.name} values; chart two axes of the file with {opt('axes')} X,Y (its axes are "
-            f"{', '.join(data.dims)})"
+            f"{data.source}: a speed sweep over several parameter values "
+            f"({_swept_text(data, multi)}); the eigenvalue chart takes one: fix them with "
+            f"{opt('at')} {multi[0]}=VALUE, or chart the verdicts with {opt('axes')} "
+            f"v_ratio,{multi[0]} {opt('at')} ..."
         )
-    if len(data.models) > 1 and layout != "panels":
-        if field == "abscissa":
-            raise OptionError(f"{opt('field')} abscissa: the guideway comparison shows verdicts; use "
-                            f"{opt('layout')} panels for one abscissa chart per model")
-        others = [a for a in multi if a != "guideway_model"]
-        if others:
-            raise OptionError(
-                f"the guideway comparison takes one value of each other swept parameter; {path} "
-                f"sweeps {', '.join(others)} ({_grid_text(data, others[0])}): fix it with {opt('at')} "
-                f"{others[0]}=VALUE, or use {opt('layout')} panels"
-            )
-        grid = data.speeds
-        if speeds:
-            chosen = select_speeds(speeds, grid)
-        else:
-            fast = [k for k, v in enumerate(grid) if v > 1.0 + 1e-9]
-            chosen = fast or list(range(grid.size))
-        return guideway_comparison_figure(data, chosen)
-    chosen_v = {float(data.speeds[i]) for i in select_speeds(speeds, data.speeds)}
+    return eigenvalue_figure(data)
+
+
+def _two_axes_chart(data: SweepResult, o: ChartOptions) -> Figure:
+    """A sweep that is not a gain plane: the map over its two axes of several values."""
+    several = _multi_valued(data, data.dims)
+    if len(several) == 2 and not o.speed_list and not o.layout:
+        x, y = several if several[0] == "v_ratio" else several[::-1]
+        return axes_figure(data, x, y, field=o.field or "verdict")
+    raise OptionError(
+        f"{data.source}: nothing to chart by default: {data.speeds.size} speed(s) x "
+        f"{data.kp.size} {data.p.name} x {data.kd.size} {data.d.name} values; chart two axes "
+        f"of the file with {opt('axes')} X,Y (its axes are {', '.join(data.dims)})"
+    )
+
+
+def _comparison_chart(data: SweepResult, o: ChartOptions, multi: list[str]) -> Figure:
+    if o.field == "abscissa":
+        raise OptionError(f"{opt('field')} abscissa: the guideway comparison shows verdicts; "
+                          f"use {opt('layout')} panels for one abscissa chart per model")
+    others = [a for a in multi if a != "guideway_model"]
+    if others:
+        raise OptionError(
+            f"the guideway comparison takes one value of each other swept parameter; "
+            f"{data.source} sweeps {', '.join(others)} ({_grid_text(data, others[0])}): fix it "
+            f"with {opt('at')} {others[0]}=VALUE, or use {opt('layout')} panels"
+        )
+    grid = data.speeds
+    speeds = o.speed_list
+    if speeds:
+        chosen = select_speeds(speeds, grid)
+    else:
+        fast = [k for k, v in enumerate(grid) if v > 1.0 + 1e-9]
+        chosen = fast or list(range(grid.size))
+    return guideway_comparison_figure(data, chosen)
+
+
+def _gain_plane_chart(data: SweepResult, o: ChartOptions, multi: list[str]) -> Figure:
+    chosen_v = {float(data.speeds[i]) for i in select_speeds(o.speed_list, data.speeds)}
     idx_slices = [i for i, v in enumerate(data.v_ratio) if float(v) in chosen_v]
-    if (layout or "panels") == "overlay":
-        if field == "abscissa":
-            raise OptionError(f"{opt('field')} abscissa needs {opt('layout')} panels (one colour "
-                              "scale per chart)")
-        if multi:
-            swept = ", ".join(f"{a} ({data.coord(a).size} values)" for a in multi)
-            raise OptionError(
-                f"{opt('layout')} overlay needs one value of each swept parameter; {path} sweeps "
-                f"{swept}: fix them with {opt('at')} {multi[0]}=VALUE, or use {opt('layout')} panels"
-            )
-        return gain_plane_overlay_figure(data, idx_slices)
-    return gain_plane_figure(data, idx_slices, field or "verdict")
+    if (o.layout or "panels") != "overlay":
+        return gain_plane_figure(data, idx_slices, o.field or "verdict")
+    if o.field == "abscissa":
+        raise OptionError(f"{opt('field')} abscissa needs {opt('layout')} panels (one colour "
+                          "scale per chart)")
+    if multi:
+        raise OptionError(
+            f"{opt('layout')} overlay needs one value of each swept parameter; {data.source} "
+            f"sweeps {_swept_text(data, multi)}: fix them with {opt('at')} {multi[0]}=VALUE, or "
+            f"use {opt('layout')} panels"
+        )
+    return gain_plane_overlay_figure(data, idx_slices)
 
 
-def build_figure(
-    path: str | Path,
-    speeds: Sequence[float | str] | float | str | None = None,
-    layout: str | None = None,
-    field: str | None = None,
-    axes: str | Sequence[str] | None = None,
-    at: Mapping[str, float | str] | Sequence[str] | None = None,
-) -> Figure:
+def build_figure(path: str | Path, **options: Any) -> Figure:
     """The chart of the result file at ``path`` for the options of ``hlstab plot``
-    (see :func:`figure_for`; a simulation takes no options)."""
+    (:class:`ChartOptions`, see :func:`figure_for`; a simulation takes no options)."""
     path = Path(path)
     kind = read_kind(path)
-    _check_options(kind, speeds, layout, field, axes, at)
+    ChartOptions(**options).check(kind)
     if kind == "simulation":
         return simulation_figure(SimulationResult.from_hdf5(path))
     # the eigenvalues (large for gain planes) only for the chart that draws them
     data = SweepResult.from_hdf5(path, eigenvalues=None)
-    return figure_for(data, speeds=speeds, layout=layout, field=field, axes=axes, at=at)
-
-
-_OPTIONS = ("speeds", "layout", "field", "axes", "at")
+    return figure_for(data, **options)
 
 
 def sweep_figure(data: SweepResult, **options: Any) -> Figure:
     """:func:`figure_for` in the hlstab chart style (``SweepResult.plot``)."""
-    unknown = set(options) - set(_OPTIONS)
-    if unknown:
-        raise TypeError(f"plot() got unexpected keyword arguments {', '.join(sorted(unknown))}")
     with style():
         return figure_for(data, **options)
 
@@ -194,10 +222,7 @@ def sweep_figure(data: SweepResult, **options: Any) -> Figure:
 def simulation_plot(sim: SimulationResult, **options: Any) -> Figure:
     """:func:`simulation_figure` in the hlstab chart style (``SimulationResult.plot``); the
     sweep options raise :class:`OptionError`."""
-    unknown = set(options) - set(_OPTIONS)
-    if unknown:
-        raise TypeError(f"plot() got unexpected keyword arguments {', '.join(sorted(unknown))}")
-    _check_options("simulation", *(options.get(k) for k in _OPTIONS))
+    ChartOptions(**options).check("simulation")
     with style():
         return simulation_figure(sim)
 
@@ -207,20 +232,12 @@ def default_output(path: str | Path) -> Path:
     return Path(path).with_suffix(".png")
 
 
-def plot_file(
-    path: str | Path,
-    out: str | Path | None = None,
-    speeds: Sequence[float | str] | float | str | None = None,
-    layout: str | None = None,
-    field: str | None = None,
-    axes: str | Sequence[str] | None = None,
-    at: Mapping[str, float | str] | Sequence[str] | None = None,
-) -> Path:
+def plot_file(path: str | Path, out: str | Path | None = None, **options: Any) -> Path:
     """Chart the hlstab result file ``path`` into ``out`` (.png, .pdf or .svg).
 
-    The file's kind decides the chart: a gain-plane sweep gives one stability
-    chart per speed (``layout="panels"``, the default; ``field="verdict"`` or
-    ``"abscissa"``) or the boundaries of many speeds overlaid
+    ``options`` are those of :class:`ChartOptions`.  The file's kind decides the
+    chart: a gain-plane sweep gives one stability chart per speed (``layout="panels"``,
+    the default; ``field="verdict"`` or ``"abscissa"``) or the boundaries of many speeds overlaid
     (``layout="overlay"``); a sweep over ``guideway_model`` compares the models;
     a speed sweep at one gain pair gives eigenvalues versus speed; a simulation
     gives time histories and a phase portrait.  ``axes="X,Y"`` charts
@@ -238,7 +255,7 @@ def plot_file(
     if out.exists() and path.exists() and out.resolve() == path.resolve():
         raise UserError(f"{out}: the output would overwrite the result file")
     with style():
-        fig = build_figure(path, speeds=speeds, layout=layout, field=field, axes=axes, at=at)
+        fig = build_figure(path, **options)
         metadata: dict[str, Any] = {"Creator": f"hlstab {__version__}"}
         if fmt == "png":
             metadata = {"Software": f"hlstab {__version__} (matplotlib {mpl.__version__})"}

@@ -81,8 +81,7 @@ def gain_plane_figure(
     axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey=True)
     norm = None
     if field == "abscissa":
-        sel = data.spectral_abscissa[idx]  # type: ignore[index]
-        norm = _abscissa_norm(sel)
+        norm = _abscissa_norm(data.spectral_abscissa[idx])  # type: ignore[index]
     any_marginal = False
     image = None
     for k, ax in enumerate(axes.flat):
@@ -90,63 +89,96 @@ def gain_plane_figure(
             ax.set_visible(False)
             continue
         i = idx[k]
-        row, col = divmod(k, ncols)
-        last_in_col = row == nrows - 1 or (row + 1) * ncols + col >= len(idx)
-        n = data.n_unstable[i]
         if field == "verdict":
-            _draw_cells(ax, data, _verdict_rgba(n), zorder=0)
-            marg = n < 0
-            if marg.any():
-                any_marginal = True
-                if marg.sum() <= MAX_MARGINAL_MARKERS:  # isolated cells: too small to see
-                    jj, kk = np.nonzero(marg)
-                    ax.plot(shown_axis(data.p).shown(data.kp[kk]), shown_axis(data.d).shown(data.kd[jj]), "x",
-                            color=MARGINAL, ms=3.5, mew=1.0, zorder=4, clip_on=True)
-            b = data.boundaries.get(i)
-            if b is not None:
-                _draw_boundary(ax, data, b, color="black", lw=1.0, zorder=3)
+            any_marginal |= _verdict_panel(ax, data, i)
         else:
-            sigma = data.spectral_abscissa[i]  # type: ignore[index]
-            image = _draw_abscissa(ax, data, sigma, norm)  # type: ignore[arg-type]
+            image = _draw_abscissa(ax, data, data.spectral_abscissa[i], norm)  # type: ignore[index,arg-type]
+        left, bottom = panel_edges(k, ncols, len(idx))
         _kp_min_line(ax, data, i, zorder=3)
-        _gain_axes(ax, data, left=col == 0, bottom=last_in_col)
+        _gain_axes(ax, data, left=left, bottom=bottom)
         extra = param_text(data, i)
         ax.set_title(_v_title(data.v_ratio[i]) + (f",  {extra}" if extra else ""), pad=3)
         ax.set_label(slice_label(data, i))
     if field == "verdict":
-        handles = [
-            Patch(facecolor=GREY, edgecolor="none", label=r"unstable ($n_\mathrm{unstable} > 0$)"),
-            Patch(facecolor=STABLE, edgecolor="0.4", lw=0.6, label="stable"),
-            Line2D([], [], color="black", lw=1.0, label="D-decomposition boundary"),
-        ]
-        if data.has_kp_min_line:
-            handles.append(Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)),
-                                  label=r"$K_p = K_{p,\min}$"))
-        if any_marginal:
-            handles.append(Line2D([], [], color=MARGINAL, marker="s", ls="none", ms=6,
-                                  mec=MARGINAL, label=r"marginal ($n_\mathrm{unstable} = -1$)"))
-        fig.legend(handles=handles, loc="outside lower center",
-                   ncols=_legend_columns(handles, width), handlelength=2.2, columnspacing=1.6)
-        fig.suptitle("Linear stability in the gain plane\n" + _parameter_line(data))
+        _verdict_legend(fig, data, any_marginal)
     else:
-        cb = fig.colorbar(image, ax=axes[_axes_in_use(axes, len(idx))], shrink=0.9,
-                          extend="both", aspect=40 if nrows > 2 else 25)
-        cb.set_label(r"spectral abscissa $\max\,\mathrm{Re}\,s$ (1/s)")
-        cb.set_ticks(_two_sided_ticks(norm.vmin, norm.vmax))  # type: ignore[union-attr]
-        cb.minorticks_off()
-        cb.ax.axhline(0.0, color="black", lw=1.2)
-        handles = [
-            Line2D([], [], color="black", lw=1.0, label=r"zero contour ($\max\,\mathrm{Re}\,s = 0$)"),
-        ]
-        if data.has_kp_min_line:
-            handles.append(Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)),
-                                  label=r"$K_p = K_{p,\min}$"))
-        if not np.isfinite(data.spectral_abscissa[idx]).all():  # type: ignore[index]
-            handles.append(Patch(facecolor=NO_DATA, label="no eigenvalue located"))
-        fig.legend(handles=handles, loc="outside lower center",
-                   ncols=_legend_columns(handles, width), handlelength=2.2, columnspacing=1.6)
-        fig.suptitle("Spectral abscissa in the gain plane (red: unstable)\n" + _parameter_line(data))
+        _abscissa_legend(fig, axes, data, idx, image)
     return fig
+
+
+def panel_edges(k: int, ncols: int, n: int) -> tuple[bool, bool]:
+    """``(left, bottom)``: whether panel ``k`` of ``n`` in rows of ``ncols`` is in the
+    left column and the lowest of its column (where the tick labels go)."""
+    nrows = -(-n // ncols)
+    row, col = divmod(k, ncols)
+    return col == 0, row == nrows - 1 or (row + 1) * ncols + col >= n
+
+
+def mark_marginal(ax: Axes, data: SweepResult, marg: NDArray[np.bool_]) -> None:
+    """Crosses on the marginal cells ``marg`` when they are few (isolated cells are smaller
+    than a pixel; large marginal areas show as colour)."""
+    if 0 < marg.sum() <= MAX_MARGINAL_MARKERS:
+        jj, kk = np.nonzero(marg)
+        ax.plot(shown_axis(data.p).shown(data.kp[kk]), shown_axis(data.d).shown(data.kd[jj]), "x",
+                color=MARGINAL, ms=3.5, mew=1.0, zorder=4, clip_on=True)
+
+
+def _verdict_panel(ax: Axes, data: SweepResult, i: int) -> bool:
+    """The verdicts of slice ``i`` with its boundary; True if a cell is marginal."""
+    n = data.n_unstable[i]
+    _draw_cells(ax, data, _verdict_rgba(n), zorder=0)
+    marg = n < 0
+    mark_marginal(ax, data, marg)
+    b = data.boundaries.get(i)
+    if b is not None:
+        _draw_boundary(ax, data, b, color="black", lw=1.0, zorder=3)
+    return bool(marg.any())
+
+
+def kp_min_handle() -> Line2D:
+    return Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)), label=r"$K_p = K_{p,\min}$")
+
+
+def _legend(fig: Figure, handles: Sequence[Any]) -> None:
+    fig.legend(handles=handles, loc="outside lower center",
+               ncols=_legend_columns(handles, fig.get_figwidth()), handlelength=2.2,
+               columnspacing=1.6)
+
+
+def _verdict_legend(fig: Figure, data: SweepResult, any_marginal: bool) -> None:
+    handles: list[Any] = [
+        Patch(facecolor=GREY, edgecolor="none", label=r"unstable ($n_\mathrm{unstable} > 0$)"),
+        Patch(facecolor=STABLE, edgecolor="0.4", lw=0.6, label="stable"),
+        Line2D([], [], color="black", lw=1.0, label="D-decomposition boundary"),
+    ]
+    if data.has_kp_min_line:
+        handles.append(kp_min_handle())
+    if any_marginal:
+        handles.append(Line2D([], [], color=MARGINAL, marker="s", ls="none", ms=6,
+                              mec=MARGINAL, label=r"marginal ($n_\mathrm{unstable} = -1$)"))
+    _legend(fig, handles)
+    fig.suptitle("Linear stability in the gain plane\n" + _parameter_line(data))
+
+
+def _abscissa_legend(fig: Figure, axes: NDArray[Any], data: SweepResult, idx: list[int],
+                     image: Any) -> None:
+    """The colour bar (one scale for every panel) and the legend of the abscissa charts."""
+    norm = image.norm
+    cb = fig.colorbar(image, ax=axes[_axes_in_use(axes, len(idx))], shrink=0.9,
+                      extend="both", aspect=40 if axes.shape[0] > 2 else 25)
+    cb.set_label(r"spectral abscissa $\max\,\mathrm{Re}\,s$ (1/s)")
+    cb.set_ticks(list(_two_sided_ticks(norm.vmin, norm.vmax)))
+    cb.minorticks_off()
+    cb.ax.axhline(0.0, color="black", lw=1.2)
+    handles: list[Any] = [
+        Line2D([], [], color="black", lw=1.0, label=r"zero contour ($\max\,\mathrm{Re}\,s = 0$)"),
+    ]
+    if data.has_kp_min_line:
+        handles.append(kp_min_handle())
+    if not np.isfinite(data.spectral_abscissa[idx]).all():  # type: ignore[index]
+        handles.append(Patch(facecolor=NO_DATA, label="no eigenvalue located"))
+    _legend(fig, handles)
+    fig.suptitle("Spectral abscissa in the gain plane (red: unstable)\n" + _parameter_line(data))
 
 
 def _axes_in_use(axes: NDArray[Any], n: int) -> Any:
