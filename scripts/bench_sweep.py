@@ -1,18 +1,27 @@
 #!/usr/bin/env python3
 """Benchmark of `hlstab sweep` on the published chart set, against the literature's way.
 
-Prints: the machine; wall time and peak memory of the full chart set (20 speeds x
-201 x 201 gains, verdicts + eigenvalues) and of the verdicts-only run; and, on a
-small grid, the per-point cost of a complex root search with scipy.optimize.fsolve
-from a spread of initial guesses (how stability maps are usually drawn), with how
-often it misses an unstable root that the certified count reports.
+Prints:
+- the machine (processor, cores, load average: the figures are inflated on a shared box);
+- the compiled eigenvalue kernel (numba): first call in a fresh environment (cold: JIT
+  compile into an empty cache) and from the cache (warm), each in a fresh process;
+- the chart set (20 speeds x 201 x 201 gains) as a user runs it, `hlstab sweep --jobs N`
+  in a fresh process (interpreter start-up included), with eigenvalues and verdicts-only:
+  wall time, CPU time (user + sys of every process) and peak memory (largest process);
+- the same in-process with `run_sweep` (no interpreter start-up), wall and CPU;
+- per plane on one core: the count (verdicts + boundaries) and the eigenvalues, CPU s;
+- on a small grid, the per-point cost of a complex root search with
+  scipy.optimize.fsolve from a spread of initial guesses (how stability maps are
+  usually drawn), with how often it misses an unstable root that the certified count
+  reports, and the ratio to hlstab's per-point cost of the full chart set.
 
-Usage: python scripts/bench_sweep.py [--jobs 2] [--skip-full]
+Usage: python scripts/bench_sweep.py [--jobs 2] [--skip-full] [--skip-fsolve]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import subprocess
 import sys
@@ -25,23 +34,87 @@ from scipy.optimize import fsolve
 
 from hlstab.config.schema import Config
 from hlstab.linear.counting import GainPlane, count_gain_plane
+from hlstab.linear.eigenvalues import eigenvalues_gain_plane
 from hlstab.model.bridge import build_model
+from hlstab.model.characteristic import Characteristic
 from hlstab.results.io import machine_description
+from hlstab.runs.sweep import plan_sweep, run_sweep
+
+POINTS = 20 * 201 * 201
+
+KERNEL_PROBE = """
+import time
+t0 = time.perf_counter()
+import numpy as np
+from hlstab.config.schema import Config
+from hlstab.linear.eigenvalues import refine_roots
+from hlstab.model.bridge import build_model
+from hlstab.model.characteristic import Characteristic
+char = build_model(Config()).characteristic(1.3)
+t1 = time.perf_counter()
+refine_roots(char, np.array([-5.0 + 66.0j]), 2e4, 4e4)
+t2 = time.perf_counter()
+print(f"{t2 - t1:.3f}")
+"""
 
 
-def timed_sweep(args: list[str]) -> tuple[float, float]:
-    """Wall time (s) and peak RSS (MB) of the largest process of an `hlstab sweep` run."""
+def _children_cpu() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def timed_cli(args: list[str]) -> tuple[float, float, float]:
+    """Wall time (s), CPU time (s, all processes) and peak RSS (MB, largest process) of
+    `hlstab sweep` in a fresh process."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "bench.h5"
         cmd = [sys.executable, "-m", "hlstab", "sweep", "-o", str(out), "--quiet", *args]
+        cpu0 = _children_cpu()
         start = time.perf_counter()
         subprocess.run(cmd, check=True)
         wall = time.perf_counter() - start
+        cpu = _children_cpu() - cpu0
     peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
-    return wall, peak
+    return wall, cpu, peak
 
 
-def fsolve_verdicts(char, kp: np.ndarray, kd: np.ndarray, guesses: np.ndarray) -> np.ndarray:
+def timed_in_process(jobs: int, verdicts_only: bool) -> tuple[float, float]:
+    """Wall and CPU time (s, this process and its workers) of `run_sweep` in-process."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cpu0 = time.process_time() + _children_cpu()
+        start = time.perf_counter()
+        run_sweep(Config(), Path(tmp) / "bench.h5", jobs=jobs, verdicts_only=verdicts_only)
+        wall = time.perf_counter() - start
+        cpu = time.process_time() + _children_cpu() - cpu0
+    return wall, cpu
+
+
+def kernel_first_call(cache_dir: str | None) -> float:
+    """Seconds of the first kernel call in a fresh process with numba's cache in ``cache_dir``
+    (None: the default cache, beside the sources, as `hlstab sweep` uses it)."""
+    env = dict(os.environ) if cache_dir is None else {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
+    out = subprocess.run([sys.executable, "-c", KERNEL_PROBE], env=env, check=True,
+                         capture_output=True, text=True)
+    return float(out.stdout.split()[-1])
+
+
+def per_plane() -> list[tuple[float, float, float]]:
+    """(v_ratio, count CPU s, eigenvalues CPU s) of every plane of the chart set, one core."""
+    cfg = Config()
+    model, plan, num = build_model(cfg), plan_sweep(cfg), cfg.numerics.to_numerics()
+    rows = []
+    for i in range(plan.n_slices):
+        v = plan.point(i)[0]
+        char = model.characteristic(v)
+        t0 = time.process_time()
+        count = count_gain_plane(char, plan.plane, num)
+        t1 = time.process_time()
+        eigenvalues_gain_plane(char, plan.plane, num, n_unstable=count.n_unstable, count=count)
+        rows.append((v, t1 - t0, time.process_time() - t1))
+    return rows
+
+
+def fsolve_verdicts(char: Characteristic, kp: np.ndarray, kd: np.ndarray, guesses: np.ndarray) -> np.ndarray:
     """Literature method: per point, fsolve on (Re chi, Im chi) from every guess; unstable
     if any converged root has Re s > 0."""
     out = np.zeros((kd.size, kp.size), dtype=bool)
@@ -62,45 +135,8 @@ def fsolve_verdicts(char, kp: np.ndarray, kd: np.ndarray, guesses: np.ndarray) -
     return out
 
 
-def hopf_time(path: Path) -> float:
-    """CPU time (s) of the Hopf criticality (ell, criticality, Bautin points) on every boundary
-    of a chart-set file: the part of the sweep that MODEL.md section 11 adds."""
-    import h5py
-
-    from hlstab.linear.hopf import MagnetOnGuideway, boundary_criticality
-
-    model = build_model(Config())
-    with h5py.File(path, "r") as f:
-        slices = [(float(f[f"boundaries/{i}"].attrs["v_ratio"]),
-                   np.column_stack([f[f"boundaries/{i}/{c}"][()] for c in ("kp", "kd", "omega")]))
-                  for i in range(len(f["boundaries"]))]
-    start = time.process_time()
-    for v, b in slices:
-        boundary_criticality(MagnetOnGuideway.from_model(model, v), b)
-    return time.process_time() - start
-
-
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--skip-full", action="store_true", help="only the fsolve comparison")
-    args = ap.parse_args()
-    print(f"machine: {machine_description()}")
-    if not args.skip_full:
-        wall, peak = timed_sweep(["--jobs", str(args.jobs)])
-        print(f"published chart set, verdicts + eigenvalues ({args.jobs} jobs): {wall:.1f} s wall, "
-              f"peak {peak:.0f} MB (largest process)")
-        wall_v, _ = timed_sweep(["--jobs", str(args.jobs), "--verdicts-only"])
-        print(f"published chart set, verdicts only ({args.jobs} jobs): {wall_v:.1f} s wall")
-        per_point = wall / (20 * 201 * 201)
-        ref = Path("/work/ref/chartset.h5")
-        if ref.exists():  # the published chart set's boundaries, stored before this addition
-            t_hopf = hopf_time(ref)
-            print(f"Hopf criticality on its boundaries (20 slices, 1 process): {t_hopf:.2f} s CPU "
-                  f"= {t_hopf / (wall * args.jobs):.1%} of the full run's {args.jobs}-job CPU budget")
-    else:
-        per_point = float("nan")
-
+def fsolve_baseline() -> float:
+    """Per-point seconds of fsolve with 12 guesses (printing every guess set's figures)."""
     model = build_model(Config())
     kp = np.linspace(0.0, 6e4, 11)
     kd = np.linspace(0.0, 1e5, 11)
@@ -132,9 +168,77 @@ def main() -> None:
               f"{misses} of {unstable} unstable points ({misses / max(unstable, 1):.1%}), "
               f"false alarms {false_alarms}")
     print(f"hlstab count on the same grid: {t_count / points * 1e3:.3f} ms per point (small planes)")
+    return fs_pp
+
+
+def hopf_time(path: Path) -> float:
+    """CPU time (s) of the Hopf criticality (ell, criticality, Bautin points) on every boundary
+    of a chart-set file: the part of the sweep that MODEL.md section 11 adds."""
+    import h5py
+
+    from hlstab.linear.hopf import MagnetOnGuideway, boundary_criticality
+
+    model = build_model(Config())
+    with h5py.File(path, "r") as f:
+        slices = [(float(f[f"boundaries/{i}"].attrs["v_ratio"]),
+                   np.column_stack([f[f"boundaries/{i}/{c}"][()] for c in ("kp", "kd", "omega")]))
+                  for i in range(len(f["boundaries"]))]
+    start = time.process_time()
+    for v, b in slices:
+        boundary_criticality(MagnetOnGuideway.from_model(model, v), b)
+    return time.process_time() - start
+
+
+def full_chart_set(jobs: int) -> float:
+    """Print the chart-set figures; return hlstab's per-point wall time (in-process)."""
+    with tempfile.TemporaryDirectory() as cache:
+        cold = kernel_first_call(cache)
+        warm = kernel_first_call(cache)
+    print(f"eigenvalue kernel (numba), first call in a fresh process: cold (JIT compile, empty "
+          f"cache) {cold:.2f} s, warm (from the cache) {warm:.2f} s")
+    kernel_first_call(None)  # the default cache is filled before the timed runs
+    wall, cpu, peak = timed_cli(["--jobs", str(jobs)])
+    print(f"published chart set, verdicts + eigenvalues, `hlstab sweep --jobs {jobs}` (fresh "
+          f"process, warm cache): {wall:.2f} s wall, {cpu:.2f} s CPU, peak {peak:.0f} MB "
+          f"(largest process)")
+    wall_v, cpu_v, _ = timed_cli(["--jobs", str(jobs), "--verdicts-only"])
+    print(f"published chart set, verdicts only, `hlstab sweep --jobs {jobs} --verdicts-only`: "
+          f"{wall_v:.2f} s wall, {cpu_v:.2f} s CPU")
+    ref = Path("/work/ref/chartset.h5")
+    if ref.exists():  # the published chart set's boundaries, stored before this addition
+        t_hopf = hopf_time(ref)
+        print(f"Hopf criticality on its boundaries (20 slices, 1 process): {t_hopf:.2f} s CPU "
+              f"= {t_hopf / (wall * jobs):.1%} of the full run's {jobs}-job CPU budget")
+    w_in, c_in = timed_in_process(jobs, verdicts_only=False)
+    print(f"in-process run_sweep(jobs={jobs}), verdicts + eigenvalues (no interpreter start-up; "
+          f"workers started): {w_in:.2f} s wall, {c_in:.2f} s CPU")
+    for j in sorted({1, jobs}):
+        w_v, c_v = timed_in_process(j, verdicts_only=True)
+        print(f"in-process run_sweep(jobs={j}), verdicts only: {w_v:.2f} s wall, {c_v:.2f} s CPU")
+    rows = per_plane()
+    counts, eigs = np.array([r[1] for r in rows]), np.array([r[2] for r in rows])
+    print(f"per plane, one core (CPU s), count + boundaries: median {np.median(counts):.3f}, max "
+          f"{counts.max():.3f}, total {counts.sum():.2f}; eigenvalues: median {np.median(eigs):.3f}, "
+          f"max {eigs.max():.3f} (v/c_cr = {rows[int(eigs.argmax())][0]:.1f}), total {eigs.sum():.2f}")
+    return w_in / POINTS
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--skip-full", action="store_true", help="only the fsolve comparison")
+    ap.add_argument("--skip-fsolve", action="store_true", help="only the chart-set figures")
+    args = ap.parse_args()
+    print(f"machine: {machine_description()}")
+    per_point = float("nan") if args.skip_full else full_chart_set(args.jobs)
+    if args.skip_fsolve:
+        return
+    fs_pp = fsolve_baseline()
     if np.isfinite(per_point):
-        print(f"hlstab full chart set: {per_point * 1e6:.1f} us per point incl. eigenvalues -> "
-              f"{fs_pp / per_point:.0f}x faster than fsolve with 12 guesses, and certified")
+        print(f"hlstab full chart set (in-process, {args.jobs} jobs): {per_point * 1e6:.2f} us per "
+              f"point incl. eigenvalues -> {fs_pp / per_point:,.0f}x faster than fsolve with 12 "
+              f"guesses, and certified")
+    print(f"machine at the end: load average {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

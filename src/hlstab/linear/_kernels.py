@@ -119,44 +119,37 @@ def _fresh(s: complex, prm: np.ndarray, rot: np.ndarray, kappa: np.ndarray) -> N
 
 
 @_jit
-def _polish_tracked(x: np.ndarray, P: complex, Q: complex, R: complex) -> None:
-    """Up to four Newton steps per root, stopping once a step is below round-off."""
-    for j in range(4):
-        xj = x[j]
-        for _ in range(4):
-            f = ((xj * xj + P) * xj + Q) * xj + R
-            df = (4.0 * xj * xj + 2.0 * P) * xj + Q
-            if df == 0:
-                break
-            dx = _div(f, df)
-            xj = xj - dx
-            if _abs2(dx) <= 1e-30 * _abs2(xj):
-                break
-        x[j] = xj
-
-
-@_jit
 def _track(s: complex, prm: np.ndarray, rot: np.ndarray, perms: np.ndarray,
            kappa: np.ndarray, work: np.ndarray, fresh: np.ndarray) -> None:
     """Continue the wavenumbers ``kappa`` (in place) to ``s`` (``_track_wavenumbers``):
-    Newton-polish the previous roots; where that does not give four distinct accurate
-    roots that moved less than half their separation, solve afresh and match."""
+    Newton-polish the previous roots (until the residual is at round-off, at most four
+    steps); where that does not give four distinct accurate roots (residual below 1e-12
+    of the terms) that moved less than half their separation, solve afresh and match."""
     lam = prm[5]
+    ilam = 1.0 / lam
     P, Q, R = _coefficients(s, prm)
-    for j in range(4):
-        work[j] = kappa[j] / lam
-    _polish_tracked(work, P, Q, R)
     ok = True
     moved2 = 0.0
     aP, aQ, aR = abs(P), abs(Q), abs(R)
     for j in range(4):
-        xj = work[j]
-        x2 = _abs2(xj)
-        res = abs(((xj * xj + P) * xj + Q) * xj + R)
-        size = x2 * x2 + aP * x2 + aQ * math.sqrt(x2) + aR
-        if not res <= 1e-12 * size:
+        x0 = kappa[j] * ilam
+        xj = x0
+        f = 0j
+        size = 1.0
+        for it in range(5):
+            x2 = _abs2(xj)
+            f = ((xj * xj + P) * xj + Q) * xj + R
+            size = x2 * x2 + aP * x2 + aQ * math.sqrt(x2) + aR
+            if it == 4 or _abs2(f) <= (4e-15 * size) ** 2:
+                break
+            df = (4.0 * xj * xj + 2.0 * P) * xj + Q
+            if df == 0:
+                break
+            xj = xj - _div(f, df)
+        if not _abs2(f) <= (1e-12 * size) ** 2:
             ok = False
-        moved2 = max(moved2, _abs2(xj - kappa[j] / lam))
+        work[j] = xj
+        moved2 = max(moved2, _abs2(xj - x0))
     gap2 = 100.0
     for i in range(3):
         for j in range(i + 1, 4):
@@ -261,12 +254,14 @@ def _newton_point(s: complex, p: float, d: float, known: np.ndarray, deflate: bo
         dB = beta * (M * (2.0 * s * G + s * s * dG))
         chi = A + (p + d * s) * B
         dchi = dA + d * B + (p + d * s) * dB
-        ratio = _div(dchi, chi)
         if deflate:
+            ratio = _div(dchi, chi)
             for r in known:
                 if _isfinite(r):
                     ratio = ratio - _div(1.0, s - r)
-        step = _div(1.0, ratio)
+            step = _div(1.0, ratio)
+        else:
+            step = _div(chi, dchi)
         if not _isfinite(step):
             step = 0j
         limit = 0.3 * (abs(s) + 10.0)
