@@ -33,6 +33,7 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from .api import ParameterError, eigenvalues, load_config, open_result, simulate, stability_map
     from .config.schema import Config
+    from .results.atlas import AtlasResult, atlas
     from .results.hopf import HopfResult, hopf_points
     from .results.simulation import SimulationResult
     from .results.sweep import SweepResult
@@ -50,10 +51,12 @@ _LAZY = {
     "hopf_points": ("hlstab.results.hopf", "hopf_points"),
     "HopfResult": ("hlstab.results.hopf", "HopfResult"),
     "SimulationResult": ("hlstab.results.simulation", "SimulationResult"),
+    "atlas": ("hlstab.results.atlas", "atlas"),
+    "AtlasResult": ("hlstab.results.atlas", "AtlasResult"),
 }
 
-__all__ = ["Config", "HopfResult", "ParameterError", "SimulationResult", "SweepResult",
-           "__version__", "eigenvalues", "hopf_points", "load_config", "open_result", "simulate",
+__all__ = ["AtlasResult", "Config", "HopfResult", "ParameterError", "SimulationResult", "SweepResult",
+           "__version__", "atlas", "eigenvalues", "hopf_points", "load_config", "open_result", "simulate",
            "stability_map"]
 
 

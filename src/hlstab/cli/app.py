@@ -178,4 +178,5 @@ from . import sweep as _sweep  # noqa: E402,F401  (registers `hlstab sweep`)
 from . import simulate as _simulate  # noqa: E402,F401  (registers `hlstab simulate`)
 from . import plot as _plot  # noqa: E402,F401  (registers `hlstab plot`)
 from . import hopf as _hopf  # noqa: E402,F401  (registers `hlstab hopf`)
+from . import atlas as _atlas  # noqa: E402,F401  (registers `hlstab atlas`)
 # isort: on

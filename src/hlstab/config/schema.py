@@ -403,6 +403,9 @@ class NumericsConfig(Section):
 # --------------------------------------------------------------------------- root
 
 
+from .atlas import AtlasConfig  # noqa: E402  ([atlas], config/atlas.py; needs Section above)
+
+
 class Config(Section):
     """The whole hlstab configuration (every section optional; defaults: the published case)."""
 
@@ -415,6 +418,7 @@ class Config(Section):
     sweep: SweepConfig = Field(default_factory=lambda: SweepConfig())
     simulation: SimulationConfig = Field(default_factory=lambda: SimulationConfig())
     numerics: NumericsConfig = Field(default_factory=lambda: NumericsConfig())
+    atlas: AtlasConfig = Field(default_factory=lambda: AtlasConfig())
 
     @model_validator(mode="after")
     def _gaps_fit(self) -> Self:

@@ -36,7 +36,7 @@ __all__ = [
     "write_provenance",
 ]
 
-KINDS = ("sweep", "simulation")
+KINDS = ("sweep", "simulation", "atlas")
 
 
 def library_versions() -> dict[str, str]:

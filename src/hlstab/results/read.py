@@ -20,6 +20,10 @@ def open_result(path: str | Path) -> Any:
         from .sweep import SweepResult
 
         return SweepResult.from_hdf5(path)
+    if kind == "atlas":
+        from .atlas import AtlasResult
+
+        return AtlasResult.from_hdf5(path)
     if kind == "simulation":
         from .simulation import SimulationResult
 

@@ -1,0 +1,134 @@
+"""The ``[atlas]`` section: grids and run settings of a nonlinear outcome map (`hlstab atlas`).
+
+The grids use the sweep grammar (``{start, stop, num}``, a list or one value):
+``v_ratio``, ``Kp``, ``Kd``, any parameter axis that ``[sweep]`` accepts, and the
+initial perturbation ``gap_offset`` / ``velocity_offset`` as axes (MODEL.md section 12:
+the outcome may depend on the perturbation).  The run settings default to
+``[simulation]``'s (``None`` here).  ``continuation = "Kd"`` (or ``"Kp"``) runs that axis
+as a chain in both directions, each run starting from the end state of the previous one.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import Field, ValidationInfo, field_validator
+
+from .grids import GridAxis, convert, parse_grid
+from .parameters import SWEEPABLE, V_RATIO_RANGE
+from .schema import Section, _axis_row, grid_field
+
+__all__ = ["ATLAS_AXES", "CONTINUABLE", "AtlasConfig"]
+
+#: the axes an atlas may continue along (the plant and the guideway fit stay the same)
+CONTINUABLE = ("Kp", "Kd")
+#: inner axes of an atlas besides the gains
+OFFSET_UNITS = {"gap_offset": "m", "velocity_offset": "m/s"}
+ATLAS_AXES = ("v_ratio", "Kp", "Kd", "gap_offset", "velocity_offset", *SWEEPABLE)
+_RUN_UNITS = {"duration": "s", "output_step": "s", "voltage_limit": "V", "max_gap": "m",
+              "block": "s", "fit_band": "rad/s"}
+
+
+def _setting(unit: str, description: str, gt: float | None = 0.0) -> Any:
+    return Field(default=None, gt=gt, description=description, json_schema_extra={"unit": unit})
+
+
+class AtlasConfig(Section):
+    """Grids and run settings of `hlstab atlas` (MODEL.md section 12).
+
+    Default: 1.3 c_cr, 41 x 41 gains over the published window (0-60 kV/m,
+    0-100 kV s/m), one perturbation (``[simulation] gap_offset``), 30 s runs.
+    """
+
+    section_name = "atlas"
+    v_ratio: GridAxis = grid_field("v_ratio", {"start": 1.3, "stop": 1.3, "num": 1},
+                                   "vehicle speed v / c_cr (dimensionless)")
+    Kp: GridAxis = grid_field("Kp", {"start": 0.0, "stop": 6.0e4, "num": 41}, "proportional gains Kp")
+    Kd: GridAxis = grid_field("Kd", {"start": 0.0, "stop": 1.0e5, "num": 41}, "derivative gains Kd")
+    gap_offset: GridAxis | None = Field(
+        default=None, description="initial gap perturbations (m; none: [simulation] gap_offset)",
+        json_schema_extra={"unit": "m"})
+    velocity_offset: GridAxis | None = Field(
+        default=None, description="initial vehicle velocities (m/s, up positive; none: "
+        "[simulation] velocity_offset)", json_schema_extra={"unit": "m/s"})
+    EI: GridAxis | None = grid_field("EI")
+    rho: GridAxis | None = grid_field("rho")
+    k_d: GridAxis | None = grid_field("k_d")
+    c_d: GridAxis | None = grid_field("c_d")
+    M: GridAxis | None = grid_field("M")
+    C: GridAxis | None = grid_field("C")
+    R: GridAxis | None = grid_field("R")
+    gap: GridAxis | None = grid_field("gap", description="outer axis over the gap")
+    m_g: GridAxis | None = grid_field("m_g")
+    k_g: GridAxis | None = grid_field("k_g")
+    c_g: GridAxis | None = grid_field("c_g")
+    continuation: str | None = Field(
+        default=None, description="continue along this axis ('Kp' or 'Kd'), up and down, each "
+        "run from the previous run's end state (none: every point from the perturbation)")
+    duration: float | None = _setting("s", "simulated time per point (none: [simulation]'s)")
+    output_step: float | None = _setting("s", "sample spacing of the histories (none: [simulation]'s)")
+    voltage_limit: float | None = _setting("V", "power-stage limit |U| <= U_max (none: [simulation]'s)")
+    max_gap: float | None = _setting("m", "gap above which the vehicle is lost (none: [simulation]'s)")
+    settle_tolerance: float | None = Field(
+        default=None, gt=0, lt=1, description="relative amplitude change of a settled cycle "
+        "(none: [simulation]'s)")
+    fit_band: float | None = _setting("rad/s", "band of the guideway fit (none: the largest "
+                                      "automatic band over the gains of the speed)")
+    fit_tolerance: float | None = Field(
+        default=None, gt=0, lt=1, description="fit error bound (none: [simulation]'s)")
+    steps_per_output: int = Field(default=1, ge=1, le=100,
+                                  description="integrator steps per output sample")
+    block: float = Field(default=1.0, gt=0, description="time between early-stop checks (s)",
+                         json_schema_extra={"unit": "s"})
+    settle_blocks: int = Field(default=4, ge=1, le=1000,
+                               description="consecutive settled blocks that stop a cycle early")
+    early_stop: bool = Field(default=True, description="stop a point once its outcome is certain")
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _parse(cls, value: Any, info: ValidationInfo) -> Any:
+        name = str(info.field_name)
+        if value is None:
+            return value
+        if name in OFFSET_UNITS:
+            return parse_grid(value, OFFSET_UNITS[name])
+        if name in _RUN_UNITS:
+            return convert(value, _RUN_UNITS[name])
+        if name in ATLAS_AXES:
+            row = _axis_row(name)
+            return parse_grid(value, row.unit if row is not None else "")
+        return value
+
+    @field_validator("v_ratio")
+    @classmethod
+    def _speeds(cls, axis: GridAxis) -> GridAxis:
+        if min(axis.values) < 0 or max(axis.values) > V_RATIO_RANGE.high:
+            raise ValueError(f"speeds must be {V_RATIO_RANGE.text('c_cr')}, got "
+                             f"{min(axis.values):g} .. {max(axis.values):g}")
+        return axis
+
+    @field_validator("*", mode="after")
+    @classmethod
+    def _grid_in_range(cls, axis: Any, info: ValidationInfo) -> Any:
+        name = str(info.field_name)
+        row = _axis_row(name) if name in ATLAS_AXES and name != "v_ratio" else None
+        if row is None or not isinstance(axis, GridAxis):
+            return axis
+        values = axis.array
+        ok = ((values >= row.valid.low) & (values <= row.valid.high)) | (row.valid.zero & (values == 0))
+        if not ok.all():
+            raise ValueError(f"values {row.range_problem(float(values[~ok][0]))}")
+        return axis
+
+    @field_validator("continuation")
+    @classmethod
+    def _continuable(cls, name: str | None) -> str | None:
+        if name is not None and name not in CONTINUABLE:
+            known = "an atlas axis" if name in ATLAS_AXES else "not an atlas axis"
+            raise ValueError(f"unknown continuation axis {name!r} ({known}); give one of "
+                             f"{', '.join(repr(a) for a in CONTINUABLE)}")
+        return name
+
+    def parameter_axes(self) -> list[tuple[str, GridAxis]]:
+        """The outer axes besides ``v_ratio``: ``(parameter name, grid)`` in table order."""
+        return [(name, getattr(self, name)) for name in SWEEPABLE if getattr(self, name) is not None]

@@ -1,0 +1,185 @@
+"""Charts of atlas files: outcome maps per speed and continuation bifurcation diagrams.
+
+Outcome map (one panel per speed, ``Kp`` in kV/m across, ``Kd`` in kV s/m up): decays
+white, limit cycles shaded by amplitude (mm, with a colour bar), collision dark red,
+lost purple, unsettled hatched; the linear D-decomposition boundaries of the same file
+and the line ``Kp = Kp_min`` on top.  Continuation files: amplitude and minimum gap
+against the continued axis, up and down, with the linear Hopf points of that line.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..nonlinear.batch import OUTCOME_CODES
+
+if TYPE_CHECKING:
+    from ..results.atlas import AtlasResult
+
+__all__ = ["plot_atlas"]
+
+COLLISION = "#7f0000"
+LOST = "#6a3d9a"
+#: limit-cycle shading: light to dark blue-green, distinct from the collision red and lost purple
+AMPLITUDE_CMAP = "YlGnBu"
+
+
+def _nearest(values: np.ndarray, wanted: list[float] | None) -> list[int]:
+    if not wanted:
+        return list(range(values.size))
+    return sorted({int(np.argmin(np.abs(values - w))) for w in wanted})
+
+
+def _select(res: AtlasResult, arr: np.ndarray, s: int, at: dict[str, float] | None) -> np.ndarray:
+    """The ``(Kd, Kp)`` (or ``(direction, ..., Kd, Kp)``) plane of speed index ``s``: every other
+    axis at its first value or at the nearest value given in ``at``."""
+    index: list[Any] = []
+    for d in res.dims:
+        if d == "v_ratio":
+            index.append(s)
+        elif d in ("Kd", "Kp", "direction"):
+            index.append(slice(None))
+        else:
+            vals = res.axes[d]
+            index.append(int(np.argmin(np.abs(vals - at[d]))) if at and d in at else 0)
+    return arr[tuple(index)]
+
+
+def _map_panel(ax: Any, res: AtlasResult, s: int, at: dict[str, float] | None) -> Any:
+    import matplotlib.colors as mcolors
+
+    kp = res.axes["Kp"] / 1e3
+    kd = res.axes["Kd"] / 1e3
+    out = _select(res, res.outcome, s, at)
+    amp = _select(res, res.figures["amplitude"], s, at) * 1e3
+    ext = _edges(kp), _edges(kd)
+    solid = np.full(out.shape + (4,), 1.0)
+    solid[out == OUTCOME_CODES["collision"]] = mcolors.to_rgba(COLLISION)
+    solid[out == OUTCOME_CODES["lost"]] = mcolors.to_rgba(LOST)
+    ax.pcolormesh(*ext, solid[..., 0], shading="flat", alpha=0)  # sets the extent
+    ax.imshow(solid, origin="lower", aspect="auto", interpolation="nearest",
+              extent=(ext[0][0], ext[0][-1], ext[1][0], ext[1][-1]))
+    lc = np.where(out == OUTCOME_CODES["limit_cycle"], amp, np.nan)
+    mesh = None
+    if np.isfinite(lc).any():
+        mesh = ax.pcolormesh(*ext, np.ma.masked_invalid(lc), cmap=_amplitude_cmap(), shading="flat")
+    uns = np.where(out == OUTCOME_CODES["unsettled"], 1.0, np.nan)
+    if np.isfinite(uns).any():
+        ax.pcolor(*ext, np.ma.masked_invalid(uns), hatch="///", facecolor="none",
+                  edgecolor="0.4", linewidth=0)
+    b = res.boundaries[int(np.ravel_multi_index((s,) + (0,) * (res.kp_min.ndim - 1),
+                                                res.kp_min.shape))]
+    if b.size:
+        ax.plot(b[:, 0] / 1e3, b[:, 1] / 1e3, color="k", lw=1.2, label="linear boundary")
+    kpm = float(np.ravel(res.kp_min)[s]) / 1e3
+    ax.axvline(kpm, color="k", ls="--", lw=1.0, label="Kp = Kp_min")
+    ax.set_xlim(ext[0][0], ext[0][-1])
+    ax.set_ylim(ext[1][0], ext[1][-1])
+    ax.set_xlabel("Kp (kV/m)")
+    ax.set_ylabel("Kd (kV s/m)")
+    ax.set_title(f"v = {res.axes['v_ratio'][s]:.3g} c_cr")
+    return mesh
+
+
+def _amplitude_cmap() -> Any:
+    """The upper 70 % of YlGnBu: even the smallest cycle is visibly not white (decays)."""
+    import matplotlib
+    from matplotlib.colors import ListedColormap
+
+    return ListedColormap(matplotlib.colormaps[AMPLITUDE_CMAP](np.linspace(0.3, 1.0, 256)))
+
+
+def _edges(c: np.ndarray) -> np.ndarray:
+    if c.size == 1:
+        return np.array([c[0] - 0.5, c[0] + 0.5])
+    mid = 0.5 * (c[1:] + c[:-1])
+    return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
+
+
+def _legend(fig: Any) -> None:
+    from matplotlib.patches import Patch
+
+    handles = [Patch(facecolor="white", edgecolor="k", label="decays"),
+               Patch(facecolor="#41b6c4", label="limit cycle"),
+               Patch(facecolor=COLLISION, label="collision"), Patch(facecolor=LOST, label="lost"),
+               Patch(facecolor="white", edgecolor="0.4", hatch="///", label="unsettled")]
+    fig.legend(handles=handles, loc="outside lower center", ncol=3, frameon=False)
+
+
+def _line(res: AtlasResult, arr: np.ndarray, s: int, at: dict[str, float] | None, d: int,
+          other: str, j: int) -> np.ndarray:
+    """Values along the continued axis in direction ``d`` with the other gain at index ``j``."""
+    plane = _select(res, arr, s, at)[d]
+    return plane[j, :] if other == "Kd" else plane[:, j]
+
+
+def _bifurcation(res: AtlasResult, s: int, at: dict[str, float] | None) -> Any:
+    import matplotlib.pyplot as plt
+
+    axis = str(res.continuation)
+    other = "Kd" if axis == "Kp" else "Kp"
+    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 6))
+    x = res.axes[axis] / 1e3
+    j_other = int(np.argmin(np.abs(res.axes[other] - at[other]))) if at and other in at else 0
+    for d, (name, style) in enumerate(zip(("up", "down"), ("o-", "s--"), strict=True)):
+        out = _line(res, res.outcome, s, at, d, other, j_other)
+        amp = np.where(out == OUTCOME_CODES["limit_cycle"],
+                       _line(res, res.figures["amplitude"], s, at, d, other, j_other), np.nan)
+        amp = np.where(out == OUTCOME_CODES["decays"], 0.0, amp)
+        gmin = _line(res, res.figures["min_gap"], s, at, d, other, j_other)
+        a1.plot(x, amp * 1e3, style, ms=3, label=f"{name}")
+        a2.plot(x, gmin * 1e3, style, ms=3, label=f"{name}")
+        col = out == OUTCOME_CODES["collision"]
+        if col.any():
+            a1.plot(x[col], np.zeros(col.sum()), "x", color=COLLISION, label=f"collision ({name})")
+    # the linear Hopf point(s) on this line: where n_unstable changes along the axis
+    n = np.ravel(res.n_unstable).reshape(res.n_unstable.shape)
+    nplane = n[(s,) + (0,) * (n.ndim - 3)] if n.ndim > 2 else n
+    line = nplane[:, j_other] if axis == "Kd" else nplane[j_other, :]
+    for k in np.nonzero(np.diff(np.sign(line)) != 0)[0]:
+        xh = 0.5 * (x[k] + x[k + 1])
+        for a in (a1, a2):
+            a.axvline(xh, color="k", ls=":", lw=1)
+    a1.set_ylabel("cycle amplitude (mm)")
+    a2.set_ylabel("minimum gap (mm)")
+    unit = "kV s/m" if axis == "Kd" else "kV/m"
+    a2.set_xlabel(f"{axis} ({unit})")
+    oth = res.axes[other][j_other] / 1e3
+    a1.set_title(f"continuation in {axis} at {other} = {oth:.3g}, v = {res.axes['v_ratio'][s]:.3g} c_cr "
+                 "(dotted: linear stability change)")
+    a1.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def plot_atlas(res: AtlasResult, output: str | Path | None = None,
+               speeds: list[float] | None = None, at: dict[str, float] | None = None) -> Any:
+    """Draw ``res`` (module docstring); save to ``output`` if given; return the figure."""
+    import matplotlib
+
+    if output is not None:
+        matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    idx = _nearest(res.axes["v_ratio"], speeds)
+    if res.continuation:
+        fig = _bifurcation(res, idx[0], at)
+    else:
+        ncol = min(3, len(idx))
+        nrow = -(-len(idx) // ncol)
+        fig, axs = plt.subplots(nrow, ncol, figsize=(5.6 * ncol, 4.6 * nrow + 0.8), squeeze=False,
+                                layout="constrained")
+        mesh = None
+        for k, s in enumerate(idx):
+            mesh = _map_panel(axs.flat[k], res, s, at) or mesh
+        for k in range(len(idx), axs.size):
+            axs.flat[k].set_visible(False)
+        if mesh is not None:
+            fig.colorbar(mesh, ax=list(axs.flat[: len(idx)]), label="limit-cycle amplitude (mm)")
+        _legend(fig)
+    if output is not None:
+        fig.savefig(output, dpi=120)
+    return fig

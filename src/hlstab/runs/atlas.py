@@ -1,0 +1,375 @@
+"""Nonlinear outcome maps (`hlstab atlas`): plan, parallel parts, resume, the HDF5 file.
+
+An atlas is a set of *slices* (one per point of the outer axes: ``v_ratio`` and any
+parameter axis), each holding the inner grid ``gap_offset x velocity_offset x Kd x Kp``
+at one plant and one guideway fit (computed once per slice, in the driver, and shared by
+every point: :func:`hlstab.nonlinear.batch.shared_band`).  A slice is cut into fixed
+*pieces* of points (independent of ``--jobs``, so a resumed run makes the same parts),
+each integrated by :func:`hlstab.nonlinear.batch.simulate_batch`; one more part per slice
+holds its linear verdicts (:func:`hlstab.linear.plane.evaluate_slice`).  With
+``[atlas] continuation`` a slice is one part: the chain along that axis, up and down.
+
+Parts are saved at once, atomically, beside the output (``OUT.parts/``, the sweep's
+:class:`~hlstab.runs.sweep.PartsStore` with a config digest), so memory is bounded by
+a piece and a killed run resumes with ``resume=True``; the HDF5 file is assembled from
+the parts into a temporary file and renamed when complete.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+import shutil
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..config.schema import Config
+from ..errors import UserError
+from ..nonlinear.batch import (
+    FIGURES,
+    BatchSettings,
+    BatchState,
+    GuidewayModes,
+    initial_states,
+    shared_band,
+    simulate_batch,
+)
+from .sweep import Axis, PartsStore, _progress_bar, dask_client, parts_dir
+
+__all__ = ["AtlasPlan", "plan_atlas", "run_atlas"]
+
+PARTS_FORMAT = 1
+#: points integrated together in one part (bounds a worker's memory: ~12 bytes per sample)
+PIECE_POINTS = 256
+DIRECTIONS = ("up", "down")
+
+
+@dataclass(frozen=True)
+class AtlasPlan:
+    """Axes of an atlas: outer (``v_ratio``, parameters), inner (``gap_offset``,
+    ``velocity_offset``, ``Kd``, ``Kp``), the continued axis and the run settings."""
+
+    outer: tuple[Axis, ...]
+    inner: tuple[Axis, ...]
+    continuation: str | None
+    settings: BatchSettings
+    voltage_limit: float | None
+    fit_band: float | None
+    fit_tolerance: float
+
+    @property
+    def outer_shape(self) -> tuple[int, ...]:
+        return tuple(ax.values.size for ax in self.outer)
+
+    @property
+    def inner_shape(self) -> tuple[int, ...]:
+        return tuple(ax.values.size for ax in self.inner)
+
+    @property
+    def n_slices(self) -> int:
+        return int(np.prod(self.outer_shape))
+
+    @property
+    def n_inner(self) -> int:
+        return int(np.prod(self.inner_shape))
+
+    @property
+    def n_pieces(self) -> int:
+        return 1 if self.continuation else -(-self.n_inner // PIECE_POINTS)
+
+    @property
+    def parts_per_slice(self) -> int:
+        return 1 + self.n_pieces
+
+    def point(self, s: int) -> tuple[float, dict[str, float]]:
+        idx = np.unravel_index(s, self.outer_shape)
+        values = {ax.name: float(ax.values[k]) for ax, k in zip(self.outer, idx, strict=True)}
+        return values.pop("v_ratio"), values
+
+    def inner_grid(self) -> dict[str, NDArray[np.float64]]:
+        """Flat arrays (C order over the inner axes) of every inner coordinate."""
+        mesh = np.meshgrid(*(ax.values for ax in self.inner), indexing="ij")
+        return {ax.name: m.ravel() for ax, m in zip(self.inner, mesh, strict=True)}
+
+    def axis(self, name: str) -> Axis:
+        return next(ax for ax in (*self.outer, *self.inner) if ax.name == name)
+
+
+def plan_atlas(config: Config, source: str = "<config>") -> AtlasPlan:
+    """The axes and settings of ``config``'s atlas (bad combinations: :class:`UserError`)."""
+    at, sim = config.atlas, config.simulation
+    if config.suspension.kind != "ems":
+        raise UserError(f"{source}: [suspension] kind = {config.suspension.kind!r}: hlstab atlas "
+                        "models the PD-controlled electromagnet (kind = 'ems') only")
+    outer = [Axis("v_ratio", at.v_ratio.array, "1", "vehicle speed v / c_cr")]
+    for name, grid in at.parameter_axes():
+        unit = str(type(at).model_fields[name].json_schema_extra["unit"])  # type: ignore[index]
+        outer.append(Axis(name, grid.array, unit, f"swept parameter {name}"))
+    g0 = at.gap_offset.array if at.gap_offset is not None else np.array([sim.gap_offset])
+    v0 = at.velocity_offset.array if at.velocity_offset is not None else np.array([sim.velocity_offset])
+    inner = (Axis("gap_offset", g0, "m", "initial gap perturbation (positive: larger gap)"),
+             Axis("velocity_offset", v0, "m/s", "initial vehicle velocity (up positive)"),
+             Axis("Kd", at.Kd.array, "V*s/m", "derivative gain Kd"),
+             Axis("Kp", at.Kp.array, "V/m", "proportional gain Kp"))
+    gaps = at.gap.array if at.gap is not None else np.array([config.magnet.gap])
+    max_gap = at.max_gap if at.max_gap is not None else sim.max_gap
+    for gap in gaps:
+        if np.any(gap + g0 <= 0):
+            raise UserError(f"{source}: [atlas] gap_offset: {g0.min():g} m closes the gap "
+                            f"(nominal {gap:g} m) before the run starts")
+        limit = 20.0 * gap if max_gap is None else max_gap
+        if np.any(gap + g0 >= limit):
+            raise UserError(f"{source}: [atlas] gap_offset: the initial gap {gap + g0.max():g} m "
+                            f"is not below max_gap = {limit:g} m")
+    settings = BatchSettings(
+        duration=at.duration if at.duration is not None else sim.duration,
+        output_step=at.output_step if at.output_step is not None else sim.output_step,
+        steps_per_output=at.steps_per_output, max_gap=max_gap,
+        settle_tolerance=at.settle_tolerance if at.settle_tolerance is not None else sim.settle_tolerance,
+        block=at.block, settle_blocks=at.settle_blocks, early_stop=at.early_stop,
+        current_offset=sim.current_offset)
+    if settings.output_step > settings.duration:
+        raise UserError(f"{source}: [atlas] output_step: must not exceed duration "
+                        f"({settings.output_step:g} s > {settings.duration:g} s)")
+    return AtlasPlan(tuple(outer), inner, at.continuation, settings,
+                     at.voltage_limit if at.voltage_limit is not None else sim.voltage_limit,
+                     at.fit_band if at.fit_band is not None else sim.fit_band,
+                     at.fit_tolerance if at.fit_tolerance is not None else sim.fit_tolerance)
+
+
+# --------------------------------------------------------------------------- per-part work
+
+
+def _slice_model(config: Config, params: dict[str, float]) -> Any:
+    from ..model.bridge import build_model
+
+    return build_model(config.with_parameters(params) if params else config)  # type: ignore[arg-type]
+
+
+def _plant(config: Config, plan: AtlasPlan, s: int) -> Any:
+    from ..nonlinear.plant import Plant
+
+    v_ratio, params = plan.point(s)
+    return Plant.from_model(_slice_model(config, params), 0.0, 0.0, v_ratio, plan.voltage_limit)
+
+
+def slice_fit(config: Config, plan: AtlasPlan, s: int) -> Any:
+    """The guideway fit of slice ``s`` (one per speed and parameter set, shared by its points)."""
+    from ..nonlinear.rational import state_space_guideway
+
+    v_ratio, params = plan.point(s)
+    model = _slice_model(config, params)
+    plant = _plant(config, plan, s)
+    grid = plan.inner_grid()
+    band = plan.fit_band if plan.fit_band is not None else shared_band(
+        model.guideway, plant, grid["Kp"], grid["Kd"])
+    return state_space_guideway(model.guideway, plant.v, band, plan.fit_tolerance)
+
+
+def _stability_part(config: Config, plan: AtlasPlan, s: int) -> dict[str, NDArray]:
+    from ..linear.counting import GainPlane
+    from ..linear.plane import evaluate_slice
+
+    v_ratio, params = plan.point(s)
+    res = evaluate_slice(_slice_model(config, params), v_ratio,
+                         GainPlane(plan.axis("Kp").values, plan.axis("Kd").values),
+                         config.numerics.to_numerics(), False, None)
+    out = res.arrays()
+    e = res.eigenvalues
+    assert e is not None
+    with np.errstate(invalid="ignore"):
+        re = np.where(np.isfinite(e), e.real, -np.inf).max(axis=-1) if e.shape[-1] else \
+            np.full(e.shape[:2], -np.inf)
+    out["spectral_abscissa"] = np.where(np.isfinite(re), re, np.nan)
+    out.pop("eigenvalues", None)
+    return out
+
+
+def _result_arrays(res: Any) -> dict[str, NDArray]:
+    return {"outcome": res.outcome, **res.figures}
+
+
+def _points_part(config: Config, plan: AtlasPlan, s: int, k: int, ss: Any) -> dict[str, NDArray]:
+    grid = plan.inner_grid()
+    sl = slice(k * PIECE_POINTS, min(plan.n_inner, (k + 1) * PIECE_POINTS))
+    res = simulate_batch(_plant(config, plan, s), ss, grid["Kp"][sl], grid["Kd"][sl],
+                         grid["gap_offset"][sl], grid["velocity_offset"][sl], plan.settings,
+                         threads=1)
+    return _result_arrays(res)
+
+
+def _chain_part(config: Config, plan: AtlasPlan, s: int, ss: Any) -> dict[str, NDArray]:
+    """Continuation: every inner point along the continued axis, up and down; each run starts
+    from the previous run's end state (from the perturbation again after a collision or loss)."""
+    plant = _plant(config, plan, s)
+    names = [ax.name for ax in plan.inner]
+    ax = names.index(str(plan.continuation))
+    shape = plan.inner_shape
+    n = shape[ax]
+    # (other combos, n) index table of flat inner indices along the axis
+    flat = np.moveaxis(np.arange(plan.n_inner).reshape(shape), ax, -1).reshape(-1, n)
+    order = np.concatenate([flat, flat[:, ::-1]])  # up chains, then down chains
+    grid = plan.inner_grid()
+    modes = GuidewayModes.from_state_space(ss)
+    out = {name: np.full((2, plan.n_inner), np.nan) for name, _, _ in FIGURES}
+    outcome = np.zeros((2, plan.n_inner), np.int8)
+    half = flat.shape[0]
+    state: BatchState | None = None
+    last_outcome = np.zeros(order.shape[0], np.int8)
+    for step in range(n):
+        idx = order[:, step]
+        gains = np.column_stack([grid["Kp"][idx], grid["Kd"][idx]])
+        fresh = initial_states(plant, modes, gains, grid["gap_offset"][idx],
+                               grid["velocity_offset"][idx], plan.settings.current_offset)
+        if state is not None:
+            fresh = _carry(state, fresh, last_outcome)
+        res = simulate_batch(plant, ss, gains[:, 0], gains[:, 1], settings=plan.settings,
+                             start=fresh, threads=1)
+        last_outcome = res.outcome
+        state = res.end
+        for d in range(2):
+            rows = slice(d * half, (d + 1) * half)
+            outcome[d, idx[rows]] = res.outcome[rows]
+            for name in out:
+                out[name][d, idx[rows]] = res.figures[name][rows]
+    return {"outcome": outcome, **out}
+
+
+def _carry(end: BatchState, fresh: BatchState, outcome: NDArray[np.int8]) -> BatchState:
+    """The previous runs' end states, except after a collision or loss (start afresh)."""
+    from ..nonlinear.batch import OUTCOME_CODES
+
+    keep = (outcome != OUTCOME_CODES["collision"]) & (outcome != OUTCOME_CODES["lost"])
+    pick = keep[:, None]
+    return BatchState(np.where(pick, end.xi, fresh.xi), np.where(keep, end.z, fresh.z),
+                      np.where(keep, end.vz, fresh.vz), np.where(keep, end.eta, fresh.eta),
+                      np.where(keep, end.on, fresh.on))
+
+
+def _run_part(config: Config, part: int, ss: Any) -> tuple[int, dict[str, NDArray]]:
+    plan = plan_atlas(config)
+    s, k = divmod(part, plan.parts_per_slice)
+    if k == 0:
+        return part, _stability_part(config, plan, s)
+    if plan.continuation:
+        return part, _chain_part(config, plan, s, ss)
+    return part, _points_part(config, plan, s, k - 1, ss)
+
+
+# --------------------------------------------------------------------------- driver
+
+
+def atlas_digest(config: Config) -> str:
+    text = config.to_toml() + f"\nkind=atlas\nformat={PARTS_FORMAT}\npiece={PIECE_POINTS}\n"
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def run_atlas(config: Config, path: Path | str, jobs: int = 1, resume: bool = False,
+              quiet: bool = True, source: str = "<config>", backend: str = "loky",
+              scheduler: str | None = None) -> Path:
+    """Run the atlas of ``config`` and write the HDF5 file ``path`` (``kind = "atlas"``).
+
+    As :func:`hlstab.runs.sweep.run_sweep`: ``jobs`` workers (joblib, ``-1`` all cores) or a
+    dask cluster (``backend="dask"``, ``scheduler``); finished parts in ``PATH.parts`` for
+    ``resume=True`` after an interruption; :class:`UserError` for unusable input.
+    """
+    from ..results.io import check_output_path
+
+    if backend not in ("loky", "dask"):
+        raise UserError(f"--backend: must be 'loky' or 'dask', got {backend!r}")
+    path = check_output_path(Path(path))
+    plan = plan_atlas(config, source)
+    with contextlib.ExitStack() as stack:
+        if backend == "dask":
+            jobs = stack.enter_context(dask_client(scheduler))
+        jobs = (os.cpu_count() or 1) if jobs == -1 else max(1, jobs)
+        store = PartsStore(parts_dir(path))
+        store.start(atlas_digest(config), config, resume, source)
+        done = store.done()
+        total = plan.n_slices * plan.parts_per_slice
+        todo = [i for i in range(total) if i not in done]
+        bar = _progress_bar(total, total - len(todo), quiet)
+        try:
+            for i, arrays in _execute(config, plan, store, todo, jobs, backend):
+                store.save(i, arrays)
+                bar.update(1)  # type: ignore[attr-defined]
+        finally:
+            bar.close()  # type: ignore[attr-defined]
+        fits = [stored_fit(config, plan, store, s)[1] for s in range(plan.n_slices)]
+        from ..results.atlas import write_atlas_file
+        from ..results.io import atomic_output
+
+        with atomic_output(path) as tmp:
+            write_atlas_file(tmp, config, plan, lambda i: _load(store, i), fits)
+        shutil.rmtree(store.dir, ignore_errors=True)
+    return path
+
+
+def _load(store: PartsStore, i: int) -> dict[str, NDArray]:
+    with np.load(store.path(i)) as data:
+        return {k: data[k] for k in data.files}
+
+
+FIT_KEYS = ("n_states", "max_rel_error", "omega_max")
+
+
+def stored_fit(config: Config, plan: AtlasPlan, store: PartsStore, s: int) -> tuple[Any, dict[str, float]]:
+    """The guideway of slice ``s`` and its fit summary: fitted once (in the driver) and kept
+    in the parts directory (``fit-S.npz``), so a resumed run integrates on the same fit."""
+    from ..nonlinear.rational import StateSpaceGuideway
+
+    path = store.dir / f"fit-{s:06d}.npz"
+    if path.is_file():
+        with np.load(path) as d:
+            ss = StateSpaceGuideway.from_poles(d["poles"], d["residues"])
+            return ss, {k: float(d[k]) for k in FIT_KEYS}
+    fit = slice_fit(config, plan, s)
+    info = {"n_states": float(fit.n_states), "max_rel_error": fit.max_rel_error,
+            "omega_max": fit.omega_max}
+    tmp = store.dir / f".fit-{s:06d}.tmp.npz"
+    np.savez(tmp, poles=fit.model.poles, residues=fit.model.residues, **info)
+    os.replace(tmp, path)
+    return StateSpaceGuideway.from_poles(fit.model.poles, fit.model.residues), info
+
+
+def _tasks(config: Config, plan: AtlasPlan, store: PartsStore,
+           todo: list[int]) -> Iterator[tuple[int, Any]]:
+    """``(part, guideway)`` in order, the guideway of each slice fitted once (in the driver)."""
+    fits: dict[int, Any] = {}
+    for part in todo:
+        s, k = divmod(part, plan.parts_per_slice)
+        if k == 0:
+            yield part, None
+            continue
+        if s not in fits:
+            fits.clear()
+            fits[s] = stored_fit(config, plan, store, s)[0]
+        yield part, fits[s]
+
+
+def _execute(config: Config, plan: AtlasPlan, store: PartsStore, todo: list[int], jobs: int,
+             backend: str) -> Iterator[tuple[int, dict[str, NDArray]]]:
+    if not todo:
+        return
+    if backend == "loky" and jobs == 1:
+        for part, ss in _tasks(config, plan, store, todo):
+            yield _run_part(config, part, ss)
+        return
+    from joblib import Parallel, delayed, parallel_config
+
+    with parallel_config(backend=backend):
+        parallel = Parallel(n_jobs=jobs if backend == "loky" else -1,
+                            return_as="generator_unordered")
+        yield from parallel(delayed(_run_part)(config, part, ss)
+                            for part, ss in _tasks(config, plan, store, todo))
+
+
+def replace_settings(plan: AtlasPlan, **changes: Any) -> AtlasPlan:
+    """A copy of ``plan`` with run settings changed (tests, benchmarks)."""
+    return replace(plan, settings=replace(plan.settings, **changes))
