@@ -6,13 +6,17 @@ the published gain window ([sweep] defaults: Kp 0-60 kV/m, Kd 0-100 kV s/m) at
 1.3 c_cr and at 0.5 c_cr, 30 s from a 1 mm gap offset, every other setting the
 [simulation] default.  One process, one point after the other (the machine is
 shared); about 20-40 minutes per speed on a loaded machine.  How it was run for the
-stored file (the two speeds in two processes, to finish in time, then merged):
+stored file:
 
     . /work/venv/bin/activate; export PYTHONPATH=src
     python scripts/make_atlas_reference.py --speeds 1.3 0.5 -o tests/data/atlas-reference.npz
-    python scripts/make_atlas_reference.py --speeds 0.5 -o /tmp/atlas-ref-0p5.npz
-    python scripts/make_atlas_reference.py --merge tests/data/atlas-reference.npz \
-        /tmp/atlas-ref-0p5.npz -o tests/data/atlas-reference.npz
+    python scripts/make_atlas_reference.py --recheck-cycles -o tests/data/atlas-reference.npz
+
+(``--speeds 0.5 -o B`` and ``--merge A B -o C`` split the speeds over two processes; not
+needed in the end.  ``--recheck-cycles`` re-ran the limit-cycle points with the current code
+after a change of the classification, see :func:`recheck_cycles`.)  About 43 minutes for
+the 882 runs (mean 5.0 s per run at 1.3 c_cr, 0.75 s at 0.5 c_cr), machine loaded by
+other work.
 
 The file holds, per speed (axis 0) and gain pair (Kp axis 1, Kd axis 2), the
 atlas outcome code (``hlstab.nonlinear.batch.OUTCOME_CODES``), the final-cycle
@@ -98,7 +102,11 @@ def main() -> int:
     ap.add_argument("--speeds", type=float, nargs="+", default=list(SPEEDS), help="v / c_cr values")
     ap.add_argument("--merge", nargs="+", default=None,
                     help="instead of running: combine files made with --speeds into -o")
+    ap.add_argument("--recheck-cycles", action="store_true",
+                    help="instead of running: re-run the points of -o classified limit_cycle")
     args = ap.parse_args()
+    if args.recheck_cycles:
+        return recheck_cycles(Path(args.output))
     if args.merge:
         return merge([Path(p) for p in args.merge], Path(args.output))
     speeds = tuple(args.speeds)
@@ -140,9 +148,6 @@ def save(out: Path, speeds: tuple[float, ...], Kp: np.ndarray, Kd: np.ndarray,
     tmp.replace(out)
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())
-
 
 def merge(parts: list[Path], out: Path) -> int:
     """One file from several (each speed taken from the first part where it is complete)."""
@@ -162,3 +167,31 @@ def merge(parts: list[Path], out: Path) -> int:
                         how=first["how"], **merged)
     print(f"merged {speeds} into {out}", file=sys.stderr)
     return 0
+
+
+def recheck_cycles(out: Path) -> int:
+    """Re-run, with the current code, the points of ``out`` classified ``limit_cycle`` (the
+    classification of a drift without a cycle changed after the grid was run: commit
+    "classify: no limit cycle without a cycle"; no other verdict is affected)."""
+    from hlstab.nonlinear.batch import OUTCOME_CODES
+
+    d = dict(np.load(out))
+    idx = np.argwhere(d["outcome"] == OUTCOME_CODES["limit_cycle"])
+    t0 = time.perf_counter()
+    changed = 0
+    for n, (i, j, k) in enumerate(idx):
+        rec = run_point(float(d["v_ratio"][i]), float(d["Kp"][j]), float(d["Kd"][k]))
+        changed += int(rec["outcome"] != d["outcome"][i, j, k])
+        for key, val in rec.items():
+            d[key][i, j, k] = val
+        print(f"{n + 1}/{len(idx)} points, {changed} changed, {time.perf_counter() - t0:.0f} s",
+              file=sys.stderr, flush=True)
+    d["outcome"] = d["outcome"].astype(np.int8)
+    tmp = out.with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, **d)
+    tmp.replace(out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -30,6 +30,8 @@ def unit_fields() -> list[tuple[str, str, str, Any]]:
     """``(section, key, SI unit, default)`` of every field with a physical unit, from the schema."""
     out = []
     for section, info in Config.model_fields.items():
+        if section == "atlas":  # grids and optional settings: tests/test_atlas_cli.py
+            continue
         model = info.annotation
         for key, field in model.model_fields.items():  # type: ignore[union-attr]
             extra = field.json_schema_extra

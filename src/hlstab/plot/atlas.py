@@ -19,7 +19,7 @@ from ..nonlinear.batch import OUTCOME_CODES
 if TYPE_CHECKING:
     from ..results.atlas import AtlasResult
 
-__all__ = ["plot_atlas"]
+__all__ = ["atlas_figure", "plot_atlas"]
 
 COLLISION = "#7f0000"
 LOST = "#6a3d9a"
@@ -183,3 +183,27 @@ def plot_atlas(res: AtlasResult, output: str | Path | None = None,
     if output is not None:
         fig.savefig(output, dpi=120)
     return fig
+
+
+def atlas_figure(path: str | Path, speeds: list[float | str] | None = None,
+                 at: dict[str, float | str] | None = None) -> Any:
+    """The chart of the atlas file ``path`` (``hlstab plot``): ``--speeds`` by v/c_cr
+    (nearest), ``--at NAME=VALUE`` fixes an offset axis or, for a continuation, the other gain."""
+    from ..errors import UserError
+    from ..results.atlas import AtlasResult
+
+    res = AtlasResult.from_hdf5(path)
+    fixed: dict[str, float] = {}
+    for name, value in (at or {}).items():
+        key = {"kp": "Kp", "kd": "Kd"}.get(name, name)
+        if key not in res.dims:
+            raise UserError(f"--at: {name!r} is not an axis of {path} ({', '.join(res.dims)})")
+        try:
+            fixed[key] = float(value)
+        except ValueError:
+            raise UserError(f"--at: {name}={value!r} is not a number (SI, as in the file)") from None
+    try:
+        wanted = [float(v) for v in speeds] if speeds else None
+    except ValueError:
+        raise UserError(f"--speeds: {speeds!r} are not numbers (v/c_cr)") from None
+    return plot_atlas(res, None, speeds=wanted, at=fixed)

@@ -205,6 +205,11 @@ def build_figure(path: str | Path, **options: Any) -> Figure:
     (:class:`ChartOptions`, see :func:`figure_for`; a simulation takes no options)."""
     path = Path(path)
     kind = read_kind(path)
+    if kind == "atlas":  # outcome maps and bifurcation diagrams (plot/atlas.py)
+        from .atlas import atlas_figure
+
+        return atlas_figure(path, speeds=_speed_list(options.get("speeds")),
+                            at=parse_at(options.get("at")))
     ChartOptions(**options).check(kind)
     if kind == "simulation":
         return simulation_figure(SimulationResult.from_hdf5(path))
