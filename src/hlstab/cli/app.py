@@ -56,7 +56,7 @@ class OneLineErrors(TyperGroup):
             code = exc.exit_code
         except click_errors.ClickException as exc:
             ctx = getattr(exc, "ctx", None)
-            where = f" (see {ctx.command_path} --help)" if ctx is not None else ""
+            where = f" (see {ctx.command_path if ctx is not None else 'hlstab'} --help)"
             typer.echo(f"hlstab: error: {_one_line(exc.format_message())}{where}", err=True)
             code = 2
         except typer.Abort:

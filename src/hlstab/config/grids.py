@@ -84,6 +84,8 @@ def parse_grid(value: object, unit: str) -> GridAxis:
             raise ValueError(f"{what} grid: stop ({stop:g} {unit}) must exceed start ({start:g})")
         if num == 1 and stop != start:
             raise ValueError("num = 1 needs start == stop (or give a single value)")
+        if not np.isfinite(stop - start):
+            raise ValueError(f"the grid spans more than the float range ({start:g} to {stop:g})")
         if spacing == "log":
             if start <= 0:
                 raise ValueError("a log-spaced grid needs start > 0")

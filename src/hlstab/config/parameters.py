@@ -134,7 +134,7 @@ PARAMETERS: tuple[Parameter, ...] = (
     _p("c_c", "suspension", r"$c_c$", "N*s/m", "contact dashpot c_c (kind = 'spring')", 0.0,
        ValidRange(1e-2, 1e10, zero=True)),
     # --- one nonlinear time history (MODEL.md sections 2 and 8)
-    _p("duration", "simulation", r"$t_\mathrm{end}$", "s", "simulated time", 10.0, (1e-6, 1e5)),
+    _p("duration", "simulation", r"$t_\mathrm{end}$", "s", "simulated time", 10.0, (1e-6, 3600.0)),
     _p("output_step", "simulation", r"$\Delta t$", "s", "spacing of the written samples", 1e-3,
        (1e-8, 1e3), user_unit="ms", user_factor=1e3),
     _p("gap_offset", "simulation", r"$\delta\Delta_0$", "m",
@@ -148,7 +148,7 @@ PARAMETERS: tuple[Parameter, ...] = (
        "power-stage limit |U| <= U_max (none: unlimited)", None, (1e-6, 1e9)),
     _p("time_step", "simulation", r"$h$", "s",
        "time step of the reference solver (rounded down to divide output_step)", 2e-4,
-       (1e-8, 1.0)),
+       (1e-6, 1.0)),
     _p("fit_band", "simulation", r"$\omega_\mathrm{fit}$", "rad/s",
        "upper end of the band 0..fit_band where the fit error is bounded (none: 10 x the beam's "
        "highest feature frequency, at least 20 x the vehicle's and 1000 rad/s)", None,

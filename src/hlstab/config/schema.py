@@ -332,10 +332,10 @@ class SimulationConfig(Section):
     )
     time_step: float = quantity("simulation", "time_step")
     rtol: float = Field(
-        default=1e-8, ge=1e-13, lt=1, description="relative tolerance of the fast solver's ODE integrator"
+        default=1e-8, ge=1e-12, lt=1, description="relative tolerance of the fast solver's ODE integrator"
     )
     atol: float = Field(
-        default=1e-11, ge=1e-16, le=1e-3,
+        default=1e-11, ge=1e-14, le=1e-3,
         description="absolute tolerance of the fast solver on displacements (m); velocities use "
         "100 1/s times it, the flux state b/Delta_ss times it",
     )
@@ -572,6 +572,32 @@ def config_from_dict(data: dict[str, Any], source: str = "<config>") -> Config:
         raise validation_error(exc, source) from None
 
 
+def _load_yaml(text: str) -> Any:
+    """``yaml.safe_load`` that refuses a key given twice in one mapping (YAML would keep the
+    last silently; TOML already refuses it)."""
+    import yaml  # type: ignore[import-untyped]
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    def mapping(loader: Any, node: Any, deep: bool = False) -> Any:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            key = loader.construct_object(key_node, deep=deep)
+            try:
+                duplicate = key in seen
+                seen.add(key)
+            except TypeError:  # an unhashable key: yaml reports it itself
+                continue
+            if duplicate:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r}", key_node.start_mark)
+        return loader.construct_mapping(node, deep=deep)
+
+    Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
+    return yaml.load(text, Loader=Loader)  # noqa: S506 - a SafeLoader subclass
+
+
 def read_config_file(path: str | Path) -> dict[str, Any]:
     """The raw mapping of a TOML (``.toml``) or YAML (``.yaml``/``.yml``) file, unvalidated."""
     path = Path(path)
@@ -584,9 +610,7 @@ def read_config_file(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: cannot read config file ({exc})") from None
     try:
         if path.suffix.lower() in (".yaml", ".yml"):
-            import yaml  # type: ignore[import-untyped]
-
-            data = yaml.safe_load(text)
+            data = _load_yaml(text)
             if data is None:
                 data = {}
         else:
@@ -594,7 +618,11 @@ def read_config_file(path: str | Path) -> dict[str, Any]:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: malformed TOML: {exc}") from None
     except Exception as exc:  # yaml.YAMLError and its subclasses
-        first = " ".join(str(exc).split())
+        mark, problem = getattr(exc, "problem_mark", None), getattr(exc, "problem", None)
+        if mark is not None and problem:
+            first = f"{problem} (line {mark.line + 1}, column {mark.column + 1})"
+        else:
+            first = " ".join(str(exc).split())
         raise ConfigError(f"{path}: malformed YAML: {first}") from None
     if not isinstance(data, dict):
         raise ConfigError(
