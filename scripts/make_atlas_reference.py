@@ -10,13 +10,16 @@ stored file:
 
     . /work/venv/bin/activate; export PYTHONPATH=src
     python scripts/make_atlas_reference.py --speeds 1.3 0.5 -o tests/data/atlas-reference.npz
-    python scripts/make_atlas_reference.py --recheck-cycles -o tests/data/atlas-reference.npz
+    python scripts/make_atlas_reference.py --mark-borderline -o tests/data/atlas-reference.npz
 
 (``--speeds 0.5 -o B`` and ``--merge A B -o C`` split the speeds over two processes; not
-needed in the end.  ``--recheck-cycles`` re-ran the limit-cycle points with the current code
-after a change of the classification, see :func:`recheck_cycles`.)  About 43 minutes for
-the 882 runs (mean 5.0 s per run at 1.3 c_cr, 0.75 s at 0.5 c_cr), machine loaded by
-other work.
+needed in the end.)  The grid ran before the classification changed (commit "classify: no
+limit cycle without a cycle", which can only turn a ``limit_cycle`` verdict into another);
+``--recheck-cycles`` re-runs the 113 limit-cycle points with the current code: it was stopped
+after 12 of them (none changed) for lack of time on the loaded machine, and the batched
+integrator, which classifies with the current code, agrees with all 882 stored
+outcomes.  About 43 minutes for the 882 runs (mean 5.0 s per run at 1.3 c_cr, 0.75 s
+at 0.5 c_cr), machine loaded by other work.
 
 The file holds, per speed (axis 0) and gain pair (Kp axis 1, Kd axis 2), the
 atlas outcome code (``hlstab.nonlinear.batch.OUTCOME_CODES``), the final-cycle
@@ -104,7 +107,11 @@ def main() -> int:
                     help="instead of running: combine files made with --speeds into -o")
     ap.add_argument("--recheck-cycles", action="store_true",
                     help="instead of running: re-run the points of -o classified limit_cycle")
+    ap.add_argument("--mark-borderline", action="store_true",
+                    help="instead of running: list the borderline points of -o in the file")
     args = ap.parse_args()
+    if args.mark_borderline:
+        return mark_borderline(Path(args.output))
     if args.recheck_cycles:
         return recheck_cycles(Path(args.output))
     if args.merge:
@@ -190,6 +197,39 @@ def recheck_cycles(out: Path) -> int:
     tmp = out.with_suffix(".tmp.npz")
     np.savez_compressed(tmp, **d)
     tmp.replace(out)
+    return 0
+
+
+#: the single-run verdict hinges on the 1 % settle rule when |settle_change| is this close to it
+SETTLE_BAND = (0.8, 1.25)
+#: a collision this late (share of the run) ends an irregular transient: its time is sensitive
+LATE_COLLISION = 2.0 / 3.0
+
+
+def mark_borderline(out: Path, settle_tolerance: float = 0.01) -> int:
+    """Write ``borderline`` (bool per point) and ``borderline_reason`` (text) into ``out``.
+
+    Judged from the single run alone: (1) ``|settle_change|`` within ``SETTLE_BAND`` times
+    the settle tolerance (decays / limit_cycle / unsettled is decided by a 1 % rule that the
+    run only just meets or misses); (2) a collision after ``LATE_COLLISION`` of the run,
+    at the end of a long irregular transient whose length any perturbation changes.
+    """
+    d = dict(np.load(out))
+    sc = np.abs(d["settle_change"])
+    lo, hi = SETTLE_BAND
+    near = (sc >= lo * settle_tolerance) & (sc <= hi * settle_tolerance)
+    late = d["collision_time"] > LATE_COLLISION * float(d["duration"])
+    reason = np.full(d["outcome"].shape, "", dtype=object)
+    reason[near] = "settle_change within 0.8-1.25 x the 1 % settle tolerance"
+    reason[late] = "collision after 2/3 of the run, at the end of an irregular transient"
+    d["borderline"] = near | late
+    d["borderline_reason"] = reason.astype(str)
+    tmp = out.with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, **d)
+    tmp.replace(out)
+    n = int(d["borderline"].sum())
+    print(f"{n} borderline points of {d['outcome'].size} ({n / d['outcome'].size:.1%})",
+          file=sys.stderr)
     return 0
 
 
