@@ -135,8 +135,9 @@ def fsolve_verdicts(char: Characteristic, kp: np.ndarray, kd: np.ndarray, guesse
     return out
 
 
-def fsolve_baseline() -> float:
-    """Per-point seconds of fsolve with 12 guesses (printing every guess set's figures)."""
+def fsolve_baseline() -> tuple[float, float]:
+    """Per-point wall and CPU seconds of fsolve with 12 guesses (printing every guess set's
+    figures)."""
     model = build_model(Config())
     kp = np.linspace(0.0, 6e4, 11)
     kd = np.linspace(0.0, 1e5, 11)
@@ -154,21 +155,23 @@ def fsolve_baseline() -> float:
     t_count = time.perf_counter() - t0
     points = len(speeds) * kp.size * kd.size
     unstable = sum(int((n > 0).sum()) for n in counts.values())
-    fs_pp = float("nan")
+    fs_pp = fs_cpu = float("nan")
     for label, guesses in sets.items():
-        total_t, misses, false_alarms = 0.0, 0, 0
+        total_t, total_c, misses, false_alarms = 0.0, 0.0, 0, 0
         for v in speeds:
-            t1 = time.perf_counter()
+            t1, c1 = time.perf_counter(), time.process_time()
             fs = fsolve_verdicts(model.characteristic(v), kp, kd, guesses)
             total_t += time.perf_counter() - t1
+            total_c += time.process_time() - c1
             misses += int(((counts[v] > 0) & ~fs).sum())
             false_alarms += int(((counts[v] == 0) & fs).sum())
-        fs_pp = total_t / points
-        print(f"fsolve, {label} per point, {points} points: {fs_pp * 1e3:.1f} ms per point; missed "
+        fs_pp, fs_cpu = total_t / points, total_c / points
+        print(f"fsolve, {label} per point, {points} points: {fs_pp * 1e3:.1f} ms per point "
+              f"({fs_cpu * 1e3:.1f} ms CPU); missed "
               f"{misses} of {unstable} unstable points ({misses / max(unstable, 1):.1%}), "
               f"false alarms {false_alarms}")
     print(f"hlstab count on the same grid: {t_count / points * 1e3:.3f} ms per point (small planes)")
-    return fs_pp
+    return fs_pp, fs_cpu
 
 
 def hopf_time(path: Path) -> float:
@@ -189,8 +192,9 @@ def hopf_time(path: Path) -> float:
     return time.process_time() - start
 
 
-def full_chart_set(jobs: int) -> float:
-    """Print the chart-set figures; return hlstab's per-point wall time (in-process)."""
+def full_chart_set(jobs: int) -> tuple[float, float]:
+    """Print the chart-set figures; return hlstab's per-point wall time (in-process) and
+    CPU time (count + eigenvalues, one core, no start-up)."""
     with tempfile.TemporaryDirectory() as cache:
         cold = kernel_first_call(cache)
         warm = kernel_first_call(cache)
@@ -220,7 +224,7 @@ def full_chart_set(jobs: int) -> float:
     print(f"per plane, one core (CPU s), count + boundaries: median {np.median(counts):.3f}, max "
           f"{counts.max():.3f}, total {counts.sum():.2f}; eigenvalues: median {np.median(eigs):.3f}, "
           f"max {eigs.max():.3f} (v/c_cr = {rows[int(eigs.argmax())][0]:.1f}), total {eigs.sum():.2f}")
-    return w_in / POINTS
+    return w_in / POINTS, float(counts.sum() + eigs.sum()) / POINTS
 
 
 def main() -> None:
@@ -230,14 +234,16 @@ def main() -> None:
     ap.add_argument("--skip-fsolve", action="store_true", help="only the chart-set figures")
     args = ap.parse_args()
     print(f"machine: {machine_description()}")
-    per_point = float("nan") if args.skip_full else full_chart_set(args.jobs)
+    per_point, per_point_cpu = (float("nan"),) * 2 if args.skip_full else full_chart_set(args.jobs)
     if args.skip_fsolve:
         return
-    fs_pp = fsolve_baseline()
+    fs_pp, fs_cpu = fsolve_baseline()
     if np.isfinite(per_point):
         print(f"hlstab full chart set (in-process, {args.jobs} jobs): {per_point * 1e6:.2f} us per "
               f"point incl. eigenvalues -> {fs_pp / per_point:,.0f}x faster than fsolve with 12 "
-              f"guesses, and certified")
+              f"guesses (wall), and certified")
+        print(f"per point CPU (load-independent): hlstab {per_point_cpu * 1e6:.2f} us (count + "
+              f"eigenvalues) vs fsolve {fs_cpu * 1e3:.1f} ms -> {fs_cpu / per_point_cpu:,.0f}x")
     print(f"machine at the end: load average {os.getloadavg()[0]:.2f}")
 
 
