@@ -57,6 +57,7 @@ nav:
       - Config reference: config.md
       - File layouts: files.md
   - Accuracy and speed: accuracy.md
+  - Eigenvalue speed: speed.md
   - Differences from the published study: differences.md
   - Python API:
       - Overview and examples: python.md

@@ -99,7 +99,7 @@ def test_compiled_search_equals_the_numpy_iteration_at_tighter_tolerance(
     count = count_gain_plane(char, plane, NUM)
     fast, agree = eigenvalues_gain_plane(char, plane, NUM, n_unstable=count.n_unstable, count=count)
     tight = type(NUM)(**{**NUM.__dict__, "newton_tol": NUM.newton_tol / 100})
-    monkeypatch.setattr(eigmod, "_kernels", None)
+    monkeypatch.setattr(eigmod, "USE_COMPILED", False)
     ref, agree_ref = eigenvalues_gain_plane(char, plane, tight, n_unstable=count.n_unstable,
                                             count=count)
     np.testing.assert_array_equal(np.isfinite(fast), np.isfinite(ref))
@@ -118,7 +118,7 @@ def test_refine_roots_compiled_and_numpy_agree_with_deflation(monkeypatch: pytes
     first, ok1 = eigmod.refine_roots(char, seeds, kp, kd)
     known = np.stack([first, np.conj(first)], axis=-1)
     second, ok2 = eigmod.refine_roots(char, seeds + 5.0, kp, kd, known=known)
-    monkeypatch.setattr(eigmod, "_kernels", None)
+    monkeypatch.setattr(eigmod, "USE_COMPILED", False)
     first_np, ok1_np = eigmod.refine_roots(char, seeds, kp, kd)
     second_np, ok2_np = eigmod.refine_roots(char, seeds + 5.0, kp, kd, known=known)
     np.testing.assert_array_equal(ok1, ok1_np)

@@ -8,6 +8,8 @@ zeros agree with the count (:mod:`hlstab.linear.counting`).
 
 from __future__ import annotations
 
+from types import ModuleType
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -16,10 +18,25 @@ from ..model.guideway import Beam, match_roots
 from .counting import CountResult, GainPlane
 from .numerics import Numerics
 
-try:  # the compiled kernels (numba); the numpy iteration below is the fallback
-    from . import _kernels
-except ImportError:  # pragma: no cover - numba is a dependency
-    _kernels = None  # type: ignore[assignment]
+#: run the beam's Newton iteration in the compiled kernels (:mod:`._kernels`, numba) when
+#: numba can be imported; False (or no numba) runs the vectorised numpy iteration below
+USE_COMPILED = True
+_KERNELS: list[ModuleType | None] = []  # the imported kernels module (or None), once
+
+
+def _compiled_kernels() -> ModuleType | None:
+    """The compiled kernels, imported on first use (numba's import costs ~0.5 s, which
+    verdicts-only runs and ``import hlstab`` should not pay); None without numba."""
+    if not USE_COMPILED:
+        return None
+    if not _KERNELS:
+        try:
+            from . import _kernels
+        except ImportError:  # pragma: no cover - numba is a dependency
+            _KERNELS.append(None)
+        else:
+            _KERNELS.append(_kernels)
+    return _KERNELS[0]
 
 __all__ = ["eigenvalues_gain_plane", "refine_roots", "sheet_residual", "vehicle_eigenvalues"]
 
@@ -75,13 +92,14 @@ def refine_roots(
     kn = None if known is None else np.asarray(known).reshape(s.size, -1)
     gw = char.guideway
     beam = isinstance(gw, Beam)
-    if beam and _kernels is not None:
-        out, good = _refine_compiled(char, s, p, d, kn, tol, maxiter)
+    kernels = _compiled_kernels() if beam else None
+    if kernels is not None:
+        out, good = _refine_compiled(kernels, char, s, p, d, kn, tol, maxiter)
         return out.reshape(shape), good.reshape(shape)
     alive = np.isfinite(s)
     done = ~alive
     kappa = upper = None
-    if beam:
+    if isinstance(gw, Beam):
         kappa = np.full((s.size, 4), np.nan + 0j)
         upper = np.zeros((s.size, 4), dtype=bool)
         ia = np.nonzero(alive)[0]
@@ -92,7 +110,7 @@ def refine_roots(
         if idx.size == 0:
             break
         sa = s[idx]
-        if beam:
+        if isinstance(gw, Beam) and kappa is not None and upper is not None:
             k_new = _track_wavenumbers(gw, kappa[idx], sa, char.v)
             kappa[idx] = k_new
             G, dG = gw.receptance_from_wavenumbers(k_new, sa, char.v, derivative=True,
@@ -137,12 +155,12 @@ def refine_roots(
 
 
 def _refine_compiled(
-    char: Characteristic, s: Complex, p: Float, d: Float, kn: Complex | None, tol: float,
-    maxiter: int,
+    kernels: ModuleType, char: Characteristic, s: Complex, p: Float, d: Float,
+    kn: Complex | None, tol: float, maxiter: int,
 ) -> tuple[Complex, NDArray[np.bool_]]:
     """:func:`refine_roots` for the beam by the compiled per-point kernel."""
     gw = char.guideway
-    assert isinstance(gw, Beam) and _kernels is not None
+    assert isinstance(gw, Beam)
     lam = gw.wavenumber_scale
     prm = np.array([gw.EI, gw.rho, gw.k_d, gw.c_d, char.v, lam, gw.EI * lam**4])
     chp = np.array([char.M, char.beta, char.p_offset])
@@ -150,10 +168,10 @@ def _refine_compiled(
     da_poly = np.asarray(np.polyder(char.a_poly) if a_poly.size > 1 else [0.0], dtype=np.complex128)
     known = np.empty((s.size, 0), dtype=np.complex128) if kn is None else np.ascontiguousarray(
         kn, dtype=np.complex128)
-    out, ok, _ = _kernels.refine_beam(
+    out, ok, _ = kernels.refine_beam(
         np.ascontiguousarray(s), np.ascontiguousarray(p), np.ascontiguousarray(d), known,
         float(char.order), prm, chp, a_poly, da_poly, float(tol), int(maxiter), ZERO_RESIDUAL,
-        _kernels.ROTATIONS, _kernels.PERMUTATIONS)
+        kernels.ROTATIONS, kernels.PERMUTATIONS)
     return out, ok
 
 
