@@ -585,3 +585,52 @@ def test_classify_drift_without_a_cycle_is_not_a_limit_cycle() -> None:
     assert away.outcome == "grows" and math.isnan(away.amplitude)
     back = classify(t, GAP + 1e-3 * (10.5 - t), GAP)
     assert back.outcome == "decays"
+
+
+# ----------------------------------------------------------------- determinism
+
+
+def _misaligned(a: np.ndarray, offset: int) -> np.ndarray:
+    buf = np.empty(a.size + 8)
+    view = buf[offset : offset + a.size].reshape(a.shape)
+    view[...] = a
+    return view
+
+
+def test_fast_equations_do_not_depend_on_memory_alignment() -> None:
+    """rhs, Jacobian and gap of the fast system give the same bits for a state at any offset."""
+    from hlstab.nonlinear.rational import fit_receptance
+
+    model = build_model(config())
+    fit = fit_receptance(model.guideway, model.speed(1.3), 2500.0, 1e-4)
+    fs = FastSystem(Plant.from_model(model, 2e4, 2e4, 1.3), fit.model)
+    y = np.random.default_rng(5).normal(0.0, 1e-4, fs.size)
+    y[fs.iq] = 20.0
+    for on in (True, False):
+        ref = (fs.rhs(0.0, y, on), fs.jac(0.0, y, on), fs.gap(y), fs.gap_rate(y, on))
+        for offset in range(1, 8):
+            ya = _misaligned(y, offset)
+            got = (fs.rhs(0.0, ya, on), fs.jac(0.0, ya, on), fs.gap(ya), fs.gap_rate(ya, on))
+            for r, g in zip(ref, got, strict=True):
+                assert np.array_equal(r, g)
+
+
+def test_fast_run_does_not_depend_on_blas_threads(tmp_path) -> None:
+    """The same short run with OPENBLAS_NUM_THREADS = 1 and 2 stores the same bits."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np\n"
+            "from hlstab.config.schema import config_from_dict\n"
+            "from hlstab.runs.simulation import run_simulation\n"
+            "r = run_simulation(config_from_dict({'control': {'Kp': 2e4, 'Kd': 2e4},"
+            " 'simulation': {'duration': 1.5, 'gap_offset': 3e-3}}))\n"
+            "np.save(sys.argv[1], np.vstack([r.time, r.gap, r.current, r.w0]))\n")
+    out = {}
+    for threads in ("1", "2"):
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": threads, "OMP_NUM_THREADS": threads}
+        path = tmp_path / f"run{threads}.npy"
+        subprocess.run([sys.executable, "-c", code, str(path)], check=True, env=env, timeout=300)
+        out[threads] = np.load(path)
+    assert np.array_equal(out["1"], out["2"])

@@ -73,16 +73,45 @@ class FastOptions:
 
 
 class FastSystem:
-    """The whole model as one ODE with a state-space guideway (the fast solver's right-hand side).
+    """The whole model as one ODE with a state-space guideway: the fast solver's equations.
 
-    State ``y = [x (guideway, m), z = u - u_ss (m), u' (m/s), q - b (A/m)]``:
+    This docstring is the one statement of the fast model (MODEL.md section 2
+    for the vehicle, magnet and controller, section 8 for the guideway
+    convolution, here realised by the state space ``G0hat(s) = C (sI - A)^-1 B``
+    of :class:`hlstab.nonlinear.rational.StateSpaceGuideway`); the batched
+    integrator :mod:`hlstab.nonlinear.batch` mirrors it.
 
-        x' = A x + B f,  f = -(F - M g)          w0 = w0_ss + C x,  w0' = C A x + C B f
-        z' = u',  u'' = (F - M g)/M              Delta = Delta_ss + C x - z
-        2 C_m q' = U - R q Delta,  F = C_m q^2   (q' = 0 and F = 0 while the current is off)
+    State (``n`` guideway states, size ``n + 3``), every entry a deviation from
+    the steady state at the speed ``v`` (MODEL.md section 4)::
 
-    ``on`` selects the mode (current flowing or at zero).  Every state is a
-    deviation from the steady state, so ``y = 0`` (mode on) is the equilibrium.
+        y = [x (n guideway states), z = u - u_ss (m), u' (m/s), q - b (A/m)]
+        index   0 .. n-1            iz = n          iv = n+1   iq = n+2
+
+    with ``q = I / Delta`` (A/m) and ``b = I_ss / Delta_ss = sqrt(M g / C_m)``.
+    Equations, mode ``on`` (current flowing)::
+
+        F     = C_m q^2                        magnet force (N)
+        f     = M g - F                        force on the guideway, down positive
+        x'    = A x + B f                      guideway; w0 = w0_ss + C x
+        z'    = u'
+        u''   = -f / M = (F - M g) / M         vehicle, up positive
+        Delta = Delta_ss + C x - z             air gap
+        Delta'= C A x + C B f - u'             (C B = guideway.direct_derivative)
+        U     = Kp (Delta - Delta_ss) + Kd Delta' + U_ss,  clipped to |U| <= U_max
+        q'    = (U - R q Delta) / (2 C_m)      flux linkage L I = 2 C_m q (Kirchhoff)
+
+    Mode off (current at zero, the unidirectional power stage): ``F = 0`` and
+    ``q' = 0``.  ``y = 0`` in mode on is the equilibrium.  The Jacobian is
+    analytic, with ``dU = 0`` while the voltage limit is active.  The switching
+    events (:class:`_Events`): off at ``q = 0`` (decreasing), on again at ``U = 0``
+    (increasing, evaluated with zero current: :meth:`voltage_off`); collision at
+    ``Delta = 0``; lost at ``Delta = max_gap``.
+
+    Deterministic arithmetic: ``A x``, ``C x`` and ``C A x`` come from one
+    ``einsum`` over the stacked matrix ``[A; C; CA]`` (numpy's own loop, a
+    summation order fixed by the shapes), not from BLAS products whose order
+    can depend on the thread count, the CPU kernel or the memory alignment;
+    the outputs use row sums (:meth:`outputs`).
     """
 
     def __init__(self, plant: Plant, guideway: StateSpaceGuideway) -> None:
@@ -99,16 +128,21 @@ class FastSystem:
         Mg, b = plant.weight, plant.b
         two_c = 2.0 * Cm
         self._CB = CB
+        # [A; C; CA] stacked ((n + 2) x n): one einsum gives A x, C x and C A x
+        G = np.ascontiguousarray(np.vstack([A.reshape(n, n), Cg.reshape(1, n), CA.reshape(1, n)]))
+        G_out = G[n:]  # [C; CA]
+        self._G_out = G_out
 
         def rhs(t: float, y: Float, on: bool) -> Float:
             x = y[:n]
             q = b + y[iq]
             F = Cm * q * q if on else 0.0
             f = Mg - F
-            D = gap + Cg @ x - y[iz]
-            Dp = CA @ x + CB * f - y[iv]
+            r = np.einsum("ij,j->i", G, x)
+            D = gap + r[n] - y[iz]
+            Dp = r[n + 1] + CB * f - y[iv]
             out = np.empty(n + 3)
-            out[:n] = A @ x + B * f
+            out[:n] = r[:n] + B * f
             out[iz] = y[iv]
             out[iv] = -f / M
             if on:
@@ -133,8 +167,9 @@ class FastSystem:
             dfq = -2.0 * Cm * q
             J[:n, iq] = B * dfq
             J[iv, iq] = -dfq / M
-            D = gap + Cg @ x - y[iz]
-            Dp = CA @ x + CB * (Mg - Cm * q * q) - y[iv]
+            r = np.einsum("ij,j->i", G_out, x)
+            D = gap + r[0] - y[iz]
+            Dp = r[1] + CB * (Mg - Cm * q * q) - y[iv]
             U = Kp * (D - gap) + Kd * Dp + Uss
             k = 0.0 if abs(U) > Umax else 1.0
             J[iq, :n] = (k * (Kp * Cg + Kd * CA) - R * q * Cg) / two_c
@@ -149,12 +184,16 @@ class FastSystem:
         """Analytic Jacobian ``d rhs / d y`` (``dU = 0`` while the voltage limit is active)."""
 
     def gap(self, y: Float) -> float:
-        return float(self.plant.gap + self.guideway.C @ y[: self.n] - y[self.iz])
+        """``Delta`` (m) of the state ``y``."""
+        w = np.einsum("i,i->", self._G_out[0], y[: self.n])
+        return float(self.plant.gap + w - y[self.iz])
 
     def gap_rate(self, y: Float, on: bool) -> float:
-        p, g = self.plant, self.guideway
+        """``Delta'`` (m/s) of the state ``y`` in mode ``on``."""
+        p = self.plant
         F = p.C * (p.b + y[self.iq]) ** 2 if on else 0.0
-        return float(g.CA @ y[: self.n] + self._CB * (p.weight - F) - y[self.iv])
+        rate = np.einsum("i,i->", self._G_out[1], y[: self.n])
+        return float(rate + self._CB * (p.weight - F) - y[self.iv])
 
     def voltage_off(self, y: Float) -> float:
         """The controller's voltage (before the limit, whose sign it keeps) with zero current."""
