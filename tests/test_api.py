@@ -180,6 +180,7 @@ def short_run() -> hlstab.SimulationResult:
     return hlstab.simulate(hlstab.load_config(LIMIT_CYCLE), duration="1.5 s")
 
 
+@pytest.mark.slow
 def test_notebook_lines() -> None:
     """The two lines of the issue, as a new user types them in a notebook."""
     fig = hlstab.simulate(hlstab.load_config("configs/limit-cycle.toml")).plot()

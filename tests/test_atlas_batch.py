@@ -72,6 +72,7 @@ def test_single_outcome_names() -> None:
     assert single_outcome("limit_cycle", None) == "limit_cycle"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_batch_matches_live_single_runs(speed_13, seed: int) -> None:  # type: ignore[no-untyped-def]
     """Random gain pairs (and offsets) of the published window: same outcome, figures within 1 %."""

@@ -211,6 +211,7 @@ def test_init_writes_a_loadable_config_and_respects_force(tmp_path: Path) -> Non
     assert load_config(path) == Config()
 
 
+@pytest.mark.slow
 def test_init_in_a_real_process(tmp_path: Path) -> None:
     proc = hlstab("init", "new.toml", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
@@ -248,6 +249,7 @@ def _bad_file(tmp_path: Path, name: str) -> tuple[Path, tuple[str, ...]]:
     return path, words
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(BAD_INPUTS))
 def test_bad_input_is_one_line_exit_2_in_a_real_process(name: str, tmp_path: Path) -> None:
     path, words = _bad_file(tmp_path, name)

@@ -48,6 +48,7 @@ def test_shipped_configs_are_the_published_cases() -> None:
     assert (col.simulation.v_ratio, col.control.Kp, col.control.Kd) == (1.3, 6e5, 2e4)
 
 
+@pytest.mark.slow
 def test_limit_cycle_config_end_to_end(tmp_path: Path) -> None:
     out, csv = tmp_path / "lc.h5", tmp_path / "lc.csv"
     code, stdout, err = invoke(CONFIGS / "limit-cycle.toml", "-o", out, "--csv", csv)

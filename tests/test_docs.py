@@ -87,6 +87,7 @@ def test_the_docs_have_python_examples() -> None:
     assert {"README.md", "docs/python.md"} <= names, names
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("page", PYTHON_PAGES, ids=_rel)
 def test_python_examples_run(page: Path, example_files: Path, tmp_path: Path) -> None:
     blocks = code_blocks(page.read_text(), "python")

@@ -59,6 +59,7 @@ def _envelope(t: np.ndarray, g: np.ndarray, omega: float, at: float) -> float:
     return float((g[sel].max() - g[sel].min()) / 2)
 
 
+@pytest.mark.slow
 def test_super_critical_cycle_grows_as_the_square_root() -> None:
     pt = _point(0.5, 15e3)
     assert pt.criticality[0] == SUPER
@@ -77,6 +78,7 @@ def test_super_critical_cycle_grows_as_the_square_root() -> None:
     assert abs(settled[1] / predicted[1] - 1) < 0.15, (settled, predicted)
 
 
+@pytest.mark.slow
 def test_sub_critical_no_small_cycle_and_growth_rises_with_amplitude() -> None:
     pt = _point(1.3, 36.41e3)
     assert pt.criticality[0] == SUB

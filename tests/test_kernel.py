@@ -39,6 +39,7 @@ def quad_sqrt_start(f, a: float, b: float) -> float:
 # ----------------------------------------------------------------- Laplace check
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("v_ratio", SPEEDS)
 def test_laplace_transform_of_modal_kernel_matches_receptance(v_ratio: float) -> None:
     """int exp(-s t) G0(t) dt of the modal-form G0 equals the residue G0hat on Re s > 0."""
@@ -49,6 +50,7 @@ def test_laplace_transform_of_modal_kernel_matches_receptance(v_ratio: float) ->
     assert np.max(np.abs(L / G - 1)) < 1e-10
 
 
+@pytest.mark.slow
 def test_laplace_check_can_fail() -> None:
     """A kernel that is slightly wrong (a 0.1 % stiffer foundation) fails the same check."""
     v = 1.3 * C_CR
@@ -144,6 +146,7 @@ def hat_quadrature(G, h: float, m: int) -> tuple[float, float, float, float]:
     return W, dW, P, dP
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("v_ratio", SPEEDS)
 def test_beam_weights_match_quadrature_of_modal_kernel(v_ratio: float) -> None:
     v = v_ratio * C_CR
@@ -160,6 +163,7 @@ def test_beam_weights_match_quadrature_of_modal_kernel(v_ratio: float) -> None:
             assert abs(cw.dP[m] - dP) < 1e-11 * dWmax, m
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("v_ratio", SPEEDS)
 def test_hat_weights_sum_to_static_receptance(v_ratio: float) -> None:
     """sum_m W_m = int G0 = G0hat(0): the hats are a partition of unity."""

@@ -85,6 +85,7 @@ def test_lumped_guideway_adds_two_eigenvalues(tmp_path: Path) -> None:
     assert np.isfinite(eig).sum() == 5
 
 
+@pytest.mark.slow
 def test_beam_misses_nothing_the_simple_models_see_but_they_miss_the_wave_instability(tmp_path: Path) -> None:
     """The published claim: rigid and one-DOF guideways miss the wave-induced instability."""
     out = tmp_path / "cmp.h5"
@@ -136,6 +137,7 @@ def test_moving_mass_is_stable_below_c_cr_and_becomes_unstable_above() -> None:
     assert instability_speed(m, 1.0, 0.0) > 1.0
 
 
+@pytest.mark.slow
 def test_instability_speed_rises_with_foundation_damping() -> None:
     speeds = [instability_speed(model(suspension={"kind": "mass"}, guideway={"c_d": cd}), 1.0, 0.0)
               for cd in (2e2, 2e3, 2e4, 6e4)]
@@ -150,6 +152,7 @@ def test_instability_speed_rises_with_foundation_damping() -> None:
         assert np.all(np.diff(osc) > 0), (kc, osc)
 
 
+@pytest.mark.slow
 def test_spring_sweep_file_names_its_gain_axes(tmp_path: Path) -> None:
     cfg = tmp_path / "s.toml"
     cfg.write_text('[suspension]\nkind = "spring"\n[sweep]\nv_ratio = [0.5, 1.5]\n'
@@ -166,6 +169,7 @@ def test_spring_sweep_file_names_its_gain_axes(tmp_path: Path) -> None:
     assert np.array_equal(n, loc)
 
 
+@pytest.mark.slow
 def test_moving_mass_sweep_locates_its_unstable_pair(tmp_path: Path) -> None:
     cfg = tmp_path / "m.toml"
     cfg.write_text('[suspension]\nkind = "mass"\n[sweep]\nv_ratio = { start = 0.5, stop = 4.0, num = 8 }\n')
@@ -180,6 +184,7 @@ def test_moving_mass_sweep_locates_its_unstable_pair(tmp_path: Path) -> None:
 # --------------------------------------------------------------------------- any parameter as an axis
 
 
+@pytest.mark.slow
 def test_parameter_axis_slices_equal_single_runs(tmp_path: Path) -> None:
     text = ('[sweep]\nv_ratio = [0.5, 1.3]\nk_d = ["14e3 kN/m^2", "28e3 kN/m^2", "56e3 kN/m^2"]\n'
             'R = ["4 ohm", "6 ohm"]\n'
@@ -204,6 +209,7 @@ def test_parameter_axis_slices_equal_single_runs(tmp_path: Path) -> None:
     assert not np.array_equal(n[1, 0, 0], n[1, 2, 0])
 
 
+@pytest.mark.slow
 def test_bad_parameter_axis_values(tmp_path: Path) -> None:
     for text, field in (('[sweep]\nk_d = ["-5 kN/m^2"]\n', "k_d"), ('[sweep]\nR = ["5 kg"]\n', "R"),
                         ('[sweep]\nguideway_model = ["beam", "beam"]\n', "guideway_model"),
@@ -214,6 +220,7 @@ def test_bad_parameter_axis_values(tmp_path: Path) -> None:
         assert len(res.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_info_works_for_each_model(tmp_path: Path) -> None:
     for gw in ("beam", "rigid", "lumped"):
         (tmp_path / "g.toml").write_text(f'[guideway]\nmodel = "{gw}"\n')
@@ -227,6 +234,7 @@ def test_info_works_for_each_model(tmp_path: Path) -> None:
 # --------------------------------------------------------------------------- dask
 
 
+@pytest.mark.slow
 def test_dask_backend_equals_the_local_run_bit_for_bit(tmp_path: Path) -> None:
     import distributed
     cfg = config_from_dict({"sweep": {"v_ratio": {"start": 0.2, "stop": 1.8, "num": 4},
@@ -246,6 +254,7 @@ def test_dask_backend_equals_the_local_run_bit_for_bit(tmp_path: Path) -> None:
                                   equal_nan=True)
 
 
+@pytest.mark.slow
 def test_dask_backend_needs_a_reachable_scheduler(tmp_path: Path) -> None:
     res = hlstab("sweep", "--backend", "dask", "-o", str(tmp_path / "x.h5"))
     assert res.returncode == 2 and "--scheduler" in res.stderr

@@ -484,6 +484,7 @@ def check_simulation_chart(path: Path) -> tuple[matplotlib.figure.Figure, list, 
     return fig, gap_ax, texts
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("gains", [("60 kV/m", "10 kV*s/m"), ("20 kV/m", "20 kV*s/m")])
 def test_simulation_chart_from_real_runs(tmp_path: Path, gains: tuple[str, str]) -> None:
     path = real_simulation(tmp_path / "sim.h5", *gains)
@@ -505,6 +506,7 @@ def test_simulation_chart_from_real_runs(tmp_path: Path, gains: tuple[str, str])
         assert "collision" not in texts
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("collision", [False, True])
 def test_simulation_chart_without_current_intervals(tmp_path: Path, collision: bool) -> None:
     """Files without /current_off and /gap_rate: intervals from the current samples."""
@@ -524,6 +526,7 @@ def test_simulation_chart_without_current_intervals(tmp_path: Path, collision: b
         assert "limit cycle" in texts
 
 
+@pytest.mark.slow
 def test_long_simulation_drawn_as_cycle_ranges(tmp_path: Path) -> None:
     """Too many cycles to draw one by one: each panel shows every cycle's range."""
     path = write_simulation(tmp_path / "long.h5", duration=8.0)  # about 95 cycles

@@ -64,6 +64,7 @@ def published() -> dict:
             ("fast", "reference")}
 
 
+@pytest.mark.slow
 def test_solvers_agree_on_published_limit_cycle(published) -> None:
     fast, ref = published["fast"], published["reference"]
     assert np.array_equal(fast.time, ref.time)
@@ -82,6 +83,7 @@ def test_solvers_agree_on_published_limit_cycle(published) -> None:
 # ----------------------------------------------------------------- (d) limit cycle, collision
 
 
+@pytest.mark.slow
 def test_published_case_settles_on_a_limit_cycle_with_free_fall(published) -> None:
     run = published["fast"]
     t, gap, force = run.time, run.gap, run.trajectory.force
@@ -140,6 +142,7 @@ RATE_CASES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("solver", ["fast", "reference"])
 @pytest.mark.parametrize("case", RATE_CASES, ids=["sub-stable", "sub-unstable", "super-stable", "super-unstable"])
 def test_small_perturbation_follows_rightmost_eigenvalue(case, solver: str) -> None:
@@ -197,6 +200,7 @@ def test_jacobian_matches_finite_differences() -> None:
             assert np.allclose(J, num, rtol=1e-5, atol=1e-6 * np.abs(J).max())
 
 
+@pytest.mark.slow
 def test_rigid_guideway_rates_match_the_cubic() -> None:
     """Rigid guideway (no guideway states, zero kernel): the rate is the rightmost root of
     M s^3 + M a s^2 + b Kd s + b (Kp - Kp_min), in both solvers."""
@@ -239,6 +243,7 @@ def test_lumped_guideway_solvers_agree() -> None:
 # ----------------------------------------------------------------- (c) convergence order
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("duration", [1.0, 4.0], ids=["smooth", "with-current-switching"])
 def test_reference_converges_at_second_order(duration: float) -> None:
     gaps, offs = [], []
@@ -257,6 +262,7 @@ def test_reference_converges_at_second_order(duration: float) -> None:
 # ----------------------------------------------------------------- physical limits
 
 
+@pytest.mark.slow
 def test_current_never_reverses_and_free_fall_while_off(published) -> None:
     for run in published.values():
         tr = run.trajectory
@@ -275,6 +281,7 @@ def test_current_never_reverses_and_free_fall_while_off(published) -> None:
     assert np.all(tr.force[sel] == 0)
 
 
+@pytest.mark.slow
 def test_voltage_limit_is_honoured_and_solvers_agree() -> None:
     U_max = 300.0
     runs = {s: run_simulation(config(duration=2.0, voltage_limit=U_max, solver=s, time_step=1e-4))
@@ -386,6 +393,7 @@ def test_classify_synthetic_histories() -> None:
 # ----------------------------------------------------------------- results file
 
 
+@pytest.mark.slow
 def test_save_and_csv(published, tmp_path) -> None:
     run = published["fast"]
     cfg = config(duration=20.0, time_step=2e-4)
@@ -458,6 +466,7 @@ def test_issue11_velocity_offset_collides(solver: str) -> None:
     assert run.trajectory.impact_speed == pytest.approx(100.0, rel=0.01)
 
 
+@pytest.mark.slow
 def test_segments_without_output_samples_are_kept_exact() -> None:
     """Coarse output steps leave switching segments without samples: the samples that remain
     are those of the fine run at the same times (the integrator's steps do not depend on them)."""
@@ -479,6 +488,7 @@ SCAN_SPEEDS = (0.1, 0.7, 1.3, 2.0)
 SCAN_GAINS = [(Kp, Kd) for Kp in (1e4, 3e4, 5e4) for Kd in (5e3, 3e4, 6e4)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("v_ratio", SCAN_SPEEDS)
 def test_scan_every_run_ends_with_an_outcome(scan_model, v_ratio: float) -> None:
     """Speeds 0.1-2 c_cr x gains over the published window (Kp 10-50 kV/m, Kd 5-60 kV s/m),

@@ -52,6 +52,7 @@ Kd = {{ start = "0 kV*s/m", stop = "100 kV*s/m", num = {m} }}
 # --------------------------------------------------------------------------- the published chart set
 
 
+@pytest.mark.slow
 def test_chart_set_counts_and_eigenvalues_agree_everywhere(chart_set: Path) -> None:
     """No grid point reports n_unstable > 0 without as many located eigenvalues in Re s > 0,
     nor the reverse, over the whole published chart set."""
@@ -66,6 +67,7 @@ def test_chart_set_counts_and_eigenvalues_agree_everywhere(chart_set: Path) -> N
     assert np.array_equal(sa > 0, n > 0)
 
 
+@pytest.mark.slow
 def test_chart_set_findings(chart_set: Path) -> None:
     """MODEL.md section 10 on the chart set itself."""
     with h5py.File(chart_set) as f:
@@ -86,6 +88,7 @@ def test_chart_set_findings(chart_set: Path) -> None:
     assert n[np.argmin(abs(v - 1.3)), i20d, i20] == 2  # the limit-cycle case is linearly unstable
 
 
+@pytest.mark.slow
 def test_file_layout_units_dims_and_provenance(chart_set: Path) -> None:
     with h5py.File(chart_set) as f:
         assert f.attrs["kind"] == "sweep"
@@ -118,6 +121,7 @@ def test_file_layout_units_dims_and_provenance(chart_set: Path) -> None:
             assert g.attrs["v_ratio"] == pytest.approx(f["grid/v_ratio"][i])
 
 
+@pytest.mark.slow
 def test_xarray_opens_the_stability_group_with_coordinates(chart_set: Path) -> None:
     import xarray as xr
     ds = xr.open_dataset(chart_set, group="stability", engine="h5netcdf")
@@ -131,6 +135,7 @@ def test_xarray_opens_the_stability_group_with_coordinates(chart_set: Path) -> N
         ds.close()
 
 
+@pytest.mark.slow
 def test_verdicts_only_matches_the_full_run(chart_set: Path, tmp_path: Path) -> None:
     out = tmp_path / "verdicts.h5"
     run_sweep(Config(), out, jobs=2, verdicts_only=True)
@@ -142,6 +147,7 @@ def test_verdicts_only_matches_the_full_run(chart_set: Path, tmp_path: Path) -> 
                                   equal_nan=True)
 
 
+@pytest.mark.slow
 def test_speed_sweep_at_one_gain_pair(tmp_path: Path) -> None:
     cfg = write(tmp_path / "speed.toml", """
 [sweep]
@@ -182,6 +188,7 @@ def _kill_midway(cfg: Path, out: Path, slices: int) -> None:
     proc.wait()
 
 
+@pytest.mark.slow
 def test_resume_after_sigkill_gives_the_uninterrupted_result(tmp_path: Path) -> None:
     cfg = write(tmp_path / "c.toml", SMALL.format(n=12, m=65))
     out = tmp_path / "r.h5"
@@ -200,6 +207,7 @@ def test_resume_after_sigkill_gives_the_uninterrupted_result(tmp_path: Path) -> 
                                   equal_nan=True), name
 
 
+@pytest.mark.slow
 def test_ctrl_c_leaves_a_resumable_sweep_and_says_how(tmp_path: Path) -> None:
     cfg = write(tmp_path / "c.toml", SMALL.format(n=12, m=65))
     out = tmp_path / "r.h5"
@@ -215,6 +223,7 @@ def test_ctrl_c_leaves_a_resumable_sweep_and_says_how(tmp_path: Path) -> None:
     assert res.returncode == 0 and out.exists()
 
 
+@pytest.mark.slow
 def test_sigterm_shuts_the_workers_down_and_leaves_a_resumable_sweep(tmp_path: Path) -> None:
     cfg = write(tmp_path / "c.toml", SMALL.format(n=12, m=65))
     out = tmp_path / "r.h5"
@@ -239,6 +248,7 @@ def test_sigterm_shuts_the_workers_down_and_leaves_a_resumable_sweep(tmp_path: P
     assert hlstab("sweep", str(cfg), "-o", str(out), "--resume", "--quiet").returncode == 0
 
 
+@pytest.mark.slow
 def test_resume_refuses_a_different_config(tmp_path: Path) -> None:
     cfg = write(tmp_path / "c.toml", SMALL.format(n=12, m=65))
     out = tmp_path / "r.h5"
@@ -296,6 +306,7 @@ def test_bad_jobs_option(tmp_path: Path) -> None:
     assert res.returncode == 2 and "--jobs" in res.stderr
 
 
+@pytest.mark.slow
 def test_sweep_progress_is_quiet_off_a_terminal(tmp_path: Path) -> None:
     cfg = write(tmp_path / "c.toml", SMALL.format(n=2, m=11))
     res = hlstab("sweep", str(cfg), "-o", str(tmp_path / "x.h5"), "--jobs", "1")
