@@ -70,10 +70,9 @@ def _map_panel(ax: Any, res: AtlasResult, s: int, at: dict[str, float] | None) -
     if np.isfinite(uns).any():
         ax.pcolor(*ext, np.ma.masked_invalid(uns), hatch="///", facecolor="none",
                   edgecolor="0.4", linewidth=0)
-    b = res.boundaries[int(np.ravel_multi_index((s,) + (0,) * (res.kp_min.ndim - 1),
-                                                res.kp_min.shape))]
-    if b.size:
-        ax.plot(b[:, 0] / 1e3, b[:, 1] / 1e3, color="k", lw=1.2, label="linear boundary")
+    flat = int(np.ravel_multi_index((s,) + (0,) * (res.kp_min.ndim - 1), res.kp_min.shape))
+    _boundary(ax, res.boundaries[flat],
+              res.criticality[flat] if flat < len(res.criticality) else None)
     kpm = float(np.ravel(res.kp_min)[s]) / 1e3
     ax.axvline(kpm, color="k", ls="--", lw=1.0, label="Kp = Kp_min")
     ax.set_xlim(ext[0][0], ext[0][-1])
@@ -82,6 +81,28 @@ def _map_panel(ax: Any, res: AtlasResult, s: int, at: dict[str, float] | None) -
     ax.set_ylabel("Kd (kV s/m)")
     ax.set_title(f"v = {res.axes['v_ratio'][s]:.3g} c_cr")
     return mesh
+
+
+#: boundary style by Hopf criticality (MODEL.md section 11): super, sub, undetermined
+CRITICALITY_STYLE = {-1: ("k", "-"), 1: ("#d62728", "--"), 0: ("0.55", ":")}
+
+
+def _boundary(ax: Any, b: np.ndarray, crit: np.ndarray | None) -> None:
+    """The linear boundary: one black line, or by criticality (super-critical solid black,
+    sub-critical dashed red, undetermined dotted grey) where the file has it."""
+    if not b.size:
+        return
+    x, y = b[:, 0] / 1e3, b[:, 1] / 1e3
+    if crit is None or crit.size != x.size:
+        ax.plot(x, y, color="k", lw=1.2)
+        return
+    for code, (colour, ls) in CRITICALITY_STYLE.items():
+        # the segment from a sample to the next is drawn when both have this criticality
+        keep = (crit[:-1] == code) & (crit[1:] == code)
+        seg_x = np.column_stack([x[:-1], x[1:], np.full(keep.size, np.nan)])[keep].ravel()
+        seg_y = np.column_stack([y[:-1], y[1:], np.full(keep.size, np.nan)])[keep].ravel()
+        if seg_x.size:
+            ax.plot(seg_x, seg_y, color=colour, ls=ls, lw=1.4)
 
 
 def _amplitude_cmap() -> Any:
@@ -100,12 +121,17 @@ def _edges(c: np.ndarray) -> np.ndarray:
 
 
 def _legend(fig: Any) -> None:
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
     handles = [Patch(facecolor="white", edgecolor="k", label="decays"),
                Patch(facecolor="#41b6c4", label="limit cycle"),
                Patch(facecolor=COLLISION, label="collision"), Patch(facecolor=LOST, label="lost"),
-               Patch(facecolor="white", edgecolor="0.4", hatch="///", label="unsettled")]
+               Patch(facecolor="white", edgecolor="0.4", hatch="///", label="unsettled"),
+               Line2D([], [], color="k", label="boundary, super-critical Hopf"),
+               Line2D([], [], color="#d62728", ls="--", label="boundary, sub-critical Hopf"),
+               Line2D([], [], color="0.55", ls=":", label="boundary, criticality undetermined"),
+               Line2D([], [], color="k", ls="--", lw=1.0, label="Kp = Kp_min")]
     fig.legend(handles=handles, loc="outside lower center", ncol=3, frameon=False)
 
 

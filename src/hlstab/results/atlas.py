@@ -110,6 +110,12 @@ def write_atlas_file(path: Path, config: Config, plan: AtlasPlan,
             g.attrs["kp_min"] = float(lin["kp_min"])
             for col, (name, units) in enumerate((("kp", "V/m"), ("kd", "V*s/m"), ("omega", "rad/s"))):
                 write_dataset(g, name, lin["boundary"][:, col], units, ("sample",))
+            if "boundary_criticality" in lin:  # Hopf criticality (MODEL.md section 11)
+                write_dataset(g, "ell", lin["boundary_ell"], "1/(s*m^2)", ("sample",),
+                              "first Lyapunov coefficient of the gap amplitude, dA/dt = mu A + ell A^3")
+                write_dataset(g, "criticality", lin["boundary_criticality"].astype(np.int8), "1",
+                              ("sample",), "Hopf criticality: -1 super-critical (ell < 0), "
+                              "+1 sub-critical (ell > 0), 0 undetermined")
             if plan.continuation:
                 part = load(base + 1)
                 for name in data:
@@ -169,6 +175,8 @@ class AtlasResult:
     boundaries: list[NDArray[np.float64]]
     attrs: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
+    #: Hopf criticality per boundary sample (-1 super, +1 sub, 0 undetermined), when computed
+    criticality: list[NDArray[np.int8] | None] = field(default_factory=list)
 
     @classmethod
     def from_hdf5(cls, path: str | Path) -> AtlasResult:
@@ -186,10 +194,13 @@ class AtlasResult:
             n = f["stability/n_unstable"][...]
             bounds = [np.column_stack([f[f"boundaries/{i}/{c}"][...] for c in ("kp", "kd", "omega")])
                       for i in range(len(f["boundaries"]))]
+            crit = [f[f"boundaries/{i}/criticality"][...] if f"boundaries/{i}/criticality" in f
+                    else None for i in range(len(f["boundaries"]))]
             attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
             return cls(axes=axes, dims=dims, outcome=at["outcome"][...], figures=figures,
                        n_unstable=n, spectral_abscissa=f["stability/spectral_abscissa"][...],
-                       kp_min=f["stability/kp_min"][...], boundaries=bounds, attrs=attrs, path=path)
+                       kp_min=f["stability/kp_min"][...], boundaries=bounds, attrs=attrs, path=path,
+                       criticality=crit)
 
     @property
     def continuation(self) -> str | None:
