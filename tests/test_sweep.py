@@ -171,7 +171,7 @@ Kd = "40 kV*s/m"
 def _wait_for_parts(parts: Path, count: int, proc: subprocess.Popen, limit: float = 120) -> None:
     start = time.monotonic()
     while time.monotonic() - start < limit:
-        if parts.is_dir() and len(list(parts.glob("slice-*.npz"))) >= count:
+        if parts.is_dir() and len(list(parts.glob("part-*.npz"))) >= count:
             return
         if proc.poll() is not None:
             raise AssertionError("the sweep finished before it could be interrupted")
@@ -194,7 +194,7 @@ def test_resume_after_sigkill_gives_the_uninterrupted_result(tmp_path: Path) -> 
     out = tmp_path / "r.h5"
     _kill_midway(cfg, out, 3)
     assert not out.exists()
-    saved = len(list((tmp_path / "r.h5.parts").glob("slice-*.npz")))
+    saved = len(list((tmp_path / "r.h5.parts").glob("part-*.npz")))
     assert 3 <= saved < 12
     res = hlstab("sweep", str(cfg), "-o", str(out), "--resume", "--jobs", "2", "--quiet")
     assert res.returncode == 0, res.stderr

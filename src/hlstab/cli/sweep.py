@@ -56,6 +56,7 @@ def sweep(
     """
     import time
 
+    from ..runs.backends import WorkerLost
     from ..runs.sweep import parts_dir, run_sweep
 
     if jobs == 0 or jobs < -1:
@@ -77,14 +78,15 @@ def sweep(
     try:
         path = run_sweep(cfg, output, jobs=jobs, verdicts_only=verdicts_only, resume=resume,
                          quiet=quiet, source=source, backend=backend, scheduler=scheduler)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, WorkerLost) as exc:
         again = shlex.join(["hlstab", "sweep", *([str(config)] if config else []), "-o", str(output)])
+        what = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"error: {exc}"
         typer.echo(
-            f"hlstab: interrupted; finished speeds are kept in {parts_dir(output)}. "
+            f"hlstab: {what}; finished speeds are kept in {parts_dir(output)}. "
             f"Resume with: {again} --resume",
             err=True,
         )
-        raise typer.Exit(130) from None
+        raise typer.Exit(130 if isinstance(exc, KeyboardInterrupt) else 1) from None
     finally:
         signal.signal(signal.SIGTERM, previous)
     if not quiet:

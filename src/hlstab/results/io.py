@@ -5,16 +5,15 @@ Every hlstab output file carries, as root attributes, ``hlstab_version``,
 ``config`` (the fully resolved config as TOML text) and the versions of the
 libraries that computed it.  Every dataset carries ``units`` and ``dims``.
 Files are written to a temporary name and renamed only when complete, so a
-result file is never half written.
+result file is never half written (:mod:`hlstab.results.files`).
 """
 
 from __future__ import annotations
 
-import contextlib
 import datetime as _dt
 import os
 import platform
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +23,7 @@ import numpy as np
 from .. import __version__
 from ..config.schema import Config
 from ..errors import UserError
+from .files import atomic_output, check_output_path  # re-exported: moved to files.py
 
 __all__ = [
     "KINDS",
@@ -110,34 +110,6 @@ def write_dataset(
     if description:
         ds.attrs["description"] = description
     return ds
-
-
-def check_output_path(path: Path) -> Path:
-    """Fail with a :class:`UserError` if ``path`` cannot be written (missing directory...)."""
-    path = Path(path)
-    if path.is_dir():
-        raise UserError(f"{path}: is a directory, not a result file")
-    if not path.parent.exists():
-        raise UserError(f"{path}: directory {path.parent} does not exist")
-    if not os.access(path.parent, os.W_OK):
-        raise UserError(f"{path}: directory {path.parent} is not writable")
-    return path
-
-
-@contextlib.contextmanager
-def atomic_output(path: Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; rename it to ``path`` on success.
-
-    On any exception the temporary file is removed and ``path`` is untouched.
-    """
-    path = check_output_path(Path(path))
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
 
 
 def read_kind(path: Path) -> str:

@@ -1,0 +1,224 @@
+"""Execution backends: run a pure per-slice function over chains of slices, in-process,
+on local loky worker processes, or on a dask.distributed cluster.
+
+Contract (the sweep uses it; the atlas reuses it unchanged):
+
+* ``compute(context, index, seed) -> (arrays, next_seed)`` is a top-level
+  (picklable) pure function: ``arrays`` (a ``dict`` of numpy arrays, the part of
+  slice ``index``) depends only on ``context``, ``index`` and ``seed``.
+* The work is a list of *segments* ``(indices, seed)``: within a segment the
+  slices run in order, each receiving the ``next_seed`` of the one before (the
+  first receives ``seed``); segments are independent.  Use one-slice segments
+  and ``seed=None`` for work without continuation.
+* :func:`execute` yields ``(index, arrays)`` for every slice as soon as it is
+  finished (not per segment), so the caller saves each part at once.
+
+Workers never outlive the run: each loky worker runs a watchdog thread that ends
+it when its parent process is gone, however the parent died (SIGKILL included).
+On ``KeyboardInterrupt`` (Ctrl-C, or SIGTERM turned into one by
+:func:`~hlstab.results.files.sigterm_as_interrupt`) the workers are killed and
+the exception propagates; a worker that dies (killed, out of memory) ends the run
+with :class:`WorkerLost`.  Either way the parts already yielded are safe.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+from numpy.typing import NDArray
+
+from ..errors import UserError
+
+__all__ = ["BACKENDS", "Compute", "Segment", "WorkerLost", "dask_client", "execute", "progress_bar"]
+
+BACKENDS = ("loky", "dask")
+Arrays = dict[str, NDArray]
+Compute = Callable[[Any, int, Any], tuple[Arrays, Any]]
+Segment = tuple[Sequence[int], Any]
+
+#: seconds between a worker's checks that its parent is alive
+WATCHDOG_PERIOD = 0.25
+
+
+class WorkerLost(RuntimeError):
+    """A worker process died during the run (the finished parts are kept)."""
+
+
+# --------------------------------------------------------------------------- worker side
+
+
+def _watch_parent(parent: int) -> None:
+    while True:
+        time.sleep(WATCHDOG_PERIOD)
+        if os.getppid() != parent:
+            os._exit(1)
+
+
+def _start_watchdog(parent: int) -> None:
+    """Worker initializer: end this process as soon as ``parent`` is gone."""
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True,
+                     name="hlstab-parent-watchdog").start()
+
+
+# --------------------------------------------------------------------------- driver
+
+
+class _Chains:
+    """The segments still to run, with the next index of each running one."""
+
+    def __init__(self, segments: Sequence[Segment]) -> None:
+        self.pending = [(list(idx), seed) for idx, seed in segments if len(idx)]
+        self.pending.reverse()  # pop() from the end keeps the given order
+
+    def start(self) -> tuple[list[int], Any] | None:
+        return self.pending.pop() if self.pending else None
+
+
+def _run_inline(compute: Compute, context: Any, segments: Sequence[Segment]) -> Iterator[tuple[int, Arrays]]:
+    for indices, seed in segments:
+        for i in indices:
+            arrays, seed = compute(context, i, seed)
+            yield i, arrays
+
+
+def execute(
+    compute: Compute, context: Any, segments: Sequence[Segment], jobs: int = 1,
+    backend: str = "loky", client: Any = None,
+) -> Iterator[tuple[int, Arrays]]:
+    """Run ``segments`` (see the module docstring); yields ``(index, arrays)`` as slices
+    finish.  ``jobs`` local workers for ``backend="loky"`` (1: in this process), or the
+    connected dask ``client`` for ``backend="dask"``."""
+    if backend not in BACKENDS:
+        raise UserError(f"backend: must be 'loky' or 'dask', got {backend!r}")
+    if backend == "dask":
+        yield from _run_dask(compute, context, segments, jobs, client)
+    elif jobs <= 1 or (len(segments) <= 1):
+        yield from _run_inline(compute, context, segments)
+    else:
+        yield from _run_loky(compute, context, segments, jobs)
+
+
+def _run_loky(compute: Compute, context: Any, segments: Sequence[Segment],
+              jobs: int) -> Iterator[tuple[int, Arrays]]:
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    from joblib.externals.loky import ProcessPoolExecutor
+    from joblib.externals.loky.process_executor import BrokenProcessPool, TerminatedWorkerError
+
+    chains = _Chains(segments)
+    # one BLAS thread per worker, as joblib does: the workers share the cores
+    env = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    executor = ProcessPoolExecutor(max_workers=jobs, initializer=_start_watchdog,
+                                   initargs=(os.getpid(),), env=env)
+    running: dict[Any, tuple[int, list[int]]] = {}
+    clean = False
+    try:
+        def submit(i: int, rest: list[int], seed: Any) -> None:
+            running[executor.submit(compute, context, i, seed)] = (i, rest)
+
+        while len(running) < 2 * jobs and (seg := chains.start()) is not None:
+            submit(seg[0][0], seg[0][1:], seg[1])
+        while running:
+            finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
+            for fut in finished:
+                i, rest = running.pop(fut)
+                try:
+                    arrays, seed = fut.result()
+                except (TerminatedWorkerError, BrokenProcessPool) as exc:
+                    raise WorkerLost(_worker_lost_reason(exc)) from None
+                yield i, arrays
+                if rest:
+                    submit(rest[0], rest[1:], seed)
+                elif (seg := chains.start()) is not None:
+                    submit(seg[0][0], seg[0][1:], seg[1])
+        clean = True
+    finally:
+        for fut in running:
+            fut.cancel()
+        executor.shutdown(wait=clean, kill_workers=not clean)
+
+
+def _worker_lost_reason(exc: BaseException) -> str:
+    text = str(exc)
+    for part in text.split("("):
+        if "exit codes" in part or "exitcode" in part or "signal" in part.lower():
+            return "a worker process died (" + part.split(")")[0].strip().rstrip(".") + ")"
+    return "a worker process died"
+
+
+def _run_dask(compute: Compute, context: Any, segments: Sequence[Segment], jobs: int,
+              client: Any) -> Iterator[tuple[int, Arrays]]:
+    from distributed import as_completed
+
+    if client is None:
+        raise UserError("backend dask: no connected dask client")
+    chains = _Chains(segments)
+    running: dict[Any, tuple[int, list[int]]] = {}
+    pool = as_completed()
+
+    def submit(i: int, rest: list[int], seed: Any) -> None:
+        fut = client.submit(compute, context, i, seed, pure=False)
+        running[fut] = (i, rest)
+        pool.add(fut)
+
+    try:
+        while len(running) < 2 * max(1, jobs) and (seg := chains.start()) is not None:
+            submit(seg[0][0], seg[0][1:], seg[1])
+        for fut in pool:
+            i, rest = running.pop(fut)
+            arrays, seed = fut.result()
+            yield i, arrays
+            if rest:
+                submit(rest[0], rest[1:], seed)
+            elif (seg := chains.start()) is not None:
+                submit(seg[0][0], seg[0][1:], seg[1])
+    finally:
+        for fut in running:
+            fut.cancel()
+
+
+@contextlib.contextmanager
+def dask_client(scheduler: str | None) -> Iterator[tuple[Any, int]]:
+    """Connect to the dask scheduler at ``scheduler``; yields ``(client, worker threads)``."""
+    if not scheduler:
+        raise UserError("--backend dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
+    try:
+        from distributed import Client
+    except ImportError:
+        raise UserError("--backend dask needs dask.distributed: pip install 'hlstab[dask]'") from None
+    try:
+        client = Client(scheduler, timeout="20s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise UserError(f"--scheduler {scheduler}: cannot connect to a dask scheduler ({exc})") from None
+    try:
+        workers = client.scheduler_info().get("workers", {})
+        yield client, max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
+    finally:
+        client.close()
+
+
+# --------------------------------------------------------------------------- progress
+
+
+class _NoBar:
+    def update(self, n: int) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def progress_bar(total: int, initial: int, quiet: bool, unit: str = "speed",
+                 desc: str = "sweep") -> Any:
+    """A tqdm bar on stderr when it is a terminal and not ``quiet``; else a no-op."""
+    if quiet or not sys.stderr.isatty():
+        return _NoBar()
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, unit=unit, desc=desc, file=sys.stderr)
