@@ -223,6 +223,6 @@ def test_memory_estimate_limits_workers_and_in_memory_sweeps(monkeypatch: pytest
         run_sweep(cfg, tmp_path / "x.h5", jobs=8)
     monkeypatch.setattr(budget, "available_memory", lambda: 200 * 2**20)
     big = config_from_dict(tomllib.loads(wide(400)))
-    with pytest.raises(UserError, match=r"\[sweep\] v_ratio: 400 gain planes.*write them to a file"):
+    with pytest.raises(UserError, match=r"\[sweep\] v_ratio: 400 gain planes.*split the speeds"):
         compute_sweep(big)
     assert not (tmp_path / "x.h5").exists() and parts_of(tmp_path / "x.h5") == []

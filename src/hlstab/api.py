@@ -117,30 +117,8 @@ def stability_map(config: Config | str | Path | Mapping[str, Any] | None = None,
 
 def _compute_sweep(cfg: Config, runs: Any, jobs: int, verdicts_only: bool) -> SweepResult:
     """The slices of ``cfg``'s sweep by the engine of :mod:`hlstab.runs.sweep`, in memory."""
-    import os
-
-    from .linear.plane import SliceResult
-    from .model.bridge import build_model
-    from .results.sweep import Axis, SweepResult, sweep_attributes
-
-    model = build_model(cfg)
-    plan = runs.plan_sweep(cfg)
-    jobs = (os.cpu_count() or 1) if jobs == -1 else jobs
-    slices: dict[int, SliceResult] = {}
-    for i, arrays in runs._execute(cfg, plan.chunks(jobs, plan.order()), jobs, verdicts_only):
-        slices[i] = SliceResult.from_arrays(arrays)
-    ordered = [slices[i] for i in range(plan.n_slices)]
-
-    def axis(ax: Any) -> Axis:
-        return Axis(ax.name, ax.values, ax.units, ax.description)
-
-    outer = tuple(axis(ax) for ax in plan.outer)
-    p, d = axis(plan.gain_p), axis(plan.gain_d)
-    dims = (*(ax.name for ax in outer), d.name, p.name)
-    physics = {"c_cr": model.critical_speed, "R": model.suspension.R,
-               "Kp_min": ordered[0].kp_min}
-    attrs = sweep_attributes(cfg, dims, physics, verdicts_only)
-    return SweepResult.from_slices((outer, p, d), ordered, attrs, verdicts_only)
+    result: SweepResult = runs.compute_sweep(cfg, jobs=jobs, verdicts_only=verdicts_only)
+    return result
 
 
 def eigenvalues(config: Config | str | Path | Mapping[str, Any] | None = None, *,

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import sys
 import threading
 import time
@@ -145,11 +146,10 @@ def _run_loky(compute: Compute, context: Any, segments: Sequence[Segment],
 
 
 def _worker_lost_reason(exc: BaseException) -> str:
-    text = str(exc)
-    for part in text.split("("):
-        if "exit codes" in part or "exitcode" in part or "signal" in part.lower():
-            return "a worker process died (" + part.split(")")[0].strip().rstrip(".") + ")"
-    return "a worker process died"
+    """One line from loky's many: which signal or exit code ended the worker."""
+    found = re.search(r"exit codes of the workers are \{([^}]*)\}", str(exc))
+    how = f" ({found.group(1).strip()})" if found else ""
+    return f"a worker process died{how}, killed or out of memory"
 
 
 def _run_dask(compute: Compute, context: Any, segments: Sequence[Segment], jobs: int,

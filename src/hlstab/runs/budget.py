@@ -68,9 +68,12 @@ class Estimate:
         return self.per_worker * self.workers + self.main
 
 
-def estimate_sweep(plane_points: int, n_slices: int, eigenvalues: bool, workers: int,
-                   in_memory: bool) -> Estimate:
-    """The :class:`Estimate` of a sweep of ``n_slices`` gain planes of ``plane_points``."""
+def estimate_sweep(plane_points: int, n_slices: int, eigenvalues: bool, workers: int) -> Estimate:
+    """The :class:`Estimate` of a sweep of ``n_slices`` gain planes of ``plane_points``.
+
+    The calling process assembles the whole result in memory (the slices, then the
+    stacked arrays of the :class:`~hlstab.results.sweep.SweepResult`): twice the
+    stored size."""
     per_point = BYTES_PER_POINT_EIG if eigenvalues else BYTES_PER_POINT_VERDICTS
     slice_work = plane_points * per_point
     stored_point = STORED_PER_POINT + (16 * MODES_ESTIMATE if eigenvalues else 0)
@@ -81,7 +84,5 @@ def estimate_sweep(plane_points: int, n_slices: int, eigenvalues: bool, workers:
     else:
         per_worker, n_workers, main = WORKER_BASE + slice_work, workers, WORKER_BASE
     # results in flight (two per worker) and the slice being assembled
-    main += (2 * max(1, workers) + 1) * slice_stored
-    if in_memory:
-        main += stored
+    main += 2 * max(1, workers) * slice_stored + 2 * stored
     return Estimate(per_worker, n_workers, main, stored)

@@ -20,27 +20,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
 from ..config.schema import Config
 from ..linear.counting import GainPlane
 from ..linear.plane import CONTINUATION_MAX_POINTS
 from ..model.bridge import GAIN_AXES
+from ..results.sweep import Axis  # one Axis for the plan and the result
 
 __all__ = ["CHAIN_LENGTH", "Axis", "SweepPlan", "plan_sweep"]
 
 #: speeds per continuation chain (eigenvalues of a speed seed the next speed's)
 CHAIN_LENGTH = 8
-
-
-@dataclass(frozen=True)
-class Axis:
-    """One axis of a sweep file: its name (HDF5 dimension), SI values, unit and description."""
-
-    name: str
-    values: NDArray  # float64, or object (strings) for a categorical axis
-    units: str
-    description: str
 
 
 @dataclass(frozen=True)
