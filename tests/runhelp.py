@@ -10,20 +10,21 @@ import sys
 import time
 from pathlib import Path
 
-#: a sweep whose planes are large enough for no continuation (65 x 65 > 4096 points)
+#: a sweep whose planes are large enough for no continuation (129 x 129 > 4096 points) and
+#: slow enough (about 0.3 s a speed on one core) to interrupt it between speeds
 WIDE = """
 [sweep]
 v_ratio = {{ start = 0.2, stop = {stop}, num = {n} }}
-Kp = {{ start = "0 kV/m", stop = "60 kV/m", num = 65 }}
-Kd = {{ start = "0 kV*s/m", stop = "100 kV*s/m", num = 65 }}
+Kp = {{ start = "0 kV/m", stop = "60 kV/m", num = 129 }}
+Kd = {{ start = "0 kV*s/m", stop = "100 kV*s/m", num = 129 }}
 """
 
-#: a sweep with eigenvalues continued along chains of speeds (21 x 21 points)
+#: a sweep with eigenvalues continued along chains of speeds (64 x 64 = 4096 points)
 CHAINED = """
 [sweep]
 v_ratio = {{ start = 0.2, stop = 1.8, num = {n} }}
-Kp = {{ start = "0 kV/m", stop = "60 kV/m", num = 21 }}
-Kd = {{ start = "0 kV*s/m", stop = "100 kV*s/m", num = 21 }}
+Kp = {{ start = "0 kV/m", stop = "60 kV/m", num = 64 }}
+Kd = {{ start = "0 kV*s/m", stop = "100 kV*s/m", num = 64 }}
 """
 
 

@@ -26,8 +26,8 @@ from hlstab.results.files import (
 from hlstab.runs import budget
 from hlstab.runs.sweep import compute_sweep, run_sweep
 
-R5 = wide(10) + '\n[magnet]\nR = "5 ohm"\n'
-R8 = wide(10) + '\n[magnet]\nR = "8 ohm"\n'
+R5 = wide(30) + '\n[magnet]\nR = "5 ohm"\n'
+R8 = wide(30) + '\n[magnet]\nR = "8 ohm"\n'
 
 
 def one_line(stderr: str) -> str:
@@ -59,7 +59,7 @@ def test_a_second_run_on_a_locked_output_stops_at_once(tmp_path: Path, first: st
     with h5py.File(out) as f:  # the file is the first run's, whole
         assert tomllib.loads(f.attrs["config"]) == tomllib.loads(
             config_from_dict(tomllib.loads(first)).to_toml())
-        assert f["stability/n_unstable"].shape == (10, 65, 65)
+        assert f["stability/n_unstable"].shape == (30, 129, 129)
     assert not out.with_name("r.h5.parts").exists() and not lock_path(out).exists()
 
 
@@ -96,7 +96,7 @@ def test_output_equal_to_an_input_is_refused() -> None:
 
 
 def _cfg_text(tmp_path: Path) -> Path:
-    return write(tmp_path / "c.toml", wide(2))
+    return write(tmp_path / "c.toml", wide(4))
 
 
 def test_a_foreign_parts_directory_is_never_deleted(tmp_path: Path) -> None:
@@ -217,11 +217,11 @@ def test_a_sweep_that_cannot_fit_in_memory_is_refused_at_once(tmp_path: Path, gr
 def test_memory_estimate_limits_workers_and_in_memory_sweeps(monkeypatch: pytest.MonkeyPatch,
                                                              tmp_path: Path) -> None:
     cfg = config_from_dict(tomllib.loads(wide(4)))
-    # 65 x 65 points: about 17 MB per worker with eigenvalues, plus the interpreter
+    # 129 x 129 points: about 68 MB per worker with eigenvalues, plus the interpreter
     monkeypatch.setattr(budget, "available_memory", lambda: 700 * 2**20)
-    with pytest.raises(UserError, match="use at most 3 workers"):
+    with pytest.raises(UserError, match="use at most 2 workers"):
         run_sweep(cfg, tmp_path / "x.h5", jobs=8)
-    monkeypatch.setattr(budget, "available_memory", lambda: 200 * 2**20)
+    monkeypatch.setattr(budget, "available_memory", lambda: 300 * 2**20)
     big = config_from_dict(tomllib.loads(wide(400)))
     with pytest.raises(UserError, match=r"\[sweep\] v_ratio: 400 gain planes.*split the speeds"):
         compute_sweep(big)

@@ -52,10 +52,10 @@ def same_content(a: Path, b: Path) -> None:
 
 @pytest.fixture(scope="module")
 def chained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    """A sweep whose eigenvalues are continued in speed (12 speeds, 21 x 21), run with
+    """A sweep whose eigenvalues are continued in speed (16 speeds, 64 x 64), run with
     one worker: ``(config file, result)``."""
     tmp = tmp_path_factory.mktemp("chained")
-    cfg = write(tmp / "c.toml", CHAINED.format(n=12))
+    cfg = write(tmp / "c.toml", CHAINED.format(n=16))
     plan = plan_sweep(config_from_dict(tomllib.loads(cfg.read_text())))
     assert plan.continues(True) and max(len(c) for c in plan.chains()) > 1
     res = hlstab("sweep", str(cfg), "-o", str(tmp / "jobs1.h5"), "--jobs", "1", "--quiet")
@@ -80,7 +80,7 @@ def test_sigkill_and_resume_give_a_bit_identical_file(chained: tuple[Path, Path]
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     done = len(parts_of(out))
-    assert 3 <= done < 12 and not out.exists()
+    assert 3 <= done < 16 and not out.exists()
     res = hlstab("sweep", str(cfg), "-o", str(out), "--resume", "--jobs", "2", "--quiet")
     assert res.returncode == 0, res.stderr
     same_content(ref, out)
@@ -167,17 +167,17 @@ def test_a_damaged_manifest_is_never_trusted(finished_parts: tuple[dict, Path, P
 def test_damaged_parts_through_the_cli_are_one_line_notes(tmp_path: Path) -> None:
     cfg = write(tmp_path / "c.toml", wide(4))
     out = tmp_path / "r.h5"
-    proc = start("sweep", str(cfg), "-o", str(out), "--jobs", "1", "--quiet", "--verdicts-only")
+    proc = start("sweep", str(cfg), "-o", str(out), "--jobs", "1", "--quiet")
     wait_for_parts(out, 2, proc)
     proc.kill()
     proc.wait()
     parts_of(out)[0].write_bytes(b"\0" * 10)
-    res = hlstab("sweep", str(cfg), "-o", str(out), "--resume", "--quiet", "--verdicts-only")
+    res = hlstab("sweep", str(cfg), "-o", str(out), "--resume", "--quiet")
     assert res.returncode == 0
     line = one_line(res.stderr)
     assert "damaged part" in line and "part-0000000.npz" in line
     with h5py.File(out) as f:
-        assert f["stability/n_unstable"].shape == (4, 65, 65)
+        assert f["stability/n_unstable"].shape == (4, 129, 129)
 
 
 def test_parts_are_saved_one_per_speed_with_their_checksums(tmp_path: Path) -> None:
@@ -206,7 +206,7 @@ def test_parts_are_saved_one_per_speed_with_their_checksums(tmp_path: Path) -> N
 
 
 def _start_with_workers(tmp_path: Path, name: str = "c.toml") -> tuple:
-    cfg = write(tmp_path / name, wide(12))
+    cfg = write(tmp_path / name, wide(24))
     out = tmp_path / "r.h5"
     proc = start("sweep", str(cfg), "-o", str(out), "--jobs", "2", "--quiet")
     wait_for_parts(out, 1, proc)

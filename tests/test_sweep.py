@@ -41,6 +41,9 @@ def chart_set(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
+#: gains per axis of the interrupted sweeps: about 0.3 s a speed, slow enough to interrupt
+SLOW = 129
+
 SMALL = """
 [sweep]
 v_ratio = {{ start = 0.2, stop = 1.8, num = {n} }}
@@ -190,7 +193,7 @@ def _kill_midway(cfg: Path, out: Path, slices: int) -> None:
 
 @pytest.mark.slow
 def test_resume_after_sigkill_gives_the_uninterrupted_result(tmp_path: Path) -> None:
-    cfg = write(tmp_path / "c.toml", SMALL.format(n=12, m=65))
+    cfg = write(tmp_path / "c.toml", SMALL.format(n=12, m=SLOW))
     out = tmp_path / "r.h5"
     _kill_midway(cfg, out, 3)
     assert not out.exists()
@@ -209,7 +212,7 @@ def test_resume_after_sigkill_gives_the_uninterrupted_result(tmp_path: Path) -> 
 
 @pytest.mark.slow
 def test_ctrl_c_leaves_a_resumable_sweep_and_says_how(tmp_path: Path) -> None:
-    cfg = write(tmp_path / "c.toml", SMALL.format(n=12, m=65))
+    cfg = write(tmp_path / "c.toml", SMALL.format(n=12, m=SLOW))
     out = tmp_path / "r.h5"
     proc = subprocess.Popen([sys.executable, "-m", "hlstab", "sweep", str(cfg), "-o", str(out),
                              "--jobs", "1", "--quiet"], stderr=subprocess.PIPE, text=True)
@@ -225,7 +228,7 @@ def test_ctrl_c_leaves_a_resumable_sweep_and_says_how(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_sigterm_shuts_the_workers_down_and_leaves_a_resumable_sweep(tmp_path: Path) -> None:
-    cfg = write(tmp_path / "c.toml", SMALL.format(n=12, m=65))
+    cfg = write(tmp_path / "c.toml", SMALL.format(n=12, m=SLOW))
     out = tmp_path / "r.h5"
     proc = subprocess.Popen([sys.executable, "-m", "hlstab", "sweep", str(cfg), "-o", str(out),
                              "--jobs", "2", "--quiet"], stderr=subprocess.PIPE, text=True,
@@ -250,11 +253,11 @@ def test_sigterm_shuts_the_workers_down_and_leaves_a_resumable_sweep(tmp_path: P
 
 @pytest.mark.slow
 def test_resume_refuses_a_different_config(tmp_path: Path) -> None:
-    cfg = write(tmp_path / "c.toml", SMALL.format(n=12, m=65))
+    cfg = write(tmp_path / "c.toml", SMALL.format(n=12, m=SLOW))
     out = tmp_path / "r.h5"
     _kill_midway(cfg, out, 1)
     before = sorted(p.name for p in (tmp_path / "r.h5.parts").iterdir())
-    other = write(tmp_path / "other.toml", SMALL.format(n=12, m=65) + "\n[magnet]\nR = \"6 ohm\"\n")
+    other = write(tmp_path / "other.toml", SMALL.format(n=12, m=SLOW) + "\n[magnet]\nR = \"6 ohm\"\n")
     res = hlstab("sweep", str(other), "-o", str(out), "--resume")
     assert res.returncode == 2
     assert len(res.stderr.strip().splitlines()) == 1 and "different config" in res.stderr
