@@ -150,6 +150,45 @@ def _draw_boundary(ax: Axes, data: SweepResult, b: Boundary, **kw: Any) -> None:
 
 
 
+#: the sub-critical parts of a boundary: dashed, in a colour apart from black, grey and orange
+SUBCRITICAL = "#0072b2"
+#: line styles by Hopf criticality (-1 super, +1 sub, 0 undetermined; MODEL.md section 11)
+CRITICALITY_STYLE: dict[int, dict[str, Any]] = {
+    -1: {"color": "black", "ls": "-", "lw": 1.0},
+    1: {"color": SUBCRITICAL, "ls": (0, (3.5, 2.0)), "lw": 1.4},
+    0: {"color": "0.45", "ls": "-", "lw": 0.7},
+}
+
+
+def _draw_boundary_by_criticality(ax: Axes, data: SweepResult, b: Boundary) -> set[int]:
+    """The boundary drawn per criticality (the file's ``criticality`` along the curve) and its
+    Bautin points; returns the criticalities drawn (and 2 if Bautin points were marked)."""
+    crit = np.asarray(b.extra["criticality"].data, dtype=int)
+    drawn: set[int] = set()
+    for c, style in CRITICALITY_STYLE.items():
+        keep = crit == c
+        keep[1:] |= (crit[1:] != c) & (crit[:-1] == c)  # reach the next sample: no gaps
+        if not keep.any():
+            continue
+        kp = np.where(keep, b.kp, np.nan)
+        kd = np.where(keep, b.kd, np.nan)
+        part = Boundary(b.v_ratio, b.kp_min, kp, kd, b.omega, b.attrs)
+        _draw_boundary(ax, data, part, zorder=3, **style)
+        drawn.add(c)
+    if "bautin_kp" in b.extra and b.extra["bautin_kp"].data.size:
+        x = shown_axis(data.p).shown(b.extra["bautin_kp"].data)
+        y = shown_axis(data.d).shown(b.extra["bautin_kd"].data)
+        inside = ((x >= min(shown_axis(data.p).shown([data.kp[0], data.kp[-1]])))
+                  & (x <= max(shown_axis(data.p).shown([data.kp[0], data.kp[-1]])))
+                  & (y >= min(shown_axis(data.d).shown([data.kd[0], data.kd[-1]])))
+                  & (y <= max(shown_axis(data.d).shown([data.kd[0], data.kd[-1]]))))
+        if inside.any():
+            ax.plot(x[inside], y[inside], "D", color="#d55e00", mec="black", mew=0.6, ms=4.5,
+                    zorder=5, clip_on=True)
+            drawn.add(2)
+    return drawn
+
+
 def param_text(data: SweepResult, i: int) -> str:
     """``"R = 4 ohm, ..."`` for the swept parameters of slice ``i`` ('' if none)."""
     if not data.params:

@@ -19,7 +19,9 @@ from numpy.typing import NDArray
 from ..errors import UserError
 from ..results.sweep import SweepResult
 from .draw import (
+    CRITICALITY_STYLE,
     _draw_boundary,
+    _draw_boundary_by_criticality,
     _draw_cells,
     _edges,
     _gain_axes,
@@ -130,7 +132,9 @@ def _verdict_panel(ax: Axes, data: SweepResult, i: int) -> bool:
     marg = n < 0
     mark_marginal(ax, data, marg)
     b = data.boundaries.get(i)
-    if b is not None:
+    if b is not None and "criticality" in b.extra:  # Hopf criticality (issue 10)
+        _draw_boundary_by_criticality(ax, data, b)
+    elif b is not None:
         _draw_boundary(ax, data, b, color="black", lw=1.0, zorder=3)
     return bool(marg.any())
 
@@ -145,12 +149,37 @@ def _legend(fig: Figure, handles: Sequence[Any]) -> None:
                columnspacing=1.6)
 
 
+def _criticality_handles(fig: Figure) -> list[Any]:
+    """Legend entries of the boundaries drawn by Hopf criticality (found by their gid)."""
+    from matplotlib.colors import to_hex
+
+    colours = {to_hex(st["color"]): c for c, st in CRITICALITY_STYLE.items()}
+    drawn: set[int] = set()
+    for ax in fig.axes:
+        for ln in ax.get_lines():
+            if ln.get_gid() == "boundary":
+                drawn.add(colours.get(to_hex(ln.get_color()), 0))
+            elif ln.get_gid() == "bautin":
+                drawn.add(2)
+    labels = {-1: "boundary, super-critical Hopf", 1: "boundary, sub-critical Hopf",
+              0: "boundary, criticality undetermined"}
+    out: list[Any] = [Line2D([], [], label=labels[c], **CRITICALITY_STYLE[c])
+                      for c in (-1, 1, 0) if c in drawn]
+    if 2 in drawn:
+        out.append(Line2D([], [], color="#d55e00", marker="D", mec="black", mew=0.6, ms=4.5,
+                          ls="none", label="Bautin point"))
+    return out
+
+
 def _verdict_legend(fig: Figure, data: SweepResult, any_marginal: bool) -> None:
     handles: list[Any] = [
         Patch(facecolor=GREY, edgecolor="none", label=r"unstable ($n_\mathrm{unstable} > 0$)"),
         Patch(facecolor=STABLE, edgecolor="0.4", lw=0.6, label="stable"),
         Line2D([], [], color="black", lw=1.0, label="D-decomposition boundary"),
     ]
+    hopf = _criticality_handles(fig)
+    if hopf:
+        handles[-1:] = hopf
     if data.has_kp_min_line:
         handles.append(kp_min_handle())
     if any_marginal:
