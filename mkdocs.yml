@@ -50,6 +50,7 @@ nav:
       - Stability maps: sweep.md
       - Simulation: simulation.md
       - Charts: charts.md
+      - Hopf criticality: hopf.md
       - Comparison models: comparison.md
       - Dask: dask.md
   - Gallery: gallery.md

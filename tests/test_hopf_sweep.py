@@ -41,3 +41,29 @@ def test_sweep_file_carries_ell_and_criticality(tmp_path: Path) -> None:
                 assert any(crit[k] * crit[k + 1] == -1 for k in j)
     res = hlstab.open_result(path)
     assert "ell" in res.boundaries[1].extra  # type: ignore[attr-defined]
+
+
+def test_gain_plane_chart_draws_criticality(tmp_path: Path) -> None:
+    from matplotlib.colors import to_hex
+
+    from hlstab.plot.draw import CRITICALITY_STYLE
+    from hlstab.plot.gain_plane import gain_plane_figure
+    from hlstab.results.sweep import SweepResult
+
+    path = tmp_path / "s.h5"
+    hlstab.stability_map(v_ratio=[1.3], Kp={"start": 0, "stop": "60 kV/m", "num": 21},
+                         Kd={"start": 0, "stop": "100 kV*s/m", "num": 21},
+                         verdicts_only=True, path=path)
+    data = SweepResult.from_hdf5(path)
+    fig = gain_plane_figure(data)
+    ax = next(a for a in fig.axes if a.get_label().startswith("v_ratio=1.3"))
+    lines = [ln for ln in ax.get_lines() if ln.get_gid() == "boundary"]
+    colours = {to_hex(ln.get_color()) for ln in lines}
+    assert to_hex(CRITICALITY_STYLE[1]["color"]) in colours  # the sub-critical line at 36 kV s/m
+    assert to_hex(CRITICALITY_STYLE[-1]["color"]) in colours  # the super-critical oval part
+    sub = next(ln for ln in lines if to_hex(ln.get_color()) == to_hex(CRITICALITY_STYLE[1]["color"]))
+    assert sub.get_linestyle() != "-"
+    y = np.asarray(sub.get_ydata(), float)
+    assert np.nanmin(np.abs(y - 36.4)) < 1.0  # passes the almost horizontal line (kV s/m)
+    labels = [t.get_text() for leg in fig.legends for t in leg.get_texts()]
+    assert "boundary, super-critical Hopf" in labels and "boundary, sub-critical Hopf" in labels

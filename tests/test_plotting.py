@@ -221,7 +221,8 @@ def test_gain_plane_panels_titles_units_and_kp_min(plane: Path) -> None:
         assert ax.get_ylim() == pytest.approx((data.kd[0] / 1e3, data.kd[-1] / 1e3))
         # Kp_min: a dashed vertical line at the file's value, in kV/m
         kp_min = data.boundaries[list(data.v_ratio).index(v)].kp_min / 1e3
-        dashed = [ln for ln in ax.get_lines() if ln.get_linestyle() not in ("-", "None")]
+        dashed = [ln for ln in ax.get_lines() if ln.get_linestyle() not in ("-", "None")
+                  and ln.get_gid() != "boundary"]  # not the sub-critical boundary parts
         assert any(np.allclose(ln.get_xdata(), kp_min) for ln in dashed)
     labelled = [ax for ax in fig.axes if ax.get_visible() and ax.get_label().startswith("v_ratio")]
     assert any("(kV/m)" in ax.get_xlabel() for ax in labelled)
@@ -237,9 +238,12 @@ def test_boundary_drawn_is_the_file_curve_clipped(plane: Path) -> None:
         fig = gain_plane.gain_plane_figure(data)
     for i, v in enumerate(data.v_ratio):
         ax = axes_by_label(fig, v)
-        solid = [ln for ln in ax.get_lines() if ln.get_linestyle() == "-"]
-        assert len(solid) == 1
-        x, y = (np.asarray(a, float) for a in solid[0].get_data())
+        # drawn by Hopf criticality: several lines with gid "boundary" (else one solid line)
+        solid = [ln for ln in ax.get_lines() if ln.get_gid() == "boundary"] or [
+            ln for ln in ax.get_lines() if ln.get_linestyle() == "-"]
+        assert len(solid) == 1 or all(ln.get_gid() == "boundary" for ln in solid)
+        x, y = (np.concatenate([np.asarray(ln.get_data()[k], float) for ln in solid])
+                for k in (0, 1))
         b = data.boundaries[i]
         inside = ((b.kp / 1e3 > 1) & (b.kp / 1e3 < 59) & (b.kd / 1e3 > 1) & (b.kd / 1e3 < 99))
         assert inside.sum() > 10
@@ -599,7 +603,8 @@ def test_swept_parameter_gives_one_chart_per_slice(tmp_path: Path) -> None:
     for k, resistance in enumerate(r):
         ax = next(a for a in fig.axes if a.get_label() == f"v_ratio={v[1]:.12g},R={resistance:.12g}")
         assert f"{resistance:g}" in ax.get_title()
-        dashed = [ln for ln in ax.get_lines() if ln.get_linestyle() not in ("-", "None")]
+        dashed = [ln for ln in ax.get_lines() if ln.get_linestyle() not in ("-", "None")
+                  and ln.get_gid() != "boundary"]  # not the sub-critical boundary parts
         assert len(dashed) == 1 and np.allclose(dashed[0].get_xdata(), kp_min[1, k] / 1e3)
         # every grid point clear of the lines shows this slice's verdict
         with h5py.File(path, "r") as f:

@@ -162,7 +162,8 @@ CRITICALITY_STYLE: dict[int, dict[str, Any]] = {
 
 def _draw_boundary_by_criticality(ax: Axes, data: SweepResult, b: Boundary) -> set[int]:
     """The boundary drawn per criticality (the file's ``criticality`` along the curve) and its
-    Bautin points; returns the criticalities drawn (and 2 if Bautin points were marked)."""
+    Bautin points; returns the criticalities drawn (and 2 if Bautin points were marked).
+    The curve's lines have ``gid = "boundary"``, the markers ``gid = "bautin"``."""
     crit = np.asarray(b.extra["criticality"].data, dtype=int)
     drawn: set[int] = set()
     for c, style in CRITICALITY_STYLE.items():
@@ -173,7 +174,7 @@ def _draw_boundary_by_criticality(ax: Axes, data: SweepResult, b: Boundary) -> s
         kp = np.where(keep, b.kp, np.nan)
         kd = np.where(keep, b.kd, np.nan)
         part = Boundary(b.v_ratio, b.kp_min, kp, kd, b.omega, b.attrs)
-        _draw_boundary(ax, data, part, zorder=3, **style)
+        _draw_boundary(ax, data, part, zorder=3, gid="boundary", **style)
         drawn.add(c)
     if "bautin_kp" in b.extra and b.extra["bautin_kp"].data.size:
         x = shown_axis(data.p).shown(b.extra["bautin_kp"].data)
@@ -184,7 +185,7 @@ def _draw_boundary_by_criticality(ax: Axes, data: SweepResult, b: Boundary) -> s
                   & (y <= max(shown_axis(data.d).shown([data.kd[0], data.kd[-1]]))))
         if inside.any():
             ax.plot(x[inside], y[inside], "D", color="#d55e00", mec="black", mew=0.6, ms=4.5,
-                    zorder=5, clip_on=True)
+                    zorder=5, clip_on=True, gid="bautin")
             drawn.add(2)
     return drawn
 

@@ -37,8 +37,9 @@ __all__ = ["BOUNDARY_DATASETS", "HopfResult", "boundary_arrays", "hopf_points"]
 
 Float = NDArray[np.float64]
 
-#: speed samples of the along-speed scan (then root-refined in v)
-SPEED_SAMPLES = 161
+#: speed step (v/c_cr) of the along-speed scan before root refinement in v (161 samples
+#: over the published 0.1-2.0)
+SPEED_STEP = 1.9 / 160
 #: (name, units, description) of the per-point quantities, in JSON order
 POINT_FIELDS: tuple[tuple[str, str, str], ...] = (
     ("v_ratio", "1", "speed v / c_cr"),
@@ -248,7 +249,8 @@ def _along_speed(m: Any, c_cr: float, span: tuple[float, float], gains: tuple[fl
                  common: dict[str, Any]) -> HopfResult:
     from ..linear.hopf import speed_crossings
 
-    grid = np.linspace(span[0], span[1], SPEED_SAMPLES) * c_cr
+    n = max(11, int(np.ceil((span[1] - span[0]) / SPEED_STEP)) + 1)
+    grid = np.linspace(span[0], span[1], n) * c_cr
     pts = speed_crossings(m, grid, gains[0], gains[1])
     order = np.argsort(pts.v)
     pts = pts.take(order)
