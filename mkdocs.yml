@@ -49,6 +49,7 @@ nav:
   - Using hlstab:
       - Stability maps: sweep.md
       - Simulation: simulation.md
+      - Outcome maps: atlas.md
       - Charts: charts.md
       - Hopf criticality: hopf.md
       - Comparison models: comparison.md

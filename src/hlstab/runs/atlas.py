@@ -206,7 +206,7 @@ def _points_part(config: Config, plan: AtlasPlan, s: int, k: int, ss: Any) -> di
 
 def _chain_part(config: Config, plan: AtlasPlan, s: int, ss: Any) -> dict[str, NDArray]:
     """Continuation: every inner point along the continued axis, up and down; each run starts
-    from the previous run's end state (from the perturbation again after a collision or loss)."""
+    from the previous run's end state when that was an oscillation (:func:`_carry`)."""
     plant = _plant(config, plan, s)
     names = [ax.name for ax in plan.inner]
     ax = names.index(str(plan.continuation))
@@ -242,10 +242,14 @@ def _chain_part(config: Config, plan: AtlasPlan, s: int, ss: Any) -> dict[str, N
 
 
 def _carry(end: BatchState, fresh: BatchState, outcome: NDArray[np.int8]) -> BatchState:
-    """The previous runs' end states, except after a collision or loss (start afresh)."""
+    """The previous runs' end states where they ended on an oscillation (a limit cycle, or
+    one still unsettled): that branch is followed.  After a collision or a loss there is no
+    state to continue from, and after a decay the branch is the equilibrium, whose fate is
+    that of the perturbation again (starting from the decayed state instead, 1e-3 of the
+    offset, would call an unstable equilibrium stable for want of time): start afresh."""
     from ..nonlinear.batch import OUTCOME_CODES
 
-    keep = (outcome != OUTCOME_CODES["collision"]) & (outcome != OUTCOME_CODES["lost"])
+    keep = (outcome == OUTCOME_CODES["limit_cycle"]) | (outcome == OUTCOME_CODES["unsettled"])
     pick = keep[:, None]
     return BatchState(np.where(pick, end.xi, fresh.xi), np.where(keep, end.z, fresh.z),
                       np.where(keep, end.vz, fresh.vz), np.where(keep, end.eta, fresh.eta),
