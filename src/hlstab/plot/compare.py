@@ -10,6 +10,7 @@ from typing import Any
 
 import matplotlib as mpl
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -29,7 +30,7 @@ from .draw import (
     _verdict_rgba,
     clip_polyline,
 )
-from .gain_plane import _abscissa_norm, _two_sided_ticks
+from .gain_plane import _abscissa_norm, _two_sided_ticks, kp_min_handle, mark_marginal, panel_edges
 from .options import FIELDS, OptionError, _grid_text, _value_text, opt
 from .style import (
     BLUE,
@@ -47,7 +48,6 @@ from .style import (
     _v_title,
     dim_axis,
     new_figure,
-    shown_axis,
 )
 
 __all__ = ["axes_figure", "comparison_categories", "guideway_comparison_figure"]
@@ -165,17 +165,8 @@ def guideway_comparison_figure(data: SweepResult, speeds: Sequence[int] | None =
     the speed and the model must have one value (:meth:`SweepResult.take`).
     Axes are labelled ``compare:v_ratio=<value>``.
     """
+    _check_comparison(data)
     models = data.models
-    if len(models) < 2:
-        raise UserError(f"{data.source}: the comparison chart needs a guideway_model axis with "
-                        "two or more models")
-    if not data.is_gain_plane:
-        raise UserError(f"{data.source}: not a gain-plane sweep (needs several Kp and Kd values)")
-    multi = [a for a in data.outer_axes if a not in ("v_ratio", "guideway_model")
-             and data.coord(a).size > 1]
-    if multi:
-        raise OptionError(f"{data.source}: the comparison chart takes one value of {', '.join(multi)}; "
-                        f"fix it with {opt('at')} {multi[0]}=VALUE")
     grid = data.coord("v_ratio")
     chosen = list(range(grid.size)) if speeds is None else list(speeds)
     ref = reference_model(models)
@@ -183,17 +174,7 @@ def guideway_comparison_figure(data: SweepResult, speeds: Sequence[int] | None =
     n_all = data.grid(data.n_unstable)  # (v_ratio, guideway_model, [1, ...], kd, kp)
     n_all = n_all.reshape(n_all.shape[:2] + n_all.shape[-2:]) if n_all.ndim > 4 else n_all
     cats = {iv: comparison_categories(n_all[iv], ref) for iv in chosen}
-    subsets: dict[int, set[tuple[str, ...]]] = {CAT_REF_SOME: set(), CAT_OTHERS_ONLY: set()}
-    for iv in chosen:
-        unstable = n_all[iv] > 0
-        for cat in subsets:
-            mask = cats[iv] == cat
-            if mask.any():
-                others = [k for k in order[1:]]
-                pattern = unstable[others][:, mask]
-                for col in np.unique(pattern, axis=1).T:
-                    subsets[cat].add(tuple(models[k] for k, u in zip(others, col, strict=True) if u))
-    labels = _comparison_labels(models, ref, subsets)
+    labels = _comparison_labels(models, ref, _category_subsets(models, order, n_all, cats))
     present = set().union(*(set(np.unique(c).tolist()) for c in cats.values()))
 
     npan = len(chosen)
@@ -203,40 +184,79 @@ def guideway_comparison_figure(data: SweepResult, speeds: Sequence[int] | None =
     width = panel * ncols + 0.3 if npan > 1 else 7.0
     fig = new_figure(width, (panel - 0.3) * nrows + 1.7)
     axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey=True)
-    palette = np.array([to_rgba(c) for c in COMPARE_FILLS])
-    the = "beam" if models[ref] == "beam" else models[ref]
     for k, ax in enumerate(axes.flat):
         if k >= npan:
             ax.set_visible(False)
             continue
         iv = chosen[k]
-        row, col = divmod(k, ncols)
-        last_in_col = row == nrows - 1 or (row + 1) * ncols + col >= npan
-        c = cats[iv]
-        _draw_cells(ax, data, palette[c], zorder=0)
-        marg = c == CAT_MARGINAL
-        if 0 < marg.sum() <= MAX_MARGINAL_MARKERS:
-            jj, kk = np.nonzero(marg)
-            ax.plot(shown_axis(data.p).shown(data.kp[kk]), shown_axis(data.d).shown(data.kd[jj]), "x",
-                    color=MARGINAL, ms=3.5, mew=1.0, zorder=4, clip_on=True)
-        drawn: set[float] = set()
-        for m in reversed(order):  # the reference last, on top
-            i = data.slice_index(v_ratio=iv, guideway_model=m)
-            b = data.boundaries.get(i)
-            if b is not None:
-                _draw_boundary(ax, data, b, color=_model_colour(models, m),
-                               lw=1.6 if m == ref else 1.4, zorder=3 + (m == ref))
-            kpm = round(data.slice_kp_min(i), 6)
-            if kpm not in drawn:
-                drawn.add(kpm)
-                _kp_min_line(ax, data, i, zorder=5)
-        _gain_axes(ax, data, left=col == 0, bottom=last_in_col)
-        ax.set_title(_v_title(float(grid[iv])), loc="left", pad=3)
-        share = float(np.mean(c == CAT_REF_ONLY))
-        ax.set_title(f"unstable on the {the} only: {100 * share:.1f} % of the chart", loc="right",
-                     pad=3, fontsize=8.0, color="#a0410f" if share > 0 else "0.3")
-        ax.set_label(f"compare:v_ratio={float(grid[iv]):.12g}")
+        _comparison_panel(ax, data, cats[iv], iv, order)
+        left, bottom = panel_edges(k, ncols, npan)
+        _gain_axes(ax, data, left=left, bottom=bottom)
+    _comparison_legend(fig, data, order, labels, present)
+    return fig
 
+
+def _check_comparison(data: SweepResult) -> None:
+    if len(data.models) < 2:
+        raise UserError(f"{data.source}: the comparison chart needs a guideway_model axis with "
+                        "two or more models")
+    if not data.is_gain_plane:
+        raise UserError(f"{data.source}: not a gain-plane sweep (needs several Kp and Kd values)")
+    multi = [a for a in data.outer_axes if a not in ("v_ratio", "guideway_model")
+             and data.coord(a).size > 1]
+    if multi:
+        raise OptionError(f"{data.source}: the comparison chart takes one value of "
+                          f"{', '.join(multi)}; fix it with {opt('at')} {multi[0]}=VALUE")
+
+
+def _category_subsets(models: Sequence[str], order: list[int], n_all: NDArray[np.int8],
+                      cats: dict[int, NDArray[np.int8]]) -> dict[int, set[tuple[str, ...]]]:
+    """Per mixed category, the sets of non-reference models unstable in its cells."""
+    subsets: dict[int, set[tuple[str, ...]]] = {CAT_REF_SOME: set(), CAT_OTHERS_ONLY: set()}
+    others = list(order[1:])
+    for iv, c in cats.items():
+        unstable = n_all[iv] > 0
+        for cat in subsets:
+            mask = c == cat
+            if mask.any():
+                pattern = unstable[others][:, mask]
+                for col in np.unique(pattern, axis=1).T:
+                    subsets[cat].add(tuple(models[k] for k, u in zip(others, col, strict=True) if u))
+    return subsets
+
+
+def _comparison_panel(ax: Axes, data: SweepResult, c: NDArray[np.int8], iv: int,
+                      order: list[int]) -> None:
+    """The categories ``c`` at speed index ``iv``, every model's boundary (the reference,
+    ``order[0]``, on top), ``Kp_min`` and the titles."""
+    models, ref = data.models, order[0]
+    palette = np.array([to_rgba(col) for col in COMPARE_FILLS])
+    _draw_cells(ax, data, palette[c], zorder=0)
+    mark_marginal(ax, data, c == CAT_MARGINAL)
+    drawn: set[float] = set()
+    for m in reversed(order):  # the reference last, on top
+        i = data.slice_index(v_ratio=iv, guideway_model=m)
+        b = data.boundaries.get(i)
+        if b is not None:
+            _draw_boundary(ax, data, b, color=_model_colour(models, m),
+                           lw=1.6 if m == ref else 1.4, zorder=3 + (m == ref))
+        kpm = round(data.slice_kp_min(i), 6)
+        if kpm not in drawn:
+            drawn.add(kpm)
+            _kp_min_line(ax, data, i, zorder=5)
+    v = float(data.coord("v_ratio")[iv])
+    ax.set_title(_v_title(v), loc="left", pad=3)
+    share = float(np.mean(c == CAT_REF_ONLY))
+    the = "beam" if models[ref] == "beam" else models[ref]
+    ax.set_title(f"unstable on the {the} only: {100 * share:.1f} % of the chart", loc="right",
+                 pad=3, fontsize=8.0, color="#a0410f" if share > 0 else "0.3")
+    ax.set_label(f"compare:v_ratio={v:.12g}")
+
+
+def _comparison_legend(fig: Figure, data: SweepResult, order: list[int], labels: dict[int, str],
+                       present: set[int]) -> None:
+    """One legend below the axes: the regions in the left column, the lines in the right."""
+    models, ref = data.models, order[0]
     fills = [CAT_STABLE, CAT_UNSTABLE_ALL, CAT_REF_ONLY] + [
         cat for cat in (CAT_REF_SOME, CAT_OTHERS_ONLY, CAT_MARGINAL) if cat in present]
     region_handles = [
@@ -246,9 +266,7 @@ def guideway_comparison_figure(data: SweepResult, speeds: Sequence[int] | None =
         Line2D([], [], color=_model_colour(models, m), lw=1.6 if m == ref else 1.4,
                label=f"boundary, {_model_name(models[m])}") for m in order]
     if data.has_kp_min_line:
-        line_handles.append(Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)),
-                                   label=r"$K_p = K_{p,\min}$"))
-    # one legend below the axes: the regions in the left column, the lines in the right
+        line_handles.append(kp_min_handle())
     rows = max(len(region_handles), len(line_handles))
 
     def blank() -> Line2D:
@@ -260,7 +278,6 @@ def guideway_comparison_figure(data: SweepResult, speeds: Sequence[int] | None =
                columnspacing=2.5)
     names = ", ".join(_model_name(models[m]) for m in order)
     fig.suptitle(f"Guideway models compared: {names}\n" + _parameter_line(data))
-    return fig
 
 
 # =========================================================================== any two axes
@@ -329,6 +346,30 @@ def axes_figure(data: SweepResult, x: str, y: str, at: Mapping[str, int] | None 
     if field not in FIELDS:
         raise OptionError(f"{opt('field')}: {field!r} is not one of {', '.join(FIELDS)}")
     at = dict(at or {})
+    values = _axes_values(data, x, y, at, field)
+    cx_, cy_ = _chart_axis(data, x), _chart_axis(data, y)
+    fig = new_figure(6.0, 5.4)
+    ax = fig.add_subplot()
+    image = _draw_field(ax, values, cx_, cy_, field)
+    _set_chart_axes(ax, cx_, cy_)
+    handles: list[Any] = _verdict_handles(ax, values, cx_, cy_) if field == "verdict" else []
+    _speed_lines(ax, data, (x, y), (cx_, cy_), handles)
+    if {x, y} == {data.p.name, data.d.name} and not (cx_.categories or cy_.categories):
+        i = data.slice_index(**{a: at[a] for a in data.outer_axes})
+        handles += _gain_plane_lines(ax, data, i, x == data.d.name, (cx_, cy_, field))
+    if field == "abscissa":
+        _abscissa_bar(fig, ax, image, values, (cx_, cy_, handles))
+    if handles:
+        fig.legend(handles=handles, loc="outside lower center",
+                   ncols=_legend_columns(handles, 6.0), handlelength=2.2, columnspacing=1.4)
+    ax.set_label(f"axes={x},{y}")
+    fig.suptitle(_axes_title(data, x, y, at, field))
+    return fig
+
+
+def _axes_values(data: SweepResult, x: str, y: str, at: dict[str, int],
+                 field: str) -> NDArray[Any]:
+    """The values to map (rows: ``y``, columns: ``x``); ``at`` gains the one-valued axes."""
     index: list[Any] = []
     for name in data.dims:
         if name in (x, y):
@@ -339,115 +380,133 @@ def axes_figure(data: SweepResult, x: str, y: str, at: Mapping[str, int] | None 
             index.append(0)
             at[name] = 0
         else:
-            raise OptionError(f"{opt('axes')} {x},{y}: fix {name} ({_grid_text(data, name)}) with "
-                            f"{opt('at')} {name}=VALUE")
+            raise OptionError(f"{opt('axes')} {x},{y}: fix {name} ({_grid_text(data, name)}) "
+                              f"with {opt('at')} {name}=VALUE")
     if field == "abscissa":
         if data.spectral_abscissa is None:
             raise OptionError(f"{data.source}: no spectral abscissa in this file (a verdicts-only "
-                            f"sweep); use {opt('field')} verdict or rerun the sweep without "
-                            f"{opt('verdicts_only')}")
+                              f"sweep); use {opt('field')} verdict or rerun the sweep without "
+                              f"{opt('verdicts_only')}")
         values = data.grid(data.spectral_abscissa)[tuple(index)]
     else:
         values = data.grid(data.n_unstable)[tuple(index)]
     dims_left = [d for d in data.dims if d in (x, y)]
-    if dims_left != [y, x]:
-        values = values.T  # rows: y, columns: x
-    cx_, cy_ = _chart_axis(data, x), _chart_axis(data, y)
-    xc, xe, xscale, xlabel, xuni = cx_.centres, cx_.edges, cx_.scale, cx_.label, cx_.uniform
-    yc, ye, yscale, ylabel, yuni = cy_.centres, cy_.edges, cy_.scale, cy_.label, cy_.uniform
+    return values.T if dims_left != [y, x] else values
 
-    fig = new_figure(6.0, 5.4)
-    ax = fig.add_subplot()
-    image = None
-    norm = None
+
+def _draw_field(ax: Axes, values: NDArray[Any], cx_: _ChartAxis, cy_: _ChartAxis,
+                field: str) -> Any:
+    """The verdict colours or the abscissa image; returns the image of the abscissa."""
+    xe, ye = cx_.edges, cy_.edges
+    uniform = cx_.uniform and cy_.uniform
     if field == "verdict":
         rgba = _verdict_rgba(values)
-        if xuni and yuni:
+        if uniform:
             ax.imshow(rgba, origin="lower", extent=(xe[0], xe[-1], ye[0], ye[-1]), aspect="auto",
                       interpolation="nearest", zorder=0)
         else:
             ax.pcolormesh(xe, ye, rgba, shading="flat", rasterized=True, zorder=0)
-    else:
-        norm = _abscissa_norm(values)
-        cmap = mpl.colormaps["RdBu_r"].with_extremes(bad=NO_DATA)
-        masked = np.ma.masked_invalid(values)
-        if xuni and yuni:
-            image = ax.imshow(masked, origin="lower", extent=(xe[0], xe[-1], ye[0], ye[-1]),
-                              aspect="auto", cmap=cmap, norm=norm, interpolation="nearest",
-                              zorder=0)
-        else:
-            image = ax.pcolormesh(xe, ye, masked, cmap=cmap, norm=norm, shading="flat",
-                                  rasterized=True, zorder=0)
-    ax.set_xscale(xscale)
-    ax.set_yscale(yscale)
-    ax.set_xlim(xe[0], xe[-1])
-    ax.set_ylim(ye[0], ye[-1])
+        return None
+    norm = _abscissa_norm(values)
+    cmap = mpl.colormaps["RdBu_r"].with_extremes(bad=NO_DATA)
+    masked = np.ma.masked_invalid(values)
+    if uniform:
+        return ax.imshow(masked, origin="lower", extent=(xe[0], xe[-1], ye[0], ye[-1]),
+                         aspect="auto", cmap=cmap, norm=norm, interpolation="nearest", zorder=0)
+    return ax.pcolormesh(xe, ye, masked, cmap=cmap, norm=norm, shading="flat", rasterized=True,
+                         zorder=0)
+
+
+def _set_chart_axes(ax: Axes, cx_: _ChartAxis, cy_: _ChartAxis) -> None:
+    """Scales, limits, labels; categorical axes get one tick per value and white gaps."""
+    ax.set_xscale(cx_.scale)
+    ax.set_yscale(cy_.scale)
+    ax.set_xlim(cx_.edges[0], cx_.edges[-1])
+    ax.set_ylim(cy_.edges[0], cy_.edges[-1])
     for spec, axis in ((cx_, ax.xaxis), (cy_, ax.yaxis)):
         if spec.categories:
-            axis.set_ticks(spec.centres, labels=list(spec.categories))
+            axis.set_ticks(list(spec.centres), labels=list(spec.categories))
             axis.set_minor_locator(mpl.ticker.NullLocator())
             axis.set_tick_params(which="both", length=0)
             for k in range(1, spec.centres.size):  # the values as separate columns (rows)
                 (ax.axvline if axis is ax.xaxis else ax.axhline)(k - 0.5, color="white", lw=2.5,
                                                                   zorder=2)
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
+    ax.set_xlabel(cx_.label)
+    ax.set_ylabel(cy_.label)
 
-    handles: list[Any] = []
-    if field == "verdict":
-        handles += [
-            Patch(facecolor=GREY, edgecolor="none", label=r"unstable ($n_\mathrm{unstable} > 0$)"),
-            Patch(facecolor=STABLE, edgecolor="0.4", lw=0.6, label="stable"),
-        ]
-        marg = values < 0
-        if marg.any():
-            handles.append(Line2D([], [], color=MARGINAL, marker="s", ls="none", ms=6,
-                                  mec=MARGINAL, label=r"marginal ($n_\mathrm{unstable} = -1$)"))
-            if marg.sum() <= MAX_MARGINAL_MARKERS:
-                jj, kk = np.nonzero(marg)
-                ax.plot(xc[kk], yc[jj], "x", color=MARGINAL, ms=3.5, mew=1.0, zorder=4)
-    for name, spec, line in ((x, cx_, ax.axvline), (y, cy_, ax.axhline)):
+
+def _verdict_handles(ax: Axes, values: NDArray[Any], cx_: _ChartAxis,
+                     cy_: _ChartAxis) -> list[Any]:
+    handles: list[Any] = [
+        Patch(facecolor=GREY, edgecolor="none", label=r"unstable ($n_\mathrm{unstable} > 0$)"),
+        Patch(facecolor=STABLE, edgecolor="0.4", lw=0.6, label="stable"),
+    ]
+    marg = values < 0
+    if marg.any():
+        handles.append(Line2D([], [], color=MARGINAL, marker="s", ls="none", ms=6,
+                              mec=MARGINAL, label=r"marginal ($n_\mathrm{unstable} = -1$)"))
+        if marg.sum() <= MAX_MARGINAL_MARKERS:
+            jj, kk = np.nonzero(marg)
+            ax.plot(cx_.centres[kk], cy_.centres[jj], "x", color=MARGINAL, ms=3.5, mew=1.0,
+                    zorder=4)
+    return handles
+
+
+def _speed_lines(ax: Axes, data: SweepResult, names: tuple[str, str],
+                 specs: tuple[_ChartAxis, _ChartAxis], handles: list[Any]) -> None:
+    """``v = c_cr`` dotted on a numeric speed axis that spans it."""
+    for name, spec, line in ((names[0], specs[0], ax.axvline), (names[1], specs[1], ax.axhline)):
         if (name == "v_ratio" and not spec.categories
                 and data.coord(name)[0] <= 1.0 <= data.coord(name)[-1]):
             line(1.0, color="0.25", ls=(0, (1, 1.5)), lw=1.0, zorder=3)
             if not any(h.get_label() == r"$v = c_\mathrm{cr}$" for h in handles):
                 handles.append(Line2D([], [], color="0.25", ls=(0, (1, 1.5)),
                                       label=r"$v = c_\mathrm{cr}$"))
-    if {x, y} == {data.p.name, data.d.name} and not (cx_.categories or cy_.categories):
-        i = data.slice_index(**{a: at[a] for a in data.outer_axes})
-        b = data.boundaries.get(i)
-        swap = x == data.d.name
-        if b is not None and field == "verdict":
-            bx, by = (b.kd, b.kp) if swap else (b.kp, b.kd)
-            xr, yr = xe[-1] - xe[0], ye[-1] - ye[0]
-            cx, cy = clip_polyline(bx * cx_.factor, by * cy_.factor,
-                                   (xe[0] - 0.05 * xr, xe[-1] + 0.05 * xr),
-                                   (ye[0] - 0.05 * yr, ye[-1] + 0.05 * yr))
-            ax.plot(cx, cy, color="black", lw=1.0, zorder=3)
-            handles.append(Line2D([], [], color="black", lw=1.0, label="D-decomposition boundary"))
-        if data.has_kp_min_line:
-            kpm = data.slice_kp_min(i) * (cy_.factor if swap else cx_.factor)
-            (ax.axhline if swap else ax.axvline)(kpm, color="black", ls=(0, (4, 2.5)), lw=1.0,
-                                                 zorder=3)
-            handles.append(Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)),
-                                  label=r"$K_p = K_{p,\min}$"))
-    if field == "abscissa":
-        cb = fig.colorbar(image, ax=ax, shrink=0.92, extend="both", aspect=30)
-        cb.set_label(r"spectral abscissa $\max\,\mathrm{Re}\,s$ (1/s)")
-        cb.set_ticks(_two_sided_ticks(norm.vmin, norm.vmax))  # type: ignore[union-attr]
-        cb.minorticks_off()
-        finite = np.isfinite(values)
-        if finite.any() and np.nanmin(values) < 0 < np.nanmax(values):
-            ax.contour(xc, yc, np.where(finite, values, np.nan), levels=[0.0], colors="black",
-                       linewidths=1.0, zorder=3)
-            handles.insert(0, Line2D([], [], color="black", lw=1.0,
-                                     label=r"zero contour ($\max\,\mathrm{Re}\,s = 0$)"))
-        if not finite.all():
-            handles.append(Patch(facecolor=NO_DATA, label="no eigenvalue located"))
-    if handles:
-        fig.legend(handles=handles, loc="outside lower center",
-                   ncols=_legend_columns(handles, 6.0), handlelength=2.2, columnspacing=1.4)
-    ax.set_label(f"axes={x},{y}")
+
+
+def _gain_plane_lines(ax: Axes, data: SweepResult, i: int, swap: bool,
+                      chart: tuple[_ChartAxis, _ChartAxis, str]) -> list[Any]:
+    """On the gain plane itself: slice ``i``'s boundary (verdicts only) and ``Kp_min``."""
+    cx_, cy_, field = chart
+    xe, ye = cx_.edges, cy_.edges
+    handles: list[Any] = []
+    b = data.boundaries.get(i)
+    if b is not None and field == "verdict":
+        bx, by = (b.kd, b.kp) if swap else (b.kp, b.kd)
+        xr, yr = xe[-1] - xe[0], ye[-1] - ye[0]
+        cx, cy = clip_polyline(bx * cx_.factor, by * cy_.factor,
+                               (xe[0] - 0.05 * xr, xe[-1] + 0.05 * xr),
+                               (ye[0] - 0.05 * yr, ye[-1] + 0.05 * yr))
+        ax.plot(cx, cy, color="black", lw=1.0, zorder=3)
+        handles.append(Line2D([], [], color="black", lw=1.0, label="D-decomposition boundary"))
+    if data.has_kp_min_line:
+        kpm = data.slice_kp_min(i) * (cy_.factor if swap else cx_.factor)
+        (ax.axhline if swap else ax.axvline)(kpm, color="black", ls=(0, (4, 2.5)), lw=1.0,
+                                             zorder=3)
+        handles.append(kp_min_handle())
+    return handles
+
+
+def _abscissa_bar(fig: Figure, ax: Axes, image: Any, values: NDArray[Any],
+                  rest: tuple[_ChartAxis, _ChartAxis, list[Any]]) -> None:
+    """The colour bar, the zero contour and their legend entries."""
+    cx_, cy_, handles = rest
+    norm = image.norm
+    cb = fig.colorbar(image, ax=ax, shrink=0.92, extend="both", aspect=30)
+    cb.set_label(r"spectral abscissa $\max\,\mathrm{Re}\,s$ (1/s)")
+    cb.set_ticks(list(_two_sided_ticks(norm.vmin, norm.vmax)))
+    cb.minorticks_off()
+    finite = np.isfinite(values)
+    if finite.any() and np.nanmin(values) < 0 < np.nanmax(values):
+        ax.contour(cx_.centres, cy_.centres, np.where(finite, values, np.nan), levels=[0.0],
+                   colors="black", linewidths=1.0, zorder=3)
+        handles.insert(0, Line2D([], [], color="black", lw=1.0,
+                                 label=r"zero contour ($\max\,\mathrm{Re}\,s = 0$)"))
+    if not finite.all():
+        handles.append(Patch(facecolor=NO_DATA, label="no eigenvalue located"))
+
+
+def _axes_title(data: SweepResult, x: str, y: str, at: Mapping[str, int], field: str) -> str:
     order = [*data.outer_axes, data.p.name, data.d.name]
     fixed = [_value_text(data, d, data.coord(d)[at[d]]) for d in order if d not in (x, y)]
     what = "Linear stability" if field == "verdict" else "Spectral abscissa (red: unstable)"
@@ -455,8 +514,7 @@ def axes_figure(data: SweepResult, x: str, y: str, at: Mapping[str, int] | None 
     if fixed:
         lines.append("at " + ",  ".join(fixed))
     lines.append(_parameter_line(data))
-    fig.suptitle("\n".join(line for line in lines if line))
-    return fig
+    return "\n".join(line for line in lines if line)
 
 
 def _axis_symbol(data: SweepResult, name: str) -> str:
