@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -60,84 +61,144 @@ def eigenvalue_figure(data: SweepResult) -> Figure:
             f"{data.source}: no eigenvalues in this file (a verdicts-only sweep); "
             f"rerun the sweep without {opt('verdicts_only')}"
         )
-    v = data.v_ratio
-    ev = data.eigenvalues[:, 0, 0, :]
-    n_unst = data.n_unstable[:, 0, 0]
-    n_modes = ev.shape[1]
-    n_vehicle = min(3, n_modes)
-    real_mode, upper = mode_roles(ev)
-    structured = real_mode is not None
-
+    modes = _Modes(data.v_ratio, data.eigenvalues[:, 0, 0, :])
+    v = modes.v
     fig = new_figure(6.8, 7.6)
     gs = fig.add_gridspec(3, 1, height_ratios=[1.3, 0.9, 0.8])
     ax_re = fig.add_subplot(gs[0])
     ax_im = fig.add_subplot(gs[1], sharex=ax_re)
     ax_zoom = fig.add_subplot(gs[2], sharex=ax_re)
     panels = (ax_re, ax_im, ax_zoom)
+    _shade_unstable(panels, v, data.n_unstable[:, 0, 0])
+    crossings: list[Crossing] = []
+    jump_at: list[tuple[float, float]] = []
+    zoom_ref_v = float(v[0])
+    for m in modes.drawn:
+        z = modes.ev[:, m]
+        if np.isfinite(z).any():
+            ref_v = _draw_mode(panels, modes, m, crossings, jump_at)
+            zoom_ref_v = zoom_ref_v if ref_v is None else ref_v
+    _draw_further_zeros(ax_re, ax_im, modes)
+    _annotate_crossings(ax_re, crossings)
+    _annotate_jumps(ax_re, v, jump_at)
+    _label_panels(panels, v, modes.structured, zoom_ref_v)
+    _eigenvalue_legend(fig, data, modes)
+    return fig
 
-    # unstable speeds from the file's verdicts (run edges at the sample midpoints)
+
+@dataclass(frozen=True)
+class _Modes:
+    """The eigenvalues of a speed sweep at one gain pair and the roles of its modes."""
+
+    v: Float
+    ev: NDArray[np.complex128]  #: (speeds, modes)
+
+    @property
+    def roles(self) -> tuple[int | None, int | None]:
+        return mode_roles(self.ev)
+
+    @property
+    def structured(self) -> bool:
+        return self.roles[0] is not None
+
+    @property
+    def n_vehicle(self) -> int:
+        return min(3, self.ev.shape[1])
+
+    @property
+    def drawn(self) -> list[int]:
+        real_mode, upper = self.roles
+        if self.structured:
+            return [m for m in (upper, real_mode) if m is not None]
+        return list(range(self.n_vehicle))
+
+    def colour(self, m: int) -> Any:
+        if m == self.roles[0]:
+            return VERMILION
+        return BLUE if self.structured else (BLUE, VERMILION, GREEN)[m % 3]
+
+    @property
+    def extra(self) -> NDArray[np.complex128]:
+        """The further zeros (beyond the vehicle modes)."""
+        return self.ev[:, self.n_vehicle:]
+
+
+_LINE: dict[str, Any] = dict(lw=1.3, marker="o", ms=1.8, mew=0, zorder=3)
+
+
+def _shade_unstable(panels: Sequence[Axes], v: Float, n_unst: NDArray[np.int8]) -> None:
+    """Unstable speeds from the file's verdicts (run edges at the sample midpoints), c_cr."""
     edges = _edges(v)
     for first, last in runs_of(n_unst > 0):
         for ax in panels:
             ax.axvspan(edges[first], edges[last + 1], color="#e8e8e8", lw=0, zorder=0)
     for ax in panels:
         ax.axvline(1.0, color="0.35", ls=(0, (1, 1.5)), lw=1.0, zorder=1)
-    ax_re.axhline(0.0, color="black", lw=0.7, zorder=1)
+    panels[0].axhline(0.0, color="black", lw=0.7, zorder=1)
 
-    pair_colour, real_colour = BLUE, VERMILION
-    line_kw: dict[str, Any] = dict(lw=1.3, marker="o", ms=1.8, mew=0, zorder=3)
-    crossings: list[Crossing] = []
-    jump_at: list[tuple[float, float]] = []
-    if structured:
-        drawn = [m for m in (upper, real_mode) if m is not None]
-    else:
-        drawn = list(range(n_vehicle))
-    for m in drawn:
-        z = ev[:, m]
-        if not np.isfinite(z).any():
-            continue
-        jumps = find_jumps(z, v)
-        colour = real_colour if m == real_mode else (pair_colour if structured else
-                                                     (BLUE, VERMILION, GREEN)[m % 3])
-        xr, yr = _broken_line(v, z.real, jumps)
-        ax_re.plot(xr, yr, color=colour, **line_kw)
-        if m != real_mode:
-            xi, yi = _broken_line(v, z.imag, jumps)
-            ax_im.plot(xi, yi, color=colour, **line_kw)
-            for i in np.flatnonzero(jumps):
-                jump_at.append((0.5 * (v[i] + v[i + 1]), 0.5 * (z.real[i] + z.real[i + 1])))
-            if not structured or m == upper:
-                crossings += axis_crossings(v, z, jumps)
-        if m == real_mode or (not structured and m == 1):
-            ref_i = int(np.flatnonzero(np.isfinite(z))[0])
-            ref = float(z.real[ref_i])
-            dev = yr - ref
-            big = float(np.nanmax(np.abs(dev))) if np.isfinite(dev).any() else 0.0
-            e = int(math.floor(math.log10(big))) if big > 0 else 0
-            e = e if abs(e) >= 3 else 0
-            ax_zoom.plot(xr, dev / 10.0**e, color=colour, **line_kw)
-            unit = "1/s" if e == 0 else rf"$10^{{{e}}}$ 1/s"
-            sign = "+" if ref < 0 else "-"
-            ax_zoom.set_ylabel(rf"$\mathrm{{Re}}\,s {sign} {abs(ref):.5g}$ ({unit})")
-            zoom_ref_v = v[ref_i]
-    if n_modes > n_vehicle:
-        extra = ev[:, n_vehicle:]
-        if np.isfinite(extra).any():
-            vv = np.broadcast_to(v[:, None], extra.shape)
-            ax_re.plot(vv.ravel(), extra.real.ravel(), ls="none", marker="o", ms=2.5, color=GREEN,
-                       zorder=3)
-            pos = extra.imag > 0
-            ax_im.plot(vv[pos], extra.imag[pos], ls="none", marker="o", ms=2.5, color=GREEN,
-                       zorder=3)
 
-    _annotate_crossings(ax_re, crossings)
+def _draw_mode(panels: Sequence[Axes], modes: _Modes, m: int, crossings: list[Crossing],
+               jump_at: list[tuple[float, float]]) -> float | None:
+    """Mode ``m`` in the three panels (lines broken at cut jumps); collects its axis
+    crossings and jumps; returns the reference speed of the zoom if it drew it."""
+    ax_re, ax_im, ax_zoom = panels
+    v, z = modes.v, modes.ev[:, m]
+    real_mode, upper = modes.roles
+    jumps = find_jumps(z, v)
+    colour = modes.colour(m)
+    xr, yr = _broken_line(v, z.real, jumps)
+    ax_re.plot(xr, yr, color=colour, **_LINE)
+    if m != real_mode:
+        xi, yi = _broken_line(v, z.imag, jumps)
+        ax_im.plot(xi, yi, color=colour, **_LINE)
+        for i in np.flatnonzero(jumps):
+            jump_at.append((0.5 * (v[i] + v[i + 1]), 0.5 * (z.real[i] + z.real[i + 1])))
+        if not modes.structured or m == upper:
+            crossings += axis_crossings(v, z, jumps)
+    if m == real_mode or (not modes.structured and m == 1):
+        return _draw_zoom(ax_zoom, v, z, (xr, yr), colour)
+    return None
+
+
+def _draw_zoom(ax: Axes, v: Float, z: NDArray[np.complex128], line: tuple[Float, Float],
+               colour: Any) -> float:
+    """The real part's change from its first finite value, scaled by a power of ten."""
+    xr, yr = line
+    ref_i = int(np.flatnonzero(np.isfinite(z))[0])
+    ref = float(z.real[ref_i])
+    dev = yr - ref
+    big = float(np.nanmax(np.abs(dev))) if np.isfinite(dev).any() else 0.0
+    e = int(math.floor(math.log10(big))) if big > 0 else 0
+    e = e if abs(e) >= 3 else 0
+    ax.plot(xr, dev / 10.0**e, color=colour, **_LINE)
+    unit = "1/s" if e == 0 else rf"$10^{{{e}}}$ 1/s"
+    sign = "+" if ref < 0 else "-"
+    ax.set_ylabel(rf"$\mathrm{{Re}}\,s {sign} {abs(ref):.5g}$ ({unit})")
+    return float(v[ref_i])
+
+
+def _draw_further_zeros(ax_re: Axes, ax_im: Axes, modes: _Modes) -> None:
+    extra = modes.extra
+    if extra.size and np.isfinite(extra).any():
+        vv = np.broadcast_to(modes.v[:, None], extra.shape)
+        ax_re.plot(vv.ravel(), extra.real.ravel(), ls="none", marker="o", ms=2.5, color=GREEN,
+                   zorder=3)
+        pos = extra.imag > 0
+        ax_im.plot(vv[pos], extra.imag[pos], ls="none", marker="o", ms=2.5, color=GREEN,
+                   zorder=3)
+
+
+def _annotate_jumps(ax: Axes, v: Float, jump_at: list[tuple[float, float]]) -> None:
     step = float(np.median(np.diff(v))) if v.size > 1 else 0.0
     for vj in _cluster([a for a, _ in jump_at], 3.5 * step):
         near = [y for a, y in jump_at if abs(a - vj) <= 3.5 * step]
-        ax_re.annotate("jump (cut crossing)", xy=(vj, float(np.mean(near))), xytext=(-9, -3),
-                       textcoords="offset points", ha="right", va="center", fontsize=7.5,
-                       color="0.2")
+        ax.annotate("jump (cut crossing)", xy=(vj, float(np.mean(near))), xytext=(-9, -3),
+                    textcoords="offset points", ha="right", va="center", fontsize=7.5,
+                    color="0.2")
 
+
+def _label_panels(panels: Sequence[Axes], v: Float, structured: bool, zoom_ref_v: float) -> None:
+    ax_re, ax_im, ax_zoom = panels
     ax_re.set_ylabel(r"$\mathrm{Re}\,s$ (1/s)")
     ax_im.set_ylabel(r"$\mathrm{Im}\,s$ (rad/s)")
     ax_zoom.set_xlabel(V_LABEL)
@@ -161,15 +222,18 @@ def eigenvalue_figure(data: SweepResult) -> Figure:
                    xytext=(0, 2), textcoords="offset points", ha="center", va="bottom",
                    fontsize=8.5, color="0.25")
 
-    if structured:
+
+def _eigenvalue_legend(fig: Figure, data: SweepResult, modes: _Modes) -> None:
+    handles: list[Any]
+    if modes.structured:
         handles = [
-            Line2D([], [], color=pair_colour, lw=1.3, label="complex pair"),
-            Line2D([], [], color=real_colour, lw=1.3, label="real eigenvalue"),
+            Line2D([], [], color=BLUE, lw=1.3, label="complex pair"),
+            Line2D([], [], color=VERMILION, lw=1.3, label="real eigenvalue"),
         ]
     else:
         handles = [Line2D([], [], color=c, lw=1.3, label=f"mode {m}")
-                   for m, c in zip(drawn, (BLUE, VERMILION, GREEN), strict=False)]
-    if n_modes > n_vehicle and np.isfinite(ev[:, n_vehicle:]).any():
+                   for m, c in zip(modes.drawn, (BLUE, VERMILION, GREEN), strict=False)]
+    if modes.extra.size and np.isfinite(modes.extra).any():
         handles.append(Line2D([], [], color=GREEN, marker="o", ls="none", ms=3,
                               label=r"further zeros of $\chi$"))
     handles.append(Line2D([], [], color="0.35", ls=(0, (1, 1.5)), label=r"$v = c_\mathrm{cr}$"))
@@ -180,7 +244,6 @@ def eigenvalue_figure(data: SweepResult) -> Figure:
         f"Eigenvalues versus speed at {shown_axis(data.p).text(float(data.kp[0]))}, "
         f"{shown_axis(data.d).text(float(data.kd[0]))}" + "\n" + _parameter_line(data)
     )
-    return fig
 
 
 def _annotate_crossings(ax: Axes, crossings: list[Crossing]) -> None:
