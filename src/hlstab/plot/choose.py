@@ -60,7 +60,8 @@ class ChartOptions:
 
     def check(self, kind: str) -> None:
         """Check the choices, and that a ``kind = "simulation"`` result gets no option."""
-        _check_options(kind, self.speeds, self.layout, self.field, self.axes, self.at)
+        _check_options(kind, {"speeds": self.speeds, "layout": self.layout, "field": self.field,
+                              "axes": self.axes, "at": self.at})
 
     @property
     def speed_list(self) -> list[float | str] | None:

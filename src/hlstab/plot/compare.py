@@ -315,7 +315,7 @@ def _chart_axis(data: SweepResult, name: str) -> _ChartAxis:
     with the values; a finer grid a numeric axis (log-scaled if log-spaced)."""
     values = data.coord(name)
     pos = np.arange(values.size, dtype=float)
-    cells = np.arange(values.size + 1) - 0.5
+    cells = np.arange(values.size + 1, dtype=float) - 0.5
     if values.dtype == object:
         return _ChartAxis(pos, cells, "linear", _CATEGORY_LABELS.get(name, name), True, 1.0,
                           tuple(_model_name(str(v)) for v in values))

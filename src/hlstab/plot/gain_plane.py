@@ -235,8 +235,8 @@ def _two_sided_ticks(lo: float, hi: float) -> Float:
     from matplotlib.ticker import MaxNLocator
 
     loc = MaxNLocator(nbins=4, steps=[1, 2, 2.5, 5, 10])
-    neg = -loc.tick_values(0.0, -lo)
-    pos = loc.tick_values(0.0, hi)
+    neg = -np.asarray(loc.tick_values(0.0, -lo), dtype=float)
+    pos = np.asarray(loc.tick_values(0.0, hi), dtype=float)
     ticks = np.concatenate([neg[(neg >= lo) & (neg < 0)], [0.0], pos[(pos <= hi) & (pos > 0)]])
     return np.unique(ticks)
 
@@ -245,6 +245,7 @@ def _draw_abscissa(ax: Axes, data: SweepResult, sigma: Float, norm: TwoSlopeNorm
     cmap = mpl.colormaps["RdBu_r"].with_extremes(bad=NO_DATA)
     x, y = shown_axis(data.p).shown(data.kp), shown_axis(data.d).shown(data.kd)
     masked = np.ma.masked_invalid(sigma)
+    image: Any
     if _is_uniform(x) and _is_uniform(y):
         ex, ey = _edges(x), _edges(y)
         image = ax.imshow(masked, origin="lower", extent=(ex[0], ex[-1], ey[0], ey[-1]),
@@ -309,7 +310,7 @@ def gain_plane_overlay_figure(data: SweepResult, indices: Sequence[int] | None =
         cb = fig.colorbar(sm, ax=ax, location="right", pad=0.02, shrink=0.92, aspect=30)
         cb.set_label(V_LABEL)
         ticks = vs if len(vs) <= 11 else vs[:: math.ceil(len(vs) / 10)]
-        cb.set_ticks(ticks, labels=[_v_text(float(x)) for x in ticks])
+        cb.set_ticks(list(ticks), labels=[_v_text(float(x)) for x in ticks])
         cb.minorticks_off()
         cb.ax.tick_params(labelsize=7.5)
     handles = [

@@ -224,15 +224,16 @@ def resolve_at(data: SweepResult, at: Mapping[str, float | str],
     return out
 
 
-def _check_options(kind: str, speeds: Any, layout: str | None, field: str | None,
-                   axes: Any = None, at: Any = None) -> None:
+def _check_options(kind: str, options: Mapping[str, Any]) -> None:
+    """Check the ``layout`` and ``field`` choices of ``options`` (``{name: value}``), and
+    that a ``kind = "simulation"`` result gets no option at all."""
+    layout, field = options.get("layout"), options.get("field")
     if layout is not None and layout not in LAYOUTS:
         raise OptionError(f"{opt('layout')}: {layout!r} is not one of {', '.join(LAYOUTS)}")
     if field is not None and field not in FIELDS:
         raise OptionError(f"{opt('field')}: {field!r} is not one of {', '.join(FIELDS)}")
     if kind == "simulation":
-        for name, value in (("speeds", speeds), ("layout", layout), ("field", field),
-                            ("axes", axes), ("at", at)):
+        for name, value in options.items():
             if value:
                 what = "sweeps" if name in ("axes", "at") else "gain-plane sweeps"
                 name = opt(name)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -10,6 +11,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
+from numpy.typing import NDArray
 
 from ..results.derived import config_value, current_zero_intervals, cycle_bounds, cycle_ranges
 from ..results.simulation import SimulationResult
@@ -52,6 +54,48 @@ def simulation_figure(sim: SimulationResult) -> Figure:
     (gap versus gap rate: the whole history, and its end in bold), a zoom on
     the last periods of force and current, and the outcome stored in the file.
     """
+    st = _story(sim)
+    fig = new_figure(10.5, 7.4)
+    left, right = fig.subfigures(1, 2, width_ratios=[2.0, 1.0], wspace=0.0)  # type: ignore[misc]
+    axes = _histories(left, sim, st)
+    ax_ph, ax_zoom, ax_txt = right.subplots(
+        3, 1, gridspec_kw=dict(height_ratios=[1.45, 0.85, 0.55])
+    )
+    window = _zoom_window(sim)
+    _phase_portrait(ax_ph, axes[0, 0], sim, st, window)
+    _zoom(ax_zoom, sim, st, window)
+    ax_txt.axis("off")
+    lines = _simulation_summary(sim, st.outcome, st.t_coll, st.off)
+    ax_txt.text(0.0, 1.0, "\n".join(lines), va="top", ha="left", fontsize=8.5,
+                transform=ax_txt.transAxes, linespacing=1.45)
+    _legend(left, st)
+    fig.suptitle(_simulation_title(sim))
+    return fig
+
+
+@dataclass(frozen=True)
+class _Story:
+    """What the simulation chart shows besides the series: gap rate, outcome, collision
+    time, current-zero intervals and the cycles (read from the result, not recomputed)."""
+
+    rate: NDArray[np.float64]
+    outcome: str
+    t_coll: float | None
+    off: list[tuple[float, float]]
+    bounds: NDArray[np.intp]
+
+    @property
+    def rug(self) -> bool:
+        """Too many current-zero intervals to shade: a bar at each panel's foot."""
+        return len(self.off) > MAX_SHADED_INTERVALS
+
+    @property
+    def dense(self) -> bool:
+        """Too many cycles to draw one by one: one band per cycle."""
+        return self.bounds.size > MAX_DRAWN_CYCLES
+
+
+def _story(sim: SimulationResult) -> _Story:
     t = sim.time
     rate = sim.gap_rate if sim.gap_rate is not None else np.gradient(sim.gap, t)
     outcome = str(sim.attr("outcome", default="?"))
@@ -60,10 +104,13 @@ def simulation_figure(sim: SimulationResult) -> Figure:
         t_coll = None
     if outcome == "collision" and t_coll is None:
         t_coll = float(t[-1])
-    off = current_zero_intervals(sim)
+    return _Story(rate, outcome, None if t_coll is None else float(t_coll),
+                  current_zero_intervals(sim), cycle_bounds(rate))
 
-    fig = new_figure(10.5, 7.4)
-    left, right = fig.subfigures(1, 2, width_ratios=[2.0, 1.0], wspace=0.0)
+
+def _histories(left: Any, sim: SimulationResult, st: _Story) -> Any:
+    """The six time histories (a band per cycle when dense); returns the axes grid."""
+    t = sim.time
     series = [
         (sim.gap * 1e3, r"air gap $\Delta$ (mm)", BLUE),
         (sim.force / 1e3, r"magnet force $F$ (kN)", VERMILION),
@@ -73,76 +120,78 @@ def simulation_figure(sim: SimulationResult) -> Figure:
         (sim.u * 1e3, r"vehicle $u$ (mm)", ORANGE),
     ]
     axes = left.subplots(3, 2, sharex=True)
-    rug = len(off) > MAX_SHADED_INTERVALS
-    bounds = cycle_bounds(rate)
-    dense = bounds.size > MAX_DRAWN_CYCLES
     for ax, (y, label, colour) in zip(axes.flat, series, strict=True):
-        _shade_zero_current(ax, off, rug=rug)
-        if dense:  # one band per cycle: the cycles are too many to draw one by one
-            tm, lo, hi = cycle_ranges(t, y, bounds)
+        _shade_zero_current(ax, st.off, rug=st.rug)
+        if st.dense:  # one band per cycle: the cycles are too many to draw one by one
+            tm, lo, hi = cycle_ranges(t, y, st.bounds)
             ax.fill_between(tm, lo, hi, color=colour, lw=0.6, ec=colour, zorder=2)
         else:
             ax.plot(t, y, color=colour, lw=0.9, zorder=2)
         ax.set_ylabel(label)
-        if t_coll is not None:
-            ax.axvline(float(t_coll), color=VERMILION, lw=1.0, ls=(0, (4, 2)), zorder=3)
+        if st.t_coll is not None:
+            ax.axvline(st.t_coll, color=VERMILION, lw=1.0, ls=(0, (4, 2)), zorder=3)
     for ax in axes[-1]:
         ax.set_xlabel("time $t$ (s)")
     axes[0, 0].set_xlim(float(t[0]), float(t[-1]))
-    if t_coll is not None:
+    if st.t_coll is not None:
         axes[0, 0].axhline(0.0, color="black", lw=0.7, zorder=1)
+    return axes
 
-    ax_ph, ax_zoom, ax_txt = right.subplots(
-        3, 1, gridspec_kw=dict(height_ratios=[1.45, 0.85, 0.55])
-    )
-    z0, z1 = _zoom_window(sim)
+
+def _phase_portrait(ax: Axes, gap_ax: Axes, sim: SimulationResult, st: _Story,
+                    window: tuple[float, float]) -> None:
+    """Gap versus gap rate: the whole history, its end in bold, start and collision."""
+    t = sim.time
+    sel = (t >= window[0]) & (t <= window[1])
+    points = np.column_stack([sim.gap * 1e3, st.rate * 1e3])
+    ax.plot(points[:, 0], points[:, 1], color="0.62", lw=0.35 if st.dense else 0.8, zorder=2,
+            label="whole history")
+    ax.plot(points[sel, 0], points[sel, 1], color=BLUE, lw=1.5, zorder=3,
+            label="end of the history")
+    ax.plot(points[0, 0], points[0, 1], "o", color="black", ms=4, zorder=4)
+    if st.t_coll is not None:
+        ax.plot(points[-1, 0], points[-1, 1], "X", color=VERMILION, ms=7, zorder=4)
+        gap_ax.plot([t[-1]], [points[-1, 0]], "X", color=VERMILION, ms=7, zorder=4,
+                    clip_on=False)
+    ax.set_xlabel(r"air gap $\Delta$ (mm)")
+    ax.set_ylabel(r"gap rate $\dot\Delta$ (mm/s)")
+    ax.set_title("phase portrait", pad=16)
+    ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncols=2, borderaxespad=0.2,
+              handlelength=1.6, columnspacing=1.2)
+
+
+def _zoom(ax: Axes, sim: SimulationResult, st: _Story, window: tuple[float, float]) -> None:
+    """Force and current over the last periods."""
+    t = sim.time
+    z0, z1 = window
     sel = (t >= z0) & (t <= z1)
-    points = np.column_stack([sim.gap * 1e3, rate * 1e3])
-    ax_ph.plot(points[:, 0], points[:, 1], color="0.62", lw=0.35 if dense else 0.8, zorder=2,
-               label="whole history")
-    ax_ph.plot(points[sel, 0], points[sel, 1], color=BLUE, lw=1.5, zorder=3,
-               label="end of the history")
-    ax_ph.plot(points[0, 0], points[0, 1], "o", color="black", ms=4, zorder=4)
-    if t_coll is not None:
-        ax_ph.plot(points[-1, 0], points[-1, 1], "X", color=VERMILION, ms=7, zorder=4)
-        axes[0, 0].plot([t[-1]], [points[-1, 0]], "X", color=VERMILION, ms=7, zorder=4,
-                        clip_on=False)
-    ax_ph.set_xlabel(r"air gap $\Delta$ (mm)")
-    ax_ph.set_ylabel(r"gap rate $\dot\Delta$ (mm/s)")
-    ax_ph.set_title("phase portrait", pad=16)
-    ax_ph.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncols=2, borderaxespad=0.2,
-                 handlelength=1.6, columnspacing=1.2)
-
-    _shade_zero_current(ax_zoom, [(a, b) for a, b in off if b >= z0])
-    ax_zoom.plot(t[sel], sim.force[sel] / 1e3, color=VERMILION, lw=1.1, zorder=2)
-    ax_zoom.set_ylabel(r"$F$ (kN)", color=VERMILION)
-    ax_zoom.set_xlabel("time $t$ (s)")
-    ax_zoom.set_xlim(z0, z1)
-    ax_zoom.tick_params(axis="y", colors=VERMILION, right=False)
-    ax_cur = ax_zoom.twinx()
+    _shade_zero_current(ax, [(a, b) for a, b in st.off if b >= z0])
+    ax.plot(t[sel], sim.force[sel] / 1e3, color=VERMILION, lw=1.1, zorder=2)
+    ax.set_ylabel(r"$F$ (kN)", color=VERMILION)
+    ax.set_xlabel("time $t$ (s)")
+    ax.set_xlim(z0, z1)
+    ax.tick_params(axis="y", colors=VERMILION, right=False)
+    ax_cur = ax.twinx()
     ax_cur.plot(t[sel], sim.current[sel], color=GREEN, lw=1.1, zorder=2)
     ax_cur.set_ylabel(r"$I$ (A)", color=GREEN)
     ax_cur.tick_params(axis="y", colors=GREEN)
-    ax_zoom.set_title("force and current, end of the history", pad=3)
+    ax.set_title("force and current, end of the history", pad=3)
 
-    ax_txt.axis("off")
-    lines = _simulation_summary(sim, outcome, t_coll, off)
-    ax_txt.text(0.0, 1.0, "\n".join(lines), va="top", ha="left", fontsize=8.5,
-                transform=ax_txt.transAxes, linespacing=1.45)
+
+def _legend(left: Any, st: _Story) -> None:
     handles: list[Any] = [
         Patch(facecolor=CURRENT_ZERO, label="current at zero (no magnet force)"),
     ]
-    if rug:
+    if st.rug:
         handles.append(Patch(facecolor=CURRENT_ZERO_BAR, label="the same, in the full histories"))
-    if dense:
-        handles.append(Patch(facecolor="0.55", label=f"range of each of the {bounds.size} cycles"))
+    if st.dense:
+        handles.append(Patch(facecolor="0.55",
+                             label=f"range of each of the {st.bounds.size} cycles"))
     handles.append(Line2D([], [], color="black", marker="o", ls="none", ms=4, label="start"))
-    if t_coll is not None:
+    if st.t_coll is not None:
         handles.append(Line2D([], [], color=VERMILION, marker="X", ls=(0, (4, 2)), ms=6,
                               label="collision"))
     left.legend(handles=handles, loc="outside lower center", ncols=_legend_columns(handles, 7.0))
-    fig.suptitle(_simulation_title(sim))
-    return fig
 
 
 def _shade_zero_current(

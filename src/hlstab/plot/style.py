@@ -84,13 +84,14 @@ V_LABEL = r"$v/c_\mathrm{cr}$"
 @contextmanager
 def style() -> Iterator[None]:
     """The rc settings of every hlstab chart (a context, so nothing global changes)."""
-    with mpl.rc_context(_STYLE):
+    with mpl.rc_context(_STYLE):  # type: ignore[arg-type]
         yield
 
 
 def new_figure(width: float, height: float) -> Figure:
     fig = Figure(figsize=(width, height), layout="constrained")
-    fig.get_layout_engine().set(h_pad=0.04, w_pad=0.04, hspace=0.02, wspace=0.02)  # type: ignore[union-attr]
+    engine: Any = fig.get_layout_engine()  # constrained: takes the pads and spaces
+    engine.set(h_pad=0.04, w_pad=0.04, hspace=0.02, wspace=0.02)
     return fig
 
 

@@ -300,7 +300,8 @@ class SimulationResult:
         """The result of a file's ``arrays`` (time and :data:`SERIES`), ``current_off`` and
         root ``attrs``."""
         stop = str(attrs.get("stop_reason", "end"))
-        stats = {k: float(attrs[k]) for k in ("wall_time", "time_step") if k in attrs}
+        stats: dict[str, Any] = {k: float(attrs[k]) for k in ("wall_time", "time_step")
+                                 if k in attrs}
         trajectory = StoredTrajectory(
             **arrays, stop=None if stop == "end" else stop,
             stop_time=float(attrs.get("stop_time", math.nan)),

@@ -185,7 +185,7 @@ class SweepResult:
         shape = tuple(ax.size for ax in outer)
         eig = sa = loc = None
         if not verdicts_only:
-            n_modes = max(1, *(s.eigenvalues.shape[-1] for s in slices  # type: ignore[union-attr]
+            n_modes = max(1, *(s.eigenvalues.shape[-1] for s in slices
                                if s.eigenvalues is not None))
             eig = np.full((n_slices, d.size, p.size, n_modes), np.nan + 0j)
             loc = np.zeros((n_slices, d.size, p.size), np.int8)
