@@ -23,14 +23,14 @@ def _differences(expected: dict[str, str], got: dict[str, str]) -> list[str]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    ("name", "args"),
-    [
-        ("chart-set", ["sweep", "--quiet"]),
-        ("limit-cycle", ["simulate", str(ROOT / "configs" / "limit-cycle.toml")]),
-    ],
-)
-def test_bit_identical_to_reference(tmp_path: Path, name: str, args: list[str]) -> None:
-    out = tmp_path / f"{name}.h5"
-    subprocess.run([sys.executable, "-m", "hlstab", *args, "-o", str(out)], check=True, cwd=tmp_path)
-    assert _differences(REFERENCE[name], digests(out)) == []
+def test_chart_set_bit_identical_to_reference(chart_set: Path) -> None:
+    """The session's chart set (tests/conftest.py: ``hlstab sweep -o ... --jobs 2``)."""
+    assert _differences(REFERENCE["chart-set"], digests(chart_set)) == []
+
+
+@pytest.mark.slow
+def test_limit_cycle_bit_identical_to_reference(tmp_path: Path) -> None:
+    out = tmp_path / "limit-cycle.h5"
+    subprocess.run([sys.executable, "-m", "hlstab", "simulate", str(ROOT / "configs" / "limit-cycle.toml"),
+                    "-o", str(out)], check=True, cwd=tmp_path)
+    assert _differences(REFERENCE["limit-cycle"], digests(out)) == []
