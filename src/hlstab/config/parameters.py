@@ -25,7 +25,6 @@ Order of the rows: the published case's parameters first (the order of
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 __all__ = [
@@ -43,13 +42,13 @@ class ValidRange:
     zero: bool = False
 
     def contains(self, value: float) -> bool:
-        return (self.zero and value == 0.0) or self.low <= value <= self.high
+         return (self.zero and value == 0.0) or self.low <= value <= self.high
 
     def text(self, unit: str) -> str:
-        """The range as users read it: ``"between 1 and 1e+07 kg"`` (``"0 or between ..."``)."""
-        unit = "" if unit in ("", "1") else f" {unit}"
-        span = f"between {self.low:g} and {self.high:g}{unit}"
-        return f"0 or {span}" if self.zero else span
+         """The range as users read it: ``"between 1 and 1e+07 kg"`` (``"0 or between ..."``)."""
+         unit = "" if unit in ("", "1") else f" {unit}"
+         span = f"between {self.low:g} and {self.high:g}{unit}"
+         return f"0 or {span}" if self.zero else span
 
 
 @dataclass(frozen=True)
@@ -77,85 +76,78 @@ class Parameter:
 
     @property
     def shown_unit(self) -> str:
-        """The unit charts show (``user_unit``, else the SI unit)."""
-        return self.user_unit or self.unit
+         """The unit charts show (``user_unit``, else the SI unit)."""
+         return self.user_unit or self.unit
 
     def range_problem(self, value: float) -> str | None:
-        """``None`` if ``value`` (SI) is valid, else the one-line problem naming the range."""
-        if self.valid.contains(value):
-            return None
-        unit = "" if self.unit in ("", "1") else f" {self.unit}"
-        return f"must be {self.valid.text(self.unit)}, got {value:g}{unit}"
+         """``None`` if ``value`` (SI) is valid, else the one-line problem naming the range."""
+         if self.valid.contains(value):
+             return None
+         unit = "" if self.unit in ("", "1") else f" {self.unit}"
+         return f"must be {self.valid.text(self.unit)}, got {value:g}{unit}"
 
-
-def _p(name: str, section: str, symbol: str, unit: str, description: str, default: float | None,
-       valid: tuple[float, float] | ValidRange, **extra: object) -> Parameter:
-    rng = valid if isinstance(valid, ValidRange) else ValidRange(*valid)
-    return Parameter(name, section, symbol, unit, description, default, rng, **extra)  # type: ignore[arg-type]
-
-
-_INF = math.inf
 
 #: every physical quantity of a config, in the order described in the module docstring
 PARAMETERS: tuple[Parameter, ...] = (
     # --- the published case (MODEL.md section 3)
-    _p("EI", "guideway", r"$EI$", "N*m^2", "bending stiffness EI", 2.5e10, (1e5, 1e13),
-       sweepable=True, user_unit="kN*m^2", user_factor=1e-3, info=True),
-    _p("rho", "guideway", r"$\rho$", "kg/m", "beam mass per unit length rho", 1400.0,
-       (1.0, 1e6), sweepable=True, info=True),
-    _p("k_d", "guideway", r"$k_d$", "N/m^2", "foundation stiffness per length k_d", 2.8e7,
-       (1e3, 1e11), sweepable=True, user_unit="kN/m^2", user_factor=1e-3, info=True),
-    _p("c_d", "guideway", r"$c_d$", "N*s/m^2", "foundation damping per length c_d", 2.0e4,
-       ValidRange(1.0, 1e8, zero=True), sweepable=True, user_unit="kN*s/m^2", user_factor=1e-3,
-       info=True),
-    _p("M", "vehicle", r"$M$", "kg", "vehicle mass M", 7650.0, (1.0, 1e7), sweepable=True,
-       info=True),
-    _p("C", "magnet", r"$C$", "N*m^2/A^2", "magnet constant C", 0.05, (1e-6, 1e3),
-       sweepable=True, info=True),
-    _p("R", "magnet", r"$R$", "ohm", "coil resistance R (not in the published study)", 5.0,
-       (1e-4, 1e4), sweepable=True, info=True),
-    _p("gap", "magnet", r"$\Delta_\mathrm{ss}$", "m", "nominal air gap Delta_ss", 0.015,
-       (1e-4, 1.0), sweepable=True, user_unit="mm", user_factor=1e3, info=True),
-    _p("g", "magnet", r"$g$", "m/s^2", "gravitational acceleration g", 9.81, (0.1, 100.0),
-       info=True),
-    _p("Kp", "control", r"$K_p$", "V/m", "proportional gain Kp (user unit kV/m)", 2.0e4,
-       (-1e10, 1e10), user_unit="kV/m", user_factor=1e-3, info=True),
-    _p("Kd", "control", r"$K_d$", "V*s/m", "derivative gain Kd (user unit kV s/m)", 4.0e4,
-       (-1e10, 1e10), user_unit="kV*s/m", user_factor=1e-3, info=True),
+    Parameter("EI", "guideway", r"$EI$", "N*m^2", "bending stiffness EI", 2.5e10, ValidRange(1e5, 1e13),
+        sweepable=True, user_unit="kN*m^2", user_factor=1e-3, info=True),
+    Parameter("rho", "guideway", r"$\rho$", "kg/m", "beam mass per unit length rho", 1400.0,
+        ValidRange(1.0, 1e6), sweepable=True, info=True),
+    Parameter("k_d", "guideway", r"$k_d$", "N/m^2", "foundation stiffness per length k_d", 2.8e7,
+        ValidRange(1e3, 1e11), sweepable=True, user_unit="kN/m^2", user_factor=1e-3, info=True),
+    Parameter("c_d", "guideway", r"$c_d$", "N*s/m^2", "foundation damping per length c_d", 2.0e4,
+        ValidRange(1.0, 1e8, zero=True), sweepable=True, user_unit="kN*s/m^2", user_factor=1e-3,
+        info=True),
+    Parameter("M", "vehicle", r"$M$", "kg", "vehicle mass M", 7650.0, ValidRange(1.0, 1e7), sweepable=True,
+        info=True),
+    Parameter("C", "magnet", r"$C$", "N*m^2/A^2", "magnet constant C", 0.05, ValidRange(1e-6, 1e3),
+        sweepable=True, info=True),
+    Parameter("R", "magnet", r"$R$", "ohm", "coil resistance R (not in the published study)", 5.0,
+        ValidRange(1e-4, 1e4), sweepable=True, info=True),
+    Parameter("gap", "magnet", r"$\Delta_\mathrm{ss}$", "m", "nominal air gap Delta_ss", 0.015,
+        ValidRange(1e-4, 1.0), sweepable=True, user_unit="mm", user_factor=1e3, info=True),
+    Parameter("g", "magnet", r"$g$", "m/s^2", "gravitational acceleration g", 9.81, ValidRange(0.1, 100.0),
+        info=True),
+    Parameter("Kp", "control", r"$K_p$", "V/m", "proportional gain Kp (user unit kV/m)", 2.0e4,
+        ValidRange(-1e10, 1e10), user_unit="kV/m", user_factor=1e-3, info=True),
+    Parameter("Kd", "control", r"$K_d$", "V*s/m", "derivative gain Kd (user unit kV s/m)", 4.0e4,
+        ValidRange(-1e10, 1e10), user_unit="kV*s/m", user_factor=1e-3, info=True),
     # --- comparison models: the lumped guideway and the contact spring (MODEL.md section 6)
-    _p("m_g", "guideway", r"$m_g$", "kg", "lumped model: mass m_g (none: 2 rho/lambda)", None,
-       (1e-2, 1e9), sweepable=True),
-    _p("k_g", "guideway", r"$k_g$", "N/m", "lumped model: stiffness k_g (none: 2 k_d/lambda)",
-       None, (1e2, 1e14), sweepable=True),
-    _p("c_g", "guideway", r"$c_g$", "N*s/m", "lumped model: damping c_g (none: 2 c_d/lambda)",
-       None, ValidRange(1e-2, 1e10, zero=True), sweepable=True),
-    _p("k_c", "suspension", r"$k_c$", "N/m", "contact spring stiffness k_c (kind = 'spring')",
-       1.0e7, (1e2, 1e14)),
-    _p("c_c", "suspension", r"$c_c$", "N*s/m", "contact dashpot c_c (kind = 'spring')", 0.0,
-       ValidRange(1e-2, 1e10, zero=True)),
+    Parameter("m_g", "guideway", r"$m_g$", "kg", "lumped model: mass m_g (none: 2 rho/lambda)", None,
+        ValidRange(1e-2, 1e9), sweepable=True),
+    Parameter("k_g", "guideway", r"$k_g$", "N/m", "lumped model: stiffness k_g (none: 2 k_d/lambda)",
+        None, ValidRange(1e2, 1e14), sweepable=True),
+    Parameter("c_g", "guideway", r"$c_g$", "N*s/m", "lumped model: damping c_g (none: 2 c_d/lambda)",
+        None, ValidRange(1e-2, 1e10, zero=True), sweepable=True),
+    Parameter("k_c", "suspension", r"$k_c$", "N/m", "contact spring stiffness k_c (kind = 'spring')",
+        1.0e7, ValidRange(1e2, 1e14)),
+    Parameter("c_c", "suspension", r"$c_c$", "N*s/m", "contact dashpot c_c (kind = 'spring')", 0.0,
+        ValidRange(1e-2, 1e10, zero=True)),
     # --- one nonlinear time history (MODEL.md sections 2 and 8)
-    _p("duration", "simulation", r"$t_\mathrm{end}$", "s", "simulated time", 10.0, (1e-6, 3600.0)),
-    _p("output_step", "simulation", r"$\Delta t$", "s", "spacing of the written samples", 1e-3,
-       (1e-8, 1e3), user_unit="ms", user_factor=1e3),
-    _p("gap_offset", "simulation", r"$\delta\Delta_0$", "m",
-       "initial perturbation of the air gap (positive: larger gap)", 1e-3,
-       ValidRange(-1.0, 10.0), user_unit="mm", user_factor=1e3),
-    _p("velocity_offset", "simulation", r"$\dot u_0$", "m/s",
-       "initial vehicle velocity (up positive)", 0.0, (-100.0, 100.0)),
-    _p("current_offset", "simulation", r"$\delta I_0$", "A",
-       "initial perturbation of the magnet current", 0.0, (-1e6, 1e6)),
-    _p("voltage_limit", "simulation", r"$U_\mathrm{max}$", "V",
-       "power-stage limit |U| <= U_max (none: unlimited)", None, (1e-6, 1e9)),
-    _p("time_step", "simulation", r"$h$", "s",
-       "time step of the reference solver (rounded down to divide output_step)", 2e-4,
-       (1e-6, 1.0)),
-    _p("fit_band", "simulation", r"$\omega_\mathrm{fit}$", "rad/s",
-       "upper end of the band 0..fit_band where the fit error is bounded (none: 10 x the beam's "
-       "highest feature frequency, at least 20 x the vehicle's and 1000 rad/s)", None,
-       (1e-2, 1e8)),
-    _p("max_gap", "simulation", r"$\Delta_\mathrm{max}$", "m",
-       "stop the run when the gap exceeds this (the vehicle is lost; none: 20 x gap)", None,
-       (1e-4, 20.0), user_unit="mm", user_factor=1e3),
+    Parameter("duration", "simulation", r"$t_\mathrm{end}$", "s", "simulated time", 10.0,
+        ValidRange(1e-6, 3600.0)),
+    Parameter("output_step", "simulation", r"$\Delta t$", "s", "spacing of the written samples", 1e-3,
+        ValidRange(1e-8, 1e3), user_unit="ms", user_factor=1e3),
+    Parameter("gap_offset", "simulation", r"$\delta\Delta_0$", "m",
+        "initial perturbation of the air gap (positive: larger gap)", 1e-3,
+        ValidRange(-1.0, 10.0), user_unit="mm", user_factor=1e3),
+    Parameter("velocity_offset", "simulation", r"$\dot u_0$", "m/s",
+        "initial vehicle velocity (up positive)", 0.0, ValidRange(-100.0, 100.0)),
+    Parameter("current_offset", "simulation", r"$\delta I_0$", "A",
+        "initial perturbation of the magnet current", 0.0, ValidRange(-1e6, 1e6)),
+    Parameter("voltage_limit", "simulation", r"$U_\mathrm{max}$", "V",
+        "power-stage limit |U| <= U_max (none: unlimited)", None, ValidRange(1e-6, 1e9)),
+    Parameter("time_step", "simulation", r"$h$", "s",
+        "time step of the reference solver (rounded down to divide output_step)", 2e-4,
+        ValidRange(1e-6, 1.0)),
+    Parameter("fit_band", "simulation", r"$\omega_\mathrm{fit}$", "rad/s",
+        "upper end of the band 0..fit_band where the fit error is bounded (none: 10 x the beam's "
+        "highest feature frequency, at least 20 x the vehicle's and 1000 rad/s)", None,
+        ValidRange(1e-2, 1e8)),
+    Parameter("max_gap", "simulation", r"$\Delta_\mathrm{max}$", "m",
+        "stop the run when the gap exceeds this (the vehicle is lost; none: 20 x gap)", None,
+        ValidRange(1e-4, 20.0), user_unit="mm", user_factor=1e3),
 )
 
 _BY_KEY: dict[tuple[str, str], Parameter] = {(p.section, p.name): p for p in PARAMETERS}
@@ -177,8 +169,8 @@ def find(name: str) -> Parameter | None:
     labels; ``Kp``/``kp`` and ``Kd``/``kd`` both found), or ``None``."""
     lowered = {"kp": "Kp", "kd": "Kd"}.get(name, name)
     for p in PARAMETERS:
-        if p.name == lowered and p.section != "simulation":
-            return p
+         if p.name == lowered and p.section != "simulation":
+             return p
     return None
 
 
