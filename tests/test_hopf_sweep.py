@@ -67,3 +67,21 @@ def test_gain_plane_chart_draws_criticality(tmp_path: Path) -> None:
     assert np.nanmin(np.abs(y - 36.4)) < 1.0  # passes the almost horizontal line (kV s/m)
     labels = [t.get_text() for leg in fig.legends for t in leg.get_texts()]
     assert "boundary, super-critical Hopf" in labels and "boundary, sub-critical Hopf" in labels
+
+
+def test_eigenvalue_chart_labels_the_crossing_by_criticality(tmp_path: Path) -> None:
+    from hlstab.plot.speed import eigenvalue_figure
+    from hlstab.results.hopf import crossing_criticality
+    from hlstab.results.sweep import SweepResult
+
+    path = tmp_path / "v.h5"
+    hlstab.stability_map(v_ratio={"start": 1.25, "stop": 1.40, "num": 16}, Kp="20 kV/m",
+                         Kd="40 kV*s/m", path=path)
+    data = SweepResult.from_hdf5(path)
+    exact = hlstab.hopf_points(Kp="20 kV/m", Kd="40 kV*s/m", v_range=(1.25, 1.40))
+    assert len(exact) == 1
+    v = float(exact.v_ratio[0])
+    assert crossing_criticality(data, v) == exact.to_dict()["points"][0]["criticality"] == "sub"
+    fig = eigenvalue_figure(data)
+    notes = [t.get_text() for ax in fig.axes for t in ax.texts if "Hopf" in t.get_text()]
+    assert len(notes) == 1 and notes[0].startswith("sub-critical Hopf: loss of stability")

@@ -79,7 +79,7 @@ def eigenvalue_figure(data: SweepResult) -> Figure:
             ref_v = _draw_mode(panels, modes, m, crossings, jump_at)
             zoom_ref_v = zoom_ref_v if ref_v is None else ref_v
     _draw_further_zeros(ax_re, ax_im, modes)
-    _annotate_crossings(ax_re, crossings)
+    _annotate_crossings(ax_re, crossings, data)
     _annotate_jumps(ax_re, v, jump_at)
     _label_panels(panels, v, modes.structured, zoom_ref_v)
     _eigenvalue_legend(fig, data, modes)
@@ -246,10 +246,15 @@ def _eigenvalue_legend(fig: Figure, data: SweepResult, modes: _Modes) -> None:
     )
 
 
-def _annotate_crossings(ax: Axes, crossings: list[Crossing]) -> None:
+def _annotate_crossings(ax: Axes, crossings: list[Crossing], data: SweepResult) -> None:
+    from ..results.hopf import crossing_criticality
+
     x0, x1 = ax.get_xlim()
     for c in sorted(crossings, key=lambda c: c.v_ratio):
         kind = "Hopf" if abs(c.omega) > 0 else "real root"
+        crit = crossing_criticality(data, c.v_ratio) if abs(c.omega) > 0 else None
+        if crit is not None:  # the file's Hopf criticality (issue 10)
+            kind = f"{crit}-critical Hopf"
         what = "loss of stability" if c.destabilising else "stability regained"
         text = f"{kind}: {what}\n" + rf"$v/c_\mathrm{{cr}}$ = {c.v_ratio:.3g}"
         if abs(c.omega) > 0:

@@ -33,7 +33,8 @@ if TYPE_CHECKING:
     from ..config.schema import Config
     from ..linear.hopf import HopfPoints
 
-__all__ = ["BOUNDARY_DATASETS", "HopfResult", "boundary_arrays", "hopf_points"]
+__all__ = ["BOUNDARY_DATASETS", "HopfResult", "boundary_arrays", "crossing_criticality",
+           "hopf_points"]
 
 Float = NDArray[np.float64]
 
@@ -284,3 +285,28 @@ def boundary_arrays(
     data = {"ell": np.asarray(ell, dtype=float), "criticality": np.asarray(criticality, np.int8),
             "bautin_kp": b[:, 0], "bautin_kd": b[:, 1], "bautin_omega": b[:, 2]}
     return {name: (data[name], units, dims, desc) for name, units, dims, desc in BOUNDARY_DATASETS}
+
+
+def crossing_criticality(data: Any, v_ratio: float) -> str | None:
+    """``"super"``/``"sub"`` of a Hopf crossing at ``v_ratio`` of a speed sweep at one gain pair,
+    read from the file: the criticality of the boundary sample nearest to the gain pair
+    (relative gain distance) in the two slices around ``v_ratio``; ``None`` if the file has
+    no criticality there, it is undetermined, or the two slices disagree (a Bautin point
+    nearby).  Reading only: the criticality was computed by the sweep."""
+    v = np.asarray(data.v_ratio, dtype=float)
+    kp0, kd0 = float(data.kp[0]), float(data.kd[0])
+    sp, sd = max(abs(kp0), 1.0), max(abs(kd0), 1.0)
+    hi = int(np.searchsorted(v, v_ratio))
+    found = set()
+    for i in (hi - 1, hi):
+        b = data.boundaries.get(i) if 0 <= i < v.size else None
+        if b is None or "criticality" not in b.extra:
+            continue
+        crit = np.asarray(b.extra["criticality"].data, dtype=int)
+        dist = np.hypot((b.kp - kp0) / sp, (b.kd - kd0) / sd)
+        dist = np.where(np.isfinite(dist) & (b.omega > 0), dist, np.inf)
+        if np.isfinite(dist).any():
+            found.add(int(crit[int(np.argmin(dist))]))
+    if len(found) != 1:
+        return None
+    return _NAMES[found.pop()]
