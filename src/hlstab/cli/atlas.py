@@ -45,7 +45,7 @@ def atlas(
     the axis runs as a chain up and down (hysteresis).
     """
     from ..runs.atlas import run_atlas
-    from ..runs.sweep import parts_dir
+    from ..runs.store import parts_dir
 
     if jobs == 0 or jobs < -1:
         fail(f"--jobs: must be a positive number of workers or -1 (all cores), got {jobs}")

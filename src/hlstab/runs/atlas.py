@@ -10,7 +10,7 @@ holds its linear verdicts (:func:`hlstab.linear.plane.evaluate_slice`).  With
 ``[atlas] continuation`` a slice is one part: the chain along that axis, up and down.
 
 Parts are saved at once, atomically, beside the output (``OUT.parts/``, the sweep's
-:class:`~hlstab.runs.sweep.PartsStore` with a config digest), so memory is bounded by
+:class:`~hlstab.runs.store.PartsStore`, checksummed, with a config digest), so memory is bounded by
 a piece and a killed run resumes with ``resume=True``; the HDF5 file is assembled from
 the parts into a temporary file and renamed when complete.
 """
@@ -20,7 +20,6 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
-import shutil
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -40,7 +39,8 @@ from ..nonlinear.batch import (
     shared_band,
     simulate_batch,
 )
-from .sweep import Axis, PartsStore, _progress_bar, dask_client, parts_dir
+from .backends import dask_client, progress_bar
+from .store import PartsStore
 
 __all__ = ["AtlasPlan", "plan_atlas", "run_atlas"]
 
@@ -48,6 +48,16 @@ PARTS_FORMAT = 1
 #: points integrated together in one part (bounds a worker's memory: ~12 bytes per sample)
 PIECE_POINTS = 256
 DIRECTIONS = ("up", "down")
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One axis of an atlas file: name (HDF5 dimension), SI values, unit, description."""
+
+    name: str
+    values: NDArray
+    units: str
+    description: str
 
 
 @dataclass(frozen=True)
@@ -291,59 +301,61 @@ def run_atlas(config: Config, path: Path | str, jobs: int = 1, resume: bool = Fa
     plan = plan_atlas(config, source)
     with contextlib.ExitStack() as stack:
         if backend == "dask":
-            jobs = stack.enter_context(dask_client(scheduler))
+            _, jobs = stack.enter_context(dask_client(scheduler))
         jobs = (os.cpu_count() or 1) if jobs == -1 else max(1, jobs)
-        store = PartsStore(parts_dir(path))
-        store.start(atlas_digest(config), config, resume, source)
-        done = store.done()
+        store = PartsStore(path, "atlas", atlas_digest(config))
+        done = store.open(resume, source, _notify)
         total = plan.n_slices * plan.parts_per_slice
         todo = [i for i in range(total) if i not in done]
-        bar = _progress_bar(total, total - len(todo), quiet)
+        bar = progress_bar(total, total - len(todo), quiet, unit="part", desc="atlas")
         try:
-            for i, arrays in _execute(config, plan, store, todo, jobs, backend):
+            for i, arrays in _execute(config, plan, store, todo, jobs, backend, done):
                 store.save(i, arrays)
-                bar.update(1)  # type: ignore[attr-defined]
+                bar.update(1)
         finally:
-            bar.close()  # type: ignore[attr-defined]
-        fits = [stored_fit(config, plan, store, s)[1] for s in range(plan.n_slices)]
+            bar.close()
+        fits = [stored_fit(config, plan, store, s, done)[1] for s in range(plan.n_slices)]
         from ..results.atlas import write_atlas_file
         from ..results.io import atomic_output
 
         with atomic_output(path) as tmp:
-            write_atlas_file(tmp, config, plan, lambda i: _load(store, i), fits)
-        shutil.rmtree(store.dir, ignore_errors=True)
+            write_atlas_file(tmp, config, plan, store.load, fits)
+        store.remove()
     return path
 
 
-def _load(store: PartsStore, i: int) -> dict[str, NDArray]:
-    with np.load(store.path(i)) as data:
-        return {k: data[k] for k in data.files}
+def _notify(message: str) -> None:
+    import sys
+
+    print(f"hlstab: {message}", file=sys.stderr)
 
 
 FIT_KEYS = ("n_states", "max_rel_error", "omega_max")
 
 
-def stored_fit(config: Config, plan: AtlasPlan, store: PartsStore, s: int) -> tuple[Any, dict[str, float]]:
+def stored_fit(config: Config, plan: AtlasPlan, store: PartsStore, s: int,
+               done: set[int]) -> tuple[Any, dict[str, float]]:
     """The guideway of slice ``s`` and its fit summary: fitted once (in the driver) and kept
-    in the parts directory (``fit-S.npz``), so a resumed run integrates on the same fit."""
+    as a part of its own (index ``slices x parts per slice + s``), so a resumed run
+    integrates on the same fit."""
     from ..nonlinear.rational import StateSpaceGuideway
 
-    path = store.dir / f"fit-{s:06d}.npz"
-    if path.is_file():
-        with np.load(path) as d:
-            ss = StateSpaceGuideway.from_poles(d["poles"], d["residues"])
-            return ss, {k: float(d[k]) for k in FIT_KEYS}
+    index = plan.n_slices * plan.parts_per_slice + s
+    if index in done:
+        d = store.load(index)
+        return (StateSpaceGuideway.from_poles(d["poles"], d["residues"]),
+                {k: float(d[k]) for k in FIT_KEYS})
     fit = slice_fit(config, plan, s)
     info = {"n_states": float(fit.n_states), "max_rel_error": fit.max_rel_error,
             "omega_max": fit.omega_max}
-    tmp = store.dir / f".fit-{s:06d}.tmp.npz"
-    np.savez(tmp, poles=fit.model.poles, residues=fit.model.residues, **info)
-    os.replace(tmp, path)
+    store.save(index, {"poles": fit.model.poles, "residues": fit.model.residues,
+                       **{k: np.array(v) for k, v in info.items()}})
+    done.add(index)
     return StateSpaceGuideway.from_poles(fit.model.poles, fit.model.residues), info
 
 
-def _tasks(config: Config, plan: AtlasPlan, store: PartsStore,
-           todo: list[int]) -> Iterator[tuple[int, Any]]:
+def _tasks(config: Config, plan: AtlasPlan, store: PartsStore, todo: list[int],
+           done: set[int]) -> Iterator[tuple[int, Any]]:
     """``(part, guideway)`` in order, the guideway of each slice fitted once (in the driver)."""
     fits: dict[int, Any] = {}
     for part in todo:
@@ -353,16 +365,16 @@ def _tasks(config: Config, plan: AtlasPlan, store: PartsStore,
             continue
         if s not in fits:
             fits.clear()
-            fits[s] = stored_fit(config, plan, store, s)[0]
+            fits[s] = stored_fit(config, plan, store, s, done)[0]
         yield part, fits[s]
 
 
-def _execute(config: Config, plan: AtlasPlan, store: PartsStore, todo: list[int], jobs: int,
-             backend: str) -> Iterator[tuple[int, dict[str, NDArray]]]:
+def _execute(config: Config, plan: AtlasPlan, store: PartsStore, todo: list[int], jobs: int,  # noqa: PLR0913
+             backend: str, done: set[int]) -> Iterator[tuple[int, dict[str, NDArray]]]:
     if not todo:
         return
     if backend == "loky" and jobs == 1:
-        for part, ss in _tasks(config, plan, store, todo):
+        for part, ss in _tasks(config, plan, store, todo, done):
             yield _run_part(config, part, ss)
         return
     from joblib import Parallel, delayed, parallel_config
@@ -371,7 +383,7 @@ def _execute(config: Config, plan: AtlasPlan, store: PartsStore, todo: list[int]
         parallel = Parallel(n_jobs=jobs if backend == "loky" else -1,
                             return_as="generator_unordered")
         yield from parallel(delayed(_run_part)(config, part, ss)
-                            for part, ss in _tasks(config, plan, store, todo))
+                            for part, ss in _tasks(config, plan, store, todo, done))
 
 
 def replace_settings(plan: AtlasPlan, **changes: Any) -> AtlasPlan:
