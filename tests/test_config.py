@@ -399,3 +399,65 @@ def test_config_is_frozen() -> None:
     with pytest.raises(ValidationError, match="frozen"):
         cfg.vehicle.M = 1.0  # type: ignore[misc]
     assert cfg.vehicle.M == 7650.0
+
+
+# --------------------------------------------------------------------------- the parameter table
+
+
+def test_the_table_and_the_schema_agree() -> None:
+    """Every table row is a field of its section with the row's unit, default and description,
+    and every unit-carrying scalar field outside the sweep grids is a row."""
+    from hlstab.config.parameters import PARAMETERS
+
+    rows = {(p.section, p.name): p for p in PARAMETERS}
+    for (section, key), p in rows.items():
+        field = type(getattr(Config(), section)).model_fields[key]
+        assert field.json_schema_extra == {"unit": p.unit}
+        assert field.description == p.description
+        assert field.get_default() == p.default
+        assert p.default is None or p.valid.contains(p.default), (section, key)
+    for section, key, unit, _ in SCALAR_UNIT_FIELDS:
+        if section != "atlas":
+            assert (section, key) in rows, (section, key, unit)
+
+
+def test_user_units_match_their_factors() -> None:
+    """The chart units of the table (kV/m, mm, ...) against pint, not against the table."""
+    from hlstab.config.parameters import PARAMETERS
+    from hlstab.config.units import registry
+
+    ureg = registry()
+    for p in PARAMETERS:
+        if p.user_unit:
+            assert ureg.Quantity(1.0, p.unit).to(p.user_unit).magnitude == pytest.approx(p.user_factor)
+
+
+def test_generated_lists_are_unchanged() -> None:
+    """The sweep axes (their order is the axis order of a file) and `hlstab info`'s list,
+    as they were written out before the table."""
+    from hlstab.cli.info import PARAMETERS as INFO
+
+    assert list(SWEEPABLE.items()) == [
+        ("EI", "guideway"), ("rho", "guideway"), ("k_d", "guideway"), ("c_d", "guideway"),
+        ("M", "vehicle"), ("C", "magnet"), ("R", "magnet"), ("gap", "magnet"),
+        ("m_g", "guideway"), ("k_g", "guideway"), ("c_g", "guideway")]
+    assert INFO == [
+        ("guideway", "EI", "N*m^2"), ("guideway", "rho", "kg/m"), ("guideway", "k_d", "N/m^2"),
+        ("guideway", "c_d", "N*s/m^2"), ("vehicle", "M", "kg"), ("magnet", "C", "N*m^2/A^2"),
+        ("magnet", "R", "ohm"), ("magnet", "gap", "m"), ("magnet", "g", "m/s^2"),
+        ("control", "Kp", "V/m"), ("control", "Kd", "V*s/m")]
+
+
+@pytest.mark.parametrize(("section", "key"), [("guideway", "rho"), ("magnet", "gap"), ("vehicle", "M"),
+                                              ("guideway", "c_d"), ("control", "Kp")])
+def test_range_ends_are_valid_and_beyond_them_is_an_error(section: str, key: str) -> None:
+    from hlstab.config.parameters import parameter
+
+    valid = parameter(section, key).valid
+    for inside in (valid.low, valid.high):
+        assert getattr(getattr(config_from_dict({section: {key: inside}}), section), key) == inside
+    for outside in (valid.low / 2 if valid.low > 0 else valid.low * 2, valid.high * 2):
+        with pytest.raises(ConfigError) as exc:
+            config_from_dict({section: {key: outside}}, source="r.toml")
+        assert (exc.value.source, exc.value.section, exc.value.field) == ("r.toml", section, key)
+        assert_one_line_error(exc, f"[{section}] {key}", "between")
