@@ -49,6 +49,8 @@ nav:
   - Using hlstab:
       - Stability maps: sweep.md
       - Simulation: simulation.md
+      - Hopf criticality: hopf.md
+      - Outcome maps: atlas.md
       - Outcome maps: atlas.md
       - Charts: charts.md
       - Hopf criticality: hopf.md
@@ -58,7 +60,9 @@ nav:
   - Reference:
       - Config reference: config.md
       - File layouts: files.md
-  - Accuracy and speed: accuracy.md
+  - Accuracy and speed:
+      - Accuracy and speed: accuracy.md
+      - Eigenvalue speed: speed.md
   - Eigenvalue speed: speed.md
   - Differences from the published study: differences.md
   - Python API:
