@@ -39,6 +39,7 @@ def one_line(stderr: str) -> str:
 # --------------------------------------------------------------------------- one run per output
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("first", "second"), [(R5, R8), (R8, R5), (R5, R5)],
                          ids=["5-then-8", "8-then-5", "same-config"])
 def test_a_second_run_on_a_locked_output_stops_at_once(tmp_path: Path, first: str,
@@ -169,6 +170,7 @@ def test_stale_temporary_files_of_killed_runs_are_removed(tmp_path: Path) -> Non
     assert remove_stale_temporaries(tmp_path / "other.h5") == [other]
 
 
+@pytest.mark.slow
 def test_stale_part_temporaries_are_removed_on_resume(tmp_path: Path) -> None:
     cfg = _cfg_text(tmp_path)
     out = tmp_path / "r.h5"

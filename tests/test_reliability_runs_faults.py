@@ -63,6 +63,7 @@ def chained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     return cfg, tmp / "jobs1.h5"
 
 
+@pytest.mark.slow
 def test_jobs_1_and_2_give_bit_identical_files(chained: tuple[Path, Path], tmp_path: Path) -> None:
     cfg, ref = chained
     out = tmp_path / "jobs2.h5"
@@ -71,6 +72,7 @@ def test_jobs_1_and_2_give_bit_identical_files(chained: tuple[Path, Path], tmp_p
     same_content(ref, out)
 
 
+@pytest.mark.slow
 def test_sigkill_and_resume_give_a_bit_identical_file(chained: tuple[Path, Path],
                                                       tmp_path: Path) -> None:
     cfg, ref = chained
@@ -86,6 +88,7 @@ def test_sigkill_and_resume_give_a_bit_identical_file(chained: tuple[Path, Path]
     same_content(ref, out)
 
 
+@pytest.mark.slow
 def test_the_in_memory_result_writes_the_same_file(chained: tuple[Path, Path],
                                                    tmp_path: Path) -> None:
     cfg, ref = chained
@@ -164,6 +167,7 @@ def test_a_damaged_manifest_is_never_trusted(finished_parts: tuple[dict, Path, P
     assert not parts_dir.exists()
 
 
+@pytest.mark.slow
 def test_damaged_parts_through_the_cli_are_one_line_notes(tmp_path: Path) -> None:
     cfg = write(tmp_path / "c.toml", wide(4))
     out = tmp_path / "r.h5"
@@ -180,6 +184,7 @@ def test_damaged_parts_through_the_cli_are_one_line_notes(tmp_path: Path) -> Non
         assert f["stability/n_unstable"].shape == (4, 129, 129)
 
 
+@pytest.mark.slow
 def test_parts_are_saved_one_per_speed_with_their_checksums(tmp_path: Path) -> None:
     cfg = write(tmp_path / "c.toml", wide(8))
     out = tmp_path / "r.h5"
@@ -216,6 +221,7 @@ def _start_with_workers(tmp_path: Path, name: str = "c.toml") -> tuple:
     return cfg, out, proc
 
 
+@pytest.mark.slow
 def test_sigkill_of_the_main_process_leaves_no_worker_alive(tmp_path: Path) -> None:
     cfg, out, proc = _start_with_workers(tmp_path)
     kids = children(proc.pid)
@@ -227,6 +233,7 @@ def test_sigkill_of_the_main_process_leaves_no_worker_alive(tmp_path: Path) -> N
     assert res.returncode == 0, res.stderr
 
 
+@pytest.mark.slow
 def test_a_dead_worker_ends_the_run_with_one_line_and_the_resume_command(tmp_path: Path) -> None:
     cfg, out, proc = _start_with_workers(tmp_path, name="my config.toml")
     kids = children(proc.pid)

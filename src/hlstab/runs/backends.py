@@ -30,13 +30,15 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from numpy.typing import NDArray
 
 from ..errors import UserError
 
-__all__ = ["BACKENDS", "Compute", "Segment", "WorkerLost", "dask_client", "execute", "progress_bar"]
+__all__ = ["BACKENDS", "Backend", "Compute", "Segment", "WorkerLost", "dask_client", "execute",
+           "progress_bar"]
 
 BACKENDS = ("loky", "dask")
 Arrays = dict[str, NDArray]
@@ -49,6 +51,16 @@ WATCHDOG_PERIOD = 0.25
 
 class WorkerLost(RuntimeError):
     """A worker process died during the run (the finished parts are kept)."""
+
+
+@dataclass(frozen=True)
+class Backend:
+    """Where slices run: ``kind`` ``"loky"`` with ``jobs`` local workers (1: in this
+    process), or ``"dask"`` on the connected ``client`` (``jobs``: its worker threads)."""
+
+    kind: str = "loky"
+    jobs: int = 1
+    client: Any = None
 
 
 # --------------------------------------------------------------------------- worker side
@@ -88,21 +100,18 @@ def _run_inline(compute: Compute, context: Any, segments: Sequence[Segment]) -> 
             yield i, arrays
 
 
-def execute(
-    compute: Compute, context: Any, segments: Sequence[Segment], jobs: int = 1,
-    backend: str = "loky", client: Any = None,
-) -> Iterator[tuple[int, Arrays]]:
-    """Run ``segments`` (see the module docstring); yields ``(index, arrays)`` as slices
-    finish.  ``jobs`` local workers for ``backend="loky"`` (1: in this process), or the
-    connected dask ``client`` for ``backend="dask"``."""
-    if backend not in BACKENDS:
-        raise UserError(f"backend: must be 'loky' or 'dask', got {backend!r}")
-    if backend == "dask":
-        yield from _run_dask(compute, context, segments, jobs, client)
-    elif jobs <= 1 or (len(segments) <= 1):
+def execute(compute: Compute, context: Any, segments: Sequence[Segment],
+            backend: Backend = Backend()) -> Iterator[tuple[int, Arrays]]:
+    """Run ``segments`` (see the module docstring) on ``backend``; yields ``(index,
+    arrays)`` as slices finish."""
+    if backend.kind not in BACKENDS:
+        raise UserError(f"backend: must be 'loky' or 'dask', got {backend.kind!r}")
+    if backend.kind == "dask":
+        yield from _run_dask(compute, context, segments, backend.jobs, backend.client)
+    elif backend.jobs <= 1 or (len(segments) <= 1):
         yield from _run_inline(compute, context, segments)
     else:
-        yield from _run_loky(compute, context, segments, jobs)
+        yield from _run_loky(compute, context, segments, backend.jobs)
 
 
 def _run_loky(compute: Compute, context: Any, segments: Sequence[Segment],

@@ -31,10 +31,10 @@ from numpy.typing import NDArray
 
 from ..errors import UserError
 from ..results.files import atomic_output, output_lock, remove_stale_temporaries
-from .backends import Compute, Segment, execute, progress_bar
+from .backends import Backend, Compute, Segment, execute, progress_bar
 from .store import DamagedPart, PartsStore
 
-__all__ = ["PartsRun", "default_notify", "run_with_parts", "segments_to_do"]
+__all__ = ["PartsRun", "RunOptions", "default_notify", "run_with_parts", "segments_to_do"]
 
 Arrays = dict[str, NDArray]
 
@@ -58,6 +58,18 @@ class PartsRun:
     unit: str = "slice"  # progress bar unit
 
 
+@dataclass(frozen=True)
+class RunOptions:
+    """How a :class:`PartsRun` runs: the backend, resume, progress, the config's name for
+    messages, and where one-line notes go."""
+
+    backend: Backend = Backend()
+    resume: bool = False
+    quiet: bool = True
+    source: str = "<config>"
+    notify: Callable[[str], None] = default_notify
+
+
 def segments_to_do(chains: Sequence[Sequence[int]], done: set[int],
                    seed_from: Callable[[int], Any]) -> list[Segment]:
     """For each chain, the slices from its first unfinished one, seeded by
@@ -70,17 +82,13 @@ def segments_to_do(chains: Sequence[Sequence[int]], done: set[int],
     return out
 
 
-def run_with_parts(
-    run: PartsRun, output: Path, *, jobs: int = 1, backend: str = "loky", client: Any = None,
-    resume: bool = False, quiet: bool = True, source: str = "<config>",
-    notify: Callable[[str], None] = default_notify,
-) -> Path:
+def run_with_parts(run: PartsRun, output: Path, options: RunOptions = RunOptions()) -> Path:
     """Compute ``run`` into ``output`` through the parts store (see the module docstring)."""
     output = Path(output)
     with output_lock(output):
         remove_stale_temporaries(output)
         store = PartsStore(output, run.kind, run.digest)
-        done = store.open(resume, source, notify)
+        done = store.open(options.resume, options.source, options.notify)
 
         def load(i: int) -> Arrays:
             try:
@@ -91,9 +99,9 @@ def run_with_parts(
 
         n = sum(len(c) for c in run.chains)
         todo = segments_to_do(run.chains, done, lambda i: run.seed_of(load(i)))
-        bar = progress_bar(n, len(done), quiet, unit=run.unit, desc=run.kind)
+        bar = progress_bar(n, len(done), options.quiet, unit=run.unit, desc=run.kind)
         try:
-            for i, arrays in execute(run.compute, run.context, todo, jobs, backend, client):
+            for i, arrays in execute(run.compute, run.context, todo, options.backend):
                 store.save(i, arrays)
                 if i not in done:
                     done.add(i)

@@ -20,10 +20,10 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict, Unpack
 
 from numpy.typing import NDArray
 
@@ -35,13 +35,13 @@ from ..results.files import check_output_path
 from ..results.sweep import SweepResult, sweep_attributes
 from ..results.sweepfile import write_sweep_file
 from . import budget
-from .backends import BACKENDS, dask_client, execute
-from .engine import PartsRun, default_notify, run_with_parts, segments_to_do
+from .backends import BACKENDS, Backend, dask_client, execute
+from .engine import PartsRun, RunOptions, default_notify, run_with_parts, segments_to_do
 from .plan import Axis, SweepPlan, plan_sweep
 from .store import parts_dir
 
-__all__ = ["Axis", "SweepPlan", "compute_slice", "compute_sweep", "parts_dir", "plan_sweep",
-           "run_sweep", "sweep_result"]
+__all__ = ["Axis", "SweepOptions", "SweepPlan", "compute_slice", "compute_sweep", "parts_dir",
+           "plan_sweep", "run_sweep", "sweep_result"]
 
 PARTS_FORMAT = 2
 
@@ -160,26 +160,56 @@ def sweep_result(config: Config, plan: SweepPlan, slices: Sequence[SliceResult],
                                    verdicts_only)
 
 
-def compute_sweep(
-    config: Config, jobs: int = 1, verdicts_only: bool = False, source: str = "<config>",
-    backend: str = "loky", scheduler: str | None = None,
-) -> SweepResult:
+class SweepOptions(TypedDict, total=False):
+    """Keyword options of :func:`run_sweep` and :func:`compute_sweep`.
+
+    ``jobs``: local worker processes (``-1``: all cores; default 1); ``verdicts_only``:
+    no eigenvalues; ``source``: the config's name in messages; ``backend``: ``"loky"``
+    or ``"dask"`` (with ``scheduler``: the dask scheduler's address); ``resume``,
+    ``quiet`` (no progress bar) and ``notify`` (where one-line notes go) for
+    :func:`run_sweep` only."""
+
+    jobs: int
+    verdicts_only: bool
+    resume: bool
+    quiet: bool
+    source: str
+    backend: str
+    scheduler: str | None
+    notify: Callable[[str], None]
+
+
+@contextlib.contextmanager
+def _backend(options: SweepOptions) -> Iterator[Backend]:
+    """The :class:`Backend` of ``options`` (connected to the dask scheduler if asked)."""
+    kind = options.get("backend", "loky")
+    if kind == "dask":
+        with dask_client(options.get("scheduler")) as (client, threads):
+            yield Backend("dask", threads, client)
+    else:
+        yield Backend(kind, _resolve_jobs(options.get("jobs", 1)))
+
+
+def _prepare(config: Config, options: SweepOptions, path: Path | None) -> tuple[SweepPlan, Model]:
+    source, kind = options.get("source", "<config>"), options.get("backend", "loky")
+    _check_inputs(config, source, kind)
+    plan = plan_sweep(config)
+    workers = _resolve_jobs(options.get("jobs", 1)) if kind == "loky" else 1
+    check_budget(plan, options.get("verdicts_only", False), workers, source, path)
+    return plan, build_model(config)
+
+
+def compute_sweep(config: Config, **options: Unpack[SweepOptions]) -> SweepResult:
     """Compute ``config``'s sweep in memory (no file, nothing on disk): the
     :class:`~hlstab.results.sweep.SweepResult` whose ``to_hdf5`` writes the file that
-    :func:`run_sweep` writes, bit for bit."""
-    _check_inputs(config, source, backend)
-    plan = plan_sweep(config)
-    jobs = _resolve_jobs(jobs)
-    check_budget(plan, verdicts_only, jobs if backend == "loky" else 1, source)
-    model = build_model(config)
+    :func:`run_sweep` writes, bit for bit.  ``options``: :class:`SweepOptions`."""
+    plan, model = _prepare(config, options, None)
+    verdicts_only = options.get("verdicts_only", False)
     job = SliceJob(config, verdicts_only, config_digest(config, verdicts_only))
     segments = segments_to_do(plan.chains(not verdicts_only), set(), lambda i: None)
     found: dict[int, SliceResult] = {}
-    with contextlib.ExitStack() as stack:
-        client = None
-        if backend == "dask":
-            client, jobs = stack.enter_context(dask_client(scheduler))
-        for i, arrays in execute(compute_slice, job, segments, jobs, backend, client):
+    with _backend(options) as backend:
+        for i, arrays in execute(compute_slice, job, segments, backend):
             found[i] = SliceResult.from_arrays(arrays)
     return sweep_result(config, plan, [found[i] for i in range(plan.n_slices)], verdicts_only,
                         model)
@@ -188,36 +218,22 @@ def compute_sweep(
 # --------------------------------------------------------------------------- to a file
 
 
-def run_sweep(
-    config: Config,
-    path: Path | str,
-    jobs: int = 1,
-    verdicts_only: bool = False,
-    resume: bool = False,
-    quiet: bool = True,
-    source: str = "<config>",
-    backend: str = "loky",
-    scheduler: str | None = None,
-    notify: Callable[[str], None] = default_notify,
-) -> Path:
+def run_sweep(config: Config, path: Path | str, **options: Unpack[SweepOptions]) -> Path:
     """Run the sweep of ``config`` and write the HDF5 file ``path``.
 
-    ``jobs`` parallel workers (local processes; ``-1`` = all cores).  With
-    ``backend="dask"`` the slices run on the dask.distributed cluster whose
-    scheduler is at ``scheduler``; the file, resume and progress behaviour are the
-    same.  Raises :class:`UserError` for unusable input (and for an output another
-    run is writing: :class:`~hlstab.results.files.OutputLocked`); on
-    ``KeyboardInterrupt`` or :class:`~hlstab.runs.backends.WorkerLost` the
-    finished slices stay in ``PATH.parts`` for ``resume=True``.  ``notify``
-    receives one-line notes (damaged parts recomputed on resume).
+    ``options`` (:class:`SweepOptions`): ``jobs`` parallel workers (local processes;
+    ``-1`` = all cores).  With ``backend="dask"`` the slices run on the
+    dask.distributed cluster whose scheduler is at ``scheduler``; the file, resume and
+    progress behaviour are the same.  Raises :class:`UserError` for unusable input
+    (and for an output another run is writing:
+    :class:`~hlstab.results.files.OutputLocked`); on ``KeyboardInterrupt`` or
+    :class:`~hlstab.runs.backends.WorkerLost` the finished slices stay in
+    ``PATH.parts`` for ``resume=True``.  ``notify`` receives one-line notes (damaged
+    parts recomputed on resume).
     """
-    _check_inputs(config, source, backend)
     path = check_output_path(Path(path))
-    plan = plan_sweep(config)
-    jobs = _resolve_jobs(jobs)
-    check_budget(plan, verdicts_only, jobs if backend == "loky" else 1, source, path)
-    model = build_model(config)
-    continues = plan.continues(not verdicts_only)
+    plan, model = _prepare(config, options, path)
+    verdicts_only = options.get("verdicts_only", False)
     digest = config_digest(config, verdicts_only)
 
     def assemble(tmp: Path, load: Callable[[int], dict[str, NDArray]]) -> None:
@@ -226,10 +242,9 @@ def run_sweep(
         write_sweep_file(sweep_result(config, plan, slices, verdicts_only, model), tmp)
 
     run = PartsRun("sweep", digest, plan.chains(not verdicts_only), compute_slice,
-                   SliceJob(config, verdicts_only, digest), _seed_of(continues), assemble, "speed")
-    with contextlib.ExitStack() as stack:
-        client = None
-        if backend == "dask":
-            client, jobs = stack.enter_context(dask_client(scheduler))
-        return run_with_parts(run, path, jobs=jobs, backend=backend, client=client,
-                              resume=resume, quiet=quiet, source=source, notify=notify)
+                   SliceJob(config, verdicts_only, digest),
+                   _seed_of(plan.continues(not verdicts_only)), assemble, "speed")
+    with _backend(options) as backend:
+        return run_with_parts(run, path, RunOptions(
+            backend, options.get("resume", False), options.get("quiet", True),
+            options.get("source", "<config>"), options.get("notify", default_notify)))
