@@ -51,10 +51,10 @@ from hlstab.linear.eigenvalues import refine_roots
 from hlstab.model.bridge import build_model
 from hlstab.model.characteristic import Characteristic
 char = build_model(Config()).characteristic(1.3)
-t1 = time.perf_counter()
+t1, c1 = time.perf_counter(), time.process_time()
 refine_roots(char, np.array([-5.0 + 66.0j]), 2e4, 4e4)
-t2 = time.perf_counter()
-print(f"{t2 - t1:.3f}")
+t2, c2 = time.perf_counter(), time.process_time()
+print(f"{t2 - t1:.3f} {c2 - c1:.3f}")
 """
 
 
@@ -89,13 +89,14 @@ def timed_in_process(jobs: int, verdicts_only: bool) -> tuple[float, float]:
     return wall, cpu
 
 
-def kernel_first_call(cache_dir: str | None) -> float:
-    """Seconds of the first kernel call in a fresh process with numba's cache in ``cache_dir``
-    (None: the default cache, beside the sources, as `hlstab sweep` uses it)."""
+def kernel_first_call(cache_dir: str | None) -> tuple[float, float]:
+    """Wall and CPU seconds of the first kernel call in a fresh process with numba's cache in
+    ``cache_dir`` (None: the default cache, beside the sources, as `hlstab sweep` uses it)."""
     env = dict(os.environ) if cache_dir is None else {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
     out = subprocess.run([sys.executable, "-c", KERNEL_PROBE], env=env, check=True,
                          capture_output=True, text=True)
-    return float(out.stdout.split()[-1])
+    wall, cpu = out.stdout.split()[-2:]
+    return float(wall), float(cpu)
 
 
 def per_plane() -> list[tuple[float, float, float]]:
@@ -199,7 +200,8 @@ def full_chart_set(jobs: int) -> tuple[float, float]:
         cold = kernel_first_call(cache)
         warm = kernel_first_call(cache)
     print(f"eigenvalue kernel (numba), first call in a fresh process: cold (JIT compile, empty "
-          f"cache) {cold:.2f} s, warm (from the cache) {warm:.2f} s")
+          f"cache) {cold[0]:.2f} s wall, {cold[1]:.2f} s CPU; warm (from the cache) {warm[0]:.2f} s "
+          f"wall, {warm[1]:.2f} s CPU")
     kernel_first_call(None)  # the default cache is filled before the timed runs
     wall, cpu, peak = timed_cli(["--jobs", str(jobs)])
     print(f"published chart set, verdicts + eigenvalues, `hlstab sweep --jobs {jobs}` (fresh "
