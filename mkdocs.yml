@@ -63,7 +63,6 @@ nav:
   - Accuracy and speed:
       - Accuracy and speed: accuracy.md
       - Eigenvalue speed: speed.md
-  - Eigenvalue speed: speed.md
   - Differences from the published study: differences.md
   - Python API:
       - Overview and examples: python.md
