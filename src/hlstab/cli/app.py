@@ -32,8 +32,9 @@ from typer.core import TyperGroup
 from .. import __version__
 from ..config.schema import Config, load_config, read_config_file
 from ..errors import UserError
+from ..results.files import same_file
 
-__all__ = ["ConfigArg", "app", "fail", "load", "main", "refuse_same_file", "user_errors"]
+__all__ = ["ConfigArg", "app", "fail", "load", "main", "refuse_same_file", "same_file", "user_errors"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -139,16 +140,6 @@ def load(path: Path | None) -> tuple[Config, dict[str, Any], str]:
     if path is None:
         return Config(), {}, "built-in default (the published Hyperloop case)"
     return load_config(path), read_config_file(path), str(path)
-
-
-def same_file(a: Path, b: Path) -> bool:
-    """Whether two paths name the same file (an existing file by identity, else by path)."""
-    try:
-        if a.exists() and b.exists():
-            return a.samefile(b)
-    except OSError:
-        pass
-    return a.resolve() == b.resolve()
 
 
 def refuse_same_file(flag: str, output: Path, inputs: Sequence[tuple[str, Path | None]]) -> None:

@@ -10,9 +10,10 @@ from __future__ import annotations
 import functools
 import math
 import re
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import pint
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    import pint
 
 __all__ = ["UnitError", "registry", "to_si", "format_quantity"]
 
@@ -23,7 +24,10 @@ class UnitError(ValueError):
 
 @functools.cache
 def registry() -> pint.UnitRegistry:
-    """The one unit registry of the program (created on first use: pint is slow to load)."""
+    """The one unit registry of the program (imported and created on first use: pint is
+    slow to load, and a plain number in a config never needs it)."""
+    import pint
+
     return pint.UnitRegistry(autoconvert_offset_to_baseunit=True)
 
 
