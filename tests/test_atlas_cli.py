@@ -134,7 +134,7 @@ def test_python_api_matches_the_cli(small_atlas: Path) -> None:
 def _wait_for_parts(parts: Path, n: int, proc: subprocess.Popen[bytes]) -> None:
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline:
-        if len(list(parts.glob("slice-*.npz"))) >= n:
+        if len(list(parts.glob("part-*.npz"))) >= n:
             return
         if proc.poll() is not None:
             raise AssertionError("the atlas finished before it could be killed")
@@ -145,7 +145,7 @@ def _wait_for_parts(parts: Path, n: int, proc: subprocess.Popen[bytes]) -> None:
 
 @pytest.mark.slow
 def test_resume_after_sigkill_is_bit_identical(tmp_path: Path) -> None:
-    # 20 x 20 points: two pieces of 256 plus the linear part per speed, 6 parts in all
+    # 20 x 20 points: two pieces of 256, the linear part and the fit per speed, 8 parts in all
     cfg = write(tmp_path / "a.toml", SMALL.format(n=20, m=20, duration=4))
     out = tmp_path / "r.h5"
     proc = subprocess.Popen([sys.executable, "-m", "hlstab", "atlas", str(cfg), "-o", str(out),
@@ -154,8 +154,8 @@ def test_resume_after_sigkill_is_bit_identical(tmp_path: Path) -> None:
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not out.exists()
-    saved = len(list((tmp_path / "r.h5.parts").glob("slice-*.npz")))
-    assert 2 <= saved < 6
+    saved = len(list((tmp_path / "r.h5.parts").glob("part-*.npz")))
+    assert 2 <= saved < 8  # 2 speeds x (linear + 2 pieces + the fit)
     res = cli_process("atlas", cfg, "-o", out, "--resume", "--jobs", "2", "--quiet", timeout=600)
     assert res.returncode == 0, res.stderr
     assert not (tmp_path / "r.h5.parts").exists()

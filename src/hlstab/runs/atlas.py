@@ -303,6 +303,10 @@ def run_atlas(config: Config, path: Path | str, jobs: int = 1, resume: bool = Fa
         if backend == "dask":
             _, jobs = stack.enter_context(dask_client(scheduler))
         jobs = (os.cpu_count() or 1) if jobs == -1 else max(1, jobs)
+        from ..results.files import output_lock, remove_stale_temporaries
+
+        stack.enter_context(output_lock(path))  # one run per output, as for sweeps
+        remove_stale_temporaries(path)
         store = PartsStore(path, "atlas", atlas_digest(config))
         done = store.open(resume, source, _notify)
         total = plan.n_slices * plan.parts_per_slice
