@@ -210,7 +210,7 @@ class Trajectory:
 def output_times(duration: float, step: float) -> Float:
     """The sample times ``0, step, 2 step, ... <= duration`` shared by both solvers."""
     n = int(math.floor(duration / step * (1 + 1e-12)))
-    return step * np.arange(n + 1)
+    return step * np.arange(n + 1, dtype=np.float64)
 
 
 def resolve_max_gap(plant: Plant, max_gap: float | None) -> float:

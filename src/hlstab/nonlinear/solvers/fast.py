@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time as _time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -119,19 +120,23 @@ class FastSystem:
         self.guideway = guideway
         self.n = n = guideway.n_states
         self.size = n + 3
-        self.iz, self.iv, self.iq = iz, iv, iq = n, n + 1, n + 2
-        # plain floats and arrays bound once: the right-hand side is the hot path
-        A, B, Cg, CA = guideway.A, guideway.B, guideway.C, guideway.CA
-        CB = guideway.direct_derivative
-        M, Cm, R, gap = plant.M, plant.C, plant.R, plant.gap
-        Kp, Kd, Uss, Umax = plant.Kp, plant.Kd, plant.U_ss, plant.U_max
-        Mg, b = plant.weight, plant.b
-        two_c = 2.0 * Cm
-        self._CB = CB
+        self.iz, self.iv, self.iq = n, n + 1, n + 2
+        self._CB = guideway.direct_derivative
         # [A; C; CA] stacked ((n + 2) x n): one einsum gives A x, C x and C A x
-        G = np.ascontiguousarray(np.vstack([A.reshape(n, n), Cg.reshape(1, n), CA.reshape(1, n)]))
-        G_out = G[n:]  # [C; CA]
-        self._G_out = G_out
+        self._G = np.ascontiguousarray(np.vstack([guideway.A.reshape(n, n), guideway.C.reshape(1, n),
+                                                  guideway.CA.reshape(1, n)]))
+        self._G_out = self._G[n:]  # [C; CA]
+        self.rhs = self._make_rhs()
+        """``dy/dt`` in mode ``on`` (current flowing) or off (current at zero)."""
+        self.jac = self._make_jac()
+        """Analytic Jacobian ``d rhs / d y`` (``dU = 0`` while the voltage limit is active)."""
+
+    def _make_rhs(self) -> Callable[[float, Float, bool], Float]:
+        # plain floats and arrays bound once: the right-hand side is the hot path
+        n, iz, iv, iq, G, B, CB = self.n, self.iz, self.iv, self.iq, self._G, self.guideway.B, self._CB
+        p = self.plant
+        M, Cm, R, gap, Kp, Kd, Uss, Umax = p.M, p.C, p.R, p.gap, p.Kp, p.Kd, p.U_ss, p.U_max
+        Mg, b, two_c = p.weight, p.b, 2.0 * p.C
 
         def rhs(t: float, y: Float, on: bool) -> Float:
             x = y[:n]
@@ -156,6 +161,15 @@ class FastSystem:
                 out[iq] = 0.0
             return out
 
+        return rhs
+
+    def _make_jac(self) -> Callable[[float, Float, bool], Float]:
+        n, iz, iv, iq, G_out, CB = self.n, self.iz, self.iv, self.iq, self._G_out, self._CB
+        A, B, Cg, CA = self.guideway.A, self.guideway.B, self.guideway.C, self.guideway.CA
+        p = self.plant
+        M, Cm, R, gap, Kp, Kd, Uss, Umax = p.M, p.C, p.R, p.gap, p.Kp, p.Kd, p.U_ss, p.U_max
+        Mg, b, two_c = p.weight, p.b, 2.0 * p.C
+
         def jac(t: float, y: Float, on: bool) -> Float:
             J = np.zeros((n + 3, n + 3))
             J[:n, :n] = A
@@ -178,10 +192,7 @@ class FastSystem:
             J[iq, iq] = (k * Kd * CB * dfq - R * D) / two_c
             return J
 
-        self.rhs = rhs
-        """``dy/dt`` in mode ``on`` (current flowing) or off (current at zero)."""
-        self.jac = jac
-        """Analytic Jacobian ``d rhs / d y`` (``dU = 0`` while the voltage limit is active)."""
+        return jac
 
     def gap(self, y: Float) -> float:
         """``Delta`` (m) of the state ``y``."""

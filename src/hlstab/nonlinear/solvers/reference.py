@@ -21,7 +21,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..plant import InitialState, Plant, SimulationError, Trajectory, require_finite, resolve_max_gap
+from ..plant import (
+    Float,
+    InitialState,
+    Plant,
+    SimulationError,
+    Trajectory,
+    require_finite,
+    resolve_max_gap,
+)
 
 if TYPE_CHECKING:
     from ...model.guideway import Guideway
@@ -71,6 +79,196 @@ def _admissible_gap(alpha: float, eps: float) -> float:
     return D
 
 
+@dataclass
+class _Node:
+    """The scheme's state at one node (SI): ``z = u - u_ss``, ``v = u'``, the gap ``D`` and its
+    rate ``Dp``, ``q = I / Delta``, the current ``I``, the force ``F``, the unclipped voltage
+    ``U`` and the beam deflection ``w = w0 - w0_ss`` under the vehicle."""
+
+    z: float
+    v: float
+    D: float
+    Dp: float
+    q: float
+    I: float
+    F: float
+    U: float
+    w: float
+
+
+class _Scheme:
+    """Constants and the per-step pieces of the discretised convolution (``simulate_reference``)."""
+
+    def __init__(self, plant: Plant, weights: ConvolutionWeights) -> None:
+        self.plant = plant
+        self.h = h = weights.h
+        self.L = len(weights)
+        self.Wr = weights.W[::-1].copy()  # Wr[L-1-m] = W[m]
+        self.dWr = weights.dW[::-1].copy()
+        self.P, self.dP = weights.P, weights.dP
+        self.W0, self.dW0 = float(weights.W[0]), float(weights.dW[0])
+        self.gam = self.W0 + h * h / (4.0 * plant.M)
+        self.two_c = 2.0 * plant.C
+        self.hR2 = 0.5 * h * plant.R
+        self.limited = math.isfinite(plant.U_max)
+        # plain floats bound once (the plant's derived values are properties): the step is hot
+        self.M, self.Cm, self.gap, self.g = plant.M, plant.C, plant.gap, plant.g
+        self.Kp, self.Kd, self.Umax = plant.Kp, plant.Kd, plant.U_max
+        self.Mg, self.Uss, self.Iss = plant.weight, plant.U_ss, plant.I_ss
+
+    def clip(self, U: float) -> float:
+        Umax = self.Umax
+        return min(max(U, -Umax), Umax) if self.limited else U
+
+    def voltage(self, D: float, Dp: float) -> float:
+        return self.Kp * (D - self.gap) + self.Kd * Dp + self.Uss
+
+    def first(self, initial: InitialState) -> _Node:
+        """Node 0: steady beam (``w = w' = 0``), displaced vehicle."""
+        p = self.plant
+        D = p.gap + initial.gap_offset
+        I = p.I_ss + initial.current_offset
+        q = I / D
+        Dp = -initial.velocity_offset
+        return _Node(z=-initial.gap_offset, v=initial.velocity_offset, D=D, Dp=Dp, q=q, I=I,
+                     F=p.C * q * q, U=self.voltage(D, Dp), w=0.0)
+
+    def history(self, Fd: Float, n: int) -> tuple[float, float]:
+        """``H_n`` and its rate: the convolution of the past forces ``Fd[:n]`` (one dot product each)."""
+        L = self.L
+        k0 = max(1, n - L + 1)
+        # history: lags m = n - k for k = k0 .. n - 1 -> W[n - k0] ... W[1]
+        seg = Fd[k0:n]
+        lo = L - 1 - (n - k0)
+        # einsum, not np.dot: no BLAS threads spinning between the steps of this loop, and a
+        # summation order that does not depend on the thread count or the alignment
+        H = -float(np.einsum("i,i->", seg, self.Wr[lo : L - 1])) if n > k0 else 0.0
+        Hp = -float(np.einsum("i,i->", seg, self.dWr[lo : L - 1])) if n > k0 else 0.0
+        if n < L:
+            H -= Fd[0] * self.P[n]
+            Hp -= Fd[0] * self.dP[n]
+        return H, Hp
+
+    def alpha(self, prev: _Node, H: float) -> float:
+        h = self.h
+        return (self.gap + H + self.W0 * self.Mg - prev.z - h * prev.v
+                - h * h / (4.0 * self.M) * prev.F + 0.5 * h * h * self.g)
+
+    def iterate(self, prev: _Node, alpha: float, Hp: float) -> tuple[float, float, int]:
+        """Fixed point ``I -> Delta (cubic) -> F, u', Delta', U -> q (flux) -> I``.
+
+        Returns ``(q, I, iterations)``; ``q = nan`` when the gap closes (no admissible root).
+        """
+        h, M, Cm, gap, Kp, Kd = self.h, self.M, self.Cm, self.gap, self.Kp, self.Kd
+        Mg, Uss, Umax, g, gam = self.Mg, self.Uss, self.Umax, self.g, self.gam
+        two_c, hR2, tol = self.two_c, self.hR2, 1e-13 * self.Iss
+        D_prev, q_prev, F_prev, U_prev, v_prev = prev.D, prev.q, prev.F, prev.U, prev.v
+        I_prev = q_prev * D_prev
+        I_it = I_prev
+        q = q_prev
+        for it in range(1, 51):
+            D = _admissible_gap(alpha, gam * Cm * I_it * I_it)
+            if not D > 0:
+                return math.nan, I_it, it
+            F = Cm * I_it * I_it / (D * D)
+            v = v_prev + 0.5 * h / M * (F_prev + F) - h * g
+            Dp = Hp - self.dW0 * (F - Mg) - v
+            U_raw = Kp * (D - gap) + Kd * Dp + Uss
+            if self.limited and (abs(U_raw) > Umax or abs(U_prev) > Umax):
+                IU = 0.5 * h * (self.clip(U_prev) + self.clip(U_raw))
+            else:
+                IU = 0.5 * h * Kp * (D_prev + D - 2.0 * gap) + Kd * (D - D_prev) + h * Uss
+            q = (two_c * q_prev + IU - hR2 * I_prev) / (two_c + hR2 * D)
+            if q <= 0.0:
+                q = 0.0
+            I_new = q * D
+            if abs(I_new - I_it) <= tol:
+                return q, I_new, it
+            I_it = I_new
+        return q, I_it, 50
+
+    def advance(self, prev: _Node, H: float, Hp: float, q: float, I: float) -> _Node:
+        """Node ``n`` from node ``n - 1`` and the converged ``q``: trapezoidal vehicle, beam."""
+        h, Mg = self.h, self.Mg
+        F = self.Cm * q * q
+        v = prev.v + 0.5 * h / self.M * (prev.F + F) - h * self.g
+        z = prev.z + 0.5 * h * (prev.v + v)
+        w = H - self.W0 * (F - Mg)
+        D = self.gap + w - z
+        Dp = Hp - self.dW0 * (F - Mg) - v
+        return _Node(z, v, D, Dp, q, I, F, self.Kp * (D - self.gap) + self.Kd * Dp + self.Uss, w)
+
+    def contact(self, prev: _Node, alpha: float, H: float, n: int) -> tuple[_Node, float, float]:
+        """Contact inside step ``n``: the node at the contact, its time and the impact speed.
+
+        The gap predicted with the force of ``t_{n-1}`` is interpolated to zero.
+        """
+        h = self.h
+        D_lin = alpha - self.gam * prev.F
+        frac = min(max(prev.D / max(prev.D - D_lin, 1e-300), 0.0), 1.0)
+        impact = (prev.D - D_lin) / h
+        w = prev.w + frac * (H - self.W0 * (prev.F - self.Mg) - prev.w)
+        node = _Node(z=self.gap + w, v=prev.v, D=0.0, Dp=-impact, q=prev.q, I=prev.q * prev.D,
+                     F=prev.F, U=self.voltage(0.0, -impact), w=w)
+        return node, (n - 1 + frac) * h, impact
+
+
+class _Record:
+    """The samples of the reference run at the output nodes, and the current's off intervals."""
+
+    KEYS = ("z", "w", "D", "Dp", "I", "F", "U")
+
+    def __init__(self, scheme: _Scheme, n_out: int, first: _Node) -> None:
+        self.scheme = scheme
+        self.rec = {k: np.zeros(n_out) for k in self.KEYS}
+        self.j = 0
+        self.off_start: list[float] = [0.0] if first.I <= 0 else []
+        self.off_end: list[float] = []
+        self.on = first.I > 0
+        self.add(first)
+
+    def add(self, node: _Node) -> None:
+        j, rec = self.j, self.rec
+        rec["z"][j], rec["w"][j], rec["D"][j], rec["Dp"][j] = node.z, node.w, node.D, node.Dp
+        rec["I"][j], rec["F"][j], rec["U"][j] = node.I, node.F, self.scheme.clip(node.U)
+        self.j += 1
+
+    def switch(self, q: float, t: float) -> None:
+        if self.on and q == 0.0:
+            self.off_start.append(t)
+            self.on = False
+        elif not self.on and q > 0.0:
+            self.off_end.append(t)
+            self.on = True
+
+    def arrays(self, stop_node: _Node | None) -> dict[str, Float]:
+        arrays = {k: a[: self.j] for k, a in self.rec.items()}
+        if stop_node is not None:  # the stop event is the last sample
+            n = stop_node
+            for key, val in (("z", n.z), ("w", n.w), ("D", n.D), ("Dp", n.Dp), ("I", n.I),
+                             ("F", n.F), ("U", self.scheme.clip(n.U))):
+                arrays[key] = np.append(arrays[key], val)
+        return arrays
+
+    def current_off(self) -> Float:
+        if not self.off_start:
+            return np.zeros((0, 2))
+        off_end = self.off_end + [math.nan] * (len(self.off_start) - len(self.off_end))
+        return np.column_stack([self.off_start, off_end])
+
+
+def _steps(weights: ConvolutionWeights, duration: float, output_step: float) -> tuple[int, int]:
+    """``(N, stride)``: the number of steps and the steps per output sample."""
+    h = weights.h
+    stride = output_step / h
+    if abs(stride - round(stride)) > 1e-9 * stride:
+        raise ValueError("output_step must be a whole number of reference steps")
+    N = int(math.floor(duration / h * (1 + 1e-12)))
+    if not weights.complete and len(weights) < N + 1:
+        raise ValueError("kernel weights shorter than the run")
+    return N, int(round(stride))
+
+
 def simulate_reference(
     plant: Plant,
     weights: ConvolutionWeights,
@@ -90,157 +288,51 @@ def simulate_reference(
     convergence (the coupling per step is weak: a few iterations).
     """
     opts = options or ReferenceOptions()
-    output_step, max_gap = opts.output_step, opts.max_gap
     check_options(duration, opts)
-    initial.check(plant, max_gap)
-    h = weights.h
-    stride = output_step / h
-    if abs(stride - round(stride)) > 1e-9 * stride:
-        raise ValueError("output_step must be a whole number of reference steps")
-    stride_i = int(round(stride))
-    N = int(math.floor(duration / h * (1 + 1e-12)))
-    L = len(weights)
-    if not weights.complete and L < N + 1:
-        raise ValueError("kernel weights shorter than the run")
-    M, Cm, R, gap, g, Kp, Kd = plant.M, plant.C, plant.R, plant.gap, plant.g, plant.Kp, plant.Kd
-    Mg, Uss, Umax = plant.weight, plant.U_ss, plant.U_max
-    limited = math.isfinite(Umax)
-    gmax = resolve_max_gap(plant, max_gap)
-    W = weights.W
-    dW = weights.dW
-    Wr = W[::-1].copy()  # Wr[L-1-m] = W[m]
-    dWr = dW[::-1].copy()
-    P, dP = weights.P, weights.dP
-    W0, dW0 = float(W[0]), float(dW[0])
-    gam = W0 + h * h / (4.0 * M)
-    two_c = 2.0 * Cm
-    hR2 = 0.5 * h * R
-
+    initial.check(plant, opts.max_gap)
+    N, stride = _steps(weights, duration, opts.output_step)
+    scheme = _Scheme(plant, weights)
+    h, gmax = scheme.h, resolve_max_gap(plant, opts.max_gap)
     Fd = np.zeros(N + 1)  # F_k - M g
-    out_n = np.arange(0, N + 1, stride_i)
-    n_out = len(out_n)
-    rec = {k: np.zeros(n_out) for k in ("z", "w", "D", "Dp", "I", "F", "U")}
-
-    def clip(U: float) -> float:
-        return min(max(U, -Umax), Umax) if limited else U
-
-    # node 0: steady beam (w = w' = 0), displaced vehicle
-    z = -initial.gap_offset
-    v = initial.velocity_offset
-    D = gap + initial.gap_offset
-    I = plant.I_ss + initial.current_offset
-    q = I / D
-    F = Cm * q * q
-    Fd[0] = F - Mg
-    Dp = -v
-    U_raw = Kp * (D - gap) + Kd * Dp + Uss
-    off_start: list[float] = [0.0] if I <= 0 else []
-    off_end: list[float] = []
-    on = I > 0
+    node = scheme.first(initial)
+    Mg = scheme.Mg
+    Fd[0] = node.F - Mg
+    record = _Record(scheme, len(range(0, N + 1, stride)), node)
     stop: str | None = None
     stop_time = impact = math.nan
-    j = 0
-    w = 0.0
-
-    def record(j: int) -> None:
-        rec["z"][j], rec["w"][j], rec["D"][j], rec["Dp"][j] = z, w, D, Dp
-        rec["I"][j], rec["F"][j], rec["U"][j] = I, F, clip(U_raw)
-
-    record(0)
-    j = 1
-    iters = 0
+    iters = n_last = 0
     wall = _time.perf_counter()
-    n_last = 0
     for n in range(1, N + 1):
-        k0 = max(1, n - L + 1)
-        # history: lags m = n - k for k = k0 .. n - 1 -> W[n - k0] ... W[1]
-        seg = Fd[k0:n]
-        lo = L - 1 - (n - k0)
-        # einsum, not np.dot: no BLAS threads spinning between the steps of this loop
-        H = -float(np.einsum("i,i->", seg, Wr[lo : L - 1])) if n > k0 else 0.0
-        Hp = -float(np.einsum("i,i->", seg, dWr[lo : L - 1])) if n > k0 else 0.0
-        if n < L:
-            H -= Fd[0] * P[n]
-            Hp -= Fd[0] * dP[n]
-        z_prev, v_prev, D_prev, q_prev, F_prev, U_prev = z, v, D, q, F, U_raw
-        I_prev = q_prev * D_prev
-        alpha = gap + H + W0 * Mg - z_prev - h * v_prev - h * h / (4.0 * M) * F_prev + 0.5 * h * h * g
-        # fixed point: I -> Delta (cubic) -> F, u', Delta', U -> q (flux) -> I
-        I_it = I_prev
-        collided = False
-        for _ in range(50):
-            iters += 1
-            D = _admissible_gap(alpha, gam * Cm * I_it * I_it)
-            if not D > 0:
-                collided = True
-                break
-            F = Cm * I_it * I_it / (D * D)
-            v = v_prev + 0.5 * h / M * (F_prev + F) - h * g
-            Dp = Hp - dW0 * (F - Mg) - v
-            U_raw = Kp * (D - gap) + Kd * Dp + Uss
-            if limited and (abs(U_raw) > Umax or abs(U_prev) > Umax):
-                IU = 0.5 * h * (clip(U_prev) + clip(U_raw))
-            else:
-                IU = 0.5 * h * Kp * (D_prev + D - 2.0 * gap) + Kd * (D - D_prev) + h * Uss
-            q = (two_c * q_prev + IU - hR2 * I_prev) / (two_c + hR2 * D)
-            if q <= 0.0:
-                q = 0.0
-            I_new = q * D
-            if abs(I_new - I_it) <= 1e-13 * plant.I_ss:
-                I_it = I_new
-                break
-            I_it = I_new
-        if collided or not D > 0:
-            # contact inside the step: interpolate the gap predicted with the force of t_{n-1}
-            D_lin = alpha - gam * F_prev
-            frac = min(max(D_prev / max(D_prev - D_lin, 1e-300), 0.0), 1.0)
-            stop, stop_time = "collision", (n - 1 + frac) * h
-            impact = (D_prev - D_lin) / h
-            w += frac * (H - W0 * (F_prev - Mg) - w)  # w: still w_{n-1} here
-            z, D, Dp, I, F = gap + w, 0.0, -impact, I_prev, F_prev
-            U_raw = Kp * (D - gap) + Kd * Dp + Uss
-            n_last = n
-            break
-        I = I_it
-        F = Cm * q * q
-        Fd[n] = F - Mg
-        v = v_prev + 0.5 * h / M * (F_prev + F) - h * g
-        z = z_prev + 0.5 * h * (v_prev + v)
-        w = H - W0 * (F - Mg)
-        D = gap + w - z
-        Dp = Hp - dW0 * (F - Mg) - v
-        U_raw = Kp * (D - gap) + Kd * Dp + Uss
-        if on and q == 0.0:
-            off_start.append(n * h)
-            on = False
-        elif not on and q > 0.0:
-            off_end.append(n * h)
-            on = True
-        if D > gmax:
-            stop, stop_time = "lost", n * h
-            n_last = n
-            break
-        if n % stride_i == 0:
-            record(j)
-            j += 1
         n_last = n
+        H, Hp = scheme.history(Fd, n)
+        alpha = scheme.alpha(node, H)
+        q, I, it = scheme.iterate(node, alpha, Hp)
+        iters += it
+        if not q >= 0.0:  # the gap closed inside the step
+            node, stop_time, impact = scheme.contact(node, alpha, H, n)
+            stop = "collision"
+            break
+        node = scheme.advance(node, H, Hp, q, I)
+        Fd[n] = node.F - Mg
+        record.switch(q, n * h)
+        if node.D > gmax:
+            stop, stop_time = "lost", n * h
+            break
+        if n % stride == 0:
+            record.add(node)
     wall = _time.perf_counter() - wall
-    t = output_step * np.arange(j)  # the same sample times as the fast solver's
-    arrays = {k: a[:j] for k, a in rec.items()}
-    if stop is not None:  # the stop event is the last sample
+    # the same sample times as the fast solver's
+    t: Float = opts.output_step * np.arange(record.j, dtype=np.float64)
+    if stop is not None:
         t = np.append(t, stop_time)
-        for key, val in (("z", z), ("w", w), ("D", D), ("Dp", Dp), ("I", I), ("F", F),
-                         ("U", clip(U_raw))):
-            arrays[key] = np.append(arrays[key], val)
-    if len(off_end) < len(off_start):
-        off_end.append(math.nan)
+    arrays = record.arrays(node if stop is not None else None)
     return Trajectory(
         time=t, gap=arrays["D"], gap_rate=arrays["Dp"], u=plant.u_ss + arrays["z"],
         w0=plant.w0_ss + arrays["w"], current=arrays["I"], voltage=arrays["U"],
         force=arrays["F"], stop=stop, stop_time=stop_time, impact_speed=impact,
-        current_off=np.column_stack([off_start, off_end]) if off_start else np.zeros((0, 2)),
+        current_off=record.current_off(),
         stats={"steps": n_last, "iterations": iters, "wall_time": wall, "time_step": h,
-               "memory_steps": L if weights.complete else n_last + 1},
+               "memory_steps": scheme.L if weights.complete else n_last + 1},
     )
 
 
