@@ -5,12 +5,15 @@ from __future__ import annotations
 import shlex
 import signal
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from ..errors import ConfigError
 from .app import ConfigArg, app, fail, load, refuse_same_file, user_errors
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from ..results.sweep import SweepResult
 
 __all__ = ["sweep"]
 
@@ -75,9 +78,11 @@ def sweep(
     # SIGTERM (kill, a batch scheduler's time limit) ends the sweep like Ctrl-C: the
     # workers are shut down and the finished speeds stay resumable
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    written: list[SweepResult] = []
     try:
         path = run_sweep(cfg, output, jobs=jobs, verdicts_only=verdicts_only, resume=resume,
-                         quiet=quiet, source=source, backend=backend, scheduler=scheduler)
+                         quiet=quiet, source=source, backend=backend, scheduler=scheduler,
+                         on_result=written.append)
     except (KeyboardInterrupt, WorkerLost) as exc:
         again = shlex.join(["hlstab", "sweep", *([str(config)] if config else []), "-o", str(output)])
         what = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"error: {exc}"
@@ -89,18 +94,5 @@ def sweep(
         raise typer.Exit(130 if isinstance(exc, KeyboardInterrupt) else 1) from None
     finally:
         signal.signal(signal.SIGTERM, previous)
-    if not quiet:
-        import h5py
-        import numpy as np
-
-        with h5py.File(path, "r") as f:
-            ds = f["stability/n_unstable"]
-            n = ds[...]
-            dims = str(ds.attrs["dims"]).split(",")
-            kind = "verdicts only" if verdicts_only else "verdicts and eigenvalues"
-        shape = " x ".join(f"{size} {name}" for name, size in zip(dims, n.shape, strict=True))
-        typer.echo(
-            f"wrote {path}: {shape} ({kind}) in "
-            f"{time.perf_counter() - start:.1f} s; unstable {np.mean(n > 0):.1%}, marginal "
-            f"{np.mean(n < 0):.2%} of points; R = {cfg.magnet.R:g} ohm"
-        )
+    if not quiet:  # from the result the sweep wrote, without reading the file back
+        typer.echo(f"wrote {path}: {written[-1].summary(time.perf_counter() - start)}")

@@ -167,7 +167,8 @@ class SweepOptions(TypedDict, total=False):
     no eigenvalues; ``source``: the config's name in messages; ``backend``: ``"loky"``
     or ``"dask"`` (with ``scheduler``: the dask scheduler's address); ``resume``,
     ``quiet`` (no progress bar) and ``notify`` (where one-line notes go) for
-    :func:`run_sweep` only."""
+    :func:`run_sweep` only; ``on_result`` receives the written :class:`SweepResult` (so
+    that a caller can report on it without reading the file back)."""
 
     jobs: int
     verdicts_only: bool
@@ -177,6 +178,7 @@ class SweepOptions(TypedDict, total=False):
     backend: str
     scheduler: str | None
     notify: Callable[[str], None]
+    on_result: Callable[[SweepResult], None]
 
 
 @contextlib.contextmanager
@@ -239,7 +241,10 @@ def run_sweep(config: Config, path: Path | str, **options: Unpack[SweepOptions])
     def assemble(tmp: Path, load: Callable[[int], dict[str, NDArray]]) -> None:
         slices = [SliceResult.from_arrays(load(i)) for i in range(plan.n_slices)]
         # SweepResult.to_hdf5's writer, into the engine's temporary file
-        write_sweep_file(sweep_result(config, plan, slices, verdicts_only, model), tmp)
+        result = sweep_result(config, plan, slices, verdicts_only, model)
+        write_sweep_file(result, tmp)
+        if "on_result" in options:
+            options["on_result"](result)
 
     run = PartsRun("sweep", digest, plan.chains(not verdicts_only), compute_slice,
                    SliceJob(config, verdicts_only, digest),
