@@ -126,3 +126,35 @@ def test_bad_paths_and_options(tmp_path: Path) -> None:
     assert_user_error((cfg, "-o", tmp_path / "run.h5", "--csv", tmp_path / "run.h5"), "--csv")
     assert_user_error((cfg, "--solver", "rk4"), "--solver")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["case.toml"]
+
+
+def test_sigterm_during_the_csv_write_leaves_no_temporary(tmp_path: Path) -> None:
+    """SIGTERM while the CSV table is written (issue 11): the hidden temporary file is removed
+    and no CSV appears (the HDF5 file, written before, is complete)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    conf = write(tmp_path, '[guideway]\nmodel = "rigid"\n[control]\nKp = "20 kV/m"\nKd = "40 kV*s/m"\n'
+                 '[simulation]\nduration = "40 s"\noutput_step = "0.1 ms"\n')
+    out, csv = tmp_path / "run.h5", tmp_path / "run.csv"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.Popen([sys.executable, "-m", "hlstab", "simulate", str(conf), "-o", str(out),
+                             "--csv", str(csv)], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 240
+    try:
+        while not list(tmp_path.glob(".run.csv.*.tmp")):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline
+            time.sleep(0.005)
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode != 0
+    assert not list(tmp_path.glob(".*tmp")), sorted(p.name for p in tmp_path.iterdir())
+    assert not csv.exists() and out.exists()

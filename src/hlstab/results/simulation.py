@@ -326,14 +326,15 @@ class SimulationResult:
         (set by :func:`hlstab.simulate` and when read from a file)."""
         import h5py
 
-        from .io import atomic_output, write_dataset
+        from .files import atomic_output, sigterm_as_interrupt
+        from .io import write_dataset
 
         if not self.provenance:
             raise ValueError("provenance: this result has no provenance (the config of the run); "
                              "write it with save(path, config)")
         path = Path(path)
         tr = self.trajectory
-        with atomic_output(path) as tmp:
+        with sigterm_as_interrupt(), atomic_output(path) as tmp:  # SIGTERM: no temporary left
             with h5py.File(tmp, "w") as f:
                 for key, value in self.provenance.items():
                     f.attrs[key] = value
@@ -355,12 +356,12 @@ class SimulationResult:
 
     def to_csv(self, path: str | Path) -> Path:
         """The time series as a CSV table (header row with units), written atomically."""
-        from .io import atomic_output
+        from .files import atomic_output, sigterm_as_interrupt
 
         path = Path(path)
         tr = self.trajectory
         cols = [("time", "s", tr.time)] + [(n, u, getattr(tr, n)) for n, u, _ in SERIES]
-        with atomic_output(path) as tmp:
+        with sigterm_as_interrupt(), atomic_output(path) as tmp:  # SIGTERM: no temporary left
             with open(tmp, "w", newline="", encoding="utf-8") as fh:
                 wr = csv.writer(fh)
                 wr.writerow([f"{n} ({u})" for n, u, _ in cols])
