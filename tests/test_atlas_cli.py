@@ -244,3 +244,10 @@ def test_atlas_units_convert_and_wrong_dimensions_are_refused(tmp_path: Path) ->
         with pytest.raises(ConfigError) as exc:
             load_config(path)
         assert f"[atlas] {key}" in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_plot_options_that_do_not_apply(small_atlas: Path, tmp_path: Path) -> None:
+    code, stdout, err = cli_invoke("plot", small_atlas, "-o", tmp_path / "x.png", "--axes", "Kp,Kd")
+    assert_user_error(code, stdout, err, "--axes", "atlas")
+    code, stdout, err = cli_invoke("plot", small_atlas, "-o", tmp_path / "x.png", "--at", "R=5")
+    assert_user_error(code, stdout, err, "--at", "not an axis")

@@ -209,6 +209,11 @@ def build_figure(path: str | Path, **options: Any) -> Figure:
     if kind == "atlas":  # outcome maps and bifurcation diagrams (plot/atlas.py)
         from .atlas import atlas_figure
 
+        for name in ("layout", "field", "axes"):
+            if options.get(name):
+                raise OptionError(f"{opt(name)} applies to sweeps, not to an atlas file "
+                                  f"(an atlas takes {opt('speeds')} and {opt('at')})")
+
         return atlas_figure(path, speeds=_speed_list(options.get("speeds")),
                             at=parse_at(options.get("at")))
     ChartOptions(**options).check(kind)
