@@ -66,6 +66,17 @@ def main() -> int:
     n = outcome.size
     print(f"atlas 41 x 41 at 1.3 c_cr, 30 s per point, --jobs {args.jobs}: {wall:.1f} s wall "
           f"(target 30 s), {wall / n * 1e3:.1f} ms per point (wall x 1 / points)")
+    from hlstab.runs.atlas import _stability_part, plan_atlas, slice_fit
+
+    cfg = atlas_config(41)
+    plan = plan_atlas(cfg)
+    t0 = time.perf_counter()
+    slice_fit(cfg, plan, 0)
+    t1 = time.perf_counter()
+    _stability_part(cfg, plan, 0)
+    t2 = time.perf_counter()
+    print(f"  of which (measured again, serially): guideway fit {t1 - t0:.1f} s, linear verdicts "
+          f"with eigenvalues on the 41 x 41 plane {t2 - t1:.1f} s")
     rng = np.random.default_rng(0)
     grid = np.linspace(0, 6e4, 41), np.linspace(0, 1e5, 41)
     pts = [(float(rng.choice(grid[0])), float(rng.choice(grid[1]))) for _ in range(args.singles)]
