@@ -28,8 +28,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = [
-    "PARAMETERS", "SWEEPABLE", "V_RATIO_RANGE", "Parameter", "ValidRange", "find", "parameter",
-    "section_parameters",
+    "PARAMETERS", "SWEEPABLE", "V_RATIO_RANGE", "Parameter", "ValidRange", "chart_labels", "find",
+    "parameter", "section_parameters",
 ]
 
 
@@ -59,7 +59,8 @@ class Parameter:
     ``user_unit`` the unit charts and examples show it in, with
     ``user_factor`` (SI value times factor = value in ``user_unit``).
     ``default`` ``None`` means "derived from other parameters" (see the
-    description).  ``info``: listed by ``hlstab info``.
+    description).  ``info``: listed by ``hlstab info``.  ``chart_unit``: charts show the
+    ``user_unit`` (else the SI unit with an automatic prefix).
     """
 
     name: str
@@ -73,6 +74,7 @@ class Parameter:
     user_unit: str = ""
     user_factor: float = 1.0
     info: bool = False
+    chart_unit: bool = False
 
     @property
     def shown_unit(self) -> str:
@@ -106,13 +108,16 @@ PARAMETERS: tuple[Parameter, ...] = (
     Parameter("R", "magnet", r"$R$", "ohm", "coil resistance R (not in the published study)", 5.0,
         ValidRange(1e-4, 1e4), sweepable=True, info=True),
     Parameter("gap", "magnet", r"$\Delta_\mathrm{ss}$", "m", "nominal air gap Delta_ss", 0.015,
-        ValidRange(1e-4, 1.0), sweepable=True, user_unit="mm", user_factor=1e3, info=True),
+        ValidRange(1e-4, 1.0), sweepable=True, user_unit="mm", user_factor=1e3, info=True,
+        chart_unit=True),
     Parameter("g", "magnet", r"$g$", "m/s^2", "gravitational acceleration g", 9.81, ValidRange(0.1, 100.0),
         info=True),
     Parameter("Kp", "control", r"$K_p$", "V/m", "proportional gain Kp (user unit kV/m)", 2.0e4,
-        ValidRange(-1e10, 1e10), user_unit="kV/m", user_factor=1e-3, info=True),
+        ValidRange(-1e10, 1e10), user_unit="kV/m", user_factor=1e-3, info=True,
+        chart_unit=True),
     Parameter("Kd", "control", r"$K_d$", "V*s/m", "derivative gain Kd (user unit kV s/m)", 4.0e4,
-        ValidRange(-1e10, 1e10), user_unit="kV*s/m", user_factor=1e-3, info=True),
+        ValidRange(-1e10, 1e10), user_unit="kV*s/m", user_factor=1e-3, info=True,
+        chart_unit=True),
     # --- comparison models: the lumped guideway and the contact spring (MODEL.md section 6)
     Parameter("m_g", "guideway", r"$m_g$", "kg", "lumped model: mass m_g (none: 2 rho/lambda)", None,
         ValidRange(1e-2, 1e9), sweepable=True),
@@ -172,6 +177,18 @@ def find(name: str) -> Parameter | None:
          if p.name == lowered and p.section != "simulation":
              return p
     return None
+
+
+def chart_labels() -> dict[str, tuple[str, dict[str, tuple[str, float]]]]:
+    """For the plot package: ``{axis name in a file: (symbol, {SI unit: (unit shown, factor)})}``
+    of the gain-plane and outer-axis parameters (the gains are ``kp``, ``kd`` in files)."""
+    out: dict[str, tuple[str, dict[str, tuple[str, float]]]] = {}
+    for p in PARAMETERS:
+        if p.section == "simulation" or not (p.sweepable or p.section in ("control", "suspension")):
+            continue
+        shown = {p.unit: (p.user_unit.replace("*", " "), p.user_factor)} if p.chart_unit else {}
+        out[{"Kp": "kp", "Kd": "kd"}.get(p.name, p.name)] = (p.symbol, shown)
+    return out
 
 
 #: parameters that may be sweep axes, with the config section that holds them

@@ -15,6 +15,8 @@ import numpy as np
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
+from ..config.parameters import chart_labels
+
 __all__ = ["GainAxis", "new_figure", "shown_axis", "style"]
 
 Float = NDArray[np.float64]
@@ -98,23 +100,8 @@ def new_figure(width: float, height: float) -> Figure:
 
 #: display of the gain axes: symbol, SI unit of the file -> (unit shown, factor)
 _GAIN_DISPLAY: dict[str, tuple[str, dict[str, tuple[str, float]]]] = {
-    "kp": (r"$K_p$", {"V/m": ("kV/m", 1e-3)}),
-    "kd": (r"$K_d$", {"V*s/m": ("kV s/m", 1e-3)}),
-    "k_c": (r"$k_c$", {}),
-    "c_c": (r"$c_c$", {}),
-    # the other axes a sweep may have (speed, swept parameters)
     "v_ratio": (r"$v/c_\mathrm{cr}$", {}),
-    "EI": (r"$EI$", {}),
-    "rho": (r"$\rho$", {}),
-    "k_d": (r"$k_d$", {}),
-    "c_d": (r"$c_d$", {}),
-    "M": (r"$M$", {}),
-    "C": (r"$C$", {}),
-    "R": (r"$R$", {}),
-    "gap": (r"$\Delta_\mathrm{ss}$", {"m": ("mm", 1e3)}),
-    "m_g": (r"$m_g$", {}),
-    "k_g": (r"$k_g$", {}),
-    "c_g": (r"$c_g$", {}),
+    **chart_labels(),  # the gains and every swept parameter, from the parameter table
 }
 
 
