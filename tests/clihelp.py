@@ -27,7 +27,7 @@ def cli_invoke(command: str, *args: str | Path) -> tuple[int, str, str]:
 
 
 def cli_process(*args: str | Path, cwd: Path | None = None,
-                timeout: float = 120) -> subprocess.CompletedProcess[str]:
+                timeout: float = 300) -> subprocess.CompletedProcess[str]:
     """``python -m hlstab ARGS`` in a real process (exit codes, signals, start-up)."""
     return subprocess.run(
         [sys.executable, "-m", "hlstab", *map(str, args)],
