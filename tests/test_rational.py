@@ -14,6 +14,7 @@ from hlstab.model.guideway import Beam, LumpedGuideway, RigidGuideway
 from hlstab.nonlinear import kernel as K
 from hlstab.nonlinear.rational import (
     FitError,
+    FitSettings,
     StateSpaceGuideway,
     feature_frequency,
     fit_receptance,
@@ -80,10 +81,12 @@ def test_fit_static_receptance_and_time_domain(fitted) -> None:
 def test_impossible_tolerance_raises_one_line_fit_error() -> None:
     v = 1.3 * C_CR
     with pytest.raises(FitError) as exc:
-        fit_receptance(BEAM, v, 2000.0, tolerance=1e-12, max_pairs=8)
-    assert isinstance(exc.value, UserError)
+        fit_receptance(BEAM, v, 2000.0, tolerance=1e-12, settings=FitSettings(max_pairs=8))
+    assert isinstance(exc.value, UserError) and isinstance(exc.value, ValueError)
+    assert exc.value.parameter == "fit_tolerance"
     msg = str(exc.value)
     assert "\n" not in msg and "fit_tolerance" in msg and "exceeds" in msg
+    assert "[simulation]" not in msg  # the library names the parameter; the config bridge the section
 
 
 def test_lumped_and_rigid_state_spaces_are_exact() -> None:

@@ -35,14 +35,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import UserError
 from ..model.guideway import Beam, LumpedGuideway, RigidGuideway
+from .plant import SimulationError
 
 if TYPE_CHECKING:
     from ..model.guideway import Guideway
 
 __all__ = [
     "FitError",
+    "FitSettings",
     "RationalFit",
     "StateSpaceGuideway",
     "feature_frequency",
@@ -55,8 +56,19 @@ Float = NDArray[np.float64]
 Complex = NDArray[np.complex128]
 
 
-class FitError(UserError):
-    """The rational fit could not meet its error bound (one line for the user)."""
+class FitError(SimulationError):
+    """The rational fit could not meet its error bound (one line naming ``fit_tolerance``)."""
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    """How :func:`fit_receptance` searches: the fit band is ``fit_factor`` x the validated band;
+    orders of 8 .. ``max_pairs`` complex pairs (plus as many real poles + 2); at most
+    ``iterations`` pole relocations per order."""
+
+    fit_factor: float = 4.0
+    max_pairs: int = 16
+    iterations: int = 20
 
 
 # --------------------------------------------------------------------------- state space
@@ -368,18 +380,18 @@ def fit_receptance(
     v: float,
     omega_max: float,
     tolerance: float = 1e-4,
-    fit_factor: float = 4.0,
-    max_pairs: int = 16,
-    iterations: int = 20,
+    settings: FitSettings | None = None,
 ) -> RationalFit:
     """Fit ``guideway.receptance(i omega, v)`` by a stable real rational function (module docstring).
 
     ``omega_max`` (rad/s) is the band in which the relative error must stay
     below ``tolerance``.  Raises :class:`FitError` when no order up to
-    ``max_pairs`` complex pairs (plus as many real poles) meets it.
+    ``settings.max_pairs`` complex pairs (plus as many real poles) meets it.
     """
     if not omega_max > 0:
         raise ValueError("omega_max must be positive")
+    cfg = settings or FitSettings()
+    fit_factor, max_pairs, iterations = cfg.fit_factor, cfg.max_pairs, cfg.iterations
     omega_feat = feature_frequency(guideway, v)
     omega_fit = fit_factor * omega_max
     damping = 1e-3
@@ -428,8 +440,8 @@ def fit_receptance(
     raise FitError(
         f"rational fit of the guideway receptance: best relative error {best.max_rel_error:.2e} "
         f"(at {best.omega_worst:.4g} rad/s, {best.n_states} states) exceeds fit_tolerance "
-        f"{tolerance:.2e} over 0-{omega_max:.4g} rad/s; raise [simulation] fit_tolerance or "
-        "lower fit_band"
+        f"{tolerance:.2e} over 0-{omega_max:.4g} rad/s; raise fit_tolerance or lower fit_band",
+        parameter="fit_tolerance",
     )
 
 
