@@ -66,6 +66,7 @@ nav:
   - Differences from the published study: differences.md
   - Python API:
       - Overview and examples: python.md
+      - hlstab: api/hlstab.md
       - hlstab.config: api/config.md
       - hlstab.model: api/model.md
       - hlstab.linear: api/linear.md
