@@ -20,11 +20,15 @@ from __future__ import annotations
 import cmath
 import itertools
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
 
 __all__ = ["refine_beam"]
+
+#: a numba tuple of parameters (see the packs below)
+Pack = tuple[Any, ...]
 
 #: the permutations of four roots, in itertools order (as :func:`hlstab.model.guideway.match_roots`)
 PERMUTATIONS = np.array(list(itertools.permutations(range(4))), dtype=np.int64)
@@ -32,6 +36,13 @@ PERMUTATIONS = np.array(list(itertools.permutations(range(4))), dtype=np.int64)
 ROTATIONS = np.exp(2j * np.pi / 3.0) ** np.arange(3)
 
 _jit = njit(cache=True, error_model="numpy", nogil=True)
+
+# Parameter packs (numba tuples, so that no kernel takes more than five arguments):
+#   beam    = (prm, chp, a_poly, da_poly): prm = (EI, rho, k_d, c_d, v, lambda, EI lambda^4),
+#             chp = (M, beta, p_offset), the coefficients of A and of dA/ds (highest first);
+#   control = (order, tol, maxiter, zero_residual);
+#   scratch = (ws, upper): ws rows 0-2 the wavenumbers being tracked, a work row and the
+#             matched fresh roots; upper the labels of the roots in Im kappa > 0 at the seed.
 
 
 @_jit
@@ -63,7 +74,7 @@ def _polish(x: np.ndarray, P: complex, Q: complex, R: complex, steps: int) -> No
 
 
 @_jit
-def _quartic(P: complex, Q: complex, R: complex, rot: np.ndarray, x: np.ndarray) -> None:
+def _quartic(P: complex, Q: complex, R: complex, x: np.ndarray) -> None:
     """The four roots of ``x^4 + P x^2 + Q x + R`` (Ferrari, as ``depressed_quartic_roots``
     with two polishing steps) into ``x``."""
     a2 = -0.5 * P
@@ -80,7 +91,7 @@ def _quartic(P: complex, Q: complex, R: complex, rot: np.ndarray, x: np.ndarray)
     y = 0j
     alpha2 = 0j
     for k in range(3):
-        ck = c * rot[k]
+        ck = c * ROTATIONS[k]
         t = 0j if ck == 0 else ck - pc / (3.0 * ck)
         yk = t - a2 / 3.0
         al2 = 2.0 * yk - P
@@ -110,21 +121,21 @@ def _coefficients(s: complex, prm: np.ndarray) -> tuple[complex, complex, comple
 
 
 @_jit
-def _fresh(s: complex, prm: np.ndarray, rot: np.ndarray, kappa: np.ndarray) -> None:
+def _fresh(s: complex, prm: np.ndarray, kappa: np.ndarray) -> None:
     """The four wavenumbers (1/m) at ``s`` into ``kappa`` (``Beam.wavenumbers``)."""
     P, Q, R = _coefficients(s, prm)
-    _quartic(P, Q, R, rot, kappa)
+    _quartic(P, Q, R, kappa)
     for j in range(4):
         kappa[j] = prm[5] * kappa[j]
 
 
 @_jit
-def _track(s: complex, prm: np.ndarray, rot: np.ndarray, perms: np.ndarray,
-           kappa: np.ndarray, work: np.ndarray, fresh: np.ndarray) -> None:
-    """Continue the wavenumbers ``kappa`` (in place) to ``s`` (``_track_wavenumbers``):
+def _track(s: complex, prm: np.ndarray, ws: np.ndarray) -> None:
+    """Continue the wavenumbers ``kappa = ws[0]`` (in place) to ``s`` (``_track_wavenumbers``):
     Newton-polish the previous roots (until the residual is at round-off, at most four
     steps); where that does not give four distinct accurate roots (residual below 1e-12
     of the terms) that moved less than half their separation, solve afresh and match."""
+    kappa, work, fresh = ws[0], ws[1], ws[2]
     lam = prm[5]
     ilam = 1.0 / lam
     P, Q, R = _coefficients(s, prm)
@@ -158,18 +169,18 @@ def _track(s: complex, prm: np.ndarray, rot: np.ndarray, perms: np.ndarray,
         for j in range(4):
             kappa[j] = lam * work[j]
         return
-    _fresh(s, prm, rot, work)
+    _fresh(s, prm, work)
     best = np.inf
     pick = 0
-    for n in range(perms.shape[0]):
+    for n in range(PERMUTATIONS.shape[0]):
         cost = 0.0
         for j in range(4):
-            cost += abs(work[perms[n, j]] - kappa[j])
+            cost += abs(work[PERMUTATIONS[n, j]] - kappa[j])
         if cost < best:
             best = cost
             pick = n
     for j in range(4):
-        fresh[j] = work[perms[pick, j]]
+        fresh[j] = work[PERMUTATIONS[pick, j]]
     for j in range(4):
         kappa[j] = fresh[j]
 
@@ -205,11 +216,14 @@ def _horner(c: np.ndarray, s: complex) -> complex:
 
 
 @_jit
-def _sheet_residual(s: complex, p: float, d: float, prm: np.ndarray, chp: np.ndarray,
-                    a_poly: np.ndarray, rot: np.ndarray, kappa: np.ndarray) -> float:
-    """``|chi| / term_scale`` on the physical sheet at user gains ``(p + p_offset, d)``."""
+def _sheet_residual(s: complex, gains: tuple[float, float], beam: Pack,
+                    kappa: np.ndarray) -> float:
+    """``|chi| / term_scale`` on the physical sheet at user gains ``(p + p_offset, d)``
+    (``gains = (p, d)``), with ``kappa`` as scratch."""
+    p, d = gains
+    prm, chp, a_poly = beam[0], beam[1], beam[2]
     M, beta, p_offset = chp[0], chp[1], chp[2]
-    _fresh(s, prm, rot, kappa)
+    _fresh(s, prm, kappa)
     EI, rho, c_d, v = prm[0], prm[1], prm[3], prm[4]
     g = 0j
     for j in range(4):
@@ -233,20 +247,22 @@ def _isfinite(z: complex) -> bool:
 
 
 @_jit
-def _newton_point(s: complex, p: float, d: float, known: np.ndarray, deflate: bool,
-                  prm: np.ndarray, chp: np.ndarray, a_poly: np.ndarray, da_poly: np.ndarray,
-                  tol: float, maxiter: int, rot: np.ndarray, perms: np.ndarray,
-                  kappa: np.ndarray, upper: np.ndarray, work: np.ndarray,
-                  fresh: np.ndarray) -> tuple[complex, bool, int]:
-    """Newton on the continuation of ``chi`` from ``s``; returns the iterate and whether
-    the iteration stopped (step below ``tol``, non-finite iterate or ``chi = 0``), and the
-    number of Newton steps."""
+def _newton_point(s: complex, point: Pack, beam: Pack, control: Pack,
+                  scratch: Pack) -> tuple[complex, bool, int]:
+    """Newton on the continuation of ``chi`` from ``s`` at ``point = (p, d, known,
+    deflate)``; returns the iterate and whether the iteration stopped (step below ``tol``,
+    non-finite iterate or ``chi = 0``), and the number of Newton steps."""
+    p, d, known, deflate = point
+    prm, chp, a_poly, da_poly = beam
+    tol, maxiter = control[1], control[2]
+    ws, upper = scratch
+    kappa = ws[0]
     M, beta = chp[0], chp[1]
-    _fresh(s, prm, rot, kappa)
+    _fresh(s, prm, kappa)
     for j in range(4):
         upper[j] = kappa[j].imag > 0
     for it in range(maxiter):
-        _track(s, prm, rot, perms, kappa, work, fresh)
+        _track(s, prm, ws)
         G, dG = _receptance(s, kappa, upper, prm)
         A = _horner(a_poly, s)
         dA = _horner(da_poly, s)
@@ -276,25 +292,26 @@ def _newton_point(s: complex, p: float, d: float, known: np.ndarray, deflate: bo
 
 
 @_jit
-def refine_beam(s0: np.ndarray, p: np.ndarray, d: np.ndarray, known: np.ndarray,
-                order: float, prm: np.ndarray, chp: np.ndarray, a_poly: np.ndarray,
-                da_poly: np.ndarray, tol: float, maxiter: int, zero_residual: float,
-                rot: np.ndarray, perms: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def refine_beam(s0: np.ndarray, gains: tuple[np.ndarray, np.ndarray], known: np.ndarray,
+                beam: Pack, control: Pack,
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Newton from every seed ``s0[i]`` (NaN: none) at gains ``p[i] = Kp - Kp_min``,
-    ``d[i]``; ``known[i]`` (NaN-padded, possibly zero columns) are deflated while fewer
-    than ``order`` are known, and converging onto one of them is rejected.
+    ``d[i]`` (``gains = (p, d)``); ``known[i]`` (NaN-padded, possibly zero columns) are
+    deflated while fewer than ``order`` are known, and converging onto one of them is
+    rejected.
 
-    ``prm = (EI, rho, k_d, c_d, v, lambda, EI lambda^4)``, ``chp = (M, beta, p_offset)``.
-    Returns the roots (NaN where rejected), the acceptance mask and the Newton steps taken.
+    ``beam = (prm, chp, a_poly, da_poly)``, ``control = (order, tol, maxiter,
+    zero_residual)`` (see the parameter packs above).  Returns the roots (NaN where
+    rejected), the acceptance mask and the Newton steps taken.
     """
+    p, d = gains
+    order, zero_residual = control[0], control[3]
     n = s0.shape[0]
     out = np.full(n, np.nan + 0j)
     ok = np.zeros(n, dtype=np.bool_)
     steps = np.zeros(n, dtype=np.int32)
-    kappa = np.empty(4, dtype=np.complex128)
-    work = np.empty(4, dtype=np.complex128)
-    fresh = np.empty(4, dtype=np.complex128)
-    upper = np.empty(4, dtype=np.bool_)
+    scratch = (np.empty((3, 4), dtype=np.complex128), np.empty(4, dtype=np.bool_))
+    kappa = scratch[0][0]
     for i in range(n):
         if not _isfinite(s0[i]):
             continue
@@ -303,11 +320,11 @@ def refine_beam(s0: np.ndarray, p: np.ndarray, d: np.ndarray, known: np.ndarray,
         for r in kn:
             if _isfinite(r):
                 nfin += 1
-        s, stopped, steps[i] = _newton_point(s0[i], p[i], d[i], kn, nfin < order, prm, chp, a_poly,
-                                   da_poly, tol, maxiter, rot, perms, kappa, upper, work, fresh)
+        point = (p[i], d[i], kn, nfin < order)
+        s, stopped, steps[i] = _newton_point(s0[i], point, beam, control, scratch)
         if not (stopped and _isfinite(s)):
             continue
-        if not _sheet_residual(s, p[i], d[i], prm, chp, a_poly, rot, kappa) <= zero_residual:
+        if not _sheet_residual(s, (p[i], d[i]), beam, kappa) <= zero_residual:
             continue
         near = np.inf
         for r in kn:

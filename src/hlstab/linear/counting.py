@@ -138,10 +138,10 @@ def sample_axis(
     window = (kp_lo, kp_hi, hp, kd_lo, kd_hi, hd, margin)
     unresolved: list[tuple[float, float]] = []
     for level in range(num.max_refinements + 1):
-        flag = _refine_flags(omega, B, kp, kd, window, num)
+        flag = _refine_flags(omega, B, (kp, kd), window, num)
         # extrema of Kd_b near the chart are located by a few parabolic passes
         extrema: Float | list[float] = (
-            _extremum_candidates(omega, kd, hd, kd_lo, kd_hi, margin) if level < 12 else []
+            _extremum_candidates(omega, kd, window) if level < 12 else []
         )
         if level == num.max_refinements:
             for j in np.nonzero(flag)[0]:
@@ -163,11 +163,16 @@ def sample_axis(
     return AxisSampling(omega=omega, A=A, B=B, kp=kp, kd=kd, arg_B=argB, unresolved=unresolved)
 
 
+#: the chart window of the sampling: ``(kp_lo, kp_hi, hp, kd_lo, kd_hi, hd, margin)``
+Window = tuple[float, float, float, float, float, float, float]
+
+
 def _refine_flags(
-    omega: Float, B: Complex, kp: Float, kd: Float,
-    window: tuple[float, float, float, float, float, float, float], num: Numerics,
+    omega: Float, B: Complex, curve: tuple[Float, Float], window: Window, num: Numerics,
 ) -> NDArray[np.bool_]:
-    """Segments to bisect: phase step of ``B`` too large, curve step too large in the chart."""
+    """Segments to bisect: phase step of ``B`` too large, curve ``(Kp_b, Kd_b)`` step too
+    large in the chart."""
+    kp, kd = curve
     kp_lo, kp_hi, hp, kd_lo, kd_hi, hd, margin = window
     argB = np.unwrap(np.angle(B))
     x = (kp - kp_lo) / hp
@@ -187,10 +192,9 @@ def _refine_flags(
     return flag
 
 
-def _extremum_candidates(
-    omega: Float, kd: Float, hd: float, kd_lo: float, kd_hi: float, margin: float
-) -> Float:
+def _extremum_candidates(omega: Float, kd: Float, window: Window) -> Float:
     """Parabolic estimates of interior extrema of ``Kd_b`` near the chart not yet sampled."""
+    _, _, _, kd_lo, kd_hi, hd, margin = window
     d1 = np.diff(kd)
     turn = np.nonzero(d1[:-1] * d1[1:] < 0)[0] + 1  # sample j is a discrete extremum
     if turn.size == 0:
@@ -235,9 +239,13 @@ class CountResult:
 
 
 def _refine_crossings(
-    char: Characteristic, levels: Float, lo: Float, hi: Float, g_lo: Float, g_hi: Float
+    char: Characteristic, levels: Float, bracket: tuple[Float, Float],
+    values: tuple[Float, Float],
 ) -> Float:
-    """Solve ``Kd_b(omega) = level`` in each bracket ``[lo, hi]`` (Illinois, in log omega)."""
+    """Solve ``Kd_b(omega) = level`` in each bracket ``(lo, hi)``, where ``Kd_b - level``
+    takes the ``values`` ``(g_lo, g_hi)`` (Illinois, in log omega)."""
+    lo, hi = bracket
+    g_lo, g_hi = values
     a, b = np.log(lo), np.log(hi)
     fa, fb = g_lo.copy(), g_hi.copy()
     side = np.zeros(a.shape, dtype=int)
@@ -258,6 +266,23 @@ def _refine_crossings(
     return np.exp(b)
 
 
+def _row_crossings(
+    char: Characteristic, levels: Float, smp: AxisSampling, above: NDArray[np.bool_],
+) -> tuple[NDArray[np.intp], NDArray[np.intp], Float, Float]:
+    """The crossings of the grid rows ``Kd = levels`` by the D-decomposition curve: row and
+    sample segment of each, refined frequency and ``Kp_b`` there."""
+    omega, kdb = smp.omega, smp.kd
+    rows, segs = np.nonzero(above[:, :-1] != above[:, 1:])
+    if not rows.size:
+        return rows, segs, np.empty(0), np.empty(0)
+    w_star = _refine_crossings(
+        char, levels[rows], (omega[segs], omega[segs + 1]),
+        (kdb[segs] - levels[rows], kdb[segs + 1] - levels[rows]),
+    )
+    _, _, kp_star, _ = _evaluate_axis(char, w_star)
+    return rows, segs, w_star, kp_star
+
+
 def count_gain_plane(
     char: Characteristic,
     plane: GainPlane,
@@ -276,16 +301,7 @@ def count_gain_plane(
     omega, kdb = smp.omega, smp.kd
 
     above = levels[:, None] > kdb[None, :]  # sign of Im q = omega (Kd - Kd_b)
-    rows, segs = np.nonzero(above[:, :-1] != above[:, 1:])
-    if rows.size:
-        w_star = _refine_crossings(
-            char, levels[rows], omega[segs], omega[segs + 1],
-            kdb[segs] - levels[rows], kdb[segs + 1] - levels[rows],
-        )
-        _, _, kp_star, _ = _evaluate_axis(char, w_star)
-    else:
-        w_star = np.empty(0)
-        kp_star = np.empty(0)
+    rows, segs, w_star, kp_star = _row_crossings(char, levels, smp, above)
 
     nrow = levels.size
     counts = np.bincount(rows, minlength=nrow)

@@ -8,7 +8,9 @@ zeros agree with the count (:mod:`hlstab.linear.counting`).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from types import ModuleType
+from typing import NamedTuple, TypedDict, Unpack
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -58,14 +60,31 @@ def sheet_residual(char: Characteristic, s: Complex, Kp: ArrayLike, Kd: ArrayLik
     return np.abs(char(s, Kp, Kd)) / char.term_scale(s, Kp, Kd)
 
 
+class NewtonOptions(TypedDict, total=False):
+    """Keyword options of :func:`refine_roots`."""
+
+    #: relative step tolerance (default 1e-11)
+    tol: float
+    #: iteration limit (default 60)
+    maxiter: int
+    #: roots already found, shape ``s0.shape + (m,)``, NaN-padded (default none)
+    known: Complex | None
+
+
+@dataclass(frozen=True)
+class _Points:
+    """The flattened Newton problem: seeds ``s``, gains ``p = Kp - Kp_min`` and ``d``,
+    known roots ``kn`` (rows, NaN-padded) or None."""
+
+    s: Complex
+    p: Float
+    d: Float
+    kn: Complex | None
+
+
 def refine_roots(
-    char: Characteristic,
-    s0: ArrayLike,
-    Kp: ArrayLike,
-    Kd: ArrayLike,
-    tol: float = 1e-11,
-    maxiter: int = 60,
-    known: Complex | None = None,
+    char: Characteristic, s0: ArrayLike, Kp: ArrayLike, Kd: ArrayLike,
+    **options: Unpack[NewtonOptions],
 ) -> tuple[Complex, NDArray[np.bool_]]:
     """Newton iteration on ``chi`` from ``s0`` (vectorised), with the analytic derivative.
 
@@ -82,22 +101,35 @@ def refine_roots(
     ``known`` (shape ``s0.shape + (m,)``, NaN-padded) holds roots already found:
     they are deflated while fewer than ``char.order`` are known (so that the
     deflated function still grows at infinity) and converging onto one of them
-    is rejected.  Returns the roots and the mask of accepted ones.
+    is rejected.  ``tol`` is the relative step tolerance (1e-11), ``maxiter`` the
+    iteration limit (60).  Returns the roots and the mask of accepted ones.
     """
+    tol = float(options.get("tol", 1e-11))
+    maxiter = int(options.get("maxiter", 60))
+    known = options.get("known")
     s = np.array(s0, dtype=np.complex128, copy=True)
     shape = s.shape
     s = s.ravel()
     p = np.broadcast_to(np.asarray(Kp, dtype=float) - char.p_offset, shape).ravel()
     d = np.broadcast_to(np.asarray(Kd, dtype=float), shape).ravel()
     kn = None if known is None else np.asarray(known).reshape(s.size, -1)
-    gw = char.guideway
-    beam = isinstance(gw, Beam)
-    kernels = _compiled_kernels() if beam else None
+    pts = _Points(s, p, d, kn)
+    kernels = _compiled_kernels() if isinstance(char.guideway, Beam) else None
     if kernels is not None:
-        out, good = _refine_compiled(kernels, char, s, p, d, kn, tol, maxiter)
-        return out.reshape(shape), good.reshape(shape)
+        out, good = _refine_compiled(kernels, char, pts, tol, maxiter)
+    else:
+        out, good = _refine_numpy(char, pts, tol, maxiter)
+    return out.reshape(shape), good.reshape(shape)
+
+
+def _refine_numpy(
+    char: Characteristic, pts: _Points, tol: float, maxiter: int,
+) -> tuple[Complex, NDArray[np.bool_]]:
+    """:func:`refine_roots` by the vectorised numpy iteration (every guideway)."""
+    s, kn = pts.s, pts.kn  # s is refine_roots' own copy: updated in place
     alive = np.isfinite(s)
     done = ~alive
+    gw = char.guideway
     kappa = upper = None
     if isinstance(gw, Beam):
         kappa = np.full((s.size, 4), np.nan + 0j)
@@ -117,46 +149,62 @@ def refine_roots(
                                                    upper=upper[idx])
         else:
             G, dG = gw.receptance_and_derivative(sa, char.v)
-        A, dA, B, dB = char.assemble(sa, G, dG)
-        assert dA is not None and dB is not None
-        pa, da = p[idx], d[idx]
-        chi = A + (pa + da * sa) * B
-        dchi = dA + da * B + (pa + da * sa) * dB
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = dchi / chi
-            if kn is not None:
-                # deflate the known roots, but only while the deflated function still grows
-                # at infinity (fewer known roots than the order of chi): otherwise Newton
-                # runs off to infinity, and known roots are only rejected as duplicates
-                r = kn[idx]
-                use = (np.isfinite(r).sum(axis=-1) < char.order)[:, None]
-                ratio = ratio - np.nansum(np.where(use, 1.0 / (sa[:, None] - r), np.nan), axis=-1)
-            step = 1.0 / ratio
-        step = np.where(np.isfinite(step), step, 0.0)
-        limit = 0.3 * (np.abs(sa) + 10.0)
-        big = np.abs(step) > limit
-        with np.errstate(divide="ignore", invalid="ignore"):
-            step = np.where(big, step * limit / np.abs(step), step)
+        step, chi = _numpy_step(char, sa, (pts.p[idx], pts.d[idx]), (G, dG),
+                                None if kn is None else kn[idx])
         s[idx] = sa - step
         small = np.abs(step) <= tol * np.maximum(np.abs(sa), 1e-3)
         done[idx[small | ~np.isfinite(s[idx]) | (chi == 0)]] = True
     ok = np.isfinite(s) & alive & done
     if ok.any():
-        io = np.nonzero(ok)[0]
-        good = sheet_residual(char, s[io], p[io] + char.p_offset, d[io]) <= ZERO_RESIDUAL
-        if kn is not None:
-            with np.errstate(invalid="ignore"):
-                dist = np.abs(s[io][:, None] - kn[io]) / (np.abs(s[io][:, None]) + 1e-9)
-            near = np.min(np.where(np.isfinite(dist), dist, np.inf), axis=-1)
-            good &= ~(near < 1e-7)
-        ok[io[~good]] = False
+        _reject(char, pts, ok)
     s = np.where(ok, s, np.nan + 0j)
-    return s.reshape(shape), ok.reshape(shape)
+    return s, ok
+
+
+def _numpy_step(
+    char: Characteristic, sa: Complex, gains: tuple[Float, Float],
+    receptance: tuple[Complex, Complex | None], r: Complex | None,
+) -> tuple[Complex, Complex]:
+    """One (deflated, limited) Newton step at the live points ``sa`` (``receptance = (G0hat,
+    dG0hat/ds)`` there, ``r`` the known roots or None), and ``chi`` there."""
+    A, dA, B, dB = char.assemble(sa, *receptance)
+    assert dA is not None and dB is not None
+    pa, da = gains
+    chi = A + (pa + da * sa) * B
+    dchi = dA + da * B + (pa + da * sa) * dB
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = dchi / chi
+        if r is not None:
+            # deflate the known roots, but only while the deflated function still grows
+            # at infinity (fewer known roots than the order of chi): otherwise Newton
+            # runs off to infinity, and known roots are only rejected as duplicates
+            use = (np.isfinite(r).sum(axis=-1) < char.order)[:, None]
+            ratio = ratio - np.nansum(np.where(use, 1.0 / (sa[:, None] - r), np.nan), axis=-1)
+        step = 1.0 / ratio
+    step = np.where(np.isfinite(step), step, 0.0)
+    limit = 0.3 * (np.abs(sa) + 10.0)
+    big = np.abs(step) > limit
+    with np.errstate(divide="ignore", invalid="ignore"):
+        step = np.where(big, step * limit / np.abs(step), step)
+    return step, chi
+
+
+def _reject(char: Characteristic, pts: _Points, ok: NDArray[np.bool_]) -> None:
+    """Clear ``ok`` (in place) where the converged ``pts.s`` is no zero of the physical
+    sheet or duplicates a known root."""
+    s, kn = pts.s, pts.kn
+    io = np.nonzero(ok)[0]
+    good = sheet_residual(char, s[io], pts.p[io] + char.p_offset, pts.d[io]) <= ZERO_RESIDUAL
+    if kn is not None:
+        with np.errstate(invalid="ignore"):
+            dist = np.abs(s[io][:, None] - kn[io]) / (np.abs(s[io][:, None]) + 1e-9)
+        near = np.min(np.where(np.isfinite(dist), dist, np.inf), axis=-1)
+        good &= ~(near < 1e-7)
+    ok[io[~good]] = False
 
 
 def _refine_compiled(
-    kernels: ModuleType, char: Characteristic, s: Complex, p: Float, d: Float,
-    kn: Complex | None, tol: float, maxiter: int,
+    kernels: ModuleType, char: Characteristic, pts: _Points, tol: float, maxiter: int,
 ) -> tuple[Complex, NDArray[np.bool_]]:
     """:func:`refine_roots` for the beam by the compiled per-point kernel."""
     gw = char.guideway
@@ -166,12 +214,13 @@ def _refine_compiled(
     chp = np.array([char.M, char.beta, char.p_offset])
     a_poly = np.asarray(char.a_poly, dtype=np.complex128)
     da_poly = np.asarray(np.polyder(char.a_poly) if a_poly.size > 1 else [0.0], dtype=np.complex128)
-    known = np.empty((s.size, 0), dtype=np.complex128) if kn is None else np.ascontiguousarray(
+    kn = pts.kn
+    known = np.empty((pts.s.size, 0), dtype=np.complex128) if kn is None else np.ascontiguousarray(
         kn, dtype=np.complex128)
     out, ok, _ = kernels.refine_beam(
-        np.ascontiguousarray(s), np.ascontiguousarray(p), np.ascontiguousarray(d), known,
-        float(char.order), prm, chp, a_poly, da_poly, float(tol), int(maxiter), ZERO_RESIDUAL,
-        kernels.ROTATIONS, kernels.PERMUTATIONS)
+        np.ascontiguousarray(pts.s), (np.ascontiguousarray(pts.p), np.ascontiguousarray(pts.d)),
+        known, (prm, chp, a_poly, da_poly),
+        (float(char.order), float(tol), int(maxiter), ZERO_RESIDUAL))
     return out, ok
 
 
@@ -305,13 +354,29 @@ def _merge_distinct(found: Complex, new: Complex, slots: slice | None = None) ->
     return out
 
 
+class PlaneHints(TypedDict, total=False):
+    """Keyword options of :func:`eigenvalues_gain_plane` (each None by default)."""
+
+    #: the certified count of zeros in ``Re s > 0`` at every grid point
+    n_unstable: NDArray[np.int8] | None
+    #: the eigenvalues at the previous speed, same shape as the result
+    previous: Complex | None
+    #: the count's full result (crossing frequencies seed the completeness search)
+    count: CountResult | None
+
+
+class _Search(NamedTuple):
+    """What every step of the plane's search needs: the characteristic and the numerics."""
+
+    char: Characteristic
+    num: Numerics
+
+
 def eigenvalues_gain_plane(
     char: Characteristic,
     plane: GainPlane,
     numerics: Numerics | None = None,
-    n_unstable: NDArray[np.int8] | None = None,
-    previous: Complex | None = None,
-    count: CountResult | None = None,
+    **hints: Unpack[PlaneHints],
 ) -> tuple[Complex, NDArray[np.bool_]]:
     """Eigenvalues at every grid point, shape ``(len(kd), len(kp), n_modes)``, NaN-padded.
 
@@ -326,6 +391,8 @@ def eigenvalues_gain_plane(
     right-half-plane zeros agree with ``n_unstable`` (all True without it).
     """
     num = numerics or Numerics()
+    n_unstable, previous = hints.get("n_unstable"), hints.get("previous")
+    ctx = _Search(char, num)
     KP, KD = np.meshgrid(plane.kp, plane.kd)
     kp_f, kd_f = KP.ravel(), KD.ravel()
     coarse_to_fine = (isinstance(char.guideway, Beam)
@@ -339,12 +406,12 @@ def eigenvalues_gain_plane(
         if not isinstance(char.guideway, Beam):
             roots = seeds  # rigid: the cubic; lumped: the exact polynomial roots
         else:
-            roots = _newton_modes(char, seeds, kp_f, kd_f, num, previous, plane)
+            roots = _newton_modes(ctx, seeds, (kp_f, kd_f), previous, plane)
     roots = np.concatenate([_sort_modes(roots[:, :m]), _sort_modes(roots[:, m:])], axis=1)
     eig = roots.reshape(KP.shape + (roots.shape[1],))
     agree = np.ones(KP.shape, dtype=bool)
     if n_unstable is not None:
-        eig, agree = _complete_rhp(char, eig, KP, KD, n_unstable, num, count, m)
+        eig, agree = _complete_rhp(ctx, eig, (KP, KD), (n_unstable, hints.get("count")), m)
     return eig, agree
 
 
@@ -371,7 +438,7 @@ def _coarse_to_fine(
     cprev = None
     if previous is not None:
         cprev = previous[np.ix_(cj, ci)].reshape(cj.size * ci.size, -1)
-    croots = _newton_modes(char, cseeds, ckp.ravel(), ckd.ravel(), num, cprev, coarse)
+    croots = _newton_modes(_Search(char, num), cseeds, (ckp.ravel(), ckd.ravel()), cprev, coarse)
     total = croots.shape[1]
     croots = croots.reshape(cj.size, ci.size, total)
     # nearest coarse node of every fine index
@@ -393,15 +460,20 @@ def _coarse_to_fine(
     if rows.size:
         sub = GainPlane(kp_f[rows], np.zeros(0))  # no grid structure: no neighbour step
         seeds = _rigid_seeds(char, kp_f[rows], kd_f[rows])
-        again = _newton_modes(char, seeds, kp_f[rows], kd_f[rows], num, found[rows], sub)
+        again = _newton_modes(_Search(char, num), seeds, (kp_f[rows], kd_f[rows]), found[rows], sub)
         found[rows] = _merge_distinct(found[rows], again[:, :m], slice(0, m))
     return found
 
 
 def _newton_modes(
-    char: Characteristic, seeds: Complex, kp: Float, kd: Float, num: Numerics,
-    previous: Complex | None, plane: GainPlane,
+    ctx: _Search, seeds: Complex, gains: tuple[Float, Float], previous: Complex | None,
+    plane: GainPlane,
 ) -> Complex:
+    """The vehicle modes (and further zeros) at the points ``gains = (kp, kd)`` from the
+    rigid-guideway ``seeds``, the ``previous`` speed's roots, grid neighbours (when the
+    points are the whole ``plane``) and seeds beside the branch points."""
+    char, num = ctx
+    kp, kd = gains
     npt, m = seeds.shape
     total = m + EXTRA_SLOTS
     P = np.repeat(kp[:, None], m, axis=1)
@@ -461,14 +533,18 @@ def _newton_modes(
 
 
 def _complete_rhp(
-    char: Characteristic, eig: Complex, KP: Float, KD: Float, n_unstable: NDArray[np.int8],
-    num: Numerics, count: CountResult | None, m: int,
+    ctx: _Search, eig: Complex, grid: tuple[Float, Float],
+    counted: tuple[NDArray[np.int8], CountResult | None], m: int,
 ) -> tuple[Complex, NDArray[np.bool_]]:
     """Locate right-half-plane zeros that the count reports but continuation missed.
 
     Deflated Newton from seeds just right of the axis at the crossing
-    frequencies of the D-decomposition and from a spread in ``Re s > 0``.
+    frequencies of the D-decomposition and from a spread in ``Re s > 0``
+    (``grid = (KP, KD)``, ``counted = (n_unstable, count)``).
     """
+    char, num = ctx
+    KP, KD = grid
+    n_unstable, count = counted
 
     def rhp(e: Complex) -> NDArray[np.intp]:
         return np.sum(np.isfinite(e) & (e.real > 0), axis=-1)

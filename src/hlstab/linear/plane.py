@@ -5,6 +5,7 @@ D-decomposition boundary, the branch points and (optionally) the eigenvalues
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TypedDict, Unpack
 
 import numpy as np
 from numpy.typing import NDArray
@@ -69,15 +70,26 @@ class SliceResult:
         )
 
 
+class SliceOptions(TypedDict, total=False):
+    """Keyword options of :func:`evaluate_slice`."""
+
+    #: skip the eigenvalues (default False)
+    verdicts_only: bool
+    #: the eigenvalues at the previous speed, to continue from (default None)
+    previous: NDArray[np.complex128] | None
+
+
 def evaluate_slice(
     model: Model,
     v_ratio: float,
     plane: GainPlane,
     numerics: Numerics,
-    verdicts_only: bool = False,
-    previous: NDArray[np.complex128] | None = None,
+    **options: Unpack[SliceOptions],
 ) -> SliceResult:
-    """Count, boundary, branch points (and eigenvalues) of one gain plane at ``v_ratio``."""
+    """Count, boundary, branch points (and eigenvalues) of one gain plane at ``v_ratio``
+    (options ``verdicts_only``, ``previous``: see :class:`SliceOptions`)."""
+    verdicts_only = options.get("verdicts_only", False)
+    previous = options.get("previous")
     char = model.characteristic(v_ratio)
     count = count_gain_plane(char, plane, numerics)
     smp = count.sampling

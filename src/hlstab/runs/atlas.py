@@ -189,7 +189,7 @@ def _stability_part(config: Config, plan: AtlasPlan, s: int) -> dict[str, NDArra
     v_ratio, params = plan.point(s)
     res = evaluate_slice(_slice_model(config, params), v_ratio,
                          GainPlane(plan.axis("Kp").values, plan.axis("Kd").values),
-                         config.numerics.to_numerics(), False, None)
+                         config.numerics.to_numerics(), verdicts_only=False, previous=None)
     out = res.arrays()
     e = res.eigenvalues
     assert e is not None

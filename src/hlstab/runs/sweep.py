@@ -73,7 +73,7 @@ def compute_slice(job: SliceJob, i: int, previous: NDArray | None) -> tuple[dict
     if key not in models:
         models[key] = build_model(job.config.with_parameters(params) if params else job.config)
     res = evaluate_slice(models[key], v_ratio, plan.plane, job.config.numerics.to_numerics(),
-                         job.verdicts_only, previous)
+                         verdicts_only=job.verdicts_only, previous=previous)
     seed = res.eigenvalues if plan.continues(not job.verdicts_only) else None
     return res.arrays(), seed
 
