@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -145,7 +145,7 @@ def modal_impulse_response(beam: Beam, v: float, t: ArrayLike) -> Float:
         f = (np.exp(1j * (om + kap * v) * ti) + np.exp(1j * (om - kap * v) * ti)) / (2.0 * om)
         tail = np.imag(theta * np.dot(wr, f))
         out[idx] = math.exp(-beta * ti) / (np.pi * beam.rho) * (seg + tail)
-    return out if np.ndim(t) else out[0]  # type: ignore[return-value]
+    return out if np.ndim(t) else out[0]
 
 
 def laplace_transform(
@@ -267,7 +267,7 @@ def asymptotic_receptance(beam: Beam, v: float, s: ArrayLike, n: int = 6) -> Com
     beta, _, _ = _beam_scales(beam)
     S = s + beta
     c = asymptotic_coefficients(beam, v, n)
-    return sum(cq * S ** (-q - 1.5) for q, cq in enumerate(c))  # type: ignore[return-value]
+    return sum(cq * S ** (-q - 1.5) for q, cq in enumerate(c))
 
 
 # --------------------------------------------------------------------------- weights
@@ -313,7 +313,7 @@ def _window_transforms(s: Complex, h: float) -> tuple[Complex, Complex]:
     sinhc = np.where(small, 1.0 + z * z / 24.0, np.sinh(half) / half)
     lam = h * sinhc * sinhc
     phi = h * np.where(small, 0.5 - z / 6.0 + z * z / 24.0, (zs + np.expm1(-zs)) / (zs * zs))
-    return lam, phi
+    return cast(Complex, lam), cast(Complex, phi)
 
 
 def _irfft_line(values: Complex, n_fft: int, dt: float, c: float, n_out: int) -> Float:
@@ -362,7 +362,7 @@ def beam_weights(beam: Beam, v: float, h: float, n: int, n_terms: int = 7) -> Co
     n_img = int(min(12, math.ceil(sigma * h / (2.0 * np.pi) * 1e13 ** (1.0 / n_terms))))
     spectra = {key: np.zeros(omega.shape, dtype=np.complex128) for key in ("W", "P", "dW", "dP")}
     for p in range(-n_img, n_img + 1):
-        sp = c + 1j * (omega + 2.0 * np.pi * p / h)
+        sp = cast(Complex, c + 1j * (omega + 2.0 * np.pi * p / h))
         R = beam.receptance(sp, v) - asym.laplace(sp)
         lam, phi = _window_transforms(sp, h)
         spectra["W"] += R * lam
@@ -379,7 +379,7 @@ def beam_weights(beam: Beam, v: float, h: float, n: int, n_terms: int = 7) -> Co
     # Only where exp(-sigma (t - h)) > e^-60: beyond, the terms are below rounding and the
     # differences of the saturated antiderivatives would only add cancellation noise.
     m_cut = min(n_out, int(math.ceil(60.0 / (sigma * h))) + 2)
-    tc = t[:m_cut]
+    tc = cast(Float, t[:m_cut])
     g2 = {k: asym.antiderivative(tc + k * h, 2) for k in (-1, 0, 1)}
     g1 = {k: asym.antiderivative(tc + k * h, 1) for k in (-1, 0, 1)}
     g0 = asym.antiderivative(tc, 0)

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -279,7 +279,7 @@ def _relocate(s: Complex, f: Complex, w: Float, poles: Complex, min_damping: flo
     br = np.zeros(Ar.shape[0])
     br[-1] = np.linalg.norm(w * f)
     x = _lstsq(Ar, br)
-    d0, d = x[n], x[n + 1 :]
+    d0, d = cast(float, x[n]), x[n + 1 :]
     if abs(d0) < 1e-8:
         d0 = 1e-8
     # zeros of sigma = d0 + sum: eig(A_s - B_s C_s / d0) of its real realisation
@@ -296,7 +296,7 @@ def _relocate(s: Complex, f: Complex, w: Float, poles: Complex, min_damping: flo
             Bs[k] = 2.0
             k += 2
     z = np.linalg.eigvals(As - np.outer(Bs, d) / d0)
-    return _clean_poles(z, min_damping)
+    return _clean_poles(cast(Complex, z), min_damping)
 
 
 def _fit_residues(s: Complex, f: Complex, w: Float, poles: Complex) -> Float:
@@ -396,7 +396,7 @@ def fit_receptance(
     omega_fit = fit_factor * omega_max
     damping = 1e-3
     w_fit = _grids(omega_feat, 1e-3 * omega_feat, omega_fit, 601, 500)
-    s_fit = 1j * w_fit
+    s_fit = cast(Complex, 1j * w_fit)
     f_fit = np.asarray(guideway.receptance(s_fit, v))
     if np.any(~np.isfinite(f_fit)) or np.any(f_fit == 0):
         raise FitError("the guideway receptance is zero or not finite on the imaginary axis")
