@@ -142,6 +142,38 @@ def _line(res: AtlasResult, arr: np.ndarray, s: int, at: dict[str, float] | None
     return plane[j, :] if other == "Kd" else plane[:, j]
 
 
+def _normal_form(ax: Any, res: AtlasResult, s: int, axis: str, other: str, j: int) -> None:
+    """The small-amplitude branch ``A = sqrt(-mu / ell)`` of MODEL.md section 11 next to each
+    super-critical crossing of the continued line by a boundary (``ell`` of the nearest
+    boundary sample, ``mu`` the spectral abscissa along the line); nothing for sub-critical
+    crossings, which have no small stable branch."""
+    flat = int(np.ravel_multi_index((s,) + (0,) * (res.kp_min.ndim - 1), res.kp_min.shape))
+    ells = res.ell[flat] if flat < len(res.ell) else None
+    b = res.boundaries[flat]
+    if ells is None or not b.size:
+        return
+    fixed = float(res.axes[other][j])
+    col = 0 if other == "Kp" else 1  # boundary column of the fixed gain
+    g = b[:, col] - fixed
+    cross = np.nonzero(np.isfinite(g[:-1]) & np.isfinite(g[1:]) & (np.sign(g[:-1]) != np.sign(g[1:])))[0]
+    sa = res.spectral_abscissa[(s,) + (0,) * (res.spectral_abscissa.ndim - 3)]
+    mu = sa[:, j] if axis == "Kd" else sa[j, :]
+    x = res.axes[axis]
+    drawn = False
+    for k in cross:
+        ell = float(ells[k]) if np.isfinite(ells[k]) else np.nan
+        if not ell < 0:
+            continue
+        t = g[k] / (g[k] - g[k + 1])
+        xh = b[k, 1 - col] + t * (b[k + 1, 1 - col] - b[k, 1 - col])
+        near = (np.abs(x - xh) <= 0.15 * (x[-1] - x[0] + 1e-300)) & (mu > 0)
+        if near.any():
+            amp = np.sqrt(-mu[near] / ell)
+            ax.plot(x[near] / 1e3, amp * 1e3, color="0.3", ls="-.", lw=1,
+                    label=None if drawn else "sqrt(-mu/ell) (Hopf normal form)")
+            drawn = True
+
+
 def _bifurcation(res: AtlasResult, s: int, at: dict[str, float] | None) -> Any:
     import matplotlib.pyplot as plt
 
@@ -169,6 +201,7 @@ def _bifurcation(res: AtlasResult, s: int, at: dict[str, float] | None) -> Any:
         xh = 0.5 * (x[k] + x[k + 1])
         for a in (a1, a2):
             a.axvline(xh, color="k", ls=":", lw=1)
+    _normal_form(a1, res, s, axis, other, j_other)
     a1.set_ylabel("cycle amplitude (mm)")
     a2.set_ylabel("minimum gap (mm)")
     unit = "kV s/m" if axis == "Kd" else "kV/m"

@@ -177,6 +177,8 @@ class AtlasResult:
     path: Path | None = None
     #: Hopf criticality per boundary sample (-1 super, +1 sub, 0 undetermined), when computed
     criticality: list[NDArray[np.int8] | None] = field(default_factory=list)
+    #: first Lyapunov coefficient ``ell`` (1/(s m^2)) per boundary sample, when computed
+    ell: list[NDArray[np.float64] | None] = field(default_factory=list)
 
     @classmethod
     def from_hdf5(cls, path: str | Path) -> AtlasResult:
@@ -196,11 +198,13 @@ class AtlasResult:
                       for i in range(len(f["boundaries"]))]
             crit = [f[f"boundaries/{i}/criticality"][...] if f"boundaries/{i}/criticality" in f
                     else None for i in range(len(f["boundaries"]))]
+            ell = [f[f"boundaries/{i}/ell"][...] if f"boundaries/{i}/ell" in f
+                   else None for i in range(len(f["boundaries"]))]
             attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
             return cls(axes=axes, dims=dims, outcome=at["outcome"][...], figures=figures,
                        n_unstable=n, spectral_abscissa=f["stability/spectral_abscissa"][...],
                        kp_min=f["stability/kp_min"][...], boundaries=bounds, attrs=attrs, path=path,
-                       criticality=crit)
+                       criticality=crit, ell=ell)
 
     @property
     def continuation(self) -> str | None:
