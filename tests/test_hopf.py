@@ -68,14 +68,18 @@ def _bilinear(f: Field, x0: np.ndarray) -> Callable[[np.ndarray, np.ndarray], np
     return b
 
 
+KUZNETSOV_GAP = 1e-3  # m: the gap of the scaled eigenvector in kuznetsov_ell
+
+
 def kuznetsov_ell(f: Field, x0: np.ndarray, scale: np.ndarray, gap: Callable[[np.ndarray], complex],
-                  omega: float, size: float = 1e-3) -> tuple[float, float]:
+                  omega: float) -> tuple[float, float]:
     """``(ell, w)`` from Kuznetsov's l1 of ``dx/dt = f(x)`` at the Hopf equilibrium ``x0``.
 
     ``scale``: state scales for the Jacobian differences; ``gap(x)``: the gap of a state
-    perturbation; the eigenvector is scaled to a gap of ``size`` (m) so that the finite
-    differences work on physical perturbation sizes.
+    perturbation; the eigenvector is scaled to a gap of ``KUZNETSOV_GAP`` (m) so that the
+    finite differences work on physical perturbation sizes.
     """
+    size = KUZNETSOV_GAP
     n = x0.size
     A = np.empty((n, n))
     for k in range(n):

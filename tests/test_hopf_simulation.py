@@ -23,7 +23,7 @@ from scipy.integrate import solve_ivp
 
 from hlstab.config.schema import Config
 from hlstab.linear.hopf import SUB, SUPER, HopfPoints, MagnetOnGuideway, hopf_on_line
-from hlstab.model.bridge import Model, build_model
+from hlstab.model.bridge import build_model
 from hlstab.nonlinear.plant import Plant
 from hlstab.nonlinear.rational import state_space_guideway
 from hlstab.nonlinear.solvers.fast import FastSystem
@@ -36,9 +36,11 @@ def _point(v_ratio: float, kd_near: float) -> HopfPoints:
     return pts.take([int(np.argmin(np.abs(pts.kd - kd_near)))])
 
 
-def _run(model: Model, v_ratio: float, kd: float, amplitude: float, omega: float,
+def _run(v_ratio: float, kd: float, amplitude: float, omega: float,
          duration: float) -> tuple[np.ndarray, np.ndarray, float]:
-    """Time, gap deviation and least ``q = I/Delta`` from the Hopf eigenvector at ``amplitude``."""
+    """Time, gap deviation and least ``q = I/Delta`` of ``MODEL`` at ``Kp = 20 kV/m``, from
+    the Hopf eigenvector at ``amplitude``."""
+    model = MODEL
     fit = state_space_guideway(model.guideway, model.speed(v_ratio), omega_max=1000.0)
     system = FastSystem(Plant.from_model(model, 20e3, kd, v_ratio), fit.model)
     ev, V = np.linalg.eig(system.linearisation())
@@ -67,7 +69,7 @@ def test_super_critical_cycle_grows_as_the_square_root() -> None:
     settled, predicted = [], []
     for dkd, duration in ((-1e3, 60.0), (-0.25e3, 90.0)):
         a_pred = float(pt.amplitude(dkd=dkd)[0])
-        t, g, qmin = _run(MODEL, 0.5, float(pt.kd[0]) + dkd, 0.6 * a_pred, w, duration)
+        t, g, qmin = _run(0.5, float(pt.kd[0]) + dkd, 0.6 * a_pred, w, duration)
         assert qmin > 0.5 * MODEL.suspension.b  # the current stays far from zero
         a1, a2, a3 = (_envelope(t, g, w, duration * f) for f in (1 / 3, 2 / 3, 1.0))
         assert a1 < a2 < a3  # still approaching from below: a cycle above the start
@@ -85,7 +87,7 @@ def test_sub_critical_no_small_cycle_and_growth_rises_with_amplitude() -> None:
     w = float(pt.omega[0])
     dkd = -0.2e3
     mu = float(pt.dmu_dkd[0]) * dkd
-    t, g, qmin = _run(MODEL, 1.3, float(pt.kd[0]) + dkd, 2e-4, w, 26.0)
+    t, g, qmin = _run(1.3, float(pt.kd[0]) + dkd, 2e-4, w, 26.0)
     assert qmin > 0.2 * MODEL.suspension.b  # still the smooth model: the current stays on
     times = np.arange(2.0, 26.5, 2.0)
     env = np.array([_envelope(t, g, w, x) for x in times])

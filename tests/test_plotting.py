@@ -30,7 +30,7 @@ from hlstab.plot.draw import clip_polyline  # noqa: E402
 from hlstab.plot.options import select_speeds  # noqa: E402
 from hlstab.plot.style import GREY, style  # noqa: E402
 from hlstab.results.derived import find_jumps  # noqa: E402
-from hlstab.results.io import write_dataset, write_provenance  # noqa: E402
+from hlstab.results.io import DatasetMeta, write_dataset, write_provenance  # noqa: E402
 from hlstab.results.sweep import SweepResult  # noqa: E402
 
 GREY_RGB = np.array(matplotlib.colors.to_rgb(GREY))
@@ -97,7 +97,7 @@ def write_simulation(path: Path, collision: bool = False, duration: float = 2.0)
         for name, data, unit in (("time", t, "s"), ("gap", gap, "m"), ("u", u, "m"),
                                  ("w0", w0, "m"), ("current", current, "A"),
                                  ("voltage", voltage, "V"), ("force", force, "N")):
-            write_dataset(f, name, data, unit, ["time"])
+            write_dataset(f, name, data, DatasetMeta(unit, ["time"]))
     return path
 
 

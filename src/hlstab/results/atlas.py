@@ -48,7 +48,7 @@ def write_atlas_file(path: Path, config: Config, plan: AtlasPlan,
 
     from ..model.bridge import build_model
     from ..runs.atlas import DIRECTIONS, PIECE_POINTS
-    from .io import write_dataset, write_provenance
+    from .io import DatasetMeta, write_dataset, write_provenance
 
     model = build_model(config)
     outer_shape, inner_shape = plan.outer_shape, plan.inner_shape
@@ -80,13 +80,14 @@ def write_atlas_file(path: Path, config: Config, plan: AtlasPlan,
             for ax in axes:
                 if key == "stability" and ax.name in ("gap_offset", "velocity_offset"):
                     continue
-                ds = write_dataset(group, ax.name, ax.values, ax.units, (ax.name,), ax.description)
+                ds = write_dataset(group, ax.name, ax.values,
+                                   DatasetMeta(ax.units, (ax.name,), ax.description))
                 ds.make_scale(ax.name)
                 scales[key][ax.name] = ds
         if plan.continuation:
-            ds = write_dataset(at, "direction", np.array(DIRECTIONS, dtype=h5py.string_dtype()), "1",
-                               ("direction",), f"continuation along {plan.continuation}: up "
-                               "(increasing) or down, each run from the previous run's end state")
+            ds = write_dataset(at, "direction", np.array(DIRECTIONS, dtype=h5py.string_dtype()),
+                               DatasetMeta("1", ("direction",), f"continuation along {plan.continuation}: up "
+                               "(increasing) or down, each run from the previous run's end state"))
             ds.make_scale("direction")
             scales["atlas"]["direction"] = ds
         data: dict[str, NDArray] = {"outcome": np.zeros(shape, np.int8)}
@@ -109,13 +110,13 @@ def write_atlas_file(path: Path, config: Config, plan: AtlasPlan,
                 g.attrs[ax.name] = float(ax.values[kk])
             g.attrs["kp_min"] = float(lin["kp_min"])
             for col, (name, units) in enumerate((("kp", "V/m"), ("kd", "V*s/m"), ("omega", "rad/s"))):
-                write_dataset(g, name, lin["boundary"][:, col], units, ("sample",))
+                write_dataset(g, name, lin["boundary"][:, col], DatasetMeta(units, ("sample",)))
             if "boundary_criticality" in lin:  # Hopf criticality (MODEL.md section 11)
-                write_dataset(g, "ell", lin["boundary_ell"], "1/(s*m^2)", ("sample",),
-                              "first Lyapunov coefficient of the gap amplitude, dA/dt = mu A + ell A^3")
-                write_dataset(g, "criticality", lin["boundary_criticality"].astype(np.int8), "1",
+                write_dataset(g, "ell", lin["boundary_ell"], DatasetMeta("1/(s*m^2)", ("sample",),
+                              "first Lyapunov coefficient of the gap amplitude, dA/dt = mu A + ell A^3"))
+                write_dataset(g, "criticality", lin["boundary_criticality"].astype(np.int8), DatasetMeta("1",
                               ("sample",), "Hopf criticality: -1 super-critical (ell < 0), "
-                              "+1 sub-critical (ell > 0), 0 undetermined")
+                              "+1 sub-critical (ell > 0), 0 undetermined"))
             if plan.continuation:
                 part = load(base + 1)
                 for name in data:
@@ -130,28 +131,29 @@ def write_atlas_file(path: Path, config: Config, plan: AtlasPlan,
             for name in data:
                 data[name][idx] = flat[name].reshape(inner_shape)
         chunks = (1,) * (len(shape) - 2) + shape[-2:]
-        ds = write_dataset(at, "outcome", data["outcome"], "1", dims,
-                           "end state of the run from the perturbation (MODEL.md section 12)",
+        ds = write_dataset(at, "outcome", data["outcome"], DatasetMeta("1", dims,
+                           "end state of the run from the perturbation (MODEL.md section 12)"),
                            chunks=chunks)
         ds.attrs["flag_values"] = np.arange(len(OUTCOMES), dtype=np.int8)
         ds.attrs["flag_meanings"] = " ".join(OUTCOMES)
         written = [(ds, dims)]
         for name, units, desc in FIGURES:
-            written.append((write_dataset(at, name, data[name], units, dims, desc, chunks=chunks), dims))
+            written.append((write_dataset(at, name, data[name], DatasetMeta(units, dims, desc),
+                                          chunks=chunks), dims))
         for name, units, desc, key in (("fit_states", "1", "states of the guideway fit", "n_states"),
                                        ("fit_max_rel_error", "1", "largest relative error of the "
                                         "guideway fit over its band", "max_rel_error"),
                                        ("fit_band", "rad/s", "band of the guideway fit", "omega_max")):
             vals = np.array([fit[key] for fit in fits]).reshape(outer_shape)
-            written.append((write_dataset(at, name, vals, units, outer_dims, desc), outer_dims))
+            written.append((write_dataset(at, name, vals, DatasetMeta(units, outer_dims, desc)), outer_dims))
         sdims = outer_dims + ("Kd", "Kp")
-        n_ds = write_dataset(st, "n_unstable", n_uns, "1", sdims,
-                             "number of eigenvalues with Re s > 0 (argument principle); -1 = marginal")
+        n_ds = write_dataset(st, "n_unstable", n_uns, DatasetMeta("1", sdims,
+                             "number of eigenvalues with Re s > 0 (argument principle); -1 = marginal"))
         n_ds.attrs["marginal_value"] = -1
-        sa = write_dataset(st, "spectral_abscissa", sabs, "1/s", sdims,
-                           "largest real part of the located eigenvalues")
-        kp = write_dataset(st, "kp_min", kpm, "V/m", outer_dims,
-                           "the omega = 0 boundary: Kp_min = R I_ss / gap")
+        sa = write_dataset(st, "spectral_abscissa", sabs, DatasetMeta("1/s", sdims,
+                           "largest real part of the located eigenvalues"))
+        kp = write_dataset(st, "kp_min", kpm, DatasetMeta("V/m", outer_dims,
+                           "the omega = 0 boundary: Kp_min = R I_ss / gap"))
         for ds_, dd in written:
             for k, name in enumerate(dd):
                 ds_.dims[k].attach_scale(scales["atlas"][name])

@@ -14,6 +14,7 @@ import datetime as _dt
 import os
 import platform
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +28,7 @@ from .files import atomic_output, check_output_path  # re-exported: moved to fil
 
 __all__ = [
     "KINDS",
+    "DatasetMeta",
     "atomic_output",
     "check_output_path",
     "machine_description",
@@ -93,22 +95,28 @@ def write_provenance(file: h5py.File, config: Config, kind: str) -> None:
         file.attrs[key] = value
 
 
+@dataclass(frozen=True)
+class DatasetMeta:
+    """What a dataset's attributes say about it: ``units`` (a pint-readable unit, ``"1"``
+    for dimensionless), ``dims`` (the name of each axis, in order) and an optional
+    ``description``."""
+
+    units: str
+    dims: Sequence[str]
+    description: str = ""
+
+
 def write_dataset(
-    group: h5py.Group,
-    name: str,
-    data: Any,
-    units: str,
-    dims: Sequence[str],
-    description: str = "",
-    **kwargs: Any,
+    group: h5py.Group, name: str, data: Any, meta: DatasetMeta, **kwargs: Any
 ) -> h5py.Dataset:
     """Create ``group[name]`` with attributes ``units``, ``dims`` (comma-separated) and
-    ``description``; extra keyword arguments go to :meth:`h5py.Group.create_dataset`."""
+    ``description`` (only if not empty) from ``meta``; extra keyword arguments go to
+    :meth:`h5py.Group.create_dataset`."""
     ds = group.create_dataset(name, data=data, **kwargs)
-    ds.attrs["units"] = units
-    ds.attrs["dims"] = ",".join(dims)
-    if description:
-        ds.attrs["description"] = description
+    ds.attrs["units"] = meta.units
+    ds.attrs["dims"] = ",".join(meta.dims)
+    if meta.description:
+        ds.attrs["description"] = meta.description
     return ds
 
 

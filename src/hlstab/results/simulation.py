@@ -327,7 +327,7 @@ class SimulationResult:
         import h5py
 
         from .files import atomic_output, sigterm_as_interrupt
-        from .io import write_dataset
+        from .io import DatasetMeta, write_dataset
 
         if not self.provenance:
             raise ValueError("provenance: this result has no provenance (the config of the run); "
@@ -344,14 +344,14 @@ class SimulationResult:
                     f.attrs[key] = value
                 f.attrs["attribute_units"] = json.dumps(ATTRIBUTE_UNITS)
                 f.attrs["outcomes"] = ", ".join(OUTCOMES)
-                write_dataset(f, "time", tr.time, "s", ("time",), "simulated time")
+                write_dataset(f, "time", tr.time, DatasetMeta("s", ("time",), "simulated time"))
                 for name, units, desc in SERIES:
-                    write_dataset(f, name, getattr(tr, name), units, ("time",), desc)
+                    write_dataset(f, name, getattr(tr, name), DatasetMeta(units, ("time",), desc))
                 off = self.current_off
-                write_dataset(f, "current_off", np.zeros((0, 2)) if off is None else off, "s",
-                              ("interval", "bound"),
-                              "[start, end] of each interval with the current at zero "
-                              "(end nan: still off at the end)")
+                write_dataset(f, "current_off", np.zeros((0, 2)) if off is None else off,
+                              DatasetMeta("s", ("interval", "bound"),
+                                          "[start, end] of each interval with the current at zero "
+                                          "(end nan: still off at the end)"))
         return path
 
     def to_csv(self, path: str | Path) -> Path:

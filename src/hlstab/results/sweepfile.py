@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from ..errors import UserError
 from .hdf5 import coordinate, decoded, dims_of, read_array, required_attr, text_attr
-from .io import read_kind, write_dataset
+from .io import DatasetMeta, read_kind, write_dataset
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from .sweep import SweepResult
@@ -160,31 +160,32 @@ def write_sweep_file(res: SweepResult, path: Path) -> None:
         grid = f.create_group("grid")
         scales = {}
         for ax in (*res.outer, res.d, res.p):
-            ds = write_dataset(st, ax.name, _axis_values(ax.values), ax.units, (ax.name,),
-                               ax.description)
+            ds = write_dataset(st, ax.name, _axis_values(ax.values),
+                               DatasetMeta(ax.units, (ax.name,), ax.description))
             ds.make_scale(ax.name)
             grid[ax.name] = ds  # hard link: /grid/<name> is the same dataset
             scales[ax.name] = ds
-        bp_scale = write_dataset(st, "branch", np.arange(6), "1", ("branch",), "branch point index")
+        bp_scale = write_dataset(st, "branch", np.arange(6),
+                                 DatasetMeta("1", ("branch",), "branch point index"))
         bp_scale.make_scale("branch")
         scales["branch"] = bp_scale
-        n_ds = write_dataset(st, "n_unstable", res.grid(res.n_unstable).astype(np.int8), "1",
-                             dims3, S._N_DESCRIPTION, chunks=one + (nkd, nkp))
+        n_ds = write_dataset(st, "n_unstable", res.grid(res.n_unstable).astype(np.int8),
+                             DatasetMeta("1", dims3, S._N_DESCRIPTION), chunks=one + (nkd, nkp))
         n_ds.attrs["marginal_value"] = -1
         bp = res.branch_points
         if bp is None:
             bp = np.full((res.n_slices, 6), np.nan + 0j)
-        bp_ds = write_dataset(st, "branch_points", res.grid(bp.astype(np.complex128)), "1/s",
-                              outer_dims + ("branch",), S._BP_DESCRIPTION)
+        bp_ds = write_dataset(st, "branch_points", res.grid(bp.astype(np.complex128)),
+                              DatasetMeta("1/s", outer_dims + ("branch",), S._BP_DESCRIPTION))
         kpm = res.kp_min if res.kp_min is not None else np.zeros(res.n_slices)
-        kpm_ds = write_dataset(st, "kp_min", res.grid(np.asarray(kpm, dtype=float)), res.p.units,
-                               outer_dims, S._KPMIN_DESCRIPTION)
+        kpm_ds = write_dataset(st, "kp_min", res.grid(np.asarray(kpm, dtype=float)),
+                               DatasetMeta(res.p.units, outer_dims, S._KPMIN_DESCRIPTION))
         datasets = [(n_ds, dims3), (bp_ds, outer_dims + ("branch",)), (kpm_ds, outer_dims)]
         if res.eigenvalues is not None:
             datasets += _write_eigenvalues(st, res, scales, one)
         for name, var in res.extra.items():
-            datasets.append((write_dataset(st, name, var.data, var.units, var.dims,
-                                           var.description), var.dims))
+            datasets.append((write_dataset(st, name, var.data,
+                                           DatasetMeta(var.units, var.dims, var.description)), var.dims))
         for ds, dims in datasets:
             for k, name in enumerate(dims):
                 if name in scales:
@@ -201,20 +202,20 @@ def _write_eigenvalues(st: h5py.Group, res: SweepResult, scales: dict[str, h5py.
     n_modes = ev.shape[-1]
     nkd, nkp = res.d.size, res.p.size
     dims3 = res.dims
-    mode = write_dataset(st, "mode", np.arange(n_modes), "1", ("mode",), "eigenvalue slot")
+    mode = write_dataset(st, "mode", np.arange(n_modes), DatasetMeta("1", ("mode",), "eigenvalue slot"))
     mode.make_scale("mode")
     scales["mode"] = mode
-    eig_ds = write_dataset(st, "eigenvalues", res.grid(ev.astype(np.complex128)), "1/s",
-                           dims3 + ("mode",), S._EIG_DESCRIPTION,
+    eig_ds = write_dataset(st, "eigenvalues", res.grid(ev.astype(np.complex128)),
+                           DatasetMeta("1/s", dims3 + ("mode",), S._EIG_DESCRIPTION),
                            chunks=one + (nkd, nkp, n_modes))
     sa = res.spectral_abscissa if res.spectral_abscissa is not None else S._spectral_abscissa(ev)
-    sa_ds = write_dataset(st, "spectral_abscissa", res.grid(np.asarray(sa, dtype=float)), "1/s",
-                          dims3, S._SA_DESCRIPTION, chunks=one + (nkd, nkp))
+    sa_ds = write_dataset(st, "spectral_abscissa", res.grid(np.asarray(sa, dtype=float)),
+                          DatasetMeta("1/s", dims3, S._SA_DESCRIPTION), chunks=one + (nkd, nkp))
     loc = res.n_located_unstable
     if loc is None:
         loc = np.sum(np.isfinite(ev) & (ev.real > 0), axis=-1)
-    loc_ds = write_dataset(st, "n_located_unstable", res.grid(loc.astype(np.int8)), "1", dims3,
-                           S._LOC_DESCRIPTION)
+    loc_ds = write_dataset(st, "n_located_unstable", res.grid(loc.astype(np.int8)),
+                           DatasetMeta("1", dims3, S._LOC_DESCRIPTION))
     return [(eig_ds, dims3 + ("mode",)), (sa_ds, dims3), (loc_ds, dims3)]
 
 
@@ -232,7 +233,7 @@ def _write_boundaries(f: h5py.File, res: SweepResult) -> None:
         for key, value in b.attrs.items():
             g.attrs[key] = value
         for name in _BOUNDARY_CURVE:
-            write_dataset(g, name, np.asarray(getattr(b, name), dtype=float), units[name],
-                          ("sample",))
+            write_dataset(g, name, np.asarray(getattr(b, name), dtype=float),
+                          DatasetMeta(units[name], ("sample",)))
         for name, var in b.extra.items():
-            write_dataset(g, name, var.data, var.units, var.dims, var.description)
+            write_dataset(g, name, var.data, DatasetMeta(var.units, var.dims, var.description))
