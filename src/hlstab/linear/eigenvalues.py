@@ -415,6 +415,12 @@ def eigenvalues_gain_plane(
     return eig, agree
 
 
+#: Newton iteration limit from a grid neighbour's root (one grid line away): such a run
+#: converges in a few steps or not at all. On the published chart set every success took at
+#: most 5 steps, and every failure (about 51,000, near the branch points, where the iterates
+#: oscillate about a cut) ran to the former limit of 30: 14 % of all Newton steps
+NEIGHBOUR_MAXITER = 10
+
 #: stride of the coarse grid on which the robust (expensive) root search runs
 COARSE_STEP = 4
 
@@ -515,7 +521,8 @@ def _newton_modes(
             keep = np.isfinite(cand).any(axis=1)
             rows, cand = rows[keep], cand[keep]
             if rows.size:
-                found[rows] = _merge_distinct(found[rows], newton(rows, cand, 30), vehicle)
+                found[rows] = _merge_distinct(found[rows], newton(rows, cand, NEIGHBOUR_MAXITER),
+                                              vehicle)
         if np.isfinite(found).sum() == before:
             break
     # last resort for points still short of vehicle modes: seeds beside the branch
