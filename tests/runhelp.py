@@ -10,6 +10,8 @@ import sys
 import time
 from pathlib import Path
 
+from clihelp import cli_process as hlstab  # noqa: F401  (re-exported: the one CLI helper)
+
 #: a sweep whose planes are large enough for no continuation (129 x 129 > 4096 points) and
 #: slow enough (about 0.3 s a speed on one core) to interrupt it between speeds
 WIDE = """
@@ -36,11 +38,6 @@ def wide(n: int) -> str:
 def write(path: Path, text: str) -> Path:
     path.write_text(text)
     return path
-
-
-def hlstab(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "hlstab", *args], capture_output=True,
-                          text=True, timeout=timeout)
 
 
 def start(*args: str) -> subprocess.Popen:

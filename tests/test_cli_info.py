@@ -9,24 +9,22 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
 import pytest
+from clihelp import assert_user_error as assert_one_line_error  # the one CLI helper
+from clihelp import cli_invoke as invoke
+from clihelp import cli_process as hlstab
 from scipy.integrate import quad
-from typer.testing import CliRunner
 
-from hlstab.cli.app import app
 from hlstab.cli.info import derived
 from hlstab.config.schema import Config, load_config
 from hlstab.model.guideway import Beam
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = REPO / "configs" / "paper.toml"
-runner = CliRunner()
 
 # MODEL.md sections 3-4, worked by hand for the defaults
 M, G, C, R, GAP = 7650.0, 9.81, 0.05, 5.0, 0.015
@@ -34,30 +32,6 @@ EI, RHO, K_D, C_D = 2.5e10, 1400.0, 2.8e7, 2.0e4
 B = math.sqrt(M * G / C)
 LAM = (K_D / (4 * EI)) ** 0.25
 C_CR = (4 * EI * K_D / RHO**2) ** 0.25
-
-
-def hlstab(*args: str | Path, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "hlstab", *map(str, args)],
-        capture_output=True, text=True, timeout=60, cwd=cwd,
-    )
-
-
-def invoke(*args: str | Path) -> tuple[int, str, str]:
-    res = runner.invoke(app, list(map(str, args)))
-    if res.exception is not None and not isinstance(res.exception, SystemExit):
-        raise res.exception
-    return res.exit_code, res.stdout, res.stderr
-
-
-def assert_one_line_error(code: int, out: str, err: str, *words: str) -> None:
-    assert code == 2, (code, out, err)
-    assert out == "", out
-    assert err.endswith("\n") and err.count("\n") == 1, repr(err)
-    assert err.startswith("hlstab: error: "), err
-    assert "Traceback" not in out + err
-    for word in words:
-        assert word in err, (word, err)
 
 
 def moving_receptance_by_quadrature(v: float) -> float:

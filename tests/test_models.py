@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
+from clihelp import cli_process as hlstab  # the one CLI helper
 
 from hlstab.config.schema import config_from_dict
 from hlstab.linear.counting import GainPlane, count_direct, count_gain_plane
@@ -19,11 +18,6 @@ from hlstab.runs.sweep import run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 ONE = GainPlane(np.array([1.0]), np.array([0.0]))  # the fixed point of the moving mass
-
-
-def hlstab(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "hlstab", *args], capture_output=True, text=True,
-                          timeout=300)
 
 
 def model(**sections: dict) -> object:

@@ -17,7 +17,8 @@ import pytest
 
 matplotlib.use("Agg")
 
-from clihelp import cli_invoke, cli_user_error  # noqa: E402
+from clihelp import cli_invoke as hlstab_cli  # noqa: E402
+from clihelp import cli_user_error  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from pixelhelp import (  # noqa: E402
     assert_charts_without_physics,
@@ -48,10 +49,6 @@ v_ratio = { start = 0.9, stop = 2.0, num = 12 }
 k_c = { start = "1e6 N/m", stop = "1e10 N/m", num = 9, spacing = "log" }
 c_c = 0
 """
-
-
-def hlstab_cli(command: str, *args: str | Path) -> tuple[int, str, str]:
-    return cli_invoke(command, *args)
 
 
 def swept(tmp: Path, name: str, toml: str) -> Path:

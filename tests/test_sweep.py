@@ -13,19 +13,13 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from clihelp import cli_process as hlstab  # the one CLI helper
 
 from hlstab.config.schema import Config, config_from_dict
 from hlstab.model.bridge import build_model
 from hlstab.runs.sweep import run_sweep
 
 HERE = Path(__file__).resolve().parent
-
-
-def hlstab(*args: str, cwd: Path | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "hlstab", *args], capture_output=True, text=True, cwd=cwd,
-        timeout=timeout,
-    )
 
 
 def write(path: Path, text: str) -> Path:
