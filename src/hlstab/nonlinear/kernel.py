@@ -2,7 +2,7 @@
 
 ``G0(t)`` is the beam displacement under the vehicle at time ``t`` after a unit
 upward impulse applied there at ``t = 0``; its Laplace transform is
-``G0hat(s)`` (:meth:`hlstab.guideway.Beam.receptance`).  This module computes it
+``G0hat(s)`` (:meth:`hlstab.model.guideway.Beam.receptance`).  This module computes it
 in two independent ways:
 
 * :func:`modal_impulse_response` - the exact modal form of MODEL.md section 5,
@@ -44,7 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import special
 
-from ..model.guideway import Beam, LumpedGuideway, RigidGuideway
+from ..model.guideway import Beam
 
 if TYPE_CHECKING:
     from ..model.guideway import Guideway
@@ -184,7 +184,7 @@ def asymptotic_coefficients(beam: Beam, v: float, n: int) -> Float:
     From ``1/D = sum_n (-N)^n / (rho A^(n+1))`` with ``A = a^2 kappa^4 + S^2``,
     ``N = -2 i kappa v S - kappa^2 v^2 + omega_c^2`` and the Beta-function
     integrals ``int kappa^m A^(-n-1) dkappa``; ``c_0 = sqrt(2)/(4 rho sqrt(a))`` is the
-    point receptance of a beam, :meth:`hlstab.guideway.Beam.high_frequency_receptance`.
+    point receptance of a beam, :meth:`hlstab.model.guideway.Beam.high_frequency_receptance`.
     The series is asymptotic for ``|s| -> infinity`` in ``Re s >= 0``.
     """
     _, a, wc2 = _beam_scales(beam)
@@ -447,17 +447,21 @@ def state_space_weights(ss: StateSpaceGuideway, h: float, n: int) -> Convolution
 
 
 def kernel_weights(guideway: Guideway, v: float, h: float, n: int) -> ConvolutionWeights:
-    """Convolution weights for any supported guideway (beam, lumped, rigid, state space)."""
-    from ..nonlinear.rational import StateSpaceGuideway, state_space_of_lumped
+    """Convolution weights for any supported guideway: exact state-space weights for a
+    rational receptance (zero for the rigid guideway), the modal kernel otherwise (the beam)."""
+    from ..nonlinear.rational import StateSpaceGuideway, state_space_of_rational
 
-    if isinstance(guideway, Beam):
+    if isinstance(guideway, StateSpaceGuideway):
+        return state_space_weights(guideway, h, n)
+    if not hasattr(guideway, "rational_receptance"):
+        raise TypeError(f"no time-domain kernel for guideway type {type(guideway).__name__}")
+    rational = guideway.rational_receptance()
+    if rational is None:
+        if not isinstance(guideway, Beam):  # the modal kernel of section 5 is the beam's
+            raise TypeError(f"no time-domain kernel for guideway type {type(guideway).__name__}")
         return beam_weights(guideway, v, h, n)
-    if isinstance(guideway, RigidGuideway):
+    if not np.any(rational[0]):
         z = np.zeros(n)
         return ConvolutionWeights(h=h, W=z, P=z.copy(), dW=z.copy(), dP=z.copy(), complete=True,
                                   tail_bound=0.0)
-    if isinstance(guideway, LumpedGuideway):
-        return state_space_weights(state_space_of_lumped(guideway), h, n)
-    if isinstance(guideway, StateSpaceGuideway):
-        return state_space_weights(guideway, h, n)
-    raise TypeError(f"no time-domain kernel for guideway type {type(guideway).__name__}")
+    return state_space_weights(state_space_of_rational(*rational), h, n)

@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..model.guideway import Beam, LumpedGuideway, RigidGuideway
+from ..model.guideway import LumpedGuideway
 from .plant import SimulationError
 
 if TYPE_CHECKING:
@@ -186,15 +186,32 @@ class StateSpaceGuideway:
         return float(np.real(self.receptance(0.0)))
 
 
-def state_space_of_lumped(g: LumpedGuideway) -> StateSpaceGuideway:
-    """The exact two-state model of ``1 / (m_g s^2 + c_g s + k_g)``."""
-    p = np.roots([g.m_g, g.c_g, g.k_g]).astype(np.complex128)
-    if abs(p[0] - p[1]) < 1e-12 * max(abs(p[0]), 1.0):
+def state_space_of_rational(num: ArrayLike, den: ArrayLike) -> StateSpaceGuideway:
+    """The exact state-space model of a strictly proper rational receptance
+    ``num(s) / den(s)`` with simple poles (polynomials highest power first): poles
+    ``p_j``, residues ``num(p_j) / (den_0 prod_{k != j} (p_j - p_k))``. A zero numerator
+    gives the empty model (the rigid guideway)."""
+    num = np.atleast_1d(np.asarray(num, dtype=float))
+    den = np.atleast_1d(np.asarray(den, dtype=float))
+    if not np.any(num):
+        return StateSpaceGuideway.empty()
+    p = np.roots(den).astype(np.complex128)
+    gaps = p[:, None] - p[None, :]
+    off = ~np.eye(p.size, dtype=bool)
+    scale = np.broadcast_to(np.maximum(np.abs(p), 1.0)[:, None], gaps.shape)
+    if np.any(np.abs(gaps[off]) < 1e-12 * scale[off]):
         raise ValueError("critically damped lumped guideway: double pole not supported")
-    r = 1.0 / (g.m_g * (p - p[::-1]))
+    np.fill_diagonal(gaps, 1.0)
+    r = np.polyval(num, p) / (den[0] * np.prod(gaps, axis=1))
     if np.all(np.abs(p.imag) < 1e-14 * np.abs(p)):
         p, r = p.real.astype(np.complex128), r.real.astype(np.complex128)
     return StateSpaceGuideway.from_poles(p, r)
+
+
+def state_space_of_lumped(g: LumpedGuideway) -> StateSpaceGuideway:
+    """The exact two-state model of ``1 / (m_g s^2 + c_g s + k_g)``."""
+    num, den = g.rational_receptance()
+    return state_space_of_rational(num, den)
 
 
 # --------------------------------------------------------------------------- vector fitting
@@ -355,18 +372,13 @@ class RationalFit:
         return self.model.n_states
 
 
-def feature_frequency(guideway: Guideway, v: float) -> float:
-    """The highest frequency (rad/s) at which ``G0hat(i omega)`` has structure.
-
-    For the beam: the cut-on ``sqrt(k_d/rho)`` and the imaginary parts of the
-    branch points (where the receptance varies on the scale of the damping).
-    """
-    if isinstance(guideway, Beam):
-        bp = guideway.branch_points(v)
-        return float(max(math.sqrt(guideway.k_d / guideway.rho), np.abs(bp.imag).max()))
-    if isinstance(guideway, LumpedGuideway):
-        return math.sqrt(guideway.k_g / guideway.m_g)
-    return 1.0
+def feature_frequency(guideway: Guideway | StateSpaceGuideway, v: float) -> float:
+    """The highest frequency (rad/s) at which ``G0hat(i omega)`` has structure
+    (:meth:`hlstab.model.guideway.Guideway.feature_frequency`; 1 rad/s for a given
+    state-space model)."""
+    if isinstance(guideway, StateSpaceGuideway):
+        return 1.0
+    return float(guideway.feature_frequency(v))
 
 
 def _grids(omega_feat: float, omega_lo: float, omega_hi: float, n_lin: int, n_log: int) -> Float:
@@ -448,17 +460,15 @@ def fit_receptance(
 def state_space_guideway(
     guideway: Guideway, v: float, omega_max: float, tolerance: float = 1e-4
 ) -> RationalFit:
-    """The state-space guideway for the fast solver: exact when possible, fitted for the beam."""
-    if isinstance(guideway, RigidGuideway):
-        return RationalFit(model=StateSpaceGuideway.empty(), omega_max=float(omega_max),
-                           omega_fit=float(omega_max), max_rel_error=0.0, omega_worst=0.0,
-                           n_validation=0, tolerance=float(tolerance), exact=True)
-    if isinstance(guideway, LumpedGuideway):
-        return RationalFit(model=state_space_of_lumped(guideway), omega_max=float(omega_max),
-                           omega_fit=float(omega_max), max_rel_error=0.0, omega_worst=0.0,
-                           n_validation=0, tolerance=float(tolerance), exact=True)
+    """The state-space guideway for the fast solver: exact for a rational receptance
+    (:meth:`~hlstab.model.guideway.Guideway.rational_receptance`), fitted otherwise (the beam)."""
     if isinstance(guideway, StateSpaceGuideway):
-        return RationalFit(model=guideway, omega_max=float(omega_max), omega_fit=float(omega_max),
+        model: StateSpaceGuideway | None = guideway
+    else:
+        rational = guideway.rational_receptance()
+        model = None if rational is None else state_space_of_rational(*rational)
+    if model is not None:
+        return RationalFit(model=model, omega_max=float(omega_max), omega_fit=float(omega_max),
                            max_rel_error=0.0, omega_worst=0.0, n_validation=0,
                            tolerance=float(tolerance), exact=True)
     return fit_receptance(guideway, v, omega_max, tolerance)
