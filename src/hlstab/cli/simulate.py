@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 from typing import Annotated
 
@@ -42,6 +43,7 @@ def simulate(
     """
     import time
 
+    from ..results.files import output_lock, remove_stale_temporaries
     from ..results.io import check_output_path
     from ..runs.simulation import run_simulation
 
@@ -57,13 +59,18 @@ def simulate(
     if solver is not None:
         cfg = cfg.model_copy(update={"simulation": cfg.simulation.model_copy(update={"solver": solver})})
     start = time.perf_counter()
-    try:
-        result = run_simulation(cfg)
-    except UserError as exc:  # name the config in the one-line message
-        raise UserError(f"{source}: {exc}") from None
-    result.save(output, cfg)
-    written = str(output)
-    if csv is not None:
-        result.to_csv(csv)
-        written += f" and {csv}"
+    with contextlib.ExitStack() as stack:  # one run per output, as for sweeps
+        for path in (output, csv):
+            if path is not None:
+                stack.enter_context(output_lock(path))
+                remove_stale_temporaries(path)
+        try:
+            result = run_simulation(cfg)
+        except UserError as exc:  # name the config in the one-line message
+            raise UserError(f"{source}: {exc}") from None
+        result.save(output, cfg)
+        written = str(output)
+        if csv is not None:
+            result.to_csv(csv)
+            written += f" and {csv}"
     typer.echo(f"wrote {written} in {time.perf_counter() - start:.1f} s; {result.summary_line()}")
