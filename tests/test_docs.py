@@ -180,6 +180,7 @@ def test_ci_runs_the_readme_test_command() -> None:
     assert installed is not None, ci
     assert set(extras.group(1).split(",")) <= set(installed.group(1).split(","))
     assert "set -euo pipefail" in ci and "mkdocs build --strict" in ci
+    assert "mypy" in lines or any(line.startswith("mypy ") for line in lines), ci
 
 
 def test_readme_links_and_figures_exist() -> None:
