@@ -10,7 +10,7 @@ against the continued axis, up and down, with the linear Hopf points of that lin
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -135,18 +135,30 @@ def _legend(fig: Any) -> None:
     fig.legend(handles=handles, loc="outside lower center", ncol=3, frameon=False)
 
 
-def _line(res: AtlasResult, arr: np.ndarray, s: int, at: dict[str, float] | None, d: int,
-          other: str, j: int) -> np.ndarray:
-    """Values along the continued axis in direction ``d`` with the other gain at index ``j``."""
-    plane = _select(res, arr, s, at)[d]
-    return plane[j, :] if other == "Kd" else plane[:, j]
+class _Cut(NamedTuple):
+    """The continued line of a bifurcation diagram: slice ``s`` of ``res`` (offset axes
+    fixed by ``at``), the continued ``axis`` and the ``other`` gain at its index ``j``."""
+
+    res: AtlasResult
+    s: int
+    at: dict[str, float] | None
+    axis: str
+    other: str
+    j: int
 
 
-def _normal_form(ax: Any, res: AtlasResult, s: int, axis: str, other: str, j: int) -> None:
+def _line(cut: _Cut, arr: np.ndarray, d: int) -> np.ndarray:
+    """Values of ``arr`` along the continued axis in direction ``d``."""
+    plane = _select(cut.res, arr, cut.s, cut.at)[d]
+    return plane[cut.j, :] if cut.other == "Kd" else plane[:, cut.j]
+
+
+def _normal_form(ax: Any, cut: _Cut) -> None:
     """The small-amplitude branch ``A = sqrt(-mu / ell)`` of MODEL.md section 11 next to each
     super-critical crossing of the continued line by a boundary (``ell`` of the nearest
     boundary sample, ``mu`` the spectral abscissa along the line); nothing for sub-critical
     crossings, which have no small stable branch."""
+    res, s, axis, other, j = cut.res, cut.s, cut.axis, cut.other, cut.j
     flat = int(np.ravel_multi_index((s,) + (0,) * (res.kp_min.ndim - 1), res.kp_min.shape))
     ells = res.ell[flat] if flat < len(res.ell) else None
     b = res.boundaries[flat]
@@ -182,12 +194,13 @@ def _bifurcation(res: AtlasResult, s: int, at: dict[str, float] | None) -> Any:
     fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 6))
     x = res.axes[axis] / 1e3
     j_other = int(np.argmin(np.abs(res.axes[other] - at[other]))) if at and other in at else 0
+    cut = _Cut(res, s, at, axis, other, j_other)
     for d, (name, style) in enumerate(zip(("up", "down"), ("o-", "s--"), strict=True)):
-        out = _line(res, res.outcome, s, at, d, other, j_other)
+        out = _line(cut, res.outcome, d)
         amp = np.where(out == OUTCOME_CODES["limit_cycle"],
-                       _line(res, res.figures["amplitude"], s, at, d, other, j_other), np.nan)
+                       _line(cut, res.figures["amplitude"], d), np.nan)
         amp = np.where(out == OUTCOME_CODES["decays"], 0.0, amp)
-        gmin = _line(res, res.figures["min_gap"], s, at, d, other, j_other)
+        gmin = _line(cut, res.figures["min_gap"], d)
         a1.plot(x, amp * 1e3, style, ms=3, label=f"{name}")
         a2.plot(x, gmin * 1e3, style, ms=3, label=f"{name}")
         col = out == OUTCOME_CODES["collision"]
@@ -201,7 +214,7 @@ def _bifurcation(res: AtlasResult, s: int, at: dict[str, float] | None) -> Any:
         xh = 0.5 * (x[k] + x[k + 1])
         for a in (a1, a2):
             a.axvline(xh, color="k", ls=":", lw=1)
-    _normal_form(a1, res, s, axis, other, j_other)
+    _normal_form(a1, cut)
     a1.set_ylabel("cycle amplitude (mm)")
     a2.set_ylabel("minimum gap (mm)")
     unit = "kV s/m" if axis == "Kd" else "kV/m"

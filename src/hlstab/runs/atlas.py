@@ -23,7 +23,7 @@ import os
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict, Unpack
 
 import numpy as np
 from numpy.typing import NDArray
@@ -284,36 +284,52 @@ def atlas_digest(config: Config) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def run_atlas(config: Config, path: Path | str, jobs: int = 1, resume: bool = False,
-              quiet: bool = True, source: str = "<config>", backend: str = "loky",
-              scheduler: str | None = None) -> Path:
+class AtlasOptions(TypedDict, total=False):
+    """Keyword options of :func:`run_atlas`: ``jobs`` (local workers, ``-1`` all cores;
+    default 1), ``resume`` (default ``False``), ``quiet`` (no progress bar; default
+    ``True``), ``source`` (the config's name in messages), ``backend`` (``"loky"`` or
+    ``"dask"``) and ``scheduler`` (the dask scheduler's address)."""
+
+    jobs: int
+    resume: bool
+    quiet: bool
+    source: str
+    backend: str
+    scheduler: str | None
+
+
+def run_atlas(config: Config, path: Path | str, **options: Unpack[AtlasOptions]) -> Path:
     """Run the atlas of ``config`` and write the HDF5 file ``path`` (``kind = "atlas"``).
 
     As :func:`hlstab.runs.sweep.run_sweep`: ``jobs`` workers (joblib, ``-1`` all cores) or a
     dask cluster (``backend="dask"``, ``scheduler``); finished parts in ``PATH.parts`` for
     ``resume=True`` after an interruption; :class:`UserError` for unusable input.
+    ``options``: :class:`AtlasOptions`.
     """
     from ..results.io import check_output_path
 
+    jobs, source = options.get("jobs", 1), options.get("source", "<config>")
+    backend = options.get("backend", "loky")
     if backend not in ("loky", "dask"):
         raise UserError(f"--backend: must be 'loky' or 'dask', got {backend!r}")
     path = check_output_path(Path(path))
     plan = plan_atlas(config, source)
     with contextlib.ExitStack() as stack:
         if backend == "dask":
-            _, jobs = stack.enter_context(dask_client(scheduler))
+            _, jobs = stack.enter_context(dask_client(options.get("scheduler")))
         jobs = (os.cpu_count() or 1) if jobs == -1 else max(1, jobs)
         from ..results.files import output_lock, remove_stale_temporaries
 
         stack.enter_context(output_lock(path))  # one run per output, as for sweeps
         remove_stale_temporaries(path)
         store = PartsStore(path, "atlas", atlas_digest(config))
-        done = store.open(resume, source, _notify)
+        done = store.open(options.get("resume", False), source, _notify)
         total = plan.n_slices * plan.parts_per_slice
         todo = [i for i in range(total) if i not in done]
-        bar = progress_bar(total, total - len(todo), quiet, unit="part", desc="atlas")
+        bar = progress_bar(total, total - len(todo), options.get("quiet", True), unit="part",
+                           desc="atlas")
         try:
-            for i, arrays in _execute(config, plan, store, todo, jobs, backend, done):
+            for i, arrays in _execute(config, plan, (store, done), todo, (backend, jobs)):
                 store.save(i, arrays)
                 bar.update(1)
         finally:
@@ -373,8 +389,12 @@ def _tasks(config: Config, plan: AtlasPlan, store: PartsStore, todo: list[int],
         yield part, fits[s]
 
 
-def _execute(config: Config, plan: AtlasPlan, store: PartsStore, todo: list[int], jobs: int,  # noqa: PLR0913
-             backend: str, done: set[int]) -> Iterator[tuple[int, dict[str, NDArray]]]:
+def _execute(config: Config, plan: AtlasPlan, parts: tuple[PartsStore, set[int]], todo: list[int],
+             workers: tuple[str, int]) -> Iterator[tuple[int, dict[str, NDArray]]]:
+    """The parts ``todo`` as they finish; ``parts`` = (store, indices done), ``workers`` =
+    (backend, jobs)."""
+    store, done = parts
+    backend, jobs = workers
     if not todo:
         return
     if backend == "loky" and jobs == 1:
