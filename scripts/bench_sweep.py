@@ -34,7 +34,7 @@ from scipy.optimize import fsolve
 
 from hlstab.config.schema import Config
 from hlstab.linear.counting import GainPlane, count_gain_plane
-from hlstab.linear.eigenvalues import eigenvalues_gain_plane
+from hlstab.linear.eigenvalues import eigenvalues_gain_plane, refine_roots
 from hlstab.model.bridge import build_model
 from hlstab.model.characteristic import Characteristic
 from hlstab.results.io import machine_description
@@ -103,6 +103,8 @@ def per_plane() -> list[tuple[float, float, float]]:
     """(v_ratio, count CPU s, eigenvalues CPU s) of every plane of the chart set, one core."""
     cfg = Config()
     model, plan, num = build_model(cfg), plan_sweep(cfg), cfg.numerics.to_numerics()
+    # load the compiled kernel first (~0.5 s CPU from the cache), not inside the first plane
+    refine_roots(model.characteristic(1.3), np.array([-5.0 + 66.0j]), 2e4, 4e4)
     rows = []
     for i in range(plan.n_slices):
         v = plan.point(i)[0]
