@@ -27,12 +27,7 @@ def write(path: Path, text: str) -> Path:
     return path
 
 
-@pytest.fixture(scope="module")
-def chart_set(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The whole published chart set (20 speeds x 201 x 201), with eigenvalues."""
-    path = tmp_path_factory.mktemp("chart") / "chart.h5"
-    run_sweep(Config(), path, jobs=2)
-    return path
+# chart_set: the whole published chart set, computed once per session (tests/conftest.py)
 
 
 #: gains per axis of the interrupted sweeps: about 0.3 s a speed, slow enough to interrupt
