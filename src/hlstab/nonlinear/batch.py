@@ -449,9 +449,9 @@ def _run_chunk(plant: Plant, modes: GuidewayModes, gains: Float, state: BatchSta
     col = 0
     while col < n_out and (status == RUNNING).any():
         nb = min(block_out, n_out - col)
-        advance(xs, mag, on, status, events, gains, prm, p, a, ap, cf, cs,
-                     h, col * s.output_step, nb * s.steps_per_output, s.steps_per_output,
-                     hist, force, col)
+        advance(on, (xs, mag, status, events), (gains, prm), (p, a, ap, cf, cs),
+                (h, col * s.output_step, nb * s.steps_per_output, s.steps_per_output, col,
+                 hist, force))
         if s.early_stop:
             _early_stop(mon, hist, col, col + nb, status, s, plant.gap)
         col += nb

@@ -84,8 +84,13 @@ def coefficients(p, a, ap, h):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, fastmath=_FAST)
-def magnet(w, wp, z, vz, eta, on, Kp, Kd, prm):  # type: ignore[no-untyped-def]
-    """Rates of ``z``, ``vz``, ``eta`` and the force on the beam ``f = M g - F``."""
+def magnet(defl, st, on, gains, prm):  # type: ignore[no-untyped-def]
+    """Rates of ``z``, ``vz``, ``eta`` and the force on the beam ``f = M g - F``, at the beam
+    deflection ``defl = (w, wp)``, the magnet state ``st = (z, vz, eta)`` and the gains
+    ``gains = (Kp, Kd)``."""
+    w, wp = defl
+    z, vz, eta = st
+    Kp, Kd = gains
     q = prm[B_] + eta
     F = prm[CM] * q * q if on else 0.0
     f = prm[MG] - F
@@ -100,8 +105,9 @@ def magnet(w, wp, z, vz, eta, on, Kp, Kd, prm):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, fastmath=_FAST)
-def observe(mag, on, Kp, Kd, prm):  # type: ignore[no-untyped-def]
+def observe(mag, on, gains, prm):  # type: ignore[no-untyped-def]
     """Gap, gap rate, force and the voltage with the current at zero (before the limit)."""
+    Kp, Kd = gains
     z, vz, eta, w, wp = mag[0], mag[1], mag[2], mag[3], mag[4]
     q = prm[B_] + eta
     F = prm[CM] * q * q if on else 0.0
@@ -123,8 +129,13 @@ def deflection(x, cf):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, fastmath=_FAST)
-def step(x, out, mag, new, on, Kp, Kd, prm, cf, cs, h):  # type: ignore[no-untyped-def]
-    """One ETDRK4 step from ``(x, mag)`` to ``(out, new)``."""
+def step(src, dst, ctl, coef, h):  # type: ignore[no-untyped-def]
+    """One ETDRK4 step of length ``h`` from ``src = (x, mag)`` to ``dst = (out, new)``;
+    ``ctl = (on, gains, prm)``, ``coef = (cf, cs)`` (:func:`coefficients` of ``h``)."""
+    x, mag = src
+    out, new = dst
+    on, gains, prm = ctl
+    cf, cs = coef
     m = cf.shape[1]
     se2 = se2p = se = sep = 0.0
     for j in range(m):
@@ -134,15 +145,15 @@ def step(x, out, mag, new, on, Kp, Kd, prm, cf, cs, h):  # type: ignore[no-untyp
         se += cf[A3R, j] * xr - cf[A3I, j] * xi
         sep += cf[A3PR, j] * xr - cf[A3PI, j] * xi
     z, vz, eta = mag[0], mag[1], mag[2]
-    dz1, dv1, de1, fu = magnet(mag[3], mag[4], z, vz, eta, on, Kp, Kd, prm)
+    dz1, dv1, de1, fu = magnet((mag[3], mag[4]), (z, vz, eta), on, gains, prm)
     hh = 0.5 * h
-    dz2, dv2, de2, fa = magnet(se2 + fu * cs[0], se2p + fu * cs[1], z + hh * dz1,
-                               vz + hh * dv1, eta + hh * de1, on, Kp, Kd, prm)
-    dz3, dv3, de3, fb = magnet(se2 + fa * cs[0], se2p + fa * cs[1], z + hh * dz2,
-                               vz + hh * dv2, eta + hh * de2, on, Kp, Kd, prm)
+    dz2, dv2, de2, fa = magnet((se2 + fu * cs[0], se2p + fu * cs[1]),
+                               (z + hh * dz1, vz + hh * dv1, eta + hh * de1), on, gains, prm)
+    dz3, dv3, de3, fb = magnet((se2 + fa * cs[0], se2p + fa * cs[1]),
+                               (z + hh * dz2, vz + hh * dv2, eta + hh * de2), on, gains, prm)
     g = 2.0 * fb - fu
-    dz4, dv4, de4, fc = magnet(se + fu * cs[2] + g * cs[0], sep + fu * cs[3] + g * cs[1],
-                               z + h * dz3, vz + h * dv3, eta + h * de3, on, Kp, Kd, prm)
+    dz4, dv4, de4, fc = magnet((se + fu * cs[2] + g * cs[0], sep + fu * cs[3] + g * cs[1]),
+                               (z + h * dz3, vz + h * dv3, eta + h * de3), on, gains, prm)
     fab = 2.0 * (fa + fb)
     w = wp = 0.0
     for j in range(m):
@@ -162,11 +173,41 @@ def step(x, out, mag, new, on, Kp, Kd, prm, cf, cs, h):  # type: ignore[no-untyp
 
 
 @numba.njit(cache=True)
-def grid_step(x, tmp, mag, new, on, Kp, Kd, prm, p, a, ap, cf, cs, h, t):  # type: ignore[no-untyped-def]
-    """Advance one point by one grid step ``h``, events included (module docstring).
+def _event(mag, new, ctl):  # type: ignore[no-untyped-def]
+    """The first event in the step from ``mag`` to ``new`` (``ctl = (on, gains, prm)``):
+    ``(kind, theta)``, kind 0 none, 1 collision, 2 lost, 3 current reaching zero, 4 voltage
+    turning positive with the current at zero; ``theta`` the step fraction up to it."""
+    on, gains, prm = ctl
+    D0, _, _, U0 = observe(mag, on, gains, prm)
+    D1, _, _, U1 = observe(new, on, gains, prm)
+    kind = 0
+    theta = 1.0
+    if D1 <= 0.0:
+        kind, theta = 1, D0 / (D0 - D1)
+    elif D1 > prm[GMAX]:
+        kind, theta = 2, (prm[GMAX] - D0) / (D1 - D0)
+    elif on and prm[B_] + new[2] < 0.0:
+        q0 = prm[B_] + mag[2]
+        kind, theta = 3, q0 / (q0 - (prm[B_] + new[2]))
+    elif (not on) and U1 > 0.0:
+        kind, theta = 4, (-U0 / (U1 - U0)) if U0 < 0.0 else 0.0
+    return kind, theta
 
-    ``x`` and ``mag`` are updated in place; returns ``(on, status, event_time, impact_speed)``.
+
+@numba.njit(cache=True)
+def grid_step(state, work, ctl, modes, ht):  # type: ignore[no-untyped-def]
+    """Advance one point by one grid step ``h`` from time ``t`` (``ht = (h, t)``), events
+    included (module docstring).
+
+    ``state = (x, mag)`` is updated in place (``work = (tmp, new)``: scratch of the same
+    sizes); ``ctl = (on, gains, prm)``; ``modes = (p, a, ap, cf, cs)``: the guideway modes
+    and the coefficients of ``h``.  Returns ``(on, status, event_time, impact_speed)``.
     """
+    x, mag = state
+    tmp, new = work
+    on, gains, prm = ctl
+    p, a, ap, cf, cs = modes
+    h, t = ht
     remaining = h
     tt = t
     full = True
@@ -177,20 +218,8 @@ def grid_step(x, tmp, mag, new, on, Kp, Kd, prm, p, a, ap, cf, cs, h, t):  # typ
             c_f, c_s = cf, cs
         else:
             c_f, c_s = coefficients(p, a, ap, remaining)
-        D0, _, _, U0 = observe(mag, on, Kp, Kd, prm)
-        step(x, tmp, mag, new, on, Kp, Kd, prm, c_f, c_s, remaining)
-        D1, _, _, U1 = observe(new, on, Kp, Kd, prm)
-        kind = 0
-        theta = 1.0
-        if D1 <= 0.0:
-            kind, theta = 1, D0 / (D0 - D1)
-        elif D1 > prm[GMAX]:
-            kind, theta = 2, (prm[GMAX] - D0) / (D1 - D0)
-        elif on and prm[B_] + new[2] < 0.0:
-            q0 = prm[B_] + mag[2]
-            kind, theta = 3, q0 / (q0 - (prm[B_] + new[2]))
-        elif (not on) and U1 > 0.0:
-            kind, theta = 4, (-U0 / (U1 - U0)) if U0 < 0.0 else 0.0
+        step(state, work, (on, gains, prm), (c_f, c_s), remaining)
+        kind, theta = _event(mag, new, (on, gains, prm))
         if kind == 0:
             x[:] = tmp
             mag[:] = new
@@ -198,18 +227,18 @@ def grid_step(x, tmp, mag, new, on, Kp, Kd, prm, p, a, ap, cf, cs, h, t):  # typ
         he = min(max(theta, 0.0), 1.0) * remaining
         if he > 0.0:
             c_f, c_s = coefficients(p, a, ap, he)
-            step(x, tmp, mag, new, on, Kp, Kd, prm, c_f, c_s, he)
+            step(state, work, (on, gains, prm), (c_f, c_s), he)
             x[:] = tmp
             mag[:] = new
         tt += he
         remaining -= he
         full = False
         if kind == 1 or kind == 2:
-            _, Dp, _, _ = observe(mag, on, Kp, Kd, prm)
+            _, Dp, _, _ = observe(mag, on, gains, prm)
             return on, (COLLIDED if kind == 1 else LOST), tt, -Dp
         mag[2] = -prm[B_]  # the current sits exactly at zero at a switch
         if kind == 3:
-            _, _, _, Uz = observe(mag, False, Kp, Kd, prm)
+            _, _, _, Uz = observe(mag, False, gains, prm)
             on = Uz >= 0.0  # touching zero with U >= 0: it does not reverse
         else:
             on = True
@@ -217,11 +246,20 @@ def grid_step(x, tmp, mag, new, on, Kp, Kd, prm, p, a, ap, cf, cs, h, t):  # typ
 
 
 @numba.njit(cache=True, parallel=True)
-def advance(xs, mag, on, status, events, gains, prm, p, a, ap, cf, cs, h, t0, n_steps,  # type: ignore[no-untyped-def]  # noqa: PLR0913, E501
-            per_out, hist_gap, hist_force, col0):
+def advance(on, points, plant, modes, run):  # type: ignore[no-untyped-def]
     """Advance every running point by ``n_steps`` grid steps, a sample every ``per_out``
     steps into column ``col0 + k`` of the histories; a stopped point's last sample is its
-    event and ``events[i] = (time, impact speed, samples)``."""
+    event and ``events[i] = (time, impact speed, samples)``.
+
+    Per point, updated in place: ``on`` (the current flows) and ``points = (xs, mag, status,
+    events)``; ``plant = (gains, prm)`` (per-point gains, the packed plant); ``modes = (p, a,
+    ap, cf, cs)`` (:func:`grid_step`); ``run = (h, t0, n_steps, per_out, col0, hist_gap,
+    hist_force)``.  (``on`` stays a separate argument: inside the tuple the results changed
+    in the last bits at points with current switching, measured.)"""
+    xs, mag, status, events = points
+    gains, prm = plant
+    cf = modes[3]
+    h, t0, n_steps, per_out, col0, hist_gap, hist_force = run
     P = xs.shape[0]
     for i in numba.prange(P):
         if status[i] != RUNNING:
@@ -233,23 +271,23 @@ def advance(xs, mag, on, status, events, gains, prm, p, a, ap, cf, cs, h, t0, n_
         w, wp = deflection(row, cf)
         mg[3] = w
         mg[4] = wp
-        Kp, Kd = gains[i, 0], gains[i, 1]
+        g = (gains[i, 0], gains[i, 1])
         oni = on[i]
         for k in range(n_steps):
-            oni, st, te, imp = grid_step(row, tmp, mg, new, oni, Kp, Kd, prm, p, a, ap, cf, cs,
-                                         h, t0 + k * h)
+            oni, st, te, imp = grid_step((row, mg), (tmp, new), (oni, g, prm), modes,
+                                         (h, t0 + k * h))
             if st != RUNNING:
                 status[i] = st
                 events[i, 0] = te
                 events[i, 1] = imp
-                D, _, F, _ = observe(mg, oni, Kp, Kd, prm)
+                D, _, F, _ = observe(mg, oni, g, prm)
                 c = min(col0 + k // per_out + 1, hist_gap.shape[1] - 1)
                 hist_gap[i, c] = D
                 hist_force[i, c] = F
                 events[i, 2] = c + 1
                 break
             if (k + 1) % per_out == 0:
-                D, _, F, _ = observe(mg, oni, Kp, Kd, prm)
+                D, _, F, _ = observe(mg, oni, g, prm)
                 c = col0 + (k + 1) // per_out
                 hist_gap[i, c] = D
                 hist_force[i, c] = F
