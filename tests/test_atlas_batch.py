@@ -14,6 +14,7 @@ from hlstab.config.schema import Config
 from hlstab.model.bridge import build_model
 from hlstab.nonlinear.batch import (
     OUTCOME_CODES,
+    BatchPoints,
     BatchSettings,
     cycle_figures,
     shared_band,
@@ -81,7 +82,7 @@ def test_batch_matches_live_single_runs(speed_13, seed: int) -> None:  # type: i
     Kp = rng.uniform(1e4, 6e4, 2)
     Kd = rng.uniform(0.0, 1e5, 2)
     offset = rng.uniform(0.5e-3, 2e-3, 2)
-    res = simulate_batch(plant, ss, Kp, Kd, offset, 0.0, BatchSettings(duration=8.0))
+    res = simulate_batch(plant, ss, BatchPoints(Kp, Kd, offset, 0.0), BatchSettings(duration=8.0))
     for i in range(2):
         single = _single(1.3, float(Kp[i]), float(Kd[i]), 8.0, float(offset[i]))
         want = single_outcome(single.cycle.outcome, single.trajectory.stop)
@@ -98,7 +99,7 @@ def test_batch_matches_live_single_runs(speed_13, seed: int) -> None:  # type: i
 def test_published_limit_cycle_and_collision(speed_13) -> None:  # type: ignore[no-untyped-def]
     """The published limit-cycle point (20 kV/m, 20 kV s/m) and a large-Kp collision, 30 s."""
     plant, ss = speed_13
-    res = simulate_batch(plant, ss, np.array([2e4, 5e4]), np.array([2e4, 1e4]), 1e-3, 0.0,
+    res = simulate_batch(plant, ss, BatchPoints(np.array([2e4, 5e4]), np.array([2e4, 1e4]), 1e-3, 0.0),
                          BatchSettings(duration=30.0))
     assert res.outcome_names == ["limit_cycle", "collision"]
     lc = _single(1.3, 2e4, 2e4, 30.0)
@@ -121,7 +122,7 @@ def test_early_stop_never_changes_the_outcome(speed_13) -> None:  # type: ignore
     same cycles, the same collisions; stopped points stop before the end."""
     plant, ss = speed_13
     KP, KD = np.meshgrid(np.linspace(6e3, 6e4, 6), np.linspace(0, 1e5, 6), indexing="ij")
-    args = (plant, ss, KP.ravel(), KD.ravel(), 1e-3, 0.0)
+    args = (plant, ss, BatchPoints(KP.ravel(), KD.ravel(), 1e-3, 0.0))
     early = simulate_batch(*args, BatchSettings(duration=30.0, early_stop=True))
     full = simulate_batch(*args, BatchSettings(duration=30.0, early_stop=False))
     np.testing.assert_array_equal(early.outcome, full.outcome)
@@ -137,8 +138,8 @@ def test_early_stop_never_changes_the_outcome(speed_13) -> None:  # type: ignore
 def test_threads_do_not_change_bits(speed_13) -> None:  # type: ignore[no-untyped-def]
     plant, ss = speed_13
     Kp, Kd = np.array([2e4, 3e4, 5e4, 1.5e4]), np.array([2e4, 6e4, 1e4, 3e4])
-    one = simulate_batch(plant, ss, Kp, Kd, 1e-3, 0.0, BatchSettings(duration=3.0), threads=1)
-    two = simulate_batch(plant, ss, Kp, Kd, 1e-3, 0.0, BatchSettings(duration=3.0, max_points=3),
+    one = simulate_batch(plant, ss, BatchPoints(Kp, Kd, 1e-3, 0.0), BatchSettings(duration=3.0), threads=1)
+    two = simulate_batch(plant, ss, BatchPoints(Kp, Kd, 1e-3, 0.0), BatchSettings(duration=3.0, max_points=3),
                          threads=2)
     np.testing.assert_array_equal(one.outcome, two.outcome)
     for name, val in one.figures.items():
@@ -150,9 +151,9 @@ def test_continuation_start_state(speed_13) -> None:  # type: ignore[no-untyped-
     """Starting from the end state of a run continues it: 4 s + 4 s ends where 8 s ends."""
     plant, ss = speed_13
     Kp, Kd = np.array([2e4]), np.array([2e4])
-    whole = simulate_batch(plant, ss, Kp, Kd, 1e-3, 0.0, BatchSettings(duration=8.0, early_stop=False))
-    half = simulate_batch(plant, ss, Kp, Kd, 1e-3, 0.0, BatchSettings(duration=4.0, early_stop=False))
-    rest = simulate_batch(plant, ss, Kp, Kd, start=half.end,
+    whole = simulate_batch(plant, ss, BatchPoints(Kp, Kd, 1e-3, 0.0), BatchSettings(duration=8.0, early_stop=False))
+    half = simulate_batch(plant, ss, BatchPoints(Kp, Kd, 1e-3, 0.0), BatchSettings(duration=4.0, early_stop=False))
+    rest = simulate_batch(plant, ss, BatchPoints(Kp, Kd), start=half.end,
                           settings=BatchSettings(duration=4.0, early_stop=False))
     # not bit-equal (the steps restart at t = 0 and events split them differently), but close
     assert rest.end.z[0] == pytest.approx(whole.end.z[0], abs=2e-6)
@@ -162,4 +163,4 @@ def test_continuation_start_state(speed_13) -> None:  # type: ignore[no-untyped-
 def test_offset_closing_the_gap_is_refused(speed_13) -> None:  # type: ignore[no-untyped-def]
     plant, ss = speed_13
     with pytest.raises(ValueError, match="gap_offset"):
-        simulate_batch(plant, ss, np.array([2e4]), np.array([2e4]), -0.02)
+        simulate_batch(plant, ss, BatchPoints(np.array([2e4]), np.array([2e4]), -0.02))

@@ -16,7 +16,7 @@ import pytest
 
 from hlstab.config.schema import Config
 from hlstab.model.bridge import build_model
-from hlstab.nonlinear.batch import OUTCOMES, BatchSettings, shared_band, simulate_batch
+from hlstab.nonlinear.batch import OUTCOMES, BatchPoints, BatchSettings, shared_band, simulate_batch
 from hlstab.nonlinear.plant import Plant
 from hlstab.nonlinear.rational import state_space_guideway
 
@@ -36,7 +36,7 @@ def _batch(ref: dict[str, np.ndarray], iv: int, mask: np.ndarray | None = None) 
     band = shared_band(model.guideway, plant, KP, KD)
     fit = state_space_guideway(model.guideway, plant.v, band, 1e-4)
     sel = np.ones(KP.shape, bool) if mask is None else mask
-    res = simulate_batch(plant, fit.model, KP[sel], KD[sel], float(ref["gap_offset"]), 0.0,
+    res = simulate_batch(plant, fit.model, BatchPoints(KP[sel], KD[sel], float(ref["gap_offset"]), 0.0),
                          BatchSettings(duration=float(ref["duration"])))
     return sel, res
 

@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple, TypedDict, Unpack
 
 import numba
 import numpy as np
@@ -255,9 +255,11 @@ def _plant_vector(plant: Plant, modes: GuidewayModes, max_gap: float) -> Float:
     return prm
 
 
-def initial_states(plant: Plant, modes: GuidewayModes, gains: Float, gap_offset: Float,
-                   velocity_offset: Float, current_offset: float = 0.0) -> BatchState:
-    """The fast solver's initial state (``FastSystem.initial_state``) for every point."""
+def initial_states(plant: Plant, modes: GuidewayModes, gains: Float, offsets: tuple[Float, Float],
+                   current_offset: float = 0.0) -> BatchState:
+    """The fast solver's initial state (``FastSystem.initial_state``) for every point, from
+    its ``offsets = (gap_offset, velocity_offset)``."""
+    gap_offset, velocity_offset = offsets
     P = len(gap_offset)
     q0 = (plant.I_ss + current_offset) / (plant.gap + gap_offset)
     eta = q0 - plant.b
@@ -269,30 +271,52 @@ def initial_states(plant: Plant, modes: GuidewayModes, gains: Float, gap_offset:
     return BatchState(np.zeros((P, modes.p.size), np.complex128), z, vz, eta, on)
 
 
-def simulate_batch(plant: Plant, guideway: StateSpaceGuideway, Kp: Float, Kd: Float,
-                   gap_offset: Float | float = 1e-3, velocity_offset: Float | float = 0.0,
-                   settings: BatchSettings | None = None, start: BatchState | None = None,
-                   threads: int | None = None) -> BatchResult:
-    """Run every point ``(Kp[i], Kd[i], gap_offset[i], velocity_offset[i])`` of one plant
-    (``plant.Kp``, ``plant.Kd`` are not used) on one state-space guideway and classify it.
+class BatchPoints(NamedTuple):
+    """The points of a batch: gains ``Kp`` (V/m), ``Kd`` (V s/m) and the initial
+    ``gap_offset`` (m) and ``velocity_offset`` (m/s), arrays or scalars (broadcast to
+    ``Kp``'s size)."""
 
-    ``start`` replaces the initial offsets by given states (continuation).  Points are
-    integrated ``settings.max_points`` at a time.
+    Kp: Float | float
+    Kd: Float | float
+    gap_offset: Float | float = 1e-3
+    velocity_offset: Float | float = 0.0
+
+
+class BatchOptions(TypedDict, total=False):
+    """Keyword options of :func:`simulate_batch`: ``start`` (given initial states instead of
+    the offsets: continuation) and ``threads`` (numba threads; the results do not depend
+    on them)."""
+
+    start: BatchState | None
+    threads: int | None
+
+
+def simulate_batch(plant: Plant, guideway: StateSpaceGuideway, points: BatchPoints,
+                   settings: BatchSettings | None = None,
+                   **options: Unpack[BatchOptions]) -> BatchResult:
+    """Run every point ``(Kp[i], Kd[i], gap_offset[i], velocity_offset[i])`` of ``points``
+    on one plant (``plant.Kp``, ``plant.Kd`` are not used) and one state-space guideway and
+    classify it.
+
+    ``options`` (:class:`BatchOptions`): ``start`` replaces the initial offsets by given
+    states (continuation); ``threads``.  Points are integrated ``settings.max_points`` at a
+    time.
     """
     settings = settings or BatchSettings()
     settings.check()
-    Kp = np.atleast_1d(np.asarray(Kp, dtype=float))
+    start, threads = options.get("start"), options.get("threads")
+    Kp = np.atleast_1d(np.asarray(points.Kp, dtype=float))
     P = Kp.size
-    Kd = np.broadcast_to(np.asarray(Kd, dtype=float), (P,))
-    g0 = np.broadcast_to(np.asarray(gap_offset, dtype=float), (P,)).copy()
-    v0 = np.broadcast_to(np.asarray(velocity_offset, dtype=float), (P,)).copy()
+    Kd = np.broadcast_to(np.asarray(points.Kd, dtype=float), (P,))
+    g0 = np.broadcast_to(np.asarray(points.gap_offset, dtype=float), (P,)).copy()
+    v0 = np.broadcast_to(np.asarray(points.velocity_offset, dtype=float), (P,)).copy()
     if np.any(plant.gap + g0 <= 0):
         raise ValueError("gap_offset closes the gap before the run starts")
     if threads is not None:
         numba.set_num_threads(max(1, min(int(threads), getattr(numba.config, "NUMBA_NUM_THREADS", 1))))
     modes = GuidewayModes.from_state_space(guideway)
     gains = np.column_stack([Kp, Kd])
-    state = start if start is not None else initial_states(plant, modes, gains, g0, v0,
+    state = start if start is not None else initial_states(plant, modes, gains, (g0, v0),
                                                            settings.current_offset)
     outcome = np.zeros(P, np.int8)
     figures = {name: np.full(P, math.nan) for name, _, _ in FIGURES}
@@ -329,6 +353,8 @@ class _Monitor:
     decided: NDArray[np.int8]
     n_valid: NDArray[np.int64]
     cycles: dict[int, Cycle]
+    settings: BatchSettings
+    gap: float  # nominal gap (m)
 
 
 def _cycle_means(seg: Float) -> tuple[Float, NDArray[np.int64]]:
@@ -348,9 +374,9 @@ def _cycle_means(seg: Float) -> tuple[Float, NDArray[np.int64]]:
     return np.where(ups >= 2, whole, plain), ups
 
 
-def _early_stop(mon: _Monitor, hist: Float, c0: int, c1: int, status: NDArray[np.int8],
-                s: BatchSettings, gap: float) -> None:
+def _early_stop(mon: _Monitor, hist: Float, c0: int, c1: int, status: NDArray[np.int8]) -> None:
     """Stop the running points whose outcome is certain after the block of columns c0..c1."""
+    s, gap = mon.settings, mon.gap
     run = np.nonzero(status == RUNNING)[0]
     if run.size == 0:
         return
@@ -384,8 +410,9 @@ def _early_stop(mon: _Monitor, hist: Float, c0: int, c1: int, status: NDArray[np
 
 
 def _finish(mon: _Monitor, hist: Float, force: NDArray[np.float32], status: NDArray[np.int8],
-            events: Float, s: BatchSettings, gap: float) -> tuple[NDArray[np.int8], dict[str, Float]]:
+            events: Float) -> tuple[NDArray[np.int8], dict[str, Float]]:
     """Outcome and figures of every point of a chunk (classify for the points that ran out)."""
+    s, gap = mon.settings, mon.gap
     P = len(status)
     n_out = hist.shape[1]
     outcome = np.zeros(P, np.int8)
@@ -444,7 +471,7 @@ def _run_chunk(plant: Plant, modes: GuidewayModes, gains: Float, state: BatchSta
     events = np.full((P, 3), math.nan)
     nan = np.full(P, math.nan)
     mon = _Monitor(nan.copy(), nan.copy(), nan.copy(), nan.copy(), np.zeros(P, np.int64),
-                   np.zeros(P, np.int8), np.full(P, n_out + 1), {})
+                   np.zeros(P, np.int8), np.full(P, n_out + 1), {}, s, plant.gap)
     block_out = max(1, int(round(s.block / s.output_step)))
     col = 0
     while col < n_out and (status == RUNNING).any():
@@ -453,9 +480,9 @@ def _run_chunk(plant: Plant, modes: GuidewayModes, gains: Float, state: BatchSta
                 (h, col * s.output_step, nb * s.steps_per_output, s.steps_per_output, col,
                  hist, force))
         if s.early_stop:
-            _early_stop(mon, hist, col, col + nb, status, s, plant.gap)
+            _early_stop(mon, hist, col, col + nb, status)
         col += nb
-    outcome, figs = _finish(mon, hist, force, status, events, s, plant.gap)
+    outcome, figs = _finish(mon, hist, force, status, events)
     end = BatchState(xs[:, :m] + 1j * xs[:, m:], mag[:, 0].copy(), mag[:, 1].copy(), mag[:, 2].copy(), on)
     return BatchResult(outcome=outcome, figures=figs, end=end)
 

@@ -32,6 +32,7 @@ from ..config.schema import Config
 from ..errors import UserError
 from ..nonlinear.batch import (
     FIGURES,
+    BatchPoints,
     BatchSettings,
     BatchState,
     GuidewayModes,
@@ -208,9 +209,10 @@ def _result_arrays(res: Any) -> dict[str, NDArray]:
 def _points_part(config: Config, plan: AtlasPlan, s: int, k: int, ss: Any) -> dict[str, NDArray]:
     grid = plan.inner_grid()
     sl = slice(k * PIECE_POINTS, min(plan.n_inner, (k + 1) * PIECE_POINTS))
-    res = simulate_batch(_plant(config, plan, s), ss, grid["Kp"][sl], grid["Kd"][sl],
-                         grid["gap_offset"][sl], grid["velocity_offset"][sl], plan.settings,
-                         threads=1)
+    res = simulate_batch(_plant(config, plan, s), ss,
+                         BatchPoints(grid["Kp"][sl], grid["Kd"][sl], grid["gap_offset"][sl],
+                                     grid["velocity_offset"][sl]),
+                         plan.settings, threads=1)
     return _result_arrays(res)
 
 
@@ -235,12 +237,13 @@ def _chain_part(config: Config, plan: AtlasPlan, s: int, ss: Any) -> dict[str, N
     for step in range(n):
         idx = order[:, step]
         gains = np.column_stack([grid["Kp"][idx], grid["Kd"][idx]])
-        fresh = initial_states(plant, modes, gains, grid["gap_offset"][idx],
-                               grid["velocity_offset"][idx], plan.settings.current_offset)
+        fresh = initial_states(plant, modes, gains,
+                               (grid["gap_offset"][idx], grid["velocity_offset"][idx]),
+                               plan.settings.current_offset)
         if state is not None:
             fresh = _carry(state, fresh, last_outcome)
-        res = simulate_batch(plant, ss, gains[:, 0], gains[:, 1], settings=plan.settings,
-                             start=fresh, threads=1)
+        res = simulate_batch(plant, ss, BatchPoints(gains[:, 0], gains[:, 1]),
+                             settings=plan.settings, start=fresh, threads=1)
         last_outcome = res.outcome
         state = res.end
         for d in range(2):
