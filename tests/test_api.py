@@ -192,6 +192,7 @@ def test_notebook_lines() -> None:
     assert ds["n_unstable"].shape == (1, 5, 5) and ds["v_ratio"].attrs["units"] == "1"
 
 
+@pytest.mark.slow
 def test_simulation_round_trip_and_cli_file(short_run: hlstab.SimulationResult,
                                             tmp_path: Path) -> None:
     """to_hdf5 of the computed run equals the file of `hlstab simulate` (but for the wall

@@ -102,6 +102,7 @@ def test_linear_and_nonlinear_verdicts_agree_where_they_must(small_atlas: Path) 
     assert not np.any((n > 0) & (o == OUTCOMES.index("decays")))
 
 
+@pytest.mark.slow
 def test_result_object_and_plot(small_atlas: Path, tmp_path: Path) -> None:
     import hlstab
 

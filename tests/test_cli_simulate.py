@@ -128,6 +128,7 @@ def test_bad_paths_and_options(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["case.toml"]
 
 
+@pytest.mark.slow
 def test_sigterm_during_the_csv_write_leaves_no_temporary(tmp_path: Path) -> None:
     """SIGTERM while the CSV table is written (issue 11): the hidden temporary file is removed
     and no CSV appears (the HDF5 file, written before, is complete)."""

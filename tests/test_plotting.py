@@ -195,6 +195,7 @@ def test_chart_shows_the_file_not_a_recomputation(plane: Path, tmp_path: Path) -
                 assert np.all(rgb > 0.97), (j, k, rgb)
 
 
+@pytest.mark.slow
 def test_plotting_imports_no_physics(plane: Path, tmp_path: Path) -> None:
     """In a fresh interpreter, charting a file loads none of the physics modules."""
     out = tmp_path / "chart.png"
@@ -338,6 +339,7 @@ def test_speed_selection() -> None:
             select_speeds(bad, grid)
 
 
+@pytest.mark.slow
 def test_plot_file_speeds_and_formats(plane: Path, tmp_path: Path) -> None:
     for suffix, magic in ((".png", b"\x89PNG"), (".pdf", b"%PDF"), (".svg", b"<?xml")):
         out = plot_file(plane, tmp_path / f"one{suffix}", speeds=["1.5"])

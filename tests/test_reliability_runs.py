@@ -100,6 +100,7 @@ def _cfg_text(tmp_path: Path) -> Path:
     return write(tmp_path / "c.toml", wide(4))
 
 
+@pytest.mark.slow
 def test_a_foreign_parts_directory_is_never_deleted(tmp_path: Path) -> None:
     mine = tmp_path / "mine.h5.parts"
     mine.mkdir()

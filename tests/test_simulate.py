@@ -163,6 +163,7 @@ def test_small_perturbation_follows_rightmost_eigenvalue(case, solver: str) -> N
     assert s[k].imag == pytest.approx(abs(lam.imag), rel=0.02)
 
 
+@pytest.mark.slow
 def test_linearisation_of_the_fast_model_has_the_exact_eigenvalues() -> None:
     """The eigenvalues of the fast ODE's Jacobian at equilibrium include the three vehicle modes."""
     for v_ratio, Kp, Kd in [(0.5, 4e4, 3e4), (1.3, 2e4, 2e4), (2.0, 3e4, 4e4)]:
@@ -625,6 +626,7 @@ def test_fast_equations_do_not_depend_on_memory_alignment() -> None:
                 assert np.array_equal(r, g)
 
 
+@pytest.mark.slow
 def test_fast_run_does_not_depend_on_blas_threads(tmp_path) -> None:
     """The same short run with OPENBLAS_NUM_THREADS = 1 and 2 stores the same bits."""
     import os
