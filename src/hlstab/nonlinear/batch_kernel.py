@@ -129,12 +129,12 @@ def deflection(x, cf):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, fastmath=_FAST)
-def step(src, dst, ctl, coef, h):  # type: ignore[no-untyped-def]
-    """One ETDRK4 step of length ``h`` from ``src = (x, mag)`` to ``dst = (out, new)``;
-    ``ctl = (on, gains, prm)``, ``coef = (cf, cs)`` (:func:`coefficients` of ``h``)."""
-    x, mag = src
-    out, new = dst
-    on, gains, prm = ctl
+def step(arrs, on, pars, coef, h):  # type: ignore[no-untyped-def]
+    """One ETDRK4 step of length ``h`` from ``(x, mag)`` to ``(out, new)``, ``arrs = (x, mag,
+    out, new)``; ``pars = (gains, prm)``, ``coef = (cf, cs)`` (:func:`coefficients` of ``h``).
+    (The tuples are built once per point, not per step: building them costs time.)"""
+    x, mag, out, new = arrs
+    gains, prm = pars
     cf, cs = coef
     m = cf.shape[1]
     se2 = se2p = se = sep = 0.0
@@ -173,11 +173,10 @@ def step(src, dst, ctl, coef, h):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _event(mag, new, ctl):  # type: ignore[no-untyped-def]
-    """The first event in the step from ``mag`` to ``new`` (``ctl = (on, gains, prm)``):
+def _event(mag, new, on, gains, prm):  # type: ignore[no-untyped-def]
+    """The first event in the step from ``mag`` to ``new``:
     ``(kind, theta)``, kind 0 none, 1 collision, 2 lost, 3 current reaching zero, 4 voltage
     turning positive with the current at zero; ``theta`` the step fraction up to it."""
-    on, gains, prm = ctl
     D0, _, _, U0 = observe(mag, on, gains, prm)
     D1, _, _, U1 = observe(new, on, gains, prm)
     kind = 0
@@ -195,18 +194,18 @@ def _event(mag, new, ctl):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def grid_step(state, work, ctl, modes, ht):  # type: ignore[no-untyped-def]
+def grid_step(arrs, on, pars, modes, ht):  # type: ignore[no-untyped-def]
     """Advance one point by one grid step ``h`` from time ``t`` (``ht = (h, t)``), events
     included (module docstring).
 
-    ``state = (x, mag)`` is updated in place (``work = (tmp, new)``: scratch of the same
-    sizes); ``ctl = (on, gains, prm)``; ``modes = (p, a, ap, cf, cs)``: the guideway modes
-    and the coefficients of ``h``.  Returns ``(on, status, event_time, impact_speed)``.
+    ``arrs = (x, mag, tmp, new)``: ``x`` and ``mag`` are updated in place, ``tmp`` and
+    ``new`` are scratch of the same sizes; ``pars = (gains, prm)``; ``modes = (p, a, ap,
+    (cf, cs))``: the guideway modes and the coefficients of ``h``.  Returns ``(on, status,
+    event_time, impact_speed)``.
     """
-    x, mag = state
-    tmp, new = work
-    on, gains, prm = ctl
-    p, a, ap, cf, cs = modes
+    x, mag, tmp, new = arrs
+    gains, prm = pars
+    p, a, ap, full_coef = modes
     h, t = ht
     remaining = h
     tt = t
@@ -214,20 +213,16 @@ def grid_step(state, work, ctl, modes, ht):  # type: ignore[no-untyped-def]
     for _ in range(12):
         if remaining <= 1e-12 * h:
             break
-        if full:
-            c_f, c_s = cf, cs
-        else:
-            c_f, c_s = coefficients(p, a, ap, remaining)
-        step(state, work, (on, gains, prm), (c_f, c_s), remaining)
-        kind, theta = _event(mag, new, (on, gains, prm))
+        coef = full_coef if full else coefficients(p, a, ap, remaining)
+        step(arrs, on, pars, coef, remaining)
+        kind, theta = _event(mag, new, on, gains, prm)
         if kind == 0:
             x[:] = tmp
             mag[:] = new
             return on, RUNNING, math.nan, math.nan
         he = min(max(theta, 0.0), 1.0) * remaining
         if he > 0.0:
-            c_f, c_s = coefficients(p, a, ap, he)
-            step(state, work, (on, gains, prm), (c_f, c_s), he)
+            step(arrs, on, pars, coefficients(p, a, ap, he), he)
             x[:] = tmp
             mag[:] = new
         tt += he
@@ -258,7 +253,7 @@ def advance(on, points, plant, modes, run):  # type: ignore[no-untyped-def]
     in the last bits at points with current switching, measured.)"""
     xs, mag, status, events = points
     gains, prm = plant
-    cf = modes[3]
+    p, a, ap, cf, cs = modes
     h, t0, n_steps, per_out, col0, hist_gap, hist_force = run
     P = xs.shape[0]
     for i in numba.prange(P):
@@ -272,10 +267,12 @@ def advance(on, points, plant, modes, run):  # type: ignore[no-untyped-def]
         mg[3] = w
         mg[4] = wp
         g = (gains[i, 0], gains[i, 1])
+        arrs = (row, mg, tmp, new)
+        gm = (p, a, ap, (cf, cs))
+        pars = (g, prm)
         oni = on[i]
         for k in range(n_steps):
-            oni, st, te, imp = grid_step((row, mg), (tmp, new), (oni, g, prm), modes,
-                                         (h, t0 + k * h))
+            oni, st, te, imp = grid_step(arrs, oni, pars, gm, (h, t0 + k * h))
             if st != RUNNING:
                 status[i] = st
                 events[i, 0] = te
