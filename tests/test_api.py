@@ -87,6 +87,7 @@ def test_to_xarray_has_coordinates_and_units(small_map: hlstab.SweepResult) -> N
                                   ds["n_unstable"].isel(v_ratio=0).values)
 
 
+@pytest.mark.slow
 def test_summary_is_what_the_cli_prints(small_map: hlstab.SweepResult, tmp_path: Path) -> None:
     cfg_path = tmp_path / "small.toml"
     cfg_path.write_text(hlstab.load_config(SMALL).to_toml())
@@ -223,6 +224,7 @@ def test_simulation_xarray(short_run: hlstab.SimulationResult) -> None:
     assert ds.attrs["outcome"] == short_run.outcome
 
 
+@pytest.mark.slow
 def test_simulation_overrides_with_units(short_run: hlstab.SimulationResult) -> None:
     a = hlstab.simulate(hlstab.load_config(LIMIT_CYCLE), v_ratio=1.3, Kd="20 kV*s/m",
                         duration=1.5)

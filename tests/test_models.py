@@ -69,6 +69,7 @@ def test_rigid_and_lumped_models_do_not_depend_on_speed() -> None:
             assert np.array_equal(count_gain_plane(m.characteristic(v), plane).n_unstable, base)
 
 
+@pytest.mark.slow
 def test_lumped_guideway_adds_two_eigenvalues(tmp_path: Path) -> None:
     cfg = tmp_path / "l.toml"
     cfg.write_text('[guideway]\nmodel = "lumped"\n[sweep]\nv_ratio = 1.3\nKp = "20 kV/m"\nKd = "40 kV*s/m"\n')

@@ -226,6 +226,7 @@ def test_rigid_guideway_rates_match_the_cubic() -> None:
         assert np.all(tr.w0 == 0.0)
 
 
+@pytest.mark.slow
 def test_lumped_guideway_solvers_agree() -> None:
     """Lumped guideway: exact 2-state ODE versus exact hat weights in the reference scheme."""
     model = build_model(config())
