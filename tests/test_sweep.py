@@ -201,7 +201,8 @@ def test_resume_after_sigkill_gives_the_uninterrupted_result(tmp_path: Path) -> 
 
 @pytest.mark.slow
 def test_ctrl_c_leaves_a_resumable_sweep_and_says_how(tmp_path: Path) -> None:
-    cfg = write(tmp_path / "c.toml", SMALL.format(n=12, m=SLOW))
+    # enough speeds that the interrupt lands mid-run however fast the slices are
+    cfg = write(tmp_path / "c.toml", SMALL.format(n=40, m=SLOW))
     out = tmp_path / "r.h5"
     proc = subprocess.Popen([sys.executable, "-m", "hlstab", "sweep", str(cfg), "-o", str(out),
                              "--jobs", "1", "--quiet"], stderr=subprocess.PIPE, text=True)
@@ -217,7 +218,7 @@ def test_ctrl_c_leaves_a_resumable_sweep_and_says_how(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_sigterm_shuts_the_workers_down_and_leaves_a_resumable_sweep(tmp_path: Path) -> None:
-    cfg = write(tmp_path / "c.toml", SMALL.format(n=12, m=SLOW))
+    cfg = write(tmp_path / "c.toml", SMALL.format(n=40, m=SLOW))
     out = tmp_path / "r.h5"
     proc = subprocess.Popen([sys.executable, "-m", "hlstab", "sweep", str(cfg), "-o", str(out),
                              "--jobs", "2", "--quiet"], stderr=subprocess.PIPE, text=True,
