@@ -205,7 +205,6 @@ def grid_step(arrs, on, pars, modes, ht):  # type: ignore[no-untyped-def]
     """
     x, mag, tmp, new = arrs
     gains, prm = pars
-    p, a, ap, full_coef = modes
     h, t = ht
     remaining = h
     tt = t
@@ -213,8 +212,10 @@ def grid_step(arrs, on, pars, modes, ht):  # type: ignore[no-untyped-def]
     for _ in range(12):
         if remaining <= 1e-12 * h:
             break
-        coef = full_coef if full else coefficients(p, a, ap, remaining)
-        step(arrs, on, pars, coef, remaining)
+        if full:
+            step(arrs, on, pars, modes[3], remaining)
+        else:
+            step(arrs, on, pars, coefficients(modes[0], modes[1], modes[2], remaining), remaining)
         kind, theta = _event(mag, new, on, gains, prm)
         if kind == 0:
             x[:] = tmp
@@ -222,7 +223,7 @@ def grid_step(arrs, on, pars, modes, ht):  # type: ignore[no-untyped-def]
             return on, RUNNING, math.nan, math.nan
         he = min(max(theta, 0.0), 1.0) * remaining
         if he > 0.0:
-            step(arrs, on, pars, coefficients(p, a, ap, he), he)
+            step(arrs, on, pars, coefficients(modes[0], modes[1], modes[2], he), he)
             x[:] = tmp
             mag[:] = new
         tt += he
