@@ -41,7 +41,10 @@ def digests(path: str | Path) -> dict[str, str]:
         if isinstance(obj, h5py.Dataset):
             data = obj[()]
             h = hashlib.sha256(str(data.dtype).encode() + str(data.shape).encode())
-            h.update(np.ascontiguousarray(data).tobytes())
+            if data.dtype == object:  # variable-length strings: by value, not by address
+                h.update(repr(np.asarray(data).tolist()).encode())
+            else:
+                h.update(np.ascontiguousarray(data).tobytes())
             out[f"/{name}"] = h.hexdigest()
             scales = [[dim[i].name for i in range(len(dim))] for dim in obj.dims]
             if any(scales):

@@ -17,7 +17,7 @@ __all__ = ["atlas"]
 
 @app.command()
 @user_errors
-def atlas(
+def atlas(  # noqa: PLR0913 - typer declares one parameter per command-line option
     config: ConfigArg = None,
     output: Annotated[Path, typer.Option("-o", "--output", help="Result file (HDF5, kind 'atlas').")]
     = Path("atlas.h5"),

@@ -15,7 +15,7 @@ __all__ = ["plot"]
 
 @app.command()
 @user_errors
-def plot(
+def plot(  # noqa: PLR0913 - typer declares one parameter per command-line option
     results: Annotated[
         Path,
         typer.Argument(help="An hlstab result file (sweep or simulation).", show_default=False,

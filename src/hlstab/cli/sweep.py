@@ -24,7 +24,7 @@ def _raise_interrupt(signum: int, frame: object) -> None:
 
 @app.command()
 @user_errors
-def sweep(
+def sweep(  # noqa: PLR0913 - typer declares one parameter per command-line option
     config: ConfigArg = None,
     output: Annotated[
         Path, typer.Option("-o", "--output", help="Result file (HDF5).")
