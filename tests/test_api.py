@@ -236,3 +236,17 @@ def test_simulation_overrides_with_units(short_run: hlstab.SimulationResult) -> 
 def test_simulation_plot_rejects_sweep_options(short_run: hlstab.SimulationResult) -> None:
     with pytest.raises(ValueError, match="layout applies to gain-plane sweeps"):
         short_run.plot(layout="overlay")
+
+
+def test_stability_map_refuses_an_undamped_beam_however_it_enters() -> None:
+    """The one c_d > 0 rule (Config.check_sweep) also guards the Python API, including a beam
+    that enters through a [sweep] guideway_model list."""
+    from hlstab.errors import ConfigError
+
+    for data in ({"guideway": {"c_d": 0.0}},
+                 {"guideway": {"model": "lumped", "c_d": 0.0},
+                  "sweep": {"guideway_model": ["beam", "lumped"]}}):
+        cfg = hlstab.load_config(data)
+        with pytest.raises(ConfigError, match="c_d > 0"):
+            hlstab.stability_map(cfg, v_ratio=[0.5], Kp={"start": 1e4, "stop": 2e4, "num": 3},
+                                 Kd={"start": 1e4, "stop": 2e4, "num": 3}, verdicts_only=True)

@@ -105,10 +105,7 @@ def stability_map(config: Config | str | Path | Mapping[str, Any] | None = None,
         raise ParameterError(f"jobs: must be a positive number of workers or -1, got {jobs!r}")
     from .runs import sweep as runs
 
-    if cfg.guideway.model == "beam" and (
-            cfg.guideway.c_d == 0 or (cfg.sweep.c_d is not None and 0.0 in cfg.sweep.c_d.values)):
-        raise ParameterError("c_d: the stability engine needs c_d > 0 (with c_d = 0 the beam's "
-                             "continuous spectrum lies on the imaginary axis)")
+    cfg.check_sweep()  # the c_d > 0 rule, however a beam enters the sweep
     result = _compute_sweep(cfg, runs, jobs, verdicts_only)
     if path is not None:
         result.to_hdf5(path)

@@ -28,7 +28,7 @@ from typing import Any, TypedDict, Unpack
 from numpy.typing import NDArray
 
 from ..config.schema import Config
-from ..errors import UserError
+from ..errors import ConfigError, UserError
 from ..linear.plane import SliceResult, evaluate_slice
 from ..model.bridge import Model, build_model
 from ..results.files import check_output_path
@@ -93,13 +93,10 @@ def config_digest(config: Config, verdicts_only: bool) -> str:
 def _check_inputs(config: Config, source: str, backend: str) -> None:
     if backend not in BACKENDS:
         raise UserError(f"--backend: must be 'loky' or 'dask', got {backend!r}")
-    c_d_grid = config.sweep.c_d.values if config.sweep.c_d is not None else ()
-    models = config.sweep.guideway_model or (config.guideway.model,)
-    if "beam" in models and (config.guideway.c_d == 0 or 0.0 in c_d_grid):
-        raise UserError(
-            f"{source}: [guideway] c_d: the stability engine needs c_d > 0 (with c_d = 0 the "
-            "beam's continuous spectrum lies on the imaginary axis: every point is marginal)"
-        )
+    try:
+        config.check_sweep()
+    except ConfigError as exc:
+        raise exc.in_file(source) from None
 
 
 def check_budget(plan: SweepPlan, verdicts_only: bool, workers: int, source: str,
