@@ -15,6 +15,7 @@ from typing import NamedTuple, TypedDict, Unpack
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..compiled import interruptible
 from ..model.characteristic import Characteristic
 from ..model.guideway import Beam, match_roots
 from .counting import CountResult, GainPlane
@@ -217,10 +218,11 @@ def _refine_compiled(
     kn = pts.kn
     known = np.empty((pts.s.size, 0), dtype=np.complex128) if kn is None else np.ascontiguousarray(
         kn, dtype=np.complex128)
-    out, ok, _ = kernels.refine_beam(
-        np.ascontiguousarray(pts.s), (np.ascontiguousarray(pts.p), np.ascontiguousarray(pts.d)),
-        known, (prm, chp, a_poly, da_poly),
-        (float(char.order), float(tol), int(maxiter), ZERO_RESIDUAL))
+    with interruptible():  # Ctrl-C inside the kernel stays a KeyboardInterrupt
+        out, ok, _ = kernels.refine_beam(
+            np.ascontiguousarray(pts.s), (np.ascontiguousarray(pts.p), np.ascontiguousarray(pts.d)),
+            known, (prm, chp, a_poly, da_poly),
+            (float(char.order), float(tol), int(maxiter), ZERO_RESIDUAL))
     return out, ok
 
 

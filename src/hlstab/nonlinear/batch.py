@@ -44,6 +44,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from ..compiled import interruptible
 from .batch_kernel import (
     B_,
     CM,
@@ -476,9 +477,10 @@ def _run_chunk(plant: Plant, modes: GuidewayModes, gains: Float, state: BatchSta
     col = 0
     while col < n_out and (status == RUNNING).any():
         nb = min(block_out, n_out - col)
-        advance(on, (xs, mag, status, events), (gains, prm), (p, a, ap, cf, cs),
-                (h, col * s.output_step, nb * s.steps_per_output, s.steps_per_output, col,
-                 hist, force))
+        with interruptible():  # Ctrl-C inside the kernel stays a KeyboardInterrupt
+            advance(on, (xs, mag, status, events), (gains, prm), (p, a, ap, cf, cs),
+                    (h, col * s.output_step, nb * s.steps_per_output, s.steps_per_output, col,
+                     hist, force))
         if s.early_stop:
             _early_stop(mon, hist, col, col + nb, status)
         col += nb
