@@ -151,9 +151,13 @@ def refuse_same_file(flag: str, output: Path, inputs: Sequence[tuple[str, Path |
 
 
 def main() -> None:
-    """Entry point of the `hlstab` console script."""
+    """Entry point of the `hlstab` console script (numpy without the transparent-hugepage
+    advice for the whole command: :mod:`hlstab.runs.pages`)."""
+    from ..runs.pages import small_pages
+
     try:
-        app()
+        with small_pages():
+            app()
     except KeyboardInterrupt:  # pragma: no cover - interactive
         typer.echo("hlstab: interrupted", err=True)
         sys.exit(130)

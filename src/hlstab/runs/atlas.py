@@ -41,6 +41,7 @@ from ..nonlinear.batch import (
     simulate_batch,
 )
 from .backends import dask_client, progress_bar
+from .pages import small_pages
 from .store import PartsStore
 
 __all__ = ["AtlasPlan", "plan_atlas", "run_atlas"]
@@ -318,6 +319,7 @@ def run_atlas(config: Config, path: Path | str, **options: Unpack[AtlasOptions])
     path = check_output_path(Path(path))
     plan = plan_atlas(config, source)
     with contextlib.ExitStack() as stack:
+        stack.enter_context(small_pages())
         if backend == "dask":
             _, jobs = stack.enter_context(dask_client(options.get("scheduler")))
         jobs = (os.cpu_count() or 1) if jobs == -1 else max(1, jobs)

@@ -36,6 +36,7 @@ from typing import Any
 from numpy.typing import NDArray
 
 from ..errors import UserError
+from .pages import worker_env
 
 __all__ = ["BACKENDS", "Backend", "Compute", "Segment", "WorkerLost", "dask_client", "execute",
            "progress_bar"]
@@ -124,6 +125,7 @@ def _run_loky(compute: Compute, context: Any, segments: Sequence[Segment],
     chains = _Chains(segments)
     # one BLAS thread per worker, as joblib does: the workers share the cores
     env = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    env.update(worker_env())  # no transparent-hugepage advice (.pages)
     executor = ProcessPoolExecutor(max_workers=jobs, initializer=_start_watchdog,
                                    initargs=(os.getpid(),), env=env)
     running: dict[Any, tuple[int, list[int]]] = {}

@@ -37,6 +37,7 @@ from ..results.sweepfile import write_sweep_file
 from . import budget
 from .backends import BACKENDS, Backend, dask_client, execute
 from .engine import PartsRun, RunOptions, default_notify, run_with_parts, segments_to_do
+from .pages import small_pages
 from .plan import Axis, SweepPlan, plan_sweep
 from .store import parts_dir
 
@@ -207,11 +208,11 @@ def compute_sweep(config: Config, **options: Unpack[SweepOptions]) -> SweepResul
     job = SliceJob(config, verdicts_only, config_digest(config, verdicts_only))
     segments = segments_to_do(plan.chains(not verdicts_only), set(), lambda i: None)
     found: dict[int, SliceResult] = {}
-    with _backend(options) as backend:
+    with small_pages(), _backend(options) as backend:
         for i, arrays in execute(compute_slice, job, segments, backend):
             found[i] = SliceResult.from_arrays(arrays)
-    return sweep_result(config, plan, [found[i] for i in range(plan.n_slices)], verdicts_only,
-                        model)
+        return sweep_result(config, plan, [found[i] for i in range(plan.n_slices)],
+                            verdicts_only, model)
 
 
 # --------------------------------------------------------------------------- to a file
@@ -246,7 +247,7 @@ def run_sweep(config: Config, path: Path | str, **options: Unpack[SweepOptions])
     run = PartsRun("sweep", digest, plan.chains(not verdicts_only), compute_slice,
                    SliceJob(config, verdicts_only, digest),
                    _seed_of(plan.continues(not verdicts_only)), assemble, "speed")
-    with _backend(options) as backend:
+    with small_pages(), _backend(options) as backend:
         return run_with_parts(run, path, RunOptions(
             backend, options.get("resume", False), options.get("quiet", True),
             options.get("source", "<config>"), options.get("notify", default_notify)))
