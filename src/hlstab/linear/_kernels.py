@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-__all__ = ["refine_beam"]
+__all__ = ["refine_beam", "wavenumbers"]
 
 #: a numba tuple of parameters (see the packs below)
 Pack = tuple[Any, ...]
@@ -219,11 +219,19 @@ def _horner(c: np.ndarray, s: complex) -> complex:
 def _sheet_residual(s: complex, gains: tuple[float, float], beam: Pack,
                     kappa: np.ndarray) -> float:
     """``|chi| / term_scale`` on the physical sheet at user gains ``(p + p_offset, d)``
-    (``gains = (p, d)``), with ``kappa`` as scratch."""
+    (``gains = (p, d)``), with ``kappa`` as scratch for the fresh wavenumbers."""
+    _fresh(s, beam[0], kappa)
+    return _residual_from(s, gains, beam, kappa)
+
+
+@_jit
+def _residual_from(s: complex, gains: tuple[float, float], beam: Pack,
+                   kappa: np.ndarray) -> float:
+    """``|chi| / term_scale`` on the physical sheet from the wavenumbers ``kappa`` at ``s``
+    (the residue sum over those in ``Im kappa > 0``)."""
     p, d = gains
     prm, chp, a_poly = beam[0], beam[1], beam[2]
     M, beta, p_offset = chp[0], chp[1], chp[2]
-    _fresh(s, prm, kappa)
     EI, rho, c_d, v = prm[0], prm[1], prm[3], prm[4]
     g = 0j
     for j in range(4):
@@ -250,15 +258,15 @@ def _isfinite(z: complex) -> bool:
 def _newton_point(s: complex, point: Pack, beam: Pack, control: Pack,
                   scratch: Pack) -> tuple[complex, bool, int]:
     """Newton on the continuation of ``chi`` from ``s`` at ``point = (p, d, known,
-    deflate)``; returns the iterate and whether the iteration stopped (step below ``tol``,
-    non-finite iterate or ``chi = 0``), and the number of Newton steps."""
+    deflate)``, with the wavenumbers at ``s`` in ``scratch[0][0]``; returns the iterate and
+    whether the iteration stopped (step below ``tol``, non-finite iterate or ``chi = 0``),
+    and the number of Newton steps."""
     p, d, known, deflate = point
     prm, chp, a_poly, da_poly = beam
     tol, maxiter = control[1], control[2]
     ws, upper = scratch
     kappa = ws[0]
     M, beta = chp[0], chp[1]
-    _fresh(s, prm, kappa)
     for j in range(4):
         upper[j] = kappa[j].imag > 0
     for it in range(maxiter):
@@ -291,27 +299,52 @@ def _newton_point(s: complex, point: Pack, beam: Pack, control: Pack,
     return s, False, maxiter
 
 
+#: a wavenumber closer to the real axis than this (relative) decides its sheet afresh
+SHEET_MARGIN = 1e-9
+
+
 @_jit
-def refine_beam(s0: np.ndarray, gains: tuple[np.ndarray, np.ndarray], known: np.ndarray,
-                beam: Pack, control: Pack,
+def _sheet_residual_tracked(s: complex, gains: tuple[float, float], beam: Pack,
+                            ws: np.ndarray) -> float:
+    """:func:`_sheet_residual` from the wavenumbers tracked to ``s`` (``ws[0]``, continued
+    from the last Newton iterate: no fresh quartic solve), or from fresh ones where a
+    wavenumber lies within ``SHEET_MARGIN`` of the real axis.  The tracked roots are
+    accurate to round-off (``_track``), so the value differs from the fresh one only in its
+    last bits, and so never decides the acceptance test differently."""
+    prm = beam[0]
+    _track(s, prm, ws)
+    kappa = ws[0]
+    for j in range(4):
+        if abs(kappa[j].imag) <= SHEET_MARGIN * abs(kappa[j]):
+            return _sheet_residual(s, gains, beam, ws[1])
+    return _residual_from(s, gains, beam, kappa)
+
+
+@_jit
+def refine_beam(seeds: tuple[np.ndarray, np.ndarray], gains: tuple[np.ndarray, np.ndarray],
+                known: np.ndarray, beam: Pack, control: Pack,
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Newton from every seed ``s0[i]`` (NaN: none) at gains ``p[i] = Kp - Kp_min``,
     ``d[i]`` (``gains = (p, d)``); ``known[i]`` (NaN-padded, possibly zero columns) are
     deflated while fewer than ``order`` are known, and converging onto one of them is
     rejected.
 
+    ``seeds = (s0, kappa0)``: ``kappa0[i]`` are the four wavenumbers at ``s0[i]`` as
+    :func:`_fresh` gives them (shape ``(n, 4)``; with no rows they are solved here).
     ``beam = (prm, chp, a_poly, da_poly)``, ``control = (order, tol, maxiter,
     zero_residual)`` (see the parameter packs above).  Returns the roots (NaN where
     rejected), the acceptance mask and the Newton steps taken.
     """
+    s0, kappa0 = seeds
     p, d = gains
     order, zero_residual = control[0], control[3]
     n = s0.shape[0]
+    given = kappa0.shape[0] == n
     out = np.full(n, np.nan + 0j)
     ok = np.zeros(n, dtype=np.bool_)
     steps = np.zeros(n, dtype=np.int32)
     scratch = (np.empty((3, 4), dtype=np.complex128), np.empty(4, dtype=np.bool_))
-    kappa = scratch[0][0]
+    ws = scratch[0]
     for i in range(n):
         if not _isfinite(s0[i]):
             continue
@@ -321,10 +354,15 @@ def refine_beam(s0: np.ndarray, gains: tuple[np.ndarray, np.ndarray], known: np.
             if _isfinite(r):
                 nfin += 1
         point = (p[i], d[i], kn, nfin < order)
+        if given:
+            for j in range(4):
+                ws[0, j] = kappa0[i, j]
+        else:
+            _fresh(s0[i], beam[0], ws[0])
         s, stopped, steps[i] = _newton_point(s0[i], point, beam, control, scratch)
         if not (stopped and _isfinite(s)):
             continue
-        if not _sheet_residual(s, (p[i], d[i]), beam, kappa) <= zero_residual:
+        if not _sheet_residual_tracked(s, (p[i], d[i]), beam, ws) <= zero_residual:
             continue
         near = np.inf
         for r in kn:
@@ -336,3 +374,14 @@ def refine_beam(s0: np.ndarray, gains: tuple[np.ndarray, np.ndarray], known: np.
         out[i] = s
         ok[i] = True
     return out, ok, steps
+
+
+@_jit
+def wavenumbers(s: np.ndarray, prm: np.ndarray) -> np.ndarray:
+    """The four wavenumbers (1/m) at every ``s`` as :func:`_fresh` gives them (NaN rows for
+    non-finite ``s``): the ``kappa0`` of :func:`refine_beam` for seeds used many times."""
+    out = np.full((s.shape[0], 4), np.nan + 0j)
+    for i in range(s.shape[0]):
+        if _isfinite(s[i]):
+            _fresh(s[i], prm, out[i])
+    return out

@@ -70,17 +70,22 @@ class NewtonOptions(TypedDict, total=False):
     maxiter: int
     #: roots already found, shape ``s0.shape + (m,)``, NaN-padded (default none)
     known: Complex | None
+    #: the beam's wavenumbers at the seeds, shape ``s0.shape + (4,)``, as
+    #: :func:`seed_wavenumbers` gives them (default: solved at every seed)
+    wavenumbers: Complex | None
 
 
 @dataclass(frozen=True)
 class _Points:
     """The flattened Newton problem: seeds ``s``, gains ``p = Kp - Kp_min`` and ``d``,
-    known roots ``kn`` (rows, NaN-padded) or None."""
+    known roots ``kn`` (rows, NaN-padded) or None, the wavenumbers at the seeds ``kappa``
+    (rows of 4) or None."""
 
     s: Complex
     p: Float
     d: Float
     kn: Complex | None
+    kappa: Complex | None = None
 
 
 def refine_roots(
@@ -99,6 +104,9 @@ def refine_roots(
     sheet is rejected, so that the caller re-seeds and never silently
     converges onto another root.
 
+    ``wavenumbers`` (shape ``s0.shape + (4,)``, from :func:`seed_wavenumbers`) saves
+    solving the beam's quartic at seeds that many points share (the compiled kernel
+    uses them; the result is the same bits).
     ``known`` (shape ``s0.shape + (m,)``, NaN-padded) holds roots already found:
     they are deflated while fewer than ``char.order`` are known (so that the
     deflated function still grows at infinity) and converging onto one of them
@@ -114,7 +122,8 @@ def refine_roots(
     p = np.broadcast_to(np.asarray(Kp, dtype=float) - char.p_offset, shape).ravel()
     d = np.broadcast_to(np.asarray(Kd, dtype=float), shape).ravel()
     kn = None if known is None else np.asarray(known).reshape(s.size, -1)
-    pts = _Points(s, p, d, kn)
+    kappa0 = options.get("wavenumbers")
+    pts = _Points(s, p, d, kn, None if kappa0 is None else np.asarray(kappa0).reshape(s.size, 4))
     kernels = _compiled_kernels() if isinstance(char.guideway, Beam) else None
     if kernels is not None:
         out, good = _refine_compiled(kernels, char, pts, tol, maxiter)
@@ -204,23 +213,44 @@ def _reject(char: Characteristic, pts: _Points, ok: NDArray[np.bool_]) -> None:
     ok[io[~good]] = False
 
 
+def _beam_parameters(char: Characteristic) -> Float:
+    """The compiled kernels' beam pack ``prm`` (see :mod:`._kernels`)."""
+    gw = char.guideway
+    assert isinstance(gw, Beam)
+    lam = gw.wavenumber_scale
+    return np.array([gw.EI, gw.rho, gw.k_d, gw.c_d, char.v, lam, gw.EI * lam**4])
+
+
+def seed_wavenumbers(char: Characteristic, s: Complex) -> Complex | None:
+    """The beam's wavenumbers at the seeds ``s`` (shape ``s.shape + (4,)``, NaN where ``s``
+    is not finite) for :func:`refine_roots`' ``wavenumbers``, or None where the compiled
+    kernel does not run (other guideways, no numba)."""
+    kernels = _compiled_kernels() if isinstance(char.guideway, Beam) else None
+    if kernels is None:
+        return None
+    flat = np.ascontiguousarray(np.asarray(s, dtype=np.complex128).ravel())
+    with interruptible():
+        kappa = kernels.wavenumbers(flat, _beam_parameters(char))
+    return np.asarray(kappa).reshape(np.shape(s) + (4,))
+
+
 def _refine_compiled(
     kernels: ModuleType, char: Characteristic, pts: _Points, tol: float, maxiter: int,
 ) -> tuple[Complex, NDArray[np.bool_]]:
     """:func:`refine_roots` for the beam by the compiled per-point kernel."""
-    gw = char.guideway
-    assert isinstance(gw, Beam)
-    lam = gw.wavenumber_scale
-    prm = np.array([gw.EI, gw.rho, gw.k_d, gw.c_d, char.v, lam, gw.EI * lam**4])
+    prm = _beam_parameters(char)
     chp = np.array([char.M, char.beta, char.p_offset])
     a_poly = np.asarray(char.a_poly, dtype=np.complex128)
     da_poly = np.asarray(np.polyder(char.a_poly) if a_poly.size > 1 else [0.0], dtype=np.complex128)
     kn = pts.kn
     known = np.empty((pts.s.size, 0), dtype=np.complex128) if kn is None else np.ascontiguousarray(
         kn, dtype=np.complex128)
+    kappa0 = (np.empty((0, 4), dtype=np.complex128) if pts.kappa is None
+              else np.ascontiguousarray(pts.kappa, dtype=np.complex128))
     with interruptible():  # Ctrl-C inside the kernel stays a KeyboardInterrupt
         out, ok, _ = kernels.refine_beam(
-            np.ascontiguousarray(pts.s), (np.ascontiguousarray(pts.p), np.ascontiguousarray(pts.d)),
+            (np.ascontiguousarray(pts.s), kappa0),
+            (np.ascontiguousarray(pts.p), np.ascontiguousarray(pts.d)),
             known, (prm, chp, a_poly, da_poly),
             (float(char.order), float(tol), int(maxiter), ZERO_RESIDUAL))
     return out, ok
@@ -453,10 +483,13 @@ def _coarse_to_fine(
     near_i = np.abs(np.arange(nkp)[:, None] - ci[None, :]).argmin(axis=1)
     near_j = np.abs(np.arange(nkd)[:, None] - cj[None, :]).argmin(axis=1)
     start = croots[near_j[:, None], near_i[None, :]].reshape(nkd * nkp, total)
+    # the wavenumbers at the coarse roots, solved once (each seeds about COARSE_STEP**2 points)
+    ckappa = seed_wavenumbers(char, croots)
+    kappa = None if ckappa is None else ckappa[near_j[:, None], near_i[None, :]]
     KP, KD = np.meshgrid(plane.kp, plane.kd)
     kp_f, kd_f = KP.ravel(), KD.ravel()
     s, ok = refine_roots(char, start, kp_f[:, None], kd_f[:, None], tol=num.newton_tol,
-                         maxiter=num.newton_maxiter)
+                         maxiter=num.newton_maxiter, wavenumbers=kappa)
     s = np.where(ok, s, np.nan)
     found = np.full_like(start, np.nan)
     found = _merge_distinct(found, s[:, :m], slice(0, m))
