@@ -126,3 +126,25 @@ def test_refine_roots_compiled_and_numpy_agree_with_deflation(monkeypatch: pytes
     assert ok1.sum() > 100 and ok2.sum() > 10
     assert _relative_error(first, first_np) < 1e-10
     assert _relative_error(second, second_np) < 1e-10
+
+
+@pytest.mark.parametrize("slots", [None, slice(0, 3), slice(3, 5)])
+def test_merge_distinct_compiled_equals_numpy(slots: slice | None,
+                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    """The compiled merge fills the same slots with the same roots as the numpy one: NaN
+    slots, duplicates within 1e-7 relative (of found roots and of earlier candidates) and
+    rows without a free slot included."""
+    rng = np.random.default_rng(3)
+    n = 500
+    base = rng.normal(size=(n, 4)) * 30 + 1j * rng.normal(size=(n, 4)) * 80
+    found = np.where(rng.random((n, 5)) < 0.4, np.nan + 0j, np.c_[base, base[:, :1] * 2])
+    new = base[:, rng.permutation(4)[:3]] * np.where(rng.random((n, 3)) < 0.5, 1 + 3e-8, 1 + 1e-6)
+    new[rng.random((n, 3)) < 0.2] = np.nan
+    new[:, 2] = np.where(rng.random(n) < 0.3, new[:, 0] * (1 + 1e-9), new[:, 2])  # repeats
+    fast = eigmod._merge_distinct(found, new, slots)
+    monkeypatch.setattr(eigmod, "USE_COMPILED", False)
+    monkeypatch.setattr(eigmod, "_KERNELS", [])
+    slow = eigmod._merge_distinct(found, new, slots)
+    np.testing.assert_array_equal(fast, slow)
+    assert np.isfinite(fast).sum() > np.isfinite(found).sum()  # the test merges something
+    np.testing.assert_array_equal(found[np.isfinite(found)], fast[np.isfinite(found)])

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-__all__ = ["refine_beam", "wavenumbers"]
+__all__ = ["merge_distinct", "refine_beam", "wavenumbers"]
 
 #: a numba tuple of parameters (see the packs below)
 Pack = tuple[Any, ...]
@@ -385,3 +385,27 @@ def wavenumbers(s: np.ndarray, prm: np.ndarray) -> np.ndarray:
         if _isfinite(s[i]):
             _fresh(s[i], prm, out[i])
     return out
+
+
+@_jit
+def merge_distinct(out: np.ndarray, new: np.ndarray, cols: np.ndarray) -> None:
+    """Fill NaN slots ``cols`` of the rows of ``out`` (in place) with the finite roots of
+    ``new`` (same rows) that are not already there (relative distance 1e-7), column by
+    column of ``new``, each into the first free slot (``eigenvalues._merge_distinct``)."""
+    for r in range(out.shape[0]):
+        for j in range(new.shape[1]):
+            cand = new[r, j]
+            if not _isfinite(cand):
+                continue
+            scale = abs(cand) + 1e-6
+            dup = False
+            for k in range(out.shape[1]):
+                if abs(out[r, k] - cand) / scale < 1e-7:  # False for NaN slots
+                    dup = True
+                    break
+            if dup:
+                continue
+            for k in cols:
+                if not _isfinite(out[r, k]):
+                    out[r, k] = cand
+                    break

@@ -367,22 +367,24 @@ def vehicle_eigenvalues(char: Characteristic, Kp: float, Kd: float) -> Complex:
 def _merge_distinct(found: Complex, new: Complex, slots: slice | None = None) -> Complex:
     """Fill NaN slots of ``found`` (rows; only those in ``slots``) with new distinct roots."""
     out = found.copy()
-    sl = slots or slice(None)
+    cols = np.arange(out.shape[1])[slots or slice(None)]
+    kernels = _compiled_kernels()
+    if kernels is not None and out.dtype == np.complex128 and new.dtype == np.complex128:
+        kernels.merge_distinct(out, np.ascontiguousarray(new), cols)
+        return out
     for j in range(new.shape[1]):
-        cand = new[:, j]
-        fin = np.isfinite(cand)
-        if not fin.any():
+        rows = np.nonzero(np.isfinite(new[:, j]))[0]  # the work is on these rows only
+        if rows.size == 0:
             continue
+        cand, have = new[rows, j], out[rows]
         with np.errstate(invalid="ignore"):
-            dist = np.abs(out - cand[:, None]) / (np.abs(cand[:, None]) + 1e-6)
+            dist = np.abs(have - cand[:, None]) / (np.abs(cand[:, None]) + 1e-6)
         dup = np.min(np.where(np.isfinite(dist), dist, np.inf), axis=1) < 1e-7
-        free = ~np.isfinite(out[:, sl])
-        take = fin & ~dup & free.any(axis=1)
+        free = ~np.isfinite(have[:, cols])
+        take = ~dup & free.any(axis=1)
         if not take.any():
             continue
-        r = np.nonzero(take)[0]
-        cols = np.arange(out.shape[1])[sl][np.argmax(free[r], axis=1)]
-        out[r, cols] = cand[r]
+        out[rows[take], cols[np.argmax(free[take], axis=1)]] = cand[take]
     return out
 
 
