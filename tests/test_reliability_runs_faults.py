@@ -64,10 +64,13 @@ def chained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 
 
 @pytest.mark.slow
-def test_jobs_1_and_2_give_bit_identical_files(chained: tuple[Path, Path], tmp_path: Path) -> None:
+@pytest.mark.parametrize("backend", ["auto", "threads", "loky"])
+def test_jobs_1_and_2_give_bit_identical_files(chained: tuple[Path, Path], tmp_path: Path,
+                                               backend: str) -> None:
     cfg, ref = chained
     out = tmp_path / "jobs2.h5"
-    res = hlstab("sweep", str(cfg), "-o", str(out), "--jobs", "2", "--quiet")
+    res = hlstab("sweep", str(cfg), "-o", str(out), "--jobs", "2", "--backend", backend,
+                 "--quiet")
     assert res.returncode == 0, res.stderr
     same_content(ref, out)
 
@@ -89,10 +92,12 @@ def test_sigkill_and_resume_give_a_bit_identical_file(chained: tuple[Path, Path]
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("backend", ["threads", "loky"])
 def test_the_in_memory_result_writes_the_same_file(chained: tuple[Path, Path],
-                                                   tmp_path: Path) -> None:
+                                                   tmp_path: Path, backend: str) -> None:
     cfg, ref = chained
-    result = compute_sweep(config_from_dict(tomllib.loads(cfg.read_text())), jobs=2)
+    result = compute_sweep(config_from_dict(tomllib.loads(cfg.read_text())), jobs=2,
+                           backend=backend)
     result.to_hdf5(tmp_path / "mem.h5")
     same_content(ref, tmp_path / "mem.h5")
 
@@ -213,7 +218,7 @@ def test_parts_are_saved_one_per_speed_with_their_checksums(tmp_path: Path) -> N
 def _start_with_workers(tmp_path: Path, name: str = "c.toml") -> tuple:
     cfg = write(tmp_path / name, wide(24))
     out = tmp_path / "r.h5"
-    proc = start("sweep", str(cfg), "-o", str(out), "--jobs", "2", "--quiet")
+    proc = start("sweep", str(cfg), "-o", str(out), "--jobs", "2", "--backend", "loky", "--quiet")
     wait_for_parts(out, 1, proc)
     deadline = time.monotonic() + 30
     while len(loky_workers(proc.pid)) < 2 and time.monotonic() < deadline:

@@ -200,12 +200,14 @@ def test_resume_after_sigkill_gives_the_uninterrupted_result(tmp_path: Path) -> 
 
 
 @pytest.mark.slow
-def test_ctrl_c_leaves_a_resumable_sweep_and_says_how(tmp_path: Path) -> None:
+@pytest.mark.parametrize("jobs", [["--jobs", "1"], ["--jobs", "2", "--backend", "threads"],
+                                  ["--jobs", "2", "--backend", "loky"]])
+def test_ctrl_c_leaves_a_resumable_sweep_and_says_how(tmp_path: Path, jobs: list[str]) -> None:
     # enough speeds that the interrupt lands mid-run however fast the slices are
     cfg = write(tmp_path / "c.toml", SMALL.format(n=40, m=SLOW))
     out = tmp_path / "r.h5"
     proc = subprocess.Popen([sys.executable, "-m", "hlstab", "sweep", str(cfg), "-o", str(out),
-                             "--jobs", "1", "--quiet"], stderr=subprocess.PIPE, text=True)
+                             *jobs, "--quiet"], stderr=subprocess.PIPE, text=True)
     _wait_for_parts(tmp_path / "r.h5.parts", 2, proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
@@ -217,12 +219,14 @@ def test_ctrl_c_leaves_a_resumable_sweep_and_says_how(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_sigterm_shuts_the_workers_down_and_leaves_a_resumable_sweep(tmp_path: Path) -> None:
+@pytest.mark.parametrize("backend", ["threads", "loky"])
+def test_sigterm_shuts_the_workers_down_and_leaves_a_resumable_sweep(tmp_path: Path,
+                                                                      backend: str) -> None:
     cfg = write(tmp_path / "c.toml", SMALL.format(n=40, m=SLOW))
     out = tmp_path / "r.h5"
     proc = subprocess.Popen([sys.executable, "-m", "hlstab", "sweep", str(cfg), "-o", str(out),
-                             "--jobs", "2", "--quiet"], stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                             "--jobs", "2", "--backend", backend, "--quiet"],
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
     _wait_for_parts(tmp_path / "r.h5.parts", 1, proc)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
@@ -307,3 +311,37 @@ def test_sweep_progress_is_quiet_off_a_terminal(tmp_path: Path) -> None:
     assert res.stderr == ""  # no progress bar when stderr is not a terminal
     assert "wrote" in res.stdout and "R = 5 ohm" in res.stdout
     assert os.path.getsize(tmp_path / "x.h5") > 0
+
+
+def test_auto_backend_takes_threads_for_short_runs_and_processes_for_long_ones() -> None:
+    """--backend auto (runs.sweep.local_backend): the published chart set (about 6 s of
+    CPU) on threads, with or without eigenvalues; 100 such planes, or its eigenvalues on
+    8 workers, on processes (the interpreter lock would cost more than starting them)."""
+    from hlstab.config.schema import Config, config_from_dict
+    from hlstab.runs.plan import plan_sweep
+    from hlstab.runs.sweep import local_backend
+
+    chart_set = plan_sweep(Config())
+    assert local_backend(chart_set, verdicts_only=False, jobs=2) == "threads"
+    assert local_backend(chart_set, verdicts_only=True, jobs=8) == "threads"
+    assert local_backend(chart_set, verdicts_only=False, jobs=8) == "loky"
+    long = plan_sweep(config_from_dict({"sweep": {"v_ratio": {"start": 0.1, "stop": 2.0,
+                                                                "num": 100}}}))
+    assert local_backend(long, verdicts_only=False, jobs=2) == "loky"
+    assert local_backend(long, verdicts_only=True, jobs=2) == "threads"
+
+
+@pytest.mark.parametrize("backend", ["threads", "loky"])
+def test_the_python_api_runs_on_each_local_backend(backend: str) -> None:
+    from hlstab.config.schema import config_from_dict
+    from hlstab.runs.sweep import compute_sweep
+
+    cfg = config_from_dict({"sweep": {"v_ratio": {"start": 0.5, "stop": 1.5, "num": 3},
+                                      "Kp": {"start": "0 kV/m", "stop": "60 kV/m", "num": 9},
+                                      "Kd": {"start": "0 kV*s/m", "stop": "100 kV*s/m",
+                                             "num": 9}}})
+    one = compute_sweep(cfg, jobs=1)
+    two = compute_sweep(cfg, jobs=2, backend=backend)
+    assert np.array_equal(one.n_unstable, two.n_unstable)
+    assert one.eigenvalues is not None and two.eigenvalues is not None
+    assert np.array_equal(one.eigenvalues, two.eigenvalues, equal_nan=True)

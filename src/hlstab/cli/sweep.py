@@ -42,8 +42,10 @@ def sweep(  # noqa: PLR0913 - typer declares one parameter per command-line opti
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar or summary.")] = False,
     backend: Annotated[
         str,
-        typer.Option("--backend", help="'loky' (local processes) or 'dask' (a dask.distributed cluster)."),
-    ] = "loky",
+        typer.Option("--backend", help="'auto' (local threads for short runs, processes for long "
+                     "ones), 'threads', 'loky' (local processes) or 'dask' (a dask.distributed "
+                     "cluster)."),
+    ] = "auto",
     scheduler: Annotated[
         str | None,
         typer.Option("--scheduler", help="Address of the dask scheduler (with --backend dask).",
@@ -64,8 +66,8 @@ def sweep(  # noqa: PLR0913 - typer declares one parameter per command-line opti
 
     if jobs == 0 or jobs < -1:
         fail(f"--jobs: must be a positive number of workers or -1 (all cores), got {jobs}")
-    if backend not in ("loky", "dask"):
-        fail(f"--backend: must be 'loky' or 'dask', got {backend!r}")
+    if backend not in ("auto", "threads", "loky", "dask"):
+        fail(f"--backend: must be 'auto', 'threads', 'loky' or 'dask', got {backend!r}")
     if scheduler is not None and backend != "dask":
         fail(f"--scheduler {scheduler}: applies only with --backend dask (the backend is {backend})")
     refuse_same_file("-o", output, [("config file", config)])

@@ -1,5 +1,6 @@
 """Execution backends: run a pure per-slice function over chains of slices, in-process,
-on local loky worker processes, or on a dask.distributed cluster.
+on local worker threads, on local loky worker processes, or on a dask.distributed
+cluster.
 
 Contract (the sweep uses it; the atlas reuses it unchanged):
 
@@ -12,13 +13,17 @@ Contract (the sweep uses it; the atlas reuses it unchanged):
   and ``seed=None`` for work without continuation.
 * :func:`execute` yields ``(index, arrays)`` for every slice as soon as it is
   finished (not per segment), so the caller saves each part at once.
+* With ``kind = "threads"`` ``compute`` must also be thread-safe (the sweep's is: its
+  compiled kernels release the GIL and share nothing).
 
 Workers never outlive the run: each loky worker runs a watchdog thread that ends
 it when its parent process is gone, however the parent died (SIGKILL included).
 On ``KeyboardInterrupt`` (Ctrl-C, or SIGTERM turned into one by
 :func:`~hlstab.results.files.sigterm_as_interrupt`) the workers are killed and
 the exception propagates; a worker that dies (killed, out of memory) ends the run
-with :class:`WorkerLost`.  Either way the parts already yielded are safe.
+with :class:`WorkerLost`.  Either way the parts already yielded are safe.  Worker
+threads cannot be killed: on an interrupt the queued slices are dropped and the
+running ones finish (the process exits when they have).
 """
 
 from __future__ import annotations
@@ -41,7 +46,7 @@ from .pages import worker_env
 __all__ = ["BACKENDS", "Backend", "Compute", "Segment", "WorkerLost", "dask_client", "execute",
            "progress_bar"]
 
-BACKENDS = ("loky", "dask")
+BACKENDS = ("loky", "threads", "dask")
 Arrays = dict[str, NDArray]
 Compute = Callable[[Any, int, Any], tuple[Arrays, Any]]
 Segment = tuple[Sequence[int], Any]
@@ -56,8 +61,9 @@ class WorkerLost(RuntimeError):
 
 @dataclass(frozen=True)
 class Backend:
-    """Where slices run: ``kind`` ``"loky"`` with ``jobs`` local workers (1: in this
-    process), or ``"dask"`` on the connected ``client`` (``jobs``: its worker threads)."""
+    """Where slices run: ``kind`` ``"loky"`` (worker processes) or ``"threads"`` (worker
+    threads of this process) with ``jobs`` local workers (1: in this process, inline), or
+    ``"dask"`` on the connected ``client`` (``jobs``: its worker threads)."""
 
     kind: str = "loky"
     jobs: int = 1
@@ -106,28 +112,26 @@ def execute(compute: Compute, context: Any, segments: Sequence[Segment],
     """Run ``segments`` (see the module docstring) on ``backend``; yields ``(index,
     arrays)`` as slices finish."""
     if backend.kind not in BACKENDS:
-        raise UserError(f"backend: must be 'loky' or 'dask', got {backend.kind!r}")
+        raise UserError(f"backend: must be one of {', '.join(BACKENDS)}, got {backend.kind!r}")
     if backend.kind == "dask":
         yield from _run_dask(compute, context, segments, backend.jobs, backend.client)
     elif backend.jobs <= 1 or (len(segments) <= 1):
         yield from _run_inline(compute, context, segments)
+    elif backend.kind == "threads":
+        yield from _run_threads(compute, context, segments, backend.jobs)
     else:
         yield from _run_loky(compute, context, segments, backend.jobs)
 
 
-def _run_loky(compute: Compute, context: Any, segments: Sequence[Segment],
-              jobs: int) -> Iterator[tuple[int, Arrays]]:
+def _drive(executor: Any, work: tuple[Compute, Any], segments: Sequence[Segment], jobs: int,
+           lost: tuple[type[BaseException], ...] = ()) -> Iterator[tuple[int, Arrays]]:
+    """Run the chains of ``work = (compute, context)`` on a ``concurrent.futures`` executor of
+    ``jobs`` workers (two slices in flight per worker); ``lost`` are the executor's
+    dead-worker exceptions."""
     from concurrent.futures import FIRST_COMPLETED, wait
 
-    from joblib.externals.loky import ProcessPoolExecutor
-    from joblib.externals.loky.process_executor import BrokenProcessPool, TerminatedWorkerError
-
+    compute, context = work
     chains = _Chains(segments)
-    # one BLAS thread per worker, as joblib does: the workers share the cores
-    env = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
-    env.update(worker_env())  # no transparent-hugepage advice (.pages)
-    executor = ProcessPoolExecutor(max_workers=jobs, initializer=_start_watchdog,
-                                   initargs=(os.getpid(),), env=env)
     running: dict[Any, tuple[int, list[int]]] = {}
     clean = False
     try:
@@ -142,7 +146,7 @@ def _run_loky(compute: Compute, context: Any, segments: Sequence[Segment],
                 i, rest = running.pop(fut)
                 try:
                     arrays, seed = fut.result()
-                except (TerminatedWorkerError, BrokenProcessPool) as exc:
+                except lost as exc:
                     raise WorkerLost(_worker_lost_reason(exc)) from None
                 yield i, arrays
                 if rest:
@@ -153,7 +157,32 @@ def _run_loky(compute: Compute, context: Any, segments: Sequence[Segment],
     finally:
         for fut in running:
             fut.cancel()
-        executor.shutdown(wait=clean, kill_workers=not clean)
+        if lost:  # loky: kill the workers unless the run ended cleanly
+            executor.shutdown(wait=clean, kill_workers=not clean)
+        else:  # threads cannot be killed: a running slice finishes, queued ones are dropped
+            executor.shutdown(wait=clean, cancel_futures=True)
+
+
+def _run_loky(compute: Compute, context: Any, segments: Sequence[Segment],
+              jobs: int) -> Iterator[tuple[int, Arrays]]:
+    from joblib.externals.loky import ProcessPoolExecutor
+    from joblib.externals.loky.process_executor import BrokenProcessPool, TerminatedWorkerError
+
+    # one BLAS thread per worker, as joblib does: the workers share the cores
+    env = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    env.update(worker_env())  # no transparent-hugepage advice (.pages)
+    executor = ProcessPoolExecutor(max_workers=jobs, initializer=_start_watchdog,
+                                   initargs=(os.getpid(),), env=env)
+    yield from _drive(executor, (compute, context), segments, jobs,
+                      (TerminatedWorkerError, BrokenProcessPool))
+
+
+def _run_threads(compute: Compute, context: Any, segments: Sequence[Segment],
+                 jobs: int) -> Iterator[tuple[int, Arrays]]:
+    from concurrent.futures import ThreadPoolExecutor
+
+    executor = ThreadPoolExecutor(max_workers=jobs, thread_name_prefix="hlstab-worker")
+    yield from _drive(executor, (compute, context), segments, jobs)
 
 
 def _worker_lost_reason(exc: BaseException) -> str:

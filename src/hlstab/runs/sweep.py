@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -60,20 +61,23 @@ class SliceJob:
 
 
 _CACHE: dict[str, tuple[SweepPlan, dict[tuple[tuple[str, Any], ...], Model]]] = {}
+_CACHE_LOCK = threading.Lock()  # worker threads (backend "threads") share the cache
 
 
 def compute_slice(job: SliceJob, i: int, previous: NDArray | None) -> tuple[dict[str, NDArray], Any]:
     """The arrays of slice ``i`` and the seed of the next slice of its chain (the
     eigenvalues where they are continued, else ``None``)."""
-    if job.key not in _CACHE:
-        _CACHE.clear()
-        _CACHE[job.key] = (plan_sweep(job.config), {})
-    plan, models = _CACHE[job.key]
-    v_ratio, params = plan.point(i)
-    key = tuple(sorted(params.items()))
-    if key not in models:
-        models[key] = build_model(job.config.with_parameters(params) if params else job.config)
-    res = evaluate_slice(models[key], v_ratio, plan.plane, job.config.numerics.to_numerics(),
+    with _CACHE_LOCK:
+        if job.key not in _CACHE:
+            _CACHE.clear()
+            _CACHE[job.key] = (plan_sweep(job.config), {})
+        plan, models = _CACHE[job.key]
+        v_ratio, params = plan.point(i)
+        key = tuple(sorted(params.items()))
+        if key not in models:
+            models[key] = build_model(job.config.with_parameters(params) if params else job.config)
+        model = models[key]
+    res = evaluate_slice(model, v_ratio, plan.plane, job.config.numerics.to_numerics(),
                          verdicts_only=job.verdicts_only, previous=previous)
     seed = res.eigenvalues if plan.continues(not job.verdicts_only) else None
     return res.arrays(), seed
@@ -91,9 +95,13 @@ def config_digest(config: Config, verdicts_only: bool) -> str:
 # --------------------------------------------------------------------------- checks
 
 
+#: local backends: "auto" picks threads or processes (:func:`local_backend`)
+LOCAL_BACKENDS = ("auto", "loky", "threads")
+
+
 def _check_inputs(config: Config, source: str, backend: str) -> None:
-    if backend not in BACKENDS:
-        raise UserError(f"--backend: must be 'loky' or 'dask', got {backend!r}")
+    if backend not in ("auto", *BACKENDS):
+        raise UserError(f"--backend: must be one of auto, {', '.join(BACKENDS)}, got {backend!r}")
     try:
         config.check_sweep()
     except ConfigError as exc:
@@ -142,6 +150,30 @@ def check_budget(plan: SweepPlan, verdicts_only: bool, workers: int, source: str
 
 # --------------------------------------------------------------------------- in memory
 
+#: CPU seconds per grid point of a slice, with eigenvalues and verdicts only (the published
+#: chart set on one core of the project machine: 6.2 s and 0.8 s for 808,020 points)
+CPU_PER_POINT = {True: 7.7e-6, False: 1.0e-6}
+#: wall seconds until a loky worker process computes (interpreter, imports, the compiled
+#: kernels from numba's cache: 0.85-1.3 s measured)
+PROCESS_START = 1.0
+#: fraction of a slice's CPU time that holds the interpreter lock (numpy and Python
+#: between the compiled kernels): two threads ran the chart set 1.68x faster than one
+GIL_FRACTION = 0.2
+
+
+def local_backend(plan: SweepPlan, verdicts_only: bool, jobs: int) -> str:
+    """``"threads"`` or ``"loky"`` for ``--backend auto`` with ``jobs`` local workers.
+
+    Processes cost :data:`PROCESS_START` before they compute, then scale with the workers;
+    threads start at once but serialise :data:`GIL_FRACTION` of the work (Amdahl).  So
+    threads are faster when the run's CPU time ``T`` (estimated from
+    :data:`CPU_PER_POINT`) satisfies ``T f (1 - 1/jobs) < PROCESS_START``: the
+    published chart set (about 6 s) runs on threads, a sweep of 100 such planes or more on
+    processes."""
+    cpu = plan.n_slices * plan.plane_points * CPU_PER_POINT[not verdicts_only]
+    serial_loss = cpu * GIL_FRACTION * (1.0 - 1.0 / max(1, jobs))
+    return "threads" if serial_loss < PROCESS_START else "loky"
+
 
 def _resolve_jobs(jobs: int) -> int:
     return (os.cpu_count() or 1) if jobs == -1 else max(1, jobs)
@@ -161,9 +193,11 @@ def sweep_result(config: Config, plan: SweepPlan, slices: Sequence[SliceResult],
 class SweepOptions(TypedDict, total=False):
     """Keyword options of :func:`run_sweep` and :func:`compute_sweep`.
 
-    ``jobs``: local worker processes (``-1``: all cores; default 1); ``verdicts_only``:
-    no eigenvalues; ``source``: the config's name in messages; ``backend``: ``"loky"``
-    or ``"dask"`` (with ``scheduler``: the dask scheduler's address); ``resume``,
+    ``jobs``: local workers (``-1``: all cores; default 1); ``verdicts_only``: no
+    eigenvalues; ``source``: the config's name in messages; ``backend``: ``"auto"``
+    (default: threads or processes, whichever is faster for the run's size:
+    :func:`local_backend`), ``"threads"``, ``"loky"`` (worker processes) or ``"dask"``
+    (with ``scheduler``: the dask scheduler's address); ``resume``,
     ``quiet`` (no progress bar) and ``notify`` (where one-line notes go) for
     :func:`run_sweep` only; ``on_result`` receives the written :class:`SweepResult` (so
     that a caller can report on it without reading the file back)."""
@@ -180,21 +214,25 @@ class SweepOptions(TypedDict, total=False):
 
 
 @contextlib.contextmanager
-def _backend(options: SweepOptions) -> Iterator[Backend]:
-    """The :class:`Backend` of ``options`` (connected to the dask scheduler if asked)."""
-    kind = options.get("backend", "loky")
+def _backend(options: SweepOptions, plan: SweepPlan) -> Iterator[Backend]:
+    """The :class:`Backend` of ``options`` (connected to the dask scheduler if asked;
+    ``"auto"``: :func:`local_backend`)."""
+    kind = options.get("backend", "auto")
     if kind == "dask":
         with dask_client(options.get("scheduler")) as (client, threads):
             yield Backend("dask", threads, client)
     else:
-        yield Backend(kind, _resolve_jobs(options.get("jobs", 1)))
+        jobs = _resolve_jobs(options.get("jobs", 1))
+        if kind == "auto":
+            kind = local_backend(plan, options.get("verdicts_only", False), jobs)
+        yield Backend(kind, jobs)
 
 
 def _prepare(config: Config, options: SweepOptions, path: Path | None) -> tuple[SweepPlan, Model]:
-    source, kind = options.get("source", "<config>"), options.get("backend", "loky")
+    source, kind = options.get("source", "<config>"), options.get("backend", "auto")
     _check_inputs(config, source, kind)
     plan = plan_sweep(config)
-    workers = _resolve_jobs(options.get("jobs", 1)) if kind == "loky" else 1
+    workers = _resolve_jobs(options.get("jobs", 1)) if kind in LOCAL_BACKENDS else 1
     check_budget(plan, options.get("verdicts_only", False), workers, source, path)
     return plan, build_model(config)
 
@@ -208,7 +246,7 @@ def compute_sweep(config: Config, **options: Unpack[SweepOptions]) -> SweepResul
     job = SliceJob(config, verdicts_only, config_digest(config, verdicts_only))
     segments = segments_to_do(plan.chains(not verdicts_only), set(), lambda i: None)
     found: dict[int, SliceResult] = {}
-    with small_pages(), _backend(options) as backend:
+    with small_pages(), _backend(options, plan) as backend:
         for i, arrays in execute(compute_slice, job, segments, backend):
             found[i] = SliceResult.from_arrays(arrays)
         return sweep_result(config, plan, [found[i] for i in range(plan.n_slices)],
@@ -221,8 +259,8 @@ def compute_sweep(config: Config, **options: Unpack[SweepOptions]) -> SweepResul
 def run_sweep(config: Config, path: Path | str, **options: Unpack[SweepOptions]) -> Path:
     """Run the sweep of ``config`` and write the HDF5 file ``path``.
 
-    ``options`` (:class:`SweepOptions`): ``jobs`` parallel workers (local processes;
-    ``-1`` = all cores).  With ``backend="dask"`` the slices run on the
+    ``options`` (:class:`SweepOptions`): ``jobs`` parallel workers (local threads or
+    processes, ``backend``; ``-1`` = all cores).  With ``backend="dask"`` the slices run on the
     dask.distributed cluster whose scheduler is at ``scheduler``; the file, resume and
     progress behaviour are the same.  Raises :class:`UserError` for unusable input
     (and for an output another run is writing:
@@ -247,7 +285,7 @@ def run_sweep(config: Config, path: Path | str, **options: Unpack[SweepOptions])
     run = PartsRun("sweep", digest, plan.chains(not verdicts_only), compute_slice,
                    SliceJob(config, verdicts_only, digest),
                    _seed_of(plan.continues(not verdicts_only)), assemble, "speed")
-    with small_pages(), _backend(options) as backend:
+    with small_pages(), _backend(options, plan) as backend:
         return run_with_parts(run, path, RunOptions(
             backend, options.get("resume", False), options.get("quiet", True),
             options.get("source", "<config>"), options.get("notify", default_notify)))
