@@ -205,7 +205,7 @@ def _write_eigenvalues(st: h5py.Group, res: SweepResult, scales: dict[str, h5py.
     mode = write_dataset(st, "mode", np.arange(n_modes), DatasetMeta("1", ("mode",), "eigenvalue slot"))
     mode.make_scale("mode")
     scales["mode"] = mode
-    eig_ds = write_dataset(st, "eigenvalues", res.grid(ev.astype(np.complex128)),
+    eig_ds = write_dataset(st, "eigenvalues", res.grid(np.asarray(ev, dtype=np.complex128)),
                            DatasetMeta("1/s", dims3 + ("mode",), S._EIG_DESCRIPTION),
                            chunks=one + (nkd, nkp, n_modes))
     sa = res.spectral_abscissa if res.spectral_abscissa is not None else S._spectral_abscissa(ev)

@@ -90,7 +90,11 @@ def run_with_parts(run: PartsRun, output: Path, options: RunOptions = RunOptions
         store = PartsStore(output, run.kind, run.digest)
         done = store.open(options.resume, options.source, options.notify)
 
+        fresh: dict[int, Arrays] = {}  # the parts computed by this run, as saved
+
         def load(i: int) -> Arrays:
+            if i in fresh:  # the same arrays the part holds: no need to read them back
+                return fresh[i]
             try:
                 return store.load(i)
             except DamagedPart as exc:
@@ -103,6 +107,7 @@ def run_with_parts(run: PartsRun, output: Path, options: RunOptions = RunOptions
         try:
             for i, arrays in execute(run.compute, run.context, todo, options.backend):
                 store.save(i, arrays)
+                fresh[i] = arrays
                 if i not in done:
                     done.add(i)
                     bar.update(1)
