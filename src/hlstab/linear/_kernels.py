@@ -135,7 +135,7 @@ def _track(s: complex, prm: np.ndarray, ws: np.ndarray) -> None:
     Newton-polish the previous roots (until the residual is at round-off, at most four
     steps); where that does not give four distinct accurate roots (residual below 1e-12
     of the terms) that moved less than half their separation, solve afresh and match."""
-    kappa, work, fresh = ws[0], ws[1], ws[2]
+    kappa, work = ws[0], ws[1]
     lam = prm[5]
     ilam = 1.0 / lam
     P, Q, R = _coefficients(s, prm)
@@ -149,11 +149,12 @@ def _track(s: complex, prm: np.ndarray, ws: np.ndarray) -> None:
         size = 1.0
         for it in range(5):
             x2 = _abs2(xj)
-            f = ((xj * xj + P) * xj + Q) * xj + R
+            xx = xj * xj  # shared by f and df (4 xx = (4 xj) xj exactly)
+            f = ((xx + P) * xj + Q) * xj + R
             size = x2 * x2 + aP * x2 + aQ * math.sqrt(x2) + aR
             if it == 4 or _abs2(f) <= (4e-15 * size) ** 2:
                 break
-            df = (4.0 * xj * xj + 2.0 * P) * xj + Q
+            df = (4.0 * xx + 2.0 * P) * xj + Q
             if df == 0:
                 break
             xj = xj - _div(f, df)
@@ -169,13 +170,27 @@ def _track(s: complex, prm: np.ndarray, ws: np.ndarray) -> None:
         for j in range(4):
             kappa[j] = lam * work[j]
         return
+    _fresh_matched(s, prm, ws)
+
+
+@_jit
+def _fresh_matched(s: complex, prm: np.ndarray, ws: np.ndarray) -> None:
+    """The fallback of :func:`_track`: the wavenumbers at ``s`` solved afresh, in the order
+    that matches the tracked ones ``ws[0]`` (in place) best."""
+    kappa, work, fresh = ws[0], ws[1], ws[2]
     _fresh(s, prm, work)
+    # match the fresh roots to the tracked ones: the permutation of least total distance
+    # (the 16 distances once, then the 24 sums in the same order as match_roots)
+    dist = np.empty((4, 4))
+    for a in range(4):
+        for j in range(4):
+            dist[a, j] = abs(work[a] - kappa[j])
     best = np.inf
     pick = 0
     for n in range(PERMUTATIONS.shape[0]):
         cost = 0.0
         for j in range(4):
-            cost += abs(work[PERMUTATIONS[n, j]] - kappa[j])
+            cost += dist[PERMUTATIONS[n, j], j]
         if cost < best:
             best = cost
             pick = n
@@ -254,6 +269,10 @@ def _isfinite(z: complex) -> bool:
     return math.isfinite(z.real) and math.isfinite(z.imag)
 
 
+#: step ratio below which the Newton iteration counts as superlinear (:func:`_newton_point`)
+SUPERLINEAR = 1e-3
+
+
 @_jit
 def _newton_point(s: complex, point: Pack, beam: Pack, control: Pack,
                   scratch: Pack) -> tuple[complex, bool, int]:
@@ -269,6 +288,7 @@ def _newton_point(s: complex, point: Pack, beam: Pack, control: Pack,
     M, beta = chp[0], chp[1]
     for j in range(4):
         upper[j] = kappa[j].imag > 0
+    previous = np.nan  # no previous step: the first step never stops on the ratio
     for it in range(maxiter):
         _track(s, prm, ws)
         G, dG = _receptance(s, kappa, upper, prm)
@@ -292,7 +312,14 @@ def _newton_point(s: complex, point: Pack, beam: Pack, control: Pack,
         if abs(step) > limit:
             step = step * limit / abs(step)
         new = s - step
-        small = abs(step) <= tol * max(abs(s), 1e-3)
+        size = abs(step)
+        scale = tol * max(abs(s), 1e-3)
+        # stop on a step below tol, or on a step so much smaller than the one before
+        # (superlinear: ratio <= 1e-3) that the steps still to come add up to less than a
+        # tenth of tol
+        small = size <= scale or (size <= SUPERLINEAR * previous
+                                  and size * size <= 0.1 * scale * previous)
+        previous = size
         s = new
         if small or not _isfinite(s) or chi == 0:
             return s, True, it + 1
