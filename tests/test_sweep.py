@@ -313,22 +313,25 @@ def test_sweep_progress_is_quiet_off_a_terminal(tmp_path: Path) -> None:
     assert os.path.getsize(tmp_path / "x.h5") > 0
 
 
-def test_auto_backend_takes_threads_for_short_runs_and_processes_for_long_ones() -> None:
-    """--backend auto (runs.sweep.local_backend): the published chart set (about 6 s of
-    CPU) on threads, with or without eigenvalues; 100 such planes, or its eigenvalues on
-    8 workers, on processes (the interpreter lock would cost more than starting them)."""
+def test_auto_backend_takes_the_fastest_of_inline_threads_and_processes() -> None:
+    """--backend auto (runs.sweep.local_backend): the published chart set's eigenvalues (about
+    6 s of CPU) on threads, its verdicts (numpy, which threads slow down) in the calling
+    process; 100 such planes on processes, and their eigenvalues on 8 workers too."""
     from hlstab.config.schema import Config, config_from_dict
     from hlstab.runs.plan import plan_sweep
     from hlstab.runs.sweep import local_backend
 
     chart_set = plan_sweep(Config())
-    assert local_backend(chart_set, verdicts_only=False, jobs=2) == "threads"
-    assert local_backend(chart_set, verdicts_only=True, jobs=8) == "threads"
-    assert local_backend(chart_set, verdicts_only=False, jobs=8) == "loky"
+    assert local_backend(chart_set, verdicts_only=False, jobs=2) == ("threads", 2)
+    assert local_backend(chart_set, verdicts_only=True, jobs=2) == ("threads", 1)
+    assert local_backend(chart_set, verdicts_only=False, jobs=1) == ("threads", 1)
     long = plan_sweep(config_from_dict({"sweep": {"v_ratio": {"start": 0.1, "stop": 2.0,
                                                                 "num": 100}}}))
-    assert local_backend(long, verdicts_only=False, jobs=2) == "loky"
-    assert local_backend(long, verdicts_only=True, jobs=2) == "threads"
+    assert local_backend(long, verdicts_only=False, jobs=2) == ("loky", 2)
+    assert local_backend(long, verdicts_only=False, jobs=8) == ("loky", 8)
+    assert local_backend(long, verdicts_only=True, jobs=2) == ("loky", 2)
+    one_speed = plan_sweep(config_from_dict({"sweep": {"v_ratio": 1.3}}))
+    assert local_backend(one_speed, verdicts_only=False, jobs=2) == ("threads", 1)
 
 
 @pytest.mark.parametrize("backend", ["threads", "loky"])

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypedDict, Unpack
 
+import numpy as np
 from numpy.typing import NDArray
 
 from ..config.schema import Config
@@ -156,23 +157,30 @@ CPU_PER_POINT = {True: 7.7e-6, False: 1.0e-6}
 #: wall seconds until a loky worker process computes (interpreter, imports, the compiled
 #: kernels from numba's cache: 0.85-1.3 s measured)
 PROCESS_START = 1.0
-#: fraction of a slice's CPU time that holds the interpreter lock (numpy and Python
-#: between the compiled kernels): two threads ran the chart set 1.68x faster than one
-GIL_FRACTION = 0.2
+#: fraction of a slice's CPU time that holds the interpreter lock, with eigenvalues and
+#: verdicts only: two threads ran the chart set's eigenvalues 1.68x faster than one (the
+#: compiled kernels release the lock), but its verdicts (numpy throughout) 1.9x slower
+GIL_FRACTION = {True: 0.2, False: 1.0}
 
 
-def local_backend(plan: SweepPlan, verdicts_only: bool, jobs: int) -> str:
-    """``"threads"`` or ``"loky"`` for ``--backend auto`` with ``jobs`` local workers.
+def local_backend(plan: SweepPlan, verdicts_only: bool, jobs: int) -> tuple[str, int]:
+    """``(kind, jobs)`` for ``--backend auto`` with up to ``jobs`` local workers: the
+    fastest of one worker in this process, ``jobs`` threads and ``jobs`` processes.
 
-    Processes cost :data:`PROCESS_START` before they compute, then scale with the workers;
-    threads start at once but serialise :data:`GIL_FRACTION` of the work (Amdahl).  So
-    threads are faster when the run's CPU time ``T`` (estimated from
-    :data:`CPU_PER_POINT`) satisfies ``T f (1 - 1/jobs) < PROCESS_START``: the
-    published chart set (about 6 s) runs on threads, a sweep of 100 such planes or more on
-    processes."""
-    cpu = plan.n_slices * plan.plane_points * CPU_PER_POINT[not verdicts_only]
-    serial_loss = cpu * GIL_FRACTION * (1.0 - 1.0 / max(1, jobs))
-    return "threads" if serial_loss < PROCESS_START else "loky"
+    With the run's CPU time ``T`` (estimated from :data:`CPU_PER_POINT`), one worker takes
+    ``T``; processes ``PROCESS_START + T / jobs``; threads ``T (f + (1 - f) / jobs)``
+    (Amdahl, ``f`` = :data:`GIL_FRACTION`), and never for verdicts only.  The published
+    chart set (about 6 s) runs on threads, its verdicts in this process, and a sweep of
+    100 such planes on processes."""
+    eig = not verdicts_only
+    cpu = plan.n_slices * plan.plane_points * CPU_PER_POINT[eig]
+    f = GIL_FRACTION[eig]
+    inline = cpu
+    processes = PROCESS_START + cpu / jobs
+    threads = cpu * (f + (1.0 - f) / jobs) if f < 1.0 else np.inf
+    if jobs <= 1 or plan.n_slices <= 1 or inline <= min(processes, threads):
+        return "threads", 1  # one worker: in this process
+    return ("threads", jobs) if threads <= processes else ("loky", jobs)
 
 
 def _resolve_jobs(jobs: int) -> int:
@@ -224,7 +232,7 @@ def _backend(options: SweepOptions, plan: SweepPlan) -> Iterator[Backend]:
     else:
         jobs = _resolve_jobs(options.get("jobs", 1))
         if kind == "auto":
-            kind = local_backend(plan, options.get("verdicts_only", False), jobs)
+            kind, jobs = local_backend(plan, options.get("verdicts_only", False), jobs)
         yield Backend(kind, jobs)
 
 
