@@ -348,7 +348,8 @@ def _sheet_residual_tracked(s: complex, gains: tuple[float, float], beam: Pack,
 
 
 @_jit
-def refine_beam(seeds: tuple[np.ndarray, np.ndarray], gains: tuple[np.ndarray, np.ndarray],
+def refine_beam(seeds: tuple[np.ndarray, np.ndarray, np.ndarray],
+                gains: tuple[np.ndarray, np.ndarray],
                 known: np.ndarray, beam: Pack, control: Pack,
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Newton from every seed ``s0[i]`` (NaN: none) at gains ``p[i] = Kp - Kp_min``,
@@ -356,17 +357,18 @@ def refine_beam(seeds: tuple[np.ndarray, np.ndarray], gains: tuple[np.ndarray, n
     deflated while fewer than ``order`` are known, and converging onto one of them is
     rejected.
 
-    ``seeds = (s0, kappa0)``: ``kappa0[i]`` are the four wavenumbers at ``s0[i]`` as
-    :func:`_fresh` gives them (shape ``(n, 4)``; with no rows they are solved here).
+    ``seeds = (s0, table, row)``: ``table[row[i]]`` are the four wavenumbers at ``s0[i]``
+    as :func:`_fresh` gives them (seeds that many points share); with ``row`` empty they
+    are solved here.
     ``beam = (prm, chp, a_poly, da_poly)``, ``control = (order, tol, maxiter,
     zero_residual)`` (see the parameter packs above).  Returns the roots (NaN where
     rejected), the acceptance mask and the Newton steps taken.
     """
-    s0, kappa0 = seeds
+    s0, table, row = seeds
     p, d = gains
     order, zero_residual = control[0], control[3]
     n = s0.shape[0]
-    given = kappa0.shape[0] == n
+    given = row.shape[0] == n
     out = np.full(n, np.nan + 0j)
     ok = np.zeros(n, dtype=np.bool_)
     steps = np.zeros(n, dtype=np.int32)
@@ -383,7 +385,7 @@ def refine_beam(seeds: tuple[np.ndarray, np.ndarray], gains: tuple[np.ndarray, n
         point = (p[i], d[i], kn, nfin < order)
         if given:
             for j in range(4):
-                ws[0, j] = kappa0[i, j]
+                ws[0, j] = table[row[i], j]
         else:
             _fresh(s0[i], beam[0], ws[0])
         s, stopped, steps[i] = _newton_point(s0[i], point, beam, control, scratch)
@@ -406,7 +408,7 @@ def refine_beam(seeds: tuple[np.ndarray, np.ndarray], gains: tuple[np.ndarray, n
 @_jit
 def wavenumbers(s: np.ndarray, prm: np.ndarray) -> np.ndarray:
     """The four wavenumbers (1/m) at every ``s`` as :func:`_fresh` gives them (NaN rows for
-    non-finite ``s``): the ``kappa0`` of :func:`refine_beam` for seeds used many times."""
+    non-finite ``s``): the ``table`` of :func:`refine_beam` for seeds used many times."""
     out = np.full((s.shape[0], 4), np.nan + 0j)
     for i in range(s.shape[0]):
         if _isfinite(s[i]):

@@ -70,22 +70,23 @@ class NewtonOptions(TypedDict, total=False):
     maxiter: int
     #: roots already found, shape ``s0.shape + (m,)``, NaN-padded (default none)
     known: Complex | None
-    #: the beam's wavenumbers at the seeds, shape ``s0.shape + (4,)``, as
-    #: :func:`seed_wavenumbers` gives them (default: solved at every seed)
-    wavenumbers: Complex | None
+    #: the beam's wavenumbers at the seeds as ``(table, row)``: ``table`` rows of four (from
+    #: :func:`seed_wavenumbers`), ``row`` (shape ``s0.shape``) the row of each seed's
+    #: (default: solved at every seed)
+    wavenumbers: tuple[Complex, NDArray[np.intp]] | None
 
 
 @dataclass(frozen=True)
 class _Points:
     """The flattened Newton problem: seeds ``s``, gains ``p = Kp - Kp_min`` and ``d``,
-    known roots ``kn`` (rows, NaN-padded) or None, the wavenumbers at the seeds ``kappa``
-    (rows of 4) or None."""
+    known roots ``kn`` (rows, NaN-padded) or None, the wavenumbers at the seeds ``kappa =
+    (table, row)`` or None."""
 
     s: Complex
     p: Float
     d: Float
     kn: Complex | None
-    kappa: Complex | None = None
+    kappa: tuple[Complex, NDArray[np.intp]] | None = None
 
 
 def refine_roots(
@@ -104,9 +105,9 @@ def refine_roots(
     sheet is rejected, so that the caller re-seeds and never silently
     converges onto another root.
 
-    ``wavenumbers`` (shape ``s0.shape + (4,)``, from :func:`seed_wavenumbers`) saves
-    solving the beam's quartic at seeds that many points share (the compiled kernel
-    uses them; the result is the same bits).
+    ``wavenumbers = (table, row)`` (:func:`seed_wavenumbers` at seeds that many points
+    share, and each seed's row of the table) saves solving the beam's quartic at every
+    seed (the compiled kernel uses them; the result is the same bits).
     ``known`` (shape ``s0.shape + (m,)``, NaN-padded) holds roots already found:
     they are deflated while fewer than ``char.order`` are known (so that the
     deflated function still grows at infinity) and converging onto one of them
@@ -123,7 +124,9 @@ def refine_roots(
     d = np.broadcast_to(np.asarray(Kd, dtype=float), shape).ravel()
     kn = None if known is None else np.asarray(known).reshape(s.size, -1)
     kappa0 = options.get("wavenumbers")
-    pts = _Points(s, p, d, kn, None if kappa0 is None else np.asarray(kappa0).reshape(s.size, 4))
+    if kappa0 is not None:
+        kappa0 = (np.asarray(kappa0[0]).reshape(-1, 4), np.asarray(kappa0[1]).ravel())
+    pts = _Points(s, p, d, kn, kappa0)
     kernels = _compiled_kernels() if isinstance(char.guideway, Beam) else None
     if kernels is not None:
         out, good = _refine_compiled(kernels, char, pts, tol, maxiter)
@@ -245,11 +248,13 @@ def _refine_compiled(
     kn = pts.kn
     known = np.empty((pts.s.size, 0), dtype=np.complex128) if kn is None else np.ascontiguousarray(
         kn, dtype=np.complex128)
-    kappa0 = (np.empty((0, 4), dtype=np.complex128) if pts.kappa is None
-              else np.ascontiguousarray(pts.kappa, dtype=np.complex128))
+    table, row = ((np.empty((0, 4), dtype=np.complex128), np.empty(0, dtype=np.intp))
+                  if pts.kappa is None else
+                  (np.ascontiguousarray(pts.kappa[0], dtype=np.complex128),
+                   np.ascontiguousarray(pts.kappa[1], dtype=np.intp)))
     with interruptible():  # Ctrl-C inside the kernel stays a KeyboardInterrupt
         out, ok, _ = kernels.refine_beam(
-            (np.ascontiguousarray(pts.s), kappa0),
+            (np.ascontiguousarray(pts.s), table, row),
             (np.ascontiguousarray(pts.p), np.ascontiguousarray(pts.d)),
             known, (prm, chp, a_poly, da_poly),
             (float(char.order), float(tol), int(maxiter), ZERO_RESIDUAL))
@@ -487,7 +492,9 @@ def _coarse_to_fine(
     start = croots[near_j[:, None], near_i[None, :]].reshape(nkd * nkp, total)
     # the wavenumbers at the coarse roots, solved once (each seeds about COARSE_STEP**2 points)
     ckappa = seed_wavenumbers(char, croots)
-    kappa = None if ckappa is None else ckappa[near_j[:, None], near_i[None, :]]
+    node = near_j[:, None] * ci.size + near_i[None, :]  # fine point -> its coarse node
+    seed_rows = (node.reshape(-1, 1) * total + np.arange(total)).reshape(-1)
+    kappa = None if ckappa is None else (ckappa.reshape(-1, 4), seed_rows)
     KP, KD = np.meshgrid(plane.kp, plane.kd)
     kp_f, kd_f = KP.ravel(), KD.ravel()
     s, ok = refine_roots(char, start, kp_f[:, None], kd_f[:, None], tol=num.newton_tol,
