@@ -335,3 +335,17 @@ def test_plot_output_equal_to_its_input_is_refused(tmp_path: Path) -> None:
     fake.write_bytes(b"not really a result")
     assert_user_error(*cli_invoke("plot", fake, "-o", fake), "overwrite the result file")
     assert fake.read_bytes() == b"not really a result"
+
+
+@pytest.mark.parametrize(("code", "rc", "stderr"), [(None, 0, ""), (0, 0, ""), (3, 3, ""),
+                                                     ("'boom'", 1, "boom\n")])
+def test_the_console_script_ends_with_sys_exit_semantics(code: Any, rc: int, stderr: str) -> None:
+    """hlstab.cli.app._end skips the interpreter's teardown (os._exit) but keeps what
+    sys.exit does: the exit code, a message on stderr, and flushed output."""
+    import subprocess
+    import sys
+
+    prog = f"import sys; print('x' * 100000, end=''); from hlstab.cli.app import _end; _end({code})"
+    out = subprocess.run([sys.executable, "-c", prog], capture_output=True, text=True, timeout=60)
+    assert (out.returncode, out.stderr) == (rc, stderr)
+    assert out.stdout == "x" * 100000  # buffered output into a pipe is not lost

@@ -18,6 +18,7 @@ the problem; the commands add the file or the flag.
 from __future__ import annotations
 
 import functools
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -155,12 +156,30 @@ def main() -> None:
     advice for the whole command: :mod:`hlstab.runs.pages`)."""
     from ..runs.pages import small_pages
 
+    code: int | str | None = 0
     try:
         with small_pages():
             app()
     except KeyboardInterrupt:  # pragma: no cover - interactive
         typer.echo("hlstab: interrupted", err=True)
-        sys.exit(130)
+        code = 130
+    except SystemExit as exc:
+        code = exc.code
+    _end(code)
+
+
+def _end(code: int | str | None) -> None:
+    """End the process with ``code`` (``sys.exit`` semantics) without the interpreter's
+    teardown.  By now every output is written, closed and renamed, and every worker has
+    ended; the teardown would only unload the compiled kernels, which costs 0.2-0.3 s
+    after an eigenvalue run (measured on the project machine)."""
+    if not isinstance(code, int):
+        if code is not None:
+            print(code, file=sys.stderr)
+        code = 0 if code is None else 1
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 # --------------------------------------------------------------------------- the commands
