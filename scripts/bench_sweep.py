@@ -38,9 +38,12 @@ from hlstab.linear.eigenvalues import eigenvalues_gain_plane, refine_roots
 from hlstab.model.bridge import build_model
 from hlstab.model.characteristic import Characteristic
 from hlstab.results.io import machine_description
-from hlstab.runs.sweep import plan_sweep, run_sweep
+from hlstab.runs.sweep import local_backend, plan_sweep, run_sweep
 
 POINTS = 20 * 201 * 201
+#: the issue's targets as measured in this run (filled by full_chart_set)
+TARGETS: dict[str, float] = {}
+VERDICTS: list[float] = []
 
 KERNEL_PROBE = """
 import time
@@ -219,16 +222,29 @@ def full_chart_set(jobs: int) -> tuple[float, float]:
               f"= {t_hopf / (wall * jobs):.1%} of the full run's {jobs}-job CPU budget")
     w_in, c_in = timed_in_process(jobs, verdicts_only=False)
     print(f"in-process run_sweep(jobs={jobs}), verdicts + eigenvalues (no interpreter start-up; "
-          f"workers started): {w_in:.2f} s wall, {c_in:.2f} s CPU")
+          f"workers started inside): {w_in:.2f} s wall, {c_in:.2f} s CPU")
     for j in sorted({1, jobs}):
         w_v, c_v = timed_in_process(j, verdicts_only=True)
+        VERDICTS.append(w_v)
         print(f"in-process run_sweep(jobs={j}), verdicts only: {w_v:.2f} s wall, {c_v:.2f} s CPU")
+    plan = plan_sweep(Config())
+    for vo in (False, True):
+        kind, n = local_backend(plan, verdicts_only=vo, jobs=jobs)
+        workers = "threads" if kind == "threads" else "processes"
+        how = "in the calling process" if n == 1 else f"on {n} {workers}"
+        print(f"--backend auto with --jobs {jobs}, {'verdicts only' if vo else 'with eigenvalues'}: "
+              f"{how}")
+    TARGETS.update(cli=wall, verdicts=min(w_v for w_v in VERDICTS))
     rows = per_plane()
     counts, eigs = np.array([r[1] for r in rows]), np.array([r[2] for r in rows])
     print(f"per plane, one core (CPU s), count + boundaries: median {np.median(counts):.3f}, max "
           f"{counts.max():.3f}, total {counts.sum():.2f}; eigenvalues: median {np.median(eigs):.3f}, "
           f"max {eigs.max():.3f} (v/c_cr = {rows[int(eigs.argmax())][0]:.1f}), total {eigs.sum():.2f}")
     return w_in / POINTS, float(counts.sum() + eigs.sum()) / POINTS
+
+
+def _met(ok: bool) -> str:
+    return "met" if ok else "NOT met"
 
 
 def main() -> None:
@@ -239,15 +255,23 @@ def main() -> None:
     args = ap.parse_args()
     print(f"machine: {machine_description()}")
     per_point, per_point_cpu = (float("nan"),) * 2 if args.skip_full else full_chart_set(args.jobs)
-    if args.skip_fsolve:
-        return
-    fs_pp, fs_cpu = fsolve_baseline()
-    if np.isfinite(per_point):
-        print(f"hlstab full chart set (in-process, {args.jobs} jobs): {per_point * 1e6:.2f} us per "
-              f"point incl. eigenvalues -> {fs_pp / per_point:,.0f}x faster than fsolve with 12 "
-              f"guesses (wall), and certified")
-        print(f"per point CPU (load-independent): hlstab {per_point_cpu * 1e6:.2f} us (count + "
-              f"eigenvalues) vs fsolve {fs_cpu * 1e3:.1f} ms -> {fs_cpu / per_point_cpu:,.0f}x")
+    ratio = float("nan")
+    if not args.skip_fsolve:
+        fs_pp, fs_cpu = fsolve_baseline()
+        if np.isfinite(per_point):
+            ratio = fs_pp / per_point
+            print(f"hlstab full chart set (in-process, {args.jobs} jobs): {per_point * 1e6:.2f} us "
+                  f"per point incl. eigenvalues -> {ratio:,.0f}x faster than fsolve with 12 "
+                  f"guesses (wall), and certified")
+            print(f"per point CPU (load-independent): hlstab {per_point_cpu * 1e6:.2f} us (count + "
+                  f"eigenvalues) vs fsolve {fs_cpu * 1e3:.1f} ms -> {fs_cpu / per_point_cpu:,.0f}x")
+    if TARGETS:  # the issue's three targets, as measured above
+        line = (f"targets: chart set with eigenvalues {TARGETS['cli']:.2f} s wall through the CLI "
+                f"(< 5 s: {_met(TARGETS['cli'] < 5.0)}); verdicts only {TARGETS['verdicts']:.2f} s "
+                f"in-process (< 1 s: {_met(TARGETS['verdicts'] < 1.0)})")
+        if np.isfinite(ratio):
+            line += f"; {ratio:,.0f}x fsolve (>= 10,000x: {_met(ratio >= 1e4)})"
+        print(line)
     print(f"machine at the end: load average {os.getloadavg()[0]:.2f}")
 
 

@@ -340,12 +340,33 @@ def test_plot_output_equal_to_its_input_is_refused(tmp_path: Path) -> None:
 @pytest.mark.parametrize(("code", "rc", "stderr"), [(None, 0, ""), (0, 0, ""), (3, 3, ""),
                                                      ("'boom'", 1, "boom\n")])
 def test_the_console_script_ends_with_sys_exit_semantics(code: Any, rc: int, stderr: str) -> None:
-    """hlstab.cli.app._end skips the interpreter's teardown (os._exit) but keeps what
-    sys.exit does: the exit code, a message on stderr, and flushed output."""
+    """hlstab.cli.app._end skips the interpreter's teardown after a success (os._exit) but
+    keeps what sys.exit does: the exit code, a message on stderr, flushed output and the
+    exit handlers (loky cleans up its semaphores in one)."""
     import subprocess
     import sys
 
-    prog = f"import sys; print('x' * 100000, end=''); from hlstab.cli.app import _end; _end({code})"
+    prog = ("import atexit, sys; atexit.register(lambda: sys.stderr.write('handler ran'));"
+            f"print('x' * 100000, end=''); from hlstab.cli.app import _end; _end({code})")
     out = subprocess.run([sys.executable, "-c", prog], capture_output=True, text=True, timeout=60)
-    assert (out.returncode, out.stderr) == (rc, stderr)
+    assert (out.returncode, out.stderr) == (rc, stderr + "handler ran")
     assert out.stdout == "x" * 100000  # buffered output into a pipe is not lost
+
+
+def test_the_console_script_waits_for_live_workers() -> None:
+    """With a worker process still alive (joblib's reusable pool after an atlas), the normal
+    interpreter exit runs and shuts it down: no hang, no orphan."""
+    import subprocess
+    import sys
+
+    prog = ("from joblib import Parallel, delayed\n"
+            "import os\n"
+            "pids = Parallel(n_jobs=2)(delayed(os.getpid)() for _ in range(4))\n"
+            "print(' '.join(map(str, set(pids))))\n"
+            "from hlstab.cli.app import _end\n"
+            "_end(0)\n")
+    out = subprocess.run([sys.executable, "-c", prog], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    time.sleep(1.0)
+    for pid in map(int, out.stdout.split()):
+        assert not Path(f"/proc/{pid}").exists() or "zombie" in Path(f"/proc/{pid}/status").read_text()

@@ -169,17 +169,28 @@ def main() -> None:
 
 
 def _end(code: int | str | None) -> None:
-    """End the process with ``code`` (``sys.exit`` semantics) without the interpreter's
-    teardown.  By now every output is written, closed and renamed, and every worker has
-    ended; the teardown would only unload the compiled kernels, which costs 0.2-0.3 s
-    after an eigenvalue run (measured on the project machine)."""
-    if not isinstance(code, int):
-        if code is not None:
-            print(code, file=sys.stderr)
-        code = 0 if code is None else 1
+    """End the process with ``code`` (``sys.exit`` semantics), after a successful command
+    without the interpreter's teardown.
+
+    The teardown would only free the modules, which costs 0.2-0.3 s after an eigenvalue
+    run (numba's compiled kernels; measured on the project machine).  It is skipped only
+    when nothing can depend on it: the command succeeded (every output is written,
+    closed and renamed inside its ``with`` blocks), no worker process is alive (joblib's
+    reusable pool, which the atlas leaves running, is shut down by the teardown) and no
+    other non-daemon thread runs.  The exit handlers still run (loky's clean-up of its
+    semaphores among them)."""
+    import atexit
+    import multiprocessing
+    import threading
+
+    others = [t for t in threading.enumerate()
+              if t is not threading.main_thread() and not t.daemon and t.is_alive()]
+    if code not in (0, None) or others or multiprocessing.active_children():
+        sys.exit(code)
+    atexit._run_exitfuncs()  # noqa: SLF001 - what sys.exit would run, without the teardown
     sys.stdout.flush()
     sys.stderr.flush()
-    os._exit(code)
+    os._exit(0)
 
 
 # --------------------------------------------------------------------------- the commands
