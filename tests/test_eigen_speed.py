@@ -141,6 +141,7 @@ def test_merge_distinct_compiled_equals_numpy(slots: slice | None,
     new = base[:, rng.permutation(4)[:3]] * np.where(rng.random((n, 3)) < 0.5, 1 + 3e-8, 1 + 1e-6)
     new[rng.random((n, 3)) < 0.2] = np.nan
     new[:, 2] = np.where(rng.random(n) < 0.3, new[:, 0] * (1 + 1e-9), new[:, 2])  # repeats
+    assert eigmod._compiled_kernels() is not None  # loaded: the merge below is compiled
     fast = eigmod._merge_distinct(found, new, slots)
     monkeypatch.setattr(eigmod, "USE_COMPILED", False)
     monkeypatch.setattr(eigmod, "_KERNELS", [])

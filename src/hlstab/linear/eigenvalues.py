@@ -373,7 +373,9 @@ def _merge_distinct(found: Complex, new: Complex, slots: slice | None = None) ->
     """Fill NaN slots of ``found`` (rows; only those in ``slots``) with new distinct roots."""
     out = found.copy()
     cols = np.arange(out.shape[1])[slots or slice(None)]
-    kernels = _compiled_kernels()
+    # the compiled merge where the kernels are loaded already (a beam's search loads them
+    # first): the same result, and other guideways do not pay numba's start-up for it
+    kernels = _KERNELS[0] if _KERNELS and USE_COMPILED else None
     if kernels is not None and out.dtype == np.complex128 and new.dtype == np.complex128:
         kernels.merge_distinct(out, np.ascontiguousarray(new), cols)
         return out
