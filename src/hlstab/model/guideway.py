@@ -37,6 +37,10 @@ Complex = NDArray[np.complex128]
 # --------------------------------------------------------------------------- quartic
 
 
+#: the cube roots of unity (Ferrari's three candidate resolvent roots)
+_ROTATIONS = np.exp(2j * np.pi / 3.0) ** np.arange(3)
+
+
 def depressed_quartic_roots(p: ArrayLike, q: ArrayLike, r: ArrayLike, polish: int = 2) -> Complex:
     """All four roots of ``x^4 + p x^2 + q x + r = 0`` for complex arrays (Ferrari).
 
@@ -62,29 +66,32 @@ def depressed_quartic_roots(p: ArrayLike, q: ArrayLike, r: ArrayLike, polish: in
     u2 = -0.5 * qc - disc
     u = np.where(np.abs(u1) >= np.abs(u2), u1, u2)
     c = u ** (1.0 / 3.0)
-    rot = np.exp(2j * np.pi / 3.0) ** np.arange(3)
-    ck = c[..., None] * rot
+    ck = c[..., None] * _ROTATIONS
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(ck == 0, 0.0, ck - pc[..., None] / (3.0 * ck))
-    ys = t - a2[..., None] / 3.0
-    alpha2 = 2.0 * ys - p[..., None]
-    pick = np.argmax(np.abs(alpha2), axis=-1)[..., None]
-    y = np.take_along_axis(ys, pick, axis=-1)[..., 0]
-    alpha = np.sqrt(np.take_along_axis(alpha2, pick, axis=-1)[..., 0])
-    with np.errstate(divide="ignore", invalid="ignore"):
+        ys = t - a2[..., None] / 3.0
+        alpha2 = 2.0 * ys - p[..., None]
+        # the candidate of largest |alpha2|, picked by flat indices (as take_along_axis)
+        flat = np.argmax(np.abs(alpha2), axis=-1).ravel() + 3 * np.arange(p.size)
+        y = ys.reshape(-1)[flat].reshape(p.shape)
+        alpha = np.sqrt(alpha2.reshape(-1)[flat].reshape(p.shape))
         h = np.where(alpha == 0, 0.0, q / (2.0 * alpha))
     # x^4 + p x^2 + q x + r = (x^2 - alpha x + y + h)(x^2 + alpha x + y - h)
     d1 = np.sqrt(alpha * alpha - 4.0 * (y + h))
     d2 = np.sqrt(alpha * alpha - 4.0 * (y - h))
-    x = np.stack([(alpha + d1) / 2, (alpha - d1) / 2, (-alpha + d2) / 2, (-alpha - d2) / 2], -1)
+    x = np.empty(p.shape + (4,), dtype=np.complex128)
+    x[..., 0] = (alpha + d1) / 2
+    x[..., 1] = (alpha - d1) / 2
+    x[..., 2] = (-alpha + d2) / 2
+    x[..., 3] = (-alpha - d2) / 2
     return _polish_quartic(x, p[..., None], q[..., None], r[..., None], polish)
 
 
 def _polish_quartic(x: Complex, p: Complex, q: Complex, r: Complex, steps: int) -> Complex:
-    for _ in range(steps):
-        f = ((x * x + p) * x + q) * x + r
-        df = (4.0 * x * x + 2.0 * p) * x + q
-        with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for _ in range(steps):
+            f = ((x * x + p) * x + q) * x + r
+            df = (4.0 * x * x + 2.0 * p) * x + q
             x = x - np.where(df != 0, f / df, 0.0)
     return x
 
