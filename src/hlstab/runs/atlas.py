@@ -40,6 +40,7 @@ from ..nonlinear.batch import (
     shared_band,
     simulate_batch,
 )
+from ..results.sweep import Axis  # one axis type for plans and files
 from .backends import dask_client, progress_bar
 from .pages import small_pages
 from .store import PartsStore
@@ -50,16 +51,6 @@ PARTS_FORMAT = 1
 #: points integrated together in one part (bounds a worker's memory: ~12 bytes per sample)
 PIECE_POINTS = 256
 DIRECTIONS = ("up", "down")
-
-
-@dataclass(frozen=True)
-class Axis:
-    """One axis of an atlas file: name (HDF5 dimension), SI values, unit, description."""
-
-    name: str
-    values: NDArray
-    units: str
-    description: str
 
 
 @dataclass(frozen=True)
