@@ -16,7 +16,7 @@ from pydantic import Field, ValidationInfo, field_validator
 
 from .grids import GridAxis, convert, parse_grid
 from .parameters import SWEEPABLE, V_RATIO_RANGE
-from .schema import Section, _axis_row, grid_field
+from .schema import ParameterAxes, Section, _axis_row, check_in_range, grid_field
 
 __all__ = ["ATLAS_AXES", "CONTINUABLE", "AtlasConfig"]
 
@@ -33,7 +33,7 @@ def _setting(unit: str, description: str, gt: float | None = 0.0) -> Any:
     return Field(default=None, gt=gt, description=description, json_schema_extra={"unit": unit})
 
 
-class AtlasConfig(Section):
+class AtlasConfig(ParameterAxes, Section):
     """Grids and run settings of `hlstab atlas` (MODEL.md section 12).
 
     Default: 1.3 c_cr, 41 x 41 gains over the published window (0-60 kV/m,
@@ -114,11 +114,7 @@ class AtlasConfig(Section):
         row = _axis_row(name) if name in ATLAS_AXES and name != "v_ratio" else None
         if row is None or not isinstance(axis, GridAxis):
             return axis
-        values = axis.array
-        ok = ((values >= row.valid.low) & (values <= row.valid.high)) | (row.valid.zero & (values == 0))
-        if not ok.all():
-            raise ValueError(f"values {row.range_problem(float(values[~ok][0]))}")
-        return axis
+        return check_in_range(row, axis)
 
     @field_validator("continuation")
     @classmethod
@@ -129,6 +125,3 @@ class AtlasConfig(Section):
                              f"{', '.join(repr(a) for a in CONTINUABLE)}")
         return name
 
-    def parameter_axes(self) -> list[tuple[str, GridAxis]]:
-        """The outer axes besides ``v_ratio``: ``(parameter name, grid)`` in table order."""
-        return [(name, getattr(self, name)) for name in SWEEPABLE if getattr(self, name) is not None]

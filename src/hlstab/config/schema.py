@@ -215,7 +215,26 @@ def grid_field(name: str, default: dict[str, Any] | None = None, description: st
                  json_schema_extra={"unit": unit})
 
 
-class SweepConfig(Section):
+class ParameterAxes:
+    """The parameter axes of a grid section (``[sweep]``, ``[atlas]``): one optional
+    ``GridAxis`` field per sweepable parameter of the table."""
+
+    def parameter_axes(self) -> list[tuple[str, GridAxis]]:
+        """The outer axes besides ``v_ratio``: ``(parameter name, grid)`` in table order."""
+        return [(name, getattr(self, name)) for name in SWEEPABLE if getattr(self, name) is not None]
+
+
+def check_in_range(row: Parameter, axis: GridAxis) -> GridAxis:
+    """``axis`` if all its values lie in ``row``'s valid range, else ``ValueError`` naming
+    the first one outside."""
+    values = axis.array
+    ok = ((values >= row.valid.low) & (values <= row.valid.high)) | (row.valid.zero & (values == 0))
+    if not ok.all():
+        raise ValueError(f"values {row.range_problem(float(values[~ok][0]))}")
+    return axis
+
+
+class SweepConfig(ParameterAxes, Section):
     """Grids of the linear stability sweep (`hlstab sweep`).
 
     The default is the published chart set: 20 speeds from 0.1 to 2.0 c_cr,
@@ -282,11 +301,7 @@ class SweepConfig(Section):
             bound = ">= 0" if row.valid.zero else "> 0"
             if min(axis.values) < 0 or (not row.valid.zero and min(axis.values) <= 0):
                 raise ValueError(f"values must be {bound}, got {min(axis.values):g}")
-        values = axis.array
-        ok = ((values >= row.valid.low) & (values <= row.valid.high)) | (row.valid.zero & (values == 0))
-        if not ok.all():
-            raise ValueError(f"values {row.range_problem(float(values[~ok][0]))}")
-        return axis
+        return check_in_range(row, axis)
 
     @field_validator("guideway_model")
     @classmethod
@@ -295,9 +310,6 @@ class SweepConfig(Section):
             raise ValueError("give a non-empty list of distinct models")
         return models
 
-    def parameter_axes(self) -> list[tuple[str, GridAxis]]:
-        """The outer axes besides ``v_ratio``: ``(parameter name, grid)`` in schema order."""
-        return [(name, getattr(self, name)) for name in SWEEPABLE if getattr(self, name) is not None]
 
     def table(self) -> dict[str, Any]:
         out = super().table()
