@@ -61,13 +61,13 @@ def sweep(  # noqa: PLR0913 - typer declares one parameter per command-line opti
     """
     import time
 
-    from ..runs.backends import WorkerLost
+    from ..runs.backends import BACKENDS, WorkerLost
     from ..runs.sweep import parts_dir, run_sweep
 
     if jobs == 0 or jobs < -1:
         fail(f"--jobs: must be a positive number of workers or -1 (all cores), got {jobs}")
-    if backend not in ("auto", "threads", "loky", "dask"):
-        fail(f"--backend: must be 'auto', 'threads', 'loky' or 'dask', got {backend!r}")
+    if backend not in ("auto", *BACKENDS):
+        fail(f"--backend: must be one of auto, {', '.join(BACKENDS)}, got {backend!r}")
     if scheduler is not None and backend != "dask":
         fail(f"--scheduler {scheduler}: applies only with --backend dask (the backend is {backend})")
     refuse_same_file("-o", output, [("config file", config)])
