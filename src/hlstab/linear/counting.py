@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..model.characteristic import Characteristic
-from .numerics import Numerics
+from .numerics import Numerics, illinois_log
 
 __all__ = [
     "MARGINAL",
@@ -243,27 +243,11 @@ def _refine_crossings(
     values: tuple[Float, Float],
 ) -> Float:
     """Solve ``Kd_b(omega) = level`` in each bracket ``(lo, hi)``, where ``Kd_b - level``
-    takes the ``values`` ``(g_lo, g_hi)`` (Illinois, in log omega)."""
-    lo, hi = bracket
-    g_lo, g_hi = values
-    a, b = np.log(lo), np.log(hi)
-    fa, fb = g_lo.copy(), g_hi.copy()
-    side = np.zeros(a.shape, dtype=int)
-    for _ in range(60):
-        with np.errstate(divide="ignore", invalid="ignore"):
-            c = np.where(fb != fa, b - fb * (b - a) / (fb - fa), 0.5 * (a + b))
-        c = np.where((c <= np.minimum(a, b)) | (c >= np.maximum(a, b)) | ~np.isfinite(c), 0.5 * (a + b), c)
-        _, _, _, kd_c = _evaluate_axis(char, np.exp(c))
-        fc = kd_c - levels
-        same = np.sign(fc) == np.sign(fb)
-        # Illinois: halve the stale end's value when the same side is kept twice
-        a = np.where(same, a, b)
-        fa = np.where(same, np.where(side == 1, fa / 2, fa), fb)
-        side = np.where(same, 1, -1)
-        b, fb = c, fc
-        if np.all(np.abs(b - a) < 1e-14 * np.maximum(1.0, np.abs(b))):
-            break
-    return np.exp(b)
+    takes the ``values`` ``(g_lo, g_hi)`` (Illinois, in log omega: :func:`illinois_log`)."""
+    def g(w: Float, which: NDArray[np.intp]) -> Float:
+        return _evaluate_axis(char, w)[3] - levels[which]
+
+    return illinois_log(g, bracket, values)
 
 
 def _row_crossings(

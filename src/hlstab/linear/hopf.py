@@ -50,6 +50,7 @@ from ..model.characteristic import Characteristic
 from ..model.guideway import Guideway
 from ..model.interface import INTERFACES
 from ..model.suspension import MagnetSuspension
+from .numerics import illinois_log
 
 __all__ = [
     "CRITICALITY_NAMES",
@@ -315,24 +316,9 @@ def hopf_on_curve(m: MagnetOnGuideway, omega: ArrayLike) -> HopfPoints:
 
 
 def _illinois(func: Callable[[Float], Float], lo: Float, hi: Float, f_lo: Float, f_hi: Float) -> Float:
-    """Vectorised Illinois (regula falsi) on brackets ``[lo, hi]`` in log omega; returns roots."""
-    a, b = np.log(lo), np.log(hi)
-    fa, fb = f_lo.astype(float).copy(), f_hi.astype(float).copy()
-    side = np.zeros(a.shape, dtype=int)
-    for _ in range(80):
-        with np.errstate(divide="ignore", invalid="ignore"):
-            c = np.where(fb != fa, b - fb * (b - a) / (fb - fa), 0.5 * (a + b))
-        bad = (c <= np.minimum(a, b)) | (c >= np.maximum(a, b)) | ~np.isfinite(c)
-        c = np.where(bad, 0.5 * (a + b), c)
-        fc = np.asarray(func(np.exp(c)), dtype=np.float64)
-        same = np.sign(fc) == np.sign(fb)
-        a = np.where(same, a, b)
-        fa = np.where(same, np.where(side == 1, fa / 2, fa), fb)
-        side = np.where(same, 1, -1)
-        b, fb = c, fc
-        if np.all((np.abs(b - a) < 1e-14 * np.maximum(1.0, np.abs(b))) | (fb == 0)):
-            break
-    return np.exp(b)
+    """Roots of ``func`` (a function of omega alone) in the brackets ``[lo, hi]``
+    (:func:`~hlstab.linear.numerics.illinois_log`)."""
+    return illinois_log(lambda w, _which: func(w), (lo, hi), (f_lo, f_hi))
 
 
 def bautin_points(m: MagnetOnGuideway, points: HopfPoints) -> HopfPoints:
