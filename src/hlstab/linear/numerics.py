@@ -37,8 +37,8 @@ class Numerics:
 
 
 def illinois_log(
-    func: Callable[[Float, NDArray[np.intp]], Float], bracket: tuple[Float, Float], values: tuple[Float, Float],
-    xtol: float = 1e-14, maxiter: int = 80,
+    func: Callable[[Float, NDArray[np.intp]], Float], bracket: tuple[Float, Float],
+    values: tuple[Float, Float], xtol: float = 1e-14, maxiter: int = 80,
 ) -> Float:
     """Roots of ``f`` in the brackets ``bracket = (lo, hi)`` (positive, one root each),
     where ``f`` takes the ``values = (f(lo), f(hi))`` of opposite signs: the Illinois
