@@ -22,13 +22,9 @@ stays light::
 
 from __future__ import annotations
 
-from importlib.metadata import PackageNotFoundError, version
 from typing import TYPE_CHECKING, Any
 
-try:
-    __version__ = version("hlstab")
-except PackageNotFoundError:  # pragma: no cover - running from a source tree
-    __version__ = "0.0.0+unknown"
+from ._version import __version__
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from .api import ParameterError, eigenvalues, load_config, open_result, simulate, stability_map

@@ -13,6 +13,7 @@ from __future__ import annotations
 import datetime as _dt
 import os
 import platform
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,9 +42,19 @@ __all__ = [
 KINDS = ("sweep", "simulation", "atlas")
 
 
+def _installed_version(name: str) -> str:
+    """The version of the library ``name``: its ``__version__`` if it is imported already,
+    else the installed distribution's (without importing it: joblib costs ~0.1 s)."""
+    module = sys.modules.get(name)
+    if module is not None:
+        return str(module.__version__)
+    from importlib.metadata import version
+
+    return version(name)
+
+
 def library_versions() -> dict[str, str]:
     """Versions of the libraries that compute and write results."""
-    import joblib
     import scipy
 
     return {
@@ -52,7 +63,7 @@ def library_versions() -> dict[str, str]:
         "scipy_version": scipy.__version__,
         "h5py_version": h5py.__version__,
         "hdf5_version": h5py.version.hdf5_version,
-        "joblib_version": joblib.__version__,
+        "joblib_version": _installed_version("joblib"),
         "platform": platform.platform(),
     }
 
