@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-__all__ = ["merge_distinct", "refine_beam", "wavenumbers"]
+__all__ = ["merge_distinct", "refine_beam", "seed_states"]
 
 #: a numba tuple of parameters (see the packs below)
 Pack = tuple[Any, ...]
@@ -130,6 +130,25 @@ def _fresh(s: complex, prm: np.ndarray, kappa: np.ndarray) -> None:
 
 
 @_jit
+def _polish_step(x: complex, coef: Pack, last: bool) -> tuple[complex, complex, float, bool]:
+    """One step of :func:`_track`'s polish of a root ``x`` of ``x^4 + P x^2 + Q x + R``
+    (``coef = (P, Q, R, |P|, |Q|, |R|)``): the residual ``f`` and the size of the terms
+    at ``x``, and, unless that is at round-off (or ``last``), the Newton step. Returns
+    ``(x, f, size, done)``."""
+    P, Q, R, aP, aQ, aR = coef
+    x2 = _abs2(x)
+    xx = x * x  # shared by f and df (4 xx = (4 x) x exactly)
+    f = ((xx + P) * x + Q) * x + R
+    size = x2 * x2 + aP * x2 + aQ * math.sqrt(x2) + aR
+    if last or _abs2(f) <= (4e-15 * size) ** 2:
+        return x, f, size, True
+    df = (4.0 * xx + 2.0 * P) * x + Q
+    if df == 0:
+        return x, f, size, True
+    return x - _div(f, df), f, size, False
+
+
+@_jit
 def _track(s: complex, prm: np.ndarray, ws: np.ndarray) -> None:
     """Continue the wavenumbers ``kappa = ws[0]`` (in place) to ``s`` (``_track_wavenumbers``):
     Newton-polish the previous roots (until the residual is at round-off, at most four
@@ -139,29 +158,31 @@ def _track(s: complex, prm: np.ndarray, ws: np.ndarray) -> None:
     lam = prm[5]
     ilam = 1.0 / lam
     P, Q, R = _coefficients(s, prm)
-    ok = True
-    moved2 = 0.0
     aP, aQ, aR = abs(P), abs(Q), abs(R)
-    for j in range(4):
-        x0 = kappa[j] * ilam
-        xj = x0
-        f = 0j
-        size = 1.0
-        for it in range(5):
-            x2 = _abs2(xj)
-            xx = xj * xj  # shared by f and df (4 xx = (4 xj) xj exactly)
-            f = ((xx + P) * xj + Q) * xj + R
-            size = x2 * x2 + aP * x2 + aQ * math.sqrt(x2) + aR
-            if it == 4 or _abs2(f) <= (4e-15 * size) ** 2:
-                break
-            df = (4.0 * xx + 2.0 * P) * xj + Q
-            if df == 0:
-                break
-            xj = xj - _div(f, df)
-        if not _abs2(f) <= (1e-12 * size) ** 2:
-            ok = False
-        work[j] = xj
-        moved2 = max(moved2, _abs2(xj - x0))
+    coef = (P, Q, R, aP, aQ, aR)
+    # the four roots in lockstep (independent chains the processor can overlap); each root
+    # takes the same steps as on its own
+    x0a, x0b, x0c, x0d = kappa[0] * ilam, kappa[1] * ilam, kappa[2] * ilam, kappa[3] * ilam
+    xa, xb, xc, xd = x0a, x0b, x0c, x0d
+    fa = fb = fc = fd = 0j
+    sa = sb = sc = sd = 1.0
+    da = db = dc = dd = False
+    for it in range(5):
+        last = it == 4
+        if not da:
+            xa, fa, sa, da = _polish_step(xa, coef, last)
+        if not db:
+            xb, fb, sb, db = _polish_step(xb, coef, last)
+        if not dc:
+            xc, fc, sc, dc = _polish_step(xc, coef, last)
+        if not dd:
+            xd, fd, sd, dd = _polish_step(xd, coef, last)
+        if da and db and dc and dd:
+            break
+    ok = (_abs2(fa) <= (1e-12 * sa) ** 2 and _abs2(fb) <= (1e-12 * sb) ** 2
+          and _abs2(fc) <= (1e-12 * sc) ** 2 and _abs2(fd) <= (1e-12 * sd) ** 2)
+    work[0], work[1], work[2], work[3] = xa, xb, xc, xd
+    moved2 = max(max(_abs2(xa - x0a), _abs2(xb - x0b)), max(_abs2(xc - x0c), _abs2(xd - x0d)))
     gap2 = 100.0
     for i in range(3):
         for j in range(i + 1, 4):
@@ -274,28 +295,41 @@ SUPERLINEAR = 1e-3
 
 
 @_jit
+def _parts(s: complex, beam: Pack, ws: np.ndarray, upper: np.ndarray,
+           ) -> tuple[complex, complex, complex, complex]:
+    """``A``, ``dA/ds``, ``B``, ``dB/ds`` of ``chi = A + (p + d s) B`` at ``s`` on the
+    continuation: the wavenumbers ``ws[0]`` tracked to ``s`` (in place), the residue sum over
+    the ``upper`` ones."""
+    prm, chp, a_poly, da_poly = beam
+    M, beta = chp[0], chp[1]
+    _track(s, prm, ws)
+    G, dG = _receptance(s, ws[0], upper, prm)
+    A = _horner(a_poly, s)
+    dA = _horner(da_poly, s)
+    B = beta * (1.0 + M * s * s * G)
+    dB = beta * (M * (2.0 * s * G + s * s * dG))
+    return A, dA, B, dB
+
+
+@_jit
 def _newton_point(s: complex, point: Pack, beam: Pack, control: Pack,
                   scratch: Pack) -> tuple[complex, bool, int]:
     """Newton on the continuation of ``chi`` from ``s`` at ``point = (p, d, known,
-    deflate)``, with the wavenumbers at ``s`` in ``scratch[0][0]``; returns the iterate and
-    whether the iteration stopped (step below ``tol``, non-finite iterate or ``chi = 0``),
-    and the number of Newton steps."""
-    p, d, known, deflate = point
-    prm, chp, a_poly, da_poly = beam
+    deflate, first)``, with the wavenumbers at ``s`` in ``scratch[0][0]`` and their labels
+    in ``scratch[1]``.  ``first = (given, A, dA, B, dB)``: when ``given``, the first
+    iteration's :func:`_parts` at ``s``, computed once for a seed that many points share
+    (:func:`seed_states`), with ``scratch[0][0]`` tracked to ``s`` already.  Returns the
+    iterate and whether the iteration stopped (step below ``tol``, non-finite iterate or
+    ``chi = 0``), and the number of Newton steps."""
+    p, d, known, deflate, first = point
     tol, maxiter = control[1], control[2]
     ws, upper = scratch
-    kappa = ws[0]
-    M, beta = chp[0], chp[1]
-    for j in range(4):
-        upper[j] = kappa[j].imag > 0
     previous = np.nan  # no previous step: the first step never stops on the ratio
     for it in range(maxiter):
-        _track(s, prm, ws)
-        G, dG = _receptance(s, kappa, upper, prm)
-        A = _horner(a_poly, s)
-        dA = _horner(da_poly, s)
-        B = beta * (1.0 + M * s * s * G)
-        dB = beta * (M * (2.0 * s * G + s * s * dG))
+        if it == 0 and first[0]:
+            A, dA, B, dB = first[1], first[2], first[3], first[4]
+        else:
+            A, dA, B, dB = _parts(s, beam, ws, upper)
         chi = A + (p + d * s) * B
         dchi = dA + d * B + (p + d * s) * dB
         if deflate:
@@ -308,12 +342,14 @@ def _newton_point(s: complex, point: Pack, beam: Pack, control: Pack,
             step = _div(chi, dchi)
         if not _isfinite(step):
             step = 0j
-        limit = 0.3 * (abs(s) + 10.0)
-        if abs(step) > limit:
-            step = step * limit / abs(step)
-        new = s - step
+        abs_s = abs(s)
+        limit = 0.3 * (abs_s + 10.0)
         size = abs(step)
-        scale = tol * max(abs(s), 1e-3)
+        if size > limit:
+            step = step * limit / size
+            size = abs(step)
+        new = s - step
+        scale = tol * max(abs_s, 1e-3)
         # stop on a step below tol, or on a step so much smaller than the one before
         # (superlinear: ratio <= 1e-3) that the steps still to come add up to less than a
         # tenth of tol
@@ -348,7 +384,7 @@ def _sheet_residual_tracked(s: complex, gains: tuple[float, float], beam: Pack,
 
 
 @_jit
-def refine_beam(seeds: tuple[np.ndarray, np.ndarray, np.ndarray],
+def refine_beam(seeds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
                 gains: tuple[np.ndarray, np.ndarray],
                 known: np.ndarray, beam: Pack, control: Pack,
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -357,14 +393,15 @@ def refine_beam(seeds: tuple[np.ndarray, np.ndarray, np.ndarray],
     deflated while fewer than ``order`` are known, and converging onto one of them is
     rejected.
 
-    ``seeds = (s0, table, row)``: ``table[row[i]]`` are the four wavenumbers at ``s0[i]``
-    as :func:`_fresh` gives them (seeds that many points share); with ``row`` empty they
-    are solved here.
+    ``seeds = (s0, states, labels, row)``: ``states[row[i]]`` and ``labels[row[i]]`` are
+    :func:`seed_states` at ``s0[i]`` (for seeds that many points share, whose wavenumbers
+    and first iteration are then evaluated once); with ``row`` empty they are computed
+    here, point by point.  The result is the same bits either way.
     ``beam = (prm, chp, a_poly, da_poly)``, ``control = (order, tol, maxiter,
     zero_residual)`` (see the parameter packs above).  Returns the roots (NaN where
     rejected), the acceptance mask and the Newton steps taken.
     """
-    s0, table, row = seeds
+    s0, states, labels, row = seeds
     p, d = gains
     order, zero_residual = control[0], control[3]
     n = s0.shape[0]
@@ -373,7 +410,7 @@ def refine_beam(seeds: tuple[np.ndarray, np.ndarray, np.ndarray],
     ok = np.zeros(n, dtype=np.bool_)
     steps = np.zeros(n, dtype=np.int32)
     scratch = (np.empty((3, 4), dtype=np.complex128), np.empty(4, dtype=np.bool_))
-    ws = scratch[0]
+    ws, upper = scratch
     for i in range(n):
         if not _isfinite(s0[i]):
             continue
@@ -382,12 +419,18 @@ def refine_beam(seeds: tuple[np.ndarray, np.ndarray, np.ndarray],
         for r in kn:
             if _isfinite(r):
                 nfin += 1
-        point = (p[i], d[i], kn, nfin < order)
         if given:
+            st = states[row[i]]
             for j in range(4):
-                ws[0, j] = table[row[i], j]
+                ws[0, j] = st[j]
+                upper[j] = labels[row[i], j]
+            first = (True, st[4], st[5], st[6], st[7])
         else:
             _fresh(s0[i], beam[0], ws[0])
+            for j in range(4):
+                upper[j] = ws[0, j].imag > 0
+            first = (False, 0j, 0j, 0j, 0j)
+        point = (p[i], d[i], kn, nfin < order, first)
         s, stopped, steps[i] = _newton_point(s0[i], point, beam, control, scratch)
         if not (stopped and _isfinite(s)):
             continue
@@ -406,14 +449,32 @@ def refine_beam(seeds: tuple[np.ndarray, np.ndarray, np.ndarray],
 
 
 @_jit
-def wavenumbers(s: np.ndarray, prm: np.ndarray) -> np.ndarray:
-    """The four wavenumbers (1/m) at every ``s`` as :func:`_fresh` gives them (NaN rows for
-    non-finite ``s``): the ``table`` of :func:`refine_beam` for seeds used many times."""
-    out = np.full((s.shape[0], 4), np.nan + 0j)
-    for i in range(s.shape[0]):
-        if _isfinite(s[i]):
-            _fresh(s[i], prm, out[i])
-    return out
+def seed_states(s: np.ndarray, beam: Pack) -> tuple[np.ndarray, np.ndarray]:
+    """What :func:`refine_beam` computes first for a seed of its own, at every seed ``s``
+    (seeds that many Newton runs share): the wavenumbers solved there and labelled (``Im
+    kappa > 0``), then tracked, and the first iteration's :func:`_parts`.  Returns
+    ``states`` (rows ``kappa[0:4], A, dA, B, dB``; NaN rows for non-finite ``s``) and
+    ``labels`` (rows of four booleans)."""
+    n = s.shape[0]
+    states = np.full((n, 8), np.nan + 0j)
+    labels = np.zeros((n, 4), dtype=np.bool_)
+    ws = np.empty((3, 4), dtype=np.complex128)
+    upper = np.empty(4, dtype=np.bool_)
+    for i in range(n):
+        if not _isfinite(s[i]):
+            continue
+        _fresh(s[i], beam[0], ws[0])
+        for j in range(4):
+            upper[j] = ws[0, j].imag > 0
+        A, dA, B, dB = _parts(s[i], beam, ws, upper)
+        for j in range(4):
+            states[i, j] = ws[0, j]
+            labels[i, j] = upper[j]
+        states[i, 4] = A
+        states[i, 5] = dA
+        states[i, 6] = B
+        states[i, 7] = dB
+    return states, labels
 
 
 @_jit

@@ -70,23 +70,32 @@ class NewtonOptions(TypedDict, total=False):
     maxiter: int
     #: roots already found, shape ``s0.shape + (m,)``, NaN-padded (default none)
     known: Complex | None
-    #: the beam's wavenumbers at the seeds as ``(table, row)``: ``table`` rows of four (from
-    #: :func:`seed_wavenumbers`), ``row`` (shape ``s0.shape``) the row of each seed's
-    #: (default: solved at every seed)
-    wavenumbers: tuple[Complex, NDArray[np.intp]] | None
+    #: the first Newton iteration at seeds that many points share, as ``(states, row)``:
+    #: ``states`` from :func:`seed_states`, ``row`` (shape ``s0.shape``) each seed's row
+    #: there (default: evaluated at every seed)
+    seed_states: tuple[SeedStates, NDArray[np.intp]] | None
+
+
+class SeedStates(NamedTuple):
+    """The compiled kernel's first Newton iteration at shared seeds (:func:`seed_states`):
+    ``states`` rows ``(kappa_1..4, A, dA/ds, B, dB/ds)`` (the beam's wavenumbers tracked to
+    the seed and ``chi``'s parts there), ``labels`` the wavenumbers in ``Im kappa > 0``."""
+
+    states: Complex
+    labels: NDArray[np.bool_]
 
 
 @dataclass(frozen=True)
 class _Points:
     """The flattened Newton problem: seeds ``s``, gains ``p = Kp - Kp_min`` and ``d``,
-    known roots ``kn`` (rows, NaN-padded) or None, the wavenumbers at the seeds ``kappa =
-    (table, row)`` or None."""
+    known roots ``kn`` (rows, NaN-padded) or None, the seeds' first iteration ``first =
+    (states, row)`` or None."""
 
     s: Complex
     p: Float
     d: Float
     kn: Complex | None
-    kappa: tuple[Complex, NDArray[np.intp]] | None = None
+    first: tuple[SeedStates, NDArray[np.intp]] | None = None
 
 
 def refine_roots(
@@ -105,9 +114,9 @@ def refine_roots(
     sheet is rejected, so that the caller re-seeds and never silently
     converges onto another root.
 
-    ``wavenumbers = (table, row)`` (:func:`seed_wavenumbers` at seeds that many points
-    share, and each seed's row of the table) saves solving the beam's quartic at every
-    seed (the compiled kernel uses them; the result is the same bits).
+    ``seed_states = (states, row)`` (:func:`seed_states` at seeds that many points share,
+    and each seed's row there) saves solving the beam's quartic and evaluating the first
+    iteration at every seed (the compiled kernel uses them; the result is the same bits).
     ``known`` (shape ``s0.shape + (m,)``, NaN-padded) holds roots already found:
     they are deflated while fewer than ``char.order`` are known (so that the
     deflated function still grows at infinity) and converging onto one of them
@@ -123,10 +132,10 @@ def refine_roots(
     p = np.broadcast_to(np.asarray(Kp, dtype=float) - char.p_offset, shape).ravel()
     d = np.broadcast_to(np.asarray(Kd, dtype=float), shape).ravel()
     kn = None if known is None else np.asarray(known).reshape(s.size, -1)
-    kappa0 = options.get("wavenumbers")
-    if kappa0 is not None:
-        kappa0 = (np.asarray(kappa0[0]).reshape(-1, 4), np.asarray(kappa0[1]).ravel())
-    pts = _Points(s, p, d, kn, kappa0)
+    first = options.get("seed_states")
+    if first is not None:
+        first = (first[0], np.asarray(first[1]).ravel())
+    pts = _Points(s, p, d, kn, first)
     kernels = _compiled_kernels() if isinstance(char.guideway, Beam) else None
     if kernels is not None:
         out, good = _refine_compiled(kernels, char, pts, tol, maxiter)
@@ -224,39 +233,45 @@ def _beam_parameters(char: Characteristic) -> Float:
     return np.array([gw.EI, gw.rho, gw.k_d, gw.c_d, char.v, lam, gw.EI * lam**4])
 
 
-def seed_wavenumbers(char: Characteristic, s: Complex) -> Complex | None:
-    """The beam's wavenumbers at the seeds ``s`` (shape ``s.shape + (4,)``, NaN where ``s``
-    is not finite) for :func:`refine_roots`' ``wavenumbers``, or None where the compiled
-    kernel does not run (other guideways, no numba)."""
+def _beam_pack(char: Characteristic) -> tuple[Float, Float, Complex, Complex]:
+    """The compiled kernels' ``beam = (prm, chp, a_poly, da_poly)`` (see :mod:`._kernels`)."""
+    chp = np.array([char.M, char.beta, char.p_offset])
+    a_poly = np.asarray(char.a_poly, dtype=np.complex128)
+    da_poly = np.asarray(np.polyder(char.a_poly) if a_poly.size > 1 else [0.0], dtype=np.complex128)
+    return _beam_parameters(char), chp, a_poly, da_poly
+
+
+def seed_states(char: Characteristic, s: Complex) -> SeedStates | None:
+    """The first Newton iteration at the seeds ``s`` (flattened, in C order; NaN rows where
+    ``s`` is not finite) for :func:`refine_roots`' ``seed_states``, or None where the
+    compiled kernel does not run (other guideways, no numba)."""
     kernels = _compiled_kernels() if isinstance(char.guideway, Beam) else None
     if kernels is None:
         return None
     flat = np.ascontiguousarray(np.asarray(s, dtype=np.complex128).ravel())
     with interruptible():
-        kappa = kernels.wavenumbers(flat, _beam_parameters(char))
-    return np.asarray(kappa).reshape(np.shape(s) + (4,))
+        states, labels = kernels.seed_states(flat, _beam_pack(char))
+    return SeedStates(states, labels)
 
 
 def _refine_compiled(
     kernels: ModuleType, char: Characteristic, pts: _Points, tol: float, maxiter: int,
 ) -> tuple[Complex, NDArray[np.bool_]]:
     """:func:`refine_roots` for the beam by the compiled per-point kernel."""
-    prm = _beam_parameters(char)
-    chp = np.array([char.M, char.beta, char.p_offset])
-    a_poly = np.asarray(char.a_poly, dtype=np.complex128)
-    da_poly = np.asarray(np.polyder(char.a_poly) if a_poly.size > 1 else [0.0], dtype=np.complex128)
     kn = pts.kn
     known = np.empty((pts.s.size, 0), dtype=np.complex128) if kn is None else np.ascontiguousarray(
         kn, dtype=np.complex128)
-    table, row = ((np.empty((0, 4), dtype=np.complex128), np.empty(0, dtype=np.intp))
-                  if pts.kappa is None else
-                  (np.ascontiguousarray(pts.kappa[0], dtype=np.complex128),
-                   np.ascontiguousarray(pts.kappa[1], dtype=np.intp)))
+    if pts.first is None:
+        states = np.empty((0, 8), dtype=np.complex128)
+        labels = np.empty((0, 4), dtype=np.bool_)
+        row = np.empty(0, dtype=np.intp)
+    else:
+        (states, labels), row = pts.first[0], np.ascontiguousarray(pts.first[1], dtype=np.intp)
     with interruptible():  # Ctrl-C inside the kernel stays a KeyboardInterrupt
         out, ok, _ = kernels.refine_beam(
-            (np.ascontiguousarray(pts.s), table, row),
+            (np.ascontiguousarray(pts.s), states, labels, row),
             (np.ascontiguousarray(pts.p), np.ascontiguousarray(pts.d)),
-            known, (prm, chp, a_poly, da_poly),
+            known, _beam_pack(char),
             (float(char.order), float(tol), int(maxiter), ZERO_RESIDUAL))
     return out, ok
 
@@ -492,15 +507,16 @@ def _coarse_to_fine(
     near_i = np.abs(np.arange(nkp)[:, None] - ci[None, :]).argmin(axis=1)
     near_j = np.abs(np.arange(nkd)[:, None] - cj[None, :]).argmin(axis=1)
     start = croots[near_j[:, None], near_i[None, :]].reshape(nkd * nkp, total)
-    # the wavenumbers at the coarse roots, solved once (each seeds about COARSE_STEP**2 points)
-    ckappa = seed_wavenumbers(char, croots)
+    # the first Newton iteration at the coarse roots, evaluated once (each seeds about
+    # COARSE_STEP**2 points): the wavenumbers there and chi's parts
+    cstates = seed_states(char, croots)
     node = near_j[:, None] * ci.size + near_i[None, :]  # fine point -> its coarse node
     seed_rows = (node.reshape(-1, 1) * total + np.arange(total)).reshape(-1)
-    kappa = None if ckappa is None else (ckappa.reshape(-1, 4), seed_rows)
+    first = None if cstates is None else (cstates, seed_rows)
     KP, KD = np.meshgrid(plane.kp, plane.kd)
     kp_f, kd_f = KP.ravel(), KD.ravel()
     s, ok = refine_roots(char, start, kp_f[:, None], kd_f[:, None], tol=num.newton_tol,
-                         maxiter=num.newton_maxiter, wavenumbers=kappa)
+                         maxiter=num.newton_maxiter, seed_states=first)
     s = np.where(ok, s, np.nan)
     found = np.full_like(start, np.nan)
     found = _merge_distinct(found, s[:, :m], slice(0, m))
