@@ -62,6 +62,13 @@ def _abs2(z: complex) -> float:
 
 
 @_jit
+def _mag(z: complex) -> float:
+    """``|z|`` as ``sqrt(re^2 + im^2)``: a third of the cost of ``abs``, which calls libm's
+    ``hypot`` (overflow-safe, not needed here), and within an ulp of it."""
+    return math.sqrt(z.real * z.real + z.imag * z.imag)
+
+
+@_jit
 def _polish(x: np.ndarray, P: complex, Q: complex, R: complex, steps: int) -> None:
     """Newton steps on ``x^4 + P x^2 + Q x + R`` for the four roots ``x`` (in place)."""
     for _ in range(steps):
@@ -158,7 +165,7 @@ def _track(s: complex, prm: np.ndarray, ws: np.ndarray) -> None:
     lam = prm[5]
     ilam = 1.0 / lam
     P, Q, R = _coefficients(s, prm)
-    aP, aQ, aR = abs(P), abs(Q), abs(R)
+    aP, aQ, aR = _mag(P), _mag(Q), _mag(R)
     coef = (P, Q, R, aP, aQ, aR)
     # the four roots in lockstep (independent chains the processor can overlap); each root
     # takes the same steps as on its own
@@ -205,7 +212,7 @@ def _fresh_matched(s: complex, prm: np.ndarray, ws: np.ndarray) -> None:
     dist = np.empty((4, 4))
     for a in range(4):
         for j in range(4):
-            dist[a, j] = abs(work[a] - kappa[j])
+            dist[a, j] = _mag(work[a] - kappa[j])
     best = np.inf
     pick = 0
     for n in range(PERMUTATIONS.shape[0]):
@@ -280,9 +287,9 @@ def _residual_from(s: complex, gains: tuple[float, float], beam: Pack,
     B = beta * (1.0 + M * s * s * G)
     kp = p + p_offset
     chi = A + (kp - p_offset + d * s) * B
-    b_terms = beta * (1.0 + M * abs(s) ** 2 * abs(G))
-    gains = abs(kp) + abs(p_offset) + abs(d * s)
-    return abs(chi) / (abs(A) + gains * b_terms)
+    b_terms = beta * (1.0 + M * _abs2(s) * _mag(G))
+    gains = abs(kp) + abs(p_offset) + abs(d) * _mag(s)
+    return _mag(chi) / (_mag(A) + gains * b_terms)
 
 
 @_jit
@@ -342,12 +349,12 @@ def _newton_point(s: complex, point: Pack, beam: Pack, control: Pack,
             step = _div(chi, dchi)
         if not _isfinite(step):
             step = 0j
-        abs_s = abs(s)
+        abs_s = _mag(s)
         limit = 0.3 * (abs_s + 10.0)
-        size = abs(step)
+        size = _mag(step)
         if size > limit:
             step = step * limit / size
-            size = abs(step)
+            size = _mag(step)
         new = s - step
         scale = tol * max(abs_s, 1e-3)
         # stop on a step below tol, or on a step so much smaller than the one before
@@ -378,7 +385,7 @@ def _sheet_residual_tracked(s: complex, gains: tuple[float, float], beam: Pack,
     _track(s, prm, ws)
     kappa = ws[0]
     for j in range(4):
-        if abs(kappa[j].imag) <= SHEET_MARGIN * abs(kappa[j]):
+        if abs(kappa[j].imag) <= SHEET_MARGIN * _mag(kappa[j]):
             return _sheet_residual(s, gains, beam, ws[1])
     return _residual_from(s, gains, beam, kappa)
 
@@ -438,7 +445,7 @@ def refine_beam(seeds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
             continue
         near = np.inf
         for r in kn:
-            dist = abs(s - r) / (abs(s) + 1e-9)
+            dist = _mag(s - r) / (_mag(s) + 1e-9)
             if math.isfinite(dist):
                 near = min(near, dist)
         if near < 1e-7:
