@@ -42,8 +42,8 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
 
     from ..config.schema import Config
 
-__all__ = ["Axis", "Boundary", "SliceLike", "SweepResult", "Variable", "sweep_attributes",
-           "sweep_axes"]
+__all__ = ["Axis", "Boundary", "SliceLike", "SliceStack", "SweepResult", "Variable",
+           "sweep_attributes", "sweep_axes"]
 
 Float = NDArray[np.float64]
 
@@ -137,6 +137,88 @@ def _spectral_abscissa(e: NDArray[np.complex128]) -> Float:
     return np.where(np.isfinite(re), re, np.nan)
 
 
+class SliceStack:
+    """The per-point arrays of a sweep, filled one slice at a time, in any order: a run
+    adds each slice as it arrives (while the workers compute the others), so that its
+    result is ready when the last slice is, instead of being stacked at the end (the
+    chart set's eigenvalues are 65 MB).  :meth:`result` is the :class:`SweepResult`,
+    the same bits as :meth:`SweepResult.from_slices` of the same slices.
+
+    ``axes = (outer axes, p, d)``.  The eigenvalue array takes the slot count of the first
+    slice with eigenvalues and grows (NaN-padded) if a later slice has more."""
+
+    def __init__(self, axes: tuple[Sequence[Axis], Axis, Axis], verdicts_only: bool = False):
+        self.outer, self.p, self.d = tuple(axes[0]), axes[1], axes[2]
+        self.verdicts_only = verdicts_only
+        self.n_slices = int(np.prod([ax.size for ax in self.outer]))
+        plane = (self.n_slices, self.d.size, self.p.size)
+        self.n_unstable = np.empty(plane, np.int8)
+        self.kp_min = np.empty(self.n_slices)
+        self.branch_points: NDArray[np.complex128] | None = None
+        self.eigenvalues: NDArray[np.complex128] | None = None
+        self.spectral_abscissa = None if verdicts_only else np.empty(plane)
+        self.n_located = None if verdicts_only else np.empty(plane, np.int8)
+        self.boundaries: dict[int, Boundary] = {}
+
+    def __contains__(self, i: int) -> bool:
+        return i in self.boundaries
+
+    def _slots(self, modes: int) -> NDArray[np.complex128]:
+        """The eigenvalue array, with room for at least ``modes`` slots."""
+        eig = self.eigenvalues
+        if eig is None:  # no page is touched before its slice arrives
+            eig = np.empty((self.n_slices, self.d.size, self.p.size, max(1, modes)), np.complex128)
+            eig[[i for i in range(self.n_slices) if i in self]] = np.nan
+        elif eig.shape[-1] < modes:
+            grown = np.full(eig.shape[:-1] + (modes,), np.nan + 0j)
+            grown[..., : eig.shape[-1]] = eig
+            eig = grown
+        self.eigenvalues = eig
+        return eig
+
+    def add(self, i: int, s: SliceLike) -> None:
+        """Slice ``i`` (flat C order over the outer axes)."""
+        self.n_unstable[i] = s.n_unstable
+        self.kp_min[i] = float(s.kp_min)
+        bp = np.asarray(s.branch_points, np.complex128)
+        if self.branch_points is None:
+            self.branch_points = np.empty((self.n_slices, bp.size), np.complex128)
+        self.branch_points[i] = bp
+        if not self.verdicts_only:
+            assert self.spectral_abscissa is not None and self.n_located is not None
+            e = s.eigenvalues
+            eig = self._slots(0 if e is None else e.shape[-1])
+            modes = 0 if e is None else e.shape[-1]
+            if e is not None:
+                eig[i, ..., :modes] = e
+            eig[i, ..., modes:] = np.nan
+            self.n_located[i] = s.n_located if e is not None else 0  # type: ignore[assignment]
+            self.spectral_abscissa[i] = _spectral_abscissa(eig[i]) if e is not None else np.nan
+        idx = np.unravel_index(i, tuple(ax.size for ax in self.outer))
+        gattrs: dict[str, Any] = {
+            ax.name: ax.values[k] if ax.is_text else float(ax.values[k])
+            for ax, k in zip(self.outer, idx, strict=True)}
+        gattrs["kp_min"] = s.kp_min
+        b = np.asarray(s.boundary, dtype=float)
+        self.boundaries[i] = Boundary(float(gattrs["v_ratio"]), float(s.kp_min), b[:, 0],
+                                      b[:, 1], b[:, 2], gattrs, extra=_hopf_variables(s))
+
+    def result(self, attrs: Mapping[str, Any]) -> SweepResult:
+        """The :class:`SweepResult` of every slice (``attrs``: the root attributes)."""
+        missing = [i for i in range(self.n_slices) if i not in self]
+        if missing:
+            raise ValueError(f"slices {missing[:5]} not added")
+        eig = self.eigenvalues
+        if not self.verdicts_only and eig is None:
+            eig = self._slots(1)
+        return SweepResult(
+            outer=self.outer, p=self.p, d=self.d, n_unstable=self.n_unstable, attrs=dict(attrs),
+            kp_min=self.kp_min, branch_points=self.branch_points, eigenvalues=eig,
+            spectral_abscissa=self.spectral_abscissa, n_located_unstable=self.n_located,
+            boundaries=dict(sorted(self.boundaries.items())),
+        )
+
+
 @dataclass(frozen=True)
 class SweepResult:
     """A stability sweep in SI units (see the module docstring for the layout).
@@ -176,41 +258,14 @@ class SweepResult:
         """The result of the computed ``slices`` (flat C order over the outer axes).
 
         ``axes`` is ``(outer axes, p, d)``; ``attrs`` the root attributes in the order
-        of the file (provenance first: :func:`hlstab.results.io.provenance`)."""
-        outer, p, d = tuple(axes[0]), axes[1], axes[2]
-        n_slices = int(np.prod([ax.size for ax in outer]))
-        if len(slices) != n_slices:
-            raise ValueError(f"slices: {len(slices)} given, the axes have {n_slices}")
-        n = np.stack([np.asarray(s.n_unstable, dtype=np.int8) for s in slices])
-        shape = tuple(ax.size for ax in outer)
-        eig = sa = loc = None
-        if not verdicts_only:
-            n_modes = max(1, *(s.eigenvalues.shape[-1] for s in slices
-                               if s.eigenvalues is not None))
-            eig = np.full((n_slices, d.size, p.size, n_modes), np.nan + 0j)
-            loc = np.zeros((n_slices, d.size, p.size), np.int8)
-            for i, s in enumerate(slices):
-                if s.eigenvalues is not None:
-                    eig[i, ..., : s.eigenvalues.shape[-1]] = s.eigenvalues
-                    loc[i] = s.n_located  # type: ignore[assignment]
-            sa = _spectral_abscissa(eig)
-            sa[[s.eigenvalues is None for s in slices]] = np.nan
-        bounds = {}
+        of the file (provenance first: :func:`hlstab.results.io.provenance`).  The same
+        as adding the slices to a :class:`SliceStack` one by one."""
+        stack = SliceStack(axes, verdicts_only)
+        if len(slices) != stack.n_slices:
+            raise ValueError(f"slices: {len(slices)} given, the axes have {stack.n_slices}")
         for i, s in enumerate(slices):
-            idx = np.unravel_index(i, shape)
-            gattrs: dict[str, Any] = {
-                ax.name: ax.values[k] if ax.is_text else float(ax.values[k])
-                for ax, k in zip(outer, idx, strict=True)}
-            gattrs["kp_min"] = s.kp_min
-            b = np.asarray(s.boundary, dtype=float)
-            bounds[i] = Boundary(float(gattrs["v_ratio"]), float(s.kp_min), b[:, 0], b[:, 1],
-                                 b[:, 2], gattrs, extra=_hopf_variables(s))
-        return cls(
-            outer=outer, p=p, d=d, n_unstable=n, attrs=dict(attrs),
-            kp_min=np.array([float(s.kp_min) for s in slices]),
-            branch_points=np.stack([np.asarray(s.branch_points, np.complex128) for s in slices]),
-            eigenvalues=eig, spectral_abscissa=sa, n_located_unstable=loc, boundaries=bounds,
-        )
+            stack.add(i, s)
+        return stack.result(attrs)
 
     # ------------------------------------------------------------------ the file's grid
 

@@ -9,7 +9,11 @@ A long run is described by
 * ``seed_of(arrays)``: the seed a finished part hands to the next slice of its
   chain (recomputed from the stored part when a run resumes mid-chain, so the
   seeds -- hence the bits -- never depend on where a run was interrupted);
-* ``assemble(tmp_path, load)``: writes the output from ``load(index) -> arrays``.
+* ``assemble(tmp_path, load)``: writes the output from ``load(index) -> arrays``;
+* ``collect(index, arrays)`` (optional): receives each part this run computes as soon as
+  it is saved, so that the output can be built while the workers compute (``assemble``
+  then loads only the parts of an earlier run; without it ``load`` serves this run's parts
+  from memory).
 
 :func:`run_with_parts` then holds the output's lock for the whole run, removes
 stale temporaries, opens (or resumes) the parts store (:mod:`.store`), runs the
@@ -56,6 +60,7 @@ class PartsRun:
     seed_of: Callable[[Arrays], Any]
     assemble: Callable[[Path, Callable[[int], Arrays]], None]
     unit: str = "slice"  # progress bar unit
+    collect: Callable[[int, Arrays], None] | None = None
 
 
 @dataclass(frozen=True)
@@ -107,7 +112,10 @@ def run_with_parts(run: PartsRun, output: Path, options: RunOptions = RunOptions
         try:
             for i, arrays in execute(run.compute, run.context, todo, options.backend):
                 store.save(i, arrays)
-                fresh[i] = arrays
+                if run.collect is not None:
+                    run.collect(i, arrays)
+                else:
+                    fresh[i] = arrays
                 if i not in done:
                     done.add(i)
                     bar.update(1)

@@ -21,7 +21,7 @@ import contextlib
 import hashlib
 import os
 import threading
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypedDict, Unpack
@@ -34,7 +34,7 @@ from ..errors import ConfigError, UserError
 from ..linear.plane import SliceResult, evaluate_slice
 from ..model.bridge import Model, build_model
 from ..results.files import check_output_path
-from ..results.sweep import SweepResult, sweep_attributes
+from ..results.sweep import SliceStack, SweepResult, sweep_attributes
 from ..results.sweepfile import write_sweep_file
 from . import budget
 from .backends import BACKENDS, Backend, dask_client, execute
@@ -187,15 +187,18 @@ def _resolve_jobs(jobs: int) -> int:
     return (os.cpu_count() or 1) if jobs == -1 else max(1, jobs)
 
 
-def sweep_result(config: Config, plan: SweepPlan, slices: Sequence[SliceResult],
-                 verdicts_only: bool, model: Model) -> SweepResult:
-    """The :class:`~hlstab.results.sweep.SweepResult` of the computed ``slices``."""
+def slice_stack(plan: SweepPlan, verdicts_only: bool) -> SliceStack:
+    """The empty :class:`~hlstab.results.sweep.SliceStack` of ``plan``'s slices."""
+    return SliceStack((plan.outer, plan.gain_p, plan.gain_d), verdicts_only)
+
+
+def sweep_result(config: Config, plan: SweepPlan, stack: SliceStack, model: Model) -> SweepResult:
+    """The :class:`~hlstab.results.sweep.SweepResult` of the slices in ``stack`` (all of
+    ``plan``'s)."""
     dims = (*(ax.name for ax in plan.outer), plan.gain_d.name, plan.gain_p.name)
     physics = {"c_cr": model.critical_speed, "R": model.suspension.R,
-               "Kp_min": slices[0].kp_min}
-    attrs = sweep_attributes(config, dims, physics, verdicts_only)
-    return SweepResult.from_slices((plan.outer, plan.gain_p, plan.gain_d), slices, attrs,
-                                   verdicts_only)
+               "Kp_min": float(stack.kp_min[0])}
+    return stack.result(sweep_attributes(config, dims, physics, stack.verdicts_only))
 
 
 class SweepOptions(TypedDict, total=False):
@@ -253,12 +256,11 @@ def compute_sweep(config: Config, **options: Unpack[SweepOptions]) -> SweepResul
     verdicts_only = options.get("verdicts_only", False)
     job = SliceJob(config, verdicts_only, config_digest(config, verdicts_only))
     segments = segments_to_do(plan.chains(not verdicts_only), set(), lambda i: None)
-    found: dict[int, SliceResult] = {}
+    stack = slice_stack(plan, verdicts_only)
     with small_pages(), _backend(options, plan) as backend:
         for i, arrays in execute(compute_slice, job, segments, backend):
-            found[i] = SliceResult.from_arrays(arrays)
-        return sweep_result(config, plan, [found[i] for i in range(plan.n_slices)],
-                            verdicts_only, model)
+            stack.add(i, SliceResult.from_arrays(arrays))
+        return sweep_result(config, plan, stack, model)
 
 
 # --------------------------------------------------------------------------- to a file
@@ -282,17 +284,25 @@ def run_sweep(config: Config, path: Path | str, **options: Unpack[SweepOptions])
     verdicts_only = options.get("verdicts_only", False)
     digest = config_digest(config, verdicts_only)
 
+    # each slice goes into the result as it arrives, while the workers compute the others
+    stack = slice_stack(plan, verdicts_only)
+
+    def collect(i: int, arrays: dict[str, NDArray]) -> None:
+        stack.add(i, SliceResult.from_arrays(arrays))
+
     def assemble(tmp: Path, load: Callable[[int], dict[str, NDArray]]) -> None:
-        slices = [SliceResult.from_arrays(load(i)) for i in range(plan.n_slices)]
+        for i in range(plan.n_slices):
+            if i not in stack:  # finished by the run this one resumes
+                stack.add(i, SliceResult.from_arrays(load(i)))
         # SweepResult.to_hdf5's writer, into the engine's temporary file
-        result = sweep_result(config, plan, slices, verdicts_only, model)
+        result = sweep_result(config, plan, stack, model)
         write_sweep_file(result, tmp)
         if "on_result" in options:
             options["on_result"](result)
 
     run = PartsRun("sweep", digest, plan.chains(not verdicts_only), compute_slice,
                    SliceJob(config, verdicts_only, digest),
-                   _seed_of(plan.continues(not verdicts_only)), assemble, "speed")
+                   _seed_of(plan.continues(not verdicts_only)), assemble, "speed", collect)
     with small_pages(), _backend(options, plan) as backend:
         return run_with_parts(run, path, RunOptions(
             backend, options.get("resume", False), options.get("quiet", True),
