@@ -152,8 +152,9 @@ def check_budget(plan: SweepPlan, verdicts_only: bool, workers: int, source: str
 # --------------------------------------------------------------------------- in memory
 
 #: CPU seconds per grid point of a slice, with eigenvalues and verdicts only (the published
-#: chart set on one core of the project machine: 6.2 s and 0.8 s for 808,020 points)
-CPU_PER_POINT = {True: 7.7e-6, False: 1.0e-6}
+#: chart set on one core of the project machine: 6.3 s, numba's start-up included, and
+#: 0.5 s for 808,020 points)
+CPU_PER_POINT = {True: 7.7e-6, False: 0.6e-6}
 #: wall seconds until a loky worker process computes (interpreter, imports, the compiled
 #: kernels from numba's cache: 0.85-1.3 s measured)
 PROCESS_START = 1.0
