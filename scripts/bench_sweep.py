@@ -6,8 +6,10 @@ Prints:
 - the compiled eigenvalue kernel (numba): first call in a fresh environment (cold: JIT
   compile into an empty cache) and from the cache (warm), each in a fresh process;
 - the chart set (20 speeds x 201 x 201 gains) as a user runs it, `hlstab sweep --jobs N`
-  in a fresh process (interpreter start-up included), with eigenvalues and verdicts-only:
-  wall time, CPU time (user + sys of every process) and peak memory (largest process);
+  in a fresh process (interpreter start-up included), with eigenvalues and verdicts-only,
+  ``--repeat`` times each (5; this machine's speed drifts by 10-30 % from minute to
+  minute, so one run says little): every run's wall time, the median, CPU time (user +
+  sys of every process) and peak memory (largest process);
 - the same in-process with `run_sweep` (no interpreter start-up), wall and CPU;
 - per plane on one core: the count (verdicts + boundaries) and the eigenvalues, CPU s;
 - on a small grid, the per-point cost of a complex root search with
@@ -15,7 +17,7 @@ Prints:
   usually drawn), with how often it misses an unstable root that the certified count
   reports, and the ratio to hlstab's per-point cost of the full chart set.
 
-Usage: python scripts/bench_sweep.py [--jobs 2] [--skip-full] [--skip-fsolve]
+Usage: python scripts/bench_sweep.py [--jobs 2] [--repeat 5] [--skip-full] [--skip-fsolve]
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ from hlstab.linear.eigenvalues import eigenvalues_gain_plane, refine_roots
 from hlstab.model.bridge import build_model
 from hlstab.model.characteristic import Characteristic
 from hlstab.results.io import machine_description
+from hlstab.runs.pages import small_pages
 from hlstab.runs.sweep import local_backend, plan_sweep, run_sweep
 
 POINTS = 20 * 201 * 201
@@ -103,20 +106,23 @@ def kernel_first_call(cache_dir: str | None) -> tuple[float, float]:
 
 
 def per_plane() -> list[tuple[float, float, float]]:
-    """(v_ratio, count CPU s, eigenvalues CPU s) of every plane of the chart set, one core."""
+    """(v_ratio, count CPU s, eigenvalues CPU s) of every plane of the chart set, one core
+    (with numpy's huge-page advice off, as in a sweep: :mod:`hlstab.runs.pages`)."""
     cfg = Config()
     model, plan, num = build_model(cfg), plan_sweep(cfg), cfg.numerics.to_numerics()
     # load the compiled kernel first (~0.5 s CPU from the cache), not inside the first plane
     refine_roots(model.characteristic(1.3), np.array([-5.0 + 66.0j]), 2e4, 4e4)
     rows = []
-    for i in range(plan.n_slices):
-        v = plan.point(i)[0]
-        char = model.characteristic(v)
-        t0 = time.process_time()
-        count = count_gain_plane(char, plan.plane, num)
-        t1 = time.process_time()
-        eigenvalues_gain_plane(char, plan.plane, num, n_unstable=count.n_unstable, count=count)
-        rows.append((v, t1 - t0, time.process_time() - t1))
+    with small_pages():
+        for i in range(plan.n_slices):
+            v = plan.point(i)[0]
+            char = model.characteristic(v)
+            t0 = time.process_time()
+            count = count_gain_plane(char, plan.plane, num)
+            t1 = time.process_time()
+            eigenvalues_gain_plane(char, plan.plane, num, n_unstable=count.n_unstable,
+                                   count=count)
+            rows.append((v, t1 - t0, time.process_time() - t1))
     return rows
 
 
@@ -198,7 +204,21 @@ def hopf_time(path: Path) -> float:
     return time.process_time() - start
 
 
-def full_chart_set(jobs: int) -> tuple[float, float]:
+def repeated_cli(args: list[str], repeat: int) -> tuple[list[float], float, float]:
+    """Every run's wall time, the median CPU time and the largest peak RSS of ``repeat``
+    runs of `hlstab sweep ARGS`."""
+    runs = [timed_cli(args) for _ in range(repeat)]
+    return ([r[0] for r in runs], float(np.median([r[1] for r in runs])),
+            max(r[2] for r in runs))
+
+
+def _walls(walls: list[float]) -> str:
+    return (f"median {np.median(walls):.2f} s wall (runs: "
+            f"{', '.join(f'{w:.2f}' for w in walls)}; {sum(w < 5.0 for w in walls)} of "
+            f"{len(walls)} under 5 s)")
+
+
+def full_chart_set(jobs: int, repeat: int) -> tuple[float, float]:
     """Print the chart-set figures; return hlstab's per-point wall time (in-process) and
     CPU time (count + eigenvalues, one core, no start-up)."""
     with tempfile.TemporaryDirectory() as cache:
@@ -208,13 +228,15 @@ def full_chart_set(jobs: int) -> tuple[float, float]:
           f"cache) {cold[0]:.2f} s wall, {cold[1]:.2f} s CPU; warm (from the cache) {warm[0]:.2f} s "
           f"wall, {warm[1]:.2f} s CPU")
     kernel_first_call(None)  # the default cache is filled before the timed runs
-    wall, cpu, peak = timed_cli(["--jobs", str(jobs)])
+    walls, cpu, peak = repeated_cli(["--jobs", str(jobs)], repeat)
+    wall = float(np.median(walls))
     print(f"published chart set, verdicts + eigenvalues, `hlstab sweep --jobs {jobs}` (fresh "
-          f"process, warm cache): {wall:.2f} s wall, {cpu:.2f} s CPU, peak {peak:.0f} MB "
-          f"(largest process)")
-    wall_v, cpu_v, _ = timed_cli(["--jobs", str(jobs), "--verdicts-only"])
-    print(f"published chart set, verdicts only, `hlstab sweep --jobs {jobs} --verdicts-only`: "
-          f"{wall_v:.2f} s wall, {cpu_v:.2f} s CPU")
+          f"process, warm cache), {repeat} runs: {_walls(walls)}, {cpu:.2f} s CPU, peak "
+          f"{peak:.0f} MB (largest process)")
+    walls_v, cpu_v, _ = repeated_cli(["--jobs", str(jobs), "--verdicts-only"], repeat)
+    print(f"published chart set, verdicts only, `hlstab sweep --jobs {jobs} --verdicts-only`, "
+          f"{repeat} runs: median {np.median(walls_v):.2f} s wall (runs: "
+          f"{', '.join(f'{w:.2f}' for w in walls_v)}), {cpu_v:.2f} s CPU")
     ref = Path("/work/ref/chartset.h5")
     if ref.exists():  # the published chart set's boundaries, stored before this addition
         t_hopf = hopf_time(ref)
@@ -234,7 +256,7 @@ def full_chart_set(jobs: int) -> tuple[float, float]:
         how = "in the calling process" if n == 1 else f"on {n} {workers}"
         print(f"--backend auto with --jobs {jobs}, {'verdicts only' if vo else 'with eigenvalues'}: "
               f"{how}")
-    TARGETS.update(cli=wall, verdicts=min(w_v for w_v in VERDICTS))
+    TARGETS.update(cli=wall, verdicts=max(VERDICTS))  # the slower of the in-process runs
     rows = per_plane()
     counts, eigs = np.array([r[1] for r in rows]), np.array([r[2] for r in rows])
     print(f"per plane, one core (CPU s), count + boundaries: median {np.median(counts):.3f}, max "
@@ -250,11 +272,13 @@ def _met(ok: bool) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=5, help="CLI runs of each kind (median)")
     ap.add_argument("--skip-full", action="store_true", help="only the fsolve comparison")
     ap.add_argument("--skip-fsolve", action="store_true", help="only the chart-set figures")
     args = ap.parse_args()
     print(f"machine: {machine_description()}")
-    per_point, per_point_cpu = (float("nan"),) * 2 if args.skip_full else full_chart_set(args.jobs)
+    per_point, per_point_cpu = ((float("nan"),) * 2 if args.skip_full
+                                else full_chart_set(args.jobs, args.repeat))
     ratio = float("nan")
     if not args.skip_fsolve:
         fs_pp, fs_cpu = fsolve_baseline()
@@ -267,8 +291,9 @@ def main() -> None:
                   f"eigenvalues) vs fsolve {fs_cpu * 1e3:.1f} ms -> {fs_cpu / per_point_cpu:,.0f}x")
     if TARGETS:  # the issue's three targets, as measured above
         line = (f"targets: chart set with eigenvalues {TARGETS['cli']:.2f} s wall through the CLI "
-                f"(< 5 s: {_met(TARGETS['cli'] < 5.0)}); verdicts only {TARGETS['verdicts']:.2f} s "
-                f"in-process (< 1 s: {_met(TARGETS['verdicts'] < 1.0)})")
+                f"(median of {args.repeat} runs; < 5 s: {_met(TARGETS['cli'] < 5.0)}); "
+                f"verdicts only {TARGETS['verdicts']:.2f} s "
+                f"in-process, the slower run (< 1 s: {_met(TARGETS['verdicts'] < 1.0)})")
         if np.isfinite(ratio):
             line += f"; {ratio:,.0f}x fsolve (>= 10,000x: {_met(ratio >= 1e4)})"
         print(line)
