@@ -4,28 +4,18 @@ against a plain stacking of the same slices."""
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
 from numpy.typing import NDArray
 
+from hlstab.linear.plane import SliceResult as Slice
 from hlstab.results.sweep import Axis, SliceStack, SweepResult
 
 OUTER = (Axis("v_ratio", np.array([0.5, 1.0, 1.5, 2.0]), "1"),)
 P = Axis("kp", np.linspace(0.0, 1.0, 5), "V/m")
 D = Axis("kd", np.linspace(0.0, 2.0, 3), "V*s/m")
 AXES = (OUTER, P, D)
-
-
-@dataclass
-class Slice:
-    n_unstable: NDArray[np.int8]
-    boundary: NDArray[np.float64]
-    branch_points: NDArray[np.complex128]
-    kp_min: float
-    eigenvalues: NDArray[np.complex128] | None
-    n_located: NDArray[np.int8] | None
 
 
 def _slices(modes: list[int | None], seed: int = 0) -> list[Slice]:
