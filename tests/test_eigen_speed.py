@@ -128,6 +128,28 @@ def test_refine_roots_compiled_and_numpy_agree_with_deflation(monkeypatch: pytes
     assert _relative_error(second, second_np) < 1e-10
 
 
+@pytest.mark.parametrize("v_ratio", [0.5, 1.3, 2.0])
+def test_shared_seed_states_give_the_same_bits(v_ratio: float) -> None:
+    """``refine_roots(..., seed_states=(seed_states(seeds), row))``, the fine grid's way
+    (each seed's first iteration evaluated once for the many points it seeds), returns the
+    same bits and acceptances as Newton from each seed on its own; also with NaN seeds."""
+    char = MODEL.characteristic(v_ratio)
+    rng = np.random.default_rng(11)
+    shared = rng.uniform(-30, 10, 60) + 1j * rng.uniform(0, 150, 60)
+    shared[::13] = np.nan
+    row = rng.integers(0, shared.size, 3000)
+    kp = rng.uniform(0, 6e4, row.size)
+    kd = rng.uniform(0, 1e5, row.size)
+    states = eigmod.seed_states(char, shared)
+    assert states is not None and states.states.shape == (60, 8)
+    assert np.isnan(states.states[::13]).all()
+    fast, ok_fast = eigmod.refine_roots(char, shared[row], kp, kd, seed_states=(states, row))
+    alone, ok_alone = eigmod.refine_roots(char, shared[row], kp, kd)
+    np.testing.assert_array_equal(ok_fast, ok_alone)
+    np.testing.assert_array_equal(fast, alone)
+    assert ok_fast.sum() > 1000  # most runs converge: the comparison is not vacuous
+
+
 @pytest.mark.parametrize("slots", [None, slice(0, 3), slice(3, 5)])
 def test_merge_distinct_compiled_equals_numpy(slots: slice | None,
                                               monkeypatch: pytest.MonkeyPatch) -> None:
