@@ -18,22 +18,19 @@ seconds, once per machine and numba version); later processes load the cache.
 from __future__ import annotations
 
 import cmath
-import itertools
 import math
 from typing import Any
 
 import numpy as np
 from numba import njit
 
+from ..model.guideway import PERMUTATIONS, ROTATIONS  # the numpy code's, in its order
+
 __all__ = ["merge_distinct", "refine_beam", "seed_states"]
 
 #: a numba tuple of parameters (see the packs below)
 Pack = tuple[Any, ...]
 
-#: the permutations of four roots, in itertools order (as :func:`hlstab.model.guideway.match_roots`)
-PERMUTATIONS = np.array(list(itertools.permutations(range(4))), dtype=np.int64)
-#: the cube roots of unity as numpy computes them in ``depressed_quartic_roots``
-ROTATIONS = np.exp(2j * np.pi / 3.0) ** np.arange(3)
 
 _jit = njit(cache=True, error_model="numpy", nogil=True)
 
@@ -153,6 +150,16 @@ def _polish_step(x: complex, coef: Pack, last: bool) -> tuple[complex, complex, 
     if df == 0:
         return x, f, size, True
     return x - _div(f, df), f, size, False
+
+
+@_jit
+def _fresh_labelled(s: complex, prm: np.ndarray, kappa: np.ndarray, upper: np.ndarray) -> None:
+    """The wavenumbers at a seed ``s`` into ``kappa`` (:func:`_fresh`) and, into ``upper``,
+    which of them lie in ``Im kappa > 0``: the roots whose residues the continuation from
+    ``s`` sums."""
+    _fresh(s, prm, kappa)
+    for j in range(4):
+        upper[j] = kappa[j].imag > 0
 
 
 @_jit
@@ -433,9 +440,7 @@ def refine_beam(seeds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
                 upper[j] = labels[row[i], j]
             first = (True, st[4], st[5], st[6], st[7])
         else:
-            _fresh(s0[i], beam[0], ws[0])
-            for j in range(4):
-                upper[j] = ws[0, j].imag > 0
+            _fresh_labelled(s0[i], beam[0], ws[0], upper)
             first = (False, 0j, 0j, 0j, 0j)
         point = (p[i], d[i], kn, nfin < order, first)
         s, stopped, steps[i] = _newton_point(s0[i], point, beam, control, scratch)
@@ -470,9 +475,7 @@ def seed_states(s: np.ndarray, beam: Pack) -> tuple[np.ndarray, np.ndarray]:
     for i in range(n):
         if not _isfinite(s[i]):
             continue
-        _fresh(s[i], beam[0], ws[0])
-        for j in range(4):
-            upper[j] = ws[0, j].imag > 0
+        _fresh_labelled(s[i], beam[0], ws[0], upper)
         A, dA, B, dB = _parts(s[i], beam, ws, upper)
         for j in range(4):
             states[i, j] = ws[0, j]

@@ -16,6 +16,7 @@ Every function takes complex arrays of any shape and is vectorised.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -37,8 +38,9 @@ Complex = NDArray[np.complex128]
 # --------------------------------------------------------------------------- quartic
 
 
-#: the cube roots of unity (Ferrari's three candidate resolvent roots)
-_ROTATIONS = np.exp(2j * np.pi / 3.0) ** np.arange(3)
+#: the cube roots of unity (Ferrari's three candidate resolvent roots; the compiled
+#: kernels use the same values)
+ROTATIONS = np.exp(2j * np.pi / 3.0) ** np.arange(3)
 
 
 def depressed_quartic_roots(p: ArrayLike, q: ArrayLike, r: ArrayLike, polish: int = 2) -> Complex:
@@ -66,7 +68,7 @@ def depressed_quartic_roots(p: ArrayLike, q: ArrayLike, r: ArrayLike, polish: in
     u2 = -0.5 * qc - disc
     u = np.where(np.abs(u1) >= np.abs(u2), u1, u2)
     c = u ** (1.0 / 3.0)
-    ck = c[..., None] * _ROTATIONS
+    ck = c[..., None] * ROTATIONS
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(ck == 0, 0.0, ck - pc[..., None] / (3.0 * ck))
         ys = t - a2[..., None] / 3.0
@@ -96,9 +98,9 @@ def _polish_quartic(x: Complex, p: Complex, q: Complex, r: Complex, steps: int) 
     return x
 
 
-_PERMUTATIONS = np.array(
-    [p for p in __import__("itertools").permutations(range(4))], dtype=np.intp
-)
+#: the 24 permutations of four roots, in itertools order (:func:`match_roots`; the compiled
+#: kernels' matching tries them in the same order)
+PERMUTATIONS = np.array(list(itertools.permutations(range(4))), dtype=np.intp)
 
 
 def match_roots(new: Complex, previous: Complex) -> Complex:
@@ -107,7 +109,7 @@ def match_roots(new: Complex, previous: Complex) -> Complex:
     Picks, per row, the permutation of the four roots with the least total
     distance to ``previous``; used to carry root labels along a path in ``s``.
     """
-    cand = new[..., _PERMUTATIONS]  # (..., 24, 4)
+    cand = new[..., PERMUTATIONS]  # (..., 24, 4)
     cost = np.abs(cand - previous[..., None, :]).sum(axis=-1)
     best = np.argmin(cost, axis=-1)
     return np.take_along_axis(cand, best[..., None, None], axis=-2)[..., 0, :]

@@ -187,8 +187,8 @@ class SliceStack:
         if not self.verdicts_only:
             assert self.spectral_abscissa is not None and self.n_located is not None
             e = s.eigenvalues
-            eig = self._slots(0 if e is None else e.shape[-1])
             modes = 0 if e is None else e.shape[-1]
+            eig = self._slots(modes)
             if e is not None:
                 eig[i, ..., :modes] = e
             eig[i, ..., modes:] = np.nan
