@@ -44,9 +44,6 @@ from hlstab.runs.pages import small_pages
 from hlstab.runs.sweep import local_backend, plan_sweep, run_sweep
 
 POINTS = 20 * 201 * 201
-#: the issue's targets as measured in this run (filled by full_chart_set)
-TARGETS: dict[str, float] = {}
-VERDICTS: list[float] = []
 
 KERNEL_PROBE = """
 import time
@@ -212,15 +209,17 @@ def repeated_cli(args: list[str], repeat: int) -> tuple[list[float], float, floa
             max(r[2] for r in runs))
 
 
-def _walls(walls: list[float]) -> str:
-    return (f"median {np.median(walls):.2f} s wall (runs: "
-            f"{', '.join(f'{w:.2f}' for w in walls)}; {sum(w < 5.0 for w in walls)} of "
-            f"{len(walls)} under 5 s)")
+def _walls(walls: list[float], limit: float | None = None) -> str:
+    """The median and every run's wall time (and how many were under ``limit`` s)."""
+    under = "" if limit is None else f"; {sum(w < limit for w in walls)} of {len(walls)} under {limit:g} s"
+    return f"median {np.median(walls):.2f} s wall (runs: {', '.join(f'{w:.2f}' for w in walls)}{under})"
 
 
-def full_chart_set(jobs: int, repeat: int) -> tuple[float, float]:
+def full_chart_set(jobs: int, repeat: int) -> tuple[float, float, dict[str, float]]:
     """Print the chart-set figures; return hlstab's per-point wall time (in-process) and
-    CPU time (count + eigenvalues, one core, no start-up)."""
+    CPU time (count + eigenvalues, one core, no start-up), and the issue's targets as
+    measured (``cli``: the CLI's median with eigenvalues; ``verdicts``: the slower
+    in-process verdicts-only run)."""
     with tempfile.TemporaryDirectory() as cache:
         cold = kernel_first_call(cache)
         warm = kernel_first_call(cache)
@@ -231,12 +230,11 @@ def full_chart_set(jobs: int, repeat: int) -> tuple[float, float]:
     walls, cpu, peak = repeated_cli(["--jobs", str(jobs)], repeat)
     wall = float(np.median(walls))
     print(f"published chart set, verdicts + eigenvalues, `hlstab sweep --jobs {jobs}` (fresh "
-          f"process, warm cache), {repeat} runs: {_walls(walls)}, {cpu:.2f} s CPU, peak "
+          f"process, warm cache), {repeat} runs: {_walls(walls, 5.0)}, {cpu:.2f} s CPU, peak "
           f"{peak:.0f} MB (largest process)")
     walls_v, cpu_v, _ = repeated_cli(["--jobs", str(jobs), "--verdicts-only"], repeat)
     print(f"published chart set, verdicts only, `hlstab sweep --jobs {jobs} --verdicts-only`, "
-          f"{repeat} runs: median {np.median(walls_v):.2f} s wall (runs: "
-          f"{', '.join(f'{w:.2f}' for w in walls_v)}), {cpu_v:.2f} s CPU")
+          f"{repeat} runs: {_walls(walls_v)}, {cpu_v:.2f} s CPU")
     ref = Path("/work/ref/chartset.h5")
     if ref.exists():  # the published chart set's boundaries, stored before this addition
         t_hopf = hopf_time(ref)
@@ -245,9 +243,10 @@ def full_chart_set(jobs: int, repeat: int) -> tuple[float, float]:
     w_in, c_in = timed_in_process(jobs, verdicts_only=False)
     print(f"in-process run_sweep(jobs={jobs}), verdicts + eigenvalues (no interpreter start-up; "
           f"workers started inside): {w_in:.2f} s wall, {c_in:.2f} s CPU")
+    verdicts = []
     for j in sorted({1, jobs}):
         w_v, c_v = timed_in_process(j, verdicts_only=True)
-        VERDICTS.append(w_v)
+        verdicts.append(w_v)
         print(f"in-process run_sweep(jobs={j}), verdicts only: {w_v:.2f} s wall, {c_v:.2f} s CPU")
     plan = plan_sweep(Config())
     for vo in (False, True):
@@ -256,13 +255,13 @@ def full_chart_set(jobs: int, repeat: int) -> tuple[float, float]:
         how = "in the calling process" if n == 1 else f"on {n} {workers}"
         print(f"--backend auto with --jobs {jobs}, {'verdicts only' if vo else 'with eigenvalues'}: "
               f"{how}")
-    TARGETS.update(cli=wall, verdicts=max(VERDICTS))  # the slower of the in-process runs
     rows = per_plane()
     counts, eigs = np.array([r[1] for r in rows]), np.array([r[2] for r in rows])
     print(f"per plane, one core (CPU s), count + boundaries: median {np.median(counts):.3f}, max "
           f"{counts.max():.3f}, total {counts.sum():.2f}; eigenvalues: median {np.median(eigs):.3f}, "
           f"max {eigs.max():.3f} (v/c_cr = {rows[int(eigs.argmax())][0]:.1f}), total {eigs.sum():.2f}")
-    return w_in / POINTS, float(counts.sum() + eigs.sum()) / POINTS
+    return (w_in / POINTS, float(counts.sum() + eigs.sum()) / POINTS,
+            {"cli": wall, "verdicts": max(verdicts)})
 
 
 def _met(ok: bool) -> str:
@@ -277,8 +276,10 @@ def main() -> None:
     ap.add_argument("--skip-fsolve", action="store_true", help="only the chart-set figures")
     args = ap.parse_args()
     print(f"machine: {machine_description()}")
-    per_point, per_point_cpu = ((float("nan"),) * 2 if args.skip_full
-                                else full_chart_set(args.jobs, args.repeat))
+    targets: dict[str, float] = {}
+    per_point = per_point_cpu = float("nan")
+    if not args.skip_full:
+        per_point, per_point_cpu, targets = full_chart_set(args.jobs, args.repeat)
     ratio = float("nan")
     if not args.skip_fsolve:
         fs_pp, fs_cpu = fsolve_baseline()
@@ -289,11 +290,11 @@ def main() -> None:
                   f"guesses (wall), and certified")
             print(f"per point CPU (load-independent): hlstab {per_point_cpu * 1e6:.2f} us (count + "
                   f"eigenvalues) vs fsolve {fs_cpu * 1e3:.1f} ms -> {fs_cpu / per_point_cpu:,.0f}x")
-    if TARGETS:  # the issue's three targets, as measured above
-        line = (f"targets: chart set with eigenvalues {TARGETS['cli']:.2f} s wall through the CLI "
-                f"(median of {args.repeat} runs; < 5 s: {_met(TARGETS['cli'] < 5.0)}); "
-                f"verdicts only {TARGETS['verdicts']:.2f} s "
-                f"in-process, the slower run (< 1 s: {_met(TARGETS['verdicts'] < 1.0)})")
+    if targets:  # the issue's three targets, as measured above
+        line = (f"targets: chart set with eigenvalues {targets['cli']:.2f} s wall through the CLI "
+                f"(median of {args.repeat} runs; < 5 s: {_met(targets['cli'] < 5.0)}); "
+                f"verdicts only {targets['verdicts']:.2f} s "
+                f"in-process, the slower run (< 1 s: {_met(targets['verdicts'] < 1.0)})")
         if np.isfinite(ratio):
             line += f"; {ratio:,.0f}x fsolve (>= 10,000x: {_met(ratio >= 1e4)})"
         print(line)
