@@ -92,7 +92,8 @@ def test_iteration_limit_returns_the_newest_point(maxiter: int) -> None:
     lo, hi = np.array([0.5]), np.array([1e6])
 
     def slow(x, which):  # type: ignore[no-untyped-def]
-        return np.sign(f(x, which)) * np.abs(f(x, which)) ** 3  # flat at the root: slow
+        fx = f(x, which)
+        return np.sign(fx) * np.abs(fx) ** 3  # flat at the root: slow
 
     root = illinois_log(slow, (lo, hi), (slow(lo, [0]), slow(hi, [0])), maxiter=maxiter)
     assert 0.5 < root[0] < 1e6
