@@ -104,7 +104,9 @@ class Characteristic:
         """``A, dA/ds, B, dB/ds`` at ``s`` with the analytic ``dG0hat/ds``."""
         s = np.asarray(s, dtype=np.complex128)
         G, dG = self.guideway.receptance_and_derivative(s, self.v)
-        return self.assemble(s, G, dG)  # type: ignore[return-value]
+        A, dA, B, dB = self.assemble(s, G, dG)
+        assert dA is not None and dB is not None  # assemble returns them whenever dG is given
+        return A, dA, B, dB
 
     def assemble(
         self, s: Complex, G: Complex, dG: Complex | None = None
@@ -115,15 +117,15 @@ class Characteristic:
         Dg = np.polyval(den, s)
         Ap = np.polyval(self.a_poly, s)
         M = self.M
-        A = Dg * Ap
-        B = self.beta * (Dg + M * s * s * Dg * G)
+        A: Complex = np.asarray(Dg * Ap, dtype=np.complex128)
+        B: Complex = np.asarray(self.beta * (Dg + M * s * s * Dg * G), dtype=np.complex128)
         if dG is None:
             return A, None, B, None
         dDg = np.polyval(dden, s)
         dAp = np.polyval(np.polyder(self.a_poly), s)
         dA = dDg * Ap + Dg * dAp
         dB = self.beta * (dDg + M * (2.0 * s * Dg * G + s * s * (dDg * G + Dg * dG)))
-        return A, dA, B, dB
+        return A, np.asarray(dA, dtype=np.complex128), B, np.asarray(dB, dtype=np.complex128)
 
     def term_scale(self, s: ArrayLike, p_gain: ArrayLike, d_gain: ArrayLike) -> NDArray[np.float64]:
         """Sum of the magnitudes of the terms of ``chi`` that can cancel at a zero:

@@ -28,6 +28,7 @@ __all__ = [
     "Guideway",
     "LumpedGuideway",
     "RigidGuideway",
+    "conjugate_pairs",
     "depressed_quartic_roots",
     "match_roots",
 ]

@@ -267,7 +267,10 @@ def asymptotic_receptance(beam: Beam, v: float, s: ArrayLike, n: int = 6) -> Com
     beta, _, _ = _beam_scales(beam)
     S = s + beta
     c = asymptotic_coefficients(beam, v, n)
-    return sum(cq * S ** (-q - 1.5) for q, cq in enumerate(c))
+    out = np.zeros_like(S)
+    for q, cq in enumerate(c):
+        out += cq * S ** (-q - 1.5)
+    return out
 
 
 # --------------------------------------------------------------------------- weights

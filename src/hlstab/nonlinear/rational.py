@@ -288,7 +288,7 @@ def _relocate(s: Complex, f: Complex, w: Float, poles: Complex, min_damping: flo
     # unknowns: c (numerator p = Phi c), d (sigma = d0 + Phi d); relaxation row fixes the scale
     A = np.concatenate([Phi, -(f[:, None] * np.concatenate([np.ones((len(s), 1)), Phi], 1))], 1)
     A = A * w[:, None]
-    Ar = _realify(A)
+    Ar = _realify(A.astype(np.complex128, copy=False))
     relax = np.zeros(Ar.shape[1])
     relax[n:] = np.concatenate([[len(s)], np.real(Phi.sum(axis=0))])
     relax *= np.linalg.norm(w * f) / len(s)
