@@ -176,11 +176,33 @@ def test_ci_runs_the_readme_test_command() -> None:
     assert test_command in lines, (test_command, ci)
     extras = re.search(r'pip install -e "\.\[([\w,]+)\]"', second)
     assert extras is not None
-    installed = re.search(r'pip install --quiet -e "\.\[([\w,]+)\]"', ci)
+    installed = re.search(r'pip install --quiet -c \.ci/constraints\.txt -e "\.\[([\w,]+)\]"', ci)
     assert installed is not None, ci
-    assert set(extras.group(1).split(",")) <= set(installed.group(1).split(","))
+    assert set(extras.group(1).split(",")) | {"lint"} <= set(installed.group(1).split(","))
     assert "set -euo pipefail" in ci and "mkdocs build --strict" in ci
     assert "mypy" in lines or any(line.startswith("mypy ") for line in lines), ci
+    assert "pip freeze" in ci, "CI records the resolved versions"
+
+
+def test_lint_tools_are_pinned_exactly_and_alike() -> None:
+    """ruff and mypy: exact pins in the `lint` extra, the same in .ci/constraints.txt (so a new
+    release of either cannot break a green main), and none of them in the test extra."""
+    import tomllib
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    extras = project["optional-dependencies"]
+    lint = dict(req.split("==") for req in extras["lint"])
+    assert set(lint) == {"ruff", "mypy"} and all(re.fullmatch(r"[\d.]+", v) for v in lint.values())
+    constraints = {}
+    for line in (ROOT / ".ci/constraints.txt").read_text().splitlines():
+        line = line.split("#")[0].strip()
+        if line:
+            name, version = line.split("==")
+            constraints[name.lower()] = version
+    assert all(constraints[name] == version for name, version in lint.items()), constraints
+    assert {"mkdocs", "mkdocs-material", "mkdocstrings", "mkdocstrings-python"} <= set(constraints)
+    assert not any(req.split("[")[0].split(">")[0] in lint for req in extras["test"])
+    assert isinstance(project["license"], str), "an SPDX string, not a table (setuptools >= 77)"
 
 
 def test_readme_links_and_figures_exist() -> None:
