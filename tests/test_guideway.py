@@ -17,7 +17,7 @@ import pytest
 from numpy.typing import NDArray
 from scipy.integrate import IntegrationWarning, quad
 
-from hlstab.model.guideway import Beam, LumpedGuideway, RigidGuideway, depressed_quartic_roots
+from hlstab.model.guideway import Beam, LumpedGuideway, RigidGuideway, conjugate_pairs, depressed_quartic_roots
 
 EI, RHO, K_D, C_D = 2.5e10, 1400.0, 2.8e7, 2.0e4
 BEAM = Beam(EI=EI, rho=RHO, k_d=K_D, c_d=C_D)
@@ -344,6 +344,26 @@ def test_branch_points_are_double_roots(ratio: float) -> None:
         kd = 0.5 * (roots[i] + roots[j])
         dD = 4 * EI * kd**3 - 2 * RHO * v * v * kd - 1j * v * (2 * RHO * sb + C_D)
         assert abs(dD) < 1e-5 * (4 * EI * abs(kd) ** 3 + RHO * v * abs(2 * sb + C_D / RHO))
+
+
+@pytest.mark.parametrize("ratio", [0.2, 1.3, 2.5])
+def test_branch_points_come_in_exact_conjugate_pairs(ratio: float) -> None:
+    """Each branch point of Im > 0 is followed by its exact conjugate, the pairs by increasing
+    real part: an order that last-bit differences between CPUs cannot swap."""
+    bps = BEAM.branch_points(ratio * C_CR)
+    assert np.all(bps[0::2].imag > 0) and np.array_equal(bps[1::2], bps[0::2].conj())
+    assert np.all(np.diff(bps[0::2].real) > 0)
+    # the same set as the polynomial's roots, whatever their computed order
+    shuffled = bps[::-1] * (1 + 1e-13j)
+    again = conjugate_pairs(shuffled)
+    assert np.allclose(again, bps, rtol=1e-12)
+
+
+def test_conjugate_pairs_with_real_and_asymmetric_roots() -> None:
+    roots = np.array([3.0 + 0j, -1 - 2j, 5 + 0j, -1 + 2j + 1e-12, -4 - 1j, -4 + 1j])
+    assert np.allclose(conjugate_pairs(roots), [-4 + 1j, -4 - 1j, -1 + 2j, -1 - 2j, 3, 5])
+    lopsided = np.array([1 + 1j, 2 + 3j, 0.5 + 0j])  # not closed under conjugation
+    assert np.array_equal(conjugate_pairs(lopsided), lopsided[[2, 0, 1]])
 
 
 def test_branch_points_at_rest() -> None:

@@ -104,6 +104,35 @@ def _polish_quartic(x: Complex, p: Complex, q: Complex, r: Complex, steps: int) 
 PERMUTATIONS = np.array(list(itertools.permutations(range(4))), dtype=np.intp)
 
 
+def conjugate_pairs(roots: Complex) -> Complex:
+    """The roots of a polynomial with real symmetry (the set is closed under conjugation) in
+    a canonical order that no rounding can swap: each root of ``Im > 0`` followed by its
+    conjugate, and the real roots, all by increasing real part.
+
+    A conjugate pair's two computed members differ in the last digits (a double root's
+    ``polyroots`` accuracy is about 1e-11 here), so sorting them by their real parts would
+    order a pair by rounding, which differs between CPUs; here each pair is the mean of its
+    two members (exactly conjugate). A set that is not conjugate-symmetric to ``1e-6`` is
+    returned sorted by ``(real, imag)``.
+    """
+    roots = np.asarray(roots, dtype=np.complex128)
+    tol = 1e-9 * max(float(np.abs(roots).max(initial=0.0)), 1.0)
+    upper, lower = roots[roots.imag > tol], roots[roots.imag < -tol]
+    real = np.sort(roots[np.abs(roots.imag) <= tol].real)
+    if upper.size != lower.size:
+        return roots[np.lexsort((roots.imag, roots.real))]
+    partner = np.argmin(np.abs(upper[:, None] - lower.conj()[None, :]), axis=1)
+    if np.unique(partner).size != partner.size or np.any(
+            np.abs(upper - lower[partner].conj()) > 1e-6 * np.maximum(np.abs(upper), 1.0)):
+        return roots[np.lexsort((roots.imag, roots.real))]
+    pairs = 0.5 * (upper + lower[partner].conj())
+    keys = np.concatenate([pairs.real, real])
+    items: list[tuple[complex, ...]] = [(complex(z), complex(z.conjugate())) for z in pairs]
+    items += [(complex(x),) for x in real]
+    ordered = [z for k in np.argsort(keys, kind="stable") for z in items[int(k)]]
+    return np.array(ordered, dtype=np.complex128)
+
+
 def match_roots(new: Complex, previous: Complex) -> Complex:
     """Reorder each row of ``new`` (shape ``(..., 4)``) to follow ``previous`` continuously.
 
@@ -292,7 +321,8 @@ class Beam:
 
     # ---- singular set of the physical sheet
     def branch_points(self, v: float) -> Complex:
-        """The ``s`` where ``D`` has a double root in ``kappa`` (discriminant zero), sorted.
+        """The ``s`` where ``D`` has a double root in ``kappa`` (discriminant zero), in
+        conjugate pairs (:func:`conjugate_pairs`).
 
         For ``v > 0`` there are six (the discriminant is a degree-6 polynomial
         in ``s``); at rest the three-fold roots of ``rho s^2 + c_d s + k_d``.
@@ -307,14 +337,14 @@ class Beam:
             roots = pm.polyroots(R)
         else:
             R2, R3, Q2 = pm.polymul(R, R), pm.polymul(pm.polymul(R, R), R), pm.polymul(Q, Q)
-            Q4 = pm.polymul(Q2, Q2)
+            Q4: Complex = pm.polymul(Q2, Q2)
             disc = pm.polyadd(256 * R3, -128 * P[0] ** 2 * R2)
             disc = pm.polyadd(disc, 144 * P[0] * pm.polymul(Q2, R))
             disc = pm.polyadd(disc, -27 * Q4)
             disc = pm.polyadd(disc, 16 * P[0] ** 4 * R)
             disc = pm.polyadd(disc, -4 * P[0] ** 3 * Q2)
             roots = pm.polyroots(disc)
-        return roots[np.lexsort((roots.imag, roots.real))]
+        return conjugate_pairs(roots)
 
     def cut(self, kappa: ArrayLike, v: float) -> Complex:
         """The continuous spectrum in the moving frame: ``s = i kappa v + sigma(kappa)``.
