@@ -104,7 +104,7 @@ def kernel_first_call(cache_dir: str | None) -> tuple[float, float]:
 
 def per_plane() -> list[tuple[float, float, float]]:
     """(v_ratio, count CPU s, eigenvalues CPU s) of every plane of the chart set, one core
-    (with numpy's huge-page advice off, as in a sweep: :mod:`hlstab.runs.pages`)."""
+    (with numpy's huge-page advice off, as in a sweep: `hlstab.runs.pages`)."""
     cfg = Config()
     model, plan, num = build_model(cfg), plan_sweep(cfg), cfg.numerics.to_numerics()
     # load the compiled kernel first (~0.5 s CPU from the cache), not inside the first plane
@@ -185,7 +185,7 @@ def fsolve_baseline() -> tuple[float, float]:
 
 def hopf_time(path: Path) -> float:
     """CPU time (s) of the Hopf criticality (ell, criticality, Bautin points) on every boundary
-    of a chart-set file: the part of the sweep that MODEL.md section 11 adds."""
+    of a chart-set file: the part of the sweep that docs/model.md section 11 adds."""
     import h5py
 
     from hlstab.linear.hopf import MagnetOnGuideway, boundary_criticality

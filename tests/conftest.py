@@ -2,8 +2,8 @@
 
 * ``cli``: the one CLI helper (tests/clihelp.py): ``cli(command, *args)`` in-process,
   ``cli.process(*args)`` in a real process, ``cli.user_error(command, args, *words)``.
-* ``published_config`` and ``published_model``: the published case (MODEL.md section 3,
-  R = 5 ohm) as a :class:`hlstab.Config` and as the physics objects of ``build_model``.
+* ``published_config`` and ``published_model``: the published case (docs/model.md section 3,
+  R = 5 ohm) as a `hlstab.Config` and as the physics objects of ``build_model``.
 * ``chart_set``: the published chart set (20 speeds x 201 x 201, with eigenvalues), the
   file of ``hlstab sweep`` on the default case, computed once per session (about 20 s on
   2 cores) by whichever test asks first.

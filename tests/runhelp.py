@@ -31,7 +31,7 @@ Kd = {{ start = "0 kV*s/m", stop = "100 kV*s/m", num = 64 }}
 
 
 def wide(n: int) -> str:
-    """:data:`WIDE` with ``n`` speeds."""
+    """`WIDE` with ``n`` speeds."""
     return WIDE.format(n=n, stop=1.8 if n > 1 else 0.2)
 
 

@@ -132,7 +132,7 @@ def test_eigenvalues_are_the_sweeps(small_map: hlstab.SweepResult) -> None:
     char = build_model(cfg).characteristic(1.3)
     veh = vehicle_eigenvalues(char, small_map.kp[k], small_map.kd[j])
     np.testing.assert_allclose(ev[: veh.size], veh, rtol=1e-8)
-    # a pole of the closed loop: chi(s) = 0 (MODEL.md section 5)
+    # a pole of the closed loop: chi(s) = 0 (docs/model.md section 5)
     assert np.all(sheet_residual(char, ev, small_map.kp[k], small_map.kd[j]) < 1e-8)
 
 

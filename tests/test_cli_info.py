@@ -26,7 +26,7 @@ from hlstab.model.guideway import Beam
 REPO = Path(__file__).resolve().parents[1]
 PAPER = REPO / "configs" / "paper.toml"
 
-# MODEL.md sections 3-4, worked by hand for the defaults
+# docs/model.md sections 3-4, worked by hand for the defaults
 M, G, C, R, GAP = 7650.0, 9.81, 0.05, 5.0, 0.015
 EI, RHO, K_D, C_D = 2.5e10, 1400.0, 2.8e7, 2.0e4
 B = math.sqrt(M * G / C)

@@ -66,7 +66,7 @@ def assert_one_line_error(exc: pytest.ExceptionInfo[ConfigError], *words: str) -
 
 
 def test_defaults_are_the_published_case() -> None:
-    """MODEL.md section 3, typed in from the table (not from the code)."""
+    """docs/model.md section 3, typed in from the table (not from the code)."""
     cfg = Config()
     gw, mg, ctl = cfg.guideway, cfg.magnet, cfg.control
     assert (gw.EI, gw.rho, gw.k_d, gw.c_d) == (2.5e10, 1400.0, 2.8e7, 2.0e4)

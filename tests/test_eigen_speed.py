@@ -1,4 +1,4 @@
-"""Accuracy of the fast (compiled) eigenvalue search (MODEL.md sections 5-7, issue 13).
+"""Accuracy of the fast (compiled) eigenvalue search (docs/model.md sections 5-7, issue 13).
 
 Three independent references:
 
@@ -8,7 +8,7 @@ Three independent references:
 * the vectorised numpy iteration (the pre-move algorithm, the fallback without numba)
   run at a tighter Newton tolerance: same roots located at every point, within 1e-10;
 * one Newton correction computed by the model's own numpy code (fresh wavenumbers on
-  the physical sheet, :meth:`Characteristic.parts_and_derivatives`): every located
+  the physical sheet, `Characteristic.parts_and_derivatives`): every located
   eigenvalue is a zero of chi to better than 1e-11 relative (but for a few zeros of the
   continuation a hair across a cut, accepted by the 1e-9 residual rule as before).
 

@@ -1,4 +1,4 @@
-"""Guideway receptances (MODEL.md section 5) against independent references.
+"""Guideway receptances (docs/model.md section 5) against independent references.
 
 The beam's residue formula is checked against direct quadrature of the
 Fourier integral, closed forms (static, undamped moving load, free-beam
@@ -17,19 +17,25 @@ import pytest
 from numpy.typing import NDArray
 from scipy.integrate import IntegrationWarning, quad
 
-from hlstab.model.guideway import Beam, LumpedGuideway, RigidGuideway, conjugate_pairs, depressed_quartic_roots
+from hlstab.model.guideway import (
+    Beam,
+    LumpedGuideway,
+    RigidGuideway,
+    conjugate_pairs,
+    depressed_quartic_roots,
+)
 
 EI, RHO, K_D, C_D = 2.5e10, 1400.0, 2.8e7, 2.0e4
 BEAM = Beam(EI=EI, rho=RHO, k_d=K_D, c_d=C_D)
-LAM = (K_D / (4.0 * EI)) ** 0.25  # 1/m, MODEL.md section 5
-C_CR = (4.0 * EI * K_D / RHO**2) ** 0.25  # m/s, MODEL.md section 4
+LAM = (K_D / (4.0 * EI)) ** 0.25  # 1/m, docs/model.md section 5
+C_CR = (4.0 * EI * K_D / RHO**2) ** 0.25  # m/s, docs/model.md section 4
 
 
 # --------------------------------------------------------------------------- references
 
 
 def dispersion(kappa: complex | NDArray[np.complex128], s: complex, v: float, beam: Beam = BEAM) -> complex:
-    """``D(kappa, s)`` exactly as written in MODEL.md section 5."""
+    """``D(kappa, s)`` exactly as written in docs/model.md section 5."""
     z = s - 1j * kappa * v
     return beam.EI * kappa**4 + beam.rho * z * z + beam.c_d * z + beam.k_d
 
@@ -265,7 +271,7 @@ def test_undamped_moving_load_closed_form(ratio: float) -> None:
     v = ratio * C_CR
     expected = LAM / (2.0 * K_D * math.sqrt(1.0 - ratio**2))
     assert complex(undamped.receptance(0.0, v)) == pytest.approx(expected, rel=1e-11)
-    # s -> 0+ from the right (the limit of MODEL.md), and the helper closed form
+    # s -> 0+ from the right (the limit of docs/model.md), and the helper closed form
     assert complex(undamped.receptance(1e-9, v)) == pytest.approx(expected, rel=1e-11)
     assert complex(undamped.receptance(1e-9 + 1e-9j, v)) == pytest.approx(expected, rel=1e-10)
     assert undamped.moving_load_receptance(v) == pytest.approx(expected, rel=1e-13)

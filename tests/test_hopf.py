@@ -1,4 +1,4 @@
-"""Hopf criticality (MODEL.md section 11) against the textbook first Lyapunov coefficient.
+"""Hopf criticality (docs/model.md section 11) against the textbook first Lyapunov coefficient.
 
 The independent check is Kuznetsov's n-dimensional formula (Elements of Applied
 Bifurcation Theory, section 3.5),
@@ -106,7 +106,7 @@ def kuznetsov_ell(f: Field, x0: np.ndarray, scale: np.ndarray, gap: Callable[[np
 
 
 def rigid_field(sus: MagnetSuspension, Kp: float, Kd: float) -> tuple[Field, np.ndarray]:
-    """``(u, du/dt, q = I/Delta)`` on a rigid guideway (``Delta = -u``), MODEL.md section 2."""
+    """``(u, du/dt, q = I/Delta)`` on a rigid guideway (``Delta = -u``), docs/model.md section 2."""
     M, C, R, g, gap, b = sus.M, sus.C, sus.R, sus.g, sus.gap, sus.b
 
     def f(x: np.ndarray) -> np.ndarray:

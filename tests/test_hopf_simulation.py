@@ -1,6 +1,6 @@
 """Hopf criticality against the nonlinear simulation (the fast solver's ODE, fitted beam).
 
-The runs integrate the fast solver's right-hand side (:class:`FastSystem`, current
+The runs integrate the fast solver's right-hand side (`FastSystem`, current
 on: the clamp plays no part for small cycles, and the tests check that the current
 stays positive) from the crossing eigenvector, so that the Hopf mode is excited
 alone at a chosen gap amplitude.

@@ -1,4 +1,4 @@
-"""The time-domain kernel G0(t) and the convolution weights (MODEL.md sections 5 and 8).
+"""The time-domain kernel G0(t) and the convolution weights (docs/model.md sections 5 and 8).
 
 Independent references: the residue receptance ``Beam.receptance`` (against the
 numerical Laplace transform of the modal-form kernel), the closed-form

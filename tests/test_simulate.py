@@ -1,4 +1,4 @@
-"""Nonlinear time-domain simulation (MODEL.md sections 2, 8, 9; issue 5 item 6).
+"""Nonlinear time-domain simulation (docs/model.md sections 2, 8, 9; issue 5 item 6).
 
 (a) the fast (rational state-space) and the reference (exact convolution)
 solvers agree on the published limit-cycle case; (b) small perturbations grow

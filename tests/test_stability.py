@@ -1,4 +1,4 @@
-"""Stability engine: certified counts, D-decomposition boundaries, eigenvalues (MODEL.md 6-7, 10)."""
+"""Stability engine: certified counts, D-decomposition boundaries, eigenvalues (docs/model.md 6-7, 10)."""
 
 from __future__ import annotations
 
@@ -174,7 +174,7 @@ def test_real_eigenvalue_almost_unchanged_with_speed() -> None:
 
 
 def test_complex_pair_decays_faster_towards_c_cr_then_jumps_at_a_cut() -> None:
-    """MODEL.md section 10: the pair's decay grows towards c_cr and its location jumps."""
+    """docs/model.md section 10: the pair's decay grows towards c_cr and its location jumps."""
     decay = []
     imag = []
     for v in (0.1, 0.3, 0.5, 0.6):

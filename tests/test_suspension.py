@@ -1,4 +1,4 @@
-"""The PD-controlled magnet (MODEL.md sections 2, 4 and 6) against independent references.
+"""The PD-controlled magnet (docs/model.md sections 2, 4 and 6) against independent references.
 
 Derived quantities against numbers worked by hand; the linearisation against a
 complex-step Jacobian of the nonlinear equations of section 2; the published
@@ -81,7 +81,7 @@ def _nonlinear_force(current: complex, gap: complex) -> complex:
 
 
 def _nonlinear_current_rate(current: complex, gap: complex, gap_rate: complex, Kp: float, Kd: float) -> complex:
-    """dI/dt of MODEL.md section 2 with the PD voltage law inserted."""
+    """dI/dt of docs/model.md section 2 with the PD voltage law inserted."""
     I_ss = GAP * math.sqrt(M * G / C)
     voltage = Kp * (gap - GAP) + Kd * gap_rate + R * I_ss
     return (gap / (2 * C)) * (voltage - R * current + (2 * C * current / gap**2) * gap_rate)
@@ -125,7 +125,7 @@ def test_impedance_against_elimination_of_the_current() -> None:
         ref = impedance_by_elimination(s, Kp, Kd)
         got = complex(SUS.impedance(s, Kp, Kd))
         assert abs(got - ref) < 1e-12 * abs(ref), (s, Kp, Kd, got, ref)
-    # the closed form of MODEL.md as well
+    # the closed form of docs/model.md as well
     s = 2.0 + 7.0j
     b, a, kp_min = math.sqrt(M * G / C), GAP * R / (2 * C), R * math.sqrt(M * G / C)
     assert complex(SUS.impedance(s, 2e4, 4e4)) == pytest.approx(b * (2e4 - kp_min + 4e4 * s) / (s + a), rel=1e-14)
@@ -155,7 +155,7 @@ def test_matrix_determinant_is_chi_over_M_s2(ratio: float) -> None:
         det = np.linalg.det(SUS.matrix(s, Kp, Kd, G0))
         ref = chi(s, Kp, Kd) / (M * s**2)
         np.testing.assert_allclose(det, ref, rtol=1e-10, atol=0)
-        # and MODEL.md's written chi
+        # and docs/model.md's written chi
         a, b, kp_min = GAP * R / (2 * C), math.sqrt(M * G / C), R * math.sqrt(M * G / C)
         written = M * s**2 * (s + a) + b * (Kd * s + Kp - kp_min) * (1 + M * s**2 * G0)
         np.testing.assert_allclose(chi(s, Kp, Kd), written, rtol=1e-12, atol=0)
@@ -265,7 +265,7 @@ def _bisect(f: Callable[[float], bool], lo: float, hi: float) -> float:
 
 
 def test_resistance_window_of_the_published_gain_sets() -> None:
-    """MODEL.md section 3: both gain sets rigid-stable at rest exactly for 4.73 < R < 16.3 ohm."""
+    """docs/model.md section 3: both gain sets rigid-stable at rest exactly for 4.73 < R < 16.3 ohm."""
     assert _both_published_sets_stable(5.0)  # the project's choice
     lower = _bisect(_both_published_sets_stable, 1.0, 5.0)
     upper = _bisect(_both_published_sets_stable, 5.0, 30.0)

@@ -61,7 +61,7 @@ def test_chart_set_counts_and_eigenvalues_agree_everywhere(chart_set: Path) -> N
 
 @pytest.mark.slow
 def test_chart_set_findings(chart_set: Path) -> None:
-    """MODEL.md section 10 on the chart set itself."""
+    """docs/model.md section 10 on the chart set itself."""
     with h5py.File(chart_set) as f:
         n = f["stability/n_unstable"][...]
         kp = f["grid/kp"][...]

@@ -1,17 +1,17 @@
 """hlstab: certified stability of electromagnetically suspended vehicles on flexible guideways.
 
-The physics is specified in MODEL.md. The subpackages follow the flow of data:
+The physics is specified in docs/model.md. The subpackages follow the flow of data:
 
-* :mod:`hlstab.config` - the validated configuration (schema, units);
-* :mod:`hlstab.model` - pure physics: guideway receptance, magnet, ``chi(s)``;
-* :mod:`hlstab.linear` - certified counts, eigenvalues, D-decomposition boundaries;
-* :mod:`hlstab.nonlinear` - kernel, rational fit, time-domain solvers, classification;
-* :mod:`hlstab.runs` - parallel sweeps, parts store, resume;
-* :mod:`hlstab.results` - one class per result kind (computed or read), HDF5, provenance;
-* :mod:`hlstab.plot` - charts of results;
-* :mod:`hlstab.cli` - the ``hlstab`` command line.
+* `hlstab.config` - the validated configuration (schema, units);
+* `hlstab.model` - pure physics: guideway receptance, magnet, ``chi(s)``;
+* `hlstab.linear` - certified counts, eigenvalues, D-decomposition boundaries;
+* `hlstab.nonlinear` - kernel, rational fit, time-domain solvers, classification;
+* `hlstab.runs` - parallel sweeps, parts store, resume;
+* `hlstab.results` - one class per result kind (computed or read), HDF5, provenance;
+* `hlstab.plot` - charts of results;
+* `hlstab.cli` - the ``hlstab`` command line.
 
-The Python API (:mod:`hlstab.api`), imported on first use so that ``import hlstab``
+The Python API (`hlstab.api`), imported on first use so that ``import hlstab``
 stays light::
 
     import hlstab

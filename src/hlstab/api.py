@@ -13,8 +13,8 @@
 
 Keyword overrides take SI numbers or strings with units; they replace the config's
 value of that name (``v_ratio``, ``Kp``, ``Kd`` of [control] or [simulation] for
-:func:`simulate`, the [sweep] grids for :func:`stability_map`, and any other key of a
-section: ``R``, ``EI``, ``duration`` ...).  Problems raise :class:`ParameterError` (a
+`simulate`, the [sweep] grids for `stability_map`, and any other key of a
+section: ``R``, ``EI``, ``duration`` ...).  Problems raise `ParameterError` (a
 ``ValueError``) naming the parameter.
 
 Cheap to import: the physics, matplotlib and h5py load on first use.
@@ -42,7 +42,7 @@ __all__ = ["ParameterError", "eigenvalues", "load_config", "open_result", "simul
 
 
 class ParameterError(UserError, ValueError):
-    """A parameter of an :mod:`hlstab` call is wrong; the message names it and the problem."""
+    """A parameter of an `hlstab` call is wrong; the message names it and the problem."""
 
 
 #: where an override name is looked for, by call (first section that has the key wins)
@@ -53,7 +53,7 @@ _SWEEP_SECTIONS = ("sweep", "control", "magnet", "vehicle", "guideway", "suspens
 
 
 def load_config(config: str | Path | Mapping[str, Any] | Config | None = None) -> Config:
-    """A validated :class:`hlstab.Config` from a TOML/YAML file, a mapping of sections
+    """A validated `hlstab.Config` from a TOML/YAML file, a mapping of sections
     (``{"magnet": {"R": "4 ohm"}}``) or ``None`` (the published case)."""
     from .config.schema import Config, config_from_dict
     from .config.schema import load_config as _load
@@ -98,7 +98,7 @@ def stability_map(config: Config | str | Path | Mapping[str, Any] | None = None,
     """The certified stability sweep of ``config`` (its [sweep] grids, with overrides such as
     ``v_ratio=[1.3]``, ``Kp={"start": 0, "stop": "60 kV/m", "num": 61}``), in memory.
 
-    Returns a :class:`~hlstab.results.sweep.SweepResult`; with ``path`` it is also
+    Returns a `SweepResult`; with ``path`` it is also
     written there (the file ``hlstab sweep`` writes).  ``jobs`` parallel workers."""
     cfg = with_overrides(config, overrides, _SWEEP_SECTIONS)
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs == 0 or jobs < -1:
@@ -113,7 +113,7 @@ def stability_map(config: Config | str | Path | Mapping[str, Any] | None = None,
 
 
 def _compute_sweep(cfg: Config, runs: Any, jobs: int, verdicts_only: bool) -> SweepResult:
-    """The slices of ``cfg``'s sweep by the engine of :mod:`hlstab.runs.sweep`, in memory."""
+    """The slices of ``cfg``'s sweep by the engine of `hlstab.runs.sweep`, in memory."""
     result: SweepResult = runs.compute_sweep(cfg, jobs=jobs, verdicts_only=verdicts_only)
     return result
 
@@ -123,7 +123,7 @@ def eigenvalues(config: Config | str | Path | Mapping[str, Any] | None = None, *
                 **overrides: Any) -> NDArray[np.complex128]:
     """The eigenvalues (1/s) of the vehicle on the guideway at one speed and gain pair:
     the vehicle modes sorted by imaginary part, then the further zeros of ``chi`` on the
-    physical sheet that the sweep locates (MODEL.md sections 5-6); NaN where a mode was
+    physical sheet that the sweep locates (docs/model.md sections 5-6); NaN where a mode was
     not located is dropped."""
     for name, value in (("v_ratio", v_ratio), ("Kp", Kp), ("Kd", Kd)):
         if isinstance(value, list | tuple | np.ndarray | Mapping):
@@ -138,7 +138,7 @@ def simulate(config: Config | str | Path | Mapping[str, Any] | None = None, *,
              solver: str | None = None, **overrides: Any) -> SimulationResult:
     """The nonlinear time history of ``config``'s [simulation] case (overrides such as
     ``v_ratio=1.3``, ``Kd="20 kV*s/m"``, ``duration="2 s"``), as a
-    :class:`~hlstab.results.simulation.SimulationResult` (``.plot()``, ``.to_hdf5(path)``,
+    `SimulationResult` (``.plot()``, ``.to_hdf5(path)``,
     ``.to_xarray()``, ``.summary()``)."""
     if solver is not None and solver not in ("fast", "reference"):
         raise ParameterError(f"solver: must be 'fast' or 'reference', got {solver!r}")
@@ -156,9 +156,9 @@ def simulate(config: Config | str | Path | Mapping[str, Any] | None = None, *,
 
 def open_result(path: str | Path) -> SweepResult | SimulationResult:
     """Read the hlstab result file at ``path``: a
-    :class:`~hlstab.results.sweep.SweepResult` or a
-    :class:`~hlstab.results.simulation.SimulationResult` (SI units throughout).  Its
-    ``.plot(**options)`` returns a :class:`matplotlib.figure.Figure`, drawn as
+    `SweepResult` or a
+    `SimulationResult` (SI units throughout).  Its
+    ``.plot(**options)`` returns a `matplotlib.figure.Figure`, drawn as
     ``hlstab plot`` draws it and with the same options: ``speeds``, ``layout``,
     ``field``, ``axes`` and ``at``::
 
@@ -168,7 +168,7 @@ def open_result(path: str | Path) -> SweepResult | SimulationResult:
         fig = res.plot(axes="v_ratio,guideway_model", at={"kp": 20e3, "kd": 20e3})
         fig.savefig("chart.png", dpi=200)
 
-    A file that is not an hlstab result raises :class:`hlstab.errors.UserError`.
+    A file that is not an hlstab result raises `hlstab.errors.UserError`.
     """
     from .results.read import open_result as _open
 

@@ -4,7 +4,7 @@ A signal that arrives while a compiled kernel runs makes numba's dispatcher retu
 the pending ``KeyboardInterrupt`` set, which Python reports as ``SystemError: ...
 returned a result with an exception set``. The runs (sweep, atlas) end an interrupted run
 with the resume hint only on ``KeyboardInterrupt``, so kernels are called inside
-:func:`interruptible`.
+`interruptible`.
 """
 
 from __future__ import annotations

@@ -1,12 +1,12 @@
 """The errors a user can fix: ``ValueError`` subclasses whose ``str()`` is one line.
 
 The library raises them naming the parameter and the problem and knows
-nothing of files, flags or exit codes; the command line (:mod:`hlstab.cli`)
+nothing of files, flags or exit codes; the command line (`hlstab.cli`)
 adds the file or the flag and reports ``hlstab: error: ...`` with exit code 2.
 
-- :class:`UserError`: the base (any problem with the user's input).
-- :class:`ParameterError`: one named input (``parameter``) and its ``problem``.
-- :class:`ConfigError`: a config that cannot be used, with the ``source``
+- `UserError`: the base (any problem with the user's input).
+- `ParameterError`: one named input (``parameter``) and its ``problem``.
+- `ConfigError`: a config that cannot be used, with the ``source``
   (file, or ``None`` while the library does not know it), the ``section`` and
   the ``field``: ``"FILE: [section] field: problem"``.
 """

@@ -1,6 +1,6 @@
 """The `hlstab` command line (a thin layer: parse, call the library, report).
 
-This module holds the typer ``app``, the entry point :func:`main`, the one
+This module holds the typer ``app``, the entry point `main`, the one
 wrapper that turns a library error into one line, and the helpers the
 commands share (the CONFIG argument, loading, output-path checks).  Each
 command lives in its own module (``cli/info.py``, ``cli/sweep.py``, ...)
@@ -11,7 +11,7 @@ module plus one import line there.
 Every user error (bad config, bad path, bad option, a usage error that
 click detects) ends with one line on stderr, ``hlstab: error: ...`` naming
 the file or flag and the problem, and exit code 2.  The library raises
-:class:`~hlstab.errors.UserError` (a ``ValueError``) naming the parameter and
+`UserError` (a ``ValueError``) naming the parameter and
 the problem; the commands add the file or the flag.
 """
 
@@ -97,7 +97,7 @@ def fail(message: str) -> None:
 
 
 def user_errors(func: F) -> F:
-    """Turn :class:`UserError` (and its subclasses) into one line on stderr, exit code 2."""
+    """Turn `UserError` (and its subclasses) into one line on stderr, exit code 2."""
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -153,7 +153,7 @@ def refuse_same_file(flag: str, output: Path, inputs: Sequence[tuple[str, Path |
 
 def main() -> None:
     """Entry point of the `hlstab` console script (numpy without the transparent-hugepage
-    advice for the whole command: :mod:`hlstab.runs.pages`)."""
+    advice for the whole command: `hlstab.runs.pages`)."""
     from ..runs.pages import small_pages
 
     code: int | str | None = 0

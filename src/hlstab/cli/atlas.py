@@ -1,4 +1,4 @@
-"""`hlstab atlas`: the nonlinear outcome map over the [atlas] grids (MODEL.md section 12)."""
+"""`hlstab atlas`: the nonlinear outcome map over the [atlas] grids (docs/model.md section 12)."""
 
 from __future__ import annotations
 

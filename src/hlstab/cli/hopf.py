@@ -1,5 +1,5 @@
 """`hlstab hopf`: the Hopf points of a line of the gain plane, or of one gain pair along speed,
-with their criticality (MODEL.md section 11)."""
+with their criticality (docs/model.md section 11)."""
 
 from __future__ import annotations
 

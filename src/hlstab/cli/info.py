@@ -21,7 +21,7 @@ PARAMETERS: list[tuple[str, str, str]] = [(p.section, p.name, p.unit) for p in T
 
 
 def derived(config: Config, v_ratio: float = 0.0) -> dict[str, Any]:
-    """Derived quantities in SI (MODEL.md section 4) at ``v = v_ratio c_cr``.
+    """Derived quantities in SI (docs/model.md section 4) at ``v = v_ratio c_cr``.
 
     Keys: ``c_cr`` (m/s), ``v_ratio``, ``v`` (m/s), ``I_ss`` (A), ``U_ss`` (V),
     ``Kp_min`` (V/m), ``a`` (1/s), ``coil_time_constant`` (s), ``b`` (A/m),

@@ -1,4 +1,4 @@
-"""The validated configuration: schema, units and the TOML writer (MODEL.md section 3)."""
+"""The validated configuration: schema, units and the TOML writer (docs/model.md section 3)."""
 
 import importlib
 from typing import TYPE_CHECKING, Any
@@ -30,7 +30,7 @@ _UNITS = ("UnitError", "format_quantity", "registry", "to_si")
 
 def __getattr__(name: str) -> Any:
     """The schema and the units on first use, so that the pure-data parameter table
-    (:mod:`hlstab.config.parameters`, imported by the plot package) loads no pydantic."""
+    (`hlstab.config.parameters`, imported by the plot package) loads no pydantic."""
     if name in __all__:
         module = importlib.import_module(".units" if name in _UNITS else ".schema", __name__)
         return getattr(module, name)

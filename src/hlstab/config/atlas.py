@@ -2,7 +2,7 @@
 
 The grids use the sweep grammar (``{start, stop, num}``, a list or one value):
 ``v_ratio``, ``Kp``, ``Kd``, any parameter axis that ``[sweep]`` accepts, and the
-initial perturbation ``gap_offset`` / ``velocity_offset`` as axes (MODEL.md section 12:
+initial perturbation ``gap_offset`` / ``velocity_offset`` as axes (docs/model.md section 12:
 the outcome may depend on the perturbation).  The run settings default to
 ``[simulation]``'s (``None`` here).  ``continuation = "Kd"`` (or ``"Kp"``) runs that axis
 as a chain in both directions, each run starting from the end state of the previous one.
@@ -34,7 +34,7 @@ def _setting(unit: str, description: str, gt: float | None = 0.0) -> Any:
 
 
 class AtlasConfig(ParameterAxes, Section):
-    """Grids and run settings of `hlstab atlas` (MODEL.md section 12).
+    """Grids and run settings of `hlstab atlas` (docs/model.md section 12).
 
     Default: 1.3 c_cr, 41 x 41 gains over the published window (0-60 kV/m,
     0-100 kV s/m), one perturbation (``[simulation] gap_offset``), 30 s runs.

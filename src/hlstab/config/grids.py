@@ -17,7 +17,7 @@ MAX_GRID_POINTS = 1_000_000
 
 
 def convert(value: object, unit: str) -> float:
-    """``value`` in SI (:func:`~hlstab.config.units.to_si`) with a plain ``ValueError``."""
+    """``value`` in SI (`to_si`) with a plain ``ValueError``."""
     try:
         return to_si(value, unit)
     except UnitError as exc:
@@ -52,7 +52,7 @@ class GridAxis(BaseModel):
 
 
 def _count(num: object) -> int:
-    """The ``num`` of a grid mapping: a whole number from 1 to :data:`MAX_GRID_POINTS`."""
+    """The ``num`` of a grid mapping: a whole number from 1 to `MAX_GRID_POINTS`."""
     if (isinstance(num, bool) or not isinstance(num, int | float) or not np.isfinite(num)
             or num != int(num)):
         raise ValueError(f"num must be a whole number, got {num!r}")

@@ -1,18 +1,18 @@
 """The parameter table: every physical quantity of a config, written down once.
 
-Each :class:`Parameter` row holds a quantity's config key and section, its
+Each `Parameter` row holds a quantity's config key and section, its
 symbol (matplotlib mathtext, for chart labels), its SI unit (the unit of the
-number stored in a :class:`~hlstab.config.Config` and in result files), the
+number stored in a `Config` and in result files), the
 unit users read it in, its meaning, its default, whether it may be an outer
 sweep axis, and its valid range.  Everything else is generated from this
-table: the pydantic fields of :mod:`hlstab.config.schema` (unit conversion,
-range check, description), the sweep axes (:data:`SWEEPABLE`), the
+table: the pydantic fields of `hlstab.config.schema` (unit conversion,
+range check, description), the sweep axes (`SWEEPABLE`), the
 parameter list of ``hlstab info``, the config reference in the README and
 the docs, and (for the plot package, which may import this module: it is
 pure data, no pydantic, no pint) the axis labels.
 
 The valid ranges are wide enough for any real guideway and vehicle (several
-decades around the published case, MODEL.md section 3) and narrow enough
+decades around the published case, docs/model.md section 3) and narrow enough
 that every command finishes: beyond them the adaptive frequency sampling or
 the integrator would have to resolve features far finer than any real
 system has (a resonance with no damping, a coil with no resistance), or the
@@ -53,7 +53,7 @@ class ValidRange:
 
 @dataclass(frozen=True)
 class Parameter:
-    """One physical quantity of the config (one row of :data:`PARAMETERS`).
+    """One physical quantity of the config (one row of `PARAMETERS`).
 
     ``unit`` is the SI unit (a pint expression) of the stored value;
     ``user_unit`` the unit charts and examples show it in, with
@@ -91,7 +91,7 @@ class Parameter:
 
 #: every physical quantity of a config, in the order described in the module docstring
 PARAMETERS: tuple[Parameter, ...] = (
-    # --- the published case (MODEL.md section 3)
+    # --- the published case (docs/model.md section 3)
     Parameter("EI", "guideway", r"$EI$", "N*m^2", "bending stiffness EI", 2.5e10, ValidRange(1e5, 1e13),
         sweepable=True, user_unit="kN*m^2", user_factor=1e-3, info=True),
     Parameter("rho", "guideway", r"$\rho$", "kg/m", "beam mass per unit length rho", 1400.0,
@@ -118,7 +118,7 @@ PARAMETERS: tuple[Parameter, ...] = (
     Parameter("Kd", "control", r"$K_d$", "V*s/m", "derivative gain Kd (user unit kV s/m)", 4.0e4,
         ValidRange(-1e10, 1e10), user_unit="kV*s/m", user_factor=1e-3, info=True,
         chart_unit=True),
-    # --- comparison models: the lumped guideway and the contact spring (MODEL.md section 6)
+    # --- comparison models: the lumped guideway and the contact spring (docs/model.md section 6)
     Parameter("m_g", "guideway", r"$m_g$", "kg", "lumped model: mass m_g (none: 2 rho/lambda)", None,
         ValidRange(1e-2, 1e9), sweepable=True),
     Parameter("k_g", "guideway", r"$k_g$", "N/m", "lumped model: stiffness k_g (none: 2 k_d/lambda)",
@@ -129,7 +129,7 @@ PARAMETERS: tuple[Parameter, ...] = (
         1.0e7, ValidRange(1e2, 1e14)),
     Parameter("c_c", "suspension", r"$c_c$", "N*s/m", "contact dashpot c_c (kind = 'spring')", 0.0,
         ValidRange(1e-2, 1e10, zero=True)),
-    # --- one nonlinear time history (MODEL.md sections 2 and 8)
+    # --- one nonlinear time history (docs/model.md sections 2 and 8)
     Parameter("duration", "simulation", r"$t_\mathrm{end}$", "s", "simulated time", 10.0,
         ValidRange(1e-6, 3600.0)),
     Parameter("output_step", "simulation", r"$\Delta t$", "s", "spacing of the written samples", 1e-3,

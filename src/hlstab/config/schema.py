@@ -2,18 +2,18 @@
 
 A config file is TOML (or YAML) with the sections below; every section and
 every key is optional and the defaults are the published Hyperloop case
-(MODEL.md section 3).  Values are plain numbers in SI or strings with units;
-they are converted to SI floats at load time (:mod:`hlstab.config.units`).
+(docs/model.md section 3).  Values are plain numbers in SI or strings with units;
+they are converted to SI floats at load time (`hlstab.config.units`).
 
 Every physical quantity is a row of the parameter table
-(:mod:`hlstab.config.parameters`): its unit, default, description and valid
+(`hlstab.config.parameters`): its unit, default, description and valid
 range come from there.  The section classes below only name their fields (so
 that readers and type checkers see them); a check at import keeps the class
 bodies and the table in step.
 
 Unknown keys are errors (a typo must never be silently ignored), and so is a
-value of the wrong dimension or outside its valid range.  :func:`load_config`
-turns any problem into a :class:`ConfigError` whose message is one line
+value of the wrong dimension or outside its valid range.  `load_config`
+turns any problem into a `ConfigError` whose message is one line
 naming the file, the field and the problem.
 """
 
@@ -67,7 +67,7 @@ _ROWS: dict[tuple[str, str], Parameter] = {(p.section, p.name): p for p in PARAM
 def quantity(section: str, name: str) -> Any:
     """The pydantic field of the table row ``[section] name``: default, description, unit
     and the sign constraint of its valid range (the range itself is checked by
-    :class:`Section`)."""
+    `Section`)."""
     p = parameter(section, name)
     signed = p.valid.low > 0
     return Field(p.default, description=p.description, json_schema_extra={"unit": p.unit},
@@ -129,7 +129,7 @@ class Section(BaseModel):
 
 class GuidewayConfig(Section):
     """The guideway: the infinite Euler-Bernoulli beam on a viscoelastic foundation
-    (MODEL.md section 1), or a comparison model (``model = "rigid"`` or ``"lumped"``).
+    (docs/model.md section 1), or a comparison model (``model = "rigid"`` or ``"lumped"``).
 
     ``c_cr`` is always that of the beam parameters, so speeds ``v/c_cr`` mean the
     same for every model.  The lumped model defaults to the single-degree-of-freedom
@@ -139,7 +139,7 @@ class GuidewayConfig(Section):
 
     section_name = "guideway"
     model: Literal["beam", "rigid", "lumped"] = Field(
-        default="beam", description="guideway model: 'beam' (MODEL.md), 'rigid' (G0hat = 0) or 'lumped'"
+        default="beam", description="guideway model: 'beam' (docs/model.md), 'rigid' (G0hat = 0) or 'lumped'"
     )
     EI: float = quantity("guideway", "EI")
     rho: float = quantity("guideway", "rho")
@@ -151,7 +151,7 @@ class GuidewayConfig(Section):
 
 
 class SuspensionConfig(Section):
-    """The interface between vehicle and guideway (MODEL.md section 6).
+    """The interface between vehicle and guideway (docs/model.md section 6).
 
     ``"ems"``: the PD-controlled electromagnet of [magnet] and [control];
     ``"spring"``: a linear spring-dashpot ``k_c``, ``c_c`` (the moving oscillator,
@@ -239,7 +239,7 @@ class SweepConfig(ParameterAxes, Section):
 
     The default is the published chart set: 20 speeds from 0.1 to 2.0 c_cr,
     201 x 201 gains over 0-60 kV/m and 0-100 kV s/m.  Every parameter of
-    :data:`SWEEPABLE` may be a further outer axis.
+    `SWEEPABLE` may be a further outer axis.
     """
 
     section_name = "sweep"
@@ -322,7 +322,7 @@ class SweepConfig(ParameterAxes, Section):
 
 
 class SimulationConfig(Section):
-    """One nonlinear time history (`hlstab simulate`), MODEL.md sections 2 and 8.
+    """One nonlinear time history (`hlstab simulate`), docs/model.md sections 2 and 8.
 
     The run starts from the steady state at ``v_ratio`` with the offsets below
     (gap larger by ``gap_offset``: the vehicle displaced downward; vehicle
@@ -406,7 +406,7 @@ class NumericsConfig(Section):
     newton_maxiter: int = Field(default=60, ge=5, le=500, description="Newton iteration limit")
 
     def to_numerics(self) -> Numerics:
-        """The same settings as the linear engine's plain :class:`~hlstab.linear.Numerics`."""
+        """The same settings as the linear engine's plain `Numerics`."""
         from ..linear.numerics import Numerics
 
         return Numerics(**self.model_dump())
@@ -452,7 +452,7 @@ class Config(Section):
         return self
 
     def check_sweep(self) -> None:
-        """Raise :class:`ConfigError` if this config's sweep cannot be certified: a beam with
+        """Raise `ConfigError` if this config's sweep cannot be certified: a beam with
         zero foundation damping, however the beam enters the sweep ([guideway] model or a
         [sweep] guideway_model list) and whatever damping it gets ([guideway] c_d or a swept
         c_d).  With ``c_d = 0`` the beam's continuous spectrum lies on the imaginary axis
@@ -493,7 +493,7 @@ class Config(Section):
 
 
 def reference_table() -> str:
-    """The config reference as a Markdown table (:func:`hlstab.config.reference.reference_table`)."""
+    """The config reference as a Markdown table (`hlstab.config.reference.reference_table`)."""
     from .reference import reference_table as table
 
     return table()
@@ -551,7 +551,7 @@ def _bounds_problem(err: Any) -> str:
 
 
 def validation_error(exc: ValidationError, source: str | None = None) -> ConfigError:
-    """The :class:`ConfigError` of the first problem of ``exc`` (with how many more)."""
+    """The `ConfigError` of the first problem of ``exc`` (with how many more)."""
     err = exc.errors()[0]
     msg = err["msg"]
     for prefix in ("Value error, ", "Assertion failed, "):
@@ -577,7 +577,7 @@ def validation_error(exc: ValidationError, source: str | None = None) -> ConfigE
 
 
 def config_from_dict(data: dict[str, Any], source: str = "<config>") -> Config:
-    """Validate a nested mapping into a :class:`Config`; errors name ``source``."""
+    """Validate a nested mapping into a `Config`; errors name ``source``."""
     try:
         return Config.model_validate(data)
     except ValidationError as exc:

@@ -1,7 +1,7 @@
 """Unit parsing at the edge of the program.
 
 Every physical value in a config may be a plain number (read as SI) or a string
-with units (``"25e6 kN*m^2"``).  :func:`to_si` turns either into a float in the
+with units (``"25e6 kN*m^2"``).  `to_si` turns either into a float in the
 SI unit the field expects; nothing inside the physics ever sees a unit again.
 """
 
@@ -45,7 +45,7 @@ _MAX_TEXT = 200
 
 
 def _number(match: re.Match[str]) -> float:
-    """The value of a :data:`_NUMBER` match (``OverflowError`` beyond the float range)."""
+    """The value of a `_NUMBER` match (``OverflowError`` beyond the float range)."""
     if match.group("ten") is not None:
         sign = -1.0 if match.group("ten").startswith("-") else 1.0
         mantissa, exponent = sign, int(match.group("exp2"))
@@ -148,7 +148,7 @@ def to_si(value: object, unit: str) -> float:
     ``"20 kV/m"``, ``"2.5e10 N*m^2"`` or ``"2*10^3 kg"``.  The number is read
     here and the unit must be names with small integer powers (no arithmetic
     for pint to evaluate, so no power towers or overflow).  Raises
-    :class:`UnitError` with a message that names the expected unit and, for a
+    `UnitError` with a message that names the expected unit and, for a
     wrong dimension, the dimension that was found.
     """
     if isinstance(value, bool):

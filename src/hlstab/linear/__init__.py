@@ -1,4 +1,4 @@
-"""Linear analysis (MODEL.md section 7): certified counts, eigenvalues and exact
+"""Linear analysis (docs/model.md section 7): certified counts, eigenvalues and exact
 D-decomposition boundaries of one gain plane at one speed."""
 
 from .boundaries import boundary_pieces

@@ -1,7 +1,7 @@
 """Compiled (numba) per-point kernels of the eigenvalue Newton iteration for the beam
-(MODEL.md sections 5-6).
+(docs/model.md sections 5-6).
 
-The same iteration as the vectorised numpy code in :mod:`hlstab.linear.eigenvalues`,
+The same iteration as the vectorised numpy code in `hlstab.linear.eigenvalues`,
 point by point: the four wavenumbers of ``D(kappa, s) = EI kappa^4 + rho (s - i kappa
 v)^2 + c_d (s - i kappa v) + k_d`` carried continuously from one Newton iterate to the
 next (Newton polish of the previous roots, a fresh Ferrari solve with root matching
@@ -135,7 +135,7 @@ def _fresh(s: complex, prm: np.ndarray, kappa: np.ndarray) -> None:
 
 @_jit
 def _polish_step(x: complex, coef: Pack, last: bool) -> tuple[complex, complex, float, bool]:
-    """One step of :func:`_track`'s polish of a root ``x`` of ``x^4 + P x^2 + Q x + R``
+    """One step of `_track`'s polish of a root ``x`` of ``x^4 + P x^2 + Q x + R``
     (``coef = (P, Q, R, |P|, |Q|, |R|)``): the residual ``f`` and the size of the terms
     at ``x``, and, unless that is at round-off (or ``last``), the Newton step. Returns
     ``(x, f, size, done)``."""
@@ -154,7 +154,7 @@ def _polish_step(x: complex, coef: Pack, last: bool) -> tuple[complex, complex, 
 
 @_jit
 def _fresh_labelled(s: complex, prm: np.ndarray, kappa: np.ndarray, upper: np.ndarray) -> None:
-    """The wavenumbers at a seed ``s`` into ``kappa`` (:func:`_fresh`) and, into ``upper``,
+    """The wavenumbers at a seed ``s`` into ``kappa`` (`_fresh`) and, into ``upper``,
     which of them lie in ``Im kappa > 0``: the roots whose residues the continuation from
     ``s`` sums."""
     _fresh(s, prm, kappa)
@@ -210,7 +210,7 @@ def _track(s: complex, prm: np.ndarray, ws: np.ndarray) -> None:
 
 @_jit
 def _fresh_matched(s: complex, prm: np.ndarray, ws: np.ndarray) -> None:
-    """The fallback of :func:`_track`: the wavenumbers at ``s`` solved afresh, in the order
+    """The fallback of `_track`: the wavenumbers at ``s`` solved afresh, in the order
     that matches the tracked ones ``ws[0]`` (in place) best."""
     kappa, work, fresh = ws[0], ws[1], ws[2]
     _fresh(s, prm, work)
@@ -304,7 +304,7 @@ def _isfinite(z: complex) -> bool:
     return math.isfinite(z.real) and math.isfinite(z.imag)
 
 
-#: step ratio below which the Newton iteration counts as superlinear (:func:`_newton_point`)
+#: step ratio below which the Newton iteration counts as superlinear (`_newton_point`)
 SUPERLINEAR = 1e-3
 
 
@@ -331,8 +331,8 @@ def _newton_point(s: complex, point: Pack, beam: Pack, control: Pack,
     """Newton on the continuation of ``chi`` from ``s`` at ``point = (p, d, known,
     deflate, first)``, with the wavenumbers at ``s`` in ``scratch[0][0]`` and their labels
     in ``scratch[1]``.  ``first = (given, A, dA, B, dB)``: when ``given``, the first
-    iteration's :func:`_parts` at ``s``, computed once for a seed that many points share
-    (:func:`seed_states`), with ``scratch[0][0]`` tracked to ``s`` already.  Returns the
+    iteration's `_parts` at ``s``, computed once for a seed that many points share
+    (`seed_states`), with ``scratch[0][0]`` tracked to ``s`` already.  Returns the
     iterate and whether the iteration stopped (step below ``tol``, non-finite iterate or
     ``chi = 0``), and the number of Newton steps."""
     p, d, known, deflate, first = point
@@ -383,7 +383,7 @@ SHEET_MARGIN = 1e-9
 @_jit
 def _sheet_residual_tracked(s: complex, gains: tuple[float, float], beam: Pack,
                             ws: np.ndarray) -> float:
-    """:func:`_sheet_residual` from the wavenumbers tracked to ``s`` (``ws[0]``, continued
+    """`_sheet_residual` from the wavenumbers tracked to ``s`` (``ws[0]``, continued
     from the last Newton iterate: no fresh quartic solve), or from fresh ones where a
     wavenumber lies within ``SHEET_MARGIN`` of the real axis.  The tracked roots are
     accurate to round-off (``_track``), so the value differs from the fresh one only in its
@@ -408,7 +408,7 @@ def refine_beam(seeds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     rejected.
 
     ``seeds = (s0, states, labels, row)``: ``states[row[i]]`` and ``labels[row[i]]`` are
-    :func:`seed_states` at ``s0[i]`` (for seeds that many points share, whose wavenumbers
+    `seed_states` at ``s0[i]`` (for seeds that many points share, whose wavenumbers
     and first iteration are then evaluated once); with ``row`` empty they are computed
     here, point by point.  The result is the same bits either way.
     ``beam = (prm, chp, a_poly, da_poly)``, ``control = (order, tol, maxiter,
@@ -462,9 +462,9 @@ def refine_beam(seeds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
 
 @_jit
 def seed_states(s: np.ndarray, beam: Pack) -> tuple[np.ndarray, np.ndarray]:
-    """What :func:`refine_beam` computes first for a seed of its own, at every seed ``s``
+    """What `refine_beam` computes first for a seed of its own, at every seed ``s``
     (seeds that many Newton runs share): the wavenumbers solved there and labelled (``Im
-    kappa > 0``), then tracked, and the first iteration's :func:`_parts`.  Returns
+    kappa > 0``), then tracked, and the first iteration's `_parts`.  Returns
     ``states`` (rows ``kappa[0:4], A, dA, B, dB``; NaN rows for non-finite ``s``) and
     ``labels`` (rows of four booleans)."""
     n = s.shape[0]

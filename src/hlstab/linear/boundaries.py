@@ -1,6 +1,6 @@
-"""D-decomposition boundaries in the gain plane (MODEL.md section 7).
+"""D-decomposition boundaries in the gain plane (docs/model.md section 7).
 
-The curve ``(Kp_b, Kd_b)(omega)`` itself is sampled by :func:`hlstab.linear.counting.sample_axis`;
+The curve ``(Kp_b, Kd_b)(omega)`` itself is sampled by `hlstab.linear.counting.sample_axis`;
 this module cuts it to the part that a chart of the gain plane shows.
 """
 

@@ -1,4 +1,4 @@
-"""Certified stability verdicts by counting (MODEL.md section 7).
+"""Certified stability verdicts by counting (docs/model.md section 7).
 
 Counting
 --------
@@ -243,7 +243,7 @@ def _refine_crossings(
     values: tuple[Float, Float],
 ) -> Float:
     """Solve ``Kd_b(omega) = level`` in each bracket ``(lo, hi)``, where ``Kd_b - level``
-    takes the ``values`` ``(g_lo, g_hi)`` (Illinois, in log omega: :func:`illinois_log`)."""
+    takes the ``values`` ``(g_lo, g_hi)`` (Illinois, in log omega: `illinois_log`)."""
     def g(w: Float, which: NDArray[np.intp]) -> Float:
         return _evaluate_axis(char, w)[3] - levels[which]
 

@@ -1,9 +1,9 @@
-"""Eigenvalues: the zeros of ``chi`` on the physical sheet (MODEL.md sections 5-7).
+"""Eigenvalues: the zeros of ``chi`` on the physical sheet (docs/model.md sections 5-7).
 
 Zeros of ``chi`` on the physical sheet by vectorised Newton iteration with the
 analytic derivative, seeded from the rigid-guideway cubic, then from grid
 neighbours, and finally by a deflated search until the located right-half-plane
-zeros agree with the count (:mod:`hlstab.linear.counting`).
+zeros agree with the count (`hlstab.linear.counting`).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from ..model.guideway import Beam, match_roots
 from .counting import CountResult, GainPlane
 from .numerics import Numerics
 
-#: run the beam's Newton iteration in the compiled kernels (:mod:`._kernels`, numba) when
+#: run the beam's Newton iteration in the compiled kernels (`._kernels`, numba) when
 #: numba can be imported; False (or no numba) runs the vectorised numpy iteration below
 USE_COMPILED = True
 _KERNELS: list[ModuleType | None] = []  # the imported kernels module (or None), once
@@ -56,13 +56,13 @@ EXTRA_SLOTS = 2
 
 def sheet_residual(char: Characteristic, s: Complex, Kp: ArrayLike, Kd: ArrayLike) -> Float:
     """``|chi(s)| / term_scale`` on the physical sheet (0 at a zero; see
-    :meth:`Characteristic.term_scale`)."""
+    `Characteristic.term_scale`)."""
     s = np.asarray(s, dtype=np.complex128)
     return np.abs(char(s, Kp, Kd)) / char.term_scale(s, Kp, Kd)
 
 
 class NewtonOptions(TypedDict, total=False):
-    """Keyword options of :func:`refine_roots`."""
+    """Keyword options of `refine_roots`."""
 
     #: relative step tolerance (default 1e-11)
     tol: float
@@ -71,13 +71,13 @@ class NewtonOptions(TypedDict, total=False):
     #: roots already found, shape ``s0.shape + (m,)``, NaN-padded (default none)
     known: Complex | None
     #: the first Newton iteration at seeds that many points share, as ``(states, row)``:
-    #: ``states`` from :func:`seed_states`, ``row`` (shape ``s0.shape``) each seed's row
+    #: ``states`` from `seed_states`, ``row`` (shape ``s0.shape``) each seed's row
     #: there (default: evaluated at every seed)
     seed_states: tuple[SeedStates, NDArray[np.intp]] | None
 
 
 class SeedStates(NamedTuple):
-    """The compiled kernel's first Newton iteration at shared seeds (:func:`seed_states`):
+    """The compiled kernel's first Newton iteration at shared seeds (`seed_states`):
     ``states`` rows ``(kappa_1..4, A, dA/ds, B, dB/ds)`` (the beam's wavenumbers tracked to
     the seed and ``chi``'s parts there), ``labels`` the wavenumbers in ``Im kappa > 0``."""
 
@@ -114,7 +114,7 @@ def refine_roots(
     sheet is rejected, so that the caller re-seeds and never silently
     converges onto another root.
 
-    ``seed_states = (states, row)`` (:func:`seed_states` at seeds that many points share,
+    ``seed_states = (states, row)`` (`seed_states` at seeds that many points share,
     and each seed's row there) saves solving the beam's quartic and evaluating the first
     iteration at every seed (the compiled kernel uses them; the result is the same bits).
     ``known`` (shape ``s0.shape + (m,)``, NaN-padded) holds roots already found:
@@ -147,7 +147,7 @@ def refine_roots(
 def _refine_numpy(
     char: Characteristic, pts: _Points, tol: float, maxiter: int,
 ) -> tuple[Complex, NDArray[np.bool_]]:
-    """:func:`refine_roots` by the vectorised numpy iteration (every guideway)."""
+    """`refine_roots` by the vectorised numpy iteration (every guideway)."""
     s, kn = pts.s, pts.kn  # s is refine_roots' own copy: updated in place
     alive = np.isfinite(s)
     done = ~alive
@@ -226,7 +226,7 @@ def _reject(char: Characteristic, pts: _Points, ok: NDArray[np.bool_]) -> None:
 
 
 def _beam_parameters(char: Characteristic) -> Float:
-    """The compiled kernels' beam pack ``prm`` (see :mod:`._kernels`)."""
+    """The compiled kernels' beam pack ``prm`` (see `._kernels`)."""
     gw = char.guideway
     assert isinstance(gw, Beam)
     lam = gw.wavenumber_scale
@@ -234,7 +234,7 @@ def _beam_parameters(char: Characteristic) -> Float:
 
 
 def _beam_pack(char: Characteristic) -> tuple[Float, Float, Complex, Complex]:
-    """The compiled kernels' ``beam = (prm, chp, a_poly, da_poly)`` (see :mod:`._kernels`)."""
+    """The compiled kernels' ``beam = (prm, chp, a_poly, da_poly)`` (see `._kernels`)."""
     chp = np.array([char.M, char.beta, char.p_offset])
     a_poly = np.asarray(char.a_poly, dtype=np.complex128)
     da_poly = np.asarray(np.polyder(char.a_poly) if a_poly.size > 1 else [0.0], dtype=np.complex128)
@@ -243,7 +243,7 @@ def _beam_pack(char: Characteristic) -> tuple[Float, Float, Complex, Complex]:
 
 def seed_states(char: Characteristic, s: Complex) -> SeedStates | None:
     """The first Newton iteration at the seeds ``s`` (flattened, in C order; NaN rows where
-    ``s`` is not finite) for :func:`refine_roots`' ``seed_states``, or None where the
+    ``s`` is not finite) for `refine_roots`' ``seed_states``, or None where the
     compiled kernel does not run (other guideways, no numba)."""
     kernels = _compiled_kernels() if isinstance(char.guideway, Beam) else None
     if kernels is None:
@@ -257,7 +257,7 @@ def seed_states(char: Characteristic, s: Complex) -> SeedStates | None:
 def _refine_compiled(
     kernels: ModuleType, char: Characteristic, pts: _Points, tol: float, maxiter: int,
 ) -> tuple[Complex, NDArray[np.bool_]]:
-    """:func:`refine_roots` for the beam by the compiled per-point kernel."""
+    """`refine_roots` for the beam by the compiled per-point kernel."""
     kn = pts.kn
     known = np.empty((pts.s.size, 0), dtype=np.complex128) if kn is None else np.ascontiguousarray(
         kn, dtype=np.complex128)
@@ -411,7 +411,7 @@ def _merge_distinct(found: Complex, new: Complex, slots: slice | None = None) ->
 
 
 class PlaneHints(TypedDict, total=False):
-    """Keyword options of :func:`eigenvalues_gain_plane` (each None by default)."""
+    """Keyword options of `eigenvalues_gain_plane` (each None by default)."""
 
     #: the certified count of zeros in ``Re s > 0`` at every grid point
     n_unstable: NDArray[np.int8] | None

@@ -1,4 +1,4 @@
-"""Hopf criticality on the D-decomposition boundaries (MODEL.md section 11).
+"""Hopf criticality on the D-decomposition boundaries (docs/model.md section 11).
 
 Where a complex pair crosses the imaginary axis at ``s0 = i omega`` (a boundary
 point with ``omega > 0``) the gap amplitude ``A`` of the small oscillation obeys
@@ -34,7 +34,7 @@ infinity there (not a Bautin point), and the Hopf normal form only holds for
 growth rates ``mu << |lambda_r|``.
 
 Only the PD-controlled magnet has a nonlinearity; the linear spring-dashpot and
-rigid contact interfaces have none, and :func:`require_magnet` says so.
+rigid contact interfaces have none, and `require_magnet` says so.
 """
 
 from __future__ import annotations
@@ -87,7 +87,7 @@ class NotApplicableError(ValueError):
 
 
 def require_magnet(interface: str) -> None:
-    """Raise :class:`NotApplicableError` unless the interface kind has a nonlinearity.
+    """Raise `NotApplicableError` unless the interface kind has a nonlinearity.
 
     The linear spring-dashpot (``"spring"``) and the rigid contact (``"mass"``)
     are linear models: a Hopf bifurcation of them has no cubic coefficient.
@@ -127,7 +127,7 @@ class MagnetOnGuideway:
 
     @classmethod
     def from_model(cls, model: Model, v_ratio: float = 0.0) -> MagnetOnGuideway:
-        """The model's magnet and guideway at ``v = v_ratio c_cr``; :class:`NotApplicableError`
+        """The model's magnet and guideway at ``v = v_ratio c_cr``; `NotApplicableError`
         for an interface without nonlinearity."""
         require_magnet(model.interface)
         return cls(model.suspension, model.guideway, model.speed(v_ratio))
@@ -219,7 +219,7 @@ class HopfPoints:
 
 
 def _first_lyapunov(m: MagnetOnGuideway, kp: Float, kd: Float, omega: Float) -> Complex:
-    """``c1 = l^T N3 / (l^T D'(s0) r)`` of MODEL.md section 11 at ``s0 = i omega`` (``r_delta = 1``)."""
+    """``c1 = l^T N3 / (l^T D'(s0) r)`` of docs/model.md section 11 at ``s0 = i omega`` (``r_delta = 1``)."""
     sus, guideway, v = m.suspension, m.guideway, m.v
     M, C, R, a, b = sus.M, sus.C, sus.R, sus.a, sus.b
     p = kp - sus.Kp_min
@@ -317,7 +317,7 @@ def hopf_on_curve(m: MagnetOnGuideway, omega: ArrayLike) -> HopfPoints:
 
 def _illinois(func: Callable[[Float], Float], lo: Float, hi: Float, f_lo: Float, f_hi: Float) -> Float:
     """Roots of ``func`` (a function of omega alone) in the brackets ``[lo, hi]``
-    (:func:`~hlstab.linear.numerics.illinois_log`)."""
+    (`illinois_log`)."""
     return illinois_log(lambda w, _which: func(w), (lo, hi), (f_lo, f_hi))
 
 
@@ -455,10 +455,10 @@ def _solve_crossing(
 
 
 def boundary_criticality(m: MagnetOnGuideway, boundary: Float) -> tuple[Float, NDArray[np.int8], Float]:
-    """``ell``, criticality and Bautin points along a slice's boundary (MODEL.md section 11).
+    """``ell``, criticality and Bautin points along a slice's boundary (docs/model.md section 11).
 
     ``boundary`` is the ``(n, 3)`` array ``(Kp, Kd, omega)`` of D-decomposition samples
-    (NaN rows separate pieces, as :func:`hlstab.linear.boundaries.boundary_pieces` gives).
+    (NaN rows separate pieces, as `hlstab.linear.boundaries.boundary_pieces` gives).
     Returns ``ell`` ``(n,)`` (NaN where ``omega <= 0`` or undefined), criticality ``(n,)``
     int8 and the Bautin points ``(m, 3)`` ``(Kp, Kd, omega)``.
     """

@@ -1,7 +1,7 @@
-"""Numerical controls of the linear engine (MODEL.md section 7), free of the config schema.
+"""Numerical controls of the linear engine (docs/model.md section 7), free of the config schema.
 
-:class:`hlstab.config.NumericsConfig` validates the user's ``[numerics]`` section and
-turns it into a :class:`Numerics` with :meth:`~hlstab.config.NumericsConfig.to_numerics`.
+`hlstab.config.NumericsConfig` validates the user's ``[numerics]`` section and
+turns it into a `Numerics` with `to_numerics`.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The linear analysis of one gain plane at one speed: the certified count, the
 D-decomposition boundary, the branch points and (optionally) the eigenvalues
-(MODEL.md sections 5-7)."""
+(docs/model.md sections 5-7)."""
 
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ class SliceResult:
     kp_min: float
     eigenvalues: NDArray[np.complex128] | None = None  # (nkd, nkp, modes)
     n_located: NDArray[np.int8] | None = None  # located eigenvalues with Re s > 0
-    # Hopf criticality along the boundary (MODEL.md section 11; magnet only): ell (n,)
+    # Hopf criticality along the boundary (docs/model.md section 11; magnet only): ell (n,)
     # 1/(s m^2), criticality (n,) int8 (-1 super, +1 sub, 0 undetermined), Bautin (m, 3)
     boundary_ell: NDArray[np.float64] | None = None
     boundary_criticality: NDArray[np.int8] | None = None
@@ -71,7 +71,7 @@ class SliceResult:
 
 
 class SliceOptions(TypedDict, total=False):
-    """Keyword options of :func:`evaluate_slice`."""
+    """Keyword options of `evaluate_slice`."""
 
     #: skip the eigenvalues (default False)
     verdicts_only: bool
@@ -87,7 +87,7 @@ def evaluate_slice(
     **options: Unpack[SliceOptions],
 ) -> SliceResult:
     """Count, boundary, branch points (and eigenvalues) of one gain plane at ``v_ratio``
-    (options ``verdicts_only``, ``previous``: see :class:`SliceOptions`)."""
+    (options ``verdicts_only``, ``previous``: see `SliceOptions`)."""
     verdicts_only = options.get("verdicts_only", False)
     previous = options.get("previous")
     char = model.characteristic(v_ratio)

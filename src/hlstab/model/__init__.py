@@ -1,4 +1,4 @@
-"""Pure physics (MODEL.md sections 1-6): guideway receptances, the magnet, the
+"""Pure physics (docs/model.md sections 1-6): guideway receptances, the magnet, the
 characteristic function, and the one bridge from a validated config."""
 
 from .bridge import GAIN_AXES, Model, build_model, lumped_equivalent

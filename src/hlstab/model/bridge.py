@@ -1,5 +1,5 @@
 """The physical model assembled from a validated config (the only bridge between
-:mod:`hlstab.config` and the pure physics modules)."""
+`hlstab.config` and the pure physics modules)."""
 
 from __future__ import annotations
 
@@ -24,9 +24,9 @@ GAIN_AXES: dict[str, tuple[tuple[str, str], tuple[str, str]]] = {
 class Model:
     """Guideway, suspension and the beam used to define ``c_cr`` (speeds are ``v/c_cr``).
 
-    ``interface`` names the interface kind (:data:`hlstab.model.interface.INTERFACES`):
+    ``interface`` names the interface kind (`hlstab.model.interface.INTERFACES`):
     ``"ems"`` (the magnet, gains ``Kp``, ``Kd``), ``"spring"`` (gains ``k_c``, ``c_c``)
-    or ``"mass"`` (rigid contact, no gains); :attr:`coupling` is that kind as an object.
+    or ``"mass"`` (rigid contact, no gains); `coupling` is that kind as an object.
     """
 
     guideway: Guideway
@@ -45,7 +45,7 @@ class Model:
 
     @property
     def coupling(self) -> Interface:
-        """The interface kind named by :attr:`interface`, as an object."""
+        """The interface kind named by `interface`, as an object."""
         if self.interface == Magnet.name:
             return Magnet(self.suspension)
         return INTERFACES[self.interface](self.suspension.M)  # type: ignore[arg-type]

@@ -1,4 +1,4 @@
-"""The characteristic function in its affine form (MODEL.md section 6).
+"""The characteristic function in its affine form (docs/model.md section 6).
 
 Every model variant has the characteristic equation ``1 + Gamma(s) K(s) = 0``
 with ``Gamma = G0hat + 1/(M s^2)`` (guideway plus vehicle compliance) and
@@ -12,7 +12,7 @@ magnet (``K = b (Kp - Kp_min + Kd s) / (s + a)``):
     A(s) = den_G(s) M s^2 (s + a),   B(s) = b den_G(s) (1 + M s^2 G0hat(s)),
     p = Kp - Kp_min,                  d = Kd,
 
-which for the beam (``den_G = 1``) is MODEL.md's
+which for the beam (``den_G = 1``) is docs/model.md's
 ``chi = M s^2 (s + a) + b (Kd s + Kp - Kp_min)(1 + M s^2 G0hat)``.
 ``den_G`` is the polynomial that clears the guideway's poles (1 for the beam).
 
@@ -150,7 +150,7 @@ class Characteristic:
     def boundary(self, omega: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """D-decomposition curve at ``s = i omega`` (omega > 0): the user gains on it.
 
-        ``Kp = Kp_min + Re Z``, ``Kd = Im Z / omega`` with ``Z = -A/B`` (MODEL.md section 7).
+        ``Kp = Kp_min + Re Z``, ``Kd = Im Z / omega`` with ``Z = -A/B`` (docs/model.md section 7).
         """
         omega = np.asarray(omega, dtype=float)
         A, B = self.parts(1j * omega)

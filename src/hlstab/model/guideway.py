@@ -1,15 +1,15 @@
-"""Guideway receptance at the contact point, ``G0hat(s)`` (MODEL.md section 5).
+"""Guideway receptance at the contact point, ``G0hat(s)`` (docs/model.md section 5).
 
 The guideway is seen by the rest of hlstab only through its point receptance
 in the frame moving with the vehicle: the Laplace transform of the beam
 displacement under the vehicle due to a unit upward impulse.  Three models
-share one interface (:class:`Guideway`):
+share one interface (`Guideway`):
 
-* :class:`Beam` - the infinite Euler-Bernoulli beam on a viscoelastic
+* `Beam` - the infinite Euler-Bernoulli beam on a viscoelastic
   foundation, evaluated exactly by residues of the quartic dispersion
   relation ``D(kappa, s) = 0``;
-* :class:`RigidGuideway` - ``G0hat = 0``;
-* :class:`LumpedGuideway` - one mass-spring-damper, ``1/(m_g s^2 + c_g s + k_g)``.
+* `RigidGuideway` - ``G0hat = 0``;
+* `LumpedGuideway` - one mass-spring-damper, ``1/(m_g s^2 + c_g s + k_g)``.
 
 Every function takes complex arrays of any shape and is vectorised.
 """
@@ -99,7 +99,7 @@ def _polish_quartic(x: Complex, p: Complex, q: Complex, r: Complex, steps: int) 
     return x
 
 
-#: the 24 permutations of four roots, in itertools order (:func:`match_roots`; the compiled
+#: the 24 permutations of four roots, in itertools order (`match_roots`; the compiled
 #: kernels' matching tries them in the same order)
 PERMUTATIONS = np.array(list(itertools.permutations(range(4))), dtype=np.intp)
 
@@ -172,7 +172,7 @@ class Guideway(Protocol):
     @property
     def has_cuts(self) -> bool:
         """Whether ``G0hat`` has cuts (a continuous spectrum) on the physical sheet
-        (MODEL.md section 5): zeros must then be checked against the sheet."""
+        (docs/model.md section 5): zeros must then be checked against the sheet."""
         ...
 
     def branch_points(self, v: float) -> Complex:
@@ -190,7 +190,7 @@ class Guideway(Protocol):
 
     def moving_mass_asymptote(self, M: float) -> tuple[float, float]:
         """``(order, lead)`` with ``den_G (1 + M s^2 G0hat) ~ lead s^order`` as
-        ``|s| -> infinity`` in ``Re s >= 0`` (the rigid contact of MODEL.md section 6)."""
+        ``|s| -> infinity`` in ``Re s >= 0`` (the rigid contact of docs/model.md section 6)."""
         ...
 
 
@@ -201,7 +201,7 @@ class Guideway(Protocol):
 class Beam:
     """Infinite Euler-Bernoulli beam on a viscoelastic (Kelvin) foundation.
 
-    Parameters are MODEL.md's ``EI`` (N m^2), ``rho`` (kg/m), ``k_d`` (N/m^2)
+    Parameters are docs/model.md's ``EI`` (N m^2), ``rho`` (kg/m), ``k_d`` (N/m^2)
     and ``c_d`` (N s/m^2).
     """
 
@@ -210,7 +210,7 @@ class Beam:
     k_d: float
     c_d: float
 
-    # ---- derived scales (MODEL.md section 4)
+    # ---- derived scales (docs/model.md section 4)
     @property
     def critical_speed(self) -> float:
         """``c_cr = (4 EI k_d / rho^2)^(1/4)``: the minimum phase speed of free waves (m/s)."""
@@ -286,7 +286,7 @@ class Beam:
         """Residue sum ``G0hat = i sum_{Im kappa_j > 0} 1 / D_kappa(kappa_j)`` (and ``dG0hat/ds``).
 
         The rule "roots with ``Im kappa > 0``" is applied for every ``s``: this is
-        the physical sheet of MODEL.md section 5, equal to the Fourier integral
+        the physical sheet of docs/model.md section 5, equal to the Fourier integral
         over real ``kappa`` wherever no root is real.  Passing ``upper`` (which
         roots to sum) instead evaluates an analytic continuation: the labels of
         roots tracked continuously from a point where they were the upper ones.
@@ -310,7 +310,7 @@ class Beam:
         return g, dg
 
     def receptance(self, s: ArrayLike, v: float) -> Complex:
-        """``G0hat(s)`` (m/N) at speed ``v`` (m/s) on the physical sheet (MODEL.md section 5)."""
+        """``G0hat(s)`` (m/N) at speed ``v`` (m/s) on the physical sheet (docs/model.md section 5)."""
         s = np.asarray(s, dtype=np.complex128)
         return self.receptance_from_wavenumbers(self.wavenumbers(s, v), s, v)  # type: ignore[return-value]
 
@@ -322,7 +322,7 @@ class Beam:
     # ---- singular set of the physical sheet
     def branch_points(self, v: float) -> Complex:
         """The ``s`` where ``D`` has a double root in ``kappa`` (discriminant zero), in
-        conjugate pairs (:func:`conjugate_pairs`).
+        conjugate pairs (`conjugate_pairs`).
 
         For ``v > 0`` there are six (the discriminant is a degree-6 polynomial
         in ``s``); at rest the three-fold roots of ``rho s^2 + c_d s + k_d``.

@@ -1,14 +1,14 @@
-"""Interface kinds: what sits between the vehicle mass and the guideway (MODEL.md section 6).
+"""Interface kinds: what sits between the vehicle mass and the guideway (docs/model.md section 6).
 
 Every variant shares ``1 + Gamma(s) K(s) = 0`` with the compliance
 ``Gamma = G0hat + 1/(M s^2)`` and the interface impedance ``K(s)``:
 
-* :class:`Magnet` - the PD-controlled electromagnet, ``K = b (Kp - Kp_min + Kd s) / (s + a)``;
-* :class:`ContactSpring` - a mechanical spring-dashpot, ``K = k_c + c_c s`` (the moving oscillator);
-* :class:`RigidContact` - ``K -> infinity`` (the moving mass), ``1 + M s^2 G0hat = 0``.
+* `Magnet` - the PD-controlled electromagnet, ``K = b (Kp - Kp_min + Kd s) / (s + a)``;
+* `ContactSpring` - a mechanical spring-dashpot, ``K = k_c + c_c s`` (the moving oscillator);
+* `RigidContact` - ``K -> infinity`` (the moving mass), ``1 + M s^2 G0hat = 0``.
 
 Each names its two gain-plane parameters (``gain_axes``: HDF5 name and SI unit) and builds
-the characteristic function on any :class:`~hlstab.model.guideway.Guideway`. Only the magnet
+the characteristic function on any `Guideway`. Only the magnet
 has a nonlinearity (``F = C I^2 / Delta^2``); the other two are linear models.
 """
 

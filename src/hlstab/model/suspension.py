@@ -1,6 +1,6 @@
-"""The PD-controlled electromagnetic suspension (MODEL.md sections 2, 4 and 6).
+"""The PD-controlled electromagnetic suspension (docs/model.md sections 2, 4 and 6).
 
-:class:`MagnetSuspension` holds the vehicle and magnet parameters and gives the
+`MagnetSuspension` holds the vehicle and magnet parameters and gives the
 steady state, the linearised magnet impedance ``K(s)``, the published 3x3
 matrix and the rigid-guideway Routh-Hurwitz condition.  Gains ``Kp`` (V/m) and
 ``Kd`` (V s/m) are arguments, not fields, because sweeps vary them.
@@ -18,7 +18,7 @@ __all__ = ["MagnetSuspension", "SteadyState"]
 
 @dataclass(frozen=True)
 class SteadyState:
-    """Equilibrium of the vehicle at speed ``v`` (MODEL.md section 4), SI units."""
+    """Equilibrium of the vehicle at speed ``v`` (docs/model.md section 4), SI units."""
 
     v: float  #: speed (m/s)
     I_ss: float  #: steady current (A)
@@ -41,7 +41,7 @@ class MagnetSuspension:
     gap: float
     g: float = 9.81
 
-    # ---- derived quantities (MODEL.md section 4)
+    # ---- derived quantities (docs/model.md section 4)
     @property
     def b(self) -> float:
         """``b = I_ss / Delta_ss = sqrt(M g / C)`` (A/m)."""
@@ -87,7 +87,7 @@ class MagnetSuspension:
         return SteadyState(v=v, I_ss=self.I_ss, U_ss=self.U_ss, force=force, w0_ss=w0,
                            u_ss=w0 - self.gap)
 
-    # ---- linear model (MODEL.md section 6)
+    # ---- linear model (docs/model.md section 6)
     def impedance(self, s: ArrayLike, Kp: ArrayLike, Kd: ArrayLike) -> NDArray[np.complex128]:
         """Magnet impedance ``K(s) = b (Kp - Kp_min + Kd s) / (s + a)`` (N/m)."""
         s = np.asarray(s, dtype=np.complex128)
@@ -98,7 +98,7 @@ class MagnetSuspension:
     ) -> NDArray[np.complex128]:
         """The published 3x3 matrix in ``(w0_tr, u_tr, I_tr)``, shape ``(..., 3, 3)``.
 
-        Rows (MODEL.md section 6), with ``d = w0 - u`` and ``F_tr = k_i i - k_e d``:
+        Rows (docs/model.md section 6), with ``d = w0 - u`` and ``F_tr = k_i i - k_e d``:
 
         * beam convolution: ``w0 + G0hat F_tr = 0``;
         * vehicle: ``u - F_tr / (M s^2) = 0``;
@@ -106,7 +106,7 @@ class MagnetSuspension:
           ``Kp``, not ``Kp - Kp_min``.
 
         Its determinant is ``chi(s) / (M s^2)`` (tested against
-        :class:`hlstab.characteristic.Characteristic`).
+        `hlstab.characteristic.Characteristic`).
         """
         s, Kp, Kd, G = np.broadcast_arrays(
             np.asarray(s, dtype=np.complex128),

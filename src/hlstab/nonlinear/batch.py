@@ -1,8 +1,8 @@
-"""Batched nonlinear integrator: the outcome of many grid points at one speed (MODEL.md sec. 8, 12).
+"""Batched nonlinear integrator: the outcome of many grid points at one speed (docs/model.md sec. 8, 12).
 
-The equations are those of the fast solver (:class:`hlstab.nonlinear.solvers.fast.FastSystem`):
+The equations are those of the fast solver (`hlstab.nonlinear.solvers.fast.FastSystem`):
 the guideway is the stable rational fit ``G0hat(s) ~ sum_j r_j / (s - p_j)`` (one fit per
-speed, :func:`hlstab.nonlinear.rational.state_space_guideway`, shared by every point), here
+speed, `hlstab.nonlinear.rational.state_space_guideway`, shared by every point), here
 in modal form: one complex state per real pole or conjugate pair,
 
     xi_j' = p_j xi_j + f,   f = M g - F,   w0 - w0_ss = sum_j c_j Re(r_j xi_j)
@@ -30,7 +30,7 @@ so the results do not depend on the number of threads).  The run proceeds in blo
 ``block`` seconds; after each block a point stops early once its outcome is certain
 (collided, lost, decayed below ``1e-3`` of its initial deviation and still shrinking, or a
 cycle settled over ``settle_blocks`` consecutive blocks); a point that reaches the end is
-classified by the fast solver's own :func:`hlstab.nonlinear.classify.classify` on its
+classified by the fast solver's own `hlstab.nonlinear.classify.classify` on its
 history, so the verdicts are those of ``hlstab simulate``.
 """
 
@@ -73,7 +73,7 @@ if TYPE_CHECKING:
 
 Float = NDArray[np.float64]
 
-#: outcome names (MODEL.md section 12) and their int8 codes (index)
+#: outcome names (docs/model.md section 12) and their int8 codes (index)
 OUTCOMES = ("decays", "limit_cycle", "collision", "lost", "unsettled")
 OUTCOME_CODES = {name: i for i, name in enumerate(OUTCOMES)}
 
@@ -114,7 +114,7 @@ def final_cycle(time: Float, gap: Float) -> slice | None:
 def cycle_figures(time: Float, gap: Float, force: Float, outcome: str) -> dict[str, float]:
     """``min_gap`` (m), ``max_force`` (N) and ``current_off_fraction`` of a run.
 
-    For a limit cycle they are taken over its final cycle (:func:`final_cycle`),
+    For a limit cycle they are taken over its final cycle (`final_cycle`),
     the share of the period with the current at zero as the fraction of the
     cycle's samples with ``F = 0``; otherwise ``min_gap`` and ``max_force`` are
     over the whole run and ``current_off_fraction`` is ``nan``.
@@ -196,7 +196,7 @@ class BatchState:
 
 @dataclass
 class BatchResult:
-    """Per-point outcomes (codes of :data:`OUTCOMES`) and figures (:data:`FIGURES`, SI, ``nan``
+    """Per-point outcomes (codes of `OUTCOMES`) and figures (`FIGURES`, SI, ``nan``
     where they do not apply), the end state of every point and run statistics."""
 
     outcome: NDArray[np.int8]
@@ -222,7 +222,7 @@ class BatchSettings:
     ``duration``, ``output_step`` (the history's sample spacing, as the fast solver's),
     ``steps_per_output`` (grid steps per sample: ``h = output_step / steps_per_output``),
     ``max_gap`` (``None``: 20 x the nominal gap), ``settle_tolerance`` (as
-    :func:`classify`), ``block`` (s: the group of periods between early-stop checks),
+    `classify`), ``block`` (s: the group of periods between early-stop checks),
     ``settle_blocks`` (consecutive settled blocks for an early stop), ``decay_ratio``
     (deviation below this share of the initial one: decayed), ``early_stop``,
     ``max_points`` (points integrated together: bounds the history memory).
@@ -284,7 +284,7 @@ class BatchPoints(NamedTuple):
 
 
 class BatchOptions(TypedDict, total=False):
-    """Keyword options of :func:`simulate_batch`: ``start`` (given initial states instead of
+    """Keyword options of `simulate_batch`: ``start`` (given initial states instead of
     the offsets: continuation) and ``threads`` (numba threads; the results do not depend
     on them)."""
 
@@ -299,7 +299,7 @@ def simulate_batch(plant: Plant, guideway: StateSpaceGuideway, points: BatchPoin
     on one plant (``plant.Kp``, ``plant.Kd`` are not used) and one state-space guideway and
     classify it.
 
-    ``options`` (:class:`BatchOptions`): ``start`` replaces the initial offsets by given
+    ``options`` (`BatchOptions`): ``start`` replaces the initial offsets by given
     states (continuation); ``threads``.  Points are integrated ``settings.max_points`` at a
     time.
     """
@@ -491,7 +491,7 @@ def _run_chunk(plant: Plant, modes: GuidewayModes, gains: Float, state: BatchSta
 
 def shared_band(guideway: Guideway, plant: Plant, Kp: Float, Kd: Float) -> float:
     """The fit band (rad/s) of one speed shared by every gain pair: the largest of the fast
-    solver's automatic bands (:func:`hlstab.nonlinear.solvers.fast.automatic_band`) over the
+    solver's automatic bands (`hlstab.nonlinear.solvers.fast.automatic_band`) over the
     distinct gain pairs, so every point's band is covered."""
     from dataclasses import replace
 

@@ -1,12 +1,12 @@
-"""Compiled kernel of the batched integrator (:mod:`hlstab.nonlinear.batch`), numba.
+"""Compiled kernel of the batched integrator (`hlstab.nonlinear.batch`), numba.
 
 One point's state is ``x = [Re xi_1..m, Im xi_1..m]`` (the guideway modes) and
 ``mag = [z, vz, eta, w, wp]`` (the magnet states plus the cached beam deflection
 ``w = sum_j c_j Re(r_j xi_j)`` and its rate ``wp = sum_j c_j Re(r_j p_j xi_j)``).
 Real arithmetic throughout, so that the loops over modes vectorise.  ETDRK4 (Cox &
-Matthews) with the coefficients of :func:`coefficients`; events inside a step are
+Matthews) with the coefficients of `coefficients`; events inside a step are
 located by linear interpolation and the step is re-taken up to them
-(:func:`grid_step`).  Every point is independent (``prange``): the results do not
+(`grid_step`).  Every point is independent (``prange``): the results do not
 depend on the number of threads.
 """
 
@@ -131,7 +131,7 @@ def deflection(x, cf):  # type: ignore[no-untyped-def]
 @numba.njit(cache=True, fastmath=_FAST)
 def step(arrs, on, pars, coef, h):  # type: ignore[no-untyped-def]
     """One ETDRK4 step of length ``h`` from ``(x, mag)`` to ``(out, new)``, ``arrs = (x, mag,
-    out, new)``; ``pars = (gains, prm)``, ``coef = (cf, cs)`` (:func:`coefficients` of ``h``).
+    out, new)``; ``pars = (gains, prm)``, ``coef = (cf, cs)`` (`coefficients` of ``h``).
     (The tuples are built once per point, not per step: building them costs time.)"""
     x, mag, out, new = arrs
     gains, prm = pars
@@ -249,7 +249,7 @@ def advance(on, points, plant, modes, run):  # type: ignore[no-untyped-def]
 
     Per point, updated in place: ``on`` (the current flows) and ``points = (xs, mag, status,
     events)``; ``plant = (gains, prm)`` (per-point gains, the packed plant); ``modes = (p, a,
-    ap, cf, cs)`` (:func:`grid_step`); ``run = (h, t0, n_steps, per_out, col0, hist_gap,
+    ap, cf, cs)`` (`grid_step`); ``run = (h, t0, n_steps, per_out, col0, hist_gap,
     hist_force)``.  (``on`` stays a separate argument: inside the tuple the results changed
     in the last bits at points with current switching, measured.)"""
     xs, mag, status, events = points

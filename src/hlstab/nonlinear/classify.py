@@ -1,7 +1,7 @@
-"""The verdict on a simulated gap history: decays, limit cycle, grows or collision (MODEL.md section 9).
+"""The verdict on a simulated gap history: decays, limit cycle, grows or collision (docs/model.md section 9).
 
-:func:`classify` turns a gap history into one of :data:`OUTCOMES` with the
-final cycle's amplitude, period and mean gap (:class:`Cycle`).  Pure numpy:
+`classify` turns a gap history into one of `OUTCOMES` with the
+final cycle's amplitude, period and mean gap (`Cycle`).  Pure numpy:
 result readers may import it without the physics.
 """
 

@@ -1,11 +1,11 @@
-"""The guideway's time-domain kernel ``G0(t)`` and its convolution weights (MODEL.md sections 5, 8).
+"""The guideway's time-domain kernel ``G0(t)`` and its convolution weights (docs/model.md sections 5, 8).
 
 ``G0(t)`` is the beam displacement under the vehicle at time ``t`` after a unit
 upward impulse applied there at ``t = 0``; its Laplace transform is
-``G0hat(s)`` (:meth:`hlstab.model.guideway.Beam.receptance`).  This module computes it
+``G0hat(s)`` (`hlstab.model.guideway.Beam.receptance`).  This module computes it
 in two independent ways:
 
-* :func:`modal_impulse_response` - the exact modal form of MODEL.md section 5,
+* `modal_impulse_response` - the exact modal form of docs/model.md section 5,
 
       G0(t) = exp(-beta t) / (pi rho) * integral_0^inf cos(kappa v t) sin(omega_d t) / omega_d dkappa,
 
@@ -15,22 +15,22 @@ in two independent ways:
   oscillatory tail ``kappa > K0``, the exponentials ``exp(i (omega_d +- kappa v) t)``
   continued analytically onto the ray ``kappa = K0 + r exp(i pi/4)``, where they
   decay like ``exp(-a r^2 t)`` (``a = sqrt(EI/rho)``).  It needs no receptance
-  and is the independent reference; :func:`laplace_transform` checks it against
+  and is the independent reference; `laplace_transform` checks it against
   ``G0hat`` on ``Re s > 0``.
-* :func:`beam_weights` - the convolution weights of the reference solver from
+* `beam_weights` - the convolution weights of the reference solver from
   ``G0hat`` by Laplace inversion: the large-``s`` expansion
   ``G0hat ~ (s + beta)^(-3/2) sum_q c_q (s + beta)^(-q)``
-  (:func:`asymptotic_coefficients`, re-expanded about ``s = -sigma``) is inverted
+  (`asymptotic_coefficients`, re-expanded about ``s = -sigma``) is inverted
   in closed form (incomplete gamma functions: the ``t^(1/2)`` start is exact),
   and the smooth remainder by FFT on the Bromwich line.
 
-The weights (:class:`ConvolutionWeights`) are those of the published scheme
-(MODEL.md section 8): the force is linear inside each step ``h``, so the
+The weights (`ConvolutionWeights`) are those of the published scheme
+(docs/model.md section 8): the force is linear inside each step ``h``, so the
 convolution ``w0(t_n) - w0_ss = -int_0^t_n G0(t_n - tau) (F - M g) dtau`` is a sum of
 triangle-pulse (hat) responses ``W_m = int G0(m h - tau) Lambda(tau) dtau``
 (``Lambda`` the hat of half-width ``h``), plus the half hat ``P_n`` of the first
 node; ``W_0`` (the half hat on ``[t_n - h, t_n]``) is the instantaneous part.
-:func:`state_space_weights` gives the same weights exactly for a rational
+`state_space_weights` gives the same weights exactly for a rational
 (state-space) guideway, by matrix exponentials.
 """
 
@@ -103,7 +103,7 @@ def _sin_over_omega(z: Float, t: float) -> Float:
 
 
 def modal_impulse_response(beam: Beam, v: float, t: ArrayLike) -> Float:
-    """``G0(t)`` (m/(N s)) at speed ``v`` (m/s) from the modal form of MODEL.md section 5.
+    """``G0(t)`` (m/(N s)) at speed ``v`` (m/s) from the modal form of docs/model.md section 5.
 
     Independent of the receptance: quadrature in ``kappa`` with the tail on the
     ray ``K0 + r exp(i pi/4)`` (see the module docstring).  Accurate to about
@@ -151,7 +151,7 @@ def modal_impulse_response(beam: Beam, v: float, t: ArrayLike) -> Float:
 def laplace_transform(
     beam: Beam, v: float, s: ArrayLike, t_end: float | None = None, panel: float = 0.01
 ) -> Complex:
-    """Numerical Laplace transform ``int_0^inf exp(-s t) G0(t) dt`` of :func:`modal_impulse_response`.
+    """Numerical Laplace transform ``int_0^inf exp(-s t) G0(t) dt`` of `modal_impulse_response`.
 
     For checking ``G0(t)`` against ``G0hat(s)`` on ``Re s > 0``: Gauss-Legendre
     panels of length ``panel`` (s) up to ``t_end`` (default: where
@@ -184,7 +184,7 @@ def asymptotic_coefficients(beam: Beam, v: float, n: int) -> Float:
     From ``1/D = sum_n (-N)^n / (rho A^(n+1))`` with ``A = a^2 kappa^4 + S^2``,
     ``N = -2 i kappa v S - kappa^2 v^2 + omega_c^2`` and the Beta-function
     integrals ``int kappa^m A^(-n-1) dkappa``; ``c_0 = sqrt(2)/(4 rho sqrt(a))`` is the
-    point receptance of a beam, :meth:`hlstab.model.guideway.Beam.high_frequency_receptance`.
+    point receptance of a beam, `hlstab.model.guideway.Beam.high_frequency_receptance`.
     The series is asymptotic for ``|s| -> infinity`` in ``Re s >= 0``.
     """
     _, a, wc2 = _beam_scales(beam)
@@ -278,7 +278,7 @@ def asymptotic_receptance(beam: Beam, v: float, s: ArrayLike, n: int = 6) -> Com
 
 @dataclass(frozen=True)
 class ConvolutionWeights:
-    """Weights of the piecewise-linear convolution with ``G0`` at step ``h`` (MODEL.md section 8).
+    """Weights of the piecewise-linear convolution with ``G0`` at step ``h`` (docs/model.md section 8).
 
     For a force ``F`` linear between the nodes ``t_k = k h`` and equal to ``M g``
     before ``t = 0``:

@@ -1,15 +1,15 @@
-"""The plant of the nonlinear simulation: vehicle, magnet and controller (MODEL.md sections 2, 4, 8).
+"""The plant of the nonlinear simulation: vehicle, magnet and controller (docs/model.md sections 2, 4, 8).
 
-The model (MODEL.md section 2), with ``Delta = w0 - u`` the air gap:
+The model (docs/model.md section 2), with ``Delta = w0 - u`` the air gap:
 
     M u''  = F - M g,                 F = C I^2 / Delta^2
     dI/dt  = (Delta / 2C) (U - R I + (2 C I / Delta^2) dDelta/dt)
     U      = Kp (Delta - Delta_ss) + Kd dDelta/dt + U_ss       (optionally |U| <= U_max)
-    w0(t)  = w0_ss - int_0^t G0(t - tau) (F(tau) - M g) dtau   (MODEL.md section 8)
+    w0(t)  = w0_ss - int_0^t G0(t - tau) (F(tau) - M g) dtau   (docs/model.md section 8)
 
 from the steady state of section 4 at the speed ``v``, perturbed by the
-initial offsets (:class:`InitialState`).  Both solvers
-(:mod:`hlstab.nonlinear.solvers`) carry the current through the variable
+initial offsets (`InitialState`).  Both solvers
+(`hlstab.nonlinear.solvers`) carry the current through the variable
 ``q = I / Delta`` (A/m): the current equation is Kirchhoff's law for the flux
 linkage ``L I = 2 C q``, so ``2 C q' = U - R q Delta`` and ``F = C q^2``; the force
 is a function of the state and stays finite as the gap closes.  Physical limits
@@ -17,7 +17,7 @@ is a function of the state and stays finite as the gap closes.  Physical limits
 0 while ``U < 0`` the current stays at zero (``F = 0``: free fall) until ``U``
 turns positive; a gap reaching 0 is a collision, which stops the run and is
 reported with its time and impact speed.  A solver returns a
-:class:`Trajectory`; :func:`hlstab.nonlinear.classify.classify` gives its verdict.
+`Trajectory`; `hlstab.nonlinear.classify.classify` gives its verdict.
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ class SimulationError(UserError, ValueError):
 
 
 def require_finite(name: str, value: float, minimum: float | None = None) -> float:
-    """``value`` as a float if finite (and ``>= minimum``), else a :class:`SimulationError` naming it."""
+    """``value`` as a float if finite (and ``>= minimum``), else a `SimulationError` naming it."""
     x = float(value)
     if not math.isfinite(x):
         raise SimulationError(f"{name} = {value!r}: must be a finite number", parameter=name)
@@ -79,7 +79,7 @@ def require_finite(name: str, value: float, minimum: float | None = None) -> flo
 
 @dataclass(frozen=True)
 class Plant:
-    """Vehicle, magnet and controller around the steady state (MODEL.md sections 2, 4), SI.
+    """Vehicle, magnet and controller around the steady state (docs/model.md sections 2, 4), SI.
 
     ``w0_ss`` and ``u_ss`` are the steady beam deflection and vehicle position
     at the simulated speed ``v`` (m/s; the speed at which the solvers evaluate
@@ -155,7 +155,7 @@ class InitialState:
 
     def check(self, plant: Plant, max_gap: float | None = None) -> None:
         """Refuse offsets that are not finite, close the gap, start the vehicle lost (the gap at or
-        above ``max_gap``, default :func:`resolve_max_gap`) or reverse the current."""
+        above ``max_gap``, default `resolve_max_gap`) or reverse the current."""
         for name in ("gap_offset", "velocity_offset", "current_offset"):
             require_finite(name, getattr(self, name))
         gap0 = plant.gap + self.gap_offset

@@ -1,7 +1,7 @@
-"""A stable, real rational fit of the guideway receptance: the state-space guideway (MODEL.md sec. 8).
+"""A stable, real rational fit of the guideway receptance: the state-space guideway (docs/model.md sec. 8).
 
 The fast solver replaces the exact receptance ``G0hat(i omega)`` of the beam
-(MODEL.md section 5) by a rational function
+(docs/model.md section 5) by a rational function
 
     G0hat(s) ~ G_fit(s) = sum_j r_j / (s - p_j) = C (s I - A)^(-1) B,
 
@@ -23,7 +23,7 @@ squares with the poles fixed and ``sum r_j = 0`` imposed exactly.  The fit uses
 ``[0, omega_max]`` (plus the frequency of every pole, where a spurious
 resonance would show): the reported error is the maximum relative error
 ``|G_fit - G0hat| / |G0hat|`` there.  The order grows until that error is below
-the tolerance; otherwise :class:`FitError`.
+the tolerance; otherwise `FitError`.
 """
 
 from __future__ import annotations
@@ -62,7 +62,7 @@ class FitError(SimulationError):
 
 @dataclass(frozen=True)
 class FitSettings:
-    """How :func:`fit_receptance` searches: the fit band is ``fit_factor`` x the validated band;
+    """How `fit_receptance` searches: the fit band is ``fit_factor`` x the validated band;
     orders of 8 .. ``max_pairs`` complex pairs (plus as many real poles + 2); at most
     ``iterations`` pole relocations per order."""
 
@@ -82,7 +82,7 @@ class StateSpaceGuideway:
     ``2x2`` block ``[[Re p, Im p], [-Im p, Re p]]`` per conjugate pair); ``poles``
     and ``residues`` list every pole (both members of a pair).  The model is
     speed-independent (it was fitted at one speed): the ``v`` arguments exist
-    for the :class:`hlstab.guideway.Guideway` interface.
+    for the `hlstab.guideway.Guideway` interface.
     """
 
     A: Float
@@ -374,7 +374,7 @@ class RationalFit:
 
 def feature_frequency(guideway: Guideway | StateSpaceGuideway, v: float) -> float:
     """The highest frequency (rad/s) at which ``G0hat(i omega)`` has structure
-    (:meth:`hlstab.model.guideway.Guideway.feature_frequency`; 1 rad/s for a given
+    (`hlstab.model.guideway.Guideway.feature_frequency`; 1 rad/s for a given
     state-space model)."""
     if isinstance(guideway, StateSpaceGuideway):
         return 1.0
@@ -397,7 +397,7 @@ def fit_receptance(
     """Fit ``guideway.receptance(i omega, v)`` by a stable real rational function (module docstring).
 
     ``omega_max`` (rad/s) is the band in which the relative error must stay
-    below ``tolerance``.  Raises :class:`FitError` when no order up to
+    below ``tolerance``.  Raises `FitError` when no order up to
     ``settings.max_pairs`` complex pairs (plus as many real poles) meets it.
     """
     if not omega_max > 0:
@@ -461,7 +461,7 @@ def state_space_guideway(
     guideway: Guideway, v: float, omega_max: float, tolerance: float = 1e-4
 ) -> RationalFit:
     """The state-space guideway for the fast solver: exact for a rational receptance
-    (:meth:`~hlstab.model.guideway.Guideway.rational_receptance`), fitted otherwise (the beam)."""
+    (`rational_receptance`), fitted otherwise (the beam)."""
     if isinstance(guideway, StateSpaceGuideway):
         model: StateSpaceGuideway | None = guideway
     else:

@@ -1,8 +1,8 @@
-"""Charts of hlstab results.  Imports :mod:`hlstab.results`, never the physics.
+"""Charts of hlstab results.  Imports `hlstab.results`, never the physics.
 
-One module per chart family: :mod:`~hlstab.plot.gain_plane` (charts per speed, overlay),
-:mod:`~hlstab.plot.speed` (eigenvalues versus speed), :mod:`~hlstab.plot.compare`
-(guideway models compared, any two axes), :mod:`~hlstab.plot.simulation` (time
-histories); :mod:`~hlstab.plot.choose` picks the chart for a result and writes chart
-files; :mod:`~hlstab.plot.options` checks the options; :mod:`~hlstab.plot.style` and
-:mod:`~hlstab.plot.draw` are the shared look and drawing pieces."""
+One module per chart family: `gain_plane` (charts per speed, overlay),
+`speed` (eigenvalues versus speed), `compare`
+(guideway models compared, any two axes), `simulation` (time
+histories); `choose` picks the chart for a result and writes chart
+files; `options` checks the options; `style` and
+`draw` are the shared look and drawing pieces."""

@@ -83,7 +83,7 @@ def _map_panel(ax: Any, res: AtlasResult, s: int, at: dict[str, float] | None) -
     return mesh
 
 
-#: boundary style by Hopf criticality (MODEL.md section 11): super, sub, undetermined
+#: boundary style by Hopf criticality (docs/model.md section 11): super, sub, undetermined
 CRITICALITY_STYLE = {-1: ("k", "-"), 1: ("#d62728", "--"), 0: ("0.55", ":")}
 
 
@@ -154,7 +154,7 @@ def _line(cut: _Cut, arr: np.ndarray, d: int) -> np.ndarray:
 
 
 def _normal_form(ax: Any, cut: _Cut) -> None:
-    """The small-amplitude branch ``A = sqrt(-mu / ell)`` of MODEL.md section 11 next to each
+    """The small-amplitude branch ``A = sqrt(-mu / ell)`` of docs/model.md section 11 next to each
     super-critical crossing of the continued line by a boundary (``ell`` of the nearest
     boundary sample, ``mu`` the spectral abscissa along the line); nothing for sub-critical
     crossings, which have no small stable branch."""

@@ -1,11 +1,11 @@
 """Which chart for which result, and the chart files of ``hlstab plot``.
 
 The result's kind decides the chart: a gain-plane sweep gives one stability chart per
-speed (:mod:`~hlstab.plot.gain_plane`) or the boundaries of many speeds overlaid; a
-sweep over ``guideway_model`` compares the models (:mod:`~hlstab.plot.compare`); a
-speed sweep at one gain pair gives eigenvalues versus speed (:mod:`~hlstab.plot.speed`);
+speed (`gain_plane`) or the boundaries of many speeds overlaid; a
+sweep over ``guideway_model`` compares the models (`compare`); a
+speed sweep at one gain pair gives eigenvalues versus speed (`speed`);
 a simulation gives time histories and a phase portrait
-(:mod:`~hlstab.plot.simulation`).  ``axes="X,Y"`` maps ``n_unstable`` over any two
+(`simulation`).  ``axes="X,Y"`` maps ``n_unstable`` over any two
 axes of a sweep.
 """
 
@@ -50,7 +50,7 @@ FORMATS = ("png", "pdf", "svg")
 
 @dataclass(frozen=True)
 class ChartOptions:
-    """The options of ``hlstab plot`` for a sweep (see :func:`figure_for`)."""
+    """The options of ``hlstab plot`` for a sweep (see `figure_for`)."""
 
     speeds: Sequence[float | str] | float | str | None = None
     layout: str | None = None
@@ -69,15 +69,15 @@ class ChartOptions:
 
 
 def figure_for(data: SweepResult, **options: Any) -> Figure:
-    """The chart of a sweep for the options of ``hlstab plot`` (:class:`ChartOptions`).
+    """The chart of a sweep for the options of ``hlstab plot`` (`ChartOptions`).
 
-    * ``axes="X,Y"``: :func:`axes_figure`, ``n_unstable`` over any two
+    * ``axes="X,Y"``: `axes_figure`, ``n_unstable`` over any two
       dimensions, the others fixed by ``at`` (``{name: value}`` or
       ``["name=value", ...]``; SI values as in the file, nearest grid value).
     * otherwise ``at`` selects one value of any outer axis (the speed, a
       swept parameter, the guideway model) and the file's kind decides:
       a sweep with a ``guideway_model`` axis: the guideway comparison
-      (:func:`guideway_comparison_figure`, default speeds: those above
+      (`guideway_comparison_figure`, default speeds: those above
       ``c_cr``, else all; ``layout="panels"`` gives one chart per model);
       a gain plane: one chart per speed (``layout="panels"``, ``field``
       verdict or abscissa) or the overlay (``layout="overlay"``); a speed sweep
@@ -203,7 +203,7 @@ def _gain_plane_chart(data: SweepResult, o: ChartOptions, multi: list[str]) -> F
 
 def build_figure(path: str | Path, **options: Any) -> Figure:
     """The chart of the result file at ``path`` for the options of ``hlstab plot``
-    (:class:`ChartOptions`, see :func:`figure_for`; a simulation takes no options)."""
+    (`ChartOptions`, see `figure_for`; a simulation takes no options)."""
     path = Path(path)
     kind = read_kind(path)
     if kind == "atlas":  # outcome maps and bifurcation diagrams (plot/atlas.py)
@@ -225,14 +225,14 @@ def build_figure(path: str | Path, **options: Any) -> Figure:
 
 
 def sweep_figure(data: SweepResult, **options: Any) -> Figure:
-    """:func:`figure_for` in the hlstab chart style (``SweepResult.plot``)."""
+    """`figure_for` in the hlstab chart style (``SweepResult.plot``)."""
     with style():
         return figure_for(data, **options)
 
 
 def simulation_plot(sim: SimulationResult, **options: Any) -> Figure:
-    """:func:`simulation_figure` in the hlstab chart style (``SimulationResult.plot``); the
-    sweep options raise :class:`OptionError`."""
+    """`simulation_figure` in the hlstab chart style (``SimulationResult.plot``); the
+    sweep options raise `OptionError`."""
     ChartOptions(**options).check("simulation")
     with style():
         return simulation_figure(sim)
@@ -246,7 +246,7 @@ def default_output(path: str | Path) -> Path:
 def plot_file(path: str | Path, out: str | Path | None = None, **options: Any) -> Path:
     """Chart the hlstab result file ``path`` into ``out`` (.png, .pdf or .svg).
 
-    ``options`` are those of :class:`ChartOptions`.  The file's kind decides the
+    ``options`` are those of `ChartOptions`.  The file's kind decides the
     chart: a gain-plane sweep gives one stability chart per speed (``layout="panels"``,
     the default; ``field="verdict"`` or ``"abscissa"``) or the boundaries of many speeds overlaid
     (``layout="overlay"``); a sweep over ``guideway_model`` compares the models;
@@ -254,7 +254,7 @@ def plot_file(path: str | Path, out: str | Path | None = None, **options: Any) -
     gives time histories and a phase portrait.  ``axes="X,Y"`` charts
     ``n_unstable`` over any two axes of a sweep, the others fixed by ``at``.
     ``speeds`` selects speeds of a gain-plane sweep by ``v/c_cr`` (see
-    :func:`select_speeds`).  ``out`` defaults to ``path`` with suffix ``.png``.
+    `select_speeds`).  ``out`` defaults to ``path`` with suffix ``.png``.
     The output is written atomically.  Returns the output path.
     """
     path = Path(path)

@@ -68,7 +68,7 @@ COMPARE_REF_ONLY = "#e1662a"  #: unstable on the beam, stable on every simpler m
 COMPARE_REF_SOME = "#f6c6a6"  #: unstable on the beam and on some simpler models
 COMPARE_OTHERS_ONLY = "#c4dcef"  #: stable on the beam, unstable on a simpler model
 COMPARE_MARGINAL = MARGINAL
-#: category codes of :func:`comparison_categories`
+#: category codes of `comparison_categories`
 (CAT_STABLE, CAT_UNSTABLE_ALL, CAT_REF_ONLY, CAT_REF_SOME, CAT_OTHERS_ONLY,
  CAT_MARGINAL) = range(6)
 COMPARE_FILLS = (COMPARE_STABLE, COMPARE_UNSTABLE_ALL, COMPARE_REF_ONLY, COMPARE_REF_SOME,
@@ -88,12 +88,12 @@ def comparison_categories(n: NDArray[np.int8], ref: int = 0) -> NDArray[np.int8]
     """Per cell, how the models' verdicts relate to the reference model's.
 
     ``n`` has shape ``(models, ...)`` (the file's ``n_unstable``); the result has
-    ``n.shape[1:]`` and holds :data:`CAT_STABLE` (stable on every model),
-    :data:`CAT_UNSTABLE_ALL`, :data:`CAT_REF_ONLY` (unstable on the reference
-    only: every other model misses the instability), :data:`CAT_REF_SOME`
+    ``n.shape[1:]`` and holds `CAT_STABLE` (stable on every model),
+    `CAT_UNSTABLE_ALL`, `CAT_REF_ONLY` (unstable on the reference
+    only: every other model misses the instability), `CAT_REF_SOME`
     (unstable on the reference and some, not all, others),
-    :data:`CAT_OTHERS_ONLY` (stable on the reference, unstable on another) or
-    :data:`CAT_MARGINAL` (marginal on some model).
+    `CAT_OTHERS_ONLY` (stable on the reference, unstable on another) or
+    `CAT_MARGINAL` (marginal on some model).
     """
     n = np.asarray(n)
     unstable = n > 0
@@ -155,14 +155,14 @@ def guideway_comparison_figure(data: SweepResult, speeds: Sequence[int] | None =
 
     Each axes overlays the D-decomposition boundaries of the models (the beam in
     black, the lumped model blue, the rigid one green) over a categorical map of
-    :func:`comparison_categories`: white where every model is stable, grey where
+    `comparison_categories`: white where every model is stable, grey where
     every model is unstable, vermilion where only the beam is unstable (the
     wave-induced instability the simpler models miss), pale vermilion where the
     beam and some simpler models are, pale blue where the beam is stable and a
     simpler model is not; ``Kp = Kp_min`` dashed.  The right of each title gives
     the share of the chart unstable on the beam only.  ``speeds`` are indices
-    into :attr:`SweepResult.speeds` (default: all).  Every outer axis other than
-    the speed and the model must have one value (:meth:`SweepResult.take`).
+    into `SweepResult.speeds` (default: all).  Every outer axis other than
+    the speed and the model must have one value (`SweepResult.take`).
     Axes are labelled ``compare:v_ratio=<value>``.
     """
     _check_comparison(data)
@@ -298,7 +298,7 @@ def _log_edges(c: Float) -> Float:
 
 @dataclass(frozen=True)
 class _ChartAxis:
-    """A dimension of the file as an axis of :func:`axes_figure`, in display units."""
+    """A dimension of the file as an axis of `axes_figure`, in display units."""
 
     centres: Float  #: a text axis: positions 0, 1, ...
     edges: Float
@@ -310,7 +310,7 @@ class _ChartAxis:
 
 
 def _chart_axis(data: SweepResult, name: str) -> _ChartAxis:
-    """A text coordinate, or a numeric one with at most :data:`MAX_LABELLED_VALUES`
+    """A text coordinate, or a numeric one with at most `MAX_LABELLED_VALUES`
     values (a list such as ``v_ratio = [0.5, 1.3]``), gives equal cells labelled
     with the values; a finer grid a numeric axis (log-scaled if log-spaced)."""
     values = data.coord(name)

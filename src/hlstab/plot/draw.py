@@ -152,7 +152,7 @@ def _draw_boundary(ax: Axes, data: SweepResult, b: Boundary, **kw: Any) -> None:
 
 #: the sub-critical parts of a boundary: dashed, in a colour apart from black, grey and orange
 SUBCRITICAL = "#0072b2"
-#: line styles by Hopf criticality (-1 super, +1 sub, 0 undetermined; MODEL.md section 11)
+#: line styles by Hopf criticality (-1 super, +1 sub, 0 undetermined; docs/model.md section 11)
 CRITICALITY_STYLE: dict[int, dict[str, Any]] = {
     -1: {"color": "black", "ls": "-", "lw": 1.0},
     1: {"color": SUBCRITICAL, "ls": (0, (3.5, 2.0)), "lw": 1.4},

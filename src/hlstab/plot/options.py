@@ -1,5 +1,5 @@
 """The options of a chart (``speeds``, ``layout``, ``field``, ``axes``, ``at``): parsing
-and checking against a sweep.  Problems raise :class:`OptionError`, a ``ValueError``
+and checking against a sweep.  Problems raise `OptionError`, a ``ValueError``
 whose message names the parameter (the command line shows it as its flag)."""
 
 from __future__ import annotations
@@ -29,13 +29,13 @@ _AXIS_ALIASES = {"Kp": "kp", "Kd": "kd"}
 
 
 def opt(name: str) -> str:
-    """A reference to the option ``name`` inside an :class:`OptionError` message."""
+    """A reference to the option ``name`` inside an `OptionError` message."""
     return f"{_MARK}{name}{_MARK}"
 
 
 class OptionError(UserError, ValueError):
     """A chart option is wrong.  ``str(error)`` names the option as the Python parameter
-    (``speeds: ...``); :meth:`cli_message` as the command-line flag (``--speeds: ...``)."""
+    (``speeds: ...``); `cli_message` as the command-line flag (``--speeds: ...``)."""
 
     def __init__(self, template: str) -> None:
         self.template = template

@@ -47,7 +47,7 @@ def simulation_figure(sim: SimulationResult) -> Figure:
     """Time histories of gap, force, current, voltage, w0 and u, and a phase portrait.
 
     With more than ``MAX_DRAWN_CYCLES`` cycles the full histories show the range of
-    each cycle as a band (:func:`cycle_ranges`); the zoom shows the cycles themselves.
+    each cycle as a band (`cycle_ranges`); the zoom shows the cycles themselves.
     Current-zero intervals (no magnet force: free fall) are shaded (a bar at
     the foot of each panel when there are too many to shade); a collision is
     marked where the history ends.  The right column adds the phase portrait

@@ -1,4 +1,4 @@
-"""Atlas result files (``kind = "atlas"``) and :class:`AtlasResult` (MODEL.md section 12).
+"""Atlas result files (``kind = "atlas"``) and `AtlasResult` (docs/model.md section 12).
 
 Layout (every dataset with ``units``, ``dims``, ``description`` and dimension scales, so
 ``xarray.open_dataset(path, group="atlas", engine="h5netcdf")`` reads it):
@@ -11,7 +11,7 @@ Layout (every dataset with ``units``, ``dims``, ``description`` and dimension sc
   ``fit_band``);
 * ``/stability/n_unstable``, ``spectral_abscissa``, ``kp_min`` on ``(outer, Kd, Kp)`` and
   ``/boundaries/<slice>/kp, kd, omega`` as in sweep files;
-* root attributes: provenance (:func:`hlstab.results.io.write_provenance`), ``c_cr``,
+* root attributes: provenance (`hlstab.results.io.write_provenance`), ``c_cr``,
   ``R``, ``Kp_min``, ``continuation``, the run settings.
 """
 
@@ -140,7 +140,7 @@ def _write_boundaries(g: Any, plan: AtlasPlan, idx: tuple[Any, ...], lin: dict[s
     g.attrs["kp_min"] = float(lin["kp_min"])
     for col, (name, units) in enumerate((("kp", "V/m"), ("kd", "V*s/m"), ("omega", "rad/s"))):
         write_dataset(g, name, lin["boundary"][:, col], DatasetMeta(units, ("sample",)))
-    if "boundary_criticality" in lin:  # Hopf criticality (MODEL.md section 11)
+    if "boundary_criticality" in lin:  # Hopf criticality (docs/model.md section 11)
         write_dataset(g, "ell", lin["boundary_ell"], DatasetMeta("1/(s*m^2)", ("sample",),
                       "first Lyapunov coefficient of the gap amplitude, dA/dt = mu A + ell A^3"))
         write_dataset(g, "criticality", lin["boundary_criticality"].astype(np.int8), DatasetMeta("1",
@@ -182,7 +182,7 @@ def _write_atlas_arrays(at: Any, plan: AtlasPlan, data: dict[str, NDArray],
     shape = data["outcome"].shape
     chunks = (1,) * (len(shape) - 2) + shape[-2:]
     ds = write_dataset(at, "outcome", data["outcome"], DatasetMeta("1", dims,
-                       "end state of the run from the perturbation (MODEL.md section 12)"),
+                       "end state of the run from the perturbation (docs/model.md section 12)"),
                        chunks=chunks)
     ds.attrs["flag_values"] = np.arange(len(OUTCOMES), dtype=np.int8)
     ds.attrs["flag_meanings"] = " ".join(OUTCOMES)
@@ -299,7 +299,7 @@ class AtlasResult:
         return ds
 
     def plot(self, output: str | Path | None = None, **kwargs: Any) -> Any:
-        """Draw the outcome maps (or the bifurcation diagram); see :mod:`hlstab.plot.atlas`."""
+        """Draw the outcome maps (or the bifurcation diagram); see `hlstab.plot.atlas`."""
         from ..plot.atlas import plot_atlas
 
         return plot_atlas(self, output, **kwargs)
@@ -307,7 +307,7 @@ class AtlasResult:
 
 def atlas(config: Config | str | Path | None = None, output: str | Path | None = None,
           jobs: int = 1, **overrides: Any) -> AtlasResult:
-    """Compute an outcome map from Python (``hlstab.atlas``): ``config`` (a :class:`Config`,
+    """Compute an outcome map from Python (``hlstab.atlas``): ``config`` (a `Config`,
     a file or ``None`` for the defaults) with ``[atlas]`` keys replaced by ``overrides``
     (e.g. ``Kp={"start": 1e4, "stop": 5e4, "num": 21}``, ``duration=10``); written to
     ``output`` (HDF5, ``kind = "atlas"``) or to a temporary file, and read back."""

@@ -22,7 +22,7 @@ def find_jumps(
 ) -> NDArray[np.bool_]:
     """``jump[i]`` is True where the step from sample ``i`` to ``i + 1`` is a jump.
 
-    A jump (an eigenvalue crossing a cut of the physical sheet, MODEL.md
+    A jump (an eigenvalue crossing a cut of the physical sheet, docs/model.md
     section 5) is a step whose rate ``|ds| / dx`` is much larger (``factor``
     times) than the median rate of the steps around it (four on each side);
     such steps are not joined by lines.  ``x`` (the speeds) defaults to the
@@ -91,7 +91,7 @@ def axis_crossings(
 
 def mode_roles(ev: NDArray[np.complex128]) -> tuple[int | None, int | None]:
     """``(real, upper)``: the modes holding the real eigenvalue and the upper member of the
-    complex pair, when the file's first three modes have that structure (MODEL.md
+    complex pair, when the file's first three modes have that structure (docs/model.md
     section 6: one real eigenvalue and a complex pair); ``(None, None)`` otherwise."""
     if ev.shape[1] < 3:
         return None, None
@@ -116,7 +116,7 @@ def current_zero_mask(current: Float, rel: float = 1e-6) -> NDArray[np.bool_]:
 def current_zero_intervals(sim: Any) -> list[tuple[float, float]]:
     """``[(start, end)]`` (s) of the intervals with the current at zero.
 
-    ``sim`` is a :class:`~hlstab.results.simulation.SimulationResult`.  From its
+    ``sim`` is a `SimulationResult`.  From its
     ``current_off`` intervals (an open end, NaN, runs to the end of
     the history), else from the samples where the current is zero (each run extended
     to the next sample).

@@ -5,18 +5,18 @@ The rules (the sweep, the simulation and the atlas all follow them):
 
 * **Atomic writes.**  A result is written to a hidden temporary file beside it,
   ``.NAME.<pid>.tmp``, and renamed over ``NAME`` only when complete
-  (:func:`atomic_output`); a failed or interrupted write leaves ``NAME`` as it was.
-* **One writer per output.**  :func:`output_lock` takes an exclusive
+  (`atomic_output`); a failed or interrupted write leaves ``NAME`` as it was.
+* **One writer per output.**  `output_lock` takes an exclusive
   ``fcntl.flock`` on the lock file ``.NAME.lock`` beside the output for the whole
   run (a resumed run included).  A second run on the same output fails at once
-  with :class:`OutputLocked`, whose one-line message names the PID of the run
+  with `OutputLocked`, whose one-line message names the PID of the run
   holding the lock.  The lock belongs to the open file description, so it is
   released by the kernel however the holder dies (SIGKILL included); the lock
   file holds the holder's PID and is removed on a clean release.
 * **Stale temporaries.**  A killed run can leave ``.NAME.<pid>.tmp``;
-  :func:`remove_stale_temporaries` (called by the lock holder) removes those
+  `remove_stale_temporaries` (called by the lock holder) removes those
   whose process no longer runs.
-* **Outputs are never inputs.**  :func:`check_not_input` refuses an output path
+* **Outputs are never inputs.**  `check_not_input` refuses an output path
   that is the same file as an input (a config, a result to plot, the other
   output of the same command).
 
@@ -60,7 +60,7 @@ class OutputLocked(UserError):
 
 
 def check_output_path(path: Path) -> Path:
-    """Fail with a :class:`UserError` if ``path`` cannot be written (missing directory...)."""
+    """Fail with a `UserError` if ``path`` cannot be written (missing directory...)."""
     path = Path(path)
     if path.is_dir():
         raise UserError(f"{path}: is a directory, not a result file")
@@ -144,7 +144,7 @@ def _read_pid(lock: Path) -> int:
 def output_lock(path: Path, what: str = "output") -> Iterator[Path]:
     """Hold the exclusive lock of the output ``path`` for the duration of the block.
 
-    Fails at once with :class:`OutputLocked` (one line naming the holder's PID) if
+    Fails at once with `OutputLocked` (one line naming the holder's PID) if
     another process holds it.  Yields the lock file's path.
     """
     lock = lock_path(path)
@@ -191,7 +191,7 @@ def same_file(a: Path, b: Path) -> bool:
 
 def check_not_input(output: Path, inputs: dict[str, Path | None]) -> None:
     """Refuse an ``output`` that is the same file as one of ``inputs``
-    (``{"the config file": path, ...}``) with a one-line :class:`UserError`."""
+    (``{"the config file": path, ...}``) with a one-line `UserError`."""
     for what, path in inputs.items():
         if path is not None and same_file(output, path):
             raise UserError(f"{output}: is {what} ({path}); choose another output file")

@@ -1,6 +1,6 @@
 """Reading helpers for hlstab HDF5 files: attributes, datasets checked against their
 ``dims`` attribute, coordinates.  Problems with the file raise
-:class:`~hlstab.errors.UserError` naming the file."""
+`UserError` naming the file."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ def decoded(value: Any) -> Any:
 
 
 def required_attr(obj: h5py.File | h5py.Group | h5py.Dataset, name: str, path: Path) -> Any:
-    """Attribute ``name`` of ``obj``, or a :class:`UserError` naming what is missing."""
+    """Attribute ``name`` of ``obj``, or a `UserError` naming what is missing."""
     if name not in obj.attrs:
         raise UserError(
             f"{path}: incomplete hlstab result: attribute {name!r} missing on {obj.name}"

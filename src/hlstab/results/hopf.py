@@ -1,5 +1,5 @@
-"""Hopf points with their criticality (MODEL.md section 11): :class:`HopfResult` and
-:func:`hopf_points`, the config-level entry (``hlstab.hopf_points``, ``hlstab hopf``).
+"""Hopf points with their criticality (docs/model.md section 11): `HopfResult` and
+`hopf_points`, the config-level entry (``hlstab.hopf_points``, ``hlstab hopf``).
 
 Two kinds of query:
 
@@ -68,7 +68,7 @@ class HopfResult:
 
     ``query`` is ``"kp"`` (a line of fixed Kp at ``v_ratio``), ``"kd"`` (fixed Kd) or
     ``"speed"`` (fixed Kp and Kd along speed over ``speed_range``).  ``points`` holds
-    the arrays of :class:`hlstab.linear.hopf.HopfPoints`; ``amplitude_gain`` names the
+    the arrays of `hlstab.linear.hopf.HopfPoints`; ``amplitude_gain`` names the
     gain of the 1 kV/m or 1 kV s/m step of ``amplitude_1k``.
     """
 
@@ -96,7 +96,7 @@ class HopfResult:
 
     # ---- views
     def records(self) -> list[dict[str, Any]]:
-        """One dict per point, the keys of :data:`POINT_FIELDS` (NaN as ``None``)."""
+        """One dict per point, the keys of `POINT_FIELDS` (NaN as ``None``)."""
         p, amp = self.points, self.amplitude_1k
         out = []
         for k in range(len(p)):
@@ -159,7 +159,7 @@ class HopfResult:
         return "\n".join([head, *self.lines()])
 
     def to_xarray(self) -> xr.Dataset:
-        """The points as an :class:`xarray.Dataset` along dim ``point`` (units in attrs)."""
+        """The points as an `xarray.Dataset` along dim ``point`` (units in attrs)."""
         import xarray as xr
 
         p = self.points
@@ -197,9 +197,9 @@ def hopf_points(config: Config | str | Path | Mapping[str, Any] | None = None, *
 
     ``v_ratio`` with one of ``Kp`` (V/m or a string with units) or ``Kd``: the line at that
     speed.  ``Kp`` and ``Kd`` without ``v_ratio``: along speed over the range of
-    ``[sweep] v_ratio``.  Other keyword overrides as in :func:`hlstab.stability_map`
+    ``[sweep] v_ratio``.  Other keyword overrides as in `hlstab.stability_map`
     (``R=8``, ``EI="30e6 kN*m^2"``, ``guideway_model="lumped"`` ...).  ``v_range=(lo, hi)``
-    replaces the range of the scan along speed.  Raises :class:`hlstab.ParameterError`.
+    replaces the range of the scan along speed.  Raises `hlstab.ParameterError`.
     """
     from ..api import ParameterError, with_overrides
     from ..linear.hopf import MagnetOnGuideway, NotApplicableError
@@ -265,7 +265,7 @@ def _along_speed(m: Any, c_cr: float, span: tuple[float, float], gains: tuple[fl
 BOUNDARY_DATASETS: tuple[tuple[str, str, tuple[str, ...], str], ...] = (
     ("ell", "1/(s*m^2)", ("sample",),
      "Hopf cubic coefficient ell = Re(c1)/4 of dA/dt = mu A + ell A^3 at each boundary sample "
-     "(MODEL.md section 11); NaN where omega = 0 or undefined"),
+     "(docs/model.md section 11); NaN where omega = 0 or undefined"),
     ("criticality", "1", ("sample",),
      "Hopf criticality: -1 super-critical (ell < 0), +1 sub-critical (ell > 0), 0 undetermined "
      "(separator rows, near a zero-Hopf point, ell not finite)"),
@@ -279,7 +279,7 @@ def boundary_arrays(
     ell: Any, criticality: Any, bautin: Any
 ) -> dict[str, tuple[Any, str, tuple[str, ...], str]]:
     """``name -> (data, units, dims, description)`` of the Hopf datasets of one slice's
-    boundary group (from :class:`hlstab.linear.plane.SliceResult`'s ``boundary_ell``,
+    boundary group (from `hlstab.linear.plane.SliceResult`'s ``boundary_ell``,
     ``boundary_criticality`` and ``bautin``)."""
     b = np.asarray(bautin, dtype=float).reshape(-1, 3)
     data = {"ell": np.asarray(ell, dtype=float), "criticality": np.asarray(criticality, np.int8),

@@ -5,7 +5,7 @@ Every hlstab output file carries, as root attributes, ``hlstab_version``,
 ``config`` (the fully resolved config as TOML text) and the versions of the
 libraries that computed it.  Every dataset carries ``units`` and ``dims``.
 Files are written to a temporary name and renamed only when complete, so a
-result file is never half written (:mod:`hlstab.results.files`).
+result file is never half written (`hlstab.results.files`).
 """
 
 from __future__ import annotations
@@ -101,7 +101,7 @@ def provenance(config: Config, kind: str) -> dict[str, str]:
 
 
 def write_provenance(file: h5py.File, config: Config, kind: str) -> None:
-    """Write :func:`provenance` as root attributes of ``file``."""
+    """Write `provenance` as root attributes of ``file``."""
     for key, value in provenance(config, kind).items():
         file.attrs[key] = value
 
@@ -122,7 +122,7 @@ def write_dataset(
 ) -> h5py.Dataset:
     """Create ``group[name]`` with attributes ``units``, ``dims`` (comma-separated) and
     ``description`` (only if not empty) from ``meta``; extra keyword arguments go to
-    :meth:`h5py.Group.create_dataset`."""
+    `h5py.Group.create_dataset`."""
     ds = group.create_dataset(name, data=data, **kwargs)
     ds.attrs["units"] = meta.units
     ds.attrs["dims"] = ",".join(meta.dims)
@@ -132,7 +132,7 @@ def write_dataset(
 
 
 def read_kind(path: Path) -> str:
-    """The ``kind`` attribute of an hlstab result file, or a :class:`UserError`."""
+    """The ``kind`` attribute of an hlstab result file, or a `UserError`."""
     path = Path(path)
     if not path.is_file():
         raise UserError(f"{path}: result file does not exist")

@@ -13,7 +13,7 @@ __all__ = ["open_result"]
 
 def open_result(path: str | Path) -> Any:
     """The result in the hlstab file ``path``: a
-    :class:`~hlstab.results.sweep.SweepResult` or a simulation result."""
+    `SweepResult` or a simulation result."""
     path = Path(path)
     kind = read_kind(path)
     if kind == "sweep":

@@ -1,5 +1,5 @@
-"""Simulation files: :class:`~hlstab.results.simulation.SimulationResult` from HDF5 (the
-layout written by :meth:`SimulationResult.to_hdf5`)."""
+"""Simulation files: `SimulationResult` from HDF5 (the
+layout written by `SimulationResult.to_hdf5`)."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ REQUIRED = ("time", "gap", "force", "current", "voltage", "w0", "u")
 
 
 def read_simulation_file(path: Path) -> SimulationResult:
-    """Read the simulation file ``path`` (see :meth:`SimulationResult.from_hdf5`)."""
+    """Read the simulation file ``path`` (see `SimulationResult.from_hdf5`)."""
     from .simulation import SimulationResult
 
     kind = read_kind(path)

@@ -1,10 +1,10 @@
 """A simulated time history with its verdict, and its HDF5 and CSV files (``kind = "simulation"``).
 
-:class:`SimulationResult` is what :func:`hlstab.runs.simulation.run_simulation`
+`SimulationResult` is what `hlstab.runs.simulation.run_simulation`
 returns; ``.save`` writes the HDF5 layout (summary attributes with
-``attribute_units``, the time series of :data:`SERIES`, ``current_off``),
+``attribute_units``, the time series of `SERIES`, ``current_off``),
 ``.to_csv`` a table.  The physics stays out: the trajectory, the cycle and the
-fit are plain data from :mod:`hlstab.nonlinear`.
+fit are plain data from `hlstab.nonlinear`.
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ ATTRIBUTE_UNITS: dict[str, str] = {
 }
 
 
-#: root attributes written by :meth:`SimulationResult.attributes` from the trajectory, cycle
+#: root attributes written by `SimulationResult.attributes` from the trajectory, cycle
 #: and fit (the rest of a file's non-provenance attributes are the run's ``info``)
 _DERIVED = {"outcome", "amplitude", "period", "mean_gap", "settle_change", "stop_reason",
             "stop_time", "collision_time", "impact_speed", "current_off_count", "solver",
@@ -74,7 +74,7 @@ def _is_provenance(name: str) -> bool:
 @dataclass(frozen=True)
 class StoredTrajectory:
     """The time series and stop of a simulation read from a file (the fields of
-    :class:`hlstab.nonlinear.plant.Trajectory` that a file holds)."""
+    `hlstab.nonlinear.plant.Trajectory` that a file holds)."""
 
     time: Float
     gap: Float
@@ -93,7 +93,7 @@ class StoredTrajectory:
 
 @dataclass(frozen=True)
 class StoredCycle:
-    """The verdict of a simulation read from a file (see :class:`hlstab.nonlinear.classify.Cycle`)."""
+    """The verdict of a simulation read from a file (see `hlstab.nonlinear.classify.Cycle`)."""
 
     outcome: str
     amplitude: float
@@ -116,13 +116,13 @@ class StoredFit:
 @dataclass
 class SimulationResult:
     """A simulated time history with its verdict (SI units throughout): what
-    :func:`hlstab.simulate` returns and what a simulation file is read back into.
+    `hlstab.simulate` returns and what a simulation file is read back into.
 
     ``trajectory`` holds the arrays; ``cycle`` the outcome and the final
     cycle; ``fit`` the rational guideway of the fast solver (``None`` for the
     reference solver); ``info`` the run's parameters (speed, gains, R, ...);
     ``provenance`` the file's provenance attributes (config TOML, versions), set
-    when read from a file or computed by :func:`hlstab.simulate`.
+    when read from a file or computed by `hlstab.simulate`.
     """
 
     trajectory: Trajectory | StoredTrajectory
@@ -179,7 +179,7 @@ class SimulationResult:
 
     @property
     def attrs(self) -> dict[str, Any]:
-        """Every root attribute of the file: provenance and :meth:`attributes`."""
+        """Every root attribute of the file: provenance and `attributes`."""
         return {**self.provenance, **self.attributes()}
 
     def attr(self, *names: str, default: Any = None) -> Any:
@@ -197,14 +197,14 @@ class SimulationResult:
 
     def plot(self, **options: Any) -> Figure:
         """The time histories and phase portrait, as ``hlstab plot`` draws them (a
-        :class:`matplotlib.figure.Figure`).  The sweep options (``speeds``, ``layout``,
+        `matplotlib.figure.Figure`).  The sweep options (``speeds``, ``layout``,
         ``field``, ``axes``, ``at``) do not apply: giving one raises a ``ValueError``."""
         from ..plot.choose import simulation_plot
 
         return simulation_plot(self, **options)
 
     def to_xarray(self) -> xarray.Dataset:
-        """The time series as an :class:`xarray.Dataset` over ``time`` (every variable
+        """The time series as an `xarray.Dataset` over ``time`` (every variable
         with ``units``), ``current_off`` over ``(interval, bound)``, the root attributes
         as attributes."""
         import xarray as xr
@@ -224,7 +224,7 @@ class SimulationResult:
                           attrs=attrs)
 
     def attributes(self) -> dict[str, Any]:
-        """The summary attributes of the HDF5 file (SI; units in :data:`ATTRIBUTE_UNITS`)."""
+        """The summary attributes of the HDF5 file (SI; units in `ATTRIBUTE_UNITS`)."""
         tr, cy = self.trajectory, self.cycle
         out: dict[str, Any] = {
             "outcome": cy.outcome,
@@ -288,7 +288,7 @@ class SimulationResult:
 
     @classmethod
     def from_hdf5(cls, path: str | Path) -> SimulationResult:
-        """Read the simulation file ``path`` (raises :class:`~hlstab.errors.UserError` for
+        """Read the simulation file ``path`` (raises `UserError` for
         anything that is not a complete simulation file)."""
         from .simfile import read_simulation_file
 
@@ -297,7 +297,7 @@ class SimulationResult:
     @classmethod
     def from_stored(cls, arrays: dict[str, Float], current_off: Float | None, attrs: dict[str, Any],
                     path: Path | None = None) -> SimulationResult:
-        """The result of a file's ``arrays`` (time and :data:`SERIES`), ``current_off`` and
+        """The result of a file's ``arrays`` (time and `SERIES`), ``current_off`` and
         root ``attrs``."""
         stop = str(attrs.get("stop_reason", "end"))
         stats: dict[str, Any] = {k: float(attrs[k]) for k in ("wall_time", "time_step")
@@ -322,8 +322,8 @@ class SimulationResult:
                    fit=fit, info=info, provenance=prov, path=path)
 
     def to_hdf5(self, path: str | Path) -> Path:
-        """Write the HDF5 file (``kind = "simulation"``) atomically, with :attr:`provenance`
-        (set by :func:`hlstab.simulate` and when read from a file)."""
+        """Write the HDF5 file (``kind = "simulation"``) atomically, with `provenance`
+        (set by `hlstab.simulate` and when read from a file)."""
         import h5py
 
         from .files import atomic_output, sigterm_as_interrupt

@@ -3,11 +3,11 @@ a sweep file is read back into.
 
 A sweep is a set of *slices*: one gain plane ``(d, p)`` (rows ``Kd``, columns ``Kp``,
 or ``c_c``/``k_c`` for a contact spring) at each point of the outer axes (``v_ratio``
-first, then any swept parameter or ``guideway_model``).  :class:`SweepResult` holds the
+first, then any swept parameter or ``guideway_model``).  `SweepResult` holds the
 per-point arrays with the slices flattened in C order over the outer axes (the order
 of ``/boundaries/<i>``): ``n_unstable`` has shape ``(slices, n_d, n_p)``.
 
-The file layout written by :meth:`SweepResult.to_hdf5` (unchanged since the first
+The file layout written by `SweepResult.to_hdf5` (unchanged since the first
 release; every dataset has ``units``, ``dims`` and ``description``):
 
 * root attributes: provenance (``hlstab_version``, ``kind``, ``created``, ``config``,
@@ -16,9 +16,9 @@ release; every dataset has ``units``, ``dims`` and ``description``):
 * ``/stability/<axis>`` (dimension scales, hard-linked as ``/grid/<axis>``),
   ``branch``, ``n_unstable``, ``branch_points``, ``kp_min`` and, with eigenvalues,
   ``mode``, ``eigenvalues``, ``spectral_abscissa``, ``n_located_unstable``; further
-  datasets (:attr:`SweepResult.extra`) are kept as they are;
+  datasets (`SweepResult.extra`) are kept as they are;
 * ``/boundaries/<i>/{kp,kd,omega}``: the D-decomposition curve of slice ``i`` (NaN
-  rows separate pieces), with further per-sample arrays (:attr:`Boundary.extra`).
+  rows separate pieces), with further per-sample arrays (`Boundary.extra`).
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ __all__ = ["Axis", "Boundary", "SliceLike", "SliceStack", "SweepResult", "Variab
 
 Float = NDArray[np.float64]
 
-#: datasets of /stability that :class:`SweepResult` holds in named fields
+#: datasets of /stability that `SweepResult` holds in named fields
 _KNOWN = {"n_unstable", "branch_points", "kp_min", "eigenvalues", "spectral_abscissa",
           "n_located_unstable", "branch", "mode"}
 _N_DESCRIPTION = "number of eigenvalues with Re s > 0 (argument principle); -1 = marginal"
@@ -110,7 +110,7 @@ class Boundary:
 
 
 class SliceLike(Protocol):
-    """What the engine computes for one slice (:class:`hlstab.linear.plane.SliceResult`)."""
+    """What the engine computes for one slice (`hlstab.linear.plane.SliceResult`)."""
 
     n_unstable: NDArray[np.int8]
     boundary: NDArray[np.float64]
@@ -141,8 +141,8 @@ class SliceStack:
     """The per-point arrays of a sweep, filled one slice at a time, in any order: a run
     adds each slice as it arrives (while the workers compute the others), so that its
     result is ready when the last slice is, instead of being stacked at the end (the
-    chart set's eigenvalues are 65 MB).  :meth:`result` is the :class:`SweepResult`,
-    the same bits as :meth:`SweepResult.from_slices` of the same slices.
+    chart set's eigenvalues are 65 MB).  `result` is the `SweepResult`,
+    the same bits as `SweepResult.from_slices` of the same slices.
 
     ``axes = (outer axes, p, d)``.  The eigenvalue array takes the slot count of the first
     slice with eigenvalues and grows (NaN-padded) if a later slice has more."""
@@ -204,7 +204,7 @@ class SliceStack:
                                       b[:, 1], b[:, 2], gattrs, extra=_hopf_variables(s))
 
     def result(self, attrs: Mapping[str, Any]) -> SweepResult:
-        """The :class:`SweepResult` of every slice (``attrs``: the root attributes)."""
+        """The `SweepResult` of every slice (``attrs``: the root attributes)."""
         missing = [i for i in range(self.n_slices) if i not in self]
         if missing:
             raise ValueError(f"slices {missing[:5]} not added")
@@ -229,7 +229,7 @@ class SweepResult:
     ``(slices, n_d, n_p, modes)``; per-slice arrays ``kp_min`` ``(slices,)``,
     ``branch_points`` ``(slices, 6)``.  ``attrs`` are the file's root attributes
     (provenance, ``c_cr``, ``R``, ...).  A result read with some arrays left out
-    (``from_hdf5(..., eigenvalues=False)``) is not :attr:`complete` and cannot be
+    (``from_hdf5(..., eigenvalues=False)``) is not `complete` and cannot be
     written.
     """
 
@@ -258,8 +258,8 @@ class SweepResult:
         """The result of the computed ``slices`` (flat C order over the outer axes).
 
         ``axes`` is ``(outer axes, p, d)``; ``attrs`` the root attributes in the order
-        of the file (provenance first: :func:`hlstab.results.io.provenance`).  The same
-        as adding the slices to a :class:`SliceStack` one by one."""
+        of the file (provenance first: `hlstab.results.io.provenance`).  The same
+        as adding the slices to a `SliceStack` one by one."""
         stack = SliceStack(axes, verdicts_only)
         if len(slices) != stack.n_slices:
             raise ValueError(f"slices: {len(slices)} given, the axes have {stack.n_slices}")
@@ -313,7 +313,7 @@ class SweepResult:
             return "1"
 
     def grid(self, per_slice: NDArray[Any]) -> NDArray[Any]:
-        """``per_slice`` (slices first) with the outer axes unflattened: :attr:`dims` order."""
+        """``per_slice`` (slices first) with the outer axes unflattened: `dims` order."""
         return per_slice.reshape(self.outer_shape + per_slice.shape[1:])
 
     def slice_index(self, **index: int) -> int:
@@ -372,11 +372,11 @@ class SweepResult:
         return float(self.attrs["c_cr"])
 
     @property
-    def R(self) -> float:  # noqa: N802 - the symbol of MODEL.md
+    def R(self) -> float:  # noqa: N802 - the symbol of docs/model.md
         return float(self.attrs["R"])
 
     @property
-    def Kp_min(self) -> float:  # noqa: N802 - the symbol of MODEL.md
+    def Kp_min(self) -> float:  # noqa: N802 - the symbol of docs/model.md
         return float(self.attrs["Kp_min"])
 
     @property
@@ -421,7 +421,7 @@ class SweepResult:
     def take(self, keep: Mapping[str, Sequence[int]]) -> SweepResult:
         """The sweep restricted to the outer-axis indices ``keep`` (``{axis: [indices]}``;
         axes not named are kept whole), with the slices renumbered.  The result is not
-        :attr:`complete` (its attributes describe the whole sweep)."""
+        `complete` (its attributes describe the whole sweep)."""
         flat = np.arange(self.n_slices).reshape(self.outer_shape)
         sel = tuple(np.asarray(keep.get(a, range(flat.shape[k])), dtype=int)
                     for k, a in enumerate(self.outer_axes))
@@ -463,16 +463,16 @@ class SweepResult:
     def plot(self, **options: Any) -> Figure:
         """The chart ``hlstab plot`` draws for this sweep, with the same options
         (``speeds``, ``layout``, ``field``, ``axes``, ``at``: see
-        :func:`hlstab.plot.choose.figure_for`), as a :class:`matplotlib.figure.Figure`."""
+        `hlstab.plot.choose.figure_for`), as a `matplotlib.figure.Figure`."""
         from ..plot.choose import sweep_figure
 
         return sweep_figure(self, **options)
 
     def to_xarray(self) -> xarray.Dataset:
-        """The per-point and per-slice arrays as an :class:`xarray.Dataset` (coordinates:
+        """The per-point and per-slice arrays as an `xarray.Dataset` (coordinates:
         the axes, ``mode``, ``branch``; every variable with ``units`` and ``description``;
         the root attributes as attributes).  The boundary curves (of varying length per
-        slice) are not included: see :attr:`boundaries`."""
+        slice) are not included: see `boundaries`."""
         from .xr import sweep_dataset
 
         return sweep_dataset(self)
@@ -485,8 +485,8 @@ class SweepResult:
         """Read the sweep file ``path``.  ``eigenvalues=False`` skips the eigenvalue array
         (large for gain planes; ``None``: read it for a speed sweep at one gain pair only),
         ``boundaries`` lists the slices whose curves to load
-        (``None``: all); either makes the result not :attr:`complete`.  Raises
-        :class:`~hlstab.errors.UserError` for anything that is not a complete sweep file."""
+        (``None``: all); either makes the result not `complete`.  Raises
+        `UserError` for anything that is not a complete sweep file."""
         from .sweepfile import read_sweep_file
 
         return read_sweep_file(cls, Path(path), eigenvalues, boundaries)

@@ -1,5 +1,5 @@
-"""Sweep files: :class:`~hlstab.results.sweep.SweepResult` to and from HDF5 (the layout
-of :mod:`hlstab.results.sweep`, unchanged: a file written from what was read is
+"""Sweep files: `SweepResult` to and from HDF5 (the layout
+of `hlstab.results.sweep`, unchanged: a file written from what was read is
 bit-identical in every dataset and attribute)."""
 
 from __future__ import annotations
@@ -74,7 +74,7 @@ def _read_boundaries(f: h5py.File, wanted: Sequence[int], v: NDArray[Any]) -> di
 
 def read_sweep_file(cls: type[SweepResult], path: Path, eigenvalues: bool | None,
                     boundaries: Sequence[int] | None) -> SweepResult:
-    """Read the sweep file ``path`` into ``cls`` (see :meth:`SweepResult.from_hdf5`)."""
+    """Read the sweep file ``path`` into ``cls`` (see `SweepResult.from_hdf5`)."""
     kind = read_kind(path)
     if kind != "sweep":
         raise UserError(f"{path}: a {kind} file, not a sweep")

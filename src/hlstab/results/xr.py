@@ -1,4 +1,4 @@
-"""Results as :class:`xarray.Dataset` objects (coordinates and ``units`` attributes)."""
+"""Results as `xarray.Dataset` objects (coordinates and ``units`` attributes)."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ def _plain(value: Any) -> Any:
 
 
 def sweep_dataset(res: SweepResult) -> xarray.Dataset:
-    """The arrays of ``res`` with its axes as coordinates (see :meth:`SweepResult.to_xarray`)."""
+    """The arrays of ``res`` with its axes as coordinates (see `SweepResult.to_xarray`)."""
     import xarray as xr
 
     from . import sweep as S

@@ -3,14 +3,14 @@
 An atlas is a set of *slices* (one per point of the outer axes: ``v_ratio`` and any
 parameter axis), each holding the inner grid ``gap_offset x velocity_offset x Kd x Kp``
 at one plant and one guideway fit (computed once per slice, in the driver, and shared by
-every point: :func:`hlstab.nonlinear.batch.shared_band`).  A slice is cut into fixed
+every point: `hlstab.nonlinear.batch.shared_band`).  A slice is cut into fixed
 *pieces* of points (independent of ``--jobs``, so a resumed run makes the same parts),
-each integrated by :func:`hlstab.nonlinear.batch.simulate_batch`; one more part per slice
-holds its linear verdicts (:func:`hlstab.linear.plane.evaluate_slice`).  With
+each integrated by `hlstab.nonlinear.batch.simulate_batch`; one more part per slice
+holds its linear verdicts (`hlstab.linear.plane.evaluate_slice`).  With
 ``[atlas] continuation`` a slice is one part: the chain along that axis, up and down.
 
 Parts are saved at once, atomically, beside the output (``OUT.parts/``, the sweep's
-:class:`~hlstab.runs.store.PartsStore`, checksummed, with a config digest), so memory is bounded by
+`PartsStore`, checksummed, with a config digest), so memory is bounded by
 a piece and a killed run resumes with ``resume=True``; the HDF5 file is assembled from
 the parts into a temporary file and renamed when complete.
 """
@@ -105,7 +105,7 @@ class AtlasPlan:
 
 
 def plan_atlas(config: Config, source: str = "<config>") -> AtlasPlan:
-    """The axes and settings of ``config``'s atlas (bad combinations: :class:`UserError`)."""
+    """The axes and settings of ``config``'s atlas (bad combinations: `UserError`)."""
     at, sim = config.atlas, config.simulation
     if config.suspension.kind != "ems":
         raise UserError(f"{source}: [suspension] kind = {config.suspension.kind!r}: hlstab atlas "
@@ -210,7 +210,7 @@ def _points_part(config: Config, plan: AtlasPlan, s: int, k: int, ss: Any) -> di
 
 def _chain_part(config: Config, plan: AtlasPlan, s: int, ss: Any) -> dict[str, NDArray]:
     """Continuation: every inner point along the continued axis, up and down; each run starts
-    from the previous run's end state when that was an oscillation (:func:`_carry`)."""
+    from the previous run's end state when that was an oscillation (`_carry`)."""
     plant = _plant(config, plan, s)
     names = [ax.name for ax in plan.inner]
     ax = names.index(str(plan.continuation))
@@ -280,7 +280,7 @@ def atlas_digest(config: Config) -> str:
 
 
 class AtlasOptions(TypedDict, total=False):
-    """Keyword options of :func:`run_atlas`: ``jobs`` (local workers, ``-1`` all cores;
+    """Keyword options of `run_atlas`: ``jobs`` (local workers, ``-1`` all cores;
     default 1), ``resume`` (default ``False``), ``quiet`` (no progress bar; default
     ``True``), ``source`` (the config's name in messages), ``backend`` (``"loky"`` or
     ``"dask"``) and ``scheduler`` (the dask scheduler's address)."""
@@ -296,10 +296,10 @@ class AtlasOptions(TypedDict, total=False):
 def run_atlas(config: Config, path: Path | str, **options: Unpack[AtlasOptions]) -> Path:
     """Run the atlas of ``config`` and write the HDF5 file ``path`` (``kind = "atlas"``).
 
-    As :func:`hlstab.runs.sweep.run_sweep`: ``jobs`` workers (joblib, ``-1`` all cores) or a
+    As `hlstab.runs.sweep.run_sweep`: ``jobs`` workers (joblib, ``-1`` all cores) or a
     dask cluster (``backend="dask"``, ``scheduler``); finished parts in ``PATH.parts`` for
-    ``resume=True`` after an interruption; :class:`UserError` for unusable input.
-    ``options``: :class:`AtlasOptions`.
+    ``resume=True`` after an interruption; `UserError` for unusable input.
+    ``options``: `AtlasOptions`.
     """
     from ..results.io import check_output_path
 

@@ -11,7 +11,7 @@ Contract (the sweep uses it; the atlas reuses it unchanged):
   slices run in order, each receiving the ``next_seed`` of the one before (the
   first receives ``seed``); segments are independent.  Use one-slice segments
   and ``seed=None`` for work without continuation.
-* :func:`execute` yields ``(index, arrays)`` for every slice as soon as it is
+* `execute` yields ``(index, arrays)`` for every slice as soon as it is
   finished (not per segment), so the caller saves each part at once.
 * With ``kind = "threads"`` ``compute`` must also be thread-safe (the sweep's is: its
   compiled kernels release the GIL and share nothing).
@@ -19,9 +19,9 @@ Contract (the sweep uses it; the atlas reuses it unchanged):
 Workers never outlive the run: each loky worker runs a watchdog thread that ends
 it when its parent process is gone, however the parent died (SIGKILL included).
 On ``KeyboardInterrupt`` (Ctrl-C, or SIGTERM turned into one by
-:func:`~hlstab.results.files.sigterm_as_interrupt`) the workers are killed and
+`sigterm_as_interrupt`) the workers are killed and
 the exception propagates; a worker that dies (killed, out of memory) ends the run
-with :class:`WorkerLost`.  Either way the parts already yielded are safe.  Worker
+with `WorkerLost`.  Either way the parts already yielded are safe.  Worker
 threads cannot be killed: on an interrupt the queued slices are dropped and the
 running ones finish (the process exits when they have).
 """

@@ -2,10 +2,10 @@
 what would not fit.
 
 The estimates are measured figures, not bounds: the working set of one gain plane
-is about :data:`BYTES_PER_POINT_EIG` per grid point with eigenvalues (the
+is about `BYTES_PER_POINT_EIG` per grid point with eigenvalues (the
 Newton/continuation arrays of every mode, the count's samples) and
-:data:`BYTES_PER_POINT_VERDICTS` for verdicts only (measured on 201 x 201 ... 801
-x 801 planes: 3.8-3.9 kB and 150-170 B), plus :data:`WORKER_BASE` per worker
+`BYTES_PER_POINT_VERDICTS` for verdicts only (measured on 201 x 201 ... 801
+x 801 planes: 3.8-3.9 kB and 150-170 B), plus `WORKER_BASE` per worker
 process (the interpreter and the libraries).
 """
 
@@ -69,10 +69,10 @@ class Estimate:
 
 
 def estimate_sweep(plane_points: int, n_slices: int, eigenvalues: bool, workers: int) -> Estimate:
-    """The :class:`Estimate` of a sweep of ``n_slices`` gain planes of ``plane_points``.
+    """The `Estimate` of a sweep of ``n_slices`` gain planes of ``plane_points``.
 
     The calling process assembles the whole result in memory (the slices, then the
-    stacked arrays of the :class:`~hlstab.results.sweep.SweepResult`): twice the
+    stacked arrays of the `SweepResult`): twice the
     stored size."""
     per_point = BYTES_PER_POINT_EIG if eigenvalues else BYTES_PER_POINT_VERDICTS
     slice_work = plane_points * per_point

@@ -2,10 +2,10 @@
 
 A long run is described by
 
-* ``chains``: the slices ``0 .. n-1`` cut into fixed chains (:mod:`.plan`); a
+* ``chains``: the slices ``0 .. n-1`` cut into fixed chains (`.plan`); a
   chain's slices run in order, each seeded by the one before;
 * ``compute(context, index, seed) -> (arrays, next_seed)``: the pure per-slice
-  function (:mod:`.backends`), with ``context`` picklable;
+  function (`.backends`), with ``context`` picklable;
 * ``seed_of(arrays)``: the seed a finished part hands to the next slice of its
   chain (recomputed from the stored part when a run resumes mid-chain, so the
   seeds -- hence the bits -- never depend on where a run was interrupted);
@@ -15,12 +15,12 @@ A long run is described by
   then loads only the parts of an earlier run; without it ``load`` serves this run's parts
   from memory).
 
-:func:`run_with_parts` then holds the output's lock for the whole run, removes
-stale temporaries, opens (or resumes) the parts store (:mod:`.store`), runs the
+`run_with_parts` then holds the output's lock for the whole run, removes
+stale temporaries, opens (or resumes) the parts store (`.store`), runs the
 slices still to do on the backend, saving each part as soon as it is finished,
 assembles the output atomically and removes the store.  Ctrl-C (and SIGTERM,
 when the caller turns it into ``KeyboardInterrupt``) and a dead worker
-(:class:`~.backends.WorkerLost`) leave the finished parts for a resume.
+(`WorkerLost`) leave the finished parts for a resume.
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ class PartsRun:
 
 @dataclass(frozen=True)
 class RunOptions:
-    """How a :class:`PartsRun` runs: the backend, resume, progress, the config's name for
+    """How a `PartsRun` runs: the backend, resume, progress, the config's name for
     messages, and where one-line notes go."""
 
     backend: Backend = Backend()

@@ -10,8 +10,8 @@ wall time in page faults (the eigenvalue arrays, their stacking, the parts and
 the HDF5 write).  hlstab's hot loops run in compiled kernels on per-point data,
 so huge pages give it no speed back.
 
-:func:`small_pages` switches the advice off for the duration of a run (and
-restores it); :func:`worker_env` does the same for local worker processes
+`small_pages` switches the advice off for the duration of a run (and
+restores it); `worker_env` does the same for local worker processes
 (numpy reads ``NUMPY_MADVISE_HUGEPAGE`` at import).  A user who sets
 ``NUMPY_MADVISE_HUGEPAGE`` keeps their choice.
 """

@@ -8,9 +8,9 @@ eigenvalues of the slice before it in its *chain*.
 
 Chains are defined by the plan alone (never by the number of workers, the
 backend or what an interrupted run had finished): consecutive speeds at fixed
-other parameters, cut into blocks of :data:`CHAIN_LENGTH`; a chain's first slice
+other parameters, cut into blocks of `CHAIN_LENGTH`; a chain's first slice
 starts from no previous eigenvalues.  Continuation is used only on planes of at
-most ``CONTINUATION_MAX_POINTS`` points (as :func:`~hlstab.linear.plane.evaluate_slice`
+most ``CONTINUATION_MAX_POINTS`` points (as `evaluate_slice`
 does); otherwise every slice is its own chain.  So a slice's bits depend on the
 config only, and a file is bit-identical whatever the chunking.
 """
@@ -73,7 +73,7 @@ class SweepPlan:
         return eigenvalues and self.plane_points <= CONTINUATION_MAX_POINTS
 
     def chains(self, eigenvalues: bool = True) -> list[list[int]]:
-        """The fixed chains: runs of at most :data:`CHAIN_LENGTH` consecutive speeds at
+        """The fixed chains: runs of at most `CHAIN_LENGTH` consecutive speeds at
         fixed other parameters (single slices when nothing is continued)."""
         order = self.order()
         if not self.continues(eigenvalues):
@@ -92,7 +92,7 @@ def plan_sweep(config: Config) -> SweepPlan:
     outer = [Axis("v_ratio", sw.v_ratio.array, "1", "vehicle speed v / c_cr")]
     if sw.guideway_model is not None:
         outer.append(Axis("guideway_model", np.array(sw.guideway_model, dtype=object), "1",
-                          "guideway model (beam: MODEL.md; rigid: G0hat = 0; lumped: 1 DOF)"))
+                          "guideway model (beam: docs/model.md; rigid: G0hat = 0; lumped: 1 DOF)"))
     for name, grid in sw.parameter_axes():
         unit = str(type(sw).model_fields[name].json_schema_extra["unit"])  # type: ignore[index]
         outer.append(Axis(name, grid.array, unit, f"swept parameter {name}"))

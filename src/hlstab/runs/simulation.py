@@ -1,11 +1,11 @@
-"""The bridge from a :class:`hlstab.config.Config` to one nonlinear simulation (`hlstab simulate`).
+"""The bridge from a `hlstab.config.Config` to one nonlinear simulation (`hlstab simulate`).
 
-:func:`run_simulation` reads ``[simulation]`` (with the ``[control]`` gains),
-builds the model (:func:`hlstab.model.bridge.build_model`), the plant and the
-initial state (:mod:`hlstab.nonlinear.plant`), runs the configured solver
-through the registry (:func:`hlstab.nonlinear.solvers.solve`), classifies the
-end (:func:`hlstab.nonlinear.classify.classify`) and returns a
-:class:`hlstab.results.simulation.SimulationResult`.  The only module of the
+`run_simulation` reads ``[simulation]`` (with the ``[control]`` gains),
+builds the model (`hlstab.model.bridge.build_model`), the plant and the
+initial state (`hlstab.nonlinear.plant`), runs the configured solver
+through the registry (`hlstab.nonlinear.solvers.solve`), classifies the
+end (`hlstab.nonlinear.classify.classify`) and returns a
+`hlstab.results.simulation.SimulationResult`.  The only module of the
 simulation that knows the config.
 """
 
@@ -24,7 +24,7 @@ __all__ = ["run_simulation", "solver_options"]
 
 
 def solver_options(sim: SimulationConfig, solver: str) -> dict[str, Any]:
-    """The options of ``solver`` (:data:`hlstab.nonlinear.solvers.METHODS`) from ``[simulation]``."""
+    """The options of ``solver`` (`hlstab.nonlinear.solvers.METHODS`) from ``[simulation]``."""
     if solver == "fast":
         return {"output_step": sim.output_step, "rtol": sim.rtol, "atol": sim.atol,
                 "max_gap": sim.max_gap, "fit_band": sim.fit_band, "fit_tolerance": sim.fit_tolerance}

@@ -20,7 +20,7 @@ hlstab deletes only a directory that carries its own manifest for this output
 (or, with a damaged manifest, holds nothing but the store's own file names);
 anything else -- a foreign ``OUT.parts/``, ``OUT.parts`` being a file or a
 symlink -- is refused with one line.  All of this runs under the output's lock
-(:func:`hlstab.results.files.output_lock`), so one run at a time owns a store.
+(`hlstab.results.files.output_lock`), so one run at a time owns a store.
 """
 
 from __future__ import annotations
@@ -224,7 +224,7 @@ class PartsStore:
         self._sums[i] = digest
 
     def load(self, i: int) -> dict[str, NDArray]:
-        """The arrays of part ``i``, or :class:`DamagedPart` if they cannot be trusted."""
+        """The arrays of part ``i``, or `DamagedPart` if they cannot be trusted."""
         try:
             data = self.path(i).read_bytes()
         except OSError as exc:

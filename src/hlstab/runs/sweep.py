@@ -1,18 +1,18 @@
 """Stability sweeps (`hlstab sweep`, ``hlstab.stability_map``) and their HDF5 files.
 
 A sweep is a set of *slices*: one gain plane ``(Kd, Kp)`` at each point of the
-outer axes (:mod:`.plan`).  Each slice is evaluated by :func:`compute_slice`, a
+outer axes (`.plan`).  Each slice is evaluated by `compute_slice`, a
 pure function of the config, the slice index and (along a fixed chain of
 speeds) the previous slice's eigenvalues, so a file's bits never depend on the
 number of workers, the backend, or where a run was interrupted.
 
-:func:`run_sweep` writes a file through the generic resumable run
-(:mod:`.engine`): the output is locked for the whole run, every finished slice is
+`run_sweep` writes a file through the generic resumable run
+(`.engine`): the output is locked for the whole run, every finished slice is
 saved at once as a checksummed part in ``OUT.parts/``, and the HDF5 file is
-assembled (a :class:`~hlstab.results.sweep.SweepResult`, written by its HDF5 writer)
-into a temporary file and renamed only when complete.  :func:`compute_sweep`
+assembled (a `SweepResult`, written by its HDF5 writer)
+into a temporary file and renamed only when complete.  `compute_sweep`
 computes the same result in memory (no file, no parts).
-Both estimate the memory first and refuse what would not fit (:mod:`.budget`).
+Both estimate the memory first and refuse what would not fit (`.budget`).
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ PARTS_FORMAT = 2
 
 @dataclass(frozen=True)
 class SliceJob:
-    """The context of :func:`compute_slice` (sent to every worker)."""
+    """The context of `compute_slice` (sent to every worker)."""
 
     config: Config
     verdicts_only: bool
@@ -96,7 +96,7 @@ def config_digest(config: Config, verdicts_only: bool) -> str:
 # --------------------------------------------------------------------------- checks
 
 
-#: local backends: "auto" picks threads or processes (:func:`local_backend`)
+#: local backends: "auto" picks threads or processes (`local_backend`)
 LOCAL_BACKENDS = ("auto", "loky", "threads")
 
 
@@ -168,9 +168,9 @@ def local_backend(plan: SweepPlan, verdicts_only: bool, jobs: int) -> tuple[str,
     """``(kind, jobs)`` for ``--backend auto`` with up to ``jobs`` local workers: the
     fastest of one worker in this process, ``jobs`` threads and ``jobs`` processes.
 
-    With the run's CPU time ``T`` (estimated from :data:`CPU_PER_POINT`), one worker takes
+    With the run's CPU time ``T`` (estimated from `CPU_PER_POINT`), one worker takes
     ``T``; processes ``PROCESS_START + T / jobs``; threads ``T (f + (1 - f) / jobs)``
-    (Amdahl, ``f`` = :data:`GIL_FRACTION`), and never for verdicts only.  The published
+    (Amdahl, ``f`` = `GIL_FRACTION`), and never for verdicts only.  The published
     chart set (about 6 s) runs on threads, its verdicts in this process, and a sweep of
     100 such planes on processes."""
     eig = not verdicts_only
@@ -189,12 +189,12 @@ def _resolve_jobs(jobs: int) -> int:
 
 
 def slice_stack(plan: SweepPlan, verdicts_only: bool) -> SliceStack:
-    """The empty :class:`~hlstab.results.sweep.SliceStack` of ``plan``'s slices."""
+    """The empty `SliceStack` of ``plan``'s slices."""
     return SliceStack((plan.outer, plan.gain_p, plan.gain_d), verdicts_only)
 
 
 def sweep_result(config: Config, plan: SweepPlan, stack: SliceStack, model: Model) -> SweepResult:
-    """The :class:`~hlstab.results.sweep.SweepResult` of the slices in ``stack`` (all of
+    """The `SweepResult` of the slices in ``stack`` (all of
     ``plan``'s)."""
     dims = (*(ax.name for ax in plan.outer), plan.gain_d.name, plan.gain_p.name)
     physics = {"c_cr": model.critical_speed, "R": model.suspension.R,
@@ -203,15 +203,15 @@ def sweep_result(config: Config, plan: SweepPlan, stack: SliceStack, model: Mode
 
 
 class SweepOptions(TypedDict, total=False):
-    """Keyword options of :func:`run_sweep` and :func:`compute_sweep`.
+    """Keyword options of `run_sweep` and `compute_sweep`.
 
     ``jobs``: local workers (``-1``: all cores; default 1); ``verdicts_only``: no
     eigenvalues; ``source``: the config's name in messages; ``backend``: ``"auto"``
     (default: threads or processes, whichever is faster for the run's size:
-    :func:`local_backend`), ``"threads"``, ``"loky"`` (worker processes) or ``"dask"``
+    `local_backend`), ``"threads"``, ``"loky"`` (worker processes) or ``"dask"``
     (with ``scheduler``: the dask scheduler's address); ``resume``,
     ``quiet`` (no progress bar) and ``notify`` (where one-line notes go) for
-    :func:`run_sweep` only; ``on_result`` receives the written :class:`SweepResult` (so
+    `run_sweep` only; ``on_result`` receives the written `SweepResult` (so
     that a caller can report on it without reading the file back)."""
 
     jobs: int
@@ -227,8 +227,8 @@ class SweepOptions(TypedDict, total=False):
 
 @contextlib.contextmanager
 def _backend(options: SweepOptions, plan: SweepPlan) -> Iterator[Backend]:
-    """The :class:`Backend` of ``options`` (connected to the dask scheduler if asked;
-    ``"auto"``: :func:`local_backend`)."""
+    """The `Backend` of ``options`` (connected to the dask scheduler if asked;
+    ``"auto"``: `local_backend`)."""
     kind = options.get("backend", "auto")
     if kind == "dask":
         with dask_client(options.get("scheduler")) as (client, threads):
@@ -251,8 +251,8 @@ def _prepare(config: Config, options: SweepOptions, path: Path | None) -> tuple[
 
 def compute_sweep(config: Config, **options: Unpack[SweepOptions]) -> SweepResult:
     """Compute ``config``'s sweep in memory (no file, nothing on disk): the
-    :class:`~hlstab.results.sweep.SweepResult` whose ``to_hdf5`` writes the file that
-    :func:`run_sweep` writes, bit for bit.  ``options``: :class:`SweepOptions`."""
+    `SweepResult` whose ``to_hdf5`` writes the file that
+    `run_sweep` writes, bit for bit.  ``options``: `SweepOptions`."""
     plan, model = _prepare(config, options, None)
     verdicts_only = options.get("verdicts_only", False)
     job = SliceJob(config, verdicts_only, config_digest(config, verdicts_only))
@@ -270,13 +270,13 @@ def compute_sweep(config: Config, **options: Unpack[SweepOptions]) -> SweepResul
 def run_sweep(config: Config, path: Path | str, **options: Unpack[SweepOptions]) -> Path:
     """Run the sweep of ``config`` and write the HDF5 file ``path``.
 
-    ``options`` (:class:`SweepOptions`): ``jobs`` parallel workers (local threads or
+    ``options`` (`SweepOptions`): ``jobs`` parallel workers (local threads or
     processes, ``backend``; ``-1`` = all cores).  With ``backend="dask"`` the slices run on the
     dask.distributed cluster whose scheduler is at ``scheduler``; the file, resume and
-    progress behaviour are the same.  Raises :class:`UserError` for unusable input
+    progress behaviour are the same.  Raises `UserError` for unusable input
     (and for an output another run is writing:
-    :class:`~hlstab.results.files.OutputLocked`); on ``KeyboardInterrupt`` or
-    :class:`~hlstab.runs.backends.WorkerLost` the finished slices stay in
+    `OutputLocked`); on ``KeyboardInterrupt`` or
+    `WorkerLost` the finished slices stay in
     ``PATH.parts`` for ``resume=True``.  ``notify`` receives one-line notes (damaged
     parts recomputed on resume).
     """

@@ -1,21 +1,21 @@
-"""The time-domain solvers behind one interface (MODEL.md section 8).
+"""The time-domain solvers behind one interface (docs/model.md section 8).
 
-As ``scipy.integrate.solve_ivp`` dispatches its methods, :func:`solve` runs
+As ``scipy.integrate.solve_ivp`` dispatches its methods, `solve` runs
 one nonlinear time history with the solver named by ``method``::
 
     from hlstab.nonlinear.solvers import solve
     traj = solve(plant, guideway, initial, duration=10.0, method="fast", output_step=1e-3)
 
-Each method lives in its own module, registered in :data:`METHODS` with the
+Each method lives in its own module, registered in `METHODS` with the
 dataclass of its options and its entry point ``solve(plant, guideway,
 initial, duration, options) -> Trajectory``:
 
-* ``"fast"`` (:mod:`.fast`): a stable rational fit of the guideway as a state
+* ``"fast"`` (`.fast`): a stable rational fit of the guideway as a state
   space, the whole model one stiff ODE (LSODA, analytic Jacobian, events);
-* ``"reference"`` (:mod:`.reference`): the published discretised convolution
+* ``"reference"`` (`.reference`): the published discretised convolution
   with the exact kernel, second order in the step.
 
-``guideway`` is any model guideway (:mod:`hlstab.model.guideway`), evaluated
+``guideway`` is any model guideway (`hlstab.model.guideway`), evaluated
 at the plant's speed ``plant.v``.
 """
 
@@ -69,9 +69,9 @@ def solve(plant: Plant, guideway: Guideway, initial: InitialState, duration: flo
           method: str = "fast", **options: Any) -> Trajectory:
     """One nonlinear time history of ``plant`` on ``guideway`` from ``initial`` over ``duration`` (s).
 
-    ``method`` names a solver of :data:`METHODS`; ``options`` are the fields
-    of its options dataclass (:class:`.fast.FastOptions`,
-    :class:`.reference.ReferenceOptions`).
+    ``method`` names a solver of `METHODS`; ``options`` are the fields
+    of its options dataclass (`.fast.FastOptions`,
+    `.reference.ReferenceOptions`).
     """
     opts = options_for(method, **options)
     return METHODS[method].solve(plant, guideway, initial, duration, opts)

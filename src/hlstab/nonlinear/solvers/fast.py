@@ -1,16 +1,16 @@
-"""The fast solver: the whole model as one stiff ODE with a rational guideway (MODEL.md sections 2, 8).
+"""The fast solver: the whole model as one stiff ODE with a rational guideway (docs/model.md sections 2, 8).
 
 The guideway's receptance ``G0hat(s; v)`` is replaced by a validated stable
-rational fit (:mod:`hlstab.nonlinear.rational`) realised as a linear state
+rational fit (`hlstab.nonlinear.rational`) realised as a linear state
 space ``(A, B, C)``; with the vehicle, the magnet and the controller of
-:mod:`hlstab.nonlinear.plant` the whole model is one ODE, the right-hand side
-of :class:`FastSystem` (its docstring is the one statement of the state vector
-and the equations; the batched integrator :mod:`hlstab.nonlinear.batch`
-mirrors it).  :func:`simulate_fast` integrates it with
+`hlstab.nonlinear.plant` the whole model is one ODE, the right-hand side
+of `FastSystem` (its docstring is the one statement of the state vector
+and the equations; the batched integrator `hlstab.nonlinear.batch`
+mirrors it).  `simulate_fast` integrates it with
 ``scipy.integrate.solve_ivp`` (LSODA with the analytic Jacobian: the fit's fast
 real poles make it stiff) with events for the current switching off and on,
-the collision and a lost vehicle.  :func:`solve` is the registry's entry
-(:mod:`hlstab.nonlinear.solvers`): it fits the guideway, then integrates.
+the collision and a lost vehicle.  `solve` is the registry's entry
+(`hlstab.nonlinear.solvers`): it fits the guideway, then integrates.
 """
 
 from __future__ import annotations
@@ -58,9 +58,9 @@ class FastOptions:
     integrator's tolerances (``atol`` on displacements, m); ``max_gap``: the
     gap above which the vehicle is lost (``None``: 20 x the nominal gap);
     ``method``: the ``solve_ivp`` integrator; ``fit_band`` (rad/s, ``None``:
-    :func:`automatic_band`) and ``fit_tolerance``: the rational fit's band and
+    `automatic_band`) and ``fit_tolerance``: the rational fit's band and
     error bound; ``max_evaluations``: the work budget (``None``:
-    :func:`evaluation_budget`).
+    `evaluation_budget`).
     """
 
     output_step: float = 1e-3
@@ -76,14 +76,14 @@ class FastOptions:
 class FastSystem:
     """The whole model as one ODE with a state-space guideway: the fast solver's equations.
 
-    This docstring is the one statement of the fast model (MODEL.md section 2
+    This docstring is the one statement of the fast model (docs/model.md section 2
     for the vehicle, magnet and controller, section 8 for the guideway
     convolution, here realised by the state space ``G0hat(s) = C (sI - A)^-1 B``
-    of :class:`hlstab.nonlinear.rational.StateSpaceGuideway`); the batched
-    integrator :mod:`hlstab.nonlinear.batch` mirrors it.
+    of `hlstab.nonlinear.rational.StateSpaceGuideway`); the batched
+    integrator `hlstab.nonlinear.batch` mirrors it.
 
     State (``n`` guideway states, size ``n + 3``), every entry a deviation from
-    the steady state at the speed ``v`` (MODEL.md section 4)::
+    the steady state at the speed ``v`` (docs/model.md section 4)::
 
         y = [x (n guideway states), z = u - u_ss (m), u' (m/s), q - b (A/m)]
         index   0 .. n-1            iz = n          iv = n+1   iq = n+2
@@ -104,15 +104,15 @@ class FastSystem:
     Mode off (current at zero, the unidirectional power stage): ``F = 0`` and
     ``q' = 0``.  ``y = 0`` in mode on is the equilibrium.  The Jacobian is
     analytic, with ``dU = 0`` while the voltage limit is active.  The switching
-    events (:class:`_Events`): off at ``q = 0`` (decreasing), on again at ``U = 0``
-    (increasing, evaluated with zero current: :meth:`voltage_off`); collision at
+    events (`_Events`): off at ``q = 0`` (decreasing), on again at ``U = 0``
+    (increasing, evaluated with zero current: `voltage_off`); collision at
     ``Delta = 0``; lost at ``Delta = max_gap``.
 
     Deterministic arithmetic: ``A x``, ``C x`` and ``C A x`` come from one
     ``einsum`` over the stacked matrix ``[A; C; CA]`` (numpy's own loop, a
     summation order fixed by the shapes), not from BLAS products whose order
     can depend on the thread count, the CPU kernel or the memory alignment;
-    the outputs use row sums (:meth:`outputs`).
+    the outputs use row sums (`outputs`).
     """
 
     def __init__(self, plant: Plant, guideway: StateSpaceGuideway) -> None:
@@ -353,8 +353,8 @@ def _tolerances(sysm: FastSystem, atol: float) -> Float:
 
 
 def _counted(sysm: FastSystem, budget: int) -> tuple[Any, Any, list[int]]:
-    """``rhs`` and ``jac`` that count their calls and raise :class:`_Budget` past ``budget``
-    (or past :data:`STALL_CALLS` calls in a row at one time: a step that no longer advances)."""
+    """``rhs`` and ``jac`` that count their calls and raise `_Budget` past ``budget``
+    (or past `STALL_CALLS` calls in a row at one time: a step that no longer advances)."""
     rhs, jac = sysm.rhs, sysm.jac
     calls = [0]
     last = [math.nan, 0]  # the time of the last call and how many calls in a row had it
@@ -377,7 +377,7 @@ def _counted(sysm: FastSystem, budget: int) -> tuple[Any, Any, list[int]]:
 
 
 def check_options(duration: float, options: FastOptions) -> None:
-    """Refuse settings that are not finite and positive (a :class:`SimulationError` naming them)."""
+    """Refuse settings that are not finite and positive (a `SimulationError` naming them)."""
     checks = (("duration", duration), ("output_step", options.output_step),
               ("rtol", options.rtol), ("atol", options.atol))
     for name, value in checks:
@@ -397,15 +397,15 @@ def simulate_fast(
     duration: float,
     options: FastOptions | None = None,
 ) -> Trajectory:
-    """Integrate :class:`FastSystem` with ``solve_ivp`` and events (:class:`_Events`).
+    """Integrate `FastSystem` with ``solve_ivp`` and events (`_Events`).
 
     Segment by segment between the current's switching events; collision and
     a lost vehicle stop the run, with the event as the last sample.
     ``options.atol`` is the absolute tolerance on displacements (m), ``100
     atol`` on the velocity and ``atol b / Delta_ss`` on ``q``.  The work is
     bounded: past ``options.max_evaluations`` right-hand-side and Jacobian
-    evaluations (default :func:`evaluation_budget`) the run ends with a
-    :class:`SimulationError` naming ``atol``.
+    evaluations (default `evaluation_budget`) the run ends with a
+    `SimulationError` naming ``atol``.
     """
     from scipy.integrate import solve_ivp
 
@@ -473,7 +473,7 @@ def automatic_band(guideway: Guideway, v: float, plant: Plant) -> float:
 
 def solve(plant: Plant, guideway: Guideway, initial: InitialState, duration: float,
           options: FastOptions) -> Trajectory:
-    """Fit ``guideway`` at ``plant.v`` (band :func:`automatic_band` unless given), then integrate."""
+    """Fit ``guideway`` at ``plant.v`` (band `automatic_band` unless given), then integrate."""
     from ..rational import state_space_guideway
 
     require_finite("v", plant.v, 0.0)

@@ -1,14 +1,15 @@
-"""The reference solver: the published discretised convolution with the exact kernel (MODEL.md section 8).
+"""The reference solver: the published discretised convolution with the exact kernel
+(docs/model.md section 8).
 
-With the exact kernel weights (:mod:`hlstab.nonlinear.kernel`): ``F`` linear
+With the exact kernel weights (`hlstab.nonlinear.kernel`): ``F`` linear
 inside each step, the history part of the convolution (a dot product with the
 hat weights) and the instantaneous part ``W_0 F_n``; the vehicle and the flux
 by the trapezoidal rule (the ``Kd`` term integrated exactly, ``int Kd Delta' dt
 = Kd (Delta_n - Delta_{n-1})``, while ``U`` is inside its limit); the gap from
 the cubic ``Delta^3 - alpha Delta^2 + gamma C I^2 = 0`` (its admissible root:
-the largest, continuous in time, :func:`_admissible_gap`), iterated with the
-current equation.  Second order in the step.  :func:`solve` is the registry's
-entry (:mod:`hlstab.nonlinear.solvers`): it computes the weights at
+the largest, continuous in time, `_admissible_gap`), iterated with the
+current equation.  Second order in the step.  `solve` is the registry's
+entry (`hlstab.nonlinear.solvers`): it computes the weights at
 ``plant.v``, then steps.
 """
 
@@ -43,7 +44,7 @@ class ReferenceOptions:
     """Settings of the reference solver (SI).
 
     ``output_step``: spacing of the samples (s); ``time_step``: the largest
-    step (s; rounded down to divide ``output_step``, :func:`step_for`);
+    step (s; rounded down to divide ``output_step``, `step_for`);
     ``max_gap``: the gap above which the vehicle is lost (``None``: 20 x the
     nominal gap); ``max_steps``: the work budget (more steps are refused
     before the run starts).
@@ -276,7 +277,7 @@ def simulate_reference(
     duration: float,
     options: ReferenceOptions | None = None,
 ) -> Trajectory:
-    """The published discretised convolution (MODEL.md section 8) with exact kernel weights.
+    """The published discretised convolution (docs/model.md section 8) with exact kernel weights.
 
     ``weights.h`` is the step (``options.time_step`` is not used); ``options.output_step``
     must be a whole number of steps.
