@@ -98,14 +98,20 @@ def _is_float(value: Any) -> bool:
     return arr.dtype.kind in "fc"
 
 
+#: words, not results: the resolved config text (it grows whenever the schema gains a key)
+#: and the datasets' descriptions are left out of the fingerprints
+PROSE = {"config", "description"}
+
+
 def fingerprint(path: str | Path) -> dict[str, Any]:
     """``{"/name": {"sha": ...}}`` for exact content, ``{"/name": {"shape", "finite", "sums",
-    "abs", "sample"}}`` for floats (datasets and attributes), volatile provenance left out."""
+    "abs", "sample"}}`` for floats (datasets and attributes); volatile provenance and prose
+    (`PROSE`) left out."""
     out: dict[str, Any] = {}
 
     def attrs(name: str, obj: h5py.HLObject) -> None:
         for key in sorted(obj.attrs):
-            if _volatile(key):
+            if _volatile(key) or key in PROSE:
                 continue
             value = obj.attrs[key]
             if _is_float(value):

@@ -16,7 +16,8 @@ coefficient ``ell`` near Bautin points (a ratio of nearly cancelling terms), 1e-
 everything else of the chart set; up to 3e-7 along the 20 s limit-cycle run (the phase of
 a stable cycle is neutral, so a last-bit change at the start persists) and 1.5e-4 of the
 settling measure ``settle_change`` (itself a difference of nearly equal amplitudes).
-Datasets and attributes added later (new outputs) are allowed.
+Datasets and attributes added later (new outputs) are allowed; the resolved config text
+and the datasets' descriptions are prose, not results, and are not compared.
 """
 
 from __future__ import annotations
