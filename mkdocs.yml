@@ -20,6 +20,14 @@ markdown_extensions:
       permalink: true
   - pymdownx.highlight
   - pymdownx.superfences
+  - pymdownx.arithmatex:
+      generic: true
+
+# The formulas of model.md: the page builds offline (arithmatex only marks them up); a browser
+# renders them with MathJax, loaded from the CDN (without it the TeX source shows).
+extra_javascript:
+  - javascripts/mathjax.js
+  - https://unpkg.com/mathjax@3/es5/tex-mml-chtml.js
 
 plugins:
   - search
@@ -45,15 +53,14 @@ validation:
 
 nav:
   - Home: index.md
+  - The model: model.md
   - Method and certification: method.md
   - Using hlstab:
       - Stability maps: sweep.md
       - Simulation: simulation.md
       - Hopf criticality: hopf.md
       - Outcome maps: atlas.md
-      - Outcome maps: atlas.md
       - Charts: charts.md
-      - Hopf criticality: hopf.md
       - Comparison models: comparison.md
       - Dask: dask.md
   - Gallery: gallery.md

@@ -3,7 +3,7 @@ point, wall time on this machine; optionally 101 x 101; the per-point cost again
 single-run fast solver (`hlstab simulate --solver fast`) at points of the same grid,
 measured in the same run.
 
-    . /work/venv/bin/activate; PYTHONPATH=src python scripts/bench_atlas.py [--jobs 2] [--big]
+    python scripts/bench_atlas.py [--jobs 2] [--big]    # from the repository root, hlstab installed
 
 Prints the machine (processor, cores, load) first: figures from a loaded machine are upper
 bounds.  The compile of the numba kernel is cached on disk (first run: add its time).

@@ -18,6 +18,7 @@ Prints:
   reports, and the ratio to hlstab's per-point cost of the full chart set.
 
 Usage: python scripts/bench_sweep.py [--jobs 2] [--repeat 5] [--skip-full] [--skip-fsolve]
+       [--reference CHARTSET.h5]   (a file of `hlstab sweep -o CHARTSET.h5`: also times the Hopf step)
 """
 
 from __future__ import annotations
@@ -215,7 +216,8 @@ def _walls(walls: list[float], limit: float | None = None) -> str:
     return f"median {np.median(walls):.2f} s wall (runs: {', '.join(f'{w:.2f}' for w in walls)}{under})"
 
 
-def full_chart_set(jobs: int, repeat: int) -> tuple[float, float, dict[str, float]]:
+def full_chart_set(jobs: int, repeat: int, reference: Path | None = None,
+                   ) -> tuple[float, float, dict[str, float]]:
     """Print the chart-set figures; return hlstab's per-point wall time (in-process) and
     CPU time (count + eigenvalues, one core, no start-up), and the issue's targets as
     measured (``cli``: the CLI's median with eigenvalues; ``verdicts``: the slower
@@ -235,8 +237,8 @@ def full_chart_set(jobs: int, repeat: int) -> tuple[float, float, dict[str, floa
     walls_v, cpu_v, _ = repeated_cli(["--jobs", str(jobs), "--verdicts-only"], repeat)
     print(f"published chart set, verdicts only, `hlstab sweep --jobs {jobs} --verdicts-only`, "
           f"{repeat} runs: {_walls(walls_v)}, {cpu_v:.2f} s CPU")
-    ref = Path("/work/ref/chartset.h5")
-    if ref.exists():  # the published chart set's boundaries, stored before this addition
+    ref = reference
+    if ref is not None and ref.exists():  # a stored chart-set file (`hlstab sweep -o FILE`)
         t_hopf = hopf_time(ref)
         print(f"Hopf criticality on its boundaries (20 slices, 1 process): {t_hopf:.2f} s CPU "
               f"= {t_hopf / (wall * jobs):.1%} of the full run's {jobs}-job CPU budget")
@@ -274,12 +276,15 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=5, help="CLI runs of each kind (median)")
     ap.add_argument("--skip-full", action="store_true", help="only the fsolve comparison")
     ap.add_argument("--skip-fsolve", action="store_true", help="only the chart-set figures")
+    ap.add_argument("--reference", type=Path, default=None, metavar="FILE",
+                    help="a chart-set file written by `hlstab sweep` (the default grids): also time "
+                         "the Hopf criticality on its boundaries")
     args = ap.parse_args()
     print(f"machine: {machine_description()}")
     targets: dict[str, float] = {}
     per_point = per_point_cpu = float("nan")
     if not args.skip_full:
-        per_point, per_point_cpu, targets = full_chart_set(args.jobs, args.repeat)
+        per_point, per_point_cpu, targets = full_chart_set(args.jobs, args.repeat, args.reference)
     ratio = float("nan")
     if not args.skip_fsolve:
         fs_pp, fs_cpu = fsolve_baseline()

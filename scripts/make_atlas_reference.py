@@ -8,7 +8,7 @@ the published gain window ([sweep] defaults: Kp 0-60 kV/m, Kd 0-100 kV s/m) at
 shared); about 20-40 minutes per speed on a loaded machine.  How it was run for the
 stored file:
 
-    . /work/venv/bin/activate; export PYTHONPATH=src
+    # from the repository root, with hlstab installed (pip install -e .)
     python scripts/make_atlas_reference.py --speeds 1.3 0.5 -o tests/data/atlas-reference.npz
     python scripts/make_atlas_reference.py --mark-borderline -o tests/data/atlas-reference.npz
 

@@ -232,3 +232,90 @@ def test_code_blocks_parser() -> None:
         ```
         """)
     assert code_blocks(text, "python") == [("a = 1\n", True), ("b = 2\n", False)]
+
+
+# ---- the repository names no build machine, and the init template is complete ----------
+
+#: absolute paths of the machine the project was built on (or of any one machine)
+MACHINE_PATHS = re.compile("|".join(("/" + "work/", "/" + "home/", "/" + "root/", "/" + "Users/",
+                                     "/" + "mnt/", "/" + "ref/")))
+
+
+def _tracked_text_files() -> list[Path]:
+    try:
+        out = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True,
+                             timeout=60).stdout.decode()
+        files = [ROOT / name for name in out.split("\0") if name]
+    except (OSError, subprocess.SubprocessError):  # not a git checkout (an sdist)
+        skip = {".git", ".venv", "site", "build", "dist", "out", "__pycache__", ".ci-venv"}
+        files = [p for p in ROOT.rglob("*") if p.is_file() and not skip & set(p.parts)]
+    return [p for p in files if p.is_file() and p.suffix not in {".png", ".h5", ".npz", ".pdf"}]
+
+
+def test_no_build_machine_paths_in_the_repository() -> None:
+    """Docs, scripts, tests and configs name files by arguments or temporary directories, never
+    by a path that exists only on one machine (a clone has no reference file of the build box)."""
+    found = []
+    for path in _tracked_text_files():
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            continue
+        for i, line in enumerate(text.splitlines(), 1):
+            if MACHINE_PATHS.search(line):
+                found.append(f"{_rel(path)}:{i}: {line.strip()}")
+    assert not found, "\n".join(found)
+
+
+def test_docs_cite_the_model_page_not_a_file_outside() -> None:
+    for page in PAGES:
+        text = page.read_text()
+        assert "MODEL.md" not in text and "../shared" not in text, _rel(page)
+    model = (ROOT / "docs" / "model.md").read_text()
+    sections = re.findall(r"^## (\d+)\. ", model, flags=re.M)
+    assert sections == [str(n) for n in range(1, 15)], sections  # the numbers the code cites
+
+
+def test_every_section_cited_by_the_code_exists() -> None:
+    model = (ROOT / "docs" / "model.md").read_text()
+    present = {int(n) for n in re.findall(r"^## (\d+)\. ", model, flags=re.M)}
+    cited = set()
+    for path in (ROOT / "src").rglob("*.py"):
+        for m in re.finditer(r"docs/model\.md,? (?:sec(?:tion)?s?\.?) ?([\d\s,and-]+)", path.read_text()):
+            cited |= {int(n) for n in re.findall(r"\d+", m.group(1))}
+    assert cited and cited <= present, sorted(cited - present)
+
+
+TEMPLATE = ROOT / "src" / "hlstab" / "config" / "paper.toml"
+
+
+def _template_sections(text: str) -> dict[str, str]:
+    """``{section: its lines}`` of the template (headers ``[name]``)."""
+    parts = re.split(r"^\[(\w+)\][^\n]*$", text, flags=re.M)
+    return {parts[i]: parts[i + 1] for i in range(1, len(parts), 2)}
+
+
+def test_init_template_has_every_section_and_key_of_the_schema() -> None:
+    """`hlstab init` writes every section and every key of the schema, each commented (a key
+    that is off by default as a commented line), and loads to the defaults."""
+    from hlstab.config.schema import Config, load_config
+
+    sections = _template_sections(TEMPLATE.read_text())
+    missing = []
+    for name, info in Config.model_fields.items():
+        model = info.annotation
+        assert isinstance(model, type), (name, model)
+        if name not in sections:
+            missing.append(f"[{name}]")
+            continue
+        for key in model.model_fields:
+            if not re.search(rf"(?<![\w.]){re.escape(key)}\s*=", sections[name]):
+                missing.append(f"[{name}] {key}")
+    assert not missing, f"the init template lacks: {', '.join(missing)}"
+    for name, body in sections.items():
+        for line in body.splitlines():
+            if line.strip() and not line.lstrip().startswith("#"):
+                assert "#" in line, f"[{name}]: no comment on {line.strip()!r}"
+    assert load_config(TEMPLATE) == Config()
+    assert (ROOT / "configs" / "paper.toml").read_text() == TEMPLATE.read_text(), (
+        "configs/paper.toml is the init template's copy")

@@ -2,7 +2,7 @@
 
 Three independent references:
 
-* the pre-move published chart set (/work/ref/chartset.h5), of which a small subset is
+* the pre-move published chart set (a file of `hlstab sweep`), of which a small subset is
   stored in tests/data/chartset-eigenvalues-subset.npz (every 10th Kp and Kd at
   0.7, 1.3 and 2.0 c_cr): same NaN pattern, every eigenvalue within 1e-10 relative;
 * the vectorised numpy iteration (the pre-move algorithm, the fallback without numba)

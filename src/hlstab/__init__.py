@@ -12,7 +12,7 @@ The physics is specified in docs/model.md. The subpackages follow the flow of da
 * `hlstab.cli` - the ``hlstab`` command line.
 
 The Python API (`hlstab.api`), imported on first use so that ``import hlstab``
-stays light::
+stays light:
 
     import hlstab
     cfg = hlstab.load_config("configs/limit-cycle.toml")

@@ -1,7 +1,5 @@
 """The Python API: compute from Python, plot what you computed.
 
-::
-
     import hlstab
     cfg = hlstab.load_config("configs/limit-cycle.toml")
     run = hlstab.simulate(cfg, v_ratio=1.3, Kd="20 kV*s/m")     # a SimulationResult
@@ -160,7 +158,7 @@ def open_result(path: str | Path) -> SweepResult | SimulationResult:
     `SimulationResult` (SI units throughout).  Its
     ``.plot(**options)`` returns a `matplotlib.figure.Figure`, drawn as
     ``hlstab plot`` draws it and with the same options: ``speeds``, ``layout``,
-    ``field``, ``axes`` and ``at``::
+    ``field``, ``axes`` and ``at``:
 
         import hlstab
         res = hlstab.open_result("compare.h5")

@@ -446,7 +446,7 @@ class SweepResult:
     # ------------------------------------------------------------------ reports
 
     def summary(self, seconds: float | None = None) -> str:
-        """The line ``hlstab sweep`` prints after ``wrote PATH:`` (``seconds``: the run time)::
+        """The line ``hlstab sweep`` prints after ``wrote PATH:`` (``seconds``: the run time):
 
             20 v_ratio x 201 kd x 201 kp (verdicts and eigenvalues) in 61.2 s; unstable
             41.3%, marginal 0.01% of points; R = 4 ohm

@@ -1,7 +1,7 @@
 """The time-domain solvers behind one interface (docs/model.md section 8).
 
 As ``scipy.integrate.solve_ivp`` dispatches its methods, `solve` runs
-one nonlinear time history with the solver named by ``method``::
+one nonlinear time history with the solver named by ``method``:
 
     from hlstab.nonlinear.solvers import solve
     traj = solve(plant, guideway, initial, duration=10.0, method="fast", output_step=1e-3)

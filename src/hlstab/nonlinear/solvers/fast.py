@@ -83,13 +83,13 @@ class FastSystem:
     integrator `hlstab.nonlinear.batch` mirrors it.
 
     State (``n`` guideway states, size ``n + 3``), every entry a deviation from
-    the steady state at the speed ``v`` (docs/model.md section 4)::
+    the steady state at the speed ``v`` (docs/model.md section 4):
 
         y = [x (n guideway states), z = u - u_ss (m), u' (m/s), q - b (A/m)]
         index   0 .. n-1            iz = n          iv = n+1   iq = n+2
 
     with ``q = I / Delta`` (A/m) and ``b = I_ss / Delta_ss = sqrt(M g / C_m)``.
-    Equations, mode ``on`` (current flowing)::
+    Equations, mode ``on`` (current flowing):
 
         F     = C_m q^2                        magnet force (N)
         f     = M g - F                        force on the guideway, down positive
