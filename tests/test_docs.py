@@ -290,9 +290,20 @@ TEMPLATE = ROOT / "src" / "hlstab" / "config" / "paper.toml"
 
 
 def _template_sections(text: str) -> dict[str, str]:
-    """``{section: its lines}`` of the template (headers ``[name]``)."""
-    parts = re.split(r"^\[(\w+)\][^\n]*$", text, flags=re.M)
+    """``{section: its lines}`` of the template (headers ``[name]``, or ``# [name]`` for a
+    section that is all commented out: a command's settings that the template cannot spell
+    before that command's schema exists)."""
+    parts = re.split(r"^(?:# )?\[(\w+)\][^\n]*$", text, flags=re.M)
     return {parts[i]: parts[i + 1] for i in range(1, len(parts), 2)}
+
+
+def _names_a_key(body: str, key: str) -> bool:
+    """``key = ...`` in the section (commented or not), or ``key`` listed on its line
+    ``# not keys here: ...`` (inherited fields the section refuses)."""
+    if re.search(rf"(?<![\w.]){re.escape(key)}\s*=", body):
+        return True
+    refused = re.findall(r"^# not keys here: ([^(\n]*)", body, flags=re.M)
+    return any(key in [w.strip() for w in line.split(",")] for line in refused)
 
 
 def test_init_template_has_every_section_and_key_of_the_schema() -> None:
@@ -309,7 +320,7 @@ def test_init_template_has_every_section_and_key_of_the_schema() -> None:
             missing.append(f"[{name}]")
             continue
         for key in model.model_fields:
-            if not re.search(rf"(?<![\w.]){re.escape(key)}\s*=", sections[name]):
+            if not _names_a_key(sections[name], key):
                 missing.append(f"[{name}] {key}")
     assert not missing, f"the init template lacks: {', '.join(missing)}"
     for name, body in sections.items():
