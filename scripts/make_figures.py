@@ -173,15 +173,16 @@ def fingerprint(result: Any) -> dict[str, Any]:
 
 
 def compare(stored: dict[str, Any], fresh: dict[str, Any]) -> list[str]:
-    """Differences between two fingerprints beyond the tolerances. Arrays on the grid:
+    """Differences between two fingerprints beyond the tolerances; an array that is no longer
+    in the result counts, one it gained does not (the figure did not draw it). Arrays on the grid:
     counts of each integer value and of finite values within ``max(2, 1e-4 n)``, the
     statistics within ``1e-5`` of the array's largest statistic. Boundary curves (adaptive
     samples): counts within ``max(2, 1e-2 n)``, min and max within ``1e-3``. Rounding and the
     CPU-dependent last bits stay far below these; a change of what a figure shows does not."""
     problems: list[str] = []
-    for name in sorted(set(stored) | set(fresh)):
-        if name not in stored or name not in fresh:
-            problems.append(f"{name}: only in the {'manifest' if name in stored else 'new data'}")
+    for name in sorted(stored):  # arrays a result gained since do not change the figure
+        if name not in fresh:
+            problems.append(f"{name}: no longer in the result")
             continue
         a, b = stored[name], fresh[name]
         if a.get("shape") != b.get("shape"):
