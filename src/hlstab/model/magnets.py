@@ -28,7 +28,7 @@ mass, ``G_nm = G0hat(s)`` for all pairs; ``G = 0`` for the rigid guideway).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -562,7 +562,7 @@ class ArrayCharacteristic:
         return np.linalg.eigvals(Y)
 
 
-def combine(c: Complex, k: Complex, n: int, magnitude: bool = False) -> Complex:
+def combine(c: NDArray[Any], k: NDArray[Any], n: int, magnitude: bool = False) -> Complex:
     """``sum_T c_T prod_{n in T} k_n`` (`ArrayCharacteristic.coefficients`), broadcasting
     ``c`` (``... + (2^N,)``) against ``k`` (``... + (N,)``); ``magnitude`` takes ``|k|``."""
     kk = np.abs(k) if magnitude else k

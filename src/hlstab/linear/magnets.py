@@ -1,0 +1,514 @@
+"""Linear analysis of several magnets on one guideway (docs/model.md sections 7 and 14).
+
+* `count_array`: the certified number of zeros of ``chi`` (`hlstab.model.magnets.
+  ArrayCharacteristic`) in ``Re s > 0`` by the argument principle on ``chi / (s +
+  s_ref)^order`` along the imaginary axis, batched over any number of gain pairs.  ``chi``
+  is expanded in the gains once per frequency (``chi = sum_T c_T(s) prod_{n in T} k_n``,
+  `ArrayCharacteristic.coefficients`), so the frequency samples and the gains are one
+  array operation.  The frequency samples (shared by a batch) are refined by bisection
+  until every phase step of every gain pair is below ``max_phase_step``; the upper end is
+  extended until ``chi`` is within ``pi/8`` of its leading term ``s^order``.  A gain pair is
+  marginal (``MARGINAL``) where a step stays unresolved at the refinement limit, where
+  ``|chi|`` falls below ``marginal_rtol`` of the size of its terms on the axis (a zero on or
+  within tolerance of the axis, ``Kp = Kp_min,n`` included), or where the count is not an
+  integer to 0.1.
+* `array_eigenvalues`: zeros of ``chi`` on the physical sheet by Newton with the analytic
+  derivative (``chi'/chi = tr(A^-1 A')``) from the rigid-guideway roots, then deflated
+  Newton from seeds beside the axis and in ``Re s > 0`` until the located right-half-plane
+  zeros agree with the count; the ones not located are reported (``unlocated``).
+* `boundary_curves`: the D-decomposition where every magnet has the same ``b`` and
+  ``Kp_min``: ``chi = prod_j (s^2 (s + a) + k(s) lambda_j(s))``, one curve per factor,
+  ``Kp = Kp_min + Re Z_j``, ``Kd = Im Z_j / omega`` with ``Z_j = -s^2 (s + a) / (b
+  lambda_j)`` at ``s = i omega``.  Otherwise (a rigid body whose magnets carry different
+  forces) there is no such factorisation: the counts on a grid (`count_array`) label the
+  regions, and the boundary is resolved to the grid only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ParameterError
+from ..model.bridge import Model
+from ..model.guideway import RigidGuideway
+from ..model.magnets import (
+    ArrayCharacteristic,
+    BeamCross,
+    CrossReceptance,
+    MagnetArray,
+    SharedMass,
+    combine,
+)
+from .counting import MARGINAL
+from .numerics import Numerics
+
+__all__ = [
+    "ArrayCount",
+    "ArrayVerdict",
+    "Layout",
+    "array_eigenvalues",
+    "array_verdict",
+    "beside_axis",
+    "boundary_curves",
+    "count_array",
+    "magnet_array",
+    "magnet_array_gain_plane",
+    "magnet_array_verdict",
+    "multiplicities",
+    "refine_array_roots",
+]
+
+Float = NDArray[np.float64]
+Complex = NDArray[np.complex128]
+
+#: relative residual (`ArrayCharacteristic.relative_residual`) below which a point is a zero
+ZERO_RESIDUAL = 1e-9
+#: initial samples between 0.1 and 3000 rad/s (where the vehicle modes live): a step of 0.5 %
+#: (two zeros near the axis closer than about one step could cancel in the phase)
+BAND = 2001
+#: relative |chi| below which its phase is rounding noise (the point is marginal)
+ROUNDING = 1e-12
+#: gain pairs x frequency samples evaluated at once by the count (memory bound)
+CHUNK = 2_000_000
+
+
+# --------------------------------------------------------------------------- counting
+
+
+@dataclass(frozen=True)
+class ArrayCount:
+    """Counts at a batch of gain pairs (shape of the broadcast gains).
+
+    ``n_unstable`` is ``MARGINAL`` (-1) where marginal; ``residual`` is the distance of the
+    raw winding count from an integer, ``min_residual`` the smallest relative ``|chi|`` on
+    the sampled axis, ``samples`` the largest number of frequency samples a chunk used.
+    """
+
+    n_unstable: NDArray[np.int8]
+    marginal: NDArray[np.bool_]
+    residual: Float
+    min_residual: Float
+    samples: int
+
+
+def count_array(
+    char: ArrayCharacteristic, Kp: ArrayLike, Kd: ArrayLike, numerics: Numerics | None = None,
+    extra: ArrayLike | None = None,
+) -> ArrayCount:
+    """Certified number of zeros of ``chi`` in ``Re s > 0`` at every gain pair ``(Kp, Kd)``
+    (V/m, V s/m; broadcast), see the module docstring; ``extra`` frequencies (rad/s) join
+    the initial samples (e.g. beside zeros known to lie near the axis)."""
+    if not char.array.guideway.poles_stable:
+        raise ParameterError("guideway", "the count needs every pole of the guideway's "
+                             "receptance in Re s < 0 (a damped lumped guideway)")
+    num = numerics or Numerics()
+    kp, kd = np.broadcast_arrays(np.asarray(Kp, dtype=float), np.asarray(Kd, dtype=float))
+    shape = kp.shape
+    kp, kd = kp.ravel(), kd.ravel()
+    omega = _extend_tail(char, kp, kd)
+    if extra is not None:
+        more = np.abs(np.asarray(extra, dtype=float).ravel())
+        omega = np.unique(np.concatenate([omega, more[np.isfinite(more) & (more < omega[-1])]]))
+    chunk = max(1, CHUNK // (4 * omega.size))
+    parts = [_count_chunk(char, kp[i:i + chunk], kd[i:i + chunk], (omega, num))
+             for i in range(0, kp.size, chunk)]
+    n = np.concatenate([p[0] for p in parts]).reshape(shape)
+    marg = np.concatenate([p[1] for p in parts]).reshape(shape)
+    res = np.concatenate([p[2] for p in parts]).reshape(shape)
+    mres = np.concatenate([p[3] for p in parts]).reshape(shape)
+    return ArrayCount(n_unstable=n, marginal=marg, residual=res, min_residual=mres,
+                      samples=max(p[4] for p in parts))
+
+
+def _asymptotic_phase(char: ArrayCharacteristic, omega: Float, kp: Float, kd: Float) -> Float:
+    """``arg(chi / (i omega)^order)`` at the gains (rows) and frequencies (columns)."""
+    s = 1j * omega
+    c = char.coefficients(s)
+    k = char.gains(s[None, :], kp[:, None], kd[:, None])
+    chi = combine(c[None], k, char.n)
+    return np.angle(chi / s[None, :] ** char.order)
+
+
+def _extend_tail(char: ArrayCharacteristic, kp: Float, kd: Float) -> Float:
+    """The initial frequencies, the upper end extended by decades until ``chi`` is within
+    ``pi/8`` of ``s^order`` over the last decade for the extreme gains of the batch."""
+    omega = np.concatenate([[0.0], np.geomspace(1e-3, 0.1, 41)[:-1], np.geomspace(0.1, 3e3, BAND)[:-1],
+                            np.geomspace(3e3, 1e5, 101)])
+    probe_kp = np.array([kp.min(), kp.max(), kp.min(), kp.max()])
+    probe_kd = np.array([kd.min(), kd.min(), kd.max(), kd.max()])
+    while omega[-1] < 1e12:
+        tail = np.geomspace(omega[-1] / 10.0, omega[-1], 9)
+        if np.all(np.abs(_asymptotic_phase(char, tail, probe_kp, probe_kd)) < np.pi / 8):
+            break
+        omega = np.concatenate([omega, np.geomspace(omega[-1], omega[-1] * 10.0, 41)[1:]])
+    return omega
+
+
+def _count_chunk(
+    char: ArrayCharacteristic, kp: Float, kd: Float, setup: tuple[Float, Numerics],
+) -> tuple[NDArray[np.int8], NDArray[np.bool_], Float, Float, int]:
+    omega, num = setup
+    n = char.n
+    c = char.coefficients(1j * omega)
+    kabs_fixed = char.steady.b * (np.abs(kp)[:, None] + char.steady.Kp_min)  # (g, N)
+
+    def evaluate(w: Float, cw: Complex) -> tuple[Complex, Float]:
+        s = 1j * w
+        k = char.gains(s[None, :], kp[:, None], kd[:, None])
+        chi = combine(cw[None], k, n)
+        kabs = kabs_fixed[:, None, :] + char.steady.b * np.abs(kd[:, None, None] * s[None, :, None])
+        scale = combine(np.abs(cw)[None], kabs, n, magnitude=True).real
+        return chi, np.abs(chi) / scale
+
+    chi, rel = evaluate(omega, c)
+    bad = np.zeros((kp.size, omega.size - 1), dtype=bool)
+    for level in range(num.max_refinements + 1):
+        ph = np.unwrap(np.angle(chi), axis=-1)
+        bad = _refine_segments(np.diff(ph, axis=-1), num.max_phase_step)
+        # points whose chi is rounding noise somewhere are marginal whatever the sampling:
+        # they do not drive the refinement of the batch
+        hopeless = rel.min(axis=-1) < ROUNDING
+        seg = bad[~hopeless].any(axis=0)
+        if not seg.any() or level == num.max_refinements:
+            break
+        lo, hi = omega[:-1][seg], omega[1:][seg]
+        mid = np.where(lo > 0, np.sqrt(lo * np.where(lo > 0, hi, 1.0)), 0.5 * hi)
+        mid = mid[(mid > lo) & (mid < hi)]
+        if mid.size == 0:
+            break
+        c_new = char.coefficients(1j * mid)
+        chi_new, rel_new = evaluate(mid, c_new)
+        order = np.argsort(np.concatenate([omega, mid]), kind="stable")
+        omega = np.concatenate([omega, mid])[order]
+        c = np.concatenate([c, c_new])[order]
+        chi = np.concatenate([chi, chi_new], axis=1)[:, order]
+        rel = np.concatenate([rel, rel_new], axis=1)[:, order]
+    ph = np.unwrap(np.angle(chi), axis=-1)
+    psi = np.angle(chi[:, -1] / (1j * omega[-1]) ** char.order)
+    z = -(ph[:, -1] - ph[:, 0] + np.angle(chi[:, 0]) - np.where(chi[:, 0].real > 0, 0.0, np.pi)
+          - psi - char.order * np.pi / 2) / np.pi
+    zr = np.rint(z)
+    residual = np.abs(z - zr)
+    min_rel = rel.min(axis=-1)
+    near_kp_min = (np.abs(kp[:, None] - char.steady.Kp_min)
+                   <= num.marginal_rtol * char.steady.Kp_min).any(axis=-1)
+    # a zero at relative distance delta from the axis turns the phase at a rate of about
+    # (multiplicity / delta) per relative frequency: above 1 / marginal_rtol it is marginal
+    width = np.diff(omega) / (0.5 * (omega[:-1] + omega[1:]))
+    rate = (np.abs(np.diff(ph, axis=-1)) / width).max(axis=-1)
+    marginal = (bad.any(axis=-1) | (rate > 1.0 / num.marginal_rtol) | (min_rel < ROUNDING)
+                | (rel[:, 0] < num.marginal_rtol) | (residual > 0.1) | (np.abs(psi) > np.pi / 4)
+                | near_kp_min)
+    out = np.where(marginal, MARGINAL, zr).astype(np.int8)
+    return out, marginal, residual, min_rel, int(omega.size)
+
+
+def _refine_segments(steps: Float, max_step: float) -> NDArray[np.bool_]:
+    """Segments to bisect: a phase step above ``max_step``, or one that differs from the
+    mean of its neighbours by more than ``max_step / 2`` (the phase turning fast nearby: a
+    cluster of zeros near the axis whose steps could add up to a multiple of ``2 pi``)."""
+    bad = np.abs(steps) > max_step
+    if steps.shape[-1] >= 3:
+        mean = 0.5 * (steps[..., :-2] + steps[..., 2:])
+        kink = np.abs(steps[..., 1:-1] - mean) > 0.5 * max_step
+        bad[..., 1:-1] |= kink
+        bad[..., :-2] |= kink
+        bad[..., 2:] |= kink
+    return bad
+
+
+# --------------------------------------------------------------------------- eigenvalues
+
+
+def refine_array_roots(
+    char: ArrayCharacteristic, s0: ArrayLike, gains: tuple[float, float],
+    known: Complex | None = None, numerics: Numerics | None = None,
+) -> tuple[Complex, NDArray[np.bool_]]:
+    """Newton on ``chi`` from the seeds ``s0`` (vectorised) at ``gains = (Kp, Kd)``.
+
+    For the beam the iteration runs on the analytic continuation of ``chi`` from each seed
+    (the wavenumbers are carried along, `hlstab.model.magnets.track_wavenumbers`), smooth
+    across the cuts; a converged point is accepted only if it is a zero of the physical
+    sheet (relative residual below ``ZERO_RESIDUAL`` with freshly solved wavenumbers) and
+    not one of the ``known`` roots, which are deflated while fewer than ``char.order``.
+    """
+    num = numerics or Numerics()
+    Kp, Kd = gains
+    s = np.array(np.atleast_1d(s0), dtype=np.complex128).ravel()
+    kn = np.zeros(0, dtype=np.complex128) if known is None else np.asarray(known).ravel()
+    kn = kn[np.isfinite(kn)]
+    deflate = kn if kn.size < char.order else kn[:0]
+    gw = char.array.guideway
+    state = gw.start(s, char.v)
+    done = ~np.isfinite(s)
+    for _ in range(num.newton_maxiter):
+        live = np.nonzero(~done)[0]
+        if live.size == 0:
+            break
+        sl = s[live]
+        st = None if state is None else (state[0][live], state[1][live])
+        _, ratio = char.log_derivative(sl, Kp, Kd, continuation=st)
+        if deflate.size:
+            ratio = ratio - (1.0 / (sl[:, None] - deflate[None, :])).sum(axis=-1)
+        with np.errstate(all="ignore"):
+            step = 1.0 / ratio
+        step = np.where(np.isfinite(step), step, np.nan)
+        limit = 0.3 * (np.abs(sl) + 10.0)
+        step = np.where(np.abs(step) > limit, step * limit / np.abs(step), step)
+        s[live] = sl - step
+        if state is not None:
+            moved = gw.follow(st, s[live], char.v)
+            assert moved is not None
+            state[0][live] = moved[0]
+        small = np.abs(step) <= num.newton_tol * np.maximum(np.abs(sl), 1e-3)
+        done[live[small | ~np.isfinite(s[live])]] = True
+    ok = done & np.isfinite(s)
+    if ok.any():
+        io = np.nonzero(ok)[0]
+        good = char.relative_residual(s[io], Kp, Kd) <= ZERO_RESIDUAL
+        if kn.size:
+            dist = np.abs(s[io][:, None] - kn[None, :]) / (np.abs(s[io])[:, None] + 1e-9)
+            good &= dist.min(axis=-1) > 1e-7
+        ok[io[~good]] = False
+    return np.where(ok, s, np.nan), ok
+
+
+def _duplicates(s: Complex) -> NDArray[np.bool_]:
+    """Entries of ``s`` equal (to 1e-7) to an earlier entry or to an earlier one's conjugate."""
+    both = np.concatenate([s, s.conj()])
+    dist = np.abs(s[:, None] - both[None, :]) / (np.abs(s)[:, None] + 1e-9)
+    n = s.size
+    earlier = np.arange(2 * n)[None, :] % n < np.arange(n)[:, None]
+    with np.errstate(invalid="ignore"):
+        return np.any(earlier & (dist < 1e-7), axis=1)
+
+
+def _merge(found: list[complex], new: Complex) -> list[complex]:
+    """``found`` with the distinct finite roots of ``new`` (and their conjugates) added."""
+    out = list(found)
+    for z in new[np.isfinite(new)]:
+        for cand in ((z, np.conj(z)) if abs(z.imag) > 1e-9 * abs(z) else (complex(z.real),)):
+            if all(abs(cand - f) > 1e-7 * (abs(cand) + 1e-9) for f in out):
+                out.append(complex(cand))
+    return out
+
+
+def rigid_guideway_roots(char: ArrayCharacteristic, Kp: float, Kd: float) -> Complex:
+    """Zeros of ``chi`` with ``G = 0`` and the same steady state (a polynomial of degree
+    ``order``, interpolated on a circle by FFT): the seeds of the vehicle modes."""
+    rigid = dataclasses.replace(char.array, guideway=SharedMass(RigidGuideway()))
+    poly_char = ArrayCharacteristic(rigid, char.steady)
+    lam = float(np.abs(np.linalg.eigvalsh(poly_char.S)).max())
+    bmax = float(char.steady.b.max())
+    radius = max(1.0, (bmax * lam * (abs(Kp) + abs(Kd) + char.steady.Kp_min.max())) ** (1 / 3))
+    deg = char.order
+    m = deg + 1
+    pts = radius * np.exp(2j * np.pi * np.arange(m) / m)
+    vals = poly_char(pts, Kp, Kd)
+    coef = np.fft.fft(vals) / m / radius ** np.arange(m)  # ascending powers
+    return np.asarray(np.roots(coef[::-1]), dtype=np.complex128)
+
+
+def array_eigenvalues(
+    char: ArrayCharacteristic, Kp: float, Kd: float, n_unstable: int | None = None,
+    numerics: Numerics | None = None,
+) -> tuple[Complex, int]:
+    """Zeros of ``chi`` at one gain pair (1/s), sorted by imaginary then real part, and the
+    number of right-half-plane zeros the count (``n_unstable``) reports but that were not
+    located (0 when they all were; 0 without a count).
+
+    Newton from the rigid-guideway roots (`rigid_guideway_roots`), their conjugates
+    included, then, while fewer right-half-plane zeros are located than counted, deflated
+    Newton from seeds just right of the axis and spread over ``Re s > 0``.
+    """
+    num = numerics or Numerics()
+    seeds = rigid_guideway_roots(char, Kp, Kd)
+    s, _ = refine_array_roots(char, seeds, (Kp, Kd), numerics=num)
+    found = _merge([], s)
+    # seeds that fell onto a root another seed found (double seeds: magnets alike): again,
+    # one at a time, deflating what is known
+    for seed in seeds[~np.isfinite(s) | _duplicates(s)]:
+        if len(found) >= char.order:
+            break
+        got, ok = refine_array_roots(char, np.array([seed]), (Kp, Kd), known=np.array(found),
+                                     numerics=num)
+        found = _merge(found, got[ok])
+    rhp = np.array([z for z in found if z.real > 0], dtype=np.complex128)
+    missing = max(0, (n_unstable or 0) - int(multiplicities(char, rhp, Kp, Kd).sum()))
+    if missing:
+        freqs = np.geomspace(0.5, 3e3, 16)
+        spread = [sig + 1j * freqs for sig in (0.02, 0.3, 3.0, 30.0)] + [np.array([0.5, 5.0, 50.0])]
+        for seed in itertools.chain.from_iterable(spread):
+            got, ok = refine_array_roots(char, np.array([seed]), (Kp, Kd),
+                                         known=np.array(found), numerics=num)
+            found = _merge(found, got[ok])
+            located = np.array(found, dtype=np.complex128)
+            located = located[located.real > 0]
+            missing = max(0, (n_unstable or 0) - int(multiplicities(char, located, Kp, Kd).sum()))
+            if not missing:
+                break
+    roots = np.array(found, dtype=np.complex128)
+    roots = np.repeat(roots, multiplicities(char, roots, Kp, Kd))
+    roots = roots[np.lexsort((roots.real, np.round(roots.imag, 9)))]
+    missing = max(0, (n_unstable or 0) - int(np.sum(roots.real > 0)))
+    return roots, missing
+
+
+def multiplicities(char: ArrayCharacteristic, roots: Complex, Kp: float, Kd: float) -> NDArray[np.intp]:
+    """How many zeros of ``chi`` (physical sheet) each located root stands for: the winding
+    number of ``chi`` on a small circle about it (radius ``1e-6 (|r| + 1)``, at most a third
+    of the distance to the nearest other root), 1 where the phase on the circle is not
+    resolved.  Magnets far apart have near-double zeros (one per magnet) that Newton and
+    the duplicate test cannot tell apart; this counts them."""
+    if roots.size == 0:
+        return np.zeros(0, dtype=np.intp)
+    dist = np.abs(roots[:, None] - roots[None, :]) + np.diag(np.full(roots.size, np.inf))
+    radius = np.minimum(1e-6 * (np.abs(roots) + 1.0), dist.min(axis=1) / 3.0)
+    theta = np.linspace(0.0, 2.0 * np.pi, 257)[:-1]
+    pts = roots[:, None] + radius[:, None] * np.exp(1j * theta)[None, :]
+    chi = char(pts, Kp, Kd)
+    steps = np.angle(np.roll(chi, -1, axis=1) / chi)
+    wind = np.rint(steps.sum(axis=1) / (2.0 * np.pi)).astype(np.intp)
+    ok = (np.abs(steps).max(axis=1) < np.pi / 4) & (wind >= 1)
+    return np.where(ok, wind, 1)
+
+
+# --------------------------------------------------------------------------- D-decomposition
+
+
+def boundary_curves(char: ArrayCharacteristic, omega: ArrayLike) -> tuple[Float, Float]:
+    """D-decomposition curves ``(Kp, Kd)`` (V/m, V s/m), shape ``omega.shape + (N,)``, one
+    per factor of ``chi`` (module docstring), each labelled continuously along ``omega``
+    (increasing, > 0).  Raises `ParameterError` (``positions``) where the magnets do not all
+    carry the same force (no factorisation)."""
+    if not char.uniform:
+        raise ParameterError("positions", "the magnets carry different forces: chi does not "
+                             "factor, so there are no per-mode boundary curves (count a grid)")
+    omega = np.asarray(omega, dtype=float)
+    lam = _label_along(char.factors(1j * omega.ravel()))
+    s = 1j * omega.ravel()[:, None]
+    b = float(char.steady.b[0])
+    Z = -s * s * (s + char.array.a) / (b * lam)
+    kp = float(char.steady.Kp_min[0]) + Z.real
+    kd = Z.imag / omega.ravel()[:, None]
+    return kp.reshape(omega.shape + (char.n,)), kd.reshape(omega.shape + (char.n,))
+
+
+def _label_along(values: Complex) -> Complex:
+    """Rows of unordered eigenvalues reordered to follow each other continuously (the
+    permutation of least total distance to the previous row at each step)."""
+    n = values.shape[-1]
+    perms = np.array(list(itertools.permutations(range(n))), dtype=np.intp)
+    out = values.copy()
+    for i in range(1, out.shape[0]):  # one step per frequency sample: labels are sequential
+        cand = values[i][perms]
+        best = np.argmin(np.abs(cand - out[i - 1]).sum(axis=-1))
+        out[i] = cand[best]
+    return out
+
+
+# --------------------------------------------------------------------------- Python API
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where the magnets sit and what carries them: ``positions`` (m, ahead positive, from
+    the centre of mass), ``body`` ``"modules"`` or ``"rigid"``, ``J`` the rigid body's pitch
+    inertia (kg m^2)."""
+
+    positions: tuple[float, ...]
+    body: str = "modules"
+    J: float | None = None
+
+
+@dataclass(frozen=True)
+class ArrayVerdict:
+    """One certified verdict: ``n_unstable`` (``MARGINAL`` = -1 where marginal), the located
+    ``eigenvalues`` (1/s), ``marginal``, and ``unlocated``, the number of right-half-plane
+    zeros counted but not located (reported, never hidden)."""
+
+    n_unstable: int
+    eigenvalues: Complex
+    marginal: bool
+    unlocated: int
+
+    @property
+    def stable(self) -> bool:
+        return self.n_unstable == 0
+
+
+def magnet_array(model: Model, layout: Layout) -> MagnetArray:
+    """The `hlstab.model.magnets.MagnetArray` of ``model`` (its guideway, vehicle mass and
+    magnet) with the magnets of ``layout``: the beam's cross receptance on a beam, every
+    magnet on the same point otherwise (lumped, rigid)."""
+    gw: CrossReceptance = (BeamCross(model.beam) if model.guideway.has_cuts
+                           else SharedMass(model.guideway))
+    sus = model.suspension
+    return MagnetArray(guideway=gw, positions=tuple(np.atleast_1d(layout.positions).tolist()),
+                       body=layout.body, M=sus.M, C=sus.C, R=sus.R, gap=sus.gap, g=sus.g,
+                       J=layout.J)
+
+
+def magnet_array_verdict(
+    model: Model, layout: Layout, v_ratio: float, Kp: float, Kd: float,
+) -> ArrayVerdict:
+    """Certified count and eigenvalues of ``layout`` on ``model`` at ``v = v_ratio c_cr`` and
+    the gains ``Kp`` (V/m), ``Kd`` (V s/m), the same for every magnet."""
+    char = magnet_array(model, layout).characteristic(model.speed(v_ratio))
+    return array_verdict(char, float(Kp), float(Kd))
+
+
+def array_verdict(
+    char: ArrayCharacteristic, Kp: float, Kd: float, numerics: Numerics | None = None,
+) -> ArrayVerdict:
+    """`magnet_array_verdict` on a characteristic: the count, the eigenvalues, and the check
+    that they agree.  The count samples the axis beside every located zero near it (a step
+    of a tenth of its distance from the axis: no cluster of located zeros can hide in one
+    step); while it reports more right-half-plane zeros than are located, the deflated
+    search looks for them and the count is redone beside what it finds.  A count that still
+    disagrees with zeros located (certified by their residual) is marginal."""
+    num = numerics or Numerics()
+    eig, missing = array_eigenvalues(char, Kp, Kd, None, num)
+    n, marginal = MARGINAL, True
+    for _ in range(3):
+        cnt = count_array(char, Kp, Kd, num, extra=beside_axis(eig))
+        n, marginal = int(cnt.n_unstable), bool(cnt.marginal)
+        located = int(np.sum(eig.real > 0))
+        if marginal or located == n:
+            break
+        if located > n:  # located zeros were sampled beside: the count cannot be trusted
+            marginal = True
+            break
+        more, missing = array_eigenvalues(char, Kp, Kd, n, num)
+        if int(np.sum(more.real > 0)) == located:
+            break  # the search found nothing new: the rest is reported as not located
+        eig = more
+    missing = max(0, n - int(np.sum(eig.real > 0))) if not marginal else 0
+    return ArrayVerdict(n_unstable=MARGINAL if marginal else n, eigenvalues=eig,
+                        marginal=marginal, unlocated=missing)
+
+
+def beside_axis(roots: Complex) -> Float:
+    """Frequencies (rad/s) beside the zeros near the axis (``|Re z| < 0.1 |Im z|``, or real
+    ones near 0): 121 samples a tenth of ``|Re z|`` apart about ``|Im z|``."""
+    near = roots[np.abs(roots.real) < 0.1 * np.abs(roots) + 1e-300]
+    if near.size == 0:
+        return np.zeros(0)
+    step = np.maximum(np.abs(near.real), 1e-9 * np.abs(near)) / 10.0
+    return np.abs(np.abs(near.imag)[:, None] + step[:, None] * np.arange(-60, 61)[None, :]).ravel()
+
+
+def magnet_array_gain_plane(
+    model: Model, layout: Layout, v_ratio: float, kp: ArrayLike, kd: ArrayLike,
+) -> NDArray[np.int8]:
+    """Certified counts on the grid ``kp`` x ``kd`` (V/m, V s/m), shape ``(len(kd),
+    len(kp))``, ``MARGINAL`` (-1) where marginal: one batched evaluation (`count_array`)."""
+    char = magnet_array(model, layout).characteristic(model.speed(v_ratio))
+    KP, KD = np.meshgrid(np.asarray(kp, dtype=float), np.asarray(kd, dtype=float))
+    return count_array(char, KP, KD).n_unstable
+
