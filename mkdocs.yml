@@ -55,6 +55,7 @@ nav:
       - Charts: charts.md
       - Hopf criticality: hopf.md
       - Comparison models: comparison.md
+      - Several magnets: magnets.md
       - Dask: dask.md
   - Gallery: gallery.md
   - Reference:

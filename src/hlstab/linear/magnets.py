@@ -152,60 +152,63 @@ def _extend_tail(char: ArrayCharacteristic, kp: Float, kd: Float) -> Float:
 def _count_chunk(
     char: ArrayCharacteristic, kp: Float, kd: Float, setup: tuple[Float, Numerics],
 ) -> tuple[NDArray[np.int8], NDArray[np.bool_], Float, Float, int]:
+    """The count of one batch of gain pairs on shared frequency samples. The phase is
+    carried as its wrapped steps between neighbouring samples (their sum is the unwrapped
+    change); a bisected segment's step is replaced by its two halves' steps."""
     omega, num = setup
     n = char.n
-    c = char.coefficients(1j * omega)
     kabs_fixed = char.steady.b * (np.abs(kp)[:, None] + char.steady.Kp_min)  # (g, N)
 
-    def evaluate(w: Float, cw: Complex) -> tuple[Complex, Float]:
+    def evaluate(w: Float) -> tuple[Complex, Float]:
         s = 1j * w
+        cw = char.coefficients(s)
         k = char.gains(s[None, :], kp[:, None], kd[:, None])
         chi = combine(cw[None], k, n)
         kabs = kabs_fixed[:, None, :] + char.steady.b * np.abs(kd[:, None, None] * s[None, :, None])
-        scale = combine(np.abs(cw)[None], kabs, n, magnitude=True).real
+        scale = combine(np.abs(cw)[None], kabs, n)
         return chi, np.abs(chi) / scale
 
-    chi, rel = evaluate(omega, c)
-    bad = np.zeros((kp.size, omega.size - 1), dtype=bool)
-    for level in range(num.max_refinements + 1):
-        ph = np.unwrap(np.angle(chi), axis=-1)
-        bad = _refine_segments(np.diff(ph, axis=-1), num.max_phase_step)
-        # points whose chi is rounding noise somewhere are marginal whatever the sampling:
-        # they do not drive the refinement of the batch
-        hopeless = rel.min(axis=-1) < ROUNDING
-        seg = bad[~hopeless].any(axis=0)
-        if not seg.any() or level == num.max_refinements:
-            break
-        lo, hi = omega[:-1][seg], omega[1:][seg]
+    chi, rel = evaluate(omega)
+    rel_min, rel_0 = rel.min(axis=-1), rel[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):  # chi = 0: marginal (rel = 0)
+        steps = np.angle(chi[:, 1:] / chi[:, :-1])
+    # points whose chi is rounding noise somewhere are marginal whatever the sampling:
+    # they do not drive the refinement of the batch
+    bad = _refine_segments(steps, num.max_phase_step)
+    for _ in range(num.max_refinements):
+        seg = np.nonzero(bad[rel_min >= ROUNDING].any(axis=0))[0]
+        lo, hi = omega[seg], omega[seg + 1]
         mid = np.where(lo > 0, np.sqrt(lo * np.where(lo > 0, hi, 1.0)), 0.5 * hi)
-        mid = mid[(mid > lo) & (mid < hi)]
-        if mid.size == 0:
+        fine = (mid > lo) & (mid < hi)
+        seg, mid = seg[fine], mid[fine]
+        if seg.size == 0:
             break
-        c_new = char.coefficients(1j * mid)
-        chi_new, rel_new = evaluate(mid, c_new)
-        order = np.argsort(np.concatenate([omega, mid]), kind="stable")
-        omega = np.concatenate([omega, mid])[order]
-        c = np.concatenate([c, c_new])[order]
-        chi = np.concatenate([chi, chi_new], axis=1)[:, order]
-        rel = np.concatenate([rel, rel_new], axis=1)[:, order]
-    ph = np.unwrap(np.angle(chi), axis=-1)
+        chi_mid, rel_mid = evaluate(mid)
+        rel_min = np.minimum(rel_min, rel_mid.min(axis=-1))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            left = np.angle(chi_mid / chi[:, seg])
+            right = np.angle(chi[:, seg + 1] / chi_mid)
+        steps[:, seg] = left
+        steps = np.insert(steps, seg + 1, right, axis=1)
+        chi = np.insert(chi, seg + 1, chi_mid, axis=1)
+        omega = np.insert(omega, seg + 1, mid)
+        bad = _refine_segments(steps, num.max_phase_step)
     psi = np.angle(chi[:, -1] / (1j * omega[-1]) ** char.order)
-    z = -(ph[:, -1] - ph[:, 0] + np.angle(chi[:, 0]) - np.where(chi[:, 0].real > 0, 0.0, np.pi)
+    z = -(steps.sum(axis=-1) + np.angle(chi[:, 0]) - np.where(chi[:, 0].real > 0, 0.0, np.pi)
           - psi - char.order * np.pi / 2) / np.pi
     zr = np.rint(z)
     residual = np.abs(z - zr)
-    min_rel = rel.min(axis=-1)
     near_kp_min = (np.abs(kp[:, None] - char.steady.Kp_min)
                    <= num.marginal_rtol * char.steady.Kp_min).any(axis=-1)
     # a zero at relative distance delta from the axis turns the phase at a rate of about
     # (multiplicity / delta) per relative frequency: above 1 / marginal_rtol it is marginal
     width = np.diff(omega) / (0.5 * (omega[:-1] + omega[1:]))
-    rate = (np.abs(np.diff(ph, axis=-1)) / width).max(axis=-1)
-    marginal = (bad.any(axis=-1) | (rate > 1.0 / num.marginal_rtol) | (min_rel < ROUNDING)
-                | (rel[:, 0] < num.marginal_rtol) | (residual > 0.1) | (np.abs(psi) > np.pi / 4)
+    rate = (np.abs(steps) / width).max(axis=-1)
+    marginal = (bad.any(axis=-1) | ~np.isfinite(z) | (rate > 1.0 / num.marginal_rtol) | (rel_min < ROUNDING)
+                | (rel_0 < num.marginal_rtol) | (residual > 0.1) | (np.abs(psi) > np.pi / 4)
                 | near_kp_min)
     out = np.where(marginal, MARGINAL, zr).astype(np.int8)
-    return out, marginal, residual, min_rel, int(omega.size)
+    return out, marginal, residual, rel_min, int(omega.size)
 
 
 def _refine_segments(steps: Float, max_step: float) -> NDArray[np.bool_]:

@@ -138,14 +138,16 @@ def track_wavenumbers(beam: Beam, previous: Complex, s: Complex, v: float) -> Co
     point): Newton-polished, and where that does not give four distinct accurate roots
     solved afresh and matched to ``previous`` (`hlstab.model.guideway.match_roots`)."""
     k = beam.polish_wavenumbers(previous, s, v, steps=4)
-    fresh = beam.wavenumbers(s, v)
     lam = beam.wavenumber_scale
+    z = s[..., None] - 1j * k * v
+    terms = (np.abs(beam.EI * k**4) + np.abs(beam.rho * z * z) + np.abs(beam.c_d * z) + beam.k_d)
+    res = np.abs(beam.EI * k**4 + beam.rho * z * z + beam.c_d * z + beam.k_d) / terms
     gap = np.min(np.abs(k[..., :, None] - k[..., None, :]) / lam + 10.0 * np.eye(4), axis=(-2, -1))
     moved = np.max(np.abs(k - previous), axis=-1) / lam
-    near = np.min(np.abs(k[..., :, None] - fresh[..., None, :]), axis=-1).max(axis=-1) / lam
-    bad = ~((gap > 1e-3) & (moved < 0.5 * gap) & (near < 1e-8))
+    bad = ~((res <= 1e-12).all(axis=-1) & (gap > 1e-3) & (moved < 0.5 * gap))
     if np.any(bad):
-        k = np.where(bad[..., None], match_roots(fresh, previous), k)
+        fresh = beam.wavenumbers(s[bad], v)
+        k[bad] = match_roots(fresh, previous[bad])
     return k
 
 
@@ -535,7 +537,7 @@ class ArrayCharacteristic:
                                 + np.abs(np.asarray(Kd, dtype=float)[..., None] * s[..., None]))
         chi = combine(c, k, self.n)
         scale = combine(np.abs(c), kabs, self.n, magnitude=True)
-        return np.abs(chi) / np.real(scale)
+        return np.abs(chi) / scale
 
     # ---- the expansion in the gains (batched gain planes)
     def coefficients(self, s: ArrayLike) -> Complex:
@@ -562,11 +564,13 @@ class ArrayCharacteristic:
         return np.linalg.eigvals(Y)
 
 
-def combine(c: NDArray[Any], k: NDArray[Any], n: int, magnitude: bool = False) -> Complex:
+def combine(c: NDArray[Any], k: NDArray[Any], n: int, magnitude: bool = False) -> NDArray[Any]:
     """``sum_T c_T prod_{n in T} k_n`` (`ArrayCharacteristic.coefficients`), broadcasting
-    ``c`` (``... + (2^N,)``) against ``k`` (``... + (N,)``); ``magnitude`` takes ``|k|``."""
+    ``c`` (``... + (2^N,)``) against ``k`` (``... + (N,)``); ``magnitude`` takes ``|k|``.
+    Real inputs give a real result (the sizes of the terms)."""
     kk = np.abs(k) if magnitude else k
-    total: Complex = np.zeros(np.broadcast_shapes(c.shape[:-1], kk.shape[:-1]), dtype=np.complex128)
+    shape = np.broadcast_shapes(c.shape[:-1], kk.shape[:-1])
+    total: NDArray[Any] = np.zeros(shape, dtype=np.result_type(c.dtype, kk.dtype))
     for t in range(2**n):
         term = c[..., t]
         for j in range(n):
