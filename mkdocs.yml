@@ -62,6 +62,7 @@ nav:
       - Outcome maps: atlas.md
       - Charts: charts.md
       - Comparison models: comparison.md
+      - Several magnets: magnets.md
       - Dask: dask.md
   - Gallery: gallery.md
   - Reference:
