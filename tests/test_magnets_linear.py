@@ -17,6 +17,7 @@ from hlstab.linear.magnets import (
     array_eigenvalues,
     boundary_curves,
     count_array,
+    factor_curves,
     magnet_array,
     magnet_array_gain_plane,
     magnet_array_verdict,
@@ -188,41 +189,72 @@ def test_kp_min_and_boundary_points_are_marginal() -> None:
     ch = magnet_array(MODEL, Layout((-2.5, 2.5))).characteristic(0.5 * C_CR)
     kpm = float(ch.steady.Kp_min[0])
     assert count_array(ch, kpm, 3e4).n_unstable == MARGINAL
-    kp_b, kd_b = boundary_curves(ch, np.array([60.0, 75.0, 80.0]))
+    kp_b, kd_b = factor_curves(ch, np.array([60.0, 75.0, 80.0]))
     for j in range(2):
         for i in range(3):
             if 0 < kd_b[i, j] < 2e5 and kp_b[i, j] > kpm:
                 assert count_array(ch, kp_b[i, j], kd_b[i, j]).marginal
 
 
-def test_boundary_curves_are_zeros_on_the_axis_and_labels_change_by_two() -> None:
-    for layout, v_ratio in ((Layout((-2.5, 2.5)), 0.5), (Layout((-12.5, 12.5)), 1.3),
-                            (Layout((-6.0, 6.0), "rigid", M * 12.0), 1.3)):
-        ch = magnet_array(MODEL, layout).characteristic(v_ratio * C_CR)
-        omega = np.geomspace(5.0, 300.0, 400)
-        kp_b, kd_b = boundary_curves(ch, omega)
-        for j in range(ch.n):
-            res = ch.relative_residual(1j * omega, kp_b[:, j], kd_b[:, j])
-            assert res.max() < 1e-12
-        # across a curve point inside the chart, the count changes by 2 (a pair crosses)
-        inside = np.nonzero((kp_b > 1e4) & (kp_b < 6e4) & (kd_b > 1e3) & (kd_b < 1e5))
-        assert inside[0].size
-        i, j = inside[0][len(inside[0]) // 2], inside[1][len(inside[0]) // 2]
+@pytest.mark.parametrize(("layout", "v_ratio"), [
+    (Layout((-2.5, 2.5)), 0.5), (Layout((-12.5, 12.5)), 1.3), (Layout((-6.0, 6.0), "rigid", M * 12.0), 1.3),
+    (Layout((-2.0, 6.0), "rigid", M * 10.0), 1.3), (Layout((-9.0, 0.0, 7.0), "rigid", M * 12.0), 0.8),
+])
+def test_boundary_curves_are_zeros_on_the_axis_and_labels_change_by_two(layout: Layout, v_ratio: float) -> None:
+    ch = magnet_array(MODEL, layout).characteristic(v_ratio * C_CR)
+    omega = np.geomspace(5.0, 300.0, 400)
+    kp_b, kd_b = boundary_curves(ch, omega)
+    assert kp_b.shape == (400, ch.n) and np.isfinite(kp_b).all()
+    for j in range(ch.n):
+        res = ch.relative_residual(1j * omega, kp_b[:, j], kd_b[:, j])
+        assert res.max() < 1e-11
+    if ch.uniform:  # the factorisation gives the same curves
+        kp_f, kd_f = factor_curves(ch, omega)
+        np.testing.assert_allclose(np.sort(kp_b + 1j * omega[:, None] * kd_b, axis=1),
+                                   np.sort(kp_f + 1j * omega[:, None] * kd_f, axis=1), rtol=1e-9)
+    # across a curve point inside the chart, the count changes by 2 (a pair crosses)
+    inside = np.nonzero((kp_b > 1e4) & (kp_b < 6e4) & (kd_b > 1e3) & (kd_b < 1e5))
+    assert inside[0].size
+    for pick in (len(inside[0]) // 3, 2 * len(inside[0]) // 3):
+        i, j = inside[0][pick], inside[1][pick]
         p, d = kp_b[i, j], kd_b[i, j]
-        lo, hi = count_array(ch, p, d * (1 - 1e-3)).n_unstable, count_array(ch, p, d * (1 + 1e-3)).n_unstable
+        lo = count_array(ch, p, d * (1 - 1e-4)).n_unstable
+        hi = count_array(ch, p, d * (1 + 1e-4)).n_unstable
         assert lo >= 0 and hi >= 0 and abs(int(lo) - int(hi)) == 2
+        assert count_array(ch, p, d).marginal
 
 
-def test_unequal_forces_have_no_per_mode_curves_and_bad_guideways_are_refused() -> None:
+def test_unequal_forces_do_not_factor_and_bad_guideways_are_refused() -> None:
     ch = magnet_array(MODEL, Layout((-2.0, 6.0), "rigid", M * 10.0)).characteristic(0.5 * C_CR)
     with pytest.raises(ParameterError) as err:
-        boundary_curves(ch, np.array([10.0]))
+        factor_curves(ch, np.array([10.0]))
     assert err.value.parameter == "positions"
     undamped = MagnetArray(guideway=SharedMass(LumpedGuideway(m_g=2e4, k_g=4e8, c_g=0.0)),
                            positions=(0.0, 1.0), body="modules", M=M, C=SUS.C, R=SUS.R, gap=SUS.gap)
     with pytest.raises(ParameterError) as err:
         count_array(undamped.characteristic(0.0), 2e4, 4e4)
     assert err.value.parameter == "guideway"
+
+
+@pytest.mark.parametrize(("kp", "kd"), [(2e4, 4e4), (2e4, 2e4), (5e3, 1e4), (4e4, 3e3)])
+def test_modules_on_a_lumped_guideway_are_the_single_magnet_problems(kp: float, kd: float) -> None:
+    """Two modules on one lumped mass: in phase, one magnet of M/2 on the lumped guideway with
+    ``2 G0hat`` (m_g, k_g, c_g halved); in anti-phase, the rigid-guideway cubic of M/2.  The
+    single-magnet engine's lumped eigenvalues are exact polynomial roots."""
+    lumped = LumpedGuideway(m_g=2e4, k_g=4e8, c_g=3e5)
+    arr = MagnetArray(guideway=SharedMass(lumped), positions=(-3.0, 3.0), body="modules", M=M,
+                      C=SUS.C, R=SUS.R, gap=SUS.gap)
+    ch = arr.characteristic(0.0)
+    half = LumpedGuideway(m_g=1e4, k_g=2e8, c_g=1.5e5)
+    ref = Characteristic.magnet(suspension(M / 2), half, 0.0)
+    n_in = int(count_gain_plane(ref, GainPlane(np.array([kp]), np.array([kd]))).n_unstable[0, 0])
+    e_in = vehicle_eigenvalues(ref, kp, kd)
+    e_anti = rigid_cubic_roots(M / 2, kp, kd)
+    n = int(count_array(ch, kp, kd).n_unstable)
+    assert n == n_in + int(np.sum(e_anti.real > 0))
+    eig, missing = array_eigenvalues(ch, kp, kd, n)
+    assert missing == 0
+    assert_same_roots(eig, np.concatenate([e_in, e_anti]), 1e-9)
 
 
 def test_multiplicity_counts_a_double_zero() -> None:
@@ -280,3 +312,12 @@ def test_two_zeros_in_one_frequency_step_are_not_lost() -> None:
     assert int(count_array(ch, p, d).n_unstable) == 4
     ver = magnet_array_verdict(MODEL, Layout((-2.5, 2.5)), 0.5, p, d)
     assert ver.n_unstable == 4 and ver.unlocated == 0
+
+
+def test_zeros_counted_but_not_located_are_reported() -> None:
+    """Asked for more right-half-plane zeros than exist, the search reports the shortfall
+    instead of inventing zeros."""
+    ch = magnet_array(MODEL, Layout((-2.5, 2.5))).characteristic(0.5 * C_CR)
+    eig, missing = array_eigenvalues(ch, 4e4, 3e4, 4)  # the true count is 2
+    assert int(np.sum(eig.real > 0)) == 2 and missing == 2
+    assert np.all(ch.relative_residual(eig, 4e4, 3e4) < 1e-9)

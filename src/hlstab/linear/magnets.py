@@ -16,12 +16,12 @@
   derivative (``chi'/chi = tr(A^-1 A')``) from the rigid-guideway roots, then deflated
   Newton from seeds beside the axis and in ``Re s > 0`` until the located right-half-plane
   zeros agree with the count; the ones not located are reported (``unlocated``).
-* `boundary_curves`: the D-decomposition where every magnet has the same ``b`` and
-  ``Kp_min``: ``chi = prod_j (s^2 (s + a) + k(s) lambda_j(s))``, one curve per factor,
-  ``Kp = Kp_min + Re Z_j``, ``Kd = Im Z_j / omega`` with ``Z_j = -s^2 (s + a) / (b
-  lambda_j)`` at ``s = i omega``.  Otherwise (a rigid body whose magnets carry different
-  forces) there is no such factorisation: the counts on a grid (`count_array`) label the
-  regions, and the boundary is resolved to the grid only.
+* `boundary_curves`: the D-decomposition, ``N`` curves per speed for any forces: on ``s = i
+  omega`` the gains enter only through ``zeta = Kp + i omega Kd``, and ``chi(i omega)`` is a
+  polynomial of degree ``N`` in ``zeta`` whose roots are the boundary.  Where every magnet
+  has the same ``b`` and ``Kp_min``, ``chi = prod_j (s^2 (s + a) + k(s) lambda_j(s))`` and
+  the roots are the factors' ``Kp = Kp_min + Re Z_j``, ``Kd = Im Z_j / omega``, ``Z_j =
+  -s^2 (s + a) / (b lambda_j)`` (`factor_curves`, the cross-check).
 """
 
 from __future__ import annotations
@@ -56,11 +56,13 @@ __all__ = [
     "beside_axis",
     "boundary_curves",
     "count_array",
+    "factor_curves",
     "magnet_array",
     "magnet_array_gain_plane",
     "magnet_array_verdict",
     "multiplicities",
     "refine_array_roots",
+    "seed_roots",
 ]
 
 Float = NDArray[np.float64]
@@ -301,19 +303,26 @@ def _merge(found: list[complex], new: Complex) -> list[complex]:
     return out
 
 
-def rigid_guideway_roots(char: ArrayCharacteristic, Kp: float, Kd: float) -> Complex:
-    """Zeros of ``chi`` with ``G = 0`` and the same steady state (a polynomial of degree
-    ``order``, interpolated on a circle by FFT): the seeds of the vehicle modes."""
-    rigid = dataclasses.replace(char.array, guideway=SharedMass(RigidGuideway()))
-    poly_char = ArrayCharacteristic(rigid, char.steady)
-    lam = float(np.abs(np.linalg.eigvalsh(poly_char.S)).max())
+def seed_roots(char: ArrayCharacteristic, Kp: float, Kd: float) -> Complex:
+    """The seeds of the vehicle modes: where ``G`` is rational (lumped, rigid guideway) the
+    exact zeros of the polynomial ``chi den_G``; for the beam the zeros of ``chi`` with ``G =
+    0`` and the same steady state.  The polynomial is interpolated on a circle by FFT."""
+    den = char.array.guideway.denominator
+    poly_char = char
+    if den is None:
+        rigid = dataclasses.replace(char.array, guideway=SharedMass(RigidGuideway()))
+        poly_char = ArrayCharacteristic(rigid, char.steady)
+        den = np.array([1.0])
+    lam = float(np.abs(np.linalg.eigvalsh(char.S)).max())
     bmax = float(char.steady.b.max())
     radius = max(1.0, (bmax * lam * (abs(Kp) + abs(Kd) + char.steady.Kp_min.max())) ** (1 / 3))
-    deg = char.order
-    m = deg + 1
+    if den.size > 1:
+        radius = max(radius, float(np.abs(np.roots(den)).max()))
+    m = char.order + den.size  # degree + 1
     pts = radius * np.exp(2j * np.pi * np.arange(m) / m)
-    vals = poly_char(pts, Kp, Kd)
+    vals = poly_char(pts, Kp, Kd) * np.polyval(den, pts)
     coef = np.fft.fft(vals) / m / radius ** np.arange(m)  # ascending powers
+    coef = coef[: np.max(np.nonzero(np.abs(coef) > 1e-13 * np.abs(coef).max())[0]) + 1]
     return np.asarray(np.roots(coef[::-1]), dtype=np.complex128)
 
 
@@ -325,18 +334,18 @@ def array_eigenvalues(
     number of right-half-plane zeros the count (``n_unstable``) reports but that were not
     located (0 when they all were; 0 without a count).
 
-    Newton from the rigid-guideway roots (`rigid_guideway_roots`), their conjugates
+    Newton from the seeds (`seed_roots`), their conjugates
     included, then, while fewer right-half-plane zeros are located than counted, deflated
     Newton from seeds just right of the axis and spread over ``Re s > 0``.
     """
     num = numerics or Numerics()
-    seeds = rigid_guideway_roots(char, Kp, Kd)
+    seeds = seed_roots(char, Kp, Kd)
     s, _ = refine_array_roots(char, seeds, (Kp, Kd), numerics=num)
     found = _merge([], s)
     # seeds that fell onto a root another seed found (double seeds: magnets alike): again,
     # one at a time, deflating what is known
     for seed in seeds[~np.isfinite(s) | _duplicates(s)]:
-        if len(found) >= char.order:
+        if len(found) >= seeds.size:
             break
         got, ok = refine_array_roots(char, np.array([seed]), (Kp, Kd), known=np.array(found),
                                      numerics=num)
@@ -385,13 +394,53 @@ def multiplicities(char: ArrayCharacteristic, roots: Complex, Kp: float, Kd: flo
 
 
 def boundary_curves(char: ArrayCharacteristic, omega: ArrayLike) -> tuple[Float, Float]:
-    """D-decomposition curves ``(Kp, Kd)`` (V/m, V s/m), shape ``omega.shape + (N,)``, one
-    per factor of ``chi`` (module docstring), each labelled continuously along ``omega``
-    (increasing, > 0).  Raises `ParameterError` (``positions``) where the magnets do not all
-    carry the same force (no factorisation)."""
+    """D-decomposition curves ``(Kp, Kd)`` (V/m, V s/m), shape ``omega.shape + (N,)``, each
+    labelled continuously along ``omega`` (increasing, > 0); NaN where a curve is absent.
+
+    On ``s = i omega`` the gains enter only through ``zeta = Kp + i omega Kd``: every
+    ``k_n = b_n (zeta - Kp_min,n)``, so ``chi(i omega) = P_omega(zeta) = sum_T c_T prod_{n in
+    T} b_n (zeta - Kp_min,n)`` is a polynomial of degree ``N`` in one complex variable.  Its
+    roots ``zeta_r(omega)`` are the boundary: ``Kp = Re zeta_r``, ``Kd = Im zeta_r / omega``
+    (any forces: a rigid body with its centre of mass off-centre too).  Where every magnet
+    carries the same force the roots are ``Kp_min - s^2 (s + a) / (b lambda_j)``, one per
+    factor (`factor_curves`)."""
+    omega = np.asarray(omega, dtype=float)
+    w = omega.ravel()
+    n = char.n
+    c = char.coefficients(1j * w)  # (m, 2^N)
+    polys = np.zeros((2**n, n + 1), dtype=np.complex128)  # ascending powers of zeta
+    for t in range(2**n):
+        poly = np.array([1.0 + 0j])
+        for j in range(n):
+            if (t >> j) & 1:
+                b, m = char.steady.b[j], char.steady.Kp_min[j]
+                poly = np.polynomial.polynomial.polymul(poly, [-b * m, b])
+        polys[t, : poly.size] = poly
+    coef = c @ polys  # (m, N + 1), ascending
+    lead = coef[:, -1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        monic = coef[:, :-1] / lead[:, None]
+    companion = np.zeros((w.size, n, n), dtype=np.complex128)
+    companion[:, 1:, :-1] = np.eye(n - 1) if n > 1 else 0.0
+    companion[:, :, -1] = -monic
+    ok = (lead != 0) & np.isfinite(monic).all(axis=1)  # lead = 0: fewer curves (NaN)
+    roots = np.full((w.size, n), np.nan + 0j)
+    if ok.any():
+        roots[ok] = np.linalg.eigvals(companion[ok])
+    roots = _label_along(roots)
+    kp = roots.real
+    kd = roots.imag / w[:, None]
+    return kp.reshape(omega.shape + (n,)), kd.reshape(omega.shape + (n,))
+
+
+def factor_curves(char: ArrayCharacteristic, omega: ArrayLike) -> tuple[Float, Float]:
+    """The curves of `boundary_curves` from the factorisation where every magnet carries the
+    same force (module docstring): ``Z_j = -s^2 (s + a) / (b lambda_j)``, ``Kp = Kp_min +
+    Re Z_j``, ``Kd = Im Z_j / omega``, ``lambda_j`` the eigenvalues of ``s^2 G + S``.
+    Raises `ParameterError` (``positions``) where the forces differ."""
     if not char.uniform:
         raise ParameterError("positions", "the magnets carry different forces: chi does not "
-                             "factor, so there are no per-mode boundary curves (count a grid)")
+                             "factor (use boundary_curves)")
     omega = np.asarray(omega, dtype=float)
     lam = _label_along(char.factors(1j * omega.ravel()))
     s = 1j * omega.ravel()[:, None]

@@ -164,6 +164,13 @@ class CrossReceptance(Protocol):
         """Whether every pole of ``G`` lies in ``Re s < 0`` (the count needs it)."""
         ...
 
+    @property
+    def denominator(self) -> Float | None:
+        """Where ``G`` is rational: the polynomial (highest power first) whose product with
+        ``chi`` is a polynomial (``G`` has rank one: ``chi`` is affine in it); None for the
+        beam."""
+        ...
+
     def matrix(self, offsets: Float, s: ArrayLike, v: float) -> Complex:
         """``G(offsets, s)`` on the physical sheet, shape ``s.shape + offsets.shape``."""
         ...
@@ -190,6 +197,7 @@ class BeamCross:
     beam: Beam
     has_cuts: bool = True
     poles_stable: bool = True
+    denominator: None = None
 
     def matrix(self, offsets: Float, s: ArrayLike, v: float) -> Complex:
         return cross_receptance(self.beam, offsets, s, v)
@@ -224,6 +232,11 @@ class SharedMass:
     def poles_stable(self) -> bool:
         den = np.atleast_1d(np.asarray(self.guideway.denominator, dtype=float))
         return bool(len(den) < 2 or np.all(np.roots(den).real < 0))
+
+    @property
+    def denominator(self) -> Float | None:
+        rational = self.guideway.rational_receptance()
+        return None if rational is None else np.atleast_1d(np.asarray(rational[1], dtype=float))
 
     def matrix(self, offsets: Float, s: ArrayLike, v: float) -> Complex:
         g = np.asarray(self.guideway.receptance(s, v), dtype=np.complex128)
