@@ -321,3 +321,17 @@ def test_zeros_counted_but_not_located_are_reported() -> None:
     eig, missing = array_eigenvalues(ch, 4e4, 3e4, 4)  # the true count is 2
     assert int(np.sum(eig.real > 0)) == 2 and missing == 2
     assert np.all(ch.relative_residual(eig, 4e4, 3e4) < 1e-9)
+
+
+def test_four_nearly_equal_real_zeros_below_kp_min_are_all_located() -> None:
+    """Four modules below Kp_min: one real unstable zero each, equal to 1e-12 (the beam
+    hardly couples them at s ~ 0.006); seeds from the state matrix keep them accurate and
+    the winding on a small circle counts all four."""
+    ch = magnet_array(MODEL, Layout((-12.0, -4.0, 4.0, 12.0))).characteristic(0.9 * C_CR)
+    kp, kd = 2841.469543303017, 38907.09874035916
+    assert kp < ch.steady.Kp_min.min()
+    n = int(count_array(ch, kp, kd).n_unstable)
+    eig, missing = array_eigenvalues(ch, kp, kd, n)
+    assert n == 4 and missing == 0
+    real = eig[eig.real > 0]
+    assert real.size == 4 and np.all(np.abs(real.imag) < 1e-9)

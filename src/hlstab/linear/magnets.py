@@ -19,7 +19,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 from dataclasses import dataclass
 
@@ -28,7 +27,6 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ParameterError
 from ..model.bridge import Model
-from ..model.guideway import RigidGuideway
 from ..model.magnets import (
     ArrayCharacteristic,
     BeamCross,
@@ -96,13 +94,13 @@ def refine_array_roots(
         sl = s[live]
         st = None if state is None else (state[0][live], state[1][live])
         _, ratio = char.log_derivative(sl, Kp, Kd, continuation=st)
-        if deflate.size:
-            ratio = ratio - (1.0 / (sl[:, None] - deflate[None, :])).sum(axis=-1)
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"):  # a failed step is NaN: that seed stops
+            if deflate.size:
+                ratio = ratio - (1.0 / (sl[:, None] - deflate[None, :])).sum(axis=-1)
             step = 1.0 / ratio
-        step = np.where(np.isfinite(step), step, np.nan)
-        limit = 0.3 * (np.abs(sl) + 10.0)
-        step = np.where(np.abs(step) > limit, step * limit / np.abs(step), step)
+            step = np.where(np.isfinite(step), step, np.nan)
+            limit = 0.3 * (np.abs(sl) + 10.0)
+            step = np.where(np.abs(step) > limit, step * limit / np.abs(step), step)
         s[live] = sl - step
         if state is not None:
             moved = gw.follow(st, s[live], char.v)
@@ -142,26 +140,52 @@ def _merge(found: list[complex], new: Complex) -> list[complex]:
 
 
 def seed_roots(char: ArrayCharacteristic, Kp: float, Kd: float) -> Complex:
-    """The seeds of the vehicle modes: where ``G`` is rational (lumped, rigid guideway) the
-    exact zeros of the polynomial ``chi den_G``; for the beam the zeros of ``chi`` with ``G =
-    0`` and the same steady state.  The polynomial is interpolated on a circle by FFT."""
-    den = char.array.guideway.denominator
-    poly_char = char
-    if den is None:
-        rigid = dataclasses.replace(char.array, guideway=SharedMass(RigidGuideway()))
-        poly_char = ArrayCharacteristic(rigid, char.steady)
-        den = np.array([1.0])
-    lam = float(np.abs(np.linalg.eigvalsh(char.S)).max())
-    bmax = float(char.steady.b.max())
-    radius = max(1.0, (bmax * lam * (abs(Kp) + abs(Kd) + char.steady.Kp_min.max())) ** (1 / 3))
-    if den.size > 1:
-        radius = max(radius, float(np.abs(np.roots(den)).max()))
-    m = char.order + den.size  # degree + 1
-    pts = radius * np.exp(2j * np.pi * np.arange(m) / m)
-    vals = poly_char(pts, Kp, Kd) * np.polyval(den, pts)
-    coef = np.fft.fft(vals) / m / radius ** np.arange(m)  # ascending powers
-    coef = coef[: np.max(np.nonzero(np.abs(coef) > 1e-13 * np.abs(coef).max())[0]) + 1]
-    return np.asarray(np.roots(coef[::-1]), dtype=np.complex128)
+    """The seeds of the vehicle modes: the eigenvalues of the state matrix of the linear
+    model on a rational guideway, the same steady state.  Where ``G_nm = G0hat`` is rational
+    (lumped, rigid guideway) these are the exact zeros of ``chi``; for the beam they are
+    those of the rigid guideway (``G = 0``).
+
+    States: the body coordinates ``q`` and ``q'`` (``u = B q``), the force perturbations
+    ``F_n``, and the guideway's controllable realisation ``x`` of ``w = -G0hat sum F``:
+    ``q'' = diag(w_b) B^T F``, ``F_n' = -a F_n + b_n ((Kp - Kp_min,n) d_n + Kd d_n')`` with
+    ``d = w 1 - B q`` (docs/model.md sections 6 and 14).  An eigenvalue problem, which keeps
+    the multiple zeros of identical magnets accurate (a polynomial's would scatter them).
+    """
+    arr, st = char.array, char.steady
+    B, wb = arr.body_coordinates()
+    r, n = B.shape[1], arr.n
+    rational = arr.guideway.rational
+    Ag = Bg = Cg = np.zeros((0, 0))
+    Dg = 0.0
+    if rational is not None and np.any(rational[0]):
+        num, den = np.trim_zeros(rational[0], "f"), np.trim_zeros(rational[1], "f")
+        num, den = num / den[0], den / den[0]
+        m = den.size - 1
+        Ag = np.zeros((m, m))
+        Ag[:-1, 1:] = np.eye(m - 1)
+        Ag[-1] = -den[:0:-1]
+        Bg = np.zeros((m, 1))
+        Bg[-1, 0] = 1.0
+        Cg = np.zeros((1, m))
+        Cg[0, : num.size] = num[::-1]
+        Dg = float((Cg @ Bg)[0, 0])  # w' = Cg Ag x + Dg f (0 for relative degree 2)
+    m = Ag.shape[0]
+    ones = np.ones((n, 1))
+    bp = st.b * (Kp - st.Kp_min)
+    bd = st.b * Kd
+    size = 2 * r + n + m
+    A = np.zeros((size, size))
+    iq, iv, iF, ix = slice(0, r), slice(r, 2 * r), slice(2 * r, 2 * r + n), slice(2 * r + n, size)
+    A[iq, iv] = np.eye(r)
+    A[iv, iF] = wb[:, None] * B.T
+    A[iF, iq] = -bp[:, None] * B
+    A[iF, iv] = -bd[:, None] * B
+    A[iF, iF] = -arr.a * np.eye(n) - Dg * bd[:, None] * ones.T
+    if m:
+        A[iF, ix] = bp[:, None] * Cg + bd[:, None] * (Cg @ Ag)
+        A[ix, iF] = -Bg @ ones.T
+        A[ix, ix] = Ag
+    return np.asarray(np.linalg.eigvals(A), dtype=np.complex128)
 
 
 def array_eigenvalues(
@@ -185,7 +209,9 @@ def array_eigenvalues(
     for seed in seeds[~np.isfinite(s) | _duplicates(s)]:
         if len(found) >= seeds.size:
             break
-        got, ok = refine_array_roots(char, np.array([seed]), (Kp, Kd), known=np.array(found),
+        # moved off the root it may sit on exactly (the deflation's pole)
+        start = seed + 1e-3 * (abs(seed) + 1e-3) * np.exp(0.25j * np.pi)
+        got, ok = refine_array_roots(char, np.array([start]), (Kp, Kd), known=np.array(found),
                                      numerics=num)
         found = _merge(found, got[ok])
     rhp = np.array([z for z in found if z.real > 0], dtype=np.complex128)

@@ -138,10 +138,9 @@ class CrossReceptance(Protocol):
         ...
 
     @property
-    def denominator(self) -> Float | None:
-        """Where ``G`` is rational: the polynomial (highest power first) whose product with
-        ``chi`` is a polynomial (``G`` has rank one: ``chi`` is affine in it); None for the
-        beam."""
+    def rational(self) -> tuple[Float, Float] | None:
+        """Where ``G_nm = G0hat`` is rational: ``(numerator, denominator)`` of ``G0hat``
+        (highest power first); None for the beam."""
         ...
 
     def matrix(self, offsets: Float, s: ArrayLike, v: float) -> Complex:
@@ -170,7 +169,7 @@ class BeamCross:
     beam: Beam
     has_cuts: bool = True
     poles_stable: bool = True
-    denominator: None = None
+    rational: None = None
 
     def matrix(self, offsets: Float, s: ArrayLike, v: float) -> Complex:
         return cross_receptance(self.beam, offsets, s, v)
@@ -207,9 +206,12 @@ class SharedMass:
         return bool(len(den) < 2 or np.all(np.roots(den).real < 0))
 
     @property
-    def denominator(self) -> Float | None:
-        rational = self.guideway.rational_receptance()
-        return None if rational is None else np.atleast_1d(np.asarray(rational[1], dtype=float))
+    def rational(self) -> tuple[Float, Float] | None:
+        pair = self.guideway.rational_receptance()
+        if pair is None:
+            return None
+        return (np.atleast_1d(np.asarray(pair[0], dtype=float)),
+                np.atleast_1d(np.asarray(pair[1], dtype=float)))
 
     def matrix(self, offsets: Float, s: ArrayLike, v: float) -> Complex:
         g = np.asarray(self.guideway.receptance(s, v), dtype=np.complex128)

@@ -150,11 +150,18 @@ class MagnetArray:
 
     def inverse_masses(self) -> Float:
         """``S`` (1/kg): ``I / (M/N)`` (modules) or ``B diag(1/M, 1/J) B^T`` (rigid)."""
+        B, W = self.body_coordinates()
+        return (B * W) @ B.T
+
+    def body_coordinates(self) -> tuple[Float, Float]:
+        """``(B, w)`` with the magnets' displacements ``u = B q`` in the body's coordinates
+        ``q`` and ``q'' = diag(w) B^T F``: ``(I, N/M)`` (modules), ``((1, x_n), (1/M, 1/J))``
+        (rigid)."""
         if self.body == "modules":
-            return np.eye(self.n) * (self.n / self.M)
-        x = np.asarray(self.positions)
+            return np.eye(self.n), np.full(self.n, self.n / self.M)
         assert self.J is not None
-        return 1.0 / self.M + np.outer(x, x) / self.J
+        B = np.stack([np.ones(self.n), np.asarray(self.positions)], axis=1)
+        return B, np.array([1.0 / self.M, 1.0 / self.J])
 
     def steady_state(self, v: float) -> ArraySteadyState:
         """All gaps at ``Delta_ss`` (docs/model.md section 14): ``F_n = M g / N`` (modules), or
@@ -345,7 +352,11 @@ class ArrayCharacteristic:
         assert dA is not None
         chi = self.det_Q * np.linalg.det(A)
         with np.errstate(all="ignore"):
-            ratio = np.trace(np.linalg.solve(A, dA), axis1=-2, axis2=-1)
+            try:
+                X = np.linalg.solve(A, dA)
+            except np.linalg.LinAlgError:  # an exact zero (a seed that is one): step 0 there
+                X = _solve_or_infinite(A, dA)
+            ratio = np.trace(X, axis1=-2, axis2=-1)
         return chi, ratio
 
     def relative_residual(self, s: ArrayLike, Kp: ArrayLike, Kd: ArrayLike) -> Float:
@@ -384,6 +395,18 @@ class ArrayCharacteristic:
         s = np.asarray(s, dtype=np.complex128)
         Y = (s * s)[..., None, None] * self.receptance(s) + self.S
         return np.linalg.eigvals(Y)
+
+
+def _solve_or_infinite(A: Complex, dA: Complex) -> Complex:
+    """``A^-1 dA`` per matrix of the stack, infinite where ``A`` is exactly singular."""
+    flatA, flatB = A.reshape(-1, *A.shape[-2:]), dA.reshape(-1, *dA.shape[-2:])
+    out = np.empty_like(flatB)
+    for i in range(flatA.shape[0]):  # only when a matrix of the stack is singular
+        try:
+            out[i] = np.linalg.solve(flatA[i], flatB[i])
+        except np.linalg.LinAlgError:
+            out[i] = np.inf
+    return out.reshape(dA.shape)
 
 
 def combine(c: NDArray[Any], k: NDArray[Any], n: int, magnitude: bool = False) -> NDArray[Any]:
