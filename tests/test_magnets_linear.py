@@ -335,3 +335,13 @@ def test_four_nearly_equal_real_zeros_below_kp_min_are_all_located() -> None:
     assert n == 4 and missing == 0
     real = eig[eig.real > 0]
     assert real.size == 4 and np.all(np.abs(real.imag) < 1e-9)
+
+
+def test_work_that_would_not_fit_is_refused_before_it_starts() -> None:
+    with pytest.raises(ParameterError) as err:
+        magnet_array_gain_plane(MODEL, Layout((-2.5, 2.5)), 0.5, np.linspace(0, 6e4, 600),
+                                np.linspace(0, 1e5, 600))
+    assert err.value.parameter == "kp"
+    with pytest.raises(ParameterError) as err:
+        magnet_array(MODEL, Layout(tuple(float(x) for x in range(11))))
+    assert err.value.parameter == "positions"

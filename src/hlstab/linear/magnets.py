@@ -59,6 +59,8 @@ __all__ = [
 Float = NDArray[np.float64]
 Complex = NDArray[np.complex128]
 
+#: the most gain pairs `magnet_array_gain_plane` takes (a 201 x 201 chart is 40,401)
+MAX_PLANE_POINTS = 250_000
 #: relative residual (`ArrayCharacteristic.relative_residual`) below which a point is a zero
 ZERO_RESIDUAL = 1e-9
 
@@ -423,8 +425,14 @@ def magnet_array_gain_plane(
     model: Model, layout: Layout, v_ratio: float, kp: ArrayLike, kd: ArrayLike,
 ) -> NDArray[np.int8]:
     """Certified counts on the grid ``kp`` x ``kd`` (V/m, V s/m), shape ``(len(kd),
-    len(kp))``, ``MARGINAL`` (-1) where marginal: one batched evaluation (`count_array`)."""
+    len(kp))``, ``MARGINAL`` (-1) where marginal: one batched evaluation (`count_array`).
+    Grids of more than ``MAX_PLANE_POINTS`` points are refused before any work (``kp``):
+    at about 1 ms a point they would take hours."""
+    kp, kd = np.atleast_1d(np.asarray(kp, dtype=float)), np.atleast_1d(np.asarray(kd, dtype=float))
+    if kp.size * kd.size > MAX_PLANE_POINTS:
+        raise ParameterError("kp", f"{kp.size} x {kd.size} gain pairs exceed the "
+                             f"{MAX_PLANE_POINTS} a several-magnet plane may have (about 1 ms each)")
     char = magnet_array(model, layout).characteristic(model.speed(v_ratio))
-    KP, KD = np.meshgrid(np.asarray(kp, dtype=float), np.asarray(kd, dtype=float))
+    KP, KD = np.meshgrid(kp, kd)
     return count_array(char, KP, KD).n_unstable
 

@@ -48,6 +48,7 @@ from .cross import (
 
 __all__ = [
     "BODIES",
+    "MAX_MAGNETS",
     "ArrayCharacteristic",
     "ArraySteadyState",
     "BeamCross",
@@ -67,6 +68,8 @@ Complex = NDArray[np.complex128]
 
 #: the vehicle bodies of docs/model.md section 14
 BODIES = ("modules", "rigid")
+#: the most magnets a layout may have (the count expands chi in 2^N terms)
+MAX_MAGNETS = 10
 
 # --------------------------------------------------------------------------- steady state
 
@@ -118,6 +121,9 @@ class MagnetArray:
         x = np.asarray(self.positions, dtype=float)
         if x.ndim != 1 or x.size == 0:
             raise ParameterError("positions", "give at least one magnet position")
+        if x.size > MAX_MAGNETS:
+            raise ParameterError("positions", f"at most {MAX_MAGNETS} magnets (chi's expansion "
+                                 f"in the gains has 2^N terms), not {x.size}")
         if not np.all(np.isfinite(x)):
             raise ParameterError("positions", "must be finite numbers (m)")
         if self.body not in BODIES:
