@@ -83,7 +83,8 @@ def test_zero_offset_is_the_point_receptance_and_the_two_formulas_agree() -> Non
         v = v_ratio * C_CR
         g = cross_receptance(BEAM, np.array([0.0]), s, v)[:, 0]
         g0 = BEAM.receptance(s, v)
-        np.testing.assert_allclose(g, g0, rtol=1e-14, atol=0)
+        # bit for bit: the same wavenumbers and residues, times exp(0) = 1 and i (both exact)
+        np.testing.assert_array_equal(g, g0)
         # x < 0 formula at x = 0: -i sum over the lower roots (the residues sum to zero)
         kappa = BEAM.wavenumbers(s, v)
         dD = 4 * EI * kappa**3 - 2 * RHO * v * v * kappa - 1j * v * (2 * RHO * s[:, None] + C_D)
