@@ -1,32 +1,24 @@
 """Linear analysis of several magnets on one guideway (docs/model.md sections 7 and 14).
 
-* `count_array`: the certified number of zeros of ``chi`` (`hlstab.model.magnets.
-  ArrayCharacteristic`) in ``Re s > 0`` by the argument principle on ``chi / (s +
-  s_ref)^order`` along the imaginary axis, batched over any number of gain pairs.  ``chi``
-  is expanded in the gains once per frequency (``chi = sum_T c_T(s) prod_{n in T} k_n``,
-  `ArrayCharacteristic.coefficients`), so the frequency samples and the gains are one
-  array operation.  The frequency samples (shared by a batch) are refined by bisection
-  until every phase step of every gain pair is below ``max_phase_step``; the upper end is
-  extended until ``chi`` is within ``pi/8`` of its leading term ``s^order``.  A gain pair is
-  marginal (``MARGINAL``) where a step stays unresolved at the refinement limit, where
-  ``|chi|`` falls below ``marginal_rtol`` of the size of its terms on the axis (a zero on or
-  within tolerance of the axis, ``Kp = Kp_min,n`` included), or where the count is not an
-  integer to 0.1.
+* `count_array` (`hlstab.linear.array_count`, re-exported): the certified count, batched
+  over gain pairs.
 * `array_eigenvalues`: zeros of ``chi`` on the physical sheet by Newton with the analytic
-  derivative (``chi'/chi = tr(A^-1 A')``) from the rigid-guideway roots, then deflated
+  derivative (``chi'/chi = tr(A^-1 A')``) from `seed_roots`, then deflated
   Newton from seeds beside the axis and in ``Re s > 0`` until the located right-half-plane
   zeros agree with the count; the ones not located are reported (``unlocated``).
-* `boundary_curves`: the D-decomposition where every magnet has the same ``b`` and
-  ``Kp_min``: ``chi = prod_j (s^2 (s + a) + k(s) lambda_j(s))``, one curve per factor,
-  ``Kp = Kp_min + Re Z_j``, ``Kd = Im Z_j / omega`` with ``Z_j = -s^2 (s + a) / (b
-  lambda_j)`` at ``s = i omega``.  Otherwise (a rigid body whose magnets carry different
-  forces) there is no such factorisation: the counts on a grid (`count_array`) label the
-  regions, and the boundary is resolved to the grid only.
+* `boundary_curves`: the D-decomposition, ``N`` curves per speed for any forces: on ``s = i
+  omega`` the gains enter only through ``zeta = Kp + i omega Kd``, and ``chi(i omega)`` is a
+  polynomial of degree ``N`` in ``zeta`` whose roots are the boundary.  Where every magnet
+  has the same ``b`` and ``Kp_min``, ``chi = prod_j (s^2 (s + a) + k(s) lambda_j(s))`` and
+  the roots are the factors' ``Kp = Kp_min + Re Z_j``, ``Kd = Im Z_j / omega``, ``Z_j =
+  -s^2 (s + a) / (b lambda_j)`` (`factor_curves`, the cross-check).
+* The Python API: a `Layout` (positions, body, ``J``) on a `hlstab.model.Model`
+  (`magnet_array`), `magnet_array_verdict` (count, eigenvalues, marginal, unlocated) and
+  `magnet_array_gain_plane` (batched counts on a grid).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 from dataclasses import dataclass
 
@@ -35,15 +27,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ParameterError
 from ..model.bridge import Model
-from ..model.guideway import RigidGuideway
 from ..model.magnets import (
     ArrayCharacteristic,
     BeamCross,
     CrossReceptance,
     MagnetArray,
     SharedMass,
-    combine,
 )
+from .array_count import ArrayCount, count_array
 from .counting import MARGINAL
 from .numerics import Numerics
 
@@ -56,173 +47,22 @@ __all__ = [
     "beside_axis",
     "boundary_curves",
     "count_array",
+    "factor_curves",
     "magnet_array",
     "magnet_array_gain_plane",
     "magnet_array_verdict",
     "multiplicities",
     "refine_array_roots",
+    "seed_roots",
 ]
 
 Float = NDArray[np.float64]
 Complex = NDArray[np.complex128]
 
+#: the most gain pairs `magnet_array_gain_plane` takes (a 201 x 201 chart is 40,401)
+MAX_PLANE_POINTS = 250_000
 #: relative residual (`ArrayCharacteristic.relative_residual`) below which a point is a zero
 ZERO_RESIDUAL = 1e-9
-#: initial samples between 0.1 and 3000 rad/s (where the vehicle modes live): a step of 0.5 %
-#: (two zeros near the axis closer than about one step could cancel in the phase)
-BAND = 2001
-#: relative |chi| below which its phase is rounding noise (the point is marginal)
-ROUNDING = 1e-12
-#: gain pairs x frequency samples evaluated at once by the count (memory bound)
-CHUNK = 2_000_000
-
-
-# --------------------------------------------------------------------------- counting
-
-
-@dataclass(frozen=True)
-class ArrayCount:
-    """Counts at a batch of gain pairs (shape of the broadcast gains).
-
-    ``n_unstable`` is ``MARGINAL`` (-1) where marginal; ``residual`` is the distance of the
-    raw winding count from an integer, ``min_residual`` the smallest relative ``|chi|`` on
-    the sampled axis, ``samples`` the largest number of frequency samples a chunk used.
-    """
-
-    n_unstable: NDArray[np.int8]
-    marginal: NDArray[np.bool_]
-    residual: Float
-    min_residual: Float
-    samples: int
-
-
-def count_array(
-    char: ArrayCharacteristic, Kp: ArrayLike, Kd: ArrayLike, numerics: Numerics | None = None,
-    extra: ArrayLike | None = None,
-) -> ArrayCount:
-    """Certified number of zeros of ``chi`` in ``Re s > 0`` at every gain pair ``(Kp, Kd)``
-    (V/m, V s/m; broadcast), see the module docstring; ``extra`` frequencies (rad/s) join
-    the initial samples (e.g. beside zeros known to lie near the axis)."""
-    if not char.array.guideway.poles_stable:
-        raise ParameterError("guideway", "the count needs every pole of the guideway's "
-                             "receptance in Re s < 0 (a damped lumped guideway)")
-    num = numerics or Numerics()
-    kp, kd = np.broadcast_arrays(np.asarray(Kp, dtype=float), np.asarray(Kd, dtype=float))
-    shape = kp.shape
-    kp, kd = kp.ravel(), kd.ravel()
-    omega = _extend_tail(char, kp, kd)
-    if extra is not None:
-        more = np.abs(np.asarray(extra, dtype=float).ravel())
-        omega = np.unique(np.concatenate([omega, more[np.isfinite(more) & (more < omega[-1])]]))
-    chunk = max(1, CHUNK // (4 * omega.size))
-    parts = [_count_chunk(char, kp[i:i + chunk], kd[i:i + chunk], (omega, num))
-             for i in range(0, kp.size, chunk)]
-    n = np.concatenate([p[0] for p in parts]).reshape(shape)
-    marg = np.concatenate([p[1] for p in parts]).reshape(shape)
-    res = np.concatenate([p[2] for p in parts]).reshape(shape)
-    mres = np.concatenate([p[3] for p in parts]).reshape(shape)
-    return ArrayCount(n_unstable=n, marginal=marg, residual=res, min_residual=mres,
-                      samples=max(p[4] for p in parts))
-
-
-def _asymptotic_phase(char: ArrayCharacteristic, omega: Float, kp: Float, kd: Float) -> Float:
-    """``arg(chi / (i omega)^order)`` at the gains (rows) and frequencies (columns)."""
-    s = 1j * omega
-    c = char.coefficients(s)
-    k = char.gains(s[None, :], kp[:, None], kd[:, None])
-    chi = combine(c[None], k, char.n)
-    return np.angle(chi / s[None, :] ** char.order)
-
-
-def _extend_tail(char: ArrayCharacteristic, kp: Float, kd: Float) -> Float:
-    """The initial frequencies, the upper end extended by decades until ``chi`` is within
-    ``pi/8`` of ``s^order`` over the last decade for the extreme gains of the batch."""
-    omega = np.concatenate([[0.0], np.geomspace(1e-3, 0.1, 41)[:-1], np.geomspace(0.1, 3e3, BAND)[:-1],
-                            np.geomspace(3e3, 1e5, 101)])
-    probe_kp = np.array([kp.min(), kp.max(), kp.min(), kp.max()])
-    probe_kd = np.array([kd.min(), kd.min(), kd.max(), kd.max()])
-    while omega[-1] < 1e12:
-        tail = np.geomspace(omega[-1] / 10.0, omega[-1], 9)
-        if np.all(np.abs(_asymptotic_phase(char, tail, probe_kp, probe_kd)) < np.pi / 8):
-            break
-        omega = np.concatenate([omega, np.geomspace(omega[-1], omega[-1] * 10.0, 41)[1:]])
-    return omega
-
-
-def _count_chunk(
-    char: ArrayCharacteristic, kp: Float, kd: Float, setup: tuple[Float, Numerics],
-) -> tuple[NDArray[np.int8], NDArray[np.bool_], Float, Float, int]:
-    """The count of one batch of gain pairs on shared frequency samples. The phase is
-    carried as its wrapped steps between neighbouring samples (their sum is the unwrapped
-    change); a bisected segment's step is replaced by its two halves' steps."""
-    omega, num = setup
-    n = char.n
-    kabs_fixed = char.steady.b * (np.abs(kp)[:, None] + char.steady.Kp_min)  # (g, N)
-
-    def evaluate(w: Float) -> tuple[Complex, Float]:
-        s = 1j * w
-        cw = char.coefficients(s)
-        k = char.gains(s[None, :], kp[:, None], kd[:, None])
-        chi = combine(cw[None], k, n)
-        kabs = kabs_fixed[:, None, :] + char.steady.b * np.abs(kd[:, None, None] * s[None, :, None])
-        scale = combine(np.abs(cw)[None], kabs, n)
-        return chi, np.abs(chi) / scale
-
-    chi, rel = evaluate(omega)
-    rel_min, rel_0 = rel.min(axis=-1), rel[:, 0]
-    with np.errstate(divide="ignore", invalid="ignore"):  # chi = 0: marginal (rel = 0)
-        steps = np.angle(chi[:, 1:] / chi[:, :-1])
-    # points whose chi is rounding noise somewhere are marginal whatever the sampling:
-    # they do not drive the refinement of the batch
-    bad = _refine_segments(steps, num.max_phase_step)
-    for _ in range(num.max_refinements):
-        seg = np.nonzero(bad[rel_min >= ROUNDING].any(axis=0))[0]
-        lo, hi = omega[seg], omega[seg + 1]
-        mid = np.where(lo > 0, np.sqrt(lo * np.where(lo > 0, hi, 1.0)), 0.5 * hi)
-        fine = (mid > lo) & (mid < hi)
-        seg, mid = seg[fine], mid[fine]
-        if seg.size == 0:
-            break
-        chi_mid, rel_mid = evaluate(mid)
-        rel_min = np.minimum(rel_min, rel_mid.min(axis=-1))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            left = np.angle(chi_mid / chi[:, seg])
-            right = np.angle(chi[:, seg + 1] / chi_mid)
-        steps[:, seg] = left
-        steps = np.insert(steps, seg + 1, right, axis=1)
-        chi = np.insert(chi, seg + 1, chi_mid, axis=1)
-        omega = np.insert(omega, seg + 1, mid)
-        bad = _refine_segments(steps, num.max_phase_step)
-    psi = np.angle(chi[:, -1] / (1j * omega[-1]) ** char.order)
-    z = -(steps.sum(axis=-1) + np.angle(chi[:, 0]) - np.where(chi[:, 0].real > 0, 0.0, np.pi)
-          - psi - char.order * np.pi / 2) / np.pi
-    zr = np.rint(z)
-    residual = np.abs(z - zr)
-    near_kp_min = (np.abs(kp[:, None] - char.steady.Kp_min)
-                   <= num.marginal_rtol * char.steady.Kp_min).any(axis=-1)
-    # a zero at relative distance delta from the axis turns the phase at a rate of about
-    # (multiplicity / delta) per relative frequency: above 1 / marginal_rtol it is marginal
-    width = np.diff(omega) / (0.5 * (omega[:-1] + omega[1:]))
-    rate = (np.abs(steps) / width).max(axis=-1)
-    marginal = (bad.any(axis=-1) | ~np.isfinite(z) | (rate > 1.0 / num.marginal_rtol) | (rel_min < ROUNDING)
-                | (rel_0 < num.marginal_rtol) | (residual > 0.1) | (np.abs(psi) > np.pi / 4)
-                | near_kp_min)
-    out = np.where(marginal, MARGINAL, zr).astype(np.int8)
-    return out, marginal, residual, rel_min, int(omega.size)
-
-
-def _refine_segments(steps: Float, max_step: float) -> NDArray[np.bool_]:
-    """Segments to bisect: a phase step above ``max_step``, or one that differs from the
-    mean of its neighbours by more than ``max_step / 2`` (the phase turning fast nearby: a
-    cluster of zeros near the axis whose steps could add up to a multiple of ``2 pi``)."""
-    bad = np.abs(steps) > max_step
-    if steps.shape[-1] >= 3:
-        mean = 0.5 * (steps[..., :-2] + steps[..., 2:])
-        kink = np.abs(steps[..., 1:-1] - mean) > 0.5 * max_step
-        bad[..., 1:-1] |= kink
-        bad[..., :-2] |= kink
-        bad[..., 2:] |= kink
-    return bad
 
 
 # --------------------------------------------------------------------------- eigenvalues
@@ -256,13 +96,13 @@ def refine_array_roots(
         sl = s[live]
         st = None if state is None else (state[0][live], state[1][live])
         _, ratio = char.log_derivative(sl, Kp, Kd, continuation=st)
-        if deflate.size:
-            ratio = ratio - (1.0 / (sl[:, None] - deflate[None, :])).sum(axis=-1)
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"):  # a failed step is NaN: that seed stops
+            if deflate.size:
+                ratio = ratio - (1.0 / (sl[:, None] - deflate[None, :])).sum(axis=-1)
             step = 1.0 / ratio
-        step = np.where(np.isfinite(step), step, np.nan)
-        limit = 0.3 * (np.abs(sl) + 10.0)
-        step = np.where(np.abs(step) > limit, step * limit / np.abs(step), step)
+            step = np.where(np.isfinite(step), step, np.nan)
+            limit = 0.3 * (np.abs(sl) + 10.0)
+            step = np.where(np.abs(step) > limit, step * limit / np.abs(step), step)
         s[live] = sl - step
         if state is not None:
             moved = gw.follow(st, s[live], char.v)
@@ -301,20 +141,53 @@ def _merge(found: list[complex], new: Complex) -> list[complex]:
     return out
 
 
-def rigid_guideway_roots(char: ArrayCharacteristic, Kp: float, Kd: float) -> Complex:
-    """Zeros of ``chi`` with ``G = 0`` and the same steady state (a polynomial of degree
-    ``order``, interpolated on a circle by FFT): the seeds of the vehicle modes."""
-    rigid = dataclasses.replace(char.array, guideway=SharedMass(RigidGuideway()))
-    poly_char = ArrayCharacteristic(rigid, char.steady)
-    lam = float(np.abs(np.linalg.eigvalsh(poly_char.S)).max())
-    bmax = float(char.steady.b.max())
-    radius = max(1.0, (bmax * lam * (abs(Kp) + abs(Kd) + char.steady.Kp_min.max())) ** (1 / 3))
-    deg = char.order
-    m = deg + 1
-    pts = radius * np.exp(2j * np.pi * np.arange(m) / m)
-    vals = poly_char(pts, Kp, Kd)
-    coef = np.fft.fft(vals) / m / radius ** np.arange(m)  # ascending powers
-    return np.asarray(np.roots(coef[::-1]), dtype=np.complex128)
+def seed_roots(char: ArrayCharacteristic, Kp: float, Kd: float) -> Complex:
+    """The seeds of the vehicle modes: the eigenvalues of the state matrix of the linear
+    model on a rational guideway, the same steady state.  Where ``G_nm = G0hat`` is rational
+    (lumped, rigid guideway) these are the exact zeros of ``chi``; for the beam they are
+    those of the rigid guideway (``G = 0``).
+
+    States: the body coordinates ``q`` and ``q'`` (``u = B q``), the force perturbations
+    ``F_n``, and the guideway's controllable realisation ``x`` of ``w = -G0hat sum F``:
+    ``q'' = diag(w_b) B^T F``, ``F_n' = -a F_n + b_n ((Kp - Kp_min,n) d_n + Kd d_n')`` with
+    ``d = w 1 - B q`` (docs/model.md sections 6 and 14).  An eigenvalue problem, which keeps
+    the multiple zeros of identical magnets accurate (a polynomial's would scatter them).
+    """
+    arr, st = char.array, char.steady
+    B, wb = arr.body_coordinates()
+    r, n = B.shape[1], arr.n
+    rational = arr.guideway.rational
+    Ag = Bg = Cg = np.zeros((0, 0))
+    Dg = 0.0
+    if rational is not None and np.any(rational[0]):
+        num, den = np.trim_zeros(rational[0], "f"), np.trim_zeros(rational[1], "f")
+        num, den = num / den[0], den / den[0]
+        m = den.size - 1
+        Ag = np.zeros((m, m))
+        Ag[:-1, 1:] = np.eye(m - 1)
+        Ag[-1] = -den[:0:-1]
+        Bg = np.zeros((m, 1))
+        Bg[-1, 0] = 1.0
+        Cg = np.zeros((1, m))
+        Cg[0, : num.size] = num[::-1]
+        Dg = float((Cg @ Bg)[0, 0])  # w' = Cg Ag x + Dg f (0 for relative degree 2)
+    m = Ag.shape[0]
+    ones = np.ones((n, 1))
+    bp = st.b * (Kp - st.Kp_min)
+    bd = st.b * Kd
+    size = 2 * r + n + m
+    A = np.zeros((size, size))
+    iq, iv, iF, ix = slice(0, r), slice(r, 2 * r), slice(2 * r, 2 * r + n), slice(2 * r + n, size)
+    A[iq, iv] = np.eye(r)
+    A[iv, iF] = wb[:, None] * B.T
+    A[iF, iq] = -bp[:, None] * B
+    A[iF, iv] = -bd[:, None] * B
+    A[iF, iF] = -arr.a * np.eye(n) - Dg * bd[:, None] * ones.T
+    if m:
+        A[iF, ix] = bp[:, None] * Cg + bd[:, None] * (Cg @ Ag)
+        A[ix, iF] = -Bg @ ones.T
+        A[ix, ix] = Ag
+    return np.asarray(np.linalg.eigvals(A), dtype=np.complex128)
 
 
 def array_eigenvalues(
@@ -325,20 +198,22 @@ def array_eigenvalues(
     number of right-half-plane zeros the count (``n_unstable``) reports but that were not
     located (0 when they all were; 0 without a count).
 
-    Newton from the rigid-guideway roots (`rigid_guideway_roots`), their conjugates
+    Newton from the seeds (`seed_roots`), their conjugates
     included, then, while fewer right-half-plane zeros are located than counted, deflated
     Newton from seeds just right of the axis and spread over ``Re s > 0``.
     """
     num = numerics or Numerics()
-    seeds = rigid_guideway_roots(char, Kp, Kd)
+    seeds = seed_roots(char, Kp, Kd)
     s, _ = refine_array_roots(char, seeds, (Kp, Kd), numerics=num)
     found = _merge([], s)
     # seeds that fell onto a root another seed found (double seeds: magnets alike): again,
     # one at a time, deflating what is known
     for seed in seeds[~np.isfinite(s) | _duplicates(s)]:
-        if len(found) >= char.order:
+        if len(found) >= seeds.size:
             break
-        got, ok = refine_array_roots(char, np.array([seed]), (Kp, Kd), known=np.array(found),
+        # moved off the root it may sit on exactly (the deflation's pole)
+        start = seed + 1e-3 * (abs(seed) + 1e-3) * np.exp(0.25j * np.pi)
+        got, ok = refine_array_roots(char, np.array([start]), (Kp, Kd), known=np.array(found),
                                      numerics=num)
         found = _merge(found, got[ok])
     rhp = np.array([z for z in found if z.real > 0], dtype=np.complex128)
@@ -385,13 +260,53 @@ def multiplicities(char: ArrayCharacteristic, roots: Complex, Kp: float, Kd: flo
 
 
 def boundary_curves(char: ArrayCharacteristic, omega: ArrayLike) -> tuple[Float, Float]:
-    """D-decomposition curves ``(Kp, Kd)`` (V/m, V s/m), shape ``omega.shape + (N,)``, one
-    per factor of ``chi`` (module docstring), each labelled continuously along ``omega``
-    (increasing, > 0).  Raises `ParameterError` (``positions``) where the magnets do not all
-    carry the same force (no factorisation)."""
+    """D-decomposition curves ``(Kp, Kd)`` (V/m, V s/m), shape ``omega.shape + (N,)``, each
+    labelled continuously along ``omega`` (increasing, > 0); NaN where a curve is absent.
+
+    On ``s = i omega`` the gains enter only through ``zeta = Kp + i omega Kd``: every
+    ``k_n = b_n (zeta - Kp_min,n)``, so ``chi(i omega) = P_omega(zeta) = sum_T c_T prod_{n in
+    T} b_n (zeta - Kp_min,n)`` is a polynomial of degree ``N`` in one complex variable.  Its
+    roots ``zeta_r(omega)`` are the boundary: ``Kp = Re zeta_r``, ``Kd = Im zeta_r / omega``
+    (any forces: a rigid body with its centre of mass off-centre too).  Where every magnet
+    carries the same force the roots are ``Kp_min - s^2 (s + a) / (b lambda_j)``, one per
+    factor (`factor_curves`)."""
+    omega = np.asarray(omega, dtype=float)
+    w = omega.ravel()
+    n = char.n
+    c = char.coefficients(1j * w)  # (m, 2^N)
+    polys = np.zeros((2**n, n + 1), dtype=np.complex128)  # ascending powers of zeta
+    for t in range(2**n):
+        poly = np.array([1.0 + 0j])
+        for j in range(n):
+            if (t >> j) & 1:
+                b, m = char.steady.b[j], char.steady.Kp_min[j]
+                poly = np.polynomial.polynomial.polymul(poly, [-b * m, b])
+        polys[t, : poly.size] = poly
+    coef = c @ polys  # (m, N + 1), ascending
+    lead = coef[:, -1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        monic = coef[:, :-1] / lead[:, None]
+    companion = np.zeros((w.size, n, n), dtype=np.complex128)
+    companion[:, 1:, :-1] = np.eye(n - 1) if n > 1 else 0.0
+    companion[:, :, -1] = -monic
+    ok = (lead != 0) & np.isfinite(monic).all(axis=1)  # lead = 0: fewer curves (NaN)
+    roots = np.full((w.size, n), np.nan + 0j)
+    if ok.any():
+        roots[ok] = np.linalg.eigvals(companion[ok])
+    roots = _label_along(roots)
+    kp = roots.real
+    kd = roots.imag / w[:, None]
+    return kp.reshape(omega.shape + (n,)), kd.reshape(omega.shape + (n,))
+
+
+def factor_curves(char: ArrayCharacteristic, omega: ArrayLike) -> tuple[Float, Float]:
+    """The curves of `boundary_curves` from the factorisation where every magnet carries the
+    same force (module docstring): ``Z_j = -s^2 (s + a) / (b lambda_j)``, ``Kp = Kp_min +
+    Re Z_j``, ``Kd = Im Z_j / omega``, ``lambda_j`` the eigenvalues of ``s^2 G + S``.
+    Raises `ParameterError` (``positions``) where the forces differ."""
     if not char.uniform:
         raise ParameterError("positions", "the magnets carry different forces: chi does not "
-                             "factor, so there are no per-mode boundary curves (count a grid)")
+                             "factor (use boundary_curves)")
     omega = np.asarray(omega, dtype=float)
     lam = _label_along(char.factors(1j * omega.ravel()))
     s = 1j * omega.ravel()[:, None]
@@ -510,8 +425,14 @@ def magnet_array_gain_plane(
     model: Model, layout: Layout, v_ratio: float, kp: ArrayLike, kd: ArrayLike,
 ) -> NDArray[np.int8]:
     """Certified counts on the grid ``kp`` x ``kd`` (V/m, V s/m), shape ``(len(kd),
-    len(kp))``, ``MARGINAL`` (-1) where marginal: one batched evaluation (`count_array`)."""
+    len(kp))``, ``MARGINAL`` (-1) where marginal: one batched evaluation (`count_array`).
+    Grids of more than ``MAX_PLANE_POINTS`` points are refused before any work (``kp``):
+    at about 1 ms a point they would take hours."""
+    kp, kd = np.atleast_1d(np.asarray(kp, dtype=float)), np.atleast_1d(np.asarray(kd, dtype=float))
+    if kp.size * kd.size > MAX_PLANE_POINTS:
+        raise ParameterError("kp", f"{kp.size} x {kd.size} gain pairs exceed the "
+                             f"{MAX_PLANE_POINTS} a several-magnet plane may have (about 1 ms each)")
     char = magnet_array(model, layout).characteristic(model.speed(v_ratio))
-    KP, KD = np.meshgrid(np.asarray(kp, dtype=float), np.asarray(kd, dtype=float))
+    KP, KD = np.meshgrid(kp, kd)
     return count_array(char, KP, KD).n_unstable
 
