@@ -16,12 +16,14 @@ from hlstab.nonlinear.batch import (
     OUTCOME_CODES,
     BatchPoints,
     BatchSettings,
+    GuidewayModes,
     cycle_figures,
     shared_band,
     simulate_batch,
     single_outcome,
 )
 from hlstab.nonlinear.batch_kernel import coefficients
+from hlstab.nonlinear.early_stop import decay_allowed, linear_abscissa
 from hlstab.nonlinear.plant import Plant
 from hlstab.nonlinear.rational import state_space_guideway
 from hlstab.runs.simulation import run_simulation
@@ -133,6 +135,76 @@ def test_early_stop_never_changes_the_outcome(speed_13) -> None:  # type: ignore
     assert np.all(full.stop_time[~np.isnan(full.collision_time)] < 30.0)
     assert np.any(early.stop_time < full.stop_time)  # it did stop points early
     assert set(np.unique(early.outcome)) >= {OUTCOME_CODES["decays"], OUTCOME_CODES["collision"]}
+
+
+#: 16 x 16 grids (Kp from, to; Kd from, to) at 1.3 c_cr: with the per-block rules of before,
+#: ``block = 0.001 s`` called 1 (first grid) and 2 (second) linearly unstable points
+#: ``decays`` (a limit cycle; a collision and an unsettled run), measured
+EARLY_STOP_GRIDS = [
+    pytest.param((2e3, 2e4, 1e3, 3e4), id="oval"),
+    pytest.param((5e3, 6e4, 5e3, 4e4), id="cycle-band", marks=pytest.mark.slow),
+    pytest.param((0.0, 6e4, 0.0, 1e5), id="window", marks=pytest.mark.slow),
+]
+
+
+@pytest.mark.parametrize("grid", EARLY_STOP_GRIDS)
+def test_early_stop_is_the_same_at_every_block(speed_13, grid) -> None:  # type: ignore[no-untyped-def]
+    """Early stop at blocks of 1 ms, the default 1 s and 7 s against the full run (no early
+    stop) on grids that hold linearly unstable points next to the boundaries: the same
+    outcome at every point; the blocks stop the same points at the same times (decisions are
+    taken on 1 s windows, whatever the block) with the same figures (within 1e-9: an event's
+    time is summed from the block's start, so its last bits depend on the block; 1e-12
+    absolute for the relative settle change of a cycle)."""
+    plant, ss = speed_13
+    KP, KD = np.meshgrid(np.linspace(*grid[:2], 16), np.linspace(*grid[2:], 16), indexing="ij")
+    args = (plant, ss, BatchPoints(KP.ravel(), KD.ravel(), 1e-3, 0.0))
+    full = simulate_batch(*args, BatchSettings(duration=30.0, early_stop=False))
+    sigma = linear_abscissa(plant, GuidewayModes.from_state_space(ss),
+                            np.column_stack([KP.ravel(), KD.ravel()]))
+    unstable = sigma > 0
+    assert unstable.sum() >= 10 and (~unstable).sum() >= 10  # both sides of the boundaries
+    runs = {block: simulate_batch(*args, BatchSettings(duration=30.0, block=block))
+            for block in (1e-3, 1.0, 7.0)}
+    for block, run in runs.items():
+        bad = np.nonzero(run.outcome != full.outcome)[0]
+        assert bad.size == 0, (block, [(KP.ravel()[i], KD.ravel()[i], full.outcome_names[i],
+                                        run.outcome_names[i]) for i in bad])
+        for name, val in run.figures.items():
+            np.testing.assert_allclose(val, runs[1.0].figures[name], rtol=1e-9, atol=1e-12,
+                                       err_msg=f"{name} at block {block}")
+    assert np.any(runs[1.0].stop_time < 30.0)  # it does stop early
+    # no linearly unstable point is stopped as decayed
+    stopped_decay = (runs[1.0].stop_time < 30.0) & (runs[1.0].outcome == OUTCOME_CODES["decays"])
+    assert not np.any(stopped_decay & unstable)
+
+
+def test_linear_abscissa_is_the_linear_verdict(speed_13) -> None:  # type: ignore[no-untyped-def]
+    """The spectral abscissa of the linearised integrated equations (state-space guideway)
+    against the eigenvalues of the exact characteristic function (hlstab.linear), both sides
+    of the boundaries and of Kp_min: within 1e-4 1/s (the fit's error is 1e-4; measured 1e-5)."""
+    from hlstab.linear.counting import GainPlane
+    from hlstab.linear.plane import evaluate_slice
+
+    plant, ss = speed_13
+    cfg = Config()
+    kp, kd = np.linspace(2e3, 6e4, 7), np.linspace(0.0, 1e5, 6)
+    KP, KD = np.meshgrid(kp, kd, indexing="ij")
+    sigma = linear_abscissa(plant, GuidewayModes.from_state_space(ss),
+                            np.column_stack([KP.ravel(), KD.ravel()])).reshape(KP.shape)
+    res = evaluate_slice(build_model(cfg), 1.3, GainPlane(kp, kd), cfg.numerics.to_numerics(),
+                         verdicts_only=False, previous=None)
+    e = res.eigenvalues
+    assert e is not None
+    exact = np.where(np.isfinite(e), e.real, -np.inf).max(axis=-1).T  # (Kp, Kd)
+    assert np.all(np.isfinite(exact)) and (exact > 0).any() and (exact < 0).any()
+    np.testing.assert_allclose(sigma, exact, atol=1e-4, rtol=0)
+
+
+def test_decay_allowed_needs_a_stable_margin() -> None:
+    s = BatchSettings(duration=30.0, settle_tolerance=0.01)
+    limit = np.log(0.98) / 3.0  # 0.1 duration apart, twice the tolerance
+    got = decay_allowed(np.array([0.5, 0.0, -1e-4, limit * 0.99, limit * 1.01, -3.0, np.nan]), s)
+    assert got.tolist() == [False, False, False, False, True, True, False]
 
 
 def test_threads_do_not_change_bits(speed_13) -> None:  # type: ignore[no-untyped-def]

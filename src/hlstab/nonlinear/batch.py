@@ -26,12 +26,15 @@ to the event: the current reaching zero (``I >= 0``: the power stage is unidirec
 closing (collision: time and impact speed) and the gap above ``max_gap`` (lost).
 
 Every point runs its own loop (numba, ``prange`` over points; no reduction across points,
-so the results do not depend on the number of threads).  The run proceeds in blocks of
-``block`` seconds; after each block a point stops early once its outcome is certain
-(collided, lost, decayed below ``1e-3`` of its initial deviation and still shrinking, or a
-cycle settled over ``settle_blocks`` consecutive blocks); a point that reaches the end is
-classified by the fast solver's own `hlstab.nonlinear.classify.classify` on its
-history, so the verdicts are those of ``hlstab simulate``.
+so the results do not depend on the number of threads).  The kernel runs ``block``
+seconds at a time; the early stop is decided on windows of fixed length in time
+(``window``, 1 s, aligned at ``t = 0``), whatever the block, so the block changes no
+outcome: a point stops once its outcome is certain (collided, lost; decayed below
+``1e-3`` of the first window's deviation and still shrinking, only where the linearised
+integrated equations are stable with a margin, `decay_allowed`; or a cycle settled over
+``settle_blocks`` consecutive windows that `hlstab.nonlinear.classify.classify` calls a
+limit cycle); a point that reaches the end is classified by the fast solver's own
+`classify` on its history, so the verdicts are those of ``hlstab simulate``.
 """
 
 from __future__ import annotations
@@ -63,7 +66,9 @@ from .batch_kernel import (
     advance,
     coefficients,
 )
-from .classify import Cycle, classify
+from .classify import classify, final_cycle
+from .early_stop import Monitor, decay_allowed, early_stop, linear_abscissa
+from .outcomes import FIGURES, OUTCOME_CODES, OUTCOMES
 from .plant import resolve_max_gap
 
 if TYPE_CHECKING:
@@ -73,9 +78,9 @@ if TYPE_CHECKING:
 
 Float = NDArray[np.float64]
 
-#: outcome names (docs/model.md section 12) and their int8 codes (index)
-OUTCOMES = ("decays", "limit_cycle", "collision", "lost", "unsettled")
-OUTCOME_CODES = {name: i for i, name in enumerate(OUTCOMES)}
+__all__ = ["FIGURES", "OUTCOMES", "OUTCOME_CODES", "BatchPoints", "BatchResult", "BatchSettings",
+           "BatchState", "GuidewayModes", "cycle_figures", "final_cycle", "initial_states",
+           "linear_abscissa", "shared_band", "simulate_batch", "single_outcome"]
 
 
 def single_outcome(verdict: str, stop: str | None) -> str:
@@ -92,23 +97,6 @@ def single_outcome(verdict: str, stop: str | None) -> str:
     if verdict == "grows":
         return "unsettled"
     return verdict
-
-
-def final_cycle(time: Float, gap: Float) -> slice | None:
-    """Samples of the final cycle as ``classify`` finds it (between the last two upward
-    crossings of the mean gap of the last 20 % of the run, plus one sample), or ``None``."""
-    t = np.asarray(time, dtype=float)
-    y = np.asarray(gap, dtype=float)
-    if t.size < 3:
-        return None
-    T = float(t[-1] - t[0])
-    tail = t >= t[-1] - 0.2 * T
-    level = float(y[tail].mean())
-    s = y - level
-    up = np.nonzero((s[:-1] < 0) & (s[1:] >= 0))[0]
-    if len(up) < 2:
-        return None
-    return slice(int(up[-2]), int(up[-1]) + 2)
 
 
 def cycle_figures(time: Float, gap: Float, force: Float, outcome: str) -> dict[str, float]:
@@ -134,21 +122,6 @@ def cycle_figures(time: Float, gap: Float, force: Float, outcome: str) -> dict[s
 
 
 # --------------------------------------------------------------------------- driver
-
-#: per-point figures of a batch (name, units, description)
-FIGURES: tuple[tuple[str, str, str], ...] = (
-    ("amplitude", "m", "half the gap's peak-to-peak over the final cycle (limit cycles)"),
-    ("period", "s", "period of the final cycle (limit cycles)"),
-    ("mean_gap", "m", "gap averaged over the final cycle (limit cycles)"),
-    ("min_gap", "m", "smallest gap: over the final cycle for a limit cycle, else over the run"),
-    ("max_force", "N", "largest magnet force: over the final cycle for a limit cycle, else over the run"),
-    ("current_off_fraction", "1", "share of the final cycle with the current at zero (limit cycles)"),
-    ("collision_time", "s", "time of the collision (gap reaching 0)"),
-    ("impact_speed", "m/s", "closing speed -dDelta/dt at the collision"),
-    ("stop_time", "s", "time at which the run stopped (outcome certain, or the end of the run)"),
-    ("settle_change", "1", "relative change of the cycle amplitude over the classification window"),
-)
-
 
 @dataclass
 class GuidewayModes:
@@ -222,10 +195,12 @@ class BatchSettings:
     ``duration``, ``output_step`` (the history's sample spacing, as the fast solver's),
     ``steps_per_output`` (grid steps per sample: ``h = output_step / steps_per_output``),
     ``max_gap`` (``None``: 20 x the nominal gap), ``settle_tolerance`` (as
-    `classify`), ``block`` (s: the group of periods between early-stop checks),
-    ``settle_blocks`` (consecutive settled blocks for an early stop), ``decay_ratio``
-    (deviation below this share of the initial one: decayed), ``early_stop``,
-    ``max_points`` (points integrated together: bounds the history memory).
+    `classify`), ``block`` (s: how long the compiled kernel runs between returns to
+    Python; it changes no outcome and no figure), ``window`` (s: the fixed length of the
+    early-stop windows, aligned at ``t = 0``), ``settle_blocks`` (consecutive settled
+    windows for an early stop of a cycle), ``decay_ratio`` (deviation below this share of
+    that of the first window: decayed), ``early_stop``, ``max_points`` (points integrated
+    together: bounds the history memory).
     """
 
     duration: float = 30.0
@@ -239,12 +214,15 @@ class BatchSettings:
     early_stop: bool = True
     max_points: int = 256
     current_offset: float = 0.0
+    window: float = 1.0
 
     def check(self) -> None:
         if not self.duration > 0 or not self.output_step > 0 or self.output_step > self.duration:
             raise ValueError("duration and output_step must be > 0, output_step <= duration")
         if self.steps_per_output < 1 or self.settle_blocks < 1 or self.max_points < 1:
             raise ValueError("steps_per_output, settle_blocks and max_points must be >= 1")
+        if not (self.block > 0 and self.window > 0):
+            raise ValueError("block and window must be > 0")
 
 
 def _plant_vector(plant: Plant, modes: GuidewayModes, max_gap: float) -> Float:
@@ -342,75 +320,7 @@ def _initial_sample(modes: GuidewayModes, plant: Plant, xi: NDArray[np.complex12
     return D, np.where(on, plant.C * q * q, 0.0)
 
 
-@dataclass
-class _Monitor:
-    """Early-stop bookkeeping of one chunk (per point)."""
-
-    dev0: Float
-    prev_dev: Float
-    prev_half: Float
-    prev_mean: Float
-    count: NDArray[np.int64]
-    decided: NDArray[np.int8]
-    n_valid: NDArray[np.int64]
-    cycles: dict[int, Cycle]
-    settings: BatchSettings
-    gap: float  # nominal gap (m)
-
-
-def _cycle_means(seg: Float) -> tuple[Float, NDArray[np.int64]]:
-    """Per row: the mean over whole cycles (first to last upward crossing of the row's mean)
-    and the number of upward crossings; the plain mean where there are fewer than two."""
-    plain = seg.mean(axis=1)
-    sc = seg - plain[:, None]
-    up = (sc[:, :-1] < 0) & (sc[:, 1:] >= 0)
-    ups = up.sum(axis=1)
-    n = up.shape[1]
-    first = np.argmax(up, axis=1)
-    last = n - 1 - np.argmax(up[:, ::-1], axis=1)
-    csum = np.concatenate([np.zeros((seg.shape[0], 1)), np.cumsum(seg, axis=1)], axis=1)
-    rows = np.arange(seg.shape[0])
-    count = np.maximum(last - first, 1)
-    whole = (csum[rows, last + 1] - csum[rows, first + 1]) / count
-    return np.where(ups >= 2, whole, plain), ups
-
-
-def _early_stop(mon: _Monitor, hist: Float, c0: int, c1: int, status: NDArray[np.int8]) -> None:
-    """Stop the running points whose outcome is certain after the block of columns c0..c1."""
-    s, gap = mon.settings, mon.gap
-    run = np.nonzero(status == RUNNING)[0]
-    if run.size == 0:
-        return
-    seg = hist[run, c0 : c1 + 1]
-    dev = np.abs(seg - gap).max(axis=1)
-    first = np.isnan(mon.dev0[run])
-    mon.dev0[run[first]] = dev[first]
-    dev0 = mon.dev0[run]
-    half = 0.5 * (seg.max(axis=1) - seg.min(axis=1))
-    mean, ups = _cycle_means(seg)
-    small = dev <= s.decay_ratio * dev0
-    decays = ~first & small & ((dev < mon.prev_dev[run]) | (dev == 0.0))
-    tol_b = 0.5 * s.settle_tolerance * s.block / max(0.2 * s.duration, s.block)
-    steady = (~first & ~small & (ups >= 3)
-              & (np.abs(half - mon.prev_half[run]) <= tol_b * half)
-              & (np.abs(mean - mon.prev_mean[run]) <= tol_b * half))
-    mon.count[run] = np.where(steady, mon.count[run] + 1, 0)
-    mon.prev_dev[run], mon.prev_half[run], mon.prev_mean[run] = dev, half, mean
-    stop = run[decays]
-    status[stop] = STOPPED
-    mon.decided[stop] = OUTCOME_CODES["decays"]
-    mon.n_valid[stop] = c1 + 1
-    t = (s.output_step * np.arange(c1 + 1)).astype(np.float64)
-    for i in run[~decays & (mon.count[run] >= s.settle_blocks)]:
-        cy = classify(t, hist[i, : c1 + 1], gap, None, s.settle_tolerance)
-        if cy.outcome == "limit_cycle":
-            status[i] = STOPPED
-            mon.decided[i] = OUTCOME_CODES["limit_cycle"]
-            mon.n_valid[i] = c1 + 1
-            mon.cycles[int(i)] = cy
-
-
-def _finish(mon: _Monitor, hist: Float, force: NDArray[np.float32], status: NDArray[np.int8],
+def _finish(mon: Monitor, hist: Float, force: NDArray[np.float32], status: NDArray[np.int8],
             events: Float) -> tuple[NDArray[np.int8], dict[str, Float]]:
     """Outcome and figures of every point of a chunk (classify for the points that ran out)."""
     s, gap = mon.settings, mon.gap
@@ -471,8 +381,11 @@ def _run_chunk(plant: Plant, modes: GuidewayModes, gains: Float, state: BatchSta
     status = np.zeros(P, np.int8)
     events = np.full((P, 3), math.nan)
     nan = np.full(P, math.nan)
-    mon = _Monitor(nan.copy(), nan.copy(), nan.copy(), nan.copy(), np.zeros(P, np.int64),
-                   np.zeros(P, np.int8), np.full(P, n_out + 1), {}, s, plant.gap)
+    may_decay = (decay_allowed(linear_abscissa(plant, modes, gains), s) if s.early_stop
+                 else np.zeros(P, bool))
+    mon = Monitor(max(1, int(round(s.window / s.output_step))), 0, nan.copy(), nan.copy(),
+                   nan.copy(), nan.copy(), np.zeros(P, np.int64), np.zeros(P, np.int8),
+                   np.full(P, n_out + 1), {}, may_decay, s, plant.gap)
     block_out = max(1, int(round(s.block / s.output_step)))
     col = 0
     while col < n_out and (status == RUNNING).any():
@@ -482,7 +395,7 @@ def _run_chunk(plant: Plant, modes: GuidewayModes, gains: Float, state: BatchSta
                     (h, col * s.output_step, nb * s.steps_per_output, s.steps_per_output, col,
                      hist, force))
         if s.early_stop:
-            _early_stop(mon, hist, col, col + nb, status)
+            early_stop(mon, hist, col + nb, status, events)
         col += nb
     outcome, figs = _finish(mon, hist, force, status, events)
     end = BatchState(xs[:, :m] + 1j * xs[:, m:], mag[:, 0].copy(), mag[:, 1].copy(), mag[:, 2].copy(), on)

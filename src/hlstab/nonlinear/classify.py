@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["OUTCOMES", "Cycle", "classify"]
+__all__ = ["OUTCOMES", "Cycle", "classify", "end_level", "final_cycle", "upward_crossings"]
 
 Float = NDArray[np.float64]
 
@@ -63,11 +63,37 @@ class _Crossings:
     amps: list[float]
 
 
+def upward_crossings(y: NDArray[np.float64], level: NDArray[np.float64] | float) -> NDArray[np.bool_]:
+    """Where ``y`` crosses ``level`` upwards, along the last axis: ``True`` at sample ``k`` when
+    ``y[k] < level <= y[k + 1]`` (``level`` a scalar or one value per row).  The one
+    definition of a cycle's bound that `classify`, `final_cycle` and the batched
+    integrator's early stop (`hlstab.nonlinear.batch`) share."""
+    s = y - (np.asarray(level)[..., None] if np.ndim(level) else level)
+    return np.asarray((s[..., :-1] < 0) & (s[..., 1:] >= 0))
+
+
+def end_level(t: Float, y: Float) -> float:
+    """The level the cycles are counted about: the mean of the last 20 % of the run."""
+    tail = t >= t[-1] - 0.2 * float(t[-1] - t[0])
+    return float(y[tail].mean()) if tail.any() else float(y[-1])
+
+
+def final_cycle(time: Float, gap: Float) -> slice | None:
+    """Samples of the final cycle as `classify` finds it (between the last two upward
+    crossings of the mean gap of the last 20 % of the run, plus one sample), or ``None``."""
+    t = np.asarray(time, dtype=float)
+    y = np.asarray(gap, dtype=float)
+    if t.size < 3:
+        return None
+    up = np.nonzero(upward_crossings(y, end_level(t, y)))[0]
+    if len(up) < 2:
+        return None
+    return slice(int(up[-2]), int(up[-1]) + 2)
+
+
 def _crossings(t: Float, y: Float, T: float) -> _Crossings:
-    tail = t >= t[-1] - 0.2 * T
-    level = float(y[tail].mean()) if tail.any() else float(y[-1])
-    s = y - level
-    up = np.nonzero((s[:-1] < 0) & (s[1:] >= 0))[0]
+    s = y - end_level(t, y)
+    up = np.nonzero(upward_crossings(s, 0.0))[0]
     tc = t[up] + (t[up + 1] - t[up]) * (-s[up]) / (s[up + 1] - s[up])
     amps = [_half_range(y[i0 : i1 + 2]) for i0, i1 in zip(up[:-1], up[1:], strict=True)]
     return _Crossings(up, tc, amps)
@@ -77,7 +103,7 @@ def _final_cycle(t: Float, y: Float, c: _Crossings) -> tuple[float, float, float
     """Amplitude, period and mean gap of the last complete cycle (``nan`` without one)."""
     if not c.amps:
         return math.nan, math.nan, math.nan
-    seg = slice(c.up[-2], c.up[-1] + 2)
+    seg = slice(int(c.up[-2]), int(c.up[-1]) + 2)  # = final_cycle(t, y)
     mean_gap = float(np.trapezoid(y[seg], t[seg]) / (t[seg][-1] - t[seg][0]))
     return c.amps[-1], float(c.times[-1] - c.times[-2]), mean_gap
 
