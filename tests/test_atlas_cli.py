@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from clihelp import assert_user_error, cli_invoke, cli_process
 
-from hlstab.nonlinear.batch import OUTCOMES
+from hlstab.nonlinear.outcomes import OUTCOMES
 
 SMALL = """
 [guideway]
@@ -72,7 +72,7 @@ def test_file_layout(small_atlas: Path) -> None:
         assert o.dtype == np.int8
         assert list(o.attrs["flag_values"]) == list(range(5))
         assert str(o.attrs["flag_meanings"]).split() == list(OUTCOMES)
-        assert str(o.attrs["dims"]) == "v_ratio,gap_offset,velocity_offset,Kd,Kp"
+        assert str(o.attrs["dims"]) == "v_ratio,gap_offset,velocity_offset,kd,kp"
         assert o.shape == (2, 1, 1, 5, 6)
         for name in ("amplitude", "period", "mean_gap", "min_gap", "max_force",
                      "current_off_fraction", "collision_time", "impact_speed", "stop_time"):
@@ -88,10 +88,10 @@ def test_file_layout(small_atlas: Path) -> None:
 def test_xarray_reads_the_file(small_atlas: Path) -> None:
     xr = pytest.importorskip("xarray")
     ds = xr.open_dataset(small_atlas, group="atlas", engine="h5netcdf")
-    assert ds["outcome"].dims == ("v_ratio", "gap_offset", "velocity_offset", "Kd", "Kp")
-    np.testing.assert_allclose(ds["Kp"].values, np.linspace(1e4, 5e4, 6))
+    assert ds["outcome"].dims == ("v_ratio", "gap_offset", "velocity_offset", "kd", "kp")
+    np.testing.assert_allclose(ds["kp"].values, np.linspace(1e4, 5e4, 6))
     st = xr.open_dataset(small_atlas, group="stability", engine="h5netcdf")
-    assert st["n_unstable"].dims == ("v_ratio", "Kd", "Kp")
+    assert st["n_unstable"].dims == ("v_ratio", "kd", "kp")
 
 
 def test_linear_and_nonlinear_verdicts_agree_where_they_must(small_atlas: Path) -> None:
@@ -187,6 +187,19 @@ def test_dask_local_cluster_is_bit_identical(small_atlas: Path, tmp_path: Path) 
     ('continuation = "Kq"', ("[atlas] continuation", "not an atlas axis")),
     ("duration = -1", ("[atlas] duration",)),
     ('colour = "red"', ("[atlas]", "unknown key")),
+    # the run settings and offsets are checked against [simulation]'s valid ranges
+    ("fit_band = 1e12", ("[atlas] fit_band", "between 0.01 and 1e+08 rad/s")),
+    ("fit_band = -5", ("[atlas] fit_band", "> 0")),
+    ("velocity_offset = 1000", ("[atlas] velocity_offset", "between -100 and 100 m/s")),
+    ('velocity_offset = [0, "2000 m/s"]', ("[atlas] velocity_offset", "2000 m/s")),
+    ("fit_tolerance = 2", ("[atlas] fit_tolerance", "< 1")),
+    ("gap_offset = 50", ("[atlas] gap_offset", "between -1 and 10 m")),
+    ("duration = 1e5", ("[atlas] duration", "between 1e-06 and 3600 s")),
+    ("output_step = 1e-12", ("[atlas] output_step", "between 1e-08 and 1000 s")),
+    ("duration = 1\noutput_step = 2", ("[atlas]", "output_step", "must not exceed duration")),
+    ("max_gap = 100", ("[atlas] max_gap", "between 0.0001 and 20 m")),
+    ("block = 1e-9", ("[atlas] block", ">= 0.001")),
+    ("block = 1e9", ("[atlas] block", "<= 3600")),
 ])
 def test_bad_inputs_one_line_exit_2(tmp_path: Path, atlas: str, words: tuple[str, ...]) -> None:
     cfg = write(tmp_path / "bad.toml", f"[atlas]\n{atlas}\n")
@@ -222,7 +235,7 @@ duration = "3 s"
     assert code == 0, err
     with h5py.File(out, "r") as f:
         o = f["atlas/outcome"]
-        assert str(o.attrs["dims"]) == "v_ratio,direction,gap_offset,velocity_offset,Kd,Kp"
+        assert str(o.attrs["dims"]) == "v_ratio,direction,gap_offset,velocity_offset,kd,kp"
         assert [s.decode() for s in f["atlas/direction"][...]] == ["up", "down"]
         assert f.attrs["continuation"] == "Kd"
     code, _, err = cli_invoke("plot", out, "-o", tmp_path / "b.png")

@@ -27,9 +27,9 @@ from typing import TYPE_CHECKING, Any
 from ._version import __version__
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
-    from .api import ParameterError, eigenvalues, load_config, open_result, simulate, stability_map
+    from .api import ParameterError, atlas, eigenvalues, load_config, open_result, simulate, stability_map
     from .config.schema import Config
-    from .results.atlas import AtlasResult, atlas
+    from .results.atlas import AtlasResult
     from .results.hopf import HopfResult, hopf_points
     from .results.simulation import SimulationResult
     from .results.sweep import SweepResult
@@ -47,7 +47,7 @@ _LAZY = {
     "hopf_points": ("hlstab.results.hopf", "hopf_points"),
     "HopfResult": ("hlstab.results.hopf", "HopfResult"),
     "SimulationResult": ("hlstab.results.simulation", "SimulationResult"),
-    "atlas": ("hlstab.results.atlas", "atlas"),
+    "atlas": ("hlstab.api", "atlas"),
     "AtlasResult": ("hlstab.results.atlas", "AtlasResult"),
 }
 

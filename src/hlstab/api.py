@@ -34,10 +34,11 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
     from numpy.typing import NDArray
 
     from .config.schema import Config
+    from .results.atlas import AtlasResult
     from .results.simulation import SimulationResult
     from .results.sweep import SweepResult
 
-__all__ = ["ParameterError", "eigenvalues", "load_config", "open_result", "simulate",
+__all__ = ["ParameterError", "atlas", "eigenvalues", "load_config", "open_result", "simulate",
            "stability_map"]
 
 
@@ -173,3 +174,51 @@ def open_result(path: str | Path) -> SweepResult | SimulationResult:
     from .results.read import open_result as _open
 
     return _open(path)
+
+
+# --------------------------------------------------------------------------- atlas
+# (block of house-atlas: the compute entry of `hlstab atlas`, docs/model.md section 12)
+
+#: where an `atlas` override is looked for ([atlas] first: its grids and run settings)
+_ATLAS_SECTIONS = ("atlas", "control", "magnet", "vehicle", "guideway", "suspension", "numerics")
+
+
+def atlas(config: Config | str | Path | Mapping[str, Any] | None = None, *,
+          path: str | Path | None = None, jobs: int = 1, output: str | Path | None = None,
+          **overrides: Any) -> AtlasResult:
+    """The nonlinear outcome map of ``config``'s [atlas] grids (overrides such as
+    ``Kp={"start": "10 kV/m", "stop": "50 kV/m", "num": 21}``, ``duration="10 s"``,
+    ``R=[4, 12]``), as an `AtlasResult` (``.plot()``, ``.to_xarray()``, ``.summary()``).
+
+    With ``path`` it is also written there (the file ``hlstab atlas`` writes; ``output`` is
+    a deprecated alias).  ``jobs`` parallel workers (``-1``: all cores).  Problems raise
+    `ParameterError` naming the parameter."""
+    import warnings
+
+    if output is not None:
+        warnings.warn("hlstab.atlas(output=...) is deprecated; use path=...", DeprecationWarning,
+                      stacklevel=2)
+        if path is not None:
+            raise ParameterError("output: give path only (output is its deprecated alias)")
+        path = output
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs == 0 or jobs < -1:
+        raise ParameterError(f"jobs: must be a positive number of workers or -1, got {jobs!r}")
+    if path is not None and not isinstance(path, str | Path):
+        raise ParameterError(f"path: a file name, got {type(path).__name__} {path!r}")
+    cfg = with_overrides(config, overrides, _ATLAS_SECTIONS)
+    import tempfile
+
+    from .results.atlas import AtlasResult
+    from .runs.atlas import run_atlas
+
+    try:
+        if path is not None:
+            return AtlasResult.from_hdf5(run_atlas(cfg, path, jobs=jobs))
+        with tempfile.TemporaryDirectory() as tmp:
+            res = AtlasResult.from_hdf5(run_atlas(cfg, Path(tmp) / "atlas.h5", jobs=jobs))
+    except UserError as exc:
+        if isinstance(exc, ParameterError):
+            raise
+        raise ParameterError(str(exc)) from None
+    res.path = None
+    return res

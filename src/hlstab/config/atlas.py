@@ -12,11 +12,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from pydantic import Field, ValidationInfo, field_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from .grids import GridAxis, convert, parse_grid
-from .parameters import SWEEPABLE, V_RATIO_RANGE
-from .schema import ParameterAxes, Section, _axis_row, check_in_range, grid_field
+from .parameters import SWEEPABLE, V_RATIO_RANGE, Parameter, parameter
+from .schema import ParameterAxes, Section, check_in_range, grid_field
 
 __all__ = ["ATLAS_AXES", "CONTINUABLE", "AtlasConfig"]
 
@@ -27,6 +27,21 @@ OFFSET_UNITS = {"gap_offset": "m", "velocity_offset": "m/s"}
 ATLAS_AXES = ("v_ratio", "Kp", "Kd", "gap_offset", "velocity_offset", *SWEEPABLE)
 _RUN_UNITS = {"duration": "s", "output_step": "s", "voltage_limit": "V", "max_gap": "m",
               "block": "s", "fit_band": "rad/s"}
+#: settings and offset grids checked against the valid range of their [simulation] row
+SIMULATION_ROWS = ("duration", "output_step", "voltage_limit", "max_gap", "fit_band", "gap_offset",
+                   "velocity_offset")
+#: bounds of ``block`` (s): the kernel's time between returns to Python (it changes no outcome)
+BLOCK_RANGE = (1e-3, 3600.0)
+
+
+def axis_row(name: str) -> Parameter | None:
+    """The table row a grid ``name`` of [atlas] takes its unit and range from (``None``:
+    ``v_ratio`` and the offsets, checked separately)."""
+    if name in ("Kp", "Kd"):
+        return parameter("control", name)
+    if name in SWEEPABLE:
+        return parameter(SWEEPABLE[name], name)
+    return None
 
 
 def _setting(unit: str, description: str, gt: float | None = 0.0) -> Any:
@@ -78,7 +93,9 @@ class AtlasConfig(ParameterAxes, Section):
         default=None, gt=0, lt=1, description="fit error bound (none: [simulation]'s)")
     steps_per_output: int = Field(default=1, ge=1, le=100,
                                   description="integrator steps per output sample")
-    block: float = Field(default=1.0, gt=0, description="time between early-stop checks (s)",
+    block: float = Field(default=1.0, ge=BLOCK_RANGE[0], le=BLOCK_RANGE[1],
+                         description="time the integrator runs between returns to Python (s; "
+                         "the early stop decides on 1 s windows, so it changes no outcome)",
                          json_schema_extra={"unit": "s"})
     settle_blocks: int = Field(default=4, ge=1, le=1000,
                                description="consecutive settled blocks that stop a cycle early")
@@ -95,7 +112,7 @@ class AtlasConfig(ParameterAxes, Section):
         if name in _RUN_UNITS:
             return convert(value, _RUN_UNITS[name])
         if name in ATLAS_AXES:
-            row = _axis_row(name)
+            row = axis_row(name)
             return parse_grid(value, row.unit if row is not None else "")
         return value
 
@@ -111,10 +128,26 @@ class AtlasConfig(ParameterAxes, Section):
     @classmethod
     def _grid_in_range(cls, axis: Any, info: ValidationInfo) -> Any:
         name = str(info.field_name)
-        row = _axis_row(name) if name in ATLAS_AXES and name != "v_ratio" else None
+        if name in SIMULATION_ROWS and axis is not None:  # as [simulation] checks them
+            sim = parameter("simulation", name)
+            if isinstance(axis, GridAxis):
+                return check_in_range(sim, axis)
+            problem = sim.range_problem(float(axis))
+            if problem:
+                raise ValueError(problem)
+            return axis
+        row = axis_row(name) if name in ATLAS_AXES and name != "v_ratio" else None
         if row is None or not isinstance(axis, GridAxis):
             return axis
         return check_in_range(row, axis)
+
+    @model_validator(mode="after")
+    def _steps_fit(self) -> AtlasConfig:
+        if (self.duration is not None and self.output_step is not None
+                and self.output_step > self.duration):
+            raise ValueError(f"output_step: must not exceed duration ({self.output_step:g} s > "
+                             f"{self.duration:g} s)")
+        return self
 
     @field_validator("continuation")
     @classmethod

@@ -1,23 +1,27 @@
-"""Charts of atlas files: outcome maps per speed and continuation bifurcation diagrams.
+"""Charts of atlas results: outcome maps per speed and continuation bifurcation diagrams.
 
 Outcome map (one panel per speed, ``Kp`` in kV/m across, ``Kd`` in kV s/m up): decays
 white, limit cycles shaded by amplitude (mm, with a colour bar), collision dark red,
-lost purple, unsettled hatched; the linear D-decomposition boundaries of the same file
-and the line ``Kp = Kp_min`` on top.  Continuation files: amplitude and minimum gap
-against the continued axis, up and down, with the linear Hopf points of that line.
+lost purple, unsettled hatched; the linear D-decomposition boundaries and the line
+``Kp = Kp_min`` of the same slice (the speed and every other outer axis as chosen) on
+top.  Continuation results: amplitude and minimum gap against the continued axis, up
+and down, with the linear Hopf points of that line.
+
+Draws what it is handed: an atlas result read through the attributes of
+`hlstab.results.atlas.AtlasResult` (``dims``, ``axes``, ``outer_dims``, ``outcome``,
+``outcome_names``, ``figures``, ``n_unstable``, ``spectral_abscissa``, ``kp_min``,
+``boundaries``, ``criticality``, ``ell``, ``continuation``, ``continued_dim``); builds a
+``matplotlib.figure.Figure`` (no pyplot).
 """
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
+from matplotlib.figure import Figure
 
-from ..nonlinear.batch import OUTCOME_CODES
-
-if TYPE_CHECKING:
-    from ..results.atlas import AtlasResult
+from .options import OptionError, opt
 
 __all__ = ["atlas_figure", "plot_atlas"]
 
@@ -33,54 +37,91 @@ def _nearest(values: np.ndarray, wanted: list[float] | None) -> list[int]:
     return sorted({int(np.argmin(np.abs(values - w))) for w in wanted})
 
 
-def _select(res: AtlasResult, arr: np.ndarray, s: int, at: dict[str, float] | None) -> np.ndarray:
-    """The ``(Kd, Kp)`` (or ``(direction, ..., Kd, Kp)``) plane of speed index ``s``: every other
-    axis at its first value or at the nearest value given in ``at``."""
-    index: list[Any] = []
+def _code(res: Any, name: str) -> int:
+    """The outcome code of ``name`` in ``res`` (the names it hands over)."""
+    return list(res.outcome_names).index(name)
+
+
+def _index(res: Any, s: int, at: dict[str, float] | None) -> dict[str, int]:
+    """The index of every dim that is not drawn: the speed ``s``, every other axis at the
+    nearest value given in ``at`` or at its first value."""
+    out: dict[str, int] = {}
     for d in res.dims:
         if d == "v_ratio":
-            index.append(s)
-        elif d in ("Kd", "Kp", "direction"):
-            index.append(slice(None))
-        else:
+            out[d] = s
+        elif d not in ("kd", "kp", "direction"):
             vals = res.axes[d]
-            index.append(int(np.argmin(np.abs(vals - at[d]))) if at and d in at else 0)
-    return arr[tuple(index)]
+            out[d] = int(np.argmin(np.abs(vals - at[d]))) if at and d in at else 0
+    return out
 
 
-def _map_panel(ax: Any, res: AtlasResult, s: int, at: dict[str, float] | None) -> Any:
+def _select(res: Any, arr: np.ndarray, s: int, at: dict[str, float] | None) -> np.ndarray:
+    """The ``(kd, kp)`` (or ``(direction, kd, kp)``) plane of speed index ``s`` (`_index`)."""
+    idx = _index(res, s, at)
+    return arr[tuple(idx.get(d, slice(None)) for d in res.dims)]
+
+
+class _Slice(NamedTuple):
+    """The linear picture of the chosen slice: its flat index (into ``boundaries``), its
+    index over the outer dims, the boundary, its criticality and ``ell``, ``Kp_min``."""
+
+    flat: int
+    outer: tuple[int, ...]
+    boundary: np.ndarray
+    criticality: np.ndarray | None
+    ell: np.ndarray | None
+    kp_min: float
+
+
+def _slice(res: Any, s: int, at: dict[str, float] | None) -> _Slice:
+    """The slice of speed ``s`` and of the outer axes chosen by ``at`` (not the first one)."""
+    idx = _index(res, s, at)
+    outer = tuple(idx[d] for d in res.outer_dims)
+    flat = int(np.ravel_multi_index(outer, res.kp_min.shape)) if outer else 0
+    crit = res.criticality[flat] if flat < len(res.criticality) else None
+    ell = res.ell[flat] if flat < len(res.ell) else None
+    return _Slice(flat, outer, res.boundaries[flat], crit, ell, float(res.kp_min[outer]))
+
+
+def _map_panel(ax: Any, res: Any, s: int, at: dict[str, float] | None) -> Any:
     import matplotlib.colors as mcolors
 
-    kp = res.axes["Kp"] / 1e3
-    kd = res.axes["Kd"] / 1e3
+    kp = res.axes["kp"] / 1e3
+    kd = res.axes["kd"] / 1e3
     out = _select(res, res.outcome, s, at)
     amp = _select(res, res.figures["amplitude"], s, at) * 1e3
     ext = _edges(kp), _edges(kd)
     solid = np.full(out.shape + (4,), 1.0)
-    solid[out == OUTCOME_CODES["collision"]] = mcolors.to_rgba(COLLISION)
-    solid[out == OUTCOME_CODES["lost"]] = mcolors.to_rgba(LOST)
+    solid[out == _code(res, "collision")] = mcolors.to_rgba(COLLISION)
+    solid[out == _code(res, "lost")] = mcolors.to_rgba(LOST)
     ax.pcolormesh(*ext, solid[..., 0], shading="flat", alpha=0)  # sets the extent
     ax.imshow(solid, origin="lower", aspect="auto", interpolation="nearest",
               extent=(ext[0][0], ext[0][-1], ext[1][0], ext[1][-1]))
-    lc = np.where(out == OUTCOME_CODES["limit_cycle"], amp, np.nan)
+    lc = np.where(out == _code(res, "limit_cycle"), amp, np.nan)
     mesh = None
     if np.isfinite(lc).any():
         mesh = ax.pcolormesh(*ext, np.ma.masked_invalid(lc), cmap=_amplitude_cmap(), shading="flat")
-    uns = np.where(out == OUTCOME_CODES["unsettled"], 1.0, np.nan)
+    uns = np.where(out == _code(res, "unsettled"), 1.0, np.nan)
     if np.isfinite(uns).any():
         ax.pcolor(*ext, np.ma.masked_invalid(uns), hatch="///", facecolor="none",
                   edgecolor="0.4", linewidth=0)
-    flat = int(np.ravel_multi_index((s,) + (0,) * (res.kp_min.ndim - 1), res.kp_min.shape))
-    _boundary(ax, res.boundaries[flat],
-              res.criticality[flat] if flat < len(res.criticality) else None)
-    kpm = float(np.ravel(res.kp_min)[s]) / 1e3
-    ax.axvline(kpm, color="k", ls="--", lw=1.0, label="Kp = Kp_min")
+    sl = _slice(res, s, at)
+    _boundary(ax, sl.boundary, sl.criticality)
+    ax.axvline(sl.kp_min / 1e3, color="k", ls="--", lw=1.0, label="Kp = Kp_min")
     ax.set_xlim(ext[0][0], ext[0][-1])
     ax.set_ylim(ext[1][0], ext[1][-1])
     ax.set_xlabel("Kp (kV/m)")
     ax.set_ylabel("Kd (kV s/m)")
-    ax.set_title(f"v = {res.axes['v_ratio'][s]:.3g} c_cr")
+    ax.set_title(_title(res, s, at))
     return mesh
+
+
+def _title(res: Any, s: int, at: dict[str, float] | None) -> str:
+    """``v = 1.3 c_cr`` and the value of every other outer axis of the slice drawn."""
+    idx = _index(res, s, at)
+    parts = [f"v = {res.axes['v_ratio'][s]:.3g} c_cr"]
+    parts += [f"{d} = {res.axes[d][idx[d]]:.4g}" for d in res.outer_dims if d != "v_ratio"]
+    return ", ".join(parts)
 
 
 #: boundary style by Hopf criticality (docs/model.md section 11): super, sub, undetermined
@@ -139,7 +180,7 @@ class _Cut(NamedTuple):
     """The continued line of a bifurcation diagram: slice ``s`` of ``res`` (offset axes
     fixed by ``at``), the continued ``axis`` and the ``other`` gain at its index ``j``."""
 
-    res: AtlasResult
+    res: Any
     s: int
     at: dict[str, float] | None
     axis: str
@@ -150,7 +191,7 @@ class _Cut(NamedTuple):
 def _line(cut: _Cut, arr: np.ndarray, d: int) -> np.ndarray:
     """Values of ``arr`` along the continued axis in direction ``d``."""
     plane = _select(cut.res, arr, cut.s, cut.at)[d]
-    return plane[cut.j, :] if cut.other == "Kd" else plane[:, cut.j]
+    return plane[cut.j, :] if cut.other == "kd" else plane[:, cut.j]
 
 
 def _normal_form(ax: Any, cut: _Cut) -> None:
@@ -158,18 +199,17 @@ def _normal_form(ax: Any, cut: _Cut) -> None:
     super-critical crossing of the continued line by a boundary (``ell`` of the nearest
     boundary sample, ``mu`` the spectral abscissa along the line); nothing for sub-critical
     crossings, which have no small stable branch."""
-    res, s, axis, other, j = cut.res, cut.s, cut.axis, cut.other, cut.j
-    flat = int(np.ravel_multi_index((s,) + (0,) * (res.kp_min.ndim - 1), res.kp_min.shape))
-    ells = res.ell[flat] if flat < len(res.ell) else None
-    b = res.boundaries[flat]
+    res, axis, other, j = cut.res, cut.axis, cut.other, cut.j
+    sl = _slice(res, cut.s, cut.at)
+    ells, b = sl.ell, sl.boundary
     if ells is None or not b.size:
         return
     fixed = float(res.axes[other][j])
-    col = 0 if other == "Kp" else 1  # boundary column of the fixed gain
+    col = 0 if other == "kp" else 1  # boundary column of the fixed gain
     g = b[:, col] - fixed
     cross = np.nonzero(np.isfinite(g[:-1]) & np.isfinite(g[1:]) & (np.sign(g[:-1]) != np.sign(g[1:])))[0]
-    sa = res.spectral_abscissa[(s,) + (0,) * (res.spectral_abscissa.ndim - 3)]
-    mu = sa[:, j] if axis == "Kd" else sa[j, :]
+    sa = res.spectral_abscissa[sl.outer]
+    mu = sa[:, j] if axis == "kd" else sa[j, :]
     x = res.axes[axis]
     drawn = False
     for k in cross:
@@ -186,30 +226,27 @@ def _normal_form(ax: Any, cut: _Cut) -> None:
             drawn = True
 
 
-def _bifurcation(res: AtlasResult, s: int, at: dict[str, float] | None) -> Any:
-    import matplotlib.pyplot as plt
-
-    axis = str(res.continuation)
-    other = "Kd" if axis == "Kp" else "Kp"
-    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 6))
+def _bifurcation(res: Any, s: int, at: dict[str, float] | None) -> Figure:
+    axis = str(res.continued_dim)
+    other = "kd" if axis == "kp" else "kp"
+    fig = Figure(figsize=(7, 6), layout="constrained")
+    a1, a2 = fig.subplots(2, 1, sharex=True)
     x = res.axes[axis] / 1e3
     j_other = int(np.argmin(np.abs(res.axes[other] - at[other]))) if at and other in at else 0
     cut = _Cut(res, s, at, axis, other, j_other)
     for d, (name, style) in enumerate(zip(("up", "down"), ("o-", "s--"), strict=True)):
         out = _line(cut, res.outcome, d)
-        amp = np.where(out == OUTCOME_CODES["limit_cycle"],
-                       _line(cut, res.figures["amplitude"], d), np.nan)
-        amp = np.where(out == OUTCOME_CODES["decays"], 0.0, amp)
+        amp = np.where(out == _code(res, "limit_cycle"), _line(cut, res.figures["amplitude"], d), np.nan)
+        amp = np.where(out == _code(res, "decays"), 0.0, amp)
         gmin = _line(cut, res.figures["min_gap"], d)
         a1.plot(x, amp * 1e3, style, ms=3, label=f"{name}")
         a2.plot(x, gmin * 1e3, style, ms=3, label=f"{name}")
-        col = out == OUTCOME_CODES["collision"]
+        col = out == _code(res, "collision")
         if col.any():
             a1.plot(x[col], np.zeros(col.sum()), "x", color=COLLISION, label=f"collision ({name})")
-    # the linear Hopf point(s) on this line: where n_unstable changes along the axis
-    n = np.ravel(res.n_unstable).reshape(res.n_unstable.shape)
-    nplane = n[(s,) + (0,) * (n.ndim - 3)] if n.ndim > 2 else n
-    line = nplane[:, j_other] if axis == "Kd" else nplane[j_other, :]
+    # the linear Hopf point(s) on this line, of this slice: where n_unstable changes along the axis
+    nplane = res.n_unstable[_slice(res, s, at).outer]
+    line = nplane[:, j_other] if axis == "kd" else nplane[j_other, :]
     for k in np.nonzero(np.diff(np.sign(line)) != 0)[0]:
         xh = 0.5 * (x[k] + x[k + 1])
         for a in (a1, a2):
@@ -217,65 +254,61 @@ def _bifurcation(res: AtlasResult, s: int, at: dict[str, float] | None) -> Any:
     _normal_form(a1, cut)
     a1.set_ylabel("cycle amplitude (mm)")
     a2.set_ylabel("minimum gap (mm)")
-    unit = "kV s/m" if axis == "Kd" else "kV/m"
-    a2.set_xlabel(f"{axis} ({unit})")
+    label = {"kp": ("Kp", "kV/m"), "kd": ("Kd", "kV s/m")}
+    a2.set_xlabel(f"{label[axis][0]} ({label[axis][1]})")
     oth = res.axes[other][j_other] / 1e3
-    a1.set_title(f"continuation in {axis} at {other} = {oth:.3g}, v = {res.axes['v_ratio'][s]:.3g} c_cr "
-                 "(dotted: linear stability change)")
+    a1.set_title(f"continuation in {label[axis][0]} at {label[other][0]} = {oth:.3g} "
+                 f"{label[other][1]}, {_title(res, s, at)} (dotted: linear stability change)",
+                 fontsize=9)
     a1.legend(fontsize=8)
-    fig.tight_layout()
     return fig
 
 
-def plot_atlas(res: AtlasResult, output: str | Path | None = None,
-               speeds: list[float] | None = None, at: dict[str, float] | None = None) -> Any:
-    """Draw ``res`` (module docstring); save to ``output`` if given; return the figure."""
-    import matplotlib
-
-    if output is not None:
-        matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
+def plot_atlas(res: Any, speeds: list[float] | None = None,
+               at: dict[str, float] | None = None) -> Figure:
+    """The chart of the atlas result ``res`` (module docstring) at the speeds ``speeds``
+    (v/c_cr, nearest; default all) and the other axes fixed by ``at`` (``{dim: value}``,
+    SI, nearest; default their first values)."""
     idx = _nearest(res.axes["v_ratio"], speeds)
     if res.continuation:
-        fig = _bifurcation(res, idx[0], at)
-    else:
-        ncol = min(3, len(idx))
-        nrow = -(-len(idx) // ncol)
-        fig, axs = plt.subplots(nrow, ncol, figsize=(5.6 * ncol, 4.6 * nrow + 0.8), squeeze=False,
-                                layout="constrained")
-        mesh = None
-        for k, s in enumerate(idx):
-            mesh = _map_panel(axs.flat[k], res, s, at) or mesh
-        for k in range(len(idx), axs.size):
-            axs.flat[k].set_visible(False)
-        if mesh is not None:
-            fig.colorbar(mesh, ax=list(axs.flat[: len(idx)]), label="limit-cycle amplitude (mm)")
-        _legend(fig)
-    if output is not None:
-        fig.savefig(output, dpi=120)
+        return _bifurcation(res, idx[0], at)
+    ncol = min(3, len(idx))
+    nrow = -(-len(idx) // ncol)
+    fig = Figure(figsize=(5.6 * ncol, 4.6 * nrow + 0.8), layout="constrained")
+    axs = fig.subplots(nrow, ncol, squeeze=False)
+    mesh = None
+    for k, s in enumerate(idx):
+        mesh = _map_panel(axs.flat[k], res, s, at) or mesh
+    for k in range(len(idx), axs.size):
+        axs.flat[k].set_visible(False)
+    if mesh is not None:
+        fig.colorbar(mesh, ax=list(axs.flat[: len(idx)]), label="limit-cycle amplitude (mm)")
+    _legend(fig)
     return fig
 
 
-def atlas_figure(path: str | Path, speeds: list[float | str] | None = None,
-                 at: dict[str, float | str] | None = None) -> Any:
-    """The chart of the atlas file ``path`` (``hlstab plot``): ``--speeds`` by v/c_cr
-    (nearest), ``--at NAME=VALUE`` fixes an offset axis or, for a continuation, the other gain."""
-    from ..errors import UserError
-    from ..results.atlas import AtlasResult
-
-    res = AtlasResult.from_hdf5(path)
+def atlas_figure(res: Any, speeds: list[float | str] | float | str | None = None,
+                 at: dict[str, float | str] | None = None) -> Figure:
+    """The chart of an atlas result (``hlstab plot``, ``AtlasResult.plot``): ``speeds`` by
+    v/c_cr (nearest), ``at`` ``{NAME: VALUE}`` fixes any other axis (SI, nearest: a
+    parameter axis, an offset or, for a continuation, the other gain).  Wrong options raise
+    `OptionError` naming them."""
     fixed: dict[str, float] = {}
     for name, value in (at or {}).items():
-        key = {"kp": "Kp", "kd": "Kd"}.get(name, name)
-        if key not in res.dims:
-            raise UserError(f"--at: {name!r} is not an axis of {path} ({', '.join(res.dims)})")
+        key = {"Kp": "kp", "Kd": "kd"}.get(name, name)
+        if key not in res.dims or key in ("v_ratio", "direction"):
+            hint = f"; choose speeds with {opt('speeds')}" if key == "v_ratio" else ""
+            raise OptionError(f"{opt('at')}: {name!r} is not an axis to fix of "
+                              f"{res.path or 'this atlas'} ({', '.join(res.dims)}){hint}")
         try:
             fixed[key] = float(value)
-        except ValueError:
-            raise UserError(f"--at: {name}={value!r} is not a number (SI, as in the file)") from None
+        except (TypeError, ValueError):
+            raise OptionError(f"{opt('at')}: {name}={value!r} is not a number (SI, as in the "
+                              "file)") from None
+    if speeds is not None and not isinstance(speeds, list | tuple):
+        speeds = [speeds]
     try:
-        wanted = [float(v) for v in speeds] if speeds else None
+        wanted = [float(v) for item in speeds for v in str(item).split(",")] if speeds else None
     except ValueError:
-        raise UserError(f"--speeds: {speeds!r} are not numbers (v/c_cr)") from None
-    return plot_atlas(res, None, speeds=wanted, at=fixed)
+        raise OptionError(f"{opt('speeds')}: {speeds!r} are not numbers (v/c_cr)") from None
+    return plot_atlas(res, speeds=wanted, at=fixed)

@@ -214,7 +214,9 @@ def build_figure(path: str | Path, **options: Any) -> Figure:
                 raise OptionError(f"{opt(name)} applies to sweeps, not to an atlas file "
                                   f"(an atlas takes {opt('speeds')} and {opt('at')})")
 
-        return atlas_figure(path, speeds=_speed_list(options.get("speeds")),
+        from ..results.atlas import AtlasResult  # (house-atlas: plot/atlas.py draws a result)
+
+        return atlas_figure(AtlasResult.from_hdf5(path), speeds=_speed_list(options.get("speeds")),
                             at=parse_at(options.get("at")))
     ChartOptions(**options).check(kind)
     if kind == "simulation":
