@@ -240,6 +240,15 @@ duration = "3 s"
         assert f.attrs["continuation"] == "Kd"
     code, _, err = cli_invoke("plot", out, "-o", tmp_path / "b.png")
     assert code == 0, err
+    import hlstab
+
+    res = hlstab.open_result(out)  # the protocol's round trip keeps the direction axis
+    assert res.continued_dim == "kd" and list(res.axes["direction"]) == ["up", "down"]
+    back = hlstab.open_result(res.to_hdf5(tmp_path / "c2.h5"))
+    assert back.dims == res.dims and back.continuation == "Kd"
+    np.testing.assert_array_equal(back.outcome, res.outcome)
+    np.testing.assert_array_equal(back.figures["amplitude"], res.figures["amplitude"])
+    assert back.plot().axes[1].get_xlabel() == "Kd (kV s/m)"
 
 
 def test_atlas_units_convert_and_wrong_dimensions_are_refused(tmp_path: Path) -> None:

@@ -27,7 +27,10 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from ..config.schema import Config
-    from ..runs.atlas import AtlasPlan
+
+#: the plan of a run (`hlstab.runs.atlas.AtlasPlan`: results do not import runs, so it is
+#: read through its attributes ``outer``, ``inner``, ``continuation``, ``settings``, ...)
+AtlasPlan = Any
 
 __all__ = ["AtlasResult", "assemble_atlas", "write_atlas_file"]
 
@@ -121,9 +124,8 @@ def _root_attributes(config: Config, plan: AtlasPlan, model: Any, dims: tuple[st
 
 def _fill_slice(data: dict[str, NDArray], plan: AtlasPlan, load: Callable[[int], dict[str, NDArray]],
                 base: int, idx: tuple[Any, ...]) -> None:
-    """Copy the point parts of the slice whose first part is ``base`` into ``data[..][idx]``."""
-    from ..runs.atlas import PIECE_POINTS
-
+    """Copy the point parts of the slice whose first part is ``base`` into ``data[..][idx]``
+    (the pieces in order, each as long as it is)."""
     inner_shape = plan.inner_shape
     if plan.continuation:
         part = load(base + 1)
@@ -131,11 +133,16 @@ def _fill_slice(data: dict[str, NDArray], plan: AtlasPlan, load: Callable[[int],
             data[name][idx] = part[name].reshape((2,) + inner_shape)
         return
     flat = {name: np.empty(plan.n_inner, data[name].dtype) for name in data}
+    start = 0
     for k in range(plan.n_pieces):
         part = load(base + 1 + k)
-        sl = slice(k * PIECE_POINTS, min(plan.n_inner, (k + 1) * PIECE_POINTS))
+        n = int(np.asarray(part["outcome"]).size)
         for name in data:
-            flat[name][sl] = part[name]
+            flat[name][start : start + n] = part[name]
+        start += n
+    if start != plan.n_inner:
+        raise ValueError(f"the parts of slice {base // plan.parts_per_slice} hold {start} points, "
+                         f"not {plan.n_inner}")
     for name in data:
         data[name][idx] = flat[name].reshape(inner_shape)
 
@@ -207,18 +214,22 @@ class AtlasResult:
         """How many points ended in each outcome."""
         return {name: int(np.sum(self.outcome == k)) for k, name in enumerate(self.outcome_names)}
 
-    def _used(self, name: str, unit: str) -> str:
-        if name in self.axes:
-            return f"{name} = {', '.join(f'{v:g}' for v in self.axes[name])} {unit}"
-        return f"{name} = {float(self.attrs.get(name, math.nan)):g} {unit}"
+    def _used(self, name: str) -> str:
+        unit = self.axis_meta.get(name, ("1", ""))[0]
+        unit = "" if unit in ("", "1") else f" {unit}"
+        return f"{name} = {', '.join(f'{v:g}' for v in self.axes[name])}{unit}"
 
     def summary(self) -> str:
-        """One line: the grid, the share of each outcome, R (the values used: an axis's)."""
+        """One line: the grid, the share of each outcome, R and every parameter axis (the
+        values used)."""
         shape = " x ".join(f"{self.outcome.shape[k]} {d}" for k, d in enumerate(self.dims))
         total = max(1, self.outcome.size)
         shares = ", ".join(f"{name} {n / total:.1%}" for name, n in self.counts().items())
         cont = f"; continuation along {self.continuation}" if self.continuation else ""
-        return f"atlas {shape}: {shares}{cont}; {self._used('R', 'ohm')}"
+        used = [self._used(d) for d in self.outer_dims if d != "v_ratio"]
+        if "R" not in self.axes:
+            used.insert(0, f"R = {float(self.attrs.get('R', math.nan)):g} ohm")
+        return f"atlas {shape}: {shares}{cont}; {'; '.join(used)}"
 
     def __repr__(self) -> str:
         shape = " x ".join(f"{self.outcome.shape[k]} {d}" for k, d in enumerate(self.dims))
