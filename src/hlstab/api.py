@@ -219,6 +219,6 @@ def atlas(config: Config | str | Path | Mapping[str, Any] | None = None, *,
     except UserError as exc:
         if isinstance(exc, ParameterError):
             raise
-        raise ParameterError(str(exc)) from None
+        raise ParameterError(str(exc).removeprefix("<config>: ")) from None
     res.path = None
     return res
