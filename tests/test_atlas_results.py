@@ -239,11 +239,17 @@ def test_reader_refuses_non_paths_and_missing_files(tmp_path: Path) -> None:
 
 
 def test_plot_output_never_overwrites_its_source(new_file: Path) -> None:
-    res = AtlasResult.from_hdf5(new_file)
-    size = new_file.stat().st_size
+    named_like_a_chart = new_file.with_name("r.pdf")
+    shutil.copy(new_file, named_like_a_chart)
+    res = AtlasResult.from_hdf5(named_like_a_chart)
+    size = named_like_a_chart.stat().st_size
     with pytest.raises(UserError, match="overwrite"):
-        res.plot(new_file)
-    assert new_file.stat().st_size == size
+        res.plot(named_like_a_chart)
+    with pytest.raises(UserError, match="chart format"):
+        res.plot(new_file)  # an .h5 is no chart
+    assert named_like_a_chart.stat().st_size == size and AtlasResult.from_hdf5(new_file)
+    chart = new_file.with_name("chart.svg")
+    assert res.plot(chart).axes and chart.read_text().startswith("<?xml")
 
 
 # --------------------------------------------------------------------------- hlstab.atlas

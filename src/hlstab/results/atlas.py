@@ -276,10 +276,14 @@ class AtlasResult:
             from .files import atomic_output
 
             out = Path(output)
+            fmt = out.suffix.lstrip(".").lower()
+            if fmt not in ("png", "pdf", "svg"):
+                raise UserError(f"output: {out}: unknown chart format {out.suffix or '(none)'!r}; "
+                                "use .png, .pdf or .svg")
             if self.path is not None and out.exists() and out.resolve() == self.path.resolve():
-                raise UserError(f"{out}: the output would overwrite the result file")
+                raise UserError(f"output: {out}: the output would overwrite the result file")
             with atomic_output(out) as tmp:
-                fig.savefig(tmp, format=out.suffix.lstrip(".").lower() or "png", dpi=120)
+                fig.savefig(tmp, format=fmt, dpi=120)
         return fig
 
 
