@@ -280,3 +280,18 @@ def test_atlas_path_and_the_deprecated_output(tmp_path: Path) -> None:
     assert mem.path is None
     np.testing.assert_array_equal(mem.outcome, res.outcome)
     assert hlstab.atlas is hlstab.api.atlas
+
+
+def test_the_chart_module_imports_no_physics_and_no_results() -> None:
+    """plot/atlas.py draws what it is handed: numpy, matplotlib and plot's own options only."""
+    import ast
+
+    import hlstab.plot.atlas as chart
+
+    tree = ast.parse(Path(chart.__file__).read_text())
+    found = {(node.module or "") if isinstance(node, ast.ImportFrom) else alias.name
+             for node in ast.walk(tree) if isinstance(node, ast.Import | ast.ImportFrom)
+             for alias in node.names}
+    allowed = ("numpy", "matplotlib", "options", "__future__", "typing")
+    assert all(name.split(".")[0] in allowed or name == "options" for name in found), found
+    assert not any("pyplot" in name for name in found)

@@ -98,7 +98,7 @@ class AtlasConfig(ParameterAxes, Section):
                          "the early stop decides on 1 s windows, so it changes no outcome)",
                          json_schema_extra={"unit": "s"})
     settle_blocks: int = Field(default=4, ge=1, le=1000,
-                               description="consecutive settled blocks that stop a cycle early")
+                               description="consecutive settled 1 s windows that stop a cycle early")
     early_stop: bool = Field(default=True, description="stop a point once its outcome is certain")
 
     @field_validator("*", mode="before")

@@ -35,7 +35,7 @@ AtlasPlan = Any
 __all__ = ["AtlasResult", "assemble_atlas", "write_atlas_file"]
 
 #: a plan's axis name -> the file's dim (the gains in the sweep's spelling)
-FILE_DIMS = {v: k for k, v in {"kp": "Kp", "kd": "Kd"}.items()}
+FILE_DIMS = {"Kp": "kp", "Kd": "kd"}
 #: the continued config axis -> its dim
 CONTINUED_DIM = LEGACY_DIMS
 FIT_KEYS = {"fit_states": "n_states", "fit_max_rel_error": "max_rel_error", "fit_band": "omega_max"}
