@@ -295,3 +295,16 @@ def test_the_chart_module_imports_no_physics_and_no_results() -> None:
     allowed = ("numpy", "matplotlib", "options", "__future__", "typing")
     assert all(name.split(".")[0] in allowed or name == "options" for name in found), found
     assert not any("pyplot" in name for name in found)
+
+
+def test_the_writer_takes_a_file_object(old: AtlasResult, tmp_path: Path) -> None:
+    """The run engine may build the file in memory (a BytesIO) and write it with plain I/O."""
+    import io
+
+    from hlstab.results.atlas_file import write_atlas
+
+    buf = io.BytesIO()
+    write_atlas(old, buf)
+    (tmp_path / "mem.h5").write_bytes(buf.getvalue())
+    back = AtlasResult.from_hdf5(tmp_path / "mem.h5")
+    np.testing.assert_array_equal(back.outcome, old.outcome)

@@ -46,11 +46,11 @@ def _dim(name: str) -> str:
     return FILE_DIMS.get(name, name)
 
 
-def write_atlas_file(path: Path, config: Config, plan: AtlasPlan,
+def write_atlas_file(target: Any, config: Config, plan: AtlasPlan,
                      load: Callable[[int], dict[str, NDArray]], fits: list[dict[str, float]]) -> None:
-    """Assemble the parts (``load(part)``) into the HDF5 file ``path`` (plain writing: the
-    run engine gives a temporary path)."""
-    write_atlas(assemble_atlas(config, plan, load, fits), Path(path))
+    """Assemble the parts (``load(part)``) into the HDF5 file ``target`` (a path or a binary
+    file object, as ``h5py.File`` takes; plain writing: the run engine gives a temporary)."""
+    write_atlas(assemble_atlas(config, plan, load, fits), target)
 
 
 def assemble_atlas(config: Config, plan: AtlasPlan, load: Callable[[int], dict[str, NDArray]],

@@ -243,9 +243,10 @@ def _axis(c: _Check, name: str, size: int, text: bool) -> NDArray[Any]:
 # --------------------------------------------------------------------------- writing
 
 
-def write_atlas(res: Any, path: Path) -> None:
-    """Write the `AtlasResult` ``res`` into the HDF5 file ``path`` (the layout above; plain
-    writing: the caller provides the temporary file, `hlstab.results.files`)."""
+def write_atlas(res: Any, path: Any) -> None:
+    """Write the `AtlasResult` ``res`` into the HDF5 file ``path`` (a path or a binary file
+    object, as ``h5py.File`` takes; the layout above; plain writing: the caller provides
+    the temporary file, `hlstab.results.files`)."""
     import h5py
 
     from .io import DatasetMeta, write_dataset
