@@ -243,7 +243,7 @@ def test_plot_output_never_overwrites_its_source(new_file: Path) -> None:
     shutil.copy(new_file, named_like_a_chart)
     res = AtlasResult.from_hdf5(named_like_a_chart)
     size = named_like_a_chart.stat().st_size
-    with pytest.raises(UserError, match="overwrite"):
+    with pytest.raises(UserError, match="is the result file"):
         res.plot(named_like_a_chart)
     with pytest.raises(UserError, match="chart format"):
         res.plot(new_file)  # an .h5 is no chart
@@ -308,3 +308,15 @@ def test_the_writer_takes_a_file_object(old: AtlasResult, tmp_path: Path) -> Non
     (tmp_path / "mem.h5").write_bytes(buf.getvalue())
     back = AtlasResult.from_hdf5(tmp_path / "mem.h5")
     np.testing.assert_array_equal(back.outcome, old.outcome)
+
+
+def test_to_hdf5_refuses_a_locked_output(old: AtlasResult, tmp_path: Path) -> None:
+    """Another writer holds the output's lock: refused at once, nothing written."""
+    from hlstab.results.files import output_lock
+
+    out = tmp_path / "locked.h5"
+    with output_lock(out), pytest.raises(UserError, match="another hlstab run"):
+        old.to_hdf5(out)
+    assert not out.exists()
+    with pytest.raises(UserError, match="does not exist"):
+        old.to_hdf5(tmp_path / "nodir" / "x.h5")

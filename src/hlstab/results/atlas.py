@@ -32,7 +32,7 @@ if TYPE_CHECKING:
 #: read through its attributes ``outer``, ``inner``, ``continuation``, ``settings``, ...)
 AtlasPlan = Any
 
-__all__ = ["AtlasResult", "assemble_atlas", "write_atlas_file"]
+__all__ = ["AtlasResult", "assemble_atlas", "write_atlas_file", "write_output"]
 
 #: a plan's axis name -> the file's dim (the gains in the sweep's spelling)
 FILE_DIMS = {"Kp": "kp", "Kd": "kd"}
@@ -185,15 +185,19 @@ class AtlasResult:
         return cls(**read_atlas(path), path=Path(path))
 
     def to_hdf5(self, path: str | Path) -> Path:
-        """Write the atlas file ``path`` atomically (the layout of `hlstab.results.atlas_file`)."""
-        from .files import atomic_output, sigterm_as_interrupt
+        """Write the atlas file ``path`` (the layout of `hlstab.results.atlas_file`) the safe
+        way: locked, built in memory and written to a temporary file renamed when complete."""
+        import io
 
         if not isinstance(path, str | Path):
             raise UserError(f"path: a file name, got {type(path).__name__} {path!r}")
-        path = Path(path)
-        with sigterm_as_interrupt(), atomic_output(path) as tmp:
-            write_atlas(self, tmp)
-        return path
+
+        def write(tmp: Path) -> None:
+            buf = io.BytesIO()  # in memory first: a full disk is then a plain OSError
+            write_atlas(self, buf)
+            tmp.write_bytes(buf.getbuffer())
+
+        return write_output(Path(path), write, {})
 
     @property
     def outer_dims(self) -> tuple[str, ...]:
@@ -273,17 +277,37 @@ class AtlasResult:
         with style():
             fig = atlas_figure(self, **options)
         if output is not None:
-            from .files import atomic_output
-
             out = Path(output)
             fmt = out.suffix.lstrip(".").lower()
             if fmt not in ("png", "pdf", "svg"):
                 raise UserError(f"output: {out}: unknown chart format {out.suffix or '(none)'!r}; "
                                 "use .png, .pdf or .svg")
-            if self.path is not None and out.exists() and out.resolve() == self.path.resolve():
-                raise UserError(f"output: {out}: the output would overwrite the result file")
-            with atomic_output(out) as tmp:
-                fig.savefig(tmp, format=fmt, dpi=120)
+            write_output(out, lambda tmp: fig.savefig(tmp, format=fmt, dpi=120),
+                         {"the result file": self.path}, "chart")
         return fig
+
+
+def write_output(path: Path, write: Callable[[Path], None], inputs: dict[str, Path | None],
+                 what: str = "output") -> Path:
+    """``write(tmp)`` into ``path`` the way of `hlstab.results.files`: the path checked, not
+    one of ``inputs`` (``{"the result file": path}``), the output's lock held, stale
+    temporaries removed, a temporary file renamed when complete (SIGTERM: none left).
+    (The shape of ``files.write_safely``, which replaces it when that lands.)"""
+    from .files import (
+        atomic_output,
+        check_not_input,
+        check_output_path,
+        output_lock,
+        remove_stale_temporaries,
+        sigterm_as_interrupt,
+    )
+
+    path = check_output_path(path)
+    check_not_input(path, inputs)
+    with output_lock(path, what):
+        remove_stale_temporaries(path)
+        with sigterm_as_interrupt(), atomic_output(path) as tmp:
+            write(tmp)
+    return path
 
 
