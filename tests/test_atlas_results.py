@@ -112,6 +112,11 @@ def test_cli_plot_at_r12(tmp_path: Path) -> None:
     assert code == 0, err
     code, stdout, err = cli_invoke("plot", OLD, "-o", tmp_path / "x.png", "--at", "v_ratio=1.3")
     assert_user_error(code, stdout, err, "--at", "--speeds")
+    code, stdout, err = cli_invoke("plot", OLD, "-o", tmp_path / "x.png", "--at", "kd=20e3")
+    assert_user_error(code, stdout, err, "--at", "draws every kd")
+    code, stdout, err = cli_invoke("plot", OLD, "-o", tmp_path / "x.png", "--at", "R=many")
+    assert_user_error(code, stdout, err, "--at", "not a number")
+    assert not (tmp_path / "x.png").exists()
 
 
 # --------------------------------------------------------------------------- tampered files

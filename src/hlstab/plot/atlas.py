@@ -300,6 +300,9 @@ def atlas_figure(res: Any, speeds: list[float | str] | float | str | None = None
             hint = f"; choose speeds with {opt('speeds')}" if key == "v_ratio" else ""
             raise OptionError(f"{opt('at')}: {name!r} is not an axis to fix of "
                               f"{res.path or 'this atlas'} ({', '.join(res.dims)}){hint}")
+        if key in ("kp", "kd") and (not res.continuation or key == res.continued_dim):
+            raise OptionError(f"{opt('at')}: {name}: this chart draws every {key} (an outcome "
+                              "map spans both gains; a continuation fixes the other gain only)")
         try:
             fixed[key] = float(value)
         except (TypeError, ValueError):
