@@ -49,11 +49,12 @@ _LAZY = {
     "SimulationResult": ("hlstab.results.simulation", "SimulationResult"),
     "atlas": ("hlstab.results.atlas", "atlas"),
     "AtlasResult": ("hlstab.results.atlas", "AtlasResult"),
+    "cycles": ("hlstab.api", "cycles"),  # issue 20: periodic orbits
 }
 
 __all__ = ["AtlasResult", "Config", "HopfResult", "ParameterError", "SimulationResult", "SweepResult",
            "__version__", "atlas", "eigenvalues", "hopf_points", "load_config", "open_result", "simulate",
-           "stability_map"]
+           "stability_map", "cycles"]
 
 
 def __getattr__(name: str) -> Any:

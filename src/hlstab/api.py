@@ -173,3 +173,45 @@ def open_result(path: str | Path) -> SweepResult | SimulationResult:
     from .results.read import open_result as _open
 
     return _open(path)
+
+
+# --------------------------------------------------------------------------- cycles (issue 20)
+# Periodic orbits: branches of cycles from the Hopf points of a line (docs/model.md section 13).
+
+
+def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # noqa: PLR0913
+           along: str = "Kd", v_ratio: float | None = None, kp: float | str | None = None,
+           kd: float | str | None = None, start: str = "hopf", to: float | str | None = None,
+           harmonics: int = 12, max_points: int = 200, output: str | Path | None = None) -> Any:
+    """Branches of periodic orbits (harmonic balance with the exact receptance, Floquet
+    multipliers by Hill's method) from every Hopf point on a line: ``along="Kd"`` at fixed
+    ``v_ratio`` and ``kp``, ``"Kp"`` at fixed ``kd``, ``"v_ratio"`` at fixed gains.
+    Gains in SI or with units (``kp="20 kV/m"``); ``to`` ends the branches there.
+    Returns a `hlstab.results.cycles.CyclesResult` (``.summary()``, ``.to_dict()``,
+    ``.plot()``, ``.to_hdf5(path)``); with ``output`` it is also written there::
+
+        res = hlstab.cycles(v_ratio=1.3, kp="20 kV/m", along="Kd", to="60 kV*s/m")
+    """
+    from .config.units import UnitError, to_si
+    from .results.cyclesrun import CyclesQuery, compute_cycles
+
+    def si(name: str, value: float | str | None, unit: str) -> float | None:
+        if value is None:
+            return None
+        try:
+            return float(to_si(value, unit))
+        except (UnitError, ValueError) as exc:
+            raise ParameterError(f"{name}: {exc}") from None
+
+    to_unit = {"Kd": "V*s/m", "Kp": "V/m"}.get(along, "")
+    q = CyclesQuery(along=along, v_ratio=v_ratio, kp=si("kp", kp, "V/m"), kd=si("kd", kd, "V*s/m"),
+                    start=start, to=si("to", to, to_unit) if to_unit else (None if to is None else float(to)),
+                    harmonics=harmonics, max_points=max_points)
+    cfg = load_config(config)
+    try:
+        result = compute_cycles(cfg, q)
+    except UserError as exc:
+        raise ParameterError(str(exc)) from None
+    if output is not None:
+        result.to_hdf5(output)
+    return result

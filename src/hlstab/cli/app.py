@@ -205,3 +205,4 @@ from . import plot as _plot  # noqa: E402,F401  (registers `hlstab plot`)
 from . import hopf as _hopf  # noqa: E402,F401  (registers `hlstab hopf`)
 from . import atlas as _atlas  # noqa: E402,F401  (registers `hlstab atlas`)
 # isort: on
+from . import cycles as _cycles  # noqa: E402,F401,I001  (registers `hlstab cycles`; issue 20)

@@ -216,6 +216,10 @@ def build_figure(path: str | Path, **options: Any) -> Figure:
 
         return atlas_figure(path, speeds=_speed_list(options.get("speeds")),
                             at=parse_at(options.get("at")))
+    if kind == "cycles":  # periodic-orbit branches (plot/cycles.py; issue 20)
+        from .cycles import cycles_file_figure
+
+        return cycles_file_figure(path)
     ChartOptions(**options).check(kind)
     if kind == "simulation":
         return simulation_figure(SimulationResult.from_hdf5(path))

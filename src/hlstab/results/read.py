@@ -28,4 +28,8 @@ def open_result(path: str | Path) -> Any:
         from .simulation import SimulationResult
 
         return SimulationResult.from_hdf5(path)
+    from .protocol import RESULT_KINDS, result_class  # any other registered kind (cycles, ...)
+
+    if kind in RESULT_KINDS:
+        return result_class(kind).from_hdf5(path)
     raise UserError(f"{path}: a {kind} file; hlstab can read sweeps and simulations")

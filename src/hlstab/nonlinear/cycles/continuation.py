@@ -15,7 +15,10 @@ tangent, step control (grow after an easy corrector, halve after a failure or a
 rejection). A step is **rejected** when the corrector needs more than
 ``max_iter`` iterations or does not contract, when the new tangent turns by more
 than ``max_turn`` radians or when the orbit's amplitude changes by more than
-``max_amplitude_change`` of itself: the branch never jumps silently. Below
+``max_amplitude_change`` of itself: the branch never jumps silently. A turn is
+accepted only once the step is below ``kink_step``: a semismooth problem (the
+clamp's complementarity on a time grid) has kinks where a grid point changes
+its active set, and a step that short cannot reach another branch. Below
 ``min_step`` the branch ends with a status that says where and why.
 
 Special points between two accepted points are detected by a test function's
@@ -77,6 +80,7 @@ class ContinuationOptions:
     p_min: float = -np.inf
     p_max: float = np.inf
     locate_iterations: int = 12
+    kink_step: float = 2e-3
 
     def __post_init__(self) -> None:
         for name in ("step", "min_step", "max_step", "tol"):
@@ -202,7 +206,7 @@ class Continuation:
                 z, its = self.correct(_z(cur.y, cur.p, ps) + h * cur.tangent, cur.tangent)
                 new = self.point(z, cur.tangent)
                 turn = float(np.arccos(np.clip(new.tangent @ cur.tangent, -1.0, 1.0)))
-                if turn > opts.max_turn:
+                if turn > opts.max_turn and h > opts.kink_step:
                     raise CorrectorError(f"the tangent turns by {turn:.3g} rad")
                 da = abs(new.orbit.amplitude - cur.orbit.amplitude)
                 if da > opts.max_amplitude_change * max(cur.orbit.amplitude, a_start):

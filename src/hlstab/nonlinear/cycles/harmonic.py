@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 from ...model.guideway import Guideway
 from ...model.suspension import MagnetSuspension
 from .hill import Floquet, HillCoefficients, floquet
-from .orbit import PeriodicOrbit
+from .orbit import UNIT_CIRCLE_TOL, PeriodicOrbit
 
 __all__ = ["PARAMETERS", "HarmonicBalance", "Harmonics"]
 
@@ -114,7 +114,7 @@ class HarmonicBalance:
     def __post_init__(self) -> None:
         if self.parameter not in PARAMETERS:
             raise ValueError(f"parameter: must be one of {PARAMETERS}, got {self.parameter!r}")
-        n_t = self.time_samples or int(2 ** np.ceil(np.log2(4 * self.harmonics + 4)))
+        n_t = self.time_samples or int(2 ** np.ceil(np.log2(8 * self.harmonics + 8)))
         self.basis = Harmonics(self.harmonics, n_t)
         self.n = 2 * self.basis.size + 1
         #: the last orbit's Floquet exponents, seeds for the next (a branch moves slowly)
@@ -279,8 +279,15 @@ class HarmonicBalance:
         else:
             mult, trivial = np.zeros(0, dtype=np.complex128), -1
         res = float(np.linalg.norm(self.residual(y, p), np.inf))
+        # the trivial multiplier's error is the truncation's own accuracy: a multiplier
+        # closer to the circle than ten times it is "marginal"; an uncertified count
+        # (located zeros != winding number) decides nothing
+        tol = UNIT_CIRCLE_TOL
+        if multipliers:
+            tol = max(tol, 10.0 * abs(complex(mult[trivial]) - 1.0)) if trivial >= 0 else np.inf
+            tol = tol if fl.certified else np.inf
         return PeriodicOrbit(
             period=2 * np.pi / omega, time=theta / omega, gap=d, current=q * d,
             force=sus.C * q * q, multipliers=mult, trivial=trivial,
-            method="harmonic_balance", residual=res,
+            method="harmonic_balance", residual=res, unit_circle_tol=tol,
         )

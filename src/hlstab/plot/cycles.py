@@ -1,0 +1,123 @@
+"""Charts of periodic-orbit branches (docs/model.md section 13): the bifurcation diagram
+(amplitude and minimum gap against the continued parameter, stable solid, unstable
+dashed, special points marked and named, the linear Hopf points, optionally the atlas'
+settled cycles on top), the multipliers of one point in the complex plane with the unit
+circle, and one period of the orbit (gap, current, force) at that point.
+
+Draws what it is handed: a result with the attributes of `hlstab.results.cycles`
+(``dim``, ``branches`` with ``columns``, ``stability``, ``multipliers``, ``orbit_*``,
+``special``, ``hopf``); no physics, no pyplot.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+__all__ = ["AXIS_LABELS", "cycles_figure", "cycles_file_figure", "fold_overlay"]
+
+AXIS_LABELS = {"kd": ("Kd [kV s/m]", 1e-3), "kp": ("Kp [kV/m]", 1e-3), "v_ratio": ("v / c_cr", 1.0)}
+MARKERS = {"hopf": ("o", "black"), "fold": ("s", "tab:red"), "period_doubling": ("D", "tab:purple"),
+           "neimark_sacker": ("^", "tab:orange"), "branch_point": ("x", "tab:brown"),
+           "clamp_onset": ("v", "tab:blue"), "grazing": ("*", "tab:red")}
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """``[start, stop)`` of the runs of equal values of ``mask``."""
+    if mask.size == 0:
+        return []
+    cut = np.nonzero(np.diff(mask.astype(int)))[0] + 1
+    edges = np.concatenate([[0], cut, [mask.size]])
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+
+
+def _diagram(ax: Any, res: Any, key: str, label: str, atlas: dict[str, Any] | None) -> None:
+    dim = res.dim
+    xl, xs = AXIS_LABELS[dim]
+    for i, b in enumerate(res.branches):
+        x = b.columns[dim] * xs
+        y = b.columns[key] * 1e3
+        stable = b.stability == 1
+        for a, e in _runs(stable):
+            # overlap one point so that the line is continuous across a change
+            sl = slice(max(a - 1, 0), e)
+            ax.plot(x[sl], y[sl], "-" if stable[a] else "--", color=f"C{i % 10}", lw=1.6)
+        for s in b.special:
+            mk, col = MARKERS.get(s["kind"], ("o", "grey"))
+            yv = s["amplitude"] * 1e3 if key == "amplitude" else np.interp(
+                s[dim], b.columns[dim], b.columns[key]) * 1e3 if len(b) else np.nan
+            if s["kind"] == "hopf" and key != "amplitude":
+                yv = b.columns["mean_gap"][0] * 1e3 if len(b) else np.nan
+            ax.plot([s[dim] * xs], [yv], mk, color=col, ms=7, mfc="none" if mk != "x" else col)
+            ax.annotate(s["kind"].replace("_", " "), (s[dim] * xs, yv), textcoords="offset points",
+                        xytext=(4, 4), fontsize=7, color=col)
+    if atlas is not None and key in atlas:
+        ax.plot(np.asarray(atlas[dim]) * xs, np.asarray(atlas[key]) * 1e3, ".", color="0.3",
+                ms=5, label="atlas: settled cycles")
+        ax.legend(loc="best", fontsize=7)
+    ax.set_xlabel(xl)
+    ax.set_ylabel(label)
+    ax.grid(True, alpha=0.3)
+
+
+def cycles_figure(res: Any, branch: int = 0, point: int | None = None,
+                  atlas: dict[str, Any] | None = None) -> Figure:
+    """Bifurcation diagram (amplitude, minimum gap), the multipliers and one period of the
+    orbit at ``point`` of ``branch`` (default: the branch's last point). ``atlas``: arrays
+    ``{dim, "amplitude", "min_gap"}`` of settled cycles to draw on top."""
+    fig = Figure(figsize=(11, 7.5), layout="constrained")
+    axs = fig.subplots(2, 2)
+    _diagram(axs[0, 0], res, "amplitude", "gap amplitude [mm]", atlas)
+    _diagram(axs[1, 0], res, "min_gap", "minimum gap [mm]", atlas)
+    axs[0, 0].set_title("periodic orbits: stable solid, unstable dashed", fontsize=9)
+    if not res.branches or len(res.branches[min(branch, len(res.branches) - 1)]) == 0:
+        for a in axs[:, 1]:
+            a.text(0.5, 0.5, "no branch point", ha="center", transform=a.transAxes)
+        return fig
+    b = res.branches[min(branch, len(res.branches) - 1)]
+    k = len(b) - 1 if point is None else int(np.clip(point, 0, len(b) - 1))
+    dim = res.dim
+    xl, xs = AXIS_LABELS[dim]
+    for a in axs[:, 0]:
+        a.axvline(b.columns[dim][k] * xs, color="0.6", lw=0.8, ls=":")
+    mu = b.multipliers[k][np.isfinite(b.multipliers[k])]
+    ax = axs[0, 1]
+    th = np.linspace(0, 2 * np.pi, 361)
+    ax.plot(np.cos(th), np.sin(th), color="0.5", lw=0.8)
+    ax.plot(mu.real, mu.imag, "o", color="C3", mfc="none")
+    r = max(1.2, float(np.max(np.abs(mu))) * 1.1 if mu.size else 1.2)
+    ax.set_xlim(-r, r)
+    ax.set_ylim(-r, r)
+    ax.set_aspect("equal")
+    ax.set_title(f"Floquet multipliers at {xl.split(' ')[0]} = {b.columns[dim][k] * xs:.4g} "
+                 f"({['unstable', 'stable'][int(b.stability[k] == 1)]})", fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax = axs[1, 1]
+    T = b.columns["period"][k]
+    t = np.arange(b.orbit_gap.shape[1]) / b.orbit_gap.shape[1] * T * 1e3
+    ax.plot(t, b.orbit_gap[k] * 1e3, color="C0", label="gap [mm]")
+    ax.set_xlabel("time [ms]")
+    ax.set_ylabel("gap [mm]", color="C0")
+    ax2 = ax.twinx()
+    ax2.plot(t, b.orbit_force[k] * 1e-3, color="C1", label="force [kN]")
+    ax2.plot(t, b.orbit_current[k], color="C2", label="current [A]")
+    ax2.set_ylabel("force [kN], current [A]")
+    ax2.legend(loc="upper right", fontsize=7)
+    ax.set_title(f"one period: A = {b.columns['amplitude'][k] * 1e3:.3f} mm, T = {T * 1e3:.2f} ms",
+                 fontsize=9)
+    return fig
+
+
+def cycles_file_figure(path: str | Path, **options: Any) -> Figure:
+    """The chart of the cycles file ``path`` (``hlstab plot``)."""
+    from ..results.cycles import CyclesResult
+
+    return cycles_figure(CyclesResult.from_hdf5(path), **options)
+
+
+def fold_overlay(ax: Any, kp: np.ndarray, kd: np.ndarray, label: str = "fold of cycles") -> None:
+    """Draw a fold curve (V/m, V s/m) on a gain-plane axes in kV/m and kV s/m."""
+    ax.plot(np.asarray(kp) * 1e-3, np.asarray(kd) * 1e-3, "-", color="tab:red", lw=1.5, label=label)

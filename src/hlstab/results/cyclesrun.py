@@ -1,0 +1,143 @@
+"""The config-level entry of periodic-orbit branches (docs/model.md section 13):
+`compute_cycles` (behind ``hlstab.cycles`` and ``hlstab cycles``) and the conversion of
+the continuation's branches into `hlstab.results.cycles.BranchData`.
+
+Budgets are checked before any work: the harmonics (``2 <= N <= MAX_HARMONICS``: the
+Hill matrices are ``2(2N+1)`` square, batched over the contour) and the points per
+branch (``<= MAX_POINTS``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..errors import UserError
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from ..config.schema import Config
+    from ..nonlinear.cycles.branches import HopfBranch
+    from .cycles import BranchData, CyclesResult
+
+__all__ = ["ALONG", "MAX_HARMONICS", "MAX_POINTS", "CyclesQuery", "branch_data", "compute_cycles"]
+
+#: the continuation parameter by its user name
+ALONG = {"Kd": "kd", "Kp": "kp", "v_ratio": "v", "kd": "kd", "kp": "kp"}
+MAX_HARMONICS = 80
+MAX_POINTS = 5000
+N_PHASE = 128
+
+
+@dataclass(frozen=True)
+class CyclesQuery:
+    """What to continue (SI): ``along`` (``"Kd"``, ``"Kp"`` or ``"v_ratio"``), the fixed
+    ``v_ratio``/``kp``/``kd`` (the continued one may be None), ``start`` (``"hopf"``),
+    the far end ``to`` (None: no bound) and the numerics."""
+
+    along: str
+    v_ratio: float | None
+    kp: float | None
+    kd: float | None
+    start: str = "hopf"
+    to: float | None = None
+    harmonics: int = 12
+    max_points: int = 200
+    step: float = 0.05
+    max_step: float = 0.2
+    amplitude: float = 1e-4
+
+    def check(self) -> None:
+        """`UserError` naming the parameter for a query that cannot run."""
+        if self.along not in ALONG:
+            raise UserError(f"along: must be 'Kd', 'Kp' or 'v_ratio', got {self.along!r}")
+        if self.start != "hopf":
+            raise UserError(f"from: only 'hopf' is implemented, got {self.start!r}")
+        p = ALONG[self.along]
+        need = {"kd": ("v_ratio", "kp"), "kp": ("v_ratio", "kd"), "v": ("kp", "kd")}[p]
+        for name in need:
+            if getattr(self, name) is None:
+                raise UserError(f"{name}: needed to continue along {self.along}")
+        if self.v_ratio is not None and not 0 <= self.v_ratio <= 5:
+            raise UserError(f"v_ratio: must be in [0, 5], got {self.v_ratio:g}")
+        if not 2 <= self.harmonics <= MAX_HARMONICS:
+            raise UserError(f"harmonics: must be in [2, {MAX_HARMONICS}], got {self.harmonics}")
+        if not 2 <= self.max_points <= MAX_POINTS:
+            raise UserError(f"max_points: must be in [2, {MAX_POINTS}], got {self.max_points}")
+        if not (self.amplitude > 0 and self.step > 0 and self.max_step >= self.step):
+            raise UserError("step: need amplitude > 0 and 0 < step <= max_step")
+
+
+def branch_data(hb: HopfBranch, c_cr: float, parameter: str) -> BranchData:
+    """The arrays of one continued branch (`hlstab.results.cycles.BranchData`)."""
+    from .cycles import BranchData
+
+    br, hb_pts, j = hb.branch, hb.hopf, hb.index
+    pts = br.points
+    n = len(pts)
+    prob = hb.problem
+    cols: dict[str, np.ndarray] = {k: np.zeros(n) for k in (
+        "v_ratio", "kp", "kd", "amplitude", "period", "mean_gap", "min_gap", "max_force",
+        "min_current", "current_off_fraction")}
+    k_mult = max([p.orbit.multipliers.size for p in pts] + [1])
+    mult = np.full((n, k_mult), np.nan + 1j * np.nan)
+    stab = np.zeros(n, np.int8)
+    nun = np.zeros(n, np.int16)
+    res = np.zeros(n)
+    og, oc, of = (np.zeros((n, N_PHASE)) for _ in range(3))
+    for i, bp in enumerate(pts):
+        o = bp.orbit
+        kp, kd, v = prob.gains(bp.p)
+        cols["v_ratio"][i], cols["kp"][i], cols["kd"][i] = v / c_cr, kp, kd
+        for name in ("amplitude", "period", "mean_gap", "min_gap", "max_force", "min_current",
+                     "current_off_fraction"):
+            cols[name][i] = getattr(o, name)
+        mult[i, :o.multipliers.size] = o.multipliers
+        stab[i] = {"stable": 1, "unstable": 0, "marginal": -1}[o.stability]
+        nun[i] = o.n_unstable
+        res[i] = o.residual
+        idx = (np.arange(N_PHASE) * o.time.size) // N_PHASE
+        og[i], oc[i], of[i] = o.gap[idx], o.current[idx], o.force[idx]
+    special = []
+    for s in br.special:
+        kp, kd, v = prob.gains(s.p)
+        special.append({"kind": s.kind, "index": s.index, "v_ratio": v / c_cr, "kp": kp, "kd": kd,
+                        "amplitude": s.amplitude, "period": s.period})
+    hopf = {"v_ratio": float(hb_pts.v[j]) / c_cr, "kp": float(hb_pts.kp[j]),
+            "kd": float(hb_pts.kd[j]), "omega": float(hb_pts.omega[j]), "ell": float(hb_pts.ell[j])}
+    return BranchData(columns=cols, stability=stab, n_unstable=nun, residual=res, multipliers=mult,
+                      orbit_gap=og, orbit_current=oc, orbit_force=of, special=special,
+                      status=br.status, message=br.message, hopf=hopf)
+
+
+def compute_cycles(cfg: Config, q: CyclesQuery,
+                   progress: Callable[[int, int], None] | None = None) -> CyclesResult:
+    """Every branch of cycles from the Hopf points of the query's line (module docstring)."""
+    from ..linear.hopf import require_magnet
+    from ..model.bridge import build_model
+    from ..nonlinear.cycles.branches import BranchQuery, hopf_branches
+    from ..nonlinear.cycles.continuation import ContinuationOptions
+    from .cycles import CyclesResult
+    from .io import provenance
+
+    q.check()
+    model = build_model(cfg)
+    try:
+        require_magnet(model.interface)
+    except ValueError as exc:
+        raise UserError(f"suspension kind: {exc}") from None
+    c_cr = model.critical_speed
+    p = ALONG[q.along]
+    to = None if q.to is None else (q.to * c_cr if p == "v" else q.to)
+    bq = BranchQuery(parameter=p, kp=q.kp or 0.0, kd=q.kd or 0.0, v=model.speed(q.v_ratio or 0.0),
+                     to=to, harmonics=q.harmonics, amplitude=q.amplitude,
+                     speeds=(model.speed(0.05), model.speed(2.0)))
+    opts = ContinuationOptions(max_points=q.max_points, step=q.step, max_step=q.max_step)
+    found = hopf_branches(model.suspension, model.guideway, bq, opts, progress)
+    fixed = {k: float(val) for k, val in (("v_ratio", q.v_ratio), ("kp", q.kp), ("kd", q.kd))
+             if val is not None and {"v_ratio": "v"}.get(k, k) != p}
+    return CyclesResult(parameter=p, branches=[branch_data(b, c_cr, p) for b in found], c_cr=c_cr,
+                        R=model.suspension.R, kp_min=model.suspension.Kp_min,
+                        harmonics=q.harmonics, fixed=fixed, provenance=provenance(cfg, "cycles"))
