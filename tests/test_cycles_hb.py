@@ -145,3 +145,41 @@ def test_cycle_is_periodic_in_a_direct_simulation(model) -> None:  # type: ignor
     gap_sim = sol.y[0] - sol.y[2]
     assert np.max(np.abs(gap_sim - o.gap)) < 1e-3 * o.amplitude
     assert np.max(np.abs(dgap)) > 0
+    # Hill's multipliers against the monodromy matrix of the same ODE (central differences
+    # of the flow over one period): all five, the trivial one included
+    f = _lumped_ode(sus, lg, 4e4, kd)
+    scale = np.array([1e-4, 1e-3, 1e-4, 1e-3, 1.0])
+    cols = []
+    for i in range(5):
+        e = np.zeros(5)
+        e[i] = 1e-4 * scale[i]
+        ends = [solve_ivp(f, (0, o.period), x0 + sgn * e, rtol=1e-12, atol=1e-14,
+                          method="DOP853").y[:, -1] for sgn in (1, -1)]
+        cols.append((ends[0] - ends[1]) / (2 * e[i]))
+    mono = np.linalg.eigvals(np.column_stack(cols))
+    hill = np.asarray(o.multipliers)
+    assert hill.size == 5
+    for mu in hill:
+        assert np.min(np.abs(mono - mu)) < 1e-5, (mu, mono)
+
+
+@pytest.mark.slow
+def test_stable_branch_through_the_published_cycle() -> None:
+    """1.3 c_cr, 20 / 20 kV (configs/limit-cycle.toml): harmonic balance from the settled
+    cycle of `hlstab simulate` (fast solver, 20 s) converges to the same clipping cycle
+    (5.5 mm, 124 ms; published), and its harmonics converge."""
+    import hlstab
+
+    cfg = "configs/limit-cycle.toml"
+    res = hlstab.cycles(cfg, along="Kd", v_ratio=1.3, kp=2e4, kd=2e4, start="cycle",
+                        harmonics=24, max_points=2)
+    sim = hlstab.simulate(cfg)
+    b = res.branches[0]
+    assert res.branches[0].origin == "cycle" and b.columns["kd"][0] == 2e4
+    a, t, mg = b.columns["amplitude"][0], b.columns["period"][0], b.columns["mean_gap"][0]
+    assert abs(a / sim.cycle.amplitude - 1) < 0.01, (a, sim.cycle.amplitude)
+    assert abs(t / sim.cycle.period - 1) < 0.003, (t, sim.cycle.period)
+    assert abs(mg / sim.cycle.mean_gap - 1) < 0.01
+    assert abs(a - 5.5e-3) < 0.1e-3 and abs(t - 0.124) < 1e-3
+    # the cycle clips: the current sits at zero on a share of the period
+    assert b.columns["min_current"][0] == 0 and b.columns["current_off_fraction"][0] > 0.02

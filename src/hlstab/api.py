@@ -209,9 +209,27 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
                     harmonics=harmonics, max_points=max_points)
     cfg = load_config(config)
     try:
+        q.check()
+        if start == "cycle":  # the settled cycle of a simulation at the point
+            q = _settled_cycle(cfg, q)
         result = compute_cycles(cfg, q)
     except UserError as exc:
         raise ParameterError(str(exc)) from None
     if output is not None:
         result.to_hdf5(output)
     return result
+
+
+def _settled_cycle(cfg: Config, q: Any) -> Any:
+    """``q`` with the last period of ``hlstab.simulate`` at its point as ``samples``."""
+    from dataclasses import replace
+
+    sim = simulate(cfg, v_ratio=q.v_ratio, Kp=q.kp, Kd=q.kd)
+    if sim.outcome != "limit_cycle":
+        raise ParameterError(f"from: the simulation at the point ends in {sim.outcome!r}, not a "
+                             "settled limit cycle (start from a Hopf point or another point)")
+    tr, period = sim.trajectory, float(sim.cycle.period)
+    n = max(8 * q.harmonics + 8, 256)
+    t = tr.time[-1] - period + np.arange(n) / n * period
+    return replace(q, samples=(np.interp(t, tr.time, tr.gap), np.interp(t, tr.time, tr.current),
+                               period))

@@ -47,8 +47,10 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
                                            help="Kd, e.g. '40 kV*s/m' (a number is V s/m).")] = None,
     along: Annotated[str, typer.Option("--along", metavar="Kd|Kp|v_ratio",
                                        help="The continued parameter.")] = "Kd",
-    start: Annotated[str, typer.Option("--from", metavar="hopf",
-                                       help="Start the branches at the line's Hopf points.")] = "hopf",
+    start: Annotated[str, typer.Option("--from", metavar="hopf|cycle",
+                                       help="Start at the line's Hopf points, or at the cycle "
+                                       "hlstab simulate settles on at the point (needs --v-ratio, "
+                                       "--kp and --kd; two branches, both ways).")] = "hopf",
     to: Annotated[str | None, typer.Option("--to", metavar="VALUE", show_default=False,
                                            help="End the branches where the parameter passes this "
                                            "value (units as for --kp/--kd, v/c_cr for v_ratio).")] = None,
@@ -74,10 +76,13 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
 
     if along not in ALONG or along in ("kp", "kd"):
         fail(f"--along: must be 'Kd', 'Kp' or 'v_ratio', got {along!r}")
-    if start != "hopf":
-        fail(f"--from: only 'hopf' is implemented, got {start!r}")
+    if start not in ("hopf", "cycle"):
+        fail(f"--from: must be 'hopf' or 'cycle', got {start!r}")
     p = ALONG[along]
-    need = {"kd": ("--v-ratio", "--kp"), "kp": ("--v-ratio", "--kd"), "v": ("--kp", "--kd")}[p]
+    need: tuple[str, ...] = {"kd": ("--v-ratio", "--kp"), "kp": ("--v-ratio", "--kd"),
+                             "v": ("--kp", "--kd")}[p]
+    if start == "cycle":
+        need = ("--v-ratio", "--kp", "--kd")
     given = {"--v-ratio": v_ratio, "--kp": kp, "--kd": kd}
     for flag in need:
         if given[flag] is None:
@@ -101,7 +106,13 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
             stack.enter_context(output_lock(output))
             remove_stale_temporaries(output)
         try:
-            result = compute_cycles(cfg, q)
+            if start == "cycle":
+                from ..api import cycles as run_cycles
+
+                result = run_cycles(cfg, along=along, v_ratio=v_ratio, kp=q.kp, kd=q.kd,
+                                    start=start, to=q.to, harmonics=harmonics, max_points=max_points)
+            else:
+                result = compute_cycles(cfg, q)
         except UserError as exc:
             raise UserError(f"{source}: {exc}") from None
         if output is not None:

@@ -78,6 +78,7 @@ class BranchData:
     status: str = ""
     message: str = ""
     hopf: dict[str, float] = field(default_factory=dict)
+    origin: str = "hopf"  # "hopf" (the Hopf point of ``hopf``) or "cycle" (a simulated cycle there)
 
     def __len__(self) -> int:
         return int(self.stability.size)
@@ -130,7 +131,7 @@ class CyclesResult:
             "method": self.method,
             "harmonics": self.harmonics,
             "branches": [{
-                "status": b.status, "message": b.message,
+                "status": b.status, "message": b.message, "origin": b.origin,
                 "hopf": {k: _num(v) for k, v in b.hopf.items()},
                 "points": b.records(),
                 "special": [{k: (v if k == "kind" else _num(float(v)))
@@ -148,7 +149,8 @@ class CyclesResult:
                  f"R = {self.R:g} ohm, c_cr = {self.c_cr:.2f} m/s"]
         for i, b in enumerate(self.branches):
             h = b.hopf
-            lines.append(f"branch {i}: from the Hopf point {self.dim} = "
+            where = "the Hopf point" if b.origin == "hopf" else "the simulated cycle at"
+            lines.append(f"branch {i}: from {where} {self.dim} = "
                          f"{h.get(self.dim, math.nan) * scale:.4g} {unit}, omega = "
                          f"{h.get('omega', math.nan):.4g} rad/s, ell = {h.get('ell', math.nan):.4g} "
                          f"1/(s m^2); {len(b)} points; end: {b.status} ({b.message})")
@@ -222,7 +224,8 @@ class CyclesResult:
                                                            "Kp_min": "V/m"})})
             for i, b in enumerate(self.branches):
                 g = f.create_group(f"branch_{i}")
-                g.attrs.update({"status": b.status, "message": b.message, "hopf": json.dumps(b.hopf)})
+                g.attrs.update({"status": b.status, "message": b.message, "hopf": json.dumps(b.hopf),
+                                "origin": b.origin})
                 for name, u, d in POINT_FIELDS:
                     write_dataset(g, name, b.columns[name], DatasetMeta(u, ("point",), d))
                 write_dataset(g, "stability", b.stability,
@@ -287,5 +290,5 @@ def _read_branch(g: Any) -> BranchData:
         orbit_gap=np.asarray(g["orbit_gap"][()]), orbit_current=np.asarray(g["orbit_current"][()]),
         orbit_force=np.asarray(g["orbit_force"][()]), special=special,
         status=str(g.attrs["status"]), message=str(g.attrs["message"]),
-        hopf=json.loads(str(g.attrs["hopf"])),
+        hopf=json.loads(str(g.attrs["hopf"])), origin=str(g.attrs.get("origin", "hopf")),
     )

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,7 +35,9 @@ N_PHASE = 128
 class CyclesQuery:
     """What to continue (SI): ``along`` (``"Kd"``, ``"Kp"`` or ``"v_ratio"``), the fixed
     ``v_ratio``/``kp``/``kd`` (the continued one may be None), ``start`` (``"hopf"``),
-    the far end ``to`` (None: no bound) and the numerics."""
+    the far end ``to`` (None: no bound) and the numerics. ``start = "cycle"`` needs
+    ``samples``: one settled period of a simulation at the query's point, ``(gap,
+    current, period)`` uniform in time (`hlstab.cycles` runs that simulation)."""
 
     along: str
     v_ratio: float | None
@@ -48,15 +50,19 @@ class CyclesQuery:
     step: float = 0.05
     max_step: float = 0.2
     amplitude: float = 1e-4
+    samples: tuple[np.ndarray, np.ndarray, float] | None = None
 
     def check(self) -> None:
         """`UserError` naming the parameter for a query that cannot run."""
         if self.along not in ALONG:
             raise UserError(f"along: must be 'Kd', 'Kp' or 'v_ratio', got {self.along!r}")
-        if self.start != "hopf":
-            raise UserError(f"from: only 'hopf' is implemented, got {self.start!r}")
+        if self.start not in ("hopf", "cycle"):
+            raise UserError(f"from: must be 'hopf' or 'cycle', got {self.start!r}")
         p = ALONG[self.along]
-        need = {"kd": ("v_ratio", "kp"), "kp": ("v_ratio", "kd"), "v": ("kp", "kd")}[p]
+        need: tuple[str, ...] = {"kd": ("v_ratio", "kp"), "kp": ("v_ratio", "kd"),
+                                 "v": ("kp", "kd")}[p]
+        if self.start == "cycle":
+            need = ("v_ratio", "kp", "kd")
         for name in need:
             if getattr(self, name) is None:
                 raise UserError(f"{name}: needed to continue along {self.along}")
@@ -70,7 +76,7 @@ class CyclesQuery:
             raise UserError("step: need amplitude > 0 and 0 < step <= max_step")
 
 
-def branch_data(hb: HopfBranch, c_cr: float, parameter: str) -> BranchData:
+def branch_data(hb: HopfBranch, c_cr: float, origin: str = "hopf") -> BranchData:
     """The arrays of one continued branch (`hlstab.results.cycles.BranchData`)."""
     from .cycles import BranchData
 
@@ -109,7 +115,41 @@ def branch_data(hb: HopfBranch, c_cr: float, parameter: str) -> BranchData:
             "kd": float(hb_pts.kd[j]), "omega": float(hb_pts.omega[j]), "ell": float(hb_pts.ell[j])}
     return BranchData(columns=cols, stability=stab, n_unstable=nun, residual=res, multipliers=mult,
                       orbit_gap=og, orbit_current=oc, orbit_force=of, special=special,
-                      status=br.status, message=br.message, hopf=hopf)
+                      status=br.status, message=br.message, hopf=hopf, origin=origin)
+
+
+def _from_cycle(model: Any, q: CyclesQuery, bq: Any, opts: Any) -> list[HopfBranch]:
+    """Both branches through the settled simulation cycle of ``q.samples``."""
+    from dataclasses import replace
+
+    from ..linear.hopf import HopfPoints
+    from ..nonlinear.cycles.branches import HopfBranch
+    from ..nonlinear.cycles.continuation import Branch, CorrectorError
+    from ..nonlinear.cycles.harmonic import HarmonicBalance
+    from ..nonlinear.cycles.start import branches_from_cycle, coefficients_from_samples
+
+    if q.samples is None:
+        raise UserError("from: 'cycle' needs a settled simulation cycle")
+    gap, current, period = q.samples
+    assert q.kp is not None and q.kd is not None and q.v_ratio is not None  # q.check()
+    p = ALONG[q.along]
+    v = model.speed(q.v_ratio)
+    p0 = {"kd": q.kd, "kp": q.kp, "v": v}[p]
+    hb = HarmonicBalance(model.suspension, model.guideway, kp=float(q.kp), kd=float(q.kd), v=v,
+                         parameter=p, harmonics=q.harmonics, omega_ref=2 * np.pi / period)
+    if bq.to is not None:
+        opts = replace(opts, p_min=min(p0, bq.to), p_max=max(p0, bq.to))
+    try:
+        brs = branches_from_cycle(hb, float(p0), coefficients_from_samples(hb, gap, current, period),
+                                  opts)
+    except (CorrectorError, np.linalg.LinAlgError, ValueError) as exc:
+        brs = [Branch(status="failed", message=f"the simulated cycle does not correct: {exc}")]
+    z, zc = np.zeros(1), np.zeros(1, dtype=np.complex128)
+    start = HopfPoints(kp=np.array([float(q.kp)]), kd=np.array([float(q.kd)]),
+                       omega=np.array([2 * np.pi / period]), v=np.array([v]), c1=zc,
+                       ell=np.full(1, np.nan), dlam_dkp=zc, dlam_dkd=zc, lambda_real=z,
+                       criticality=np.zeros(1, np.int8))
+    return [HopfBranch(branch=b, hopf=start, index=0, problem=hb) for b in brs]
 
 
 def compute_cycles(cfg: Config, q: CyclesQuery,
@@ -135,9 +175,12 @@ def compute_cycles(cfg: Config, q: CyclesQuery,
                      to=to, harmonics=q.harmonics, amplitude=q.amplitude,
                      speeds=(model.speed(0.05), model.speed(2.0)))
     opts = ContinuationOptions(max_points=q.max_points, step=q.step, max_step=q.max_step)
-    found = hopf_branches(model.suspension, model.guideway, bq, opts, progress)
+    if q.start == "cycle":
+        found = _from_cycle(model, q, bq, opts)
+    else:
+        found = hopf_branches(model.suspension, model.guideway, bq, opts, progress)
     fixed = {k: float(val) for k, val in (("v_ratio", q.v_ratio), ("kp", q.kp), ("kd", q.kd))
              if val is not None and {"v_ratio": "v"}.get(k, k) != p}
-    return CyclesResult(parameter=p, branches=[branch_data(b, c_cr, p) for b in found], c_cr=c_cr,
+    return CyclesResult(parameter=p, branches=[branch_data(b, c_cr, q.start) for b in found], c_cr=c_cr,
                         R=model.suspension.R, kp_min=model.suspension.Kp_min,
                         harmonics=q.harmonics, fixed=fixed, provenance=provenance(cfg, "cycles"))

@@ -81,6 +81,7 @@ class ContinuationOptions:
     p_max: float = np.inf
     locate_iterations: int = 12
     kink_step: float = 2e-3
+    divergence: float = 2.0  # a corrector step that multiplies the residual by this fails
 
     def __post_init__(self) -> None:
         for name in ("step", "min_step", "max_step", "tol"):
@@ -169,7 +170,7 @@ class Continuation:
             norm = float(np.linalg.norm(g, np.inf))
             if not np.isfinite(norm):
                 raise CorrectorError("the residual is not finite")
-            if norm > 2.0 * prev and it > 2:
+            if norm > opts.divergence * prev and it > 2:
                 raise CorrectorError(f"the corrector diverges (residual {norm:.3g})")
             prev = norm
             J, dp = self._extended(z)

@@ -96,7 +96,9 @@ class HarmonicBalance:
     ``parameter`` is the continuation parameter (``"kp"``, ``"kd"`` or ``"v"``);
     the other two of ``kp``, ``kd``, ``v`` are fixed at the given values.
     ``omega_ref`` scales the frequency unknown. ``clamp``: the current clamp
-    ``I >= 0`` (complementarity, module docstring).
+    ``I >= 0`` (complementarity, module docstring). ``hill_harmonics``: the Hill
+    matrix's truncation (at most ``harmonics``; the exponents of a smooth orbit converge
+    much faster than its waveform).
     """
 
     suspension: MagnetSuspension
@@ -109,6 +111,7 @@ class HarmonicBalance:
     time_samples: int = 0
     omega_ref: float = 50.0
     clamp: bool = True
+    hill_harmonics: int = 16
     hill_options: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -255,7 +258,7 @@ class HarmonicBalance:
         kp, kd, v = self.gains(p)
         return HillCoefficients(
             suspension=sus, guideway=self.guideway, v=v, kp=kp, kd=kd, omega=omega,
-            N=self.basis.N, f_q=2 * sus.C * g["qp"], on=g["on"],
+            N=min(self.basis.N, self.hill_harmonics), f_q=2 * sus.C * g["qp"], on=g["on"],
             q=g["q"], d=g["d"],
         )
 

@@ -9,7 +9,9 @@ solutions ``e^{lambda t} p(t)`` with ``p`` periodic; with the harmonics
     [ Conv(on) diag(-(Kp + Kd s_j)) + R Conv(on q)   Conv(on) diag(2C s_j) + R Conv(on Delta)
                                                       + s_q Conv(1 - on)                      ]
 
-with ``H = 1 + M s^2 G0hat(s)``, ``f_q = dF/dq = 2 C max(q, 0)``, ``Conv(c)_{kj} =
+with ``H = 1 + M s^2 G0hat(s)`` (the mechanical rows multiplied by the guideway's
+``denominator``, which clears the poles of a lumped guideway's ``G0hat``, so that the
+determinant is analytic in the contour and its winding counts zeros only), ``f_q = dF/dq = 2 C max(q, 0)``, ``Conv(c)_{kj} =
 c_{k-j}`` (Fourier coefficients of a periodic coefficient), ``on`` the grid
 points where the coil equation holds (the complementarity of
 `hlstab.nonlinear.cycles.harmonic`: elsewhere the current is held at 0 and its
@@ -100,7 +102,8 @@ def _assemble(c: HillCoefficients) -> _Assembled:
     c_on = _conv(c.on, N)
     e_dd = sus.R * _conv(c.on * c.q, N)
     e_dq = sus.R * _conv(c.on * c.d, N) + sus.R * sus.gap * _conv(1.0 - c.on, N)
-    scale = 1.0 / (sus.M * c.omega**2 * (1.0 + k * k))
+    den0 = np.abs(np.polyval(np.asarray(c.guideway.denominator, dtype=float), 1j * k * c.omega))
+    scale = 1.0 / (sus.M * c.omega**2 * (1.0 + k * k) * np.maximum(den0, 1e-300))
     return _Assembled(a_dd=np.zeros(0, dtype=complex), c_fq=_conv(c.f_q, N), c_on=c_on,
                       e_dd=e_dd, e_dq=e_dq, k=k, scale=scale)
 
@@ -119,20 +122,23 @@ def hill_matrix(c: HillCoefficients, lam: Complex, derivative: bool = False,
     else:
         g, dg = c.guideway.receptance(s, c.v), None
     M = sus.M
-    H = 1.0 + M * s * s * g
+    den_c = np.asarray(c.guideway.denominator, dtype=float)
+    den = np.polyval(den_c, s)  # clears the poles of G0hat (lumped guideway)
+    H = den + M * s * s * g * den
     sc = a.scale
     out = np.zeros((lam.size, 2 * m, 2 * m), dtype=np.complex128)
     idx = np.arange(m)
-    out[:, idx, idx] = M * s * s * sc
+    out[:, idx, idx] = M * s * s * den * sc
     out[:, :m, m:] = (H * sc)[:, :, None] * a.c_fq[None]
     out[:, m:, :m] = a.c_on[None] * (-(c.kp + c.kd * s))[:, None, :] + a.e_dd[None]
     out[:, m:, m:] = a.c_on[None] * (2 * sus.C * s)[:, None, :] + a.e_dq[None]
     if not derivative:
         return out, None
     assert dg is not None
-    dH = 2 * M * s * g + M * s * s * dg
+    dden = np.polyval(np.polyder(den_c), s) if den_c.size > 1 else np.zeros_like(s)
+    dH = dden * (1.0 + M * s * s * g) + den * (2 * M * s * g + M * s * s * dg)
     d = np.zeros_like(out)
-    d[:, idx, idx] = 2 * M * s * sc
+    d[:, idx, idx] = (2 * M * s * den + M * s * s * dden) * sc
     d[:, :m, m:] = (dH * sc)[:, :, None] * a.c_fq[None]
     d[:, m:, :m] = -c.kd * a.c_on[None]
     d[:, m:, m:] = 2 * sus.C * a.c_on[None]

@@ -11,7 +11,7 @@ finds the parameter.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -51,3 +51,43 @@ def branch_from_hopf(hb: HarmonicBalance, start: HopfStart,
     first = cont.start(z0, z1)
     hopf = SpecialPoint("hopf", start.p0, 0.0, 2 * np.pi / start.omega0, 0, None)
     return cont.run(first, special=[hopf])
+
+
+def coefficients_from_samples(hb: HarmonicBalance, gap: np.ndarray, current: np.ndarray,
+                              period: float) -> np.ndarray:
+    """The unknowns ``y`` of one period of samples (uniform in time, endpoint excluded) of
+    the gap and the current, the time origin shifted so that ``Im Delta_1 = 0``."""
+    N = hb.basis.N
+    n = gap.size
+    if n < 2 * N + 2:
+        raise ValueError(f"samples: need more than 2 N + 1 = {2 * N + 1}, got {n}")
+    G = np.fft.rfft(gap) / n
+    Q = np.fft.rfft(current / gap) / n
+    phi = np.angle(G[1])
+    k = np.arange(N + 1)
+    G, Q = G[:N + 1] * np.exp(-1j * k * phi), Q[:N + 1] * np.exp(-1j * k * phi)
+
+    def real(X: np.ndarray) -> np.ndarray:
+        return np.concatenate([[X[0].real], X[1:].real, X[1:].imag])
+
+    return hb.pack(real(G), real(Q), 2 * np.pi / period)
+
+
+def branches_from_cycle(hb: HarmonicBalance, p: float, y_guess: np.ndarray,
+                        opts: ContinuationOptions | None = None) -> list[Branch]:
+    """The cycle corrected at ``p`` from ``y_guess`` (for example a settled simulation's last
+    period, `coefficients_from_samples`) and continued both ways (two branches)."""
+    opts = opts or ContinuationOptions()
+    ps = hb.p_scale
+    cont = Continuation(hb, ps, opts)
+    # correct at fixed p (the hyperplane orthogonal to the parameter axis); from a sampled
+    # guess the semismooth Newton may need many iterations before it contracts
+    e_p = np.zeros(y_guess.size + 1)
+    e_p[-1] = 1.0
+    first_opts = replace(opts, max_iter=60, divergence=1e6)
+    z, _ = Continuation(hb, ps, first_opts).correct(np.concatenate([y_guess, [p / ps]]), e_p)
+    out = []
+    for sign in (1.0, -1.0):
+        first = cont.point(z, sign * e_p)
+        out.append(cont.run(first))
+    return out
