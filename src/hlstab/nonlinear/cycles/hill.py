@@ -11,9 +11,9 @@ solutions ``e^{lambda t} p(t)`` with ``p`` periodic; with the harmonics
 
 with ``H = 1 + M s^2 G0hat(s)`` (the mechanical rows multiplied by the guideway's
 ``denominator``, which clears the poles of a lumped guideway's ``G0hat``, so that the
-determinant is analytic in the contour and its winding counts zeros only), ``f_q = dF/dq = 2 C max(q, 0)``, ``Conv(c)_{kj} =
-c_{k-j}`` (Fourier coefficients of a periodic coefficient), ``on`` the grid
-points where the coil equation holds (the complementarity of
+determinant is analytic in the contour and its winding counts zeros only),
+``f_q = dF/dq = 2 C max(q, 0)``, ``Conv(c)_{kj} = c_{k-j}`` (Fourier coefficients of
+a periodic coefficient), ``on`` the grid points where the coil equation holds (the complementarity of
 `hlstab.nonlinear.cycles.harmonic`: elsewhere the current is held at 0 and its
 perturbation is 0). At zero amplitude it is block diagonal with the blocks
 ``D(s_k)`` of docs/model.md section 11 (``det = -2C chi``).
