@@ -5,9 +5,11 @@ Contract for adding a method: a periodic-orbit method is a class satisfying
 n equations (phase condition included) in n unknowns ``y`` (period included) at
 the continuation parameter ``p`` (SI); ``jacobian(y, p)`` returns ``dR/dy``
 (n x n) and ``dR/dp`` (n,); ``orbit(y, p)`` returns the `PeriodicOrbit` with
-its multipliers. The driver uses nothing else (``y`` should be scaled to order
-one; ``p`` is scaled by the ``p_scale`` argument), so harmonic balance and
-shooting share it, as ``solve_ivp``'s methods share its driver.
+its multipliers. Optionally ``orbit_shape(y, p)``: the same orbit without its
+multipliers (cheaper; used while locating a special point that does not depend on
+them). The driver uses nothing else (``y`` should be scaled to order one; ``p`` is
+scaled by the ``p_scale`` argument), so harmonic balance and shooting share it, as
+``solve_ivp``'s methods share its driver.
 
 The driver: Euler predictor along the unit tangent of ``z = (y, p / p_scale)``,
 Newton corrector on the hyperplane through the prediction orthogonal to the
@@ -79,7 +81,7 @@ class ContinuationOptions:
     max_amplitude_change: float = 0.3
     p_min: float = -np.inf
     p_max: float = np.inf
-    locate_iterations: int = 12
+    locate_iterations: int = 10
     kink_step: float = 2e-3
     divergence: float = 2.0  # a corrector step that multiplies the residual by this fails
 
@@ -143,11 +145,13 @@ class Continuation:
         J, dp = self.problem.jacobian(z[:-1], float(z[-1]) * self.p_scale)
         return J, dp * self.p_scale
 
-    def point(self, z: Float, previous: Float) -> BranchPoint:
-        """The branch point at the corrected ``z``, tangent oriented along ``previous``."""
+    def point(self, z: Float, previous: Float, multipliers: bool = True) -> BranchPoint:
+        """The branch point at the corrected ``z``, tangent oriented along ``previous``
+        (without ``multipliers`` through the problem's ``orbit_shape`` if it has one)."""
         p = float(z[-1]) * self.p_scale
-        return BranchPoint(p=p, y=z[:-1], tangent=self.tangent(z, previous),
-                           orbit=self.problem.orbit(z[:-1], p))
+        shape = getattr(self.problem, "orbit_shape", None)
+        orbit = self.problem.orbit(z[:-1], p) if multipliers or shape is None else shape(z[:-1], p)
+        return BranchPoint(p=p, y=z[:-1], tangent=self.tangent(z, previous), orbit=orbit)
 
     def tangent(self, z: Float, previous: Float) -> Float:
         """Unit tangent of the branch at ``z``, oriented along ``previous``."""
@@ -239,9 +243,10 @@ class Continuation:
         br.status, br.message = "max_points", f"{opts.max_points} points"
         return br
 
-    def locate(self, cur: BranchPoint, h: float,
-               same_as_start: Callable[[BranchPoint], bool]) -> BranchPoint:
-        """Bisection on the step from ``cur`` for where ``same_as_start`` stops holding."""
+    def locate(self, cur: BranchPoint, h: float, same_as_start: Callable[[BranchPoint], bool],
+               multipliers: bool = False) -> BranchPoint:
+        """Bisection on the step from ``cur`` for where ``same_as_start`` stops holding
+        (the test needs the ``multipliers`` or only the orbit's shape and tangent)."""
         lo, hi = 0.0, h
         best: BranchPoint | None = None
         zc = _z(cur.y, cur.p, self.p_scale)
@@ -251,14 +256,17 @@ class Continuation:
                 z, _ = self.correct(zc + mid * cur.tangent, cur.tangent)
             except CorrectorError:
                 break
-            bp = self.point(z, cur.tangent)
+            bp = self.point(z, cur.tangent, multipliers)
             if same_as_start(bp):
                 lo = mid
             else:
                 hi, best = mid, bp
         if best is None:
             z, _ = self.correct(zc + hi * cur.tangent, cur.tangent)
-            best = self.point(z, cur.tangent)
+            best = self.point(z, cur.tangent, multipliers)
+        if not multipliers:  # the located point is reported with its multipliers
+            zb = _z(best.y, best.p, self.p_scale)
+            best = self.point(zb, best.tangent)
         return best
 
     def _detect(self, br: Branch, cur: BranchPoint, new: BranchPoint, h: float) -> bool:
@@ -275,7 +283,7 @@ class Continuation:
             add("fold", self.locate(cur, h, lambda b: bool(np.sign(b.tangent[-1]) == s0)))
         n0 = cur.orbit.n_unstable
         if new.orbit.n_unstable != n0:
-            bp = self.locate(cur, h, lambda b: b.orbit.n_unstable == n0)
+            bp = self.locate(cur, h, lambda b: b.orbit.n_unstable == n0, multipliers=True)
             kind = _crossing_kind(bp.orbit)
             if not (kind == "branch_point" and found and found[0].kind == "fold"):
                 add(kind, bp)

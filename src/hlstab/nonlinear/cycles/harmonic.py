@@ -82,11 +82,12 @@ class Harmonics:
         """``X_1..X_N`` of real coefficients ``x`` (leading axis)."""
         return x[1:self.N + 1] + 1j * x[self.N + 1:]
 
-    def evaluate(self, x: Float, theta: Float) -> Float:
-        """The function of coefficients ``x`` at phases ``theta``."""
-        k = np.arange(1, self.N + 1)
-        z = np.exp(1j * np.outer(theta, k))
-        return x[0] + 2.0 * np.real(z @ self.complex_of(x))
+    def evaluate(self, x: Float, n: int) -> Float:
+        """The function of coefficients ``x`` on ``n`` uniform phases (``n > 2N``)."""
+        spec = np.zeros(n // 2 + 1, dtype=np.complex128)
+        spec[0] = x[0] * n
+        spec[1:self.N + 1] = self.complex_of(x) * n
+        return np.fft.irfft(spec, n)
 
 
 @dataclass
@@ -262,6 +263,10 @@ class HarmonicBalance:
             q=g["q"], d=g["d"],
         )
 
+    def orbit_shape(self, y: Float, p: float) -> PeriodicOrbit:
+        """The orbit without its multipliers (the continuation's optional fast path)."""
+        return self.orbit(y, p, multipliers=False)
+
     def orbit(self, y: Float, p: float, multipliers: bool = True, n_time: int = 0) -> PeriodicOrbit:
         """The orbit on ``n_time`` points (default: 8 per highest harmonic, at least 512)
         with its Floquet multipliers by Hill's method."""
@@ -269,8 +274,8 @@ class HarmonicBalance:
         gap_c, q_c, omega = self.split(y)
         n = n_time or max(512, 16 * self.basis.N)
         theta = 2 * np.pi * np.arange(n) / n
-        d = self.basis.evaluate(gap_c, theta)
-        q = self.basis.evaluate(q_c, theta)
+        d = self.basis.evaluate(gap_c, n)
+        q = self.basis.evaluate(q_c, n)
         if self.clamp:
             q = np.maximum(q, 0.0)
         if multipliers:

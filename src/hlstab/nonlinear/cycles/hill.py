@@ -259,9 +259,12 @@ def floquet(c: HillCoefficients, sigma_left: float | None = None,
     extra = np.zeros(0) if seeds is None else np.asarray(seeds, dtype=complex).ravel()
     extra = extra.real + 1j * (lo + np.mod(extra.imag - lo, w))  # into the strip
     roots: list[complex] = []
-    stages = [np.concatenate([extra, [0.0, 0.01 * w, -0.01 * w]]),
+    first = extra if extra.size else np.array([0.0, 0.01 * w, -0.01 * w])
+    stages = [first, np.array([0.0, 0.01 * w, -0.01 * w]),
               (np.linspace(sl, sr, 8)[:, None] + 1j * np.linspace(lo, hi, 6)[None, :]).ravel()]
     for start in stages:
+        if start.size == 0:
+            continue
         lam, conv = _polish(c, start, a, (1e-12 * w, 0.25 * (sr - sl)))
         lam = lam[conv]
         lam = lam[(lam.real >= sl) & (lam.real <= sr) & (lam.imag > lo) & (lam.imag <= hi)]

@@ -1,0 +1,63 @@
+#!/usr/bin/env python3
+"""Benchmark of `hlstab cycles` (docs/model.md section 13): one branch of periodic orbits
+with multipliers, against a baseline measured in the same run.
+
+The branch: 1.3 c_cr, Kp = 20 kV/m, from the sub-critical Hopf point at Kd = 36.41 kV s/m
+along Kd (harmonic balance, 12 harmonics, Floquet multipliers by Hill's method at every
+point), for --points points. The baseline: what a time-domain survey of the same
+branch costs, one `hlstab simulate` run (fast solver, 10 s simulated) per point at
+--baseline-points of the branch's Kd values (it sees only stable cycles, so it cannot
+trace this unstable branch at all: its time is the cost of merely visiting the points).
+Prints the machine and its load (the box is shared: figures are under that load).
+
+Usage: python scripts/bench_cycles.py [--points 200] [--baseline-points 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+import hlstab
+from hlstab.results.io import machine_description
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--points", type=int, default=200)
+    ap.add_argument("--baseline-points", type=int, default=3)
+    ap.add_argument("--harmonics", type=int, default=12)
+    args = ap.parse_args()
+    print(machine_description())
+    print(f"load average: {' '.join(f'{x:.2f}' for x in os.getloadavg())} on {os.cpu_count()} cores")
+
+    hlstab.cycles(v_ratio=1.3, kp=2e4, along="Kd", to=3.65e4, harmonics=args.harmonics,
+                  max_points=3)  # warm-up: imports, first calls
+    t0 = time.perf_counter()
+    res = hlstab.cycles(v_ratio=1.3, kp=2e4, along="Kd", to=6e4, harmonics=args.harmonics,
+                        max_points=args.points)
+    wall = time.perf_counter() - t0
+    n = sum(len(b) for b in res.branches)
+    specials = [s["kind"] for b in res.branches for s in b.special]
+    print(f"branch: {n} points with multipliers in {wall:.1f} s ({1e3 * wall / max(n, 1):.0f} ms a "
+          f"point; special points {specials}; end: {[b.status for b in res.branches]})")
+    print(f"  target: 200 points in < 20 s on 2 cores: "
+          f"{'met' if n >= min(200, args.points) and wall * 200 / max(n, 1) < 20 else 'NOT met'} "
+          f"(scaled to 200 points: {wall * 200 / max(n, 1):.1f} s)")
+
+    kd = res.branches[0].columns["kd"]
+    picks = kd[np.linspace(0, kd.size - 1, args.baseline_points).astype(int)]
+    t0 = time.perf_counter()
+    for k in picks:
+        hlstab.simulate(v_ratio=1.3, Kp=2e4, Kd=float(k), duration="10 s", gap_offset="1 mm")
+    per = (time.perf_counter() - t0) / len(picks)
+    print(f"baseline: one simulation (10 s simulated) per point: {per:.1f} s a point, "
+          f"{per * n:.0f} s for the {n} points (it cannot see the unstable cycles)")
+    print(f"  harmonic balance per point / simulation per point: {wall / max(n, 1) / per:.3f}")
+
+
+if __name__ == "__main__":
+    main()
