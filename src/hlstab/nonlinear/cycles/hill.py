@@ -259,8 +259,9 @@ def floquet(c: HillCoefficients, sigma_left: float | None = None,
     extra = np.zeros(0) if seeds is None else np.asarray(seeds, dtype=complex).ravel()
     extra = extra.real + 1j * (lo + np.mod(extra.imag - lo, w))  # into the strip
     roots: list[complex] = []
-    first = extra if extra.size else np.array([0.0, 0.01 * w, -0.01 * w])
-    stages = [first, np.array([0.0, 0.01 * w, -0.01 * w]),
+    near0 = np.array([0.0, 0.01 * w, -0.01 * w], dtype=np.complex128)
+    first: Complex = extra.astype(np.complex128) if extra.size else near0
+    stages: list[Complex] = [first, near0,
               (np.linspace(sl, sr, 8)[:, None] + 1j * np.linspace(lo, hi, 6)[None, :]).ravel()]
     for start in stages:
         if start.size == 0:
