@@ -183,3 +183,28 @@ def test_stable_branch_through_the_published_cycle() -> None:
     assert abs(a - 5.5e-3) < 0.1e-3 and abs(t - 0.124) < 1e-3
     # the cycle clips: the current sits at zero on a share of the period
     assert b.columns["min_current"][0] == 0 and b.columns["current_off_fraction"][0] > 0.02
+
+
+def test_fold_is_where_the_branch_turns(model) -> None:  # type: ignore[no-untyped-def]
+    """1.3 c_cr, Kp = 20 kV/m: the sub-critical branch runs up in Kd from the Hopf point,
+    clips, turns at the located fold (no branch point lies beyond it) and comes back; the
+    sampled fold curve (`folds.fold_curve`) finds the same fold."""
+    import hlstab
+    from hlstab.nonlinear.cycles.folds import fold_curve
+
+    res = hlstab.cycles(v_ratio=1.3, kp=KP, along="Kd", to=6e4, harmonics=8, max_points=80)
+    b = res.branches[int(np.argmin([abs(x.hopf["kd"] - 36.41e3) for x in res.branches]))]
+    kinds = [s["kind"] for s in b.special]
+    assert kinds[0] == "hopf" and "clamp_onset" in kinds and "fold" in kinds
+    fold = next(s for s in b.special if s["kind"] == "fold")
+    kd = b.columns["kd"]
+    top = int(np.argmax(kd))
+    assert 0 < top < kd.size - 1  # the branch turns
+    assert kd[top] <= fold["kd"] + 1.0 and fold["kd"] - kd[top] < 0.05 * (kd[top] - kd[0])
+    assert np.all(np.diff(kd[:top + 1]) > 0)
+    clamp = next(s for s in b.special if s["kind"] == "clamp_onset")
+    assert b.hopf["kd"] < clamp["kd"] <= fold["kd"]
+    fc = fold_curve(model.suspension, model.guideway, model.speed(1.3), np.array([KP]),
+                    (ContinuationOptions(max_points=80, step=0.05, max_step=0.2), 8, 6e4))
+    j = int(np.argmin(np.abs(fc.kd_hopf - 36.41e3)))
+    assert fc.status[j] == "fold" and abs(fc.kd[j] - fold["kd"]) < 1.0

@@ -20,6 +20,8 @@ from matplotlib.figure import Figure
 __all__ = ["AXIS_LABELS", "cycles_figure", "cycles_file_figure", "fold_overlay"]
 
 AXIS_LABELS = {"kd": ("Kd [kV s/m]", 1e-3), "kp": ("Kp [kV/m]", 1e-3), "v_ratio": ("v / c_cr", 1.0)}
+#: line style by stability (1 stable, 0 unstable, -1 marginal: not decided by the multipliers)
+LINES = {1: "-", 0: "--", -1: ":"}
 MARKERS = {"hopf": ("o", "black"), "fold": ("s", "tab:red"), "period_doubling": ("D", "tab:purple"),
            "neimark_sacker": ("^", "tab:orange"), "branch_point": ("x", "tab:brown"),
            "clamp_onset": ("v", "tab:blue"), "grazing": ("*", "tab:red")}
@@ -40,17 +42,20 @@ def _diagram(ax: Any, res: Any, key: str, label: str, atlas: dict[str, Any] | No
     for i, b in enumerate(res.branches):
         x = b.columns[dim] * xs
         y = b.columns[key] * 1e3
-        stable = b.stability == 1
-        for a, e in _runs(stable):
+        st = np.asarray(b.stability)
+        for a, e in _runs(st):
             # overlap one point so that the line is continuous across a change
             sl = slice(max(a - 1, 0), e)
-            ax.plot(x[sl], y[sl], "-" if stable[a] else "--", color=f"C{i % 10}", lw=1.6)
+            ax.plot(x[sl], y[sl], LINES[int(st[a])], color=f"C{i % 10}", lw=1.6)
         for s in b.special:
             mk, col = MARKERS.get(s["kind"], ("o", "grey"))
-            yv = s["amplitude"] * 1e3 if key == "amplitude" else np.interp(
-                s[dim], b.columns[dim], b.columns[key]) * 1e3 if len(b) else np.nan
-            if s["kind"] == "hopf" and key != "amplitude":
+            j = int(np.clip(s.get("index", 0), 0, max(len(b) - 1, 0)))
+            if key == "amplitude":
+                yv = s["amplitude"] * 1e3
+            elif s["kind"] == "hopf":
                 yv = b.columns["mean_gap"][0] * 1e3 if len(b) else np.nan
+            else:  # the branch point just before it (the file keeps the special point's A, T)
+                yv = b.columns[key][j] * 1e3 if len(b) else np.nan
             ax.plot([s[dim] * xs], [yv], mk, color=col, ms=7, mfc="none" if mk != "x" else col)
             ax.annotate(s["kind"].replace("_", " "), (s[dim] * xs, yv), textcoords="offset points",
                         xytext=(4, 4), fontsize=7, color=col)
@@ -72,7 +77,8 @@ def cycles_figure(res: Any, branch: int = 0, point: int | None = None,
     axs = fig.subplots(2, 2)
     _diagram(axs[0, 0], res, "amplitude", "gap amplitude [mm]", atlas)
     _diagram(axs[1, 0], res, "min_gap", "minimum gap [mm]", atlas)
-    axs[0, 0].set_title("periodic orbits: stable solid, unstable dashed", fontsize=9)
+    axs[0, 0].set_title("periodic orbits: stable solid, unstable dashed, marginal dotted",
+                        fontsize=9)
     if not res.branches or len(res.branches[min(branch, len(res.branches) - 1)]) == 0:
         for a in axs[:, 1]:
             a.text(0.5, 0.5, "no branch point", ha="center", transform=a.transAxes)
@@ -93,7 +99,8 @@ def cycles_figure(res: Any, branch: int = 0, point: int | None = None,
     ax.set_ylim(-r, r)
     ax.set_aspect("equal")
     ax.set_title(f"Floquet multipliers at {xl.split(' ')[0]} = {b.columns[dim][k] * xs:.4g} "
-                 f"({['unstable', 'stable'][int(b.stability[k] == 1)]})", fontsize=9)
+                 f"({ {1: 'stable', 0: 'unstable', -1: 'marginal'}[int(b.stability[k])]})",
+                 fontsize=9)
     ax.grid(True, alpha=0.3)
     ax = axs[1, 1]
     T = b.columns["period"][k]
