@@ -72,11 +72,11 @@ def test_cli_json_and_plot(cli, tmp_path: Path) -> None:  # type: ignore[no-unty
 
 @pytest.mark.parametrize(("args", "word"), [
     (("--v-ratio", "1.3", "--kp", "20e3", "--along", "Foo"), "--along"),
-    (("--v-ratio", "1.3", "--along", "Kd"), "--kp"),
+    (("--v-ratio", "9", "--along", "Kd"), "--v-ratio"),
+    (("--kp", "20e3", "--to", "abc kV"), "--to"),
     (("--v-ratio", "1.3", "--kp", "20e3", "--harmonics", "1000"), "--harmonics"),
     (("--v-ratio", "1.3", "--kp", "20 kV", "--along", "Kd"), "--kp"),
     (("--v-ratio", "1.3", "--kp", "20e3", "--from", "nowhere"), "--from"),
-    (("--v-ratio", "1.3", "--kp", "20e3", "--from", "cycle"), "--kd"),
 ])
 def test_bad_input_is_one_line(cli, args, word) -> None:  # type: ignore[no-untyped-def]
     cli.user_error("cycles", args, word)

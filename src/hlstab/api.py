@@ -180,20 +180,24 @@ def open_result(path: str | Path) -> SweepResult | SimulationResult:
 
 
 def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # noqa: PLR0913
-           along: str = "Kd", v_ratio: float | None = None, kp: float | str | None = None,
-           kd: float | str | None = None, start: str = "hopf", to: float | str | None = None,
-           harmonics: int = 12, max_points: int = 200, output: str | Path | None = None) -> Any:
+           along: str | None = None, v_ratio: float | None = None, kp: float | str | None = None,
+           kd: float | str | None = None, start: str | None = None, to: float | str | None = None,
+           harmonics: int | None = None, max_points: int | None = None,
+           output: str | Path | None = None) -> Any:
     """Branches of periodic orbits (harmonic balance with the exact receptance, Floquet
     multipliers by Hill's method) from every Hopf point on a line: ``along="Kd"`` at fixed
-    ``v_ratio`` and ``kp``, ``"Kp"`` at fixed ``kd``, ``"v_ratio"`` at fixed gains.
-    Gains in SI or with units (``kp="20 kV/m"``); ``to`` ends the branches there.
+    ``v_ratio`` and ``kp``, ``"Kp"`` at fixed ``kd``, ``"v_ratio"`` at fixed gains; or,
+    with ``start="cycle"``, from the cycle `simulate` settles on at the point, both ways.
+    Gains in SI or with units (``kp="20 kV/m"``); ``to`` ends the branches there. What is
+    not given comes from the config: ``[cycles]``, the speed from ``[cycles]`` or
+    ``[simulation]`` ``v_ratio``, the gains from ``[control]``.
     Returns a `hlstab.results.cycles.CyclesResult` (``.summary()``, ``.to_dict()``,
     ``.plot()``, ``.to_hdf5(path)``); with ``output`` it is also written there::
 
         res = hlstab.cycles(v_ratio=1.3, kp="20 kV/m", along="Kd", to="60 kV*s/m")
     """
     from .config.units import UnitError, to_si
-    from .results.cyclesrun import CyclesQuery, compute_cycles
+    from .results.cyclesrun import ALONG, CyclesQuery, compute_cycles
 
     def si(name: str, value: float | str | None, unit: str) -> float | None:
         if value is None:
@@ -203,15 +207,25 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
         except (UnitError, ValueError) as exc:
             raise ParameterError(f"{name}: {exc}") from None
 
-    to_unit = {"Kd": "V*s/m", "Kp": "V/m"}.get(along, "")
-    q = CyclesQuery(along=along, v_ratio=v_ratio, kp=si("kp", kp, "V/m"), kd=si("kd", kd, "V*s/m"),
-                    start=start, to=si("to", to, to_unit) if to_unit else (None if to is None else float(to)),
-                    harmonics=harmonics, max_points=max_points)
     cfg = load_config(config)
+    cc = cfg.cycles
+    along = along or cc.along
+    if along not in ALONG:
+        raise ParameterError(f"along: must be 'Kd', 'Kp' or 'v_ratio', got {along!r}")
+    to_unit = {"kd": "V*s/m", "kp": "V/m", "v": "1"}[ALONG[along]]
+    kp_si, kd_si = si("kp", kp, "V/m"), si("kd", kd, "V*s/m")
+    q = CyclesQuery(
+        along=along, start=start or cc.start, to=cc.to if to is None else si("to", to, to_unit),
+        v_ratio=v_ratio if v_ratio is not None else (cc.v_ratio if cc.v_ratio is not None
+                                                     else cfg.simulation.v_ratio),
+        kp=kp_si if kp_si is not None else cfg.control.Kp,
+        kd=kd_si if kd_si is not None else cfg.control.Kd,
+        harmonics=harmonics or cc.harmonics, max_points=max_points or cc.max_points,
+        step=cc.step, max_step=cc.max_step, amplitude=cc.amplitude)
     try:
         q.check()
-        if start == "cycle":  # the settled cycle of a simulation at the point
-            q = _settled_cycle(cfg, q)
+        if q.start == "cycle":  # the settled cycle of a simulation at the point
+            q = settled_cycle(cfg, q)
         result = compute_cycles(cfg, q)
     except UserError as exc:
         raise ParameterError(str(exc)) from None
@@ -220,8 +234,9 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
     return result
 
 
-def _settled_cycle(cfg: Config, q: Any) -> Any:
-    """``q`` with the last period of ``hlstab.simulate`` at its point as ``samples``."""
+def settled_cycle(cfg: Config, q: Any) -> Any:
+    """``q`` (a `hlstab.results.cyclesrun.CyclesQuery`) with the last period of `simulate`
+    at its point as ``samples``; a `ParameterError` unless the run settles on a cycle."""
     from dataclasses import replace
 
     sim = simulate(cfg, v_ratio=q.v_ratio, Kp=q.kp, Kd=q.kd)

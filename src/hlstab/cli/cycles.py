@@ -39,23 +39,31 @@ def _is_number(text: str) -> bool:
 @user_errors
 def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line option
     config: ConfigArg = None,
-    v_ratio: Annotated[float | None, typer.Option("--v-ratio", help="Speed v/c_cr (fixed, unless "
-                                                  "--along v_ratio).", show_default=False)] = None,
+    v_ratio: Annotated[float | None, typer.Option(
+        "--v-ratio", show_default=False,
+        help="Speed v/c_cr (default: [cycles] v_ratio, else [simulation] v_ratio).")] = None,
     kp: Annotated[str | None, typer.Option("--kp", metavar="VALUE", show_default=False,
-                                           help="Kp, e.g. '20 kV/m' (a number is V/m).")] = None,
+                                           help="Kp, e.g. '20 kV/m' (a number is V/m; default "
+                                           "[control] Kp).")] = None,
     kd: Annotated[str | None, typer.Option("--kd", metavar="VALUE", show_default=False,
-                                           help="Kd, e.g. '40 kV*s/m' (a number is V s/m).")] = None,
-    along: Annotated[str, typer.Option("--along", metavar="Kd|Kp|v_ratio",
-                                       help="The continued parameter.")] = "Kd",
-    start: Annotated[str, typer.Option("--from", metavar="hopf|cycle",
-                                       help="Start at the line's Hopf points, or at the cycle "
-                                       "hlstab simulate settles on at the point (needs --v-ratio, "
-                                       "--kp and --kd; two branches, both ways).")] = "hopf",
+                                           help="Kd, e.g. '40 kV*s/m' (a number is V s/m; "
+                                           "default [control] Kd).")] = None,
+    along: Annotated[str | None, typer.Option("--along", metavar="Kd|Kp|v_ratio", show_default=False,
+                                              help="The continued parameter (default [cycles] "
+                                              "along: Kd).")] = None,
+    start: Annotated[str | None, typer.Option(
+        "--from", metavar="hopf|cycle", show_default=False,
+        help="Start at the line's Hopf points, or at the cycle hlstab simulate settles on at "
+        "the point (two branches, both ways). Default [cycles] start: hopf.")] = None,
     to: Annotated[str | None, typer.Option("--to", metavar="VALUE", show_default=False,
                                            help="End the branches where the parameter passes this "
                                            "value (units as for --kp/--kd, v/c_cr for v_ratio).")] = None,
-    harmonics: Annotated[int, typer.Option("--harmonics", help="Harmonics of the balance.")] = 12,
-    max_points: Annotated[int, typer.Option("--max-points", help="Points per branch at most.")] = 200,
+    harmonics: Annotated[int | None, typer.Option("--harmonics", show_default=False,
+                                                  help="Harmonics of the balance (default "
+                                                  "[cycles] harmonics: 12).")] = None,
+    max_points: Annotated[int | None, typer.Option("--max-points", show_default=False,
+                                                   help="Points per branch at most (default "
+                                                   "[cycles] max_points: 200).")] = None,
     output: Annotated[Path | None, typer.Option("-o", "--output", show_default=False,
                                                 help="Also write the result file (HDF5, kind "
                                                 "'cycles').")] = None,
@@ -63,56 +71,58 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
 ) -> None:
     """Periodic orbits, stable and unstable, continued from the Hopf points of a line.
 
-    --along Kd with --v-ratio and --kp (or --along Kp with --kd; --along v_ratio with
-    --kp and --kd). Harmonic balance with the exact receptance, the current clamp as a
-    complementarity, Floquet multipliers by Hill's method. Per point: the parameter,
-    amplitude, period, minimum gap, share of the period with I = 0, stability and the
-    largest multipliers; special points: hopf, fold, period_doubling, neimark_sacker,
-    clamp_onset, grazing.
+    --along Kd at the speed and Kp (flags, else [cycles]/[simulation] v_ratio and
+    [control] Kp), --along Kp at Kd, --along v_ratio at both gains. Harmonic balance
+    with the exact receptance, the current clamp as a complementarity, Floquet
+    multipliers by Hill's method. Per point: the parameter, amplitude, period, minimum
+    gap, share of the period with I = 0, stability and the largest multipliers; special
+    points: hopf, fold, period_doubling, neimark_sacker, clamp_onset, grazing.
     """
     from ..results.cyclesrun import ALONG, CyclesQuery, compute_cycles
     from ..results.files import output_lock, remove_stale_temporaries
     from ..results.io import check_output_path
 
-    if along not in ALONG or along in ("kp", "kd"):
+    if along is not None and (along not in ALONG or along in ("kp", "kd")):
         fail(f"--along: must be 'Kd', 'Kp' or 'v_ratio', got {along!r}")
-    if start not in ("hopf", "cycle"):
+    if start is not None and start not in ("hopf", "cycle"):
         fail(f"--from: must be 'hopf' or 'cycle', got {start!r}")
-    p = ALONG[along]
-    need: tuple[str, ...] = {"kd": ("--v-ratio", "--kp"), "kp": ("--v-ratio", "--kd"),
-                             "v": ("--kp", "--kd")}[p]
-    if start == "cycle":
-        need = ("--v-ratio", "--kp", "--kd")
-    given = {"--v-ratio": v_ratio, "--kp": kp, "--kd": kd}
-    for flag in need:
-        if given[flag] is None:
-            fail(f"{flag}: needed with --along {along}")
-    to_unit = {"kd": "V*s/m", "kp": "V/m", "v": ""}[p]
-    q = CyclesQuery(along=along, v_ratio=v_ratio, kp=_value("--kp", kp, "V/m"),
-                    kd=_value("--kd", kd, "V*s/m"), start=start,
-                    to=(_value("--to", to, to_unit) if to_unit else _value("--to", to, "")),
-                    harmonics=harmonics, max_points=max_points)
-    try:
-        q.check()
-    except UserError as exc:
-        name = str(exc).split(":")[0].replace("_", "-")
-        fail(f"--{name}: {str(exc).split(':', 1)[1].strip()}")
+    if v_ratio is not None and not 0 <= v_ratio <= 5:
+        fail(f"--v-ratio: must be in [0, 5], got {v_ratio:g}")
+    for flag, value, hi in (("--harmonics", harmonics, 80), ("--max-points", max_points, 5000)):
+        if value is not None and not 2 <= value <= hi:
+            fail(f"{flag}: must be in [2, {hi}], got {value}")
+    kp_si, kd_si = _value("--kp", kp, "V/m"), _value("--kd", kd, "V*s/m")
     if output is not None:
         refuse_same_file("-o", output, [("config file", config)])
         check_output_path(output)
     cfg, _, source = load(config)
+    cc = cfg.cycles
+    along = along or cc.along
+    start = start or cc.start
+    p = ALONG[along]
+    to_si = cc.to if to is None else _value("--to", to, {"kd": "V*s/m", "kp": "V/m", "v": ""}[p])
+    q = CyclesQuery(
+        along=along, start=start, to=to_si,
+        v_ratio=v_ratio if v_ratio is not None else (cc.v_ratio if cc.v_ratio is not None
+                                                     else cfg.simulation.v_ratio),
+        kp=kp_si if kp_si is not None else cfg.control.Kp,
+        kd=kd_si if kd_si is not None else cfg.control.Kd,
+        harmonics=harmonics or cc.harmonics, max_points=max_points or cc.max_points,
+        step=cc.step, max_step=cc.max_step, amplitude=cc.amplitude)
+    try:
+        q.check()
+    except UserError as exc:
+        raise UserError(f"{source}: {exc}") from None
     with contextlib.ExitStack() as stack:
         if output is not None:
             stack.enter_context(output_lock(output))
             remove_stale_temporaries(output)
         try:
             if start == "cycle":
-                from ..api import cycles as run_cycles
+                from ..api import settled_cycle
 
-                result = run_cycles(cfg, along=along, v_ratio=v_ratio, kp=q.kp, kd=q.kd,
-                                    start=start, to=q.to, harmonics=harmonics, max_points=max_points)
-            else:
-                result = compute_cycles(cfg, q)
+                q = settled_cycle(cfg, q)
+            result = compute_cycles(cfg, q)
         except UserError as exc:
             raise UserError(f"{source}: {exc}") from None
         if output is not None:

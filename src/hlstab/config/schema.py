@@ -416,6 +416,7 @@ class NumericsConfig(Section):
 
 
 from .atlas import AtlasConfig  # noqa: E402  ([atlas], config/atlas.py; needs Section above)
+from .cycles import CyclesConfig  # noqa: E402  ([cycles], config/cycles.py; issue 20)
 
 
 class Config(Section):
@@ -431,6 +432,7 @@ class Config(Section):
     simulation: SimulationConfig = Field(default_factory=lambda: SimulationConfig())
     numerics: NumericsConfig = Field(default_factory=lambda: NumericsConfig())
     atlas: AtlasConfig = Field(default_factory=lambda: AtlasConfig())
+    cycles: CyclesConfig = Field(default_factory=lambda: CyclesConfig())
 
     @model_validator(mode="after")
     def _gaps_fit(self) -> Self:

@@ -47,8 +47,12 @@ def _diagram(ax: Any, res: Any, key: str, label: str, atlas: dict[str, Any] | No
             # overlap one point so that the line is continuous across a change
             sl = slice(max(a - 1, 0), e)
             ax.plot(x[sl], y[sl], LINES[int(st[a])], color=f"C{i % 10}", lw=1.6)
+        placed: list[float] = []
+        span = float(np.ptp(x)) if x.size else 1.0
         for s in b.special:
             mk, col = MARKERS.get(s["kind"], ("o", "grey"))
+            near = sum(abs(s[dim] * xs - p0) < 0.02 * max(span, 1e-12) for p0 in placed)
+            placed.append(s[dim] * xs)
             j = int(np.clip(s.get("index", 0), 0, max(len(b) - 1, 0)))
             if key == "amplitude":
                 yv = s["amplitude"] * 1e3
@@ -58,7 +62,7 @@ def _diagram(ax: Any, res: Any, key: str, label: str, atlas: dict[str, Any] | No
                 yv = b.columns[key][j] * 1e3 if len(b) else np.nan
             ax.plot([s[dim] * xs], [yv], mk, color=col, ms=7, mfc="none" if mk != "x" else col)
             ax.annotate(s["kind"].replace("_", " "), (s[dim] * xs, yv), textcoords="offset points",
-                        xytext=(4, 4), fontsize=7, color=col)
+                        xytext=(4, 4 + 9 * near), fontsize=7, color=col)
     if atlas is not None and key in atlas:
         ax.plot(np.asarray(atlas[dim]) * xs, np.asarray(atlas[key]) * 1e3, ".", color="0.3",
                 ms=5, label="atlas: settled cycles")

@@ -1,0 +1,44 @@
+"""The ``[cycles]`` section: what `hlstab cycles` continues and its numerics
+(docs/model.md section 13).
+
+The fixed gains come from ``[control]`` and the speed from here or ``[simulation]``
+unless the command line gives them (``--kp``, ``--kd``, ``--v-ratio``).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from .schema import Section
+
+__all__ = ["CyclesConfig"]
+
+
+class CyclesConfig(Section):
+    """Periodic-orbit branches (`hlstab cycles`): along which parameter, from where, and
+    the harmonic balance's and the continuation's numerics."""
+
+    section_name = "cycles"
+    along: Literal["Kd", "Kp", "v_ratio"] = Field(
+        default="Kd", description="the continued parameter: 'Kd', 'Kp' or 'v_ratio'")
+    start: Literal["hopf", "cycle"] = Field(
+        default="hopf", description="'hopf': a branch from every Hopf point of the line; 'cycle': "
+        "from the cycle hlstab simulate settles on at the point, both ways")
+    v_ratio: float | None = Field(default=None, ge=0, le=5, description="speed v / c_cr of a "
+                                  "line of fixed speed (none: [simulation] v_ratio)",
+                                  json_schema_extra={"unit": "1"})
+    to: float | None = Field(default=None, description="end the branches where the parameter "
+                             "passes this value (SI; v / c_cr along v_ratio; none: no bound)")
+    method: Literal["harmonic_balance"] = Field(
+        default="harmonic_balance", description="periodic-orbit method (harmonic balance with "
+        "the exact receptance)")
+    harmonics: int = Field(default=12, ge=2, le=80, description="harmonics of the balance")
+    max_points: int = Field(default=200, ge=2, le=5000, description="points per branch at most")
+    step: float = Field(default=0.05, gt=0, le=1, description="first continuation step (scaled "
+                        "arclength)")
+    max_step: float = Field(default=0.2, gt=0, le=1, description="largest continuation step "
+                            "(scaled arclength)")
+    amplitude: float = Field(default=1e-4, gt=0, lt=0.01, description="gap amplitude (m, a "
+                             "number) of the first cycle next to a Hopf point")
