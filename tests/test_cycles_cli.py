@@ -80,3 +80,21 @@ def test_cli_json_and_plot(cli, tmp_path: Path) -> None:  # type: ignore[no-unty
 ])
 def test_bad_input_is_one_line(cli, args, word) -> None:  # type: ignore[no-untyped-def]
     cli.user_error("cycles", args, word)
+
+
+def test_the_cycles_section_supplies_what_the_flags_do_not(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """[cycles] along/harmonics/max_points/to, [simulation] v_ratio and [control] Kp: the
+    command needs no flag; a flag overrides the section."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[control]\nKp = "20 kV/m"\n[simulation]\nv_ratio = 1.3\n'
+                   '[cycles]\nalong = "Kd"\nharmonics = 5\nmax_points = 4\nto = 36600.0\n')
+    code, out, err = cli("cycles", cfg, "--json")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["harmonics"] == 5 and doc["along"] == "kd" and doc["fixed"]["kp"] == 2e4
+    pts = doc["branches"][0]["points"]
+    assert 1 <= len(pts) <= 4 and all(abs(p["v_ratio"] - 1.3) < 1e-12 for p in pts)
+    code, out, err = cli("cycles", cfg, "--json", "--max-points", "2")
+    assert code == 0 and len(json.loads(out)["branches"][0]["points"]) <= 2, err
+    cfg.write_text("[cycles]\nharmonics = 1\n")
+    cli.user_error("cycles", (cfg,), "[cycles]", "harmonics")
