@@ -224,7 +224,15 @@ class Continuation:
                                   f"(p = {cur.p:.6g}): {exc}")
                     return br
                 continue
-            if self._detect(br, cur, new, h):
+            try:
+                ended = self._detect(br, cur, new, h)
+            except (CorrectorError, np.linalg.LinAlgError) as exc:
+                br.points.append(new)
+                br.status = "failed"
+                br.message = (f"locating a special point between p = {cur.p:.6g} and {new.p:.6g} "
+                              f"failed: {exc}")
+                return br
+            if ended:
                 return br
             br.points.append(new)
             if progress is not None:
@@ -243,10 +251,12 @@ class Continuation:
         br.status, br.message = "max_points", f"{opts.max_points} points"
         return br
 
-    def locate(self, cur: BranchPoint, h: float, same_as_start: Callable[[BranchPoint], bool],
-               multipliers: bool = False) -> BranchPoint:
-        """Bisection on the step from ``cur`` for where ``same_as_start`` stops holding
-        (the test needs the ``multipliers`` or only the orbit's shape and tangent)."""
+    def locate(self, pair: tuple[BranchPoint, BranchPoint], h: float,
+               same_as_start: Callable[[BranchPoint], bool], multipliers: bool = False) -> BranchPoint:
+        """Bisection on the step ``h`` from ``cur`` to ``end`` (``pair``, both accepted) for
+        where ``same_as_start`` stops holding (the test needs the ``multipliers`` or only the
+        orbit's shape and tangent)."""
+        cur, end = pair
         lo, hi = 0.0, h
         best: BranchPoint | None = None
         zc = _z(cur.y, cur.p, self.p_scale)
@@ -261,9 +271,8 @@ class Continuation:
                 lo = mid
             else:
                 hi, best = mid, bp
-        if best is None:
-            z, _ = self.correct(zc + hi * cur.tangent, cur.tangent)
-            best = self.point(z, cur.tangent, multipliers)
+        if best is None:  # never past the change before the step's end: the accepted point
+            return end
         if not multipliers:  # the located point is reported with its multipliers
             zb = _z(best.y, best.p, self.p_scale)
             best = self.point(zb, best.tangent)
@@ -280,19 +289,19 @@ class Continuation:
 
         if np.sign(new.tangent[-1]) != np.sign(cur.tangent[-1]) and cur.tangent[-1] != 0:
             s0 = np.sign(cur.tangent[-1])
-            add("fold", self.locate(cur, h, lambda b: bool(np.sign(b.tangent[-1]) == s0)))
+            add("fold", self.locate((cur, new), h, lambda b: bool(np.sign(b.tangent[-1]) == s0)))
         n0 = cur.orbit.n_unstable
         if new.orbit.n_unstable != n0:
-            bp = self.locate(cur, h, lambda b: b.orbit.n_unstable == n0, multipliers=True)
+            bp = self.locate((cur, new), h, lambda b: b.orbit.n_unstable == n0, multipliers=True)
             kind = _crossing_kind(bp.orbit)
             if not (kind == "branch_point" and found and found[0].kind == "fold"):
                 add(kind, bp)
         eps = 1e-9 * max(float(np.max(cur.orbit.current)), 1.0)
         if cur.orbit.min_current > eps >= new.orbit.min_current:
-            add("clamp_onset", self.locate(cur, h, lambda b: b.orbit.min_current > eps))
+            add("clamp_onset", self.locate((cur, new), h, lambda b: b.orbit.min_current > eps))
         ended = False
         if cur.orbit.min_gap > 0 >= new.orbit.min_gap:
-            add("grazing", self.locate(cur, h, lambda b: b.orbit.min_gap > 0))
+            add("grazing", self.locate((cur, new), h, lambda b: b.orbit.min_gap > 0))
             ended = True
         found.sort(key=lambda s: abs(s.p - cur.p))
         br.special.extend(found)
