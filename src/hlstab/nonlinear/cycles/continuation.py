@@ -30,7 +30,9 @@ change and **located** by bisection on the step from the earlier point:
   a real multiplier passes +1);
 * ``period_doubling`` / ``neimark_sacker`` / ``branch_point``: the number of
   multipliers outside the unit circle changes through a real negative, a complex
-  pair, or a real positive multiplier without a turn;
+  pair, or a real positive multiplier without a turn (only where both orbits'
+  multipliers are resolved to ``TRUSTED_TOL``: not on clipping orbits, whose
+  multipliers Hill's method leaves marginal);
 * ``clamp_onset``: the minimum current reaches 0 (the cycle starts to clip);
 * ``grazing``: the minimum gap reaches 0; the branch ends there (beyond it the
   vehicle collides);
@@ -62,6 +64,10 @@ __all__ = [
 ]
 
 Float = NDArray[np.float64]
+
+#: multiplier crossings are detected only between orbits whose multipliers are this well
+#: resolved (``PeriodicOrbit.unit_circle_tol``): a growing tolerance must not fake one
+TRUSTED_TOL = 1e-3
 
 SPECIAL_KINDS = ("hopf", "fold", "period_doubling", "neimark_sacker", "branch_point",
                  "clamp_onset", "grazing")
@@ -291,7 +297,8 @@ class Continuation:
             s0 = np.sign(cur.tangent[-1])
             add("fold", self.locate((cur, new), h, lambda b: bool(np.sign(b.tangent[-1]) == s0)))
         n0 = cur.orbit.n_unstable
-        if new.orbit.n_unstable != n0:
+        trusted = max(cur.orbit.unit_circle_tol, new.orbit.unit_circle_tol) <= TRUSTED_TOL
+        if trusted and new.orbit.n_unstable != n0:
             bp = self.locate((cur, new), h, lambda b: b.orbit.n_unstable == n0, multipliers=True)
             kind = _crossing_kind(bp.orbit)
             if not (kind == "branch_point" and found and found[0].kind == "fold"):
