@@ -60,6 +60,7 @@ nav:
       - Simulation: simulation.md
       - Hopf criticality: hopf.md
       - Outcome maps: atlas.md
+      - Periodic orbits: cycles.md
       - Charts: charts.md
       - Comparison models: comparison.md
       - Several magnets: magnets.md

@@ -220,3 +220,79 @@ def atlas(config: Config | str | Path | Mapping[str, Any] | None = None, *,
         raise ParameterError(str(exc).removeprefix("<config>: ")) from None
     res.path = None
     return res
+
+
+# --------------------------------------------------------------------------- cycles (issue 20)
+# Periodic orbits: branches of cycles from the Hopf points of a line (docs/model.md section 13).
+
+
+def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # noqa: PLR0913
+           along: str | None = None, v_ratio: float | None = None, kp: float | str | None = None,
+           kd: float | str | None = None, start: str | None = None, to: float | str | None = None,
+           harmonics: int | None = None, max_points: int | None = None,
+           path: str | Path | None = None) -> Any:
+    """Branches of periodic orbits (harmonic balance with the exact receptance, Floquet
+    multipliers by Hill's method) from every Hopf point on a line: ``along="Kd"`` at fixed
+    ``v_ratio`` and ``kp``, ``"Kp"`` at fixed ``kd``, ``"v_ratio"`` at fixed gains; or,
+    with ``start="cycle"``, from the cycle `simulate` settles on at the point, both ways.
+    Gains in SI or with units (``kp="20 kV/m"``); ``to`` ends the branches there. What is
+    not given comes from the config: ``[cycles]``, the speed from ``[cycles]`` or
+    ``[simulation]`` ``v_ratio``, the gains from ``[control]``.
+    Returns a `hlstab.results.cycles.CyclesResult` (``.summary()``, ``.to_dict()``,
+    ``.plot()``, ``.to_hdf5(path)``); with ``path`` it is also written there (the file
+    ``hlstab cycles -o`` writes), as `stability_map` and `atlas` do::
+
+        res = hlstab.cycles(v_ratio=1.3, kp="20 kV/m", along="Kd", to="60 kV*s/m")
+    """
+    from .config.units import UnitError, to_si
+    from .results.cyclesrun import ALONG, CyclesQuery, compute_cycles
+
+    def si(name: str, value: float | str | None, unit: str) -> float | None:
+        if value is None:
+            return None
+        try:
+            return float(to_si(value, unit))
+        except (UnitError, ValueError) as exc:
+            raise ParameterError(f"{name}: {exc}") from None
+
+    cfg = load_config(config)
+    cc = cfg.cycles
+    along = along or cc.along
+    if along not in ALONG:
+        raise ParameterError(f"along: must be 'Kd', 'Kp' or 'v_ratio', got {along!r}")
+    to_unit = {"kd": "V*s/m", "kp": "V/m", "v": "1"}[ALONG[along]]
+    kp_si, kd_si = si("kp", kp, "V/m"), si("kd", kd, "V*s/m")
+    q = CyclesQuery(
+        along=along, start=start or cc.start, to=cc.to if to is None else si("to", to, to_unit),
+        v_ratio=v_ratio if v_ratio is not None else (cc.v_ratio if cc.v_ratio is not None
+                                                     else cfg.simulation.v_ratio),
+        kp=kp_si if kp_si is not None else cfg.control.Kp,
+        kd=kd_si if kd_si is not None else cfg.control.Kd,
+        harmonics=harmonics or cc.harmonics, max_points=max_points or cc.max_points,
+        step=cc.step, max_step=cc.max_step, amplitude=cc.amplitude)
+    try:
+        q.check()
+        if q.start == "cycle":  # the settled cycle of a simulation at the point
+            q = settled_cycle(cfg, q)
+        result = compute_cycles(cfg, q)
+    except UserError as exc:
+        raise ParameterError(str(exc)) from None
+    if path is not None:
+        result.to_hdf5(path)
+    return result
+
+
+def settled_cycle(cfg: Config, q: Any) -> Any:
+    """``q`` (a `hlstab.results.cyclesrun.CyclesQuery`) with the last period of `simulate`
+    at its point as ``samples``; a `ParameterError` unless the run settles on a cycle."""
+    from dataclasses import replace
+
+    sim = simulate(cfg, v_ratio=q.v_ratio, Kp=q.kp, Kd=q.kd)
+    if sim.outcome != "limit_cycle":
+        raise ParameterError(f"from: the simulation at the point ends in {sim.outcome!r}, not a "
+                             "settled limit cycle (start from a Hopf point or another point)")
+    tr, period = sim.trajectory, float(sim.cycle.period)
+    n = max(8 * q.harmonics + 8, 256)
+    t = tr.time[-1] - period + np.arange(n) / n * period
+    return replace(q, samples=(np.interp(t, tr.time, tr.gap), np.interp(t, tr.time, tr.current),
+                               period))

@@ -1,0 +1,132 @@
+"""`hlstab cycles`: branches of periodic orbits from the Hopf points of a line
+(docs/model.md section 13)."""
+
+from __future__ import annotations
+
+import contextlib
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ..errors import UserError
+from .app import ConfigArg, app, fail, load, refuse_same_file, user_errors
+
+__all__ = ["cycles"]
+
+
+def _value(flag: str, text: str | None, unit: str) -> float | None:
+    from ..config.units import UnitError, to_si
+
+    if text is None:
+        return None
+    try:
+        return float(to_si(float(text) if _is_number(text) else text, unit))
+    except (UnitError, ValueError) as exc:
+        fail(f"{flag}: {exc}")
+    return None
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+@app.command()
+@user_errors
+def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line option
+    config: ConfigArg = None,
+    v_ratio: Annotated[float | None, typer.Option(
+        "--v-ratio", show_default=False,
+        help="Speed v/c_cr (default: [cycles] v_ratio, else [simulation] v_ratio).")] = None,
+    kp: Annotated[str | None, typer.Option("--kp", metavar="VALUE", show_default=False,
+                                           help="Kp, e.g. '20 kV/m' (a number is V/m; default "
+                                           "[control] Kp).")] = None,
+    kd: Annotated[str | None, typer.Option("--kd", metavar="VALUE", show_default=False,
+                                           help="Kd, e.g. '40 kV*s/m' (a number is V s/m; "
+                                           "default [control] Kd).")] = None,
+    along: Annotated[str | None, typer.Option("--along", metavar="Kd|Kp|v_ratio", show_default=False,
+                                              help="The continued parameter (default [cycles] "
+                                              "along: Kd).")] = None,
+    start: Annotated[str | None, typer.Option(
+        "--from", metavar="hopf|cycle", show_default=False,
+        help="Start at the line's Hopf points, or at the cycle hlstab simulate settles on at "
+        "the point (two branches, both ways). Default [cycles] start: hopf.")] = None,
+    to: Annotated[str | None, typer.Option("--to", metavar="VALUE", show_default=False,
+                                           help="End the branches where the parameter passes this "
+                                           "value (units as for --kp/--kd, v/c_cr for v_ratio).")] = None,
+    harmonics: Annotated[int | None, typer.Option("--harmonics", show_default=False,
+                                                  help="Harmonics of the balance (default "
+                                                  "[cycles] harmonics: 12).")] = None,
+    max_points: Annotated[int | None, typer.Option("--max-points", show_default=False,
+                                                   help="Points per branch at most (default "
+                                                   "[cycles] max_points: 200).")] = None,
+    output: Annotated[Path | None, typer.Option("-o", "--output", show_default=False,
+                                                help="Also write the result file (HDF5, kind "
+                                                "'cycles').")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object in SI units.")] = False,
+) -> None:
+    """Periodic orbits, stable and unstable, continued from the Hopf points of a line.
+
+    --along Kd at the speed and Kp (flags, else [cycles]/[simulation] v_ratio and
+    [control] Kp), --along Kp at Kd, --along v_ratio at both gains. Harmonic balance
+    with the exact receptance, the current clamp as a complementarity, Floquet
+    multipliers by Hill's method. Per point: the parameter, amplitude, period, minimum
+    gap, share of the period with I = 0, stability and the largest multipliers; special
+    points: hopf, fold, period_doubling, neimark_sacker, clamp_onset, grazing.
+    """
+    from ..results.cyclesrun import ALONG, CyclesQuery, compute_cycles
+    from ..results.files import output_lock, remove_stale_temporaries
+    from ..results.io import check_output_path
+
+    if along is not None and (along not in ALONG or along in ("kp", "kd")):
+        fail(f"--along: must be 'Kd', 'Kp' or 'v_ratio', got {along!r}")
+    if start is not None and start not in ("hopf", "cycle"):
+        fail(f"--from: must be 'hopf' or 'cycle', got {start!r}")
+    if v_ratio is not None and not 0 <= v_ratio <= 5:
+        fail(f"--v-ratio: must be in [0, 5], got {v_ratio:g}")
+    for flag, value, hi in (("--harmonics", harmonics, 80), ("--max-points", max_points, 5000)):
+        if value is not None and not 2 <= value <= hi:
+            fail(f"{flag}: must be in [2, {hi}], got {value}")
+    kp_si, kd_si = _value("--kp", kp, "V/m"), _value("--kd", kd, "V*s/m")
+    if output is not None:
+        refuse_same_file("-o", output, [("config file", config)])
+        check_output_path(output)
+    cfg, _, source = load(config)
+    cc = cfg.cycles
+    along = along or cc.along
+    start = start or cc.start
+    p = ALONG[along]
+    to_si = cc.to if to is None else _value("--to", to, {"kd": "V*s/m", "kp": "V/m", "v": ""}[p])
+    q = CyclesQuery(
+        along=along, start=start, to=to_si,
+        v_ratio=v_ratio if v_ratio is not None else (cc.v_ratio if cc.v_ratio is not None
+                                                     else cfg.simulation.v_ratio),
+        kp=kp_si if kp_si is not None else cfg.control.Kp,
+        kd=kd_si if kd_si is not None else cfg.control.Kd,
+        harmonics=harmonics or cc.harmonics, max_points=max_points or cc.max_points,
+        step=cc.step, max_step=cc.max_step, amplitude=cc.amplitude)
+    try:
+        q.check()
+    except UserError as exc:
+        raise UserError(f"{source}: {exc}") from None
+    with contextlib.ExitStack() as stack:
+        if output is not None:
+            stack.enter_context(output_lock(output))
+            remove_stale_temporaries(output)
+        try:
+            if start == "cycle":
+                from ..api import settled_cycle
+
+                q = settled_cycle(cfg, q)
+            result = compute_cycles(cfg, q)
+        except UserError as exc:
+            raise UserError(f"{source}: {exc}") from None
+        if output is not None:
+            result.to_hdf5(output)
+    typer.echo(result.to_json() if as_json else result.summary())
+    if output is not None and not as_json:
+        typer.echo(f"wrote {output}")
