@@ -70,8 +70,8 @@ def test_gain_plane_chart_draws_criticality(tmp_path: Path) -> None:
 
 
 def test_eigenvalue_chart_labels_the_crossing_by_criticality(tmp_path: Path) -> None:
+    from hlstab.plot.derived import crossing_criticality
     from hlstab.plot.speed import eigenvalue_figure
-    from hlstab.results.hopf import crossing_criticality
     from hlstab.results.sweep import SweepResult
 
     path = tmp_path / "v.h5"

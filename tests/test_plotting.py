@@ -25,11 +25,11 @@ from pixelhelp import (  # noqa: E402
 from hlstab.config.schema import config_from_dict  # noqa: E402
 from hlstab.errors import UserError  # noqa: E402
 from hlstab.plot import gain_plane  # noqa: E402
-from hlstab.plot.choose import build_figure, plot_file  # noqa: E402
+from hlstab.plot.derived import find_jumps  # noqa: E402
 from hlstab.plot.draw import clip_polyline  # noqa: E402
 from hlstab.plot.options import select_speeds  # noqa: E402
 from hlstab.plot.style import GREY, style  # noqa: E402
-from hlstab.results.derived import find_jumps  # noqa: E402
+from hlstab.results.charts import build_figure, plot_file  # noqa: E402
 from hlstab.results.io import DatasetMeta, write_dataset, write_provenance  # noqa: E402
 from hlstab.results.sweep import SweepResult  # noqa: E402
 
@@ -200,7 +200,7 @@ def test_plotting_imports_no_physics(plane: Path, tmp_path: Path) -> None:
     """In a fresh interpreter, charting a file loads none of the physics modules."""
     out = tmp_path / "chart.png"
     assert_charts_without_physics(f"""
-        from hlstab.plot.choose import plot_file
+        from hlstab.results.charts import plot_file
         plot_file({str(plane)!r}, {str(out)!r})
         plot_file({str(plane)!r}, {str(out)!r}, field="abscissa")
     """, out)

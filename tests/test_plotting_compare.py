@@ -30,8 +30,8 @@ from pixelhelp import (  # noqa: E402
 import hlstab  # noqa: E402
 from hlstab.errors import UserError  # noqa: E402
 from hlstab.plot import compare as cmp  # noqa: E402
-from hlstab.plot.choose import build_figure  # noqa: E402
 from hlstab.plot.style import GREY, STABLE, style  # noqa: E402
+from hlstab.results.charts import build_figure  # noqa: E402
 
 COMPARE_TOML = """\
 [sweep]

@@ -27,10 +27,18 @@ from typing import TYPE_CHECKING, Any
 from ._version import __version__
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
-    from .api import ParameterError, eigenvalues, load_config, open_result, simulate, stability_map
+    from .api import (
+        ParameterError,
+        eigenvalues,
+        hopf_points,
+        load_config,
+        open_result,
+        simulate,
+        stability_map,
+    )
     from .config.schema import Config
     from .results.atlas import AtlasResult, atlas
-    from .results.hopf import HopfResult, hopf_points
+    from .results.hopf import HopfResult
     from .results.simulation import SimulationResult
     from .results.sweep import SweepResult
 
@@ -44,7 +52,7 @@ _LAZY = {
     "ParameterError": ("hlstab.api", "ParameterError"),
     "Config": ("hlstab.config.schema", "Config"),
     "SweepResult": ("hlstab.results.sweep", "SweepResult"),
-    "hopf_points": ("hlstab.results.hopf", "hopf_points"),
+    "hopf_points": ("hlstab.api", "hopf_points"),
     "HopfResult": ("hlstab.results.hopf", "HopfResult"),
     "SimulationResult": ("hlstab.results.simulation", "SimulationResult"),
     "atlas": ("hlstab.results.atlas", "atlas"),

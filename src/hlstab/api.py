@@ -34,11 +34,12 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
     from numpy.typing import NDArray
 
     from .config.schema import Config
+    from .results.hopf import HopfResult
     from .results.simulation import SimulationResult
     from .results.sweep import SweepResult
 
-__all__ = ["ParameterError", "eigenvalues", "load_config", "open_result", "simulate",
-           "stability_map"]
+__all__ = ["ParameterError", "eigenvalues", "hopf_points", "load_config", "open_result",
+           "simulate", "stability_map"]
 
 
 class ParameterError(UserError, ValueError):
@@ -101,15 +102,28 @@ def stability_map(config: Config | str | Path | Mapping[str, Any] | None = None,
     Returns a `SweepResult`; with ``path`` it is also
     written there (the file ``hlstab sweep`` writes).  ``jobs`` parallel workers."""
     cfg = with_overrides(config, overrides, _SWEEP_SECTIONS)
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs == 0 or jobs < -1:
-        raise ParameterError(f"jobs: must be a positive number of workers or -1, got {jobs!r}")
+    check_jobs(jobs)
+    check_flag("verdicts_only", verdicts_only)
     from .runs import sweep as runs
 
-    cfg.check_sweep()  # the c_d > 0 rule, however a beam enters the sweep
+    # the engine checks the c_d > 0 rule (once, a ConfigError naming [section] c_d), however
+    # a beam enters the sweep
     result = _compute_sweep(cfg, runs, jobs, verdicts_only)
     if path is not None:
         result.to_hdf5(path)
     return result
+
+
+def check_jobs(jobs: Any) -> None:
+    """``jobs``: a positive number of workers or -1 (all cores); else `ParameterError`."""
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs == 0 or jobs < -1:
+        raise ParameterError(f"jobs: must be a positive number of workers or -1, got {jobs!r}")
+
+
+def check_flag(name: str, value: Any) -> None:
+    """A flag must be ``True`` or ``False`` (``"no"`` is not ``False``); else `ParameterError`."""
+    if not isinstance(value, bool | np.bool_):
+        raise ParameterError(f"{name}: must be True or False, got {value!r}")
 
 
 def _compute_sweep(cfg: Config, runs: Any, jobs: int, verdicts_only: bool) -> SweepResult:
@@ -172,4 +186,141 @@ def open_result(path: str | Path) -> SweepResult | SimulationResult:
     """
     from .results.read import open_result as _open
 
+    if isinstance(path, bool) or not isinstance(path, str | Path):
+        raise ParameterError(f"path: must be a file path (str or pathlib.Path), got {path!r}")
     return _open(path)
+
+
+# --------------------------------------------------------------------------- Hopf points
+# (docs/model.md section 11; the result class is `hlstab.results.hopf.HopfResult`)
+
+#: where a keyword override of `hopf_points` is looked for (scalar parameters first; [sweep]
+#: last, for v_ratio)
+_HOPF_SECTIONS = ("magnet", "vehicle", "guideway", "suspension", "control", "numerics", "sweep")
+#: speed step (v/c_cr) of the along-speed scan before root refinement in v (161 samples
+#: over the published 0.1-2.0)
+SPEED_STEP = 1.9 / 160
+
+
+def _gain(name: str, value: Any, unit: str) -> float:
+    import math
+
+    from .config.parameters import find
+    from .config.units import UnitError, to_si
+
+    if isinstance(value, bool) or isinstance(value, list | tuple | np.ndarray | Mapping):
+        raise ParameterError(f"{name}: one value, got {value!r}")
+    try:
+        si = to_si(value, unit)
+    except UnitError as exc:
+        raise ParameterError(f"{name}: {exc}") from None
+    row = find(name)
+    assert row is not None  # Kp, Kd: rows of the parameter table
+    valid = row.valid
+    if not (math.isfinite(si) and valid.low <= si <= valid.high):
+        raise ParameterError(f"{name}: must be within {valid.low:g} to {valid.high:g} {unit}, "
+                             f"got {si:g}")
+    return si
+
+
+def _speed(name: str, value: Any) -> float:
+    from .config.parameters import V_RATIO_RANGE
+
+    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
+        raise ParameterError(f"{name}: must be a number, got {value!r}")
+    v = float(value)
+    if not v >= 0:
+        raise ParameterError(f"{name}: speeds must be >= 0, got {v:g}")
+    if not v <= V_RATIO_RANGE.high:
+        raise ParameterError(f"{name}: speeds must be <= {V_RATIO_RANGE.high:g} c_cr, got {v:g}")
+    return v
+
+
+def hopf_points(config: Config | str | Path | Mapping[str, Any] | None = None, *,
+                v_ratio: float | None = None, Kp: Any = None, Kd: Any = None,  # noqa: N803
+                v_range: tuple[float, float] | None = None, **overrides: Any) -> HopfResult:
+    """Every Hopf point of a line of the gain plane, or of one gain pair along speed
+    (docs/model.md section 11), as a `hlstab.results.hopf.HopfResult`.
+
+    ``v_ratio`` with one of ``Kp`` (V/m or a string with units) or ``Kd``: the line at that
+    speed.  ``Kp`` and ``Kd`` without ``v_ratio``: along speed over the range of
+    ``[sweep] v_ratio``.  Other keyword overrides as in `stability_map`
+    (``R=8``, ``EI="30e6 kN*m^2"``, ``guideway_model="lumped"`` ...).  ``v_range=(lo, hi)``
+    replaces the range of the scan along speed.  Each point carries the count of the other
+    unstable eigenvalues (``n_other_unstable``): where it is positive the cycle is not
+    stable whatever its criticality.  Raises `ParameterError`.
+    """
+    from .linear.hopf import MagnetOnGuideway, NotApplicableError
+    from .model.bridge import build_model
+    from .results.io import provenance
+
+    cfg = with_overrides(config, overrides, _HOPF_SECTIONS)
+    kp = None if Kp is None else _gain("Kp", Kp, "V/m")
+    kd = None if Kd is None else _gain("Kd", Kd, "V*s/m")
+    model = build_model(cfg)
+    try:
+        m = MagnetOnGuideway.from_model(model, 0.0)
+    except NotApplicableError as exc:
+        raise ParameterError(f"[suspension] kind: {exc}") from None
+    common: dict[str, Any] = {
+        "c_cr": model.critical_speed, "R": model.suspension.R, "kp_min": model.suspension.Kp_min,
+        "guideway_model": cfg.guideway.model,
+        "overrides": {k: _override_text(v) for k, v in overrides.items()},
+        "provenance": provenance(cfg, "hopf"),
+    }
+    if v_ratio is not None:
+        v = _speed("v_ratio", v_ratio)
+        if v_range is not None:
+            raise ParameterError("v_range: applies along speed (Kp and Kd without v_ratio)")
+        if (kp is None) == (kd is None):
+            raise ParameterError("Kp, Kd: with v_ratio give exactly one of them (the line of "
+                                 "fixed Kp or of fixed Kd)")
+        return _hopf_line(m.at_speed(model.speed(v)), v, kp, kd, common)
+    if kp is None or kd is None:
+        raise ParameterError("v_ratio: give v_ratio with Kp or Kd (a line of the gain plane), "
+                             "or both Kp and Kd without v_ratio (along speed)")
+    if v_range is None:
+        speeds = cfg.sweep.v_ratio.array
+    else:
+        if not isinstance(v_range, list | tuple | np.ndarray) or len(v_range) != 2:
+            raise ParameterError(f"v_range: must be (low, high), got {v_range!r}")
+        speeds = np.array([_speed("v_range", x) for x in v_range])
+    lo, hi = float(speeds.min()), float(speeds.max())
+    if not hi > lo:
+        raise ParameterError(f"[sweep] v_ratio: (or v_range) is the single speed {lo:g}; "
+                             "the scan along speed needs a range")
+    return _hopf_along_speed(m, model.critical_speed, (lo, hi), (kp, kd), common)
+
+
+def _override_text(value: Any) -> str:
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    return value if isinstance(value, str) else repr(value)
+
+
+def _hopf_line(m: Any, v_ratio: float, kp: float | None, kd: float | None,
+               common: dict[str, Any]) -> HopfResult:
+    from .linear.hopf import hopf_on_line, other_unstable
+    from .results.hopf import HopfResult
+
+    pts = hopf_on_line(m, kp=kp, kd=kd)
+    query = "kp" if kp is not None else "kd"
+    fixed = {"v_ratio": v_ratio, query: float(kp if kp is not None else kd)}  # type: ignore[arg-type]
+    others = other_unstable(m, pts, "kd" if query == "kp" else "kp")
+    return HopfResult(query=query, points=pts, v_ratio=np.full(len(pts), v_ratio), fixed=fixed,
+                      n_other_unstable=others, **common)
+
+
+def _hopf_along_speed(m: Any, c_cr: float, span: tuple[float, float], gains: tuple[float, float],
+                      common: dict[str, Any]) -> HopfResult:
+    from .linear.hopf import other_unstable, speed_crossings
+    from .results.hopf import HopfResult
+
+    n = max(11, int(np.ceil((span[1] - span[0]) / SPEED_STEP)) + 1)
+    grid = np.linspace(span[0], span[1], n) * c_cr
+    pts = speed_crossings(m, grid, gains[0], gains[1])
+    pts = pts.take(np.argsort(pts.v))
+    others = other_unstable(m, pts, "kd")
+    return HopfResult(query="speed", points=pts, v_ratio=pts.v / c_cr,
+                      fixed={"kp": gains[0], "kd": gains[1]}, speed_range=span,
+                      n_other_unstable=others, **common)

@@ -100,8 +100,8 @@ def plot(  # noqa: PLR0913 - typer declares one parameter per command-line optio
     histories and a phase portrait. --axes X,Y: n_unstable over any two axes.
     Plotting only reads the file.
     """
-    from ..plot.choose import plot_file
     from ..plot.options import OptionError
+    from ..results.charts import plot_file
 
     if results.is_dir():
         fail(f"{results}: is a directory, not a result file")

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import tomllib
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar, Literal, Self
+from typing import Any, ClassVar, Literal, Self
 
 from pydantic import (
     BaseModel,
@@ -36,10 +36,8 @@ from pydantic import (
 
 from ..errors import ConfigError
 from .grids import GridAxis, convert, parse_grid
+from .numerics import Numerics
 from .parameters import PARAMETERS, SWEEPABLE, V_RATIO_RANGE, Parameter, parameter
-
-if TYPE_CHECKING:  # pragma: no cover - typing only
-    from ..linear.numerics import Numerics
 
 __all__ = [
     "SWEEPABLE",
@@ -407,8 +405,6 @@ class NumericsConfig(Section):
 
     def to_numerics(self) -> Numerics:
         """The same settings as the linear engine's plain `Numerics`."""
-        from ..linear.numerics import Numerics
-
         return Numerics(**self.model_dump())
 
 

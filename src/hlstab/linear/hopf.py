@@ -466,3 +466,43 @@ def boundary_criticality(m: MagnetOnGuideway, boundary: Float) -> tuple[Float, N
     pts = hopf_points(m, b[:, 0], b[:, 1], b[:, 2])
     bp = bautin_points(m, pts)
     return pts.ell, pts.criticality, np.column_stack([bp.kp, bp.kd, bp.omega]).reshape(-1, 3)
+
+
+# --------------------------------------------------------------------------- the other modes
+
+#: relative gain step to the side where the crossing pair is stable, for `other_unstable`
+OTHER_STEP = 1e-6
+#: a winding count farther than this from an integer is not trusted
+COUNT_TOL = 0.1
+
+
+def other_unstable(m: MagnetOnGuideway, points: HopfPoints, gain: str = "kd",
+                   rel_step: float = OTHER_STEP) -> NDArray[np.int8]:
+    """The number of eigenvalues in ``Re s > 0`` at each Hopf point besides the crossing
+    pair (docs/model.md sections 7 and 11): the certified count (argument principle,
+    `hlstab.linear.counting.count_direct`) at the gains moved by ``rel_step`` (relative)
+    along ``gain`` to the side where the crossing pair has ``Re lambda < 0``.  ``-1`` where
+    the count is not trusted (not an integer to within ``COUNT_TOL``, no transversality).
+
+    Where this is positive the equilibrium is unstable on both sides of the crossing: the
+    bifurcating cycle is unstable whatever ``ell`` says (a super-critical crossing gives no
+    stable cycle there).  One count per point (a handful per query), not per sample.
+    """
+    from .counting import count_direct
+
+    if gain not in ("kp", "kd"):
+        raise ValueError(f"gain: must be 'kp' or 'kd', got {gain!r}")
+    dmu = points.dmu_dkp if gain == "kp" else points.dmu_dkd
+    out = np.full(len(points), -1, dtype=np.int8)
+    for k in range(len(points)):  # one certified count per Hopf point
+        if not (np.isfinite(dmu[k]) and dmu[k] != 0 and np.isfinite(points.omega[k])):
+            continue
+        base = points.kp[k] if gain == "kp" else points.kd[k]
+        step = -np.sign(dmu[k]) * rel_step * max(abs(base), 1.0)
+        kp = points.kp[k] + (step if gain == "kp" else 0.0)
+        kd = points.kd[k] + (step if gain == "kd" else 0.0)
+        char = m.at_speed(points.v[k]).characteristic()
+        z, residual = count_direct(char, float(kp), float(kd))
+        if residual <= COUNT_TOL and z >= 0:
+            out[k] = z
+    return out

@@ -1,39 +1,22 @@
-"""Numerical controls of the linear engine (docs/model.md section 7), free of the config schema.
+"""Numerical controls of the linear engine (docs/model.md section 7) and its root finder.
 
-`hlstab.config.NumericsConfig` validates the user's ``[numerics]`` section and
-turns it into a `Numerics` with `to_numerics`.
+`Numerics` (the plain settings) is defined in `hlstab.config.numerics`, below the
+config schema, so that `hlstab.config.NumericsConfig.to_numerics` needs no import from
+this layer; it is re-exported here.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..config.numerics import Numerics
+
 __all__ = ["Numerics", "illinois_log"]
 
 Float = NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class Numerics:
-    """Tolerances and limits of the counting and the eigenvalue search."""
-
-    #: largest allowed change of arg between frequency samples (rad)
-    max_phase_step: float = math.pi / 8
-    #: largest step of the D-decomposition curve inside the chart, in grid cells
-    curve_resolution: float = 0.25
-    #: bisection depth limit of the frequency sampling
-    max_refinements: int = 40
-    #: relative gain distance to a boundary within which a point is marginal
-    marginal_rtol: float = 1e-9
-    #: relative step tolerance of the eigenvalue Newton iteration
-    newton_tol: float = 1e-11
-    #: Newton iteration limit
-    newton_maxiter: int = 60
 
 
 def illinois_log(

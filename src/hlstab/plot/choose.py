@@ -1,4 +1,5 @@
-"""Which chart for which result, and the chart files of ``hlstab plot``.
+"""Which chart for which result (the chart files of ``hlstab plot`` are written by
+`hlstab.results.charts`, which reads the files).
 
 The result's kind decides the chart: a gain-plane sweep gives one stability chart per
 speed (`gain_plane`) or the boundaries of many speeds overlaid; a
@@ -13,39 +14,30 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
-import matplotlib as mpl
 from matplotlib.figure import Figure
 
-from .. import __version__
-from ..errors import UserError
-from ..results.io import atomic_output, read_kind
-from ..results.simulation import SimulationResult
-from ..results.sweep import SweepResult
 from .compare import axes_figure, guideway_comparison_figure
+from .data import SimulationData, SweepData
 from .gain_plane import gain_plane_figure, gain_plane_overlay_figure
 from .options import (
     OptionError,
-    _check_options,
-    _grid_text,
-    _multi_valued,
-    _speed_list,
+    check_options,
+    grid_text,
+    multi_valued,
     opt,
     parse_at,
     parse_axes,
+    parse_speed_list,
     resolve_at,
     select_speeds,
 )
 from .simulation import simulation_figure
 from .speed import eigenvalue_figure
-from .style import SAVE_DPI, style
+from .style import style
 
-__all__ = ["FORMATS", "ChartOptions", "build_figure", "default_output", "figure_for", "plot_file",
-           "simulation_plot", "sweep_figure"]
-
-FORMATS = ("png", "pdf", "svg")
+__all__ = ["ChartOptions", "figure_for", "simulation_plot", "sweep_figure"]
 
 
 @dataclass(frozen=True)
@@ -60,15 +52,15 @@ class ChartOptions:
 
     def check(self, kind: str) -> None:
         """Check the choices, and that a ``kind = "simulation"`` result gets no option."""
-        _check_options(kind, {"speeds": self.speeds, "layout": self.layout, "field": self.field,
+        check_options(kind, {"speeds": self.speeds, "layout": self.layout, "field": self.field,
                               "axes": self.axes, "at": self.at})
 
     @property
     def speed_list(self) -> list[float | str] | None:
-        return _speed_list(self.speeds)
+        return parse_speed_list(self.speeds)
 
 
-def figure_for(data: SweepResult, **options: Any) -> Figure:
+def figure_for(data: SweepData, **options: Any) -> Figure:
     """The chart of a sweep for the options of ``hlstab plot`` (`ChartOptions`).
 
     * ``axes="X,Y"``: `axes_figure`, ``n_unstable`` over any two
@@ -92,7 +84,7 @@ def figure_for(data: SweepResult, **options: Any) -> Figure:
         return _axes_chart(data, o, fixed)
     if fixed:
         data = _fixed(data, fixed, speeds)
-    multi = _multi_valued(data, data.outer_axes[1:])
+    multi = multi_valued(data, data.outer_axes[1:])
     if data.kp.size == 1 and data.kd.size == 1 and data.speeds.size > 1:
         return _speed_chart(data, o, multi)
     if data.kp.size < 2 or data.kd.size < 2:
@@ -102,7 +94,7 @@ def figure_for(data: SweepResult, **options: Any) -> Figure:
     return _gain_plane_chart(data, o, multi)
 
 
-def _axes_chart(data: SweepResult, o: ChartOptions, fixed: Mapping[str, float | str]) -> Figure:
+def _axes_chart(data: SweepData, o: ChartOptions, fixed: Mapping[str, float | str]) -> Figure:
     if o.speed_list:
         raise OptionError(f"{opt('speeds')} does not apply with {opt('axes')}; fix the speed "
                           f"with {opt('at')} v_ratio=VALUE")
@@ -113,8 +105,8 @@ def _axes_chart(data: SweepResult, o: ChartOptions, fixed: Mapping[str, float | 
     return axes_figure(data, x, y, resolve_at(data, fixed, (x, y)), o.field or "verdict")
 
 
-def _fixed(data: SweepResult, fixed: Mapping[str, float | str],
-           speeds: list[float | str] | None) -> SweepResult:
+def _fixed(data: SweepData, fixed: Mapping[str, float | str],
+           speeds: list[float | str] | None) -> SweepData:
     """``data`` at the outer-axis values ``fixed`` (``at`` without ``axes``)."""
     idx = resolve_at(data, fixed)
     gains = [a for a in idx if a in (data.p.name, data.d.name)]
@@ -127,11 +119,11 @@ def _fixed(data: SweepResult, fixed: Mapping[str, float | str],
     return data.take({a: [k] for a, k in idx.items()})
 
 
-def _swept_text(data: SweepResult, names: Sequence[str]) -> str:
+def _swept_text(data: SweepData, names: Sequence[str]) -> str:
     return ", ".join(f"{a} ({data.coord(a).size} values)" for a in names)
 
 
-def _speed_chart(data: SweepResult, o: ChartOptions, multi: list[str]) -> Figure:
+def _speed_chart(data: SweepData, o: ChartOptions, multi: list[str]) -> Figure:
     """A speed sweep at one gain pair: eigenvalues versus speed (or the verdicts over the
     speed and one swept parameter)."""
     for name, value in (("speeds", o.speed_list), ("layout", o.layout), ("field", o.field)):
@@ -150,9 +142,9 @@ def _speed_chart(data: SweepResult, o: ChartOptions, multi: list[str]) -> Figure
     return eigenvalue_figure(data)
 
 
-def _two_axes_chart(data: SweepResult, o: ChartOptions) -> Figure:
+def _two_axes_chart(data: SweepData, o: ChartOptions) -> Figure:
     """A sweep that is not a gain plane: the map over its two axes of several values."""
-    several = _multi_valued(data, data.dims)
+    several = multi_valued(data, data.dims)
     if len(several) == 2 and not o.speed_list and not o.layout:
         x, y = several if several[0] == "v_ratio" else several[::-1]
         return axes_figure(data, x, y, field=o.field or "verdict")
@@ -163,7 +155,7 @@ def _two_axes_chart(data: SweepResult, o: ChartOptions) -> Figure:
     )
 
 
-def _comparison_chart(data: SweepResult, o: ChartOptions, multi: list[str]) -> Figure:
+def _comparison_chart(data: SweepData, o: ChartOptions, multi: list[str]) -> Figure:
     if o.field == "abscissa":
         raise OptionError(f"{opt('field')} abscissa: the guideway comparison shows verdicts; "
                           f"use {opt('layout')} panels for one abscissa chart per model")
@@ -171,7 +163,7 @@ def _comparison_chart(data: SweepResult, o: ChartOptions, multi: list[str]) -> F
     if others:
         raise OptionError(
             f"the guideway comparison takes one value of each other swept parameter; "
-            f"{data.source} sweeps {', '.join(others)} ({_grid_text(data, others[0])}): fix it "
+            f"{data.source} sweeps {', '.join(others)} ({grid_text(data, others[0])}): fix it "
             f"with {opt('at')} {others[0]}=VALUE, or use {opt('layout')} panels"
         )
     grid = data.speeds
@@ -184,7 +176,7 @@ def _comparison_chart(data: SweepResult, o: ChartOptions, multi: list[str]) -> F
     return guideway_comparison_figure(data, chosen)
 
 
-def _gain_plane_chart(data: SweepResult, o: ChartOptions, multi: list[str]) -> Figure:
+def _gain_plane_chart(data: SweepData, o: ChartOptions, multi: list[str]) -> Figure:
     chosen_v = {float(data.speeds[i]) for i in select_speeds(o.speed_list, data.speeds)}
     idx_slices = [i for i, v in enumerate(data.v_ratio) if float(v) in chosen_v]
     if (o.layout or "panels") != "overlay":
@@ -201,79 +193,15 @@ def _gain_plane_chart(data: SweepResult, o: ChartOptions, multi: list[str]) -> F
     return gain_plane_overlay_figure(data, idx_slices)
 
 
-def build_figure(path: str | Path, **options: Any) -> Figure:
-    """The chart of the result file at ``path`` for the options of ``hlstab plot``
-    (`ChartOptions`, see `figure_for`; a simulation takes no options)."""
-    path = Path(path)
-    kind = read_kind(path)
-    if kind == "atlas":  # outcome maps and bifurcation diagrams (plot/atlas.py)
-        from .atlas import atlas_figure
-
-        for name in ("layout", "field", "axes"):
-            if options.get(name):
-                raise OptionError(f"{opt(name)} applies to sweeps, not to an atlas file "
-                                  f"(an atlas takes {opt('speeds')} and {opt('at')})")
-
-        return atlas_figure(path, speeds=_speed_list(options.get("speeds")),
-                            at=parse_at(options.get("at")))
-    ChartOptions(**options).check(kind)
-    if kind == "simulation":
-        return simulation_figure(SimulationResult.from_hdf5(path))
-    # the eigenvalues (large for gain planes) only for the chart that draws them
-    data = SweepResult.from_hdf5(path, eigenvalues=None)
-    return figure_for(data, **options)
-
-
-def sweep_figure(data: SweepResult, **options: Any) -> Figure:
-    """`figure_for` in the hlstab chart style (``SweepResult.plot``)."""
+def sweep_figure(data: SweepData, **options: Any) -> Figure:
+    """`figure_for` in the hlstab chart style (``SweepData.plot``)."""
     with style():
         return figure_for(data, **options)
 
 
-def simulation_plot(sim: SimulationResult, **options: Any) -> Figure:
-    """`simulation_figure` in the hlstab chart style (``SimulationResult.plot``); the
+def simulation_plot(sim: SimulationData, **options: Any) -> Figure:
+    """`simulation_figure` in the hlstab chart style (``SimulationData.plot``); the
     sweep options raise `OptionError`."""
     ChartOptions(**options).check("simulation")
     with style():
         return simulation_figure(sim)
-
-
-def default_output(path: str | Path) -> Path:
-    """``RESULTS.h5`` -> ``RESULTS.png`` beside it."""
-    return Path(path).with_suffix(".png")
-
-
-def plot_file(path: str | Path, out: str | Path | None = None, **options: Any) -> Path:
-    """Chart the hlstab result file ``path`` into ``out`` (.png, .pdf or .svg).
-
-    ``options`` are those of `ChartOptions`.  The file's kind decides the
-    chart: a gain-plane sweep gives one stability chart per speed (``layout="panels"``,
-    the default; ``field="verdict"`` or ``"abscissa"``) or the boundaries of many speeds overlaid
-    (``layout="overlay"``); a sweep over ``guideway_model`` compares the models;
-    a speed sweep at one gain pair gives eigenvalues versus speed; a simulation
-    gives time histories and a phase portrait.  ``axes="X,Y"`` charts
-    ``n_unstable`` over any two axes of a sweep, the others fixed by ``at``.
-    ``speeds`` selects speeds of a gain-plane sweep by ``v/c_cr`` (see
-    `select_speeds`).  ``out`` defaults to ``path`` with suffix ``.png``.
-    The output is written atomically.  Returns the output path.
-    """
-    path = Path(path)
-    out = default_output(path) if out is None else Path(out)
-    fmt = out.suffix.lower().lstrip(".")
-    if fmt not in FORMATS:
-        raise UserError(f"{out}: unknown chart format {out.suffix or '(none)'!r}; "
-                        "use .png, .pdf or .svg")
-    if out.exists() and path.exists() and out.resolve() == path.resolve():
-        raise UserError(f"{out}: the output would overwrite the result file")
-    with style():
-        fig = build_figure(path, **options)
-        metadata: dict[str, Any] = {"Creator": f"hlstab {__version__}"}
-        if fmt == "png":
-            metadata = {"Software": f"hlstab {__version__} (matplotlib {mpl.__version__})"}
-        elif fmt == "pdf":
-            metadata["CreationDate"] = None
-        elif fmt == "svg":
-            metadata["Date"] = None
-        with atomic_output(out) as tmp:
-            fig.savefig(tmp, format=fmt, dpi=SAVE_DPI, metadata=metadata)
-    return out

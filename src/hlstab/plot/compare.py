@@ -18,20 +18,20 @@ from matplotlib.patches import Patch
 from numpy.typing import NDArray
 
 from ..errors import UserError
-from ..results.sweep import SweepResult
+from .data import SweepData
 from .draw import (
-    _draw_boundary,
-    _draw_cells,
-    _edges,
-    _gain_axes,
-    _is_uniform,
-    _kp_min_line,
-    _parameter_line,
-    _verdict_rgba,
+    cell_edges,
     clip_polyline,
+    draw_boundary,
+    draw_cells,
+    gain_axes,
+    is_uniform,
+    kp_min_line,
+    parameter_line,
+    verdict_rgba,
 )
-from .gain_plane import _abscissa_norm, _two_sided_ticks, kp_min_handle, mark_marginal, panel_edges
-from .options import FIELDS, OptionError, _grid_text, _value_text, opt
+from .gain_plane import abscissa_norm, kp_min_handle, mark_marginal, panel_edges, two_sided_ticks
+from .options import FIELDS, OptionError, grid_text, opt, value_text
 from .style import (
     BLUE,
     GREEN,
@@ -43,11 +43,11 @@ from .style import (
     PURPLE,
     SKY,
     STABLE,
-    _legend_columns,
-    _unit_text,
-    _v_title,
     dim_axis,
+    legend_columns,
     new_figure,
+    unit_label,
+    v_title,
 )
 
 __all__ = ["axes_figure", "comparison_categories", "guideway_comparison_figure"]
@@ -150,7 +150,7 @@ def _comparison_labels(models: Sequence[str], ref: int,
     return labels
 
 
-def guideway_comparison_figure(data: SweepResult, speeds: Sequence[int] | None = None) -> Figure:
+def guideway_comparison_figure(data: SweepData, speeds: Sequence[int] | None = None) -> Figure:
     """The guideway models of a ``guideway_model`` sweep axis compared, one axes per speed.
 
     Each axes overlays the D-decomposition boundaries of the models (the beam in
@@ -191,12 +191,12 @@ def guideway_comparison_figure(data: SweepResult, speeds: Sequence[int] | None =
         iv = chosen[k]
         _comparison_panel(ax, data, cats[iv], iv, order)
         left, bottom = panel_edges(k, ncols, npan)
-        _gain_axes(ax, data, left=left, bottom=bottom)
+        gain_axes(ax, data, left=left, bottom=bottom)
     _comparison_legend(fig, data, order, labels, present)
     return fig
 
 
-def _check_comparison(data: SweepResult) -> None:
+def _check_comparison(data: SweepData) -> None:
     if len(data.models) < 2:
         raise UserError(f"{data.source}: the comparison chart needs a guideway_model axis with "
                         "two or more models")
@@ -225,27 +225,27 @@ def _category_subsets(models: Sequence[str], order: list[int], n_all: NDArray[np
     return subsets
 
 
-def _comparison_panel(ax: Axes, data: SweepResult, c: NDArray[np.int8], iv: int,
+def _comparison_panel(ax: Axes, data: SweepData, c: NDArray[np.int8], iv: int,
                       order: list[int]) -> None:
     """The categories ``c`` at speed index ``iv``, every model's boundary (the reference,
     ``order[0]``, on top), ``Kp_min`` and the titles."""
     models, ref = data.models, order[0]
     palette = np.array([to_rgba(col) for col in COMPARE_FILLS])
-    _draw_cells(ax, data, palette[c], zorder=0)
+    draw_cells(ax, data, palette[c], zorder=0)
     mark_marginal(ax, data, c == CAT_MARGINAL)
     drawn: set[float] = set()
     for m in reversed(order):  # the reference last, on top
         i = data.slice_index(v_ratio=iv, guideway_model=m)
         b = data.boundaries.get(i)
         if b is not None:
-            _draw_boundary(ax, data, b, color=_model_colour(models, m),
+            draw_boundary(ax, data, b, color=_model_colour(models, m),
                            lw=1.6 if m == ref else 1.4, zorder=3 + (m == ref))
         kpm = round(data.slice_kp_min(i), 6)
         if kpm not in drawn:
             drawn.add(kpm)
-            _kp_min_line(ax, data, i, zorder=5)
+            kp_min_line(ax, data, i, zorder=5)
     v = float(data.coord("v_ratio")[iv])
-    ax.set_title(_v_title(v), loc="left", pad=3)
+    ax.set_title(v_title(v), loc="left", pad=3)
     share = float(np.mean(c == CAT_REF_ONLY))
     the = "beam" if models[ref] == "beam" else models[ref]
     ax.set_title(f"unstable on the {the} only: {100 * share:.1f} % of the chart", loc="right",
@@ -253,7 +253,7 @@ def _comparison_panel(ax: Axes, data: SweepResult, c: NDArray[np.int8], iv: int,
     ax.set_label(f"compare:v_ratio={v:.12g}")
 
 
-def _comparison_legend(fig: Figure, data: SweepResult, order: list[int], labels: dict[int, str],
+def _comparison_legend(fig: Figure, data: SweepData, order: list[int], labels: dict[int, str],
                        present: set[int]) -> None:
     """One legend below the axes: the regions in the left column, the lines in the right."""
     models, ref = data.models, order[0]
@@ -277,7 +277,7 @@ def _comparison_legend(fig: Figure, data: SweepResult, order: list[int], labels:
     fig.legend(handles=handles, loc="outside lower center", ncols=2, handlelength=2.2,
                columnspacing=2.5)
     names = ", ".join(_model_name(models[m]) for m in order)
-    fig.suptitle(f"Guideway models compared: {names}\n" + _parameter_line(data))
+    fig.suptitle(f"Guideway models compared: {names}\n" + parameter_line(data))
 
 
 # =========================================================================== any two axes
@@ -289,11 +289,11 @@ def _is_log_uniform(c: Float) -> bool:
     c = np.asarray(c, dtype=float)
     if c.size < 3 or np.any(c <= 0) or not np.all(np.isfinite(c)):
         return False
-    return _is_uniform(np.log(c)) and c[-1] / c[0] > 20.0
+    return is_uniform(np.log(c)) and c[-1] / c[0] > 20.0
 
 
 def _log_edges(c: Float) -> Float:
-    return np.exp(_edges(np.log(np.asarray(c, dtype=float))))
+    return np.exp(cell_edges(np.log(np.asarray(c, dtype=float))))
 
 
 @dataclass(frozen=True)
@@ -309,7 +309,7 @@ class _ChartAxis:
     categories: tuple[str, ...] = ()  #: tick labels of an axis of equal cells, one per value
 
 
-def _chart_axis(data: SweepResult, name: str) -> _ChartAxis:
+def _chart_axis(data: SweepData, name: str) -> _ChartAxis:
     """A text coordinate, or a numeric one with at most `MAX_LABELLED_VALUES`
     values (a list such as ``v_ratio = [0.5, 1.3]``), gives equal cells labelled
     with the values; a finer grid a numeric axis (log-scaled if log-spaced)."""
@@ -324,15 +324,15 @@ def _chart_axis(data: SweepResult, name: str) -> _ChartAxis:
         return _ChartAxis(pos, cells, "linear", ax.label, True, ax.factor,
                           tuple(f"{v:.4g}" for v in ax.shown(values)))
     if _is_log_uniform(values):  # a log axis: the SI unit itself, decades as ticks
-        unit = _unit_text(ax.units)
+        unit = unit_label(ax.units)
         shown = np.asarray(values, dtype=float)
         return _ChartAxis(shown, _log_edges(shown), "log",
                           f"{ax.symbol} ({unit})" if unit else ax.symbol, False, 1.0)
     shown = ax.shown(values)
-    return _ChartAxis(shown, _edges(shown), "linear", ax.label, _is_uniform(shown), ax.factor)
+    return _ChartAxis(shown, cell_edges(shown), "linear", ax.label, is_uniform(shown), ax.factor)
 
 
-def axes_figure(data: SweepResult, x: str, y: str, at: Mapping[str, int] | None = None,
+def axes_figure(data: SweepData, x: str, y: str, at: Mapping[str, int] | None = None,
                 field: str = "verdict") -> Figure:
     """``n_unstable`` (or the spectral abscissa) over any two dimensions ``x``, ``y`` of
     the file, every other dimension fixed at the grid index ``at[name]``.
@@ -361,13 +361,13 @@ def axes_figure(data: SweepResult, x: str, y: str, at: Mapping[str, int] | None 
         _abscissa_bar(fig, ax, image, values, (cx_, cy_, handles))
     if handles:
         fig.legend(handles=handles, loc="outside lower center",
-                   ncols=_legend_columns(handles, 6.0), handlelength=2.2, columnspacing=1.4)
+                   ncols=legend_columns(handles, 6.0), handlelength=2.2, columnspacing=1.4)
     ax.set_label(f"axes={x},{y}")
     fig.suptitle(_axes_title(data, x, y, at, field))
     return fig
 
 
-def _axes_values(data: SweepResult, x: str, y: str, at: dict[str, int],
+def _axes_values(data: SweepData, x: str, y: str, at: dict[str, int],
                  field: str) -> NDArray[Any]:
     """The values to map (rows: ``y``, columns: ``x``); ``at`` gains the one-valued axes."""
     index: list[Any] = []
@@ -380,7 +380,7 @@ def _axes_values(data: SweepResult, x: str, y: str, at: dict[str, int],
             index.append(0)
             at[name] = 0
         else:
-            raise OptionError(f"{opt('axes')} {x},{y}: fix {name} ({_grid_text(data, name)}) "
+            raise OptionError(f"{opt('axes')} {x},{y}: fix {name} ({grid_text(data, name)}) "
                               f"with {opt('at')} {name}=VALUE")
     if field == "abscissa":
         if data.spectral_abscissa is None:
@@ -400,14 +400,14 @@ def _draw_field(ax: Axes, values: NDArray[Any], cx_: _ChartAxis, cy_: _ChartAxis
     xe, ye = cx_.edges, cy_.edges
     uniform = cx_.uniform and cy_.uniform
     if field == "verdict":
-        rgba = _verdict_rgba(values)
+        rgba = verdict_rgba(values)
         if uniform:
             ax.imshow(rgba, origin="lower", extent=(xe[0], xe[-1], ye[0], ye[-1]), aspect="auto",
                       interpolation="nearest", zorder=0)
         else:
             ax.pcolormesh(xe, ye, rgba, shading="flat", rasterized=True, zorder=0)
         return None
-    norm = _abscissa_norm(values)
+    norm = abscissa_norm(values)
     cmap = mpl.colormaps["RdBu_r"].with_extremes(bad=NO_DATA)
     masked = np.ma.masked_invalid(values)
     if uniform:
@@ -452,7 +452,7 @@ def _verdict_handles(ax: Axes, values: NDArray[Any], cx_: _ChartAxis,
     return handles
 
 
-def _speed_lines(ax: Axes, data: SweepResult, names: tuple[str, str],
+def _speed_lines(ax: Axes, data: SweepData, names: tuple[str, str],
                  specs: tuple[_ChartAxis, _ChartAxis], handles: list[Any]) -> None:
     """``v = c_cr`` dotted on a numeric speed axis that spans it."""
     for name, spec, line in ((names[0], specs[0], ax.axvline), (names[1], specs[1], ax.axhline)):
@@ -464,7 +464,7 @@ def _speed_lines(ax: Axes, data: SweepResult, names: tuple[str, str],
                                       label=r"$v = c_\mathrm{cr}$"))
 
 
-def _gain_plane_lines(ax: Axes, data: SweepResult, i: int, swap: bool,
+def _gain_plane_lines(ax: Axes, data: SweepData, i: int, swap: bool,
                       chart: tuple[_ChartAxis, _ChartAxis, str]) -> list[Any]:
     """On the gain plane itself: slice ``i``'s boundary (verdicts only) and ``Kp_min``."""
     cx_, cy_, field = chart
@@ -494,7 +494,7 @@ def _abscissa_bar(fig: Figure, ax: Axes, image: Any, values: NDArray[Any],
     norm = image.norm
     cb = fig.colorbar(image, ax=ax, shrink=0.92, extend="both", aspect=30)
     cb.set_label(r"spectral abscissa $\max\,\mathrm{Re}\,s$ (1/s)")
-    cb.set_ticks(list(_two_sided_ticks(norm.vmin, norm.vmax)))
+    cb.set_ticks(list(two_sided_ticks(norm.vmin, norm.vmax)))
     cb.minorticks_off()
     finite = np.isfinite(values)
     if finite.any() and np.nanmin(values) < 0 < np.nanmax(values):
@@ -506,18 +506,18 @@ def _abscissa_bar(fig: Figure, ax: Axes, image: Any, values: NDArray[Any],
         handles.append(Patch(facecolor=NO_DATA, label="no eigenvalue located"))
 
 
-def _axes_title(data: SweepResult, x: str, y: str, at: Mapping[str, int], field: str) -> str:
+def _axes_title(data: SweepData, x: str, y: str, at: Mapping[str, int], field: str) -> str:
     order = [*data.outer_axes, data.p.name, data.d.name]
-    fixed = [_value_text(data, d, data.coord(d)[at[d]]) for d in order if d not in (x, y)]
+    fixed = [value_text(data, d, data.coord(d)[at[d]]) for d in order if d not in (x, y)]
     what = "Linear stability" if field == "verdict" else "Spectral abscissa (red: unstable)"
     lines = [f"{what} over {_axis_symbol(data, x)} and {_axis_symbol(data, y)}"]
     if fixed:
         lines.append("at " + ",  ".join(fixed))
-    lines.append(_parameter_line(data))
+    lines.append(parameter_line(data))
     return "\n".join(line for line in lines if line)
 
 
-def _axis_symbol(data: SweepResult, name: str) -> str:
+def _axis_symbol(data: SweepData, name: str) -> str:
     if data.coord(name).dtype == object:
         return _CATEGORY_LABELS.get(name, name)
     return dim_axis(data, name).symbol

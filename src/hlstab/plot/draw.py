@@ -3,6 +3,7 @@ boundary curves clipped to the chart, the ``Kp = Kp_min`` line, title parameters
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -10,8 +11,8 @@ from matplotlib.axes import Axes
 from matplotlib.colors import to_rgba
 from numpy.typing import NDArray
 
-from ..results.sweep import Boundary, SweepResult
-from .style import GREY, MARGINAL, STABLE, _unit_text, shown_axis
+from .data import SweepData
+from .style import GREY, MARGINAL, STABLE, shown_axis, unit_label
 
 __all__ = ["clip_polyline"]
 
@@ -64,32 +65,32 @@ def clip_polyline(
     return px[keep], py[keep]
 
 
-def _edges(c: Float) -> Float:
+def cell_edges(c: Float) -> Float:
     """Cell edges around the centres ``c`` (midpoints; half a step beyond the ends)."""
     c = np.asarray(c, dtype=float)
     mid = 0.5 * (c[1:] + c[:-1])
     return np.concatenate([[c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]])
 
 
-def _is_uniform(c: Float) -> bool:
+def is_uniform(c: Float) -> bool:
     d = np.diff(c)
     return bool(np.allclose(d, d[0], rtol=1e-6, atol=0.0))
 
 
-def _draw_cells(ax: Axes, data: SweepResult, rgba: NDArray[np.float64], **kw: Any) -> None:
+def draw_cells(ax: Axes, data: SweepData, rgba: NDArray[np.float64], **kw: Any) -> None:
     """Draw an image of cells centred on the grid points (in the axes' display units)."""
     x, y = shown_axis(data.p).shown(data.kp), shown_axis(data.d).shown(data.kd)
-    if _is_uniform(x) and _is_uniform(y):
-        ex, ey = _edges(x), _edges(y)
+    if is_uniform(x) and is_uniform(y):
+        ex, ey = cell_edges(x), cell_edges(y)
         ax.imshow(
             rgba, origin="lower", extent=(ex[0], ex[-1], ey[0], ey[-1]), aspect="auto",
             interpolation="nearest", **kw,
         )
     else:
-        ax.pcolormesh(_edges(x), _edges(y), rgba, shading="flat", rasterized=True, **kw)
+        ax.pcolormesh(cell_edges(x), cell_edges(y), rgba, shading="flat", rasterized=True, **kw)
 
 
-def _verdict_rgba(n: NDArray[np.int8]) -> NDArray[np.float64]:
+def verdict_rgba(n: NDArray[np.int8]) -> NDArray[np.float64]:
     """White where stable, grey where ``n_unstable > 0``, the marginal colour where -1."""
     out = np.empty(n.shape + (4,))
     out[...] = to_rgba(STABLE)
@@ -101,7 +102,7 @@ def _verdict_rgba(n: NDArray[np.int8]) -> NDArray[np.float64]:
 INTERFACES = {"spring": "spring-dashpot contact", "mass": "rigid contact (moving mass)"}
 
 
-def _parameter_line(data: SweepResult) -> str:
+def parameter_line(data: SweepData) -> str:
     """The file-wide parameters for a chart's title (a swept parameter is not file-wide)."""
     swept = set(data.params[0]) if data.params else set()
     parts = []
@@ -118,7 +119,7 @@ def _parameter_line(data: SweepResult) -> str:
     return ",  ".join(parts)
 
 
-def _gain_axes(ax: Axes, data: SweepResult, left: bool, bottom: bool) -> None:
+def gain_axes(ax: Axes, data: SweepData, left: bool, bottom: bool) -> None:
     ax.set_xlim(*shown_axis(data.p).shown([data.kp[0], data.kp[-1]]))
     ax.set_ylim(*shown_axis(data.d).shown([data.kd[0], data.kd[-1]]))
     if left:
@@ -131,13 +132,13 @@ def _gain_axes(ax: Axes, data: SweepResult, left: bool, bottom: bool) -> None:
         ax.tick_params(labelbottom=False)
 
 
-def _kp_min_line(ax: Axes, data: SweepResult, i: int, **kw: Any) -> None:
+def kp_min_line(ax: Axes, data: SweepData, i: int, **kw: Any) -> None:
     if data.has_kp_min_line:
         ax.axvline(float(shown_axis(data.p).shown(data.slice_kp_min(i))), color="black", ls=(0, (4, 2.5)),
                    lw=1.0, **kw)
 
 
-def _draw_boundary(ax: Axes, data: SweepResult, b: Boundary, **kw: Any) -> None:
+def draw_boundary(ax: Axes, data: SweepData, b: Any, **kw: Any) -> None:
     """The boundary curve clipped to (a margin around) the chart window."""
     x0, x1 = shown_axis(data.p).shown([data.kp[0], data.kp[-1]])
     y0, y1 = shown_axis(data.d).shown([data.kd[0], data.kd[-1]])
@@ -160,7 +161,7 @@ CRITICALITY_STYLE: dict[int, dict[str, Any]] = {
 }
 
 
-def _draw_boundary_by_criticality(ax: Axes, data: SweepResult, b: Boundary) -> set[int]:
+def draw_boundary_by_criticality(ax: Axes, data: SweepData, b: Any) -> set[int]:
     """The boundary drawn per criticality (the file's ``criticality`` along the curve) and its
     Bautin points; returns the criticalities drawn (and 2 if Bautin points were marked).
     The curve's lines have ``gid = "boundary"``, the markers ``gid = "bautin"``."""
@@ -173,8 +174,8 @@ def _draw_boundary_by_criticality(ax: Axes, data: SweepResult, b: Boundary) -> s
             continue
         kp = np.where(keep, b.kp, np.nan)
         kd = np.where(keep, b.kd, np.nan)
-        part = Boundary(b.v_ratio, b.kp_min, kp, kd, b.omega, b.attrs)
-        _draw_boundary(ax, data, part, zorder=3, gid="boundary", **style)
+        part = replace(b, kp=kp, kd=kd, extra={})
+        draw_boundary(ax, data, part, zorder=3, gid="boundary", **style)
         drawn.add(c)
     if "bautin_kp" in b.extra and b.extra["bautin_kp"].data.size:
         x = shown_axis(data.p).shown(b.extra["bautin_kp"].data)
@@ -190,7 +191,7 @@ def _draw_boundary_by_criticality(ax: Axes, data: SweepResult, b: Boundary) -> s
     return drawn
 
 
-def param_text(data: SweepResult, i: int) -> str:
+def param_text(data: SweepData, i: int) -> str:
     """``"R = 4 ohm, ..."`` for the swept parameters of slice ``i`` ('' if none)."""
     if not data.params:
         return ""
@@ -200,12 +201,12 @@ def param_text(data: SweepResult, i: int) -> str:
             parts.append(f"{value} guideway" if name == "guideway_model" else f"{name} = {value}")
             continue
         sym = f"${name}$" if len(name) <= 3 else name
-        unit = _unit_text(data.param_units.get(name, ""))
+        unit = unit_label(data.param_units.get(name, ""))
         parts.append(f"{sym} = {value:.4g}" + (f" {unit}" if unit else ""))
     return ", ".join(parts)
 
 
-def slice_label(data: SweepResult, i: int) -> str:
+def slice_label(data: SweepData, i: int) -> str:
     """The label of slice ``i``'s axes (``v_ratio=0.5``; the parameters appended)."""
     extra = "".join(f",{k}={v}" if isinstance(v, str) else f",{k}={v:.12g}"
                     for k, v in (data.params[i] if data.params else {}).items())

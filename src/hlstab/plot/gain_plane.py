@@ -17,20 +17,20 @@ from matplotlib.patches import Patch
 from numpy.typing import NDArray
 
 from ..errors import UserError
-from ..results.sweep import SweepResult
+from .data import SweepData
 from .draw import (
     CRITICALITY_STYLE,
-    _draw_boundary,
-    _draw_boundary_by_criticality,
-    _draw_cells,
-    _edges,
-    _gain_axes,
-    _is_uniform,
-    _kp_min_line,
-    _parameter_line,
-    _verdict_rgba,
+    cell_edges,
+    draw_boundary,
+    draw_boundary_by_criticality,
+    draw_cells,
+    gain_axes,
+    is_uniform,
+    kp_min_line,
     param_text,
+    parameter_line,
     slice_label,
+    verdict_rgba,
 )
 from .options import FIELDS, OptionError, opt
 from .style import (
@@ -42,12 +42,12 @@ from .style import (
     STABLE,
     UNSTABLE_ALL,
     V_LABEL,
-    _grid_shape,
-    _legend_columns,
-    _v_text,
-    _v_title,
+    grid_shape,
+    legend_columns,
     new_figure,
     shown_axis,
+    v_text,
+    v_title,
 )
 
 __all__ = ["gain_plane_figure", "gain_plane_overlay_figure"]
@@ -56,7 +56,7 @@ Float = NDArray[np.float64]
 
 
 def gain_plane_figure(
-    data: SweepResult, indices: Sequence[int] | None = None, field: str = "verdict"
+    data: SweepData, indices: Sequence[int] | None = None, field: str = "verdict"
 ) -> Figure:
     """One chart per speed of a gain-plane sweep.
 
@@ -76,14 +76,14 @@ def gain_plane_figure(
             f"{data.source}: no spectral abscissa in this file (a verdicts-only sweep); "
             f"use {opt('field')} verdict or rerun the sweep without {opt('verdicts_only')}"
         )
-    nrows, ncols = _grid_shape(len(idx))
+    nrows, ncols = grid_shape(len(idx))
     panel = 2.55 if len(idx) > 4 else (3.1 if len(idx) > 1 else 4.4)
     width = panel * ncols + (0.9 if field == "abscissa" else 0.35)
     fig = new_figure(width, panel * nrows + 0.9)
     axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey=True)
     norm = None
     if field == "abscissa":
-        norm = _abscissa_norm(data.spectral_abscissa[idx])  # type: ignore[index]
+        norm = abscissa_norm(data.spectral_abscissa[idx])
     any_marginal = False
     image = None
     for k, ax in enumerate(axes.flat):
@@ -94,12 +94,12 @@ def gain_plane_figure(
         if field == "verdict":
             any_marginal |= _verdict_panel(ax, data, i)
         else:
-            image = _draw_abscissa(ax, data, data.spectral_abscissa[i], norm)  # type: ignore[index,arg-type]
+            image = _draw_abscissa(ax, data, data.spectral_abscissa[i], norm)  # type: ignore[arg-type]
         left, bottom = panel_edges(k, ncols, len(idx))
-        _kp_min_line(ax, data, i, zorder=3)
-        _gain_axes(ax, data, left=left, bottom=bottom)
+        kp_min_line(ax, data, i, zorder=3)
+        gain_axes(ax, data, left=left, bottom=bottom)
         extra = param_text(data, i)
-        ax.set_title(_v_title(data.v_ratio[i]) + (f",  {extra}" if extra else ""), pad=3)
+        ax.set_title(v_title(data.v_ratio[i]) + (f",  {extra}" if extra else ""), pad=3)
         ax.set_label(slice_label(data, i))
     if field == "verdict":
         _verdict_legend(fig, data, any_marginal)
@@ -116,7 +116,7 @@ def panel_edges(k: int, ncols: int, n: int) -> tuple[bool, bool]:
     return col == 0, row == nrows - 1 or (row + 1) * ncols + col >= n
 
 
-def mark_marginal(ax: Axes, data: SweepResult, marg: NDArray[np.bool_]) -> None:
+def mark_marginal(ax: Axes, data: SweepData, marg: NDArray[np.bool_]) -> None:
     """Crosses on the marginal cells ``marg`` when they are few (isolated cells are smaller
     than a pixel; large marginal areas show as colour)."""
     if 0 < marg.sum() <= MAX_MARGINAL_MARKERS:
@@ -125,17 +125,17 @@ def mark_marginal(ax: Axes, data: SweepResult, marg: NDArray[np.bool_]) -> None:
                 color=MARGINAL, ms=3.5, mew=1.0, zorder=4, clip_on=True)
 
 
-def _verdict_panel(ax: Axes, data: SweepResult, i: int) -> bool:
+def _verdict_panel(ax: Axes, data: SweepData, i: int) -> bool:
     """The verdicts of slice ``i`` with its boundary; True if a cell is marginal."""
     n = data.n_unstable[i]
-    _draw_cells(ax, data, _verdict_rgba(n), zorder=0)
+    draw_cells(ax, data, verdict_rgba(n), zorder=0)
     marg = n < 0
     mark_marginal(ax, data, marg)
     b = data.boundaries.get(i)
     if b is not None and "criticality" in b.extra:  # Hopf criticality (issue 10)
-        _draw_boundary_by_criticality(ax, data, b)
+        draw_boundary_by_criticality(ax, data, b)
     elif b is not None:
-        _draw_boundary(ax, data, b, color="black", lw=1.0, zorder=3)
+        draw_boundary(ax, data, b, color="black", lw=1.0, zorder=3)
     return bool(marg.any())
 
 
@@ -145,7 +145,7 @@ def kp_min_handle() -> Line2D:
 
 def _legend(fig: Figure, handles: Sequence[Any]) -> None:
     fig.legend(handles=handles, loc="outside lower center",
-               ncols=_legend_columns(handles, fig.get_figwidth()), handlelength=2.2,
+               ncols=legend_columns(handles, fig.get_figwidth()), handlelength=2.2,
                columnspacing=1.6)
 
 
@@ -171,7 +171,7 @@ def _criticality_handles(fig: Figure) -> list[Any]:
     return out
 
 
-def _verdict_legend(fig: Figure, data: SweepResult, any_marginal: bool) -> None:
+def _verdict_legend(fig: Figure, data: SweepData, any_marginal: bool) -> None:
     handles: list[Any] = [
         Patch(facecolor=GREY, edgecolor="none", label=r"unstable ($n_\mathrm{unstable} > 0$)"),
         Patch(facecolor=STABLE, edgecolor="0.4", lw=0.6, label="stable"),
@@ -186,17 +186,17 @@ def _verdict_legend(fig: Figure, data: SweepResult, any_marginal: bool) -> None:
         handles.append(Line2D([], [], color=MARGINAL, marker="s", ls="none", ms=6,
                               mec=MARGINAL, label=r"marginal ($n_\mathrm{unstable} = -1$)"))
     _legend(fig, handles)
-    fig.suptitle("Linear stability in the gain plane\n" + _parameter_line(data))
+    fig.suptitle("Linear stability in the gain plane\n" + parameter_line(data))
 
 
-def _abscissa_legend(fig: Figure, axes: NDArray[Any], data: SweepResult, idx: list[int],
+def _abscissa_legend(fig: Figure, axes: NDArray[Any], data: SweepData, idx: list[int],
                      image: Any) -> None:
     """The colour bar (one scale for every panel) and the legend of the abscissa charts."""
     norm = image.norm
     cb = fig.colorbar(image, ax=axes[_axes_in_use(axes, len(idx))], shrink=0.9,
                       extend="both", aspect=40 if axes.shape[0] > 2 else 25)
     cb.set_label(r"spectral abscissa $\max\,\mathrm{Re}\,s$ (1/s)")
-    cb.set_ticks(list(_two_sided_ticks(norm.vmin, norm.vmax)))
+    cb.set_ticks(list(two_sided_ticks(norm.vmin, norm.vmax)))
     cb.minorticks_off()
     cb.ax.axhline(0.0, color="black", lw=1.2)
     handles: list[Any] = [
@@ -204,10 +204,10 @@ def _abscissa_legend(fig: Figure, axes: NDArray[Any], data: SweepResult, idx: li
     ]
     if data.has_kp_min_line:
         handles.append(kp_min_handle())
-    if not np.isfinite(data.spectral_abscissa[idx]).all():  # type: ignore[index]
+    if not np.isfinite(data.spectral_abscissa[idx]).all():
         handles.append(Patch(facecolor=NO_DATA, label="no eigenvalue located"))
     _legend(fig, handles)
-    fig.suptitle("Spectral abscissa in the gain plane (red: unstable)\n" + _parameter_line(data))
+    fig.suptitle("Spectral abscissa in the gain plane (red: unstable)\n" + parameter_line(data))
 
 
 def _axes_in_use(axes: NDArray[Any], n: int) -> Any:
@@ -217,7 +217,7 @@ def _axes_in_use(axes: NDArray[Any], n: int) -> Any:
     return mask
 
 
-def _abscissa_norm(sigma: Float) -> TwoSlopeNorm:
+def abscissa_norm(sigma: Float) -> TwoSlopeNorm:
     """A norm centred on zero, each side scaled to a robust (2 %/98 %) extreme."""
     finite = sigma[np.isfinite(sigma)]
     if finite.size == 0:
@@ -230,7 +230,7 @@ def _abscissa_norm(sigma: Float) -> TwoSlopeNorm:
     return TwoSlopeNorm(vcenter=0.0, vmin=lo, vmax=hi)
 
 
-def _two_sided_ticks(lo: float, hi: float) -> Float:
+def two_sided_ticks(lo: float, hi: float) -> Float:
     """Nice ticks on both sides of zero for a colour bar centred on zero."""
     from matplotlib.ticker import MaxNLocator
 
@@ -241,17 +241,17 @@ def _two_sided_ticks(lo: float, hi: float) -> Float:
     return np.unique(ticks)
 
 
-def _draw_abscissa(ax: Axes, data: SweepResult, sigma: Float, norm: TwoSlopeNorm) -> Any:
+def _draw_abscissa(ax: Axes, data: SweepData, sigma: Float, norm: TwoSlopeNorm) -> Any:
     cmap = mpl.colormaps["RdBu_r"].with_extremes(bad=NO_DATA)
     x, y = shown_axis(data.p).shown(data.kp), shown_axis(data.d).shown(data.kd)
     masked = np.ma.masked_invalid(sigma)
     image: Any
-    if _is_uniform(x) and _is_uniform(y):
-        ex, ey = _edges(x), _edges(y)
+    if is_uniform(x) and is_uniform(y):
+        ex, ey = cell_edges(x), cell_edges(y)
         image = ax.imshow(masked, origin="lower", extent=(ex[0], ex[-1], ey[0], ey[-1]),
                           aspect="auto", cmap=cmap, norm=norm, interpolation="nearest", zorder=0)
     else:
-        image = ax.pcolormesh(_edges(x), _edges(y), masked, cmap=cmap, norm=norm,
+        image = ax.pcolormesh(cell_edges(x), cell_edges(y), masked, cmap=cmap, norm=norm,
                               shading="flat", rasterized=True, zorder=0)
     finite = np.isfinite(sigma)
     if finite.any() and np.nanmin(sigma) < 0 < np.nanmax(sigma):
@@ -260,7 +260,7 @@ def _draw_abscissa(ax: Axes, data: SweepResult, sigma: Float, norm: TwoSlopeNorm
     return image
 
 
-def gain_plane_overlay_figure(data: SweepResult, indices: Sequence[int] | None = None) -> Figure:
+def gain_plane_overlay_figure(data: SweepData, indices: Sequence[int] | None = None) -> Figure:
     """The boundaries of many speeds on one axes, coloured by speed.
 
     Speeds up to ``OVERLAY_SPLIT`` (1.1 c_cr) and above it go in separate panels
@@ -289,28 +289,28 @@ def gain_plane_overlay_figure(data: SweepResult, indices: Sequence[int] | None =
         if marginal.any():
             any_marginal = True
             rgba[marginal] = 0.55 * rgba[marginal] + 0.45 * np.array(to_rgba(MARGINAL))
-        _draw_cells(ax, data, rgba, zorder=0)
+        draw_cells(ax, data, rgba, zorder=0)
         vs = data.v_ratio[group]
         colours = _speed_colours(vs, cmap)
         for i, c in zip(group, colours, strict=True):
             b = data.boundaries.get(i)
             if b is not None:
-                _draw_boundary(ax, data, b, color=c, lw=1.1, zorder=3)
+                draw_boundary(ax, data, b, color=c, lw=1.1, zorder=3)
         drawn: set[float] = set()
         for i in group:
             kpm = round(data.slice_kp_min(i), 6)
             if kpm not in drawn:
                 drawn.add(kpm)
-                _kp_min_line(ax, data, i, zorder=4)
-        _gain_axes(ax, data, left=k == 0, bottom=True)
-        ax.set_title(rf"$v/c_\mathrm{{cr}}$ = {_v_text(vs[0])} to {_v_text(vs[-1])}"
-                     if len(vs) > 1 else _v_title(vs[0]), pad=3)
+                kp_min_line(ax, data, i, zorder=4)
+        gain_axes(ax, data, left=k == 0, bottom=True)
+        ax.set_title(rf"$v/c_\mathrm{{cr}}$ = {v_text(vs[0])} to {v_text(vs[-1])}"
+                     if len(vs) > 1 else v_title(vs[0]), pad=3)
         ax.set_label(f"v_ratio={vs[0]:.12g}..{vs[-1]:.12g}")
         sm, norm = _speed_mappable(vs, cmap)
         cb = fig.colorbar(sm, ax=ax, location="right", pad=0.02, shrink=0.92, aspect=30)
         cb.set_label(V_LABEL)
         ticks = vs if len(vs) <= 11 else vs[:: math.ceil(len(vs) / 10)]
-        cb.set_ticks(list(ticks), labels=[_v_text(float(x)) for x in ticks])
+        cb.set_ticks(list(ticks), labels=[v_text(float(x)) for x in ticks])
         cb.minorticks_off()
         cb.ax.tick_params(labelsize=7.5)
     handles = [
@@ -325,9 +325,9 @@ def gain_plane_overlay_figure(data: SweepResult, indices: Sequence[int] | None =
     if any_marginal:
         handles.append(Patch(facecolor=MARGINAL, alpha=0.6, edgecolor="none",
                              label="marginal at some speed of the panel"))
-    fig.legend(handles=handles, loc="outside lower center", ncols=_legend_columns(handles, width),
+    fig.legend(handles=handles, loc="outside lower center", ncols=legend_columns(handles, width),
                handlelength=2.2, columnspacing=1.4)
-    fig.suptitle("Stability boundaries in the gain plane\n" + _parameter_line(data))
+    fig.suptitle("Stability boundaries in the gain plane\n" + parameter_line(data))
     return fig
 
 
@@ -344,7 +344,7 @@ def _speed_mappable(vs: Float, cmap: Any) -> tuple[Any, Any]:
     if len(vs) == 1:
         bounds = np.array([vs[0] - 0.05, vs[0] + 0.05])
     else:
-        bounds = _edges(np.asarray(vs, float))
+        bounds = cell_edges(np.asarray(vs, float))
     norm = BoundaryNorm(bounds, lc.N)
     return mpl.cm.ScalarMappable(norm=norm, cmap=lc), norm
 

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import UserError
-from ..results.sweep import SweepResult
+from .data import SweepData
 from .style import dim_axis
 
 __all__ = ["FIELDS", "LAYOUTS", "OptionError", "opt", "parse_at", "parse_axes", "resolve_at",
@@ -130,7 +130,7 @@ def parse_at(at: Mapping[str, float | str] | Sequence[str] | str | None) -> dict
     return out
 
 
-def parse_axes(axes: str | Sequence[str], data: SweepResult) -> tuple[str, str]:
+def parse_axes(axes: str | Sequence[str], data: SweepData) -> tuple[str, str]:
     """``(x, y)`` dimension names of ``--axes X,Y``, checked against the file."""
     parts = [p.strip() for p in axes.split(",")] if isinstance(axes, str) else [
         str(p).strip() for p in axes]
@@ -147,19 +147,19 @@ def parse_axes(axes: str | Sequence[str], data: SweepResult) -> tuple[str, str]:
     for name in (x, y):
         if data.coord(name).size < 2:
             raise OptionError(f"{opt('axes')}: {name} has one value in {data.source} "
-                            f"({_value_text(data, name, data.coord(name)[0])}); chart an axis "
+                            f"({value_text(data, name, data.coord(name)[0])}); chart an axis "
                             "with several values")
     return x, y
 
 
-def _value_text(data: SweepResult, name: str, value: Any) -> str:
+def value_text(data: SweepData, name: str, value: Any) -> str:
     """``value`` of dimension ``name`` as shown in titles (display units)."""
     if isinstance(value, str):
         return f"{value} guideway" if name == "guideway_model" else f"{name} = {value}"
     return dim_axis(data, name).text(float(value))
 
 
-def _grid_text(data: SweepResult, name: str) -> str:
+def grid_text(data: SweepData, name: str) -> str:
     values = data.coord(name)
     if values.dtype == object:
         return ", ".join(str(v) for v in values)
@@ -170,7 +170,7 @@ def _grid_text(data: SweepResult, name: str) -> str:
     return f"{values.size} values from {values[0]:.6g} to {values[-1]:.6g}{unit}"
 
 
-def nearest_index(data: SweepResult, name: str, value: float | str) -> int:
+def nearest_index(data: SweepData, name: str, value: float | str) -> int:
     """Index of the grid value of ``name`` nearest to ``value`` (SI, as in the file, or a
     quantity with units such as ``"20 kV/m"``; a model name for a text axis)."""
     values = data.coord(name)
@@ -179,7 +179,7 @@ def nearest_index(data: SweepResult, name: str, value: float | str) -> int:
         hits = [k for k, v in enumerate(values) if str(v) == text]
         if not hits:
             raise OptionError(f"{opt('at')}: {name}={text!r} is not in {data.source} "
-                            f"(it has {_grid_text(data, name)})")
+                            f"(it has {grid_text(data, name)})")
         return hits[0]
     unit = data.units_of(name)
     if isinstance(value, str):
@@ -206,11 +206,11 @@ def nearest_index(data: SweepResult, name: str, value: float | str) -> int:
         ok = min(lo, hi) <= number <= max(lo, hi)
     if not ok:
         raise OptionError(f"{opt('at')}: {name}={value} is outside the file's grid "
-                        f"({_grid_text(data, name)}; values in SI, as in the file)")
+                        f"({grid_text(data, name)}; values in SI, as in the file)")
     return k
 
 
-def resolve_at(data: SweepResult, at: Mapping[str, float | str],
+def resolve_at(data: SweepData, at: Mapping[str, float | str],
                chart: Sequence[str] = ()) -> dict[str, int]:
     """``{dimension: grid index}`` of the ``--at`` values (not the chart's own axes)."""
     out: dict[str, int] = {}
@@ -224,7 +224,7 @@ def resolve_at(data: SweepResult, at: Mapping[str, float | str],
     return out
 
 
-def _check_options(kind: str, options: Mapping[str, Any]) -> None:
+def check_options(kind: str, options: Mapping[str, Any]) -> None:
     """Check the ``layout`` and ``field`` choices of ``options`` (``{name: value}``), and
     that a ``kind = "simulation"`` result gets no option at all."""
     layout, field = options.get("layout"), options.get("field")
@@ -240,7 +240,7 @@ def _check_options(kind: str, options: Mapping[str, Any]) -> None:
                 raise OptionError(f"{name} applies to {what}, not to a simulation file")
 
 
-def _speed_list(speeds: Sequence[float | str] | float | str | None) -> list[float | str] | None:
+def parse_speed_list(speeds: Sequence[float | str] | float | str | None) -> list[float | str] | None:
     if speeds is None:
         return None
     if isinstance(speeds, str | int | float):
@@ -248,6 +248,6 @@ def _speed_list(speeds: Sequence[float | str] | float | str | None) -> list[floa
     return list(speeds)
 
 
-def _multi_valued(data: SweepResult, names: Sequence[str]) -> list[str]:
+def multi_valued(data: SweepData, names: Sequence[str]) -> list[str]:
     return [a for a in names if data.coord(a).size > 1]
 

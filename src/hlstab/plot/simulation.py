@@ -13,8 +13,8 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from numpy.typing import NDArray
 
-from ..results.derived import config_value, current_zero_intervals, cycle_bounds, cycle_ranges
-from ..results.simulation import SimulationResult
+from .data import SimulationData
+from .derived import config_value, current_zero_intervals, cycle_bounds, cycle_ranges
 from .style import (
     BLUE,
     CURRENT_ZERO,
@@ -26,14 +26,14 @@ from .style import (
     PURPLE,
     SKY,
     VERMILION,
-    _legend_columns,
+    legend_columns,
     new_figure,
 )
 
 __all__ = ["simulation_figure"]
 
 
-def _zoom_window(sim: SimulationResult) -> tuple[float, float]:
+def _zoom_window(sim: SimulationData) -> tuple[float, float]:
     """The last three periods (or the last tenth of the history without a period)."""
     t0, t1 = float(sim.time[0]), float(sim.time[-1])
     period = sim.attr("period")
@@ -43,7 +43,7 @@ def _zoom_window(sim: SimulationResult) -> tuple[float, float]:
     return max(t0, t1 - width), t1
 
 
-def simulation_figure(sim: SimulationResult) -> Figure:
+def simulation_figure(sim: SimulationData) -> Figure:
     """Time histories of gap, force, current, voltage, w0 and u, and a phase portrait.
 
     With more than ``MAX_DRAWN_CYCLES`` cycles the full histories show the range of
@@ -95,7 +95,7 @@ class _Story:
         return self.bounds.size > MAX_DRAWN_CYCLES
 
 
-def _story(sim: SimulationResult) -> _Story:
+def _story(sim: SimulationData) -> _Story:
     t = sim.time
     rate = sim.gap_rate if sim.gap_rate is not None else np.gradient(sim.gap, t)
     outcome = str(sim.attr("outcome", default="?"))
@@ -108,7 +108,7 @@ def _story(sim: SimulationResult) -> _Story:
                   current_zero_intervals(sim), cycle_bounds(rate))
 
 
-def _histories(left: Any, sim: SimulationResult, st: _Story) -> Any:
+def _histories(left: Any, sim: SimulationData, st: _Story) -> Any:
     """The six time histories (a band per cycle when dense); returns the axes grid."""
     t = sim.time
     series = [
@@ -138,7 +138,7 @@ def _histories(left: Any, sim: SimulationResult, st: _Story) -> Any:
     return axes
 
 
-def _phase_portrait(ax: Axes, gap_ax: Axes, sim: SimulationResult, st: _Story,
+def _phase_portrait(ax: Axes, gap_ax: Axes, sim: SimulationData, st: _Story,
                     window: tuple[float, float]) -> None:
     """Gap versus gap rate: the whole history, its end in bold, start and collision."""
     t = sim.time
@@ -160,7 +160,7 @@ def _phase_portrait(ax: Axes, gap_ax: Axes, sim: SimulationResult, st: _Story,
               handlelength=1.6, columnspacing=1.2)
 
 
-def _zoom(ax: Axes, sim: SimulationResult, st: _Story, window: tuple[float, float]) -> None:
+def _zoom(ax: Axes, sim: SimulationData, st: _Story, window: tuple[float, float]) -> None:
     """Force and current over the last periods."""
     t = sim.time
     z0, z1 = window
@@ -191,7 +191,7 @@ def _legend(left: Any, st: _Story) -> None:
     if st.t_coll is not None:
         handles.append(Line2D([], [], color=VERMILION, marker="X", ls=(0, (4, 2)), ms=6,
                               label="collision"))
-    left.legend(handles=handles, loc="outside lower center", ncols=_legend_columns(handles, 7.0))
+    left.legend(handles=handles, loc="outside lower center", ncols=legend_columns(handles, 7.0))
 
 
 def _shade_zero_current(
@@ -206,7 +206,7 @@ def _shade_zero_current(
 
 
 
-def _simulation_title(sim: SimulationResult) -> str:
+def _simulation_title(sim: SimulationData) -> str:
     v = sim.attr("v_ratio", default=config_value(sim.provenance.get("config", ""), "simulation", "v_ratio"))
     kp = sim.attr("Kp", default=config_value(sim.provenance.get("config", ""), "control", "Kp"))
     kd = sim.attr("Kd", default=config_value(sim.provenance.get("config", ""), "control", "Kd"))
@@ -224,7 +224,7 @@ def _simulation_title(sim: SimulationResult) -> str:
 
 
 def _simulation_summary(
-    sim: SimulationResult, outcome: str, t_coll: Any, off: Sequence[tuple[float, float]]
+    sim: SimulationData, outcome: str, t_coll: Any, off: Sequence[tuple[float, float]]
 ) -> list[str]:
     lines = [f"outcome: {outcome.replace('_', ' ')}"]
     amp = sim.attr("amplitude")

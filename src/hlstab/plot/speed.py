@@ -14,11 +14,11 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from numpy.typing import NDArray
 
-from ..results.derived import Crossing, axis_crossings, find_jumps, mode_roles, runs_of
-from ..results.sweep import SweepResult
-from .draw import _edges, _parameter_line
+from .data import SweepData
+from .derived import Crossing, axis_crossings, crossing_criticality, find_jumps, mode_roles, runs_of
+from .draw import cell_edges, parameter_line
 from .options import OptionError, opt
-from .style import BLUE, GREEN, V_LABEL, VERMILION, _legend_columns, new_figure, shown_axis
+from .style import BLUE, GREEN, V_LABEL, VERMILION, legend_columns, new_figure, shown_axis
 
 __all__ = ["eigenvalue_figure"]
 
@@ -45,7 +45,7 @@ def _cluster(values: Sequence[float], gap: float) -> list[float]:
     return [float(np.mean(g)) for g in out]
 
 
-def eigenvalue_figure(data: SweepResult) -> Figure:
+def eigenvalue_figure(data: SweepData) -> Figure:
     """Eigenvalues versus ``v/c_cr`` at one gain pair (a speed sweep).
 
     Three panels sharing the speed axis: (a) real parts, (b) imaginary parts
@@ -128,7 +128,7 @@ _LINE: dict[str, Any] = dict(lw=1.3, marker="o", ms=1.8, mew=0, zorder=3)
 
 def _shade_unstable(panels: Sequence[Axes], v: Float, n_unst: NDArray[np.int8]) -> None:
     """Unstable speeds from the file's verdicts (run edges at the sample midpoints), c_cr."""
-    edges = _edges(v)
+    edges = cell_edges(v)
     for first, last in runs_of(n_unst > 0):
         for ax in panels:
             ax.axvspan(edges[first], edges[last + 1], color="#e8e8e8", lw=0, zorder=0)
@@ -223,7 +223,7 @@ def _label_panels(panels: Sequence[Axes], v: Float, structured: bool, zoom_ref_v
                    fontsize=8.5, color="0.25")
 
 
-def _eigenvalue_legend(fig: Figure, data: SweepResult, modes: _Modes) -> None:
+def _eigenvalue_legend(fig: Figure, data: SweepData, modes: _Modes) -> None:
     handles: list[Any]
     if modes.structured:
         handles = [
@@ -238,16 +238,15 @@ def _eigenvalue_legend(fig: Figure, data: SweepResult, modes: _Modes) -> None:
                               label=r"further zeros of $\chi$"))
     handles.append(Line2D([], [], color="0.35", ls=(0, (1, 1.5)), label=r"$v = c_\mathrm{cr}$"))
     handles.append(Patch(facecolor="#e8e8e8", label=r"unstable ($n_\mathrm{unstable} > 0$)"))
-    fig.legend(handles=handles, loc="outside lower center", ncols=_legend_columns(handles, 6.8),
+    fig.legend(handles=handles, loc="outside lower center", ncols=legend_columns(handles, 6.8),
                handlelength=2.2, columnspacing=1.4)
     fig.suptitle(
         f"Eigenvalues versus speed at {shown_axis(data.p).text(float(data.kp[0]))}, "
-        f"{shown_axis(data.d).text(float(data.kd[0]))}" + "\n" + _parameter_line(data)
+        f"{shown_axis(data.d).text(float(data.kd[0]))}" + "\n" + parameter_line(data)
     )
 
 
-def _annotate_crossings(ax: Axes, crossings: list[Crossing], data: SweepResult) -> None:
-    from ..results.hopf import crossing_criticality
+def _annotate_crossings(ax: Axes, crossings: list[Crossing], data: SweepData) -> None:
 
     x0, x1 = ax.get_xlim()
     for c in sorted(crossings, key=lambda c: c.v_ratio):

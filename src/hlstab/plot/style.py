@@ -105,7 +105,7 @@ _GAIN_DISPLAY: dict[str, tuple[str, dict[str, tuple[str, float]]]] = {
 }
 
 
-def _unit_text(unit: str) -> str:
+def unit_label(unit: str) -> str:
     """An SI unit string of the file as shown to users ("N*s/m" -> "N s/m", ohm -> Omega,
     "m^2" -> m with a superscript 2)."""
     text = unit.replace("*", " ").replace("ohm", r"$\Omega$")
@@ -137,8 +137,8 @@ class GainAxis:
         if self.units not in ("1", "") and not self.units.startswith("kg"):
             for prefix, factor in (("G", 1e-9), ("M", 1e-6), ("k", 1e-3)):
                 if big * factor >= 1.0:
-                    return prefix + _unit_text(self.units), factor
-        return _unit_text(self.units), 1.0
+                    return prefix + unit_label(self.units), factor
+        return unit_label(self.units), 1.0
 
     @property
     def unit_text(self) -> str:
@@ -160,11 +160,11 @@ class GainAxis:
         if not math.isfinite(value):
             return f"{self.symbol} = " + (r"$\infty$" if value > 0 else r"$-\infty$")
         if self.name == "v_ratio":
-            return f"{self.symbol} = {_v_text(value)}"
+            return f"{self.symbol} = {v_text(value)}"
         return f"{self.symbol} = {value * self.factor:.3g} {self.unit_text}".rstrip()
 
 
-def _legend_columns(handles: Sequence[Any], width: float) -> int:
+def legend_columns(handles: Sequence[Any], width: float) -> int:
     """The most legend columns whose entries fit across ``width`` inches (8 pt text)."""
     def plain(label: str) -> str:
         label = re.sub(r"\\(mathrm|min|max|,)", "", label)
@@ -178,12 +178,12 @@ def _legend_columns(handles: Sequence[Any], width: float) -> int:
     return 1
 
 
-def _grid_shape(n: int) -> tuple[int, int]:
+def grid_shape(n: int) -> tuple[int, int]:
     ncols = n if n <= 4 else math.ceil(math.sqrt(1.25 * n))
     return math.ceil(n / ncols), ncols
 
 
-def _v_text(v: float) -> str:
+def v_text(v: float) -> str:
     """A speed ratio with as few decimals as it needs (at least one): 2.0, 0.25, 1.3."""
     for d in range(1, 5):
         if abs(round(v, d) - v) <= 1e-9 * max(1.0, abs(v)):
@@ -191,8 +191,8 @@ def _v_text(v: float) -> str:
     return f"{v:.4g}"
 
 
-def _v_title(v: float) -> str:
-    return rf"$v/c_\mathrm{{cr}}$ = {_v_text(v)}"
+def v_title(v: float) -> str:
+    return rf"$v/c_\mathrm{{cr}}$ = {v_text(v)}"
 
 
 # =========================================================================== gain plane

@@ -22,7 +22,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from ..config.schema import Config
 from ..errors import UserError
 from .files import atomic_output, check_output_path  # re-exported: moved to files.py
@@ -39,7 +39,7 @@ __all__ = [
     "write_provenance",
 ]
 
-KINDS = ("sweep", "simulation", "atlas")
+KINDS = ("sweep", "simulation", "atlas", "hopf")
 
 
 def _installed_version(name: str) -> str:

@@ -28,4 +28,9 @@ def open_result(path: str | Path) -> Any:
         from .simulation import SimulationResult
 
         return SimulationResult.from_hdf5(path)
-    raise UserError(f"{path}: a {kind} file; hlstab can read sweeps and simulations")
+    if kind == "hopf":
+        from .hopf import HopfResult
+
+        return HopfResult.from_hdf5(path)
+    raise UserError(f"{path}: a {kind} file; hlstab reads sweeps, simulations, Hopf and atlas "
+                    "files")

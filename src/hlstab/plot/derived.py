@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Crossing", "axis_crossings", "config_value", "current_zero_intervals",
+__all__ = ["Crossing", "axis_crossings", "config_value", "crossing_criticality", "current_zero_intervals",
            "current_zero_mask", "cycle_bounds", "cycle_ranges", "find_jumps", "mode_roles",
            "runs_of"]
 
@@ -165,3 +165,27 @@ def config_value(config_text: str, section: str, key: str) -> float | None:
     except (KeyError, TypeError, ValueError, tomllib.TOMLDecodeError):
         return None
 
+
+def crossing_criticality(data: Any, v_ratio: float) -> str | None:
+    """``"super"``/``"sub"`` of a Hopf crossing at ``v_ratio`` of a speed sweep at one gain pair,
+    read from the file: the criticality of the boundary sample nearest to the gain pair
+    (relative gain distance) in the two slices around ``v_ratio``; ``None`` if the file has
+    no criticality there, it is undetermined, or the two slices disagree (a Bautin point
+    nearby).  Reading only: the criticality was computed by the sweep."""
+    v = np.asarray(data.v_ratio, dtype=float)
+    kp0, kd0 = float(data.kp[0]), float(data.kd[0])
+    sp, sd = max(abs(kp0), 1.0), max(abs(kd0), 1.0)
+    hi = int(np.searchsorted(v, v_ratio))
+    found = set()
+    for i in (hi - 1, hi):
+        b = data.boundaries.get(i) if 0 <= i < v.size else None
+        if b is None or "criticality" not in b.extra:
+            continue
+        crit = np.asarray(b.extra["criticality"].data, dtype=int)
+        dist = np.hypot((b.kp - kp0) / sp, (b.kd - kd0) / sd)
+        dist = np.where(np.isfinite(dist) & (b.omega > 0), dist, np.inf)
+        if np.isfinite(dist).any():
+            found.add(int(crit[int(np.argmin(dist))]))
+    if len(found) != 1:
+        return None
+    return {-1: "super", 1: "sub"}.get(found.pop())

@@ -1,0 +1,96 @@
+"""The chart files of ``hlstab plot``: read a result file (any kind of
+`hlstab.results.protocol.RESULT_KINDS`), draw its chart with `hlstab.plot`, and write it
+atomically (the plot layer reads no files; docs/development.md)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib as mpl
+from matplotlib.figure import Figure
+
+from .._version import __version__
+from ..errors import UserError
+from ..plot.choose import ChartOptions, figure_for
+from ..plot.options import OptionError, opt, parse_at, parse_speed_list
+from ..plot.simulation import simulation_figure
+from ..plot.style import SAVE_DPI, style
+from .io import atomic_output, read_kind
+
+__all__ = ["FORMATS", "build_figure", "default_output", "plot_file"]
+
+FORMATS = ("png", "pdf", "svg")
+
+
+def build_figure(path: str | Path, **options: Any) -> Figure:
+    """The chart of the result file at ``path`` for the options of ``hlstab plot``
+    (`ChartOptions`, see `figure_for`; a simulation takes no options)."""
+    path = Path(path)
+    kind = read_kind(path)
+    if kind == "atlas":  # outcome maps and bifurcation diagrams (plot/atlas.py)
+        from ..plot.atlas import atlas_figure
+
+        for name in ("layout", "field", "axes"):
+            if options.get(name):
+                raise OptionError(f"{opt(name)} applies to sweeps, not to an atlas file "
+                                  f"(an atlas takes {opt('speeds')} and {opt('at')})")
+
+        return atlas_figure(path, speeds=parse_speed_list(options.get("speeds")),
+                            at=parse_at(options.get("at")))
+    ChartOptions(**options).check(kind)
+    if kind == "simulation":
+        from .simulation import SimulationResult
+
+        return simulation_figure(SimulationResult.from_hdf5(path))
+    if kind == "hopf":
+        from .hopf import HopfResult
+
+        return HopfResult.from_hdf5(path).plot(**options)
+    from .sweep import SweepResult
+
+    # the eigenvalues (large for gain planes) only for the chart that draws them
+    data = SweepResult.from_hdf5(path, eigenvalues=None)
+    return figure_for(data, **options)
+
+
+
+def default_output(path: str | Path) -> Path:
+    """``RESULTS.h5`` -> ``RESULTS.png`` beside it."""
+    return Path(path).with_suffix(".png")
+
+
+def plot_file(path: str | Path, out: str | Path | None = None, **options: Any) -> Path:
+    """Chart the hlstab result file ``path`` into ``out`` (.png, .pdf or .svg).
+
+    ``options`` are those of `ChartOptions`.  The file's kind decides the
+    chart: a gain-plane sweep gives one stability chart per speed (``layout="panels"``,
+    the default; ``field="verdict"`` or ``"abscissa"``) or the boundaries of many speeds overlaid
+    (``layout="overlay"``); a sweep over ``guideway_model`` compares the models;
+    a speed sweep at one gain pair gives eigenvalues versus speed; a simulation
+    gives time histories and a phase portrait.  ``axes="X,Y"`` charts
+    ``n_unstable`` over any two axes of a sweep, the others fixed by ``at``.
+    ``speeds`` selects speeds of a gain-plane sweep by ``v/c_cr`` (see
+    `select_speeds`).  ``out`` defaults to ``path`` with suffix ``.png``.
+    The output is written atomically.  Returns the output path.
+    """
+    path = Path(path)
+    out = default_output(path) if out is None else Path(out)
+    fmt = out.suffix.lower().lstrip(".")
+    if fmt not in FORMATS:
+        raise UserError(f"{out}: unknown chart format {out.suffix or '(none)'!r}; "
+                        "use .png, .pdf or .svg")
+    if out.exists() and path.exists() and out.resolve() == path.resolve():
+        raise UserError(f"{out}: the output would overwrite the result file")
+    with style():
+        fig = build_figure(path, **options)
+        metadata: dict[str, Any] = {"Creator": f"hlstab {__version__}"}
+        if fmt == "png":
+            metadata = {"Software": f"hlstab {__version__} (matplotlib {mpl.__version__})"}
+        elif fmt == "pdf":
+            metadata["CreationDate"] = None
+        elif fmt == "svg":
+            metadata["Date"] = None
+        with atomic_output(out) as tmp:
+            fig.savefig(tmp, format=fmt, dpi=SAVE_DPI, metadata=metadata)
+    return out
