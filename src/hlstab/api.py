@@ -133,7 +133,7 @@ def _compute_sweep(cfg: Config, runs: Any, jobs: int, verdicts_only: bool) -> Sw
 
 
 def eigenvalues(config: Config | str | Path | Mapping[str, Any] | None = None, *,
-                v_ratio: float | str, Kp: float | str, Kd: float | str,  # noqa: N803
+                v_ratio: float | str, Kp: float | str, Kd: float | str,
                 **overrides: Any) -> NDArray[np.complex128]:
     """The eigenvalues (1/s) of the vehicle on the guideway at one speed and gain pair:
     the vehicle modes sorted by imaginary part, then the further zeros of ``chi`` on the
@@ -237,7 +237,7 @@ def _speed(name: str, value: Any) -> float:
 
 
 def hopf_points(config: Config | str | Path | Mapping[str, Any] | None = None, *,
-                v_ratio: float | None = None, Kp: Any = None, Kd: Any = None,  # noqa: N803
+                v_ratio: float | None = None, Kp: Any = None, Kd: Any = None,
                 v_range: tuple[float, float] | None = None, **overrides: Any) -> HopfResult:
     """Every Hopf point of a line of the gain plane, or of one gain pair along speed
     (docs/model.md section 11), as a `hlstab.results.hopf.HopfResult`.

@@ -603,7 +603,7 @@ def _load_yaml(text: str) -> Any:
         return loader.construct_mapping(node, deep=deep)
 
     Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
-    return yaml.load(text, Loader=Loader)  # noqa: S506 - a SafeLoader subclass
+    return yaml.load(text, Loader=Loader)  # a SafeLoader subclass (no arbitrary objects)
 
 
 def read_config_file(path: str | Path) -> dict[str, Any]:

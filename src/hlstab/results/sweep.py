@@ -48,16 +48,16 @@ __all__ = ["Axis", "Boundary", "SliceLike", "SliceStack", "SweepResult", "Variab
 Float = NDArray[np.float64]
 
 #: datasets of /stability that `SweepResult` holds in named fields
-_KNOWN = {"n_unstable", "branch_points", "kp_min", "eigenvalues", "spectral_abscissa",
+KNOWN_DATASETS = {"n_unstable", "branch_points", "kp_min", "eigenvalues", "spectral_abscissa",
           "n_located_unstable", "branch", "mode"}
-_N_DESCRIPTION = "number of eigenvalues with Re s > 0 (argument principle); -1 = marginal"
-_BP_DESCRIPTION = "s where the dispersion quartic has a double root (not eigenvalues; NaN: none)"
-_KPMIN_DESCRIPTION = "the omega = 0 boundary: Kp_min = R I_ss / gap (0 for a contact spring)"
-_EIG_DESCRIPTION = ("zeros of chi on the physical sheet: vehicle modes sorted by Im s, then "
+N_DESCRIPTION = "number of eigenvalues with Re s > 0 (argument principle); -1 = marginal"
+BP_DESCRIPTION = "s where the dispersion quartic has a double root (not eigenvalues; NaN: none)"
+KPMIN_DESCRIPTION = "the omega = 0 boundary: Kp_min = R I_ss / gap (0 for a contact spring)"
+EIG_DESCRIPTION = ("zeros of chi on the physical sheet: vehicle modes sorted by Im s, then "
                     "further zeros; NaN-padded")
-_SA_DESCRIPTION = "largest real part of the located eigenvalues"
-_LOC_DESCRIPTION = "located eigenvalues with Re s > 0 (equals n_unstable where not marginal)"
-_BOUNDARIES_DESCRIPTION = (
+SA_DESCRIPTION = "largest real part of the located eigenvalues"
+LOC_DESCRIPTION = "located eigenvalues with Re s > 0 (equals n_unstable where not marginal)"
+BOUNDARIES_DESCRIPTION = (
     "D-decomposition curves chi(i omega) = 0 per slice (flat index over the outer axes, "
     "C order); NaN rows separate pieces; the line at kp_min (omega = 0) is not included"
 )
@@ -130,7 +130,7 @@ def _hopf_variables(s: Any) -> dict[str, Variable]:
             boundary_arrays(s.boundary_ell, s.boundary_criticality, s.bautin).items()}
 
 
-def _spectral_abscissa(e: NDArray[np.complex128]) -> Float:
+def spectral_abscissa_of(e: NDArray[np.complex128]) -> Float:
     """Largest real part over the last axis (NaN where no eigenvalue is located)."""
     with np.errstate(invalid="ignore"):
         re = np.where(np.isfinite(e), e.real, -np.inf).max(axis=-1)
@@ -193,7 +193,7 @@ class SliceStack:
                 eig[i, ..., :modes] = e
             eig[i, ..., modes:] = np.nan
             self.n_located[i] = s.n_located if e is not None else 0  # type: ignore[assignment]
-            self.spectral_abscissa[i] = _spectral_abscissa(eig[i]) if e is not None else np.nan
+            self.spectral_abscissa[i] = spectral_abscissa_of(eig[i]) if e is not None else np.nan
         idx = np.unravel_index(i, tuple(ax.size for ax in self.outer))
         gattrs: dict[str, Any] = {
             ax.name: ax.values[k] if ax.is_text else float(ax.values[k])
@@ -372,11 +372,11 @@ class SweepResult:
         return float(self.attrs["c_cr"])
 
     @property
-    def R(self) -> float:  # noqa: N802 - the symbol of docs/model.md
+    def R(self) -> float:
         return float(self.attrs["R"])
 
     @property
-    def Kp_min(self) -> float:  # noqa: N802 - the symbol of docs/model.md
+    def Kp_min(self) -> float:
         return float(self.attrs["Kp_min"])
 
     @property

@@ -133,9 +133,9 @@ def read_sweep_file(cls: type[SweepResult], path: Path, eigenvalues: bool | None
 
 
 def _known() -> set[str]:
-    from .sweep import _KNOWN
+    from .sweep import KNOWN_DATASETS
 
-    return _KNOWN
+    return KNOWN_DATASETS
 
 
 def _axis_values(values: NDArray[Any]) -> NDArray[Any]:
@@ -170,16 +170,16 @@ def write_sweep_file(res: SweepResult, path: Path) -> None:
         bp_scale.make_scale("branch")
         scales["branch"] = bp_scale
         n_ds = write_dataset(st, "n_unstable", res.grid(res.n_unstable).astype(np.int8),
-                             DatasetMeta("1", dims3, S._N_DESCRIPTION), chunks=one + (nkd, nkp))
+                             DatasetMeta("1", dims3, S.N_DESCRIPTION), chunks=one + (nkd, nkp))
         n_ds.attrs["marginal_value"] = -1
         bp = res.branch_points
         if bp is None:
             bp = np.full((res.n_slices, 6), np.nan + 0j)
         bp_ds = write_dataset(st, "branch_points", res.grid(bp.astype(np.complex128)),
-                              DatasetMeta("1/s", outer_dims + ("branch",), S._BP_DESCRIPTION))
+                              DatasetMeta("1/s", outer_dims + ("branch",), S.BP_DESCRIPTION))
         kpm = res.kp_min if res.kp_min is not None else np.zeros(res.n_slices)
         kpm_ds = write_dataset(st, "kp_min", res.grid(np.asarray(kpm, dtype=float)),
-                               DatasetMeta(res.p.units, outer_dims, S._KPMIN_DESCRIPTION))
+                               DatasetMeta(res.p.units, outer_dims, S.KPMIN_DESCRIPTION))
         datasets = [(n_ds, dims3), (bp_ds, outer_dims + ("branch",)), (kpm_ds, outer_dims)]
         if res.eigenvalues is not None:
             datasets += _write_eigenvalues(st, res, scales, one)
@@ -206,16 +206,16 @@ def _write_eigenvalues(st: h5py.Group, res: SweepResult, scales: dict[str, h5py.
     mode.make_scale("mode")
     scales["mode"] = mode
     eig_ds = write_dataset(st, "eigenvalues", res.grid(np.asarray(ev, dtype=np.complex128)),
-                           DatasetMeta("1/s", dims3 + ("mode",), S._EIG_DESCRIPTION),
+                           DatasetMeta("1/s", dims3 + ("mode",), S.EIG_DESCRIPTION),
                            chunks=one + (nkd, nkp, n_modes))
-    sa = res.spectral_abscissa if res.spectral_abscissa is not None else S._spectral_abscissa(ev)
+    sa = res.spectral_abscissa if res.spectral_abscissa is not None else S.spectral_abscissa_of(ev)
     sa_ds = write_dataset(st, "spectral_abscissa", res.grid(np.asarray(sa, dtype=float)),
-                          DatasetMeta("1/s", dims3, S._SA_DESCRIPTION), chunks=one + (nkd, nkp))
+                          DatasetMeta("1/s", dims3, S.SA_DESCRIPTION), chunks=one + (nkd, nkp))
     loc = res.n_located_unstable
     if loc is None:
         loc = np.sum(np.isfinite(ev) & (ev.real > 0), axis=-1)
     loc_ds = write_dataset(st, "n_located_unstable", res.grid(loc.astype(np.int8)),
-                           DatasetMeta("1", dims3, S._LOC_DESCRIPTION))
+                           DatasetMeta("1", dims3, S.LOC_DESCRIPTION))
     return [(eig_ds, dims3 + ("mode",)), (sa_ds, dims3), (loc_ds, dims3)]
 
 
@@ -223,7 +223,7 @@ def _write_boundaries(f: h5py.File, res: SweepResult) -> None:
     from . import sweep as S
 
     bgroup = f.create_group("boundaries")
-    bgroup.attrs["description"] = S._BOUNDARIES_DESCRIPTION
+    bgroup.attrs["description"] = S.BOUNDARIES_DESCRIPTION
     units = {"kp": res.p.units, "kd": res.d.units, "omega": "rad/s"}
     for i in range(res.n_slices):
         b = res.boundaries.get(i)

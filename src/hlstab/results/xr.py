@@ -35,10 +35,10 @@ def sweep_dataset(res: SweepResult) -> xarray.Dataset:
         coords[ax.name] = (ax.name, values, {"units": ax.units, "description": ax.description})
     data: dict[str, Any] = {
         "n_unstable": (dims, res.grid(res.n_unstable), {"units": "1", "description":
-                                                         S._N_DESCRIPTION}),
+                                                         S.N_DESCRIPTION}),
     }
-    per_point = (("spectral_abscissa", "1/s", S._SA_DESCRIPTION),
-                 ("n_located_unstable", "1", S._LOC_DESCRIPTION))
+    per_point = (("spectral_abscissa", "1/s", S.SA_DESCRIPTION),
+                 ("n_located_unstable", "1", S.LOC_DESCRIPTION))
     for name, units, desc in per_point:
         a = getattr(res, name)
         if a is not None:
@@ -46,14 +46,14 @@ def sweep_dataset(res: SweepResult) -> xarray.Dataset:
     if res.eigenvalues is not None:
         coords["mode"] = ("mode", np.arange(res.eigenvalues.shape[-1]), {"units": "1"})
         data["eigenvalues"] = ((*dims, "mode"), res.grid(res.eigenvalues),
-                               {"units": "1/s", "description": S._EIG_DESCRIPTION})
+                               {"units": "1/s", "description": S.EIG_DESCRIPTION})
     if res.kp_min is not None:
         data["kp_min"] = (outer, res.grid(res.kp_min), {"units": res.p.units,
-                                                         "description": S._KPMIN_DESCRIPTION})
+                                                         "description": S.KPMIN_DESCRIPTION})
     if res.branch_points is not None:
         coords["branch"] = ("branch", np.arange(res.branch_points.shape[-1]), {"units": "1"})
         data["branch_points"] = ((*outer, "branch"), res.grid(res.branch_points),
-                                 {"units": "1/s", "description": S._BP_DESCRIPTION})
+                                 {"units": "1/s", "description": S.BP_DESCRIPTION})
     for name, var in res.extra.items():
         data[name] = (var.dims, var.data, {"units": var.units, "description": var.description})
     attrs = {k: _plain(v) for k, v in res.attrs.items()}
