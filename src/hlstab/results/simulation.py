@@ -14,7 +14,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -125,6 +125,8 @@ class SimulationResult:
     when read from a file or computed by `hlstab.simulate`.
     """
 
+    kind: ClassVar[str] = "simulation"
+
     trajectory: Trajectory | StoredTrajectory
     cycle: Cycle | StoredCycle
     solver: str
@@ -189,6 +191,13 @@ class SimulationResult:
             if name in attrs:
                 return attrs[name]
         return default
+
+    def __repr__(self) -> str:
+        """Short: the number of samples, the span, the outcome."""
+        tr = self.trajectory
+        span = f"{float(tr.time[0]):g}-{float(tr.time[-1]):g} s" if tr.time.size else "empty"
+        return (f"SimulationResult({tr.time.size} samples, {span}; "
+                f"{self.outcome})")
 
     def summary(self) -> str:
         """The line ``hlstab simulate`` prints after ``wrote FILE in T s;``: outcome,

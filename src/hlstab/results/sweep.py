@@ -27,7 +27,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -232,6 +232,8 @@ class SweepResult:
     (``from_hdf5(..., eigenvalues=False)``) is not `complete` and cannot be
     written.
     """
+
+    kind: ClassVar[str] = "sweep"
 
     outer: tuple[Axis, ...]
     p: Axis
@@ -444,6 +446,16 @@ class SweepResult:
         )
 
     # ------------------------------------------------------------------ reports
+
+    def __repr__(self) -> str:
+        """Short: the axes and their sizes, what was computed, where it came from."""
+        shape = ", ".join(f"{name}={size}" for name, size in
+                          zip(self.dims, self.outer_shape + self.n_unstable.shape[1:],
+                              strict=True))
+        kind = "verdicts only" if self.verdicts_only else "verdicts and eigenvalues"
+        where = f", {self.path}" if self.path is not None else ""
+        part = "" if self.complete else ", read in part"
+        return f"SweepResult({shape}; {kind}{part}{where})"
 
     def summary(self, seconds: float | None = None) -> str:
         """The line ``hlstab sweep`` prints after ``wrote PATH:`` (``seconds``: the run time)::

@@ -22,6 +22,46 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
 __all__ = ["read_sweep_file", "write_sweep_file"]
 
 _BOUNDARY_CURVE = ("kp", "kd", "omega")
+#: the groups at the root of a sweep file
+ROOT_GROUPS = ("stability", "grid", "boundaries")
+#: dtype kinds of the known datasets of /stability (i integer, f float, c complex)
+DTYPES = {"n_unstable": "iu", "n_located_unstable": "iu", "eigenvalues": "c",
+          "branch_points": "c", "kp_min": "f", "spectral_abscissa": "f"}
+
+
+def _fail(path: Path, problem: str) -> UserError:
+    return UserError(f"{path}: {problem}")
+
+
+def check_layout(f: h5py.File, path: Path) -> None:
+    """The groups of a sweep file: /stability a group, nothing at the root but `ROOT_GROUPS`
+    and the finite physics attributes ``c_cr``, ``R``, ``Kp_min``."""
+    extra = sorted(set(f.keys()) - set(ROOT_GROUPS))
+    if extra:
+        raise _fail(path, f"unexpected /{extra[0]} in a sweep file")
+    for name in ROOT_GROUPS:
+        if name in f and not isinstance(f[name], h5py.Group):
+            raise _fail(path, f"/{name} is not a group")
+    if "stability" not in f:
+        raise _fail(path, "incomplete hlstab result: group /stability missing")
+    for name in ("c_cr", "R", "Kp_min"):
+        value = required_attr(f, name, path)
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            raise _fail(path, f"attribute {name!r} is not a number") from None
+        if not np.isfinite(number):
+            raise _fail(path, f"attribute {name!r} is not finite ({number})")
+
+
+def check_array(path: Path, name: str, a: NDArray[Any]) -> None:
+    """dtype and codes of a known dataset of /stability (`DTYPES`)."""
+    kinds = DTYPES.get(name)
+    if kinds is not None and a.dtype.kind not in kinds:
+        raise _fail(path, f"/stability/{name} has dtype {a.dtype}, expected "
+                          f"{ {'iu': 'integer', 'c': 'complex', 'f': 'float'}[kinds]}")
+    if name in ("n_unstable", "n_located_unstable") and a.size and (a.min() < -1 or a.max() > 127):
+        raise _fail(path, f"/stability/{name} has counts outside -1..127")
 
 
 def _variable(ds: h5py.Dataset) -> Any:
@@ -44,6 +84,11 @@ def _read_axes(f: h5py.File, path: Path) -> tuple[list[Any], Any, Any]:
     for name in (d_name, p_name, "v_ratio"):
         if axes[name].is_text:
             raise UserError(f"{path}: /stability/{name} must be numeric")
+    for name, ax in axes.items():
+        if not ax.is_text and not np.all(np.isfinite(ax.values)):
+            raise UserError(f"{path}: /stability/{name} has values that are not finite")
+        if ax.values.size == 0:
+            raise UserError(f"{path}: /stability/{name} is empty")
     return [axes[a] for a in outer], axes[p_name], axes[d_name]
 
 
@@ -53,11 +98,26 @@ def _read_boundaries(f: h5py.File, wanted: Sequence[int], v: NDArray[Any]) -> di
     out: dict[int, Any] = {}
     if "boundaries" not in f:
         return out
+    path = Path(f.filename)
+    for key in f["boundaries"]:
+        if not (key.isdigit() and int(key) < v.size and isinstance(f["boundaries"][key], h5py.Group)):
+            raise _fail(path, f"unexpected /boundaries/{key} (a sweep of {v.size} slice(s))")
     for i in wanted:
         key = f"boundaries/{i}"
         if key not in f:
             continue
         g = f[key]
+        sizes = set()
+        for name in _BOUNDARY_CURVE:
+            if name not in g or not isinstance(g[name], h5py.Dataset) or g[name].ndim != 1:
+                raise _fail(path, f"/{key}/{name} missing or not a 1-d dataset")
+            sizes.add(g[name].shape[0])
+        if len(sizes) != 1:
+            raise _fail(path, f"/{key}: kp, kd and omega have different lengths")
+        if "criticality" in g:
+            crit = np.asarray(g["criticality"][()])
+            if crit.shape != (sizes.pop(),) or not np.isin(crit, (-1, 0, 1)).all():
+                raise _fail(path, f"/{key}/criticality: one code -1, 0 or 1 per sample expected")
         attrs = {k: decoded(val) for k, val in g.attrs.items()}
         extra = {name: _variable(ds) for name, ds in g.items()
                  if name not in _BOUNDARY_CURVE and isinstance(ds, h5py.Dataset)}
@@ -79,6 +139,7 @@ def read_sweep_file(cls: type[SweepResult], path: Path, eigenvalues: bool | None
     if kind != "sweep":
         raise UserError(f"{path}: a {kind} file, not a sweep")
     with h5py.File(path, "r") as f:
+        check_layout(f, path)
         outer, p, d = _read_axes(f, path)
         outer_shape = tuple(ax.size for ax in outer)
         n_slices = int(np.prod(outer_shape))
@@ -92,12 +153,17 @@ def read_sweep_file(cls: type[SweepResult], path: Path, eigenvalues: bool | None
             want = (*outer_shape, d.size, p.size)
             if a.shape[: len(want)] != want:
                 raise UserError(f"{path}: /stability/{name} has shape {a.shape}, expected {want}")
+            check_array(path, name, a)
             return a.reshape((n_slices, d.size, p.size, *a.shape[len(want):]))
 
         def per_slice(name: str, extra: Sequence[str] = ()) -> NDArray[Any] | None:
             if name not in st:
                 return None
             a = read_array(f, f"stability/{name}", [*grid[:-2], *extra], path)
+            if a.shape[: len(outer_shape)] != outer_shape:
+                raise UserError(f"{path}: /stability/{name} has shape {a.shape}, expected "
+                                f"{outer_shape} first")
+            check_array(path, name, a)
             return a.reshape((n_slices, *a.shape[len(outer_shape):]))
 
         n = sliced("n_unstable")
