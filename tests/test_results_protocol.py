@@ -169,12 +169,12 @@ TAMPER: list[tuple[str, str, Callable[[h5py.File], None], tuple[str, ...]]] = [
 ]
 
 
-@pytest.mark.parametrize(("kind", "label", "change", "words"), TAMPER,
-                         ids=[f"{k}-{label}" for k, label, _, _ in TAMPER])
+@pytest.mark.parametrize("case", TAMPER, ids=[f"{k}-{label}" for k, label, _, _ in TAMPER])
 def test_tampered_files_are_refused_in_one_line(
-    kind: str, label: str, change: Callable[[h5py.File], None], words: tuple[str, ...],
+    case: tuple[str, str, Callable[[h5py.File], None], tuple[str, ...]],
     files: dict[str, Path], tmp_path: Path,
 ) -> None:
+    kind, label, change, words = case
     path = tmp_path / f"{kind}.h5"
     shutil.copy(files[kind], path)
     with h5py.File(path, "r+") as h:
