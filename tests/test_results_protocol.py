@@ -58,7 +58,7 @@ def test_round_trip_repr_and_xarray(kind: str, files: dict[str, Path], tmp_path:
     back = hlstab.open_result(again)
     a, b = res.to_xarray(), back.to_xarray()
     xr.testing.assert_identical(a, b)  # the same data, coordinates, units and attributes
-    assert a.sizes and all(len(a[d]) == a.sizes[d] for d in a.sizes)  # every dim a coordinate
+    assert a.sizes and all(d in a.coords for d in a.sizes), a  # every dim a coordinate
     for name in [*a.data_vars, *a.coords]:
         assert "units" in a[name].attrs, (kind, name)
     assert res.summary().strip()

@@ -53,6 +53,15 @@ _SWEEP_SECTIONS = ("sweep", "control", "magnet", "vehicle", "guideway", "suspens
                    "numerics")
 
 
+#: the [sweep] keys that are the sweep's own grids (a scalar stays a one-value grid)
+_GRID_NAMES = ("v_ratio", "Kp", "Kd", "k_c", "c_c", "guideway_model")
+
+
+def _is_scalar(value: Any) -> bool:
+    return isinstance(value, str | int | float | np.integer | np.floating) and not isinstance(
+        value, bool)
+
+
 def load_config(config: str | Path | Mapping[str, Any] | Config | None = None) -> Config:
     """A validated `hlstab.Config` from a TOML/YAML file, a mapping of sections
     (``{"magnet": {"R": "4 ohm"}}``) or ``None`` (the published case)."""
@@ -80,7 +89,13 @@ def with_overrides(config: Config | str | Path | Mapping[str, Any] | None,
         return cfg
     data = cfg.table()
     for name, value in overrides.items():
-        section = next((s for s in sections if name in type(getattr(cfg, s)).model_fields), None)
+        if name == "guideway_model" and isinstance(value, str):  # one model: [guideway] model
+            data.setdefault("guideway", {})["model"] = value
+            continue
+        order = sections
+        if sections and sections[0] == "sweep" and name not in _GRID_NAMES and _is_scalar(value):
+            order = (*sections[1:], "sweep")  # one value of a physical parameter: the physics
+        section = next((s for s in order if name in type(getattr(cfg, s)).model_fields), None)
         if section is None:
             raise ParameterError(f"{name}: not a parameter of the config (see `hlstab info`)")
         if isinstance(value, np.ndarray):
@@ -98,6 +113,9 @@ def stability_map(config: Config | str | Path | Mapping[str, Any] | None = None,
                   **overrides: Any) -> SweepResult:
     """The certified stability sweep of ``config`` (its [sweep] grids, with overrides such as
     ``v_ratio=[1.3]``, ``Kp={"start": 0, "stop": "60 kV/m", "num": 61}``), in memory.
+    One value of a physical parameter (``R=8``) replaces the config's value (the result's
+    ``R``, summary and attributes say 8 ohm); a list (``R=[5, 8]``) makes it an axis.
+    The overrides are recorded in the result (attribute ``overrides``, JSON).
 
     Returns a `SweepResult`; with ``path`` it is also
     written there (the file ``hlstab sweep`` writes).  ``jobs`` parallel workers."""
@@ -109,6 +127,12 @@ def stability_map(config: Config | str | Path | Mapping[str, Any] | None = None,
     # the engine checks the c_d > 0 rule (once, a ConfigError naming [section] c_d), however
     # a beam enters the sweep
     result = _compute_sweep(cfg, runs, jobs, verdicts_only)
+    if overrides:
+        import json
+
+        from .results.io import override_text
+
+        result.attrs["overrides"] = json.dumps({k: override_text(v) for k, v in overrides.items()})
     if path is not None:
         result.to_hdf5(path)
     return result
@@ -164,7 +188,7 @@ def simulate(config: Config | str | Path | Mapping[str, Any] | None = None, *,
         result = run_simulation(cfg, solver)
     except UserError as exc:  # e.g. an initial state outside the admissible gap
         raise ParameterError(str(exc)) from None
-    result.provenance = provenance(cfg, "simulation")  # so that to_hdf5 needs no config
+    result.provenance = provenance(cfg, "simulation", overrides)  # to_hdf5 needs no config
     return result
 
 
@@ -252,7 +276,7 @@ def hopf_points(config: Config | str | Path | Mapping[str, Any] | None = None, *
     """
     from .linear.hopf import MagnetOnGuideway, NotApplicableError
     from .model.bridge import build_model
-    from .results.io import provenance
+    from .results.io import override_text, provenance
 
     cfg = with_overrides(config, overrides, _HOPF_SECTIONS)
     kp = None if Kp is None else _gain("Kp", Kp, "V/m")
@@ -265,8 +289,8 @@ def hopf_points(config: Config | str | Path | Mapping[str, Any] | None = None, *
     common: dict[str, Any] = {
         "c_cr": model.critical_speed, "R": model.suspension.R, "kp_min": model.suspension.Kp_min,
         "guideway_model": cfg.guideway.model,
-        "overrides": {k: _override_text(v) for k, v in overrides.items()},
-        "provenance": provenance(cfg, "hopf"),
+        "overrides": {k: override_text(v) for k, v in overrides.items()},
+        "provenance": provenance(cfg, "hopf", overrides),
     }
     if v_ratio is not None:
         v = _speed("v_ratio", v_ratio)
@@ -290,12 +314,6 @@ def hopf_points(config: Config | str | Path | Mapping[str, Any] | None = None, *
         raise ParameterError(f"[sweep] v_ratio: (or v_range) is the single speed {lo:g}; "
                              "the scan along speed needs a range")
     return _hopf_along_speed(m, model.critical_speed, (lo, hi), (kp, kd), common)
-
-
-def _override_text(value: Any) -> str:
-    if isinstance(value, np.ndarray):
-        value = value.tolist()
-    return value if isinstance(value, str) else repr(value)
 
 
 def _hopf_line(m: Any, v_ratio: float, kp: float | None, kd: float | None,

@@ -20,13 +20,21 @@ __all__ = ["derived", "format_report", "info", "parameter_rows", "strict_json"]
 PARAMETERS: list[tuple[str, str, str]] = [(p.section, p.name, p.unit) for p in TABLE if p.info]
 
 
+#: what each guideway model is (docs/model.md sections 1, 5 and 6)
+GUIDEWAY_MODELS = {
+    "beam": "infinite Euler-Bernoulli beam on a viscoelastic foundation",
+    "rigid": "rigid guideway (G0hat = 0)",
+    "lumped": "lumped single-degree-of-freedom guideway (m_g, k_g, c_g)",
+}
+
+
 def derived(config: Config, v_ratio: float = 0.0) -> dict[str, Any]:
     """Derived quantities in SI (docs/model.md section 4) at ``v = v_ratio c_cr``.
 
     Keys: ``c_cr`` (m/s), ``v_ratio``, ``v`` (m/s), ``I_ss`` (A), ``U_ss`` (V),
     ``Kp_min`` (V/m), ``a`` (1/s), ``coil_time_constant`` (s), ``b`` (A/m),
     ``k_i`` (N/A), ``k_e`` (N/m), ``G0hat_0`` (m/N), ``w0_ss``, ``u_ss`` (m),
-    ``Kp``, ``Kd``, ``R``, and the rigid-guideway Routh-Hurwitz check
+    ``Kp``, ``Kd``, ``R``, ``guideway_model``, and the rigid-guideway Routh-Hurwitz check
     ``rigid_stable`` with its bound ``rigid_Kd_min`` (V s/m).
     """
     from ..model.bridge import build_model
@@ -53,6 +61,7 @@ def derived(config: Config, v_ratio: float = 0.0) -> dict[str, Any]:
         "Kp": Kp,
         "Kd": Kd,
         "R": sus.R,
+        "guideway_model": config.guideway.model,
         "rigid_stable": bool(sus.rigid_stable(Kp, Kd)),
         "rigid_Kd_min": float(sus.rigid_kd_min(Kp)),
     }
@@ -74,7 +83,10 @@ def format_report(config: Config, raw: dict[str, Any], source: str, v_ratio: flo
 
     d = derived(config, v_ratio)
     ureg = registry()
-    lines = [f"hlstab configuration: {source}", "", "Parameters (as given -> SI)"]
+    model = d["guideway_model"]
+    lines = [f"hlstab configuration: {source}",
+             f"Guideway model: {model} ({GUIDEWAY_MODELS.get(model, model)})", "",
+             "Parameters (as given -> SI)"]
     for section, key, given, value, unit in parameter_rows(config, raw):
         lines.append(f"  [{section}] {key:<4} {given:>18}  ->  {value:<12.6g} {unit}")
     kmh = ureg.Quantity(d["c_cr"], "m/s").to("km/h").magnitude

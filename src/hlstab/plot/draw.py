@@ -106,6 +106,8 @@ def parameter_line(data: SweepData) -> str:
     """The file-wide parameters for a chart's title (a swept parameter is not file-wide)."""
     swept = set(data.params[0]) if data.params else set()
     parts = []
+    if "guideway_model" not in swept:  # the model of every slice (docs/model.md section 5)
+        parts.append(data.guideway_text)
     if data.interface == "ems":
         if "R" not in swept:
             parts.append(rf"$R$ = {data.R:g} $\Omega$")

@@ -189,9 +189,8 @@ def read_hopf_file(path: Path) -> HopfResult:
         lambda_real=arrays["lambda_real"].astype(float),
         criticality=arrays["criticality"].astype(np.int8),
     )
-    provenance = {key: str(attrs[key]) for key in attrs
-                  if key in ("hlstab_version", "kind", "created", "config")
-                  or key.endswith("_version")}
+    own = {*ROOT_ATTRIBUTES, "attribute_units"} - {"config", "hlstab_version", "created"}
+    provenance = {key: str(value) for key, value in attrs.items() if key not in own}
     return HopfResult(
         query=query, points=points, v_ratio=arrays["v_ratio"].astype(float),
         c_cr=_number_attr(path, attrs, "c_cr"), R=_number_attr(path, attrs, "R"),

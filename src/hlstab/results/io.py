@@ -11,10 +11,11 @@ result file is never half written (`hlstab.results.files`).
 from __future__ import annotations
 
 import datetime as _dt
+import json
 import os
 import platform
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -86,18 +87,31 @@ def machine_description() -> str:
             f"hlstab {__version__}; OPENBLAS_NUM_THREADS={threads}")
 
 
-def provenance(config: Config, kind: str) -> dict[str, str]:
-    """Root attributes of a result file of ``kind`` computed from ``config``."""
+def provenance(config: Config, kind: str,
+               overrides: Mapping[str, Any] | None = None) -> dict[str, str]:
+    """Root attributes of a result file of ``kind`` computed from ``config`` (the resolved
+    config, overrides applied); ``overrides`` (name -> value as the call gave it) are also
+    recorded as the JSON attribute ``overrides`` when there are any."""
     if kind not in KINDS:
         raise ValueError(f"unknown result kind {kind!r}")
     created = _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat().replace("+00:00", "Z")
-    return {
+    out = {
         "hlstab_version": __version__,
         "kind": kind,
         "created": created,
         "config": config.to_toml(),
         **library_versions(),
     }
+    if overrides:
+        out["overrides"] = json.dumps({k: override_text(v) for k, v in overrides.items()})
+    return out
+
+
+def override_text(value: Any) -> str:
+    """An override value as the call gave it, as text (``8``, ``'30 kN'``, ``[5, 8]``)."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    return value if isinstance(value, str) else repr(value)
 
 
 def write_provenance(file: h5py.File, config: Config, kind: str) -> None:

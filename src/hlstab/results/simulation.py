@@ -67,8 +67,8 @@ _DERIVED = {"outcome", "amplitude", "period", "mean_gap", "settle_change", "stop
 
 
 def _is_provenance(name: str) -> bool:
-    return name in ("hlstab_version", "kind", "created", "config", "platform") or name.endswith(
-        "_version")
+    return name in ("hlstab_version", "kind", "created", "config", "platform",
+                    "overrides") or name.endswith("_version")
 
 
 @dataclass(frozen=True)
@@ -222,15 +222,20 @@ class SimulationResult:
         data: dict[str, Any] = {name: ("time", np.asarray(getattr(tr, name)),
                                        {"units": units, "description": desc})
                                 for name, units, desc in SERIES}
-        off = self.current_off
-        data["current_off"] = (("interval", "bound"), np.zeros((0, 2)) if off is None else off,
+        off = np.zeros((0, 2)) if self.current_off is None else self.current_off
+        data["current_off"] = (("interval", "bound"), off,
                                {"units": "s", "description": "[start, end] of each interval "
                                 "with the current at zero (end nan: still off at the end)"})
         attrs = {k: int(v) if isinstance(v, bool | np.bool_) else v for k, v in self.attrs.items()
                  if v is not None}
-        return xr.Dataset(data, coords={"time": ("time", np.asarray(tr.time),
-                                                 {"units": "s", "description": "simulated time"})},
-                          attrs=attrs)
+        coords = {
+            "time": ("time", np.asarray(tr.time), {"units": "s", "description": "simulated time"}),
+            "interval": ("interval", np.arange(off.shape[0]),
+                         {"units": "1", "description": "index of the current-zero interval"}),
+            "bound": ("bound", np.array(["start", "end"], dtype=object),
+                      {"units": "1", "description": "start or end of the interval"}),
+        }
+        return xr.Dataset(data, coords=coords, attrs=attrs)
 
     def attributes(self) -> dict[str, Any]:
         """The summary attributes of the HDF5 file (SI; units in `ATTRIBUTE_UNITS`)."""
@@ -265,7 +270,8 @@ class SimulationResult:
         return out
 
     def summary_line(self) -> str:
-        """One line for the terminal: outcome, amplitude, period, fit error, R."""
+        """One line for the terminal: outcome, amplitude, period, fit error, R, the guideway
+        model and the overrides of `hlstab.simulate` (if any)."""
         cy, tr = self.cycle, self.trajectory
         parts = [f"outcome: {cy.outcome}"]
         if cy.outcome == "collision":
@@ -284,7 +290,12 @@ class SimulationResult:
                              f"{self.fit.n_states} states)")
         else:
             parts.append(f"reference solver, step {self.trajectory.stats.get('time_step', math.nan):.3g} s")
-        parts.append(f"R = {self.info.get('R', math.nan):g} ohm")
+        parts.append(f"R = {self.info.get('R', math.nan):g} ohm, "
+                     f"{self.info.get('guideway_model', '?')} guideway")
+        overrides = self.provenance.get("overrides")
+        if overrides:
+            shown = json.loads(str(overrides))
+            parts.append("overrides " + ", ".join(f"{k} = {v}" for k, v in shown.items()))
         return "; ".join(parts)
 
     def save(self, path: str | Path, config: Config) -> Path:

@@ -375,7 +375,42 @@ class SweepResult:
 
     @property
     def R(self) -> float:
+        """The coil resistance (ohm) of the whole sweep: the value of an ``R`` axis with one
+        value, else the file's ``R``; a `ValueError` if ``R`` is an axis of several values
+        (each slice has its own: ``coord("R")``)."""
+        if "R" in self.outer_axes:
+            values = np.unique(self.coord("R").astype(float))
+            if values.size > 1:
+                raise ValueError(f"R: an axis of this sweep ({values.size} values, "
+                                 f"{values.min():g}-{values.max():g} ohm); see coord('R')")
+            return float(values[0])
         return float(self.attrs["R"])
+
+    def resistance_text(self) -> str:
+        """``"R = 8 ohm"``, or ``"R = 5-8 ohm (axis)"`` for an ``R`` axis of several values."""
+        if "R" in self.outer_axes:
+            values = np.unique(self.coord("R").astype(float))
+            if values.size > 1:
+                return f"R = {values.min():g}-{values.max():g} ohm ({values.size} values, axis)"
+        return f"R = {self.R:g} ohm"
+
+    @property
+    def guideway_text(self) -> str:
+        """``"beam guideway"`` (``"beam, lumped guideways (axis)"`` for a model axis)."""
+        models = self.models or [m for m in str(self.attrs.get("guideway_model", "")).split(",")
+                                 if m]
+        if len(models) > 1:
+            return f"{', '.join(models)} guideways (axis)"
+        return f"{models[0]} guideway" if models else "guideway"
+
+    @property
+    def overrides(self) -> dict[str, str]:
+        """The keyword overrides of the `hlstab.stability_map` call (the ``overrides``
+        attribute, JSON; ``{}`` without one)."""
+        import json
+
+        text = self.attrs.get("overrides")
+        return dict(json.loads(str(text))) if text else {}
 
     @property
     def Kp_min(self) -> float:
@@ -461,7 +496,10 @@ class SweepResult:
         """The line ``hlstab sweep`` prints after ``wrote PATH:`` (``seconds``: the run time)::
 
             20 v_ratio x 201 kd x 201 kp (verdicts and eigenvalues) in 61.2 s; unstable
-            41.3%, marginal 0.01% of points; R = 4 ohm
+            41.3%, marginal 0.01% of points; R = 4 ohm, beam guideway
+
+        (an ``R`` axis as its range, and the overrides of `hlstab.stability_map` that are
+        not axes appended: ``; overrides EI = '30e6 kN*m^2'``).
         """
         shape = " x ".join(f"{size} {name}" for name, size in
                            zip(self.dims, self.outer_shape + self.n_unstable.shape[1:],
@@ -469,8 +507,13 @@ class SweepResult:
         kind = "verdicts only" if self.verdicts_only else "verdicts and eigenvalues"
         took = "" if seconds is None else f" in {seconds:.1f} s"
         n = self.n_unstable
-        return (f"{shape} ({kind}){took}; unstable {np.mean(n > 0):.1%}, marginal "
-                f"{np.mean(n < 0):.2%} of points; R = {self.R:g} ohm")
+        text = (f"{shape} ({kind}){took}; unstable {np.mean(n > 0):.1%}, marginal "
+                f"{np.mean(n < 0):.2%} of points; {self.resistance_text()}, {self.guideway_text}")
+        dims = {d.lower() for d in self.dims}
+        shown = {k: v for k, v in self.overrides.items() if k.lower() not in dims}
+        if shown:
+            text += "; overrides " + ", ".join(f"{k} = {v}" for k, v in shown.items())
+        return text
 
     def plot(self, **options: Any) -> Figure:
         """The chart ``hlstab plot`` draws for this sweep, with the same options

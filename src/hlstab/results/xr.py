@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import xarray
@@ -57,4 +58,89 @@ def sweep_dataset(res: SweepResult) -> xarray.Dataset:
     for name, var in res.extra.items():
         data[name] = (var.dims, var.data, {"units": var.units, "description": var.description})
     attrs = {k: _plain(v) for k, v in res.attrs.items()}
+    if "R" in outer:  # the resistance actually used: the axis's, not the config's base value
+        values = np.unique(res.coord("R").astype(float))
+        if values.size == 1:
+            attrs["R"] = float(values[0])
+        else:
+            del attrs["R"]
+    attrs["title"] = res.summary()
+    curves = boundary_variables(res)
+    data.update(curves)
+    for dim, what in (("boundary_sample", "sample index along each slice's boundary curve"),
+                      ("bautin", "index of the Bautin point of each slice")):
+        sizes = [v[1].shape[-1] for v in curves.values() if v[0][-1] == dim]
+        if sizes:
+            coords[dim] = (dim, np.arange(sizes[0]), {"units": "1", "description": what})
     return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+#: (name in the dataset, name in /boundaries/<i>, units, description) of the boundary curves
+BOUNDARY_VARIABLES: tuple[tuple[str, str, str, str], ...] = (
+    ("boundary_kp", "kp", "V/m", "Kp along the D-decomposition curve (NaN: a break, or past "
+     "the end of this slice's curve)"),
+    ("boundary_kd", "kd", "V*s/m", "Kd along the D-decomposition curve"),
+    ("boundary_omega", "omega", "rad/s", "frequency of the curve's crossing s = i omega"),
+    ("boundary_ell", "ell", "1/(s*m^2)", "Hopf cubic coefficient ell = Re(c1)/4 of dA/dt = mu A "
+     "+ ell A^3 at each boundary sample (docs/model.md section 11)"),
+    ("boundary_criticality", "criticality", "1", "Hopf criticality along the curve: -1 "
+     "super-critical, +1 sub-critical, 0 undetermined (also past the curve's end)"),
+)
+#: the Bautin points (ell = 0 along a curve): dataset name, group name, units, description
+BAUTIN_VARIABLES: tuple[tuple[str, str, str, str], ...] = (
+    ("bautin_kp", "bautin_kp", "V/m", "Kp of the Bautin points (ell = 0 along the curve; NaN: "
+     "no further point)"),
+    ("bautin_kd", "bautin_kd", "V*s/m", "Kd of the Bautin points"),
+    ("bautin_omega", "bautin_omega", "rad/s", "omega of the Bautin points"),
+)
+
+
+def _padded(curves: list[NDArray[Any] | None], n_slices: int, dtype: Any, fill: Any) -> Any:
+    width = max([0, *(c.size for c in curves if c is not None)])
+    out = np.full((n_slices, width), fill, dtype=dtype)
+    for i, c in enumerate(curves):
+        if c is not None:
+            out[i, : c.size] = c
+    return out
+
+
+def boundary_variables(res: SweepResult) -> dict[str, Any]:
+    """The boundary curves of every slice with their Hopf criticality, ``ell`` and Bautin
+    points, padded along ``boundary_sample`` and ``bautin`` (the curves differ in length):
+    ``boundary_length`` gives each slice's number of samples.  Empty without boundaries."""
+    if not res.boundaries:
+        return {}
+    outer = res.outer_axes
+    n = res.n_slices
+    found = [res.boundaries.get(i) for i in range(n)]
+    out: dict[str, Any] = {}
+    lengths = np.array([0 if b is None else b.kp.size for b in found], dtype=np.int64)
+    out["boundary_length"] = (outer, res.grid(lengths), {
+        "units": "1", "description": "number of samples of each slice's boundary curve"})
+    for name, key, units, desc in BOUNDARY_VARIABLES:
+        curves: list[NDArray[Any] | None] = []
+        for b in found:
+            if b is None:
+                curves.append(None)
+            elif key in ("kp", "kd", "omega"):
+                curves.append(np.asarray(getattr(b, key)))
+            else:
+                curves.append(np.asarray(b.extra[key].data) if key in b.extra else None)
+        if key != "criticality" and all(c is None for c in curves):
+            continue
+        if key == "criticality":
+            if all(c is None for c in curves):
+                continue
+            arr = _padded(curves, n, np.int8, 0)
+        else:
+            arr = _padded(curves, n, float, np.nan)
+        out[name] = ((*outer, "boundary_sample"), res.grid(arr), {"units": units,
+                                                                   "description": desc})
+    for name, key, units, desc in BAUTIN_VARIABLES:
+        curves = [None if b is None or key not in b.extra else np.asarray(b.extra[key].data)
+                  for b in found]
+        if all(c is None for c in curves):
+            continue
+        out[name] = ((*outer, "bautin"), res.grid(_padded(curves, n, float, np.nan)),
+                     {"units": units, "description": desc})
+    return out
