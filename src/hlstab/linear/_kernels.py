@@ -116,7 +116,7 @@ def _quartic(P: complex, Q: complex, R: complex, x: np.ndarray) -> None:
 
 @_jit
 def _coefficients(s: complex, prm: np.ndarray) -> tuple[complex, complex, complex]:
-    """``D / (EI lambda^4) = x^4 + P x^2 + Q x + R`` (``Beam._scaled_coefficients``)."""
+    """``D / (EI lambda^4) = x^4 + P x^2 + Q x + R`` (``Beam.scaled_coefficients``)."""
     rho, k_d, c_d, v, lam, scale = prm[1], prm[2], prm[3], prm[4], prm[5], prm[6]
     P = complex(-rho * v * v * lam**2 / scale)
     Q = -1j * v * (2.0 * rho * s + c_d) * lam / scale

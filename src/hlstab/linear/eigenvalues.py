@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..compiled import interruptible
 from ..model.characteristic import Characteristic
-from ..model.guideway import Beam, match_roots
+from ..model.guideway import WaveModel, match_roots
 from .counting import CountResult, GainPlane
 from .numerics import Numerics
 
@@ -136,7 +136,7 @@ def refine_roots(
     if first is not None:
         first = (first[0], np.asarray(first[1]).ravel())
     pts = _Points(s, p, d, kn, first)
-    kernels = _compiled_kernels() if isinstance(char.guideway, Beam) else None
+    kernels = _compiled_kernels() if char.guideway.kernel_parameters(char.v) is not None else None
     if kernels is not None:
         out, good = _refine_compiled(kernels, char, pts, tol, maxiter)
     else:
@@ -152,22 +152,23 @@ def _refine_numpy(
     alive = np.isfinite(s)
     done = ~alive
     gw = char.guideway
+    waves = gw.wave_model()
     kappa = upper = None
-    if isinstance(gw, Beam):
+    if waves is not None:
         kappa = np.full((s.size, 4), np.nan + 0j)
         upper = np.zeros((s.size, 4), dtype=bool)
         ia = np.nonzero(alive)[0]
-        kappa[ia] = gw.wavenumbers(s[ia], char.v)
+        kappa[ia] = waves.wavenumbers(s[ia], char.v)
         upper[ia] = kappa[ia].imag > 0
     for _ in range(maxiter):
         idx = np.nonzero(~done)[0]
         if idx.size == 0:
             break
         sa = s[idx]
-        if isinstance(gw, Beam) and kappa is not None and upper is not None:
-            k_new = _track_wavenumbers(gw, kappa[idx], sa, char.v)
+        if waves is not None and kappa is not None and upper is not None:
+            k_new = _track_wavenumbers(waves, kappa[idx], sa, char.v)
             kappa[idx] = k_new
-            G, dG = gw.receptance_from_wavenumbers(k_new, sa, char.v, derivative=True,
+            G, dG = waves.receptance_from_wavenumbers(k_new, sa, char.v, derivative=True,
                                                    upper=upper[idx])
         else:
             G, dG = gw.receptance_and_derivative(sa, char.v)
@@ -225,27 +226,21 @@ def _reject(char: Characteristic, pts: _Points, ok: NDArray[np.bool_]) -> None:
     ok[io[~good]] = False
 
 
-def _beam_parameters(char: Characteristic) -> Float:
-    """The compiled kernels' beam pack ``prm`` (see `._kernels`)."""
-    gw = char.guideway
-    assert isinstance(gw, Beam)
-    lam = gw.wavenumber_scale
-    return np.array([gw.EI, gw.rho, gw.k_d, gw.c_d, char.v, lam, gw.EI * lam**4])
-
-
 def _beam_pack(char: Characteristic) -> tuple[Float, Float, Complex, Complex]:
     """The compiled kernels' ``beam = (prm, chp, a_poly, da_poly)`` (see `._kernels`)."""
     chp = np.array([char.M, char.beta, char.p_offset])
     a_poly = np.asarray(char.a_poly, dtype=np.complex128)
     da_poly = np.asarray(np.polyder(char.a_poly) if a_poly.size > 1 else [0.0], dtype=np.complex128)
-    return _beam_parameters(char), chp, a_poly, da_poly
+    prm = char.guideway.kernel_parameters(char.v)
+    assert prm is not None  # only called where the guideway has a compiled kernel
+    return prm, chp, a_poly, da_poly
 
 
 def seed_states(char: Characteristic, s: Complex) -> SeedStates | None:
     """The first Newton iteration at the seeds ``s`` (flattened, in C order; NaN rows where
     ``s`` is not finite) for `refine_roots`' ``seed_states``, or None where the
     compiled kernel does not run (other guideways, no numba)."""
-    kernels = _compiled_kernels() if isinstance(char.guideway, Beam) else None
+    kernels = _compiled_kernels() if char.guideway.kernel_parameters(char.v) is not None else None
     if kernels is None:
         return None
     flat = np.ascontiguousarray(np.asarray(s, dtype=np.complex128).ravel())
@@ -276,7 +271,7 @@ def _refine_compiled(
     return out, ok
 
 
-def _track_wavenumbers(beam: Beam, previous: Complex, s: Complex, v: float) -> Complex:
+def _track_wavenumbers(beam: WaveModel, previous: Complex, s: Complex, v: float) -> Complex:
     """The four wavenumbers at ``s``, continued from ``previous`` (roots at a nearby point).
 
     Newton-polishes the previous roots (cheap, and continuous by construction);
@@ -286,7 +281,7 @@ def _track_wavenumbers(beam: Beam, previous: Complex, s: Complex, v: float) -> C
     k = beam.polish_wavenumbers(previous, s, v, steps=4)
     lam = beam.wavenumber_scale
     x = k / lam
-    P, Q, R = beam._scaled_coefficients(s, v)
+    P, Q, R = beam.scaled_coefficients(s, v)
     res = np.abs(((x * x + P[:, None]) * x + Q[:, None]) * x + R[:, None])
     size = np.abs(x) ** 4 + np.abs(P[:, None] * x * x) + np.abs(Q[:, None] * x) + np.abs(R[:, None])
     gap = np.min(np.abs(x[:, :, None] - x[:, None, :]) + 10.0 * np.eye(4), axis=(1, 2))
@@ -304,7 +299,7 @@ def _branch_seeds(char: Characteristic, reach: float) -> Complex:
     Zeros near the start of a cut are hard to reach by Newton from far away,
     because the continued function has a square-root branch point there.
     """
-    if not isinstance(char.guideway, Beam) or char.v == 0:
+    if not char.guideway.has_cuts or char.v == 0:
         return np.empty(0, dtype=np.complex128)
     bp = char.guideway.branch_points(char.v)
     bp = bp[(bp.imag > 0) & (np.abs(bp) < reach)]
@@ -319,9 +314,9 @@ def _rigid_seeds(char: Characteristic, Kp: Float, Kd: Float) -> Complex:
     if len(den) > 1:  # lumped: A and B are polynomials; the roots are exact
         return _polynomial_roots(char, Kp, Kd)
     if not np.any(char.a_poly):  # rigid contact: no vehicle polynomial
-        if isinstance(char.guideway, Beam):
-            # the mass on the beam's static stiffness: 1 + M s^2 G0hat(0) = 0
-            g0 = complex(char.guideway.receptance(0.0, char.v)).real
+        g0 = complex(char.guideway.receptance(0.0, char.v)).real
+        if g0 > 0:  # a flexible guideway (the beam): the mass on its static stiffness
+            # 1 + M s^2 G0hat(0) = 0
             w = 1.0 / np.sqrt(char.M * g0)
             return np.tile(np.array([-0.01 * w - 1j * w, -0.01 * w + 1j * w]), (Kp.size, 1))
         return np.empty((Kp.size, 0), dtype=np.complex128)
@@ -451,7 +446,7 @@ def eigenvalues_gain_plane(
     ctx = _Search(char, num)
     KP, KD = np.meshgrid(plane.kp, plane.kd)
     kp_f, kd_f = KP.ravel(), KD.ravel()
-    coarse_to_fine = (isinstance(char.guideway, Beam)
+    coarse_to_fine = (char.guideway.has_cuts
                       and min(plane.kp.size, plane.kd.size) > 4 * COARSE_STEP)
     if coarse_to_fine:  # the seeds are needed on the coarse grid (and at a few leftovers) only
         m = _rigid_seeds(char, kp_f[:1], kd_f[:1]).shape[1]
@@ -459,7 +454,7 @@ def eigenvalues_gain_plane(
     else:
         seeds = _rigid_seeds(char, kp_f, kd_f)
         m = seeds.shape[1]
-        if not isinstance(char.guideway, Beam):
+        if not char.guideway.has_cuts:
             roots = seeds  # rigid: the cubic; lumped: the exact polynomial roots
         else:
             roots = _newton_modes(ctx, seeds, (kp_f, kd_f), previous, plane)

@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..model.bridge import Model
+from ..model.guideway import MAX_BRANCH_POINTS
 from .boundaries import boundary_pieces
 from .counting import GainPlane, count_gain_plane
 from .eigenvalues import eigenvalues_gain_plane
@@ -29,7 +30,7 @@ class SliceResult:
 
     n_unstable: NDArray[np.int8]  # (nkd, nkp), -1 marginal
     boundary: NDArray[np.float64]  # (n, 3): Kp (V/m), Kd (V s/m), omega (rad/s); NaN rows split
-    branch_points: NDArray[np.complex128]  # (6,) 1/s, NaN-padded
+    branch_points: NDArray[np.complex128]  # (MAX_BRANCH_POINTS,) 1/s, NaN-padded
     kp_min: float
     eigenvalues: NDArray[np.complex128] | None = None  # (nkd, nkp, modes)
     n_located: NDArray[np.int8] | None = None  # located eigenvalues with Re s > 0
@@ -94,7 +95,7 @@ def evaluate_slice(
     count = count_gain_plane(char, plane, numerics)
     smp = count.sampling
     boundary = boundary_pieces(smp.kp, smp.kd, smp.omega, plane)
-    bp = np.full(6, np.nan + 0j)
+    bp = np.full(MAX_BRANCH_POINTS, np.nan + 0j)
     pts = model.guideway.branch_points(char.v)
     bp[: pts.size] = pts
     result = SliceResult(

@@ -18,15 +18,17 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "MAX_BRANCH_POINTS",
     "Beam",
     "Guideway",
     "LumpedGuideway",
+    "WaveModel",
     "RigidGuideway",
     "conjugate_pairs",
     "depressed_quartic_roots",
@@ -176,7 +178,19 @@ class Guideway(Protocol):
         ...
 
     def branch_points(self, v: float) -> Complex:
-        """Branch points of ``G0hat`` at speed ``v`` (empty for rational receptances)."""
+        """Branch points of ``G0hat`` at speed ``v`` (empty for rational receptances; at most
+        `MAX_BRANCH_POINTS`)."""
+        ...
+
+    def kernel_parameters(self, v: float) -> NDArray[np.float64] | None:
+        """The parameter pack of the compiled Newton kernels at speed ``v`` (the beam's, see
+        `Beam.kernel_parameters`), or ``None``: no compiled kernel for this model (the
+        vectorised numpy iteration runs)."""
+        ...
+
+    def wave_model(self) -> WaveModel | None:
+        """The travelling-wave form of ``G0hat`` (wavenumbers continued along a Newton path,
+        docs/model.md section 5), or ``None`` for a receptance evaluated directly."""
         ...
 
     def feature_frequency(self, v: float) -> float:
@@ -192,6 +206,31 @@ class Guideway(Protocol):
         """``(order, lead)`` with ``den_G (1 + M s^2 G0hat) ~ lead s^order`` as
         ``|s| -> infinity`` in ``Re s >= 0`` (the rigid contact of docs/model.md section 6)."""
         ...
+
+
+#: the most branch points any guideway model has (the beam's dispersion quartic in the
+#: moving frame has six double roots in s, docs/model.md section 5); the width of the
+#: per-slice ``branch_points`` arrays, NaN-padded
+MAX_BRANCH_POINTS = 6
+
+
+class WaveModel(Protocol):
+    """A receptance from the wavenumbers of a dispersion relation (the beam): what a Newton
+    iteration needs to continue the wavenumbers from point to point."""
+
+    @property
+    def wavenumber_scale(self) -> float: ...
+
+    def wavenumbers(self, s: ArrayLike, v: float) -> Complex: ...
+
+    def polish_wavenumbers(self, kappa: Complex, s: ArrayLike, v: float,
+                           steps: int = 3) -> Complex: ...
+
+    def scaled_coefficients(self, s: Complex, v: float) -> tuple[Complex, Complex, Complex]: ...
+
+    def receptance_from_wavenumbers(self, kappa: Complex, s: ArrayLike, v: float,
+                                    derivative: bool = False,
+                                    upper: NDArray[np.bool_] | None = None) -> Any: ...
 
 
 # --------------------------------------------------------------------------- beam
@@ -242,7 +281,7 @@ class Beam:
         return 1.0 / (2.0 * np.sqrt(2.0) * self.EI**0.25 * self.rho**0.75 * s**1.5)
 
     # ---- dispersion relation
-    def _scaled_coefficients(self, s: Complex, v: float) -> tuple[Complex, Complex, Complex]:
+    def scaled_coefficients(self, s: Complex, v: float) -> tuple[Complex, Complex, Complex]:
         """``D / (EI lambda^4) = x^4 + P x^2 + Q x + R`` with ``kappa = lambda x``."""
         lam = self.wavenumber_scale
         scale = self.EI * lam**4  # = k_d / 4
@@ -257,13 +296,13 @@ class Beam:
         ``D = EI kappa^4 + rho (s - i kappa v)^2 + c_d (s - i kappa v) + k_d``.
         """
         s = np.asarray(s, dtype=np.complex128)
-        P, Q, R = self._scaled_coefficients(s, v)
+        P, Q, R = self.scaled_coefficients(s, v)
         return self.wavenumber_scale * depressed_quartic_roots(P, Q, R)
 
     def polish_wavenumbers(self, kappa: Complex, s: ArrayLike, v: float, steps: int = 3) -> Complex:
         """Newton-polish roots ``kappa`` known approximately (e.g. at a nearby ``s``)."""
         s = np.asarray(s, dtype=np.complex128)
-        P, Q, R = self._scaled_coefficients(s, v)
+        P, Q, R = self.scaled_coefficients(s, v)
         lam = self.wavenumber_scale
         x = _polish_quartic(kappa / lam, P[..., None], Q[..., None], R[..., None], steps)
         return lam * x
@@ -362,6 +401,16 @@ class Beam:
     def has_cuts(self) -> bool:
         return True
 
+    def kernel_parameters(self, v: float) -> NDArray[np.float64]:
+        """``prm = [EI, rho, k_d, c_d, v, lam, EI lam^4]`` (``lam`` the wavenumber scale) of
+        the compiled kernels (`hlstab.linear.eigenvalues`), which evaluate the beam's formulas
+        of this class from it."""
+        lam = self.wavenumber_scale
+        return np.array([self.EI, self.rho, self.k_d, self.c_d, v, lam, self.EI * lam**4])
+
+    def wave_model(self) -> Beam:
+        return self
+
     def feature_frequency(self, v: float) -> float:
         """The cut-on ``sqrt(k_d/rho)`` or the largest imaginary part of a branch point
         (where the receptance varies on the scale of the damping), whichever is larger."""
@@ -399,6 +448,12 @@ class RigidGuideway:
     def branch_points(self, v: float = 0.0) -> Complex:
         return np.zeros(0, dtype=np.complex128)
 
+    def kernel_parameters(self, v: float = 0.0) -> None:
+        return None
+
+    def wave_model(self) -> None:
+        return None
+
     def feature_frequency(self, v: float = 0.0) -> float:
         return 1.0
 
@@ -435,6 +490,12 @@ class LumpedGuideway:
 
     def branch_points(self, v: float = 0.0) -> Complex:
         return np.zeros(0, dtype=np.complex128)
+
+    def kernel_parameters(self, v: float = 0.0) -> None:
+        return None
+
+    def wave_model(self) -> None:
+        return None
 
     def feature_frequency(self, v: float = 0.0) -> float:
         """The undamped natural frequency ``sqrt(k_g / m_g)``."""

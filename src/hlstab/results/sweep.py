@@ -227,7 +227,7 @@ class SweepResult:
     (``kp``) and ``d`` its rows (``kd``).  Per-point arrays have the slices first:
     ``n_unstable`` ``(slices, n_d, n_p)`` (``-1``: marginal), ``eigenvalues``
     ``(slices, n_d, n_p, modes)``; per-slice arrays ``kp_min`` ``(slices,)``,
-    ``branch_points`` ``(slices, 6)``.  ``attrs`` are the file's root attributes
+    ``branch_points`` ``(slices, MAX_BRANCH_POINTS)``.  ``attrs`` are the file's root attributes
     (provenance, ``c_cr``, ``R``, ...).  A result read with some arrays left out
     (``from_hdf5(..., eigenvalues=False)``) is not `complete` and cannot be
     written.

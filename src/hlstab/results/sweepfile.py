@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import UserError
+from ..model.guideway import MAX_BRANCH_POINTS
 from .hdf5 import coordinate, decoded, dims_of, read_array, required_attr, text_attr
 from .io import DatasetMeta, read_kind, write_dataset
 
@@ -231,7 +232,8 @@ def write_sweep_file(res: SweepResult, path: Path) -> None:
             ds.make_scale(ax.name)
             grid[ax.name] = ds  # hard link: /grid/<name> is the same dataset
             scales[ax.name] = ds
-        bp_scale = write_dataset(st, "branch", np.arange(6),
+        n_branch = MAX_BRANCH_POINTS if res.branch_points is None else res.branch_points.shape[-1]
+        bp_scale = write_dataset(st, "branch", np.arange(n_branch),
                                  DatasetMeta("1", ("branch",), "branch point index"))
         bp_scale.make_scale("branch")
         scales["branch"] = bp_scale
@@ -240,7 +242,7 @@ def write_sweep_file(res: SweepResult, path: Path) -> None:
         n_ds.attrs["marginal_value"] = -1
         bp = res.branch_points
         if bp is None:
-            bp = np.full((res.n_slices, 6), np.nan + 0j)
+            bp = np.full((res.n_slices, n_branch), np.nan + 0j)
         bp_ds = write_dataset(st, "branch_points", res.grid(bp.astype(np.complex128)),
                               DatasetMeta("1/s", outer_dims + ("branch",), S.BP_DESCRIPTION))
         kpm = res.kp_min if res.kp_min is not None else np.zeros(res.n_slices)
