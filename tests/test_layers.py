@@ -48,6 +48,11 @@ PENDING_UPWARD: dict[tuple[str, str], str] = {
 PENDING_PLOT_PHYSICS: dict[tuple[str, str], str] = {
     ("hlstab.plot.atlas", "hlstab.nonlinear.batch"): "house-atlas (plot/atlas.py: OUTCOME_CODES)",
 }
+#: pyplot imported (figures must be `matplotlib.figure.Figure`), in files others own -> owner
+PENDING_PYPLOT: dict[tuple[str, str], str] = {
+    ("hlstab.plot.atlas", "matplotlib.pyplot"): "house-atlas (plot/atlas.py: plt.subplots)",
+    ("hlstab.plot.atlas", "matplotlib.use"): "house-atlas (plot/atlas.py: matplotlib.use)",
+}
 #: private names read across modules, in files other helpers own -> owner
 PENDING_PRIVATE: dict[tuple[str, str], str] = {
     ("hlstab.cli.atlas", "hlstab.cli.sweep._raise_interrupt"): "house-engine (cli/atlas.py)",
@@ -141,6 +146,24 @@ def plot_physics_imports() -> dict[tuple[str, str], int]:
     return found
 
 
+def pyplot_imports() -> dict[tuple[str, str], int]:
+    """``(importer, "matplotlib.pyplot") -> line`` wherever pyplot or ``matplotlib.use`` is
+    imported or called."""
+    found: dict[tuple[str, str], int] = {}
+    for path in sources():
+        name, _ = module_name(path)
+        for imp in imports_of(path):
+            if imp.module == "matplotlib.pyplot" or (imp.module == "matplotlib"
+                                                     and "pyplot" in imp.names):
+                found.setdefault((name, "matplotlib.pyplot"), imp.line)
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                    and node.func.attr == "use" and isinstance(node.func.value, ast.Name)
+                    and node.func.value.id in ("matplotlib", "mpl")):
+                found.setdefault((name, "matplotlib.use"), node.lineno)
+    return found
+
+
 def private(name: str) -> bool:
     return name.startswith("_") and not name.startswith("__")
 
@@ -201,6 +224,10 @@ def test_imports_go_downwards_only() -> None:
 
 def test_plot_imports_no_physics() -> None:
     _check(plot_physics_imports(), PENDING_PLOT_PHYSICS, "physics imported by plot/")
+
+
+def test_no_pyplot() -> None:
+    _check(pyplot_imports(), PENDING_PYPLOT, "pyplot / matplotlib.use")
 
 
 def test_no_private_names_across_modules() -> None:
