@@ -15,10 +15,10 @@ import pytest
 
 matplotlib.use("Agg")
 
-from h5digest import digests  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+from h5digest import digests
+from matplotlib.figure import Figure
 
-import hlstab  # noqa: E402
+import hlstab
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = {"sweep": {"v_ratio": [0.5, 1.3],

@@ -11,9 +11,9 @@ import pytest
 
 matplotlib.use("Agg")
 
-from clihelp import cli_invoke, cli_user_error  # noqa: E402
+from clihelp import cli_invoke, cli_user_error
 
-from hlstab.config.schema import config_from_dict  # noqa: E402
+from hlstab.config.schema import config_from_dict
 
 
 def invoke(*args: str | Path) -> tuple[int, str, str]:

@@ -10,6 +10,7 @@ tests also fail when a listed violation no longer occurs, so the tables only shr
 from __future__ import annotations
 
 import ast
+import functools
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -76,16 +77,30 @@ def module_name(path: Path) -> tuple[str, bool]:
     return ".".join(parts), False
 
 
-def is_module(dotted: str) -> bool:
+@functools.cache
+def _is_module(root: Path, dotted: str) -> bool:
     rel = Path(*dotted.split("."))
-    return (SRC.parent / rel).with_suffix(".py").is_file() or (SRC.parent / rel / "__init__.py").is_file()
+    return (root.parent / rel).with_suffix(".py").is_file() or (root.parent / rel / "__init__.py").is_file()
+
+
+def is_module(dotted: str) -> bool:
+    return _is_module(SRC, dotted)
+
+
+@functools.cache
+def _tree(path: Path, mtime: float) -> ast.Module:
+    return ast.parse(path.read_text(encoding="utf-8"))
+
+
+def tree_of(path: Path) -> ast.Module:
+    return _tree(path, path.stat().st_mtime)
 
 
 def imports_of(path: Path) -> Iterator[Import]:
     """Every import statement of ``path``, anywhere in the file (functions, TYPE_CHECKING)."""
     name, package = module_name(path)
     base = name.split(".") if package else name.split(".")[:-1]
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+    for node in ast.walk(tree_of(path)):
         if isinstance(node, ast.Import):
             for alias in node.names:
                 yield Import(name, alias.name, (), node.lineno)
@@ -156,7 +171,7 @@ def pyplot_imports() -> dict[tuple[str, str], int]:
             if imp.module == "matplotlib.pyplot" or (imp.module == "matplotlib"
                                                      and "pyplot" in imp.names):
                 found.setdefault((name, "matplotlib.pyplot"), imp.line)
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        for node in ast.walk(tree_of(path)):
             if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
                     and node.func.attr == "use" and isinstance(node.func.value, ast.Name)
                     and node.func.value.id in ("matplotlib", "mpl")):
@@ -175,7 +190,7 @@ def private_reads() -> dict[tuple[str, str], int]:
     found: dict[tuple[str, str], int] = {}
     for path in sources():
         name, _ = module_name(path)
-        tree = ast.parse(path.read_text(encoding="utf-8"))
+        tree = tree_of(path)
         aliases: dict[str, str] = {}
         for imp in imports_of(path):
             if not targets(imp):

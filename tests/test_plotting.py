@@ -14,24 +14,24 @@ import pytest
 
 matplotlib.use("Agg")
 
-from matplotlib.image import AxesImage  # noqa: E402
-from pixelhelp import (  # noqa: E402
+from matplotlib.image import AxesImage
+from pixelhelp import (
     assert_charts_without_physics,
     distance_to_polyline,
     render,
     to_pixels,
 )
 
-from hlstab.config.schema import config_from_dict  # noqa: E402
-from hlstab.errors import UserError  # noqa: E402
-from hlstab.plot import gain_plane  # noqa: E402
-from hlstab.plot.derived import find_jumps  # noqa: E402
-from hlstab.plot.draw import clip_polyline  # noqa: E402
-from hlstab.plot.options import select_speeds  # noqa: E402
-from hlstab.plot.style import GREY, style  # noqa: E402
-from hlstab.results.charts import build_figure, plot_file  # noqa: E402
-from hlstab.results.io import DatasetMeta, write_dataset, write_provenance  # noqa: E402
-from hlstab.results.sweep import SweepResult  # noqa: E402
+from hlstab.config.schema import config_from_dict
+from hlstab.errors import UserError
+from hlstab.plot import gain_plane
+from hlstab.plot.derived import find_jumps
+from hlstab.plot.draw import clip_polyline
+from hlstab.plot.options import select_speeds
+from hlstab.plot.style import GREY, style
+from hlstab.results.charts import build_figure, plot_file
+from hlstab.results.io import DatasetMeta, write_dataset, write_provenance
+from hlstab.results.sweep import SweepResult
 
 GREY_RGB = np.array(matplotlib.colors.to_rgb(GREY))
 

@@ -17,21 +17,21 @@ import pytest
 
 matplotlib.use("Agg")
 
-from clihelp import cli_invoke as hlstab_cli  # noqa: E402
-from clihelp import cli_user_error  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from pixelhelp import (  # noqa: E402
+from clihelp import cli_invoke as hlstab_cli
+from clihelp import cli_user_error
+from matplotlib.figure import Figure
+from pixelhelp import (
     assert_charts_without_physics,
     distance_to_polyline,
     render,
     to_pixels,
 )
 
-import hlstab  # noqa: E402
-from hlstab.errors import UserError  # noqa: E402
-from hlstab.plot import compare as cmp  # noqa: E402
-from hlstab.plot.style import GREY, STABLE, style  # noqa: E402
-from hlstab.results.charts import build_figure  # noqa: E402
+import hlstab
+from hlstab.errors import UserError
+from hlstab.plot import compare as cmp
+from hlstab.plot.style import GREY, STABLE, style
+from hlstab.results.charts import build_figure
 
 COMPARE_TOML = """\
 [sweep]
