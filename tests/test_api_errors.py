@@ -60,6 +60,12 @@ HOSTILE: list[tuple[str, Callable[[], Any], tuple[str, ...]]] = [
     ("open_result number", lambda: hlstab.open_result(12), ("path",)),
     ("open_result None", lambda: hlstab.open_result(None), ("path",)),  # type: ignore[arg-type]
     ("load_config bad value", lambda: hlstab.load_config({"magnet": {"R": "x ohm"}}), ("R",)),
+    ("load_config two bad values", lambda: hlstab.load_config({"magnet": {"R": "x", "C": "y"}}),
+     ("[magnet]", "1 more problem")),
+    ("load_config number", lambda: hlstab.load_config(12), ("config",)),  # type: ignore[arg-type]
+    ("stability_map config number", lambda: hlstab.stability_map(12), ("config",)),  # type: ignore[arg-type]
+    ("load_config section not a table", lambda: hlstab.load_config({"magnet": 5}), ("[magnet]",)),
+    ("hopf bad physics", lambda: hlstab.hopf_points(v_ratio=1.3, Kp=2e4, R=-1), ("R",)),
 ]
 
 

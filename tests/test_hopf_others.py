@@ -84,3 +84,25 @@ def test_cli_output_is_not_the_config(tmp_path: Path) -> None:
     cli_user_error("hopf", (str(cfg), "--v-ratio", "1.3", "--kp", "3 kV/m", "-o", str(cfg)),
                    "-o")
     assert cfg.read_text() == ""
+
+
+def test_chart_marks_criticality_and_the_unstable_equilibrium(tmp_path: Path) -> None:
+    """Filled markers where ell alone decides, hollow where other eigenvalues are unstable;
+    `hlstab plot` draws a Hopf file; options are refused in one line."""
+    from hlstab.plot.options import OptionError
+
+    below = hlstab.hopf_points(v_ratio=1.3, Kp="3 kV/m").plot()
+    lines = {ln.get_gid(): ln for ln in below.axes[0].lines if ln.get_gid()}
+    assert set(lines) == {"super", "sub"}
+    assert all(ln.get_markerfacecolor() == "none" for ln in lines.values())
+    above = hlstab.hopf_points(v_ratio=1.3, Kp="20 kV/m").plot()
+    filled = [ln for ln in above.axes[0].lines if ln.get_gid() in ("super", "sub")]
+    assert filled and all(ln.get_markerfacecolor() != "none" for ln in filled)
+    assert "beam guideway" in above.axes[0].get_title()
+    with pytest.raises(OptionError, match="speeds"):
+        hlstab.hopf_points(v_ratio=1.3, Kp="20 kV/m").plot(speeds=[1.3])
+    path = hlstab.hopf_points(v_ratio=1.3, Kp="20 kV/m").to_hdf5(tmp_path / "h.h5")
+    code, text, err = cli_invoke("plot", str(path), "-o", str(tmp_path / "h.png"))
+    assert code == 0, err
+    assert (tmp_path / "h.png").stat().st_size > 0
+    cli_user_error("plot", (str(path), "--speeds", "1"), "--speeds", "Hopf")

@@ -70,6 +70,9 @@ def load_config(config: str | Path | Mapping[str, Any] | Config | None = None) -
 
     if isinstance(config, Config):
         return config
+    if not (config is None or isinstance(config, str | Path | Mapping)):
+        raise ParameterError(f"config: must be a file path, a mapping of sections, a Config or "
+                             f"None, got {config!r}")
     try:
         if isinstance(config, Mapping):
             return config_from_dict(dict(config), source="config")
