@@ -195,10 +195,10 @@ def simulate(config: Config | str | Path | Mapping[str, Any] | None = None, *,
     return result
 
 
-def open_result(path: str | Path) -> SweepResult | SimulationResult:
-    """Read the hlstab result file at ``path``: a
-    `SweepResult` or a
-    `SimulationResult` (SI units throughout).  Its
+def open_result(path: str | Path) -> SweepResult | SimulationResult | HopfResult | Any:
+    """Read (and validate) the hlstab result file at ``path``: a `SweepResult`, a
+    `SimulationResult`, a `HopfResult` or an atlas result, by the file's ``kind`` (SI units
+    throughout).  Its
     ``.plot(**options)`` returns a `matplotlib.figure.Figure`, drawn as
     ``hlstab plot`` draws it and with the same options: ``speeds``, ``layout``,
     ``field``, ``axes`` and ``at``::

@@ -1,4 +1,5 @@
-"""Reading any hlstab result file into its result kind."""
+"""Reading any hlstab result file into its result kind (the class `RESULT_KINDS` registers
+for the file's ``kind``; each reader validates the file)."""
 
 from __future__ import annotations
 
@@ -7,30 +8,17 @@ from typing import Any
 
 from ..errors import UserError
 from .io import read_kind
+from .protocol import RESULT_KINDS, result_class
 
 __all__ = ["open_result"]
 
 
 def open_result(path: str | Path) -> Any:
-    """The result in the hlstab file ``path``: a
-    `SweepResult` or a simulation result."""
+    """The result in the hlstab file ``path``, by its ``kind``: a `SweepResult`, a
+    simulation, Hopf or atlas result (each reader validates the file)."""
     path = Path(path)
     kind = read_kind(path)
-    if kind == "sweep":
-        from .sweep import SweepResult
-
-        return SweepResult.from_hdf5(path)
-    if kind == "atlas":
-        from .atlas import AtlasResult
-
-        return AtlasResult.from_hdf5(path)
-    if kind == "simulation":
-        from .simulation import SimulationResult
-
-        return SimulationResult.from_hdf5(path)
-    if kind == "hopf":
-        from .hopf import HopfResult
-
-        return HopfResult.from_hdf5(path)
-    raise UserError(f"{path}: a {kind} file; hlstab reads sweeps, simulations, Hopf and atlas "
-                    "files")
+    if kind not in RESULT_KINDS:
+        raise UserError(f"{path}: a {kind} file; hlstab reads {', '.join(sorted(RESULT_KINDS))} "
+                        "files")
+    return result_class(kind).from_hdf5(path)
