@@ -13,7 +13,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import UserError
-from ..model.guideway import MAX_BRANCH_POINTS
 from .hdf5 import coordinate, decoded, dims_of, read_array, required_attr, text_attr
 from .io import DatasetMeta, read_kind, write_dataset
 
@@ -232,7 +231,10 @@ def write_sweep_file(res: SweepResult, path: Path) -> None:
             ds.make_scale(ax.name)
             grid[ax.name] = ds  # hard link: /grid/<name> is the same dataset
             scales[ax.name] = ds
-        n_branch = MAX_BRANCH_POINTS if res.branch_points is None else res.branch_points.shape[-1]
+        if res.branch_points is None:
+            from ..model.guideway import MAX_BRANCH_POINTS as n_branch
+        else:
+            n_branch = res.branch_points.shape[-1]
         bp_scale = write_dataset(st, "branch", np.arange(n_branch),
                                  DatasetMeta("1", ("branch",), "branch point index"))
         bp_scale.make_scale("branch")
