@@ -5,10 +5,12 @@ errors are ValueErrors naming the parameter."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
 
+import h5py
 import matplotlib
 import numpy as np
 import pytest
@@ -205,7 +207,10 @@ def test_simulation_round_trip_and_cli_file(short_run: hlstab.SimulationResult,
     run = subprocess.run([sys.executable, "-m", "hlstab", "simulate", str(cfg_path), "-o",
                           str(cli)], capture_output=True, text=True, check=True)
     mine = short_run.to_hdf5(tmp_path / "api.h5")
-    assert _differences(digests(cli), digests(mine)) == []
+    # the API run records its override (duration = 1.5 s); the CLI ran a config file
+    assert _differences(digests(cli), digests(mine)) == ["/@overrides"]
+    with h5py.File(mine) as f:
+        assert json.loads(f.attrs["overrides"]) == {"duration": "1.5 s"}
     back = hlstab.open_result(mine)
     assert isinstance(back, hlstab.SimulationResult)
     again = back.to_hdf5(tmp_path / "again.h5")
@@ -213,7 +218,8 @@ def test_simulation_round_trip_and_cli_file(short_run: hlstab.SimulationResult,
     np.testing.assert_array_equal(back.gap, short_run.gap)
     # the summary is the line the CLI prints (after "wrote FILE in T s; ")
     printed = run.stdout.strip().split(" s; ", 1)[1]
-    assert short_run.summary() == printed == hlstab.open_result(cli).summary()
+    assert printed == hlstab.open_result(cli).summary()
+    assert short_run.summary() == printed + "; overrides duration = 1.5 s"
 
 
 def test_simulation_xarray(short_run: hlstab.SimulationResult) -> None:
