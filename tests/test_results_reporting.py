@@ -62,10 +62,13 @@ def test_summaries_name_the_guideway_model_and_the_overrides() -> None:
     assert "beam guideway" in hopf.summary() and "EI = 30e6 kN*m^2" in hopf.summary()
 
 
-def test_chart_titles_name_the_guideway_model(at_8: hlstab.SweepResult) -> None:
-    fig = at_8.plot()
-    title = fig.get_suptitle()
-    assert "beam guideway" in title and "8" in title
+def test_chart_titles_name_the_guideway_model_and_the_overrides(
+    at_8: hlstab.SweepResult,
+) -> None:
+    title = at_8.plot().get_suptitle()
+    assert "beam guideway" in title and "$R$ = 8" in title and "set: R = 8" in title
+    lumped = hlstab.stability_map(guideway_model="lumped", **GRID).plot().get_suptitle()
+    assert "lumped guideway" in lumped
 
 
 def test_info_names_the_guideway_model(cli: object) -> None:

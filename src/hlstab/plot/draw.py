@@ -118,6 +118,10 @@ def parameter_line(data: SweepData) -> str:
         parts.append(INTERFACES.get(data.interface, data.interface))
     if not swept & {"EI", "rho", "k_d"}:
         parts.append(rf"$c_\mathrm{{cr}}$ = {data.c_cr:.0f} m/s")
+    dims = {d.lower() for d in data.dims}
+    given = {k: v for k, v in getattr(data, "overrides", {}).items() if k.lower() not in dims}
+    if given:  # what the call changed (hlstab.stability_map's overrides that are no axis)
+        parts.append("set: " + ", ".join(f"{k} = {v}" for k, v in given.items()))
     return ",  ".join(parts)
 
 
