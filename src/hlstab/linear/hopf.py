@@ -479,10 +479,11 @@ COUNT_TOL = 0.1
 def other_unstable(m: MagnetOnGuideway, points: HopfPoints, gain: str = "kd",
                    rel_step: float = OTHER_STEP) -> NDArray[np.int8]:
     """The number of eigenvalues in ``Re s > 0`` at each Hopf point besides the crossing
-    pair (docs/model.md sections 7 and 11): the certified count (argument principle,
+    pair (docs/model.md sections 7 and 11): the winding count (argument principle,
     `hlstab.linear.counting.count_direct`) at the gains moved by ``rel_step`` (relative)
     along ``gain`` to the side where the crossing pair has ``Re lambda < 0``.  ``-1`` where
-    the count is not trusted (not an integer to within ``COUNT_TOL``, no transversality).
+    the count is not settled (not an integer to within ``COUNT_TOL``, no transversality):
+    reported as such, never guessed.
 
     Where this is positive the equilibrium is unstable on both sides of the crossing: the
     bifurcating cycle is unstable whatever ``ell`` says (a super-critical crossing gives no
@@ -494,7 +495,7 @@ def other_unstable(m: MagnetOnGuideway, points: HopfPoints, gain: str = "kd",
         raise ValueError(f"gain: must be 'kp' or 'kd', got {gain!r}")
     dmu = points.dmu_dkp if gain == "kp" else points.dmu_dkd
     out = np.full(len(points), -1, dtype=np.int8)
-    for k in range(len(points)):  # one certified count per Hopf point
+    for k in range(len(points)):  # one count per Hopf point
         if not (np.isfinite(dmu[k]) and dmu[k] != 0 and np.isfinite(points.omega[k])):
             continue
         base = points.kp[k] if gain == "kp" else points.kd[k]
