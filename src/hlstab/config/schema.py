@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import tomllib
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar, Literal, Self
+from typing import Any, ClassVar, Literal, Self
 
 from pydantic import (
     BaseModel,
@@ -36,10 +36,8 @@ from pydantic import (
 
 from ..errors import ConfigError
 from .grids import GridAxis, convert, parse_grid
+from .numerics import Numerics
 from .parameters import PARAMETERS, SWEEPABLE, V_RATIO_RANGE, Parameter, parameter
-
-if TYPE_CHECKING:  # pragma: no cover - typing only
-    from ..linear.numerics import Numerics
 
 __all__ = [
     "SWEEPABLE",
@@ -407,8 +405,6 @@ class NumericsConfig(Section):
 
     def to_numerics(self) -> Numerics:
         """The same settings as the linear engine's plain `Numerics`."""
-        from ..linear.numerics import Numerics
-
         return Numerics(**self.model_dump())
 
 
@@ -609,7 +605,7 @@ def _load_yaml(text: str) -> Any:
         return loader.construct_mapping(node, deep=deep)
 
     Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
-    return yaml.load(text, Loader=Loader)  # noqa: S506 - a SafeLoader subclass
+    return yaml.load(text, Loader=Loader)  # a SafeLoader subclass (no arbitrary objects)
 
 
 def read_config_file(path: str | Path) -> dict[str, Any]:

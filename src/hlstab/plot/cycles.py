@@ -11,13 +11,12 @@ Draws what it is handed: a result with the attributes of `hlstab.results.cycles`
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
 
-__all__ = ["AXIS_LABELS", "cycles_figure", "cycles_file_figure", "fold_overlay"]
+__all__ = ["AXIS_LABELS", "cycles_figure", "fold_overlay"]
 
 AXIS_LABELS = {"kd": ("Kd [kV s/m]", 1e-3), "kp": ("Kp [kV/m]", 1e-3), "v_ratio": ("v / c_cr", 1.0)}
 #: line style by stability (1 stable, 0 unstable, -1 marginal: not decided by the multipliers)
@@ -120,13 +119,6 @@ def cycles_figure(res: Any, branch: int = 0, point: int | None = None,
     ax.set_title(f"one period: A = {b.columns['amplitude'][k] * 1e3:.3f} mm, T = {T * 1e3:.2f} ms",
                  fontsize=9)
     return fig
-
-
-def cycles_file_figure(path: str | Path, **options: Any) -> Figure:
-    """The chart of the cycles file ``path`` (``hlstab plot``)."""
-    from ..results.cycles import CyclesResult
-
-    return cycles_figure(CyclesResult.from_hdf5(path), **options)
 
 
 def fold_overlay(ax: Any, kp: np.ndarray, kd: np.ndarray, label: str = "fold of cycles") -> None:

@@ -29,6 +29,7 @@ RESULT_KINDS: dict[str, str] = {
     "simulation": "hlstab.results.simulation:SimulationResult",
     "atlas": "hlstab.results.atlas:AtlasResult",
     "cycles": "hlstab.results.cycles:CyclesResult",
+    "hopf": "hlstab.results.hopf:HopfResult",
 }
 
 

@@ -27,7 +27,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,16 +48,16 @@ __all__ = ["Axis", "Boundary", "SliceLike", "SliceStack", "SweepResult", "Variab
 Float = NDArray[np.float64]
 
 #: datasets of /stability that `SweepResult` holds in named fields
-_KNOWN = {"n_unstable", "branch_points", "kp_min", "eigenvalues", "spectral_abscissa",
+KNOWN_DATASETS = {"n_unstable", "branch_points", "kp_min", "eigenvalues", "spectral_abscissa",
           "n_located_unstable", "branch", "mode"}
-_N_DESCRIPTION = "number of eigenvalues with Re s > 0 (argument principle); -1 = marginal"
-_BP_DESCRIPTION = "s where the dispersion quartic has a double root (not eigenvalues; NaN: none)"
-_KPMIN_DESCRIPTION = "the omega = 0 boundary: Kp_min = R I_ss / gap (0 for a contact spring)"
-_EIG_DESCRIPTION = ("zeros of chi on the physical sheet: vehicle modes sorted by Im s, then "
+N_DESCRIPTION = "number of eigenvalues with Re s > 0 (argument principle); -1 = marginal"
+BP_DESCRIPTION = "s where the dispersion quartic has a double root (not eigenvalues; NaN: none)"
+KPMIN_DESCRIPTION = "the omega = 0 boundary: Kp_min = R I_ss / gap (0 for a contact spring)"
+EIG_DESCRIPTION = ("zeros of chi on the physical sheet: vehicle modes sorted by Im s, then "
                     "further zeros; NaN-padded")
-_SA_DESCRIPTION = "largest real part of the located eigenvalues"
-_LOC_DESCRIPTION = "located eigenvalues with Re s > 0 (equals n_unstable where not marginal)"
-_BOUNDARIES_DESCRIPTION = (
+SA_DESCRIPTION = "largest real part of the located eigenvalues"
+LOC_DESCRIPTION = "located eigenvalues with Re s > 0 (equals n_unstable where not marginal)"
+BOUNDARIES_DESCRIPTION = (
     "D-decomposition curves chi(i omega) = 0 per slice (flat index over the outer axes, "
     "C order); NaN rows separate pieces; the line at kp_min (omega = 0) is not included"
 )
@@ -130,7 +130,7 @@ def _hopf_variables(s: Any) -> dict[str, Variable]:
             boundary_arrays(s.boundary_ell, s.boundary_criticality, s.bautin).items()}
 
 
-def _spectral_abscissa(e: NDArray[np.complex128]) -> Float:
+def spectral_abscissa_of(e: NDArray[np.complex128]) -> Float:
     """Largest real part over the last axis (NaN where no eigenvalue is located)."""
     with np.errstate(invalid="ignore"):
         re = np.where(np.isfinite(e), e.real, -np.inf).max(axis=-1)
@@ -193,7 +193,7 @@ class SliceStack:
                 eig[i, ..., :modes] = e
             eig[i, ..., modes:] = np.nan
             self.n_located[i] = s.n_located if e is not None else 0  # type: ignore[assignment]
-            self.spectral_abscissa[i] = _spectral_abscissa(eig[i]) if e is not None else np.nan
+            self.spectral_abscissa[i] = spectral_abscissa_of(eig[i]) if e is not None else np.nan
         idx = np.unravel_index(i, tuple(ax.size for ax in self.outer))
         gattrs: dict[str, Any] = {
             ax.name: ax.values[k] if ax.is_text else float(ax.values[k])
@@ -227,11 +227,13 @@ class SweepResult:
     (``kp``) and ``d`` its rows (``kd``).  Per-point arrays have the slices first:
     ``n_unstable`` ``(slices, n_d, n_p)`` (``-1``: marginal), ``eigenvalues``
     ``(slices, n_d, n_p, modes)``; per-slice arrays ``kp_min`` ``(slices,)``,
-    ``branch_points`` ``(slices, 6)``.  ``attrs`` are the file's root attributes
+    ``branch_points`` ``(slices, MAX_BRANCH_POINTS)``.  ``attrs`` are the file's root attributes
     (provenance, ``c_cr``, ``R``, ...).  A result read with some arrays left out
     (``from_hdf5(..., eigenvalues=False)``) is not `complete` and cannot be
     written.
     """
+
+    kind: ClassVar[str] = "sweep"
 
     outer: tuple[Axis, ...]
     p: Axis
@@ -372,11 +374,46 @@ class SweepResult:
         return float(self.attrs["c_cr"])
 
     @property
-    def R(self) -> float:  # noqa: N802 - the symbol of docs/model.md
+    def R(self) -> float:
+        """The coil resistance (ohm) of the whole sweep: the value of an ``R`` axis with one
+        value, else the file's ``R``; a `ValueError` if ``R`` is an axis of several values
+        (each slice has its own: ``coord("R")``)."""
+        if "R" in self.outer_axes:
+            values = np.unique(self.coord("R").astype(float))
+            if values.size > 1:
+                raise ValueError(f"R: an axis of this sweep ({values.size} values, "
+                                 f"{values.min():g}-{values.max():g} ohm); see coord('R')")
+            return float(values[0])
         return float(self.attrs["R"])
 
+    def resistance_text(self) -> str:
+        """``"R = 8 ohm"``, or ``"R = 5-8 ohm (axis)"`` for an ``R`` axis of several values."""
+        if "R" in self.outer_axes:
+            values = np.unique(self.coord("R").astype(float))
+            if values.size > 1:
+                return f"R = {values.min():g}-{values.max():g} ohm ({values.size} values, axis)"
+        return f"R = {self.R:g} ohm"
+
     @property
-    def Kp_min(self) -> float:  # noqa: N802 - the symbol of docs/model.md
+    def guideway_text(self) -> str:
+        """``"beam guideway"`` (``"beam, lumped guideways (axis)"`` for a model axis)."""
+        models = self.models or [m for m in str(self.attrs.get("guideway_model", "")).split(",")
+                                 if m]
+        if len(models) > 1:
+            return f"{', '.join(models)} guideways (axis)"
+        return f"{models[0]} guideway" if models else "guideway"
+
+    @property
+    def overrides(self) -> dict[str, str]:
+        """The keyword overrides of the `hlstab.stability_map` call (the ``overrides``
+        attribute, JSON; ``{}`` without one)."""
+        import json
+
+        text = self.attrs.get("overrides")
+        return dict(json.loads(str(text))) if text else {}
+
+    @property
+    def Kp_min(self) -> float:
         return float(self.attrs["Kp_min"])
 
     @property
@@ -445,11 +482,24 @@ class SweepResult:
 
     # ------------------------------------------------------------------ reports
 
+    def __repr__(self) -> str:
+        """Short: the axes and their sizes, what was computed, where it came from."""
+        shape = ", ".join(f"{name}={size}" for name, size in
+                          zip(self.dims, self.outer_shape + self.n_unstable.shape[1:],
+                              strict=True))
+        kind = "verdicts only" if self.verdicts_only else "verdicts and eigenvalues"
+        where = f", {self.path}" if self.path is not None else ""
+        part = "" if self.complete else ", read in part"
+        return f"SweepResult({shape}; {kind}{part}{where})"
+
     def summary(self, seconds: float | None = None) -> str:
         """The line ``hlstab sweep`` prints after ``wrote PATH:`` (``seconds``: the run time):
 
             20 v_ratio x 201 kd x 201 kp (verdicts and eigenvalues) in 61.2 s; unstable
-            41.3%, marginal 0.01% of points; R = 4 ohm
+            41.3%, marginal 0.01% of points; R = 4 ohm, beam guideway
+
+        (an ``R`` axis as its range, and the overrides of `hlstab.stability_map` that are
+        not axes appended: ``; overrides EI = '30e6 kN*m^2'``).
         """
         shape = " x ".join(f"{size} {name}" for name, size in
                            zip(self.dims, self.outer_shape + self.n_unstable.shape[1:],
@@ -457,8 +507,13 @@ class SweepResult:
         kind = "verdicts only" if self.verdicts_only else "verdicts and eigenvalues"
         took = "" if seconds is None else f" in {seconds:.1f} s"
         n = self.n_unstable
-        return (f"{shape} ({kind}){took}; unstable {np.mean(n > 0):.1%}, marginal "
-                f"{np.mean(n < 0):.2%} of points; R = {self.R:g} ohm")
+        text = (f"{shape} ({kind}){took}; unstable {np.mean(n > 0):.1%}, marginal "
+                f"{np.mean(n < 0):.2%} of points; {self.resistance_text()}, {self.guideway_text}")
+        dims = {d.lower() for d in self.dims}
+        shown = {k: v for k, v in self.overrides.items() if k.lower() not in dims}
+        if shown:
+            text += "; overrides " + ", ".join(f"{k} = {v}" for k, v in shown.items())
+        return text
 
     def plot(self, **options: Any) -> Figure:
         """The chart ``hlstab plot`` draws for this sweep, with the same options
