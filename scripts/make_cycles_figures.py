@@ -10,7 +10,8 @@
   Kp along Kd, `hlstab.nonlinear.cycles.folds`), on the gain plane with the Hopf boundary.
 
 Prints each branch's summary. Usage: python scripts/make_cycles_figures.py [OUTDIR]
-(default docs/figures); about a minute on a quiet machine.
+(default docs/figures/cycles; these figures are not yet in the staleness manifest of
+scripts/make_figures.py); about a minute on a quiet machine.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ def save(res: object, path: Path, **options: object) -> None:
 
 
 def main() -> None:
-    out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("docs/figures")
+    out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("docs/figures/cycles")
     n = 16
     hopf = hlstab.cycles(v_ratio=1.3, kp="20 kV/m", along="Kd", to="60 kV*s/m", harmonics=n,
                          max_points=200)

@@ -95,7 +95,7 @@ def compute(data: Data, jobs: int = 1, path: Path | None = None) -> Any:
 
     config = hlstab.load_config(ROOT / data.config)
     if data.kind == "atlas":  # hlstab atlas writes its file itself
-        return hlstab.atlas(config, output=path, jobs=jobs, **data.options)
+        return hlstab.atlas(config, path=path, jobs=jobs, **data.options)
     if data.kind == "sweep":
         result = hlstab.stability_map(config, path=path, jobs=jobs, **data.options)
     elif data.kind == "simulate":
@@ -113,7 +113,7 @@ def draw(figure: Figure, data_file: Path, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
-    from hlstab.plot.choose import plot_file
+    from hlstab.results.charts import plot_file
 
     plot_file(data_file, path, **figure.plot)
 

@@ -43,7 +43,10 @@ def build_figure(path: str | Path, **options: Any) -> Figure:
     if kind not in ("sweep", "simulation"):  # every other kind draws itself (its .plot())
         from .protocol import result_class
 
-        figure: Figure = result_class(kind).from_hdf5(path).plot(**options)
+        given = {name: value for name, value in options.items() if value not in (None, False, "", [])}
+        for name in given:
+            raise OptionError(f"{opt(name)} applies to sweeps and atlas files, not to a {kind} file")
+        figure: Figure = result_class(kind).from_hdf5(path).plot()
         return figure
     ChartOptions(**options).check(kind)
     if kind == "simulation":
