@@ -1,0 +1,585 @@
+"""Periodic orbits by shooting on the fast solver's ODE (docs/model.md section 13, method 2).
+
+The model is the fast solver's ODE `hlstab.nonlinear.solvers.fast.FastSystem`
+(its docstring states the state ``x = [guideway states, z, u', q - b]`` and the
+equations; the guideway is the stable rational fit of
+`hlstab.nonlinear.rational`).  A periodic orbit through ``x0`` with period ``T``
+solves
+
+    phi_T(x0) - x0 = 0,     Delta'(x0) = 0      (phase condition: x0 at a gap extremum)
+
+for the ``N + 1`` unknowns ``(x0, T)`` by Newton.  The Jacobian needs the
+monodromy matrix ``M = d phi_T / d x0`` and the parameter sensitivity
+``d phi_T / dp`` (``p`` = ``Kp`` or ``Kd``): both come from the variational
+equations ``Phi' = J(x) Phi``, ``X_p' = J(x) X_p + df/dp`` integrated alongside
+the orbit (``J`` the fast solver's analytic Jacobian), with the saltation
+matrices of `hlstab.nonlinear.cycles.saltation` applied where the current
+switches off and on again.  The Floquet multipliers are the eigenvalues of
+``M``; the trivial one (eigenvector along ``f(x0)``) is 1 to the integration
+accuracy, and on a clipping cycle one multiplier is exactly 0 (the current-off
+saltation erases the perturbation of ``q``).
+
+The orbit is integrated by ``solve_ivp`` (LSODA with the analytic Jacobian, as
+the fast solver; the fit's fast real poles make it stiff) segment by segment
+between the switching events, with dense output.  The variational equations
+are then integrated along it by the fourth-order Magnus method
+(`ShootingSystem.variational`: exponential, so stiffness costs no stability;
+all steps of a segment in one batch).  The unknowns and equations are scaled
+(`ShootingProblem.scale`): displacements in mm, the velocity in 0.1 m/s, ``q``
+in the change that 1 mm of gap makes at the steady state, the period in 0.1 s.
+
+Continuation parameters: ``Kp`` and ``Kd`` (`SHOOTING_PARAMETERS`; the fit does
+not depend on the gains).  ``v_ratio`` is refused: the rational fit changes
+with the speed and so may its number of states, so a branch in speed is not
+one system of equations (harmonic balance, with the exact receptance at each
+speed, continues in speed).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..plant import Plant, SimulationError, resolve_max_gap
+from ..solvers.fast import FastSystem
+from .orbit import PeriodicOrbit
+from .saltation import saltation_jump, saltation_matrix
+
+if TYPE_CHECKING:
+    from scipy.integrate import OdeSolution
+
+    from ..plant import Trajectory
+    from ..rational import StateSpaceGuideway
+
+__all__ = [
+    "SHOOTING_PARAMETERS",
+    "Flight",
+    "ShootingError",
+    "ShootingOptions",
+    "ShootingProblem",
+    "ShootingSystem",
+    "correct",
+    "guess_from_hopf",
+    "guess_from_trajectory",
+]
+
+Float = NDArray[np.float64]
+
+#: the continuation parameters shooting supports (the gains: the fit does not depend on them)
+SHOOTING_PARAMETERS = ("Kp", "Kd")
+#: scales of the unknowns: displacement (m), velocity (m/s), period (s)
+SCALE_DISPLACEMENT, SCALE_VELOCITY, SCALE_PERIOD = 1e-3, 0.1, 0.1
+
+
+class ShootingError(SimulationError):
+    """Shooting cannot go on as asked (one line: where and why); names the parameter if one is at fault."""
+
+
+@dataclass(frozen=True)
+class ShootingOptions:
+    """Settings of shooting (SI).
+
+    ``rtol``, ``atol``: the integrator's tolerances (``atol`` on displacements, m,
+    scaled for the other states as in the fast solver); ``method``: the
+    ``solve_ivp`` method (stiff: ``LSODA``, ``Radau``, ``BDF``); ``steps_per_period``: the
+    Magnus steps of the variational equations per period (`ShootingSystem.variational`);
+    ``samples``: the orbit's time grid; ``tol``: Newton's
+    bound on the scaled residual; ``max_iter``: Newton iterations; ``max_gap``:
+    the gap at which an orbit counts as lost (``None``: 20 x the nominal gap).
+    """
+
+    rtol: float = 1e-10
+    atol: float = 1e-13
+    method: str = "LSODA"
+    steps_per_period: int = 600
+    samples: int = 512
+    tol: float = 1e-8
+    max_iter: int = 25
+    max_gap: float | None = None
+
+
+@dataclass
+class Flight:
+    """One integration of ``phi_t(x0)`` over ``[0, T]`` and what shooting needs from it.
+
+    ``state``: ``phi_T(x0)``; ``on``: the mode at ``T``; ``monodromy`` (``N x N``) and
+    ``sensitivity`` (``N x 2``: ``d phi_T / dKp``, ``d phi_T / dKd``), ``None`` without the
+    variational equations; ``switches``: ``(time, "off" | "on")``; ``segments``: ``(t0, t1,
+    on, dense output)`` between the switches.
+    """
+
+    state: Float
+    on: bool
+    monodromy: Float | None
+    sensitivity: Float | None
+    switches: list[tuple[float, str]] = field(default_factory=list)
+    segments: list[tuple[float, float, bool, OdeSolution]] = field(default_factory=list)
+
+    def sample(self, times: Float) -> tuple[Float, NDArray[np.bool_]]:
+        """States (``N x len(times)``) and modes at ``times`` (in ``[0, T]``), from the dense output."""
+        n = self.state.size
+        Y = np.empty((n, times.size))
+        on = np.empty(times.size, dtype=bool)
+        for i, (t0, t1, mode, sol) in enumerate(self.segments):
+            last = i == len(self.segments) - 1
+            sel = (times >= t0) & ((times <= t1) if last else (times < t1))
+            if sel.any():
+                Y[:, sel] = np.asarray(sol(times[sel]))[:n].reshape(n, -1)
+                on[sel] = mode
+        return Y, on
+
+
+class ShootingSystem:
+    """The fast model (`FastSystem`) with what shooting adds: parameter derivatives of the field,
+    the switching surfaces and the flow with its variational equations (module docstring)."""
+
+    def __init__(self, plant: Plant, guideway: StateSpaceGuideway,
+                 options: ShootingOptions | None = None) -> None:
+        self.plant = plant
+        self.fast = FastSystem(plant, guideway)
+        self.options = options or ShootingOptions()
+        self.size = self.fast.size
+        self.max_gap = resolve_max_gap(plant, self.options.max_gap)
+
+    # ---------------------------------------------------------------- the field
+    def field(self, x: Float, on: bool) -> Float:
+        return self.fast.rhs(0.0, x, on)
+
+    def jacobian(self, x: Float, on: bool) -> Float:
+        return self.fast.jac(0.0, x, on)
+
+    def parameter_field(self, x: Float, on: bool) -> Float:
+        """``df/dKp`` and ``df/dKd`` (``N x 2``): only ``q'`` depends on the gains, and only while
+        the current flows and the voltage limit is not active."""
+        out = np.zeros((self.size, 2))
+        if on:
+            p, fs = self.plant, self.fast
+            D, Dp = fs.gap(x), fs.gap_rate(x, True)
+            U = p.Kp * (D - p.gap) + p.Kd * Dp + p.U_ss
+            if abs(U) <= p.U_max:
+                out[fs.iq] = ((D - p.gap) / (2.0 * p.C), Dp / (2.0 * p.C))
+        return out
+
+    def phase(self, x: Float) -> float:
+        """The phase condition ``Delta'(x)`` (m/s, current on)."""
+        return self.fast.gap_rate(x, True)
+
+    def phase_gradient(self, x: Float) -> Float:
+        fs, p = self.fast, self.plant
+        g = np.zeros(self.size)
+        g[: fs.n] = fs.guideway.CA
+        g[fs.iv] = -1.0
+        g[fs.iq] = -fs.guideway.direct_derivative * 2.0 * p.C * (p.b + x[fs.iq])
+        return g
+
+    def voltage_gradient(self) -> Float:
+        """``grad_x U`` at zero current (the current-on surface's normal)."""
+        fs, p = self.fast, self.plant
+        g = np.zeros(self.size)
+        g[: fs.n] = p.Kp * fs.guideway.C + p.Kd * fs.guideway.CA
+        g[fs.iz] = -p.Kp
+        g[fs.iv] = -p.Kd
+        return g
+
+    def tolerances(self) -> Float:
+        """Absolute tolerances per state, as the fast solver's."""
+        a = np.full(self.size, self.options.atol)
+        a[self.fast.iv] = 100.0 * self.options.atol
+        a[self.fast.iq] = self.options.atol * self.plant.b / self.plant.gap
+        return a
+
+    # ---------------------------------------------------------------- events
+    def _events(self) -> tuple[list[Any], list[Any]]:
+        fs, b, iq, gmax = self.fast, self.plant.b, self.fast.iq, self.max_gap
+
+        def current_zero(t: float, y: Float, on: bool) -> float:
+            return float(b + y[iq])
+
+        def voltage_up(t: float, y: Float, on: bool) -> float:
+            return fs.voltage_off(y)
+
+        def collision(t: float, y: Float, on: bool) -> float:
+            return fs.gap(y)
+
+        def lost(t: float, y: Float, on: bool) -> float:
+            return fs.gap(y) - gmax
+
+        for fun, direction in ((current_zero, -1), (voltage_up, 1), (collision, -1), (lost, 1)):
+            fun.terminal, fun.direction = True, direction  # type: ignore[attr-defined]
+        return [current_zero, collision, lost], [voltage_up, collision, lost]
+
+    def jacobians(self, X: Float, on: bool) -> Float:
+        """The augmented Jacobians ``[[J, df/dKp, df/dKd], [0, 0, 0]]`` (``k x (N+2) x (N+2)``) at
+        the states ``X`` (``N x k``) of one mode: `FastSystem.jac` and `parameter_field`,
+        vectorised over the samples."""
+        fs, p = self.fast, self.plant
+        n, iz, iv, iq, N = fs.n, fs.iz, fs.iv, fs.iq, self.size
+        g = fs.guideway
+        k = X.shape[1]
+        out = np.zeros((k, N + 2, N + 2))
+        out[:, :n, :n] = g.A
+        out[:, iz, iv] = 1.0
+        if not on:
+            return out
+        two_c = 2.0 * p.C
+        q = p.b + X[iq]
+        dfq = -2.0 * p.C * q
+        D = p.gap + g.C @ X[:n] - X[iz]
+        Dp = g.CA @ X[:n] + g.direct_derivative * (p.weight - p.C * q * q) - X[iv]
+        U = p.Kp * (D - p.gap) + p.Kd * Dp + p.U_ss
+        lin = (np.abs(U) <= p.U_max).astype(float)  # 0 while the voltage limit is active
+        out[:, :n, iq] = g.B[None, :] * dfq[:, None]
+        out[:, iv, iq] = -dfq / p.M
+        out[:, iq, :n] = (lin[:, None] * (p.Kp * g.C + p.Kd * g.CA)[None, :]
+                          - (p.R * q)[:, None] * g.C[None, :]) / two_c
+        out[:, iq, iz] = (-lin * p.Kp + p.R * q) / two_c
+        out[:, iq, iv] = -lin * p.Kd / two_c
+        out[:, iq, iq] = (lin * p.Kd * g.direct_derivative * dfq - p.R * D) / two_c
+        out[:, iq, N] = lin * (D - p.gap) / two_c
+        out[:, iq, N + 1] = lin * Dp / two_c
+        return out
+
+    def flow(self, x0: Float, T: float, on: bool = True, variational: bool = True) -> Flight:
+        """``phi_T(x0)`` from mode ``on`` (``solve_ivp`` between the switching events, dense
+        output), with the monodromy and the parameter sensitivity if ``variational``
+        (`variational`); a `ShootingError` if the gap closes or the vehicle is lost."""
+        from scipy.integrate import solve_ivp
+
+        if not (math.isfinite(T) and T > 0):
+            raise ShootingError(f"period = {T!r}: must be a finite number > 0")
+        fs, opts = self.fast, self.options
+        atol = self.tolerances()
+        ev_on, ev_off = self._events()
+        y = np.array(x0, dtype=float)
+        flight = Flight(state=y, on=on, monodromy=None, sensitivity=None)
+        t0, mode, tiny = 0.0, on, 0
+        while True:
+            sol = solve_ivp(fs.rhs, (t0, T), y, method=opts.method, events=ev_on if mode else ev_off,
+                            rtol=opts.rtol, atol=atol, jac=fs.jac, dense_output=True, args=(mode,))
+            if sol.status == -1:
+                raise ShootingError(f"the integrator failed at t = {t0:.6g} s: {sol.message}")
+            if sol.status == 0:
+                flight.segments.append((t0, T, mode, sol.sol))
+                y = sol.y[:, -1].copy()
+                break
+            k = int(np.argmin([te[0] if len(te) else np.inf for te in sol.t_events]))
+            te, y = float(sol.t_events[k][0]), np.array(sol.y_events[k][0], dtype=float)
+            flight.segments.append((t0, te, mode, sol.sol))
+            if k > 0:
+                what = "the gap closes (collision)" if k == 1 else "the vehicle is lost"
+                raise ShootingError(f"{what} at t = {te:.6g} s of the period {T:.6g} s: no periodic "
+                                    "orbit through this guess")
+            y[fs.iq] = -self.plant.b  # the current sits exactly at zero at a switch
+            if not (mode and fs.voltage_off(y) >= 0):  # else: touches zero with U >= 0, no switch
+                flight.switches.append((te, "off" if mode else "on"))
+                mode = not mode
+            tiny = tiny + 1 if te - t0 < 1e-9 else 0
+            if tiny > 50:
+                raise ShootingError(f"the current switches on and off without end at t = {te:.6g} s")
+            t0 = te
+        flight.state, flight.on = y, mode
+        if variational:
+            flight.monodromy, flight.sensitivity = self.variational(flight)
+        return flight
+
+    def variational(self, flight: Flight) -> tuple[Float, Float]:
+        """Monodromy (``N x N``) and parameter sensitivity (``N x 2``) along ``flight``.
+
+        On each segment the augmented variational equation ``W' = J_aug(x(t)) W`` is
+        integrated by the fourth-order Magnus method on uniform steps of at most
+        ``period / steps_per_period`` (``Omega = h/2 (J1 + J2) + sqrt(3)/12 h^2 [J2, J1]`` at
+        the two Gauss points, ``W <- exp(Omega) W``: exponential, so the fit's fast poles
+        cost no stability); between segments the saltation matrix of the switch
+        (`hlstab.nonlinear.cycles.saltation`).  All steps of a segment at once: one batch
+        of Jacobians, one batched matrix exponential, a pairwise product.
+        """
+        N, fs = self.size, self.fast
+        T = flight.segments[-1][1]
+        h_max = T / self.options.steps_per_period
+        W = np.eye(N + 2)
+        for i, (t0, t1, mode, sol) in enumerate(flight.segments):
+            if t1 > t0:
+                steps = max(1, math.ceil((t1 - t0) / h_max * (1 - 1e-12)))
+                h = (t1 - t0) / steps
+                left = t0 + h * np.arange(steps)
+                c = math.sqrt(3.0) / 6.0
+                ta, tb = left + (0.5 - c) * h, left + (0.5 + c) * h
+                X = np.asarray(sol(np.concatenate([ta, tb])))[:N]
+                Ja, Jb = self.jacobians(X[:, :steps], mode), self.jacobians(X[:, steps:], mode)
+                omega = 0.5 * h * (Ja + Jb) + (math.sqrt(3.0) / 12.0) * h * h * (Jb @ Ja - Ja @ Jb)
+                W = ordered_product(expm_batch(omega)) @ W
+            if i < len(flight.switches):
+                te, kind = flight.switches[i]
+                x = np.asarray(sol(te))[:N].reshape(N)
+                x[fs.iq] = -self.plant.b
+                W = self.saltation(x, kind == "off") @ W
+        return W[:N, :N].copy(), W[:N, N:].copy()
+
+    def saltation(self, x: Float, on: bool) -> Float:
+        """The augmented saltation matrix ``[[S, jump], [0, I]]`` of a switch from mode ``on``
+        at the state ``x`` (current at zero), `saltation_matrix` and `saltation_jump`."""
+        fs, N = self.fast, self.size
+        f_minus, f_plus = self.field(x, on), self.field(x, not on)
+        if on:  # current off: h = q
+            normal, dh_dp = np.zeros(N), np.zeros(2)
+            normal[fs.iq] = 1.0
+        else:  # current on: h = U(x; Kp, Kd) at zero current
+            normal = self.voltage_gradient()
+            dh_dp = np.array([fs.gap(x) - self.plant.gap, fs.gap_rate(x, False)])
+        reset = np.eye(N)
+        reset[fs.iq, fs.iq] = 0.0  # q set exactly to 0 at the switch (not a state in mode off)
+        out = np.eye(N + 2)
+        out[:N, :N] = saltation_matrix(f_minus, f_plus, normal, reset)
+        out[:N, N:] = saltation_jump(f_minus, f_plus, normal, dh_dp, reset)
+        return out
+
+
+#: Pade [6/6] coefficients of exp (Higham 2005, table 10.4 form b_k)
+_PADE6 = (1.0, 0.5, 5.0 / 44.0, 1.0 / 66.0, 1.0 / 792.0, 1.0 / 15840.0, 1.0 / 665280.0)
+
+
+def expm_batch(X: Float) -> Float:
+    """``exp`` of each ``X[k]`` (``k x n x n``): Pade [6/6] after scaling by ``2^-s`` so that the
+    largest 1-norm is at most 1/2 (relative error below 1e-15), then ``s`` squarings.
+
+    numpy's batched products and solves: scipy's ``expm`` on a batch is many times slower
+    on a loaded machine (its BLAS threads), and a loop over the steps is a Python loop
+    over grid points.
+    """
+    norm = float(np.abs(X).sum(axis=-2).max()) if X.size else 0.0
+    s = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
+    A = X / (2.0 ** s)
+    eye = np.eye(X.shape[-1])
+    b = _PADE6
+    A2 = A @ A
+    A4 = A2 @ A2
+    A6 = A4 @ A2
+    U = A @ (b[1] * eye + b[3] * A2 + b[5] * A4)
+    V = b[0] * eye + b[2] * A2 + b[4] * A4 + b[6] * A6
+    E = np.linalg.solve(V - U, V + U)
+    for _ in range(s):
+        E = E @ E
+    return np.asarray(E, dtype=np.float64)
+
+
+def ordered_product(E: Float) -> Float:
+    """``E[k-1] @ ... @ E[1] @ E[0]`` by pairwise batched products (``log2 k`` rounds)."""
+    while E.shape[0] > 1:
+        if E.shape[0] % 2:
+            E = np.concatenate([E, np.eye(E.shape[-1])[None]])
+        E = E[1::2] @ E[0::2]
+    return E[0]
+
+def state_scale(system: ShootingSystem) -> Float:
+    """Scales of the states: ``1 mm`` (displacements), ``0.1 m/s``, and for ``q`` the change
+    of ``q`` that 1 mm of gap makes at the steady state (``b / Delta_ss`` per m)."""
+    fs, p = system.fast, system.plant
+    s = np.full(system.size, SCALE_DISPLACEMENT)
+    s[fs.iv] = SCALE_VELOCITY
+    s[fs.iq] = SCALE_DISPLACEMENT * p.b / p.gap
+    return s
+
+
+class ShootingProblem:
+    """Shooting as a `hlstab.nonlinear.cycles.protocol.CycleProblem` in ``parameter``
+    (``"Kp"`` or ``"Kd"``, SI).
+
+    Unknowns ``y = [x0 / scale, T / 0.1 s]`` (``N + 1``; `state_scale`), equations
+    ``[(phi_T(x0) - x0) / scale, Delta'(x0) / (0.1 m/s)]``; the orbit starts in mode ``on``
+    (current flowing), at the gap extremum the phase condition picks.  The last flights are
+    cached, so `jacobian` after `residual` at the same point integrates once.
+    """
+
+    def __init__(self, plant: Plant, guideway: StateSpaceGuideway, parameter: str = "Kd",
+                 options: ShootingOptions | None = None, on: bool = True) -> None:
+        if parameter not in SHOOTING_PARAMETERS:
+            raise ShootingError(
+                f"parameter = {parameter!r}: shooting continues in Kp or Kd only (the rational fit "
+                "changes with v_ratio, and with it the state dimension: use harmonic balance)",
+                parameter="parameter")
+        self.plant, self.guideway, self.parameter, self.on = plant, guideway, parameter, on
+        self.options = options or ShootingOptions()
+        base = ShootingSystem(plant, guideway, self.options)
+        self.size = base.size + 1
+        self.state_scale = state_scale(base)
+        self.scale = np.concatenate([self.state_scale, [SCALE_PERIOD]])
+        self._systems: OrderedDict[float, ShootingSystem] = OrderedDict()
+        self._flights: OrderedDict[tuple[bytes, float, bool], Flight] = OrderedDict()
+
+    # ------------------------------------------------------------ unknowns
+    def unknowns(self, x0: Float, period: float) -> Float:
+        """``y`` of the state ``x0`` and the period (s)."""
+        return np.concatenate([np.asarray(x0, dtype=float), [float(period)]]) / self.scale
+
+    def split(self, y: Float) -> tuple[Float, float]:
+        """``(x0, T)`` of ``y``."""
+        z = np.asarray(y, dtype=float) * self.scale
+        return z[:-1], float(z[-1])
+
+    def parameter_value(self) -> float:
+        """The plant's value of the continuation parameter (SI)."""
+        return float(getattr(self.plant, self.parameter))
+
+    def system(self, p: float) -> ShootingSystem:
+        key = float(p)
+        if key not in self._systems:
+            plant = replace(self.plant, **{self.parameter: key})
+            self._systems[key] = ShootingSystem(plant, self.guideway, self.options)
+            while len(self._systems) > 8:
+                self._systems.popitem(last=False)
+        return self._systems[key]
+
+    def flight(self, y: Float, p: float, variational: bool = True) -> Flight:
+        """The (cached) flight of ``y`` at ``p``."""
+        y = np.asarray(y, dtype=float)
+        for key in ((y.tobytes(), float(p), True), (y.tobytes(), float(p), variational)):
+            if key in self._flights:
+                return self._flights[key]
+        x0, T = self.split(y)
+        fl = self.system(p).flow(x0, T, self.on, variational)
+        self._flights[(y.tobytes(), float(p), variational)] = fl
+        while len(self._flights) > 6:
+            self._flights.popitem(last=False)
+        return fl
+
+    # ------------------------------------------------------------ the protocol
+    def residual(self, y: Float, p: float) -> Float:
+        x0, _ = self.split(y)
+        fl = self.flight(y, p, variational=False)
+        r = np.empty(self.size)
+        r[:-1] = (fl.state - x0) / self.state_scale
+        r[-1] = self.system(p).phase(x0) / SCALE_VELOCITY
+        return r
+
+    def jacobian(self, y: Float, p: float) -> tuple[Float, Float]:
+        x0, _ = self.split(y)
+        sysm = self.system(p)
+        fl = self.flight(y, p, variational=True)
+        assert fl.monodromy is not None and fl.sensitivity is not None
+        s = self.state_scale
+        J = np.zeros((self.size, self.size))
+        J[:-1, :-1] = (fl.monodromy - np.eye(s.size)) * (s[None, :] / s[:, None])
+        J[:-1, -1] = sysm.field(fl.state, fl.on) * SCALE_PERIOD / s
+        J[-1, :-1] = sysm.phase_gradient(x0) * s / SCALE_VELOCITY
+        dp = np.zeros(self.size)
+        dp[:-1] = fl.sensitivity[:, SHOOTING_PARAMETERS.index(self.parameter)] / s
+        return J, dp
+
+    def orbit(self, y: Float, p: float) -> PeriodicOrbit:
+        """The orbit through ``y`` at ``p``: one period sampled on ``options.samples`` points,
+        the multipliers by decreasing modulus, the trivial one that whose eigenvector is
+        most nearly along ``f(x0)`` (in the scaled coordinates)."""
+        x0, T = self.split(y)
+        sysm = self.system(p)
+        fl = self.flight(y, p, variational=True)
+        assert fl.monodromy is not None
+        t = T * np.arange(self.options.samples) / self.options.samples
+        X, on = fl.sample(t)
+        out = sysm.fast.outputs(X, on)
+        s = self.state_scale
+        mu, vec = np.linalg.eig(fl.monodromy * (s[None, :] / s[:, None]))
+        order = np.argsort(-np.abs(mu), kind="stable")
+        mu, vec = mu[order], vec[:, order]
+        f0 = sysm.field(x0, self.on) / s
+        align = np.abs(f0 @ vec) / (np.linalg.norm(vec, axis=0) * np.linalg.norm(f0))
+        r = self.residual(y, p)
+        return PeriodicOrbit(period=T, time=t, gap=out["gap"], current=np.maximum(out["current"], 0.0),
+                             force=out["force"], multipliers=mu.astype(np.complex128),
+                             trivial=int(np.argmax(align)), method="shooting",
+                             residual=float(np.linalg.norm(r)) / max(float(np.linalg.norm(y[:-1])), 1.0))
+
+
+def correct(problem: ShootingProblem, y: Float, p: float, tol: float | None = None,
+            max_iter: int | None = None) -> tuple[Float, int]:
+    """Newton on ``problem.residual(., p)`` from ``y`` (the parameter fixed): the solution and
+    the number of iterations; steps are halved (up to 8 times) while the residual does not
+    decrease.  A `ShootingError` saying where when it does not converge."""
+    tol = problem.options.tol if tol is None else tol
+    max_iter = problem.options.max_iter if max_iter is None else max_iter
+    y = np.asarray(y, dtype=float).copy()
+    r = problem.residual(y, p)
+    norm = float(np.linalg.norm(r))
+    for it in range(1, max_iter + 1):
+        J, _ = problem.jacobian(y, p)
+        step = np.linalg.solve(J, -r)
+        lam = 1.0
+        for _ in range(9):
+            trial = y + lam * step
+            try:
+                r_new = problem.residual(trial, p)
+            except ShootingError:
+                r_new = np.full_like(r, np.inf)
+            if float(np.linalg.norm(r_new)) < norm or lam < 1e-2:
+                break
+            lam *= 0.5
+        if not np.all(np.isfinite(r_new)):
+            raise ShootingError(f"Newton left the orbits at iteration {it} ({problem.parameter} = {p:.6g}): "
+                                "every trial step collides or is lost")
+        y, r, norm = trial, r_new, float(np.linalg.norm(r_new))
+        if norm <= tol:
+            return y, it
+    raise ShootingError(f"Newton did not converge in {max_iter} iterations at {problem.parameter} = "
+                        f"{p:.6g} (scaled residual {norm:.3g} > {tol:.3g})")
+
+
+def guess_from_hopf(problem: ShootingProblem, p: float, omega: float, amplitude: float) -> Float:
+    """A start ``y`` near a Hopf point: the equilibrium plus the linear mode of the eigenvalue
+    nearest ``i omega`` (of the Jacobian at ``p``), scaled to the gap amplitude ``amplitude``
+    (m; from the normal form, ``sqrt(-mu / ell)``, `hlstab.linear.hopf`) with the gap at its
+    maximum at ``t = 0``; the period ``2 pi / omega``."""
+    fs = problem.system(p).fast
+    lam, vec = np.linalg.eig(fs.linearisation())
+    k = int(np.argmin(np.abs(lam - 1j * omega)))
+    v = vec[:, k]
+    gap_v = complex(fs.guideway.C @ v[: fs.n] - v[fs.iz])
+    x0 = np.real(amplitude / gap_v * v)
+    return problem.unknowns(x0, 2.0 * math.pi / omega)
+
+
+def guess_from_trajectory(problem: ShootingProblem, trajectory: Trajectory,
+                          settle: float = 0.5) -> Float:
+    """A start ``y`` from a settled run of the fast solver (``hlstab simulate``): the state at
+    the last gap maximum with the current on, and the period between the last two upward
+    crossings of the mean gap of the last ``settle`` share of the run.
+
+    The run records the gap, current, beam and vehicle, not the guideway's states: those
+    are rebuilt exactly for the force interpolated linearly between the samples, from the
+    beam at rest at ``t = 0`` (the simulation's start), ``x(t) = int_0^t exp(A (t - s)) B
+    f(s) ds`` in the modal form of ``A``.
+    """
+    fs, p = problem.system(problem.parameter_value()).fast, problem.plant
+    t, gap = trajectory.time, trajectory.gap
+    late = t >= t[-1] - settle * (t[-1] - t[0])
+    level = float(gap[late].mean())
+    sgn = gap - level
+    up = np.nonzero(late[:-1] & (sgn[:-1] < 0) & (sgn[1:] >= 0))[0]
+    if up.size < 3:
+        raise ShootingError("the run has not settled on a cycle (fewer than 3 periods at its end)",
+                            parameter="trajectory")
+    cross = t[up] - sgn[up] * (t[up + 1] - t[up]) / (sgn[up + 1] - sgn[up])
+    period = float(cross[-1] - cross[-2])
+    span = (t >= cross[-2]) & (t < cross[-1]) & (trajectory.current > 0)
+    j = int(np.nonzero(span)[0][np.argmax(gap[span])])
+    # the guideway states at t[j]: modal convolution of the recorded force on the beam
+    f = p.weight - trajectory.force[: j + 1]
+    h = np.diff(t[: j + 1])
+    lam, V = np.linalg.eig(fs.guideway.A)
+    beta = np.linalg.solve(V, fs.guideway.B.astype(complex))
+    z = lam[None, :] * h[:, None]
+    e = np.exp(z)
+    w1 = (e - 1.0 - z) / (lam[None, :] ** 2 * h[:, None])  # weight of f at the right end
+    w0 = (e - 1.0) / lam[None, :] - w1
+    decay = np.exp(lam[None, :] * (t[j] - t[1 : j + 1])[:, None])
+    xi = beta * (decay * (w0 * f[:-1, None] + w1 * f[1:, None])).sum(axis=0)
+    x = np.zeros(fs.size)
+    x[: fs.n] = np.real(V @ xi)
+    x[fs.iz] = trajectory.u[j] - p.u_ss
+    w0_rate = float(fs.guideway.CA @ x[: fs.n]) + fs.guideway.direct_derivative * f[-1]
+    x[fs.iv] = w0_rate - trajectory.gap_rate[j]
+    x[fs.iq] = trajectory.current[j] / gap[j] - p.b
+    return problem.unknowns(x, period)
