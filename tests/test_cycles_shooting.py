@@ -24,18 +24,16 @@ from hlstab.config.schema import config_from_dict
 from hlstab.linear.hopf import MagnetOnGuideway, hopf_on_line
 from hlstab.model.bridge import build_model
 from hlstab.nonlinear.classify import classify
+from hlstab.nonlinear.cycles.magnus import expm_batch, ordered_product
 from hlstab.nonlinear.cycles.saltation import TangentCrossingError, saltation_matrix
 from hlstab.nonlinear.cycles.shooting import (
     ShootingError,
     ShootingOptions,
     ShootingProblem,
     ShootingSystem,
-    correct,
-    expm_batch,
-    guess_from_hopf,
-    guess_from_trajectory,
-    ordered_product,
+    state_scale,
 )
+from hlstab.nonlinear.cycles.shooting_start import correct, guess_from_hopf, orbit_from_trajectory
 from hlstab.nonlinear.plant import InitialState, Plant
 from hlstab.nonlinear.rational import state_space_guideway
 from hlstab.nonlinear.solvers.fast import automatic_band, simulate_fast
@@ -62,15 +60,12 @@ def published(model, fit):
     plant = Plant.from_model(model, 2e4, 2e4, V_RATIO)
     run = simulate_fast(plant, fit.model, InitialState(gap_offset=1e-3), 20.0)
     problem = ShootingProblem(plant, fit.model, "Kd")
-    y, iterations = correct(problem, guess_from_trajectory(problem, run), plant.Kd)
-    return {"plant": plant, "run": run, "problem": problem, "y": y, "iterations": iterations,
-            "orbit": problem.orbit(y, plant.Kd)}
+    orbit, y = orbit_from_trajectory(problem, run)
+    return {"plant": plant, "run": run, "problem": problem, "y": y, "orbit": orbit}
 
 
 def scaled_fd(system: ShootingSystem, x0, T, on, j):
     """Central difference of phi_T along state j (step 1e-4 x the state's scale)."""
-    from hlstab.nonlinear.cycles.shooting import state_scale
-
     d = np.zeros(system.size)
     d[j] = 1e-4 * state_scale(system)[j]
     fp = system.flow(x0 + d, T, on, False).state
@@ -212,7 +207,7 @@ def test_published_cycle_equals_the_settled_simulation(published) -> None:
     orbit, run = published["orbit"], published["run"]
     settled = classify(run.time, run.gap, 0.015)
     assert settled.outcome == "limit_cycle"
-    assert orbit.method == "shooting" and published["iterations"] <= 10
+    assert orbit.method == "shooting"
     assert orbit.amplitude == pytest.approx(5.5e-3, abs=0.05e-3)
     assert orbit.period == pytest.approx(0.124, abs=0.5e-3)
     # the simulation's own measure of the settled cycle (1 ms samples, 20 s): within 0.5 %

@@ -47,13 +47,13 @@ from numpy.typing import NDArray
 
 from ..plant import Plant, SimulationError, resolve_max_gap
 from ..solvers.fast import FastSystem
+from .magnus import expm_batch, ordered_product
 from .orbit import PeriodicOrbit
 from .saltation import saltation_jump, saltation_matrix
 
 if TYPE_CHECKING:
     from scipy.integrate import OdeSolution
 
-    from ..plant import Trajectory
     from ..rational import StateSpaceGuideway
 
 __all__ = [
@@ -63,9 +63,7 @@ __all__ = [
     "ShootingOptions",
     "ShootingProblem",
     "ShootingSystem",
-    "correct",
-    "guess_from_hopf",
-    "guess_from_trajectory",
+    "state_scale",
 ]
 
 Float = NDArray[np.float64]
@@ -339,42 +337,6 @@ class ShootingSystem:
         return out
 
 
-#: Pade [6/6] coefficients of exp (Higham 2005, table 10.4 form b_k)
-_PADE6 = (1.0, 0.5, 5.0 / 44.0, 1.0 / 66.0, 1.0 / 792.0, 1.0 / 15840.0, 1.0 / 665280.0)
-
-
-def expm_batch(X: Float) -> Float:
-    """``exp`` of each ``X[k]`` (``k x n x n``): Pade [6/6] after scaling by ``2^-s`` so that the
-    largest 1-norm is at most 1/2 (relative error below 1e-15), then ``s`` squarings.
-
-    numpy's batched products and solves: scipy's ``expm`` on a batch is many times slower
-    on a loaded machine (its BLAS threads), and a loop over the steps is a Python loop
-    over grid points.
-    """
-    norm = float(np.abs(X).sum(axis=-2).max()) if X.size else 0.0
-    s = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
-    A = X / (2.0 ** s)
-    eye = np.eye(X.shape[-1])
-    b = _PADE6
-    A2 = A @ A
-    A4 = A2 @ A2
-    A6 = A4 @ A2
-    U = A @ (b[1] * eye + b[3] * A2 + b[5] * A4)
-    V = b[0] * eye + b[2] * A2 + b[4] * A4 + b[6] * A6
-    E = np.linalg.solve(V - U, V + U)
-    for _ in range(s):
-        E = E @ E
-    return np.asarray(E, dtype=np.float64)
-
-
-def ordered_product(E: Float) -> Float:
-    """``E[k-1] @ ... @ E[1] @ E[0]`` by pairwise batched products (``log2 k`` rounds)."""
-    while E.shape[0] > 1:
-        if E.shape[0] % 2:
-            E = np.concatenate([E, np.eye(E.shape[-1])[None]])
-        E = E[1::2] @ E[0::2]
-    return E[0]
-
 def state_scale(system: ShootingSystem) -> Float:
     """Scales of the states: ``1 mm`` (displacements), ``0.1 m/s``, and for ``q`` the change
     of ``q`` that 1 mm of gap makes at the steady state (``b / Delta_ss`` per m)."""
@@ -492,94 +454,3 @@ class ShootingProblem:
                              force=out["force"], multipliers=mu.astype(np.complex128),
                              trivial=int(np.argmax(align)), method="shooting",
                              residual=float(np.linalg.norm(r)) / max(float(np.linalg.norm(y[:-1])), 1.0))
-
-
-def correct(problem: ShootingProblem, y: Float, p: float, tol: float | None = None,
-            max_iter: int | None = None) -> tuple[Float, int]:
-    """Newton on ``problem.residual(., p)`` from ``y`` (the parameter fixed): the solution and
-    the number of iterations; steps are halved (up to 8 times) while the residual does not
-    decrease.  A `ShootingError` saying where when it does not converge."""
-    tol = problem.options.tol if tol is None else tol
-    max_iter = problem.options.max_iter if max_iter is None else max_iter
-    y = np.asarray(y, dtype=float).copy()
-    r = problem.residual(y, p)
-    norm = float(np.linalg.norm(r))
-    for it in range(1, max_iter + 1):
-        J, _ = problem.jacobian(y, p)
-        step = np.linalg.solve(J, -r)
-        lam = 1.0
-        for _ in range(9):
-            trial = y + lam * step
-            try:
-                r_new = problem.residual(trial, p)
-            except ShootingError:
-                r_new = np.full_like(r, np.inf)
-            if float(np.linalg.norm(r_new)) < norm or lam < 1e-2:
-                break
-            lam *= 0.5
-        if not np.all(np.isfinite(r_new)):
-            raise ShootingError(f"Newton left the orbits at iteration {it} ({problem.parameter} = {p:.6g}): "
-                                "every trial step collides or is lost")
-        y, r, norm = trial, r_new, float(np.linalg.norm(r_new))
-        if norm <= tol:
-            return y, it
-    raise ShootingError(f"Newton did not converge in {max_iter} iterations at {problem.parameter} = "
-                        f"{p:.6g} (scaled residual {norm:.3g} > {tol:.3g})")
-
-
-def guess_from_hopf(problem: ShootingProblem, p: float, omega: float, amplitude: float) -> Float:
-    """A start ``y`` near a Hopf point: the equilibrium plus the linear mode of the eigenvalue
-    nearest ``i omega`` (of the Jacobian at ``p``), scaled to the gap amplitude ``amplitude``
-    (m; from the normal form, ``sqrt(-mu / ell)``, `hlstab.linear.hopf`) with the gap at its
-    maximum at ``t = 0``; the period ``2 pi / omega``."""
-    fs = problem.system(p).fast
-    lam, vec = np.linalg.eig(fs.linearisation())
-    k = int(np.argmin(np.abs(lam - 1j * omega)))
-    v = vec[:, k]
-    gap_v = complex(fs.guideway.C @ v[: fs.n] - v[fs.iz])
-    x0 = np.real(amplitude / gap_v * v)
-    return problem.unknowns(x0, 2.0 * math.pi / omega)
-
-
-def guess_from_trajectory(problem: ShootingProblem, trajectory: Trajectory,
-                          settle: float = 0.5) -> Float:
-    """A start ``y`` from a settled run of the fast solver (``hlstab simulate``): the state at
-    the last gap maximum with the current on, and the period between the last two upward
-    crossings of the mean gap of the last ``settle`` share of the run.
-
-    The run records the gap, current, beam and vehicle, not the guideway's states: those
-    are rebuilt exactly for the force interpolated linearly between the samples, from the
-    beam at rest at ``t = 0`` (the simulation's start), ``x(t) = int_0^t exp(A (t - s)) B
-    f(s) ds`` in the modal form of ``A``.
-    """
-    fs, p = problem.system(problem.parameter_value()).fast, problem.plant
-    t, gap = trajectory.time, trajectory.gap
-    late = t >= t[-1] - settle * (t[-1] - t[0])
-    level = float(gap[late].mean())
-    sgn = gap - level
-    up = np.nonzero(late[:-1] & (sgn[:-1] < 0) & (sgn[1:] >= 0))[0]
-    if up.size < 3:
-        raise ShootingError("the run has not settled on a cycle (fewer than 3 periods at its end)",
-                            parameter="trajectory")
-    cross = t[up] - sgn[up] * (t[up + 1] - t[up]) / (sgn[up + 1] - sgn[up])
-    period = float(cross[-1] - cross[-2])
-    span = (t >= cross[-2]) & (t < cross[-1]) & (trajectory.current > 0)
-    j = int(np.nonzero(span)[0][np.argmax(gap[span])])
-    # the guideway states at t[j]: modal convolution of the recorded force on the beam
-    f = p.weight - trajectory.force[: j + 1]
-    h = np.diff(t[: j + 1])
-    lam, V = np.linalg.eig(fs.guideway.A)
-    beta = np.linalg.solve(V, fs.guideway.B.astype(complex))
-    z = lam[None, :] * h[:, None]
-    e = np.exp(z)
-    w1 = (e - 1.0 - z) / (lam[None, :] ** 2 * h[:, None])  # weight of f at the right end
-    w0 = (e - 1.0) / lam[None, :] - w1
-    decay = np.exp(lam[None, :] * (t[j] - t[1 : j + 1])[:, None])
-    xi = beta * (decay * (w0 * f[:-1, None] + w1 * f[1:, None])).sum(axis=0)
-    x = np.zeros(fs.size)
-    x[: fs.n] = np.real(V @ xi)
-    x[fs.iz] = trajectory.u[j] - p.u_ss
-    w0_rate = float(fs.guideway.CA @ x[: fs.n]) + fs.guideway.direct_derivative * f[-1]
-    x[fs.iv] = w0_rate - trajectory.gap_rate[j]
-    x[fs.iq] = trajectory.current[j] / gap[j] - p.b
-    return problem.unknowns(x, period)

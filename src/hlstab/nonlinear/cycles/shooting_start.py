@@ -1,0 +1,127 @@
+"""Starting and correcting shooting orbits (docs/model.md sections 11, 13).
+
+`correct` is Newton at a fixed parameter for any `CycleProblem`;
+`guess_from_hopf` starts from the Hopf normal form (`hlstab.linear.hopf`),
+`guess_from_trajectory` from a settled run of the fast solver (``hlstab
+simulate``: the last period), and `orbit_from_trajectory` runs the whole chain.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .shooting import ShootingError, ShootingProblem
+
+if TYPE_CHECKING:
+    from ..plant import Trajectory
+    from .orbit import PeriodicOrbit
+    from .protocol import CycleProblem
+
+__all__ = ["correct", "guess_from_hopf", "guess_from_trajectory", "orbit_from_trajectory"]
+
+Float = NDArray[np.float64]
+
+
+def correct(problem: CycleProblem, y: Float, p: float, tol: float = 1e-8,
+            max_iter: int = 25) -> tuple[Float, int]:
+    """Newton on ``problem.residual(., p) = 0`` from ``y`` with the parameter fixed: the
+    solution and the number of iterations.  A step is halved (up to 8 times) while the
+    residual does not decrease; converged when the residual's 2-norm is at most ``tol``
+    (shooting's default: the scaled residual, whose floor is the integration accuracy,
+    about 1e-10).  A `ShootingError` says where and why when it does not converge."""
+    y = np.asarray(y, dtype=float).copy()
+    r = problem.residual(y, p)
+    norm = float(np.linalg.norm(r))
+    for it in range(1, max_iter + 1):
+        J, _ = problem.jacobian(y, p)
+        step = np.linalg.solve(J, -r)
+        lam = 1.0
+        for _ in range(9):
+            trial = y + lam * step
+            try:
+                r_new = problem.residual(trial, p)
+            except ShootingError:
+                r_new = np.full_like(r, np.inf)
+            if float(np.linalg.norm(r_new)) < norm or lam < 1e-2:
+                break
+            lam *= 0.5
+        if not np.all(np.isfinite(r_new)):
+            raise ShootingError(f"Newton left the orbits at iteration {it} (p = {p:.6g}): every "
+                                "trial step collides or is lost")
+        y, r, norm = trial, r_new, float(np.linalg.norm(r_new))
+        if norm <= tol:
+            return y, it
+    raise ShootingError(f"Newton did not converge in {max_iter} iterations at p = {p:.6g} "
+                        f"(residual {norm:.3g} > {tol:.3g})")
+
+
+def guess_from_hopf(problem: ShootingProblem, p: float, omega: float, amplitude: float) -> Float:
+    """A start ``y`` near a Hopf point: the equilibrium plus the linear mode of the eigenvalue
+    nearest ``i omega`` (of the Jacobian at ``p``), scaled to the gap amplitude ``amplitude``
+    (m; from the normal form, ``sqrt(-mu / ell)``, `hlstab.linear.hopf`) with the gap at its
+    maximum at ``t = 0``; the period ``2 pi / omega``."""
+    fs = problem.system(p).fast
+    lam, vec = np.linalg.eig(fs.linearisation())
+    k = int(np.argmin(np.abs(lam - 1j * omega)))
+    v = vec[:, k]
+    gap_v = complex(fs.guideway.C @ v[: fs.n] - v[fs.iz])
+    x0 = np.real(amplitude / gap_v * v)
+    return problem.unknowns(x0, 2.0 * math.pi / omega)
+
+
+def guess_from_trajectory(problem: ShootingProblem, trajectory: Trajectory,
+                          settle: float = 0.5) -> Float:
+    """A start ``y`` from a settled run of the fast solver (``hlstab simulate``): the state at
+    the last gap maximum with the current on, and the period between the last two upward
+    crossings of the mean gap of the last ``settle`` share of the run.
+
+    The run records the gap, current, beam and vehicle, not the guideway's states: those
+    are rebuilt exactly for the force interpolated linearly between the samples, from the
+    beam at rest at ``t = 0`` (the simulation's start), ``x(t) = int_0^t exp(A (t - s)) B
+    f(s) ds`` in the modal form of ``A``.
+    """
+    fs, p = problem.system(problem.parameter_value()).fast, problem.plant
+    t, gap = trajectory.time, trajectory.gap
+    late = t >= t[-1] - settle * (t[-1] - t[0])
+    level = float(gap[late].mean())
+    sgn = gap - level
+    up = np.nonzero(late[:-1] & (sgn[:-1] < 0) & (sgn[1:] >= 0))[0]
+    if up.size < 3:
+        raise ShootingError("the run has not settled on a cycle (fewer than 3 periods at its end)",
+                            parameter="trajectory")
+    cross = t[up] - sgn[up] * (t[up + 1] - t[up]) / (sgn[up + 1] - sgn[up])
+    period = float(cross[-1] - cross[-2])
+    span = (t >= cross[-2]) & (t < cross[-1]) & (trajectory.current > 0)
+    j = int(np.nonzero(span)[0][np.argmax(gap[span])])
+    # the guideway states at t[j]: modal convolution of the recorded force on the beam
+    f = p.weight - trajectory.force[: j + 1]
+    h = np.diff(t[: j + 1])
+    lam, V = np.linalg.eig(fs.guideway.A)
+    beta = np.linalg.solve(V, fs.guideway.B.astype(complex))
+    z = lam[None, :] * h[:, None]
+    e = np.exp(z)
+    w1 = (e - 1.0 - z) / (lam[None, :] ** 2 * h[:, None])  # weight of f at the right end
+    w0 = (e - 1.0) / lam[None, :] - w1
+    decay = np.exp(lam[None, :] * (t[j] - t[1 : j + 1])[:, None])
+    xi = beta * (decay * (w0 * f[:-1, None] + w1 * f[1:, None])).sum(axis=0)
+    x = np.zeros(fs.size)
+    x[: fs.n] = np.real(V @ xi)
+    x[fs.iz] = trajectory.u[j] - p.u_ss
+    w0_rate = float(fs.guideway.CA @ x[: fs.n]) + fs.guideway.direct_derivative * f[-1]
+    x[fs.iv] = w0_rate - trajectory.gap_rate[j]
+    x[fs.iq] = trajectory.current[j] / gap[j] - p.b
+    return problem.unknowns(x, period)
+
+
+def orbit_from_trajectory(problem: ShootingProblem, trajectory: Trajectory,
+                          tol: float | None = None) -> tuple[PeriodicOrbit, Float]:
+    """The orbit Newton finds from the last period of a settled run of the fast solver at the
+    problem's own gains (``hlstab simulate`` -> the last period -> Newton) and its unknowns."""
+    p = problem.parameter_value()
+    y, _ = correct(problem, guess_from_trajectory(problem, trajectory), p,
+                   problem.options.tol if tol is None else tol, problem.options.max_iter)
+    return problem.orbit(y, p), y
