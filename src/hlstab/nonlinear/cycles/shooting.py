@@ -47,6 +47,7 @@ from numpy.typing import NDArray
 
 from ..plant import Plant, SimulationError, resolve_max_gap
 from ..solvers.fast import FastSystem
+from .continuation import CorrectorError
 from .magnus import expm_batch, ordered_product
 from .orbit import PeriodicOrbit
 from .saltation import saltation_jump, saltation_matrix
@@ -59,6 +60,7 @@ if TYPE_CHECKING:
 __all__ = [
     "SHOOTING_PARAMETERS",
     "Flight",
+    "NoOrbitError",
     "ShootingError",
     "ShootingOptions",
     "ShootingProblem",
@@ -76,6 +78,11 @@ SCALE_DISPLACEMENT, SCALE_VELOCITY, SCALE_PERIOD = 1e-3, 0.1, 0.1
 
 class ShootingError(SimulationError):
     """Shooting cannot go on as asked (one line: where and why); names the parameter if one is at fault."""
+
+
+class NoOrbitError(ShootingError, CorrectorError):
+    """No periodic orbit through this guess: the trajectory collides, is lost or the integrator
+    fails on the way.  Also a `CorrectorError`, so the continuation halves its step."""
 
 
 @dataclass(frozen=True)
@@ -249,7 +256,7 @@ class ShootingSystem:
         from scipy.integrate import solve_ivp
 
         if not (math.isfinite(T) and T > 0):
-            raise ShootingError(f"period = {T!r}: must be a finite number > 0")
+            raise NoOrbitError(f"period = {T!r}: must be a finite number > 0")
         fs, opts = self.fast, self.options
         atol = self.tolerances()
         ev_on, ev_off = self._events()
@@ -260,7 +267,7 @@ class ShootingSystem:
             sol = solve_ivp(fs.rhs, (t0, T), y, method=opts.method, events=ev_on if mode else ev_off,
                             rtol=opts.rtol, atol=atol, jac=fs.jac, dense_output=True, args=(mode,))
             if sol.status == -1:
-                raise ShootingError(f"the integrator failed at t = {t0:.6g} s: {sol.message}")
+                raise NoOrbitError(f"the integrator failed at t = {t0:.6g} s: {sol.message}")
             if sol.status == 0:
                 flight.segments.append((t0, T, mode, sol.sol))
                 y = sol.y[:, -1].copy()
@@ -270,7 +277,7 @@ class ShootingSystem:
             flight.segments.append((t0, te, mode, sol.sol))
             if k > 0:
                 what = "the gap closes (collision)" if k == 1 else "the vehicle is lost"
-                raise ShootingError(f"{what} at t = {te:.6g} s of the period {T:.6g} s: no periodic "
+                raise NoOrbitError(f"{what} at t = {te:.6g} s of the period {T:.6g} s: no periodic "
                                     "orbit through this guess")
             y[fs.iq] = -self.plant.b  # the current sits exactly at zero at a switch
             if not (mode and fs.voltage_off(y) >= 0):  # else: touches zero with U >= 0, no switch
@@ -278,7 +285,7 @@ class ShootingSystem:
                 mode = not mode
             tiny = tiny + 1 if te - t0 < 1e-9 else 0
             if tiny > 50:
-                raise ShootingError(f"the current switches on and off without end at t = {te:.6g} s")
+                raise NoOrbitError(f"the current switches on and off without end at t = {te:.6g} s")
             t0 = te
         flight.state, flight.on = y, mode
         if variational:
