@@ -63,6 +63,7 @@ nav:
   - Accuracy and speed:
       - Accuracy and speed: accuracy.md
       - Eigenvalue speed: speed.md
+      - "Periodic orbits: two methods": cycles-methods.md
   - Differences from the published study: differences.md
   - Python API:
       - Overview and examples: python.md

@@ -305,3 +305,14 @@ def test_unstable_cycle_is_the_basin_edge(hopf) -> None:
         final[factor] = 0.5 * np.ptp(sysm.fast.outputs(X, on)["gap"]) / orbit.amplitude
     # |mu|^88 >= 2.4: the 5 % deviation has grown at least to 12 % either way
     assert final[0.95] < 0.88 and final[1.05] > 1.12, final
+    # and the unstable multiplier is the growth per period along its eigenvector
+    s = problem.state_scale
+    lam, vec = np.linalg.eig(problem.flight(y, p).monodromy * (s[None, :] / s[:, None]))
+    k = int(np.argmax(np.abs(lam)))
+    v = np.real(vec[:, k])
+    x = x_c + 1e-4 * v / np.linalg.norm(v) * s
+    dev = [np.linalg.norm((x - x_c) / s)]
+    for _ in range(8):
+        x = sysm.flow(x, T, True, False).state
+        dev.append(np.linalg.norm((x - x_c) / s))
+    assert (dev[-1] / dev[2]) ** (1 / 6) == pytest.approx(abs(lam[k]), rel=2e-4)
