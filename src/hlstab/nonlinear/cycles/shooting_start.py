@@ -3,7 +3,9 @@
 `correct` is Newton at a fixed parameter for any `CycleProblem`;
 `guess_from_hopf` starts from the Hopf normal form (`hlstab.linear.hopf`),
 `guess_from_trajectory` from a settled run of the fast solver (``hlstab
-simulate``: the last period), and `orbit_from_trajectory` runs the whole chain.
+simulate``: the last period), and `orbit_from_trajectory` runs the whole chain;
+`branch_from_hopf` and `branches_from_trajectory` continue branches by shooting with
+the shared driver (`hlstab.nonlinear.cycles.continuation`).
 """
 
 from __future__ import annotations
@@ -14,14 +16,17 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from .continuation import Branch, Continuation, ContinuationOptions, SpecialPoint
 from .shooting import ShootingError, ShootingProblem
 
 if TYPE_CHECKING:
+    from ...linear.hopf import HopfPoints
     from ..plant import Trajectory
     from .orbit import PeriodicOrbit
     from .protocol import CycleProblem
 
-__all__ = ["correct", "guess_from_hopf", "guess_from_trajectory", "orbit_from_trajectory"]
+__all__ = ["branch_from_hopf", "branches_from_trajectory", "correct", "guess_from_hopf",
+           "guess_from_trajectory", "orbit_from_trajectory", "shooting_continuation"]
 
 Float = NDArray[np.float64]
 
@@ -125,3 +130,54 @@ def orbit_from_trajectory(problem: ShootingProblem, trajectory: Trajectory,
     y, _ = correct(problem, guess_from_trajectory(problem, trajectory), p,
                    problem.options.tol if tol is None else tol, problem.options.max_iter)
     return problem.orbit(y, p), y
+
+
+def shooting_continuation(problem: ShootingProblem,
+                          opts: ContinuationOptions | None = None) -> Continuation:
+    """The shared driver on ``problem`` with the gain's natural scale (``Kp_min`` for ``Kp``,
+    ``Kp_min / a`` for ``Kd``) and, unless given, a corrector tolerance of 1e-8 (the residual's
+    floor is the integration accuracy, about 1e-10 scaled)."""
+    sus = problem.plant.suspension
+    scale = sus.Kp_min if problem.parameter == "Kp" else sus.Kp_min / sus.a
+    return Continuation(problem, scale, opts or ContinuationOptions(tol=1e-8))
+
+
+def branch_from_hopf(problem: ShootingProblem, hopf: HopfPoints, index: int = 0,
+                     distance: float = 100.0, opts: ContinuationOptions | None = None) -> Branch:
+    """The branch of cycles born at Hopf point ``index`` of ``hopf`` (on the problem's
+    parameter line), by shooting: the first cycle ``distance`` (V/m or V s/m) into the side
+    where the normal form puts it, its amplitude ``sqrt(-mu/ell)``, then the shared
+    continuation (the Hopf point recorded as the branch's first special point)."""
+    gain = problem.parameter.lower()
+    p0 = float(getattr(hopf, gain)[index])
+    dmu = float((hopf.dmu_dkd if gain == "kd" else hopf.dmu_dkp)[index])
+    ell, omega = float(hopf.ell[index]), float(hopf.omega[index])
+    if not (np.isfinite(dmu) and np.isfinite(ell) and dmu != 0 and ell != 0):
+        raise ShootingError(f"the Hopf point at {problem.parameter} = {p0:.6g} has no normal form "
+                            "(criticality undetermined): no first cycle", parameter="hopf")
+    side = -np.sign(ell / dmu)  # mu / ell < 0: the cycle exists where mu has the sign of -ell
+    p1 = p0 + side * abs(distance)
+    amplitude = math.sqrt(abs(dmu * distance / ell))
+    y, _ = correct(problem, guess_from_hopf(problem, p1, omega, amplitude), p1,
+                   problem.options.tol, problem.options.max_iter)
+    cont = shooting_continuation(problem, opts)
+    t0 = np.zeros(y.size + 1)
+    t0[-1] = side  # away from the Hopf point
+    first = cont.point(np.concatenate([y, [p1 / cont.p_scale]]), t0)
+    hopf_point = SpecialPoint("hopf", p0, 0.0, 2 * math.pi / omega, 0, None)
+    return cont.run(first, special=[hopf_point])
+
+
+def branches_from_trajectory(problem: ShootingProblem, trajectory: Trajectory,
+                             opts: ContinuationOptions | None = None) -> list[Branch]:
+    """The cycle of a settled run at the problem's own gains, continued both ways (two
+    branches, up and down the parameter)."""
+    _, y = orbit_from_trajectory(problem, trajectory)
+    cont = shooting_continuation(problem, opts)
+    z = np.concatenate([y, [problem.parameter_value() / cont.p_scale]])
+    out = []
+    for sign in (1.0, -1.0):
+        t0 = np.zeros(z.size)
+        t0[-1] = sign
+        out.append(cont.run(cont.point(z, t0)))
+    return out
