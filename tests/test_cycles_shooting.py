@@ -54,12 +54,17 @@ def fit(model):
 
 
 @pytest.fixture(scope="module")
-def published(model, fit):
-    """The published limit cycle (1.3 c_cr, 20 kV/m, 20 kV s/m): a 20 s run and the orbit
-    Newton finds from its last period."""
+def published(model):
+    """The published limit cycle (1.3 c_cr, 20 kV/m, 20 kV s/m): ``hlstab.simulate`` over
+    20 s (the fast solver), and the orbit Newton finds from its last period on the same fit."""
+    import hlstab
+
+    sim = hlstab.simulate(v_ratio=V_RATIO, Kp="20 kV/m", Kd="20 kV*s/m", duration="20 s",
+                          gap_offset="1 mm", solver="fast")
+    run = sim.trajectory
+    assert sim.fit is not None and run.fit is sim.fit
     plant = Plant.from_model(model, 2e4, 2e4, V_RATIO)
-    run = simulate_fast(plant, fit.model, InitialState(gap_offset=1e-3), 20.0)
-    problem = ShootingProblem(plant, fit.model, "Kd")
+    problem = ShootingProblem(plant, sim.fit.model, "Kd")
     orbit, y = orbit_from_trajectory(problem, run)
     return {"plant": plant, "run": run, "problem": problem, "y": y, "orbit": orbit}
 
@@ -316,3 +321,26 @@ def test_unstable_cycle_is_the_basin_edge(hopf) -> None:
         x = sysm.flow(x, T, True, False).state
         dev.append(np.linalg.norm((x - x_c) / s))
     assert (dev[-1] / dev[2]) ** (1 / 6) == pytest.approx(abs(lam[k]), rel=2e-4)
+
+
+def test_direct_integration_from_a_state_is_simulate_fast(model, fit) -> None:
+    """The direct runs of the multiplier and basin checks (`ShootingSystem.flow` without the
+    variational equations, from a general state) are `simulate_fast`'s integration: from
+    its own initial state over 6 s (the oscillation grows into clipping: over 40 switches
+    of the current) the gaps agree to 1e-4 of the oscillation (measured 1.9e-5: its
+    tolerances are rtol 1e-8, ours 1e-10, and the growing oscillation amplifies the
+    difference) and the switch times to 1e-6 s."""
+    plant = Plant.from_model(model, 2e4, 2e4, V_RATIO)
+    initial = InitialState(gap_offset=1e-3)
+    run = simulate_fast(plant, fit.model, initial, 6.0)
+    sysm = ShootingSystem(plant, fit.model)
+    x0, on = sysm.fast.initial_state(initial)
+    fl = sysm.flow(x0, 6.0, on, False)
+    X, modes = fl.sample(run.time)
+    gap = sysm.fast.outputs(X, modes)["gap"]
+    theirs = run.current_off.ravel()
+    theirs = theirs[np.isfinite(theirs)]
+    ours = np.array([t for t, _ in fl.switches])
+    assert ours.size == theirs.size > 40
+    assert np.abs(ours - theirs).max() < 1e-6
+    assert np.abs(gap - run.gap).max() < 1e-4 * np.ptp(run.gap)
