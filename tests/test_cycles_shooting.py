@@ -344,3 +344,31 @@ def test_direct_integration_from_a_state_is_simulate_fast(model, fit) -> None:
     assert ours.size == theirs.size > 40
     assert np.abs(ours - theirs).max() < 1e-6
     assert np.abs(gap - run.gap).max() < 1e-4 * np.ptp(run.gap)
+
+
+def test_voltage_limited_cycle(model, monkeypatch) -> None:
+    """With the voltage limit at 300 V (it acts on every period of the settled cycle) the
+    orbit equals the settled simulation and the trivial multiplier is 1 to 1e-5 (measured
+    1.3e-7) because the Magnus steps are split where the limit starts and stops acting;
+    without the split it is off by more than 1e-3 (measured 5.6e-3)."""
+    plant = Plant.from_model(model, 2e4, 2e4, V_RATIO, 300.0)
+    fit = state_space_guideway(model.guideway, plant.v, automatic_band(model.guideway, plant.v, plant),
+                               1e-4)
+    run = simulate_fast(plant, fit.model, InitialState(gap_offset=1e-3), 20.0)
+    late = run.time > 15.0
+    assert np.abs(run.voltage[late]).max() == pytest.approx(300.0)
+    settled = classify(run.time, run.gap, plant.gap)
+    assert settled.outcome == "limit_cycle"
+    problem = ShootingProblem(plant, fit.model, "Kd")
+    orbit, y = orbit_from_trajectory(problem, run)
+    assert orbit.amplitude == pytest.approx(settled.amplitude, rel=1e-3)
+    assert orbit.period == pytest.approx(settled.period, rel=1e-3)
+    assert abs(orbit.multipliers[orbit.trivial] - 1) < 1e-5
+    assert orbit.stable
+    sysm = problem.system(plant.Kd)
+    assert sysm.limit_kinks(problem.flight(y, plant.Kd).segments[0][3],
+                            np.linspace(0.0, orbit.period, 50)).size >= 2
+    monkeypatch.setattr(ShootingSystem, "limit_kinks", lambda self, sol, edges: np.zeros(0))
+    x0, T = problem.split(y)
+    M = sysm.flow(x0, T, True, True).monodromy
+    assert np.min(np.abs(np.linalg.eigvals(M) - 1)) > 1e-3

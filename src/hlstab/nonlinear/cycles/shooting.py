@@ -297,7 +297,8 @@ class ShootingSystem:
 
         On each segment the augmented variational equation ``W' = J_aug(x(t)) W`` is
         integrated by the fourth-order Magnus method on uniform steps of at most
-        ``period / steps_per_period`` (``Omega = h/2 (J1 + J2) + sqrt(3)/12 h^2 [J2, J1]`` at
+        ``period / steps_per_period``, split where the voltage limit starts or stops acting
+        (`limit_kinks`) (``Omega = h/2 (J1 + J2) + sqrt(3)/12 h^2 [J2, J1]`` at
         the two Gauss points, ``W <- exp(Omega) W``: exponential, so the fit's fast poles
         cost no stability); between segments the saltation matrix of the switch
         (`hlstab.nonlinear.cycles.saltation`).  All steps of a segment at once: one batch
@@ -306,24 +307,56 @@ class ShootingSystem:
         N, fs = self.size, self.fast
         T = flight.segments[-1][1]
         h_max = T / self.options.steps_per_period
+        c = math.sqrt(3.0) / 6.0
         W = np.eye(N + 2)
-        for i, (t0, t1, mode, sol) in enumerate(flight.segments):
+        switches = dict(flight.switches)
+        for t0, t1, mode, sol in flight.segments:
             if t1 > t0:
                 steps = max(1, math.ceil((t1 - t0) / h_max * (1 - 1e-12)))
-                h = (t1 - t0) / steps
-                left = t0 + h * np.arange(steps)
-                c = math.sqrt(3.0) / 6.0
-                ta, tb = left + (0.5 - c) * h, left + (0.5 + c) * h
+                edges = np.linspace(t0, t1, steps + 1)
+                if mode and math.isfinite(self.plant.U_max):
+                    edges = np.union1d(edges, self.limit_kinks(sol, edges))
+                h = np.diff(edges)[:, None, None]
+                left = edges[:-1, None, None]
+                ta, tb = (left + (0.5 - c) * h).ravel(), (left + (0.5 + c) * h).ravel()
                 X = np.asarray(sol(np.concatenate([ta, tb])))[:N]
-                Ja, Jb = self.jacobians(X[:, :steps], mode), self.jacobians(X[:, steps:], mode)
+                k = ta.size
+                Ja, Jb = self.jacobians(X[:, :k], mode), self.jacobians(X[:, k:], mode)
                 omega = 0.5 * h * (Ja + Jb) + (math.sqrt(3.0) / 12.0) * h * h * (Jb @ Ja - Ja @ Jb)
                 W = ordered_product(expm_batch(omega)) @ W
-            if i < len(flight.switches):
-                te, kind = flight.switches[i]
-                x = np.asarray(sol(te))[:N].reshape(N)
+            if t1 in switches and t1 < T:
+                x = np.asarray(sol(t1))[:N].reshape(N)
                 x[fs.iq] = -self.plant.b
-                W = self.saltation(x, kind == "off") @ W
+                W = self.saltation(x, switches[t1] == "off") @ W
         return W[:N, :N].copy(), W[:N, N:].copy()
+
+    def limit_kinks(self, sol: OdeSolution, edges: Float) -> Float:
+        """Times in ``(edges[0], edges[-1])`` where ``|U|`` crosses the voltage limit (mode on):
+        the field is continuous there but its Jacobian is not, so a Magnus step must not
+        straddle one.  Bracketed on ``edges`` and bisected on the dense output (60 halvings,
+        all brackets at once)."""
+        fs, p, N = self.fast, self.plant, self.size
+
+        def excess(t: Float) -> Float:
+            X = np.asarray(sol(t))[:N].reshape(N, -1)
+            D = p.gap + fs.guideway.C @ X[: fs.n] - X[fs.iz]
+            q = p.b + X[fs.iq]
+            Dp = fs.guideway.CA @ X[: fs.n] + fs.guideway.direct_derivative * (p.weight - p.C * q * q) \
+                - X[fs.iv]
+            return np.abs(p.Kp * (D - p.gap) + p.Kd * Dp + p.U_ss) - p.U_max
+
+        g = excess(edges)
+        j = np.nonzero(np.sign(g[:-1]) != np.sign(g[1:]))[0]
+        lo, hi, g_lo = edges[j], edges[j + 1], g[j]
+        for _ in range(60):
+            if not lo.size:
+                break
+            mid = 0.5 * (lo + hi)
+            g_mid = excess(mid)
+            left = np.sign(g_mid) == np.sign(g_lo)
+            lo, g_lo = np.where(left, mid, lo), np.where(left, g_mid, g_lo)
+            hi = np.where(left, hi, mid)
+        return np.asarray(0.5 * (lo + hi), dtype=np.float64)
 
     def saltation(self, x: Float, on: bool) -> Float:
         """The augmented saltation matrix ``[[S, jump], [0, I]]`` of a switch from mode ``on``
