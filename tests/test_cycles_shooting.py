@@ -221,6 +221,10 @@ def test_published_cycle_equals_the_settled_simulation(published) -> None:
     assert orbit.mean_gap == pytest.approx(settled.mean_gap, rel=5e-3)
     # a clipping cycle: the current sits at zero for part of each period (free fall)
     assert 0.05 < orbit.current_off_fraction < 0.2 and orbit.min_current == 0.0
+    # the share of the period with I = 0 from the switch times, as the simulation's last intervals
+    off = run.current_off[np.isfinite(run.current_off[:, 1])][-10:]
+    assert orbit.current_off_fraction == pytest.approx(np.mean(off[:, 1] - off[:, 0]) / settled.period,
+                                                       rel=1e-4)
     assert orbit.force.min() == 0.0
     # the trivial multiplier is 1 to the integration accuracy; the cycle is stable
     assert abs(orbit.multipliers[orbit.trivial] - 1) < 1e-5

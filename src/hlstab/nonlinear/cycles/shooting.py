@@ -62,9 +62,11 @@ __all__ = [
     "Flight",
     "NoOrbitError",
     "ShootingError",
+    "ShootingOrbit",
     "ShootingOptions",
     "ShootingProblem",
     "ShootingSystem",
+    "off_intervals",
     "state_scale",
 ]
 
@@ -377,6 +379,42 @@ class ShootingSystem:
         return out
 
 
+@dataclass(frozen=True)
+class ShootingOrbit(PeriodicOrbit):
+    """A `PeriodicOrbit` found by shooting, with the intervals of the period with the current
+    at zero from the switching events (``off_intervals``, ``k x 2``, s): its `min_current` and
+    `current_off_fraction` are exact, not read off the time grid (an off-interval shorter
+    than the grid spacing, just past the clamp onset, would otherwise be missed)."""
+
+    off_intervals: Float = field(default_factory=lambda: np.zeros((0, 2)))
+
+    @property
+    def min_current(self) -> float:
+        """0 when the current switches off during the period, else the grid's minimum (A)."""
+        return 0.0 if len(self.off_intervals) else float(np.min(self.current))
+
+    @property
+    def current_off_fraction(self) -> float:
+        """The summed length of the off-intervals over the period."""
+        if not len(self.off_intervals):
+            return 0.0
+        return float(np.sum(self.off_intervals[:, 1] - self.off_intervals[:, 0]) / self.period)
+
+
+def off_intervals(flight: Flight, period: float) -> Float:
+    """``[start, end]`` of each interval of ``[0, period]`` with the current at zero."""
+    out, start = [], None if flight.segments[0][2] else 0.0
+    for t, kind in flight.switches:
+        if kind == "off":
+            start = t
+        elif start is not None:
+            out.append((start, t))
+            start = None
+    if start is not None:
+        out.append((start, period))
+    return np.array(out, dtype=float).reshape(-1, 2)
+
+
 def state_scale(system: ShootingSystem) -> Float:
     """Scales of the states: ``1 mm`` (displacements), ``0.1 m/s``, and for ``q`` the change
     of ``q`` that 1 mm of gap makes at the steady state (``b / Delta_ss`` per m)."""
@@ -490,7 +528,8 @@ class ShootingProblem:
         f0 = sysm.field(x0, self.on) / s
         align = np.abs(f0 @ vec) / (np.linalg.norm(vec, axis=0) * np.linalg.norm(f0))
         r = self.residual(y, p)
-        return PeriodicOrbit(period=T, time=t, gap=out["gap"], current=np.maximum(out["current"], 0.0),
+        return ShootingOrbit(period=T, time=t, gap=out["gap"], current=np.maximum(out["current"], 0.0),
                              force=out["force"], multipliers=mu.astype(np.complex128),
                              trivial=int(np.argmax(align)), method="shooting",
-                             residual=float(np.linalg.norm(r)) / max(float(np.linalg.norm(y[:-1])), 1.0))
+                             residual=float(np.linalg.norm(r)) / max(float(np.linalg.norm(y[:-1])), 1.0),
+                             off_intervals=off_intervals(fl, T))
