@@ -230,6 +230,11 @@ def test_published_cycle_equals_the_settled_simulation(published) -> None:
     assert abs(orbit.multipliers[orbit.trivial] - 1) < 1e-5
     assert orbit.stable and orbit.n_unstable == 0
     assert orbit.residual < 1e-8
+    # what counts as marginal is the orbit's own accuracy; the shape without multipliers is the same
+    assert orbit.unit_circle_tol == max(1e-6, 10 * abs(orbit.multipliers[orbit.trivial] - 1))
+    shape = published["problem"].orbit_shape(published["y"], published["plant"].Kd)
+    assert np.array_equal(shape.gap, orbit.gap) and shape.multipliers.size == 0
+    assert shape.current_off_fraction == orbit.current_off_fraction
 
 
 def test_multiplier_predicts_the_growth_of_a_perturbation(published) -> None:

@@ -49,7 +49,7 @@ from ..plant import Plant, SimulationError, resolve_max_gap
 from ..solvers.fast import FastSystem
 from .continuation import CorrectorError
 from .magnus import expm_batch, ordered_product
-from .orbit import PeriodicOrbit
+from .orbit import UNIT_CIRCLE_TOL, PeriodicOrbit
 from .saltation import saltation_jump, saltation_matrix
 
 if TYPE_CHECKING:
@@ -513,23 +513,39 @@ class ShootingProblem:
     def orbit(self, y: Float, p: float) -> PeriodicOrbit:
         """The orbit through ``y`` at ``p``: one period sampled on ``options.samples`` points,
         the multipliers by decreasing modulus, the trivial one that whose eigenvector is
-        most nearly along ``f(x0)`` (in the scaled coordinates)."""
-        x0, T = self.split(y)
+        most nearly along ``f(x0)`` (in the scaled coordinates).  ``unit_circle_tol`` (what
+        counts as on the unit circle: marginal) is ``max(1e-6, 10 |mu_trivial - 1|)``, the
+        orbit's own measure of its multipliers' accuracy."""
+        x0, _ = self.split(y)
         sysm = self.system(p)
         fl = self.flight(y, p, variational=True)
         assert fl.monodromy is not None
-        t = T * np.arange(self.options.samples) / self.options.samples
-        X, on = fl.sample(t)
-        out = sysm.fast.outputs(X, on)
         s = self.state_scale
         mu, vec = np.linalg.eig(fl.monodromy * (s[None, :] / s[:, None]))
         order = np.argsort(-np.abs(mu), kind="stable")
         mu, vec = mu[order], vec[:, order]
         f0 = sysm.field(x0, self.on) / s
         align = np.abs(f0 @ vec) / (np.linalg.norm(vec, axis=0) * np.linalg.norm(f0))
+        trivial = int(np.argmax(align))
+        tol = max(UNIT_CIRCLE_TOL, 10.0 * float(abs(mu[trivial] - 1.0)))
+        return self._orbit(fl, y, p, (mu.astype(np.complex128), trivial, tol))
+
+    def orbit_shape(self, y: Float, p: float) -> PeriodicOrbit:
+        """The orbit without its multipliers (no variational equations): what the continuation
+        uses while it locates a special point that does not need them."""
+        fl = self.flight(y, p, variational=False)
+        return self._orbit(fl, y, p, (np.zeros(0, dtype=np.complex128), -1, UNIT_CIRCLE_TOL))
+
+    def _orbit(self, fl: Flight, y: Float, p: float,
+               floquet: tuple[NDArray[np.complex128], int, float]) -> ShootingOrbit:
+        """The orbit of ``fl`` with ``floquet = (multipliers, trivial index, unit_circle_tol)``."""
+        mu, trivial, tol = floquet
+        _, T = self.split(y)
+        t = T * np.arange(self.options.samples) / self.options.samples
+        X, on = fl.sample(t)
+        out = self.system(p).fast.outputs(X, on)
         r = self.residual(y, p)
         return ShootingOrbit(period=T, time=t, gap=out["gap"], current=np.maximum(out["current"], 0.0),
-                             force=out["force"], multipliers=mu.astype(np.complex128),
-                             trivial=int(np.argmax(align)), method="shooting",
+                             force=out["force"], multipliers=mu, trivial=trivial, method="shooting",
                              residual=float(np.linalg.norm(r)) / max(float(np.linalg.norm(y[:-1])), 1.0),
-                             off_intervals=off_intervals(fl, T))
+                             unit_circle_tol=tol, off_intervals=off_intervals(fl, T))
