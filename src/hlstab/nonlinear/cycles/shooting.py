@@ -11,13 +11,13 @@ solves
 for the ``N + 1`` unknowns ``(x0, T)`` by Newton.  The Jacobian needs the
 monodromy matrix ``M = d phi_T / d x0`` and the parameter sensitivity
 ``d phi_T / dp`` (``p`` = ``Kp`` or ``Kd``): both come from the variational
-equations ``Phi' = J(x) Phi``, ``X_p' = J(x) X_p + df/dp`` integrated alongside
+equations ``Phi' = J(x) Phi``, ``X_p' = J(x) X_p + df/dp`` integrated along
 the orbit (``J`` the fast solver's analytic Jacobian), with the saltation
 matrices of `hlstab.nonlinear.cycles.saltation` applied where the current
 switches off and on again.  The Floquet multipliers are the eigenvalues of
 ``M``; the trivial one (eigenvector along ``f(x0)``) is 1 to the integration
-accuracy, and on a clipping cycle one multiplier is exactly 0 (the current-off
-saltation erases the perturbation of ``q``).
+accuracy, and on a clipping cycle one multiplier is 0 to rounding (the
+current-off saltation erases the perturbation of ``q``).
 
 The orbit is integrated by ``solve_ivp`` (LSODA with the analytic Jacobian, as
 the fast solver; the fit's fast real poles make it stiff) segment by segment
