@@ -45,7 +45,8 @@ def build_figure(path: str | Path, **options: Any) -> Figure:
 
         given = {name: value for name, value in options.items() if value not in (None, False, "", [])}
         for name in given:
-            raise OptionError(f"{opt(name)} applies to sweeps and atlas files, not to a {kind} file")
+            label = {"hopf": "Hopf"}.get(kind, kind)
+            raise OptionError(f"{opt(name)} applies to sweeps and atlas files, not to a {label} file")
         figure: Figure = result_class(kind).from_hdf5(path).plot()
         return figure
     ChartOptions(**options).check(kind)
