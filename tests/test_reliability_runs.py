@@ -4,7 +4,8 @@ hlstab did not make, stale temporary files, and memory refused before computing.
 from __future__ import annotations
 
 import json
-import os
+import subprocess
+import sys
 import time
 import tomllib
 from pathlib import Path
@@ -68,11 +69,26 @@ def test_the_lock_is_shared_by_every_spelling_of_the_output(tmp_path: Path,
                                                             monkeypatch: pytest.MonkeyPatch) -> None:
     (tmp_path / "sub").mkdir()
     monkeypatch.chdir(tmp_path / "sub")
-    with output_lock(tmp_path / "x.h5"):
+    # another process holds it under one spelling; this one is refused under another
+    code = ("import sys; from hlstab.results.files import output_lock\n"
+            f"with output_lock({str(tmp_path / 'x.h5')!r}):\n"
+            "    print('held', flush=True); sys.stdin.read()\n")
+    holder = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)
+    assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+    try:
         with pytest.raises(OutputLocked) as err:
             with output_lock(Path("../x.h5")):
                 pass
-        assert err.value.pid == os.getpid() and f"PID {os.getpid()}" in str(err.value)
+        assert err.value.pid == holder.pid and f"PID {holder.pid}" in str(err.value)
+    finally:
+        assert holder.stdin is not None
+        holder.stdin.close()
+        holder.wait(timeout=30)
+    # within one process the lock is re-entrant (a run writes its own output), whatever
+    # the spelling
+    with output_lock(tmp_path / "x.h5"), output_lock(Path("../x.h5")):
+        pass
     with output_lock(Path("../x.h5")):  # released: free again
         pass
     assert not lock_path(tmp_path / "x.h5").exists()

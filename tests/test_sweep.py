@@ -230,7 +230,7 @@ def test_sigterm_shuts_the_workers_down_and_leaves_a_resumable_sweep(tmp_path: P
     _wait_for_parts(tmp_path / "r.h5.parts", 1, proc)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "--resume" in err and "Traceback" not in err
+    assert proc.returncode == 143 and "--resume" in err and "Traceback" not in err
     # no worker of the sweep's process group survives it
     deadline = time.monotonic() + 20
     while time.monotonic() < deadline:

@@ -12,15 +12,23 @@ Every user error (bad config, bad path, bad option, a usage error that
 click detects) ends with one line on stderr, ``hlstab: error: ...`` naming
 the file or flag and the problem, and exit code 2.  The library raises
 `UserError` (a ``ValueError``) naming the parameter and
-the problem; the commands add the file or the flag.
+the problem; the commands add the file, and `user_errors` maps a
+`hlstab.errors.ParameterError` of a run option (``jobs``, ``backend``, ``scheduler``,
+...) to its flag (`FLAGS`).
+
+Long commands share `long_run` (SIGINT and SIGTERM end the run as Ctrl-C does, with
+one line and the quoted command to resume; exit 130 and 143, 1 for a dead worker) and
+`check_backend` (``--backend``, ``--scheduler``, ``--jobs`` checked once, before any
+work).
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
@@ -32,10 +40,15 @@ from typer.core import TyperGroup
 
 from .. import __version__
 from ..config.schema import Config, load_config, read_config_file
-from ..errors import UserError
-from ..results.files import same_file
+from ..errors import ParameterError, UserError
+from ..results.files import disk_full, same_file, shown
 
-__all__ = ["ConfigArg", "app", "fail", "load", "main", "refuse_same_file", "same_file", "user_errors"]
+__all__ = ["FLAGS", "ConfigArg", "app", "check_backend", "fail", "load", "long_run", "main",
+           "refuse_same_file", "same_file", "user_errors"]
+
+#: the flag of each library parameter that is a command-line option
+FLAGS = {"jobs": "--jobs", "backend": "--backend", "scheduler": "--scheduler",
+         "resume": "--resume", "output": "--output", "solver": "--solver"}
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -61,9 +74,9 @@ class OneLineErrors(TyperGroup):
             where = f" (see {ctx.command_path if ctx is not None else 'hlstab'} --help)"
             typer.echo(f"hlstab: error: {_one_line(exc.format_message())}{where}", err=True)
             code = 2
-        except typer.Abort:
+        except typer.Abort as exc:
             typer.echo("hlstab: interrupted", err=True)
-            code = 130
+            code = 128 + getattr(exc.__cause__ or exc.__context__, "signum", 2)
         else:
             code = rv if isinstance(rv, int) else 0
             if not standalone_mode:
@@ -103,8 +116,18 @@ def user_errors(func: F) -> F:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             return func(*args, **kwargs)
+        except ParameterError as exc:
+            flag = FLAGS.get(exc.parameter)
+            fail(f"{flag}: {exc.problem}" if flag else str(exc))
         except UserError as exc:
             fail(str(exc))
+        except OSError as exc:  # a path the system refuses (too long, a loop, a full disk...)
+            if exc.filename is None and disk_full(exc) is None:
+                raise
+            where = shown(exc.filename) if exc.filename is not None else "output"
+            reason = disk_full(exc)
+            fail(f"{where}: no space left on device ({reason})" if reason else
+                 f"{where}: {exc.strerror or exc}")
 
     return wrapper  # type: ignore[return-value]
 
@@ -149,6 +172,48 @@ def refuse_same_file(flag: str, output: Path, inputs: Sequence[tuple[str, Path |
     for what, path in inputs:
         if path is not None and same_file(Path(output), Path(path)):
             fail(f"{flag} {output}: is also the {what}; give a different output file")
+
+
+def check_backend(backend: str, scheduler: str | None, jobs: int, choices: Sequence[str]) -> None:
+    """Refuse, before any work, a ``--backend`` not in ``choices``, a ``--scheduler`` without
+    ``--backend dask``, ``--backend dask`` without dask.distributed installed or without
+    ``--scheduler``, and a ``--jobs`` that is not a number of workers or -1."""
+    from ..runs.backends import check_jobs
+
+    if backend not in choices:
+        fail(f"--backend: must be one of {', '.join(choices)}, got {backend!r}")
+    if scheduler is not None and backend != "dask":
+        fail(f"--scheduler {scheduler}: applies only with --backend dask (the backend is {backend})")
+    if backend == "dask":
+        import importlib.util
+
+        if importlib.util.find_spec("distributed") is None:
+            fail("--backend dask: needs dask.distributed, which is not installed "
+                 "(pip install 'hlstab[dask]')")
+        if not scheduler:
+            fail("--backend dask: needs --scheduler ADDRESS (e.g. tcp://host:8786)")
+    try:
+        check_jobs(jobs)
+    except ParameterError as exc:
+        fail(f"--jobs: {exc.problem}")
+
+
+@contextlib.contextmanager
+def long_run(command: Sequence[str | Path], output: Path) -> Iterator[None]:
+    """The body of a long command (`hlstab.runs.engine`): SIGINT and SIGTERM stop it as
+    Ctrl-C does, and an interruption or a dead worker ends the command with one line
+    naming the kept parts and the quoted command to resume (``command``: this one,
+    without ``--resume``); exit codes 130 (SIGINT), 143 (SIGTERM), 1 (a dead worker)."""
+    from ..runs.backends import WorkerLost
+    from ..runs.engine import interruptible, resume_hint
+
+    try:
+        with interruptible():
+            yield
+    except (KeyboardInterrupt, WorkerLost) as exc:
+        typer.echo(resume_hint([str(c) for c in command], output, exc), err=True)
+        code = 128 + getattr(exc, "signum", 2) if isinstance(exc, KeyboardInterrupt) else 1
+        raise typer.Exit(code) from None
 
 
 def main() -> None:

@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import signal
 import time
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from .app import ConfigArg, app, fail, load, user_errors
-from .sweep import _raise_interrupt
+from .app import ConfigArg, app, check_backend, load, long_run, refuse_same_file, user_errors
 
 __all__ = ["atlas"]
 
@@ -44,24 +42,16 @@ def atlas(  # noqa: PLR0913 - typer declares one parameter per command-line opti
     the linear verdicts and boundaries on the same grid. With [atlas] continuation = "Kd"
     the axis runs as a chain up and down (hysteresis).
     """
-    from ..runs.atlas import run_atlas
-    from ..runs.store import parts_dir
+    from ..runs.atlas import ATLAS_BACKENDS, run_atlas
 
-    if jobs == 0 or jobs < -1:
-        fail(f"--jobs: must be a positive number of workers or -1 (all cores), got {jobs}")
+    check_backend(backend, scheduler, jobs, ATLAS_BACKENDS)
+    refuse_same_file("-o", output, [("config file", config)])
     cfg, _, source = load(config)
     start = time.perf_counter()
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
-    try:
+    with long_run(["hlstab", "atlas", *([config] if config else []), "-o", output], output):
         path = run_atlas(cfg, output, jobs=jobs, resume=resume, quiet=quiet, source=source,
-                         backend=backend, scheduler=scheduler)
-    except KeyboardInterrupt:
-        again = " ".join(["hlstab atlas", *([str(config)] if config else []), "-o", str(output)])
-        typer.echo(f"hlstab: interrupted; finished parts are kept in {parts_dir(output)}. "
-                   f"Resume with: {again} --resume", err=True)
-        raise typer.Exit(130) from None
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+                         backend=backend, scheduler=scheduler,
+                         inputs={"the config file": config} if config else {})
     if not quiet:
         from ..results.atlas import AtlasResult
 

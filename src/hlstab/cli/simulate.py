@@ -43,8 +43,7 @@ def simulate(
     """
     import time
 
-    from ..results.files import output_lock, remove_stale_temporaries
-    from ..results.io import check_output_path
+    from ..results.files import check_output_path, interruptible, output_lock
     from ..runs.simulation import run_simulation
 
     if solver is not None and solver not in ("fast", "reference"):
@@ -59,11 +58,13 @@ def simulate(
     if solver is not None:
         cfg = cfg.model_copy(update={"simulation": cfg.simulation.model_copy(update={"solver": solver})})
     start = time.perf_counter()
-    with contextlib.ExitStack() as stack:  # one run per output, as for sweeps
+    # one run per output, as for sweeps (the writers take the same locks again: re-entrant);
+    # SIGINT and SIGTERM end it with one line, exit 130 and 143, no temporary left
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(interruptible())
         for path in (output, csv):
             if path is not None:
                 stack.enter_context(output_lock(path))
-                remove_stale_temporaries(path)
         try:
             result = run_simulation(cfg)
         except UserError as exc:  # name the config in the one-line message

@@ -2,24 +2,18 @@
 
 from __future__ import annotations
 
-import shlex
-import signal
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from ..errors import ConfigError
-from .app import ConfigArg, app, fail, load, refuse_same_file, user_errors
+from .app import ConfigArg, app, check_backend, load, long_run, refuse_same_file, user_errors
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from ..results.sweep import SweepResult
 
 __all__ = ["sweep"]
-
-
-def _raise_interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
 
 
 @app.command()
@@ -61,15 +55,10 @@ def sweep(  # noqa: PLR0913 - typer declares one parameter per command-line opti
     """
     import time
 
-    from ..runs.backends import BACKENDS, WorkerLost
-    from ..runs.sweep import parts_dir, run_sweep
+    from ..runs.backends import BACKENDS
+    from ..runs.sweep import run_sweep
 
-    if jobs == 0 or jobs < -1:
-        fail(f"--jobs: must be a positive number of workers or -1 (all cores), got {jobs}")
-    if backend not in ("auto", *BACKENDS):
-        fail(f"--backend: must be one of auto, {', '.join(BACKENDS)}, got {backend!r}")
-    if scheduler is not None and backend != "dask":
-        fail(f"--scheduler {scheduler}: applies only with --backend dask (the backend is {backend})")
+    check_backend(backend, scheduler, jobs, ("auto", *BACKENDS))
     refuse_same_file("-o", output, [("config file", config)])
     cfg, _, source = load(config)
     try:
@@ -77,24 +66,13 @@ def sweep(  # noqa: PLR0913 - typer declares one parameter per command-line opti
     except ConfigError as exc:
         raise exc.in_file(source) from None
     start = time.perf_counter()
-    # SIGTERM (kill, a batch scheduler's time limit) ends the sweep like Ctrl-C: the
-    # workers are shut down and the finished speeds stay resumable
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     written: list[SweepResult] = []
-    try:
+    command: list[str | Path] = ["hlstab", "sweep", *([config] if config else []), "-o", output,
+               *(["--verdicts-only"] if verdicts_only else [])]
+    with long_run(command, output):
         path = run_sweep(cfg, output, jobs=jobs, verdicts_only=verdicts_only, resume=resume,
                          quiet=quiet, source=source, backend=backend, scheduler=scheduler,
-                         on_result=written.append)
-    except (KeyboardInterrupt, WorkerLost) as exc:
-        again = shlex.join(["hlstab", "sweep", *([str(config)] if config else []), "-o", str(output)])
-        what = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"error: {exc}"
-        typer.echo(
-            f"hlstab: {what}; finished speeds are kept in {parts_dir(output)}. "
-            f"Resume with: {again} --resume",
-            err=True,
-        )
-        raise typer.Exit(130 if isinstance(exc, KeyboardInterrupt) else 1) from None
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+                         on_result=written.append,
+                         inputs={"the config file": config} if config else None)
     if not quiet:  # from the result the sweep wrote, without reading the file back
         typer.echo(f"wrote {path}: {written[-1].summary(time.perf_counter() - start)}")

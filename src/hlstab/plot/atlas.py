@@ -252,8 +252,12 @@ def plot_atlas(res: AtlasResult, output: str | Path | None = None,
         if mesh is not None:
             fig.colorbar(mesh, ax=list(axs.flat[: len(idx)]), label="limit-cycle amplitude (mm)")
         _legend(fig)
-    if output is not None:
-        fig.savefig(output, dpi=120)
+    if output is not None:  # never over its own result file; locked, atomic, full disk
+        from ..results.files import write_safely
+
+        fmt = Path(output).suffix.lstrip(".").lower() or "png"
+        write_safely(output, lambda tmp: fig.savefig(tmp, format=fmt, dpi=120),
+                     inputs={"the result file": res.path}, what="chart")
     return fig
 
 

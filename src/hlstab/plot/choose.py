@@ -21,7 +21,8 @@ from matplotlib.figure import Figure
 
 from .. import __version__
 from ..errors import UserError
-from ..results.io import atomic_output, read_kind
+from ..results.files import write_safely
+from ..results.io import read_kind
 from ..results.simulation import SimulationResult
 from ..results.sweep import SweepResult
 from .compare import axes_figure, guideway_comparison_figure
@@ -274,6 +275,6 @@ def plot_file(path: str | Path, out: str | Path | None = None, **options: Any) -
             metadata["CreationDate"] = None
         elif fmt == "svg":
             metadata["Date"] = None
-        with atomic_output(out) as tmp:
-            fig.savefig(tmp, format=fmt, dpi=SAVE_DPI, metadata=metadata)
+        write_safely(out, lambda tmp: fig.savefig(tmp, format=fmt, dpi=SAVE_DPI, metadata=metadata),
+                     inputs={"the result file": path}, what="chart")
     return out

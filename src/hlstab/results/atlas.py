@@ -321,7 +321,8 @@ def atlas(config: Config | str | Path | None = None, output: str | Path | None =
         table = {**cfg.atlas.table(), **overrides}
         cfg = cfg.model_copy(update={"atlas": type(cfg.atlas).model_validate(table)})
     if output is not None:
-        return AtlasResult.from_hdf5(run_atlas(cfg, output, jobs=jobs))
+        inputs = {"the config file": None if isinstance(config, Config) else config}
+        return AtlasResult.from_hdf5(run_atlas(cfg, output, jobs=jobs, inputs=inputs))
     with tempfile.TemporaryDirectory() as tmp:
         res = AtlasResult.from_hdf5(run_atlas(cfg, Path(tmp) / "atlas.h5", jobs=jobs))
         res.path = None

@@ -1,5 +1,21 @@
 """File safety for every output hlstab writes: atomic writes, one lock per output, stale
-temporary files, and output-versus-input checks.
+temporary files, output-versus-input checks, a full disk and overlong names.
+
+**Every writer goes through `write_safely`** (result files, CSV tables, charts, the
+long runs of `hlstab.runs.engine`)::
+
+    write_safely(path, write, inputs={"the config file": cfg_path})
+
+checks the path (`check_output_path`: a directory, a missing or read-only directory, a
+name too long for the file system), refuses an output that is one of ``inputs``
+(`check_not_input`, symbolic links followed), takes the output's lock (`output_lock`;
+re-entrant within one process, so a run that holds it can write its file), removes stale
+temporaries, calls ``write(tmp)`` on a temporary file beside the output and renames it
+over the output.  A full disk (or a file-size limit) becomes `DiskFull`, one line
+``PATH: no space left on device (...)``, with no partial file left.  HDF5 writers wrap
+their ``write`` in `hdf5_image`: the file is built in memory and written with plain
+I/O, so a failing disk never reaches the HDF5 library (which otherwise crashes the
+interpreter on a failed close).
 
 The rules (the sweep, the simulation and the atlas all follow them):
 
@@ -26,17 +42,22 @@ This module imports no physics (the plotting side uses it).
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
+import io
 import os
 import re
 import signal
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from types import FrameType
+from typing import Any
 
 from ..errors import UserError
 
 __all__ = [
+    "DiskFull",
+    "Interrupted",
     "OutputLocked",
     "atomic_output",
     "check_not_input",
@@ -46,9 +67,20 @@ __all__ = [
     "pid_alive",
     "remove_stale_temporaries",
     "same_file",
+    "shown",
     "sigterm_as_interrupt",
     "temporary_path",
+    "disk_full",
+    "hdf5_image",
+    "interruptible",
+    "write_safely",
 ]
+
+#: bytes the hidden files beside an output add to its name (``.NAME.<pid>.tmp``,
+#: ``.NAME.lock``, ``NAME.parts``): an output name may use the rest of ``NAME_MAX``
+NAME_RESERVE = 16
+#: errno values of a full disk, a quota and a file-size limit
+DISK_FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT})
 
 
 class OutputLocked(UserError):
@@ -59,13 +91,61 @@ class OutputLocked(UserError):
         self.pid = pid
 
 
+class DiskFull(UserError):
+    """The disk (or a quota, or the process's file-size limit) has no room for the output;
+    ``reason``: the system's words (``No space left on device``, ``File too large``)."""
+
+    def __init__(self, message: str, reason: str = "") -> None:
+        super().__init__(message)
+        self.reason = reason
+
+
+def disk_full(exc: BaseException) -> str | None:
+    """The reason (one line) if ``exc`` says the disk is full, else ``None``; HDF5's errors
+    name the errno only in their text (``errno = 28``)."""
+    code = getattr(exc, "errno", None)
+    if isinstance(exc, OSError) and code in DISK_FULL_ERRNOS:
+        return os.strerror(code)
+    if isinstance(exc, OSError | RuntimeError):
+        found = re.search(r"errno = (\d+)", str(exc))
+        if found and int(found.group(1)) in DISK_FULL_ERRNOS:
+            return os.strerror(int(found.group(1)))
+    return None
+
+
+def name_max(directory: Path) -> int:
+    """The longest file name (bytes) the file system of ``directory`` takes."""
+    with contextlib.suppress(OSError, ValueError):
+        return int(os.pathconf(directory, "PC_NAME_MAX"))
+    return 255
+
+
+def shown(path: Path | str) -> str:
+    """``path`` for a one-line message (an overlong one shortened in the middle)."""
+    text = str(path)
+    return text if len(text) <= 120 else f"{text[:60]}...{text[-40:]}"
+
+
 def check_output_path(path: Path) -> Path:
-    """Fail with a `UserError` if ``path`` cannot be written (missing directory...)."""
+    """Fail with a `UserError` if ``path`` cannot be written (a directory, a missing or
+    read-only directory, a name or path too long for the file system)."""
     path = Path(path)
-    if path.is_dir():
-        raise UserError(f"{path}: is a directory, not a result file")
-    if not path.parent.exists():
-        raise UserError(f"{path}: directory {path.parent} does not exist")
+    size = len(os.fsencode(path.name))
+    try:
+        limit = name_max(path.parent if path.parent.exists() else Path("."))
+        if size > limit - NAME_RESERVE:
+            raise UserError(f"{shown(path)}: file name of {size} bytes is too long (at most "
+                            f"{limit - NAME_RESERVE} here: the file system takes {limit} and hlstab "
+                            "adds its temporary and lock files beside it)")
+        full = len(os.fsencode(str(path.absolute()))) + NAME_RESERVE
+        if full >= 4096:
+            raise UserError(f"{shown(path)}: path of {full} bytes is too long for the file system")
+        if path.is_dir():
+            raise UserError(f"{path}: is a directory, not a result file")
+        if not path.parent.exists():
+            raise UserError(f"{path}: directory {path.parent} does not exist")
+    except OSError as exc:  # ENAMETOOLONG from a directory component, ELOOP...
+        raise UserError(f"{shown(path)}: cannot be used as an output ({exc.strerror})") from None
     if not os.access(path.parent, os.W_OK):
         raise UserError(f"{path}: directory {path.parent} is not writable")
     return path
@@ -89,9 +169,45 @@ def atomic_output(path: Path) -> Iterator[Path]:
     try:
         yield tmp
         os.replace(tmp, path)
+    except (OSError, RuntimeError) as exc:
+        reason = disk_full(exc)
+        if reason is None:
+            raise
+        raise DiskFull(f"{path}: no space left on device ({reason}); nothing was written, "
+                       "free some space and run again", reason) from None
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
+
+
+def hdf5_image(fill: Callable[[Any], None]) -> Callable[[Path], None]:
+    """A ``write`` for `write_safely` from ``fill(target)``, which writes an HDF5 file with
+    ``h5py.File(target, "w")``: the file is built in memory (``target`` is a
+    ``BytesIO``) and written to the temporary path with plain I/O, so that a full disk
+    is an ordinary ``OSError`` (HDF5 itself crashes on a failed close)."""
+
+    def write(tmp: Path) -> None:
+        buf = io.BytesIO()
+        fill(buf)
+        with open(tmp, "wb") as f:
+            f.write(buf.getbuffer())
+
+    return write
+
+
+def write_safely(path: Path | str, write: Callable[[Path], None], *,
+                 inputs: Mapping[str, Path | str | None] | None = None,
+                 what: str = "output") -> Path:
+    """Write an output the one safe way (see the module docstring): ``write(tmp)``
+    writes the whole file to the temporary path ``tmp``; the rest -- checks, lock,
+    rename, clean-up, one-line errors -- is done here.  Returns ``path``."""
+    path = check_output_path(Path(path))
+    check_not_input(path, {k: None if v is None else Path(v) for k, v in (inputs or {}).items()})
+    with output_lock(path, what):
+        remove_stale_temporaries(path)
+        with sigterm_as_interrupt(), atomic_output(path) as tmp:
+            write(tmp)
+    return path
 
 
 def pid_alive(pid: int) -> bool:
@@ -140,14 +256,38 @@ def _read_pid(lock: Path) -> int:
         return 0
 
 
+#: the locks this process holds: lock file -> (pid, depth); `output_lock` is re-entrant
+_HELD: dict[Path, tuple[int, int]] = {}
+
+
 @contextlib.contextmanager
 def output_lock(path: Path, what: str = "output") -> Iterator[Path]:
     """Hold the exclusive lock of the output ``path`` for the duration of the block.
 
     Fails at once with `OutputLocked` (one line naming the holder's PID) if
-    another process holds it.  Yields the lock file's path.
+    another process holds it.  Re-entrant: within a block of this process holding it, a
+    nested `output_lock` of the same output passes (a run writes its own file).  Yields
+    the lock file's path.
     """
     lock = lock_path(path)
+    held = _HELD.get(lock)
+    if held is not None and held[0] == os.getpid():
+        _HELD[lock] = (held[0], held[1] + 1)
+        try:
+            yield lock
+        finally:
+            _HELD[lock] = held
+        return
+    with _exclusive(lock, path, what):
+        _HELD[lock] = (os.getpid(), 1)
+        try:
+            yield lock
+        finally:
+            _HELD.pop(lock, None)
+
+
+@contextlib.contextmanager
+def _exclusive(lock: Path, path: Path, what: str) -> Iterator[None]:
     while True:
         try:
             fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
@@ -171,9 +311,10 @@ def output_lock(path: Path, what: str = "output") -> Iterator[Path]:
             break
         os.close(fd)
     try:
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()}\n".encode())
-        yield lock
+        with contextlib.suppress(OSError):  # a full disk: the lock holds, without the PID
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())
+        yield
     finally:
         with contextlib.suppress(FileNotFoundError):
             lock.unlink()
@@ -197,20 +338,38 @@ def check_not_input(output: Path, inputs: dict[str, Path | None]) -> None:
             raise UserError(f"{output}: is {what} ({path}); choose another output file")
 
 
-def _raise_keyboard_interrupt(signum: int, frame: FrameType | None) -> None:
-    raise KeyboardInterrupt
+class Interrupted(KeyboardInterrupt):
+    """SIGINT (Ctrl-C) or SIGTERM (``kill``, a batch scheduler's time limit) during a run;
+    ``signum`` says which (the CLI exits with ``128 + signum``: 130, 143)."""
+
+    def __init__(self, signum: int = signal.SIGINT) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = int(signum)
+
+
+def _raise_interrupted(signum: int, frame: FrameType | None) -> None:
+    raise Interrupted(signum)
 
 
 @contextlib.contextmanager
-def sigterm_as_interrupt() -> Iterator[None]:
-    """Within the block SIGTERM raises ``KeyboardInterrupt`` (so ``atomic_output`` and the
-    parts store clean up as on Ctrl-C); the previous handler is restored afterwards."""
+def interruptible(signals: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM)) -> Iterator[None]:
+    """Within the block each of ``signals`` raises `Interrupted` (so that temporary files,
+    the parts store and the workers are cleaned up as on Ctrl-C); the previous handlers
+    are restored afterwards.  Outside the main thread signals are left alone."""
+    previous: dict[int, Any] = {}
     try:
-        previous = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
-    except ValueError:  # not the main thread: leave signals alone
-        yield
-        return
+        for sig in signals:
+            previous[sig] = signal.signal(sig, _raise_interrupted)
+    except ValueError:  # not the main thread
+        pass
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def sigterm_as_interrupt() -> contextlib.AbstractContextManager[None]:
+    """Within the block SIGTERM raises `Interrupted` (a ``KeyboardInterrupt``), so that
+    ``atomic_output`` and the parts store clean up as on Ctrl-C."""
+    return interruptible((signal.SIGTERM,))

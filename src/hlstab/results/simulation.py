@@ -326,16 +326,16 @@ class SimulationResult:
         (set by `hlstab.simulate` and when read from a file)."""
         import h5py
 
-        from .files import atomic_output, sigterm_as_interrupt
+        from .files import hdf5_image, write_safely
         from .io import DatasetMeta, write_dataset
 
         if not self.provenance:
             raise ValueError("provenance: this result has no provenance (the config of the run); "
                              "write it with save(path, config)")
-        path = Path(path)
         tr = self.trajectory
-        with sigterm_as_interrupt(), atomic_output(path) as tmp:  # SIGTERM: no temporary left
-            with h5py.File(tmp, "w") as f:
+
+        def fill(target: Any) -> None:
+            with h5py.File(target, "w") as f:
                 for key, value in self.provenance.items():
                     f.attrs[key] = value
                 for key, value in self.attributes().items():
@@ -352,19 +352,21 @@ class SimulationResult:
                               DatasetMeta("s", ("interval", "bound"),
                                           "[start, end] of each interval with the current at zero "
                                           "(end nan: still off at the end)"))
-        return path
+
+        return write_safely(path, hdf5_image(fill))  # lock, temporary, rename, full disk
 
     def to_csv(self, path: str | Path) -> Path:
         """The time series as a CSV table (header row with units), written atomically."""
-        from .files import atomic_output, sigterm_as_interrupt
+        from .files import write_safely
 
-        path = Path(path)
         tr = self.trajectory
         cols = [("time", "s", tr.time)] + [(n, u, getattr(tr, n)) for n, u, _ in SERIES]
-        with sigterm_as_interrupt(), atomic_output(path) as tmp:  # SIGTERM: no temporary left
+
+        def write(tmp: Path) -> None:
             with open(tmp, "w", newline="", encoding="utf-8") as fh:
                 wr = csv.writer(fh)
                 wr.writerow([f"{n} ({u})" for n, u, _ in cols])
                 data = np.column_stack([c for _, _, c in cols])
                 fh.writelines(",".join(f"{x:.10g}" for x in row) + "\n" for row in data)
-        return path
+
+        return write_safely(path, write)  # lock, temporary, rename, full disk

@@ -496,13 +496,10 @@ class SweepResult:
         if not self.complete:
             raise ValueError("path: this result was read in part (some arrays or slices left "
                              "out, or taken from a larger sweep); read it whole to write it")
-        from .io import atomic_output
+        from .files import hdf5_image, write_safely
         from .sweepfile import write_sweep_file
 
-        path = Path(path)
-        with atomic_output(path) as tmp:
-            write_sweep_file(self, tmp)
-        return path
+        return write_safely(path, hdf5_image(lambda target: write_sweep_file(self, target)))
 
 
 def sweep_attributes(config: Config, dims: Sequence[str], physics: Mapping[str, float],

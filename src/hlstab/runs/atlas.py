@@ -9,18 +9,18 @@ each integrated by `hlstab.nonlinear.batch.simulate_batch`; one more part per sl
 holds its linear verdicts (`hlstab.linear.plane.evaluate_slice`).  With
 ``[atlas] continuation`` a slice is one part: the chain along that axis, up and down.
 
-Parts are saved at once, atomically, beside the output (``OUT.parts/``, the sweep's
-`PartsStore`, checksummed, with a config digest), so memory is bounded by
-a piece and a killed run resumes with ``resume=True``; the HDF5 file is assembled from
-the parts into a temporary file and renamed when complete.
+The atlas is a `hlstab.runs.engine.PartsRun` (`atlas_run`): the one run engine saves
+each part at once (``OUT.parts/``, checksummed, with a config digest), so memory is bounded
+by a piece and a killed run resumes with ``resume=True``; it refuses work that would not
+fit before it starts (`hlstab.runs.budget.check_atlas`), runs the workers under its
+watchdog and writes the HDF5 file through `hlstab.results.files.write_safely`.
 """
 
 from __future__ import annotations
 
 import contextlib
 import hashlib
-import os
-from collections.abc import Iterator
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, TypedDict, Unpack
@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config.schema import Config
-from ..errors import UserError
+from ..errors import ParameterError, UserError
 from ..nonlinear.batch import (
     FIGURES,
     BatchPoints,
@@ -41,9 +41,10 @@ from ..nonlinear.batch import (
     simulate_batch,
 )
 from ..results.sweep import Axis  # one axis type for plans and files
-from .backends import dask_client, progress_bar
+from . import budget
+from .backends import Backend, check_jobs, dask_client
+from .engine import DriverParts, PartsRun, RunOptions, default_notify, run_with_parts
 from .pages import small_pages
-from .store import PartsStore
 
 __all__ = ["AtlasPlan", "plan_atlas", "run_atlas"]
 
@@ -279,11 +280,18 @@ def atlas_digest(config: Config) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def compute_part(config: Config, part: int, ss: Any) -> tuple[dict[str, NDArray], None]:
+    """The engine's ``compute`` (`hlstab.runs.engine`): part ``part`` of the atlas of
+    ``config`` on the slice's guideway ``ss`` (``None`` for a slice's linear part)."""
+    return _run_part(config, part, ss)[1], None
+
+
 class AtlasOptions(TypedDict, total=False):
     """Keyword options of `run_atlas`: ``jobs`` (local workers, ``-1`` all cores;
     default 1), ``resume`` (default ``False``), ``quiet`` (no progress bar; default
     ``True``), ``source`` (the config's name in messages), ``backend`` (``"loky"`` or
-    ``"dask"``) and ``scheduler`` (the dask scheduler's address)."""
+    ``"dask"``), ``scheduler`` (the dask scheduler's address), ``notify`` (where one-line
+    notes go) and ``inputs`` (files the output must not be: ``{"the config file": path}``)."""
 
     jobs: int
     resume: bool
@@ -291,119 +299,112 @@ class AtlasOptions(TypedDict, total=False):
     source: str
     backend: str
     scheduler: str | None
+    notify: Callable[[str], None]
+    inputs: Mapping[str, Path | str | None]
+
+
+ATLAS_BACKENDS = ("loky", "dask")
+
+
+def atlas_run(config: Config, plan: AtlasPlan, workers: int, source: str = "<config>",
+              notify: Callable[[str], None] = default_notify) -> PartsRun:
+    """The atlas of ``config`` as a `PartsRun` of the engine: every part its own chain (the
+    linear part of a slice, then its pieces, or its continuation chain); each slice's
+    guideway fit is a driver part (index ``slices x parts per slice + s``), made once when
+    the slice's first piece starts and kept for a resume."""
+    from ..results.atlas import write_atlas_file
+    from ..results.files import hdf5_image
+
+    total = plan.n_slices * plan.parts_per_slice
+    cache: dict[int, Any] = {}
+
+    def chain_seed(part: int, parts: DriverParts) -> Any:
+        s, k = divmod(part, plan.parts_per_slice)
+        if k == 0:
+            return None
+        if s not in cache:
+            cache.clear()
+            cache[s] = stored_fit(config, plan, parts, s)[0]
+        return cache[s]
+
+    def assemble(tmp: Path, load: Callable[[int], dict[str, NDArray]]) -> None:
+        fits = [fit_summary(config, plan, load, s) for s in range(plan.n_slices)]
+        hdf5_image(lambda target: write_atlas_file(target, config, plan, load, fits))(tmp)
+
+    def estimate() -> Any:
+        return budget.check_atlas(plan, workers, source, notify)
+
+    return PartsRun("atlas", atlas_digest(config), [[i] for i in range(total)], compute_part,
+                    config, lambda arrays: None, assemble, "part", chain_seed=chain_seed,
+                    estimate=estimate)
 
 
 def run_atlas(config: Config, path: Path | str, **options: Unpack[AtlasOptions]) -> Path:
     """Run the atlas of ``config`` and write the HDF5 file ``path`` (``kind = "atlas"``).
 
-    As `hlstab.runs.sweep.run_sweep`: ``jobs`` workers (joblib, ``-1`` all cores) or a
-    dask cluster (``backend="dask"``, ``scheduler``); finished parts in ``PATH.parts`` for
-    ``resume=True`` after an interruption; `UserError` for unusable input.
-    ``options``: `AtlasOptions`.
+    Through the one run engine (`hlstab.runs.engine.run_with_parts`), as
+    `hlstab.runs.sweep.run_sweep`: ``jobs`` workers (loky processes, ``-1`` all cores) or
+    a dask cluster (``backend="dask"``, ``scheduler``); finished parts in ``PATH.parts``
+    for ``resume=True`` after an interruption; `UserError` for unusable input (and work
+    that would not fit, before it starts).  ``options``: `AtlasOptions`.
     """
-    from ..results.io import check_output_path
-
-    jobs, source = options.get("jobs", 1), options.get("source", "<config>")
-    backend = options.get("backend", "loky")
-    if backend not in ("loky", "dask"):
-        raise UserError(f"--backend: must be 'loky' or 'dask', got {backend!r}")
-    path = check_output_path(Path(path))
+    source = options.get("source", "<config>")
+    kind = options.get("backend", "loky")
+    if kind not in ATLAS_BACKENDS:
+        raise ParameterError("backend", f"must be 'loky' or 'dask', got {kind!r}")
+    jobs = check_jobs(options.get("jobs", 1))
     plan = plan_atlas(config, source)
     with contextlib.ExitStack() as stack:
         stack.enter_context(small_pages())
-        if backend == "dask":
-            _, jobs = stack.enter_context(dask_client(options.get("scheduler")))
-        jobs = (os.cpu_count() or 1) if jobs == -1 else max(1, jobs)
-        from ..results.files import output_lock, remove_stale_temporaries
-
-        stack.enter_context(output_lock(path))  # one run per output, as for sweeps
-        remove_stale_temporaries(path)
-        store = PartsStore(path, "atlas", atlas_digest(config))
-        done = store.open(options.get("resume", False), source, _notify)
-        total = plan.n_slices * plan.parts_per_slice
-        todo = [i for i in range(total) if i not in done]
-        bar = progress_bar(total, total - len(todo), options.get("quiet", True), unit="part",
-                           desc="atlas")
-        try:
-            for i, arrays in _execute(config, plan, (store, done), todo, (backend, jobs)):
-                store.save(i, arrays)
-                bar.update(1)
-        finally:
-            bar.close()
-        fits = [stored_fit(config, plan, store, s, done)[1] for s in range(plan.n_slices)]
-        from ..results.atlas import write_atlas_file
-        from ..results.io import atomic_output
-
-        with atomic_output(path) as tmp:
-            write_atlas_file(tmp, config, plan, store.load, fits)
-        store.remove()
-    return path
-
-
-def _notify(message: str) -> None:
-    import sys
-
-    print(f"hlstab: {message}", file=sys.stderr)
+        if kind == "dask":
+            client, threads = stack.enter_context(dask_client(options.get("scheduler")))
+            backend = Backend("dask", threads, client)
+        else:
+            if options.get("scheduler"):
+                raise ParameterError("scheduler", "applies only with backend 'dask'")
+            backend = Backend("loky", jobs)
+        notify = options.get("notify", default_notify)
+        run = atlas_run(config, plan, 1 if kind == "dask" else jobs, source, notify)
+        return run_with_parts(run, Path(path), RunOptions(
+            backend, options.get("resume", False), options.get("quiet", True), source, notify,
+            options.get("inputs")))
 
 
 FIT_KEYS = ("n_states", "max_rel_error", "omega_max")
 
 
-def stored_fit(config: Config, plan: AtlasPlan, store: PartsStore, s: int,
-               done: set[int]) -> tuple[Any, dict[str, float]]:
+def fit_index(plan: AtlasPlan, s: int) -> int:
+    """The index of slice ``s``'s guideway-fit part (after every computed part)."""
+    return plan.n_slices * plan.parts_per_slice + s
+
+
+def stored_fit(config: Config, plan: AtlasPlan, parts: DriverParts,
+               s: int) -> tuple[Any, dict[str, float]]:
     """The guideway of slice ``s`` and its fit summary: fitted once (in the driver) and kept
-    as a part of its own (index ``slices x parts per slice + s``), so a resumed run
-    integrates on the same fit."""
+    as a driver part (`fit_index`), so a resumed run integrates on the same fit."""
     from ..nonlinear.rational import StateSpaceGuideway
 
-    index = plan.n_slices * plan.parts_per_slice + s
-    if index in done:
-        d = store.load(index)
-        return (StateSpaceGuideway.from_poles(d["poles"], d["residues"]),
-                {k: float(d[k]) for k in FIT_KEYS})
-    fit = slice_fit(config, plan, s)
-    info = {"n_states": float(fit.n_states), "max_rel_error": fit.max_rel_error,
-            "omega_max": fit.omega_max}
-    store.save(index, {"poles": fit.model.poles, "residues": fit.model.residues,
-                       **{k: np.array(v) for k, v in info.items()}})
-    done.add(index)
-    return StateSpaceGuideway.from_poles(fit.model.poles, fit.model.residues), info
+    d = parts.get(fit_index(plan, s))
+    if d is None:
+        fit = slice_fit(config, plan, s)
+        d = {"poles": fit.model.poles, "residues": fit.model.residues,
+             "n_states": np.array(float(fit.n_states)), "max_rel_error": np.array(fit.max_rel_error),
+             "omega_max": np.array(fit.omega_max)}
+        parts.put(fit_index(plan, s), d)
+    return (StateSpaceGuideway.from_poles(d["poles"], d["residues"]),
+            {k: float(d[k]) for k in FIT_KEYS})
 
 
-def _tasks(config: Config, plan: AtlasPlan, store: PartsStore, todo: list[int],
-           done: set[int]) -> Iterator[tuple[int, Any]]:
-    """``(part, guideway)`` in order, the guideway of each slice fitted once (in the driver)."""
-    fits: dict[int, Any] = {}
-    for part in todo:
-        s, k = divmod(part, plan.parts_per_slice)
-        if k == 0:
-            yield part, None
-            continue
-        if s not in fits:
-            fits.clear()
-            fits[s] = stored_fit(config, plan, store, s, done)[0]
-        yield part, fits[s]
-
-
-def _execute(config: Config, plan: AtlasPlan, parts: tuple[PartsStore, set[int]], todo: list[int],
-             workers: tuple[str, int]) -> Iterator[tuple[int, dict[str, NDArray]]]:
-    """The parts ``todo`` as they finish; ``parts`` = (store, indices done), ``workers`` =
-    (backend, jobs)."""
-    store, done = parts
-    backend, jobs = workers
-    if not todo:
-        return
-    if backend == "loky" and jobs == 1:
-        for part, ss in _tasks(config, plan, store, todo, done):
-            yield _run_part(config, part, ss)
-        return
-    from joblib import Parallel, delayed, parallel_config
-
-    with parallel_config(backend=backend):
-        parallel = Parallel(n_jobs=jobs if backend == "loky" else -1,
-                            return_as="generator_unordered")
-        yield from parallel(delayed(_run_part)(config, part, ss)
-                            for part, ss in _tasks(config, plan, store, todo, done))
+def fit_summary(config: Config, plan: AtlasPlan, load: Callable[[int], dict[str, NDArray]],
+                s: int) -> dict[str, float]:
+    """The fit summary of slice ``s`` from its driver part (fitted again if it is missing)."""
+    try:
+        d = load(fit_index(plan, s))
+    except UserError:
+        fit = slice_fit(config, plan, s)
+        return {"n_states": float(fit.n_states), "max_rel_error": fit.max_rel_error,
+                "omega_max": fit.omega_max}
+    return {k: float(d[k]) for k in FIT_KEYS}
 
 
 def replace_settings(plan: AtlasPlan, **changes: Any) -> AtlasPlan:

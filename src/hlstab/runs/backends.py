@@ -40,11 +40,11 @@ from typing import Any
 
 from numpy.typing import NDArray
 
-from ..errors import UserError
+from ..errors import ParameterError, UserError
 from .pages import worker_env
 
-__all__ = ["BACKENDS", "Backend", "Compute", "Segment", "WorkerLost", "dask_client", "execute",
-           "progress_bar"]
+__all__ = ["BACKENDS", "Backend", "Compute", "Deferred", "Segment", "WorkerLost", "check_jobs",
+           "dask_client", "execute", "progress_bar"]
 
 BACKENDS = ("loky", "threads", "dask")
 Arrays = dict[str, NDArray]
@@ -53,6 +53,22 @@ Segment = tuple[Sequence[int], Any]
 
 #: seconds between a worker's checks that its parent is alive
 WATCHDOG_PERIOD = 0.25
+
+
+class Deferred:
+    """A segment's seed computed in the driver only when the segment starts
+    (``func(arg)``): e.g. a fit the slices of one speed share, made as they are reached."""
+
+    def __init__(self, func: Callable[[Any], Any], arg: Any) -> None:
+        self.func, self.arg = func, arg
+
+    def __call__(self) -> Any:
+        return self.func(self.arg)
+
+
+def resolve(seed: Any) -> Any:
+    """The seed itself, or the value of a `Deferred` one."""
+    return seed() if isinstance(seed, Deferred) else seed
 
 
 class WorkerLost(RuntimeError):
@@ -68,6 +84,15 @@ class Backend:
     kind: str = "loky"
     jobs: int = 1
     client: Any = None
+
+
+def check_jobs(jobs: Any) -> int:
+    """The number of local workers ``jobs`` asks for (``-1``: every core), or
+    `ParameterError` naming ``jobs`` (the CLI maps it to ``--jobs``)."""
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs == 0 or jobs < -1:
+        raise ParameterError("jobs", f"must be a positive number of workers or -1 (all cores), "
+                             f"got {jobs!r}")
+    return (os.cpu_count() or 1) if jobs == -1 else jobs
 
 
 # --------------------------------------------------------------------------- worker side
@@ -97,11 +122,15 @@ class _Chains:
         self.pending.reverse()  # pop() from the end keeps the given order
 
     def start(self) -> tuple[list[int], Any] | None:
-        return self.pending.pop() if self.pending else None
+        if not self.pending:
+            return None
+        indices, seed = self.pending.pop()
+        return indices, resolve(seed)
 
 
 def _run_inline(compute: Compute, context: Any, segments: Sequence[Segment]) -> Iterator[tuple[int, Arrays]]:
-    for indices, seed in segments:
+    for indices, deferred in segments:
+        seed = resolve(deferred)
         for i in indices:
             arrays, seed = compute(context, i, seed)
             yield i, arrays
@@ -112,7 +141,7 @@ def execute(compute: Compute, context: Any, segments: Sequence[Segment],
     """Run ``segments`` (see the module docstring) on ``backend``; yields ``(index,
     arrays)`` as slices finish."""
     if backend.kind not in BACKENDS:
-        raise UserError(f"backend: must be one of {', '.join(BACKENDS)}, got {backend.kind!r}")
+        raise ParameterError("backend", f"must be one of {', '.join(BACKENDS)}, got {backend.kind!r}")
     if backend.kind == "dask":
         yield from _run_dask(compute, context, segments, backend.jobs, backend.client)
     elif backend.jobs <= 1 or (len(segments) <= 1):
@@ -227,15 +256,18 @@ def _run_dask(compute: Compute, context: Any, segments: Sequence[Segment], jobs:
 def dask_client(scheduler: str | None) -> Iterator[tuple[Any, int]]:
     """Connect to the dask scheduler at ``scheduler``; yields ``(client, worker threads)``."""
     if not scheduler:
-        raise UserError("--backend dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
+        raise ParameterError("scheduler", "backend 'dask' needs the scheduler's address "
+                             "(e.g. tcp://host:8786)")
     try:
         from distributed import Client
     except ImportError:
-        raise UserError("--backend dask needs dask.distributed: pip install 'hlstab[dask]'") from None
+        raise ParameterError("backend", "'dask' needs dask.distributed: "
+                             "pip install 'hlstab[dask]'") from None
     try:
         client = Client(scheduler, timeout="20s")
     except (OSError, TimeoutError, ValueError) as exc:
-        raise UserError(f"--scheduler {scheduler}: cannot connect to a dask scheduler ({exc})") from None
+        raise ParameterError("scheduler", f"{scheduler}: cannot connect to a dask scheduler "
+                             f"({exc})") from None
     try:
         workers = client.scheduler_info().get("workers", {})
         yield client, max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))

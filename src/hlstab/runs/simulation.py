@@ -65,9 +65,11 @@ def run_simulation(config: Config, solver: str | None = None) -> SimulationResul
 def _run(config: Config, solver: str | None) -> SimulationResult:
     from ..model.bridge import build_model
     from ..nonlinear.solvers import solve
+    from .budget import check_simulation
 
     sim = config.simulation
     solver = solver or sim.solver
+    check_simulation(solver, sim.duration, sim.output_step, sim.time_step, source="")  # before any work
     model = build_model(config)
     if model.interface != "ems":
         raise SimulationError(

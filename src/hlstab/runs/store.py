@@ -153,6 +153,11 @@ class PartsStore:
                 self._remove_stale_temporaries()
                 return self._verify(notify)
         if exists:
+            finished = sum(1 for q in self.dir.iterdir() if _PART.match(q.name))
+            if finished and not resume:  # (a resume that cannot trust them said so above)
+                notify(f"{self.dir}: discarding the {finished} finished part"
+                       f"{'s' if finished > 1 else ''} of an interrupted {self.kind} "
+                       "(pass --resume to continue it instead)")
             shutil.rmtree(self.dir)
         self.dir.mkdir()
         self._write_manifest()
@@ -216,9 +221,14 @@ class PartsStore:
         data = buf.getvalue()
         digest = hashlib.sha256(data).hexdigest()
         tmp = self.dir / f".part-{i:07d}.{os.getpid()}.tmp"
-        with open(tmp, "wb") as f:
-            f.write(data)
-        os.replace(tmp, self.path(i))
+        try:
+            with open(tmp, "wb") as f:
+                f.write(data)
+            os.replace(tmp, self.path(i))
+        except BaseException:  # a full disk, an interrupt: no half part left behind
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+            raise
         with open(self.dir / CHECKSUMS, "a") as f:
             f.write(f"{i} {digest}\n")
         self._sums[i] = digest

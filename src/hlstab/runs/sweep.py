@@ -19,9 +19,8 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import os
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypedDict, Unpack
@@ -30,14 +29,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config.schema import Config
-from ..errors import ConfigError, UserError
+from ..errors import ConfigError, ParameterError, UserError
 from ..linear.plane import SliceResult, evaluate_slice
 from ..model.bridge import Model, build_model
-from ..results.files import check_output_path
+from ..results.files import check_output_path, hdf5_image
 from ..results.sweep import SliceStack, SweepResult, sweep_attributes
 from ..results.sweepfile import write_sweep_file
 from . import budget
-from .backends import BACKENDS, Backend, dask_client, execute
+from .backends import BACKENDS, Backend, check_jobs, dask_client, execute
 from .engine import PartsRun, RunOptions, default_notify, run_with_parts, segments_to_do
 from .pages import small_pages
 from .plan import Axis, SweepPlan, plan_sweep
@@ -102,7 +101,7 @@ LOCAL_BACKENDS = ("auto", "loky", "threads")
 
 def _check_inputs(config: Config, source: str, backend: str) -> None:
     if backend not in ("auto", *BACKENDS):
-        raise UserError(f"--backend: must be one of auto, {', '.join(BACKENDS)}, got {backend!r}")
+        raise ParameterError("backend", f"must be one of auto, {', '.join(BACKENDS)}, got {backend!r}")
     try:
         config.check_sweep()
     except ConfigError as exc:
@@ -185,7 +184,7 @@ def local_backend(plan: SweepPlan, verdicts_only: bool, jobs: int) -> tuple[str,
 
 
 def _resolve_jobs(jobs: int) -> int:
-    return (os.cpu_count() or 1) if jobs == -1 else max(1, jobs)
+    return check_jobs(jobs)
 
 
 def slice_stack(plan: SweepPlan, verdicts_only: bool) -> SliceStack:
@@ -212,7 +211,8 @@ class SweepOptions(TypedDict, total=False):
     (with ``scheduler``: the dask scheduler's address); ``resume``,
     ``quiet`` (no progress bar) and ``notify`` (where one-line notes go) for
     `run_sweep` only; ``on_result`` receives the written `SweepResult` (so
-    that a caller can report on it without reading the file back)."""
+    that a caller can report on it without reading the file back); ``inputs``
+    (`run_sweep`): files the output must not be (``{"the config file": path}``)."""
 
     jobs: int
     verdicts_only: bool
@@ -223,6 +223,7 @@ class SweepOptions(TypedDict, total=False):
     scheduler: str | None
     notify: Callable[[str], None]
     on_result: Callable[[SweepResult], None]
+    inputs: Mapping[str, Path | str | None] | None
 
 
 @contextlib.contextmanager
@@ -297,7 +298,7 @@ def run_sweep(config: Config, path: Path | str, **options: Unpack[SweepOptions])
                 stack.add(i, SliceResult.from_arrays(load(i)))
         # SweepResult.to_hdf5's writer, into the engine's temporary file
         result = sweep_result(config, plan, stack, model)
-        write_sweep_file(result, tmp)
+        hdf5_image(lambda target: write_sweep_file(result, target))(tmp)  # a full disk: one line
         if "on_result" in options:
             options["on_result"](result)
 
@@ -307,4 +308,5 @@ def run_sweep(config: Config, path: Path | str, **options: Unpack[SweepOptions])
     with small_pages(), _backend(options, plan) as backend:
         return run_with_parts(run, path, RunOptions(
             backend, options.get("resume", False), options.get("quiet", True),
-            options.get("source", "<config>"), options.get("notify", default_notify)))
+            options.get("source", "<config>"), options.get("notify", default_notify),
+            options.get("inputs")))
