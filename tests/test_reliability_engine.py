@@ -244,3 +244,28 @@ def test_library_errors_name_parameters_not_flags() -> None:
             call()
         assert err.value.parameter in ("backend", "jobs") and "--" not in str(err.value)
     assert not Path("x.h5").exists()
+
+
+SLOW_SWEEP = """
+[sweep]
+v_ratio = { start = 0.2, stop = 1.8, num = 30 }
+Kp = { start = "0 kV/m", stop = "60 kV/m", num = 129 }
+Kd = { start = "0 kV*s/m", stop = "100 kV*s/m", num = 129 }
+"""
+
+
+@pytest.mark.slow
+def test_sigterm_inside_compiled_code_is_still_143(tmp_path: Path) -> None:
+    """With ``--jobs 1`` the signal lands in the main process, mostly inside a numba kernel
+    (where it surfaces as a ``SystemError``): it must still say SIGTERM, not Ctrl-C."""
+    cfg = tmp_path / "s.toml"
+    cfg.write_text(SLOW_SWEEP)
+    for k in range(3):  # a few landing points
+        out = tmp_path / f"r{k}.h5"
+        proc = _start(["sweep", str(cfg), "-o", str(out), "--jobs", "1", "--quiet"])
+        _wait_for_parts(out, 1, proc)
+        time.sleep(0.15 * k)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 143, err
+        assert len(err.strip().splitlines()) == 1 and "Resume with: " in err

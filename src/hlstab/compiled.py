@@ -24,6 +24,6 @@ def interruptible() -> Iterator[None]:
         cause: BaseException | None = exc
         while isinstance(cause, SystemError):  # numba may nest one SystemError per frame
             cause = cause.__cause__ or cause.__context__
-        if isinstance(cause, KeyboardInterrupt):
-            raise KeyboardInterrupt from None
+        if isinstance(cause, KeyboardInterrupt):  # the same one (SIGTERM's keeps its signal)
+            raise cause.with_traceback(None) from None
         raise

@@ -240,8 +240,8 @@ def _end(code: int | str | None) -> None:
     The teardown would only free the modules, which costs 0.2-0.3 s after an eigenvalue
     run (numba's compiled kernels; measured on the project machine).  It is skipped only
     when nothing can depend on it: the command succeeded (every output is written,
-    closed and renamed inside its ``with`` blocks), no worker process is alive (joblib's
-    reusable pool, which the atlas leaves running, is shut down by the teardown) and no
+    closed and renamed inside its ``with`` blocks), no worker process is alive (a
+    reusable process pool left running would be shut down by the teardown) and no
     other non-daemon thread runs.  The exit handlers still run (loky's clean-up of its
     semaphores among them)."""
     import atexit
