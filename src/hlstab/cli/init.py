@@ -58,11 +58,10 @@ def init(
     if not os.access(parent, os.W_OK):
         fail(f"{path}: directory {parent} is not writable")
     text = starter_text(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
+    from ..results.files import write_safely
+
+    try:  # lock, temporary and rename, a full disk as one line (as every writer)
+        write_safely(path, lambda tmp: tmp.write_text(text, encoding="utf-8"), what="config")
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
         fail(f"{path}: cannot write the config ({exc.strerror or exc})")
     typer.echo(f"wrote {path}; next: hlstab info {path}")
