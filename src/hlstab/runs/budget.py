@@ -90,7 +90,7 @@ def estimate_sweep(plane_points: int, n_slices: int, eigenvalues: bool, workers:
     """The `Estimate` of a sweep of ``n_slices`` gain planes of ``plane_points``.
 
     The calling process assembles the whole result in memory (the slices, then the
-    stacked arrays of the `SweepResult`): twice the
+    stacked arrays of the `SweepResult`, then the file's image): three times the
     stored size."""
     per_point = BYTES_PER_POINT_EIG if eigenvalues else BYTES_PER_POINT_VERDICTS
     slice_work = plane_points * per_point
@@ -101,8 +101,9 @@ def estimate_sweep(plane_points: int, n_slices: int, eigenvalues: bool, workers:
         per_worker, n_workers, main = 0, 0, WORKER_BASE + slice_work
     else:
         per_worker, n_workers, main = WORKER_BASE + slice_work, workers, WORKER_BASE
-    # results in flight (two per worker) and the slice being assembled
-    main += 2 * max(1, workers) * slice_stored + 2 * stored
+    # results in flight (two per worker), the slices and their stacked arrays, and the
+    # file's image in memory while it is written (`hlstab.results.files.hdf5_image`)
+    main += 2 * max(1, workers) * slice_stored + 3 * stored
     return Estimate(per_worker, n_workers, main, stored)
 
 
