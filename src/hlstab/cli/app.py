@@ -27,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
+import shlex
 import sys
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -44,7 +45,7 @@ from ..errors import ParameterError, UserError
 from ..results.files import disk_full, same_file, shown
 
 __all__ = ["FLAGS", "ConfigArg", "app", "check_backend", "fail", "load", "long_run", "main",
-           "refuse_same_file", "same_file", "user_errors"]
+           "refuse_same_file", "resume_hint", "same_file", "user_errors"]
 
 #: the flag of each library parameter that is a command-line option
 FLAGS = {"jobs": "--jobs", "backend": "--backend", "scheduler": "--scheduler",
@@ -198,6 +199,19 @@ def check_backend(backend: str, scheduler: str | None, jobs: int, choices: Seque
         fail(f"--jobs: {exc.problem}")
 
 
+def resume_hint(command: Sequence[str], output: Path | str, exc: BaseException) -> str:
+    """The one line a command prints when a run stops early: what happened, where the
+    finished parts are, and the command to resume (quoted for a POSIX shell)."""
+    again = shlex.join([*map(str, command), "--resume"])
+    what = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"error: {exc}"
+    from ..runs.store import parts_dir
+
+    parts = parts_dir(output)
+    if not parts.is_dir():
+        return f"hlstab: {what}; nothing was finished (run again: {shlex.join(map(str, command))})"
+    return f"hlstab: {what}; finished parts are kept in {parts}. Resume with: {again}"
+
+
 @contextlib.contextmanager
 def long_run(command: Sequence[str | Path], output: Path) -> Iterator[None]:
     """The body of a long command (`hlstab.runs.engine`): SIGINT and SIGTERM stop it as
@@ -205,7 +219,7 @@ def long_run(command: Sequence[str | Path], output: Path) -> Iterator[None]:
     naming the kept parts and the quoted command to resume (``command``: this one,
     without ``--resume``); exit codes 130 (SIGINT), 143 (SIGTERM), 1 (a dead worker)."""
     from ..runs.backends import WorkerLost
-    from ..runs.engine import interruptible, resume_hint
+    from ..runs.engine import interruptible
 
     try:
         with interruptible():

@@ -195,7 +195,7 @@ def hdf5_image(fill: Callable[[Any], None]) -> Callable[[Path], None]:
     return write
 
 
-def write_safely(path: Path | str, write: Callable[[Path], None], *,
+def write_safely(path: Path | str, write: Callable[[Path], object], *,
                  inputs: Mapping[str, Path | str | None] | None = None,
                  what: str = "output") -> Path:
     """Write an output the one safe way (see the module docstring): ``write(tmp)``

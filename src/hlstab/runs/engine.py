@@ -58,12 +58,12 @@ and ``inputs`` (``{"the config file": path}``: outputs that must not be overwrit
 SIGINT and SIGTERM (inside `interruptible`, which the CLI enters for the whole command)
 raise `hlstab.results.files.Interrupted` (a ``KeyboardInterrupt`` carrying the signal),
 and a dead worker raises `hlstab.runs.backends.WorkerLost`: the finished parts stay in
-the store for a resume; `resume_hint` is the one message the CLI prints for it.
+the store for a resume (``hlstab.cli.app.long_run`` prints the one message for it, with
+the quoted command to resume).
 """
 
 from __future__ import annotations
 
-import shlex
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -85,10 +85,10 @@ from ..results.files import (
     write_safely,
 )
 from .backends import Backend, Compute, Deferred, Segment, execute, progress_bar
-from .store import DamagedPart, PartsStore, parts_dir
+from .store import DamagedPart, PartsStore
 
 __all__ = ["DriverParts", "Interrupted", "PartsRun", "RunOptions", "default_notify",
-           "interruptible", "resume_hint", "run_with_parts", "segments_to_do"]
+           "interruptible", "run_with_parts", "segments_to_do"]
 
 Arrays = dict[str, NDArray]
 
@@ -168,17 +168,6 @@ def segments_to_do(chains: Sequence[Sequence[int]], done: set[int],
             seed = None
         out.append((list(chain[k:]), seed))
     return out
-
-
-def resume_hint(command: Sequence[str], output: Path | str, exc: BaseException) -> str:
-    """The one line a command prints when a run stops early: what happened, where the
-    finished parts are, and the command to resume (quoted for a POSIX shell)."""
-    again = shlex.join([*map(str, command), "--resume"])
-    what = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"error: {exc}"
-    parts = parts_dir(output)
-    if not parts.is_dir():
-        return f"hlstab: {what}; nothing was finished (run again: {shlex.join(map(str, command))})"
-    return f"hlstab: {what}; finished parts are kept in {parts}. Resume with: {again}"
 
 
 def run_with_parts(run: PartsRun, output: Path, options: RunOptions = RunOptions()) -> Path:
