@@ -4,6 +4,7 @@ hlstab did not make, stale temporary files, and memory refused before computing.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -85,9 +86,13 @@ def test_the_lock_is_shared_by_every_spelling_of_the_output(tmp_path: Path,
         assert holder.stdin is not None
         holder.stdin.close()
         holder.wait(timeout=30)
-    # within one process the lock is re-entrant (a run writes its own output), whatever
-    # the spelling
-    with output_lock(tmp_path / "x.h5"), output_lock(Path("../x.h5")):
+    # within one process too, unless the holder is a run writing its own output
+    with output_lock(tmp_path / "x.h5"):
+        with pytest.raises(OutputLocked) as err:
+            with output_lock(Path("../x.h5")):
+                pass
+        assert err.value.pid == os.getpid()
+    with output_lock(tmp_path / "x.h5", run=True), output_lock(Path("../x.h5")):
         pass
     with output_lock(Path("../x.h5")):  # released: free again
         pass

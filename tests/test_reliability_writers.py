@@ -144,7 +144,6 @@ def test_every_chart_writer_refuses_its_own_result_file(files: dict[str, Path],
 @pytest.mark.parametrize("spelling", ["same", "symlink"])
 def test_runs_refuse_to_overwrite_their_config(files: dict[str, Path], tmp_path: Path,
                                                spelling: str) -> None:
-    from hlstab.results.atlas import atlas
     from hlstab.runs.atlas import run_atlas
     from hlstab.runs.sweep import run_sweep
 
@@ -165,7 +164,7 @@ def test_runs_refuse_to_overwrite_their_config(files: dict[str, Path], tmp_path:
                 run_sweep(config, out, inputs=inputs)
         if kind == "atlas":
             with pytest.raises(UserError, match="config file"):
-                atlas(cfg, output=out)
+                hlstab.atlas(cfg, path=out)
         assert cfg.read_text() == files[kind].read_text()
         for command in ("atlas", "sweep"):
             if command != kind:
@@ -271,12 +270,15 @@ def test_a_full_disk_keeps_the_finished_parts_for_a_resume(files: dict[str, Path
     assert out.read_bytes() != b"" and not out.with_name("atlas.h5.parts").exists()
 
 
-def test_lock_is_reentrant_within_one_process_only(tmp_path: Path) -> None:
-    from hlstab.results.files import output_lock
+def test_lock_passes_only_the_writers_of_its_own_run(tmp_path: Path) -> None:
+    from hlstab.results.files import output_lock, write_safely
 
     out = tmp_path / "r.h5"
-    with output_lock(out), output_lock(out):  # a run writing its own output
-        pass
+    with output_lock(out, run=True), output_lock(out):  # a run writing its own output
+        write_safely(out, lambda tmp: tmp.write_bytes(OLD))
+    with output_lock(out), pytest.raises(OutputLocked):  # any other holder: refused
+        write_safely(out, lambda tmp: tmp.write_bytes(b"new"))
+    assert out.read_bytes() == OLD
     with locked_by_another_process(out) as pid, pytest.raises(OutputLocked) as err:
         with output_lock(out):
             pass

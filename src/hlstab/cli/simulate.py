@@ -58,13 +58,13 @@ def simulate(
     if solver is not None:
         cfg = cfg.model_copy(update={"simulation": cfg.simulation.model_copy(update={"solver": solver})})
     start = time.perf_counter()
-    # one run per output, as for sweeps (the writers take the same locks again: re-entrant);
+    # one run per output, as for sweeps (run=True: this run's writers then pass the lock);
     # SIGINT and SIGTERM end it with one line, exit 130 and 143, no temporary left
     with contextlib.ExitStack() as stack:
         stack.enter_context(interruptible())
         for path in (output, csv):
             if path is not None:
-                stack.enter_context(output_lock(path))
+                stack.enter_context(output_lock(path, run=True))
         try:
             result = run_simulation(cfg)
         except UserError as exc:  # name the config in the one-line message

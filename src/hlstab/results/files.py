@@ -8,10 +8,11 @@ long runs of `hlstab.runs.engine`)::
 
 checks the path (`check_output_path`: a directory, a missing or read-only directory, a
 name too long for the file system), refuses an output that is one of ``inputs``
-(`check_not_input`, symbolic links followed), takes the output's lock (`output_lock`;
-re-entrant within one process, so a run that holds it can write its file), removes stale
+(`check_not_input`, symbolic links followed), takes the output's lock (`output_lock`), removes stale
 temporaries, calls ``write(tmp)`` on a temporary file beside the output and renames it
-over the output.  A full disk (or a file-size limit) becomes `DiskFull`, one line
+over the output.  A run that writes its own output holds the lock with
+``output_lock(path, run=True)`` for its whole length; its writers then pass.  A full
+disk (or a file-size limit) becomes `DiskFull`, one line
 ``PATH: no space left on device (...)``, with no partial file left.  HDF5 writers wrap
 their ``write`` in `hdf5_image`: the file is built in memory and written with plain
 I/O, so a failing disk never reaches the HDF5 library (which otherwise crashes the
@@ -256,18 +257,20 @@ def _read_pid(lock: Path) -> int:
         return 0
 
 
-#: the locks this process holds: lock file -> (pid, depth); `output_lock` is re-entrant
+#: the locks this process holds for a run that writes its own output (`output_lock` with
+#: ``run=True``): lock file -> (pid, depth)
 _HELD: dict[Path, tuple[int, int]] = {}
 
 
 @contextlib.contextmanager
-def output_lock(path: Path, what: str = "output") -> Iterator[Path]:
+def output_lock(path: Path, what: str = "output", run: bool = False) -> Iterator[Path]:
     """Hold the exclusive lock of the output ``path`` for the duration of the block.
 
     Fails at once with `OutputLocked` (one line naming the holder's PID) if
-    another process holds it.  Re-entrant: within a block of this process holding it, a
-    nested `output_lock` of the same output passes (a run writes its own file).  Yields
-    the lock file's path.
+    another process -- or another block of this one -- holds it.  With ``run=True`` the
+    block is a run that writes the output itself: within it, the writers of this output
+    (`write_safely`, nested `output_lock`) pass instead of being refused.  Yields the
+    lock file's path.
     """
     lock = lock_path(path)
     held = _HELD.get(lock)
@@ -279,7 +282,8 @@ def output_lock(path: Path, what: str = "output") -> Iterator[Path]:
             _HELD[lock] = held
         return
     with _exclusive(lock, path, what):
-        _HELD[lock] = (os.getpid(), 1)
+        if run:
+            _HELD[lock] = (os.getpid(), 1)
         try:
             yield lock
         finally:

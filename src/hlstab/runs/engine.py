@@ -177,7 +177,7 @@ def run_with_parts(run: PartsRun, output: Path, options: RunOptions = RunOptions
                              for k, v in (options.inputs or {}).items()})
     if run.estimate is not None:
         run.estimate()
-    with output_lock(output):
+    with output_lock(output, run=True):  # this run writes it: write_safely passes
         remove_stale_temporaries(output)
         store = PartsStore(output, run.kind, run.digest)
         try:
