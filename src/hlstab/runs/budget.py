@@ -112,10 +112,11 @@ def estimate_sweep(plane_points: int, n_slices: int, eigenvalues: bool, workers:
 #: (no early stop), so a refused run would have taken at least a good part of it
 MAX_WALL_SECONDS = 6 * 3600.0
 NOTE_SECONDS = 600.0
-#: CPU seconds per point and integration step of the atlas's batched integrator (the
-#: largest of 2.0e-7 on the beam's 32-state fit and 5.2e-7 on the lumped guideway, 256
-#: points, early stop off, measured on the 2-core project machine under load)
-ATLAS_CPU_PER_POINT_STEP = 5.2e-7
+#: CPU seconds per point and integration step of the atlas's batched integrator, for points
+#: that run the whole duration (256 points, early stop off, none colliding: 0.89e-6 on the
+#: beam's 26-state fit, 0.68e-6 on the lumped guideway; measured on the 2-core project
+#: machine under load, so an upper figure; points that collide or stop early cost less)
+ATLAS_CPU_PER_POINT_STEP = 1.0e-6
 #: bytes per point and history sample of a batch (gap float64 and force float32)
 ATLAS_BYTES_PER_SAMPLE = 12
 #: bytes of the atlas file per point (nine float64 figures, the int8 outcome)
