@@ -169,16 +169,20 @@ def test_an_atlas_that_would_not_fit_is_refused_before_it_starts(
     assert not out.exists() and not out.with_name("big.h5.parts").exists()
 
 
-def test_a_reference_simulation_that_would_not_fit_is_refused(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize(("text", "word"), [
+    ('solver = "reference"\nduration = "50 s"\ntime_step = "1e-6 s"\n', "time_step"),  # 175 GB
+    ('duration = "1000 s"\noutput_step = "1e-9 s"\n', "output_step"),  # 1e12 samples
+])
+def test_a_simulation_that_would_not_fit_is_refused(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, text: str, word: str) -> None:
     from hlstab.runs import budget
 
-    monkeypatch.setattr(budget, "available_memory", lambda: int(64e9))  # 135 GB asked
+    monkeypatch.setattr(budget, "available_memory", lambda: int(64e9))
     cfg = tmp_path / "ref.toml"
-    cfg.write_text('[simulation]\nsolver = "reference"\nduration = "50 s"\ntime_step = "1e-6 s"\n')
+    cfg.write_text("[simulation]\n" + text)
     start = time.perf_counter()
     code, stdout, err = cli_invoke("simulate", cfg, "-o", tmp_path / "r.h5")
-    assert_user_error(code, stdout, err, "ref.toml", "time_step")
+    assert_user_error(code, stdout, err, "ref.toml", word)
     assert time.perf_counter() - start < 30 and not (tmp_path / "r.h5").exists()
 
 
