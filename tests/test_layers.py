@@ -51,7 +51,6 @@ PENDING_PYPLOT: dict[tuple[str, str], str] = {
 }
 #: private names read across modules, in files other helpers own -> owner
 PENDING_PRIVATE: dict[tuple[str, str], str] = {
-    ("hlstab.cli.atlas", "hlstab.cli.sweep._raise_interrupt"): "house-engine (cli/atlas.py)",
 }
 
 

@@ -383,7 +383,8 @@ def atlas(config: Config | str | Path | Mapping[str, Any] | None = None, *,
 
     try:
         if path is not None:
-            return AtlasResult.from_hdf5(run_atlas(cfg, path, jobs=jobs))
+            inputs = {"the config file": config if isinstance(config, str | Path) else None}
+            return AtlasResult.from_hdf5(run_atlas(cfg, path, jobs=jobs, inputs=inputs))
         with tempfile.TemporaryDirectory() as tmp:
             res = AtlasResult.from_hdf5(run_atlas(cfg, Path(tmp) / "atlas.h5", jobs=jobs))
     except UserError as exc:

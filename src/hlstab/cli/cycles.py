@@ -115,7 +115,7 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
         raise UserError(f"{source}: {exc}") from None
     with contextlib.ExitStack() as stack:
         if output is not None:
-            stack.enter_context(output_lock(output))
+            stack.enter_context(output_lock(output, run=True))  # to_hdf5 below passes it
             remove_stale_temporaries(output)
         try:
             if start == "cycle":

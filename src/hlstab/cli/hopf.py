@@ -106,7 +106,7 @@ def hopf(  # noqa: PLR0913 - typer declares one parameter per command-line optio
     if output is not None:
         from ..results.files import output_lock, remove_stale_temporaries
 
-        with output_lock(output):
+        with output_lock(output, run=True):  # this run writes it: to_hdf5 passes the lock
             remove_stale_temporaries(output)
             result.to_hdf5(output)
     typer.echo(result.to_json() if as_json else result.summary())

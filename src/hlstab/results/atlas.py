@@ -289,25 +289,11 @@ class AtlasResult:
 
 def write_output(path: Path, write: Callable[[Path], None], inputs: dict[str, Path | None],
                  what: str = "output") -> Path:
-    """``write(tmp)`` into ``path`` the way of `hlstab.results.files`: the path checked, not
-    one of ``inputs`` (``{"the result file": path}``), the output's lock held, stale
-    temporaries removed, a temporary file renamed when complete (SIGTERM: none left).
-    (The shape of ``files.write_safely``, which replaces it when that lands.)"""
-    from .files import (
-        atomic_output,
-        check_not_input,
-        check_output_path,
-        output_lock,
-        remove_stale_temporaries,
-        sigterm_as_interrupt,
-    )
+    """``write(tmp)`` into ``path`` through `hlstab.results.files.write_safely` (the path
+    checked, not one of ``inputs``, the lock held, temporary and rename, a full disk as one
+    line)."""
+    from .files import write_safely
 
-    path = check_output_path(path)
-    check_not_input(path, inputs)
-    with output_lock(path, what):
-        remove_stale_temporaries(path)
-        with sigterm_as_interrupt(), atomic_output(path) as tmp:
-            write(tmp)
-    return path
+    return write_safely(path, write, inputs=inputs, what=what)
 
 

@@ -16,7 +16,8 @@ from ..plot.choose import ChartOptions, figure_for
 from ..plot.options import OptionError, opt, parse_at, parse_speed_list
 from ..plot.simulation import simulation_figure
 from ..plot.style import SAVE_DPI, style
-from .io import atomic_output, read_kind
+from .files import write_safely
+from .io import read_kind
 
 __all__ = ["FORMATS", "build_figure", "default_output", "plot_file"]
 
@@ -98,6 +99,6 @@ def plot_file(path: str | Path, out: str | Path | None = None, **options: Any) -
             metadata["CreationDate"] = None
         elif fmt == "svg":
             metadata["Date"] = None
-        with atomic_output(out) as tmp:
-            fig.savefig(tmp, format=fmt, dpi=SAVE_DPI, metadata=metadata)
+        write_safely(out, lambda tmp: fig.savefig(tmp, format=fmt, dpi=SAVE_DPI, metadata=metadata),
+                     inputs={"the result file": path}, what="chart")
     return out

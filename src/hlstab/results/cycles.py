@@ -11,7 +11,8 @@ over ``(point, multiplier)``: ``multipliers_re``/``_im`` (NaN padded); over
 over ``special``: the special points (``special_kind`` and the quantities of
 `SPECIAL_FIELDS`, ``special_index`` the branch point before it).
 
-One atomic write (`hlstab.results.files.atomic_output`) is enough: a branch is one
+One safe write (`hlstab.results.files.write_safely`: lock, input check, temporary file
+and rename) is enough: a branch is one
 continuation, in memory, of at most ``max_points`` points (200 by default, seconds to
 compute), and nothing is written until it is complete; an interrupted run leaves no
 file and is rerun whole.
@@ -208,48 +209,52 @@ class CyclesResult:
         """Write the file (``kind = "cycles"``) atomically (module docstring)."""
         import h5py
 
-        from .files import atomic_output, sigterm_as_interrupt
+        from .files import hdf5_image, write_safely
         from .io import DatasetMeta, write_dataset
 
         if not self.provenance:
             raise ValueError("provenance: this result has no provenance (the config of the run)")
-        path = Path(path)
-        with sigterm_as_interrupt(), atomic_output(path) as tmp, h5py.File(tmp, "w") as f:
-            f.attrs.update(self.provenance)
-            f.attrs.update({"parameter": self.parameter, "c_cr": self.c_cr, "R": self.R,
-                            "Kp_min": self.kp_min, "method": self.method,
-                            "harmonics": self.harmonics, "fixed": json.dumps(self.fixed),
-                            "n_branches": len(self.branches),
-                            "attribute_units": json.dumps({"c_cr": "m/s", "R": "ohm",
-                                                           "Kp_min": "V/m"})})
-            for i, b in enumerate(self.branches):
-                g = f.create_group(f"branch_{i}")
-                g.attrs.update({"status": b.status, "message": b.message, "hopf": json.dumps(b.hopf),
-                                "origin": b.origin})
-                for name, u, d in POINT_FIELDS:
-                    write_dataset(g, name, b.columns[name], DatasetMeta(u, ("point",), d))
-                write_dataset(g, "stability", b.stability,
-                              DatasetMeta("1", ("point",), "1 stable, 0 unstable, -1 marginal"))
-                write_dataset(g, "n_unstable", b.n_unstable, DatasetMeta(
-                    "1", ("point",), "multipliers outside the unit circle (the trivial one excluded)"))
-                write_dataset(g, "residual", b.residual,
-                              DatasetMeta("1", ("point",), "final relative residual of the corrector"))
-                for part in ("re", "im"):
-                    values = b.multipliers.real if part == "re" else b.multipliers.imag
-                    write_dataset(g, f"multipliers_{part}", values,
-                                  DatasetMeta("1", ("point", "multiplier"), f"Floquet multipliers ({part}), "
-                                              "by decreasing modulus, NaN padded"))
-                for name, u in (("orbit_gap", "m"), ("orbit_current", "A"), ("orbit_force", "N")):
-                    write_dataset(g, name, getattr(b, name), DatasetMeta(
-                        u, ("point", "phase"), f"one period of the {name[6:]}, uniform in phase"))
-                kinds = np.array([s["kind"] for s in b.special], dtype=h5py.string_dtype())
-                write_dataset(g, "special_kind", kinds, DatasetMeta("1", ("special",), "kind"))
-                write_dataset(g, "special_index", np.array([s["index"] for s in b.special], dtype=np.int64),
-                              DatasetMeta("1", ("special",), "the branch point before it"))
-                for name, u in SPECIAL_FIELDS:
-                    write_dataset(g, f"special_{name}", np.array([s[name] for s in b.special], dtype=float),
-                                  DatasetMeta(u, ("special",), f"special point: {name}"))
-        return path
+
+        def fill(target: Any) -> None:
+            with h5py.File(target, "w") as f:
+                f.attrs.update(self.provenance)
+                f.attrs.update({"parameter": self.parameter, "c_cr": self.c_cr, "R": self.R,
+                                "Kp_min": self.kp_min, "method": self.method,
+                                "harmonics": self.harmonics, "fixed": json.dumps(self.fixed),
+                                "n_branches": len(self.branches),
+                                "attribute_units": json.dumps({"c_cr": "m/s", "R": "ohm",
+                                                               "Kp_min": "V/m"})})
+                for i, b in enumerate(self.branches):
+                    g = f.create_group(f"branch_{i}")
+                    g.attrs.update({"status": b.status, "message": b.message, "hopf": json.dumps(b.hopf),
+                                    "origin": b.origin})
+                    for name, u, d in POINT_FIELDS:
+                        write_dataset(g, name, b.columns[name], DatasetMeta(u, ("point",), d))
+                    write_dataset(g, "stability", b.stability,
+                                  DatasetMeta("1", ("point",), "1 stable, 0 unstable, -1 marginal"))
+                    write_dataset(g, "n_unstable", b.n_unstable, DatasetMeta(
+                        "1", ("point",), "multipliers outside the unit circle (the trivial one excluded)"))
+                    write_dataset(g, "residual", b.residual,
+                                  DatasetMeta("1", ("point",), "final relative residual of the corrector"))
+                    for part in ("re", "im"):
+                        values = b.multipliers.real if part == "re" else b.multipliers.imag
+                        write_dataset(g, f"multipliers_{part}", values, DatasetMeta(
+                            "1", ("point", "multiplier"),
+                            f"Floquet multipliers ({part}), by decreasing modulus, NaN padded"))
+                    for name, u in (("orbit_gap", "m"), ("orbit_current", "A"), ("orbit_force", "N")):
+                        write_dataset(g, name, getattr(b, name), DatasetMeta(
+                            u, ("point", "phase"), f"one period of the {name[6:]}, uniform in phase"))
+                    kinds = np.array([s["kind"] for s in b.special], dtype=h5py.string_dtype())
+                    write_dataset(g, "special_kind", kinds, DatasetMeta("1", ("special",), "kind"))
+                    index = np.array([s["index"] for s in b.special], dtype=np.int64)
+                    write_dataset(g, "special_index", index,
+                                  DatasetMeta("1", ("special",), "the branch point before it"))
+                    for name, u in SPECIAL_FIELDS:
+                        column = np.array([s[name] for s in b.special], dtype=float)
+                        write_dataset(g, f"special_{name}", column,
+                                      DatasetMeta(u, ("special",), f"special point: {name}"))
+
+        return write_safely(path, hdf5_image(fill))
 
     @classmethod
     def from_hdf5(cls, path: str | Path) -> CyclesResult:

@@ -52,7 +52,7 @@ def write_hopf_file(result: HopfResult, path: Path) -> Path:
     """Write ``result`` to ``path`` atomically (lock, temporary file and rename)."""
     import h5py
 
-    from .files import atomic_output, sigterm_as_interrupt
+    from .files import hdf5_image, write_safely
     from .io import DatasetMeta, write_dataset
 
     if not result.provenance:
@@ -63,23 +63,26 @@ def write_hopf_file(result: HopfResult, path: Path) -> Path:
               "c1": p.c1, "ell": p.ell, "dlam_dkp": p.dlam_dkp, "dlam_dkd": p.dlam_dkd,
               "lambda_real": p.lambda_real, "criticality": p.criticality.astype(np.int8),
               "n_other_unstable": result.others.astype(np.int8)}
-    with sigterm_as_interrupt(), atomic_output(path) as tmp, h5py.File(tmp, "w") as f:
-        for key, value in result.provenance.items():
-            f.attrs[key] = value
-        f.attrs["kind"] = "hopf"
-        f.attrs["query"] = result.query
-        f.attrs["c_cr"] = float(result.c_cr)
-        f.attrs["R"] = float(result.R)
-        f.attrs["kp_min"] = float(result.kp_min)
-        f.attrs["guideway_model"] = result.guideway_model
-        f.attrs["fixed"] = json.dumps({k: float(v) for k, v in result.fixed.items()})
-        f.attrs["overrides"] = json.dumps(result.overrides)
-        f.attrs["v_ratio_range"] = json.dumps(list(result.speed_range) if result.speed_range
-                                              else None)
-        f.attrs["attribute_units"] = json.dumps(ATTRIBUTE_UNITS)
-        for name, (units, _, desc) in DATASETS.items():
-            write_dataset(f, name, np.asarray(arrays[name]), DatasetMeta(units, ("point",), desc))
-    return path
+
+    def fill(target: Any) -> None:
+        with h5py.File(target, "w") as f:
+            for key, value in result.provenance.items():
+                f.attrs[key] = value
+            f.attrs["kind"] = "hopf"
+            f.attrs["query"] = result.query
+            f.attrs["c_cr"] = float(result.c_cr)
+            f.attrs["R"] = float(result.R)
+            f.attrs["kp_min"] = float(result.kp_min)
+            f.attrs["guideway_model"] = result.guideway_model
+            f.attrs["fixed"] = json.dumps({k: float(v) for k, v in result.fixed.items()})
+            f.attrs["overrides"] = json.dumps(result.overrides)
+            f.attrs["v_ratio_range"] = json.dumps(list(result.speed_range) if result.speed_range
+                                                  else None)
+            f.attrs["attribute_units"] = json.dumps(ATTRIBUTE_UNITS)
+            for name, (units, _, desc) in DATASETS.items():
+                write_dataset(f, name, np.asarray(arrays[name]), DatasetMeta(units, ("point",), desc))
+
+    return write_safely(path, hdf5_image(fill))
 
 
 def _fail(path: Path, problem: str) -> UserError:
