@@ -30,7 +30,7 @@ def unit_fields() -> list[tuple[str, str, str, Any]]:
     """``(section, key, SI unit, default)`` of every field with a physical unit, from the schema."""
     out = []
     for section, info in Config.model_fields.items():
-        if section == "atlas":  # grids and optional settings: tests/test_atlas_cli.py
+        if section in ("atlas", "basin"):  # grids and optional settings: test_atlas_cli.py, test_basin.py
             continue
         model = info.annotation
         for key, field in model.model_fields.items():  # type: ignore[union-attr]
@@ -417,7 +417,7 @@ def test_the_table_and_the_schema_agree() -> None:
         assert field.get_default() == p.default
         assert p.default is None or p.valid.contains(p.default), (section, key)
     for section, key, unit, _ in SCALAR_UNIT_FIELDS:
-        if section != "atlas":
+        if section not in ("atlas", "basin"):
             assert (section, key) in rows, (section, key, unit)
 
 

@@ -27,9 +27,18 @@ from typing import TYPE_CHECKING, Any
 from ._version import __version__
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
-    from .api import ParameterError, eigenvalues, load_config, open_result, simulate, stability_map
+    from .api import (
+        ParameterError,
+        basin,
+        eigenvalues,
+        load_config,
+        open_result,
+        simulate,
+        stability_map,
+    )
     from .config.schema import Config
     from .results.atlas import AtlasResult, atlas
+    from .results.basin import BasinResult
     from .results.hopf import HopfResult, hopf_points
     from .results.simulation import SimulationResult
     from .results.sweep import SweepResult
@@ -49,11 +58,13 @@ _LAZY = {
     "SimulationResult": ("hlstab.results.simulation", "SimulationResult"),
     "atlas": ("hlstab.results.atlas", "atlas"),
     "AtlasResult": ("hlstab.results.atlas", "AtlasResult"),
+    "basin": ("hlstab.api", "basin"),  # basin helper
+    "BasinResult": ("hlstab.results.basin", "BasinResult"),  # basin helper
 }
 
-__all__ = ["AtlasResult", "Config", "HopfResult", "ParameterError", "SimulationResult", "SweepResult",
-           "__version__", "atlas", "eigenvalues", "hopf_points", "load_config", "open_result", "simulate",
-           "stability_map"]
+__all__ = ["AtlasResult", "BasinResult", "Config", "HopfResult", "ParameterError", "SimulationResult",
+           "SweepResult", "__version__", "atlas", "basin", "eigenvalues", "hopf_points", "load_config",
+           "open_result", "simulate", "stability_map"]
 
 
 def __getattr__(name: str) -> Any:

@@ -34,10 +34,11 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
     from numpy.typing import NDArray
 
     from .config.schema import Config
+    from .results.basin import BasinResult
     from .results.simulation import SimulationResult
     from .results.sweep import SweepResult
 
-__all__ = ["ParameterError", "eigenvalues", "load_config", "open_result", "simulate",
+__all__ = ["ParameterError", "basin", "eigenvalues", "load_config", "open_result", "simulate",
            "stability_map"]
 
 
@@ -173,3 +174,39 @@ def open_result(path: str | Path) -> SweepResult | SimulationResult:
     from .results.read import open_result as _open
 
     return _open(path)
+
+
+# --------------------------------------------------------------------------- basin (basin helper)
+# critical disturbances and gain design (docs/model.md section 13)
+
+_BASIN_SECTIONS = ("basin", "simulation", "control", "magnet", "vehicle", "guideway", "suspension",
+                   "numerics")
+
+
+def basin(config: Config | str | Path | Mapping[str, Any] | None = None, *,
+          path: str | Path | None = None, jobs: int = 1, **overrides: Any) -> BasinResult:
+    """The critical-disturbance map of ``config``'s [basin] grids (overrides such as
+    ``Kp={"start": 0, "stop": "60 kV/m", "num": 41}``, ``v_ratio=[1.3]``,
+    ``tolerance="0.1 mm"``): per linearly stable point the critical closing and opening
+    gap offsets (m), as a `BasinResult` (``.plot()``, ``.to_xarray()``, ``.summary()``);
+    written to ``path`` when given (the file ``hlstab basin`` writes), else through a
+    temporary file.  ``jobs`` parallel workers."""
+    import tempfile
+
+    from .results.basin import BasinResult
+    from .runs.basin import run_basin
+
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs == 0 or jobs < -1:
+        raise ParameterError(f"jobs: must be a positive number of workers or -1, got {jobs!r}")
+    cfg = with_overrides(config, overrides, _BASIN_SECTIONS)
+    try:
+        if path is not None:
+            return BasinResult.from_hdf5(run_basin(cfg, path, jobs=jobs))
+        with tempfile.TemporaryDirectory() as tmp:
+            res = BasinResult.from_hdf5(run_basin(cfg, Path(tmp) / "basin.h5", jobs=jobs))
+            res.path = None
+            return res
+    except UserError as exc:
+        if isinstance(exc, ValueError):
+            raise
+        raise ParameterError(str(exc)) from None

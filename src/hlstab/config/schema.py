@@ -416,6 +416,7 @@ class NumericsConfig(Section):
 
 
 from .atlas import AtlasConfig  # noqa: E402  ([atlas], config/atlas.py; needs Section above)
+from .basin import BasinConfig  # noqa: E402  ([basin], config/basin.py; basin helper)
 
 
 class Config(Section):
@@ -431,6 +432,7 @@ class Config(Section):
     simulation: SimulationConfig = Field(default_factory=lambda: SimulationConfig())
     numerics: NumericsConfig = Field(default_factory=lambda: NumericsConfig())
     atlas: AtlasConfig = Field(default_factory=lambda: AtlasConfig())
+    basin: BasinConfig = Field(default_factory=lambda: BasinConfig())  # [basin]: basin helper
 
     @model_validator(mode="after")
     def _gaps_fit(self) -> Self:

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib as mpl
+import numpy as np
 from matplotlib.figure import Figure
 
 from .. import __version__
@@ -216,12 +217,46 @@ def build_figure(path: str | Path, **options: Any) -> Figure:
 
         return atlas_figure(path, speeds=_speed_list(options.get("speeds")),
                             at=parse_at(options.get("at")))
+    if kind == "basin":  # critical-disturbance maps (plot/basin.py; basin helper)
+        return _basin_chart(path, options)
     ChartOptions(**options).check(kind)
     if kind == "simulation":
         return simulation_figure(SimulationResult.from_hdf5(path))
     # the eigenvalues (large for gain planes) only for the chart that draws them
     data = SweepResult.from_hdf5(path, eigenvalues=None)
     return figure_for(data, **options)
+
+
+def _basin_chart(path: Path, options: dict[str, Any]) -> Figure:
+    """A basin file's chart: maps per speed, or with ``axes`` one axis name (``kp``,
+    ``kd``, ``v_ratio``) the critical offsets along it (others fixed by ``at``)."""
+    from ..results.protocol import result_class
+    from .basin import basin_figure
+
+    for name in ("layout", "field"):
+        if options.get(name):
+            raise OptionError(f"{opt(name)} applies to sweeps, not to a basin file (a basin "
+                              f"takes {opt('speeds')}, {opt('at')} and {opt('axes')} = one axis)")
+    axes = options.get("axes")
+    along = (axes if isinstance(axes, str) else ",".join(axes)) if axes else None
+    if along is not None and along not in ("kp", "kd", "v_ratio"):
+        raise OptionError(f"{opt('axes')}: a basin file takes one axis, 'kp', 'kd' or 'v_ratio', "
+                          f"got {along!r}")
+    res = result_class("basin").from_hdf5(path)
+    wanted: list[float] = []
+    v = np.asarray(res.axes.get("v_ratio", np.zeros(1)), dtype=float)
+    for item in _speed_list(options.get("speeds")) or []:
+        for part in str(item).split(","):
+            try:
+                if ":" in part:
+                    a, b = (float(x) for x in part.split(":"))
+                    wanted += [float(x) for x in v[(v >= a) & (v <= b)]]
+                elif part.strip():
+                    wanted.append(float(part))
+            except ValueError:
+                raise OptionError(f"{opt('speeds')}: {part!r} is not a speed or a range A:B") from None
+    return basin_figure(res, speeds=wanted or None,
+                        at={k: float(x) for k, x in parse_at(options.get("at")).items()}, along=along)
 
 
 def sweep_figure(data: SweepResult, **options: Any) -> Figure:

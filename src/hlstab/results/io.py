@@ -39,7 +39,7 @@ __all__ = [
     "write_provenance",
 ]
 
-KINDS = ("sweep", "simulation", "atlas")
+KINDS = ("sweep", "simulation", "atlas", "basin")
 
 
 def _installed_version(name: str) -> str:

@@ -28,6 +28,7 @@ RESULT_KINDS: dict[str, str] = {
     "sweep": "hlstab.results.sweep:SweepResult",
     "simulation": "hlstab.results.simulation:SimulationResult",
     "atlas": "hlstab.results.atlas:AtlasResult",
+    "basin": "hlstab.results.basin:BasinResult",
 }
 
 

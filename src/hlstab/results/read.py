@@ -24,6 +24,10 @@ def open_result(path: str | Path) -> Any:
         from .atlas import AtlasResult
 
         return AtlasResult.from_hdf5(path)
+    if kind == "basin":  # critical-disturbance maps (results/basin.py)
+        from .basin import BasinResult
+
+        return BasinResult.from_hdf5(path)
     if kind == "simulation":
         from .simulation import SimulationResult
 
