@@ -205,4 +205,5 @@ from . import plot as _plot  # noqa: E402,F401  (registers `hlstab plot`)
 from . import hopf as _hopf  # noqa: E402,F401  (registers `hlstab hopf`)
 from . import atlas as _atlas  # noqa: E402,F401  (registers `hlstab atlas`)
 from . import basin as _basin  # noqa: E402,F401  (registers `hlstab basin`; basin helper)
+from . import design as _design  # noqa: E402,F401  (registers `hlstab design`; basin helper)
 # isort: on

@@ -77,16 +77,19 @@ def _fails(plant: Plant, guideway: StateSpaceGuideway, gains: tuple[Float, Float
 
 
 def critical_offsets(system: tuple[Plant, StateSpaceGuideway], gains: tuple[Float, Float],
-                     direction: float, search: tuple[Float, float],
+                     direction: float, search: tuple[Float, float] | tuple[Float, float, float],
                      settings: BatchSettings | None = None) -> CriticalOffsets:
     """The critical offsets of the points ``gains = (Kp, Kd)`` (V/m, V s/m; all linearly
     stable: the caller's test) in ``direction`` (-1 closing, +1 opening) on one
-    ``system = (plant, state-space guideway)``; ``search = (ladder, tolerance)`` (m: the increasing rungs of
-    the scan, `scan_ladder`, and the bisection's bracket width).  See the module
-    docstring."""
+    ``system = (plant, state-space guideway)``; ``search = (ladder, tolerance)`` (m: the
+    increasing rungs of the scan, `scan_ladder`, and the bisection's bracket width), or
+    ``(ladder, tolerance, screen)``: points that already fail at a rung ``<= screen`` are
+    not bisected (their value is that rung, an upper bound: the gain design's screen of a
+    required disturbance).  See the module docstring."""
     plant, guideway = system
     settings = settings or BatchSettings()
     ladder, tolerance = np.asarray(search[0], dtype=float), float(search[1])
+    screen = float(search[2]) if len(search) > 2 else -np.inf
     if ladder.ndim != 1 or ladder.size == 0 or np.any(np.diff(ladder) <= 0) or ladder[0] <= 0:
         raise ValueError("ladder: positive increasing offsets expected")
     if not tolerance > 0:
@@ -109,7 +112,7 @@ def critical_offsets(system: tuple[Plant, StateSpaceGuideway], gains: tuple[Floa
         hi[alive[bad]], outcome[alive[bad]] = rung, out[bad]
         lo[alive[~bad]] = rung
         alive = alive[~bad]
-    act = np.nonzero(np.isfinite(hi) & (hi - lo > tolerance))[0]
+    act = np.nonzero(np.isfinite(hi) & (hi > screen) & (hi - lo > tolerance))[0]
     while act.size:  # 2. the bisection, all brackets together
         mid = 0.5 * (lo[act] + hi[act])
         out = _fails(plant, guideway, (Kp[act], Kd[act]), sign * mid, settings)

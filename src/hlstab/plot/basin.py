@@ -206,6 +206,11 @@ def basin_figure(res: BasinLike, speeds: Sequence[float] | None = None,
     return basin_map_figure(res, speeds, at, fold)
 
 
+def _edges(c: NDArray[np.float64]) -> NDArray[np.float64]:
+    mid = 0.5 * (c[1:] + c[:-1])
+    return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
+
+
 def design_figure(grid: tuple[NDArray[np.float64], NDArray[np.float64]], region: NDArray[np.bool_],
                   worst: NDArray[np.float64], recommended: tuple[float, float] | None,
                   title: str = "") -> Figure:
@@ -222,13 +227,12 @@ def design_figure(grid: tuple[NDArray[np.float64], NDArray[np.float64]], region:
             mesh = ax.pcolormesh(k1, k2, data, cmap=OFFSET_CMAP, shading="nearest")
             fig.colorbar(mesh, ax=ax, label="worst-case critical offset over the speeds (mm)")
         if region.any() and k1.size > 1 and k2.size > 1:
-            ax.contourf(k1, k2, region.astype(float), levels=[0.5, 1.5], colors="none",
-                        hatches=["//"])
-            ax.contour(k1, k2, region.astype(float), levels=[0.5], colors="k", linewidths=1.2)
+            ax.pcolor(_edges(k1), _edges(k2), np.ma.masked_where(~region, np.ones(region.shape)),
+                      hatch="//", facecolor="none", edgecolor="k", linewidth=0)
         if recommended is not None:
             ax.plot(recommended[0] / 1e3, recommended[1] / 1e3, "*", color="#d62728", ms=16,
                     mec="k", label="recommended")
-            ax.legend(loc="upper right")
+            ax.legend(loc="lower right")
         ax.set_xlabel("Kp (kV/m)")
         ax.set_ylabel("Kd (kV s/m)")
         ax.set_title(title or "Gains meeting every requirement (hatched)", fontsize="small")

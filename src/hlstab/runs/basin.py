@@ -23,7 +23,7 @@ from __future__ import annotations
 import hashlib
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, TypedDict, Unpack
 
@@ -59,6 +59,16 @@ class BasinPlan:
     tolerance: float
     max_offset: float | None
     scan_steps: int
+    #: a required disturbance (m): added to the scan, no bisection below it (gain design)
+    screen: float | None = None
+
+    def ladder(self, gap: float) -> NDArray[np.float64]:
+        """The scan's rungs for a slice of nominal ``gap`` (with the screen's offset)."""
+        top = self.max_offset if self.max_offset is not None else 0.9 * gap
+        rungs = scan_ladder(top, self.scan_steps)
+        if self.screen is not None and self.screen < top:
+            rungs = np.unique(np.concatenate([rungs, [self.screen]]))
+        return rungs
 
     @property
     def outer(self) -> tuple[Any, ...]:
@@ -160,14 +170,15 @@ def linear_slice(config: Config, plan: BasinPlan, s: int) -> dict[str, NDArray]:
 
 
 def prepare_slices(config: Config, plan: BasinPlan,
-                   select: Callable[[int, dict[str, NDArray]], NDArray[np.bool_]] | None = None
-                   ) -> list[SlicePrep]:
+                   select: Callable[[int, dict[str, NDArray]], NDArray[np.bool_]] | None = None,
+                   linear: list[dict[str, NDArray]] | None = None) -> list[SlicePrep]:
     """`SlicePrep` of every slice; the points searched are the linearly stable ones
-    (``n_unstable == 0``) where ``select(slice, linear arrays)`` (a ``Kd x Kp`` mask) holds."""
+    (``n_unstable == 0``) where ``select(slice, linear arrays)`` (a ``Kd x Kp`` mask) holds;
+    ``linear``: the slices' `linear_slice` arrays when the caller has them."""
     acfg = atlas_config(config)
     preps = []
     for s in range(plan.n_slices):
-        lin = linear_slice(config, plan, s)
+        lin = linear[s] if linear is not None else linear_slice(config, plan, s)
         mask = lin["n_unstable"] == 0
         if select is not None:
             mask &= np.asarray(select(s, lin), dtype=bool)
@@ -219,11 +230,11 @@ def compute_piece(job: BasinJob, index: int, seed: Any) -> tuple[dict[str, NDArr
     guideway = StateSpaceGuideway.from_poles(prep.poles, prep.residues)
     kp, kd = plan.gains()
     pts = prep.points[lo:hi]
-    top = plan.max_offset if plan.max_offset is not None else 0.9 * prep.gap
-    ladder = scan_ladder(top, plan.scan_steps)
+    search = (plan.ladder(prep.gap), plan.tolerance,
+              plan.screen if plan.screen is not None else -math.inf)
     out: dict[str, NDArray] = {"points": pts.astype(np.int64)}
     for name, sign in DIRECTIONS.items():
-        res = critical_offsets((plant, guideway), (kp[pts], kd[pts]), sign, (ladder, plan.tolerance),
+        res = critical_offsets((plant, guideway), (kp[pts], kd[pts]), sign, search,
                                plan.atlas.settings)
         out[f"critical_{name}"], out[f"returns_{name}"] = res.value, res.lower
         out[f"outcome_{name}"], out[f"runs_{name}"] = res.outcome, res.runs
@@ -280,7 +291,8 @@ class BasinOptions(TypedDict, total=False):
     ``backend`` (``"loky"``, ``"threads"`` or ``"dask"``; with ``client``), ``resume``,
     ``quiet``, ``source`` (the config's name in messages), ``notify`` (one-line notes),
     ``select`` (further restricts the searched points, see `prepare_slices`; part of the
-    run's identity through ``select_key``)."""
+    run's identity through ``select_key``), ``linear`` (the slices' linear arrays, if
+    computed already) and ``screen`` (a required disturbance, m: `BasinPlan.screen`)."""
 
     jobs: int
     backend: str
@@ -291,6 +303,8 @@ class BasinOptions(TypedDict, total=False):
     notify: Callable[[str], None]
     select: Callable[[int, dict[str, NDArray]], NDArray[np.bool_]]
     select_key: str
+    linear: list[dict[str, NDArray]]
+    screen: float
 
 
 def run_basin(config: Config, path: Path | str, **options: Unpack[BasinOptions]) -> Path:
@@ -305,18 +319,21 @@ def run_basin(config: Config, path: Path | str, **options: Unpack[BasinOptions])
     source = options.get("source", "<config>")
     path = check_output_path(Path(path))
     plan = plan_basin(config, source)
+    if "screen" in options:
+        plan = replace(plan, screen=float(options["screen"]))
     jobs = options.get("jobs", 1)
     jobs = (os.cpu_count() or 1) if jobs == -1 else max(1, jobs)
     check_memory(plan, jobs, source)
     with small_pages():
-        preps = prepare_slices(config, plan, options.get("select"))
+        preps = prepare_slices(config, plan, options.get("select"), options.get("linear"))
         pieces = piece_table(preps)
         job = BasinJob(config, plan, tuple(preps), pieces)
 
         def assemble(tmp: Path, load: Callable[[int], dict[str, NDArray]]) -> None:
             write_basin_file(tmp, config, plan, preps, gather(plan, preps, pieces, load))
 
-        run = PartsRun("basin", basin_digest(config, options.get("select_key", "")),
+        key = f"{options.get('select_key', '')}\nscreen={plan.screen!r}"
+        run = PartsRun("basin", basin_digest(config, key),
                        [[i] for i in range(len(pieces))], compute_piece, job, lambda arrays: None,
                        assemble, "part")
         backend = Backend(options.get("backend", "loky"), jobs, options.get("client"))
