@@ -125,3 +125,14 @@ def test_bad_inputs(tmp_path: Path, args: tuple[str, ...], words: tuple[str, ...
     code, stdout, err = cli_invoke("design", cfg, *args, "-o", out)
     assert_user_error(code, stdout, err, *words)
     assert out.read_bytes() == b"keep"
+
+
+def test_python_api(designed: Any) -> None:
+    import hlstab
+
+    res = hlstab.design(_cfg(), disturbance="2 mm", decay_margin=0.3)
+    assert res.to_dict()["recommended"] == designed.to_dict()["recommended"]
+    with pytest.raises(ValueError, match="disturbance"):
+        hlstab.design(_cfg(), disturbance="-2 mm")
+    with pytest.raises(ValueError, match="disturbance"):
+        hlstab.design(_cfg(), disturbance="2 kg")

@@ -30,6 +30,7 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
     from .api import (
         ParameterError,
         basin,
+        design,
         eigenvalues,
         load_config,
         open_result,
@@ -59,12 +60,13 @@ _LAZY = {
     "atlas": ("hlstab.results.atlas", "atlas"),
     "AtlasResult": ("hlstab.results.atlas", "AtlasResult"),
     "basin": ("hlstab.api", "basin"),  # basin helper
+    "design": ("hlstab.api", "design"),  # basin helper
     "BasinResult": ("hlstab.results.basin", "BasinResult"),  # basin helper
 }
 
 __all__ = ["AtlasResult", "BasinResult", "Config", "HopfResult", "ParameterError", "SimulationResult",
-           "SweepResult", "__version__", "atlas", "basin", "eigenvalues", "hopf_points", "load_config",
-           "open_result", "simulate", "stability_map"]
+           "SweepResult", "__version__", "atlas", "basin", "design", "eigenvalues", "hopf_points",
+           "load_config", "open_result", "simulate", "stability_map"]
 
 
 def __getattr__(name: str) -> Any:

@@ -37,8 +37,9 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
     from .results.basin import BasinResult
     from .results.simulation import SimulationResult
     from .results.sweep import SweepResult
+    from .runs.design import DesignResult
 
-__all__ = ["ParameterError", "basin", "eigenvalues", "load_config", "open_result", "simulate",
+__all__ = ["ParameterError", "basin", "design", "eigenvalues", "load_config", "open_result", "simulate",
            "stability_map"]
 
 
@@ -210,3 +211,33 @@ def basin(config: Config | str | Path | Mapping[str, Any] | None = None, *,
         if isinstance(exc, ValueError):
             raise
         raise ParameterError(str(exc)) from None
+
+
+def design(config: Config | str | Path | Mapping[str, Any] | None = None, *,
+           disturbance: float | str, decay_margin: float | str = 0.5, jobs: int = 1,
+           **overrides: Any) -> DesignResult:
+    """The gain design over ``config``'s [sweep] speeds and gain grid (overrides of [sweep]
+    and [basin] keys such as ``v_ratio={"start": 0.1, "stop": 2.0, "num": 20}``,
+    ``duration="10 s"``): the pairs linearly stable with a decay rate above
+    ``decay_margin`` (1/s) at every speed whose critical offsets exceed ``disturbance``
+    (m, or a string with units: ``"3 mm"``) at every speed, and the recommended pair, as a
+    `hlstab.runs.design.DesignResult` (``.to_dict()``, ``.summary()``, ``.plot()``)."""
+    from .config.units import to_si
+    from .runs.design import run_design
+
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs == 0 or jobs < -1:
+        raise ParameterError(f"jobs: must be a positive number of workers or -1, got {jobs!r}")
+    try:
+        dist, margin = to_si(disturbance, "m"), to_si(decay_margin, "1/s")
+    except ValueError as exc:
+        raise ParameterError(f"disturbance / decay_margin: {exc}") from None
+    sweep_keys = {k: v for k, v in overrides.items() if k in ("v_ratio", "Kp", "Kd")}
+    cfg = with_overrides(config, sweep_keys, _SWEEP_SECTIONS)
+    cfg = with_overrides(cfg, {k: v for k, v in overrides.items() if k not in sweep_keys},
+                         _BASIN_SECTIONS)
+    try:
+        return run_design(cfg, float(dist), float(margin), jobs=jobs)
+    except UserError as exc:
+        message = str(exc).replace("--disturbance", "disturbance").replace("--decay-margin",
+                                                                             "decay_margin")
+        raise ParameterError(message) from None

@@ -40,7 +40,7 @@ class BasinConfig(AtlasConfig):
     max_offset: float | None = Field(default=None, gt=0, description="largest gap offset tried "
                                      "(m; none: 0.9 of the nominal gap); +inf where it returns",
                                      json_schema_extra={"unit": "m"})
-    scan_steps: int = Field(default=6, ge=1, le=30, description="rungs of the bracketing scan: "
+    scan_steps: int = Field(default=4, ge=1, le=30, description="rungs of the bracketing scan: "
                             "max_offset / 2**k, k = scan_steps-1 .. 0")
 
     @field_validator("tolerance", "max_offset", mode="before")

@@ -77,10 +77,11 @@ def _fails(plant: Plant, guideway: StateSpaceGuideway, gains: tuple[Float, Float
 
 
 def critical_offsets(system: tuple[Plant, StateSpaceGuideway], gains: tuple[Float, Float],
-                     direction: float, search: tuple[Float, float] | tuple[Float, float, float],
+                     direction: float | Float, search: tuple[Float, float] | tuple[Float, float, float],
                      settings: BatchSettings | None = None) -> CriticalOffsets:
     """The critical offsets of the points ``gains = (Kp, Kd)`` (V/m, V s/m; all linearly
-    stable: the caller's test) in ``direction`` (-1 closing, +1 opening) on one
+    stable: the caller's test) in ``direction`` (-1 closing, +1 opening; one for all points
+    or one per point, so that both directions run in the same batches) on one
     ``system = (plant, state-space guideway)``; ``search = (ladder, tolerance)`` (m: the
     increasing rungs of the scan, `scan_ladder`, and the bisection's bracket width), or
     ``(ladder, tolerance, screen)``: points that already fail at a rung ``<= screen`` are
@@ -100,13 +101,12 @@ def critical_offsets(system: tuple[Plant, StateSpaceGuideway], gains: tuple[Floa
     lo, hi = np.zeros(P), np.full(P, np.inf)
     outcome = np.full(P, DECAYS, np.int8)
     runs = np.zeros(P, np.int64)
-    sign = float(np.sign(direction))
+    sign = np.sign(np.broadcast_to(np.asarray(direction, dtype=float), (P,)))
     alive = np.arange(P)
     for rung in ladder:  # 1. the scan
         if alive.size == 0:
             break
-        out = _fails(plant, guideway, (Kp[alive], Kd[alive]), np.full(alive.size, sign * rung),
-                     settings)
+        out = _fails(plant, guideway, (Kp[alive], Kd[alive]), sign[alive] * rung, settings)
         runs[alive] += 1
         bad = out != DECAYS
         hi[alive[bad]], outcome[alive[bad]] = rung, out[bad]
@@ -115,7 +115,7 @@ def critical_offsets(system: tuple[Plant, StateSpaceGuideway], gains: tuple[Floa
     act = np.nonzero(np.isfinite(hi) & (hi > screen) & (hi - lo > tolerance))[0]
     while act.size:  # 2. the bisection, all brackets together
         mid = 0.5 * (lo[act] + hi[act])
-        out = _fails(plant, guideway, (Kp[act], Kd[act]), sign * mid, settings)
+        out = _fails(plant, guideway, (Kp[act], Kd[act]), sign[act] * mid, settings)
         runs[act] += 1
         bad = out != DECAYS
         hi[act[bad]], outcome[act[bad]] = mid[bad], out[bad]

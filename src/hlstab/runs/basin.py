@@ -233,11 +233,15 @@ def compute_piece(job: BasinJob, index: int, seed: Any) -> tuple[dict[str, NDArr
     search = (plan.ladder(prep.gap), plan.tolerance,
               plan.screen if plan.screen is not None else -math.inf)
     out: dict[str, NDArray] = {"points": pts.astype(np.int64)}
-    for name, sign in DIRECTIONS.items():
-        res = critical_offsets((plant, guideway), (kp[pts], kd[pts]), sign, search,
-                               plan.atlas.settings)
-        out[f"critical_{name}"], out[f"returns_{name}"] = res.value, res.lower
-        out[f"outcome_{name}"], out[f"runs_{name}"] = res.outcome, res.runs
+    # both directions in the same batches: every point twice, closing then opening
+    n = pts.size
+    signs = np.repeat(np.array(list(DIRECTIONS.values())), n)
+    res = critical_offsets((plant, guideway), (np.tile(kp[pts], 2), np.tile(kd[pts], 2)), signs,
+                           search, plan.atlas.settings)
+    for k, name in enumerate(DIRECTIONS):
+        part = slice(k * n, (k + 1) * n)
+        out[f"critical_{name}"], out[f"returns_{name}"] = res.value[part], res.lower[part]
+        out[f"outcome_{name}"], out[f"runs_{name}"] = res.outcome[part], res.runs[part]
     return out, None
 
 
