@@ -330,6 +330,8 @@ def test_resume_after_sigkill_is_bit_identical(tmp_path: Path) -> None:
     ('tolerance = "14 mm"', ("[basin] tolerance", "below max_offset")),
     ("scan_steps = 0", ("[basin] scan_steps",)),
     ('colour = "red"', ("[basin]", "unknown key")),
+    ('Kp = {start = 0, stop = 6e4, num = 201}\nKd = {start = 0, stop = 1e5, num = 201}\n'
+     'duration = "3000 s"', ("[basin]", "core-hours")),
 ])
 def test_bad_inputs_one_line_exit_2(tmp_path: Path, basin: str, words: tuple[str, ...]) -> None:
     cfg = write(tmp_path / "bad.toml", f"[basin]\n{basin}\n")

@@ -274,9 +274,31 @@ def gather(plan: BasinPlan, preps: list[SlicePrep], pieces: tuple[tuple[int, int
     return {k: v.reshape(shape) for k, v in data.items()}
 
 
-def check_memory(plan: BasinPlan, workers: int, source: str) -> None:
+#: core-seconds per point and integrator step (docs/atlas.md: about 2 us on this machine)
+STEP_COST = 2e-6
+#: upper bound of a run's integration (core-hours) above which it is refused before it starts
+MAX_CORE_HOURS = 200.0
+
+
+def worst_case_core_hours(plan: BasinPlan, gap: float) -> float:
+    """An upper bound of the integration: every grid point searched, every run to the end."""
+    s = plan.atlas.settings
+    steps = s.duration / s.output_step * s.steps_per_output
+    ladder = plan.ladder(gap)
+    iters = math.ceil(math.log2(max(float(ladder[-1]) / plan.tolerance, 2.0)))
+    runs = 2 * (ladder.size + iters)
+    points = plan.n_slices * int(np.prod(plan.plane_shape))
+    return points * runs * steps * STEP_COST / 3600.0
+
+
+def check_memory(plan: BasinPlan, workers: int, source: str, gap: float = 0.015) -> None:
     """Refuse a run whose pieces would not fit in memory (histories of `PIECE_POINTS`
-    points per worker)."""
+    points per worker), or whose worst case exceeds `MAX_CORE_HOURS`."""
+    hours = worst_case_core_hours(plan, gap)
+    if hours > MAX_CORE_HOURS:
+        raise UserError(f"{source}: [basin] the search could need up to {hours:.0f} core-hours "
+                        f"of integration (limit {MAX_CORE_HOURS:g}): coarsen the grids, shorten "
+                        "duration or loosen tolerance")
     n_out = plan.atlas.settings.duration / plan.atlas.settings.output_step
     per_worker = PIECE_POINTS * (n_out + 1) * SAMPLE_BYTES + 150 * 2**20
     need = per_worker * max(1, workers) + 4 * plan.n_slices * int(np.prod(plan.plane_shape)) * 40
@@ -327,7 +349,7 @@ def run_basin(config: Config, path: Path | str, **options: Unpack[BasinOptions])
         plan = replace(plan, screen=float(options["screen"]))
     jobs = options.get("jobs", 1)
     jobs = (os.cpu_count() or 1) if jobs == -1 else max(1, jobs)
-    check_memory(plan, jobs, source)
+    check_memory(plan, jobs, source, config.magnet.gap)
     with small_pages():
         preps = prepare_slices(config, plan, options.get("select"), options.get("linear"))
         pieces = piece_table(preps)
