@@ -94,6 +94,12 @@ def _top(res: BasinLike, crit: NDArray[np.float64]) -> float:
     return max(top, 1e-6) * 1e3
 
 
+def _grey() -> Any:
+    from matplotlib.colors import ListedColormap
+
+    return ListedColormap([UNSTABLE])
+
+
 def _map_panel(ax: Any, res: BasinLike, s: int, at: Mapping[str, float] | None,
                fold: NDArray[np.float64] | None) -> Any:
     idx = _index(res, {"v_ratio": s} if "v_ratio" in res.dims else {}, ("kd", "kp"), at)
@@ -101,14 +107,16 @@ def _map_panel(ax: Any, res: BasinLike, s: int, at: Mapping[str, float] | None,
     crit = _smaller(res)[idx] * 1e3
     top = _top(res, _smaller(res))
     shown = np.where(np.isposinf(crit), top, crit)
-    levels = np.linspace(0.0, top, 10)
+    step = 0.5 if top <= 15 else 1.0
+    levels = np.arange(0.0, top + step, step)
     unstable = (res.n_unstable[idx] != 0)
     mesh = None
-    data = np.ma.masked_where(unstable | ~np.isfinite(shown), shown)
+    # unstable points carry 0 (the contours fall to it at the boundary); NaN: not searched
+    data = np.ma.masked_invalid(np.where(unstable, 0.0, shown))
     if kp.size > 1 and kd.size > 1 and data.count() > 0:
         mesh = ax.contourf(kp, kd, data, levels=levels, cmap=OFFSET_CMAP, extend="neither")
         grey = np.ma.masked_where(~unstable, np.ones_like(shown))
-        ax.contourf(kp, kd, grey, levels=[0.5, 1.5], colors=[UNSTABLE])
+        ax.pcolormesh(kp, kd, grey, shading="nearest", cmap=_grey(), vmin=0, vmax=1)
     n = _slice_number(res, idx)
     if n < len(res.boundaries):
         _boundary(ax, res.boundaries[n], res.criticality[n] if n < len(res.criticality) else None)
@@ -138,7 +146,7 @@ def basin_map_figure(res: BasinLike, speeds: Sequence[float] | None = None,
     cols = min(n, 3)
     rows = -(-n // cols)
     with style():
-        fig = Figure(figsize=(4.6 * cols + 0.8, 4.0 * rows), layout="constrained")
+        fig = Figure(figsize=(5.2 * cols + 1.4, 4.4 * rows + 0.6), layout="constrained")
         axs = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
         mesh = None
         for ax, s in zip(axs, chosen, strict=False):
@@ -147,11 +155,11 @@ def basin_map_figure(res: BasinLike, speeds: Sequence[float] | None = None,
             ax.set_visible(False)
         if mesh is not None:
             cb = fig.colorbar(mesh, ax=list(axs[:n]), shrink=0.9)
-            cb.set_label("smaller critical offset (mm; top: returns from max_offset)")
+            cb.set_label("critical offset (mm; top band: returns from max_offset)")
         fig.suptitle(f"Smaller critical gap offset (closing or opening), to "
-                     f"{float(res.attrs.get('tolerance', np.nan)) * 1e3:g} mm\ngrey: linearly "
-                     "unstable; boundary red dashed: sub-critical, black: super-critical; "
-                     "dashed vertical: Kp = Kp_min", fontsize="medium")
+                     f"{float(res.attrs.get('tolerance', np.nan)) * 1e3:g} mm; grey: linearly "
+                     "unstable\nboundary: red dashed sub-critical, black super-critical; "
+                     "vertical dashed: Kp = Kp_min", fontsize="small")
     return fig
 
 
