@@ -52,6 +52,7 @@ nav:
       - Hopf criticality: hopf.md
       - Outcome maps: atlas.md
       - Outcome maps: atlas.md
+      - Critical disturbances and gain design: basin.md
       - Charts: charts.md
       - Hopf criticality: hopf.md
       - Comparison models: comparison.md

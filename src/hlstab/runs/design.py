@@ -78,7 +78,7 @@ class DesignResult:
 
         out: dict[str, Any] = {
             "disturbance": self.disturbance, "decay_margin": self.decay_margin,
-            "v_ratio": [float(v) for v in self.v_ratio],
+            "v_ratio": [round(float(v), 12) for v in self.v_ratio],
             "n_pairs": int(self.linear_ok.size), "n_linear_pass": int(self.linear_ok.sum()),
             "n_qualifying": int(self.region.sum()), "tolerance": self.tolerance,
             "recommended": None, "failure": self.failure,
@@ -94,7 +94,7 @@ class DesignResult:
             out.update({
                 "recommended": {"kp": pair[0], "kd": pair[1]},
                 "worst_critical_offset": num(worst), "beyond_max_offset": bool(np.isposinf(worst)),
-                "binding_v_ratio": float(self.v_ratio[s]), "binding_direction": side,
+                "binding_v_ratio": round(float(self.v_ratio[s]), 12), "binding_direction": side,
                 "worst_decay_rate": float(self.worst_decay_rate[j, i]),
                 "critical_closing": [num(float(x)) for x in self.critical["closing"][:, j, i]],
                 "critical_opening": [num(float(x)) for x in self.critical["opening"][:, j, i]],
@@ -162,7 +162,7 @@ def _linear_failure(ok: NDArray[np.bool_], v: Float, margin: float) -> dict[str,
             f"at v = {v[s]:g} c_cr" if alone else
             f"no gain pair is linearly stable with a decay rate above {margin:g} 1/s at every "
             f"speed: the last ones fail at v = {v[s]:g} c_cr")
-    return {"requirement": "linear", "v_ratio": float(v[s]), "message": what}
+    return {"requirement": "linear", "v_ratio": round(float(v[s]), 12), "message": what}
 
 
 def run_design(config: Config, disturbance: float, decay_margin: float = 0.5,
@@ -226,7 +226,7 @@ def run_design(config: Config, disturbance: float, decay_margin: float = 0.5,
             # screen's rung, from which the run failed
             alive &= smaller > disturbance
             if not alive.any():
-                res.failure = {"requirement": "disturbance", "v_ratio": float(x), "message": (
+                res.failure = {"requirement": "disturbance", "v_ratio": round(float(x), 12), "message": (
                     f"of the {int(linear_ok.sum())} pairs that pass the linear test, none keeps the "
                     f"critical offset above {disturbance * 1e3:g} mm at every speed: the last ones "
                     f"fail at v = {x:g} c_cr")}
