@@ -1,6 +1,7 @@
 """The figures of docs/basin.md: the critical-disturbance maps at 1.3 and 0.5 c_cr
 (configs/basin-1p3.toml, basin-0p5.toml), the critical offsets along Kd at Kp = 20 kV/m at
-both speeds, and the gain design over 0.1-2.0 c_cr (configs/design.toml, 2 mm, 0.5 1/s).
+both speeds, and the gain designs over 0.1-2.0 c_cr (configs/design.toml, 2 mm, 0.05 1/s)
+and 0.1-1.3 c_cr (configs/design-1p3.toml, 2 mm, 0.5 1/s).
 
     . /work/venv/bin/activate; PYTHONPATH=src python scripts/make_basin_figures.py [--jobs 2] [OUT]
 
@@ -63,12 +64,13 @@ def main() -> int:
         print(f"line {tag}: first stable Kd {kd[first] / 1e3:.1f} kV s/m; closing (mm) at +0, +1, "
               f"+2, +5, +10 kV s/m:", [f"{c[min(first + k, kd.size - 1)] * 1e3:.2f}"
                                        for k in (0, 1, 2, 5, 10)], flush=True)
-    t0 = time.perf_counter()
-    des = run_design(load_config(ROOT / "configs" / "design.toml"), 2e-3, 0.5, jobs=args.jobs)
-    print(f"design: {time.perf_counter() - t0:.0f} s\n{des.summary()}")
-    print(json.dumps({k: v for k, v in des.to_dict().items()
-                      if k not in ("critical_closing", "critical_opening", "decay_rate")}))
-    des.plot().savefig(FIGURES / "basin-design.png", dpi=110)
+    for name, margin in (("design", 0.05), ("design-1p3", 0.5)):
+        t0 = time.perf_counter()
+        des = run_design(load_config(ROOT / "configs" / f"{name}.toml"), 2e-3, margin, jobs=args.jobs)
+        print(f"{name}: {time.perf_counter() - t0:.0f} s\n{des.summary()}")
+        print(json.dumps({k: v for k, v in des.to_dict().items()
+                          if k not in ("critical_closing", "critical_opening", "decay_rate")}))
+        des.plot().savefig(FIGURES / f"basin-{name}.png", dpi=100)
     return 0
 
 

@@ -340,3 +340,17 @@ def test_bad_inputs_one_line_exit_2(tmp_path: Path, basin: str, words: tuple[str
     code, stdout, err = cli_invoke("basin", cfg, "-o", out)
     assert_user_error(code, stdout, err, "bad.toml", *words)
     assert out.read_bytes() == b"keep"
+
+
+def test_line_chart_against_speed() -> None:
+    import hlstab
+
+    res = hlstab.basin(None, v_ratio=[0.5, 1.3], Kp=[20e3], Kd=[40e3], duration="5 s",
+                       tolerance="0.5 mm")
+    assert res.dims == ("v_ratio", "kd", "kp") and res.n_unstable.shape == (2, 1, 1)
+    fig = res.plot()
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "v / c_cr"
+    closing = next(line for line in ax.get_lines() if line.get_label() == "critical closing")
+    np.testing.assert_allclose(closing.get_xdata(), [0.5, 1.3])
+    np.testing.assert_allclose(closing.get_ydata(), res.critical_closing[:, 0, 0] * 1e3)
