@@ -136,3 +136,10 @@ def test_python_api(designed: Any) -> None:
         hlstab.design(_cfg(), disturbance="-2 mm")
     with pytest.raises(ValueError, match="disturbance"):
         hlstab.design(_cfg(), disturbance="2 kg")
+
+
+def test_parameter_axes_refused(tmp_path: Path) -> None:
+    cfg = tmp_path / "d.toml"
+    cfg.write_text(TEXT + "R = [4.0, 5.0]\n")  # under [basin]
+    code, stdout, err = cli_invoke("design", cfg, "--disturbance", "2 mm", "-o", tmp_path / "x.png")
+    assert_user_error(code, stdout, err, "d.toml", "[basin] R", "speeds and gains only")

@@ -175,6 +175,12 @@ def run_design(config: Config, disturbance: float, decay_margin: float = 0.5,
         raise UserError(f"--disturbance: must be a positive length, got {disturbance:g} m")
     if not (math.isfinite(decay_margin) and decay_margin >= 0):
         raise UserError(f"--decay-margin: must be >= 0 (1/s), got {decay_margin:g}")
+    for section in (config.sweep, config.basin):
+        axes = [name for name, _ in section.parameter_axes()]
+        if axes or getattr(section, "guideway_model", None):
+            raise UserError(f"{source}: [{section.section_name}] {(axes or ['guideway_model'])[0]}: "
+                            "hlstab design runs over the speeds and gains only; give one value "
+                            "in its own section instead of a grid")
     v = config.sweep.v_ratio.array
     kp, kd = config.sweep.Kp.array, config.sweep.Kd.array
     plans = [plan_basin(speed_config(config, float(x)), source) for x in v]
