@@ -3,7 +3,7 @@ over the published window (30 s per run, tolerance 0.05 mm, up to 0.9 of the gap
 time on this machine, next to a baseline measured in the same run: `hlstab atlas` at one
 offset (1 mm) over the same grid and jobs.  The target is under 2 minutes on 2 cores.
 
-    . /work/venv/bin/activate; PYTHONPATH=src python scripts/bench_basin.py [--jobs 2] [--n 41]
+    PYTHONPATH=src python scripts/bench_basin.py [--jobs 2] [--n 41]
 
 Prints the machine (processor, cores, load) first: figures from a loaded machine are upper
 bounds.  The numba kernel's compile is cached on disk (first run: add its time).

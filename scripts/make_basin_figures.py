@@ -3,7 +3,7 @@
 both speeds, and the gain designs over 0.1-2.0 c_cr (configs/design.toml, 2 mm, 0.05 1/s)
 and 0.1-1.3 c_cr (configs/design-1p3.toml, 2 mm, 0.5 1/s).
 
-    . /work/venv/bin/activate; PYTHONPATH=src python scripts/make_basin_figures.py [--jobs 2] [OUT]
+    PYTHONPATH=src python scripts/make_basin_figures.py [--jobs 2] [OUT]
 
 Writes OUT/basin-1p3.h5, basin-0p5.h5 (kept: the numbers the page quotes are printed from
 them), the PNGs into docs/figures/ and the figures the page quotes to stdout.

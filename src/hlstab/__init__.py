@@ -12,7 +12,7 @@ The physics is specified in docs/model.md. The subpackages follow the flow of da
 * `hlstab.cli` - the ``hlstab`` command line.
 
 The Python API (`hlstab.api`), imported on first use so that ``import hlstab``
-stays light::
+stays light:
 
     import hlstab
     cfg = hlstab.load_config("configs/limit-cycle.toml")
@@ -29,6 +29,7 @@ from ._version import __version__
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from .api import (
         ParameterError,
+        atlas,
         basin,
         design,
         eigenvalues,
@@ -38,7 +39,7 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
         stability_map,
     )
     from .config.schema import Config
-    from .results.atlas import AtlasResult, atlas
+    from .results.atlas import AtlasResult
     from .results.basin import BasinResult
     from .results.hopf import HopfResult, hopf_points
     from .results.simulation import SimulationResult
@@ -57,7 +58,7 @@ _LAZY = {
     "hopf_points": ("hlstab.results.hopf", "hopf_points"),
     "HopfResult": ("hlstab.results.hopf", "HopfResult"),
     "SimulationResult": ("hlstab.results.simulation", "SimulationResult"),
-    "atlas": ("hlstab.results.atlas", "atlas"),
+    "atlas": ("hlstab.api", "atlas"),
     "AtlasResult": ("hlstab.results.atlas", "AtlasResult"),
     "basin": ("hlstab.api", "basin"),  # basin helper
     "design": ("hlstab.api", "design"),  # basin helper
