@@ -61,6 +61,7 @@ nav:
       - Hopf criticality: hopf.md
       - Outcome maps: atlas.md
       - Periodic orbits: cycles.md
+      - Critical disturbances and gain design: basin.md
       - Charts: charts.md
       - Comparison models: comparison.md
       - Several magnets: magnets.md

@@ -30,6 +30,8 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
     from .api import (
         ParameterError,
         atlas,
+        basin,
+        design,
         eigenvalues,
         hopf_points,
         load_config,
@@ -39,6 +41,7 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
     )
     from .config.schema import Config
     from .results.atlas import AtlasResult
+    from .results.basin import BasinResult
     from .results.hopf import HopfResult
     from .results.simulation import SimulationResult
     from .results.sweep import SweepResult
@@ -59,11 +62,14 @@ _LAZY = {
     "atlas": ("hlstab.api", "atlas"),
     "AtlasResult": ("hlstab.results.atlas", "AtlasResult"),
     "cycles": ("hlstab.api", "cycles"),  # issue 20: periodic orbits
+    "basin": ("hlstab.api", "basin"),  # issue 21: critical disturbances
+    "design": ("hlstab.api", "design"),  # issue 21: gain design
+    "BasinResult": ("hlstab.results.basin", "BasinResult"),
 }
 
-__all__ = ["AtlasResult", "Config", "HopfResult", "ParameterError", "SimulationResult", "SweepResult",
-           "__version__", "atlas", "eigenvalues", "hopf_points", "load_config", "open_result", "simulate",
-           "stability_map", "cycles"]
+__all__ = ["AtlasResult", "BasinResult", "Config", "HopfResult", "ParameterError", "SimulationResult",
+           "SweepResult", "__version__", "atlas", "basin", "cycles", "design", "eigenvalues", "hopf_points",
+           "load_config", "open_result", "simulate", "stability_map"]
 
 
 def __getattr__(name: str) -> Any:

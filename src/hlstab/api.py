@@ -33,12 +33,14 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
 
     from .config.schema import Config
     from .results.atlas import AtlasResult
+    from .results.basin import BasinResult
     from .results.hopf import HopfResult
     from .results.simulation import SimulationResult
     from .results.sweep import SweepResult
+    from .runs.design import DesignResult
 
-__all__ = ["ParameterError", "atlas", "cycles", "eigenvalues", "hopf_points", "load_config",
-           "open_result", "simulate", "stability_map"]
+__all__ = ["ParameterError", "atlas", "basin", "cycles", "design", "eigenvalues", "hopf_points",
+           "load_config", "open_result", "simulate", "stability_map"]
 
 
 class ParameterError(UserError, ValueError):
@@ -469,3 +471,69 @@ def settled_cycle(cfg: Config, q: Any) -> Any:
     t = tr.time[-1] - period + np.arange(n) / n * period
     return replace(q, samples=(np.interp(t, tr.time, tr.gap), np.interp(t, tr.time, tr.current),
                                period))
+
+
+# --------------------------------------------------------------------------- basin (basin helper)
+# critical disturbances and gain design (docs/model.md section 13)
+
+_BASIN_SECTIONS = ("basin", "simulation", "control", "magnet", "vehicle", "guideway", "suspension",
+                   "numerics")
+
+
+def basin(config: Config | str | Path | Mapping[str, Any] | None = None, *,
+          path: str | Path | None = None, jobs: int = 1, **overrides: Any) -> BasinResult:
+    """The critical-disturbance map of ``config``'s [basin] grids (overrides such as
+    ``Kp={"start": 0, "stop": "60 kV/m", "num": 41}``, ``v_ratio=[1.3]``,
+    ``tolerance="0.1 mm"``): per linearly stable point the critical closing and opening
+    gap offsets (m), as a `BasinResult` (``.plot()``, ``.to_xarray()``, ``.summary()``);
+    written to ``path`` when given (the file ``hlstab basin`` writes), else through a
+    temporary file.  ``jobs`` parallel workers."""
+    import tempfile
+
+    from .results.basin import BasinResult
+    from .runs.basin import run_basin
+
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs == 0 or jobs < -1:
+        raise ParameterError(f"jobs: must be a positive number of workers or -1, got {jobs!r}")
+    cfg = with_overrides(config, overrides, _BASIN_SECTIONS)
+    try:
+        if path is not None:
+            return BasinResult.from_hdf5(run_basin(cfg, path, jobs=jobs))
+        with tempfile.TemporaryDirectory() as tmp:
+            res = BasinResult.from_hdf5(run_basin(cfg, Path(tmp) / "basin.h5", jobs=jobs))
+            res.path = None
+            return res
+    except UserError as exc:
+        if isinstance(exc, ValueError):
+            raise
+        raise ParameterError(str(exc)) from None
+
+
+def design(config: Config | str | Path | Mapping[str, Any] | None = None, *,
+           disturbance: float | str, decay_margin: float | str = 0.5, jobs: int = 1,
+           **overrides: Any) -> DesignResult:
+    """The gain design over ``config``'s [sweep] speeds and gain grid (overrides of [sweep]
+    and [basin] keys such as ``v_ratio={"start": 0.1, "stop": 2.0, "num": 20}``,
+    ``duration="10 s"``): the pairs linearly stable with a decay rate above
+    ``decay_margin`` (1/s) at every speed whose critical offsets exceed ``disturbance``
+    (m, or a string with units: ``"3 mm"``) at every speed, and the recommended pair, as a
+    `hlstab.runs.design.DesignResult` (``.to_dict()``, ``.summary()``, ``.plot()``)."""
+    from .config.units import to_si
+    from .runs.design import run_design
+
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs == 0 or jobs < -1:
+        raise ParameterError(f"jobs: must be a positive number of workers or -1, got {jobs!r}")
+    try:
+        dist, margin = to_si(disturbance, "m"), to_si(decay_margin, "1/s")
+    except ValueError as exc:
+        raise ParameterError(f"disturbance / decay_margin: {exc}") from None
+    sweep_keys = {k: v for k, v in overrides.items() if k in ("v_ratio", "Kp", "Kd")}
+    cfg = with_overrides(config, sweep_keys, _SWEEP_SECTIONS)
+    cfg = with_overrides(cfg, {k: v for k, v in overrides.items() if k not in sweep_keys},
+                         _BASIN_SECTIONS)
+    try:
+        return run_design(cfg, float(dist), float(margin), jobs=jobs)
+    except UserError as exc:
+        message = str(exc).replace("--disturbance", "disturbance").replace("--decay-margin",
+                                                                             "decay_margin")
+        raise ParameterError(message) from None

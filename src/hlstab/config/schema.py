@@ -412,6 +412,7 @@ class NumericsConfig(Section):
 
 
 from .atlas import AtlasConfig  # noqa: E402  ([atlas], config/atlas.py; needs Section above)
+from .basin import BasinConfig  # noqa: E402  ([basin], config/basin.py; basin helper)
 from .cycles import CyclesConfig  # noqa: E402  ([cycles], config/cycles.py; issue 20)
 
 
@@ -429,6 +430,7 @@ class Config(Section):
     numerics: NumericsConfig = Field(default_factory=lambda: NumericsConfig())
     atlas: AtlasConfig = Field(default_factory=lambda: AtlasConfig())
     cycles: CyclesConfig = Field(default_factory=lambda: CyclesConfig())
+    basin: BasinConfig = Field(default_factory=lambda: BasinConfig())  # [basin]: basin helper
 
     @model_validator(mode="after")
     def _gaps_fit(self) -> Self:

@@ -19,7 +19,7 @@ from ..plot.style import SAVE_DPI, style
 from .files import write_safely
 from .io import read_kind
 
-__all__ = ["FORMATS", "build_figure", "default_output", "plot_file"]
+__all__ = ["FORMATS", "basin_chart", "build_figure", "default_output", "plot_file"]
 
 FORMATS = ("png", "pdf", "svg")
 
@@ -41,6 +41,8 @@ def build_figure(path: str | Path, **options: Any) -> Figure:
 
         return atlas_figure(AtlasResult.from_hdf5(path), speeds=parse_speed_list(options.get("speeds")),
                             at=parse_at(options.get("at")))
+    if kind == "basin":  # critical-disturbance maps (plot/basin.py)
+        return basin_chart(path, options)
     if kind not in ("sweep", "simulation"):  # every other kind draws itself (its .plot())
         from .protocol import result_class
 
@@ -61,6 +63,40 @@ def build_figure(path: str | Path, **options: Any) -> Figure:
     data = SweepResult.from_hdf5(path, eigenvalues=None)
     return figure_for(data, **options)
 
+
+
+def basin_chart(path: Path, options: dict[str, Any]) -> Figure:
+    """A basin file's chart: maps per speed, or with ``axes`` one axis name (``kp``,
+    ``kd``, ``v_ratio``) the critical offsets along it (the others fixed by ``at``)."""
+    import numpy as np
+
+    from ..plot.basin import basin_figure
+    from .basin import BasinResult
+
+    for name in ("layout", "field"):
+        if options.get(name):
+            raise OptionError(f"{opt(name)} applies to sweeps, not to a basin file (a basin "
+                              f"takes {opt('speeds')}, {opt('at')} and {opt('axes')} = one axis)")
+    axes = options.get("axes")
+    along = (axes if isinstance(axes, str) else ",".join(axes)) if axes else None
+    if along is not None and along not in ("kp", "kd", "v_ratio"):
+        raise OptionError(f"{opt('axes')}: a basin file takes one axis, 'kp', 'kd' or 'v_ratio', "
+                          f"got {along!r}")
+    res = BasinResult.from_hdf5(path)
+    wanted: list[float] = []
+    v = np.asarray(res.axes.get("v_ratio", np.zeros(1)), dtype=float)
+    for item in parse_speed_list(options.get("speeds")) or []:
+        for part in str(item).split(","):
+            try:
+                if ":" in part:
+                    a, b = (float(x) for x in part.split(":"))
+                    wanted += [float(x) for x in v[(v >= a) & (v <= b)]]
+                elif part.strip():
+                    wanted.append(float(part))
+            except ValueError:
+                raise OptionError(f"{opt('speeds')}: {part!r} is not a speed or a range A:B") from None
+    return basin_figure(res, speeds=wanted or None,
+                        at={k: float(x) for k, x in parse_at(options.get("at")).items()}, along=along)
 
 
 def default_output(path: str | Path) -> Path:

@@ -40,7 +40,7 @@ __all__ = [
     "write_provenance",
 ]
 
-KINDS = ("sweep", "simulation", "atlas", "hopf", "cycles")
+KINDS = ("sweep", "simulation", "atlas", "hopf", "cycles", "basin")
 
 
 def _installed_version(name: str) -> str:

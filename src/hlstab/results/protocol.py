@@ -30,6 +30,7 @@ RESULT_KINDS: dict[str, str] = {
     "atlas": "hlstab.results.atlas:AtlasResult",
     "cycles": "hlstab.results.cycles:CyclesResult",
     "hopf": "hlstab.results.hopf:HopfResult",
+    "basin": "hlstab.results.basin:BasinResult",
 }
 
 
