@@ -6,7 +6,7 @@ and 0.1-1.3 c_cr (configs/design-1p3.toml, 2 mm, 0.5 1/s).
     PYTHONPATH=src python scripts/make_basin_figures.py [--jobs 2] [OUT]
 
 Writes OUT/basin-1p3.h5, basin-0p5.h5 (kept: the numbers the page quotes are printed from
-them), the PNGs into docs/figures/ and the figures the page quotes to stdout.
+them), the PNGs into docs/figures/basin/ and the figures the page quotes to stdout.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from hlstab.runs.basin import run_basin
 from hlstab.runs.design import run_design
 
 ROOT = Path(__file__).resolve().parents[1]
-FIGURES = ROOT / "docs" / "figures"
+FIGURES = ROOT / "docs" / "figures" / "basin"  # not yet in the manifest of make_figures.py
 
 
 def at(res: BasinResult, kp: float, kd: float) -> str:
