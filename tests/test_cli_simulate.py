@@ -9,7 +9,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from clihelp import cli_invoke, cli_user_error  # noqa: E402
+from clihelp import cli_invoke, cli_user_error
 
 from hlstab.config.schema import load_config
 

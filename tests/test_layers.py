@@ -39,9 +39,6 @@ PHYSICS = ("model", "linear", "nonlinear")
 
 #: upward imports still in files other helpers own: (importer, imported module) -> owner
 PENDING_UPWARD: dict[tuple[str, str], str] = {
-    ("hlstab.cli.app", "hlstab"): "house-engine (cli/app.py: __version__ from hlstab._version)",
-    ("hlstab.runs.store", "hlstab"): "house-engine (runs/store.py: __version__ from "
-                                     "hlstab._version)",
 }
 #: physics imported by the plot layer, in files other helpers own -> owner
 PENDING_PLOT_PHYSICS: dict[tuple[str, str], str] = {

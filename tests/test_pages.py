@@ -7,7 +7,7 @@ import subprocess
 import sys
 
 import pytest
-from numpy._core.multiarray import _set_madvise_hugepage  # noqa: PLC2701
+from numpy._core.multiarray import _set_madvise_hugepage
 
 from hlstab.runs import pages
 

@@ -420,7 +420,7 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
         res = hlstab.cycles(v_ratio=1.3, kp="20 kV/m", along="Kd", to="60 kV*s/m")
     """
     from .config.units import UnitError, to_si
-    from .results.cyclesrun import ALONG, CyclesQuery, compute_cycles
+    from .runs.cycles import ALONG, CyclesQuery, compute_cycles
 
     def si(name: str, value: float | str | None, unit: str) -> float | None:
         if value is None:
@@ -458,7 +458,7 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
 
 
 def settled_cycle(cfg: Config, q: Any) -> Any:
-    """``q`` (a `hlstab.results.cyclesrun.CyclesQuery`) with the last period of `simulate`
+    """``q`` (a `hlstab.runs.cycles.CyclesQuery`) with the last period of `simulate`
     at its point as ``samples``; a `ParameterError` unless the run settles on a cycle."""
     from dataclasses import replace
 

@@ -36,10 +36,10 @@ from typing import Annotated, Any, TypeVar
 import typer
 
 # typer (0.29) ships its own copy of click; its exceptions are the ones the parser raises
-from typer._click import exceptions as click_errors  # noqa: PLC2701
+from typer._click import exceptions as click_errors
 from typer.core import TyperGroup
 
-from .. import __version__
+from .._version import __version__
 from ..config.schema import Config, load_config, read_config_file
 from ..errors import ParameterError, UserError
 from ..results.files import disk_full, same_file, shown
@@ -266,7 +266,7 @@ def _end(code: int | str | None) -> None:
               if t is not threading.main_thread() and not t.daemon and t.is_alive()]
     if code not in (0, None) or others or multiprocessing.active_children():
         sys.exit(code)
-    atexit._run_exitfuncs()  # noqa: SLF001 - what sys.exit would run, without the teardown
+    atexit._run_exitfuncs()  # what sys.exit would run, without the teardown
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(0)
@@ -286,4 +286,4 @@ from . import atlas as _atlas  # noqa: E402,F401  (registers `hlstab atlas`)
 from . import basin as _basin  # noqa: E402,F401  (registers `hlstab basin`; basin helper)
 from . import design as _design  # noqa: E402,F401  (registers `hlstab design`; basin helper)
 # isort: on
-from . import cycles as _cycles  # noqa: E402,F401,I001  (registers `hlstab cycles`; issue 20)
+from . import cycles as _cycles  # noqa: E402, F401  (registers `hlstab cycles`; issue 20)

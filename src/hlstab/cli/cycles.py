@@ -78,9 +78,9 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     gap, share of the period with I = 0, stability and the largest multipliers; special
     points: hopf, fold, period_doubling, neimark_sacker, clamp_onset, grazing.
     """
-    from ..results.cyclesrun import ALONG, CyclesQuery, compute_cycles
     from ..results.files import output_lock, remove_stale_temporaries
     from ..results.io import check_output_path
+    from ..runs.cycles import ALONG, CyclesQuery, compute_cycles
 
     if along is not None and (along not in ALONG or along in ("kp", "kd")):
         fail(f"--along: must be 'Kd', 'Kp' or 'v_ratio', got {along!r}")

@@ -20,7 +20,7 @@ from ..errors import UserError
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from ..config.schema import Config
     from ..nonlinear.cycles.branches import HopfBranch
-    from .cycles import BranchData, CyclesResult
+    from ..results.cycles import BranchData, CyclesResult
 
 __all__ = ["ALONG", "MAX_HARMONICS", "MAX_POINTS", "CyclesQuery", "branch_data", "compute_cycles"]
 
@@ -78,7 +78,7 @@ class CyclesQuery:
 
 def branch_data(hb: HopfBranch, c_cr: float, origin: str = "hopf") -> BranchData:
     """The arrays of one continued branch (`hlstab.results.cycles.BranchData`)."""
-    from .cycles import BranchData
+    from ..results.cycles import BranchData
 
     br, hb_pts, j = hb.branch, hb.hopf, hb.index
     pts = br.points
@@ -159,8 +159,8 @@ def compute_cycles(cfg: Config, q: CyclesQuery,
     from ..model.bridge import build_model
     from ..nonlinear.cycles.branches import BranchQuery, hopf_branches
     from ..nonlinear.cycles.continuation import ContinuationOptions
-    from .cycles import CyclesResult
-    from .io import provenance
+    from ..results.cycles import CyclesResult
+    from ..results.io import provenance
 
     q.check()
     model = build_model(cfg)
