@@ -91,6 +91,16 @@ def plot(  # noqa: PLR0913 - typer declares one parameter per command-line optio
             show_default=False,
         ),
     ] = None,
+    cycles: Annotated[
+        Path | None,
+        typer.Option(
+            "--cycles",
+            metavar="CYCLES.h5",
+            help=("Basin maps: draw the folds of cycles of this `hlstab cycles` file (where the "
+                  "bistable band ends) on the maps of their speed."),
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
     """Chart a result file; the chart follows the file's kind.
 
@@ -110,7 +120,7 @@ def plot(  # noqa: PLR0913 - typer declares one parameter per command-line optio
 
     try:
         out = plot_file(results, output, speeds=speeds, layout=layout, field=field, axes=axes,
-                        at=at)
+                        at=at, cycles=cycles)
     except OptionError as exc:  # the library names the parameter; the CLI names its flag
         raise UserError(exc.cli_message()) from None
     typer.echo(f"wrote {out}")

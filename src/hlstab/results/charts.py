@@ -29,6 +29,9 @@ def build_figure(path: str | Path, **options: Any) -> Figure:
     (`ChartOptions`, see `figure_for`; a simulation takes no options)."""
     path = Path(path)
     kind = read_kind(path)
+    cycles = options.pop("cycles", None)
+    if cycles is not None and kind != "basin":
+        raise OptionError(f"{opt('cycles')} applies to basin files (their maps), not to a {kind} file")
     if kind == "atlas":  # outcome maps and bifurcation diagrams (plot/atlas.py)
         from ..plot.atlas import atlas_figure
 
@@ -42,7 +45,7 @@ def build_figure(path: str | Path, **options: Any) -> Figure:
         return atlas_figure(AtlasResult.from_hdf5(path), speeds=parse_speed_list(options.get("speeds")),
                             at=parse_at(options.get("at")))
     if kind == "basin":  # critical-disturbance maps (plot/basin.py)
-        return basin_chart(path, options)
+        return basin_chart(path, options, cycles)
     if kind not in ("sweep", "simulation"):  # every other kind draws itself (its .plot())
         from .protocol import result_class
 
@@ -65,9 +68,11 @@ def build_figure(path: str | Path, **options: Any) -> Figure:
 
 
 
-def basin_chart(path: Path, options: dict[str, Any]) -> Figure:
+def basin_chart(path: Path, options: dict[str, Any], cycles: str | Path | None = None) -> Figure:
     """A basin file's chart: maps per speed, or with ``axes`` one axis name (``kp``,
-    ``kd``, ``v_ratio``) the critical offsets along it (the others fixed by ``at``)."""
+    ``kd``, ``v_ratio``) the critical offsets along it (the others fixed by ``at``).
+    ``cycles``: an `hlstab cycles` file whose folds of cycles are drawn on the maps (those
+    within 1e-6 of each map's speed)."""
     import numpy as np
 
     from ..plot.basin import basin_figure
@@ -95,8 +100,23 @@ def basin_chart(path: Path, options: dict[str, Any]) -> Figure:
                     wanted.append(float(part))
             except ValueError:
                 raise OptionError(f"{opt('speeds')}: {part!r} is not a speed or a range A:B") from None
+    fold = None
+    if cycles is not None:
+        from .cycles import CyclesResult
+
+        folds = CyclesResult.from_hdf5(cycles).fold_points()
+        if folds.shape[0] == 0:
+            raise OptionError(f"{opt('cycles')}: {cycles} holds no fold of cycles")
+        fold = folds[:, 1:]  # (kp, kd); the maps' speeds pick theirs below
+        shown = wanted or [float(x) for x in v]
+        near = np.isclose(folds[:, 0][:, None], np.asarray(shown)[None, :], rtol=0, atol=1e-6).any(1)
+        if not near.any():
+            raise OptionError(f"{opt('cycles')}: {cycles} has folds at v/c_cr = "
+                              f"{sorted(set(np.round(folds[:, 0], 6)))}, none at the speeds drawn")
+        fold = fold[near]
     return basin_figure(res, speeds=wanted or None,
-                        at={k: float(x) for k, x in parse_at(options.get("at")).items()}, along=along)
+                        at={k: float(x) for k, x in parse_at(options.get("at")).items()}, along=along,
+                        fold=fold)
 
 
 def default_output(path: str | Path) -> Path:

@@ -124,6 +124,15 @@ class CyclesResult:
                 f"method={self.method!r})")
 
     # ---- views
+    def fold_points(self) -> NDArray[np.float64]:
+        """The folds of cycles of every branch as ``(n, 3)`` rows ``(v_ratio, kp, kd)`` (SI),
+        sorted by speed, then ``kp``: the points where the bistable band ends
+        (docs/model.md section 13), e.g. to draw on a basin map."""
+        rows = [(s["v_ratio"], s["kp"], s["kd"]) for b in self.branches for s in b.special
+                if s["kind"] == "fold"]
+        out = np.array(rows, dtype=float).reshape(-1, 3)
+        return out[np.lexsort((out[:, 1], out[:, 0]))]
+
     def to_dict(self) -> dict[str, Any]:
         """The JSON document of ``hlstab cycles --json`` (SI)."""
         return {
