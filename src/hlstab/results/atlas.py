@@ -277,13 +277,9 @@ class AtlasResult:
         with style():
             fig = atlas_figure(self, **options)
         if output is not None:
-            out = Path(output)
-            fmt = out.suffix.lstrip(".").lower()
-            if fmt not in ("png", "pdf", "svg"):
-                raise UserError(f"output: {out}: unknown chart format {out.suffix or '(none)'!r}; "
-                                "use .png, .pdf or .svg")
-            write_output(out, lambda tmp: fig.savefig(tmp, format=fmt, dpi=120),
-                         {"the result file": self.path}, "chart")
+            from .charts import save_chart
+
+            save_chart(fig, output, self.path)
         return fig
 
 

@@ -188,15 +188,9 @@ class BasinResult:
 
         fig = basin_figure(self, **options)
         if output is not None:
-            from .files import write_safely
+            from .charts import save_chart
 
-            out = Path(output)
-            fmt = out.suffix.lstrip(".").lower()
-            if fmt not in ("png", "pdf", "svg"):
-                raise UserError(f"output: {out}: unknown chart format {out.suffix or '(none)'!r}; "
-                                "use .png, .pdf or .svg")
-            write_safely(out, lambda tmp: fig.savefig(tmp, format=fmt, dpi=120),
-                         inputs={"the result file": self.path}, what="chart")
+            save_chart(fig, output, self.path)
         return fig
 
 

@@ -19,7 +19,8 @@ from ..plot.style import SAVE_DPI, style
 from .files import write_safely
 from .io import read_kind
 
-__all__ = ["FORMATS", "basin_chart", "build_figure", "default_output", "plot_file"]
+__all__ = ["FORMATS", "basin_chart", "build_figure", "chart_format", "default_output", "plot_file",
+           "save_chart"]
 
 FORMATS = ("png", "pdf", "svg")
 
@@ -140,21 +141,34 @@ def plot_file(path: str | Path, out: str | Path | None = None, **options: Any) -
     """
     path = Path(path)
     out = default_output(path) if out is None else Path(out)
+    chart_format(out)
+    if out.exists() and path.exists() and out.resolve() == path.resolve():
+        raise UserError(f"{out}: the output would overwrite the result file")
+    with style():
+        return save_chart(build_figure(path, **options), out, path)
+
+
+def chart_format(out: Path) -> str:
+    """The chart format of ``out`` by its suffix (png, pdf or svg); else a `UserError`."""
     fmt = out.suffix.lower().lstrip(".")
     if fmt not in FORMATS:
         raise UserError(f"{out}: unknown chart format {out.suffix or '(none)'!r}; "
                         "use .png, .pdf or .svg")
-    if out.exists() and path.exists() and out.resolve() == path.resolve():
-        raise UserError(f"{out}: the output would overwrite the result file")
-    with style():
-        fig = build_figure(path, **options)
-        metadata: dict[str, Any] = {"Creator": f"hlstab {__version__}"}
-        if fmt == "png":
-            metadata = {"Software": f"hlstab {__version__} (matplotlib {mpl.__version__})"}
-        elif fmt == "pdf":
-            metadata["CreationDate"] = None
-        elif fmt == "svg":
-            metadata["Date"] = None
-        write_safely(out, lambda tmp: fig.savefig(tmp, format=fmt, dpi=SAVE_DPI, metadata=metadata),
-                     inputs={"the result file": path}, what="chart")
-    return out
+    return fmt
+
+
+def save_chart(fig: Figure, out: str | Path, source: Path | None) -> Path:
+    """Write ``fig`` to the chart file ``out`` (png, pdf or svg by its suffix) through
+    `hlstab.results.files.write_safely`: never over ``source`` (the result file it was
+    drawn from, symlinks followed), locked, atomic; reproducible metadata."""
+    out = Path(out)
+    fmt = chart_format(out)
+    metadata: dict[str, Any] = {"Creator": f"hlstab {__version__}"}
+    if fmt == "png":
+        metadata = {"Software": f"hlstab {__version__} (matplotlib {mpl.__version__})"}
+    elif fmt == "pdf":
+        metadata["CreationDate"] = None
+    elif fmt == "svg":
+        metadata["Date"] = None
+    return write_safely(out, lambda tmp: fig.savefig(tmp, format=fmt, dpi=SAVE_DPI, metadata=metadata),
+                        inputs={"the result file": source}, what="chart")
