@@ -431,20 +431,13 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
             raise ParameterError(f"{name}: {exc}") from None
 
     cfg = load_config(config)
-    cc = cfg.cycles
-    along = along or cc.along
+    along = along or cfg.cycles.along
     if along not in ALONG:
         raise ParameterError(f"along: must be 'Kd', 'Kp' or 'v_ratio', got {along!r}")
     to_unit = {"kd": "V*s/m", "kp": "V/m", "v": "1"}[ALONG[along]]
-    kp_si, kd_si = si("kp", kp, "V/m"), si("kd", kd, "V*s/m")
-    q = CyclesQuery(
-        along=along, start=start or cc.start, to=cc.to if to is None else si("to", to, to_unit),
-        v_ratio=v_ratio if v_ratio is not None else (cc.v_ratio if cc.v_ratio is not None
-                                                     else cfg.simulation.v_ratio),
-        kp=kp_si if kp_si is not None else cfg.control.Kp,
-        kd=kd_si if kd_si is not None else cfg.control.Kd,
-        harmonics=harmonics or cc.harmonics, max_points=max_points or cc.max_points,
-        step=cc.step, max_step=cc.max_step, amplitude=cc.amplitude)
+    q = CyclesQuery.from_config(cfg, along=along, start=start, to=si("to", to, to_unit),
+                                v_ratio=v_ratio, kp=si("kp", kp, "V/m"), kd=si("kd", kd, "V*s/m"),
+                                harmonics=harmonics, max_points=max_points)
     try:
         q.check()
         if q.start == "cycle":  # the settled cycle of a simulation at the point

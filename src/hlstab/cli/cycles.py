@@ -96,19 +96,12 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
         refuse_same_file("-o", output, [("config file", config)])
         check_output_path(output)
     cfg, _, source = load(config)
-    cc = cfg.cycles
-    along = along or cc.along
-    start = start or cc.start
+    along = along or cfg.cycles.along
+    start = start or cfg.cycles.start
     p = ALONG[along]
-    to_si = cc.to if to is None else _value("--to", to, {"kd": "V*s/m", "kp": "V/m", "v": ""}[p])
-    q = CyclesQuery(
-        along=along, start=start, to=to_si,
-        v_ratio=v_ratio if v_ratio is not None else (cc.v_ratio if cc.v_ratio is not None
-                                                     else cfg.simulation.v_ratio),
-        kp=kp_si if kp_si is not None else cfg.control.Kp,
-        kd=kd_si if kd_si is not None else cfg.control.Kd,
-        harmonics=harmonics or cc.harmonics, max_points=max_points or cc.max_points,
-        step=cc.step, max_step=cc.max_step, amplitude=cc.amplitude)
+    to_si = None if to is None else _value("--to", to, {"kd": "V*s/m", "kp": "V/m", "v": ""}[p])
+    q = CyclesQuery.from_config(cfg, along=along, start=start, to=to_si, v_ratio=v_ratio,
+                                kp=kp_si, kd=kd_si, harmonics=harmonics, max_points=max_points)
     try:
         q.check()
     except UserError as exc:

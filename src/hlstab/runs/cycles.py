@@ -52,6 +52,24 @@ class CyclesQuery:
     amplitude: float = 1e-4
     samples: tuple[np.ndarray, np.ndarray, float] | None = None
 
+    @classmethod
+    def from_config(cls, cfg: Config, *, along: str | None = None, start: str | None = None,  # noqa: PLR0913
+                    to: float | None = None, v_ratio: float | None = None, kp: float | None = None,
+                    kd: float | None = None, harmonics: int | None = None,
+                    max_points: int | None = None) -> CyclesQuery:
+        """The query of ``hlstab cycles`` and ``hlstab.cycles`` (values SI): what is not
+        given comes from ``[cycles]``, the speed from ``[cycles]`` or ``[simulation]``
+        ``v_ratio``, the gains from ``[control]``."""
+        cc = cfg.cycles
+        return cls(
+            along=along or cc.along, start=start or cc.start, to=cc.to if to is None else to,
+            v_ratio=v_ratio if v_ratio is not None else (cc.v_ratio if cc.v_ratio is not None
+                                                         else cfg.simulation.v_ratio),
+            kp=kp if kp is not None else cfg.control.Kp,
+            kd=kd if kd is not None else cfg.control.Kd,
+            harmonics=harmonics or cc.harmonics, max_points=max_points or cc.max_points,
+            step=cc.step, max_step=cc.max_step, amplitude=cc.amplitude)
+
     def check(self) -> None:
         """`UserError` naming the parameter for a query that cannot run."""
         if self.along not in ALONG:
