@@ -1,6 +1,7 @@
-"""The folds of cycles (`hlstab cycles`, docs/model.md section 13) on the basin maps
-(`hlstab plot basin.h5 --cycles cycles.h5`): the fold that the cycles file holds is drawn on
-the map of its speed, and the wrong combinations are refused in one line."""
+"""The folds of cycles (`hlstab cycles`, docs/model.md section 13) on the basin maps and the
+gain-plane charts (`hlstab plot basin.h5 --cycles cycles.h5`, `hlstab plot sweep.h5 --cycles
+cycles.h5`): the fold that the cycles file holds is drawn on the panel of its speed, and the
+wrong combinations are refused in one line."""
 
 from __future__ import annotations
 
@@ -29,7 +30,10 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     assert code == 0, err
     hlstab.cycles(v_ratio=1.3, kp="20 kV/m", along="Kd", to="60 kV*s/m", path=tmp / "c13.h5")
     hlstab.cycles(v_ratio=0.5, kp="20 kV/m", along="Kd", to="0 kV*s/m", path=tmp / "c05.h5")
-    return {"basin": tmp / "b.h5", "c13": tmp / "c13.h5", "c05": tmp / "c05.h5", "tmp": tmp}
+    hlstab.stability_map(v_ratio=[0.5, 1.3], Kp={"start": 0, "stop": "60 kV/m", "num": 21},
+                         Kd={"start": 0, "stop": "100 kV*s/m", "num": 21}, path=tmp / "s.h5")
+    return {"basin": tmp / "b.h5", "c13": tmp / "c13.h5", "c05": tmp / "c05.h5", "sweep": tmp / "s.h5",
+            "tmp": tmp}
 
 
 def test_the_fold_of_the_file_is_on_the_map(files: dict[str, Path]) -> None:
@@ -80,3 +84,24 @@ def test_basin_plot_output_never_overwrites_its_source(files: dict[str, Path]) -
     with pytest.raises(UserError):
         res.plot(alias)  # through a symlink with a chart's name
     assert files["basin"].read_bytes() == before
+
+
+def test_the_fold_is_on_the_gain_plane_panel_of_its_speed(files: dict[str, Path]) -> None:
+    import hlstab
+    from hlstab.results.charts import build_figure
+
+    folds = hlstab.open_result(files["c13"]).fold_points()
+    fig = build_figure(files["sweep"], cycles=files["c13"])
+    drawn = {str(ax.get_label()): [ln for ln in ax.get_lines() if ln.get_label() == "fold of cycles"]
+             for ax in fig.axes if str(ax.get_label()).startswith("v_ratio=")}
+    assert set(drawn) == {"v_ratio=0.5", "v_ratio=1.3"}
+    assert not drawn["v_ratio=0.5"] and len(drawn["v_ratio=1.3"]) == 1
+    x, y = drawn["v_ratio=1.3"][0].get_data()
+    assert np.allclose(np.asarray(x) * 1e3, folds[:, 1]) and np.allclose(np.asarray(y) * 1e3, folds[:, 2])
+    out = files["tmp"] / "gain.png"
+    code, _, err = cli_invoke("plot", files["sweep"], "--cycles", files["c13"], "-o", out)
+    assert code == 0, err
+    cli_user_error("plot", (files["sweep"], "--cycles", files["c13"], "--layout", "overlay", "-o", out),
+                   "--cycles", "panels")
+    cli_user_error("plot", (files["sweep"], "--cycles", files["c05"], "--speeds", "1.3", "-o", out),
+                   "--cycles", "none at")

@@ -96,8 +96,9 @@ def plot(  # noqa: PLR0913 - typer declares one parameter per command-line optio
         typer.Option(
             "--cycles",
             metavar="CYCLES.h5",
-            help=("Basin maps: draw the folds of cycles of this `hlstab cycles` file (where the "
-                  "bistable band ends) on the maps of their speed."),
+            help=("Gain-plane charts and basin maps: draw the folds of cycles of this "
+                  "`hlstab cycles` file (where the bistable band ends) on the panels of their "
+                  "speed."),
             show_default=False,
         ),
     ] = None,

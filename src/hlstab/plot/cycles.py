@@ -122,5 +122,7 @@ def cycles_figure(res: Any, branch: int = 0, point: int | None = None,
 
 
 def fold_overlay(ax: Any, kp: np.ndarray, kd: np.ndarray, label: str = "fold of cycles") -> None:
-    """Draw a fold curve (V/m, V s/m) on a gain-plane axes in kV/m and kV s/m."""
-    ax.plot(np.asarray(kp) * 1e-3, np.asarray(kd) * 1e-3, "-", color="tab:red", lw=1.5, label=label)
+    """Draw a fold curve (V/m, V s/m) on a gain-plane axes in kV/m and kV s/m (its points
+    marked, so that a single fold shows too)."""
+    ax.plot(np.asarray(kp) * 1e-3, np.asarray(kd) * 1e-3, "-o", color="tab:red", lw=1.5, ms=3.5,
+            label=label)

@@ -19,8 +19,8 @@ from ..plot.style import SAVE_DPI, style
 from .files import write_safely
 from .io import read_kind
 
-__all__ = ["FORMATS", "basin_chart", "build_figure", "chart_format", "default_output", "plot_file",
-           "save_chart"]
+__all__ = ["FORMATS", "basin_chart", "build_figure", "chart_format", "default_output", "fold_points_of",
+           "overlay_folds", "plot_file", "save_chart"]
 
 FORMATS = ("png", "pdf", "svg")
 
@@ -31,8 +31,9 @@ def build_figure(path: str | Path, **options: Any) -> Figure:
     path = Path(path)
     kind = read_kind(path)
     cycles = options.pop("cycles", None)
-    if cycles is not None and kind != "basin":
-        raise OptionError(f"{opt('cycles')} applies to basin files (their maps), not to a {kind} file")
+    if cycles is not None and kind not in ("basin", "sweep"):
+        raise OptionError(f"{opt('cycles')} applies to gain-plane sweeps and basin files (their "
+                          f"maps), not to a {kind} file")
     if kind == "atlas":  # outcome maps and bifurcation diagrams (plot/atlas.py)
         from ..plot.atlas import atlas_figure
 
@@ -65,7 +66,50 @@ def build_figure(path: str | Path, **options: Any) -> Figure:
 
     # the eigenvalues (large for gain planes) only for the chart that draws them
     data = SweepResult.from_hdf5(path, eigenvalues=None)
-    return figure_for(data, **options)
+    fig = figure_for(data, **options)
+    if cycles is not None:
+        overlay_folds(fig, fold_points_of(cycles), cycles)
+    return fig
+
+
+def fold_points_of(cycles: str | Path) -> Any:
+    """The folds of cycles ``(v_ratio, kp, kd)`` (SI) of the `hlstab cycles` file ``cycles``;
+    an `OptionError` if it holds none."""
+    from .cycles import CyclesResult
+
+    folds = CyclesResult.from_hdf5(cycles).fold_points()
+    if folds.shape[0] == 0:
+        raise OptionError(f"{opt('cycles')}: {cycles} holds no fold of cycles")
+    return folds
+
+
+def overlay_folds(fig: Figure, folds: Any, cycles: str | Path) -> None:
+    """Draw ``folds`` (``(n, 3)``: v_ratio, kp, kd) on the gain-plane panels of ``fig`` whose
+    speed they have (the panels are labelled ``v_ratio=...``); an `OptionError` when the
+    chart has no such panel or none of their speeds has a fold."""
+    import numpy as np
+
+    from ..plot.cycles import fold_overlay
+
+    panels = []
+    for ax in fig.axes:  # one speed a panel: "v_ratio=1.3" (an overlay's are ranges "A..B")
+        label = str(ax.get_label())
+        try:
+            panels.append((ax, float(label.split(",")[0].removeprefix("v_ratio="))))
+        except ValueError:
+            continue
+    if not panels:
+        raise OptionError(f"{opt('cycles')} applies to the gain-plane panels of a sweep "
+                          f"(not with {opt('layout')} overlay or {opt('axes')})")
+    drawn = 0
+    for ax, v in panels:
+        near = np.abs(folds[:, 0] - v) <= 1e-6
+        if near.any():
+            fold_overlay(ax, folds[near, 1], folds[near, 2])
+            drawn += 1
+    if not drawn:
+        raise OptionError(f"{opt('cycles')}: {cycles} has folds at v/c_cr = "
+                          f"{sorted({round(float(x), 6) for x in folds[:, 0]})}, none at the speeds drawn")
 
 
 
@@ -103,11 +147,7 @@ def basin_chart(path: Path, options: dict[str, Any], cycles: str | Path | None =
                 raise OptionError(f"{opt('speeds')}: {part!r} is not a speed or a range A:B") from None
     fold = None
     if cycles is not None:
-        from .cycles import CyclesResult
-
-        folds = CyclesResult.from_hdf5(cycles).fold_points()
-        if folds.shape[0] == 0:
-            raise OptionError(f"{opt('cycles')}: {cycles} holds no fold of cycles")
+        folds = fold_points_of(cycles)
         fold = folds[:, 1:]  # (kp, kd); the maps' speeds pick theirs below
         shown = wanted or [float(x) for x in v]
         near = np.isclose(folds[:, 0][:, None], np.asarray(shown)[None, :], rtol=0, atol=1e-6).any(1)
