@@ -23,7 +23,7 @@ from matplotlib.figure import Figure
 
 from .options import OptionError, opt
 
-__all__ = ["atlas_figure", "plot_atlas"]
+__all__ = ["CRITICALITY_STYLE", "atlas_figure", "draw_boundary", "plot_atlas"]
 
 COLLISION = "#7f0000"
 LOST = "#6a3d9a"
@@ -106,7 +106,7 @@ def _map_panel(ax: Any, res: Any, s: int, at: dict[str, float] | None) -> Any:
         ax.pcolor(*ext, np.ma.masked_invalid(uns), hatch="///", facecolor="none",
                   edgecolor="0.4", linewidth=0)
     sl = _slice(res, s, at)
-    _boundary(ax, sl.boundary, sl.criticality)
+    draw_boundary(ax, sl.boundary, sl.criticality)
     ax.axvline(sl.kp_min / 1e3, color="k", ls="--", lw=1.0, label="Kp = Kp_min")
     ax.set_xlim(ext[0][0], ext[0][-1])
     ax.set_ylim(ext[1][0], ext[1][-1])
@@ -128,7 +128,7 @@ def _title(res: Any, s: int, at: dict[str, float] | None) -> str:
 CRITICALITY_STYLE = {-1: ("k", "-"), 1: ("#d62728", "--"), 0: ("0.55", ":")}
 
 
-def _boundary(ax: Any, b: np.ndarray, crit: np.ndarray | None) -> None:
+def draw_boundary(ax: Any, b: np.ndarray, crit: np.ndarray | None) -> None:
     """The linear boundary: one black line, or by criticality (super-critical solid black,
     sub-critical dashed red, undetermined dotted grey) where the file has it."""
     if not b.size:

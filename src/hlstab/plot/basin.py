@@ -23,7 +23,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from .atlas import CRITICALITY_STYLE
+from .atlas import draw_boundary
 from .style import style
 
 __all__ = ["basin_figure", "basin_line_figure", "basin_map_figure", "design_figure"]
@@ -69,21 +69,6 @@ def _smaller(res: BasinLike) -> NDArray[np.float64]:
     return np.fmin(res.arrays["critical_closing"], res.arrays["critical_opening"])
 
 
-def _boundary(ax: Any, b: NDArray[np.float64], crit: NDArray[np.int8] | None) -> None:
-    if not b.size:
-        return
-    x, y = b[:, 0] / 1e3, b[:, 1] / 1e3
-    if crit is None or crit.size != x.size:
-        ax.plot(x, y, color="k", lw=1.2)
-        return
-    for code, (colour, ls) in CRITICALITY_STYLE.items():
-        keep = (crit[:-1] == code) & (crit[1:] == code)
-        sx = np.column_stack([x[:-1], x[1:], np.full(keep.size, np.nan)])[keep].ravel()
-        sy = np.column_stack([y[:-1], y[1:], np.full(keep.size, np.nan)])[keep].ravel()
-        if sx.size:
-            ax.plot(sx, sy, color=colour, ls=ls, lw=1.4)
-
-
 def _top(res: BasinLike, crit: NDArray[np.float64]) -> float:
     """The top of the colour scale (mm): ``max_offset`` where the file states it, else the
     largest finite critical offset."""
@@ -119,7 +104,7 @@ def _map_panel(ax: Any, res: BasinLike, s: int, at: Mapping[str, float] | None,
         ax.pcolormesh(kp, kd, grey, shading="nearest", cmap=_grey(), vmin=0, vmax=1)
     n = _slice_number(res, idx)
     if n < len(res.boundaries):
-        _boundary(ax, res.boundaries[n], res.criticality[n] if n < len(res.criticality) else None)
+        draw_boundary(ax, res.boundaries[n], res.criticality[n] if n < len(res.criticality) else None)
     ax.axvline(float(np.ravel(res.kp_min)[n]) / 1e3, color="k", ls="--", lw=1.0)
     if fold is not None and np.size(fold):
         f = np.asarray(fold, dtype=float).reshape(-1, 2)
