@@ -57,6 +57,8 @@ __all__ = [
     "beam_weights",
     "kernel_weights",
     "laplace_transform",
+    "cross_weights",
+    "modal_cross_response",
     "modal_impulse_response",
     "state_space_weights",
 ]
@@ -143,6 +145,50 @@ def modal_impulse_response(beam: Beam, v: float, t: ArrayLike) -> Float:
         k2 = kap * kap
         om = a * k2 * np.sqrt(1.0 + wc2 / (a * a * k2 * k2))
         f = (np.exp(1j * (om + kap * v) * ti) + np.exp(1j * (om - kap * v) * ti)) / (2.0 * om)
+        tail = np.imag(theta * np.dot(wr, f))
+        out[idx] = math.exp(-beta * ti) / (np.pi * beam.rho) * (seg + tail)
+    return out if np.ndim(t) else out[0]
+
+
+def modal_cross_response(beam: Beam, v: float, x: float, t: ArrayLike) -> Float:
+    """``G(x, t)`` (m/(N s)): the beam displacement at offset ``x`` (m, moving frame, ahead
+    positive) at time ``t`` after a unit upward impulse at 0 (docs/model.md section 14).
+
+    The modal form of section 5 in the fixed frame, observed at ``X = x + v t``:
+    ``exp(-beta t) / (pi rho) int_0^inf cos(kappa X) sin(omega_d t) / omega_d dkappa``, by
+    the quadrature of `modal_impulse_response` (``K0`` large enough that the ray's tail
+    decays from its start).  Independent of the receptance: the reference of the matrix
+    fit's impulse responses and of `cross_weights`.
+    """
+    t_arr = np.atleast_1d(np.asarray(t, dtype=float))
+    if np.any(t_arr < 0):
+        raise ValueError("G(x, t) is defined for t >= 0")
+    beta, a, wc2 = _beam_scales(beam)
+    r_branch = (abs(wc2) / (a * a)) ** 0.25
+    out = np.zeros_like(t_arr)
+    theta = np.exp(0.25j * np.pi)
+    for idx, ti in np.ndenumerate(t_arr):
+        if ti == 0.0:
+            continue
+        X = abs(x + v * ti)  # cos is even: the sign of X does not matter
+        K0 = max(1.5 * r_branch, X / (2.0 * a * ti) * 1.05, 1e-12)
+        wK = math.sqrt(max(a * a * K0**4 + wc2, 0.0))
+        phase = wK * ti + K0 * X + abs(wc2) ** 0.5 * ti
+        n_pan = max(4, int(math.ceil(phase / (4.0 * np.pi))))
+        k, wk = _panel_nodes(np.linspace(0.0, K0, n_pan + 1))
+        seg = np.dot(wk, np.cos(k * X) * _sin_over_omega(a * a * k**4 + wc2, ti))
+        lin = math.sqrt(2.0) * a * K0 * ti - X / math.sqrt(2.0)
+        quad = a * ti
+        r_max = (-lin + math.sqrt(lin * lin + 4.0 * quad * 46.0)) / (2.0 * quad)
+        rate = math.sqrt(2.0) * a * K0 * ti + X / math.sqrt(2.0)
+        n_osc = int(math.ceil(rate * r_max / (2.0 * np.pi)))
+        geo = K0 * np.geomspace(1.0 / 64.0, max(r_max / K0, 1.0 / 32.0), 40)
+        edges = np.unique(np.concatenate([[0.0], geo[geo < r_max], np.linspace(0, r_max, n_osc + 2)]))
+        r, wr = _panel_nodes(edges)
+        kap = K0 + r * theta
+        k2 = kap * kap
+        om = a * k2 * np.sqrt(1.0 + wc2 / (a * a * k2 * k2))
+        f = (np.exp(1j * (om * ti + kap * X)) + np.exp(1j * (om * ti - kap * X))) / (2.0 * om)
         tail = np.imag(theta * np.dot(wr, f))
         out[idx] = math.exp(-beta * ti) / (np.pi * beam.rho) * (seg + tail)
     return out if np.ndim(t) else out[0]
@@ -395,6 +441,67 @@ def beam_weights(beam: Beam, v: float, h: float, n: int, n_terms: int = 7) -> Co
         tail = float(np.abs(W[-20:]).sum() / max(np.abs(W).sum(), 1e-300))
     return ConvolutionWeights(h=h, W=W[:n], P=P[:n], dW=dW[:n], dP=dP[:n], complete=complete,
                               tail_bound=tail)
+
+
+#: periodic images of the spectrum summed by `cross_weights`
+CROSS_IMAGES = 24
+
+
+def cross_weights(beam: Beam, v: float, offsets: ArrayLike, h: float, n: int) -> list[ConvolutionWeights]:
+    """Convolution weights of ``G(x, t)`` for each of ``offsets`` (m) at step ``h``, lags
+    ``0 .. n - 1`` (docs/model.md section 14): the reference solver's kernel for each pair.
+
+    Offset 0 is `beam_weights` (the point receptance, its ``t^(1/2)`` start in closed
+    form).  For ``x != 0`` the kernel has no closed-form start (the dispersive bending wave
+    arrives at once, bounded by ``t^(1/2)``), so the hat responses come from the exact
+    `hlstab.model.cross.cross_receptance` by FFT on the Bromwich line as in `beam_weights`,
+    with `CROSS_IMAGES` periodic images of the spectrum summed (Poisson) instead of the
+    asymptotic subtraction: the images left out weigh ``|G| |Lambda| ~ omega^(-7/2)``,
+    below ``1e-5`` of ``sum |W|`` for 24 images at ``h = 2e-4`` s (measured against
+    `modal_cross_response` and against ``x -> 0``: docs/magnets-simulation.md).
+    """
+    from ..model.cross import cross_receptance
+
+    xs = np.atleast_1d(np.asarray(offsets, dtype=float))
+    out: list[ConvolutionWeights | None] = [None] * xs.size
+    zero = xs == 0.0
+    if np.any(zero):
+        w0 = beam_weights(beam, v, h, n)
+        for i in np.nonzero(zero)[0]:
+            out[int(i)] = w0
+    nz = np.nonzero(~zero)[0]
+    if nz.size:
+        beta, _, _ = _beam_scales(beam)
+        complete = False
+        if beta > 0:
+            t_mem = 36.0 / beta + 20.0 * h
+            if t_mem < n * h:
+                n = int(math.ceil(t_mem / h)) + 1
+                complete = True
+        n_out = n + 1
+        n_fft = 1 << int(math.ceil(math.log2(max(4 * n_out, 1024))))
+        period = n_fft * h
+        c = max(0.0, 37.0 / (period - n_out * h) - beta)
+        omega = 2.0 * np.pi * np.fft.rfftfreq(n_fft, d=h)
+        shape = omega.shape + (nz.size,)
+        spectra = {key: np.zeros(shape, dtype=np.complex128) for key in ("W", "P", "dW", "dP")}
+        for p in range(-CROSS_IMAGES, CROSS_IMAGES + 1):
+            sp = cast(Complex, c + 1j * (omega + 2.0 * np.pi * p / h))
+            G = cross_receptance(beam, xs[nz], sp, v)
+            lam, phi = _window_transforms(sp, h)
+            spectra["W"] += G * lam[:, None]
+            spectra["P"] += G * phi[:, None]
+            spectra["dW"] += G * (sp * lam)[:, None]
+            spectra["dP"] += G * (sp * phi)[:, None]
+        for j, i in enumerate(nz):
+            arr = {key: _irfft_line(spectra[key][:, j], n_fft, h, c, n_out)[:n]
+                   for key in spectra}
+            tail = 0.0
+            if complete:
+                tail = float(np.abs(arr["W"][-20:]).sum() / max(np.abs(arr["W"]).sum(), 1e-300))
+            out[int(i)] = ConvolutionWeights(h=h, W=arr["W"], P=arr["P"], dW=arr["dW"],
+                                             dP=arr["dP"], complete=complete, tail_bound=tail)
+    return [w for w in out if w is not None]
 
 
 def state_space_weights(ss: StateSpaceGuideway, h: float, n: int) -> ConvolutionWeights:

@@ -43,6 +43,14 @@ if TYPE_CHECKING:
 
 __all__ = [
     "FitError",
+    "clean_poles",
+    "expand_pairs",
+    "fit_grids",
+    "fit_residues",
+    "pair_basis",
+    "realify",
+    "scaled_lstsq",
+    "sigma_zeros",
     "FitSettings",
     "RationalFit",
     "StateSpaceGuideway",
@@ -217,7 +225,7 @@ def state_space_of_lumped(g: LumpedGuideway) -> StateSpaceGuideway:
 # --------------------------------------------------------------------------- vector fitting
 
 
-def _basis(s: Complex, poles: Complex) -> Float:
+def pair_basis(s: Complex, poles: Complex) -> Float:
     """Real-coefficient partial-fraction basis for poles listed once per pair (``Im p >= 0``).
 
     A real pole gives ``1/(s-p)``; a pair gives ``1/(s-p) + 1/(s-p*)`` and
@@ -234,11 +242,11 @@ def _basis(s: Complex, poles: Complex) -> Float:
     return np.stack(cols, axis=-1)
 
 
-def _realify(M: Complex) -> Float:
+def realify(M: Complex) -> Float:
     return np.concatenate([M.real, M.imag])
 
 
-def _lstsq(A: Float, b: Float) -> Float:
+def scaled_lstsq(A: Float, b: Float) -> Float:
     """Column-scaled least squares by Householder QR.
 
     Written with ``einsum`` (numpy's own loops) instead of LAPACK: the problems
@@ -271,7 +279,7 @@ def _lstsq(A: Float, b: Float) -> Float:
     return coef / scale
 
 
-def _clean_poles(z: Complex, min_damping: float) -> Complex:
+def clean_poles(z: Complex, min_damping: float) -> Complex:
     """Poles once per pair (``Im >= 0``), reflected into and kept off the imaginary axis."""
     z = np.where(z.real > 0, -np.conj(z), z)
     mag = np.abs(z)
@@ -283,20 +291,25 @@ def _clean_poles(z: Complex, min_damping: float) -> Complex:
 
 def _relocate(s: Complex, f: Complex, w: Float, poles: Complex, min_damping: float) -> Complex:
     """One relaxed vector-fitting step: the zeros of ``sigma`` become the new poles."""
-    Phi = _basis(s, poles)
+    Phi = pair_basis(s, poles)
     n = Phi.shape[1]
     # unknowns: c (numerator p = Phi c), d (sigma = d0 + Phi d); relaxation row fixes the scale
     A = np.concatenate([Phi, -(f[:, None] * np.concatenate([np.ones((len(s), 1)), Phi], 1))], 1)
     A = A * w[:, None]
-    Ar = _realify(A.astype(np.complex128, copy=False))
+    Ar = realify(A.astype(np.complex128, copy=False))
     relax = np.zeros(Ar.shape[1])
     relax[n:] = np.concatenate([[len(s)], np.real(Phi.sum(axis=0))])
     relax *= np.linalg.norm(w * f) / len(s)
     Ar = np.vstack([Ar, relax])
     br = np.zeros(Ar.shape[0])
     br[-1] = np.linalg.norm(w * f)
-    x = _lstsq(Ar, br)
-    d0, d = cast(float, x[n]), x[n + 1 :]
+    x = scaled_lstsq(Ar, br)
+    return sigma_zeros(poles, cast(float, x[n]), x[n + 1 :], min_damping)
+
+
+def sigma_zeros(poles: Complex, d0: float, d: Float, min_damping: float) -> Complex:
+    """The zeros of ``sigma = d0 + pair_basis d`` (the relocated poles), cleaned by `clean_poles`."""
+    n = len(d)
     if abs(d0) < 1e-8:
         d0 = 1e-8
     # zeros of sigma = d0 + sum: eig(A_s - B_s C_s / d0) of its real realisation
@@ -313,25 +326,25 @@ def _relocate(s: Complex, f: Complex, w: Float, poles: Complex, min_damping: flo
             Bs[k] = 2.0
             k += 2
     z = np.linalg.eigvals(As - np.outer(Bs, d) / d0)
-    return _clean_poles(cast(Complex, z), min_damping)
+    return clean_poles(cast(Complex, z), min_damping)
 
 
-def _fit_residues(s: Complex, f: Complex, w: Float, poles: Complex) -> Float:
+def fit_residues(s: Complex, f: Complex, w: Float, poles: Complex) -> Float:
     """Least-squares residues with ``sum of residues = 0`` imposed exactly (relative degree 2)."""
-    Phi = _basis(s, poles)
+    Phi = pair_basis(s, poles)
     row = np.concatenate([[1.0] if p.imag == 0 else [2.0, 0.0] for p in poles])
     j = int(np.argmax(np.abs(row)))
     # x_j = -sum_{i != j} row_i x_i / row_j
     M = Phi - Phi[:, [j]] * (row / row[j])[None, :]
     keep = np.arange(Phi.shape[1]) != j
-    y = _lstsq(_realify(M[:, keep] * w[:, None]), _realify(f * w))
+    y = scaled_lstsq(realify(M[:, keep] * w[:, None]), realify(f * w))
     x = np.zeros(Phi.shape[1])
     x[keep] = y
     x[j] = -(row[keep] @ y) / row[j]
     return x
 
 
-def _expand(poles: Complex, x: Float) -> tuple[Complex, Complex]:
+def expand_pairs(poles: Complex, x: Float) -> tuple[Complex, Complex]:
     """Every pole and its residue (both members of each pair)."""
     P: list[complex] = []
     R: list[complex] = []
@@ -381,7 +394,7 @@ def feature_frequency(guideway: Guideway | StateSpaceGuideway, v: float) -> floa
     return float(guideway.feature_frequency(v))
 
 
-def _grids(omega_feat: float, omega_lo: float, omega_hi: float, n_lin: int, n_log: int) -> Float:
+def fit_grids(omega_feat: float, omega_lo: float, omega_hi: float, n_lin: int, n_log: int) -> Float:
     lin = np.linspace(0.0, min(3.0 * omega_feat, omega_hi), n_lin)
     log = np.geomspace(max(omega_lo, 1e-6), omega_hi, n_log)
     return np.unique(np.concatenate([lin, log]))
@@ -407,13 +420,13 @@ def fit_receptance(
     omega_feat = feature_frequency(guideway, v)
     omega_fit = fit_factor * omega_max
     damping = 1e-3
-    w_fit = _grids(omega_feat, 1e-3 * omega_feat, omega_fit, 601, 500)
+    w_fit = fit_grids(omega_feat, 1e-3 * omega_feat, omega_fit, 601, 500)
     s_fit = cast(Complex, 1j * w_fit)
     f_fit = np.asarray(guideway.receptance(s_fit, v))
     if np.any(~np.isfinite(f_fit)) or np.any(f_fit == 0):
         raise FitError("the guideway receptance is zero or not finite on the imaginary axis")
     wt = 1.0 / np.abs(f_fit)
-    w_val = _grids(omega_feat, 1e-4 * omega_feat, omega_max, 30001, 20000)
+    w_val = fit_grids(omega_feat, 1e-4 * omega_feat, omega_max, 30001, 20000)
     f_val = np.asarray(guideway.receptance(1j * w_val, v))
     best: RationalFit | None = None
     for n_pairs in range(8, max_pairs + 1, 2):
@@ -431,8 +444,8 @@ def fit_receptance(
             poles = new
             if not moved:
                 break
-        x = _fit_residues(s_fit, f_fit, wt, poles)
-        P, R = _expand(poles, x)
+        x = fit_residues(s_fit, f_fit, wt, poles)
+        P, R = expand_pairs(poles, x)
         model = StateSpaceGuideway.from_poles(P, R)
         # validation: dense grid plus the frequency of every pole inside the band
         w_poles = np.abs(P.imag)

@@ -7,7 +7,7 @@ hat weights) and the instantaneous part ``W_0 F_n``; the vehicle and the flux
 by the trapezoidal rule (the ``Kd`` term integrated exactly, ``int Kd Delta' dt
 = Kd (Delta_n - Delta_{n-1})``, while ``U`` is inside its limit); the gap from
 the cubic ``Delta^3 - alpha Delta^2 + gamma C I^2 = 0`` (its admissible root:
-the largest, continuous in time, `_admissible_gap`), iterated with the
+the largest, continuous in time, `admissible_gap`), iterated with the
 current equation.  Second order in the step.  `solve` is the registry's
 entry (`hlstab.nonlinear.solvers`): it computes the weights at
 ``plant.v``, then steps.
@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from ...model.guideway import Guideway
     from ..kernel import ConvolutionWeights
 
-__all__ = ["ReferenceOptions", "check_options", "simulate_reference", "solve", "step_for"]
+__all__ = ["ReferenceOptions", "admissible_gap", "check_options", "simulate_reference", "solve", "step_for"]
 
 
 @dataclass(frozen=True)
@@ -56,7 +56,7 @@ class ReferenceOptions:
     max_steps: int = 50_000_000
 
 
-def _admissible_gap(alpha: float, eps: float) -> float:
+def admissible_gap(alpha: float, eps: float) -> float:
     """Largest real root of ``D^3 - alpha D^2 + eps = 0`` (``eps >= 0``), or ``nan`` if none > 0.
 
     The cubic ``f`` is convex for ``D > alpha/3`` with ``f(alpha) = eps >= 0`` and its minimum at
@@ -78,6 +78,9 @@ def _admissible_gap(alpha: float, eps: float) -> float:
         if abs(step) <= 1e-15 * D:
             break
     return D
+
+
+_admissible_gap = admissible_gap  # the name of earlier versions (tests)
 
 
 @dataclass
@@ -168,7 +171,7 @@ class _Scheme:
         I_it = I_prev
         q = q_prev
         for it in range(1, 51):
-            D = _admissible_gap(alpha, gam * Cm * I_it * I_it)
+            D = admissible_gap(alpha, gam * Cm * I_it * I_it)
             if not D > 0:
                 return math.nan, I_it, it
             F = Cm * I_it * I_it / (D * D)
