@@ -44,7 +44,10 @@ def unit_fields() -> list[tuple[str, str, str, Any]]:
 
 
 UNIT_FIELDS = unit_fields()
-SCALAR_UNIT_FIELDS = [f for f in UNIT_FIELDS if f[0] != SWEEP_SECTION and f[2] != "1"]
+# lists of quantities ([vehicle] magnets) are not scalars, and [vehicle] J is valid only with
+# body = "rigid": both checked in tests/test_magnets_sweep_config.py
+SCALAR_UNIT_FIELDS = [f for f in UNIT_FIELDS if f[0] != SWEEP_SECTION and f[2] != "1"
+                      and not isinstance(f[3], tuple) and f[:2] != ("vehicle", "J")]
 GRID_FIELDS = [f for f in UNIT_FIELDS if f[0] == SWEEP_SECTION]
 
 

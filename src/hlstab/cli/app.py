@@ -41,7 +41,7 @@ from typer.core import TyperGroup
 
 from .._version import __version__
 from ..config.schema import Config, load_config, read_config_file
-from ..errors import ParameterError, UserError
+from ..errors import ConfigError, ParameterError, UserError
 from ..results.files import disk_full, same_file, shown
 
 __all__ = ["FLAGS", "ConfigArg", "app", "check_backend", "fail", "load", "long_run", "main",
@@ -164,7 +164,15 @@ def load(path: Path | None) -> tuple[Config, dict[str, Any], str]:
     """The validated config, its raw mapping and a name for messages."""
     if path is None:
         return Config(), {}, "built-in default (the published Hyperloop case)"
-    return load_config(path), read_config_file(path), str(path)
+    config = load_config(path)
+    if config.vehicle.n_magnets > 1:  # a layout that needs a magnet to push: refused here
+        from ..model.bridge import check_layout
+
+        try:
+            check_layout(config)
+        except ConfigError as exc:
+            raise exc.in_file(str(path)) from None
+    return config, read_config_file(path), str(path)
 
 
 def refuse_same_file(flag: str, output: Path, inputs: Sequence[tuple[str, Path | None]]) -> None:

@@ -28,8 +28,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = [
-    "PARAMETERS", "SWEEPABLE", "V_RATIO_RANGE", "Parameter", "ValidRange", "chart_labels", "find",
-    "parameter", "section_parameters",
+    "MAX_MAGNETS", "PARAMETERS", "SWEEPABLE", "V_RATIO_RANGE", "Parameter", "ValidRange", "chart_labels",
+    "find", "parameter", "section_parameters",
 ]
 
 
@@ -103,6 +103,9 @@ PARAMETERS: tuple[Parameter, ...] = (
         info=True),
     Parameter("M", "vehicle", r"$M$", "kg", "vehicle mass M", 7650.0, ValidRange(1.0, 1e7), sweepable=True,
         info=True),
+    Parameter("J", "vehicle", r"$J$", "kg*m^2",
+        "pitch inertia J of a rigid body about its centre of mass (body = 'rigid' only; "
+        "docs/model.md section 14)", None, ValidRange(1e-6, 1e13)),
     Parameter("C", "magnet", r"$C$", "N*m^2/A^2", "magnet constant C", 0.05, ValidRange(1e-6, 1e3),
         sweepable=True, info=True),
     Parameter("R", "magnet", r"$R$", "ohm", "coil resistance R (not in the published study)", 5.0,
@@ -193,6 +196,10 @@ def chart_labels() -> dict[str, tuple[str, dict[str, tuple[str, float]]]]:
 
 #: parameters that may be sweep axes, with the config section that holds them
 SWEEPABLE: dict[str, str] = {p.name: p.section for p in PARAMETERS if p.sweepable}
+
+#: the most magnets a vehicle may carry ([vehicle] magnets; docs/model.md section 14): the
+#: count expands ``chi_N`` in ``2^N`` terms of the gains
+MAX_MAGNETS = 10
 
 #: valid speeds ``v / c_cr`` (sweep grids and [simulation] v_ratio): from rest to ten times
 #: the critical speed (the published charts end at 2)

@@ -23,6 +23,8 @@ def _format_default(value: Any) -> str:
             inner = ", ".join(f"{k} = {_format_default(v)}" for k, v in tab.items())
             return "{ " + inner + " }"
         return str(tab)
+    if isinstance(value, tuple):  # a list of quantities ([vehicle] magnets)
+        return "[" + ", ".join(_format_default(v) for v in value) + "]"
     if isinstance(value, float):
         return f"{value:g}"
     if isinstance(value, str):

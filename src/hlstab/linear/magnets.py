@@ -13,8 +13,9 @@
   the roots are the factors' ``Kp = Kp_min + Re Z_j``, ``Kd = Im Z_j / omega``, ``Z_j =
   -s^2 (s + a) / (b lambda_j)`` (`factor_curves`, the cross-check).
 * The Python API: a `Layout` (positions, body, ``J``) on a `hlstab.model.Model`
-  (`magnet_array`), `magnet_array_verdict` (count, eigenvalues, marginal, unlocated) and
-  `magnet_array_gain_plane` (batched counts on a grid).
+  (`magnet_array`; both live in the model layer, `hlstab.model.magnets` and
+  `hlstab.model.bridge`, and are re-exported here), `magnet_array_verdict` (count,
+  eigenvalues, marginal, unlocated) and `magnet_array_gain_plane` (batched counts on a grid).
 """
 
 from __future__ import annotations
@@ -26,14 +27,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ParameterError
-from ..model.bridge import Model
-from ..model.magnets import (
-    ArrayCharacteristic,
-    BeamCross,
-    CrossReceptance,
-    MagnetArray,
-    SharedMass,
-)
+from ..model.bridge import Model, magnet_array
+from ..model.magnets import ArrayCharacteristic, Layout
 from .array_count import ArrayCount, count_array
 from .counting import MARGINAL
 from .numerics import Numerics
@@ -334,17 +329,6 @@ def _label_along(values: Complex) -> Complex:
 
 
 @dataclass(frozen=True)
-class Layout:
-    """Where the magnets sit and what carries them: ``positions`` (m, ahead positive, from
-    the centre of mass), ``body`` ``"modules"`` or ``"rigid"``, ``J`` the rigid body's pitch
-    inertia (kg m^2)."""
-
-    positions: tuple[float, ...]
-    body: str = "modules"
-    J: float | None = None
-
-
-@dataclass(frozen=True)
 class ArrayVerdict:
     """One certified verdict: ``n_unstable`` (``MARGINAL`` = -1 where marginal), the located
     ``eigenvalues`` (1/s), ``marginal``, and ``unlocated``, the number of right-half-plane
@@ -358,18 +342,6 @@ class ArrayVerdict:
     @property
     def stable(self) -> bool:
         return self.n_unstable == 0
-
-
-def magnet_array(model: Model, layout: Layout) -> MagnetArray:
-    """The `hlstab.model.magnets.MagnetArray` of ``model`` (its guideway, vehicle mass and
-    magnet) with the magnets of ``layout``: the beam's cross receptance on a beam, every
-    magnet on the same point otherwise (lumped, rigid)."""
-    gw: CrossReceptance = (BeamCross(model.beam) if model.guideway.has_cuts
-                           else SharedMass(model.guideway))
-    sus = model.suspension
-    return MagnetArray(guideway=gw, positions=tuple(np.atleast_1d(layout.positions).tolist()),
-                       body=layout.body, M=sus.M, C=sus.C, R=sus.R, gap=sus.gap, g=sus.g,
-                       J=layout.J)
 
 
 def magnet_array_verdict(

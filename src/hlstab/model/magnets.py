@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..config.parameters import MAX_MAGNETS
 from ..errors import ParameterError
 from .cross import (
     BeamCross,
@@ -49,11 +50,13 @@ from .cross import (
 __all__ = [
     "BODIES",
     "MAX_MAGNETS",
+    "SINGLE",
     "ArrayCharacteristic",
     "ArraySteadyState",
     "BeamCross",
     "Continuation",
     "CrossReceptance",
+    "Layout",
     "MagnetArray",
     "SharedMass",
     "combine",
@@ -68,10 +71,28 @@ Complex = NDArray[np.complex128]
 
 #: the vehicle bodies of docs/model.md section 14
 BODIES = ("modules", "rigid")
-#: the most magnets a layout may have (the count expands chi in 2^N terms)
-MAX_MAGNETS = 10
 
 # --------------------------------------------------------------------------- steady state
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where the magnets sit and what carries them: ``positions`` (m, ahead positive, from
+    the centre of mass), ``body`` ``"modules"`` or ``"rigid"``, ``J`` the rigid body's pitch
+    inertia (kg m^2).  Data only: `MagnetArray` checks it."""
+
+    positions: tuple[float, ...]
+    body: str = "modules"
+    J: float | None = None
+
+    @property
+    def n(self) -> int:
+        """The number of magnets ``N``."""
+        return len(self.positions)
+
+
+#: one magnet at the centre of mass: the single magnet of docs/model.md sections 2-13
+SINGLE = Layout((0.0,))
 
 
 @dataclass(frozen=True)
