@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["OUTCOMES", "Cycle", "classify", "end_level", "final_cycle", "upward_crossings"]
+__all__ = ["OUTCOMES", "SEVERITY", "Cycle", "classify", "classify_magnets", "end_level", "final_cycle",
+           "upward_crossings"]
 
 Float = NDArray[np.float64]
 
@@ -160,3 +161,24 @@ def classify(time: Float, gap: Float, gap_ss: float, stop: str | None = None,
         far_prev = abs(float(y[prev].mean()) - gap_ss) if prev.any() else math.nan
         verdict = "grows" if far_end > far_prev else "decays"
     return Cycle(verdict, amplitude, period, mean_gap, float(change), float(win))
+
+
+#: the outcomes from the worst down: the verdict of several magnets is their worst
+SEVERITY = ("collision", "grows", "limit_cycle", "decays")
+
+
+def classify_magnets(time: Float, gaps: Float, gap_ss: float, stop: str | None = None,
+                     settle_tolerance: float = 0.01) -> tuple[Cycle, int]:
+    """The verdict of ``N`` magnets' gap histories (``gaps``: ``T x N``): `classify` of each,
+    the worst outcome of `SEVERITY` (the largest amplitude among equals), and that magnet's
+    index (docs/model.md section 14: a collision at any magnet ends the run)."""
+    g = np.asarray(gaps, dtype=float)
+    cycles = [classify(time, g[:, k], gap_ss, stop, settle_tolerance) for k in range(g.shape[1])]
+
+    def rank(k: int) -> tuple[int, float]:
+        c = cycles[k]
+        amp = c.amplitude if math.isfinite(c.amplitude) else -1.0
+        return SEVERITY.index(c.outcome), -amp
+
+    k = min(range(len(cycles)), key=rank)
+    return cycles[k], k

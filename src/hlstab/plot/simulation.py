@@ -52,8 +52,13 @@ def simulation_figure(sim: SimulationData) -> Figure:
     the foot of each panel when there are too many to shade); a collision is
     marked where the history ends.  The right column adds the phase portrait
     (gap versus gap rate: the whole history, and its end in bold), a zoom on
-    the last periods of force and current, and the outcome stored in the file.
+    the last periods of force and current, and the outcome stored in the file.  Several
+    magnets (the series ``time x magnet``): `hlstab.plot.magnets_simulation.magnets_figure`.
     """
+    if getattr(sim, "positions", None) is not None:  # several magnets: one line each
+        from .magnets_simulation import magnets_figure
+
+        return magnets_figure(sim, _simulation_title(sim))
     st = _story(sim)
     fig = new_figure(10.5, 7.4)
     left, right = fig.subfigures(1, 2, width_ratios=[2.0, 1.0], wspace=0.0)  # type: ignore[misc]

@@ -26,6 +26,8 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from ..config.schema import Config
+    from ..nonlinear.array_plant import ArrayTrajectory
+    from ..nonlinear.array_rational import MatrixFit
     from ..nonlinear.classify import Cycle
     from ..nonlinear.plant import Trajectory
     from ..nonlinear.rational import RationalFit
@@ -58,12 +60,22 @@ ATTRIBUTE_UNITS: dict[str, str] = {
 }
 
 
+#: units of the attributes a file of several magnets adds (docs/model.md section 14); a file
+#: of one magnet keeps `ATTRIBUTE_UNITS` alone, as before
+MAGNET_ATTRIBUTE_UNITS: dict[str, str] = {
+    "n_magnets": "1", "magnet_positions": "m", "J": "kg*m^2", "magnet_force": "N",
+    "magnet_I_ss": "A", "magnet_w0_ss": "m", "magnet_u_ss": "m", "stop_magnet": "1",
+    "verdict_magnet": "1", "fit_offset_worst": "m",
+}
+
+
 #: root attributes written by `SimulationResult.attributes` from the trajectory, cycle
 #: and fit (the rest of a file's non-provenance attributes are the run's ``info``)
 _DERIVED = {"outcome", "amplitude", "period", "mean_gap", "settle_change", "stop_reason",
             "stop_time", "collision_time", "impact_speed", "current_off_count", "solver",
             "wall_time", "fit_max_rel_error", "fit_band_min", "fit_band_max", "fit_states",
-            "fit_exact", "fit_tolerance", "time_step", "attribute_units", "outcomes"}
+            "fit_exact", "fit_tolerance", "time_step", "attribute_units", "outcomes",
+            "stop_magnet", "fit_offset_worst"}
 
 
 def _is_provenance(name: str) -> bool:
@@ -89,6 +101,10 @@ class StoredTrajectory:
     impact_speed: float = math.nan
     current_off: Float | None = None  #: ``None``: a file without ``/current_off``
     stats: dict[str, Any] = field(default_factory=dict)
+    positions: Float | None = None
+    """Several magnets: their positions (m); the series are then ``time x magnet``."""
+    stop_magnet: int | None = None
+    current_off_magnet: NDArray[np.int64] | None = None
 
 
 @dataclass(frozen=True)
@@ -127,10 +143,10 @@ class SimulationResult:
 
     kind: ClassVar[str] = "simulation"
 
-    trajectory: Trajectory | StoredTrajectory
+    trajectory: Trajectory | StoredTrajectory | ArrayTrajectory
     cycle: Cycle | StoredCycle
     solver: str
-    fit: RationalFit | StoredFit | None
+    fit: RationalFit | MatrixFit | StoredFit | None
     info: dict[str, Any]
     provenance: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
@@ -171,6 +187,23 @@ class SimulationResult:
     @property
     def u(self) -> Float:
         return self.trajectory.u
+
+    @property
+    def positions(self) -> Float | None:
+        """The magnets' positions (m, ahead positive) of a vehicle of several magnets (the
+        series are then ``time x magnet``); ``None`` for one magnet."""
+        pos = getattr(self.trajectory, "positions", None)
+        return None if pos is None else np.asarray(pos, dtype=float)
+
+    @property
+    def n_magnets(self) -> int:
+        pos = self.positions
+        return 1 if pos is None else int(pos.size)
+
+    def magnet_name(self, k: int) -> str:
+        """``magnet 2 (x = 6 m)`` (counted from 1 in the order of the layout)."""
+        pos = self.positions
+        return "the magnet" if pos is None else f"magnet {k + 1} (x = {pos[k]:g} m)"
 
     @property
     def current_off(self) -> Float | None:
@@ -219,7 +252,8 @@ class SimulationResult:
         import xarray as xr
 
         tr = self.trajectory
-        data: dict[str, Any] = {name: ("time", np.asarray(getattr(tr, name)),
+        dims: Any = "time" if self.positions is None else ("time", "magnet")
+        data: dict[str, Any] = {name: (dims, np.asarray(getattr(tr, name)),
                                        {"units": units, "description": desc})
                                 for name, units, desc in SERIES}
         off = np.zeros((0, 2)) if self.current_off is None else self.current_off
@@ -235,6 +269,16 @@ class SimulationResult:
             "bound": ("bound", np.array(["start", "end"], dtype=object),
                       {"units": "1", "description": "start or end of the interval"}),
         }
+        if self.positions is not None:
+            coords["magnet"] = ("magnet", np.arange(self.n_magnets),
+                                {"units": "1", "description": "index of the magnet (from 0)"})
+            coords["magnet_position"] = ("magnet", self.positions,
+                                         {"units": "m", "description": "position along the "
+                                          "vehicle (ahead positive)"})
+            who = getattr(tr, "current_off_magnet", None)
+            data["current_off_magnet"] = ("interval", np.zeros(0, np.int64) if who is None
+                                          else np.asarray(who), {"units": "1", "description":
+                                                                 "the magnet of each interval"})
         return xr.Dataset(data, coords=coords, attrs=attrs)
 
     def attributes(self) -> dict[str, Any]:
@@ -267,15 +311,39 @@ class SimulationResult:
             })
         if "time_step" in tr.stats:
             out["time_step"] = float(tr.stats["time_step"])
+        if self.positions is not None:  # several magnets: which one stopped the run
+            stop_magnet = getattr(tr, "stop_magnet", None)
+            out["stop_magnet"] = -1 if stop_magnet is None else int(stop_magnet)
+            if self.fit is not None and hasattr(self.fit, "offset_worst"):
+                out["fit_offset_worst"] = float(self.fit.offset_worst)
         return out
+
+    def attribute_units(self) -> dict[str, str]:
+        """`ATTRIBUTE_UNITS`, with `MAGNET_ATTRIBUTE_UNITS` for several magnets."""
+        if self.positions is None:
+            return ATTRIBUTE_UNITS
+        return {**ATTRIBUTE_UNITS, **MAGNET_ATTRIBUTE_UNITS}
 
     def summary_line(self) -> str:
         """One line for the terminal: outcome, amplitude, period, fit error, R, the guideway
         model and the overrides of `hlstab.simulate` (if any)."""
         cy, tr = self.cycle, self.trajectory
         parts = [f"outcome: {cy.outcome}"]
-        if cy.outcome == "collision":
+        stop_magnet = getattr(tr, "stop_magnet", None)
+        if cy.outcome == "collision" and stop_magnet is not None:
+            parts.append(f"collision at {self.magnet_name(stop_magnet)} at t = {tr.stop_time:.4g} s, "
+                         f"impact speed {tr.impact_speed:.3g} m/s")
+        elif cy.outcome == "collision":
             parts.append(f"at t = {tr.stop_time:.4g} s, impact speed {tr.impact_speed:.3g} m/s")
+        elif tr.stop == "lost" and stop_magnet is not None:
+            parts.append(f"lost at {self.magnet_name(stop_magnet)} at t = {tr.stop_time:.4g} s")
+        if self.positions is not None:
+            body = str(self.info.get("body", "?"))
+            parts.append(f"{self.n_magnets} magnets ({body}) at "
+                         + ", ".join(f"{x:g}" for x in self.positions) + " m")
+            worst = self.info.get("verdict_magnet")
+            if worst is not None and cy.outcome != "collision":
+                parts.append(f"verdict of {self.magnet_name(int(worst))}")
         if math.isfinite(cy.amplitude):
             parts.append(f"amplitude {cy.amplitude * 1e3:.4g} mm")
             parts.append(f"period {cy.period * 1e3:.4g} ms")
@@ -287,7 +355,9 @@ class SimulationResult:
                 parts.append("guideway exact state space")
             else:
                 parts.append(f"fit error {self.fit.max_rel_error:.2g} (0-{self.fit.omega_max:.4g} rad/s, "
-                             f"{self.fit.n_states} states)")
+                             f"{self.fit.n_states} states"
+                             + (", of |G0hat| over the matrix" if self.positions is not None else "")
+                             + ")")
         else:
             parts.append(f"reference solver, step {self.trajectory.stats.get('time_step', math.nan):.3g} s")
         parts.append(f"R = {self.info.get('R', math.nan):g} ohm, "
@@ -322,11 +392,20 @@ class SimulationResult:
         stop = str(attrs.get("stop_reason", "end"))
         stats: dict[str, Any] = {k: float(attrs[k]) for k in ("wall_time", "time_step")
                                  if k in attrs}
+        arrays = dict(arrays)
+        who = arrays.pop("current_off_magnet", None)
+        positions = None
+        stop_magnet: int | None = None
+        if "magnet_positions" in attrs and int(attrs.get("n_magnets", 1)) > 1:
+            positions = np.atleast_1d(np.asarray(attrs["magnet_positions"], dtype=float))
+            k = int(attrs.get("stop_magnet", -1))
+            stop_magnet = None if k < 0 else k
         trajectory = StoredTrajectory(
             **arrays, stop=None if stop == "end" else stop,
             stop_time=float(attrs.get("stop_time", math.nan)),
             impact_speed=float(attrs.get("impact_speed", math.nan)),
-            current_off=current_off, stats=stats)
+            current_off=current_off, stats=stats, positions=positions, stop_magnet=stop_magnet,
+            current_off_magnet=None if who is None else np.asarray(who, dtype=np.int64))
         nan = math.nan
         cycle = StoredCycle(str(attrs.get("outcome", "?")), float(attrs.get("amplitude", nan)),
                             float(attrs.get("period", nan)), float(attrs.get("mean_gap", nan)),
@@ -362,16 +441,26 @@ class SimulationResult:
                     if value is None:
                         continue
                     f.attrs[key] = value
-                f.attrs["attribute_units"] = json.dumps(ATTRIBUTE_UNITS)
+                f.attrs["attribute_units"] = json.dumps(self.attribute_units())
                 f.attrs["outcomes"] = ", ".join(OUTCOMES)
                 write_dataset(f, "time", tr.time, DatasetMeta("s", ("time",), "simulated time"))
+                dims: tuple[str, ...] = ("time",) if self.positions is None else ("time", "magnet")
                 for name, units, desc in SERIES:
-                    write_dataset(f, name, getattr(tr, name), DatasetMeta(units, ("time",), desc))
+                    write_dataset(f, name, getattr(tr, name), DatasetMeta(units, dims, desc))
                 off = self.current_off
                 write_dataset(f, "current_off", np.zeros((0, 2)) if off is None else off,
                               DatasetMeta("s", ("interval", "bound"),
                                           "[start, end] of each interval with the current at zero "
                                           "(end nan: still off at the end)"))
+                if self.positions is not None:
+                    write_dataset(f, "magnet", np.arange(self.n_magnets, dtype=np.int64),
+                                  DatasetMeta("1", ("magnet",), "index of the magnet (from 0, in "
+                                              "the order of [vehicle] magnets)"))
+                    who = getattr(tr, "current_off_magnet", None)
+                    write_dataset(f, "current_off_magnet",
+                                  np.zeros(0, np.int64) if who is None else np.asarray(who, np.int64),
+                                  DatasetMeta("1", ("interval",), "the magnet of each interval "
+                                              "of /current_off"))
 
         return write_safely(path, hdf5_image(fill))  # lock, temporary, rename, full disk
 
@@ -380,7 +469,12 @@ class SimulationResult:
         from .files import write_safely
 
         tr = self.trajectory
-        cols = [("time", "s", tr.time)] + [(n, u, getattr(tr, n)) for n, u, _ in SERIES]
+        cols = [("time", "s", tr.time)]
+        if self.positions is None:
+            cols += [(n, u, getattr(tr, n)) for n, u, _ in SERIES]
+        else:  # one column per magnet: gap[1], gap[2], ...
+            cols += [(f"{n}[{k + 1}]", u, np.asarray(getattr(tr, n))[:, k])
+                     for n, u, _ in SERIES for k in range(self.n_magnets)]
 
         def write(tmp: Path) -> None:
             with open(tmp, "w", newline="", encoding="utf-8") as fh:

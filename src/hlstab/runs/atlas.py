@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config.schema import Config
-from ..errors import ParameterError, UserError
+from ..errors import ConfigError, ParameterError, UserError
 from ..nonlinear.batch import (
     FIGURES,
     BatchPoints,
@@ -108,6 +108,9 @@ class AtlasPlan:
 def plan_atlas(config: Config, source: str = "<config>") -> AtlasPlan:
     """The axes and settings of ``config``'s atlas (bad combinations: `UserError`)."""
     at, sim = config.atlas, config.simulation
+    if config.vehicle.n_magnets > 1:  # refused before any work (docs/magnets-simulation.md)
+        raise ConfigError("the atlas handles one magnet; N-magnet atlas not implemented",
+                          source=source, section="vehicle", field="magnets")
     if config.suspension.kind != "ems":
         raise UserError(f"{source}: [suspension] kind = {config.suspension.kind!r}: hlstab atlas "
                         "models the PD-controlled electromagnet (kind = 'ems') only")

@@ -19,6 +19,7 @@ from ..results.simulation import SimulationResult
 
 if TYPE_CHECKING:
     from ..config.schema import Config, SimulationConfig
+    from ..model.bridge import Model
 
 __all__ = ["run_simulation", "solver_options"]
 
@@ -76,6 +77,8 @@ def _run(config: Config, solver: str | None) -> SimulationResult:
             f"[suspension] kind = {model.interface!r}: hlstab simulate models the PD-controlled "
             "electromagnet (kind = 'ems') only"
         )
+    if model.n_magnets > 1:
+        return _run_array(config, model, solver)
     plant = Plant.from_model(model, config.control.Kp, config.control.Kd, sim.v_ratio,
                              sim.voltage_limit)
     initial = InitialState(sim.gap_offset, sim.velocity_offset, sim.current_offset)
@@ -94,4 +97,47 @@ def _run(config: Config, solver: str | None) -> SimulationResult:
         info.update({"rtol": sim.rtol, "atol": sim.atol})
     traj = solve(plant, model.guideway, initial, sim.duration, method=solver, **options)
     cycle = classify(traj.time, traj.gap, plant.gap, traj.stop, sim.settle_tolerance)
+    return SimulationResult(trajectory=traj, cycle=cycle, solver=solver, fit=traj.fit, info=info)
+
+
+def _run_array(config: Config, model: Model, solver: str) -> SimulationResult:
+    """`run_simulation` for a vehicle of several magnets (docs/model.md section 14): the
+    per-magnet plant, the matrix guideway, the worst magnet's verdict."""
+    from ..nonlinear.array_plant import ArrayPlant
+    from ..nonlinear.classify import classify_magnets
+    from ..nonlinear.solvers.array_fast import solve_array_fast
+    from ..nonlinear.solvers.array_reference import solve_array_reference
+    from ..nonlinear.solvers.fast import FastOptions
+    from ..nonlinear.solvers.reference import ReferenceOptions
+
+    sim = config.simulation
+    array = model.magnet_array()
+    steady = model.array_steady_state(sim.v_ratio)
+    plant = ArrayPlant.from_array(array, steady, config.control.Kp, config.control.Kd,
+                                  sim.voltage_limit)
+    initial = InitialState(sim.gap_offset, sim.velocity_offset, sim.current_offset)
+    gmax = 20.0 * plant.gap if sim.max_gap is None else float(sim.max_gap)
+    plant.check(initial, gmax)
+    info: dict[str, Any] = {
+        "v_ratio": float(sim.v_ratio), "v": plant.v, "c_cr": model.critical_speed,
+        "Kp": plant.Kp, "Kd": plant.Kd, "R": plant.R, "gap_nominal": plant.gap,
+        "guideway_model": config.guideway.model, "settle_tolerance": sim.settle_tolerance,
+        "n_magnets": plant.n, "magnet_positions": plant.positions.copy(), "body": plant.body,
+        "J": float(plant.J) if plant.J is not None else float("nan"),
+        "magnet_force": plant.forces.copy(), "magnet_I_ss": plant.I_ss.copy(),
+        "magnet_w0_ss": plant.w_ss.copy(), "magnet_u_ss": plant.u_ss.copy(),
+    }
+    if sim.voltage_limit is not None:
+        info["voltage_limit"] = float(sim.voltage_limit)
+    options = solver_options(sim, solver)
+    if solver == "fast":
+        info.update({"rtol": sim.rtol, "atol": sim.atol})
+        traj = solve_array_fast(plant, model.guideway, initial, sim.duration, FastOptions(**options))
+    else:
+        traj = solve_array_reference(plant, model.guideway, initial, sim.duration,
+                                     ReferenceOptions(**options))
+    cycle, worst = classify_magnets(traj.time, traj.gap, plant.gap, traj.stop, sim.settle_tolerance)
+    if traj.stop_magnet is not None:
+        worst = traj.stop_magnet
+    info["verdict_magnet"] = int(worst)
     return SimulationResult(trajectory=traj, cycle=cycle, solver=solver, fit=traj.fit, info=info)

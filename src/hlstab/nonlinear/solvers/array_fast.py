@@ -27,7 +27,7 @@ from .fast import STALL_CALLS, FastOptions, check_options, evaluation_budget
 if TYPE_CHECKING:
     from ..array_rational import StateSpaceArray
 
-__all__ = ["ArraySystem", "simulate_array_fast"]
+__all__ = ["ArraySystem", "array_band", "simulate_array_fast", "solve_array_fast"]
 
 Bools = NDArray[np.bool_]
 
@@ -383,3 +383,35 @@ def simulate_array_fast(
     wall = _time.perf_counter() - wall
     return run.trajectory({"nfev": int(nfev), "segments": segments, "wall_time": wall,
                            "method": opts.method})
+
+
+def array_band(guideway: Any, v: float, plant: ArrayPlant) -> float:
+    """Default fit band (rad/s) as the single magnet's (`hlstab.nonlinear.solvers.fast.
+    automatic_band`): 10 x the guideway's feature frequency, >= 20 x the vehicle's, >= 1000;
+    the vehicle's frequency the largest eigenvalue modulus of the magnets and the body on a
+    rigid guideway."""
+    from ..array_rational import StateSpaceArray
+    from ..rational import feature_frequency
+
+    rigid = ArraySystem(plant, StateSpaceArray.empty(plant.n)).linearisation()
+    w_vehicle = float(np.abs(np.linalg.eigvals(rigid)).max())
+    return float(max(10.0 * feature_frequency(guideway, v), 20.0 * w_vehicle, 1000.0))
+
+
+def solve_array_fast(plant: ArrayPlant, guideway: Any, initial: InitialState, duration: float,
+                     options: FastOptions) -> ArrayTrajectory:
+    """Fit the matrix ``G(x_n - x_m, s)`` of the model guideway ``guideway`` at ``plant.v``
+    (band `array_band` unless given; the beam's cross receptance where it has cuts, every
+    magnet on one point otherwise, as `hlstab.model.bridge.magnet_array`), then integrate."""
+    from ...model.cross import BeamCross, SharedMass
+    from ..array_rational import FitRequest, array_guideway
+
+    check_options(duration, options)
+    cross = BeamCross(guideway) if guideway.has_cuts else SharedMass(guideway)
+    band = options.fit_band if options.fit_band is not None else array_band(guideway, plant.v, plant)
+    x = plant.positions
+    fit = array_guideway(cross, x[:, None] - x[None, :], plant.v,
+                         FitRequest(band, options.fit_tolerance), guideway)
+    traj = simulate_array_fast(plant, fit.model, initial, duration, options)
+    traj.fit = fit
+    return traj
