@@ -65,6 +65,7 @@ nav:
       - Charts: charts.md
       - Comparison models: comparison.md
       - Several magnets: magnets.md
+      - Simulating several magnets: magnets-simulation.md
       - Dask: dask.md
   - Gallery: gallery.md
   - Reference:

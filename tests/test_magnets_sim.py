@@ -68,14 +68,14 @@ def test_matrix_fit_against_exact_cross_receptance(fit_pm6):
 
 def test_matrix_fit_impulse_responses_against_modal_kernel(fit_pm6):
     """The fit's impulse responses against the modal form of G(x, t) (no receptance) at
-    t = 5-300 ms: within 1e-3 of max |G0(t)| (measured 2e-4)."""
+    t = 5-300 ms: within 1e-4 of max |G0(t)| (measured 2e-6)."""
     arr, fit = fit_pm6
     t = np.array([0.005, 0.02, 0.05, 0.1, 0.3])
     got = fit.model.impulse_response(t)
     scale = np.abs(modal_cross_response(BEAM, V05, 0.0, np.linspace(0.002, 0.1, 50))).max()
     for n, m in ((0, 0), (0, 1), (1, 0)):
         ref = modal_cross_response(BEAM, V05, float(arr.offsets[n, m]), t)
-        assert np.max(np.abs(got[:, n, m] - ref)) < 1e-3 * scale, (n, m)
+        assert np.max(np.abs(got[:, n, m] - ref)) < 1e-4 * scale, (n, m)
 
 
 def test_cross_weights_against_modal_kernel():
