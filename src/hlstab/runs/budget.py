@@ -211,20 +211,23 @@ FAST_BYTES_PER_SAMPLE = 400
 
 
 def check_simulation(solver: str, duration: float, output_step: float, time_step: float,
-                     source: str = "<config>") -> Estimate:
-    """Refuse (one line) a simulation whose memory or time would not fit."""
+                     source: str = "<config>", magnets: int = 1) -> Estimate:
+    """Refuse (one line) a simulation whose memory or time would not fit; ``magnets``
+    several magnets: memory per magnet, the reference solver's time per pair."""
     if not (duration > 0 and output_step > 0 and time_step > 0):
         return Estimate(0, 0, 0, 0)  # the solvers name the bad value
     if solver == "reference":
         steps = duration / min(time_step, output_step)
-        est = Estimate(0, 0, WORKER_BASE + int(min(steps, 1e15) * REFERENCE_BYTES_PER_STEP), 0,
-                       REFERENCE_SECONDS_1E5 * (steps / 1e5) ** 1.5)
+        est = Estimate(0, 0, WORKER_BASE + int(min(steps, 1e15) * REFERENCE_BYTES_PER_STEP
+                                               * magnets * magnets), 0,
+                       REFERENCE_SECONDS_1E5 * (steps / 1e5) ** 1.5 * magnets * magnets)
         what = f"the reference solver's {steps:.3g} steps"
         keys = "[simulation] time_step, duration"
         fix = "raise time_step, shorten duration, or use solver = 'fast'"
     else:
         samples = duration / output_step
-        est = Estimate(0, 0, WORKER_BASE + int(min(samples, 1e15) * FAST_BYTES_PER_SAMPLE), 0)
+        est = Estimate(0, 0, WORKER_BASE + int(min(samples, 1e15) * FAST_BYTES_PER_SAMPLE
+                                               * magnets), 0)
         what = f"{samples:.3g} output samples"
         keys = "[simulation] output_step, duration"
         fix = "raise output_step or shorten duration"

@@ -70,7 +70,8 @@ def _run(config: Config, solver: str | None) -> SimulationResult:
 
     sim = config.simulation
     solver = solver or sim.solver
-    check_simulation(solver, sim.duration, sim.output_step, sim.time_step, source="")  # before any work
+    check_simulation(solver, sim.duration, sim.output_step, sim.time_step, source="",
+                     magnets=config.vehicle.n_magnets)  # before any work
     model = build_model(config)
     if model.interface != "ems":
         raise SimulationError(
