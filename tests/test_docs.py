@@ -160,7 +160,7 @@ def _readme_setup() -> tuple[str, str]:
 def test_readme_starts_with_the_two_commands() -> None:
     first, second = _readme_setup()
     assert "pip install -e ." in first and "hlstab sweep" in first
-    assert 'pip install -e ".[test]"' in second and "python -m pytest -q" in second
+    assert 'pip install -e ".[test]"' in second and "python -m pytest -q -n 2" in second
 
 
 def test_readme_is_short() -> None:
