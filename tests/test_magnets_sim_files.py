@@ -156,3 +156,14 @@ def test_one_magnet_file_has_no_magnet_datasets(tmp_path):
         assert f["gap"].attrs["dims"] == "time"
         assert json.loads(f.attrs["attribute_units"]) == ATTRIBUTE_UNITS
         assert "n_magnets" not in f.attrs
+
+
+def test_budget_counts_the_magnets():
+    """The reference solver's work grows as the pairs: a run the check starts for one magnet
+    is refused for ten before any work, naming the keys."""
+    from hlstab.runs.budget import MAX_WALL_SECONDS, check_simulation
+
+    one = check_simulation("reference", 100.0, 1e-3, 2e-4)
+    assert one.seconds < MAX_WALL_SECONDS < 100 * one.seconds
+    with pytest.raises(UserError, match=r"\[simulation\] time_step, duration"):
+        check_simulation("reference", 100.0, 1e-3, 2e-4, magnets=10)

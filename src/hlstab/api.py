@@ -181,7 +181,9 @@ def simulate(config: Config | str | Path | Mapping[str, Any] | None = None, *,
     """The nonlinear time history of ``config``'s [simulation] case (overrides such as
     ``v_ratio=1.3``, ``Kd="20 kV*s/m"``, ``duration="2 s"``), as a
     `SimulationResult` (``.plot()``, ``.to_hdf5(path)``,
-    ``.to_xarray()``, ``.summary()``)."""
+    ``.to_xarray()``, ``.summary()``).  A vehicle of several magnets (``[vehicle] magnets``,
+    or ``magnets=["-6 m", "6 m"], body="rigid", J="91800 kg*m^2"``) gives series over
+    ``(time, magnet)`` and ``.positions`` (docs/model.md section 14)."""
     if solver is not None and solver not in ("fast", "reference"):
         raise ParameterError(f"solver: must be 'fast' or 'reference', got {solver!r}")
     cfg = with_overrides(config, overrides, _SIMULATE_SECTIONS)
