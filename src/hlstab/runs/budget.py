@@ -210,7 +210,7 @@ REFERENCE_SECONDS_1E5 = 24.0
 FAST_BYTES_PER_SAMPLE = 400
 
 
-def check_simulation(solver: str, duration: float, output_step: float, time_step: float,
+def check_simulation(solver: str, duration: float, output_step: float, time_step: float,  # noqa: PLR0913
                      source: str = "<config>", magnets: int = 1) -> Estimate:
     """Refuse (one line) a simulation whose memory or time would not fit; ``magnets``
     several magnets: memory per magnet, the reference solver's time per pair."""
