@@ -97,6 +97,10 @@ def test_rigid_pair_file(pair_file):
     assert header.startswith("time (s),gap[1] (m),gap[2] (m),")
     fig = res.plot()
     assert len(fig.axes[0].get_lines()) == 2  # one line per magnet in the gap panel
+    again = res.to_hdf5(d / "again.h5")  # a file read back writes the same file
+    back = hlstab.open_result(again)
+    assert np.array_equal(back.gap, res.gap) and np.array_equal(back.positions, res.positions)
+    assert back.summary() == res.summary()
 
 
 @pytest.mark.parametrize("tamper, words", [
