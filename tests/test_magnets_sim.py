@@ -241,3 +241,32 @@ def test_collision_names_the_magnet(fit_pm6):
     ref = solve_array_reference(plant, BEAM, init, 0.3, ReferenceOptions())
     assert ref.stop == "collision" and ref.stop_magnet == 1
     assert ref.stop_time == pytest.approx(fast.stop_time, abs=1e-3)
+
+
+def test_one_magnet_through_the_array_solvers_is_the_single_magnet():
+    """The N-magnet equations with one magnet against the single-magnet solvers (lumped
+    guideway, exact state space): the same arithmetic but for summation order, so both to
+    rounding (measured 2e-15 m and 2e-16 m)."""
+    from hlstab.nonlinear.array_rational import StateSpaceArray
+    from hlstab.nonlinear.kernel import kernel_weights
+    from hlstab.nonlinear.solvers.array_reference import PairWeights, simulate_array_reference
+    from hlstab.nonlinear.solvers.reference import simulate_reference
+
+    lumped = lumped_equivalent(BEAM)
+    arr = pair((0.0,), guideway=SharedMass(lumped))
+    plant = ArrayPlant.from_array(arr, arr.steady_state(0.0), 20e3, 40e3)
+    ss = state_space_of_lumped(lumped)
+    single = Plant(M=M, C=C, R=R, gap=GAP, g=9.81, Kp=20e3, Kd=40e3,
+                   w0_ss=-M * 9.81 / lumped.k_g, u_ss=0.0)
+    init = InitialState(2e-3, 0.01)
+    one = StateSpaceArray(A=ss.A, B=ss.B[:, None], C=ss.C[None, :], poles=ss.poles,
+                          residues=ss.residues[:, None, None])
+    got = simulate_array_fast(plant, one, init, 0.3, FastOptions())
+    ref = simulate_fast(single, ss, init, 0.3, FastOptions())
+    assert np.abs(got.gap[:, 0] - ref.gap).max() < 1e-12
+    assert np.abs(got.w0[:, 0] - ref.w0).max() < 1e-12
+    w = kernel_weights(lumped, 0.0, 2e-4, 1600)
+    got_r = simulate_array_reference(plant, PairWeights([[w]]), init, 0.3)
+    ref_r = simulate_reference(single, w, init, 0.3)
+    assert np.abs(got_r.gap[:, 0] - ref_r.gap).max() < 1e-13
+    assert np.abs(got_r.current[:, 0] - ref_r.current).max() < 1e-9
