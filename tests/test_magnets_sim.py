@@ -49,6 +49,14 @@ def fit_pm6():
     return arr, array_guideway(arr.guideway, arr.offsets, V05, BAND, BEAM)
 
 
+@pytest.fixture(scope="module")
+def fit_13():
+    """The fit of modules 12.5 m apart at 1.3 c_cr (unstable at 20/20 kV)."""
+    v = 1.3 * BEAM.critical_speed
+    arr = pair((-6.25, 6.25))
+    return v, arr, array_guideway(arr.guideway, arr.offsets, v, BAND, BEAM)
+
+
 def test_matrix_fit_against_exact_cross_receptance(fit_pm6):
     """Off the fit's grids (random frequencies of the band), every entry within 2x the bound
     of |G0hat|; the offsets +-12 m differ (the moving frame is not reciprocal)."""
@@ -189,19 +197,17 @@ def test_coincident_modules_in_phase_on_a_lumped_guideway():
     assert np.abs(got.w0[:, 0] - ref.w0).max() < 1e-9
 
 
-def test_growth_of_a_small_perturbation_is_the_rightmost_eigenvalue():
+def test_growth_of_a_small_perturbation_is_the_rightmost_eigenvalue(fit_13):
     """1.3 c_cr, 20/20 kV, modules 12.5 m apart (two unstable eigenvalues, 1.951 +- 65.34i):
     the gap of a 1 um perturbation, fitted on 1.2-2.4 s by the three slowest modes (the
     unstable pair, the decaying pair near it, a real one), grows at the rightmost
     eigenvalue's rate within 1 % and its frequency within 0.1 % (measured 0.08 %, 0.001 %)."""
     from scipy.optimize import curve_fit
 
-    v = 1.3 * BEAM.critical_speed
-    arr = pair((-6.25, 6.25))
+    v, arr, fit = fit_13
     ver = array_verdict(arr.characteristic(v), 20e3, 20e3)
     lead = ver.eigenvalues[np.argmax(ver.eigenvalues.real + 1e-9 * ver.eigenvalues.imag)]
     assert ver.n_unstable == 2
-    fit = array_guideway(arr.guideway, arr.offsets, v, BAND, BEAM)
     tr = simulate_array_fast(ArrayPlant.from_array(arr, arr.steady_state(v), 20e3, 20e3),
                              fit.model, InitialState(1e-6), 2.4, FastOptions())
     sel = tr.time >= 1.2
@@ -226,6 +232,22 @@ def test_growth_of_a_small_perturbation_is_the_rightmost_eigenvalue():
     assert best is not None and best[1] < 3e-3 * amp
     assert best[0][1] == pytest.approx(lead.real, rel=1e-2)
     assert abs(best[0][2]) == pytest.approx(abs(lead.imag), rel=1e-3)
+
+
+def test_current_switching_per_magnet_in_both_solvers(fit_13):
+    """1.3 c_cr, 20/20 kV, the rear magnet started 5 mm low and the front 5 mm high: the rear
+    current reaches zero twice (free fall) within 0.5 s; the reference solver (h = 1e-4 s)
+    finds the same intervals of the same magnet within two steps and the same gaps within
+    1e-3 of the excursion."""
+    v, arr, fit = fit_13
+    plant = ArrayPlant.from_array(arr, arr.steady_state(v), 20e3, 20e3)
+    init = ArrayInitialState(gap_offsets=(-5e-3, 5e-3))
+    fast = simulate_array_fast(plant, fit.model, init, 0.5, FastOptions())
+    ref = solve_array_reference(plant, BEAM, init, 0.5, ReferenceOptions(time_step=1e-4))
+    assert list(fast.current_off_magnet) == list(ref.current_off_magnet) == [0, 0]
+    assert np.abs(fast.current_off - ref.current_off).max() < 2e-4
+    assert np.all(fast.force[(fast.time > 0.3475) & (fast.time < 0.349), 0] == 0.0)
+    assert np.abs(fast.gap - ref.gap).max() < 1e-3 * np.abs(fast.gap - GAP).max()
 
 
 def test_collision_names_the_magnet(fit_pm6):
