@@ -177,6 +177,25 @@ def test_far_apart_modules_are_single_magnets_of_half_mass():
         assert np.abs(got.gap[:, k] - ref.gap).max() < 1e-3 * abs(off)
 
 
+def test_coincident_modules_in_phase_on_the_beam():
+    """Two modules at one point of the beam, started alike (the matrix fit of one offset,
+    realised for two inputs): one magnet of mass M/2 on the beam of half EI, rho, k_d, c_d
+    (receptance 2 G0hat, the same c_cr), within 1e-5 of the 1 mm excursion (the two fits of
+    the same function; measured 3e-18 m: they find the same poles)."""
+    arr = pair((0.0, 0.0))
+    fit = array_guideway(arr.guideway, arr.offsets, V05, BAND, BEAM)
+    half = Beam(EI=BEAM.EI / 2, rho=BEAM.rho / 2, k_d=BEAM.k_d / 2, c_d=BEAM.c_d / 2)
+    plant = ArrayPlant.from_array(arr, arr.steady_state(V05), 20e3, 40e3)
+    got = simulate_array_fast(plant, fit.model, InitialState(1e-3), 0.15, FastOptions())
+    ss = state_space_guideway(half, V05, 3000.0, 1e-4).model
+    single = Plant(M=M / 2, C=C, R=R, gap=GAP, g=9.81, Kp=20e3, Kd=40e3,
+                   w0_ss=-M / 2 * 9.81 * float(half.receptance(0.0, V05).real), u_ss=0.0, v=V05)
+    ref = simulate_fast(single, ss, InitialState(1e-3), 0.15, FastOptions())
+    for k in (0, 1):
+        assert np.abs(got.gap[:, k] - ref.gap).max() < 1e-8
+        assert np.abs(got.w0[:, k] - ref.w0).max() < 1e-8
+
+
 def test_coincident_modules_in_phase_on_a_lumped_guideway():
     """Two modules at one point on a lumped guideway, started alike: the single magnet of mass
     M/2 on the lumped guideway of half mass, stiffness and damping (G -> 2 G0hat), both exact
