@@ -103,6 +103,27 @@ def test_cross_weights_against_modal_kernel():
             assert abs(ws[k].W[m] - ref) < 1e-7 * np.abs(ws[k].W).max(), (x, m)
 
 
+def test_fit_hat_weights_against_the_exact_pair_kernels(fit_pm6):
+    """The fit's impulse responses against the reference solver's exact kernels, as hat
+    weights (h = 2e-4 s, 0.24 s): beyond the first 5 ms within 1e-5 of max |W| (measured
+    2.6e-6) and in sum within 1e-4 (measured 1.8e-5); the first lags carry frequencies
+    beyond the fit band (their difference, up to 1e-3 of max |W|, is what the band leaves
+    out: docs/magnets-simulation.md)."""
+    from hlstab.nonlinear.kernel import state_space_weights
+    from hlstab.nonlinear.rational import StateSpaceGuideway
+
+    arr, fit = fit_pm6
+    ws = cross_weights(BEAM, V05, [0.0, 12.0, -12.0], 2e-4, 1200)
+    top = np.abs(ws[0].W).max()
+    for k, (n, m) in enumerate(((0, 0), (1, 0), (0, 1))):
+        assert arr.offsets[n, m] == (0.0, 12.0, -12.0)[k]
+        entry = StateSpaceGuideway.from_poles(fit.model.poles, fit.model.residues[:, n, m])
+        W = state_space_weights(entry, 2e-4, 1200).W
+        diff = np.abs(W - ws[k].W[:1200])
+        assert diff[25:].max() < 1e-5 * top, (n, m)
+        assert diff.sum() < 1e-4 * np.abs(ws[0].W).sum(), (n, m)
+
+
 def test_one_magnet_is_the_single_fit_bit_for_bit():
     """N = 1: the matrix guideway is the single magnet's fit itself."""
     arr = pair((0.0,))
