@@ -1,6 +1,8 @@
 """The linear analysis of one gain plane at one speed: the certified count, the
 D-decomposition boundary, the branch points and (optionally) the eigenvalues
-(docs/model.md sections 5-7)."""
+(docs/model.md sections 5-7).  A model of several magnets (section 14) is evaluated by
+`hlstab.linear.array_plane` into the same `SliceResult`, with the curve index of each
+boundary row and the per-magnet steady state besides."""
 
 from __future__ import annotations
 
@@ -12,16 +14,19 @@ from numpy.typing import NDArray
 
 from ..model.bridge import Model
 from ..model.guideway import MAX_BRANCH_POINTS
+from .array_plane import evaluate_array_slice
 from .boundaries import boundary_pieces
 from .counting import GainPlane, count_gain_plane
 from .eigenvalues import eigenvalues_gain_plane
 from .hopf import MagnetOnGuideway, boundary_criticality
 from .numerics import Numerics
 
-__all__ = ["CONTINUATION_MAX_POINTS", "SliceResult", "evaluate_slice"]
+__all__ = ["CONTINUATION_MAX_POINTS", "MAGNET_FIELDS", "SliceResult", "evaluate_slice"]
 
 #: largest gain plane for which eigenvalues are continued from the previous speed
 CONTINUATION_MAX_POINTS = 4096
+#: the several-magnet arrays of a slice (`SliceResult`), absent for one magnet
+MAGNET_FIELDS = ("boundary_curve", "magnet_kp_min", "magnet_force", "magnet_current")
 
 
 @dataclass
@@ -39,6 +44,12 @@ class SliceResult:
     boundary_ell: NDArray[np.float64] | None = None
     boundary_criticality: NDArray[np.int8] | None = None
     bautin: NDArray[np.float64] | None = None
+    # several magnets (docs/model.md section 14): which of the N curves each boundary row
+    # is on (-1 on NaN rows), and per magnet Kp_min,n (V/m), steady force (N), current (A)
+    boundary_curve: NDArray[np.int8] | None = None
+    magnet_kp_min: NDArray[np.float64] | None = None
+    magnet_force: NDArray[np.float64] | None = None
+    magnet_current: NDArray[np.float64] | None = None
 
     def arrays(self) -> dict[str, NDArray]:
         out: dict[str, NDArray] = {
@@ -54,6 +65,10 @@ class SliceResult:
             out["boundary_ell"] = self.boundary_ell
             out["boundary_criticality"] = self.boundary_criticality  # type: ignore[assignment]
             out["bautin"] = self.bautin  # type: ignore[assignment]
+        for name in MAGNET_FIELDS:
+            value = getattr(self, name)
+            if value is not None:
+                out[name] = value
         return out
 
     @classmethod
@@ -68,6 +83,7 @@ class SliceResult:
             boundary_ell=data.get("boundary_ell"),
             boundary_criticality=data.get("boundary_criticality"),
             bautin=data.get("bautin"),
+            **{name: data.get(name) for name in MAGNET_FIELDS},
         )
 
 
@@ -90,6 +106,12 @@ def evaluate_slice(
     """Count, boundary, branch points (and eigenvalues) of one gain plane at ``v_ratio``
     (options ``verdicts_only``, ``previous``: see `SliceOptions`)."""
     verdicts_only = options.get("verdicts_only", False)
+    if model.n_magnets > 1:
+        arrays, parts = evaluate_array_slice(model, v_ratio, plane, numerics, verdicts_only)
+        result = SliceResult.from_arrays(arrays)
+        result.boundary_curve, result.magnet_kp_min = parts.curve, parts.magnet_kp_min
+        result.magnet_force, result.magnet_current = parts.magnet_force, parts.magnet_current
+        return result
     previous = options.get("previous")
     char = model.characteristic(v_ratio)
     count = count_gain_plane(char, plane, numerics)

@@ -19,6 +19,13 @@ release; every dataset has ``units``, ``dims`` and ``description``):
   datasets (`SweepResult.extra`) are kept as they are;
 * ``/boundaries/<i>/{kp,kd,omega}``: the D-decomposition curve of slice ``i`` (NaN
   rows separate pieces), with further per-sample arrays (`Boundary.extra`).
+
+Several magnets (docs/model.md section 14; nothing of this in a file of one magnet, which
+is unchanged): the root attributes ``n_magnets``, ``magnet_positions`` (m), ``body`` and
+``J`` (kg m^2, NaN for modules); ``/stability/magnet`` (the magnet index, a dimension
+scale) and per slice and magnet ``magnet_kp_min`` (V/m; ``kp_min`` is their largest),
+``magnet_force`` (N), ``magnet_current`` (A); ``/boundaries/<i>/curve``: which of the
+``N`` curves each row is on (-1 on the NaN rows).
 """
 
 from __future__ import annotations
@@ -49,7 +56,15 @@ Float = NDArray[np.float64]
 
 #: datasets of /stability that `SweepResult` holds in named fields
 KNOWN_DATASETS = {"n_unstable", "branch_points", "kp_min", "eigenvalues", "spectral_abscissa",
-          "n_located_unstable", "branch", "mode"}
+          "n_located_unstable", "branch", "mode", "magnet"}
+#: the per-magnet datasets of a sweep of several magnets: (name, units, description)
+MAGNET_DATASETS: tuple[tuple[str, str, str], ...] = (
+    ("magnet_kp_min", "V/m", "Kp_min,n = R I_ss,n / gap of each magnet (kp_min: the largest)"),
+    ("magnet_force", "N", "steady force of each magnet"),
+    ("magnet_current", "A", "steady current I_ss,n of each magnet"),
+)
+CURVE_DESCRIPTION = ("which of the N D-decomposition curves (roots of chi(i omega) in zeta = "
+                     "Kp + i omega Kd) the row is on; -1 on the NaN rows")
 N_DESCRIPTION = "number of eigenvalues with Re s > 0 (argument principle); -1 = marginal"
 BP_DESCRIPTION = "s where the dispersion quartic has a double root (not eigenvalues; NaN: none)"
 KPMIN_DESCRIPTION = "the omega = 0 boundary: Kp_min = R I_ss / gap (0 for a contact spring)"
@@ -130,6 +145,14 @@ def _hopf_variables(s: Any) -> dict[str, Variable]:
             boundary_arrays(s.boundary_ell, s.boundary_criticality, s.bautin).items()}
 
 
+def _curve_variables(s: Any) -> dict[str, Variable]:
+    """The curve index along the slice's boundary (several magnets), if it has one."""
+    curve = getattr(s, "boundary_curve", None)
+    if curve is None:
+        return {}
+    return {"curve": Variable(np.asarray(curve, dtype=np.int8), "1", ("sample",), CURVE_DESCRIPTION)}
+
+
 def spectral_abscissa_of(e: NDArray[np.complex128]) -> Float:
     """Largest real part over the last axis (NaN where no eigenvalue is located)."""
     with np.errstate(invalid="ignore"):
@@ -159,6 +182,7 @@ class SliceStack:
         self.spectral_abscissa = None if verdicts_only else np.empty(plane)
         self.n_located = None if verdicts_only else np.empty(plane, np.int8)
         self.boundaries: dict[int, Boundary] = {}
+        self.magnets: dict[str, Float] = {}  # several magnets: (slices, N) per dataset
 
     def __contains__(self, i: int) -> bool:
         return i in self.boundaries
@@ -201,7 +225,13 @@ class SliceStack:
         gattrs["kp_min"] = s.kp_min
         b = np.asarray(s.boundary, dtype=float)
         self.boundaries[i] = Boundary(float(gattrs["v_ratio"]), float(s.kp_min), b[:, 0],
-                                      b[:, 1], b[:, 2], gattrs, extra=_hopf_variables(s))
+                                      b[:, 1], b[:, 2], gattrs,
+                                      extra={**_hopf_variables(s), **_curve_variables(s)})
+        for name, _, _ in MAGNET_DATASETS:
+            value = getattr(s, name, None)
+            if value is not None:
+                per = self.magnets.setdefault(name, np.full((self.n_slices, np.size(value)), np.nan))
+                per[i] = value
 
     def result(self, attrs: Mapping[str, Any]) -> SweepResult:
         """The `SweepResult` of every slice (``attrs``: the root attributes)."""
@@ -211,11 +241,15 @@ class SliceStack:
         eig = self.eigenvalues
         if not self.verdicts_only and eig is None:
             eig = self._slots(1)
+        shape = tuple(ax.size for ax in self.outer)
+        dims = (*(ax.name for ax in self.outer), "magnet")
+        extra = {name: Variable(self.magnets[name].reshape(shape + (-1,)), units, dims, desc)
+                 for name, units, desc in MAGNET_DATASETS if name in self.magnets}
         return SweepResult(
             outer=self.outer, p=self.p, d=self.d, n_unstable=self.n_unstable, attrs=dict(attrs),
             kp_min=self.kp_min, branch_points=self.branch_points, eigenvalues=eig,
             spectral_abscissa=self.spectral_abscissa, n_located_unstable=self.n_located,
-            boundaries=dict(sorted(self.boundaries.items())),
+            boundaries=dict(sorted(self.boundaries.items())), extra=extra,
         )
 
 
@@ -417,6 +451,31 @@ class SweepResult:
         return float(self.attrs["Kp_min"])
 
     @property
+    def n_magnets(self) -> int:
+        """How many magnets carry the vehicle (1 for a file without the attribute)."""
+        return int(self.attrs.get("n_magnets", 1))
+
+    @property
+    def magnet_positions(self) -> Float:
+        """The magnets' positions along the vehicle (m, ahead positive; ``[0]`` for one)."""
+        return np.atleast_1d(np.asarray(self.attrs.get("magnet_positions", [0.0]), dtype=float))
+
+    @property
+    def body(self) -> str:
+        """``"modules"`` or ``"rigid"`` (docs/model.md section 14)."""
+        return str(self.attrs.get("body", "modules"))
+
+    def layout_text(self) -> str:
+        """``"magnets: 2 modules at -6.25 m, 6.25 m"`` (``"magnets: rigid body, J = 9.18e+04
+        kg m^2, at -6 m, 6 m"``); ``""`` for one magnet."""
+        if self.n_magnets == 1:
+            return ""
+        at = ", ".join(f"{x:g} m" for x in self.magnet_positions)
+        if self.body == "rigid":
+            return f"magnets: rigid body, J = {float(self.attrs.get('J', np.nan)):.3g} kg m^2, at {at}"
+        return f"magnets: {self.n_magnets} modules at {at}"
+
+    @property
     def interface(self) -> str:
         return str(self.attrs.get("interface", "ems"))
 
@@ -513,6 +572,8 @@ class SweepResult:
         shown = {k: v for k, v in self.overrides.items() if k.lower() not in dims}
         if shown:
             text += "; overrides " + ", ".join(f"{k} = {v}" for k, v in shown.items())
+        if self.n_magnets > 1:
+            text += f"; {self.layout_text()}"
         return text
 
     def plot(self, **options: Any) -> Figure:
@@ -565,6 +626,13 @@ def sweep_attributes(config: Config, dims: Sequence[str], physics: Mapping[str, 
 
     sw = config.sweep
     models = sw.guideway_model or (config.guideway.model,)
+    vehicle = config.vehicle
+    layout: dict[str, Any] = {} if vehicle.n_magnets == 1 else {
+        "n_magnets": int(vehicle.n_magnets),
+        "magnet_positions": np.asarray(vehicle.magnets, dtype=float),
+        "body": vehicle.body,
+        "J": float("nan") if vehicle.J is None else float(vehicle.J),
+    }
     return {
         **provenance(config, "sweep"),
         "c_cr": float(physics["c_cr"]),
@@ -576,6 +644,7 @@ def sweep_attributes(config: Config, dims: Sequence[str], physics: Mapping[str, 
         "guideway_model": ",".join(models),
         "interface": config.suspension.kind,
         "axes": ",".join(dims),
+        **layout,  # several magnets only: a file of one magnet is unchanged
     }
 
 

@@ -64,6 +64,45 @@ def check_array(path: Path, name: str, a: NDArray[Any]) -> None:
         raise _fail(path, f"/stability/{name} has counts outside -1..127")
 
 
+def check_magnets(f: h5py.File, path: Path, outer_shape: tuple[int, ...]) -> int:
+    """The layout of a sweep of several magnets (`hlstab.results.sweep`'s docstring): the
+    root attributes ``n_magnets`` (2..MAX_MAGNETS), ``magnet_positions``, ``body``, ``J``
+    and the per-magnet datasets of shape ``outer_shape + (N,)``; returns ``N`` (1 for a
+    file without them, which must have no per-magnet dataset)."""
+    from ..config.parameters import MAX_MAGNETS
+    from .sweep import MAGNET_DATASETS
+
+    st = f["stability"]
+    names = [name for name, _, _ in MAGNET_DATASETS]
+    if "n_magnets" not in f.attrs:
+        stray = [n for n in (*names, "magnet") if n in st]
+        if stray:
+            raise _fail(path, f"/stability/{stray[0]} in a sweep without n_magnets")
+        return 1
+    try:
+        n = int(f.attrs["n_magnets"])
+    except (TypeError, ValueError):
+        raise _fail(path, "attribute 'n_magnets' is not a whole number") from None
+    if not 2 <= n <= MAX_MAGNETS:
+        raise _fail(path, f"attribute 'n_magnets' = {n}: expected 2 to {MAX_MAGNETS}")
+    x = np.atleast_1d(np.asarray(required_attr(f, "magnet_positions", path)))
+    if x.dtype.kind not in "fiu" or x.shape != (n,) or not np.all(np.isfinite(x)):
+        raise _fail(path, f"attribute 'magnet_positions': {n} finite positions expected")
+    body = decoded(required_attr(f, "body", path))
+    if body not in ("modules", "rigid"):
+        raise _fail(path, f"attribute 'body' = {body!r}: expected 'modules' or 'rigid'")
+    J = float(required_attr(f, "J", path))
+    if body == "rigid" and not (np.isfinite(J) and J > 0):
+        raise _fail(path, f"attribute 'J' = {J!r}: a rigid body needs a positive pitch inertia")
+    for name in names:
+        if name not in st:
+            raise _fail(path, f"/stability/{name} missing (a sweep of {n} magnets)")
+        a = st[name]
+        if not isinstance(a, h5py.Dataset) or a.shape != (*outer_shape, n) or a.dtype.kind != "f":
+            raise _fail(path, f"/stability/{name}: floats of shape {(*outer_shape, n)} expected")
+    return n
+
+
 def _variable(ds: h5py.Dataset) -> Any:
     from .sweep import Variable
 
@@ -92,7 +131,8 @@ def _read_axes(f: h5py.File, path: Path) -> tuple[list[Any], Any, Any]:
     return [axes[a] for a in outer], axes[p_name], axes[d_name]
 
 
-def _read_boundaries(f: h5py.File, wanted: Sequence[int], v: NDArray[Any]) -> dict[int, Any]:
+def _read_boundaries(f: h5py.File, wanted: Sequence[int], v: NDArray[Any],
+                     n_magnets: int = 1) -> dict[int, Any]:
     from .sweep import Boundary
 
     out: dict[int, Any] = {}
@@ -114,10 +154,17 @@ def _read_boundaries(f: h5py.File, wanted: Sequence[int], v: NDArray[Any]) -> di
             sizes.add(g[name].shape[0])
         if len(sizes) != 1:
             raise _fail(path, f"/{key}: kp, kd and omega have different lengths")
+        size = sizes.pop()
         if "criticality" in g:
             crit = np.asarray(g["criticality"][()])
-            if crit.shape != (sizes.pop(),) or not np.isin(crit, (-1, 0, 1)).all():
+            if crit.shape != (size,) or not np.isin(crit, (-1, 0, 1)).all():
                 raise _fail(path, f"/{key}/criticality: one code -1, 0 or 1 per sample expected")
+        if "curve" in g or n_magnets > 1:
+            curve = np.asarray(g["curve"][()]) if "curve" in g else None
+            if (curve is None or curve.shape != (size,) or curve.dtype.kind not in "iu"
+                    or (size and (curve.min() < -1 or curve.max() >= n_magnets))):
+                raise _fail(path, f"/{key}/curve: one curve index -1..{n_magnets - 1} per sample "
+                            "expected")
         attrs = {k: decoded(val) for k, val in g.attrs.items()}
         extra = {name: _variable(ds) for name, ds in g.items()
                  if name not in _BOUNDARY_CURVE and isinstance(ds, h5py.Dataset)}
@@ -185,7 +232,7 @@ def read_sweep_file(cls: type[SweepResult], path: Path, eigenvalues: bool | None
         v = np.asarray(outer[0].values, dtype=float)[
             np.unravel_index(np.arange(n_slices), outer_shape)[0]]
         wanted = range(n_slices) if boundaries is None else boundaries
-        bounds = _read_boundaries(f, wanted, v)
+        bounds = _read_boundaries(f, wanted, v, check_magnets(f, path, outer_shape))
         stored = len(f["boundaries"]) if "boundaries" in f else 0
         complete = len(bounds) == stored and (ev is not None or "eigenvalues" not in st)
     return cls(
@@ -239,6 +286,13 @@ def write_sweep_file(res: SweepResult, path: Path) -> None:
                                  DatasetMeta("1", ("branch",), "branch point index"))
         bp_scale.make_scale("branch")
         scales["branch"] = bp_scale
+        n_magnet = [var.data.shape[-1] for var in res.extra.values() if "magnet" in var.dims]
+        if n_magnet:  # several magnets: the magnet index as a dimension scale
+            m_scale = write_dataset(st, "magnet", np.arange(n_magnet[0]),
+                                    DatasetMeta("1", ("magnet",), "magnet index (the order of "
+                                                "the magnet_positions attribute)"))
+            m_scale.make_scale("magnet")
+            scales["magnet"] = m_scale
         n_ds = write_dataset(st, "n_unstable", res.grid(res.n_unstable).astype(np.int8),
                              DatasetMeta("1", dims3, S.N_DESCRIPTION), chunks=one + (nkd, nkp))
         n_ds.attrs["marginal_value"] = -1

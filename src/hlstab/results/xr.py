@@ -57,6 +57,11 @@ def sweep_dataset(res: SweepResult) -> xarray.Dataset:
                                  {"units": "1/s", "description": S.BP_DESCRIPTION})
     for name, var in res.extra.items():
         data[name] = (var.dims, var.data, {"units": var.units, "description": var.description})
+    if res.n_magnets > 1:  # several magnets: the magnet index and where each one sits
+        coords["magnet"] = ("magnet", np.arange(res.n_magnets), {"units": "1", "description":
+                                                                 "magnet index"})
+        coords["magnet_position"] = ("magnet", res.magnet_positions, {
+            "units": "m", "description": "position along the vehicle (ahead positive)"})
     attrs = {k: _plain(v) for k, v in res.attrs.items()}
     if "R" in outer:  # the resistance actually used: the axis's, not the config's base value
         values = np.unique(res.coord("R").astype(float))
@@ -85,7 +90,11 @@ BOUNDARY_VARIABLES: tuple[tuple[str, str, str, str], ...] = (
      "+ ell A^3 at each boundary sample (docs/model.md section 11)"),
     ("boundary_criticality", "criticality", "1", "Hopf criticality along the curve: -1 "
      "super-critical, +1 sub-critical, 0 undetermined (also past the curve's end)"),
+    ("boundary_curve", "curve", "1", "several magnets: which of the N curves the sample is on "
+     "(-1: a break, or past the end of this slice's curve)"),
 )
+#: the integer codes along the curves and their fill past a curve's end
+CODES = {"criticality": 0, "curve": -1}
 #: the Bautin points (ell = 0 along a curve): dataset name, group name, units, description
 BAUTIN_VARIABLES: tuple[tuple[str, str, str, str], ...] = (
     ("bautin_kp", "bautin_kp", "V/m", "Kp of the Bautin points (ell = 0 along the curve; NaN: "
@@ -126,12 +135,10 @@ def boundary_variables(res: SweepResult) -> dict[str, Any]:
                 curves.append(np.asarray(getattr(b, key)))
             else:
                 curves.append(np.asarray(b.extra[key].data) if key in b.extra else None)
-        if key != "criticality" and all(c is None for c in curves):
+        if all(c is None for c in curves):
             continue
-        if key == "criticality":
-            if all(c is None for c in curves):
-                continue
-            arr = _padded(curves, n, np.int8, 0)
+        if key in CODES:
+            arr = _padded(curves, n, np.int8, CODES[key])
         else:
             arr = _padded(curves, n, float, np.nan)
         out[name] = ((*outer, "boundary_sample"), res.grid(arr), {"units": units,

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["MAX_WALL_SECONDS", "Estimate", "available_memory", "check_atlas", "check_simulation",
-           "format_bytes", "format_seconds"]
+           "check_time", "format_bytes", "format_seconds"]
 
 BYTES_PER_POINT_EIG = 4096
 BYTES_PER_POINT_VERDICTS = 256
@@ -152,6 +152,13 @@ def _refuse_time(est: Estimate, source: str, words: tuple[str, str, str],
                         f"{format_seconds(MAX_WALL_SECONDS)}); {fix}")
     if notify is not None and est.seconds > NOTE_SECONDS:
         notify(f"{why}: up to about {format_seconds(est.seconds)} (estimate)")
+
+
+def check_time(est: Estimate, source: str, words: tuple[str, str, str],
+               notify: Callable[[str], None] | None = None) -> None:
+    """Refuse (one line) ``est`` if its wall time exceeds `MAX_WALL_SECONDS`, announce it
+    through ``notify`` above `NOTE_SECONDS`; ``words`` = (config keys, what, how to fix)."""
+    _refuse_time(est, source, words, notify)
 
 
 def estimate_atlas(plan: Any, workers: int, piece: int) -> Estimate:

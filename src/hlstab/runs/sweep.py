@@ -163,7 +163,7 @@ PROCESS_START = 1.0
 GIL_FRACTION = {True: 0.2, False: 1.0}
 
 
-def local_backend(plan: SweepPlan, verdicts_only: bool, jobs: int) -> tuple[str, int]:
+def local_backend(plan: SweepPlan, verdicts_only: bool, jobs: int, magnets: int = 1) -> tuple[str, int]:
     """``(kind, jobs)`` for ``--backend auto`` with up to ``jobs`` local workers: the
     fastest of one worker in this process, ``jobs`` threads and ``jobs`` processes.
 
@@ -171,10 +171,12 @@ def local_backend(plan: SweepPlan, verdicts_only: bool, jobs: int) -> tuple[str,
     ``T``; processes ``PROCESS_START + T / jobs``; threads ``T (f + (1 - f) / jobs)``
     (Amdahl, ``f`` = `GIL_FRACTION`), and never for verdicts only.  The published
     chart set (about 6 s) runs on threads, its verdicts in this process, and a sweep of
-    100 such planes on processes."""
+    100 such planes on processes.  Several ``magnets`` (`ARRAY_CPU_PER_POINT`, numpy and
+    Python throughout: the lock is held) run on processes or in this process."""
     eig = not verdicts_only
-    cpu = plan.n_slices * plan.plane_points * CPU_PER_POINT[eig]
-    f = GIL_FRACTION[eig]
+    per_point = CPU_PER_POINT[eig] if magnets == 1 else ARRAY_CPU_PER_POINT[eig] * 2.0 ** (magnets - 2)
+    cpu = plan.n_slices * plan.plane_points * per_point
+    f = GIL_FRACTION[eig] if magnets == 1 else 1.0
     inline = cpu
     processes = PROCESS_START + cpu / jobs
     threads = cpu * (f + (1.0 - f) / jobs) if f < 1.0 else np.inf
@@ -227,7 +229,7 @@ class SweepOptions(TypedDict, total=False):
 
 
 @contextlib.contextmanager
-def _backend(options: SweepOptions, plan: SweepPlan) -> Iterator[Backend]:
+def _backend(options: SweepOptions, plan: SweepPlan, magnets: int = 1) -> Iterator[Backend]:
     """The `Backend` of ``options`` (connected to the dask scheduler if asked;
     ``"auto"``: `local_backend`)."""
     kind = options.get("backend", "auto")
@@ -237,8 +239,41 @@ def _backend(options: SweepOptions, plan: SweepPlan) -> Iterator[Backend]:
     else:
         jobs = _resolve_jobs(options.get("jobs", 1))
         if kind == "auto":
-            kind, jobs = local_backend(plan, options.get("verdicts_only", False), jobs)
+            kind, jobs = local_backend(plan, options.get("verdicts_only", False), jobs, magnets)
         yield Backend(kind, jobs)
+
+
+#: CPU seconds per grid point of a slice of two magnets, with eigenvalues and verdicts only
+#: (`hlstab.linear.array_plane`: the argument principle at every point, 0.8-1.5 ms, and the
+#: eigenvalues one point at a time, 30-50 ms; 2-core project machine under load); ``N``
+#: magnets cost about ``2^(N - 2)`` times as much (the expansion of chi in the gains)
+ARRAY_CPU_PER_POINT = {True: 50e-3, False: 1.5e-3}
+
+
+def check_magnets(config: Config, plan: SweepPlan, options: SweepOptions, workers: int,
+                  announce: bool) -> None:
+    """A sweep of several magnets: refuse (one line, before any work) a layout that needs a
+    magnet to push at one of the slices (speed and parameters), and a run whose estimated
+    time on ``workers`` exceeds `hlstab.runs.budget.MAX_WALL_SECONDS` (``announce``: tell
+    of a long one through ``options["notify"]``)."""
+    source, verdicts_only = options.get("source", "<config>"), options.get("verdicts_only", False)
+    notify = options.get("notify", default_notify) if announce else None
+    n = config.vehicle.n_magnets
+    if n == 1:
+        return
+    try:
+        for i in range(plan.n_slices):
+            v_ratio, params = plan.point(i)
+            build_model(config.with_parameters(params) if params else config).array_steady_state(v_ratio)
+    except ConfigError as exc:
+        raise exc.in_file(source) from None
+    cpu = plan.n_slices * plan.plane_points * ARRAY_CPU_PER_POINT[not verdicts_only] * 2.0 ** (n - 2)
+    parallel = max(1, min(workers, plan.n_slices))
+    est = budget.Estimate(0, 0, 0, 0, cpu / parallel)
+    what = (f"{plan.n_slices} gain planes of {plan.plane_points:,} points with {n} magnets"
+            + ("" if verdicts_only else " and eigenvalues"))
+    fix = "use fewer or coarser grids" + ("" if verdicts_only else ", or compute verdicts only")
+    budget.check_time(est, source, ("[sweep] Kp, Kd, v_ratio", what, fix), notify)
 
 
 def _prepare(config: Config, options: SweepOptions, path: Path | None) -> tuple[SweepPlan, Model]:
@@ -247,6 +282,7 @@ def _prepare(config: Config, options: SweepOptions, path: Path | None) -> tuple[
     plan = plan_sweep(config)
     workers = _resolve_jobs(options.get("jobs", 1)) if kind in LOCAL_BACKENDS else 1
     check_budget(plan, options.get("verdicts_only", False), workers, source, path)
+    check_magnets(config, plan, options, workers, announce=path is not None)
     return plan, build_model(config)
 
 
@@ -259,7 +295,7 @@ def compute_sweep(config: Config, **options: Unpack[SweepOptions]) -> SweepResul
     job = SliceJob(config, verdicts_only, config_digest(config, verdicts_only))
     segments = segments_to_do(plan.chains(not verdicts_only), set(), lambda i: None)
     stack = slice_stack(plan, verdicts_only)
-    with small_pages(), _backend(options, plan) as backend:
+    with small_pages(), _backend(options, plan, config.vehicle.n_magnets) as backend:
         for i, arrays in execute(compute_slice, job, segments, backend):
             stack.add(i, SliceResult.from_arrays(arrays))
         return sweep_result(config, plan, stack, model)
@@ -305,7 +341,7 @@ def run_sweep(config: Config, path: Path | str, **options: Unpack[SweepOptions])
     run = PartsRun("sweep", digest, plan.chains(not verdicts_only), compute_slice,
                    SliceJob(config, verdicts_only, digest),
                    _seed_of(plan.continues(not verdicts_only)), assemble, "speed", collect)
-    with small_pages(), _backend(options, plan) as backend:
+    with small_pages(), _backend(options, plan, config.vehicle.n_magnets) as backend:
         return run_with_parts(run, path, RunOptions(
             backend, options.get("resume", False), options.get("quiet", True),
             options.get("source", "<config>"), options.get("notify", default_notify),

@@ -1,0 +1,177 @@
+"""The gain plane of several magnets at one speed (docs/model.md sections 7 and 14): what
+`hlstab.linear.plane.evaluate_slice` computes for a model of ``N > 1`` magnets.
+
+* The count: the certified argument-principle count of ``chi_N`` at every grid point
+  (`count_plane`, through `hlstab.linear.array_count.count_array`; about 1 ms a point).
+* The boundary: the ``N`` D-decomposition curves of `hlstab.linear.magnets.boundary_curves`
+  (the roots of a degree-``N`` polynomial in ``zeta = Kp + i omega Kd``), sampled in
+  ``omega`` until consecutive samples near the chart are at most ``curve_resolution`` grid
+  cells apart, clipped to the chart as the single magnet's (`boundary_pieces`): the rows
+  ``[Kp, Kd, omega]`` of all curves in one ``(n, 3)`` array, NaN rows between pieces and
+  between curves, and ``curve`` (one int8 per row: which root ``0..N-1``; -1 on the NaN
+  rows) so that a chart can style the curve families.
+* The eigenvalues (`plane_eigenvalues`): the zeros of ``chi_N`` at every grid point by
+  `hlstab.linear.magnets.array_eigenvalues`, told the count; where the located
+  right-half-plane zeros disagree with the count the point is redone by
+  `hlstab.linear.magnets.array_verdict` (the count resampled beside the located zeros,
+  the deflated search, marginal where they still disagree), so that every counted unstable
+  zero is located or reported as not located (``n_located < n_unstable``).
+* Per magnet: ``Kp_min,n`` (the slice's ``kp_min`` is the largest: below it some magnet
+  is unstable at ``omega = 0``), the steady forces and currents.
+
+The Hopf criticality along the curves (section 11) is not computed for ``N > 1`` here
+(the slice has no ``boundary_ell``/``boundary_criticality``/``bautin``): it comes from the
+N-magnet Hopf module once that is on main.
+
+`count_plane` and `plane_eigenvalues` are the only call sites of the per-point functions,
+so that a faster plane-wide entry (the row-crossing count, eigenvalues continued across
+the grid) is a one-line switch there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..model.bridge import Model
+from ..model.guideway import MAX_BRANCH_POINTS
+from ..model.magnets import ArrayCharacteristic
+from .array_count import count_array
+from .boundaries import boundary_pieces
+from .counting import MARGINAL, GainPlane
+from .magnets import array_eigenvalues, array_verdict, boundary_curves
+from .numerics import Numerics
+
+__all__ = ["ArraySlice", "array_boundary", "count_plane", "evaluate_array_slice",
+           "plane_eigenvalues"]
+
+Float = NDArray[np.float64]
+Complex = NDArray[np.complex128]
+
+#: the initial frequency samples of the boundary (rad/s): the curves start at Kp_min,n
+#: (omega -> 0) and leave any chart long before 3e4 rad/s (Kd grows like omega^2 M / (N b))
+OMEGA_RANGE = (1e-3, 3e4)
+OMEGA_SAMPLES = 2001
+#: refinement rounds of the boundary sampling, and the most samples it may reach
+BOUNDARY_ROUNDS = 14
+BOUNDARY_MAX_SAMPLES = 200_000
+
+
+@dataclass
+class ArraySlice:
+    """The several-magnet parts of a slice: the curve index of each boundary row and the
+    per-magnet steady state (``Kp_min,n`` V/m, forces N, currents A)."""
+
+    curve: NDArray[np.int8]
+    magnet_kp_min: Float
+    magnet_force: Float
+    magnet_current: Float
+
+
+def count_plane(char: ArrayCharacteristic, kp: Float, kd: Float, numerics: Numerics) -> NDArray[np.int8]:
+    """Certified counts on the grid ``kp`` x ``kd``, shape ``(kd.size, kp.size)``, ``MARGINAL``
+    where marginal: the batched argument principle at every point (`count_array`)."""
+    KP, KD = np.meshgrid(kp, kd)
+    return np.asarray(count_array(char, KP, KD, numerics).n_unstable, dtype=np.int8)
+
+
+def plane_eigenvalues(
+    char: ArrayCharacteristic, kp: Float, kd: Float, numerics: Numerics, n_unstable: NDArray[np.int8],
+) -> tuple[Complex, NDArray[np.int8]]:
+    """Zeros of ``chi_N`` at every grid point, ``(kd.size, kp.size, modes)`` NaN-padded (each
+    point's sorted by imaginary then real part), and the counts, revised where the located
+    zeros showed the count wrong (module docstring; ``MARGINAL`` where they still disagree).
+
+    One point at a time (about 30-50 ms a point on the project machine)."""
+    nkd, nkp = n_unstable.shape
+    counts = n_unstable.copy()
+    found: list[Complex] = []
+    for flat in range(nkd * nkp):  # per point: the several-magnet Newton has no grid batch yet
+        i, j = divmod(flat, nkp)
+        n = int(counts[i, j])
+        roots, _ = array_eigenvalues(char, float(kp[j]), float(kd[i]), max(n, 0), numerics)
+        located = int(np.sum(roots.real > 0))
+        if n != MARGINAL and located != n:
+            verdict = array_verdict(char, float(kp[j]), float(kd[i]), numerics)
+            roots, counts[i, j] = verdict.eigenvalues, verdict.n_unstable
+        found.append(roots)
+    modes = max(1, max(r.size for r in found))
+    out = np.full((nkd * nkp, modes), np.nan + 0j)
+    for flat, roots in enumerate(found):
+        out[flat, : roots.size] = roots
+    return out.reshape(nkd, nkp, modes), counts
+
+
+def _sampled_curves(char: ArrayCharacteristic, plane: GainPlane, numerics: Numerics,
+                    ) -> tuple[Float, Float, Float]:
+    """``(omega, Kp, Kd)`` of the ``N`` curves (``Kp``, ``Kd``: ``(samples, N)``), refined
+    until the steps near the chart are at most ``curve_resolution`` cells."""
+    omega = np.geomspace(*OMEGA_RANGE, OMEGA_SAMPLES)
+    hp, hd = plane.scales(float(np.max(char.steady.Kp_min)))
+    lo_p, hi_p, lo_d, hi_d = plane.kp.min(), plane.kp.max(), plane.kd.min(), plane.kd.max()
+    wp, wd = max(hi_p - lo_p, abs(hi_p), 1.0), max(hi_d - lo_d, abs(hi_d), 1.0)
+    for _ in range(BOUNDARY_ROUNDS):
+        kp, kd = boundary_curves(char, omega)
+        with np.errstate(invalid="ignore"):
+            near = (kp > lo_p - wp) & (kp < hi_p + wp) & (kd > lo_d - wd) & (kd < hi_d + wd)
+            step = np.maximum(np.abs(np.diff(kp, axis=0)) / hp, np.abs(np.diff(kd, axis=0)) / hd)
+        coarse = ((near[1:] | near[:-1]) & ~(step <= numerics.curve_resolution)).any(axis=1)
+        if not coarse.any() or omega.size + coarse.sum() > BOUNDARY_MAX_SAMPLES:
+            break
+        mid = np.sqrt(omega[:-1][coarse] * omega[1:][coarse])
+        omega = np.sort(np.concatenate([omega, mid]))
+    return omega, kp, kd
+
+
+def array_boundary(char: ArrayCharacteristic, plane: GainPlane, numerics: Numerics,
+                   ) -> tuple[Float, NDArray[np.int8]]:
+    """The boundary rows ``[Kp, Kd, omega]`` (``(n, 3)``, NaN rows between pieces and curves)
+    and the curve index of each row (-1 on the NaN rows): module docstring."""
+    omega, kp, kd = _sampled_curves(char, plane, numerics)
+    rows: list[Float] = []
+    index: list[NDArray[np.int8]] = []
+    for j in range(kp.shape[1]):
+        ok = np.isfinite(kp[:, j]) & np.isfinite(kd[:, j])
+        piece = boundary_pieces(np.where(ok, kp[:, j], np.inf), np.where(ok, kd[:, j], np.inf),
+                                omega, plane)
+        piece = piece[~(np.isinf(piece).any(axis=1))] if piece.size else piece
+        if not piece.size:
+            continue
+        if rows:
+            rows.append(np.full((1, 3), np.nan))
+            index.append(np.array([-1], dtype=np.int8))
+        rows.append(piece)
+        index.append(np.where(np.isnan(piece[:, 0]), -1, j).astype(np.int8))
+    if not rows:
+        return np.zeros((0, 3)), np.zeros(0, dtype=np.int8)
+    return np.concatenate(rows), np.concatenate(index)
+
+
+def evaluate_array_slice(
+    model: Model, v_ratio: float, plane: GainPlane, numerics: Numerics, verdicts_only: bool,
+) -> tuple[dict[str, NDArray], ArraySlice]:
+    """The slice of ``model`` (``N > 1`` magnets) at ``v_ratio``: the arrays of
+    `hlstab.linear.plane.SliceResult` (``n_unstable``, ``boundary``, ``branch_points``,
+    ``kp_min`` and, unless ``verdicts_only``, ``eigenvalues``, ``n_located``) and the
+    several-magnet parts (`ArraySlice`)."""
+    steady = model.array_steady_state(v_ratio)
+    char = ArrayCharacteristic(model.magnet_array(), steady)
+    kp, kd = np.asarray(plane.kp, dtype=float), np.asarray(plane.kd, dtype=float)
+    counts = count_plane(char, kp, kd, numerics)
+    boundary, curve = array_boundary(char, plane, numerics)
+    bp = np.full(MAX_BRANCH_POINTS, np.nan + 0j)
+    pts = model.guideway.branch_points(char.v)
+    bp[: pts.size] = pts
+    out: dict[str, NDArray] = {"boundary": boundary, "branch_points": bp,
+                               "kp_min": np.array(float(np.max(steady.Kp_min)))}
+    if not verdicts_only:
+        eig, counts = plane_eigenvalues(char, kp, kd, numerics, counts)
+        out["eigenvalues"] = eig
+        out["n_located"] = np.sum(np.isfinite(eig) & (eig.real > 0), axis=-1).astype(np.int8)
+    out["n_unstable"] = counts
+    extra = ArraySlice(curve=curve, magnet_kp_min=np.asarray(steady.Kp_min, dtype=float),
+                       magnet_force=np.asarray(steady.forces, dtype=float),
+                       magnet_current=np.asarray(steady.currents, dtype=float))
+    return out, extra
