@@ -232,3 +232,38 @@ def test_a_sweep_too_long_for_several_magnets_is_refused_before_it_starts() -> N
     # verdicts only (about 1.5 ms a point): started (here on a plane small enough to finish)
     small = config_from_dict({**TWO, "sweep": {**TWO["sweep"], "v_ratio": 0.5}})
     assert compute_sweep(small, verdicts_only=True).n_unstable.shape == (1, 3, 4)
+
+
+# --------------------------------------------------------------------------- charts
+
+
+def test_the_chart_draws_the_curves_of_each_speed_in_their_styles(two: tuple[Config, Path],
+                                                                 tmp_path: Path) -> None:
+    from clihelp import cli_invoke
+
+    from hlstab.plot.draw import CURVE_STYLES
+
+    _, path = two
+    res = SweepResult.from_hdf5(path)
+    fig = res.plot()
+    for i, v in enumerate(res.v_ratio):
+        ax = next(a for a in fig.axes if a.get_label() == f"v_ratio={v:.12g}")
+        b = res.boundaries[i]
+        curve = np.asarray(b.extra["curve"].data)
+        for j in (0, 1):
+            lines = [ln for ln in ax.get_lines() if ln.get_gid() == f"boundary-{j}"]
+            assert len(lines) == 1, (v, j)
+            assert lines[0].get_color() == CURVE_STYLES[j]["color"]
+            # the drawn points are the file's rows of curve j inside the chart (kV units)
+            x = np.asarray(lines[0].get_xdata(), dtype=float)
+            inside = (curve == j) & (b.kp >= res.kp[0]) & (b.kp <= res.kp[-1]) & \
+                (b.kd >= res.kd[0]) & (b.kd <= res.kd[-1])
+            assert np.isin(np.round(b.kp[inside] / 1e3, 9), np.round(x, 9)).all()
+    legend = fig.legends[0]
+    assert legend.get_title().get_text() == "magnets: 2 modules at -2.5 m, 2.5 m"
+    assert {"boundary 1 of 2", "boundary 2 of 2"} <= {t.get_text() for t in legend.get_texts()}
+    overlay = res.plot(layout="overlay")
+    gids = {ln.get_gid() for ax in overlay.axes for ln in ax.get_lines()}
+    assert {"boundary-0", "boundary-1"} <= gids
+    code, out, err = cli_invoke("plot", path, "-o", tmp_path / "two.png")
+    assert code == 0 and (tmp_path / "two.png").stat().st_size > 0, err

@@ -154,3 +154,39 @@ def test_the_real_process_exits_2_without_a_traceback(tmp_path: Path) -> None:
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
     assert proc.stderr.startswith(f"hlstab: error: {cfg}: [vehicle] magnets: ")
     assert not (tmp_path / "out.h5").exists()
+
+
+# --------------------------------------------------------------------------- hlstab info
+
+
+def test_info_prints_the_per_magnet_steady_state(tmp_path: Path) -> None:
+    import json
+
+    cfg = tmp_path / "rigid.toml"
+    cfg.write_text('[vehicle]\nmagnets = ["-2 m", "10 m"]\nbody = "rigid"\nJ = "1e5 kg*m^2"\n')
+    array = build_model(load_config(cfg)).magnet_array()
+    ss = array.steady_state(1.3 * build_model(load_config(cfg)).critical_speed)
+    code, out, err = cli_invoke("info", cfg, "--v-ratio", "1.3", "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    assert (data["n_magnets"], data["body"], data["J"]) == (2, "rigid", 1e5)
+    for n, m in enumerate(data["magnets"]):
+        assert m["position"] == array.positions[n]
+        assert (m["force"], m["current"], m["b"], m["Kp_min"], m["w"]) == (
+            ss.forces[n], ss.currents[n], ss.b[n], ss.Kp_min[n], ss.w[n])
+    assert (data["heave"], data["pitch"]) == (ss.z, ss.theta)
+    code, text, err = cli_invoke("info", cfg, "--v-ratio", "1.3")
+    assert code == 0, err
+    assert "Magnets: 2 on a rigid body (heave and pitch, J = 100000 kg m^2), at -2 m, 10 m" in text
+    for n in range(2):
+        assert f"{ss.forces[n]:>11.6g} {ss.currents[n]:>11.6g}" in text
+        assert f"{ss.Kp_min[n] / 1e3:>14.6g}" in text
+    assert "pitch theta" in text
+    # a layout pushing at this speed only: one line naming the file
+    four = tmp_path / "four.toml"
+    four.write_text('[vehicle]\nmagnets = ["-9 m", "-3 m", "3 m", "9 m"]\nbody = "rigid"\n'
+                    'J = "2e5 kg*m^2"\n')
+    assert cli_invoke("info", four)[0] == 0
+    assert_user_error(*cli_invoke("info", four, "--v-ratio", "1.3"),
+                      f"{four}: [vehicle] magnets: the magnet at -3 m would have to push",
+                      "(at v = 1.3 c_cr)")

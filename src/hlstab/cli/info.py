@@ -11,10 +11,11 @@ import typer
 from ..config.parameters import PARAMETERS as TABLE
 from ..config.parameters import V_RATIO_RANGE
 from ..config.schema import Config
-from ..errors import UserError
+from ..errors import ConfigError, UserError
 from .app import ConfigArg, app, fail, load, user_errors
 
-__all__ = ["derived", "format_report", "info", "parameter_rows", "strict_json"]
+__all__ = ["array_derived", "derived", "format_report", "info", "magnet_lines", "parameter_rows",
+           "strict_json"]
 
 #: (section, key, SI unit) of every physical parameter shown by `hlstab info` (from the table)
 PARAMETERS: list[tuple[str, str, str]] = [(p.section, p.name, p.unit) for p in TABLE if p.info]
@@ -40,6 +41,8 @@ def derived(config: Config, v_ratio: float = 0.0) -> dict[str, Any]:
     from ..model.bridge import build_model
 
     model = build_model(config)
+    if model.n_magnets > 1:
+        return array_derived(config, v_ratio)
     sus = model.suspension
     ss = model.steady_state(v_ratio)
     Kp, Kd = config.control.Kp, config.control.Kd
@@ -67,6 +70,54 @@ def derived(config: Config, v_ratio: float = 0.0) -> dict[str, Any]:
     }
 
 
+def array_derived(config: Config, v_ratio: float = 0.0) -> dict[str, Any]:
+    """`derived` for several magnets (docs/model.md section 14), SI: ``c_cr``, ``v_ratio``,
+    ``v``, ``a``, ``coil_time_constant``, ``Kp``, ``Kd``, ``R``, ``guideway_model``, the
+    layout (``n_magnets``, ``body``, ``J``) and ``magnets``: per magnet its ``position``
+    (m), steady ``force`` (N), ``current`` ``I_ss,n`` (A), ``b`` (A/m), ``Kp_min`` (V/m),
+    ``U_ss`` (V), the beam deflection ``w`` and the vehicle position ``u`` there (m); a rigid
+    body's ``heave`` (m) and ``pitch`` (rad) at the steady state."""
+    from ..model.bridge import build_model
+
+    model = build_model(config)
+    array = model.magnet_array()
+    ss = model.array_steady_state(v_ratio)
+    out: dict[str, Any] = {
+        "c_cr": model.critical_speed, "v_ratio": float(v_ratio), "v": model.speed(v_ratio),
+        "a": array.a, "coil_time_constant": 1.0 / array.a,
+        "Kp": config.control.Kp, "Kd": config.control.Kd, "R": array.R,
+        "guideway_model": config.guideway.model,
+        "n_magnets": array.n, "body": array.body, "J": array.J,
+        "magnets": [
+            {"position": x, "force": float(ss.forces[n]), "current": float(ss.currents[n]),
+             "b": float(ss.b[n]), "Kp_min": float(ss.Kp_min[n]),
+             "U_ss": float(array.R * ss.currents[n]), "w": float(ss.w[n]), "u": float(ss.u[n])}
+            for n, x in enumerate(array.positions)],
+    }
+    if array.body == "rigid":
+        out["heave"], out["pitch"] = ss.z, ss.theta
+    return out
+
+
+def magnet_lines(d: dict[str, Any]) -> list[str]:
+    """The per-magnet block of the `hlstab info` text (`array_derived`)."""
+    n = d["n_magnets"]
+    at = ", ".join(f"{m['position']:g} m" for m in d["magnets"])
+    body = (f"{n} on a rigid body (heave and pitch, J = {d['J']:.6g} kg m^2)" if d["body"] == "rigid"
+            else f"{n} modules of M/{n} each")
+    speed = "at rest" if d["v_ratio"] == 0 else f"v = {d['v_ratio']:g} c_cr = {d['v']:.2f} m/s"
+    lines = ["", f"Magnets: {body}, at {at}", f"Steady state per magnet ({speed})",
+             "  position (m)   force (N)    I_ss (A)    b (A/m)   Kp_min (kV/m)  w (mm)     u (mm)"]
+    for m in d["magnets"]:
+        lines.append(f"  {m['position']:>12.6g} {m['force']:>11.6g} {m['current']:>11.6g} "
+                     f"{m['b']:>10.6g} {m['Kp_min'] / 1e3:>14.6g} {m['w'] * 1e3:>10.5f} "
+                     f"{m['u'] * 1e3:>10.5f}")
+    if d["body"] == "rigid":
+        lines.append(f"  body: heave z = {d['heave'] * 1e3:.5f} mm, pitch theta = "
+                     f"{d['pitch'] * 1e3:.6g} mrad")
+    return lines
+
+
 def parameter_rows(config: Config, raw: dict[str, Any]) -> list[tuple[str, str, str, float, str]]:
     """``(section, key, as given, SI value, SI unit)`` for every physical parameter."""
     rows = []
@@ -91,6 +142,13 @@ def format_report(config: Config, raw: dict[str, Any], source: str, v_ratio: flo
         lines.append(f"  [{section}] {key:<4} {given:>18}  ->  {value:<12.6g} {unit}")
     kmh = ureg.Quantity(d["c_cr"], "m/s").to("km/h").magnitude
     speed = "at rest" if d["v_ratio"] == 0 else f"v = {d['v_ratio']:g} c_cr = {d['v']:.2f} m/s"
+    if "magnets" in d:  # several magnets (docs/model.md section 14)
+        lines += ["", f"Derived quantities ({speed})",
+                  f"  critical speed c_cr      {d['c_cr']:.2f} m/s  ({kmh:.0f} km/h)",
+                  f"  coil time constant 1/a   {d['coil_time_constant']:.4f} s   (a = {d['a']:.4f} 1/s)",
+                  *magnet_lines(d),
+                  f"  coil resistance R = {d['R']:g} ohm (not given in the published study; configurable)"]
+        return "\n".join(lines)
     lines += [
         "",
         f"Derived quantities ({speed})",
@@ -160,6 +218,8 @@ def info(
             text = strict_json(out)
         else:
             text = format_report(cfg, raw, source, v_ratio)
+    except ConfigError as exc:  # a layout that needs a magnet to push at this speed
+        raise exc.in_file(source) from None
     except UserError:
         raise
     except (ArithmeticError, ValueError) as exc:  # a combination the model cannot evaluate

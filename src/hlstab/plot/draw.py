@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 from .data import SweepData
 from .style import GREY, MARGINAL, STABLE, shown_axis, unit_label
 
-__all__ = ["clip_polyline"]
+__all__ = ["CURVE_STYLES", "clip_polyline", "curve_style", "draw_boundary_by_curve"]
 
 Float = NDArray[np.float64]
 
@@ -139,8 +139,15 @@ def gain_axes(ax: Axes, data: SweepData, left: bool, bottom: bool) -> None:
 
 
 def kp_min_line(ax: Axes, data: SweepData, i: int, **kw: Any) -> None:
-    if data.has_kp_min_line:
-        ax.axvline(float(shown_axis(data.p).shown(data.slice_kp_min(i))), color="black", ls=(0, (4, 2.5)),
+    """The ``omega = 0`` boundary ``Kp = Kp_min`` of slice ``i`` (dashed); several magnets:
+    one line per distinct ``Kp_min,n`` (docs/model.md section 14)."""
+    if not data.has_kp_min_line:
+        return
+    values = [data.slice_kp_min(i)]
+    if getattr(data, "n_magnets", 1) > 1:
+        values = sorted({round(float(k), 6) for k in data.magnet_kp_mins(i)})
+    for kpm in values:
+        ax.axvline(float(shown_axis(data.p).shown(kpm)), color="black", ls=(0, (4, 2.5)),
                    lw=1.0, **kw)
 
 
@@ -155,6 +162,35 @@ def draw_boundary(ax: Axes, data: SweepData, b: Any, **kw: Any) -> None:
     if x.size:
         ax.plot(x, y, solid_capstyle="round", **kw)
 
+
+
+#: the styles of the N boundary curves of several magnets (the file's curve index 0, 1, ...;
+#: docs/model.md section 14), cycled beyond four
+CURVE_STYLES: tuple[dict[str, Any], ...] = (
+    {"color": "black", "ls": "-", "lw": 1.0},
+    {"color": "#009e73", "ls": (0, (5.0, 2.0)), "lw": 1.3},
+    {"color": "#cc79a7", "ls": (0, (5.0, 1.5, 1.2, 1.5)), "lw": 1.3},
+    {"color": "#e69f00", "ls": (0, (1.2, 1.5)), "lw": 1.5},
+)
+
+
+def curve_style(j: int) -> dict[str, Any]:
+    """The line style of curve ``j`` of several magnets."""
+    return dict(CURVE_STYLES[j % len(CURVE_STYLES)])
+
+
+def draw_boundary_by_curve(ax: Axes, data: SweepData, b: Any, **kw: Any) -> set[int]:
+    """The ``N`` curves of a boundary of several magnets (the file's ``curve`` index), one
+    style each (`CURVE_STYLES`; ``kw`` overrides, e.g. a colour per speed); the lines of
+    curve ``j`` have ``gid = "boundary-j"``.  Returns the curves drawn."""
+    curve = np.asarray(b.extra["curve"].data, dtype=int)
+    drawn: set[int] = set()
+    for j in np.unique(curve[curve >= 0]).tolist():
+        keep = curve == j
+        part = replace(b, kp=np.where(keep, b.kp, np.nan), kd=np.where(keep, b.kd, np.nan), extra={})
+        draw_boundary(ax, data, part, zorder=3, gid=f"boundary-{j}", **{**curve_style(j), **kw})
+        drawn.add(int(j))
+    return drawn
 
 
 #: the sub-critical parts of a boundary: dashed, in a colour apart from black, grey and orange

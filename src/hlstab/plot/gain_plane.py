@@ -21,8 +21,10 @@ from .data import SweepData
 from .draw import (
     CRITICALITY_STYLE,
     cell_edges,
+    curve_style,
     draw_boundary,
     draw_boundary_by_criticality,
+    draw_boundary_by_curve,
     draw_cells,
     gain_axes,
     is_uniform,
@@ -132,7 +134,9 @@ def _verdict_panel(ax: Axes, data: SweepData, i: int) -> bool:
     marg = n < 0
     mark_marginal(ax, data, marg)
     b = data.boundaries.get(i)
-    if b is not None and "criticality" in b.extra:  # Hopf criticality (issue 10)
+    if b is not None and "curve" in b.extra:  # several magnets: one style per curve
+        draw_boundary_by_curve(ax, data, b)
+    elif b is not None and "criticality" in b.extra:  # Hopf criticality (issue 10)
         draw_boundary_by_criticality(ax, data, b)
     elif b is not None:
         draw_boundary(ax, data, b, color="black", lw=1.0, zorder=3)
@@ -143,10 +147,24 @@ def kp_min_handle() -> Line2D:
     return Line2D([], [], color="black", lw=1.0, ls=(0, (4, 2.5)), label=r"$K_p = K_{p,\min}$")
 
 
-def _legend(fig: Figure, handles: Sequence[Any]) -> None:
+def _legend(fig: Figure, handles: Sequence[Any], title: str | None = None) -> None:
     fig.legend(handles=handles, loc="outside lower center",
                ncols=legend_columns(handles, fig.get_figwidth()), handlelength=2.2,
-               columnspacing=1.6)
+               columnspacing=1.6, title=title or None)
+
+
+def layout_title(data: SweepData) -> str | None:
+    """The legend's title for several magnets (``"magnets: 2 modules at -6 m, 6 m"``)."""
+    return data.layout_text() if getattr(data, "n_magnets", 1) > 1 else None
+
+
+def _curve_handles(fig: Figure, data: SweepData, **kw: Any) -> list[Any]:
+    """Legend entries of the curves of several magnets drawn (found by their gid)."""
+    drawn = sorted({int(str(ln.get_gid())[len("boundary-"):]) for ax in fig.axes
+                    for ln in ax.get_lines() if str(ln.get_gid()).startswith("boundary-")})
+    n = data.n_magnets
+    return [Line2D([], [], label=f"boundary {j + 1} of {n}", **{**curve_style(j), **kw})
+            for j in drawn]
 
 
 def _criticality_handles(fig: Figure) -> list[Any]:
@@ -180,12 +198,15 @@ def _verdict_legend(fig: Figure, data: SweepData, any_marginal: bool) -> None:
     hopf = _criticality_handles(fig)
     if hopf:
         handles[-1:] = hopf
+    curves = _curve_handles(fig, data) if layout_title(data) else []
+    if curves:
+        handles[-1:] = curves
     if data.has_kp_min_line:
         handles.append(kp_min_handle())
     if any_marginal:
         handles.append(Line2D([], [], color=MARGINAL, marker="s", ls="none", ms=6,
                               mec=MARGINAL, label=r"marginal ($n_\mathrm{unstable} = -1$)"))
-    _legend(fig, handles)
+    _legend(fig, handles, layout_title(data))
     fig.suptitle("Linear stability in the gain plane\n" + parameter_line(data))
 
 
@@ -294,7 +315,9 @@ def gain_plane_overlay_figure(data: SweepData, indices: Sequence[int] | None = N
         colours = _speed_colours(vs, cmap)
         for i, c in zip(group, colours, strict=True):
             b = data.boundaries.get(i)
-            if b is not None:
+            if b is not None and "curve" in b.extra:  # several magnets: a style per curve
+                draw_boundary_by_curve(ax, data, b, color=c, lw=1.1)
+            elif b is not None:
                 draw_boundary(ax, data, b, color=c, lw=1.1, zorder=3)
         drawn: set[float] = set()
         for i in group:
@@ -325,8 +348,10 @@ def gain_plane_overlay_figure(data: SweepData, indices: Sequence[int] | None = N
     if any_marginal:
         handles.append(Patch(facecolor=MARGINAL, alpha=0.6, edgecolor="none",
                              label="marginal at some speed of the panel"))
+    if layout_title(data):  # several magnets: the line style of each curve
+        handles += _curve_handles(fig, data, color="0.3")
     fig.legend(handles=handles, loc="outside lower center", ncols=legend_columns(handles, width),
-               handlelength=2.2, columnspacing=1.4)
+               handlelength=2.2, columnspacing=1.4, title=layout_title(data))
     fig.suptitle("Stability boundaries in the gain plane\n" + parameter_line(data))
     return fig
 

@@ -465,6 +465,13 @@ class SweepResult:
         """``"modules"`` or ``"rigid"`` (docs/model.md section 14)."""
         return str(self.attrs.get("body", "modules"))
 
+    def magnet_kp_mins(self, i: int) -> Float:
+        """``Kp_min,n`` of every magnet at slice ``i`` (V/m; one magnet: ``[slice_kp_min]``)."""
+        var = self.extra.get("magnet_kp_min")
+        if var is None:
+            return np.array([self.slice_kp_min(i)])
+        return np.asarray(var.data, dtype=float).reshape(self.n_slices, -1)[i]
+
     def layout_text(self) -> str:
         """``"magnets: 2 modules at -6.25 m, 6.25 m"`` (``"magnets: rigid body, J = 9.18e+04
         kg m^2, at -6 m, 6 m"``); ``""`` for one magnet."""
