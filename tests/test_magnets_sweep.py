@@ -70,7 +70,7 @@ def assert_same_file(a: Path, b: Path) -> None:
 def test_counts_equal_the_per_point_verdicts(two: tuple[Config, Path]) -> None:
     cfg, path = two
     res = SweepResult.from_hdf5(path)
-    model = build_model(cfg)
+    model = build_model(cfg, several_magnets=True)
     layout = model.layout
     for i, v in enumerate(res.v_ratio):
         for r, kd in enumerate(res.kd):
@@ -86,7 +86,7 @@ def test_eigenvalues_are_located_zeros_and_agree_with_the_count(two: tuple[Confi
     cfg, path = two
     res = SweepResult.from_hdf5(path)
     assert res.eigenvalues is not None and res.n_located_unstable is not None
-    model = build_model(cfg)
+    model = build_model(cfg, several_magnets=True)
     ok = res.n_unstable >= 0
     np.testing.assert_array_equal(res.n_located_unstable[ok], res.n_unstable[ok])
     for i, v in enumerate(res.v_ratio):
@@ -102,7 +102,7 @@ def test_eigenvalues_are_located_zeros_and_agree_with_the_count(two: tuple[Confi
 def test_boundary_rows_are_zeros_of_chi_on_the_axis(two: tuple[Config, Path]) -> None:
     cfg, path = two
     res = SweepResult.from_hdf5(path)
-    model = build_model(cfg)
+    model = build_model(cfg, several_magnets=True)
     for i, v in enumerate(res.v_ratio):
         b = res.boundaries[i]
         curve = np.asarray(b.extra["curve"].data)
@@ -123,7 +123,7 @@ def test_per_magnet_steady_state_and_layout_in_the_file(two: tuple[Config, Path]
     assert res.layout_text() == "magnets: 2 modules at -2.5 m, 2.5 m"
     assert "magnets: 2 modules" in res.summary()
     assert "magnets = [-2.5, 2.5]" in res.config_text  # provenance: the resolved config
-    model = build_model(cfg)
+    model = build_model(cfg, several_magnets=True)
     for i, v in enumerate(res.v_ratio):
         ss = model.magnet_array().steady_state(model.speed(v))
         np.testing.assert_array_equal(res.extra["magnet_kp_min"].data[i], ss.Kp_min)

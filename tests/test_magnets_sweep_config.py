@@ -32,7 +32,7 @@ def test_the_default_is_one_magnet_and_reads_as_before() -> None:
     assert cfg.vehicle.magnets == (0.0,) and cfg.vehicle.body == "modules" and cfg.vehicle.J is None
     # the resolved config of one magnet has no layout keys (the files of one magnet unchanged)
     assert "magnets" not in cfg.to_toml() and "body" not in cfg.to_toml()
-    model = build_model(cfg)
+    model = build_model(cfg, several_magnets=True)
     assert model.n_magnets == 1
     assert model.steady_state().force == pytest.approx(M * G, rel=1e-15)
 
@@ -90,7 +90,7 @@ def test_several_magnets_need_the_magnet_interface() -> None:
 
 def test_the_model_carries_the_layout_and_builds_the_array() -> None:
     cfg = config_from_dict(vehicle(magnets=["-2 m", "10 m"], body="rigid", J="1e5 kg*m^2"))
-    model = build_model(cfg)
+    model = build_model(cfg, several_magnets=True)
     assert model.n_magnets == 2 and model.layout == Layout((-2.0, 10.0), "rigid", 1e5)
     array = model.magnet_array()
     assert isinstance(array, MagnetArray) and array.positions == (-2.0, 10.0)
@@ -107,14 +107,14 @@ def test_the_model_carries_the_layout_and_builds_the_array() -> None:
         model.characteristic(0.5)
     with pytest.raises(ConfigError, match=r"\[vehicle\] magnets"):
         model.steady_state(0.5)
-    modules = build_model(config_from_dict(vehicle(magnets=["-6 m", "6 m"])))
+    modules = build_model(config_from_dict(vehicle(magnets=["-6 m", "6 m"])), several_magnets=True)
     np.testing.assert_allclose(modules.array_steady_state(0.5).forces, M * G / 2, rtol=1e-15)
 
 
 def test_a_pushing_or_indeterminate_layout_is_refused_where_the_model_is_built() -> None:
     push = config_from_dict(vehicle(magnets=["1 m", "5 m"], body="rigid", J=1e5))
     with pytest.raises(ConfigError) as exc:
-        build_model(push)
+        build_model(push, several_magnets=True)
     assert (exc.value.section, exc.value.field) == ("vehicle", "magnets")
     assert "5 m would have to push" in str(exc.value)
     # three magnets of a rigid body on a rigid guideway: the forces are not determined
@@ -164,8 +164,8 @@ def test_info_prints_the_per_magnet_steady_state(tmp_path: Path) -> None:
 
     cfg = tmp_path / "rigid.toml"
     cfg.write_text('[vehicle]\nmagnets = ["-2 m", "10 m"]\nbody = "rigid"\nJ = "1e5 kg*m^2"\n')
-    array = build_model(load_config(cfg)).magnet_array()
-    ss = array.steady_state(1.3 * build_model(load_config(cfg)).critical_speed)
+    array = build_model(load_config(cfg), several_magnets=True).magnet_array()
+    ss = array.steady_state(1.3 * build_model(load_config(cfg), several_magnets=True).critical_speed)
     code, out, err = cli_invoke("info", cfg, "--v-ratio", "1.3", "--json")
     assert code == 0, err
     data = json.loads(out)
@@ -190,3 +190,16 @@ def test_info_prints_the_per_magnet_steady_state(tmp_path: Path) -> None:
     assert_user_error(*cli_invoke("info", four, "--v-ratio", "1.3"),
                       f"{four}: [vehicle] magnets: the magnet at -3 m would have to push",
                       "(at v = 1.3 c_cr)")
+
+
+def test_commands_of_one_magnet_refuse_several_instead_of_computing_one(tmp_path: Path) -> None:
+    cfg = config_from_dict(vehicle(magnets=["-6 m", "6 m"]))
+    with pytest.raises(ConfigError, match=r"\[vehicle\] magnets: this computation handles one magnet"):
+        build_model(cfg)
+    path = tmp_path / "two.toml"
+    path.write_text('[vehicle]\nmagnets = ["-6 m", "6 m"]\n')
+    for command in ("simulate", "cycles", "atlas"):
+        out = tmp_path / f"{command}.h5"
+        assert_user_error(*cli_invoke(command, path, "-o", out), "[vehicle] magnets: ",
+                          "handles one magnet")
+        assert not out.exists()

@@ -40,7 +40,7 @@ def derived(config: Config, v_ratio: float = 0.0) -> dict[str, Any]:
     """
     from ..model.bridge import build_model
 
-    model = build_model(config)
+    model = build_model(config, several_magnets=True)
     if model.n_magnets > 1:
         return array_derived(config, v_ratio)
     sus = model.suspension
@@ -79,7 +79,7 @@ def array_derived(config: Config, v_ratio: float = 0.0) -> dict[str, Any]:
     body's ``heave`` (m) and ``pitch`` (rad) at the steady state."""
     from ..model.bridge import build_model
 
-    model = build_model(config)
+    model = build_model(config, several_magnets=True)
     array = model.magnet_array()
     ss = model.array_steady_state(v_ratio)
     out: dict[str, Any] = {

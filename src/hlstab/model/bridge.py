@@ -108,8 +108,20 @@ class Model:
         return self.suspension.steady_state(g0.real, v)
 
 
-def build_model(config: Config) -> Model:
-    """Physics objects (SI) for ``config``."""
+#: what `build_model` says to a caller that handles one magnet about a vehicle of several
+ONE_MAGNET_ONLY = ("this computation handles one magnet; the vehicle has {n} (several magnets: "
+                   "hlstab sweep, info and plot)")
+
+
+def build_model(config: Config, several_magnets: bool = False) -> Model:
+    """Physics objects (SI) for ``config``.  A vehicle of several magnets ([vehicle]
+    magnets) is built only for a caller that handles them (``several_magnets=True``), and
+    its layout is checked at rest (a magnet that would push: `ConfigError`); any other
+    caller gets a `ConfigError` naming ``[vehicle] magnets`` instead of one magnet's
+    answer."""
+    if config.vehicle.n_magnets > 1 and not several_magnets:
+        raise ConfigError(ONE_MAGNET_ONLY.format(n=config.vehicle.n_magnets), section="vehicle",
+                          field="magnets")
     gw = config.guideway
     beam = Beam(EI=gw.EI, rho=gw.rho, k_d=gw.k_d, c_d=gw.c_d)
     guideway: Guideway = beam
@@ -138,7 +150,7 @@ def check_layout(config: Config, v_ratios: Iterable[float] = (0.0,)) -> None:
     magnets the forces depend on the guideway, hence on the speed); nothing for one magnet."""
     if config.vehicle.n_magnets == 1:
         return
-    model = build_model(config)
+    model = build_model(config, several_magnets=True)
     for v_ratio in v_ratios:
         model.array_steady_state(v_ratio)
 

@@ -75,7 +75,8 @@ def compute_slice(job: SliceJob, i: int, previous: NDArray | None) -> tuple[dict
         v_ratio, params = plan.point(i)
         key = tuple(sorted(params.items()))
         if key not in models:
-            models[key] = build_model(job.config.with_parameters(params) if params else job.config)
+            models[key] = build_model(job.config.with_parameters(params) if params else job.config,
+                                      several_magnets=True)
         model = models[key]
     res = evaluate_slice(model, v_ratio, plan.plane, job.config.numerics.to_numerics(),
                          verdicts_only=job.verdicts_only, previous=previous)
@@ -264,7 +265,8 @@ def check_magnets(config: Config, plan: SweepPlan, options: SweepOptions, worker
     try:
         for i in range(plan.n_slices):
             v_ratio, params = plan.point(i)
-            build_model(config.with_parameters(params) if params else config).array_steady_state(v_ratio)
+            model = build_model(config.with_parameters(params) if params else config, several_magnets=True)
+            model.array_steady_state(v_ratio)
     except ConfigError as exc:
         raise exc.in_file(source) from None
     cpu = plan.n_slices * plan.plane_points * ARRAY_CPU_PER_POINT[not verdicts_only] * 2.0 ** (n - 2)
@@ -283,7 +285,7 @@ def _prepare(config: Config, options: SweepOptions, path: Path | None) -> tuple[
     workers = _resolve_jobs(options.get("jobs", 1)) if kind in LOCAL_BACKENDS else 1
     check_budget(plan, options.get("verdicts_only", False), workers, source, path)
     check_magnets(config, plan, options, workers, announce=path is not None)
-    return plan, build_model(config)
+    return plan, build_model(config, several_magnets=True)
 
 
 def compute_sweep(config: Config, **options: Unpack[SweepOptions]) -> SweepResult:
