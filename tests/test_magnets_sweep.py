@@ -267,3 +267,51 @@ def test_the_chart_draws_the_curves_of_each_speed_in_their_styles(two: tuple[Con
     assert {"boundary-0", "boundary-1"} <= gids
     code, out, err = cli_invoke("plot", path, "-o", tmp_path / "two.png")
     assert code == 0 and (tmp_path / "two.png").stat().st_size > 0, err
+
+
+def test_the_speed_chart_of_several_magnets_draws_every_located_zero() -> None:
+    cfg = config_from_dict({"vehicle": {"magnets": ["-2.5 m", "2.5 m"]},
+                            "sweep": {"v_ratio": [0.5, 1.0, 1.3], "Kp": "40 kV/m", "Kd": "30 kV*s/m"}})
+    res = compute_sweep(cfg)
+    assert res.is_speed_sweep
+    fig = res.plot()
+    ax_re = fig.axes[0]
+    ev = res.eigenvalues[:, 0, 0, :]
+    upper = np.isfinite(ev) & (ev.imag >= 0)
+    drawn = np.concatenate([np.asarray(ln.get_ydata(), dtype=float) for ln in ax_re.get_lines()
+                            if ln.get_marker() == "o"])
+    np.testing.assert_array_equal(np.sort(drawn), np.sort(ev.real[upper]))
+    # the unstable ones (vermilion) are the counted ones: 2 at 0.5 c_cr (5 m apart), as above
+    assert (ev[0].real > 0).sum() == res.n_unstable[0, 0, 0] == 2
+    assert fig.legends[0].get_title().get_text() == "magnets: 2 modules at -2.5 m, 2.5 m"
+
+
+def test_four_magnets_on_a_rigid_body_count_as_the_per_point_verdicts() -> None:
+    """Rank S = 2 < N: the count runs on chi_N / s^4 (docs/model.md section 14 note); its
+    forces differ per magnet, so the boundary is the general degree-4 polynomial's roots."""
+    cfg = config_from_dict({"vehicle": {"magnets": ["-12 m", "-4 m", "4 m", "12 m"], "body": "rigid",
+                                        "J": "367200 kg*m^2"},
+                            "sweep": {"v_ratio": 1.3, "Kp": ["10 kV/m", "40 kV/m"],
+                                      "Kd": ["10 kV*s/m", "40 kV*s/m"]}})
+    res = compute_sweep(cfg, verdicts_only=True)
+    model = build_model(cfg, several_magnets=True)
+    for r, kd in enumerate(res.kd):
+        for c, kp in enumerate(res.kp):
+            assert res.n_unstable[0, r, c] == magnet_array_verdict(model, model.layout, 1.3, kp, kd).n_unstable
+    assert np.ptp(res.magnet_kp_mins(0)) > 0  # the magnets carry different forces
+    b = res.boundaries[0]
+    gap = np.isnan(b.kp)
+    char = ArrayCharacteristic(model.magnet_array(), model.array_steady_state(1.3))
+    assert char.relative_residual(1j * b.omega[~gap], b.kp[~gap], b.kd[~gap]).max() < 1e-9
+
+
+def test_boundary_samples_are_a_quarter_cell_apart_in_the_chart(two: tuple[Config, Path]) -> None:
+    _, path = two
+    res = SweepResult.from_hdf5(path)
+    hp, hd = np.diff(res.kp).min(), np.diff(res.kd).min()
+    for b in res.boundaries.values():
+        inside = ((b.kp >= res.kp[0]) & (b.kp <= res.kp[-1]) & (b.kd >= res.kd[0])
+                  & (b.kd <= res.kd[-1]))
+        both = inside[1:] & inside[:-1]
+        step = np.maximum(np.abs(np.diff(b.kp)) / hp, np.abs(np.diff(b.kd)) / hd)[both]
+        assert step.size > 20 and step.max() <= 0.25 + 1e-12

@@ -20,7 +20,7 @@ from .draw import cell_edges, parameter_line
 from .options import OptionError, opt
 from .style import BLUE, GREEN, V_LABEL, VERMILION, legend_columns, new_figure, shown_axis
 
-__all__ = ["eigenvalue_figure"]
+__all__ = ["array_eigenvalue_figure", "eigenvalue_figure"]
 
 Float = NDArray[np.float64]
 
@@ -61,6 +61,8 @@ def eigenvalue_figure(data: SweepData) -> Figure:
             f"{data.source}: no eigenvalues in this file (a verdicts-only sweep); "
             f"rerun the sweep without {opt('verdicts_only')}"
         )
+    if getattr(data, "n_magnets", 1) > 1:
+        return array_eigenvalue_figure(data)
     modes = _Modes(data.v_ratio, data.eigenvalues[:, 0, 0, :])
     v = modes.v
     fig = new_figure(6.8, 7.6)
@@ -271,3 +273,42 @@ def _annotate_crossings(ax: Axes, crossings: list[Crossing], data: SweepData) ->
         )
 
 
+
+
+def array_eigenvalue_figure(data: SweepData) -> Figure:
+    """Eigenvalues versus ``v/c_cr`` at one gain pair for several magnets (docs/model.md
+    section 14): every located zero with ``Im s >= 0`` as a point, (a) real and (b)
+    imaginary parts, unstable ones in vermilion, speeds where the file reports ``n_unstable >
+    0`` shaded.  The zeros of several magnets are not followed from speed to speed (their
+    slots are sorted at each speed), so no line joins them and no axis crossing is
+    annotated: the counts and the gain-plane boundaries say where stability changes."""
+    v = np.asarray(data.v_ratio, dtype=float)
+    ev = data.eigenvalues[:, 0, 0, :]
+    fig = new_figure(6.8, 6.2)
+    ax_re, ax_im = fig.subplots(2, 1, sharex=True, height_ratios=[1.3, 1.0])
+    _shade_unstable((ax_re, ax_im), v, data.n_unstable[:, 0, 0])
+    vv = np.broadcast_to(v[:, None], ev.shape)
+    upper = np.isfinite(ev) & (ev.imag >= 0)
+    for unstable, colour in ((False, BLUE), (True, VERMILION)):
+        sel = upper & ((ev.real > 0) == unstable)
+        for ax, part in ((ax_re, ev.real), (ax_im, ev.imag)):
+            ax.plot(vv[sel], part[sel], ls="none", marker="o", ms=3.0, color=colour, zorder=3)
+    ax_re.set_ylabel(r"$\mathrm{Re}\,s$ (1/s)")
+    ax_im.set_ylabel(r"$\mathrm{Im}\,s$ (rad/s)")
+    ax_im.set_xlabel(V_LABEL)
+    ax_re.set_xlim(min(0.0, float(v[0])), float(v[-1]))
+    ax_re.set_title("(a) real parts of the located zeros (Im s >= 0)", loc="left", pad=3, fontsize=9)
+    ax_im.set_title("(b) imaginary parts", loc="left", pad=3, fontsize=9)
+    handles: list[Any] = [
+        Line2D([], [], color=BLUE, marker="o", ls="none", ms=3, label="zero of $\\chi_N$, Re s < 0"),
+        Line2D([], [], color=VERMILION, marker="o", ls="none", ms=3, label="unstable (Re s > 0)"),
+        Line2D([], [], color="0.35", ls=(0, (1, 1.5)), label=r"$v = c_\mathrm{cr}$"),
+        Patch(facecolor="#e8e8e8", label=r"unstable ($n_\mathrm{unstable} > 0$)"),
+    ]
+    fig.legend(handles=handles, loc="outside lower center", ncols=legend_columns(handles, 6.8),
+               handlelength=2.2, columnspacing=1.4, title=data.layout_text())
+    fig.suptitle(
+        f"Eigenvalues versus speed at {shown_axis(data.p).text(float(data.kp[0]))}, "
+        f"{shown_axis(data.d).text(float(data.kd[0]))}" + "\n" + parameter_line(data)
+    )
+    return fig
