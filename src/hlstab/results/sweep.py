@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 
 from ..errors import UserError
 from .hdf5 import text_attr
+from .sweep_magnets import MAGNET_DATASETS, MagnetLayout, curve_variables, layout_attributes
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import h5py
@@ -57,14 +58,6 @@ Float = NDArray[np.float64]
 #: datasets of /stability that `SweepResult` holds in named fields
 KNOWN_DATASETS = {"n_unstable", "branch_points", "kp_min", "eigenvalues", "spectral_abscissa",
           "n_located_unstable", "branch", "mode", "magnet"}
-#: the per-magnet datasets of a sweep of several magnets: (name, units, description)
-MAGNET_DATASETS: tuple[tuple[str, str, str], ...] = (
-    ("magnet_kp_min", "V/m", "Kp_min,n = R I_ss,n / gap of each magnet (kp_min: the largest)"),
-    ("magnet_force", "N", "steady force of each magnet"),
-    ("magnet_current", "A", "steady current I_ss,n of each magnet"),
-)
-CURVE_DESCRIPTION = ("which of the N D-decomposition curves (roots of chi(i omega) in zeta = "
-                     "Kp + i omega Kd) the row is on; -1 on the NaN rows")
 N_DESCRIPTION = "number of eigenvalues with Re s > 0 (argument principle); -1 = marginal"
 BP_DESCRIPTION = "s where the dispersion quartic has a double root (not eigenvalues; NaN: none)"
 KPMIN_DESCRIPTION = "the omega = 0 boundary: Kp_min = R I_ss / gap (0 for a contact spring)"
@@ -76,6 +69,7 @@ BOUNDARIES_DESCRIPTION = (
     "D-decomposition curves chi(i omega) = 0 per slice (flat index over the outer axes, "
     "C order); NaN rows separate pieces; the line at kp_min (omega = 0) is not included"
 )
+
 
 
 @dataclass(frozen=True)
@@ -143,14 +137,6 @@ def _hopf_variables(s: Any) -> dict[str, Variable]:
 
     return {name: Variable(*arr) for name, arr in
             boundary_arrays(s.boundary_ell, s.boundary_criticality, s.bautin).items()}
-
-
-def _curve_variables(s: Any) -> dict[str, Variable]:
-    """The curve index along the slice's boundary (several magnets), if it has one."""
-    curve = getattr(s, "boundary_curve", None)
-    if curve is None:
-        return {}
-    return {"curve": Variable(np.asarray(curve, dtype=np.int8), "1", ("sample",), CURVE_DESCRIPTION)}
 
 
 def spectral_abscissa_of(e: NDArray[np.complex128]) -> Float:
@@ -226,7 +212,7 @@ class SliceStack:
         b = np.asarray(s.boundary, dtype=float)
         self.boundaries[i] = Boundary(float(gattrs["v_ratio"]), float(s.kp_min), b[:, 0],
                                       b[:, 1], b[:, 2], gattrs,
-                                      extra={**_hopf_variables(s), **_curve_variables(s)})
+                                      extra={**_hopf_variables(s), **curve_variables(s, Variable)})
         for name, _, _ in MAGNET_DATASETS:
             value = getattr(s, name, None)
             if value is not None:
@@ -254,7 +240,7 @@ class SliceStack:
 
 
 @dataclass(frozen=True)
-class SweepResult:
+class SweepResult(MagnetLayout):
     """A stability sweep in SI units (see the module docstring for the layout).
 
     ``outer`` are the outer axes (``v_ratio`` first), ``p`` the gain-plane columns
@@ -450,37 +436,6 @@ class SweepResult:
     def Kp_min(self) -> float:
         return float(self.attrs["Kp_min"])
 
-    @property
-    def n_magnets(self) -> int:
-        """How many magnets carry the vehicle (1 for a file without the attribute)."""
-        return int(self.attrs.get("n_magnets", 1))
-
-    @property
-    def magnet_positions(self) -> Float:
-        """The magnets' positions along the vehicle (m, ahead positive; ``[0]`` for one)."""
-        return np.atleast_1d(np.asarray(self.attrs.get("magnet_positions", [0.0]), dtype=float))
-
-    @property
-    def body(self) -> str:
-        """``"modules"`` or ``"rigid"`` (docs/model.md section 14)."""
-        return str(self.attrs.get("body", "modules"))
-
-    def magnet_kp_mins(self, i: int) -> Float:
-        """``Kp_min,n`` of every magnet at slice ``i`` (V/m; one magnet: ``[slice_kp_min]``)."""
-        var = self.extra.get("magnet_kp_min")
-        if var is None:
-            return np.array([self.slice_kp_min(i)])
-        return np.asarray(var.data, dtype=float).reshape(self.n_slices, -1)[i]
-
-    def layout_text(self) -> str:
-        """``"magnets: 2 modules at -6.25 m, 6.25 m"`` (``"magnets: rigid body, J = 9.18e+04
-        kg m^2, at -6 m, 6 m"``); ``""`` for one magnet."""
-        if self.n_magnets == 1:
-            return ""
-        at = ", ".join(f"{x:g} m" for x in self.magnet_positions)
-        if self.body == "rigid":
-            return f"magnets: rigid body, J = {float(self.attrs.get('J', np.nan)):.3g} kg m^2, at {at}"
-        return f"magnets: {self.n_magnets} modules at {at}"
 
     @property
     def interface(self) -> str:
@@ -633,13 +588,6 @@ def sweep_attributes(config: Config, dims: Sequence[str], physics: Mapping[str, 
 
     sw = config.sweep
     models = sw.guideway_model or (config.guideway.model,)
-    vehicle = config.vehicle
-    layout: dict[str, Any] = {} if vehicle.n_magnets == 1 else {
-        "n_magnets": int(vehicle.n_magnets),
-        "magnet_positions": np.asarray(vehicle.magnets, dtype=float),
-        "body": vehicle.body,
-        "J": float("nan") if vehicle.J is None else float(vehicle.J),
-    }
     return {
         **provenance(config, "sweep"),
         "c_cr": float(physics["c_cr"]),
@@ -651,7 +599,7 @@ def sweep_attributes(config: Config, dims: Sequence[str], physics: Mapping[str, 
         "guideway_model": ",".join(models),
         "interface": config.suspension.kind,
         "axes": ",".join(dims),
-        **layout,  # several magnets only: a file of one magnet is unchanged
+        **layout_attributes(config),  # several magnets only: a file of one magnet is unchanged
     }
 
 

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from ..errors import UserError
 from .hdf5 import coordinate, decoded, dims_of, read_array, required_attr, text_attr
 from .io import DatasetMeta, read_kind, write_dataset
+from .sweep_magnets import check_magnets
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from .sweep import SweepResult
@@ -62,45 +63,6 @@ def check_array(path: Path, name: str, a: NDArray[Any]) -> None:
                           f"{ {'iu': 'integer', 'c': 'complex', 'f': 'float'}[kinds]}")
     if name in ("n_unstable", "n_located_unstable") and a.size and (a.min() < -1 or a.max() > 127):
         raise _fail(path, f"/stability/{name} has counts outside -1..127")
-
-
-def check_magnets(f: h5py.File, path: Path, outer_shape: tuple[int, ...]) -> int:
-    """The layout of a sweep of several magnets (`hlstab.results.sweep`'s docstring): the
-    root attributes ``n_magnets`` (2..MAX_MAGNETS), ``magnet_positions``, ``body``, ``J``
-    and the per-magnet datasets of shape ``outer_shape + (N,)``; returns ``N`` (1 for a
-    file without them, which must have no per-magnet dataset)."""
-    from ..config.parameters import MAX_MAGNETS
-    from .sweep import MAGNET_DATASETS
-
-    st = f["stability"]
-    names = [name for name, _, _ in MAGNET_DATASETS]
-    if "n_magnets" not in f.attrs:
-        stray = [n for n in (*names, "magnet") if n in st]
-        if stray:
-            raise _fail(path, f"/stability/{stray[0]} in a sweep without n_magnets")
-        return 1
-    try:
-        n = int(f.attrs["n_magnets"])
-    except (TypeError, ValueError):
-        raise _fail(path, "attribute 'n_magnets' is not a whole number") from None
-    if not 2 <= n <= MAX_MAGNETS:
-        raise _fail(path, f"attribute 'n_magnets' = {n}: expected 2 to {MAX_MAGNETS}")
-    x = np.atleast_1d(np.asarray(required_attr(f, "magnet_positions", path)))
-    if x.dtype.kind not in "fiu" or x.shape != (n,) or not np.all(np.isfinite(x)):
-        raise _fail(path, f"attribute 'magnet_positions': {n} finite positions expected")
-    body = decoded(required_attr(f, "body", path))
-    if body not in ("modules", "rigid"):
-        raise _fail(path, f"attribute 'body' = {body!r}: expected 'modules' or 'rigid'")
-    J = float(required_attr(f, "J", path))
-    if body == "rigid" and not (np.isfinite(J) and J > 0):
-        raise _fail(path, f"attribute 'J' = {J!r}: a rigid body needs a positive pitch inertia")
-    for name in names:
-        if name not in st:
-            raise _fail(path, f"/stability/{name} missing (a sweep of {n} magnets)")
-        a = st[name]
-        if not isinstance(a, h5py.Dataset) or a.shape != (*outer_shape, n) or a.dtype.kind != "f":
-            raise _fail(path, f"/stability/{name}: floats of shape {(*outer_shape, n)} expected")
-    return n
 
 
 def _variable(ds: h5py.Dataset) -> Any:
