@@ -1,0 +1,356 @@
+"""Hopf criticality of several magnets (docs/model.md sections 11 and 14) against independent
+references.
+
+* ``N = 1``: the single-magnet recipe of `hlstab.linear.hopf` (other code, the scalar form).
+* Kuznetsov's n-dimensional first Lyapunov coefficient (Elements of Applied Bifurcation
+  Theory, section 3.5; `kuznetsov_ell` of ``tests/test_hopf.py``, finite differences of the
+  vector field) on the finite ODE of ``N`` magnets written here by hand from docs/model.md
+  sections 2 and 14: per magnet the flux variable ``q_n = I_n / Delta_n``, the body's
+  coordinates (modules: ``u_n``; rigid: heave ``z`` and pitch ``theta``) and their rates, and
+  for the lumped guideway the shared mass ``(w, dw/dt)``.  ``ell`` is for the largest gap
+  amplitude, so the ODE's eigenvector is scaled by its largest gap.
+* Limits on the beam: modules 1 km apart equal single magnets of ``M/2``; two coincident
+  modules' in-phase mode equals one magnet of ``M/2`` on a guideway of receptance
+  ``2 G0hat`` (the single-magnet code with a doubled receptance).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pytest
+from test_hopf import kuznetsov_ell
+
+from hlstab.config.schema import Config
+from hlstab.linear.array_hopf import (
+    array_boundary_criticality,
+    array_hopf_on_line,
+    array_hopf_points,
+)
+from hlstab.linear.hopf import (
+    SUB,
+    SUPER,
+    UNDETERMINED,
+    MagnetOnGuideway,
+    boundary_criticality,
+    hopf_on_curve,
+    hopf_on_line,
+    hopf_points,
+)
+from hlstab.linear.magnets import Layout, boundary_curves, magnet_array
+from hlstab.model.bridge import Model, build_model
+from hlstab.model.guideway import LumpedGuideway
+from hlstab.model.magnets import MagnetArray
+from hlstab.model.suspension import MagnetSuspension
+
+Field = Callable[[np.ndarray], np.ndarray]
+
+
+def _rel(a: float, b: float) -> float:
+    return abs(a - b) / abs(b)
+
+
+def _model(guideway: str) -> Model:
+    return build_model(Config() if guideway == "beam"
+                       else Config().with_parameters({"guideway_model": guideway}))
+
+
+# --------------------------------------------------------------------------- the ODE
+
+
+def array_field(model: Model, array: MagnetArray, Kp: float, Kd: float
+                ) -> tuple[Field, np.ndarray, np.ndarray]:
+    """``(f, x0, gaps)``: the ``N``-magnet ODE ``dx/dt = f(x)`` on the rigid or lumped guideway,
+    its equilibrium, and the matrix giving the gap perturbations from a state perturbation.
+
+    State ``(q_body, dq_body/dt, [w, dw/dt], q_1..q_N)``: modules ``q_body = u_n``
+    (``(M/N) u_n'' = F_n - M g / N``), rigid ``(z, theta)`` (``M z'' = sum F_n - M g``,
+    ``J theta'' = sum x_n F_n``, ``u_n = z + x_n theta``); lumped ``m_g w'' + c_g w' + k_g w
+    = -sum F_n``; gaps ``Delta_n = w - u_n``; ``2 C q_n' = U_n - R q_n Delta_n`` with
+    ``U_n = Kp (Delta_n - Delta_ss) + Kd Delta_n' + R I_ss,n``, ``F_n = C q_n^2``."""
+    n, x = array.n, np.asarray(array.positions)
+    st = array.steady_state(0.0)
+    C, R, gap, g, M = array.C, array.R, array.gap, array.g, array.M
+    gw = model.guideway
+    lumped = isinstance(gw, LumpedGuideway)
+    rigid = array.body == "rigid"
+    nb = 2 if rigid else n
+    Bu = np.stack([np.ones(n), x], axis=1) if rigid else np.eye(n)  # u = Bu q_body
+    mass = np.array([M, float(array.J or 0.0)]) if rigid else np.full(n, M / n)
+    ng = 2 if lumped else 0
+    size = 2 * nb + ng + n
+    iq = slice(2 * nb + ng, size)
+    w_ss = -M * g / gw.k_g if lumped else 0.0
+
+    def split(y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float, np.ndarray]:
+        qb, vb = y[:nb], y[nb:2 * nb]
+        w, wd = (y[2 * nb], y[2 * nb + 1]) if lumped else (0.0, 0.0)
+        return qb, vb, w, wd, y[iq]
+
+    def f(y: np.ndarray) -> np.ndarray:
+        qb, vb, w, wd, q = split(y)
+        F = C * q * q
+        delta, rate = w - Bu @ qb, wd - Bu @ vb
+        U = Kp * (delta - gap) + Kd * rate + R * st.currents
+        acc = (Bu.T @ F - (np.array([M * g, 0.0]) if rigid else M * g / n)) / mass
+        out = [vb, acc]
+        if lumped:
+            out.append(np.array([wd, (-F.sum() - gw.c_g * wd - gw.k_g * w) / gw.m_g]))
+        out.append((U - R * q * delta) / (2.0 * C))
+        return np.concatenate(out)
+
+    x0 = np.zeros(size)
+    x0[:nb] = np.linalg.lstsq(Bu, np.full(n, w_ss - gap), rcond=None)[0]
+    if lumped:
+        x0[2 * nb] = w_ss
+    x0[iq] = st.b
+    assert np.allclose(f(x0), 0.0, atol=1e-9 * M * g), "not the equilibrium"
+    gaps = np.zeros((n, size))
+    gaps[:, :nb] = -Bu
+    if lumped:
+        gaps[:, 2 * nb] = 1.0
+    return f, x0, gaps
+
+
+def kuznetsov_array(model: Model, array: MagnetArray, Kp: float, Kd: float,
+                    omega: float) -> tuple[float, float]:
+    """Kuznetsov's ``ell`` (for the largest gap amplitude) and the ODE's Hopf frequency."""
+    f, x0, gaps = array_field(model, array, Kp, Kd)
+    nb = (x0.size - array.n) // 2 if not isinstance(model.guideway, LumpedGuideway) \
+        else (x0.size - array.n - 2) // 2
+    scale = np.concatenate([np.full(2 * nb, 1e-3), np.full(x0.size - 2 * nb - array.n, 1e-3),
+                            np.ones(array.n)])
+
+    def largest_gap(v: np.ndarray) -> complex:
+        d = gaps @ v
+        return complex(d[int(np.argmax(np.abs(d)))])
+
+    return kuznetsov_ell(f, x0, scale, largest_gap, omega)
+
+
+def _array(model: Model, positions: tuple[float, ...], body: str = "modules",
+           J: float | None = None) -> MagnetArray:
+    return magnet_array(model, Layout(positions, body, J))
+
+
+def _curve_points(array: MagnetArray, v: float, omega: list[float]) -> np.ndarray:
+    """Boundary rows ``(Kp, Kd, omega)`` of every curve at the frequencies ``omega``."""
+    kp, kd = boundary_curves(array.characteristic(v), np.asarray(omega))
+    rows = np.stack([kp, kd, np.broadcast_to(np.asarray(omega)[:, None], kp.shape)], axis=-1)
+    rows = rows.reshape(-1, 3)
+    return rows[np.all(np.isfinite(rows), axis=1)]
+
+
+@dataclass(frozen=True)
+class Doubled:
+    """A guideway of receptance ``2 G0hat``: two coincident magnets' in-phase mode."""
+
+    inner: Any
+
+    def receptance(self, s: Any, v: float = 0.0) -> Any:
+        return 2.0 * self.inner.receptance(s, v)
+
+    def receptance_and_derivative(self, s: Any, v: float = 0.0) -> Any:
+        g, dg = self.inner.receptance_and_derivative(s, v)
+        return 2.0 * g, 2.0 * dg
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+
+def _half(model: Model) -> MagnetSuspension:
+    sus = model.suspension
+    return MagnetSuspension(M=sus.M / 2, C=sus.C, R=sus.R, gap=sus.gap)
+
+
+# --------------------------------------------------------------------------- N = 1
+
+
+@pytest.mark.parametrize(("guideway", "v_ratio"), [("beam", 0.5), ("beam", 1.3), ("lumped", 0.0),
+                                                   ("rigid", 0.0)])
+def test_one_magnet_is_the_single_magnet_recipe(guideway: str, v_ratio: float) -> None:
+    model = _model(guideway)
+    v = model.speed(v_ratio)
+    m = MagnetOnGuideway.from_model(model, v_ratio)
+    single = hopf_on_curve(m, np.geomspace(2.0, 400.0, 25))
+    char = _array(model, (0.0,)).characteristic(v)
+    got = array_hopf_points(char, single.kp, single.kd, single.omega)
+    ok = np.isfinite(single.ell)
+    assert ok.sum() >= 20
+    np.testing.assert_allclose(got.points.ell[ok], single.ell[ok], rtol=1e-8)
+    np.testing.assert_allclose(got.points.dlam_dkp[ok], single.dlam_dkp[ok], rtol=1e-8)
+    assert np.array_equal(got.points.criticality, single.criticality)
+    np.testing.assert_allclose(got.shape[ok], 1.0)
+
+
+def test_one_magnet_boundary_criticality_and_bautin_points() -> None:
+    """The lumped guideway's curve changes sign: the same ell, criticality and Bautin points."""
+    model = _model("lumped")
+    m = MagnetOnGuideway.from_model(model, 0.0)
+    w = np.geomspace(5.0, 300.0, 80)
+    kp, kd = m.characteristic().boundary(w)
+    rows = np.column_stack([kp, kd, w])
+    rows = np.concatenate([rows[:40], np.full((1, 3), np.nan), rows[40:]])
+    ell, crit, bautin = boundary_criticality(m, rows)
+    ell_n, crit_n, bautin_n = array_boundary_criticality(_array(model, (0.0,)), 0.0, rows)
+    assert bautin.shape[0] >= 1 and bautin_n.shape == bautin.shape
+    np.testing.assert_allclose(ell_n, ell, rtol=1e-8)
+    assert np.array_equal(crit_n, crit)
+    np.testing.assert_allclose(bautin_n, bautin, rtol=1e-8)
+
+
+# --------------------------------------------------------------------------- Kuznetsov
+
+
+KUZ = 1e-6  # relative agreement with Kuznetsov's formula on the ODE
+
+
+def _check_kuznetsov(model: Model, array: MagnetArray, omega: list[float]) -> set[int]:
+    """Every determined boundary point at ``omega`` against Kuznetsov; the signs met."""
+    rows = _curve_points(array, 0.0, omega)
+    got = array_hopf_points(array.characteristic(0.0), rows[:, 0], rows[:, 1], rows[:, 2])
+    signs = set()
+    for k in range(len(rows)):
+        if got.points.criticality[k] == UNDETERMINED:
+            continue
+        ell, w = kuznetsov_array(model, array, *rows[k])
+        assert _rel(w, rows[k, 2]) < 1e-9
+        assert _rel(got.points.ell[k], ell) < KUZ, (rows[k], got.points.ell[k], ell)
+        assert got.points.criticality[k] == (SUPER if ell < 0 else SUB)
+        signs.add(int(np.sign(ell)))
+    return signs
+
+
+def test_two_modules_on_the_lumped_guideway_against_kuznetsov() -> None:
+    model = _model("lumped")
+    arr = _array(model, (-6.0, 6.0))
+    rows = _curve_points(arr, 0.0, [20.0, 50.0, 100.0])
+    assert len(rows) == 6
+    _check_kuznetsov(model, arr, [20.0, 50.0, 100.0])
+    got = array_hopf_points(arr.characteristic(0.0), rows[:, 0], rows[:, 1], rows[:, 2])
+    assert np.all(got.points.criticality != UNDETERMINED)
+
+
+def test_three_modules_on_the_lumped_guideway() -> None:
+    """The in-phase curve against Kuznetsov; the anti-phase curve is double (two modes whose
+    gaps sum to zero): undetermined, never guessed."""
+    model = _model("lumped")
+    arr = _array(model, (-6.0, 0.0, 6.0))
+    rows = _curve_points(arr, 0.0, [20.0, 50.0, 100.0])
+    got = array_hopf_points(arr.characteristic(0.0), rows[:, 0], rows[:, 1], rows[:, 2])
+    in_phase = np.all(np.abs(got.shape - 1.0) < 1e-9, axis=1)
+    assert in_phase.sum() == 3
+    assert np.all(got.points.criticality[~in_phase] == UNDETERMINED)
+    assert np.all(got.points.criticality[in_phase] != UNDETERMINED)
+    _check_kuznetsov(model, arr, [20.0, 50.0, 100.0])
+
+
+@pytest.mark.parametrize(("guideway", "positions", "J"), [
+    ("rigid", (-6.0, 6.0), 7650.0 * 12.0),   # heave and pitch apart (symmetric pair)
+    ("rigid", (-4.0, 8.0), 7650.0 * 30.0),   # centre of mass off-centre: unequal forces, coupled
+    ("lumped", (-4.0, 8.0), 7650.0 * 30.0),
+])
+def test_rigid_pair_against_kuznetsov(guideway: str, positions: tuple[float, float], J: float) -> None:
+    model = _model(guideway)
+    arr = _array(model, positions, "rigid", J)
+    signs = _check_kuznetsov(model, arr, [3.0, 20.0, 50.0, 60.0, 100.0])
+    if positions[0] == -4.0:
+        assert signs == {-1, 1}, "both criticalities are covered"
+        assert np.ptp(arr.steady_state(0.0).forces) > 0
+
+
+def test_modules_on_the_rigid_guideway_are_undetermined() -> None:
+    """Identical modules that nothing couples cross together (a double null space)."""
+    model = _model("rigid")
+    arr = _array(model, (-6.0, 6.0))
+    rows = _curve_points(arr, 0.0, [20.0, 50.0])
+    got = array_hopf_points(arr.characteristic(0.0), rows[:, 0], rows[:, 1], rows[:, 2])
+    assert np.all(got.points.criticality == UNDETERMINED)
+
+
+def test_rigid_pair_bautin_points_are_where_kuznetsov_changes_sign() -> None:
+    model = _model("rigid")
+    arr = _array(model, (-4.0, 8.0), "rigid", 7650.0 * 30.0)
+    char = arr.characteristic(0.0)
+    w = np.geomspace(1.0, 400.0, 60)
+    kp, kd = boundary_curves(char, w)
+    nan = np.full((1, 3), np.nan)
+    rows = np.concatenate([np.column_stack([kp[:, 0], kd[:, 0], w]), nan,
+                           np.column_stack([kp[:, 1], kd[:, 1], w])])
+    ell, crit, bautin = array_boundary_criticality(arr, 0.0, rows)
+    assert bautin.shape == (2, 3)
+    scale = np.nanmax(np.abs(ell))
+    at = array_hopf_points(char, bautin[:, 0], bautin[:, 1], bautin[:, 2])
+    assert np.all(np.abs(at.points.ell) < 1e-8 * scale) and np.all(at.residual < 1e-12)
+    for kpb, kdb, wb in bautin:
+        signs = set()
+        for f in (1 - 1e-4, 1 + 1e-4):
+            kp1, kd1 = boundary_curves(char, np.array([wb * f]))
+            j = int(np.argmin(np.hypot(kp1[0] - kpb, (kd1[0] - kdb) * arr.a)))
+            signs.add(int(np.sign(kuznetsov_array(model, arr, kp1[0, j], kd1[0, j], wb * f)[0])))
+        assert signs == {-1, 1}
+
+
+# --------------------------------------------------------------------------- beam limits
+
+
+def test_modules_far_apart_are_single_magnets_of_half_the_mass() -> None:
+    """3 km apart at 0.5 c_cr: both curves and their ell are the single magnet of M/2's; the
+    coupling is at rounding level, so the two crossings are double: undetermined."""
+    model = _model("beam")
+    v = model.speed(0.5)
+    arr = _array(model, (-1500.0, 1500.0))
+    rows = _curve_points(arr, v, [30.0, 80.0])
+    assert len(rows) == 4
+    got = array_hopf_points(arr.characteristic(v), rows[:, 0], rows[:, 1], rows[:, 2])
+    m = MagnetOnGuideway(_half(model), model.guideway, v)
+    kp, kd = m.characteristic().boundary(rows[:, 2])
+    np.testing.assert_allclose(rows[:, 0], kp, rtol=1e-6)
+    np.testing.assert_allclose(rows[:, 1], kd, rtol=1e-6)
+    single = hopf_points(m, kp, kd, rows[:, 2])
+    np.testing.assert_allclose(got.points.ell, single.ell, rtol=1e-5)
+    assert set(single.criticality.tolist()) == {SUPER, SUB}
+    assert np.all(got.points.criticality == UNDETERMINED)
+    assert np.all(np.sort(np.abs(got.shape), axis=1)[:, 0] < 1e-3)  # one magnet moves
+
+
+@pytest.mark.parametrize("v_ratio", [0.0, 0.5, 1.3])
+def test_coincident_modules_in_phase_is_one_magnet_on_twice_the_receptance(v_ratio: float) -> None:
+    model = _model("beam")
+    v = model.speed(v_ratio)
+    arr = _array(model, (0.0, 0.0))
+    rows = _curve_points(arr, v, [30.0, 80.0, 150.0])
+    got = array_hopf_points(arr.characteristic(v), rows[:, 0], rows[:, 1], rows[:, 2])
+    in_phase = np.all(np.abs(got.shape - 1.0) < 1e-9, axis=1)
+    assert in_phase.sum() == 3
+    assert np.all(np.abs(got.shape[~in_phase].sum(axis=1)) < 1e-9)  # the other: anti-phase
+    m = MagnetOnGuideway(_half(model), Doubled(model.guideway), v)
+    w = rows[in_phase, 2]
+    kp, kd = m.characteristic().boundary(w)
+    np.testing.assert_allclose(rows[in_phase, 0], kp, rtol=1e-9)
+    single = hopf_points(m, kp, kd, w)
+    np.testing.assert_allclose(got.points.ell[in_phase], single.ell, rtol=1e-8)
+    np.testing.assert_allclose(got.points.dlam_dkp[in_phase], single.dlam_dkp, rtol=1e-8)
+    assert np.array_equal(got.points.criticality[in_phase], single.criticality)
+
+
+def test_line_points_are_on_the_line_and_on_the_curves() -> None:
+    """Two modules 25 m apart at 1.3 c_cr on Kp = 20 kV/m: every point has chi(i omega) = 0,
+    Kp = 20 kV/m; far apart (3 km) the points pair up with the single magnet of M/2's."""
+    model = _model("beam")
+    v = model.speed(1.3)
+    char = _array(model, (-12.5, 12.5)).characteristic(v)
+    got = array_hopf_on_line(char, kp=20e3)
+    assert len(got) >= 2
+    assert np.all(got.points.kp == 20e3) and np.all(np.diff(got.points.omega) > 0)
+    assert np.all(got.residual < 1e-9)
+    assert np.all(char.relative_residual(1j * got.points.omega, got.points.kp, got.points.kd)
+                  < 1e-9)
+    far = array_hopf_on_line(_array(model, (-1500.0, 1500.0)).characteristic(v), kd=30e3)
+    single = hopf_on_line(MagnetOnGuideway(_half(model), model.guideway, v), kd=30e3)
+    assert len(far) == 2 * len(single) and len(single) >= 1
+    for w in single.omega:
+        assert np.sum(np.abs(far.points.omega / w - 1.0) < 1e-5) == 2
