@@ -3,8 +3,8 @@ references.
 
 * ``N = 1``: the single-magnet recipe of `hlstab.linear.hopf` (other code, the scalar form).
 * Kuznetsov's n-dimensional first Lyapunov coefficient (Elements of Applied Bifurcation
-  Theory, section 3.5; `kuznetsov_ell` of ``tests/test_hopf.py``, finite differences of the
-  vector field) on the finite ODE of ``N`` magnets written here by hand from docs/model.md
+  Theory, section 3.5; `kuznetsov_ell`, as in ``tests/test_hopf.py``, on finite differences
+  of the vector field) on the finite ODE of ``N`` magnets written here by hand from docs/model.md
   sections 2 and 14: per magnet the flux variable ``q_n = I_n / Delta_n``, the body's
   coordinates (modules: ``u_n``; rigid: heave ``z`` and pitch ``theta``) and their rates, and
   for the lumped guideway the shared mass ``(w, dw/dt)``.  ``ell`` is for the largest gap
@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from test_hopf import kuznetsov_ell
+from test_hopf import KUZNETSOV_GAP, _bilinear
 
 from hlstab.config.schema import Config
 from hlstab.linear.array_hopf import (
@@ -47,6 +47,40 @@ from hlstab.model.magnets import MagnetArray
 from hlstab.model.suspension import MagnetSuspension
 
 Field = Callable[[np.ndarray], np.ndarray]
+
+
+def kuznetsov_ell(f: Field, x0: np.ndarray, scale: np.ndarray, gap: Callable[[np.ndarray], complex],
+                  omega: float) -> tuple[float, float]:
+    """``(ell, w)`` from Kuznetsov's ``l1`` of ``dx/dt = f(x)`` at the Hopf equilibrium ``x0``
+    (as in ``tests/test_hopf.py``; the check that the field is quadratic is relative to the
+    largest quadratic term, the states here spanning more orders of magnitude).
+
+    ``l1 = Re <p, -2 B(q, A^-1 B(q, qbar)) + B(qbar, (2 i w - A)^-1 B(q, q))> / (2 w)`` with
+    ``A q = i w q``, ``<p, q> = 1``; the eigenvector is scaled to ``gap(q) = KUZNETSOV_GAP``,
+    and ``ell = w l1 / (4 KUZNETSOV_GAP^2)``."""
+    size = KUZNETSOV_GAP
+    n = x0.size
+    A = np.empty((n, n))
+    for k in range(n):
+        e = np.zeros(n)
+        e[k] = scale[k]
+        A[:, k] = (f(x0 + e) - f(x0 - e)) / (2.0 * scale[k])
+    ev, V = np.linalg.eig(A)
+    k = int(np.argmin(np.abs(ev - 1j * omega)))
+    w = ev[k].imag
+    assert abs(ev[k].real) < 1e-8 * w, "not a Hopf point of the ODE"
+    q = V[:, k] / gap(V[:, k]) * size
+    evl, W = np.linalg.eig(A.T)
+    p = W[:, int(np.argmin(np.abs(evl + 1j * w)))]
+    p = p / np.conj(np.vdot(p, q))
+    B = _bilinear(f, x0)
+    u = np.real(q)
+    third = (f(x0 + 2 * u) - 2 * f(x0 + u) + 2 * f(x0 - u) - f(x0 - 2 * u)) / 2.0
+    assert np.max(np.abs(third)) <= 1e-9 * np.max(np.abs(B(u, u))), "cubic terms present"
+    h11 = np.linalg.solve(A, B(q, np.conj(q)))
+    h20 = np.linalg.solve(2j * w * np.eye(n) - A, B(q, q))
+    l1 = np.vdot(p, -2.0 * B(q, h11) + B(np.conj(q), h20)).real / (2.0 * w)
+    return w * l1 / (4.0 * size**2), w
 
 
 def _rel(a: float, b: float) -> float:
@@ -354,3 +388,98 @@ def test_line_points_are_on_the_line_and_on_the_curves() -> None:
     assert len(far) == 2 * len(single) and len(single) >= 1
     for w in single.omega:
         assert np.sum(np.abs(far.points.omega / w - 1.0) < 1e-5) == 2
+
+
+# --------------------------------------------------------------------------- rigid N > 2
+
+
+@dataclass(frozen=True)
+class OwnMasses:
+    """Every magnet on its own guideway mass (``m_g w_n'' + c_g w_n' + k_g w_n = -F_n``):
+    ``G = g(s) I``, ``g = 1 / (m_g s^2 + c_g s + k_g)``.  It determines the forces of a rigid
+    body of three magnets (the shared mass does not), so the rows of ``S``'s null space
+    (docs/model.md section 14, ``rank S = 2``) meet a finite ODE."""
+
+    m_g: float = 2000.0
+    c_g: float = 4.0e4
+    k_g: float = 2.0e7
+    has_cuts: bool = False
+    poles_stable: bool = True
+    rational: None = None
+
+    def _g(self, s: Any) -> tuple[np.ndarray, np.ndarray]:
+        s = np.asarray(s, dtype=np.complex128)
+        den = self.m_g * s * s + self.c_g * s + self.k_g
+        return 1.0 / den, -(2.0 * self.m_g * s + self.c_g) / den**2
+
+    def matrix(self, offsets: np.ndarray, s: Any, v: float) -> np.ndarray:
+        g, _ = self._g(s)
+        return g[..., None, None] * np.eye(offsets.shape[0])
+
+    def matrix_and_derivative(self, offsets: np.ndarray, s: Any, v: float,
+                              continuation: Any = None) -> tuple[np.ndarray, np.ndarray]:
+        g, dg = self._g(s)
+        eye = np.eye(offsets.shape[0])
+        return g[..., None, None] * eye, dg[..., None, None] * eye
+
+    def start(self, s: Any, v: float) -> None:
+        return None
+
+    def follow(self, state: Any, s: Any, v: float) -> None:
+        return None
+
+
+def own_masses_field(array: MagnetArray, gw: OwnMasses, Kp: float, Kd: float
+                     ) -> tuple[Field, np.ndarray, np.ndarray]:
+    """The rigid body's ODE on `OwnMasses`: state ``(z, theta, z', theta', w_n, w_n', q_n)``."""
+    n, x = array.n, np.asarray(array.positions)
+    st = array.steady_state(0.0)
+    C, R, gap, g, M, J = array.C, array.R, array.gap, array.g, array.M, float(array.J or 0.0)
+    Bu = np.stack([np.ones(n), x], axis=1)
+
+    def f(y: np.ndarray) -> np.ndarray:
+        qb, vb, w, wd, q = y[:2], y[2:4], y[4:4 + n], y[4 + n:4 + 2 * n], y[4 + 2 * n:]
+        F = C * q * q
+        delta, rate = w - Bu @ qb, wd - Bu @ vb
+        U = Kp * (delta - gap) + Kd * rate + R * st.currents
+        acc = (Bu.T @ F - np.array([M * g, 0.0])) / np.array([M, J])
+        return np.concatenate([vb, acc, wd, (-F - gw.c_g * wd - gw.k_g * w) / gw.m_g,
+                               (U - R * q * delta) / (2.0 * C)])
+
+    x0 = np.zeros(4 + 3 * n)
+    x0[:2] = [st.z, st.theta]
+    x0[4:4 + n] = st.w
+    x0[4 + 2 * n:] = st.b
+    assert np.allclose(f(x0), 0.0, atol=1e-9 * M * g), "not the equilibrium"
+    gaps = np.zeros((n, x0.size))
+    gaps[:, :2] = -Bu
+    gaps[:, 4:4 + n] = np.eye(n)
+    return f, x0, gaps
+
+
+@pytest.mark.parametrize("positions", [(-6.0, 1.0, 6.0), (-6.0, -2.0, 3.0, 7.0)])
+def test_rigid_body_of_several_magnets_against_kuznetsov(positions: tuple[float, ...]) -> None:
+    """``rank S = 2 < N``: the reduced rows of `hlstab.model.magnets.ArrayCharacteristic`."""
+    gw = OwnMasses()
+    model = _model("rigid")
+    sus = model.suspension
+    arr = MagnetArray(guideway=gw, positions=positions, body="rigid", M=sus.M, C=sus.C, R=sus.R,
+                      gap=sus.gap, g=sus.g, J=sus.M * 25.0)
+    char = arr.characteristic(0.0)
+    assert char.rank == 2 and np.ptp(arr.steady_state(0.0).forces) > 0
+    rows = _curve_points(arr, 0.0, [20.0, 60.0, 150.0])
+    got = array_hopf_points(char, rows[:, 0], rows[:, 1], rows[:, 2])
+    assert np.sum(got.points.criticality != UNDETERMINED) >= 2 * len(positions)
+    scale = np.concatenate([np.full(4, 1e-3), np.full(2 * len(positions), 1e-3),
+                            np.ones(len(positions))])
+    for k in range(len(rows)):
+        if got.points.criticality[k] == UNDETERMINED:
+            continue
+        f, x0, gaps = own_masses_field(arr, gw, rows[k, 0], rows[k, 1])
+
+        def largest_gap(v: np.ndarray, gaps: np.ndarray = gaps) -> complex:
+            d = gaps @ v
+            return complex(d[int(np.argmax(np.abs(d)))])
+
+        ell, w = kuznetsov_ell(f, x0, scale, largest_gap, rows[k, 2])
+        assert _rel(got.points.ell[k], ell) < KUZ, (rows[k], got.points.ell[k], ell)
