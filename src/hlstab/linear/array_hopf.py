@@ -49,7 +49,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..model.magnets import ArrayCharacteristic, MagnetArray
-from .hopf import UNDETERMINED, ZERO_HOPF_TOL, HopfPoints, criticality
+from .array_count import count_array
+from .hopf import OTHER_STEP, UNDETERMINED, ZERO_HOPF_TOL, HopfPoints, criticality
 from .magnets import boundary_curves
 from .numerics import illinois_log
 
@@ -62,6 +63,7 @@ __all__ = [
     "array_boundary_criticality",
     "array_hopf_on_line",
     "array_hopf_points",
+    "array_other_unstable",
 ]
 
 Float = NDArray[np.float64]
@@ -453,3 +455,29 @@ def array_hopf_on_line(char: ArrayCharacteristic, kp: float | None = None,
         kdr = np.full(root.size, level)
     return array_hopf_points(char, kpr, kdr, root)
 
+
+
+# --------------------------------------------------------------------------- the other modes
+
+
+def array_other_unstable(char: ArrayCharacteristic, points: HopfPoints, gain: str = "kd",
+                         rel_step: float = OTHER_STEP) -> NDArray[np.int8]:
+    """The number of zeros of ``chi`` in ``Re s > 0`` at each Hopf point besides the crossing
+    pair, as `hlstab.linear.hopf.other_unstable` for one magnet: the certified count
+    (`hlstab.linear.array_count.count_array`, one batch) at the gains moved by ``rel_step``
+    (relative) along ``gain`` to the side where the crossing pair is stable; ``-1`` where the
+    count is marginal or there is no transversality (reported as such, never guessed)."""
+    if gain not in ("kp", "kd"):
+        raise ValueError(f"gain: must be 'kp' or 'kd', got {gain!r}")
+    out = np.full(len(points), -1, dtype=np.int8)
+    dmu = points.dmu_dkp if gain == "kp" else points.dmu_dkd
+    ok = np.isfinite(dmu) & (dmu != 0) & np.isfinite(points.omega)
+    if not ok.any():
+        return out
+    base = points.kp if gain == "kp" else points.kd
+    step = -np.sign(dmu[ok]) * rel_step * np.maximum(np.abs(base[ok]), 1.0)
+    kp = points.kp[ok] + (step if gain == "kp" else 0.0)
+    kd = points.kd[ok] + (step if gain == "kd" else 0.0)
+    count = count_array(char, kp, kd)
+    out[ok] = np.where(count.marginal, -1, count.n_unstable).astype(np.int8)
+    return out

@@ -90,10 +90,27 @@ class HopfResult:
     overrides: dict[str, str] = field(default_factory=dict)
     provenance: dict[str, str] = field(default_factory=dict, repr=False)
     source: str = "hopf_points"
+    #: several magnets (docs/model.md section 14): their positions (m) and body, and each
+    #: point's gap null vector ``(n, N)`` (largest component 1; ``ell`` is for the largest
+    #: gap amplitude); empty / None for one magnet
+    magnets: tuple[float, ...] = ()
+    body: str = ""
+    gap_shape: NDArray[np.complex128] | None = None
 
     def __post_init__(self) -> None:
         if self.n_other_unstable is None:
             self.n_other_unstable = np.full(len(self.points), -1, dtype=np.int8)
+        self.magnets = tuple(float(x) for x in self.magnets)
+        if len(self.magnets) > 1:
+            shape = (len(self.points), len(self.magnets))
+            if self.gap_shape is None or np.shape(self.gap_shape) != shape:
+                raise ValueError(f"gap_shape: several magnets need the gap null vectors of "
+                                 f"shape {shape}")
+
+    @property
+    def n_magnets(self) -> int:
+        """The number of magnets (1: the single magnet of section 11)."""
+        return max(1, len(self.magnets))
 
     @property
     def others(self) -> NDArray[np.int8]:
@@ -122,9 +139,10 @@ class HopfResult:
 
     # ---- views
     def records(self) -> list[dict[str, Any]]:
-        """One dict per point, the keys of `POINT_FIELDS` (NaN as ``None``)."""
+        """One dict per point, the keys of `POINT_FIELDS` (NaN as ``None``); several magnets
+        add ``gap_ratio``, each magnet's gap amplitude over the largest."""
         p, amp, others = self.points, self.amplitude_1k, self.others
-        out = []
+        out: list[dict[str, Any]] = []
         for k in range(len(p)):
             out.append({
                 "v_ratio": _num(self.v_ratio[k]), "kp": _num(p.kp[k]), "kd": _num(p.kd[k]),
@@ -134,6 +152,9 @@ class HopfResult:
                 "dmu_dkp": _num(p.dmu_dkp[k]), "dmu_dkd": _num(p.dmu_dkd[k]),
                 "amplitude_1k": _num(amp[k]),
             })
+            if self.n_magnets > 1:
+                assert self.gap_shape is not None
+                out[-1]["gap_ratio"] = [_num(x) for x in np.abs(self.gap_shape[k])]
         return out
 
     def to_dict(self) -> dict[str, Any]:
@@ -149,6 +170,8 @@ class HopfResult:
             "guideway_model": self.guideway_model,
             "overrides": dict(self.overrides),
             "units": {name: unit for name, unit, _ in POINT_FIELDS},
+            **({"magnets": list(self.magnets), "body": self.body}
+               if self.n_magnets > 1 else {}),
         }
 
     def to_json(self) -> str:
@@ -183,6 +206,9 @@ class HopfResult:
                          "on both sides, the cycle is not stable]")
             elif others is None:
                 line += "  [other eigenvalues not certified]"
+            if "gap_ratio" in r:
+                ratio = ", ".join("nan" if x is None else f"{x:.3g}" for x in r["gap_ratio"])
+                line += f"  gaps {ratio}"
             out.append(line)
         return out
 
@@ -197,6 +223,10 @@ class HopfResult:
             head = (f"Hopf points on {name} = {self.fixed[self.query] / scale:g} {unit} at "
                     f"v/c_cr = {float(self.fixed['v_ratio']):g}")
         head += f" ({self.guideway_model} guideway, R = {self.R:g} ohm"
+        if self.n_magnets > 1:
+            where = ", ".join(f"{x:g}" for x in self.magnets)
+            head += (f"; {self.n_magnets} magnets ({self.body}) at {where} m, ell for the "
+                     "largest gap amplitude")
         shown = {k: v for k, v in self.overrides.items() if k not in ("R", "guideway_model")}
         if shown:
             head += "; " + ", ".join(f"{k} = {v}" for k, v in shown.items())

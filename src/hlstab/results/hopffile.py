@@ -4,7 +4,10 @@ that validates it (docs/model.md section 11).
 Root attributes: the provenance (`hlstab.results.io.provenance`), ``query``, ``c_cr``
 (m/s), ``R`` (ohm), ``kp_min`` (V/m), ``guideway_model``, ``fixed`` and ``overrides``
 (JSON), ``v_ratio_range`` (JSON, ``null`` for a line query) and ``attribute_units``.
-Datasets along dim ``point``: `DATASETS`.  Anything else is refused on reading.
+Datasets along dim ``point``: `DATASETS`.  Several magnets (docs/model.md section 14) add the
+root attributes ``magnets`` (JSON positions, m) and ``body``, and the dataset ``gap_shape``
+(dims ``point, magnet``: each point's gap null vector, largest component 1); a one-magnet
+file has none of them.  Anything else is refused on reading.
 """
 
 from __future__ import annotations
@@ -42,6 +45,9 @@ DATASETS: dict[str, tuple[str, str, str]] = {
 #: root attributes every Hopf file has (besides the provenance)
 ROOT_ATTRIBUTES = ("query", "c_cr", "R", "kp_min", "guideway_model", "fixed", "overrides",
                    "v_ratio_range", "config", "hlstab_version", "created")
+#: the description of the several-magnet dataset ``gap_shape``
+GAP_SHAPE = ("gap null vector of each point (the gap of magnet j oscillates as 2 Re(w "
+             "gap_shape_j e^{i omega t}); largest component 1)")
 #: units of the numeric root attributes
 ATTRIBUTE_UNITS = {"c_cr": "m/s", "R": "ohm", "kp_min": "V/m"}
 #: datasets whose values must be finite (the points' coordinates)
@@ -81,6 +87,11 @@ def write_hopf_file(result: HopfResult, path: Path) -> Path:
             f.attrs["attribute_units"] = json.dumps(ATTRIBUTE_UNITS)
             for name, (units, _, desc) in DATASETS.items():
                 write_dataset(f, name, np.asarray(arrays[name]), DatasetMeta(units, ("point",), desc))
+            if result.n_magnets > 1:
+                f.attrs["magnets"] = json.dumps(list(result.magnets))
+                f.attrs["body"] = result.body
+                write_dataset(f, "gap_shape", np.asarray(result.gap_shape, dtype=np.complex128),
+                              DatasetMeta("1", ("point", "magnet"), GAP_SHAPE))
 
     return write_safely(path, hdf5_image(fill))
 
@@ -111,7 +122,7 @@ def _read_datasets(path: Path, f: Any) -> dict[str, np.ndarray]:
 
     from .hdf5 import read_array
 
-    extra = sorted(set(f.keys()) - set(DATASETS))
+    extra = sorted(set(f.keys()) - set(DATASETS) - {"gap_shape"})
     if extra:
         raise _fail(path, f"unexpected /{extra[0]} in a Hopf file")
     arrays: dict[str, np.ndarray] = {}
@@ -192,7 +203,9 @@ def read_hopf_file(path: Path) -> HopfResult:
         lambda_real=arrays["lambda_real"].astype(float),
         criticality=arrays["criticality"].astype(np.int8),
     )
-    own = {*ROOT_ATTRIBUTES, "attribute_units"} - {"config", "hlstab_version", "created"}
+    magnets, body, gap_shape = _magnets(path, attrs, points.kp.size)
+    own = ({*ROOT_ATTRIBUTES, "attribute_units", "magnets", "body"}
+           - {"config", "hlstab_version", "created"})
     provenance = {key: str(value) for key, value in attrs.items() if key not in own}
     return HopfResult(
         query=query, points=points, v_ratio=arrays["v_ratio"].astype(float),
@@ -202,5 +215,28 @@ def read_hopf_file(path: Path) -> HopfResult:
         fixed={k: float(v) for k, v in fixed.items()}, speed_range=speed_range,
         n_other_unstable=arrays["n_other_unstable"].astype(np.int8),
         overrides={str(k): str(v) for k, v in overrides.items()}, provenance=provenance,
-        source=str(path),
+        source=str(path), magnets=magnets, body=body, gap_shape=gap_shape,
     )
+
+
+def _magnets(path: Path, attrs: dict[str, Any],
+             n: int) -> tuple[tuple[float, ...], str, np.ndarray | None]:
+    """The several-magnet attributes and ``gap_shape`` (module docstring), validated."""
+    import h5py
+
+    from .hdf5 import read_array
+
+    has = [name in attrs for name in ("magnets", "body")]
+    with h5py.File(path, "r") as f:
+        shape = read_array(f, "gap_shape", ["point", "magnet"], path) if "gap_shape" in f else None
+    if not any(has) and shape is None:
+        return (), "", None
+    if not all(has) or shape is None:
+        raise _fail(path, "several magnets need the attributes 'magnets', 'body' and /gap_shape")
+    magnets = _json_attr(path, attrs, "magnets")
+    if not (isinstance(magnets, list) and len(magnets) > 1
+            and all(isinstance(x, int | float) and math.isfinite(x) for x in magnets)):
+        raise _fail(path, "attribute 'magnets' must list two or more finite positions (m)")
+    if shape.dtype.kind not in "cf" or shape.shape != (n, len(magnets)):
+        raise _fail(path, f"/gap_shape must be complex of shape ({n}, {len(magnets)})")
+    return tuple(float(x) for x in magnets), str(attrs["body"]), shape.astype(np.complex128)
