@@ -483,3 +483,34 @@ def test_rigid_body_of_several_magnets_against_kuznetsov(positions: tuple[float,
 
         ell, w = kuznetsov_ell(f, x0, scale, largest_gap, rows[k, 2])
         assert _rel(got.points.ell[k], ell) < KUZ, (rows[k], got.points.ell[k], ell)
+
+
+# --------------------------------------------------------------------------- along speed
+
+
+def test_speed_crossings_one_magnet_and_two_modules() -> None:
+    """20 kV/m, 40 kV s/m near 1.3 c_cr: N = 1 is `speed_crossings`; two modules 12 m apart
+    cross at a zero of chi where the certified count changes by two."""
+    from hlstab.linear.array_count import count_array
+    from hlstab.linear.array_hopf import array_speed_crossings
+    from hlstab.linear.hopf import speed_crossings
+
+    model = _model("beam")
+    c = model.critical_speed
+    grid = np.linspace(1.2, 1.45, 11) * c
+    single = speed_crossings(MagnetOnGuideway(model.suspension, model.guideway), grid, 20e3, 40e3)
+    one = array_speed_crossings(_array(model, (0.0,)), grid, 20e3, 40e3)
+    assert len(single) == 1 and len(one) == 1
+    np.testing.assert_allclose([one.points.v[0], one.points.omega[0]],
+                               [single.v[0], single.omega[0]], rtol=1e-9)
+    np.testing.assert_allclose(one.points.ell, single.ell, rtol=1e-8)
+    arr = _array(model, (-6.0, 6.0))
+    two = array_speed_crossings(arr, grid, 20e3, 40e3)
+    assert len(two) >= 1
+    for k in range(len(two)):
+        v, w = float(two.points.v[k]), float(two.points.omega[k])
+        assert arr.characteristic(v).relative_residual(np.array([1j * w]), 20e3, 40e3)[0] < 1e-9
+        counts = [int(count_array(arr.characteristic(v * f), 20e3, 40e3).n_unstable)
+                  for f in (1 - 1e-3, 1 + 1e-3)]
+        assert abs(counts[1] - counts[0]) == 2, counts
+        assert two.points.criticality[k] != UNDETERMINED

@@ -64,6 +64,7 @@ __all__ = [
     "array_hopf_on_line",
     "array_hopf_points",
     "array_other_unstable",
+    "array_speed_crossings",
 ]
 
 Float = NDArray[np.float64]
@@ -96,6 +97,23 @@ class ArrayHopf:
 
     def __len__(self) -> int:
         return len(self.points)
+
+    def take(self, index: ArrayLike) -> ArrayHopf:
+        """A subset (index array or boolean mask)."""
+        i = np.asarray(index)
+        return ArrayHopf(points=self.points.take(i), shape=self.shape[i],
+                         residual=self.residual[i], separation=self.separation[i])
+
+    @classmethod
+    def concatenate(cls, parts: list[ArrayHopf], n_magnets: int) -> ArrayHopf:
+        """The points of ``parts`` in order (``n_magnets`` for an empty list)."""
+        if not parts:
+            return cls(points=HopfPoints.empty(), shape=np.zeros((0, n_magnets), np.complex128),
+                       residual=np.zeros(0), separation=np.zeros(0))
+        return cls(points=HopfPoints.concatenate([p.points for p in parts]),
+                   shape=np.concatenate([p.shape for p in parts]),
+                   residual=np.concatenate([p.residual for p in parts]),
+                   separation=np.concatenate([p.separation for p in parts]))
 
 
 # --------------------------------------------------------------------------- the matrices
@@ -403,12 +421,12 @@ def _omega_grid(n: int = 6001) -> Float:
 
 
 def array_hopf_on_line(char: ArrayCharacteristic, kp: float | None = None,
-                       kd: float | None = None) -> ArrayHopf:
+                       kd: float | None = None, samples: int = 6001) -> ArrayHopf:
     """Every Hopf point (``omega > 0``) of ``char``'s ``N`` curves on the line ``Kp = kp`` or
     ``Kd = kd``, in increasing ``omega``.
 
     The curves (`hlstab.linear.magnets.boundary_curves`, labelled along ``omega``) are
-    sampled on 6001 log-spaced frequencies over 1e-3..1e7 rad/s; every sign change of a
+    sampled on ``samples`` log-spaced frequencies over 1e-3..1e7 rad/s; every sign change of a
     curve's ``Kp - kp`` (or ``Kd - kd``) is root-refined along that curve (the root nearest
     its chord, as in `array_bautin_points`), and a refined point that is not on the line to
     ``LINE_TOL`` (relative) is dropped."""
@@ -416,7 +434,7 @@ def array_hopf_on_line(char: ArrayCharacteristic, kp: float | None = None,
         raise ValueError("give exactly one of kp (a line of fixed Kp) and kd (fixed Kd)")
     level = float(kp if kp is not None else kd)  # type: ignore[arg-type]
     index = 0 if kp is not None else 1
-    w = _omega_grid()
+    w = _omega_grid(samples)
     curves = boundary_curves(char, w)  # two arrays (m, N)
     f = curves[index] - level
     fin = np.isfinite(f[:-1]) & np.isfinite(f[1:])
@@ -455,6 +473,68 @@ def array_hopf_on_line(char: ArrayCharacteristic, kp: float | None = None,
         kdr = np.full(root.size, level)
     return array_hopf_points(char, kpr, kdr, root)
 
+
+
+# --------------------------------------------------------------------------- along speed
+
+#: frequency samples of the crossings at each speed of `array_speed_crossings`
+SPEED_SAMPLES = 3001
+
+
+def array_speed_crossings(array: MagnetArray, speeds: ArrayLike, kp: float,
+                          kd: float) -> ArrayHopf:
+    """Every Hopf crossing of the gains ``(kp, kd)`` along speed over the grid ``speeds`` (m/s),
+    as `hlstab.linear.hopf.speed_crossings` for one magnet: at each speed the crossings
+    ``omega_j`` of the ``N`` curves with the row ``Kd = kd`` (`array_hopf_on_line`); one whose
+    ``Kp_b(omega_j) - kp`` changes sign between neighbouring speeds (matched by nearest ``log
+    omega``) brackets a Hopf speed, solved from ``chi(i omega; v) = 0`` in ``(v, log omega)``
+    and kept where the relative residual is below 1e-9 and ``v`` near its bracket.  The grid
+    must resolve the speed dependence."""
+    speeds = np.asarray(speeds, dtype=float)
+    found: list[ArrayHopf] = []
+    prev: tuple[Float, Float] | None = None
+    for k, v in enumerate(speeds):  # one speed at a time: each has its own steady state
+        line = array_hopf_on_line(array.characteristic(float(v)), kd=kd, samples=SPEED_SAMPLES)
+        cur = (line.points.omega, line.points.kp - kp)
+        if prev is not None and prev[0].size and cur[0].size:
+            for wo, go in zip(*prev, strict=True):
+                i = int(np.argmin(np.abs(np.log(cur[0] / wo))))
+                if abs(np.log(cur[0][i] / wo)) > 0.5 or np.sign(cur[1][i]) == np.sign(go):
+                    continue
+                frac = go / (go - cur[1][i])
+                guess = (speeds[k - 1] + frac * (v - speeds[k - 1]),
+                         float(np.log(wo) + frac * np.log(cur[0][i] / wo)))
+                vs, ws = _solve_crossing(array, (kp, kd), guess, (speeds[k - 1], float(v)))
+                if np.isfinite(vs):
+                    found.append(array_hopf_points(array.characteristic(vs), kp, kd, ws))
+        prev = cur
+    return ArrayHopf.concatenate(found, array.n)
+
+
+def _solve_crossing(array: MagnetArray, gains: tuple[float, float], guess: tuple[float, float],
+                    bracket: tuple[float, float]) -> tuple[float, float]:
+    """``(v, omega)`` with ``chi(i omega; v, kp, kd) = 0`` near ``guess = (v, log omega)``."""
+    from scipy.optimize import root as solve
+
+    kp, kd = gains
+    s0 = 1j * np.exp(guess[1])
+    char0 = array.characteristic(guess[0])
+    chi0 = complex(char0(s0, kp, kd))
+    scale = abs(chi0) / float(char0.relative_residual(np.array([s0]), kp, kd)[0])
+
+    def residual(x: Float) -> Float:
+        chi = complex(array.characteristic(float(x[0]))(1j * np.exp(x[1]), kp, kd)) / scale
+        return np.array([chi.real, chi.imag])
+
+    sol = solve(residual, np.array(guess), method="hybr", tol=1e-14)
+    v, lw = float(sol.x[0]), float(sol.x[1])
+    span = bracket[1] - bracket[0]
+    if not (np.isfinite(v) and bracket[0] - 0.5 * span <= v <= bracket[1] + 0.5 * span):
+        return float("nan"), float("nan")
+    rr = array.characteristic(v).relative_residual(np.array([1j * np.exp(lw)]), kp, kd)[0]
+    if not rr < 1e-9:
+        return float("nan"), float("nan")
+    return v, float(np.exp(lw))
 
 
 # --------------------------------------------------------------------------- the other modes
