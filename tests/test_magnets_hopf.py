@@ -514,3 +514,18 @@ def test_speed_crossings_one_magnet_and_two_modules() -> None:
                   for f in (1 - 1e-3, 1 + 1e-3)]
         assert abs(counts[1] - counts[0]) == 2, counts
         assert two.points.criticality[k] != UNDETERMINED
+
+
+def test_rows_off_the_curve_are_evaluated_on_it() -> None:
+    """A piece's end interpolated to the chart's edge (here: a row moved 1e-4 off its curve) is
+    evaluated at the curve's root at its omega; the rows keep their gains."""
+    model = _model("lumped")
+    arr = _array(model, (-4.0, 8.0), "rigid", 7650.0 * 30.0)
+    rows = _curve_points(arr, 0.0, [20.0, 50.0, 100.0])
+    exact, crit, _ = array_boundary_criticality(arr, 0.0, rows)
+    moved = rows * np.array([1.0 + 1e-4, 1.0 - 1e-4, 1.0])
+    raw = array_hopf_points(arr.characteristic(0.0), moved[:, 0], moved[:, 1], moved[:, 2])
+    assert np.all(raw.points.criticality == UNDETERMINED)  # not zeros of chi
+    ell, crit_moved, _ = array_boundary_criticality(arr, 0.0, moved)
+    np.testing.assert_allclose(ell, exact, rtol=1e-9)
+    assert np.array_equal(crit_moved, crit) and np.all(crit != UNDETERMINED)

@@ -405,12 +405,44 @@ def array_boundary_criticality(
     the ``N`` curves (NaN rows separate pieces; consecutive rows of a piece on one curve).
     Returns ``ell`` ``(n,)`` (1/(s m^2), for the largest gap amplitude; NaN where ``omega <=
     0`` or undefined), criticality ``(n,)`` int8 (-1 super, +1 sub, 0 undetermined) and the
-    Bautin points ``(m, 3)`` ``(Kp, Kd, omega)``."""
+    Bautin points ``(m, 3)`` ``(Kp, Kd, omega)``.  A row that is not a zero of ``chi`` to
+    ``ZERO_TOL`` (a piece's end interpolated to the chart's edge) is evaluated at the root of
+    the boundary polynomial nearest to it at its ``omega``."""
     b = np.asarray(boundary, dtype=float).reshape(-1, 3)
     char = array.characteristic(v)
-    pts = array_hopf_points(char, b[:, 0], b[:, 1], b[:, 2]).points
+    got = array_hopf_points(char, b[:, 0], b[:, 1], b[:, 2])
+    off = np.isfinite(b).all(axis=1) & (b[:, 2] > 0) & ~(got.residual <= ZERO_TOL)
+    if off.any():  # rows interpolated to the chart's edges: evaluated on the curve at omega
+        snapped = _snap(char, b[off])
+        again = array_hopf_points(char, snapped[:, 0], snapped[:, 1], snapped[:, 2])
+        fix = np.nonzero(off)[0]
+        better = again.residual <= ZERO_TOL
+        got = _replace(got, fix[better], again.take(better))
+    pts = got.points
     bp = array_bautin_points(char, pts)
     return pts.ell, pts.criticality, np.column_stack([bp.kp, bp.kd, bp.omega]).reshape(-1, 3)
+
+
+def _snap(char: ArrayCharacteristic, rows: Float) -> Float:
+    """Each row ``(Kp, Kd, omega)`` moved to the nearest boundary root at its ``omega``."""
+    kp, kd = boundary_curves(char, rows[:, 2])
+    d = np.hypot(kp - rows[:, :1], (kd - rows[:, 1:2]) * char.array.a)
+    j = np.argmin(np.where(np.isfinite(d), d, np.inf), axis=-1)[:, None]
+    return np.column_stack([np.take_along_axis(kp, j, -1)[:, 0],
+                            np.take_along_axis(kd, j, -1)[:, 0], rows[:, 2]])
+
+
+def _replace(got: ArrayHopf, where: NDArray[np.intp], new: ArrayHopf) -> ArrayHopf:
+    """``got`` with the points ``where`` taken from ``new`` (the rows keep their gains)."""
+    if where.size == 0:
+        return got
+    fields_ = {f.name: getattr(got.points, f.name).copy() for f in fields(got.points)}
+    for name in ("c1", "ell", "dlam_dkp", "dlam_dkd", "lambda_real", "criticality"):
+        fields_[name][where] = getattr(new.points, name)
+    shape, residual, separation = got.shape.copy(), got.residual.copy(), got.separation.copy()
+    shape[where], residual[where], separation[where] = new.shape, new.residual, new.separation
+    return ArrayHopf(points=HopfPoints(**fields_), shape=shape, residual=residual,
+                     separation=separation)
 
 
 # --------------------------------------------------------------------------- lines
