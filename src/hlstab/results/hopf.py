@@ -255,6 +255,15 @@ class HopfResult:
                                  "of the query (along the free gain or along speed)")
         for k in ds.data_vars:
             ds[k].attrs.update(units=units[str(k)], description=desc[str(k)])
+        if self.n_magnets > 1:  # several magnets: each point's gap pattern along dim magnet
+            ds = ds.assign_coords(magnet=("magnet", np.arange(self.n_magnets, dtype=np.int64)))
+            ds["position"] = ("magnet", np.asarray(self.magnets, dtype=float))
+            ds["position"].attrs.update(units="m", description="magnet position along the "
+                                        "vehicle (ahead positive)")
+            ds["gap_shape"] = (("point", "magnet"), np.asarray(self.gap_shape))
+            ds["gap_shape"].attrs.update(units="1", description="gap null vector of each point "
+                                         "(largest component 1; ell is for that gap)")
+            ds.attrs["body"] = self.body
         ds.attrs.update(query=self.query, R=self.R, c_cr=self.c_cr, kp_min=self.kp_min,
                         guideway_model=self.guideway_model, amplitude_gain=self.amplitude_gain,
                         fixed=json.dumps(self.fixed), overrides=json.dumps(self.overrides),
