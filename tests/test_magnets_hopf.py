@@ -529,3 +529,28 @@ def test_rows_off_the_curve_are_evaluated_on_it() -> None:
     ell, crit_moved, _ = array_boundary_criticality(arr, 0.0, moved)
     np.testing.assert_allclose(ell, exact, rtol=1e-9)
     assert np.array_equal(crit_moved, crit) and np.all(crit != UNDETERMINED)
+
+
+def test_zero_hopf_of_two_modules_is_undetermined_and_not_a_bautin_point() -> None:
+    """At 1.6 c_cr a curve of two modules 12 m apart meets Kp = Kp_min: ell flips sign through
+    infinity there (the real eigenvalue at 0), undetermined within the tolerance, no Bautin
+    point at the crossing."""
+    model = _model("beam")
+    arr = _array(model, (-6.0, 6.0))
+    v = model.speed(1.6)
+    char = arr.characteristic(v)
+    w = np.geomspace(1.0, 300.0, 4000)
+    kp, kd = boundary_curves(char, w)
+    p = kp - char.steady.Kp_min[0]
+    j = int(np.nonzero((np.sign(p[:-1]) != np.sign(p[1:])).any(axis=0))[0][0])
+    i = int(np.nonzero(np.sign(p[:-1, j]) != np.sign(p[1:, j]))[0][0])
+    got = array_hopf_points(char, kp[:, j], kd[:, j], w).points
+    near = np.abs(got.lambda_real) <= 1e-2 * arr.a
+    assert near[i] and np.all(got.criticality[near] == UNDETERMINED)
+    window = np.nonzero(near)[0]
+    left, right = got.criticality[window[0] - 1], got.criticality[window[-1] + 1]
+    assert left == -right != UNDETERMINED  # the sign flips through infinity
+    assert np.all(np.diff(window) == 1) and window.size < 20
+    rows = np.column_stack([kp[:, j], kd[:, j], w])
+    _, _, bautin = array_boundary_criticality(arr, v, rows)
+    assert np.all(np.abs(np.log(bautin[:, 2] / w[i])) > 1e-3)
