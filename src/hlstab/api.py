@@ -276,7 +276,9 @@ def hopf_points(config: Config | str | Path | Mapping[str, Any] | None = None, *
     (``R=8``, ``EI="30e6 kN*m^2"``, ``guideway_model="lumped"`` ...).  ``v_range=(lo, hi)``
     replaces the range of the scan along speed.  Each point carries the count of the other
     unstable eigenvalues (``n_other_unstable``): where it is positive the cycle is not
-    stable whatever its criticality.  Raises `ParameterError`.
+    stable whatever its criticality.  A vehicle of several magnets ([vehicle] magnets,
+    docs/model.md section 14) gets the points of its ``N`` curves, ``ell`` for the largest gap
+    amplitude and each point's gap pattern (``gap_shape``).  Raises `ParameterError`.
     """
     from .linear.hopf import MagnetOnGuideway, NotApplicableError
     from .model.bridge import build_model
@@ -296,6 +298,10 @@ def hopf_points(config: Config | str | Path | Mapping[str, Any] | None = None, *
         "overrides": {k: override_text(v) for k, v in overrides.items()},
         "provenance": provenance(cfg, "hopf", overrides),
     }
+    several = model.n_magnets > 1
+    if several:  # N magnets (docs/model.md section 14): matrix null vectors
+        array = model.magnet_array()
+        common.update(magnets=array.positions, body=array.body)
     if v_ratio is not None:
         v = _speed("v_ratio", v_ratio)
         if v_range is not None:
@@ -303,6 +309,9 @@ def hopf_points(config: Config | str | Path | Mapping[str, Any] | None = None, *
         if (kp is None) == (kd is None):
             raise ParameterError("Kp, Kd: with v_ratio give exactly one of them (the line of "
                                  "fixed Kp or of fixed Kd)")
+        if several:
+            common["kp_min"] = float(np.max(model.array_steady_state(v).Kp_min))
+            return _hopf_array_line(array.characteristic(model.speed(v)), v, (kp, kd), common)
         return _hopf_line(m.at_speed(model.speed(v)), v, kp, kd, common)
     if kp is None or kd is None:
         raise ParameterError("v_ratio: give v_ratio with Kp or Kd (a line of the gain plane), "
@@ -317,6 +326,9 @@ def hopf_points(config: Config | str | Path | Mapping[str, Any] | None = None, *
     if not hi > lo:
         raise ParameterError(f"[sweep] v_ratio: (or v_range) is the single speed {lo:g}; "
                              "the scan along speed needs a range")
+    if several:
+        common["kp_min"] = float(np.max(model.array_steady_state(lo).Kp_min))
+        return _hopf_array_speed(array, model.critical_speed, (lo, hi), (kp, kd), common)
     return _hopf_along_speed(m, model.critical_speed, (lo, hi), (kp, kd), common)
 
 
@@ -346,6 +358,39 @@ def _hopf_along_speed(m: Any, c_cr: float, span: tuple[float, float], gains: tup
     return HopfResult(query="speed", points=pts, v_ratio=pts.v / c_cr,
                       fixed={"kp": gains[0], "kd": gains[1]}, speed_range=span,
                       n_other_unstable=others, **common)
+
+
+def _hopf_array_line(char: Any, v_ratio: float, gains: tuple[float | None, float | None],
+                     common: dict[str, Any]) -> HopfResult:
+    """`_hopf_line` for ``N`` magnets (`hlstab.linear.array_hopf`)."""
+    from .linear.array_hopf import array_hopf_on_line, array_other_unstable
+    from .results.hopf import HopfResult
+
+    kp, kd = gains
+    got = array_hopf_on_line(char, kp=kp, kd=kd)
+    query = "kp" if kp is not None else "kd"
+    fixed = {"v_ratio": v_ratio, query: float(kp if kp is not None else kd)}  # type: ignore[arg-type]
+    others = array_other_unstable(char, got.points, "kd" if query == "kp" else "kp")
+    return HopfResult(query=query, points=got.points, v_ratio=np.full(len(got), v_ratio),
+                      fixed=fixed, n_other_unstable=others, gap_shape=got.shape, **common)
+
+
+def _hopf_array_speed(array: Any, c_cr: float, span: tuple[float, float],
+                      gains: tuple[float, float], common: dict[str, Any]) -> HopfResult:
+    """`_hopf_along_speed` for ``N`` magnets (one certified count per point, at its speed)."""
+    from .linear.array_hopf import array_other_unstable, array_speed_crossings
+    from .results.hopf import HopfResult
+
+    n = max(11, int(np.ceil((span[1] - span[0]) / SPEED_STEP)) + 1)
+    grid = np.linspace(span[0], span[1], n) * c_cr
+    got = array_speed_crossings(array, grid, gains[0], gains[1])
+    got = got.take(np.argsort(got.points.v))
+    others = np.array([array_other_unstable(array.characteristic(float(v)),
+                                            got.points.take(np.array([k])), "kd")[0]
+                       for k, v in enumerate(got.points.v)], dtype=np.int8)  # one per point
+    return HopfResult(query="speed", points=got.points, v_ratio=got.points.v / c_cr,
+                      fixed={"kp": gains[0], "kd": gains[1]}, speed_range=span,
+                      n_other_unstable=others, gap_shape=got.shape, **common)
 
 
 # --------------------------------------------------------------------------- atlas
