@@ -1,5 +1,5 @@
 """`hlstab hopf`: the Hopf points of a line of the gain plane, or of one gain pair along speed,
-with their criticality (docs/model.md section 11)."""
+with their criticality (docs/model.md section 11; several magnets: section 14)."""
 
 from __future__ import annotations
 
@@ -68,7 +68,9 @@ def hopf(  # noqa: PLR0913 - typer declares one parameter per command-line optio
     gains, omega, ell (the cubic coefficient of dA/dt = mu A + ell A^3), super/sub,
     d(Re lambda)/dKp and /dKd, and the predicted gap amplitude 1 kV/m or 1 kV s/m
     into the side where the cycle exists; a crossing where the equilibrium has other
-    unstable eigenvalues says so (its cycle is not stable).
+    unstable eigenvalues says so (its cycle is not stable). A vehicle of several
+    magnets ([vehicle] magnets): the points of all its curves, ell for the largest
+    gap amplitude, and each magnet's gap amplitude relative to it.
     """
     from ..api import ParameterError, hopf_points
     from ..config.parameters import V_RATIO_RANGE
