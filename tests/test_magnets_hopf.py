@@ -554,3 +554,26 @@ def test_zero_hopf_of_two_modules_is_undetermined_and_not_a_bautin_point() -> No
     rows = np.column_stack([kp[:, j], kd[:, j], w])
     _, _, bautin = array_boundary_criticality(arr, v, rows)
     assert np.all(np.abs(np.log(bautin[:, 2] / w[i])) > 1e-3)
+
+
+@pytest.mark.parametrize(("positions", "body", "J"), [((-6.25, 6.25), "modules", None),
+                                                      ((-4.0, 8.0), "rigid", 7650.0 * 30.0)])
+def test_transversality_against_the_moving_eigenvalue(positions: tuple[float, ...], body: str,
+                                                      J: float | None) -> None:
+    """``dlambda/dKp`` from the null vectors vs central differences of the zero of ``chi_N``
+    located by Newton (`hlstab.linear.magnets.refine_array_roots`) at ``Kp +- h``."""
+    from hlstab.linear.magnets import refine_array_roots
+
+    model = _model("beam")
+    v = model.speed(1.3)
+    char = _array(model, positions, body, J).characteristic(v)
+    got = array_hopf_on_line(char, kd=30e3)
+    assert len(got) >= 1
+    for k in range(len(got)):
+        kp, w = float(got.points.kp[k]), float(got.points.omega[k])
+        h = 1e-4 * kp
+        lam = [refine_array_roots(char, np.array([1j * w]), (kp + sgn * h, 30e3))[0][0]
+               for sgn in (1.0, -1.0)]
+        fd = (lam[0] - lam[1]) / (2.0 * h)
+        assert abs(fd - got.points.dlam_dkp[k]) < 1e-5 * abs(got.points.dlam_dkp[k])
+        np.testing.assert_allclose(got.points.dlam_dkd[k], 1j * w * got.points.dlam_dkp[k])
