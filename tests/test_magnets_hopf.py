@@ -577,3 +577,18 @@ def test_transversality_against_the_moving_eigenvalue(positions: tuple[float, ..
         fd = (lam[0] - lam[1]) / (2.0 * h)
         assert abs(fd - got.points.dlam_dkp[k]) < 1e-5 * abs(got.points.dlam_dkp[k])
         np.testing.assert_allclose(got.points.dlam_dkd[k], 1j * w * got.points.dlam_dkp[k])
+
+
+def test_a_singular_point_spoils_only_itself() -> None:
+    """A row with ``Kd = 0`` (``A'(0)`` singular for modules: no real-eigenvalue estimate)
+    is undetermined; the other rows of the batch are unchanged."""
+    model = _model("lumped")
+    arr = _array(model, (-6.0, 6.0))
+    rows = _curve_points(arr, 0.0, [20.0, 50.0])
+    char = arr.characteristic(0.0)
+    alone = array_hopf_points(char, rows[:, 0], rows[:, 1], rows[:, 2])
+    bad = np.vstack([rows, [[rows[0, 0], 0.0, rows[0, 2]]]])
+    got = array_hopf_points(char, bad[:, 0], bad[:, 1], bad[:, 2])
+    assert got.points.criticality[-1] == UNDETERMINED and np.isnan(got.points.lambda_real[-1])
+    np.testing.assert_array_equal(got.points.ell[:-1], alone.points.ell)
+    assert np.array_equal(got.points.criticality[:-1], alone.points.criticality)

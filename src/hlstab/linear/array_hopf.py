@@ -165,13 +165,18 @@ def _full(char: ArrayCharacteristic, s: Complex, gains: tuple[Float, Float],
 
 def _solve(A: Complex, rhs: Complex) -> Complex:
     """``A^-1 rhs`` per point (NaN where ``A`` is exactly singular)."""
+    return _solve_matrices(A, rhs[..., None])[..., 0]
+
+
+def _solve_matrices(A: Complex, B: Complex) -> Complex:
+    """``A^-1 B`` per matrix of the stack (NaN where ``A`` is exactly singular)."""
     try:
-        return np.asarray(np.linalg.solve(A, rhs[..., None])[..., 0], dtype=np.complex128)
+        return np.asarray(np.linalg.solve(A, B), dtype=np.complex128)
     except np.linalg.LinAlgError:
-        out = np.full(rhs.shape, np.nan + 0j)
+        out = np.full(B.shape, np.nan + 0j)
         for i in range(A.shape[0]):  # only when a matrix of the stack is singular
             try:
-                out[i] = np.linalg.solve(A[i], rhs[i])
+                out[i] = np.linalg.solve(A[i], B[i])
             except np.linalg.LinAlgError:
                 pass
         return out
@@ -182,14 +187,13 @@ def _real_eigenvalue(char: ArrayCharacteristic, kp: Float, kd: Float) -> Float:
     A'(0)`` (``-chi(0)/chi'(0)`` for ``N = 1``), the one of least modulus (real part)."""
     A0, dA0 = char.matrix(np.zeros(kp.shape), kp, kd, derivative=True)
     assert dA0 is not None
-    out = np.full(kp.shape, np.nan)
     with np.errstate(all="ignore"):
-        try:
-            lam = np.linalg.eigvals(-np.linalg.solve(dA0, A0))
-        except np.linalg.LinAlgError:
-            return out
+        X = -_solve_matrices(dA0, A0)
+    bad = np.asarray(~np.isfinite(X).all(axis=(-2, -1)))  # A'(0) singular: undetermined
+    lam = np.linalg.eigvals(np.where(bad[..., None, None], 0.0, X))
     k = np.argmin(np.abs(lam), axis=-1)
-    return np.asarray(np.take_along_axis(lam, k[..., None], axis=-1)[..., 0].real, dtype=float)
+    out = np.take_along_axis(lam, k[..., None], axis=-1)[..., 0].real
+    return np.asarray(np.where(bad, np.nan, out), dtype=float)
 
 
 # --------------------------------------------------------------------------- the coefficient
