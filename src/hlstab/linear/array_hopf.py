@@ -249,8 +249,11 @@ def _coefficients(char: ArrayCharacteristic, kp: Float, kd: Float,
     P = (s0 + a)[:, None, None] * E1
     Yk = Y1 * k[:, None, :]
     scale = (np.abs(P) + np.abs(Yk)).sum(axis=-1)
-    A = (P + Yk) / scale[..., None]
-    U, sv, Vh = np.linalg.svd(A)
+    with np.errstate(all="ignore"):
+        A = (P + Yk) / scale[..., None]
+    broken = ~np.isfinite(A).all(axis=(-2, -1))  # not a number anywhere: NaN results
+    U, sv, Vh = np.linalg.svd(np.where(broken[:, None, None], np.eye(N), A))
+    sv[broken] = np.nan
     rd = np.conj(Vh[:, -1, :])
     lm = np.conj(U[:, :, -1]) / scale  # l^T A = 0 for the unscaled A
     big = np.argmax(np.abs(rd), axis=-1)
@@ -278,6 +281,8 @@ def _coefficients(char: ArrayCharacteristic, kp: Float, kd: Float,
     with np.errstate(divide="ignore", invalid="ignore"):
         c1 = (l * n3).sum(axis=-1) / den
         dlp = (lc * rd).sum(axis=-1) / den
+    c1[broken] = dlp[broken] = np.nan
+    rd[broken] = np.nan
     return c1, dlp, rd, residual, separation
 
 
