@@ -30,10 +30,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ParameterError
 from ..model.magnets import ArrayCharacteristic, combine
-from .counting import MARGINAL
-from .numerics import Numerics
+from .array_curves import CurveSampling, sample_curves, zeta_roots
+from .boundaries import boundary_pieces
+from .counting import MARGINAL, GainPlane
+from .numerics import Numerics, illinois_log
 
-__all__ = ["ArrayCount", "count_array"]
+__all__ = ["MAX_FALLBACK", "ArrayCount", "ArrayPlaneCount", "count_array", "count_array_plane"]
 
 Float = NDArray[np.float64]
 Complex = NDArray[np.complex128]
@@ -193,3 +195,214 @@ def _refine_segments(steps: Float, max_step: float) -> NDArray[np.bool_]:
         bad[..., :-2] |= kink
         bad[..., 2:] |= kink
     return bad
+
+
+# --------------------------------------------------------------------------- a whole gain plane
+
+
+#: the most points of a plane counted one by one (`count_array`) where the curves are not
+#: resolved; beyond it those points are marginal
+MAX_FALLBACK = 4000
+
+
+@dataclass(frozen=True)
+class ArrayPlaneCount:
+    """Counts on a gain plane at one speed (`count_array_plane`).
+
+    ``n_unstable`` (nkd, nkp) int8, ``MARGINAL`` (-1) where marginal; ``boundary`` (n, 3)
+    rows ``[Kp, Kd, omega]`` of the ``N`` curves near the chart, pieces split by NaN rows;
+    ``curves`` the labelled sampling; ``crossing_omega`` the refined frequencies where a
+    curve crosses a grid row (seeds of the eigenvalue search); ``fallback`` the points
+    counted one by one (`count_array`); ``residual`` the distance of each raw count from
+    an integer."""
+
+    n_unstable: NDArray[np.int8]
+    boundary: Float
+    curves: CurveSampling
+    crossing_omega: Float
+    fallback: int
+    residual: Float
+
+
+def count_array_plane(
+    char: ArrayCharacteristic, kp: ArrayLike, kd: ArrayLike, numerics: Numerics | None = None,
+) -> ArrayPlaneCount:
+    """Certified number of zeros of ``chi`` in ``Re s > 0`` on the grid ``kp`` x ``kd`` (V/m,
+    V s/m), ``n_unstable[j, i]`` at ``(kp[i], kd[j])``: the single magnet's row-crossing
+    count (`hlstab.linear.counting`) on each of the ``N`` curves of `sample_curves`.
+
+    ``Delta arg chi = Delta arg L + sum_r Delta arg q_r``; each ``q_r`` turns only where its
+    curve crosses a grid row (refined by the Illinois method), and its phase there is 0 or
+    ``pi`` by the side of the crossing.  Points within ``marginal_rtol`` (or the merge spread
+    of a multiple root) of a crossing or of ``Kp_min,n``, a non-integer count, or a phase at
+    the end of the samples more than ``pi/4`` from ``s^order`` are marginal; points on rows
+    that an unresolved segment touches are counted by `count_array` (at most
+    ``MAX_FALLBACK``, otherwise marginal)."""
+    if not char.array.guideway.poles_stable:
+        raise ParameterError("guideway", "the count needs every pole of the guideway's "
+                             "receptance in Re s < 0 (a damped lumped guideway)")
+    num = numerics or Numerics()
+    kp = np.atleast_1d(np.asarray(kp, dtype=float))
+    kd = np.atleast_1d(np.asarray(kd, dtype=float))
+    plane = GainPlane(kp, kd)
+    kpm = char.steady.Kp_min
+    hp, hd = plane.scales(float(kpm.max()))
+    window = (float(kp.min()), float(kp.max()), hp, float(kd.min()), float(kd.max()), hd)
+    cs = sample_curves(char, window, num)
+    KP = kp[None, :]
+    tol = num.marginal_rtol * (np.abs(KP) + float(np.abs(kpm).max()) + hp)
+    marginal = np.broadcast_to((np.abs(KP[..., None] - kpm) <= tol[..., None]).any(axis=-1),
+                               (kd.size, kp.size)).copy()
+    dq = np.zeros((kd.size, kp.size))
+    n0_total = np.zeros((kd.size, kp.size))
+    q_end = np.ones((kd.size, kp.size), dtype=np.complex128)
+    crossings = []
+    for r in range(char.n):
+        part = _curve_phase(char, cs, r, (kp, kd, tol))
+        dq += part.dq
+        n0_total += part.n0
+        marginal |= part.marginal
+        q_end *= part.q_end
+        crossings.append(part.omega)
+    w_end = cs.omega[-1]
+    arg_L0 = 0.0 if cs.lead[0].real > 0 else np.pi
+    d_lead = cs.arg_L[-1] - cs.arg_L[0] + (np.angle(cs.lead[0]) - arg_L0)
+    chi_end = cs.lead[-1] * q_end
+    psi = np.angle(chi_end / (1j * w_end) ** char.order)
+    z = -(d_lead + dq - psi - char.order * np.pi / 2) / np.pi
+    zr = np.rint(z)
+    residual = np.abs(z - zr)
+    marginal |= (residual > 0.1) | (np.abs(psi) > np.pi / 4) | ~np.isfinite(z)
+    out = np.where(marginal, MARGINAL, zr).astype(np.int8)
+    rows = np.zeros(kd.size, dtype=bool)
+    for lo, hi in cs.unresolved:
+        rows |= (kd >= lo) & (kd <= hi)
+    fallback = rows[:, None] | _in_boxes(cs.fuzzy, kp, kd)
+    n_fb = int(fallback.sum())
+    if n_fb and n_fb <= MAX_FALLBACK:
+        KP2, KD2 = np.meshgrid(kp, kd)
+        out[fallback] = count_array(char, KP2[fallback], KD2[fallback], num).n_unstable
+    elif n_fb:
+        out[fallback] = MARGINAL
+    return ArrayPlaneCount(n_unstable=out, boundary=_boundary(cs, plane), curves=cs,
+                           crossing_omega=np.concatenate(crossings),
+                           fallback=n_fb if n_fb <= MAX_FALLBACK else 0, residual=residual)
+
+
+def _in_boxes(boxes: Float, kp: Float, kd: Float) -> NDArray[np.bool_]:
+    """Grid points inside any of the ``(kp_lo, kp_hi, kd_lo, kd_hi)`` boxes (each at most
+    a few cells wide: the points of the 3 x 3 block from its lower corner are tested)."""
+    hit = np.zeros((kd.size, kp.size), dtype=bool)
+    if boxes.shape[0] == 0:
+        return hit
+    i0 = np.searchsorted(kp, boxes[:, 0])
+    j0 = np.searchsorted(kd, boxes[:, 2])
+    for di in range(3):
+        for dj in range(3):
+            i, j = np.minimum(i0 + di, kp.size - 1), np.minimum(j0 + dj, kd.size - 1)
+            inside = ((kp[i] >= boxes[:, 0]) & (kp[i] <= boxes[:, 1])
+                      & (kd[j] >= boxes[:, 2]) & (kd[j] <= boxes[:, 3]))
+            hit[j[inside], i[inside]] = True
+    return hit
+
+
+@dataclass(frozen=True)
+class _CurvePhase:
+    dq: Float  # the unwrapped change of arg q_r from omega = 0 to the last sample
+    n0: Float  # arg q_r(0) / pi (0 or 1)
+    q_end: Complex  # q_r at the last sample
+    marginal: NDArray[np.bool_]
+    omega: Float  # refined crossing frequencies
+
+
+def _curve_phase(
+    char: ArrayCharacteristic, cs: CurveSampling, r: int, grid: tuple[Float, Float, Float],
+) -> _CurvePhase:
+    """The phase change of ``q_r = (Kp - Kp_r) + i omega (Kd - Kd_r)`` at every grid point
+    from the crossings of the grid rows by curve ``r`` (`hlstab.linear.counting`'s state
+    machine: ``arg q = n pi`` at the last real-axis point, ``sigma`` the sign of ``Im q``)."""
+    kp, levels, tol = grid
+    KP = kp[None, :]
+    omega, kpr, kdr = cs.omega, cs.kp[:, r], cs.kd[:, r]
+    with np.errstate(invalid="ignore"):
+        above = levels[:, None] > kdr[None, :]
+    rows, segs = np.nonzero(above[:, :-1] != above[:, 1:])
+    nrow = levels.size
+    if rows.size:
+        w_star, z_star, spread = _refine_crossings(char, (rows, segs), levels, (cs, r))
+        kp_star = z_star.real
+    else:
+        w_star = kp_star = spread = np.empty(0)
+    counts = np.bincount(rows, minlength=nrow)
+    max_c = int(counts.max()) if rows.size else 0
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    n = np.where(KP > kpr[0], 0, 1) * np.ones((nrow, 1), dtype=int)
+    n0 = n.copy()
+    marginal = np.zeros(n.shape, dtype=bool)
+    sigma = np.where(above[:, 0], 1, -1)[:, None] * np.ones_like(n)
+    for k in range(max_c):
+        has = counts > k
+        idx = np.where(has, start + k, 0)
+        pk = np.where(has, kp_star[idx], np.nan)[:, None]
+        sk = np.where(has, spread[idx], 0.0)[:, None]
+        sig_after = np.where(above[np.arange(nrow), np.minimum(segs[idx] + 1, omega.size - 1)], 1, -1)
+        r_pos = KP > pk
+        even = n % 2 == 0
+        upd = np.where(even == r_pos, n, np.where(even, n + sigma, n - sigma))
+        h = has[:, None]
+        n = np.where(h, upd, n)
+        sigma = np.where(h, sig_after[:, None], sigma)
+        marginal |= h & (np.abs(KP - pk) <= tol + 10.0 * sk)
+    wm = omega[-1]
+    q_end = (KP - kpr[-1]) + 1j * wm * (levels[:, None] - kdr[-1])
+    theta = np.angle(q_end)
+    odd = n % 2 == 1
+    final = n * np.pi + theta + np.where(odd, np.where(sigma > 0, -np.pi, np.pi), 0.0)
+    return _CurvePhase(dq=final - n0 * np.pi, n0=n0.astype(float), q_end=q_end,
+                       marginal=marginal, omega=w_star)
+
+
+def _refine_crossings(
+    char: ArrayCharacteristic, where: tuple[NDArray[np.intp], NDArray[np.intp]], levels: Float,
+    curve: tuple[CurveSampling, int],
+) -> tuple[Float, Complex, Float]:
+    """Solve ``Kd_r(omega) = level`` in each crossed segment (Illinois in ``log omega``,
+    `illinois_log`), following root ``r`` as the root nearest to the log-linear
+    interpolation of the segment's ends; the frequencies, ``zeta_r`` and its spread there."""
+    rows, segs = where
+    cs, r = curve
+    lo, hi = cs.omega[segs], cs.omega[segs + 1]
+    z_lo, z_hi = cs.zeta[segs, r], cs.zeta[segs + 1, r]
+    lev = levels[rows]
+    ulo, uhi = np.log(lo), np.log(hi)
+
+    def follow(w: Float, which: NDArray[np.intp]) -> tuple[Complex, Float]:
+        t = (np.log(w) - ulo[which]) / (uhi[which] - ulo[which])
+        ref = z_lo[which] + t * (z_hi[which] - z_lo[which])
+        z, _, spread = zeta_roots(char, w)
+        pick = np.argmin(np.where(np.isfinite(z), np.abs(z - ref[:, None]), np.inf), axis=1)
+        take = np.arange(w.size)
+        return z[take, pick], spread[take, pick]
+
+    def g(w: Float, which: NDArray[np.intp]) -> Float:
+        z, _ = follow(w, which)
+        return np.asarray(z.imag / w - lev[which])
+
+    w_star = illinois_log(g, (lo, hi), (cs.kd[segs, r] - lev, cs.kd[segs + 1, r] - lev))
+    z_star, spread = follow(w_star, np.arange(rows.size))
+    return w_star, z_star, spread
+
+
+def _boundary(cs: CurveSampling, plane: GainPlane) -> Float:
+    """The ``N`` curves near the chart as ``[Kp, Kd, omega]`` rows, pieces split by NaN."""
+    pieces = []
+    for r in range(cs.zeta.shape[1]):
+        ok = np.isfinite(cs.kp[:, r])
+        pieces.append(boundary_pieces(cs.kp[ok, r], cs.kd[ok, r], cs.omega[ok], plane))
+    out: list[Float] = []
+    for p in pieces:
+        if p.size:
+            if out:
+                out.append(np.full((1, 3), np.nan))
+            out.append(p)
+    return np.concatenate(out) if out else np.zeros((0, 3))

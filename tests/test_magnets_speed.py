@@ -1,0 +1,120 @@
+"""The fast several-magnet gain plane (docs/model.md sections 7 and 14): the count from the
+``N`` D-decomposition curves (`count_array_plane`) against the brute-force argument
+principle at every point (`count_array`), its boundary rows against ``chi(i omega) = 0``,
+and ``N = 1`` against the single-magnet engine."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hlstab.config.schema import Config
+from hlstab.linear.array_count import count_array, count_array_plane
+from hlstab.linear.counting import MARGINAL, GainPlane, count_gain_plane
+from hlstab.linear.magnets import Layout, magnet_array
+from hlstab.model.bridge import build_model
+from hlstab.model.guideway import LumpedGuideway
+from hlstab.model.magnets import ArrayCharacteristic, MagnetArray, SharedMass
+
+MODEL = build_model(Config())
+SUS = MODEL.suspension
+M = SUS.M
+C_CR = MODEL.beam.critical_speed
+LUMPED = LumpedGuideway(m_g=2e4, k_g=4e8, c_g=3e5)
+
+
+def beam_char(layout: Layout, v_ratio: float) -> ArrayCharacteristic:
+    return magnet_array(MODEL, layout).characteristic(v_ratio * C_CR)
+
+
+def lumped_char(body: str) -> ArrayCharacteristic:
+    arr = MagnetArray(guideway=SharedMass(LUMPED), positions=(-3.0, 3.0), body=body, M=M,
+                      C=SUS.C, R=SUS.R, gap=SUS.gap, J=M * 9.0 if body == "rigid" else None)
+    return arr.characteristic(0.0)
+
+
+def random_grid(seed: int, n: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Sorted random gains over the published chart (0-60 kV/m, 0-100 kV s/m)."""
+    rng = np.random.default_rng(seed)
+    return np.sort(rng.uniform(0.0, 6e4, n[0])), np.sort(rng.uniform(0.0, 1e5, n[1]))
+
+
+def assert_same_counts(fast: np.ndarray, ref: np.ndarray) -> None:
+    """Equal wherever the brute force is certain; the fast count marginal only where the
+    brute force is too (or the point is within rounding of a curve: none on random gains)."""
+    assert np.array_equal(fast[ref >= 0], ref[ref >= 0]), (fast, ref)
+    assert np.all(ref[fast == MARGINAL] == MARGINAL)
+
+
+CASES = [
+    ("modules 5 m", 0.5), ("modules 5 m", 1.3), ("modules 25 m", 1.3),
+    ("rigid 12 m", 0.5), ("rigid 12 m", 1.3), ("rigid off-centre", 1.3), ("rigid three", 0.8),
+]
+LAYOUTS = {
+    "modules 5 m": Layout((-2.5, 2.5)), "modules 25 m": Layout((-12.5, 12.5)),
+    "rigid 12 m": Layout((-6.0, 6.0), "rigid", M * 12.0),
+    "rigid off-centre": Layout((-2.0, 6.0), "rigid", M * 10.0),
+    "rigid three": Layout((-9.0, 0.0, 7.0), "rigid", M * 12.0),
+}
+
+
+@pytest.mark.parametrize(("name", "v_ratio"), CASES)
+def test_plane_count_equals_the_brute_force_count_on_the_beam(name: str, v_ratio: float) -> None:
+    ch = beam_char(LAYOUTS[name], v_ratio)
+    kp, kd = random_grid(CASES.index((name, v_ratio)), (9, 8))
+    fast = count_array_plane(ch, kp, kd)
+    KP, KD = np.meshgrid(kp, kd)
+    assert_same_counts(fast.n_unstable, count_array(ch, KP, KD).n_unstable)
+    assert fast.n_unstable.shape == (kd.size, kp.size) and fast.n_unstable.dtype == np.int8
+
+
+@pytest.mark.parametrize("body", ["modules", "rigid"])
+def test_plane_count_equals_the_brute_force_count_on_a_lumped_guideway(body: str) -> None:
+    """Modules on one lumped mass have a double curve at every frequency (the anti-phase
+    mode), merged exactly."""
+    ch = lumped_char(body)
+    kp, kd = random_grid(7 if body == "rigid" else 8, (9, 8))
+    fast = count_array_plane(ch, kp, kd)
+    KP, KD = np.meshgrid(kp, kd)
+    assert_same_counts(fast.n_unstable, count_array(ch, KP, KD).n_unstable)
+
+
+def test_one_magnet_through_the_array_path_equals_the_single_magnet_engine() -> None:
+    kp, kd = np.linspace(0.0, 6e4, 31), np.linspace(0.0, 1e5, 26)
+    for v_ratio in (0.5, 1.3):
+        fast = count_array_plane(beam_char(Layout((0.0,)), v_ratio), kp, kd).n_unstable
+        ref = count_gain_plane(MODEL.characteristic(v_ratio), GainPlane(kp, kd)).n_unstable
+        both = (fast >= 0) & (ref >= 0)
+        assert both.mean() > 0.97 and np.array_equal(fast[both], ref[both])
+
+
+@pytest.mark.parametrize(("name", "v_ratio"), [("modules 5 m", 0.5), ("rigid off-centre", 1.3)])
+def test_boundary_rows_are_zeros_of_chi_on_the_axis(name: str, v_ratio: float) -> None:
+    ch = beam_char(LAYOUTS[name], v_ratio)
+    kp, kd = np.linspace(0.0, 6e4, 21), np.linspace(0.0, 1e5, 21)
+    b = count_array_plane(ch, kp, kd).boundary
+    assert b.ndim == 2 and b.shape[1] == 3
+    rows = b[np.isfinite(b).all(axis=1)]
+    inside = rows[(rows[:, 0] > 0) & (rows[:, 0] < 6e4) & (rows[:, 1] > 0) & (rows[:, 1] < 1e5)]
+    assert inside.shape[0] > 50
+    res = ch.relative_residual(1j * rows[:, 2], rows[:, 0], rows[:, 1])
+    assert res.max() < 1e-10
+    # the NaN rows split the pieces: the N curves are not joined
+    assert np.isnan(b).any()
+
+
+def test_a_grid_point_on_a_curve_is_marginal() -> None:
+    ch = beam_char(LAYOUTS["modules 5 m"], 0.5)
+    kp, kd = np.linspace(0.0, 6e4, 21), np.linspace(0.0, 1e5, 21)
+    b = count_array_plane(ch, kp, kd).boundary
+    rows = b[np.isfinite(b).all(axis=1)]
+    p, d = rows[np.argmin(np.abs(rows[:, 0] - 3e4) + np.abs(rows[:, 1] - 5e4))][:2]
+    # a grid of three rows through the curve point: the middle point sits on the curve
+    kp3, kd3 = np.array([p - 3e3, p, p + 3e3]), np.array([d - 5e3, d, d + 5e3])
+    got = count_array_plane(ch, kp3, kd3).n_unstable
+    assert got[1, 1] == MARGINAL
+    KP, KD = np.meshgrid(kp3, kd3)
+    ref = count_array(ch, KP, KD).n_unstable
+    ok = np.ones((3, 3), dtype=bool)
+    ok[1, 1] = False
+    assert np.array_equal(got[ok], ref[ok])
