@@ -116,8 +116,9 @@ def label_tracks(
     roots[sigma]`` row by row) (each root moved less than a third of its
     distance to every root unequal to it, at both ends).
 
-    Each root goes to the nearest root of the next sample; several equal roots (a multiple
-    root) share their targets in index order.  The permutations are composed by a prefix
+    Each root goes to the nearest root of the next sample, both taken about the mean of
+    their sample's roots (the motion they share does not count); several equal roots (a
+    multiple root) share their targets in index order.  The permutations are composed by a prefix
     scan (``log2`` of the samples passes)."""
     m, n = roots.shape
     if n == 1 or m < 2:
@@ -125,7 +126,11 @@ def label_tracks(
                                             & np.isfinite(roots[:-1]).all(axis=1))
         fuzz = np.where(fin, 0.0, np.inf)[:, None] * np.ones((1, n))
         return roots.copy(), (fin, fuzz), np.zeros(roots.shape, dtype=np.intp)
-    a, b = roots[:-1], roots[1:]  # (m-1, n)
+    # matched about the mean of the roots (label-free): close curves that move together
+    # (identical magnets far apart) are told apart by their relative motion only
+    with np.errstate(invalid="ignore"):
+        centred = roots - np.nanmean(np.where(np.isfinite(roots), roots, np.nan), axis=1)[:, None]
+    a, b = centred[:-1], centred[1:]  # (m-1, n)
     dist = np.abs(b[:, None, :] - a[:, :, None])  # [i, j, k]: root j at i to root k at i+1
     dist = np.where(np.isfinite(dist), dist, np.inf)
     target = np.argmin(dist, axis=2)  # (m-1, n)
