@@ -10,8 +10,9 @@ import pytest
 
 from hlstab.config.schema import Config
 from hlstab.linear.array_count import count_array, count_array_plane
+from hlstab.linear.array_eigen import array_eigenvalues_plane, located_unstable
 from hlstab.linear.counting import MARGINAL, GainPlane, count_gain_plane
-from hlstab.linear.magnets import Layout, magnet_array
+from hlstab.linear.magnets import Layout, array_eigenvalues, magnet_array
 from hlstab.model.bridge import build_model
 from hlstab.model.guideway import LumpedGuideway
 from hlstab.model.magnets import ArrayCharacteristic, MagnetArray, SharedMass
@@ -118,3 +119,43 @@ def test_a_grid_point_on_a_curve_is_marginal() -> None:
     ok = np.ones((3, 3), dtype=bool)
     ok[1, 1] = False
     assert np.array_equal(got[ok], ref[ok])
+
+
+# --------------------------------------------------------------------------- eigenvalues
+
+
+@pytest.mark.parametrize(("name", "v_ratio"), [("modules 5 m", 0.5), ("modules 25 m", 1.3),
+                                               ("rigid 12 m", 1.3)])
+def test_plane_eigenvalues_are_zeros_and_agree_with_the_count(name: str, v_ratio: float) -> None:
+    ch = beam_char(LAYOUTS[name], v_ratio)
+    kp, kd = np.linspace(0.0, 6e4, 13), np.linspace(0.0, 1e5, 11)
+    count = count_array_plane(ch, kp, kd)
+    eig = array_eigenvalues_plane(ch, kp, kd, None, count.n_unstable)
+    assert eig.shape[:2] == (kd.size, kp.size)
+    KP, KD = np.meshgrid(kp, kd)
+    fin = np.isfinite(eig)
+    gains = (np.broadcast_to(KP[..., None], eig.shape)[fin], np.broadcast_to(KD[..., None], eig.shape)[fin])
+    assert ch.relative_residual(eig[fin], *gains).max() < 1e-9
+    ok = count.n_unstable >= 0
+    assert ok.mean() > 0.95
+    np.testing.assert_array_equal(located_unstable(eig)[ok], count.n_unstable[ok])
+    # the same zeros as the point search of `array_eigenvalues` (each of its roots found)
+    for j, i in ((2, 3), (7, 9), (10, 12)):
+        ref, _ = array_eigenvalues(ch, kp[i], kd[j], int(count.n_unstable[j, i]))
+        got = eig[j, i][np.isfinite(eig[j, i])]
+        for z in ref[ref.real > -0.5 * np.abs(ref)]:  # the vehicle modes near the axis
+            assert np.min(np.abs(got - z)) <= 1e-9 * abs(z), (z, got)
+
+
+def test_plane_eigenvalues_on_a_lumped_guideway_are_the_exact_roots() -> None:
+    ch = lumped_char("modules")
+    kp, kd = np.linspace(0.0, 6e4, 7), np.linspace(0.0, 1e5, 6)
+    count = count_array_plane(ch, kp, kd)
+    eig = array_eigenvalues_plane(ch, kp, kd, None, count.n_unstable)
+    ok = count.n_unstable >= 0
+    np.testing.assert_array_equal(located_unstable(eig)[ok], count.n_unstable[ok])
+    KP, KD = np.meshgrid(kp, kd)
+    fin = np.isfinite(eig)
+    res = ch.relative_residual(eig[fin], np.broadcast_to(KP[..., None], eig.shape)[fin],
+                               np.broadcast_to(KD[..., None], eig.shape)[fin])
+    assert res.max() < 1e-9

@@ -509,3 +509,12 @@ def merge_distinct(out: np.ndarray, new: np.ndarray, cols: np.ndarray) -> None:
                 if not _isfinite(out[r, k]):
                     out[r, k] = cand
                     break
+
+
+# public names of the pieces the several-magnet kernels (`._array_kernels`) share
+cdiv = _div
+cmag = _mag
+cisfinite = _isfinite
+fresh_wavenumbers = _fresh
+fresh_labelled = _fresh_labelled
+track_wavenumbers = _track

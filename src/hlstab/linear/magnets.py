@@ -54,6 +54,7 @@ __all__ = [
     "multiplicities",
     "refine_array_roots",
     "seed_roots",
+    "state_matrix",
 ]
 
 Float = NDArray[np.float64]
@@ -142,10 +143,15 @@ def _merge(found: list[complex], new: Complex) -> list[complex]:
 
 
 def seed_roots(char: ArrayCharacteristic, Kp: float, Kd: float) -> Complex:
-    """The seeds of the vehicle modes: the eigenvalues of the state matrix of the linear
-    model on a rational guideway, the same steady state.  Where ``G_nm = G0hat`` is rational
-    (lumped, rigid guideway) these are the exact zeros of ``chi``; for the beam they are
-    those of the rigid guideway (``G = 0``).
+    """The seeds of the vehicle modes: the eigenvalues of `state_matrix`."""
+    return np.asarray(np.linalg.eigvals(state_matrix(char, Kp, Kd)), dtype=np.complex128)
+
+
+def state_matrix(char: ArrayCharacteristic, Kp: ArrayLike, Kd: ArrayLike) -> Float:
+    """The state matrix of the linear model on a rational guideway, the same steady state,
+    shape ``broadcast(Kp, Kd) + (size, size)`` (affine in the gains).  Where ``G_nm =
+    G0hat`` is rational (lumped, rigid guideway) its eigenvalues are the exact zeros of
+    ``chi``; for the beam they are those of the rigid guideway (``G = 0``).
 
     States: the body coordinates ``q`` and ``q'`` (``u = B q``), the force perturbations
     ``F_n``, and the guideway's controllable realisation ``x`` of ``w = -G0hat sum F``:
@@ -173,21 +179,29 @@ def seed_roots(char: ArrayCharacteristic, Kp: float, Kd: float) -> Complex:
         Dg = float((Cg @ Bg)[0, 0])  # w' = Cg Ag x + Dg f (0 for relative degree 2)
     m = Ag.shape[0]
     ones = np.ones((n, 1))
-    bp = st.b * (Kp - st.Kp_min)
-    bd = st.b * Kd
     size = 2 * r + n + m
-    A = np.zeros((size, size))
     iq, iv, iF, ix = slice(0, r), slice(r, 2 * r), slice(2 * r, 2 * r + n), slice(2 * r + n, size)
-    A[iq, iv] = np.eye(r)
-    A[iv, iF] = wb[:, None] * B.T
-    A[iF, iq] = -bp[:, None] * B
-    A[iF, iv] = -bd[:, None] * B
-    A[iF, iF] = -arr.a * np.eye(n) - Dg * bd[:, None] * ones.T
-    if m:
-        A[iF, ix] = bp[:, None] * Cg + bd[:, None] * (Cg @ Ag)
-        A[ix, iF] = -Bg @ ones.T
-        A[ix, ix] = Ag
-    return np.asarray(np.linalg.eigvals(A), dtype=np.complex128)
+
+    def build(kp: float, kd: float) -> Float:
+        bp = st.b * (kp - st.Kp_min)
+        bd = st.b * kd
+        A = np.zeros((size, size))
+        A[iq, iv] = np.eye(r)
+        A[iv, iF] = wb[:, None] * B.T
+        A[iF, iq] = -bp[:, None] * B
+        A[iF, iv] = -bd[:, None] * B
+        A[iF, iF] = -arr.a * np.eye(n) - Dg * bd[:, None] * ones.T
+        if m:
+            A[iF, ix] = bp[:, None] * Cg + bd[:, None] * (Cg @ Ag)
+            A[ix, iF] = -Bg @ ones.T
+            A[ix, ix] = Ag
+        return A
+
+    kp_a, kd_a = np.broadcast_arrays(np.asarray(Kp, dtype=float), np.asarray(Kd, dtype=float))
+    if kp_a.ndim == 0:
+        return build(float(kp_a), float(kd_a))
+    A0, Ap, Ad = build(0.0, 0.0), build(1.0, 0.0), build(0.0, 1.0)
+    return np.asarray(A0 + kp_a[..., None, None] * (Ap - A0) + kd_a[..., None, None] * (Ad - A0))
 
 
 def array_eigenvalues(

@@ -1,0 +1,342 @@
+"""Compiled (numba) Newton iteration on ``chi`` of several magnets on the beam (docs/model.md
+sections 5, 6 and 14), point by point.
+
+The same arithmetic as `hlstab.model.magnets.ArrayCharacteristic` (``chi = det(Q) det(P + R
+diag(k))``, ``chi'/chi = tr(A^-1 A')``) and `hlstab.model.cross` (the cross receptance by
+residues over the four wavenumbers, which do not depend on the offset), with the wavenumbers
+carried along each Newton path by the single magnet's kernels (`._kernels`): the residues of
+the roots that were in ``Im kappa > 0`` at the seed are summed for ``x >= 0``, the others
+for ``x < 0`` (the analytic continuation from the seed).  A converged point is accepted
+where it is a zero of the physical sheet (``|chi|`` below ``zero_residual`` of the size of
+its expansion in the gains, with the sheet's own labels) and not a root already known.
+
+Packs: ``arr = (prm, offsets, Qt, S, bvec, kpm, scal)`` with ``prm`` the beam's kernel
+parameters, ``offsets`` (N, N) ``x_n - x_m``, ``Qt`` the reduction's ``Q^T``, ``S`` the
+inverse masses, ``bvec`` and ``kpm`` per magnet, ``scal = (a, rank, det Q)``;
+``control = (tol, maxiter, zero_residual)``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from ._kernels import cdiv, cisfinite, cmag, fresh_labelled, fresh_wavenumbers, track_wavenumbers
+
+__all__ = ["solve_points"]
+
+Pack = tuple[Any, ...]
+
+_jit = njit(cache=True, error_model="numpy", nogil=True)
+
+
+@_jit
+def _receptance_matrix(s: complex, sheet: Pack, arr: Pack, out: np.ndarray,
+                       derivative: bool) -> None:
+    """``G(x_n - x_m, s)`` into ``out[0]`` (and ``dG/ds`` into ``out[1]``) by residues
+    (`hlstab.model.cross.cross_receptance_and_derivative`) over the wavenumbers ``sheet =
+    (kappa, upper)``."""
+    kappa, upper = sheet
+    prm, offsets = arr[0], arr[1]
+    EI, rho, c_d, v = prm[0], prm[1], prm[3], prm[4]
+    n = offsets.shape[0]
+    inv = np.empty(4, dtype=np.complex128)
+    dk = np.empty(4, dtype=np.complex128)
+    dkk = np.empty(4, dtype=np.complex128)
+    D_ks = -2j * rho * v
+    for j in range(4):
+        k = kappa[j]
+        dD = 4.0 * EI * k * k * k - 2.0 * rho * v * v * k - 1j * v * (2.0 * rho * s + c_d)
+        inv[j] = cdiv(1.0, dD)
+        dk[j] = -(2.0 * rho * (s - 1j * k * v) + c_d) * inv[j]
+        dkk[j] = 12.0 * EI * k * k - 2.0 * rho * v * v
+    for a in range(n):
+        for c in range(n):
+            x = offsets[a, c]
+            ahead = x >= 0
+            g = 0j
+            dg = 0j
+            for j in range(4):
+                if upper[j] != ahead:
+                    continue
+                ex = np.exp(1j * kappa[j] * x) if x != 0 else 1.0 + 0j
+                g += ex * inv[j]
+                if derivative:
+                    dg += ex * ((1j * x * inv[j] - dkk[j] * inv[j] * inv[j]) * dk[j]
+                                - D_ks * inv[j] * inv[j])
+            sign = 1j if ahead else -1j
+            out[0, a, c] = sign * g
+            if derivative:
+                out[1, a, c] = sign * dg
+
+
+@_jit
+def _pieces(s: complex, G: np.ndarray, arr: Pack, work: np.ndarray, derivative: bool) -> None:
+    """``P``, ``R`` (and ``dP``, ``dR``) of `ArrayCharacteristic` into ``work[0:4]`` from
+    ``G = work[4]`` (and ``dG = work[5]``)."""
+    Qt, S, scal = arr[2], arr[3], arr[6]
+    a, r = scal[0], int(scal[1])
+    n = Qt.shape[0]
+    s2 = s * s
+    for i in range(n):
+        for c in range(n):
+            acc = 0j
+            dacc = 0j
+            for k in range(n):
+                if i < r:
+                    acc += Qt[i, k] * (s2 * G[0, k, c] + S[k, c])
+                    if derivative:
+                        dacc += Qt[i, k] * (2.0 * s * G[0, k, c] + s2 * G[1, k, c])
+                else:
+                    acc += Qt[i, k] * G[0, k, c]
+                    if derivative:
+                        dacc += Qt[i, k] * G[1, k, c]
+            work[1, i, c] = acc
+            if i < r:
+                work[0, i, c] = s2 * (s + a) * Qt[i, c]
+                if derivative:
+                    work[2, i, c] = (3.0 * s2 + 2.0 * a * s) * Qt[i, c]
+            else:
+                work[0, i, c] = (s + a) * Qt[i, c]
+                if derivative:
+                    work[2, i, c] = Qt[i, c] + 0j
+            if derivative:
+                work[3, i, c] = dacc
+
+
+@_jit
+def _lu_det(A: np.ndarray) -> complex:
+    """``det A`` by LU with partial pivoting, ``A`` overwritten by its factors (the row
+    swaps applied); the pivot order into ``A``'s last use is not needed."""
+    n = A.shape[0]
+    det = 1.0 + 0j
+    for k in range(n):
+        p = k
+        best = cmag(A[k, k])
+        for i in range(k + 1, n):
+            m = cmag(A[i, k])
+            if m > best:
+                best = m
+                p = i
+        if best == 0.0:
+            return 0j
+        if p != k:
+            for c in range(n):
+                t = A[k, c]
+                A[k, c] = A[p, c]
+                A[p, c] = t
+            det = -det
+        piv = A[k, k]
+        det *= piv
+        for i in range(k + 1, n):
+            f = cdiv(A[i, k], piv)
+            A[i, k] = f
+            for c in range(k + 1, n):
+                A[i, c] -= f * A[k, c]
+    return det
+
+
+@_jit
+def _det_and_ratio(A: np.ndarray, dA: np.ndarray) -> tuple[complex, complex]:
+    """``det A`` and ``tr(A^-1 dA)`` (``A`` and ``dA`` overwritten)."""
+    n = A.shape[0]
+    perm = np.arange(n)
+    det = 1.0 + 0j
+    for k in range(n):
+        p = k
+        best = cmag(A[k, k])
+        for i in range(k + 1, n):
+            m = cmag(A[i, k])
+            if m > best:
+                best = m
+                p = i
+        if best == 0.0:
+            return 0j, complex(np.nan, np.nan)
+        if p != k:
+            for c in range(n):
+                t = A[k, c]
+                A[k, c] = A[p, c]
+                A[p, c] = t
+                t = dA[k, c]
+                dA[k, c] = dA[p, c]
+                dA[p, c] = t
+            q = perm[k]
+            perm[k] = perm[p]
+            perm[p] = q
+            det = -det
+        piv = A[k, k]
+        det *= piv
+        for i in range(k + 1, n):
+            f = cdiv(A[i, k], piv)
+            A[i, k] = f
+            for c in range(k + 1, n):
+                A[i, c] -= f * A[k, c]
+            for c in range(n):
+                dA[i, c] -= f * dA[k, c]
+    # back substitution U X = dA (rows permuted alike: the trace is unchanged)
+    trace = 0j
+    for c in range(n):
+        for i in range(n - 1, -1, -1):
+            acc = dA[i, c]
+            for k in range(i + 1, n):
+                acc -= A[i, k] * dA[k, c]
+            dA[i, c] = cdiv(acc, A[i, i])
+        trace += dA[c, c]
+    return det, trace
+
+
+@_jit
+def _chi_and_ratio(s: complex, gains: tuple[float, float], arr: Pack,
+                   scratch: Pack) -> tuple[complex, complex]:
+    """``chi`` and ``chi'/chi`` at ``s`` on the continuation (``ws[0]`` tracked to ``s``)."""
+    p, d = gains
+    ws, upper, work = scratch
+    prm, bvec, kpm, scal = arr[0], arr[4], arr[5], arr[6]
+    n = bvec.shape[0]
+    track_wavenumbers(s, prm, ws)
+    G = work[4:6]
+    _receptance_matrix(s, (ws[0], upper), arr, G, True)
+    _pieces(s, G, arr, work, True)
+    A = work[6]
+    dA = work[7]
+    for c in range(n):
+        k = bvec[c] * (p - kpm[c] + d * s)
+        dk = bvec[c] * d
+        for i in range(n):
+            A[i, c] = work[0, i, c] + work[1, i, c] * k
+            dA[i, c] = work[2, i, c] + work[3, i, c] * k + work[1, i, c] * dk
+    det, ratio = _det_and_ratio(A, dA)
+    return scal[2] * det, ratio
+
+
+@_jit
+def _sheet_residual(s: complex, gains: tuple[float, float], arr: Pack, scratch: Pack) -> float:
+    """``|chi| / sum_T |c_T| prod |k_n|`` on the physical sheet at ``s`` (fresh wavenumbers,
+    labelled by ``Im kappa > 0``; `ArrayCharacteristic.relative_residual`)."""
+    p, d = gains
+    ws, work = scratch[0], scratch[2]
+    prm, bvec, kpm, scal = arr[0], arr[4], arr[5], arr[6]
+    n = bvec.shape[0]
+    fresh_wavenumbers(s, prm, ws[1])
+    upper = np.empty(4, dtype=np.bool_)
+    for j in range(4):
+        upper[j] = ws[1, j].imag > 0
+    G = work[4:6]
+    _receptance_matrix(s, (ws[1], upper), arr, G, False)
+    _pieces(s, G, arr, work, False)
+    A = work[6]
+    kk = np.empty(n, dtype=np.complex128)
+    kabs = np.empty(n)
+    for c in range(n):
+        kk[c] = bvec[c] * (p - kpm[c] + d * s)
+        kabs[c] = bvec[c] * (abs(p) + kpm[c] + abs(d) * cmag(s))
+        for i in range(n):
+            A[i, c] = work[0, i, c] + work[1, i, c] * kk[c]
+    chi = scal[2] * _lu_det(A)
+    scale = 0.0
+    for t in range(2 ** n):
+        prod = 1.0
+        for c in range(n):
+            use_r = (t >> c) & 1
+            if use_r:
+                prod *= kabs[c]
+            for i in range(n):
+                A[i, c] = work[1, i, c] if use_r else work[0, i, c]
+        scale += cmag(_lu_det(A)) * abs(scal[2]) * prod
+    return cmag(chi) / scale if scale > 0 else np.inf
+
+
+@_jit
+def _newton(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
+            setup: Pack) -> tuple[complex, bool]:
+    """Newton on the continuation of ``chi`` from ``s`` (wavenumbers and labels set up in
+    ``scratch``), deflating ``known[:nk]``; the single magnet's step rule (`._kernels`)."""
+    known, nk = deflate
+    control, scratch = setup
+    tol, maxiter = control[0], int(control[1])
+    previous = np.nan
+    for _ in range(maxiter):
+        chi, ratio = _chi_and_ratio(s, gains, arr, scratch)
+        for q in range(nk):
+            ratio = ratio - cdiv(1.0, s - known[q])
+        step = cdiv(1.0, ratio)
+        if not cisfinite(step):
+            step = 0j
+        abs_s = cmag(s)
+        limit = 0.3 * (abs_s + 10.0)
+        size = cmag(step)
+        if size > limit:
+            step = step * limit / size
+            size = cmag(step)
+        scale = tol * max(abs_s, 1e-3)
+        small = size <= scale or (size <= 1e-3 * previous and size * size <= 0.1 * scale * previous)
+        previous = size
+        s = s - step
+        if small or not cisfinite(s) or chi == 0:
+            return s, cisfinite(s)
+    return s, False
+
+
+@_jit
+def solve_points(seeds: np.ndarray, known: np.ndarray, gains: tuple[np.ndarray, np.ndarray],
+                 arr: Pack, control: Pack) -> np.ndarray:
+    """Zeros of ``chi`` at every point ``i`` (gains ``Kp - 0 = kp[i]``, ``kd[i]``: user gains,
+    ``Kp_min`` is in ``arr``) from its ``seeds[i]`` (NaN: none), one after the other, each
+    deflating the roots known at the point (``known[i]``, NaN-padded) and those found so
+    far.  Returns ``(npt, slots)`` roots, NaN-padded: each accepted root and, for a complex
+    one, its conjugate, in the order found (``slots = seeds.shape[1] * 2``)."""
+    kp, kd = gains
+    zero_residual = control[2]
+    npt, k = seeds.shape
+    kk = known.shape[1]
+    n = arr[4].shape[0]
+    out = np.full((npt, 2 * k), np.nan + 0j)
+    buf = np.empty(kk + 2 * k, dtype=np.complex128)
+    ws = np.empty((3, 4), dtype=np.complex128)
+    upper = np.empty(4, dtype=np.bool_)
+    work = np.empty((8, n, n), dtype=np.complex128)
+    scratch = (ws, upper, work)
+    for i in range(npt):
+        nb = 0
+        for q in range(kk):
+            if cisfinite(known[i, q]):
+                buf[nb] = known[i, q]
+                nb += 1
+        nout = 0
+        for j in range(k):
+            s0 = seeds[i, j]
+            if not cisfinite(s0):
+                continue
+            # a seed on a root already found (double seeds: magnets alike) is moved off it
+            # (the deflation's pole), as `hlstab.linear.magnets.array_eigenvalues` does
+            for q in range(nb):
+                if cmag(s0 - buf[q]) <= 1e-6 * (cmag(s0) + 1e-3):
+                    s0 = s0 + 1e-3 * (cmag(s0) + 1e-3) * (0.7071067811865476 + 0.7071067811865476j)
+                    break
+            fresh_labelled(s0, arr[0], ws[0], upper)
+            s, ok = _newton(s0, (kp[i], kd[i]), (buf, nb), arr, (control, scratch))
+            if not ok:
+                continue
+            near = np.inf
+            for q in range(nb):
+                near = min(near, cmag(s - buf[q]) / (cmag(s) + 1e-9))
+            if near < 1e-7:
+                continue
+            if not _sheet_residual(s, (kp[i], kd[i]), arr, scratch) <= zero_residual:
+                continue
+            if abs(s.imag) <= 1e-9 * cmag(s):
+                s = complex(s.real, 0.0)
+            buf[nb] = s
+            nb += 1
+            out[i, nout] = s
+            nout += 1
+            if s.imag != 0:
+                c = s.conjugate()
+                buf[nb] = c
+                nb += 1
+                out[i, nout] = c
+                nout += 1
+    return out
+

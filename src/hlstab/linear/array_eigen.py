@@ -1,0 +1,303 @@
+"""Eigenvalues of several magnets on a whole gain plane (docs/model.md sections 6, 7 and 14).
+
+`array_eigenvalues_plane` locates the zeros of ``chi`` at every grid point, as the single
+magnet's `hlstab.linear.eigenvalues.eigenvalues_gain_plane` does:
+
+* on a rational guideway (lumped, rigid) they are the eigenvalues of the state matrix
+  (`hlstab.linear.magnets.state_matrix`), exact, batched over the plane;
+* on the beam, by Newton with the analytic derivative in a compiled per-point kernel
+  (`._array_kernels`): on every ``COARSE_STEP``-th grid line from the rigid-guideway seeds
+  (each seed deflating the roots found before it at its point: identical magnets have
+  double seeds), then from converged grid neighbours; on the full grid from the nearest
+  coarse node's roots, the seeds again where a root of the node was not found; finally,
+  wherever the certified count (``n_unstable``) reports more zeros in ``Re s > 0`` than were
+  located, a deflated search from seeds just right of the axis at the curves' crossing
+  frequencies and spread over ``Re s > 0``.
+
+Only the seeds in ``Im s >= 0`` are run: the conjugate of each complex zero found is a zero
+too and is added.  The result is NaN-padded, the modes of each point sorted by imaginary
+then real part; ``located_unstable`` counts those in ``Re s > 0``.
+"""
+
+from __future__ import annotations
+
+from typing import TypedDict, Unpack, cast
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..compiled import interruptible
+from ..model.cross import BeamCross
+from ..model.magnets import ArrayCharacteristic
+from .magnets import array_eigenvalues, state_matrix
+from .numerics import Numerics
+
+__all__ = ["COARSE_STEP", "array_eigenvalues_plane", "located_unstable"]
+
+Float = NDArray[np.float64]
+Complex = NDArray[np.complex128]
+
+#: stride of the coarse grid of the robust search
+COARSE_STEP = 4
+#: Newton iteration limit from a neighbour's or the coarse node's root
+NEIGHBOUR_MAXITER = 12
+#: relative residual below which a point is a zero (as `hlstab.linear.magnets`)
+ZERO_RESIDUAL = 1e-9
+
+
+def located_unstable(eig: Complex) -> NDArray[np.int8]:
+    """The located eigenvalues in ``Re s > 0`` per point."""
+    return np.sum(np.isfinite(eig) & (eig.real > 0), axis=-1).astype(np.int8)
+
+
+class PlaneHints(TypedDict, total=False):
+    """Keyword options of `array_eigenvalues_plane`."""
+
+    #: frequencies (rad/s) where the count's curves cross grid rows: seeds of the
+    #: completeness search (`hlstab.linear.array_count.ArrayPlaneCount.crossing_omega`)
+    crossing_omega: ArrayLike | None
+
+
+def array_eigenvalues_plane(
+    char: ArrayCharacteristic, kp: ArrayLike, kd: ArrayLike, numerics: Numerics | None = None,
+    n_unstable: NDArray[np.int8] | None = None, **hints: Unpack[PlaneHints],
+) -> Complex:
+    """Zeros of ``chi`` at every point of the grid ``kp`` x ``kd`` (V/m, V s/m), shape
+    ``(len(kd), len(kp), modes)``, NaN-padded (module docstring); ``n_unstable`` (the
+    certified count, ``(len(kd), len(kp))``) drives the completeness search, whose seeds
+    include the ``crossing_omega`` (rad/s) of the count."""
+    num = numerics or Numerics()
+    del hints  # the point search (`array_eigenvalues`) seeds itself
+    kp = np.atleast_1d(np.asarray(kp, dtype=float))
+    kd = np.atleast_1d(np.asarray(kd, dtype=float))
+    KP, KD = np.meshgrid(kp, kd)
+    if char.array.guideway.rational is not None or not char.array.guideway.has_cuts:
+        roots = _state_roots(char, KP, KD)
+        roots = np.where(np.abs(roots.imag) <= 1e-12 * np.abs(roots), roots.real + 0j, roots)
+        return _sort(roots)
+    arr = _pack(char)
+    control = (float(num.newton_tol), float(num.newton_maxiter), ZERO_RESIDUAL)
+    nb = (float(num.newton_tol), float(NEIGHBOUR_MAXITER), ZERO_RESIDUAL)
+    ci, cj = _coarse(kp.size), _coarse(kd.size)
+    ckp, ckd = np.meshgrid(kp[ci], kd[cj])
+    coarse = _robust(char, arr, (ckp.ravel(), ckd.ravel()), (control, nb), (cj.size, ci.size))
+    if n_unstable is not None:  # complete the coarse nodes first: the full grid starts there
+        ctarget = np.asarray(n_unstable)[np.ix_(cj, ci)]
+        coarse = _complete(char, _sort(coarse).reshape(cj.size, ci.size, -1), (ckp, ckd),
+                           ctarget, num).reshape(cj.size * ci.size, -1)
+    # the full grid from the nearest coarse node's roots
+    near_i = np.abs(np.arange(kp.size)[:, None] - ci[None, :]).argmin(axis=1)
+    near_j = np.abs(np.arange(kd.size)[:, None] - cj[None, :]).argmin(axis=1)
+    node = (near_j[:, None] * ci.size + near_i[None, :]).ravel()
+    kp_f, kd_f = KP.ravel(), KD.ravel()
+    start = _upper(coarse[node])
+    found = _solve(arr, start, None, (kp_f, kd_f), nb)
+    short = np.isfinite(found).sum(axis=1) < np.isfinite(coarse[node]).sum(axis=1)
+    rows = np.nonzero(short)[0]
+    if rows.size:
+        seeds = _upper(_state_roots(char, kp_f[rows], kd_f[rows]))
+        more = _solve(arr, seeds, found[rows], (kp_f[rows], kd_f[rows]), control)
+        found = _widen(found, rows, more)
+    eig = _sort(found).reshape(kd.size, kp.size, -1)
+    if n_unstable is not None:
+        eig = _complete(char, eig, (KP, KD), np.asarray(n_unstable), num)
+    return eig
+
+
+def _state_roots(char: ArrayCharacteristic, kp: ArrayLike, kd: ArrayLike) -> Complex:
+    """The eigenvalues of the state matrices at the gains (the seeds; exact on a rational
+    guideway)."""
+    return np.asarray(np.linalg.eigvals(state_matrix(char, kp, kd)), dtype=np.complex128)
+
+
+def _pack(char: ArrayCharacteristic) -> tuple[NDArray, ...]:
+    """The kernels' ``arr`` pack (`._array_kernels`)."""
+    gw = cast(BeamCross, char.array.guideway)  # the only guideway with cuts
+    prm = gw.beam.kernel_parameters(char.v)
+    st = char.steady
+    scal = np.array([char.array.a, float(char.rank), char.det_Q])
+    return (prm, np.ascontiguousarray(char.array.offsets), np.ascontiguousarray(char.Q.T),
+            np.ascontiguousarray(char.S), np.ascontiguousarray(st.b),
+            np.ascontiguousarray(st.Kp_min), scal)
+
+
+def _solve(
+    arr: tuple[NDArray, ...], seeds: Complex, known: Complex | None, gains: tuple[Float, Float],
+    control: tuple[float, float, float],
+) -> Complex:
+    from ._array_kernels import solve_points
+
+    kn = np.zeros((seeds.shape[0], 0), dtype=np.complex128) if known is None else known
+    with interruptible():
+        out = solve_points(np.ascontiguousarray(seeds, dtype=np.complex128),
+                           np.ascontiguousarray(kn, dtype=np.complex128),
+                           (np.ascontiguousarray(gains[0]), np.ascontiguousarray(gains[1])),
+                           arr, control)
+    return _compact(np.asarray(out))
+
+
+def _compact(roots: Complex) -> Complex:
+    """The finite roots of each row first, the columns that are NaN everywhere dropped."""
+    order = np.argsort(~np.isfinite(roots), axis=1, kind="stable")
+    out = np.take_along_axis(roots, order, axis=1)
+    keep = np.asarray(np.isfinite(out).any(axis=0))
+    keep[0] = True
+    return out[:, keep]
+
+
+def _coarse(n: int) -> NDArray[np.intp]:
+    idx = np.arange(0, n, COARSE_STEP)
+    return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
+
+
+def _upper(roots: Complex) -> Complex:
+    """The roots in ``Im s >= 0`` (others NaN), the finite ones first."""
+    up = np.where(np.isfinite(roots) & (roots.imag >= 0), roots, np.nan + 0j)
+    order = np.argsort(~np.isfinite(up), axis=1, kind="stable")
+    out = np.take_along_axis(up, order, axis=1)
+    keep = np.isfinite(out).any(axis=0)
+    return out[:, keep] if keep.any() else out[:, :1]
+
+
+def _widen(found: Complex, rows: NDArray[np.intp], more: Complex) -> Complex:
+    """``found`` with the distinct roots of ``more`` added at ``rows`` (columns grown)."""
+    merged = _distinct(np.concatenate([found[rows], more], axis=1))
+    width = max(found.shape[1], int(np.isfinite(merged).sum(axis=1).max(initial=0)))
+    out = np.full((found.shape[0], width), np.nan + 0j)
+    out[:, : found.shape[1]] = found
+    out[rows] = np.nan
+    k = min(width, merged.shape[1])
+    out[rows, :k] = merged[:, :k]
+    return out
+
+
+def _distinct(roots: Complex) -> Complex:
+    """Rows of roots with later duplicates (1e-7 relative) removed, the finite first."""
+    d = np.abs(roots[:, :, None] - roots[:, None, :]) / (np.abs(roots)[:, :, None] + 1e-9)
+    earlier = np.tril(np.ones((roots.shape[1],) * 2, dtype=bool), -1)
+    with np.errstate(invalid="ignore"):
+        dup = (earlier[None] & (d < 1e-7)).any(axis=2)
+    out = np.where(dup, np.nan + 0j, roots)
+    order = np.argsort(~np.isfinite(out), axis=1, kind="stable")
+    return np.take_along_axis(out, order, axis=1)
+
+
+def _sort(roots: Complex) -> Complex:
+    """Each point's roots sorted by imaginary then real part, NaN last; all-NaN columns
+    dropped."""
+    flat = roots.reshape(-1, roots.shape[-1])
+    fin = np.isfinite(flat)
+    im = np.where(fin, np.round(flat.imag, 9), np.inf)
+    re = np.where(fin, flat.real, np.inf)
+    order = np.lexsort((re, im), axis=-1)
+    out = np.take_along_axis(flat, order, axis=1)
+    keep = np.isfinite(out).any(axis=0)
+    out = out[:, keep] if keep.any() else out[:, :1]
+    return out.reshape(roots.shape[:-1] + (out.shape[1],))
+
+
+def _robust(
+    char: ArrayCharacteristic, arr: tuple[NDArray, ...], gains: tuple[Float, Float],
+    controls: tuple[tuple[float, float, float], tuple[float, float, float]], shape: tuple[int, int],
+) -> Complex:
+    """The coarse grid: the seeds at every point, then roots carried from grid neighbours
+    (three passes over the four directions) where a point has fewer than a neighbour."""
+    control, nb = controls
+    kp, kd = gains
+    seeds = _upper(_state_roots(char, kp, kd))
+    found = _solve(arr, seeds, None, gains, control)
+    nj, ni = shape
+    for _ in range(3):
+        before = int(np.isfinite(found).sum())
+        for axis, shift in ((0, 1), (0, -1), (1, 1), (1, -1)):
+            grid = found.reshape(nj, ni, -1)
+            rolled = np.roll(grid, shift, axis=axis)
+            edge = [slice(None)] * 3
+            edge[axis] = 0 if shift == 1 else -1  # type: ignore[call-overload]
+            rolled[tuple(edge)] = np.nan
+            nbr = rolled.reshape(nj * ni, -1)
+            rows = np.nonzero(np.isfinite(nbr).sum(axis=1) > np.isfinite(found).sum(axis=1))[0]
+            if rows.size:
+                more = _solve(arr, _upper(nbr[rows]), found[rows], (kp[rows], kd[rows]), nb)
+                found = _widen(found, rows, more)
+        if int(np.isfinite(found).sum()) == before:
+            break
+    return found
+
+
+#: points on the small circle of the multiplicity test (a winding of up to 3 keeps every
+#: phase step below pi/4 when no other zero is near)
+CIRCLE = 32
+
+
+def _repeat_multiple(
+    char: ArrayCharacteristic, eig: Complex, grid: tuple[Float, Float], where: NDArray[np.bool_],
+) -> Complex:
+    """The located zeros in ``Re s > 0`` at the points ``where`` repeated by their
+    multiplicity: the winding number of ``chi`` on a circle of radius ``1e-6 (|r| + 1)`` (at
+    most a third of the distance to the point's nearest other root) about each, where every
+    phase step is below ``pi/4`` (`hlstab.linear.magnets.multiplicities`, batched).  Identical
+    magnets have double zeros that Newton finds once."""
+    KP, KD = grid
+    jj, ii = np.nonzero(where)
+    roots = eig[jj, ii]  # (P, modes)
+    dist = np.abs(roots[:, :, None] - roots[:, None, :])
+    dist = np.where(np.eye(roots.shape[1], dtype=bool)[None] | ~np.isfinite(dist), np.inf, dist)
+    pick = np.isfinite(roots) & (roots.real > 0)
+    p, k = np.nonzero(pick)
+    if p.size == 0:
+        return eig
+    r = roots[p, k]
+    radius = np.minimum(1e-6 * (np.abs(r) + 1.0), dist[p, k].min(axis=1) / 3.0)
+    theta = np.linspace(0.0, 2.0 * np.pi, CIRCLE + 1)[:-1]
+    pts = r[:, None] + radius[:, None] * np.exp(1j * theta)[None, :]
+    chi = char(pts, KP[jj[p], ii[p]][:, None], KD[jj[p], ii[p]][:, None])
+    steps = np.angle(np.roll(chi, -1, axis=1) / chi)
+    wind = np.rint(steps.sum(axis=1) / (2.0 * np.pi)).astype(int)
+    mult = np.where((np.abs(steps).max(axis=1) < np.pi / 4) & (wind >= 1), wind, 1)
+    extra = np.zeros(roots.shape[0], dtype=int)
+    np.add.at(extra, p, mult - 1)
+    if not extra.any():
+        return eig
+    width = int(np.isfinite(roots).sum(axis=1).max()) + int(extra.max())
+    flat = eig.reshape(-1, eig.shape[-1])
+    out = np.full((flat.shape[0], max(width, flat.shape[1])), np.nan + 0j)
+    out[:, : flat.shape[1]] = flat
+    rows = jj * eig.shape[1] + ii
+    for q in np.nonzero(mult > 1)[0]:  # the few multiple zeros: append the copies
+        row = rows[p[q]]
+        free = np.nonzero(~np.isfinite(out[row]))[0]
+        out[row, free[: mult[q] - 1]] = r[q]
+    return _sort(out).reshape(eig.shape[:2] + (-1,))
+
+
+def _complete(
+    char: ArrayCharacteristic, eig: Complex, grid: tuple[Float, Float], target: NDArray,
+    num: Numerics,
+) -> Complex:
+    """Where the count reports more zeros in ``Re s > 0`` than were located, the point's
+    own search (`hlstab.linear.magnets.array_eigenvalues`: seeds, doubled seeds deflated,
+    multiplicities by winding, the deflated search right of the axis); a point where that
+    finds fewer keeps them (``located_unstable`` then says so)."""
+    KP, KD = grid
+    t = target.astype(int)
+    miss = (t >= 0) & (t > located_unstable(eig))
+    if not miss.any():
+        return eig
+    eig = _repeat_multiple(char, eig, (KP, KD), miss)
+    miss = (t >= 0) & (t > located_unstable(eig))
+    if not miss.any():
+        return eig
+    jj, ii = np.nonzero(miss)
+    flat = eig.reshape(-1, eig.shape[-1])
+    rows = jj * eig.shape[1] + ii
+    found = [array_eigenvalues(char, float(KP[j, i]), float(KD[j, i]), int(t[j, i]), num)[0]
+             for j, i in zip(jj, ii, strict=True)]  # the few points the plane search missed
+    width = max(flat.shape[1], max(f.size for f in found))
+    more = np.full((rows.size, width), np.nan + 0j)
+    for r, f in enumerate(found):
+        more[r, : f.size] = f
+    out = np.full((flat.shape[0], width), np.nan + 0j)
+    out[:, : flat.shape[1]] = flat
+    out[rows] = more
+    return _sort(out).reshape(eig.shape[:2] + (-1,))
