@@ -13,7 +13,8 @@ its expansion in the gains, with the sheet's own labels) and not a root already 
 Packs: ``arr = (prm, offsets, Qt, S, bvec, kpm, scal)`` with ``prm`` the beam's kernel
 parameters, ``offsets`` (N, N) ``x_n - x_m``, ``Qt`` the reduction's ``Q^T``, ``S`` the
 inverse masses, ``bvec`` and ``kpm`` per magnet, ``scal = (a, rank, det Q)``;
-``control = (tol, maxiter, zero_residual)``.
+``control = (tol, maxiter, zero_residual, off_axis)``: ``off_axis`` moves real seeds
+(the rigid guideway's) off the real axis, from which Newton cannot reach a complex pair.
 """
 
 from __future__ import annotations
@@ -25,11 +26,14 @@ from numba import njit
 
 from ._kernels import cdiv, cisfinite, cmag, fresh_labelled, fresh_wavenumbers, track_wavenumbers
 
-__all__ = ["solve_points"]
+__all__ = ["solve_points", "windings"]
 
 Pack = tuple[Any, ...]
 
 _jit = njit(cache=True, error_model="numpy", nogil=True)
+
+#: relative step tolerance at a multiple zero (located to about sqrt(eps) = 1.5e-8 only)
+MULTIPLE_TOL = 1e-7
 
 
 @_jit
@@ -257,6 +261,12 @@ def _newton(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
     control, scratch = setup
     tol, maxiter = control[0], int(control[1])
     previous = np.nan
+    # a multiple zero (identical magnets: the coil modes of two modules) makes Newton linear,
+    # each step (m - 1)/m of the last: two such ratios in a row give m, and the steps are
+    # multiplied by it; such a zero is known to about sqrt(eps) only, so the tolerance is
+    # MULTIPLE_TOL there
+    mult = 1.0
+    last_ratio = np.nan
     for _ in range(maxiter):
         chi, ratio = _chi_and_ratio(s, gains, arr, scratch)
         for q in range(nk):
@@ -265,14 +275,25 @@ def _newton(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
         if not cisfinite(step):
             step = 0j
         abs_s = cmag(s)
+        raw = cmag(step)
+        if previous > 0:
+            r = raw / previous
+            if mult == 1.0:
+                if 0.3 < r < 0.85 and 0.3 < last_ratio < 0.85 and abs(r - last_ratio) < 0.1:
+                    mult = float(round(1.0 / (1.0 - r)))
+            elif r > 0.9:  # two simple zeros close together: the multiplied steps overshoot
+                mult = 1.0
+                r = np.nan
+            last_ratio = r
+        step = step * mult
         limit = 0.3 * (abs_s + 10.0)
         size = cmag(step)
         if size > limit:
             step = step * limit / size
             size = cmag(step)
-        scale = tol * max(abs_s, 1e-3)
+        scale = (tol if mult == 1.0 else max(tol, MULTIPLE_TOL)) * max(abs_s, 1e-3)
         small = size <= scale or (size <= 1e-3 * previous and size * size <= 0.1 * scale * previous)
-        previous = size
+        previous = raw
         s = s - step
         if small or not cisfinite(s) or chi == 0:
             return s, cisfinite(s)
@@ -315,6 +336,8 @@ def solve_points(seeds: np.ndarray, known: np.ndarray, gains: tuple[np.ndarray, 
                 if cmag(s0 - buf[q]) <= 1e-6 * (cmag(s0) + 1e-3):
                     s0 = s0 + 1e-3 * (cmag(s0) + 1e-3) * (0.7071067811865476 + 0.7071067811865476j)
                     break
+            if s0.imag == 0 and control[3]:  # off the axis: a pair of zeros may lie close to it
+                s0 = complex(s0.real, 1e-4 * (abs(s0.real) + 1e-3))
             fresh_labelled(s0, arr[0], ws[0], upper)
             s, ok = _newton(s0, (kp[i], kd[i]), (buf, nb), arr, (control, scratch))
             if not ok:
@@ -340,3 +363,58 @@ def solve_points(seeds: np.ndarray, known: np.ndarray, gains: tuple[np.ndarray, 
                 nout += 1
     return out
 
+
+
+@_jit
+def _chi_physical(s: complex, gains: tuple[float, float], arr: Pack, scratch: Pack) -> complex:
+    """``chi`` at ``s`` on the physical sheet (fresh wavenumbers labelled by ``Im kappa > 0``)."""
+    p, d = gains
+    ws, work = scratch[0], scratch[2]
+    prm, bvec, kpm, scal = arr[0], arr[4], arr[5], arr[6]
+    n = bvec.shape[0]
+    fresh_wavenumbers(s, prm, ws[1])
+    upper = np.empty(4, dtype=np.bool_)
+    for j in range(4):
+        upper[j] = ws[1, j].imag > 0
+    G = work[4:6]
+    _receptance_matrix(s, (ws[1], upper), arr, G, False)
+    _pieces(s, G, arr, work, False)
+    A = work[6]
+    for c in range(n):
+        k = bvec[c] * (p - kpm[c] + d * s)
+        for i in range(n):
+            A[i, c] = work[0, i, c] + work[1, i, c] * k
+    return scal[2] * _lu_det(A)
+
+
+@_jit
+def windings(roots: np.ndarray, radius: np.ndarray, gains: tuple[np.ndarray, np.ndarray],
+             arr: Pack, points: int) -> np.ndarray:
+    """The winding number of ``chi`` (physical sheet) on the circle of ``radius[i]`` about
+    ``roots[i]`` at the gains ``(kp[i], kd[i])``, from ``points`` samples; 0 where a phase
+    step reaches ``pi/4`` (not resolved)."""
+    kp, kd = gains
+    n = arr[4].shape[0]
+    ws = np.empty((3, 4), dtype=np.complex128)
+    work = np.empty((8, n, n), dtype=np.complex128)
+    scratch = (ws, np.empty(4, dtype=np.bool_), work)
+    out = np.zeros(roots.shape[0], dtype=np.int64)
+    for i in range(roots.shape[0]):
+        first = 0j
+        last = 0j
+        total = 0.0
+        resolved = True
+        for q in range(points + 1):
+            t = 2.0 * np.pi * (q % points) / points
+            z = roots[i] + radius[i] * complex(np.cos(t), np.sin(t))
+            chi = _chi_physical(z, (kp[i], kd[i]), arr, scratch) if q < points else first
+            if q == 0:
+                first = chi
+            else:
+                step = np.angle(cdiv(chi, last))
+                if abs(step) >= np.pi / 4:
+                    resolved = False
+                total += step
+            last = chi
+        out[i] = round(total / (2.0 * np.pi)) if resolved else 0
+    return out

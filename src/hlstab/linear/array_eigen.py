@@ -32,15 +32,21 @@ from ..model.magnets import ArrayCharacteristic
 from .magnets import array_eigenvalues, state_matrix
 from .numerics import Numerics
 
-__all__ = ["COARSE_STEP", "array_eigenvalues_plane", "located_unstable"]
+__all__ = ["COARSE_STEP", "MAX_POINT_SEARCHES", "array_eigenvalues_plane", "located_unstable"]
 
 Float = NDArray[np.float64]
 Complex = NDArray[np.complex128]
+#: the kernels' ``control = (tol, maxiter, zero_residual, off_axis)`` (`._array_kernels`)
+Control = tuple[float, float, float, float]
 
 #: stride of the coarse grid of the robust search
 COARSE_STEP = 4
 #: Newton iteration limit from a neighbour's or the coarse node's root
 NEIGHBOUR_MAXITER = 12
+#: the most points of a plane given the point search (`array_eigenvalues`, tens of ms each)
+#: where the plane search located fewer zeros in ``Re s > 0`` than counted; the rest keep
+#: what was located (``located_unstable`` below the count says so)
+MAX_POINT_SEARCHES = 200
 #: relative residual below which a point is a zero (as `hlstab.linear.magnets`)
 ZERO_RESIDUAL = 1e-9
 
@@ -76,8 +82,10 @@ def array_eigenvalues_plane(
         roots = np.where(np.abs(roots.imag) <= 1e-12 * np.abs(roots), roots.real + 0j, roots)
         return _sort(roots)
     arr = _pack(char)
-    control = (float(num.newton_tol), float(num.newton_maxiter), ZERO_RESIDUAL)
-    nb = (float(num.newton_tol), float(NEIGHBOUR_MAXITER), ZERO_RESIDUAL)
+    # seeds of the rigid guideway (moved off the real axis) and roots of neighbours (not)
+    control = (float(num.newton_tol), float(num.newton_maxiter), ZERO_RESIDUAL, 1.0)
+    nb = (float(num.newton_tol), float(NEIGHBOUR_MAXITER), ZERO_RESIDUAL, 0.0)
+    nb_seeds = (float(num.newton_tol), float(NEIGHBOUR_MAXITER), ZERO_RESIDUAL, 1.0)
     ci, cj = _coarse(kp.size), _coarse(kd.size)
     ckp, ckd = np.meshgrid(kp[ci], kd[cj])
     coarse = _robust(char, arr, (ckp.ravel(), ckd.ravel()), (control, nb), (cj.size, ci.size))
@@ -90,14 +98,16 @@ def array_eigenvalues_plane(
     near_j = np.abs(np.arange(kd.size)[:, None] - cj[None, :]).argmin(axis=1)
     node = (near_j[:, None] * ci.size + near_i[None, :]).ravel()
     kp_f, kd_f = KP.ravel(), KD.ravel()
+    coarse = _distinct(coarse)  # multiple zeros are one seed (their copies come last)
     start = _upper(coarse[node])
     found = _solve(arr, start, None, (kp_f, kd_f), nb)
     short = np.isfinite(found).sum(axis=1) < np.isfinite(coarse[node]).sum(axis=1)
     rows = np.nonzero(short)[0]
     if rows.size:
         seeds = _upper(_state_roots(char, kp_f[rows], kd_f[rows]))
-        more = _solve(arr, seeds, found[rows], (kp_f[rows], kd_f[rows]), control)
+        more = _solve(arr, seeds, found[rows], (kp_f[rows], kd_f[rows]), nb_seeds)
         found = _widen(found, rows, more)
+    found = _from_neighbours(arr, found, (kp_f, kd_f), nb, (kd.size, kp.size))
     eig = _sort(found).reshape(kd.size, kp.size, -1)
     if n_unstable is not None:
         eig = _complete(char, eig, (KP, KD), np.asarray(n_unstable), num)
@@ -123,7 +133,7 @@ def _pack(char: ArrayCharacteristic) -> tuple[NDArray, ...]:
 
 def _solve(
     arr: tuple[NDArray, ...], seeds: Complex, known: Complex | None, gains: tuple[Float, Float],
-    control: tuple[float, float, float],
+    control: Control,
 ) -> Complex:
     from ._array_kernels import solve_points
 
@@ -198,14 +208,24 @@ def _sort(roots: Complex) -> Complex:
 
 def _robust(
     char: ArrayCharacteristic, arr: tuple[NDArray, ...], gains: tuple[Float, Float],
-    controls: tuple[tuple[float, float, float], tuple[float, float, float]], shape: tuple[int, int],
+    controls: tuple[Control, Control], shape: tuple[int, int],
 ) -> Complex:
     """The coarse grid: the seeds at every point, then roots carried from grid neighbours
-    (three passes over the four directions) where a point has fewer than a neighbour."""
+    (`_from_neighbours`)."""
     control, nb = controls
     kp, kd = gains
     seeds = _upper(_state_roots(char, kp, kd))
     found = _solve(arr, seeds, None, gains, control)
+    return _from_neighbours(arr, found, gains, nb, shape)
+
+
+def _from_neighbours(
+    arr: tuple[NDArray, ...], found: Complex, gains: tuple[Float, Float],
+    nb: Control, shape: tuple[int, int],
+) -> Complex:
+    """Roots carried from grid neighbours (three passes over the four directions) to the
+    points of the grid ``shape`` that have fewer than a neighbour."""
+    kp, kd = gains
     nj, ni = shape
     for _ in range(3):
         before = int(np.isfinite(found).sum())
@@ -249,12 +269,13 @@ def _repeat_multiple(
         return eig
     r = roots[p, k]
     radius = np.minimum(1e-6 * (np.abs(r) + 1.0), dist[p, k].min(axis=1) / 3.0)
-    theta = np.linspace(0.0, 2.0 * np.pi, CIRCLE + 1)[:-1]
-    pts = r[:, None] + radius[:, None] * np.exp(1j * theta)[None, :]
-    chi = char(pts, KP[jj[p], ii[p]][:, None], KD[jj[p], ii[p]][:, None])
-    steps = np.angle(np.roll(chi, -1, axis=1) / chi)
-    wind = np.rint(steps.sum(axis=1) / (2.0 * np.pi)).astype(int)
-    mult = np.where((np.abs(steps).max(axis=1) < np.pi / 4) & (wind >= 1), wind, 1)
+    from ._array_kernels import windings
+
+    with interruptible():
+        wind = windings(np.ascontiguousarray(r), np.ascontiguousarray(radius),
+                        (np.ascontiguousarray(KP[jj[p], ii[p]]), np.ascontiguousarray(KD[jj[p], ii[p]])),
+                        _pack(char), CIRCLE)
+    mult = np.where(wind >= 1, wind, 1)
     extra = np.zeros(roots.shape[0], dtype=int)
     np.add.at(extra, p, mult - 1)
     if not extra.any():
@@ -289,6 +310,7 @@ def _complete(
     if not miss.any():
         return eig
     jj, ii = np.nonzero(miss)
+    jj, ii = jj[:MAX_POINT_SEARCHES], ii[:MAX_POINT_SEARCHES]
     flat = eig.reshape(-1, eig.shape[-1])
     rows = jj * eig.shape[1] + ii
     found = [array_eigenvalues(char, float(KP[j, i]), float(KD[j, i]), int(t[j, i]), num)[0]
