@@ -1,11 +1,21 @@
-"""Cost of one certified verdict (count + eigenvalues) of several magnets (docs/magnets.md).
+"""Cost of the chart set of several magnets against the single magnet's, in one run
+(docs/speed.md, several magnets).
 
-Times `hlstab.linear.magnets.magnet_array_verdict` for N = 1 and N = 2 (two modules, 5 m
-apart; a rigid 12 m pair) at the same points, in the same run, as the median of repeats;
-with the single-magnet engine (`hlstab.linear`'s count and vehicle eigenvalues) as the
-reference for N = 1, and one batched gain plane per layout::
+The chart set is what `hlstab sweep` computes per speed: the certified count of the gain
+plane, its boundaries and every eigenvalue.  For each speed of the published sweep this
+times, on one core and in this process,
 
-    python scripts/bench_magnets.py [--repeat 5] [--plane 41]
+* one magnet: `hlstab.linear.counting.count_gain_plane`, the boundary pieces and
+  `hlstab.linear.eigenvalues.eigenvalues_gain_plane` (what `hlstab.linear.plane` runs);
+* two magnets (two modules 5 m apart; a rigid 12 m pair): `count_array_plane` (the row
+  crossings of the N boundary curves) and `array_eigenvalues_plane`;
+
+and prints the totals and their ratio to the single magnet's.  ``--check`` also counts a
+coarse sub-grid of every plane by the brute-force argument principle (`count_array`) and
+reports mismatches (0 expected), and checks that the located unstable eigenvalues equal
+the count.  ``--points`` adds the one-point verdicts of `magnet_array_verdict`::
+
+    python scripts/bench_magnets.py [--speeds 20] [--grid 201] [--check] [--points]
 
 Timings depend on the machine and its load: compare lines of one run only.
 """
@@ -13,6 +23,8 @@ Timings depend on the machine and its load: compare lines of one run only.
 from __future__ import annotations
 
 import argparse
+import os
+import platform
 import statistics
 import time
 from collections.abc import Callable
@@ -21,23 +33,56 @@ from functools import partial
 import numpy as np
 
 import hlstab
+from hlstab.linear.array_count import count_array, count_array_plane
+from hlstab.linear.array_eigen import array_eigenvalues_plane, located_unstable
+from hlstab.linear.boundaries import boundary_pieces
 from hlstab.linear.counting import GainPlane, count_gain_plane
-from hlstab.linear.eigenvalues import vehicle_eigenvalues
-from hlstab.linear.magnets import Layout, magnet_array_gain_plane, magnet_array_verdict
+from hlstab.linear.eigenvalues import eigenvalues_gain_plane, vehicle_eigenvalues
+from hlstab.linear.magnets import Layout, magnet_array, magnet_array_verdict
 from hlstab.model import build_model
+from hlstab.model.bridge import Model
 from hlstab.model.characteristic import Characteristic
 
 POINTS = ((0.5, 4e4, 3e4), (1.3, 2e4, 2e4))
 
 
+def single_plane(model: Model, v_ratio: float, plane: GainPlane) -> int:
+    """The one-magnet chart of one speed; returns the points whose located unstable
+    eigenvalues differ from the count."""
+    char = model.characteristic(v_ratio)
+    cnt = count_gain_plane(char, plane)
+    boundary_pieces(cnt.sampling.kp, cnt.sampling.kd, cnt.sampling.omega, plane)
+    _, agree = eigenvalues_gain_plane(char, plane, n_unstable=cnt.n_unstable, count=cnt)
+    return int(np.sum(~agree))
+
+
+def array_plane(model: Model, layout: Layout, v_ratio: float, plane: GainPlane,
+                check: int) -> tuple[int, int]:
+    """The several-magnet chart of one speed; returns (points whose located unstable
+    eigenvalues differ from a certain count, mismatches against the brute-force count on
+    every ``check``-th grid line, 0 without)."""
+    char = magnet_array(model, layout).characteristic(model.speed(v_ratio))
+    cnt = count_array_plane(char, plane.kp, plane.kd)
+    eig = array_eigenvalues_plane(char, plane.kp, plane.kd, None, cnt.n_unstable)
+    ok = cnt.n_unstable >= 0
+    differ = int(np.sum(located_unstable(eig)[ok] != cnt.n_unstable[ok]))
+    bad = 0
+    if check:
+        sub = (slice(None, None, check), slice(None, None, check))
+        KP, KD = np.meshgrid(plane.kp, plane.kd)
+        ref = count_array(char, KP[sub], KD[sub]).n_unstable
+        both = (ref >= 0) & (cnt.n_unstable[sub] >= 0)
+        bad = int(np.sum(ref[both] != cnt.n_unstable[sub][both]))
+    return differ, bad
+
+
 def single_magnet(char: Characteristic, plane: GainPlane) -> object:
-    """The one-magnet engine's verdict: the count and the vehicle eigenvalues."""
     count_gain_plane(char, plane)
     return vehicle_eigenvalues(char, float(plane.kp[0]), float(plane.kd[0]))
 
 
 def median_time(func: Callable[[], object], repeat: int) -> float:
-    func()  # warm-up (imports, numba compilation of the single-magnet kernels)
+    func()
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -46,40 +91,64 @@ def median_time(func: Callable[[], object], repeat: int) -> float:
     return statistics.median(times)
 
 
+def machine() -> str:
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    return (f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+            f"load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}, "
+            f"Python {platform.python_version()}, numpy {np.__version__}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--repeat", type=int, default=5)
-    parser.add_argument("--plane", type=int, default=41, help="grid points per gain axis")
+    parser.add_argument("--speeds", type=int, default=20, help="speeds of 0.1 .. 2.0 c_cr")
+    parser.add_argument("--grid", type=int, default=201, help="grid points per gain axis")
+    parser.add_argument("--check", type=int, nargs="?", const=20, default=0,
+                        help="brute-force count on every N-th grid line (default 20)")
+    parser.add_argument("--points", action="store_true", help="also the one-point verdicts")
+    parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
+    print(machine())
     model = build_model(hlstab.load_config())
     M = model.suspension.M
-    layouts = {
-        "N = 1": Layout((0.0,)),
-        "N = 2 modules, 5 m": Layout((-2.5, 2.5)),
-        "N = 2 rigid, 12 m": Layout((-6.0, 6.0), "rigid", M * 12.0),
-    }
-    for v_ratio, kp, kd in POINTS:
-        print(f"v = {v_ratio} c_cr, Kp = {kp / 1e3:g} kV/m, Kd = {kd / 1e3:g} kV s/m")
-        char = model.characteristic(v_ratio)
-        plane = GainPlane(np.array([kp]), np.array([kd]))
-
-        t_ref = median_time(partial(single_magnet, char, plane), args.repeat)
-        print(f"  {'hlstab.linear (one magnet)':28s} {1e3 * t_ref:8.1f} ms")
-        base = None
-        for name, layout in layouts.items():
-            t = median_time(partial(magnet_array_verdict, model, layout, v_ratio, kp, kd),
-                            args.repeat)
-            base = base or t
-            print(f"  {name:28s} {1e3 * t:8.1f} ms   ({t / base:.2f} x N = 1)")
-    n = args.plane
-    kp_axis, kd_axis = np.linspace(0.0, 6e4, n), np.linspace(0.0, 1e5, n)
-    print(f"gain plane {n} x {n} at 1.3 c_cr (batched count, one run)")
+    layouts = {"two modules, 5 m": Layout((-2.5, 2.5)),
+               "rigid pair, 12 m": Layout((-6.0, 6.0), "rigid", M * 12.0)}
+    speeds = np.linspace(0.1, 2.0, 20)[:: max(1, 20 // args.speeds)][: args.speeds]
+    n = args.grid
+    plane = GainPlane(np.linspace(0.0, 6e4, n), np.linspace(0.0, 1e5, n))
+    small = GainPlane(plane.kp[:5], plane.kd[:5])
+    # warm-up: numba's kernels loaded (or compiled) once, outside the timings
+    single_plane(model, 1.0, small)
+    array_plane(model, layouts["two modules, 5 m"], 1.0, small, 0)
+    print(f"chart set: {speeds.size} speeds ({speeds[0]:.1f} .. {speeds[-1]:.1f} c_cr) x "
+          f"{n} x {n} gain pairs, count + boundaries + eigenvalues, one core")
+    t0 = time.process_time()
+    differ1 = sum(single_plane(model, float(v), plane) for v in speeds)
+    t_single = time.process_time() - t0
+    print(f"  {'one magnet (hlstab.linear)':28s} {t_single:8.2f} s CPU   "
+          f"(located != count at {differ1} points)")
     for name, layout in layouts.items():
-        t0 = time.perf_counter()
-        counts = magnet_array_gain_plane(model, layout, 1.3, kp_axis, kd_axis)
-        t = time.perf_counter() - t0
-        print(f"  {name:28s} {t:8.2f} s   ({1e6 * t / counts.size:.0f} us a point, "
-              f"{int(np.sum(counts < 0))} marginal)")
+        t0 = time.process_time()
+        differ = bad = 0
+        for v in speeds:
+            d, b = array_plane(model, layout, float(v), plane, 0)
+            differ, bad = differ + d, bad + b
+        t = time.process_time() - t0
+        print(f"  {name:28s} {t:8.2f} s CPU   ({t / t_single:.2f} x one magnet; "
+              f"located != count at {differ} points)")
+        if args.check:
+            bad = sum(array_plane(model, layout, float(v), plane, args.check)[1] for v in speeds)
+            print(f"  {'':28s} brute-force check every {args.check}th line: {bad} mismatches")
+    if args.points:
+        one = {"N = 1": Layout((0.0,)), **layouts}
+        for v_ratio, kp, kd in POINTS:
+            print(f"v = {v_ratio} c_cr, Kp = {kp / 1e3:g} kV/m, Kd = {kd / 1e3:g} kV s/m")
+            char = model.characteristic(v_ratio)
+            t_ref = median_time(partial(single_magnet, char, GainPlane(np.array([kp]), np.array([kd]))),
+                                args.repeat)
+            print(f"  {'hlstab.linear (one magnet)':28s} {1e3 * t_ref:8.1f} ms")
+            for name, layout in one.items():
+                t = median_time(partial(magnet_array_verdict, model, layout, v_ratio, kp, kd), args.repeat)
+                print(f"  {name:28s} {1e3 * t:8.1f} ms")
 
 
 if __name__ == "__main__":

@@ -34,6 +34,8 @@ _jit = njit(cache=True, error_model="numpy", nogil=True)
 
 #: relative step tolerance at a multiple zero (located to about sqrt(eps) = 1.5e-8 only)
 MULTIPLE_TOL = 1e-7
+#: plain Newton steps after a multiple-zero convergence (`_polish_simple`)
+POLISH_STEPS = 8
 
 
 @_jit
@@ -281,9 +283,10 @@ def _newton(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
             if mult == 1.0:
                 if 0.3 < r < 0.85 and 0.3 < last_ratio < 0.85 and abs(r - last_ratio) < 0.1:
                     mult = float(round(1.0 / (1.0 - r)))
-            elif r > 0.9:  # two simple zeros close together: the multiplied steps overshoot
-                mult = 1.0
-                r = np.nan
+            elif r > 0.9:  # two simple zeros close together: the multiplied step landed
+                # between them, where Newton jumps away; the quadratic model splits them
+                z = _polish_simple(s, gains, deflate, arr, setup)
+                return z, cisfinite(z)
             last_ratio = r
         step = step * mult
         limit = 0.3 * (abs_s + 10.0)
@@ -295,9 +298,76 @@ def _newton(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
         small = size <= scale or (size <= 1e-3 * previous and size * size <= 0.1 * scale * previous)
         previous = raw
         s = s - step
+        if (small or chi == 0) and mult > 1.0 and cisfinite(s):
+            # converged as a multiple zero: plain Newton steps from there tell two close
+            # simple zeros (it converges to one of them) from a multiple one (it creeps:
+            # the multiplied result stands)
+            return _polish_simple(s, gains, deflate, arr, setup), True
         if small or not cisfinite(s) or chi == 0:
             return s, cisfinite(s)
     return s, False
+
+
+@_jit
+def _ratio(z: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
+           scratch: Pack) -> tuple[complex, complex]:
+    """``chi`` and the log-derivative of the deflated ``chi / prod (s - known)`` at ``z``."""
+    known, nk = deflate
+    chi, ratio = _chi_and_ratio(z, gains, arr, scratch)
+    for q in range(nk):
+        ratio = ratio - cdiv(1.0, z - known[q])
+    return chi, ratio
+
+
+@_jit
+def _polish_simple(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
+                   setup: Pack) -> complex:
+    """After a multiple-zero convergence at ``s``: plain Newton from ``s`` (a simple zero
+    there: it converges), else from the two zeros of the quadratic model ``A ((z - c)^2 -
+    h^2)`` of two close simple zeros fitted to the log-derivative at ``s`` and ``s + eta``
+    (Newton from their midpoint jumps away); ``s`` itself where neither converges (a
+    multiple zero)."""
+    z = _plain(s, gains, deflate, arr, setup)
+    if cisfinite(z):
+        return z
+    scratch = setup[1]
+    eta = 1e-6 * (cmag(s) + 1e-3)
+    _, r0 = _ratio(s, gains, deflate, arr, scratch)
+    _, r1 = _ratio(s + eta, gains, deflate, arr, scratch)
+    den = 2.0 * r1 * eta + 2.0 * cdiv(r1, r0) - 2.0
+    d = cdiv(2.0 * eta - r1 * eta * eta, den)
+    h = np.sqrt(d * d - 2.0 * cdiv(d, r0))
+    c = s - d
+    for start in (c + h, c - h):
+        if cisfinite(start):
+            z = _plain(start, gains, deflate, arr, setup)
+            if cisfinite(z):
+                return z
+    return s
+
+
+@_jit
+def _plain(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
+           setup: Pack) -> complex:
+    """Up to ``POLISH_STEPS`` plain Newton steps from ``s``: their end if they converge to
+    ``tol``, NaN if not (or if they move by more than 1e-3 relative)."""
+    known, nk = deflate
+    control, scratch = setup
+    tol = control[0]
+    z = s
+    for _ in range(POLISH_STEPS):
+        chi, ratio = _chi_and_ratio(z, gains, arr, scratch)
+        for q in range(nk):
+            ratio = ratio - cdiv(1.0, z - known[q])
+        step = cdiv(1.0, ratio)
+        if not cisfinite(step) or chi == 0:
+            return z if chi == 0 else complex(np.nan, np.nan)
+        z = z - step
+        if cmag(step) <= tol * max(cmag(z), 1e-3):
+            return z
+        if cmag(z - s) > 1e-3 * (cmag(s) + 1e-3):
+            break
+    return complex(np.nan, np.nan)
 
 
 @_jit

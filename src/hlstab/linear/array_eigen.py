@@ -311,6 +311,8 @@ def _complete(
         return eig
     jj, ii = np.nonzero(miss)
     jj, ii = jj[:MAX_POINT_SEARCHES], ii[:MAX_POINT_SEARCHES]
+    if jj.size == 0:
+        return eig
     flat = eig.reshape(-1, eig.shape[-1])
     rows = jj * eig.shape[1] + ii
     found = [array_eigenvalues(char, float(KP[j, i]), float(KD[j, i]), int(t[j, i]), num)[0]

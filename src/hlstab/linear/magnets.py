@@ -15,7 +15,8 @@
 * The Python API: a `Layout` (positions, body, ``J``) on a `hlstab.model.Model`
   (`magnet_array`; both live in the model layer, `hlstab.model.magnets` and
   `hlstab.model.bridge`, and are re-exported here), `magnet_array_verdict` (count,
-  eigenvalues, marginal, unlocated) and `magnet_array_gain_plane` (batched counts on a grid).
+  eigenvalues, marginal, unlocated) and `magnet_array_gain_plane` (the count of a grid
+  from the boundary curves, `hlstab.linear.array_count.count_array_plane`).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import ParameterError
 from ..model.bridge import Model, magnet_array
 from ..model.magnets import ArrayCharacteristic, Layout
-from .array_count import ArrayCount, count_array
+from .array_count import ArrayCount, count_array, count_array_plane
 from .counting import MARGINAL
 from .numerics import Numerics
 
@@ -410,15 +411,18 @@ def beside_axis(roots: Complex) -> Float:
 def magnet_array_gain_plane(
     model: Model, layout: Layout, v_ratio: float, kp: ArrayLike, kd: ArrayLike,
 ) -> NDArray[np.int8]:
-    """Certified counts on the grid ``kp`` x ``kd`` (V/m, V s/m), shape ``(len(kd),
-    len(kp))``, ``MARGINAL`` (-1) where marginal: one batched evaluation (`count_array`).
-    Grids of more than ``MAX_PLANE_POINTS`` points are refused before any work (``kp``):
-    at about 1 ms a point they would take hours."""
+    """Certified counts on the grid ``kp`` x ``kd`` (V/m, V s/m, increasing), shape
+    ``(len(kd), len(kp))``, ``MARGINAL`` (-1) where marginal: the row crossings of the ``N``
+    boundary curves (`hlstab.linear.array_count.count_array_plane`), the argument principle
+    point by point only where the curves are not resolved.  Grids of more than
+    ``MAX_PLANE_POINTS`` points are refused before any work (``kp``)."""
     kp, kd = np.atleast_1d(np.asarray(kp, dtype=float)), np.atleast_1d(np.asarray(kd, dtype=float))
     if kp.size * kd.size > MAX_PLANE_POINTS:
         raise ParameterError("kp", f"{kp.size} x {kd.size} gain pairs exceed the "
-                             f"{MAX_PLANE_POINTS} a several-magnet plane may have (about 1 ms each)")
+                             f"{MAX_PLANE_POINTS} a several-magnet plane may have")
+    for name, axis in (("kp", kp), ("kd", kd)):
+        if axis.size > 1 and not np.all(np.diff(axis) > 0):
+            raise ParameterError(name, "the gains of a plane must increase")
     char = magnet_array(model, layout).characteristic(model.speed(v_ratio))
-    KP, KD = np.meshgrid(kp, kd)
-    return count_array(char, KP, KD).n_unstable
+    return count_array_plane(char, kp, kd).n_unstable
 
