@@ -192,7 +192,8 @@ def test_fold_is_where_the_branch_turns(model) -> None:  # type: ignore[no-untyp
     import hlstab
     from hlstab.nonlinear.cycles.folds import fold_curve
 
-    res = hlstab.cycles(v_ratio=1.3, kp=KP, along="Kd", to=6e4, harmonics=8, max_points=80)
+    res = hlstab.cycles(v_ratio=1.3, kp=KP, along="Kd", to=6e4, harmonics=8, max_points=80,
+                        method="harmonic_balance")
     b = res.branches[int(np.argmin([abs(x.hopf["kd"] - 36.41e3) for x in res.branches]))]
     kinds = [s["kind"] for s in b.special]
     assert kinds[0] == "hopf" and "clamp_onset" in kinds and "fold" in kinds

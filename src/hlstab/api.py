@@ -405,14 +405,17 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
            along: str | None = None, v_ratio: float | None = None, kp: float | str | None = None,
            kd: float | str | None = None, start: str | None = None, to: float | str | None = None,
            harmonics: int | None = None, max_points: int | None = None,
-           path: str | Path | None = None) -> Any:
-    """Branches of periodic orbits (harmonic balance with the exact receptance, Floquet
-    multipliers by Hill's method) from every Hopf point on a line: ``along="Kd"`` at fixed
+           path: str | Path | None = None, method: str | None = None) -> Any:
+    """Branches of periodic orbits from every Hopf point on a line: ``along="Kd"`` at fixed
     ``v_ratio`` and ``kp``, ``"Kp"`` at fixed ``kd``, ``"v_ratio"`` at fixed gains; or,
     with ``start="cycle"``, from the cycle `simulate` settles on at the point, both ways.
     Gains in SI or with units (``kp="20 kV/m"``); ``to`` ends the branches there. What is
     not given comes from the config: ``[cycles]``, the speed from ``[cycles]`` or
-    ``[simulation]`` ``v_ratio``, the gains from ``[control]``.
+    ``[simulation]`` ``v_ratio``, the gains from ``[control]``. ``method``: ``"auto"``
+    (default: harmonic balance with the exact receptance and Hill's multipliers while the
+    cycle is smooth, shooting with saltation matrices from the clamp onset on),
+    ``"harmonic_balance"`` or ``"shooting"`` (along ``Kp`` or ``Kd`` only); each point
+    records the method that made it.
     Returns a `hlstab.results.cycles.CyclesResult` (``.summary()``, ``.to_dict()``,
     ``.plot()``, ``.to_hdf5(path)``); with ``path`` it is also written there (the file
     ``hlstab cycles -o`` writes), as `stability_map` and `atlas` do::
@@ -437,7 +440,7 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
     to_unit = {"kd": "V*s/m", "kp": "V/m", "v": "1"}[ALONG[along]]
     q = CyclesQuery.from_config(cfg, along=along, start=start, to=si("to", to, to_unit),
                                 v_ratio=v_ratio, kp=si("kp", kp, "V/m"), kd=si("kd", kd, "V*s/m"),
-                                harmonics=harmonics, max_points=max_points)
+                                harmonics=harmonics, max_points=max_points, method=method)
     try:
         q.check()
         if q.start == "cycle":  # the settled cycle of a simulation at the point

@@ -58,6 +58,11 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     to: Annotated[str | None, typer.Option("--to", metavar="VALUE", show_default=False,
                                            help="End the branches where the parameter passes this "
                                            "value (units as for --kp/--kd, v/c_cr for v_ratio).")] = None,
+    method: Annotated[str | None, typer.Option(
+        "--method", metavar="auto|harmonic_balance|shooting", show_default=False,
+        help="Periodic-orbit method: auto (harmonic balance while the cycle is smooth, shooting "
+        "from the clamp onset on), harmonic_balance, or shooting (along Kp or Kd only). "
+        "Default [cycles] method: auto.")] = None,
     harmonics: Annotated[int | None, typer.Option("--harmonics", show_default=False,
                                                   help="Harmonics of the balance (default "
                                                   "[cycles] harmonics: 12).")] = None,
@@ -72,20 +77,24 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     """Periodic orbits, stable and unstable, continued from the Hopf points of a line.
 
     --along Kd at the speed and Kp (flags, else [cycles]/[simulation] v_ratio and
-    [control] Kp), --along Kp at Kd, --along v_ratio at both gains. Harmonic balance
-    with the exact receptance, the current clamp as a complementarity, Floquet
-    multipliers by Hill's method. Per point: the parameter, amplitude, period, minimum
+    [control] Kp), --along Kp at Kd, --along v_ratio at both gains. --method auto
+    (default): harmonic balance with the exact receptance (Floquet multipliers by Hill's
+    method) while the cycle is smooth, shooting on the fast solver's ODE (saltation
+    matrices at the clamp, multipliers from the monodromy) from the clamp onset on;
+    each point records its method. Per point: the parameter, amplitude, period, minimum
     gap, share of the period with I = 0, stability and the largest multipliers; special
     points: hopf, fold, period_doubling, neimark_sacker, clamp_onset, grazing.
     """
     from ..results.files import output_lock, remove_stale_temporaries
     from ..results.io import check_output_path
-    from ..runs.cycles import ALONG, CyclesQuery, compute_cycles
+    from ..runs.cycles import ALONG, METHODS, CyclesQuery, compute_cycles
 
     if along is not None and (along not in ALONG or along in ("kp", "kd")):
         fail(f"--along: must be 'Kd', 'Kp' or 'v_ratio', got {along!r}")
     if start is not None and start not in ("hopf", "cycle"):
         fail(f"--from: must be 'hopf' or 'cycle', got {start!r}")
+    if method is not None and method not in METHODS:
+        fail(f"--method: must be one of {', '.join(METHODS)}, got {method!r}")
     if v_ratio is not None and not 0 <= v_ratio <= 5:
         fail(f"--v-ratio: must be in [0, 5], got {v_ratio:g}")
     for flag, value, hi in (("--harmonics", harmonics, 80), ("--max-points", max_points, 5000)):
@@ -99,9 +108,13 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     along = along or cfg.cycles.along
     start = start or cfg.cycles.start
     p = ALONG[along]
+    if (method or cfg.cycles.method) == "shooting" and p == "v":
+        fail("--method: shooting continues along Kp or Kd only (the rational fit changes with the "
+             "speed): use --method auto or harmonic_balance with --along v_ratio")
     to_si = None if to is None else _value("--to", to, {"kd": "V*s/m", "kp": "V/m", "v": ""}[p])
     q = CyclesQuery.from_config(cfg, along=along, start=start, to=to_si, v_ratio=v_ratio,
-                                kp=kp_si, kd=kd_si, harmonics=harmonics, max_points=max_points)
+                                kp=kp_si, kd=kd_si, harmonics=harmonics, max_points=max_points,
+                                method=method)
     try:
         q.check()
     except UserError as exc:

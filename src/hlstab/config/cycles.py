@@ -31,9 +31,10 @@ class CyclesConfig(Section):
                                   json_schema_extra={"unit": "1"})
     to: float | None = Field(default=None, description="end the branches where the parameter "
                              "passes this value (SI; v / c_cr along v_ratio; none: no bound)")
-    method: Literal["harmonic_balance"] = Field(
-        default="harmonic_balance", description="periodic-orbit method (harmonic balance with "
-        "the exact receptance)")
+    method: Literal["auto", "harmonic_balance", "shooting"] = Field(
+        default="auto", description="periodic-orbit method: 'auto' (harmonic balance while the "
+        "cycle is smooth, shooting from the clamp onset on), 'harmonic_balance' (the exact "
+        "receptance) or 'shooting' (the fast solver's fit; Kp and Kd only)")
     harmonics: int = Field(default=12, ge=2, le=80, description="harmonics of the balance")
     max_points: int = Field(default=200, ge=2, le=5000, description="points per branch at most")
     step: float = Field(default=0.05, gt=0, le=1, description="first continuation step (scaled "

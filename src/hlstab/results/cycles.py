@@ -57,6 +57,7 @@ SPECIAL_FIELDS: tuple[tuple[str, str], ...] = (
     ("v_ratio", "1"), ("kp", "V/m"), ("kd", "V*s/m"), ("amplitude", "m"), ("period", "s"))
 STABILITY_NAMES = {1: "stable", 0: "unstable", -1: "marginal"}
 PARAMETER_DIMS = {"kp": "kp", "kd": "kd", "v": "v_ratio"}
+_METHOD_TAGS = {"harmonic_balance": "HB", "shooting": "shoot"}
 
 
 def _num(x: float) -> float | None:
@@ -80,6 +81,8 @@ class BranchData:
     message: str = ""
     hopf: dict[str, float] = field(default_factory=dict)
     origin: str = "hopf"  # "hopf" (the Hopf point of ``hopf``) or "cycle" (a simulated cycle there)
+    #: per point the method that made it ("harmonic_balance" or "shooting"; empty: unknown)
+    methods: list[str] = field(default_factory=list)
 
     def __len__(self) -> int:
         return int(self.stability.size)
@@ -93,6 +96,8 @@ class BranchData:
             rec["stability"] = STABILITY_NAMES[st]
             mu = self.multipliers[k]
             rec["multipliers"] = [[float(z.real), float(z.imag)] for z in mu if np.isfinite(z)]
+            if self.methods:
+                rec["method"] = self.methods[k]
             out.append(rec)
         return out
 
@@ -165,7 +170,8 @@ class CyclesResult:
                          f"{h.get('omega', math.nan):.4g} rad/s, ell = {h.get('ell', math.nan):.4g} "
                          f"1/(s m^2); {len(b)} points; end: {b.status} ({b.message})")
             lines.append(f"  {self.dim + ' [' + unit + ']':>16} {'A [mm]':>8} {'T [ms]':>8} "
-                         f"{'min gap':>8} {'I off':>6}  {'stability':<9} largest multipliers")
+                         f"{'min gap':>8} {'I off':>6}  {'stability':<9} {'by':<5} largest "
+                         "multipliers")
             c = b.columns
             step = max(1, len(b) // 25)
             for k in list(range(0, len(b), step)) + ([len(b) - 1] if (len(b) - 1) % step else []):
@@ -174,7 +180,8 @@ class CyclesResult:
                 lines.append(f"  {c[self.dim][k] * scale:16.5g} {c['amplitude'][k] * 1e3:8.4f} "
                              f"{c['period'][k] * 1e3:8.3f} {c['min_gap'][k] * 1e3:8.3f} "
                              f"{c['current_off_fraction'][k]:6.3f}  "
-                             f"{STABILITY_NAMES[int(b.stability[k])]:<9} {mus}")
+                             f"{STABILITY_NAMES[int(b.stability[k])]:<9} "
+                             f"{_METHOD_TAGS.get(b.methods[k], '') if b.methods else '':<5} {mus}")
             for s in b.special:
                 lines.append(f"  special: {s['kind']:<16} {self.dim} = {s[self.dim] * scale:.6g} "
                              f"{unit}, A = {s['amplitude'] * 1e3:.4f} mm, T = {s['period'] * 1e3:.3f} ms")
@@ -204,6 +211,9 @@ class CyclesResult:
             for name, u in (("orbit_gap", "m"), ("orbit_current", "A"), ("orbit_force", "N")):
                 data[name] = (("point", "phase"), np.concatenate([getattr(b, name) for b in self.branches]),
                               {"units": u})
+            if all(b.methods for b in self.branches):
+                data["method"] = ("point", np.array([m for b in self.branches for m in b.methods]),
+                                  {"units": "1", "description": "the method that made the point"})
         return xr.Dataset(data, attrs={"parameter": self.dim, "method": self.method,
                                        "c_cr": self.c_cr, "R": self.R})
 
@@ -253,6 +263,9 @@ class CyclesResult:
                     for name, u in (("orbit_gap", "m"), ("orbit_current", "A"), ("orbit_force", "N")):
                         write_dataset(g, name, getattr(b, name), DatasetMeta(
                             u, ("point", "phase"), f"one period of the {name[6:]}, uniform in phase"))
+                    if b.methods:
+                        write_dataset(g, "method", np.array(b.methods, dtype=h5py.string_dtype()),
+                                      DatasetMeta("1", ("point",), "the method that made the point"))
                     kinds = np.array([s["kind"] for s in b.special], dtype=h5py.string_dtype())
                     write_dataset(g, "special_kind", kinds, DatasetMeta("1", ("special",), "kind"))
                     index = np.array([s["index"] for s in b.special], dtype=np.int64)
@@ -305,4 +318,6 @@ def _read_branch(g: Any) -> BranchData:
         orbit_force=np.asarray(g["orbit_force"][()]), special=special,
         status=str(g.attrs["status"]), message=str(g.attrs["message"]),
         hopf=json.loads(str(g.attrs["hopf"])), origin=str(g.attrs.get("origin", "hopf")),
+        methods=[m.decode() if isinstance(m, bytes) else str(m) for m in g["method"][()]]
+        if "method" in g else [],
     )

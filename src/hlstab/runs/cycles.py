@@ -2,6 +2,13 @@
 `compute_cycles` (behind ``hlstab.cycles`` and ``hlstab cycles``) and the conversion of
 the continuation's branches into `hlstab.results.cycles.BranchData`.
 
+The method (``[cycles] method``, ``--method``): ``auto`` (the default: harmonic balance
+while the cycle is smooth, shooting from the clamp onset on, where Hill's multipliers are
+not reliable; docs/cycles-methods.md says why), ``harmonic_balance`` or ``shooting``
+(``Kp`` and ``Kd`` only: refused along ``v_ratio``, where the rational fit, and with it the
+state dimension, changes with the speed). Each branch point records the method that made
+it.
+
 Budgets are checked before any work: the harmonics (``2 <= N <= MAX_HARMONICS``: the
 Hill matrices are ``2(2N+1)`` square, batched over the contour) and the points per
 branch (``<= MAX_POINTS``).
@@ -22,10 +29,13 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
     from ..nonlinear.cycles.branches import HopfBranch
     from ..results.cycles import BranchData, CyclesResult
 
-__all__ = ["ALONG", "MAX_HARMONICS", "MAX_POINTS", "CyclesQuery", "branch_data", "compute_cycles"]
+__all__ = ["ALONG", "MAX_HARMONICS", "MAX_POINTS", "METHODS", "CyclesQuery", "branch_data",
+           "compute_cycles"]
 
 #: the continuation parameter by its user name
 ALONG = {"Kd": "kd", "Kp": "kp", "v_ratio": "v", "kd": "kd", "kp": "kp"}
+#: the periodic-orbit methods (`hlstab.nonlinear.cycles.branches.METHODS`)
+METHODS = ("auto", "harmonic_balance", "shooting")
 MAX_HARMONICS = 80
 MAX_POINTS = 5000
 N_PHASE = 128
@@ -51,12 +61,13 @@ class CyclesQuery:
     max_step: float = 0.2
     amplitude: float = 1e-4
     samples: tuple[np.ndarray, np.ndarray, float] | None = None
+    method: str = "auto"
 
     @classmethod
     def from_config(cls, cfg: Config, *, along: str | None = None, start: str | None = None,  # noqa: PLR0913
                     to: float | None = None, v_ratio: float | None = None, kp: float | None = None,
                     kd: float | None = None, harmonics: int | None = None,
-                    max_points: int | None = None) -> CyclesQuery:
+                    max_points: int | None = None, method: str | None = None) -> CyclesQuery:
         """The query of ``hlstab cycles`` and ``hlstab.cycles`` (values SI): what is not
         given comes from ``[cycles]``, the speed from ``[cycles]`` or ``[simulation]``
         ``v_ratio``, the gains from ``[control]``."""
@@ -68,7 +79,8 @@ class CyclesQuery:
             kp=kp if kp is not None else cfg.control.Kp,
             kd=kd if kd is not None else cfg.control.Kd,
             harmonics=harmonics or cc.harmonics, max_points=max_points or cc.max_points,
-            step=cc.step, max_step=cc.max_step, amplitude=cc.amplitude)
+            step=cc.step, max_step=cc.max_step, amplitude=cc.amplitude,
+            method=method or cc.method)
 
     def check(self) -> None:
         """`UserError` naming the parameter for a query that cannot run."""
@@ -76,7 +88,12 @@ class CyclesQuery:
             raise UserError(f"along: must be 'Kd', 'Kp' or 'v_ratio', got {self.along!r}")
         if self.start not in ("hopf", "cycle"):
             raise UserError(f"from: must be 'hopf' or 'cycle', got {self.start!r}")
+        if self.method not in METHODS:
+            raise UserError(f"method: must be one of {', '.join(METHODS)}, got {self.method!r}")
         p = ALONG[self.along]
+        if self.method == "shooting" and p == "v":
+            raise UserError("method: shooting continues in Kp or Kd only (the rational fit changes "
+                            "with the speed): use method 'auto' or 'harmonic_balance' along v_ratio")
         need: tuple[str, ...] = {"kd": ("v_ratio", "kp"), "kp": ("v_ratio", "kd"),
                                  "v": ("kp", "kd")}[p]
         if self.start == "cycle":
@@ -111,6 +128,7 @@ def branch_data(hb: HopfBranch, c_cr: float, origin: str = "hopf") -> BranchData
     nun = np.zeros(n, np.int16)
     res = np.zeros(n)
     og, oc, of = (np.zeros((n, N_PHASE)) for _ in range(3))
+    methods = [bp.orbit.method for bp in pts]
     for i, bp in enumerate(pts):
         o = bp.orbit
         kp, kd, v = prob.gains(bp.p)
@@ -133,7 +151,8 @@ def branch_data(hb: HopfBranch, c_cr: float, origin: str = "hopf") -> BranchData
             "kd": float(hb_pts.kd[j]), "omega": float(hb_pts.omega[j]), "ell": float(hb_pts.ell[j])}
     return BranchData(columns=cols, stability=stab, n_unstable=nun, residual=res, multipliers=mult,
                       orbit_gap=og, orbit_current=oc, orbit_force=of, special=special,
-                      status=br.status, message=br.message, hopf=hopf, origin=origin)
+                      status=br.status, message=br.message, hopf=hopf, origin=origin,
+                      methods=methods)
 
 
 def _from_cycle(model: Any, q: CyclesQuery, bq: Any, opts: Any) -> list[HopfBranch]:
@@ -144,6 +163,11 @@ def _from_cycle(model: Any, q: CyclesQuery, bq: Any, opts: Any) -> list[HopfBran
     from ..nonlinear.cycles.branches import HopfBranch
     from ..nonlinear.cycles.continuation import Branch, CorrectorError
     from ..nonlinear.cycles.harmonic import HarmonicBalance
+    from ..nonlinear.cycles.shooting_branch import (
+        branches_from_samples,
+        shooting_problem,
+        switch_to_shooting,
+    )
     from ..nonlinear.cycles.start import branches_from_cycle, coefficients_from_samples
 
     if q.samples is None:
@@ -157,9 +181,22 @@ def _from_cycle(model: Any, q: CyclesQuery, bq: Any, opts: Any) -> list[HopfBran
                          parameter=p, harmonics=q.harmonics, omega_ref=2 * np.pi / period)
     if bq.to is not None:
         opts = replace(opts, p_min=min(p0, bq.to), p_max=max(p0, bq.to))
+    clips = bool(np.min(current) <= 0)
+    shoot = q.method == "shooting" or (q.method == "auto" and clips and p != "v")
+    problem: Any = hb
     try:
-        brs = branches_from_cycle(hb, float(p0), coefficients_from_samples(hb, gap, current, period),
-                                  opts)
+        if shoot:
+            problem = shooting_problem(model.suspension, model.guideway, float(q.kp), float(q.kd),
+                                       v, p, bq.fit_tolerance, bq.fit_band)
+            brs = branches_from_samples(problem, float(p0), (gap, current, period), opts)
+        else:
+            auto = q.method == "auto" and p != "v"
+            brs = branches_from_cycle(hb, float(p0), coefficients_from_samples(hb, gap, current, period),
+                                      replace(opts, switch_at_clamp_onset=auto))
+            if auto:
+                sp = shooting_problem(model.suspension, model.guideway, float(q.kp), float(q.kd), v,
+                                      p, bq.fit_tolerance, bq.fit_band)
+                brs = [switch_to_shooting(b, sp, opts) for b in brs]
     except (CorrectorError, np.linalg.LinAlgError, ValueError) as exc:
         brs = [Branch(status="failed", message=f"the simulated cycle does not correct: {exc}")]
     z, zc = np.zeros(1), np.zeros(1, dtype=np.complex128)
@@ -167,7 +204,7 @@ def _from_cycle(model: Any, q: CyclesQuery, bq: Any, opts: Any) -> list[HopfBran
                        omega=np.array([2 * np.pi / period]), v=np.array([v]), c1=zc,
                        ell=np.full(1, np.nan), dlam_dkp=zc, dlam_dkd=zc, lambda_real=z,
                        criticality=np.zeros(1, np.int8))
-    return [HopfBranch(branch=b, hopf=start, index=0, problem=hb) for b in brs]
+    return [HopfBranch(branch=b, hopf=start, index=0, problem=problem) for b in brs]
 
 
 def compute_cycles(cfg: Config, q: CyclesQuery,
@@ -191,7 +228,8 @@ def compute_cycles(cfg: Config, q: CyclesQuery,
     to = None if q.to is None else (q.to * c_cr if p == "v" else q.to)
     bq = BranchQuery(parameter=p, kp=q.kp or 0.0, kd=q.kd or 0.0, v=model.speed(q.v_ratio or 0.0),
                      to=to, harmonics=q.harmonics, amplitude=q.amplitude,
-                     speeds=(model.speed(0.05), model.speed(2.0)))
+                     speeds=(model.speed(0.05), model.speed(2.0)), method=q.method,
+                     fit_tolerance=cfg.simulation.fit_tolerance, fit_band=cfg.simulation.fit_band)
     opts = ContinuationOptions(max_points=q.max_points, step=q.step, max_step=q.max_step)
     if q.start == "cycle":
         found = _from_cycle(model, q, bq, opts)
@@ -200,5 +238,5 @@ def compute_cycles(cfg: Config, q: CyclesQuery,
     fixed = {k: float(val) for k, val in (("v_ratio", q.v_ratio), ("kp", q.kp), ("kd", q.kd))
              if val is not None and {"v_ratio": "v"}.get(k, k) != p}
     return CyclesResult(parameter=p, branches=[branch_data(b, c_cr, q.start) for b in found], c_cr=c_cr,
-                        R=model.suspension.R, kp_min=model.suspension.Kp_min,
+                        R=model.suspension.R, kp_min=model.suspension.Kp_min, method=q.method,
                         harmonics=q.harmonics, fixed=fixed, provenance=provenance(cfg, "cycles"))

@@ -3,8 +3,17 @@
 `hopf_branches` finds every Hopf point of the PD magnet on ``guideway`` along one
 parameter (``"kd"`` at fixed ``kp`` and speed, ``"kp"`` at fixed ``kd``, ``"v"`` at
 fixed gains) with `hlstab.linear.hopf`, and continues the branch of cycles born at
-each (harmonic balance, `hlstab.nonlinear.cycles.harmonic`), into the side where the
-normal form puts the cycle. Pure physics on arrays: no config objects.
+each, into the side where the normal form puts the cycle, by the query's ``method``:
+
+* ``"harmonic_balance"`` (`hlstab.nonlinear.cycles.harmonic`, the exact receptance);
+* ``"shooting"`` (`hlstab.nonlinear.cycles.shooting`, the fast solver's fit; ``kp`` and
+  ``kd`` only);
+* ``"auto"``: harmonic balance while the cycle is smooth, shooting from the last point
+  before the clamp onset on (`hlstab.nonlinear.cycles.shooting_branch`); along the
+  speed, where shooting does not continue, harmonic balance throughout (its clipping
+  points then marginal, and the branch's message says so).
+
+Pure physics on arrays: no config objects.
 """
 
 from __future__ import annotations
@@ -19,9 +28,14 @@ from ...model.guideway import Guideway
 from ...model.suspension import MagnetSuspension
 from .continuation import Branch, ContinuationOptions
 from .harmonic import HarmonicBalance
+from .shooting import ShootingProblem
+from .shooting_branch import hopf_branch_by_shooting, shooting_problem, switch_to_shooting
 from .start import HopfStart, branch_from_hopf
 
-__all__ = ["BranchQuery", "HopfBranch", "hopf_branches", "hopf_points_along"]
+__all__ = ["METHODS", "BranchQuery", "HopfBranch", "hopf_branches", "hopf_points_along"]
+
+#: the periodic-orbit methods of a branch (module docstring)
+METHODS = ("auto", "harmonic_balance", "shooting")
 
 
 @dataclass(frozen=True)
@@ -41,6 +55,9 @@ class BranchQuery:
     time_samples: int = 0
     amplitude: float = 1e-4
     speeds: tuple[float, float] = (0.0, 0.0)  # the speed range scanned for "v" (m/s)
+    method: str = "harmonic_balance"  # METHODS
+    fit_tolerance: float = 1e-4  # shooting: the rational fit's relative error bound
+    fit_band: float | None = None  # shooting: its band (rad/s; None: automatic)
 
 
 @dataclass
@@ -50,7 +67,7 @@ class HopfBranch:
     branch: Branch
     hopf: HopfPoints
     index: int
-    problem: HarmonicBalance
+    problem: HarmonicBalance | ShootingProblem  # its ``gains(p)`` map the parameter
 
 
 def hopf_points_along(sus: MagnetSuspension, guideway: Guideway, q: BranchQuery) -> HopfPoints:
@@ -89,17 +106,47 @@ def hopf_branches(sus: MagnetSuspension, guideway: Guideway, q: BranchQuery,
         kp = float(pts.kp[j])
         kd = float(pts.kd[j])
         p0 = {"kd": kd, "kp": kp, "v": v}[q.parameter]
-        hb = HarmonicBalance(sus, guideway, kp=kp, kd=kd, v=v, parameter=q.parameter,
-                             harmonics=q.harmonics, time_samples=q.time_samples,
-                             omega_ref=float(pts.omega[j]))
         o = opts if q.to is None else replace(opts, p_min=min(p0, q.to), p_max=max(p0, q.to))
-        start = HopfStart(p0, float(pts.omega[j]), _slope(pts, j, q.parameter), q.amplitude)
         try:
-            br = branch_from_hopf(hb, start, o)
+            problem, br = _one_branch(sus, guideway, q, pts, j, (kp, kd, v, p0), o)
         except (RuntimeError, np.linalg.LinAlgError, ValueError) as exc:
+            problem = HarmonicBalance(sus, guideway, kp=kp, kd=kd, v=v, parameter=q.parameter)
             br = Branch(status="failed", message=f"no first cycle next to the Hopf point "
                         f"p = {p0:.6g}: {exc}")
-        out.append(HopfBranch(branch=br, hopf=pts, index=j, problem=hb))
+        out.append(HopfBranch(branch=br, hopf=pts, index=j, problem=problem))
         if progress is not None:
             progress(j + 1, len(pts))
     return out
+
+
+def _one_branch(sus: MagnetSuspension, guideway: Guideway, q: BranchQuery,  # noqa: PLR0913
+                pts: HopfPoints, j: int, point: tuple[float, float, float, float],
+                opts: ContinuationOptions) -> tuple[HarmonicBalance | ShootingProblem, Branch]:
+    """The branch from Hopf point ``j`` (``point = (kp, kd, v, p0)``) by the query's method."""
+    kp, kd, v, p0 = point
+
+    def shooting() -> ShootingProblem:
+        return shooting_problem(sus, guideway, kp, kd, v, q.parameter, q.fit_tolerance,
+                                q.fit_band)
+
+    if q.method == "shooting":
+        sp = shooting()
+        return sp, hopf_branch_by_shooting(sp, pts, j, q.amplitude, opts)
+    hb = HarmonicBalance(sus, guideway, kp=kp, kd=kd, v=v, parameter=q.parameter,
+                         harmonics=q.harmonics, time_samples=q.time_samples,
+                         omega_ref=float(pts.omega[j]))
+    auto = q.method == "auto" and q.parameter != "v"
+    start = HopfStart(p0, float(pts.omega[j]), _slope(pts, j, q.parameter), q.amplitude)
+    br = branch_from_hopf(hb, start, replace(opts, switch_at_clamp_onset=auto))
+    if auto and br.status == "switch":
+        try:
+            sp = shooting()
+        except (RuntimeError, ValueError) as exc:
+            br.status = "failed"
+            br.message += f"; no shooting corrector to go on with: {exc}"
+        else:
+            br = switch_to_shooting(br, sp, opts)
+    elif q.method == "auto" and any(bp.orbit.current_off_fraction > 0 for bp in br.points):
+        br.message += ("; its clipping points by harmonic balance (shooting does not continue "
+                       "in speed): their multipliers are not certified")
+    return hb, br

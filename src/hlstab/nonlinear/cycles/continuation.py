@@ -13,7 +13,10 @@ scaled by the ``p_scale`` argument), so harmonic balance and shooting share it, 
 
 The driver: Euler predictor along the unit tangent of ``z = (y, p / p_scale)``,
 Newton corrector on the hyperplane through the prediction orthogonal to the
-tangent, step control (grow after an easy corrector, halve after a failure or a
+tangent (with ``reuse_jacobian`` a chord method: the Jacobian of the last point
+until the residual stops contracting by half, then a fresh one; a method whose
+Jacobian is costly, shooting's variational equations, then pays for one
+Jacobian a point), step control (grow after an easy corrector, halve after a failure or a
 rejection). A step is **rejected** when the corrector needs more than
 ``max_iter`` iterations or does not contract, when the new tangent turns by more
 than ``max_turn`` radians or when the orbit's amplitude changes by more than
@@ -34,8 +37,27 @@ change and **located** by bisection on the step from the earlier point:
   multipliers are resolved to ``TRUSTED_TOL``: not on clipping orbits, whose
   multipliers Hill's method leaves marginal);
 * ``clamp_onset``: the minimum current reaches 0 (the cycle starts to clip);
+  with ``clamp_corner`` (shooting, whose orbits switch at events) the branch
+  may have a **corner** there: the vector field is non-smooth from there on,
+  the monodromy jumps (the current-off saltation does not tend to the identity)
+  and the clipping half-branch can leave in any direction, back along the
+  smooth one included (a non-smooth fold), where no hyperplane orthogonal to
+  the old tangent meets it. The driver then restarts from the located onset
+  along the clipping half-branch's own tangent, the orientation in which a
+  short trial step clips more (never the smooth half it came from), and
+  records a ``fold`` at the onset when the parameter turns back there;
 * ``grazing``: the minimum gap reaches 0; the branch ends there (beyond it the
-  vehicle collides);
+  vehicle collides). A method whose orbits cannot have a negative gap
+  (shooting: the collision is a terminal event) raises a `CorrectorError` with
+  ``collision = True`` for a step whose orbit would collide; when the minimum
+  gap extrapolated along the branch reaches 0 within that step, the driver
+  bisects on the step for the last orbit that does not collide, and ends the
+  branch there as ``grazing`` once its minimum gap is below
+  ``graze_gap`` of the mean gap (else the collision was a poor guess: the step
+  is halved as for any failure);
+* with ``switch_at_clamp_onset`` the branch ends (status ``switch``) at the last point
+  before a clamp onset, for a method that handles clipping cycles to go on from there
+  (`hlstab.nonlinear.cycles.branches`: harmonic balance, then shooting);
 * ``hopf``: recorded by the caller at a start from a Hopf point, and by the driver
   when the amplitude falls back to zero (another Hopf point: the branch ends).
 """
@@ -90,6 +112,11 @@ class ContinuationOptions:
     locate_iterations: int = 10
     kink_step: float = 2e-3
     divergence: float = 2.0  # a corrector step that multiplies the residual by this fails
+    reuse_jacobian: bool = False  # chord corrector from the last point's Jacobian
+    easy_iterations: int = 3  # a corrector this quick lets the step grow
+    clamp_corner: bool = False  # restart along the clipping half-branch at a clamp onset
+    switch_at_clamp_onset: bool = False  # end the branch (status "switch") before a clamp onset
+    graze_gap: float = 2e-3  # grazing: min gap below this share of the mean gap (collision steps)
 
     def __post_init__(self) -> None:
         for name in ("step", "min_step", "max_step", "tol"):
@@ -107,6 +134,8 @@ class BranchPoint:
     y: Float
     tangent: Float
     orbit: PeriodicOrbit
+    #: ``[dR/dy, dR/dp * p_scale]`` at the point (kept only for ``reuse_jacobian``)
+    jacobian: Float | None = field(default=None, repr=False, compare=False)
 
 
 @dataclass(frozen=True)
@@ -132,7 +161,10 @@ class Branch:
 
 
 class CorrectorError(RuntimeError):
-    """The corrector did not converge (the message says why)."""
+    """The corrector did not converge (the message says why). ``collision``: the orbit
+    of the step would close the gap (module docstring, ``grazing``)."""
+
+    collision: bool = False
 
 
 def _z(y: Float, p: float, ps: float) -> Float:
@@ -151,40 +183,71 @@ class Continuation:
         J, dp = self.problem.jacobian(z[:-1], float(z[-1]) * self.p_scale)
         return J, dp * self.p_scale
 
-    def point(self, z: Float, previous: Float, multipliers: bool = True) -> BranchPoint:
+    def point(self, z: Float, previous: Float, multipliers: bool = True,
+              tangent: bool = True) -> BranchPoint:
         """The branch point at the corrected ``z``, tangent oriented along ``previous``
-        (without ``multipliers`` through the problem's ``orbit_shape`` if it has one)."""
+        (without ``multipliers`` through the problem's ``orbit_shape`` if it has one; without
+        ``tangent`` the point carries ``previous`` and no Jacobian: no variational equations
+        for shooting, while a special point is located by a test that needs neither)."""
         p = float(z[-1]) * self.p_scale
         shape = getattr(self.problem, "orbit_shape", None)
-        orbit = self.problem.orbit(z[:-1], p) if multipliers or shape is None else shape(z[:-1], p)
-        return BranchPoint(p=p, y=z[:-1], tangent=self.tangent(z, previous), orbit=orbit)
-
-    def tangent(self, z: Float, previous: Float) -> Float:
-        """Unit tangent of the branch at ``z``, oriented along ``previous``."""
+        if not tangent:
+            orbit = shape(z[:-1], p) if shape is not None and not multipliers else \
+                self.problem.orbit(z[:-1], p)
+            return BranchPoint(p=p, y=z[:-1], tangent=np.array(previous, dtype=float), orbit=orbit)
         J, dp = self._extended(z)
-        A = np.vstack([np.hstack([J, dp[:, None]]), previous[None, :]])
+        Jz = np.hstack([J, dp[:, None]])
+        t = self.tangent(z, previous, Jz)
+        orbit = self.problem.orbit(z[:-1], p) if multipliers or shape is None else shape(z[:-1], p)
+        return BranchPoint(p=p, y=z[:-1], tangent=t, orbit=orbit,
+                           jacobian=Jz if self.opts.reuse_jacobian else None)
+
+    def tangent(self, z: Float, previous: Float, jacobian: Float | None = None) -> Float:
+        """Unit tangent of the branch at ``z``, oriented along ``previous`` (``jacobian``:
+        ``[dR/dy, dR/dp * p_scale]`` at ``z`` if known)."""
+        if jacobian is None:
+            J, dp = self._extended(z)
+            jacobian = np.hstack([J, dp[:, None]])
+        A = np.vstack([jacobian, previous[None, :]])
         rhs = np.zeros(z.size)
         rhs[-1] = 1.0
         t = np.linalg.solve(A, rhs)
         t /= np.linalg.norm(t)
         return t if t @ previous >= 0 else -t
 
-    def correct(self, z_pred: Float, t: Float) -> tuple[Float, int]:
-        """Newton on ``R(z) = 0``, ``t . (z - z_pred) = 0``; ``z`` and the iterations."""
+    def correct(self, z_pred: Float, t: Float, jacobian: Float | None = None) -> tuple[Float, int]:
+        """Newton on ``R(z) = 0``, ``t . (z - z_pred) = 0``; ``z`` and the iterations. With
+        ``jacobian`` (``[dR/dy, dR/dp * p_scale]`` near ``z_pred``) a quasi-Newton method:
+        that matrix with Broyden's rank-one updates while the residual at least halves each
+        iteration, then fresh Jacobians."""
         opts, ps, problem = self.opts, self.p_scale, self.problem
         z = z_pred.copy()
         prev = np.inf
-        for it in range(1, opts.max_iter + 1):
+        chord = None if jacobian is None else np.array(jacobian, dtype=float)
+        max_iter = opts.max_iter if chord is None else 2 * opts.max_iter
+        r_prev: Float | None = None
+        dz = np.zeros(z.size)
+        for it in range(1, max_iter + 1):
             r = problem.residual(z[:-1], float(z[-1]) * ps)
             g = np.concatenate([r, [t @ (z - z_pred)]])
             norm = float(np.linalg.norm(g, np.inf))
             if not np.isfinite(norm):
                 raise CorrectorError("the residual is not finite")
+            if chord is not None and it > 1 and norm > 0.5 * prev:
+                chord = None  # not contracting fast enough: Newton from here
+                prev = np.inf
+            if chord is not None and r_prev is not None:  # Broyden: the secant condition
+                chord += np.outer((r - r_prev) - chord @ dz, dz) / float(dz @ dz)
+            r_prev = r
             if norm > opts.divergence * prev and it > 2:
                 raise CorrectorError(f"the corrector diverges (residual {norm:.3g})")
             prev = norm
-            J, dp = self._extended(z)
-            A = np.vstack([np.hstack([J, dp[:, None]]), t[None, :]])
+            if chord is not None:
+                Jz = chord
+            else:
+                J, dp = self._extended(z)
+                Jz = np.hstack([J, dp[:, None]])
+            A = np.vstack([Jz, t[None, :]])
             try:
                 dz = np.linalg.solve(A, -g)
             except np.linalg.LinAlgError as exc:
@@ -194,8 +257,8 @@ class Continuation:
                 return z, it
         res = float(np.linalg.norm(problem.residual(z[:-1], float(z[-1]) * ps), np.inf))
         if res < opts.tol:
-            return z, opts.max_iter
-        raise CorrectorError(f"no convergence in {opts.max_iter} iterations (residual {res:.3g})")
+            return z, max_iter
+        raise CorrectorError(f"no convergence in {max_iter} iterations (residual {res:.3g})")
 
     def start(self, z0: Float, z1: Float) -> BranchPoint:
         """The first branch point: ``z1`` (a prediction) corrected on the hyperplane through
@@ -207,22 +270,22 @@ class Continuation:
     def run(self, first: BranchPoint, special: list[SpecialPoint] | None = None,
             progress: Callable[[int, BranchPoint], None] | None = None) -> Branch:
         """Continue from ``first`` (with its tangent) for at most ``max_points`` points."""
-        opts, ps = self.opts, self.p_scale
+        opts = self.opts
         br = Branch(points=[first], special=list(special or []))
         h = opts.step
         a_start = first.orbit.amplitude
+        tried = {"corner": -1, "grazing": -1}  # the points from which these were last looked for
         while len(br.points) < opts.max_points:
             cur = br.points[-1]
             try:
-                z, its = self.correct(_z(cur.y, cur.p, ps) + h * cur.tangent, cur.tangent)
-                new = self.point(z, cur.tangent)
-                turn = float(np.arccos(np.clip(new.tangent @ cur.tangent, -1.0, 1.0)))
-                if turn > opts.max_turn and h > opts.kink_step:
-                    raise CorrectorError(f"the tangent turns by {turn:.3g} rad")
-                da = abs(new.orbit.amplitude - cur.orbit.amplitude)
-                if da > opts.max_amplitude_change * max(cur.orbit.amplitude, a_start):
-                    raise CorrectorError(f"the amplitude changes by {da:.3g} m in one step")
+                new, its = self._step(cur, h, a_start)
             except (CorrectorError, np.linalg.LinAlgError) as exc:
+                outcome = self._after_failure(br, cur, h, exc, tried, progress)
+                if outcome == "ended":
+                    return br
+                if outcome == "restarted":
+                    h = opts.step
+                    continue
                 h *= 0.5
                 if h < opts.min_step:
                     br.status = "failed"
@@ -231,19 +294,21 @@ class Continuation:
                     return br
                 continue
             try:
-                ended = self._detect(br, cur, new, h)
+                added = self._detect(br, cur, new, h)
             except (CorrectorError, np.linalg.LinAlgError) as exc:
                 br.points.append(new)
                 br.status = "failed"
                 br.message = (f"locating a special point between p = {cur.p:.6g} and {new.p:.6g} "
                               f"failed: {exc}")
                 return br
-            if ended:
+            if added is None:
                 return br
-            br.points.append(new)
-            if progress is not None:
-                progress(len(br.points) - 1, new)
-            p, o = new.p, new.orbit
+            for bp in added:
+                br.points.append(bp)
+                if progress is not None:
+                    progress(len(br.points) - 1, bp)
+            last = added[-1]
+            p, o = last.p, last.orbit
             if not (opts.p_min <= p <= opts.p_max):
                 br.status = "bounds"
                 br.message = f"parameter {p:.6g} left [{opts.p_min:g}, {opts.p_max:g}]"
@@ -252,16 +317,58 @@ class Continuation:
                 br.special.append(SpecialPoint("hopf", p, 0.0, o.period, len(br.points) - 1, None))
                 br.status, br.message = "hopf", f"the amplitude falls back to 0 near p = {p:.6g}"
                 return br
-            if its <= 3:
+            if len(added) > 1:
+                h = opts.step  # restarted at a corner
+            elif its <= opts.easy_iterations:
                 h = min(1.5 * h, opts.max_step)
         br.status, br.message = "max_points", f"{opts.max_points} points"
         return br
 
+    def _step(self, cur: BranchPoint, h: float, a_start: float) -> tuple[BranchPoint, int]:
+        """One predictor-corrector step of length ``h`` from ``cur`` and its iterations; a
+        `CorrectorError` if it fails or is rejected (module docstring)."""
+        opts = self.opts
+        z, its = self.correct(_z(cur.y, cur.p, self.p_scale) + h * cur.tangent, cur.tangent,
+                              cur.jacobian)
+        new = self.point(z, cur.tangent)
+        turn = float(np.arccos(np.clip(new.tangent @ cur.tangent, -1.0, 1.0)))
+        if turn > opts.max_turn and h > opts.kink_step:
+            raise CorrectorError(f"the tangent turns by {turn:.3g} rad")
+        da = abs(new.orbit.amplitude - cur.orbit.amplitude)
+        if da > opts.max_amplitude_change * max(cur.orbit.amplitude, a_start):
+            raise CorrectorError(f"the amplitude changes by {da:.3g} m in one step")
+        return new, its
+
+    def _after_failure(self, br: Branch, cur: BranchPoint, h: float,  # noqa: PLR0913
+                       exc: Exception, tried: dict[str, int],
+                       progress: Callable[[int, BranchPoint], None] | None) -> str:
+        """After a failed step from ``cur``: ``"restarted"`` (a corner at a clamp onset turned,
+        its points appended), ``"ended"`` (grazing) or ``"halve"`` (module docstring)."""
+        opts, n = self.opts, len(br.points)
+        if opts.clamp_corner and h < opts.kink_step and tried["corner"] != n and _near_onset(cur):
+            tried["corner"] = n  # the steps fail at the onset: a corner?
+            try:
+                added = self._corner(br, cur, self._onset_ahead(br, cur), None, _current_eps(cur))
+            except (CorrectorError, np.linalg.LinAlgError):
+                added = []
+            for bp in added:
+                br.points.append(bp)
+                if progress is not None:
+                    progress(len(br.points) - 1, bp)
+            if added:
+                return "restarted"
+        if getattr(exc, "collision", False) and tried["grazing"] != n and self._grazing_ahead(br, h):
+            tried["grazing"] = n
+            if self._graze(br, cur, h):
+                return "ended"
+        return "halve"
+
     def locate(self, pair: tuple[BranchPoint, BranchPoint], h: float,
-               same_as_start: Callable[[BranchPoint], bool], multipliers: bool = False) -> BranchPoint:
+               same_as_start: Callable[[BranchPoint], bool], multipliers: bool = False,
+               tangent: bool = True) -> BranchPoint:
         """Bisection on the step ``h`` from ``cur`` to ``end`` (``pair``, both accepted) for
-        where ``same_as_start`` stops holding (the test needs the ``multipliers`` or only the
-        orbit's shape and tangent)."""
+        where ``same_as_start`` stops holding (the test needs the ``multipliers``, the
+        ``tangent`` or only the orbit's shape); the point found is returned complete."""
         cur, end = pair
         lo, hi = 0.0, h
         best: BranchPoint | None = None
@@ -269,53 +376,201 @@ class Continuation:
         for _ in range(self.opts.locate_iterations):
             mid = 0.5 * (lo + hi)
             try:
-                z, _ = self.correct(zc + mid * cur.tangent, cur.tangent)
+                z, _ = self.correct(zc + mid * cur.tangent, cur.tangent, cur.jacobian)
             except CorrectorError:
                 break
-            bp = self.point(z, cur.tangent, multipliers)
+            bp = self.point(z, cur.tangent, multipliers, tangent)
             if same_as_start(bp):
                 lo = mid
             else:
                 hi, best = mid, bp
         if best is None:  # never past the change before the step's end: the accepted point
             return end
-        if not multipliers:  # the located point is reported with its multipliers
+        if not multipliers:  # the located point is reported with its multipliers and tangent
             zb = _z(best.y, best.p, self.p_scale)
             best = self.point(zb, best.tangent)
         return best
 
-    def _detect(self, br: Branch, cur: BranchPoint, new: BranchPoint, h: float) -> bool:
-        """Record the special points between ``cur`` and ``new``; True if the branch ends."""
+    def _grazing_ahead(self, br: Branch, h: float) -> bool:
+        """The minimum gap, extrapolated along the last two points, reaches 0 within ``h``."""
+        if len(br.points) < 2:
+            return False
+        a, b = br.points[-2], br.points[-1]
+        ds = float(np.linalg.norm(_z(b.y, b.p, self.p_scale) - _z(a.y, a.p, self.p_scale)))
+        if ds == 0:
+            return False
+        return b.orbit.min_gap + h * (b.orbit.min_gap - a.orbit.min_gap) / ds <= 0
+
+    def _graze(self, br: Branch, cur: BranchPoint, h: float) -> bool:
+        """Bisection on the step from ``cur`` (whose step ``h`` collides) for the last orbit
+        that does not collide; True (the branch ends, ``grazing``) when its minimum gap is
+        below ``graze_gap`` of its mean gap."""
+        opts = self.opts
+        lo, hi = 0.0, h
+        best: BranchPoint | None = None
+        zc = _z(cur.y, cur.p, self.p_scale)
+        for _ in range(3 * opts.locate_iterations):
+            mid = 0.5 * (lo + hi)
+            try:
+                z, _ = self.correct(zc + mid * cur.tangent, cur.tangent, cur.jacobian)
+                bp = self.point(z, cur.tangent, multipliers=False, tangent=False)
+            except (CorrectorError, np.linalg.LinAlgError):
+                hi = mid  # collides (or no orbit: past the edge of the orbits that exist)
+                continue
+            if bp.orbit.min_gap <= 0:
+                hi = mid
+                continue
+            lo, best = mid, bp
+            if bp.orbit.min_gap <= opts.graze_gap * bp.orbit.mean_gap:
+                break
+        if best is None or best.orbit.min_gap > opts.graze_gap * best.orbit.mean_gap:
+            return False
+        best = self.point(_z(best.y, best.p, self.p_scale), cur.tangent)
+        br.points.append(best)
+        o = best.orbit
+        br.special.append(SpecialPoint("grazing", best.p, o.amplitude, o.period,
+                                       len(br.points) - 1, o))
+        br.status = "grazing"
+        br.message = (f"the minimum gap reaches 0 (the last orbit that does not collide: minimum "
+                      f"gap {o.min_gap:.3g} m at p = {best.p:.6g}): the vehicle collides beyond")
+        return True
+
+    def _onset_ahead(self, br: Branch, cur: BranchPoint) -> BranchPoint:
+        """The smooth orbit where the minimum current, extrapolated linearly in arclength from
+        the last two points, reaches 0 (``cur`` if that orbit is not found)."""
+        if len(br.points) < 2:
+            return cur
+        a = br.points[-2]
+        zc = _z(cur.y, cur.p, self.p_scale)
+        ds = float(np.linalg.norm(zc - _z(a.y, a.p, self.p_scale)))
+        drop = a.orbit.min_current - cur.orbit.min_current
+        if not (ds > 0 and drop > 0):
+            return cur
+        h = cur.orbit.min_current * ds / drop * (1.0 - 1e-3)
+        try:
+            z, _ = self.correct(zc + h * cur.tangent, cur.tangent, cur.jacobian)
+            bp = self.point(z, cur.tangent)
+        except (CorrectorError, np.linalg.LinAlgError):
+            return cur
+        if bp.orbit.current_off_fraction > 0 or bp.orbit.min_current > cur.orbit.min_current:
+            return cur
+        return bp
+
+    def _corner(self, br: Branch, cur: BranchPoint, onset: BranchPoint,
+                new: BranchPoint | None, eps: float) -> list[BranchPoint]:
+        """The clipping half-branch from the clamp ``onset`` (module docstring), its special
+        points recorded: the clipping orbit nearest the onset (the onset or ``new`` if one
+        clips, else the onset with the problem's ``clipping_jacobian``, the limit from the
+        clipping side) and from it one step each way along its tangent; the way whose orbit
+        clips more continues the branch.  Returns the points to append after ``cur``."""
+        def clips(b: BranchPoint) -> bool:
+            return b.orbit.min_current <= eps and b.orbit.current_off_fraction > 0
+
+        ps = self.p_scale
+        base = next((b for b in (onset, new) if b is not None and clips(b)), None)
+        clipping_jacobian = getattr(self.problem, "clipping_jacobian", None)
+        if base is not None:
+            zb, t_c, jac = _z(base.y, base.p, ps), base.tangent, base.jacobian
+        elif clipping_jacobian is not None:
+            base = onset
+            zb = _z(onset.y, onset.p, ps)
+            J, dp = clipping_jacobian(onset.y, onset.p)
+            jac = np.hstack([J, dp[:, None] * ps])
+            t_c = self.tangent(zb, cur.tangent, jac)
+        else:
+            raise CorrectorError(f"past the clamp onset at p = {onset.p:.6g} no clipping orbit")
+        off0 = base.orbit.current_off_fraction
+        found: list[tuple[float, BranchPoint]] = []
+        errors: list[str] = []
+        for h in (self.opts.step, 0.2 * self.opts.step):
+            for sign in (1.0, -1.0):
+                try:
+                    z, _ = self.correct(zb + h * sign * t_c, sign * t_c, jac)
+                    bp = self.point(z, sign * t_c)
+                except (CorrectorError, np.linalg.LinAlgError) as exc:
+                    errors.append(str(exc))
+                    continue
+                if clips(bp) and bp.orbit.current_off_fraction > off0:
+                    found.append((bp.orbit.current_off_fraction, bp))
+            if found:
+                break
+        if not found:
+            raise CorrectorError(f"past the clamp onset at p = {onset.p:.6g} no clipping orbit "
+                                 f"continues the branch ({'; '.join(errors) or 'none clips more'})")
+        _, first = max(found, key=lambda f: f[0])
+        index = len(br.points) - 1
+        o = onset.orbit
+
+        def add(kind: str) -> None:
+            br.special.append(SpecialPoint(kind, onset.p, o.amplitude, o.period, index, o))
+
+        add("clamp_onset")
+        if (first.p - onset.p) * (onset.p - cur.p if onset is not cur else cur.tangent[-1]) < 0:
+            add("fold")  # the branch turns back at the corner: a non-smooth fold
+        elif first.orbit.n_unstable != cur.orbit.n_unstable:
+            add("branch_point")  # the stability changes at the corner without a turn
+        out: list[BranchPoint] = []
+        for b in (onset, base, first):
+            if b is not cur and all(b is not o for o in out):
+                out.append(b)
+        return out
+
+    def _detect(self, br: Branch, cur: BranchPoint, new: BranchPoint,
+                h: float) -> list[BranchPoint] | None:
+        """Record the special points between ``cur`` and ``new``; the points to append (``new``,
+        or at a corner the onset and the first clipping point), None if the branch ends."""
         index = len(br.points) - 1
         found: list[SpecialPoint] = []
 
-        def add(kind: str, bp: BranchPoint) -> None:
-            found.append(SpecialPoint(kind, bp.p, bp.orbit.amplitude, bp.orbit.period, index,
+        def add(kind: str, bp: BranchPoint, at: int = index) -> None:
+            found.append(SpecialPoint(kind, bp.p, bp.orbit.amplitude, bp.orbit.period, at,
                                       bp.orbit))
 
+        eps = _current_eps(cur)
+        onset_crossed = cur.orbit.min_current > eps >= new.orbit.min_current
+        if onset_crossed and self.opts.switch_at_clamp_onset:  # another method goes on from cur
+            br.status = "switch"
+            br.message = f"the cycle starts to clip between p = {cur.p:.6g} and {new.p:.6g}"
+            return None
+        if onset_crossed and self.opts.clamp_corner:
+            onset = self.locate((cur, new), h, lambda b: b.orbit.min_current > eps, tangent=False)
+            return self._corner(br, cur, onset, new, eps)
         if np.sign(new.tangent[-1]) != np.sign(cur.tangent[-1]) and cur.tangent[-1] != 0:
             s0 = np.sign(cur.tangent[-1])
             add("fold", self.locate((cur, new), h, lambda b: bool(np.sign(b.tangent[-1]) == s0)))
         n0 = cur.orbit.n_unstable
         trusted = max(cur.orbit.unit_circle_tol, new.orbit.unit_circle_tol) <= TRUSTED_TOL
         if trusted and new.orbit.n_unstable != n0:
-            bp = self.locate((cur, new), h, lambda b: b.orbit.n_unstable == n0, multipliers=True)
+            bp = self.locate((cur, new), h, lambda b: b.orbit.n_unstable == n0, multipliers=True,
+                             tangent=False)
             kind = _crossing_kind(bp.orbit)
             if not (kind == "branch_point" and found and found[0].kind == "fold"):
                 add(kind, bp)
-        eps = 1e-9 * max(float(np.max(cur.orbit.current)), 1.0)
-        if cur.orbit.min_current > eps >= new.orbit.min_current:
-            add("clamp_onset", self.locate((cur, new), h, lambda b: b.orbit.min_current > eps))
+        if onset_crossed:
+            add("clamp_onset", self.locate((cur, new), h, lambda b: b.orbit.min_current > eps,
+                                           tangent=False))
         ended = False
         if cur.orbit.min_gap > 0 >= new.orbit.min_gap:
-            add("grazing", self.locate((cur, new), h, lambda b: b.orbit.min_gap > 0))
+            add("grazing", self.locate((cur, new), h, lambda b: b.orbit.min_gap > 0, tangent=False))
             ended = True
         found.sort(key=lambda s: abs(s.p - cur.p))
         br.special.extend(found)
         if ended:
             br.status = "grazing"
             br.message = "the minimum gap reaches 0: the vehicle collides beyond"
-        return ended
+            return None
+        return [new]
+
+
+def _current_eps(bp: BranchPoint) -> float:
+    """The current below which an orbit counts as clipping (A)."""
+    return 1e-9 * max(float(np.max(bp.orbit.current)), 1.0)
+
+
+def _near_onset(bp: BranchPoint) -> bool:
+    """The orbit's smallest current is within 1e-4 of its largest above 0: at a clamp onset."""
+    o = bp.orbit
+    return 0 < o.min_current <= 1e-4 * float(np.max(o.current))
 
 
 def _crossing_kind(o: PeriodicOrbit) -> str:

@@ -84,7 +84,12 @@ class ShootingError(SimulationError):
 
 class NoOrbitError(ShootingError, CorrectorError):
     """No periodic orbit through this guess: the trajectory collides, is lost or the integrator
-    fails on the way.  Also a `CorrectorError`, so the continuation halves its step."""
+    fails on the way.  Also a `CorrectorError`, so the continuation halves its step (or, with
+    ``collision``, looks for grazing)."""
+
+    def __init__(self, message: str, collision: bool = False) -> None:
+        super().__init__(message)
+        self.collision = collision
 
 
 @dataclass(frozen=True)
@@ -103,7 +108,7 @@ class ShootingOptions:
     rtol: float = 1e-10
     atol: float = 1e-13
     method: str = "LSODA"
-    steps_per_period: int = 600
+    steps_per_period: int = 300
     samples: int = 512
     tol: float = 1e-8
     max_iter: int = 25
@@ -126,6 +131,9 @@ class Flight:
     sensitivity: Float | None
     switches: list[tuple[float, str]] = field(default_factory=list)
     segments: list[tuple[float, float, bool, OdeSolution]] = field(default_factory=list)
+    #: times of zero-length off-intervals (the current touching 0): the variational equations
+    #: apply the current-off saltation there (the clipping side's limit, `clipping_side`)
+    touches: list[float] = field(default_factory=list)
 
     def sample(self, times: Float) -> tuple[Float, NDArray[np.bool_]]:
         """States (``N x len(times)``) and modes at ``times`` (in ``[0, T]``), from the dense output."""
@@ -270,6 +278,14 @@ class ShootingSystem:
                             rtol=opts.rtol, atol=atol, jac=fs.jac, dense_output=True, args=(mode,))
             if sol.status == -1:
                 raise NoOrbitError(f"the integrator failed at t = {t0:.6g} s: {sol.message}")
+            missed = self.missed_switch(sol, t0) if mode else None
+            if missed is not None:  # the current dipped below 0 within one step: switch there
+                flight.segments.append((t0, missed, mode, sol.sol))
+                y = np.asarray(sol.sol(missed), dtype=float)[: y.size].copy()
+                y[fs.iq] = -self.plant.b
+                flight.switches.append((missed, "off"))
+                mode, t0 = False, missed
+                continue
             if sol.status == 0:
                 flight.segments.append((t0, T, mode, sol.sol))
                 y = sol.y[:, -1].copy()
@@ -280,7 +296,7 @@ class ShootingSystem:
             if k > 0:
                 what = "the gap closes (collision)" if k == 1 else "the vehicle is lost"
                 raise NoOrbitError(f"{what} at t = {te:.6g} s of the period {T:.6g} s: no periodic "
-                                    "orbit through this guess")
+                                    "orbit through this guess", collision=k == 1)
             y[fs.iq] = -self.plant.b  # the current sits exactly at zero at a switch
             if not (mode and fs.voltage_off(y) >= 0):  # else: touches zero with U >= 0, no switch
                 flight.switches.append((te, "off" if mode else "on"))
@@ -293,6 +309,64 @@ class ShootingSystem:
         if variational:
             flight.monodromy, flight.sensitivity = self.variational(flight)
         return flight
+
+    def clipping_side(self, flight: Flight) -> Flight:
+        """``flight`` with a zero-length off-interval at the current's smallest value (the
+        clipping side's limit at a clamp onset, where the orbit only touches 0): the segment
+        there split, the time in ``touches``, no variational equations yet."""
+        b, iq = self.plant.b, self.fast.iq
+        best = (np.inf, -1, 0.0)
+        for i, (t0, t1, mode, sol) in enumerate(flight.segments):
+            if not mode or t1 <= t0:
+                continue
+            ts = np.linspace(t0, t1, 257)[1:-1]
+            cur = b + np.asarray(sol(ts))[iq]
+            k = int(np.argmin(cur))
+            if cur[k] < best[0]:
+                lo, hi = ts[max(k - 1, 0)], ts[min(k + 1, ts.size - 1)]
+                for _ in range(60):  # golden-free ternary search on the smooth minimum
+                    m1, m2 = lo + (hi - lo) / 3, hi - (hi - lo) / 3
+                    if b + float(np.asarray(sol(m1))[iq]) < b + float(np.asarray(sol(m2))[iq]):
+                        hi = m2
+                    else:
+                        lo = m1
+                best = (float(cur[k]), i, 0.5 * (lo + hi))
+        if best[1] < 0:
+            raise ShootingError("no interval with the current on: no clamp onset to touch")
+        i, tm = best[1], best[2]
+        t0, t1, mode, sol = flight.segments[i]
+        segs = flight.segments[:i] + [(t0, tm, mode, sol), (tm, t1, mode, sol)] + flight.segments[i + 1:]
+        return Flight(state=flight.state, on=flight.on, monodromy=None, sensitivity=None,
+                      switches=list(flight.switches), segments=segs, touches=[tm])
+
+    def missed_switch(self, sol: Any, t0: float) -> float | None:
+        """The first time in the segment ``sol`` (mode on, from ``t0``) where the current
+        crosses 0 without the event seeing it (a dip shorter than one integrator step, just
+        past the clamp onset), or None: the dense output sampled 8 times a step, the crossing
+        bisected (60 halvings)."""
+        b, iq = self.plant.b, self.fast.iq
+        ts = np.asarray(sol.t, dtype=float)
+        if ts.size < 2:
+            return None
+        frac = np.arange(1, 9) / 8.0
+        times = (ts[:-1, None] + frac[None, :] * np.diff(ts)[:, None]).ravel()
+        times = times[times < ts[-1]]
+        if not times.size:
+            return None
+        cur = b + np.asarray(sol.sol(times))[iq]
+        neg = np.nonzero(cur < 0)[0]
+        if not neg.size:
+            return None
+        k = int(neg[0])
+        hi = float(times[k])
+        lo = float(times[k - 1]) if k > 0 else t0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if b + float(np.asarray(sol.sol(mid))[iq]) < 0:
+                hi = mid
+            else:
+                lo = mid
+        return lo
 
     def variational(self, flight: Flight) -> tuple[Float, Float]:
         """Monodromy (``N x N``) and parameter sensitivity (``N x 2``) along ``flight``.
@@ -326,6 +400,8 @@ class ShootingSystem:
                 Ja, Jb = self.jacobians(X[:, :k], mode), self.jacobians(X[:, k:], mode)
                 omega = 0.5 * h * (Ja + Jb) + (math.sqrt(3.0) / 12.0) * h * h * (Jb @ Ja - Ja @ Jb)
                 W = ordered_product(expm_batch(omega)) @ W
+            if t1 in flight.touches:
+                W[fs.iq, :] = 0.0  # S = I - e_q e_q^T: a zero-length off-interval
             if t1 in switches and t1 < T:
                 x = np.asarray(sol(t1))[:N].reshape(N)
                 x[fs.iq] = -self.plant.b
@@ -465,6 +541,19 @@ class ShootingProblem:
         """The plant's value of the continuation parameter (SI)."""
         return float(getattr(self.plant, self.parameter))
 
+    def gains(self, p: float) -> tuple[float, float, float]:
+        """``(Kp, Kd, v)`` at the continuation parameter ``p`` (SI), as
+        `hlstab.nonlinear.cycles.harmonic.HarmonicBalance.gains`."""
+        plant = self.plant
+        kp, kd = (float(p), plant.Kd) if self.parameter == "Kp" else (plant.Kp, float(p))
+        return float(kp), float(kd), float(plant.v)
+
+    @property
+    def p_scale(self) -> float:
+        """The gain's natural scale: ``Kp_min`` for ``Kp``, ``Kp_min / a`` for ``Kd``."""
+        sus = self.plant.suspension
+        return float(sus.Kp_min if self.parameter == "Kp" else sus.Kp_min / sus.a)
+
     def system(self, p: float) -> ShootingSystem:
         key = float(p)
         if key not in self._systems:
@@ -475,13 +564,19 @@ class ShootingProblem:
         return self._systems[key]
 
     def flight(self, y: Float, p: float, variational: bool = True) -> Flight:
-        """The (cached) flight of ``y`` at ``p``."""
+        """The (cached) flight of ``y`` at ``p`` (the variational equations added to a cached
+        flight without them, on its dense output, rather than integrating the orbit again)."""
         y = np.asarray(y, dtype=float)
         for key in ((y.tobytes(), float(p), True), (y.tobytes(), float(p), variational)):
             if key in self._flights:
                 return self._flights[key]
-        x0, T = self.split(y)
-        fl = self.system(p).flow(x0, T, self.on, variational)
+        plain = self._flights.pop((y.tobytes(), float(p), False), None)
+        if variational and plain is not None:
+            plain.monodromy, plain.sensitivity = self.system(p).variational(plain)
+            fl = plain
+        else:
+            x0, T = self.split(y)
+            fl = self.system(p).flow(x0, T, self.on, variational)
         self._flights[(y.tobytes(), float(p), variational)] = fl
         while len(self._flights) > 6:
             self._flights.popitem(last=False)
@@ -499,7 +594,9 @@ class ShootingProblem:
     def jacobian(self, y: Float, p: float) -> tuple[Float, Float]:
         x0, _ = self.split(y)
         sysm = self.system(p)
-        fl = self.flight(y, p, variational=True)
+        return self._jacobian_of(self.flight(y, p, variational=True), x0, sysm)
+
+    def _jacobian_of(self, fl: Flight, x0: Float, sysm: ShootingSystem) -> tuple[Float, Float]:
         assert fl.monodromy is not None and fl.sensitivity is not None
         s = self.state_scale
         J = np.zeros((self.size, self.size))
@@ -509,6 +606,18 @@ class ShootingProblem:
         dp = np.zeros(self.size)
         dp[:-1] = fl.sensitivity[:, SHOOTING_PARAMETERS.index(self.parameter)] / s
         return J, dp
+
+    def clipping_jacobian(self, y: Float, p: float) -> tuple[Float, Float]:
+        """`jacobian` on the clipping side of a clamp onset: the orbit through ``y`` (touching
+        ``I = 0``) with a zero-length off-interval where its current is smallest
+        (`ShootingSystem.clipping_side`): the monodromy jumps there (the current-off
+        saltation does not tend to the identity), and this is the limit from the clipping
+        half-branch, whose tangent the continuation needs at the corner."""
+        x0, _ = self.split(y)
+        sysm = self.system(p)
+        fl = sysm.clipping_side(self.flight(y, p, variational=False))
+        fl.monodromy, fl.sensitivity = sysm.variational(fl)
+        return self._jacobian_of(fl, x0, sysm)
 
     def orbit(self, y: Float, p: float) -> PeriodicOrbit:
         """The orbit through ``y`` at ``p``: one period sampled on ``options.samples`` points,

@@ -11,6 +11,7 @@ the shared driver (`hlstab.nonlinear.cycles.continuation`).
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -25,8 +26,9 @@ if TYPE_CHECKING:
     from .orbit import PeriodicOrbit
     from .protocol import CycleProblem
 
-__all__ = ["branch_from_hopf", "branches_from_trajectory", "correct", "guess_from_hopf",
-           "guess_from_trajectory", "orbit_from_trajectory", "shooting_continuation"]
+__all__ = ["branch_from_hopf", "branches_from_trajectory", "correct",
+           "guess_from_hopf", "guess_from_samples", "guess_from_trajectory", "orbit_from_trajectory",
+           "shooting_continuation", "shooting_options"]
 
 Float = NDArray[np.float64]
 
@@ -122,6 +124,48 @@ def guess_from_trajectory(problem: ShootingProblem, trajectory: Trajectory,
     return problem.unknowns(x, period)
 
 
+def guess_from_samples(problem: ShootingProblem, p: float, gap: Float, current: Float,  # noqa: PLR0913
+                       period: float, harmonics: int = 64) -> Float:
+    """A start ``y`` from one period of the gap and the current (uniform in time, endpoint
+    excluded: a harmonic-balance orbit or a settled simulation's last period), at the gap
+    maximum with the current on.
+
+    The guideway's states are those of the periodic response of the fit to the periodic
+    beam force ``f = M g - F`` (``F = C (I / Delta)^2``): harmonic ``k`` of the state is
+    ``(i k omega - A)^-1 B f_k`` (the first ``harmonics`` harmonics), exact for the fit and
+    a band-limited force; the vehicle's position and velocity then follow from the gap and
+    its rate (spectral derivative), ``q`` from the current."""
+    fs, pl = problem.system(p).fast, problem.plant
+    gap, current = np.asarray(gap, dtype=float), np.asarray(current, dtype=float)
+    n = gap.size
+    on = current > 0
+    if n < 8 or not on.any():
+        raise ShootingError("samples: need at least 8 samples of a period with the current on",
+                            parameter="samples")
+    j = int(np.argmax(np.where(on, gap, -np.inf)))
+    gap, current = np.roll(gap, -j), np.roll(current, -j)
+    omega = 2.0 * math.pi / period
+    q = current / gap
+    f = pl.weight - pl.C * q * q
+    m = min(harmonics, (n - 1) // 2)
+    k = np.arange(m + 1)
+    fk = np.fft.rfft(f)[: m + 1] / n
+    gk = np.fft.rfft(gap)[: m + 1] / n
+    A, B = fs.guideway.A, fs.guideway.B
+    eye = np.eye(A.shape[0])
+    xk = np.linalg.solve(1j * omega * k[:, None, None] * eye[None] - A[None],
+                         (B[None, :] * fk[:, None])[..., None])[..., 0]
+    weights = np.where(k == 0, 1.0, 2.0)
+    xg = np.real((weights[:, None] * xk).sum(axis=0))
+    gap_rate = float(np.real((weights * 1j * omega * k * gk).sum()))
+    x = np.zeros(fs.size)
+    x[: fs.n] = xg
+    x[fs.iz] = pl.gap + float(fs.guideway.C @ xg) - gap[0]
+    x[fs.iv] = float(fs.guideway.CA @ xg) + fs.guideway.direct_derivative * f[0] - gap_rate
+    x[fs.iq] = q[0] - pl.b
+    return problem.unknowns(x, period)
+
+
 def orbit_from_trajectory(problem: ShootingProblem, trajectory: Trajectory,
                           tol: float | None = None) -> tuple[PeriodicOrbit, Float]:
     """The orbit Newton finds from the last period of a settled run of the fast solver at the
@@ -132,14 +176,19 @@ def orbit_from_trajectory(problem: ShootingProblem, trajectory: Trajectory,
     return problem.orbit(y, p), y
 
 
+def shooting_options(opts: ContinuationOptions | None = None) -> ContinuationOptions:
+    """``opts`` (default `ContinuationOptions`) with what shooting needs: a corrector tolerance
+    of 1e-8 (the residual's floor is the integration accuracy, about 1e-10 scaled), the chord
+    corrector (one set of variational equations a point), the corner at a clamp onset."""
+    return replace(opts or ContinuationOptions(), tol=1e-8, reuse_jacobian=True, clamp_corner=True,
+                   easy_iterations=5)
+
+
 def shooting_continuation(problem: ShootingProblem,
                           opts: ContinuationOptions | None = None) -> Continuation:
     """The shared driver on ``problem`` with the gain's natural scale (``Kp_min`` for ``Kp``,
-    ``Kp_min / a`` for ``Kd``) and, unless given, a corrector tolerance of 1e-8 (the residual's
-    floor is the integration accuracy, about 1e-10 scaled)."""
-    sus = problem.plant.suspension
-    scale = sus.Kp_min if problem.parameter == "Kp" else sus.Kp_min / sus.a
-    return Continuation(problem, scale, opts or ContinuationOptions(tol=1e-8))
+    ``Kp_min / a`` for ``Kd``) and `shooting_options` (unless ``opts`` is given whole)."""
+    return Continuation(problem, problem.p_scale, opts or shooting_options())
 
 
 def branch_from_hopf(problem: ShootingProblem, hopf: HopfPoints, index: int = 0,
