@@ -219,7 +219,9 @@ class Continuation:
         """Newton on ``R(z) = 0``, ``t . (z - z_pred) = 0``; ``z`` and the iterations. With
         ``jacobian`` (``[dR/dy, dR/dp * p_scale]`` near ``z_pred``) a quasi-Newton method:
         that matrix with Broyden's rank-one updates while the residual at least halves each
-        iteration, then fresh Jacobians."""
+        iteration (or is within 10 ``tol`` of converged: a residual whose floor is an
+        integration's accuracy does not halve there), then fresh Jacobians; converged as soon
+        as the residual is below ``tol`` where it was evaluated."""
         opts, ps, problem = self.opts, self.p_scale, self.problem
         z = z_pred.copy()
         prev = np.inf
@@ -233,7 +235,9 @@ class Continuation:
             norm = float(np.linalg.norm(g, np.inf))
             if not np.isfinite(norm):
                 raise CorrectorError("the residual is not finite")
-            if chord is not None and it > 1 and norm > 0.5 * prev:
+            if jacobian is not None and it > 1 and norm < opts.tol:
+                return z, it - 1  # converged where the residual was evaluated (its flight kept)
+            if chord is not None and it > 1 and norm > max(0.5 * prev, 10 * opts.tol):
                 chord = None  # not contracting fast enough: Newton from here
                 prev = np.inf
             if chord is not None and r_prev is not None:  # Broyden: the secant condition
