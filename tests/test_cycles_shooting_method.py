@@ -1,7 +1,7 @@
 """Shooting as a method of `hlstab cycles` and `hlstab.cycles` (docs/model.md section 13,
 docs/cycles-methods.md): ``--method shooting``, the ``auto`` switch from harmonic balance
 to shooting at the clamp onset, the corner there, grazing as the end of a branch, and the
-refusals.
+refusals (the CLI's shooting branch to grazing: tests/test_cycles_atlas.py).
 
 References: the normal form of section 11 (the amplitude near the Hopf point), harmonic
 balance on the exact receptance (the same smooth cycle), a direct integration of the
@@ -10,18 +10,14 @@ perturbed orbit (the multipliers of a clipping cycle), the minimum gap itself (g
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import numpy as np
 import pytest
-from clihelp import cli_invoke, cli_user_error
+from clihelp import cli_user_error
 
 import hlstab
 from hlstab.linear.hopf import MagnetOnGuideway, hopf_on_line
 
 KP = 2e4
-CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 
 @pytest.fixture(scope="module")
@@ -135,34 +131,6 @@ def test_clipping_multipliers_predict_the_growth_of_a_perturbation(auto_branch, 
     yh, _ = correct(hb, coefficients_from_samples(hb, o.gap, o.current, o.period), kd, tol=1e-10,
                     max_iter=60)
     assert hb.orbit(yh, kd).stability != "stable" or hb.orbit(yh, kd).unit_circle_tol > 1e-3
-
-
-def test_cli_shooting_from_the_cycle_ends_at_grazing(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    """``--method shooting --from cycle`` at the published 20 / 20 kV case, up in Kd: the
-    large stable cycle's minimum gap falls to 0 and the branch ends there with status
-    grazing (not failed), its last orbit within 2e-3 of the mean gap of touching; JSON keys
-    as the issue says, each point by shooting."""
-    code, out, err = cli_invoke("cycles", CONFIGS / "limit-cycle.toml", "--v-ratio", "1.3", "--kp",
-                                "20 kV/m", "--kd", "20 kV*s/m", "--along", "Kd", "--from", "cycle",
-                                "--method", "shooting", "--to", "23 kV*s/m", "--json")
-    assert code == 0, err
-    doc = json.loads(out)
-    assert doc["method"] == "shooting"
-    up = next(b for b in doc["branches"] if len(b["points"]) > 2)
-    assert up["status"] == "grazing", up["message"]
-    keys = {"v_ratio", "kp", "kd", "amplitude", "period", "mean_gap", "min_gap", "max_force",
-            "min_current", "current_off_fraction", "stable", "multipliers", "method"}
-    assert keys <= set(up["points"][0])
-    assert all(p["method"] == "shooting" for p in up["points"])
-    first, last = up["points"][0], up["points"][-1]
-    assert first["amplitude"] == pytest.approx(5.527e-3, rel=1e-3)  # the published cycle
-    assert first["period"] == pytest.approx(0.1243, rel=1e-3)
-    assert 0 < last["min_gap"] < 2e-3 * last["mean_gap"]
-    assert np.all(np.diff([p["min_gap"] for p in up["points"]]) < 0)
-    graze = [s for s in up["special"] if s["kind"] == "grazing"]
-    assert len(graze) == 1 and graze[0]["kd"] == pytest.approx(last["kd"])
-    assert 21.0e3 < graze[0]["kd"] < 23.0e3
-    assert all(p["stable"] for p in up["points"])
 
 
 @pytest.mark.parametrize(("args", "word"), [
