@@ -148,3 +148,21 @@ def test_bad_method_from_python_names_the_parameter() -> None:
         hlstab.cycles(v_ratio=1.3, kp=KP, method="newton")
     with pytest.raises(ParameterError, match="method"):
         hlstab.cycles(kp=KP, kd=4e4, along="v_ratio", method="shooting")
+
+
+def test_the_atlas_settles_on_the_stable_clipping_branch(auto_branch) -> None:  # type: ignore[no-untyped-def]
+    """Past the corner the clipping cycles are stable (shooting's multipliers; harmonic
+    balance leaves them marginal): a 7 mm closing of the gap at the Kd of the branch's last
+    point settles, in the atlas, on that point's cycle (amplitude and period to 2e-3;
+    measured 1e-4 along the branch, docs/cycles-methods.md)."""
+    _, b = auto_branch
+    c = b.columns
+    i = len(b) - 1
+    assert c["current_off_fraction"][i] > 0 and b.stability[i] == 1
+    res = hlstab.atlas(v_ratio=[1.3], Kp=["20 kV/m"], Kd=[float(c["kd"][i])],
+                       gap_offset=["-7 mm"], duration="30 s")
+    assert res.outcome_names[int(np.asarray(res.outcome).reshape(-1)[0])] == "limit_cycle"
+    assert float(np.asarray(res.figures["amplitude"]).reshape(-1)[0]) == pytest.approx(
+        c["amplitude"][i], rel=2e-3)
+    assert float(np.asarray(res.figures["period"]).reshape(-1)[0]) == pytest.approx(
+        c["period"][i], rel=2e-3)
