@@ -174,7 +174,7 @@ class HarmonicBalance:
         M = self.suspension.M
         return g + 1.0 / (M * s * s), 1j * k * (dg - 2.0 / (M * s**3))
 
-    def _grid(self, y: Float, p: float) -> dict[str, Float]:
+    def _grid(self, y: Float, p: float, active: NDArray[np.bool_] | None = None) -> dict[str, Float]:
         sus = self.suspension
         B = self.basis
         gap_c, q_c, omega = self.split(y)
@@ -185,15 +185,24 @@ class HarmonicBalance:
         nu = 2 * sus.C * qt - (kp * (d - sus.gap) + kd * dt + sus.U_ss) + sus.R * q * d
         sq = sus.R * sus.gap
         on = (sq * q >= nu) if self.clamp else np.ones(q.shape, dtype=bool)
+        if active is not None:
+            on = np.asarray(active, dtype=bool)
         return {"d": d, "dt": dt, "q": q, "qt": qt, "qp": qp, "nu": nu,
                 "on": on.astype(float), "omega": np.array(omega), "kp": np.array(kp), "kd": np.array(kd)}
 
     # ---- CycleProblem
-    def residual(self, y: Float, p: float) -> Float:
+    def active_set(self, y: Float, p: float) -> NDArray[np.bool_]:
+        """The grid points where the coil equation holds (``nu = 0``; elsewhere the clamp
+        holds the current at 0): the piece of the semismooth residual ``y`` lies on."""
+        return self._grid(y, p)["on"] > 0.5
+
+    def residual(self, y: Float, p: float, active: NDArray[np.bool_] | None = None) -> Float:
+        """The residual; with ``active`` (`active_set`) that of the smooth piece with this
+        active set frozen (equal to the residual where ``y`` lies on that piece)."""
         sus = self.suspension
         B = self.basis
         N = B.N
-        g = self._grid(y, p)
+        g = self._grid(y, p, active)
         gap_c, _, omega = self.split(y)
         _, _, v = self.gains(p)
         Fc = B.P @ (sus.C * g["qp"] ** 2)
@@ -205,11 +214,13 @@ class HarmonicBalance:
         elec = (B.P @ ncp) / sus.U_ss
         return np.concatenate([[mech0], mech_k.real, mech_k.imag, elec, [gap_c[N + 1] / sus.gap]])
 
-    def jacobian(self, y: Float, p: float) -> tuple[Float, Float]:
+    def jacobian(self, y: Float, p: float, active: NDArray[np.bool_] | None = None) -> tuple[Float, Float]:
+        """``dR/dy`` (the generalised, active-set Jacobian) and ``dR/dp``; with ``active``
+        those of the smooth piece with that active set frozen."""
         sus = self.suspension
         B = self.basis
         N, m = B.N, B.size
-        g = self._grid(y, p)
+        g = self._grid(y, p, active)
         gap_c, q_c, omega = self.split(y)
         kp, kd, v = self.gains(p)
         on = g["on"]
@@ -240,16 +251,26 @@ class HarmonicBalance:
         J[er, -1] = B.P @ (on * d_nu_w) * self.omega_ref / sus.U_ss
         J[-1, N + 1] = 1.0
         # parameter
-        if self.parameter == "kp":
-            dp = np.zeros(self.n)
-            dp[er] = B.P @ (on * -(g["d"] - sus.gap)) / sus.U_ss
-        elif self.parameter == "kd":
-            dp = np.zeros(self.n)
-            dp[er] = B.P @ (on * -g["dt"]) / sus.U_ss
+        if self.parameter in ("kp", "kd"):
+            dp = self.gain_derivatives(y, p, active, g)[self.parameter]
         else:
             h = 1e-6 * max(abs(p), 1.0)
-            dp = (self.residual(y, p + h) - self.residual(y, p - h)) / (2 * h)
+            dp = (self.residual(y, p + h, active) - self.residual(y, p - h, active)) / (2 * h)
         return J, dp
+
+    def gain_derivatives(self, y: Float, p: float, active: NDArray[np.bool_] | None = None,
+                         grid: dict[str, Float] | None = None) -> dict[str, Float]:
+        """``dR/dKp`` and ``dR/dKd`` (exact: the gains enter the coil rows linearly)."""
+        sus = self.suspension
+        B = self.basis
+        g = grid if grid is not None else self._grid(y, p, active)
+        er = slice(2 * B.N + 1, 2 * B.N + 1 + B.size)
+        out = {}
+        for name, signal in (("kp", g["d"] - sus.gap), ("kd", g["dt"])):
+            d = np.zeros(self.n)
+            d[er] = B.P @ (g["on"] * -signal) / sus.U_ss
+            out[name] = d
+        return out
 
     def hill_coefficients(self, y: Float, p: float) -> HillCoefficients:
         """The periodic coefficients of the linearisation about the orbit."""

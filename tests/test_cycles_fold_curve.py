@@ -1,0 +1,132 @@
+"""The fold of cycles followed in Kp (docs/model.md section 13,
+`hlstab.nonlinear.cycles.fold_curve`, `.fold_track`) against independent references: a
+one-parameter branch in Kd at a curve point's Kp turns at the curve's Kd (its fold located
+by the continuation's own detector), the sampled folds of `folds.fold_curve` (a whole
+branch from the Hopf point per Kp), and the smallest singular value of H_y at a smooth
+fold (independent of the bordering)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import pytest
+
+from hlstab.nonlinear.cycles.branches import BranchQuery, hopf_branches, hopf_points_along
+from hlstab.nonlinear.cycles.continuation import Continuation, ContinuationOptions
+from hlstab.nonlinear.cycles.fold_curve import FoldCurveOptions
+from hlstab.nonlinear.cycles.fold_track import fold_curves
+from hlstab.nonlinear.cycles.harmonic import HarmonicBalance
+from hlstab.nonlinear.cycles.start import HopfStart, branch_from_hopf
+
+KP = 2e4
+
+
+@pytest.fixture(scope="module")
+def model() -> Any:
+    from hlstab.api import load_config
+    from hlstab.model import build_model
+
+    return build_model(load_config(None))
+
+
+def _opts(n: int, step: float = 0.02) -> FoldCurveOptions:
+    o = FoldCurveOptions()
+    return replace(o, continuation=replace(o.continuation, max_points=n, p_min=1e4, p_max=3.5e4,
+                                           step=step, max_step=max(step, 0.1)))
+
+
+def _branch_turn(hb: HarmonicBalance, point: Any, side: float) -> float:
+    """Kd of the fold a one-parameter branch in Kd at the point's Kp locates, started a
+    short way from the curve point along the branch (the continuation's own detector)."""
+    hb = replace(hb, kp=point.kp)
+    ps = hb.p_scale
+    cont = Continuation(hb, ps, ContinuationOptions(step=0.01, max_step=0.05, max_points=12))
+    z = point.x.copy()
+    e = np.zeros(z.size)
+    e[-1] = 1.0
+    t = side * cont.tangent(z, e)  # the branch's direction at the fold (Kd component ~ 0)
+    z0, _ = cont.correct(z - 0.03 * t, t)
+    first = cont.point(z0, t)
+    br = cont.run(first)
+    folds = [s for s in br.special if s.kind == "fold"]
+    assert folds, (br.status, br.message)
+    return folds[0].p
+
+
+@pytest.fixture(scope="module")
+def clipping(model: Any) -> Any:
+    """1.3 c_cr, Kp = 20 kV/m, 8 harmonics: the fold of clipping cycles, tracked 5 points
+    each way."""
+    v = model.speed(1.3)
+    q = BranchQuery(parameter="kd", kp=KP, kd=0.0, v=v, to=6e4, harmonics=8)
+    found = hopf_branches(model.suspension, model.guideway, q,
+                          ContinuationOptions(max_points=40, step=0.05, max_step=0.2))
+    hbr = min(found, key=lambda b: abs(float(b.hopf.kd[b.index]) - 36.41e3))
+    fold = next(s for s in hbr.branch.special if s.kind == "fold")
+    bp = hbr.branch.points[fold.index]
+    curves = fold_curves(hbr.problem, (bp.y, bp.p), 1.0, opts=_opts(5))
+    return hbr, fold, curves
+
+
+def test_clipping_fold_is_tracked_where_the_branch_turns(model: Any, clipping: Any) -> None:
+    from hlstab.nonlinear.cycles.folds import fold_curve
+
+    hbr, fold, curves = clipping
+    assert len(curves) == 2
+    up, down = curves
+    assert up.status == down.status == "max_points", (up.message, down.message)
+    first = up.points[0]
+    # the start is the branch's own located fold
+    assert abs(first.kd - fold.p) < 0.5 and first.kp == KP
+    for c in curves:
+        kp = np.array([p.kp for p in c.points])
+        kd = np.array([p.kd for p in c.points])
+        assert np.all(np.diff(kp) > 0) if c is up else np.all(np.diff(kp) < 0)
+        # the fold moves up in Kd with Kp (docs: 41.7 at 12, 42.8 at 32 kV/m), smoothly
+        assert np.all(np.diff(kd) * np.sign(np.diff(kp)) > 0)
+        for p in c.points:
+            assert p.method == "turning" and p.clipped > 0
+            assert p.turns and max(p.turn) < 0  # both neighbours below: a maximum of Kd
+            assert p.residual < 1e-10
+    # independent: the sampled fold (a whole branch from the Hopf point at that Kp)
+    last = up.points[-1]
+    fc = fold_curve(model.suspension, model.guideway, model.speed(1.3), np.array([last.kp]),
+                    (ContinuationOptions(max_points=40, step=0.05, max_step=0.2), 8, 6e4))
+    j = int(np.argmin(np.abs(fc.kd_hopf - 36.5e3)))
+    assert fc.status[j] == "fold"
+    assert abs(fc.kd[j] - last.kd) < 1.0, (fc.kd[j], last.kd)
+    assert abs(fc.amplitude[j] / last.orbit.amplitude - 1) < 1e-3
+
+
+def test_smooth_fold_is_continued_by_the_augmented_system(model: Any) -> None:
+    """Without the clamp (a bipolar power stage) the unstable cycle of 1.3 c_cr folds as a
+    smooth cycle at about 55 kV s/m: the minimally augmented system continues it."""
+    v = model.speed(1.3)
+    pts = hopf_points_along(model.suspension, model.guideway,
+                            BranchQuery(parameter="kd", kp=KP, kd=0.0, v=v))
+    j = int(np.argmin(np.abs(pts.kd - 36.41e3)))
+    hb = HarmonicBalance(model.suspension, model.guideway, kp=KP, kd=float(pts.kd[j]), v=v,
+                         parameter="kd", harmonics=6, omega_ref=float(pts.omega[j]), clamp=False)
+    slope = -float(pts.ell[j]) / float(pts.dmu_dkd[j])
+    br = branch_from_hopf(hb, HopfStart(float(pts.kd[j]), float(pts.omega[j]), slope, 1e-4),
+                          ContinuationOptions(max_points=60, step=0.1, max_step=0.6, p_max=6e4))
+    fold = next(s for s in br.special if s.kind == "fold")
+    bp = br.points[fold.index]
+    up, down = fold_curves(hb, (bp.y, bp.p), 1.0, opts=_opts(4, 0.1))
+    for c in (up, down):
+        assert c.status == "max_points", c.message
+        for p in c.points:
+            assert p.method == "augmented" and p.clipped == 0 and p.turns
+            # independent of the borders: H_y is singular at a fold
+            hbk = replace(hb, kp=p.kp)
+            s = np.linalg.svd(hbk.jacobian(p.x[:-1], p.kd)[0], compute_uv=False)
+            assert s[-1] < 1e-9 * s[0], (s[-1], s[-2])
+    assert abs(up.points[0].kd - fold.p) < 1.0
+    # independent: the one-parameter branch in Kd at the curve's far point turns there
+    for c in (up, down):
+        far = c.points[-1]
+        assert abs(far.kp - KP) > 1e3
+        kd_branch = _branch_turn(hb, far, 1.0)
+        assert abs(kd_branch - far.kd) < 0.5, (kd_branch, far.kd)
