@@ -9,7 +9,9 @@ File layout: root attributes (provenance, ``parameter``, ``c_cr``, ``R``, ``Kp_m
 over ``(point, multiplier)``: ``multipliers_re``/``_im`` (NaN padded); over
 ``(point, phase)``: one period of ``orbit_gap``, ``orbit_current``, ``orbit_force``;
 over ``special``: the special points (``special_kind`` and the quantities of
-`SPECIAL_FIELDS`, ``special_index`` the branch point before it).
+`SPECIAL_FIELDS`, ``special_index`` the branch point before it). With ``hlstab cycles
+--fold-curve``, one group ``fold_curve_<i>`` per fold curve in ``(Kp, Kd)`` (root attribute
+``n_fold_curves``; layout and validation in `hlstab.results.fold_curves`).
 
 One safe write (`hlstab.results.files.write_safely`: lock, input check, temporary file
 and rename) is enough: a branch is one
@@ -30,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import UserError
+from .fold_curves import FOLD_FIELDS, FoldCurveData, read_fold_curve, write_fold_curve
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import xarray
@@ -112,6 +115,7 @@ class CyclesResult:
     fixed: dict[str, float] = field(default_factory=dict)
     provenance: dict[str, str] = field(default_factory=dict)
     path: Path | None = None
+    fold_curves: list[FoldCurveData] = field(default_factory=list)
 
     @property
     def dim(self) -> str:
@@ -120,8 +124,9 @@ class CyclesResult:
 
     def __repr__(self) -> str:
         n = sum(len(b) for b in self.branches)
+        folds = f", fold_curves={len(self.fold_curves)}" if self.fold_curves else ""
         return (f"CyclesResult(along={self.dim}, branches={len(self.branches)}, points={n}, "
-                f"method={self.method!r})")
+                f"method={self.method!r}{folds})")
 
     # ---- views
     def fold_points(self) -> NDArray[np.float64]:
@@ -133,8 +138,28 @@ class CyclesResult:
         out = np.array(rows, dtype=float).reshape(-1, 3)
         return out[np.lexsort((out[:, 1], out[:, 0]))]
 
+    def fold_lines(self) -> list[tuple[float, Float, Float]]:
+        """The fold curves as ``(v_ratio, kp, kd)`` (SI arrays, ordered by ``Kp``): each
+        branch fold's two directions joined into one line where both were continued."""
+        by_start: dict[tuple[int, float], list[FoldCurveData]] = {}
+        for c in self.fold_curves:
+            by_start.setdefault((c.branch, float(c.columns["kp"][0])), []).append(c)
+        out = []
+        for parts in by_start.values():
+            kp = np.concatenate([c.columns["kp"] for c in parts])
+            kd = np.concatenate([c.columns["kd"] for c in parts])
+            order = np.argsort(kp, kind="stable")
+            out.append((float(parts[0].columns["v_ratio"][0]), kp[order], kd[order]))
+        return out
+
     def to_dict(self) -> dict[str, Any]:
         """The JSON document of ``hlstab cycles --json`` (SI)."""
+        doc = self._branches_dict()
+        if self.fold_curves:
+            doc["fold_curves"] = [c.to_dict() for c in self.fold_curves]
+        return doc
+
+    def _branches_dict(self) -> dict[str, Any]:
         return {
             "along": self.dim,
             "fixed": {k: float(v) for k, v in self.fixed.items()},
@@ -178,7 +203,26 @@ class CyclesResult:
             for s in b.special:
                 lines.append(f"  special: {s['kind']:<16} {self.dim} = {s[self.dim] * scale:.6g} "
                              f"{unit}, A = {s['amplitude'] * 1e3:.4f} mm, T = {s['period'] * 1e3:.3f} ms")
+        lines += self._fold_summary()
         return "\n".join(lines)
+
+    def _fold_summary(self) -> list[str]:
+        lines = []
+        for i, fc in enumerate(self.fold_curves):
+            c = fc.columns
+            methods = "/".join(sorted(set(fc.method)))
+            lines.append(f"fold curve {i} (from the fold of branch {fc.branch}, Kp "
+                         f"{'up' if fc.direction > 0 else 'down'}; {methods}): {len(fc)} points, "
+                         f"{int(np.count_nonzero(fc.turns))} checked turns; end: {fc.status} "
+                         f"({fc.message})")
+            lines.append(f"  {'Kp [kV/m]':>10} {'Kd [kV s/m]':>12} {'A [mm]':>8} {'T [ms]':>8} "
+                         f"{'min gap':>8} {'clipped':>7}")
+            step = max(1, len(fc) // 12)
+            for k in list(range(0, len(fc), step)) + ([len(fc) - 1] if (len(fc) - 1) % step else []):
+                lines.append(f"  {c['kp'][k] * 1e-3:10.4f} {c['kd'][k] * 1e-3:12.4f} "
+                             f"{c['amplitude'][k] * 1e3:8.4f} {c['period'][k] * 1e3:8.3f} "
+                             f"{c['min_gap'][k] * 1e3:8.3f} {int(c['clipped'][k]):7d}")
+        return lines
 
     def to_xarray(self) -> xarray.Dataset:
         """All branches' points along one ``point`` dimension (``branch`` names each point's
@@ -204,6 +248,12 @@ class CyclesResult:
             for name, u in (("orbit_gap", "m"), ("orbit_current", "A"), ("orbit_force", "N")):
                 data[name] = (("point", "phase"), np.concatenate([getattr(b, name) for b in self.branches]),
                               {"units": u})
+        if self.fold_curves:  # over ``fold_point``: every curve's points, ``fold_curve`` names it
+            for name, u, d in FOLD_FIELDS:
+                data[f"fold_{name}"] = ("fold_point", np.concatenate(
+                    [c.columns[name] for c in self.fold_curves]), {"units": u, "description": d})
+            data["fold_curve"] = ("fold_point", np.repeat(
+                np.arange(len(self.fold_curves)), [len(c) for c in self.fold_curves]), {"units": "1"})
         return xr.Dataset(data, attrs={"parameter": self.dim, "method": self.method,
                                        "c_cr": self.c_cr, "R": self.R})
 
@@ -231,6 +281,7 @@ class CyclesResult:
                                 "Kp_min": self.kp_min, "method": self.method,
                                 "harmonics": self.harmonics, "fixed": json.dumps(self.fixed),
                                 "n_branches": len(self.branches),
+                                "n_fold_curves": len(self.fold_curves),
                                 "attribute_units": json.dumps({"c_cr": "m/s", "R": "ohm",
                                                                "Kp_min": "V/m"})})
                 for i, b in enumerate(self.branches):
@@ -262,6 +313,8 @@ class CyclesResult:
                         column = np.array([s[name] for s in b.special], dtype=float)
                         write_dataset(g, f"special_{name}", column,
                                       DatasetMeta(u, ("special",), f"special point: {name}"))
+                for i, c in enumerate(self.fold_curves):
+                    write_fold_curve(f.create_group(f"fold_curve_{i}"), c)
 
         return write_safely(path, hdf5_image(fill))
 
@@ -280,10 +333,12 @@ class CyclesResult:
                 a = f.attrs
                 prov = {k: str(a[k]) for k in ("hlstab_version", "kind", "created", "config") if k in a}
                 branches = [_read_branch(f[f"branch_{i}"]) for i in range(int(a["n_branches"]))]
+                folds = [read_fold_curve(f[f"fold_curve_{i}"])
+                         for i in range(int(a.get("n_fold_curves", 0)))]
                 return cls(parameter=str(a["parameter"]), branches=branches, c_cr=float(a["c_cr"]),
                            R=float(a["R"]), kp_min=float(a["Kp_min"]), method=str(a["method"]),
                            harmonics=int(a["harmonics"]), fixed=json.loads(str(a["fixed"])),
-                           provenance=prov, path=path)
+                           provenance=prov, path=path, fold_curves=folds)
         except (KeyError, ValueError) as exc:
             raise UserError(f"{path}: damaged cycles file ({exc})") from None
 

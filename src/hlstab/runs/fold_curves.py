@@ -1,0 +1,110 @@
+"""The fold curves of a cycles result (docs/model.md section 13): `add_fold_curves`, behind
+``hlstab cycles --fold-curve`` and ``hlstab.cycles(..., fold_curve=True)``.
+
+From the first fold of every branch of a result along ``Kd`` the fold is followed in ``Kp``
+(`hlstab.nonlinear.cycles.fold_track`): to both sides, or towards ``to`` only. The start is
+the branch point just before the fold, rebuilt from the file's one period of the gap and
+the current (so any method's branch can start a curve) and corrected by harmonic balance
+at its ``Kd``. Budgets are checked before any work (at most `MAX_FOLD_POINTS` points a
+direction).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..errors import UserError
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from ..config.schema import Config
+    from ..nonlinear.cycles.fold_curve import ContinuedFold
+    from ..results.cycles import CyclesResult
+    from ..results.fold_curves import FoldCurveData
+
+__all__ = ["MAX_FOLD_POINTS", "add_fold_curves", "fold_curve_data"]
+
+MAX_FOLD_POINTS = 2000
+
+
+def fold_curve_data(curve: ContinuedFold, c_cr: float, branch: int, direction: int) -> FoldCurveData:
+    """The arrays of one followed fold curve (`hlstab.results.fold_curves.FoldCurveData`)."""
+    from ..results.fold_curves import FOLD_FIELDS, FoldCurveData
+
+    pts = curve.points
+    values: dict[str, list[float]] = {name: [] for name, _, _ in FOLD_FIELDS}
+    for p in pts:
+        o = p.orbit
+        for name, value in (("v_ratio", curve.v / c_cr), ("kp", p.kp), ("kd", p.kd),
+                            ("amplitude", o.amplitude), ("period", o.period), ("min_gap", o.min_gap),
+                            ("clipped", p.clipped), ("turn_before", p.turn[0]),
+                            ("turn_after", p.turn[1]), ("residual", p.residual)):
+            values[name].append(float(value))
+    cols = {name: np.asarray(v, dtype=float) for name, v in values.items()}
+    return FoldCurveData(columns=cols, method=[p.method for p in pts], status=curve.status,
+                         message=curve.message, branch=branch, direction=direction)
+
+
+def _start(model: Any, result: CyclesResult, b: Any, fold: dict[str, Any]) -> tuple[Any, Any, float]:
+    """The balance along Kd and the corrected branch point just before ``fold``."""
+    from ..nonlinear.cycles.continuation import Continuation, ContinuationOptions
+    from ..nonlinear.cycles.harmonic import HarmonicBalance
+    from ..nonlinear.cycles.start import coefficients_from_samples
+
+    j = int(np.clip(fold["index"], 0, len(b) - 1))
+    kd, period = float(b.columns["kd"][j]), float(b.columns["period"][j])
+    hb = HarmonicBalance(model.suspension, model.guideway, kp=float(b.columns["kp"][j]), kd=kd,
+                         v=float(b.columns["v_ratio"][j]) * result.c_cr, parameter="kd",
+                         harmonics=result.harmonics if result.harmonics >= 2 else 12,
+                         omega_ref=2 * np.pi / period)
+    y = coefficients_from_samples(hb, b.orbit_gap[j], b.orbit_current[j], period)
+    ps = hb.p_scale
+    e_p = np.zeros(y.size + 1)
+    e_p[-1] = 1.0
+    cont = Continuation(hb, ps, ContinuationOptions(max_iter=60, divergence=1e6, tol=1e-10))
+    z, _ = cont.correct(np.concatenate([y, [kd / ps]]), e_p)
+    return hb, z[:-1], float(z[-1]) * ps
+
+
+def add_fold_curves(cfg: Config, result: CyclesResult, to: float | None = None,
+                    max_points: int = 50) -> CyclesResult:
+    """``result`` (along ``Kd``) with the fold curves of its branches' first folds (module
+    docstring); ``to`` (V/m) the far end in ``Kp``, else both sides within
+    ``[Kp_min, 4 Kp]``. A `UserError` names what cannot run."""
+    from ..model.bridge import build_model
+    from ..nonlinear.cycles.continuation import CorrectorError
+    from ..nonlinear.cycles.fold_curve import ContinuedFold, FoldCurveOptions
+    from ..nonlinear.cycles.fold_track import fold_curves
+
+    if result.parameter != "kd":
+        raise UserError(f"fold_curve: needs branches along Kd (got along {result.dim})")
+    if not 2 <= max_points <= MAX_FOLD_POINTS:
+        raise UserError(f"fold_points: must be in [2, {MAX_FOLD_POINTS}], got {max_points}")
+    kp = float(result.fixed.get("kp", np.nan))
+    if to is not None and not (np.isfinite(to) and to > 0 and to != kp):
+        raise UserError(f"fold_to: must be a positive Kp other than the branch's {kp:g} V/m, got {to:g}")
+    model = build_model(cfg)
+    lo, hi = (min(kp, to), max(kp, to)) if to is not None else (model.suspension.Kp_min, 4 * kp)
+    directions = (float(np.sign(to - kp)),) if to is not None else (1.0, -1.0)
+    base = FoldCurveOptions()
+    opts = replace(base, continuation=replace(base.continuation, max_points=max_points,
+                                              p_min=lo, p_max=hi))
+    out = []
+    for i, b in enumerate(result.branches):
+        folds = [s for s in b.special if s["kind"] == "fold"]
+        if not folds or len(b) == 0:
+            continue
+        fold = folds[0]
+        s_fold = 1.0 if fold["kd"] >= b.columns["kd"][int(np.clip(fold["index"], 0, len(b) - 1))] else -1.0
+        try:
+            hb, y, kd = _start(model, result, b, fold)
+            curves = fold_curves(hb, (y, kd), s_fold, directions, opts)
+        except (CorrectorError, np.linalg.LinAlgError, ValueError) as exc:
+            curves = [ContinuedFold(v=float(b.columns["v_ratio"][0]) * result.c_cr, status="failed",
+                                    message=f"no fold next to the branch's fold at Kd = "
+                                    f"{fold['kd']:.6g} V s/m: {exc}") for _ in directions]
+        out += [fold_curve_data(c, result.c_cr, i, int(d)) for c, d in zip(curves, directions, strict=True)]
+    result.fold_curves = out
+    return result
