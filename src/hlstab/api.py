@@ -405,7 +405,8 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
            along: str | None = None, v_ratio: float | None = None, kp: float | str | None = None,
            kd: float | str | None = None, start: str | None = None, to: float | str | None = None,
            harmonics: int | None = None, max_points: int | None = None,
-           path: str | Path | None = None) -> Any:
+           path: str | Path | None = None, fold_curve: bool = False,
+           fold_to: float | str | None = None, fold_points: int = 50) -> Any:
     """Branches of periodic orbits (harmonic balance with the exact receptance, Floquet
     multipliers by Hill's method) from every Hopf point on a line: ``along="Kd"`` at fixed
     ``v_ratio`` and ``kp``, ``"Kp"`` at fixed ``kd``, ``"v_ratio"`` at fixed gains; or,
@@ -418,6 +419,10 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
     ``hlstab cycles -o`` writes), as `stability_map` and `atlas` do::
 
         res = hlstab.cycles(v_ratio=1.3, kp="20 kV/m", along="Kd", to="60 kV*s/m")
+
+    ``fold_curve=True`` (along ``Kd``) also follows the first fold of every branch in
+    ``Kp`` (`hlstab.runs.fold_curves`): to both sides, or towards ``fold_to`` (V/m or with
+    units), at most ``fold_points`` points a direction (``res.fold_curves``).
     """
     from .config.units import UnitError, to_si
     from .runs.cycles import ALONG, CyclesQuery, compute_cycles
@@ -438,11 +443,18 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
     q = CyclesQuery.from_config(cfg, along=along, start=start, to=si("to", to, to_unit),
                                 v_ratio=v_ratio, kp=si("kp", kp, "V/m"), kd=si("kd", kd, "V*s/m"),
                                 harmonics=harmonics, max_points=max_points)
+    fold_to_si = si("fold_to", fold_to, "V/m")
+    if fold_curve and ALONG[along] != "kd":
+        raise ParameterError(f"fold_curve: needs along='Kd', got {along!r}")
     try:
         q.check()
         if q.start == "cycle":  # the settled cycle of a simulation at the point
             q = settled_cycle(cfg, q)
         result = compute_cycles(cfg, q)
+        if fold_curve:  # the fold curves in (Kp, Kd) from the branches' folds
+            from .runs.fold_curves import add_fold_curves
+
+            result = add_fold_curves(cfg, result, fold_to_si, fold_points)
     except UserError as exc:
         raise ParameterError(str(exc)) from None
     if path is not None:

@@ -68,6 +68,16 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
                                                 help="Also write the result file (HDF5, kind "
                                                 "'cycles').")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object in SI units.")] = False,
+    # ---- the fold curve (its own block: --fold-curve, --fold-to, --fold-points) ----
+    fold_curve: Annotated[bool, typer.Option(
+        "--fold-curve", help="Along Kd: also follow the first fold of every branch in Kp (the "
+        "fold curve in the gain plane, where the bistable band ends); stored in the file.")] = False,
+    fold_to: Annotated[str | None, typer.Option(
+        "--fold-to", metavar="VALUE", show_default=False,
+        help="End the fold curve at this Kp (one direction; default: both, within "
+        "[Kp_min, 4 Kp]).")] = None,
+    fold_points: Annotated[int, typer.Option(
+        "--fold-points", help="Fold-curve points a direction at most.")] = 50,
 ) -> None:
     """Periodic orbits, stable and unstable, continued from the Hopf points of a line.
 
@@ -91,6 +101,7 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     for flag, value, hi in (("--harmonics", harmonics, 80), ("--max-points", max_points, 5000)):
         if value is not None and not 2 <= value <= hi:
             fail(f"{flag}: must be in [2, {hi}], got {value}")
+    fold_to_si = _fold_options(fold_curve, fold_to, fold_points, along)
     kp_si, kd_si = _value("--kp", kp, "V/m"), _value("--kd", kd, "V*s/m")
     if output is not None:
         refuse_same_file("-o", output, [("config file", config)])
@@ -99,6 +110,8 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     along = along or cfg.cycles.along
     start = start or cfg.cycles.start
     p = ALONG[along]
+    if fold_curve and p != "kd":  # the fold-curve block: along Kd only ([cycles] along)
+        fail(f"--fold-curve: needs --along Kd, got {along!r} from {source}")
     to_si = None if to is None else _value("--to", to, {"kd": "V*s/m", "kp": "V/m", "v": ""}[p])
     q = CyclesQuery.from_config(cfg, along=along, start=start, to=to_si, v_ratio=v_ratio,
                                 kp=kp_si, kd=kd_si, harmonics=harmonics, max_points=max_points)
@@ -116,6 +129,10 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
 
                 q = settled_cycle(cfg, q)
             result = compute_cycles(cfg, q)
+            if fold_curve:
+                from ..runs.fold_curves import add_fold_curves
+
+                result = add_fold_curves(cfg, result, fold_to_si, fold_points)
         except UserError as exc:
             raise UserError(f"{source}: {exc}") from None
         if output is not None:
@@ -123,3 +140,19 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     typer.echo(result.to_json() if as_json else result.summary())
     if output is not None and not as_json:
         typer.echo(f"wrote {output}")
+
+
+def _fold_options(fold_curve: bool, fold_to: str | None, fold_points: int,
+                  along: str | None) -> float | None:
+    """The fold-curve block's checks (before any work); ``--fold-to`` in V/m."""
+    from ..runs.fold_curves import MAX_FOLD_POINTS
+
+    if not fold_curve:
+        if fold_to is not None:
+            fail("--fold-to: needs --fold-curve")
+        return None
+    if along is not None and along != "Kd":
+        fail(f"--fold-curve: needs --along Kd, got {along!r}")
+    if not 2 <= fold_points <= MAX_FOLD_POINTS:
+        fail(f"--fold-points: must be in [2, {MAX_FOLD_POINTS}], got {fold_points}")
+    return _value("--fold-to", fold_to, "V/m")

@@ -98,7 +98,8 @@ def plot(  # noqa: PLR0913 - typer declares one parameter per command-line optio
             metavar="CYCLES.h5",
             help=("Gain-plane charts and basin maps: draw the folds of cycles of this "
                   "`hlstab cycles` file (where the bistable band ends) on the panels of their "
-                  "speed."),
+                  "speed; its fold curves (--fold-curve) whole, the band down to the Hopf "
+                  "boundary hatched."),
             show_default=False,
         ),
     ] = None,

@@ -106,7 +106,12 @@ def _map_panel(ax: Any, res: BasinLike, s: int, at: Mapping[str, float] | None,
     if n < len(res.boundaries):
         draw_boundary(ax, res.boundaries[n], res.criticality[n] if n < len(res.criticality) else None)
     ax.axvline(float(np.ravel(res.kp_min)[n]) / 1e3, color="k", ls="--", lw=1.0)
-    if fold is not None and np.size(fold):
+    if fold is not None and np.size(fold) and np.shape(fold)[-1] == 3:  # a fold curve, its band
+        from .cycles import fold_overlay
+
+        f = np.asarray(fold, dtype=float)
+        fold_overlay(ax, f[:, 0], f[:, 1], label="fold curve of cycles", kd_hopf=f[:, 2])
+    elif fold is not None and np.size(fold):
         f = np.asarray(fold, dtype=float).reshape(-1, 2)
         ax.plot(f[:, 0] / 1e3, f[:, 1] / 1e3, color="#ff7f0e", lw=1.6, ls="-.", label="fold of cycles")
     ax.set_xlim(kp[0], kp[-1])
@@ -123,7 +128,8 @@ def basin_map_figure(res: BasinLike, speeds: Sequence[float] | None = None,
                      fold: NDArray[np.float64] | None = None) -> Figure:
     """The critical-disturbance maps, one panel per speed (``speeds``: nearest grid speeds;
     default all); ``fold`` (n, 2): fold-of-cycle points ``(Kp, Kd)`` in SI, drawn on every
-    panel (one speed's fold curve)."""
+    panel (one speed's folds), or (n, 3) ``(Kp, Kd, Kd_hopf)``: a fold curve with the
+    bistable band down to the Hopf boundary hatched."""
     v = np.asarray(res.axes.get("v_ratio", np.array([np.nan])), dtype=float)
     chosen = (sorted({int(np.argmin(np.abs(v - w))) for w in speeds}) if speeds
               else list(range(v.size)))

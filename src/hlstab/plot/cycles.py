@@ -4,9 +4,13 @@ dashed, special points marked and named, the linear Hopf points, optionally the 
 settled cycles on top), the multipliers of one point in the complex plane with the unit
 circle, and one period of the orbit (gap, current, force) at that point.
 
+With fold curves (``hlstab cycles --fold-curve``) a third column: the fold curve in the
+gain plane with the Hopf boundary under it and the bistable band hatched, and the cycle's
+amplitude along it.
+
 Draws what it is handed: a result with the attributes of `hlstab.results.cycles`
 (``dim``, ``branches`` with ``columns``, ``stability``, ``multipliers``, ``orbit_*``,
-``special``, ``hopf``); no physics, no pyplot.
+``special``, ``hopf``; ``fold_curves`` and ``fold_lines()``); no physics, no pyplot.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-__all__ = ["AXIS_LABELS", "cycles_figure", "fold_overlay"]
+__all__ = ["AXIS_LABELS", "cycles_figure", "fold_overlay", "fold_panels"]
 
 AXIS_LABELS = {"kd": ("Kd [kV s/m]", 1e-3), "kp": ("Kp [kV/m]", 1e-3), "v_ratio": ("v / c_cr", 1.0)}
 #: line style by stability (1 stable, 0 unstable, -1 marginal: not decided by the multipliers)
@@ -76,8 +80,11 @@ def cycles_figure(res: Any, branch: int = 0, point: int | None = None,
     """Bifurcation diagram (amplitude, minimum gap), the multipliers and one period of the
     orbit at ``point`` of ``branch`` (default: the branch's last point). ``atlas``: arrays
     ``{dim, "amplitude", "min_gap"}`` of settled cycles to draw on top."""
-    fig = Figure(figsize=(11, 7.5), layout="constrained")
-    axs = fig.subplots(2, 2)
+    folds = bool(getattr(res, "fold_curves", None))
+    fig = Figure(figsize=(16, 7.5) if folds else (11, 7.5), layout="constrained")
+    axs = fig.subplots(2, 3 if folds else 2)
+    if folds:  # the fold curve in its own panels (right column)
+        fold_panels(axs[:, 2], res)
     _diagram(axs[0, 0], res, "amplitude", "gap amplitude [mm]", atlas)
     _diagram(axs[1, 0], res, "min_gap", "minimum gap [mm]", atlas)
     axs[0, 0].set_title("periodic orbits: stable solid, unstable dashed, marginal dotted",
@@ -121,8 +128,42 @@ def cycles_figure(res: Any, branch: int = 0, point: int | None = None,
     return fig
 
 
-def fold_overlay(ax: Any, kp: np.ndarray, kd: np.ndarray, label: str = "fold of cycles") -> None:
+def fold_overlay(ax: Any, kp: np.ndarray, kd: np.ndarray, label: str = "fold of cycles",
+                 kd_hopf: np.ndarray | None = None) -> None:
     """Draw a fold curve (V/m, V s/m) on a gain-plane axes in kV/m and kV s/m (its points
-    marked, so that a single fold shows too)."""
-    ax.plot(np.asarray(kp) * 1e-3, np.asarray(kd) * 1e-3, "-o", color="tab:red", lw=1.5, ms=3.5,
+    marked, so that a single fold shows too); with ``kd_hopf`` (the Hopf boundary's ``Kd``
+    at each ``kp``) the bistable band between them hatched."""
+    kp, kd = np.asarray(kp, dtype=float), np.asarray(kd, dtype=float)
+    ax.plot(kp * 1e-3, kd * 1e-3, "-o", color="tab:red", lw=1.5, ms=3.5 if kp.size < 30 else 1.5,
             label=label)
+    if kd_hopf is not None and np.isfinite(kd_hopf).any():
+        h = np.asarray(kd_hopf, dtype=float)
+        ax.fill_between(kp * 1e-3, h * 1e-3, kd * 1e-3, where=np.isfinite(h), facecolor="none",
+                        edgecolor="tab:red", hatch="////", lw=0.0, alpha=0.6,
+                        label="bistable: stable, not safe", gid="bistable band")
+
+
+def fold_panels(axs: Any, res: Any) -> None:
+    """The fold curves of ``res`` (``fold_lines()``, ``fold_curves``): in ``axs[0]`` in the
+    gain plane with the Hopf boundary under them and the band, in ``axs[1]`` the cycle's
+    amplitude at the fold against ``Kp``."""
+    ax, ax2 = axs
+    for v, kp, kd, kd_hopf in res.fold_lines():
+        fold_overlay(ax, kp, kd, label=f"fold of cycles, v/c_cr = {v:.4g}", kd_hopf=kd_hopf)
+        ax.plot(kp * 1e-3, kd_hopf * 1e-3, color="k", lw=1.2, label="Hopf boundary (linear)")
+    for i, c in enumerate(res.fold_curves):
+        col = c.columns
+        ax2.plot(col["kp"] * 1e-3, col["amplitude"] * 1e3, "-", color="tab:red", lw=1.4,
+                 label="cycle at the fold" if i == 0 else None)
+        if len(c):
+            ax.annotate(f"end: {c.status}", (col["kp"][-1] * 1e-3, col["kd"][-1] * 1e-3),
+                        textcoords="offset points", xytext=(4, -10), fontsize=7, color="tab:red")
+    ax.set_xlabel("Kp [kV/m]")
+    ax.set_ylabel("Kd [kV s/m]")
+    ax.set_title("fold curve: between it and the Hopf boundary the equilibrium is stable "
+                 "but not safe", fontsize=8)
+    ax.legend(fontsize=7, loc="best")
+    ax.grid(True, alpha=0.3)
+    ax2.set_xlabel("Kp [kV/m]")
+    ax2.set_ylabel("gap amplitude at the fold [mm]")
+    ax2.grid(True, alpha=0.3)

@@ -20,7 +20,7 @@ from .files import write_safely
 from .io import read_kind
 
 __all__ = ["FORMATS", "basin_chart", "build_figure", "chart_format", "default_output", "fold_points_of",
-           "overlay_folds", "plot_file", "save_chart"]
+           "folds_of", "overlay_folds", "plot_file", "save_chart"]
 
 FORMATS = ("png", "pdf", "svg")
 
@@ -68,25 +68,36 @@ def build_figure(path: str | Path, **options: Any) -> Figure:
     data = SweepResult.from_hdf5(path, eigenvalues=None)
     fig = figure_for(data, **options)
     if cycles is not None:
-        overlay_folds(fig, fold_points_of(cycles), cycles)
+        folds, lines = folds_of(cycles)
+        overlay_folds(fig, folds, cycles, lines)
     return fig
 
 
 def fold_points_of(cycles: str | Path) -> Any:
     """The folds of cycles ``(v_ratio, kp, kd)`` (SI) of the `hlstab cycles` file ``cycles``;
     an `OptionError` if it holds none."""
+    return folds_of(cycles)[0]
+
+
+def folds_of(cycles: str | Path) -> tuple[Any, list[tuple[float, Any, Any, Any]]]:
+    """The branch folds ``(n, 3)`` and the fold curves (``CyclesResult.fold_lines``) of the
+    `hlstab cycles` file ``cycles``; an `OptionError` if it holds neither."""
     from .cycles import CyclesResult
 
-    folds = CyclesResult.from_hdf5(cycles).fold_points()
-    if folds.shape[0] == 0:
+    res = CyclesResult.from_hdf5(cycles)
+    folds, lines = res.fold_points(), res.fold_lines()
+    if folds.shape[0] == 0 and not lines:
         raise OptionError(f"{opt('cycles')}: {cycles} holds no fold of cycles")
-    return folds
+    return folds, lines
 
 
-def overlay_folds(fig: Figure, folds: Any, cycles: str | Path) -> None:
-    """Draw ``folds`` (``(n, 3)``: v_ratio, kp, kd) on the gain-plane panels of ``fig`` whose
-    speed they have (the panels are labelled ``v_ratio=...``); an `OptionError` when the
-    chart has no such panel or none of their speeds has a fold."""
+def overlay_folds(fig: Figure, folds: Any, cycles: str | Path,
+                  lines: list[tuple[float, Any, Any, Any]] | None = None) -> None:
+    """Draw ``folds`` (``(n, 3)``: v_ratio, kp, kd) and the fold curves ``lines``
+    (``(v_ratio, kp, kd, kd_hopf)``, with the bistable band down to the Hopf boundary) on the
+    gain-plane panels of ``fig`` whose speed they have (the panels are labelled
+    ``v_ratio=...``); an `OptionError` when the chart has no such panel or none of their
+    speeds has a fold."""
     import numpy as np
 
     from ..plot.cycles import fold_overlay
@@ -106,11 +117,14 @@ def overlay_folds(fig: Figure, folds: Any, cycles: str | Path) -> None:
         near = np.abs(folds[:, 0] - v) <= 1e-6
         if near.any():
             fold_overlay(ax, folds[near, 1], folds[near, 2])
-            drawn += 1
+        here = [line for line in lines or [] if abs(line[0] - v) <= 1e-6]
+        for _, kp, kd, kd_hopf in here:
+            fold_overlay(ax, kp, kd, label="fold curve of cycles", kd_hopf=kd_hopf)
+        drawn += bool(near.any() or here)
     if not drawn:
+        speeds = {round(float(x), 6) for x in folds[:, 0]} | {round(x[0], 6) for x in lines or []}
         raise OptionError(f"{opt('cycles')}: {cycles} has folds at v/c_cr = "
-                          f"{sorted({round(float(x), 6) for x in folds[:, 0]})}, none at the speeds drawn")
-
+                          f"{sorted(speeds)}, none at the speeds drawn")
 
 
 def basin_chart(path: Path, options: dict[str, Any], cycles: str | Path | None = None) -> Figure:
@@ -147,14 +161,19 @@ def basin_chart(path: Path, options: dict[str, Any], cycles: str | Path | None =
                 raise OptionError(f"{opt('speeds')}: {part!r} is not a speed or a range A:B") from None
     fold = None
     if cycles is not None:
-        folds = fold_points_of(cycles)
-        fold = folds[:, 1:]  # (kp, kd); the maps' speeds pick theirs below
-        shown = wanted or [float(x) for x in v]
-        near = np.isclose(folds[:, 0][:, None], np.asarray(shown)[None, :], rtol=0, atol=1e-6).any(1)
-        if not near.any():
+        folds, lines = folds_of(cycles)
+        shown = np.asarray(wanted or [float(x) for x in v])
+        # a fold curve at a drawn speed: (kp, kd, kd_hopf) rows, the band drawn too
+        here = [line for line in lines if np.isclose(line[0], shown, rtol=0, atol=1e-6).any()]
+        near = np.isclose(folds[:, 0][:, None], shown[None, :], rtol=0, atol=1e-6).any(1)
+        if here:
+            fold = np.column_stack(here[0][1:])
+        elif near.any():
+            fold = folds[near, 1:]  # (kp, kd); the maps' speeds pick theirs
+        else:
+            speeds = {round(float(x), 6) for x in folds[:, 0]} | {round(x[0], 6) for x in lines}
             raise OptionError(f"{opt('cycles')}: {cycles} has folds at v/c_cr = "
-                              f"{sorted(set(np.round(folds[:, 0], 6)))}, none at the speeds drawn")
-        fold = fold[near]
+                              f"{sorted(speeds)}, none at the speeds drawn")
     return basin_figure(res, speeds=wanted or None,
                         at={k: float(x) for k, x in parse_at(options.get("at")).items()}, along=along,
                         fold=fold)

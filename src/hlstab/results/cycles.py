@@ -138,18 +138,19 @@ class CyclesResult:
         out = np.array(rows, dtype=float).reshape(-1, 3)
         return out[np.lexsort((out[:, 1], out[:, 0]))]
 
-    def fold_lines(self) -> list[tuple[float, Float, Float]]:
-        """The fold curves as ``(v_ratio, kp, kd)`` (SI arrays, ordered by ``Kp``): each
-        branch fold's two directions joined into one line where both were continued."""
+    def fold_lines(self) -> list[tuple[float, Float, Float, Float]]:
+        """The fold curves as ``(v_ratio, kp, kd, kd_hopf)`` (SI arrays, ordered by ``Kp``;
+        ``kd_hopf`` the Hopf boundary under each fold): the two directions from one branch
+        fold joined into one line."""
         by_start: dict[tuple[int, float], list[FoldCurveData]] = {}
         for c in self.fold_curves:
-            by_start.setdefault((c.branch, float(c.columns["kp"][0])), []).append(c)
+            if len(c):
+                by_start.setdefault((c.branch, float(c.columns["kp"][0])), []).append(c)
         out = []
         for parts in by_start.values():
-            kp = np.concatenate([c.columns["kp"] for c in parts])
-            kd = np.concatenate([c.columns["kd"] for c in parts])
-            order = np.argsort(kp, kind="stable")
-            out.append((float(parts[0].columns["v_ratio"][0]), kp[order], kd[order]))
+            cols = [np.concatenate([c.columns[k] for c in parts]) for k in ("kp", "kd", "kd_hopf")]
+            kp, unique = np.unique(cols[0], return_index=True)  # the shared start once
+            out.append((float(parts[0].columns["v_ratio"][0]), kp, cols[1][unique], cols[2][unique]))
         return out
 
     def to_dict(self) -> dict[str, Any]:
@@ -215,12 +216,13 @@ class CyclesResult:
                          f"{'up' if fc.direction > 0 else 'down'}; {methods}): {len(fc)} points, "
                          f"{int(np.count_nonzero(fc.turns))} checked turns; end: {fc.status} "
                          f"({fc.message})")
-            lines.append(f"  {'Kp [kV/m]':>10} {'Kd [kV s/m]':>12} {'A [mm]':>8} {'T [ms]':>8} "
-                         f"{'min gap':>8} {'clipped':>7}")
+            lines.append(f"  {'Kp [kV/m]':>10} {'Kd [kV s/m]':>12} {'Hopf Kd':>8} {'A [mm]':>8} "
+                         f"{'T [ms]':>8} {'min gap':>8} {'clipped':>7}")
             step = max(1, len(fc) // 12)
             for k in list(range(0, len(fc), step)) + ([len(fc) - 1] if (len(fc) - 1) % step else []):
                 lines.append(f"  {c['kp'][k] * 1e-3:10.4f} {c['kd'][k] * 1e-3:12.4f} "
-                             f"{c['amplitude'][k] * 1e3:8.4f} {c['period'][k] * 1e3:8.3f} "
+                             f"{c['kd_hopf'][k] * 1e-3:8.3f} {c['amplitude'][k] * 1e3:8.4f} "
+                             f"{c['period'][k] * 1e3:8.3f} "
                              f"{c['min_gap'][k] * 1e3:8.3f} {int(c['clipped'][k]):7d}")
         return lines
 

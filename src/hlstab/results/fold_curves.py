@@ -30,6 +30,8 @@ FOLD_FIELDS: tuple[tuple[str, str, str], ...] = (
     ("v_ratio", "1", "speed v / c_cr"),
     ("kp", "V/m", "proportional gain Kp of the fold"),
     ("kd", "V*s/m", "derivative gain Kd of the fold"),
+    ("kd_hopf", "V*s/m", "Kd of the nearest Hopf point below the fold at its Kp (linear; NaN: "
+     "none): the bistable band lies between"),
     ("amplitude", "m", "half the gap's peak-to-peak of the cycle at the fold"),
     ("period", "s", "period of the cycle at the fold"),
     ("min_gap", "m", "smallest gap of the cycle at the fold"),

@@ -24,25 +24,45 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
     from ..results.cycles import CyclesResult
     from ..results.fold_curves import FoldCurveData
 
-__all__ = ["MAX_FOLD_POINTS", "add_fold_curves", "fold_curve_data"]
+__all__ = ["MAX_FOLD_POINTS", "add_fold_curves", "fold_curve_data", "hopf_below"]
 
 MAX_FOLD_POINTS = 2000
 
 
-def fold_curve_data(curve: ContinuedFold, c_cr: float, branch: int, direction: int) -> FoldCurveData:
-    """The arrays of one followed fold curve (`hlstab.results.fold_curves.FoldCurveData`)."""
+def hopf_below(m: Any, kp: np.ndarray, kd: np.ndarray, s_fold: float) -> np.ndarray:
+    """Per fold ``(kp, kd)``: the ``Kd`` of the nearest Hopf point (``omega > 0``) on the
+    line ``Kp = kp`` on the branch's side of the fold (below a maximum of ``Kd``, above a
+    minimum); NaN where there is none."""
+    from ..linear.hopf import hopf_on_line
+
+    out = np.full(kp.shape, np.nan)
+    for i, (p, d) in enumerate(zip(kp, kd, strict=True)):
+        pts = hopf_on_line(m, kp=float(p))
+        h = pts.kd[(pts.omega > 0) & (s_fold * (d - pts.kd) > 0)]
+        if h.size:
+            out[i] = float(h[np.argmin(np.abs(h - d))])
+    return out
+
+
+def fold_curve_data(curve: ContinuedFold, c_cr: float, branch: int, direction: int,
+                    m: Any = None) -> FoldCurveData:
+    """The arrays of one followed fold curve (`hlstab.results.fold_curves.FoldCurveData`);
+    ``m`` (a `hlstab.linear.hopf.MagnetOnGuideway`) for the Hopf point under each fold."""
     from ..results.fold_curves import FOLD_FIELDS, FoldCurveData
 
     pts = curve.points
     values: dict[str, list[float]] = {name: [] for name, _, _ in FOLD_FIELDS}
     for p in pts:
         o = p.orbit
-        for name, value in (("v_ratio", curve.v / c_cr), ("kp", p.kp), ("kd", p.kd),
+        for name, value in (("v_ratio", curve.v / c_cr), ("kp", p.kp), ("kd", p.kd), ("kd_hopf", np.nan),
                             ("amplitude", o.amplitude), ("period", o.period), ("min_gap", o.min_gap),
                             ("clipped", p.clipped), ("turn_before", p.turn[0]),
                             ("turn_after", p.turn[1]), ("residual", p.residual)):
             values[name].append(float(value))
     cols = {name: np.asarray(v, dtype=float) for name, v in values.items()}
+    if m is not None and pts:
+        s_fold = -float(np.sign(pts[0].turn[0])) if np.isfinite(pts[0].turn[0]) else 1.0
+        cols["kd_hopf"] = hopf_below(m, cols["kp"], cols["kd"], s_fold)
     return FoldCurveData(columns=cols, method=[p.method for p in pts], status=curve.status,
                          message=curve.message, branch=branch, direction=direction)
 
@@ -73,6 +93,7 @@ def add_fold_curves(cfg: Config, result: CyclesResult, to: float | None = None,
     """``result`` (along ``Kd``) with the fold curves of its branches' first folds (module
     docstring); ``to`` (V/m) the far end in ``Kp``, else both sides within
     ``[Kp_min, 4 Kp]``. A `UserError` names what cannot run."""
+    from ..linear.hopf import MagnetOnGuideway
     from ..model.bridge import build_model
     from ..nonlinear.cycles.continuation import CorrectorError
     from ..nonlinear.cycles.fold_curve import ContinuedFold, FoldCurveOptions
@@ -105,6 +126,8 @@ def add_fold_curves(cfg: Config, result: CyclesResult, to: float | None = None,
             curves = [ContinuedFold(v=float(b.columns["v_ratio"][0]) * result.c_cr, status="failed",
                                     message=f"no fold next to the branch's fold at Kd = "
                                     f"{fold['kd']:.6g} V s/m: {exc}") for _ in directions]
-        out += [fold_curve_data(c, result.c_cr, i, int(d)) for c, d in zip(curves, directions, strict=True)]
+        m = MagnetOnGuideway(model.suspension, model.guideway, float(b.columns["v_ratio"][0]) * result.c_cr)
+        out += [fold_curve_data(c, result.c_cr, i, int(d), m)
+                for c, d in zip(curves, directions, strict=True)]
     result.fold_curves = out
     return result
