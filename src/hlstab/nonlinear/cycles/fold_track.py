@@ -27,7 +27,11 @@ from .fold_curve import (
 )
 from .harmonic import HarmonicBalance
 
-__all__ = ["fold_curves", "locate_turn", "track_fold"]
+__all__ = ["GrazesFirst", "fold_curves", "locate_turn", "track_fold"]
+
+
+class GrazesFirst(CorrectorError):
+    """The branch grazes (minimum gap 0) before it turns: no fold at this ``Kp``."""
 
 
 def _branch(hb: HarmonicBalance) -> Continuation:
@@ -66,6 +70,9 @@ def locate_turn(hb: HarmonicBalance, z: Float, t: Float, s_fold: float,
                                      f"past Kd = {cur.p:.6g} V s/m towards its turn") from None
             continue
         steps += 1
+        if new.orbit.min_gap <= 0:
+            raise GrazesFirst(f"the branch at Kp = {hb.kp:.6g} V/m grazes at Kd = {new.p:.6g} V s/m "
+                              "before it turns")
         if new.tangent[-1] * s_fold <= 0:
             return _bisect(cont, (cur, new), h, s_fold, opts.bisections)
         cur = new
@@ -150,9 +157,14 @@ def track_fold(hb: HarmonicBalance, first: FoldPoint, direction: float,
             dk *= 0.5
             hb.kp = cur.kp
             if abs(dk) < smallest:
-                curve.status = "failed"
-                curve.message = (f"Kp step below {smallest:.3g} V/m after Kp = {cur.kp:.6g} V/m, "
-                                 f"Kd = {cur.kd:.6g} V s/m: {exc}")
+                if isinstance(exc, GrazesFirst):  # the fold meets grazing here: the curve ends
+                    curve.status = "grazing"
+                    curve.message = (f"the fold meets grazing between Kp = {cur.kp:.6g} and "
+                                     f"{cur.kp + 2 * dk:.6g} V/m: {exc}")
+                else:
+                    curve.status = "failed"
+                    curve.message = (f"Kp step below {smallest:.3g} V/m after Kp = {cur.kp:.6g} V/m, "
+                                     f"Kd = {cur.kd:.6g} V s/m: {exc}")
                 return curve
             continue
         new = _turning_point(hb, fold, (before, after))
