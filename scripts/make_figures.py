@@ -43,7 +43,8 @@ SELECTED = [0.5, 0.8, 1.1, 1.2, 1.3, 2.0]
 
 @dataclass(frozen=True)
 class Data:
-    """One computation: ``kind`` (``sweep``, ``simulate``, ``atlas``) of ``config``."""
+    """One computation: ``kind`` (``sweep``, ``simulate``, ``atlas``, ``cycles``) of
+    ``config``, with ``options`` the keyword arguments of its `hlstab` function."""
 
     kind: str
     config: str  # path relative to the repository root
@@ -58,15 +59,19 @@ class Data:
 class Figure:
     """A figure: the data it is drawn from, the ``.plot()`` options, whether CI recomputes it."""
 
-    name: str
+    name: str  # the PNG below docs/figures (a sub-folder allowed: "cycles/...")
     data: Data
     plot: dict[str, Any] = field(default_factory=dict)
     cheap: bool = False  # recomputed by tests/test_figures.py (a few seconds)
+    cycles: Data | None = None  # a cycles file drawn on top (hlstab plot --cycles)
 
 
 _GAIN_PLANE = Data("sweep", "configs/gain-plane.toml")
 _SPEED = Data("sweep", "configs/eigenvalues-vs-speed.toml")
 _COMPARE = Data("sweep", "configs/compare-guideways.toml", {"verdicts_only": True})
+_FOLD = Data("cycles", "configs/fold-curve-1p3.toml", {"v_ratio": 1.3, "kp": 2e4, "along": "Kd",
+                                                         "to": 6e4, "fold_curve": True,
+                                                         "fold_points": 60})
 
 ALL: list[Figure] = [
     Figure("eigenvalues-vs-speed", _SPEED, cheap=True),
@@ -81,7 +86,18 @@ ALL: list[Figure] = [
     Figure("atlas-1p3", Data("atlas", "configs/atlas-1p3.toml")),
     Figure("atlas-continuation-kd", Data("atlas", "configs/atlas-continuation-kd.toml")),
     Figure("atlas-continuation-kp8", Data("atlas", "configs/atlas-continuation-kp8.toml")),
+    # docs/cycles.md (cycles/cycles-kd-1p3.png joins two computations with different configs:
+    # scripts/make_cycles_figures.py draws it; see UNMANAGED). Not cheap: 5-30 s each.
+    Figure("cycles/cycles-kd-0p5", Data("cycles", "configs/cycles.toml", {
+        "v_ratio": 0.5, "kp": 2e4, "along": "Kd", "to": 0.0})),
+    Figure("cycles/cycles-speed", Data("cycles", "configs/cycles.toml", {
+        "kp": 2e4, "kd": 4e4, "along": "v_ratio"})),
+    Figure("cycles/fold-curve-1p3", _FOLD),
+    Figure("cycles/gain-plane-fold-1p3", Data("sweep", "configs/fold-curve-1p3.toml"), cycles=_FOLD),
 ]
+#: PNGs below docs/figures/cycles drawn elsewhere, and why
+UNMANAGED = {"cycles/cycles-kd-1p3": "two hlstab.cycles runs with different configs on one "
+             "chart (the Hopf branch and the published cycle's): scripts/make_cycles_figures.py"}
 BY_NAME = {f.name: f for f in ALL}
 
 
@@ -96,6 +112,8 @@ def compute(data: Data, jobs: int = 1, path: Path | None = None) -> Any:
     config = hlstab.load_config(ROOT / data.config)
     if data.kind == "atlas":  # hlstab atlas writes its file itself
         return hlstab.atlas(config, path=path, jobs=jobs, **data.options)
+    if data.kind == "cycles":  # hlstab.cycles writes its file itself
+        return hlstab.cycles(config, path=path, **data.options)
     if data.kind == "sweep":
         result = hlstab.stability_map(config, path=path, jobs=jobs, **data.options)
     elif data.kind == "simulate":
@@ -107,15 +125,17 @@ def compute(data: Data, jobs: int = 1, path: Path | None = None) -> Any:
     return result
 
 
-def draw(figure: Figure, data_file: Path, path: Path) -> None:
+def draw(figure: Figure, data_file: Path, path: Path, cycles: Path | None = None) -> None:
     """Draw ``figure`` from the result file ``data_file`` into ``path``: exactly what
-    ``hlstab plot DATA_FILE -o PATH`` with the figure's options writes (style, resolution)."""
+    ``hlstab plot DATA_FILE -o PATH [--cycles CYCLES]`` with the figure's options writes
+    (style, resolution)."""
     import matplotlib
 
     matplotlib.use("Agg")
     from hlstab.results.charts import plot_file
 
-    plot_file(data_file, path, **figure.plot)
+    extra = {"cycles": cycles} if cycles is not None else {}
+    plot_file(data_file, path, **figure.plot, **extra)
 
 
 # ---------------------------------------------------------------------------- fingerprints
@@ -230,6 +250,8 @@ def entry(figure: Figure, result: Any, png: Path) -> dict[str, Any]:
         "kind": figure.data.kind,
         "options": figure.data.options,
         "plot": figure.plot,
+        **({"cycles": {"config": figure.cycles.config, "kind": figure.cycles.kind,
+                       "options": figure.cycles.options}} if figure.cycles else {}),
         "cheap": figure.cheap,
         "png_sha256": sha256(png),
         "data": fingerprint(result),
@@ -264,7 +286,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.list:
         for f in ALL:
-            print(f"{f.name:24s} {f.data.kind:8s} {f.data.config}{'  (cheap)' if f.cheap else ''}")
+            print(f"{f.name:28s} {f.data.kind:8s} {f.data.config}{'  (cheap)' if f.cheap else ''}")
         return 0
     manifest = load_manifest()
     if args.check:
@@ -286,10 +308,17 @@ def main(argv: list[str] | None = None) -> int:
                 result = compute(f.data, jobs=args.jobs, path=data_file)
                 results[f.data.key] = (result, data_file)
             result, data_file = results[f.data.key]
+            overlay = None
+            if f.cycles is not None:
+                if f.cycles.key not in results:
+                    cycles_file = Path(tmp) / f"{len(results)}.h5"
+                    results[f.cycles.key] = (compute(f.cycles, path=cycles_file), cycles_file)
+                overlay = results[f.cycles.key][1]
             png = FIGURES / f"{f.name}.png"
-            draw(f, data_file, png)
+            png.parent.mkdir(parents=True, exist_ok=True)
+            draw(f, data_file, png, overlay)
             manifest["figures"][f.name] = entry(f, result, png)
-            print(f"{f.name:24s} {time.perf_counter() - t0:7.1f} s  {png.relative_to(ROOT)}",
+            print(f"{f.name:28s} {time.perf_counter() - t0:7.1f} s  {png.relative_to(ROOT)}",
                   flush=True)
     write_manifest(manifest)
     print(f"total {time.perf_counter() - start:.1f} s; manifest {MANIFEST.relative_to(ROOT)}")

@@ -33,8 +33,14 @@ STALE = "docs/figures is stale: run `python scripts/make_figures.py`"
 
 
 def test_manifest_lists_exactly_the_figures() -> None:
-    pngs = {p.stem for p in (ROOT / "docs" / "figures").glob("*.png")}
+    """Every PNG of docs/figures and docs/figures/cycles (but those drawn elsewhere, each
+    with its reason: ``UNMANAGED``) is in the manifest, and nothing else."""
+    figures = ROOT / "docs" / "figures"
+    pngs = {p.relative_to(figures).with_suffix("").as_posix()
+            for p in [*figures.glob("*.png"), *figures.glob("cycles/*.png")]} - set(MF.UNMANAGED)
     assert pngs == set(MANIFEST) == set(MF.BY_NAME), (pngs ^ set(MANIFEST)) | (pngs ^ set(MF.BY_NAME))
+    for name, why in MF.UNMANAGED.items():
+        assert (figures / f"{name}.png").is_file() and why
 
 
 def test_every_figure_is_shown_somewhere() -> None:
@@ -53,6 +59,9 @@ def test_figure_matches_its_config_options_and_png(name: str) -> None:
         f"{figure.data.config} changed since {name}.png was drawn; {STALE}")
     assert (entry["kind"], entry["options"], entry["plot"]) == (
         figure.data.kind, figure.data.options, MF.json.loads(MF.json.dumps(figure.plot))), STALE
+    overlay = figure.cycles  # a cycles file drawn on top: its computation is recorded too
+    assert entry.get("cycles") == (None if overlay is None else {
+        "config": overlay.config, "kind": overlay.kind, "options": overlay.options}), STALE
     png = ROOT / "docs" / "figures" / f"{name}.png"
     assert entry["png_sha256"] == hashlib.sha256(png.read_bytes()).hexdigest(), (
         f"{name}.png is not the one the manifest records; {STALE}")
