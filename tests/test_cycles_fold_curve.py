@@ -18,7 +18,7 @@ from hlstab.nonlinear.cycles.continuation import Continuation, ContinuationOptio
 from hlstab.nonlinear.cycles.fold_curve import FoldCurveOptions
 from hlstab.nonlinear.cycles.fold_track import fold_curves
 from hlstab.nonlinear.cycles.harmonic import HarmonicBalance
-from hlstab.nonlinear.cycles.start import HopfStart, branch_from_hopf
+from hlstab.nonlinear.cycles.start import HopfStart, hopf_prediction
 
 KP = 2e4
 
@@ -37,12 +37,29 @@ def _opts(n: int, step: float = 0.02) -> FoldCurveOptions:
                                            step=step, max_step=max(step, 0.1)))
 
 
+class _Shapes:
+    """A balance whose orbits come without multipliers (the folds are located by the
+    tangent; Hill's method would only cost time here)."""
+
+    def __init__(self, hb: HarmonicBalance) -> None:
+        self.hb = hb
+
+    def residual(self, y: Any, p: float) -> Any:
+        return self.hb.residual(y, p)
+
+    def jacobian(self, y: Any, p: float) -> Any:
+        return self.hb.jacobian(y, p)
+
+    def orbit(self, y: Any, p: float) -> Any:
+        return self.hb.orbit(y, p, multipliers=False)
+
+
 def _branch_turn(hb: HarmonicBalance, point: Any, side: float) -> float:
     """Kd of the fold a one-parameter branch in Kd at the point's Kp locates, started a
     short way from the curve point along the branch (the continuation's own detector)."""
     hb = replace(hb, kp=point.kp)
     ps = hb.p_scale
-    cont = Continuation(hb, ps, ContinuationOptions(step=0.01, max_step=0.05, max_points=12))
+    cont = Continuation(_Shapes(hb), ps, ContinuationOptions(step=0.01, max_step=0.05, max_points=12))
     z = point.x.copy()
     e = np.zeros(z.size)
     e[-1] = 1.0
@@ -96,7 +113,7 @@ def test_clipping_fold_is_tracked_where_the_branch_turns(model: Any, clipping: A
                     (ContinuationOptions(max_points=40, step=0.05, max_step=0.2), 8, 6e4))
     j = int(np.argmin(np.abs(fc.kd_hopf - 36.5e3)))
     assert fc.status[j] == "fold"
-    assert abs(fc.kd[j] - last.kd) < 1.0, (fc.kd[j], last.kd)
+    assert abs(fc.kd[j] - last.kd) < 0.05, (fc.kd[j], last.kd)  # measured 2e-4 V s/m
     assert abs(fc.amplitude[j] / last.orbit.amplitude - 1) < 1e-3
 
 
@@ -108,10 +125,12 @@ def test_smooth_fold_is_continued_by_the_augmented_system(model: Any) -> None:
                             BranchQuery(parameter="kd", kp=KP, kd=0.0, v=v))
     j = int(np.argmin(np.abs(pts.kd - 36.41e3)))
     hb = HarmonicBalance(model.suspension, model.guideway, kp=KP, kd=float(pts.kd[j]), v=v,
-                         parameter="kd", harmonics=6, omega_ref=float(pts.omega[j]), clamp=False)
+                         parameter="kd", harmonics=4, omega_ref=float(pts.omega[j]), clamp=False)
     slope = -float(pts.ell[j]) / float(pts.dmu_dkd[j])
-    br = branch_from_hopf(hb, HopfStart(float(pts.kd[j]), float(pts.omega[j]), slope, 1e-4),
-                          ContinuationOptions(max_points=60, step=0.1, max_step=0.6, p_max=6e4))
+    cont = Continuation(_Shapes(hb), hb.p_scale,
+                        ContinuationOptions(max_points=45, step=0.2, max_step=1.0, p_max=6e4))
+    z0, z1 = hopf_prediction(hb, HopfStart(float(pts.kd[j]), float(pts.omega[j]), slope, 1e-4))
+    br = cont.run(cont.start(z0, z1))
     fold = next(s for s in br.special if s.kind == "fold")
     bp = br.points[fold.index]
     up, down = fold_curves(hb, (bp.y, bp.p), 1.0, opts=_opts(4, 0.1))
@@ -122,11 +141,11 @@ def test_smooth_fold_is_continued_by_the_augmented_system(model: Any) -> None:
             # independent of the borders: H_y is singular at a fold
             hbk = replace(hb, kp=p.kp)
             s = np.linalg.svd(hbk.jacobian(p.x[:-1], p.kd)[0], compute_uv=False)
-            assert s[-1] < 1e-9 * s[0], (s[-1], s[-2])
+            assert s[-1] < 1e-12 * s[0] and s[-2] > 1e-6 * s[0], (s[-1], s[-2])  # 1e-18, 4e-5
     assert abs(up.points[0].kd - fold.p) < 1.0
     # independent: the one-parameter branch in Kd at the curve's far point turns there
     for c in (up, down):
         far = c.points[-1]
         assert abs(far.kp - KP) > 1e3
         kd_branch = _branch_turn(hb, far, 1.0)
-        assert abs(kd_branch - far.kd) < 0.5, (kd_branch, far.kd)
+        assert abs(kd_branch - far.kd) < 0.01, (kd_branch, far.kd)  # measured 1e-6 V s/m
