@@ -105,3 +105,25 @@ def test_the_fold_is_on_the_gain_plane_panel_of_its_speed(files: dict[str, Path]
                    "--cycles", "panels")
     cli_user_error("plot", (files["sweep"], "--cycles", files["c05"], "--speeds", "1.3", "-o", out),
                    "--cycles", "none at")
+
+
+def test_a_fold_curve_is_drawn_whole_on_the_map_with_its_band(files: dict[str, Path]) -> None:
+    """A cycles file with a fold curve (`hlstab cycles --fold-curve`): the basin map draws the
+    curve (not only the branch's fold) and hatches the bistable band under it."""
+    import hlstab
+    from hlstab.results.charts import build_figure
+    from hlstab.runs.fold_curves import add_fold_curves
+
+    res = hlstab.open_result(files["c13"])
+    add_fold_curves(hlstab.load_config(None), res, to=21e3, max_points=3)
+    with_curve = files["tmp"] / "c13-curve.h5"
+    res.to_hdf5(with_curve)
+    (_, kp, kd, kd_hopf), = hlstab.open_result(with_curve).fold_lines()
+    assert kp.size == 3 and np.all(kd > kd_hopf)
+    fig = build_figure(files["basin"], cycles=with_curve)
+    ax = fig.axes[0]
+    curve = [ln for ln in ax.get_lines() if ln.get_label() == "fold curve of cycles"]
+    assert len(curve) == 1
+    x, y = curve[0].get_data()
+    assert np.allclose(np.asarray(x) * 1e3, kp) and np.allclose(np.asarray(y) * 1e3, kd)
+    assert [c for c in ax.collections if c.get_gid() == "bistable band"]
