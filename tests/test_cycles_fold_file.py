@@ -103,6 +103,15 @@ def test_refusals_before_any_work(files: dict[str, Path]) -> None:
     cli_user_error("cycles", (*ARGS, "--fold-curve", "--fold-points", "1"), "--fold-points")
     cli_user_error("cycles", (*ARGS, "--fold-curve", "--fold-to", "fast"), "--fold-to")
     assert not out.exists()
+    import hlstab
+    from hlstab.api import ParameterError
+
+    with pytest.raises(ParameterError, match="fold_curve"):
+        hlstab.cycles(along="Kp", kd="40 kV*s/m", fold_curve=True)
+    with pytest.raises(ParameterError, match="fold_to"):
+        hlstab.cycles(v_ratio=1.3, kp="20 kV/m", fold_curve=True, fold_to="fast")
+    with pytest.raises(ParameterError, match="fold_points"):
+        hlstab.cycles(v_ratio=1.3, kp="20 kV/m", fold_curve=True, fold_points=1)
 
 
 def test_gain_plane_chart_draws_the_curve_and_its_band(files: dict[str, Path]) -> None:

@@ -446,14 +446,16 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
     fold_to_si = si("fold_to", fold_to, "V/m")
     if fold_curve and ALONG[along] != "kd":
         raise ParameterError(f"fold_curve: needs along='Kd', got {along!r}")
+    from .runs.fold_curves import MAX_FOLD_POINTS, add_fold_curves
+
+    if fold_curve and not 2 <= fold_points <= MAX_FOLD_POINTS:
+        raise ParameterError(f"fold_points: must be in [2, {MAX_FOLD_POINTS}], got {fold_points}")
     try:
         q.check()
         if q.start == "cycle":  # the settled cycle of a simulation at the point
             q = settled_cycle(cfg, q)
         result = compute_cycles(cfg, q)
         if fold_curve:  # the fold curves in (Kp, Kd) from the branches' folds
-            from .runs.fold_curves import add_fold_curves
-
             result = add_fold_curves(cfg, result, fold_to_si, fold_points)
     except UserError as exc:
         raise ParameterError(str(exc)) from None

@@ -5,6 +5,9 @@
   the pseudo-arclength continuation shared by all methods;
 * `.harmonic` - harmonic balance with the exact receptance;
 * `.hill` - Floquet multipliers by Hill's method;
+* `.fold_curve` / `.fold_track` - the fold of cycles followed in ``Kp`` (minimally
+  augmented system on smooth cycles, turning-point tracker on clipping ones);
+* `.folds` - the fold sampled, one branch per ``Kp``;
 * `.shooting` - shooting on the state-space guideway (time domain).
 """
 
