@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hlstab.nonlinear.cycles.branches import BranchQuery, hopf_branches, hopf_points_along
+from hlstab.nonlinear.cycles.branches import BranchQuery, hopf_points_along
 from hlstab.nonlinear.cycles.continuation import Continuation, ContinuationOptions
 from hlstab.nonlinear.cycles.fold_curve import FoldCurveOptions
 from hlstab.nonlinear.cycles.fold_track import fold_curves
@@ -72,25 +72,41 @@ def _branch_turn(hb: HarmonicBalance, point: Any, side: float) -> float:
     return folds[0].p
 
 
+def _to_fold(model: Any, where: tuple[float, float], harmonics: int, clamp: bool,
+             opts: ContinuationOptions) -> tuple[HarmonicBalance, Any, Any]:
+    """The branch from the Hopf point of Kp = 20 kV/m nearest ``near`` (multipliers left
+    out: the continuation locates folds by its tangent), its first fold and the point before;
+    ``where``: the speed (v / c_cr) and the Hopf point's Kd to start from."""
+    v_ratio, near = where
+    v = model.speed(v_ratio)
+    pts = hopf_points_along(model.suspension, model.guideway,
+                            BranchQuery(parameter="kd", kp=KP, kd=0.0, v=v))
+    j = int(np.argmin(np.abs(pts.kd - near)))
+    hb = HarmonicBalance(model.suspension, model.guideway, kp=KP, kd=float(pts.kd[j]), v=v,
+                         parameter="kd", harmonics=harmonics, omega_ref=float(pts.omega[j]),
+                         clamp=clamp)
+    slope = -float(pts.ell[j]) / float(pts.dmu_dkd[j])
+    cont = Continuation(_Shapes(hb), hb.p_scale, opts)
+    z0, z1 = hopf_prediction(hb, HopfStart(float(pts.kd[j]), float(pts.omega[j]), slope, 1e-4))
+    br = cont.run(cont.start(z0, z1))
+    fold = next(s for s in br.special if s.kind == "fold")
+    return hb, fold, br.points[fold.index]
+
+
 @pytest.fixture(scope="module")
 def clipping(model: Any) -> Any:
     """1.3 c_cr, Kp = 20 kV/m, 8 harmonics: the fold of clipping cycles, tracked 5 points
     each way."""
-    v = model.speed(1.3)
-    q = BranchQuery(parameter="kd", kp=KP, kd=0.0, v=v, to=6e4, harmonics=8)
-    found = hopf_branches(model.suspension, model.guideway, q,
-                          ContinuationOptions(max_points=40, step=0.05, max_step=0.2))
-    hbr = min(found, key=lambda b: abs(float(b.hopf.kd[b.index]) - 36.41e3))
-    fold = next(s for s in hbr.branch.special if s.kind == "fold")
-    bp = hbr.branch.points[fold.index]
-    curves = fold_curves(hbr.problem, (bp.y, bp.p), 1.0, opts=_opts(5))
-    return hbr, fold, curves
+    hb, fold, bp = _to_fold(model, (1.3, 36.41e3), 8, True,
+                            ContinuationOptions(max_points=40, step=0.05, max_step=0.2, p_max=6e4))
+    curves = fold_curves(hb, (bp.y, bp.p), 1.0, opts=_opts(5))
+    return hb, fold, curves
 
 
 def test_clipping_fold_is_tracked_where_the_branch_turns(model: Any, clipping: Any) -> None:
     from hlstab.nonlinear.cycles.folds import fold_curve
 
-    hbr, fold, curves = clipping
+    _, fold, curves = clipping
     assert len(curves) == 2
     up, down = curves
     assert up.status == down.status == "max_points", (up.message, down.message)
@@ -120,19 +136,8 @@ def test_clipping_fold_is_tracked_where_the_branch_turns(model: Any, clipping: A
 def test_smooth_fold_is_continued_by_the_augmented_system(model: Any) -> None:
     """Without the clamp (a bipolar power stage) the unstable cycle of 1.3 c_cr folds as a
     smooth cycle at about 55 kV s/m: the minimally augmented system continues it."""
-    v = model.speed(1.3)
-    pts = hopf_points_along(model.suspension, model.guideway,
-                            BranchQuery(parameter="kd", kp=KP, kd=0.0, v=v))
-    j = int(np.argmin(np.abs(pts.kd - 36.41e3)))
-    hb = HarmonicBalance(model.suspension, model.guideway, kp=KP, kd=float(pts.kd[j]), v=v,
-                         parameter="kd", harmonics=4, omega_ref=float(pts.omega[j]), clamp=False)
-    slope = -float(pts.ell[j]) / float(pts.dmu_dkd[j])
-    cont = Continuation(_Shapes(hb), hb.p_scale,
-                        ContinuationOptions(max_points=45, step=0.2, max_step=1.0, p_max=6e4))
-    z0, z1 = hopf_prediction(hb, HopfStart(float(pts.kd[j]), float(pts.omega[j]), slope, 1e-4))
-    br = cont.run(cont.start(z0, z1))
-    fold = next(s for s in br.special if s.kind == "fold")
-    bp = br.points[fold.index]
+    hb, fold, bp = _to_fold(model, (1.3, 36.41e3), 4, False,
+                            ContinuationOptions(max_points=45, step=0.2, max_step=1.0, p_max=6e4))
     up, down = fold_curves(hb, (bp.y, bp.p), 1.0, opts=_opts(4, 0.1))
     for c in (up, down):
         assert c.status == "max_points", c.message
@@ -149,3 +154,18 @@ def test_smooth_fold_is_continued_by_the_augmented_system(model: Any) -> None:
         assert abs(far.kp - KP) > 1e3
         kd_branch = _branch_turn(hb, far, 1.0)
         assert abs(kd_branch - far.kd) < 0.01, (kd_branch, far.kd)  # measured 1e-6 V s/m
+
+
+def test_a_singular_point_where_the_branch_does_not_turn_ends_the_curve(model: Any) -> None:
+    """0.5 c_cr, Kp = 20 kV/m: the super-critical branch's fold lies at the clamp onset
+    (docs/cycles.md); the smooth balance's fold, continued in Kp, soon sits where the branch's
+    neighbours clip and it does not turn: the curve ends there ("not_a_fold") and every point
+    it reports is a checked turn."""
+    hb, _, bp = _to_fold(model, (0.5, 15.02e3), 8, True,
+                         ContinuationOptions(max_points=60, step=0.05, max_step=0.2, p_min=0.0))
+    curves = fold_curves(hb, (bp.y, bp.p), -1.0, opts=_opts(30, 0.05))
+    assert {c.status for c in curves} <= {"not_a_fold", "clamp_onset"}, [c.message for c in curves]
+    assert any(c.status == "not_a_fold" for c in curves)
+    for c in curves:
+        assert all(p.turns and min(p.turn) > 0 for p in c.points)  # a minimum of Kd
+        assert all(p.orbit.min_current > 0 for p in c.points)

@@ -6,7 +6,7 @@ File layout: one group ``fold_curve_<i>`` per curve (the root attribute
 ``message``, ``branch`` (the branch whose fold it starts from) and ``direction`` (+1
 towards larger ``Kp``, -1 smaller), and over ``fold_point`` the quantities of
 `FOLD_FIELDS` with their units and descriptions. The reader validates every dataset's
-units and dims, the lengths (empty only for a curve that ``"failed"`` at its start), the
+units and dims, the lengths (empty only for a curve that ended at its start), the
 status and method names, finite gains and cycles, one speed, and the fold check (both
 neighbours of a fold on one side in ``Kd``): a tampered curve is refused.
 """
@@ -41,7 +41,7 @@ FOLD_FIELDS: tuple[tuple[str, str, str], ...] = (
     ("residual", "1", "final residual of the corrector (the fold condition included)"),
 )
 #: how a fold curve ends (`hlstab.nonlinear.cycles.fold_curve`)
-FOLD_ENDS = ("bounds", "max_points", "clamp_onset", "grazing", "failed")
+FOLD_ENDS = ("bounds", "max_points", "clamp_onset", "grazing", "not_a_fold", "failed")
 #: how its points are computed: the minimally augmented system (smooth cycles) or the
 #: turning-point tracker (clipping cycles)
 FOLD_METHODS = ("augmented", "turning")
@@ -119,7 +119,8 @@ def read_fold_curve(group: Any) -> FoldCurveData:
     method = [m.decode() if isinstance(m, bytes) else str(m) for m in group["method"][()]]
     n = cols["kp"].size
     status = str(group.attrs.get("status", ""))
-    if any(c.shape != (n,) for c in cols.values()) or len(method) != n or (n == 0 and status != "failed"):
+    empty_ok = status in ("failed", "not_a_fold")  # a curve that ended at its start
+    if any(c.shape != (n,) for c in cols.values()) or len(method) != n or (n == 0 and not empty_ok):
         raise ValueError(f"fold curve {group.name}: the datasets differ in length (or are empty)")
     if status not in FOLD_ENDS:
         raise ValueError(f"fold curve {group.name}: unknown end {status!r}")

@@ -42,7 +42,10 @@ never jumps. Every point reports its number of clipped grid points and its ``met
 **The fold check.** At each point two neighbours on the one-parameter branch in ``Kd``
 at its ``Kp`` (augmented: corrected a short arclength ``turn_step`` to both sides along
 the null vector ``v``; turning: the walk's points that bracket the turn) lie on the same
-side in ``Kd`` (``turns``) exactly when the branch turns there. Pure physics on arrays: no config objects.
+side in ``Kd`` (``turns``) exactly when the branch turns there. A point that fails it
+ends the curve before it (``"not_a_fold"``): a singular ``H_y`` of the smooth balance
+right at the clamp onset, where the branch's neighbours clip and it does not turn, is
+never reported as a fold. Pure physics on arrays: no config objects.
 """
 
 from __future__ import annotations
@@ -59,7 +62,8 @@ from .harmonic import HarmonicBalance
 from .orbit import PeriodicOrbit
 
 __all__ = ["FoldCurveOptions", "FoldPoint", "FoldSystem", "ContinuedFold", "continue_fold",
-           "clipped_points", "fold_start", "turn_offsets"]
+           "clipped_points", "clips", "fold_start", "not_a_fold",
+           "turn_offsets"]
 
 Float = NDArray[np.float64]
 
@@ -208,7 +212,8 @@ class FoldPoint:
 @dataclass
 class ContinuedFold:
     """A curve of folds and how it ended (``status``: ``"bounds"``, ``"max_points"``,
-    ``"clamp_onset"``, ``"grazing"``, ``"failed"``; ``message`` says where and why)."""
+    ``"clamp_onset"``, ``"grazing"``, ``"not_a_fold"``, ``"failed"``; ``message`` says
+    where and why)."""
 
     v: float
     points: list[FoldPoint] = field(default_factory=list)
@@ -238,6 +243,11 @@ def _fold_point(system: FoldSystem, x: Float, kp: float, tangent: Float,
 def clipped_points(hb: HarmonicBalance, y: Float, kd: float) -> int:
     """The grid points where the clamp holds the current at 0 (0 on a smooth cycle)."""
     return int(np.count_nonzero(~hb.active_set(y, kd))) if hb.clamp else 0
+
+
+def clips(hb: HarmonicBalance, point: FoldPoint) -> bool:
+    """The fold's cycle clips (or touches the clamp: its smallest current is 0)."""
+    return point.clipped > 0 or (hb.clamp and point.orbit.min_current <= 0)
 
 
 def turn_offsets(system: FoldSystem, x: Float, kp: float, h: float) -> tuple[float, float]:
@@ -282,6 +292,20 @@ def fold_start(hb: HarmonicBalance, y: Float, kd: float,
     return system, _fold_point(system, x, kp, t, opts)
 
 
+def not_a_fold(curve: ContinuedFold, new: FoldPoint, opts: FoldCurveOptions) -> bool:
+    """End ``curve`` (True, status ``"not_a_fold"``) before a point that fails the fold check:
+    a singular ``H_y`` where the branch does not turn (next to the clamp onset its
+    neighbours clip, for example) is never reported as a fold."""
+    if not opts.check_turns or new.turns:
+        return False
+    curve.status = "not_a_fold"
+    curve.message = (f"at Kp = {new.kp:.6g} V/m, Kd = {new.kd:.6g} V s/m the branch does not turn "
+                     f"(its neighbours lie {new.turn[0]:.3g} and {new.turn[1]:.3g} V s/m off in Kd; "
+                     f"{new.clipped} clipped grid points, smallest current "
+                     f"{new.orbit.min_current:.3g} A)")
+    return True
+
+
 def continue_fold(system: FoldSystem, first: FoldPoint, direction: float,
                   opts: FoldCurveOptions | None = None,
                   progress: Callable[[int, FoldPoint], None] | None = None) -> ContinuedFold:
@@ -293,8 +317,11 @@ def continue_fold(system: FoldSystem, first: FoldPoint, direction: float,
     cont = Continuation(system, ps, co)
     sign = 1.0 if direction * first.tangent[-1] >= 0 else -1.0
     first = replace(first, tangent=sign * first.tangent)
-    curve = ContinuedFold(v=system.hb.v, points=[first])
-    smooth_start = first.clipped == 0
+    curve = ContinuedFold(v=system.hb.v)
+    if not_a_fold(curve, first, opts):
+        return curve
+    curve.points.append(first)
+    smooth_start = not clips(system.hb, first)
     h = co.step
     while len(curve.points) < co.max_points:
         cur = curve.points[-1]
@@ -326,10 +353,12 @@ def continue_fold(system: FoldSystem, first: FoldPoint, direction: float,
                 f"the fold's cycle grazes (minimum gap 0) between Kp = {cur.kp:.6g} and "
                 f"{kp:.6g} V/m")
             return curve
-        if smooth_start and new.clipped > 0:
+        if smooth_start and clips(system.hb, new):
             curve.status, curve.message = "clamp_onset", (
                 f"the fold's cycle starts to clip between Kp = {cur.kp:.6g} and {kp:.6g} V/m "
                 "(beyond, the fold is one of the semismooth clipping system)")
+            return curve
+        if not_a_fold(curve, new, opts):
             return curve
         curve.points.append(new)
         system.renew_borders(x, kp)

@@ -22,8 +22,10 @@ from .fold_curve import (
     FoldCurveOptions,
     FoldPoint,
     clipped_points,
+    clips,
     continue_fold,
     fold_start,
+    not_a_fold,
 )
 from .harmonic import HarmonicBalance
 
@@ -130,7 +132,10 @@ def track_fold(hb: HarmonicBalance, first: FoldPoint, direction: float,
     kp_min = hb.suspension.Kp_min
     first_step, largest, smallest = (f * kp_min for f in opts.kp_step)
     dk = first_step * (1.0 if direction > 0 else -1.0)
-    curve = ContinuedFold(v=hb.v, points=[first])
+    curve = ContinuedFold(v=hb.v)
+    if not_a_fold(curve, first, opts):
+        return curve
+    curve.points.append(first)
     ps = hb.p_scale
     while len(curve.points) < co.max_points:
         cur = curve.points[-1]
@@ -184,6 +189,8 @@ def _ends(curve: ContinuedFold, new: FoldPoint, co: ContinuationOptions) -> bool
         curve.status, curve.message = "grazing", (
             f"the fold's cycle grazes (minimum gap 0) between Kp = {cur.kp:.6g} and {kp:.6g} V/m")
         return True
+    if not_a_fold(curve, new, FoldCurveOptions()):
+        return True
     if new.clipped == 0:
         curve.status, curve.message = "clamp_onset", (
             f"the fold's cycle stops clipping between Kp = {cur.kp:.6g} and {kp:.6g} V/m "
@@ -216,7 +223,7 @@ def fold_curves(hb: HarmonicBalance, point: tuple[Float, float], s_fold: float,
     fold, before, after = locate_turn(hb, z, t, s_fold, opts)
     first = _turning_point(hb, fold, (before, after))
     out = []
-    if first.clipped == 0:  # a smooth fold: the minimally augmented system
+    if not clips(hb, first):  # a fold of smooth cycles: the augmented system
         system, start = fold_start(hb, fold.y, fold.p, opts)
         for d in directions:
             out.append(continue_fold(system, start, d, opts))
