@@ -45,12 +45,13 @@ def _zb(bp: BranchPoint, ps: float) -> Float:
 
 
 def locate_turn(hb: HarmonicBalance, z: Float, t: Float, s_fold: float,
-                opts: FoldCurveOptions) -> tuple[BranchPoint, BranchPoint, BranchPoint]:
+                opts: FoldCurveOptions) -> tuple[BranchPoint, tuple[float, float]]:
     """From the branch point ``z = (y, Kd/kd_scale)`` of ``hb`` (at its ``kp``), with
     tangent direction ``t``, walk the branch towards its turn in ``Kd`` (``s_fold`` +1:
     a maximum of ``Kd``, -1: a minimum) and locate it by bisection on the sign of the
-    tangent's ``Kd`` component. Returns the fold and the two walk points that bracket it;
-    a `CorrectorError` if the walk finds no turn."""
+    tangent's ``Kd`` component. Returns the fold and the fold check: the ``Kd`` offsets
+    from it of the walk's branch points on either side (`_bisect`); a `CorrectorError` if
+    the walk finds no turn."""
     cont = _branch(hb)
     ps = hb.p_scale
     if t[-1] * s_fold < 0:
@@ -58,6 +59,7 @@ def locate_turn(hb: HarmonicBalance, z: Float, t: Float, s_fold: float,
     cur = cont.point(z, t, multipliers=False)
     if cur.tangent[-1] * s_fold <= 0:  # already past it (the tangent there points back)
         cur = cont.point(z, -cur.tangent, multipliers=False)
+    prev: BranchPoint | None = None
     h = opts.walk_step
     steps = 0
     while steps < opts.walk_points:
@@ -76,16 +78,20 @@ def locate_turn(hb: HarmonicBalance, z: Float, t: Float, s_fold: float,
             raise GrazesFirst(f"the branch at Kp = {hb.kp:.6g} V/m grazes at Kd = {new.p:.6g} V s/m "
                               "before it turns")
         if new.tangent[-1] * s_fold <= 0:
-            return _bisect(cont, (cur, new), h, s_fold, opts.bisections)
-        cur = new
+            return _bisect(cont, (prev, cur, new), h, s_fold, opts.bisections)
+        prev, cur = cur, new
         h = min(2.0 * h, 16 * opts.walk_step)
     raise CorrectorError(f"no turn of the branch within {opts.walk_points} steps from Kd = "
                          f"{float(z[-1]) * ps:.6g} V s/m at Kp = {hb.kp:.6g} V/m")
 
 
-def _bisect(cont: Continuation, pair: tuple[BranchPoint, BranchPoint], h: float, s_fold: float,
-            n: int) -> tuple[BranchPoint, BranchPoint, BranchPoint]:
-    cur, end = pair
+def _bisect(cont: Continuation, walk: tuple[BranchPoint | None, BranchPoint, BranchPoint], h: float,
+            s_fold: float, n: int) -> tuple[BranchPoint, tuple[float, float]]:
+    """The turn between the walk's last two points ``cur``, ``end`` (``walk = (prev, cur,
+    end)``) by ``n`` bisections; the fold check's neighbours are the walk points on either
+    side of it (``prev``, or a step back from ``cur``, or a step past ``end`` where the
+    fold is ``cur`` or ``end`` itself), NaN where no such point corrects."""
+    prev, cur, end = walk
     ps = cont.p_scale
     lo, hi = 0.0, h
     before, after = cur, end
@@ -102,15 +108,26 @@ def _bisect(cont: Continuation, pair: tuple[BranchPoint, BranchPoint], h: float,
         else:
             hi, after = mid, bp
     fold = before if s_fold * (before.p - after.p) >= 0 else after
-    return fold, cur, end
+    left: BranchPoint | None = cur if fold is not cur else (prev or _step(cont, cur, -h))
+    right: BranchPoint | None = end if fold is not end else _step(cont, end, h)
+    offsets = tuple(np.nan if b is None else b.p - fold.p for b in (left, right))
+    return fold, (offsets[0], offsets[1])
 
 
-def _turning_point(hb: HarmonicBalance, fold: BranchPoint, pair: tuple[BranchPoint, BranchPoint]
-                   ) -> FoldPoint:
+def _step(cont: Continuation, bp: BranchPoint, h: float) -> BranchPoint | None:
+    """The branch point at arclength ``h`` (either sign) from ``bp``; None if it does not
+    correct."""
+    try:
+        z, _ = cont.correct(_zb(bp, cont.p_scale) + h * bp.tangent, bp.tangent)
+    except (CorrectorError, np.linalg.LinAlgError):
+        return None
+    return cont.point(z, bp.tangent, multipliers=False)
+
+
+def _turning_point(hb: HarmonicBalance, fold: BranchPoint, turn: tuple[float, float]) -> FoldPoint:
     ps = hb.p_scale
     x = _zb(fold, ps)
     res = float(np.linalg.norm(hb.residual(fold.y, fold.p), np.inf))
-    turn = (pair[0].p - fold.p, pair[1].p - fold.p)
     return FoldPoint(kp=hb.kp, kd=fold.p, x=x, tangent=fold.tangent, orbit=fold.orbit,
                      clipped=clipped_points(hb, fold.y, fold.p), turn=turn, residual=res,
                      method="turning")
@@ -151,7 +168,7 @@ def track_fold(hb: HarmonicBalance, first: FoldPoint, direction: float,
         try:
             z, _ = _branch(hb).correct(x_pred, cur.tangent)
             t = _branch(hb).tangent(z, cur.tangent)
-            fold, before, after = locate_turn(hb, z, t, s_fold, opts)
+            fold, turn = locate_turn(hb, z, t, s_fold, opts)
             if abs(fold.p - kd_pred) > opts.max_kd_jump * abs(kd_pred):
                 raise CorrectorError(f"the fold's Kd {fold.p:.6g} V s/m is far from the "
                                      f"prediction {kd_pred:.6g}")
@@ -172,7 +189,7 @@ def track_fold(hb: HarmonicBalance, first: FoldPoint, direction: float,
                                      f"Kd = {cur.kd:.6g} V s/m: {exc}")
                 return curve
             continue
-        new = _turning_point(hb, fold, (before, after))
+        new = _turning_point(hb, fold, turn)
         if _ends(curve, new, co):
             return curve
         if progress is not None:
@@ -220,8 +237,8 @@ def fold_curves(hb: HarmonicBalance, point: tuple[Float, float], s_fold: float,
     e_p = np.zeros(z.size)
     e_p[-1] = 1.0
     t = _branch(hb).tangent(z, e_p * s_fold)
-    fold, before, after = locate_turn(hb, z, t, s_fold, opts)
-    first = _turning_point(hb, fold, (before, after))
+    fold, turn = locate_turn(hb, z, t, s_fold, opts)
+    first = _turning_point(hb, fold, turn)
     out = []
     if not clips(hb, first):  # a fold of smooth cycles: the augmented system
         system, start = fold_start(hb, fold.y, fold.p, opts)
