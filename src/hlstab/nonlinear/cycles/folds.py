@@ -6,14 +6,13 @@ For each ``Kp`` of a grid the branch of cycles born at each Hopf point of the li
 The points ``(Kp, Kd_fold)`` are the fold curve; between it and the sub-critical Hopf
 boundary the equilibrium is stable yet a finite disturbance leaves it (bistability).
 
-Why sampled, and not a bordered (minimally augmented) continuation of the fold itself:
-at the published speeds the fold lies just past the clamp onset, where the current
-clips and the harmonic-balance residual is only semismooth; the fold there is a kink of
-the branch as often as a smooth turn, the fold system's Jacobian (second derivatives of
-the residual) does not exist across the active-set changes, and the one-parameter
-branches with located turns are the sound way to find it. Each ``Kp`` is independent
-(no branch switching between them), so a missing fold at one ``Kp`` is reported as NaN
-with the branch's end status, never interpolated.
+The fold curve itself is followed in ``Kp`` by `hlstab.nonlinear.cycles.fold_track`
+(the minimally augmented system on smooth cycles, the turning-point tracker on clipping
+ones, `hlstab.nonlinear.cycles.fold_curve` says why); this sampled version, one whole
+branch from the Hopf point per ``Kp``, is its independent reference and the baseline of
+``scripts/bench_folds.py``. Each ``Kp`` is independent (no branch switching between
+them), so a missing fold at one ``Kp`` is reported as NaN with the branch's end status,
+never interpolated.
 """
 
 from __future__ import annotations
