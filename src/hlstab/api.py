@@ -452,7 +452,9 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
            along: str | None = None, v_ratio: float | None = None, kp: float | str | None = None,
            kd: float | str | None = None, start: str | None = None, to: float | str | None = None,
            harmonics: int | None = None, max_points: int | None = None,
-           path: str | Path | None = None, method: str | None = None) -> Any:
+           path: str | Path | None = None, method: str | None = None,
+           fold_curve: bool = False, fold_to: float | str | None = None,
+           fold_points: int = 50) -> Any:
     """Branches of periodic orbits from every Hopf point on a line: ``along="Kd"`` at fixed
     ``v_ratio`` and ``kp``, ``"Kp"`` at fixed ``kd``, ``"v_ratio"`` at fixed gains; or,
     with ``start="cycle"``, from the cycle `simulate` settles on at the point, both ways.
@@ -468,6 +470,10 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
     ``hlstab cycles -o`` writes), as `stability_map` and `atlas` do::
 
         res = hlstab.cycles(v_ratio=1.3, kp="20 kV/m", along="Kd", to="60 kV*s/m")
+
+    ``fold_curve=True`` (along ``Kd``) also follows the first fold of every branch in
+    ``Kp`` (`hlstab.runs.fold_curves`): to both sides, or towards ``fold_to`` (V/m or with
+    units), at most ``fold_points`` points a direction (``res.fold_curves``).
     """
     from .config.units import UnitError, to_si
     from .runs.cycles import ALONG, CyclesQuery, compute_cycles
@@ -488,11 +494,20 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
     q = CyclesQuery.from_config(cfg, along=along, start=start, to=si("to", to, to_unit),
                                 v_ratio=v_ratio, kp=si("kp", kp, "V/m"), kd=si("kd", kd, "V*s/m"),
                                 harmonics=harmonics, max_points=max_points, method=method)
+    fold_to_si = si("fold_to", fold_to, "V/m")
+    if fold_curve and ALONG[along] != "kd":
+        raise ParameterError(f"fold_curve: needs along='Kd', got {along!r}")
+    from .runs.fold_curves import MAX_FOLD_POINTS, add_fold_curves
+
+    if fold_curve and not 2 <= fold_points <= MAX_FOLD_POINTS:
+        raise ParameterError(f"fold_points: must be in [2, {MAX_FOLD_POINTS}], got {fold_points}")
     try:
         q.check()
         if q.start == "cycle":  # the settled cycle of a simulation at the point
             q = settled_cycle(cfg, q)
         result = compute_cycles(cfg, q)
+        if fold_curve:  # the fold curves in (Kp, Kd) from the branches' folds
+            result = add_fold_curves(cfg, result, fold_to_si, fold_points)
     except UserError as exc:
         raise ParameterError(str(exc)) from None
     if path is not None:
