@@ -97,19 +97,9 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     """
     from ..results.files import output_lock, remove_stale_temporaries
     from ..results.io import check_output_path
-    from ..runs.cycles import ALONG, METHODS, CyclesQuery, compute_cycles
+    from ..runs.cycles import ALONG, CyclesQuery, compute_cycles
 
-    if along is not None and (along not in ALONG or along in ("kp", "kd")):
-        fail(f"--along: must be 'Kd', 'Kp' or 'v_ratio', got {along!r}")
-    if start is not None and start not in ("hopf", "cycle"):
-        fail(f"--from: must be 'hopf' or 'cycle', got {start!r}")
-    if method is not None and method not in METHODS:
-        fail(f"--method: must be one of {', '.join(METHODS)}, got {method!r}")
-    if v_ratio is not None and not 0 <= v_ratio <= 5:
-        fail(f"--v-ratio: must be in [0, 5], got {v_ratio:g}")
-    for flag, value, hi in (("--harmonics", harmonics, 80), ("--max-points", max_points, 5000)):
-        if value is not None and not 2 <= value <= hi:
-            fail(f"{flag}: must be in [2, {hi}], got {value}")
+    _check_flags(along, start, method, v_ratio, harmonics, max_points)
     fold_to_si = _fold_options(fold_curve, fold_to, fold_points, along)
     kp_si, kd_si = _value("--kp", kp, "V/m"), _value("--kd", kd, "V*s/m")
     if output is not None:
@@ -153,6 +143,24 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     typer.echo(result.to_json() if as_json else result.summary())
     if output is not None and not as_json:
         typer.echo(f"wrote {output}")
+
+
+def _check_flags(along: str | None, start: str | None, method: str | None,  # noqa: PLR0913
+                 v_ratio: float | None, harmonics: int | None, max_points: int | None) -> None:
+    """The one-line refusals of the plain flags, before the config is read."""
+    from ..runs.cycles import ALONG, METHODS
+
+    if along is not None and (along not in ALONG or along in ("kp", "kd")):
+        fail(f"--along: must be 'Kd', 'Kp' or 'v_ratio', got {along!r}")
+    if start is not None and start not in ("hopf", "cycle"):
+        fail(f"--from: must be 'hopf' or 'cycle', got {start!r}")
+    if method is not None and method not in METHODS:
+        fail(f"--method: must be one of {', '.join(METHODS)}, got {method!r}")
+    if v_ratio is not None and not 0 <= v_ratio <= 5:
+        fail(f"--v-ratio: must be in [0, 5], got {v_ratio:g}")
+    for flag, value, hi in (("--harmonics", harmonics, 80), ("--max-points", max_points, 5000)):
+        if value is not None and not 2 <= value <= hi:
+            fail(f"{flag}: must be in [2, {hi}], got {value}")
 
 
 def _fold_options(fold_curve: bool, fold_to: str | None, fold_points: int,
