@@ -31,6 +31,7 @@ from hlstab.nonlinear.cycles.shooting_start import (
     correct,
     guess_from_hopf,
     orbit_from_trajectory,
+    shooting_options,
 )
 from hlstab.nonlinear.cycles.start import coefficients_from_samples
 from hlstab.nonlinear.plant import InitialState, Plant
@@ -161,19 +162,25 @@ def test_clamp_onset_of_the_unstable_branch_agrees(setup) -> None:
     clamp onset where harmonic balance (16 harmonics) puts it: Kd within 1 V s/m (measured
     0.04, 1e-6 of Kd) and the amplitude within 1e-4 (measured 1e-6); past it harmonic
     balance finds the fold 37 V s/m further (16 harmonics; 121 at 8: it approaches the
-    onset as the harmonics grow), where shooting's branch has a corner (docs)."""
+    onset as the harmonics grow), where shooting's branch has a corner: it turns back there
+    (the fold at the onset) onto stable clipping cycles (docs)."""
     import hlstab
 
     model, m, plant, fit = setup
     pts = hopf_on_line(m, kp=KP)
     problem = ShootingProblem(plant, fit.model, "Kd")
     br = branch_from_hopf(problem, pts, 0, distance=100.0,
-                          opts=ContinuationOptions(tol=1e-8, step=0.1, max_step=0.5, max_points=40,
-                                                   p_max=4.3e4))
+                          opts=shooting_options(ContinuationOptions(step=0.1, max_step=0.5,
+                                                                    max_points=34, p_max=4.3e4)))
     onset = next(s for s in br.special if s.kind == "clamp_onset")
-    res = hlstab.cycles(v_ratio=V_RATIO, kp=KP, along="Kd", to=6e4, harmonics=16, max_points=80)
+    # the corner: the branch turns back there (a non-smooth fold), the clipping cycles stable
+    assert any(s.kind == "fold" and s.p == onset.p for s in br.special)
+    clipping = [bp for bp in br.points if bp.orbit.current_off_fraction > 0]
+    assert clipping and all(bp.p < onset.p and bp.orbit.stability == "stable" for bp in clipping)
+    res = hlstab.cycles(v_ratio=V_RATIO, kp=KP, along="Kd", to=6e4, harmonics=16, max_points=80,
+                        method="harmonic_balance")
     b = res.branches[int(np.argmin([abs(x.hopf["kd"] - float(pts.kd[0])) for x in res.branches]))]
     hb_onset = next(s for s in b.special if s["kind"] == "clamp_onset")
     assert onset.p == pytest.approx(float(hb_onset["kd"]), abs=1.0)
     assert onset.amplitude == pytest.approx(float(hb_onset["amplitude"]), rel=1e-4)
-    assert all(bp.orbit.n_unstable == 1 for bp in br.points if bp.p < onset.p)
+    assert all(bp.orbit.n_unstable == 1 for bp in br.points if bp.orbit.current_off_fraction == 0)

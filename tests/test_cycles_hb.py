@@ -172,7 +172,7 @@ def test_stable_branch_through_the_published_cycle() -> None:
 
     cfg = "configs/limit-cycle.toml"
     res = hlstab.cycles(cfg, along="Kd", v_ratio=1.3, kp=2e4, kd=2e4, start="cycle",
-                        harmonics=24, max_points=2)
+                        harmonics=24, max_points=2, method="harmonic_balance")
     sim = hlstab.simulate(cfg)
     b = res.branches[0]
     assert res.branches[0].origin == "cycle" and b.columns["kd"][0] == 2e4

@@ -440,25 +440,36 @@ class Continuation:
         return True
 
     def _onset_ahead(self, br: Branch, cur: BranchPoint) -> BranchPoint:
-        """The smooth orbit where the minimum current, extrapolated linearly in arclength from
-        the last two points, reaches 0 (``cur`` if that orbit is not found)."""
+        """The smooth orbit where the minimum current reaches 0: secant steps in arclength from
+        the last two points (at most 6, each corrected a little short of the predicted
+        zero), until the minimum current is below 1e-7 of the peak; ``cur`` if none is found."""
         if len(br.points) < 2:
             return cur
-        a = br.points[-2]
-        zc = _z(cur.y, cur.p, self.p_scale)
-        ds = float(np.linalg.norm(zc - _z(a.y, a.p, self.p_scale)))
-        drop = a.orbit.min_current - cur.orbit.min_current
-        if not (ds > 0 and drop > 0):
-            return cur
-        h = cur.orbit.min_current * ds / drop * (1.0 - 1e-3)
-        try:
-            z, _ = self.correct(zc + h * cur.tangent, cur.tangent, cur.jacobian)
-            bp = self.point(z, cur.tangent)
-        except (CorrectorError, np.linalg.LinAlgError):
-            return cur
-        if bp.orbit.current_off_fraction > 0 or bp.orbit.min_current > cur.orbit.min_current:
-            return cur
-        return bp
+        a, b = br.points[-2], cur
+        for _ in range(6):
+            zb = _z(b.y, b.p, self.p_scale)
+            ds = float(np.linalg.norm(zb - _z(a.y, a.p, self.p_scale)))
+            drop = a.orbit.min_current - b.orbit.min_current
+            if not (ds > 0 and drop > 0):
+                break
+            h = b.orbit.min_current * ds / drop
+            found = None
+            for share in (0.999, 0.9, 0.5):
+                try:
+                    z, _ = self.correct(zb + share * h * b.tangent, b.tangent, b.jacobian)
+                    bp = self.point(z, b.tangent)
+                except (CorrectorError, np.linalg.LinAlgError):
+                    continue
+                o = bp.orbit
+                if o.current_off_fraction == 0 and 0 < o.min_current < b.orbit.min_current:
+                    found = bp
+                    break
+            if found is None:
+                break
+            a, b = b, found
+            if b.orbit.min_current <= 1e-7 * float(np.max(b.orbit.current)):
+                break
+        return b
 
     def _corner(self, br: Branch, cur: BranchPoint, onset: BranchPoint,
                 new: BranchPoint | None, eps: float) -> list[BranchPoint]:
