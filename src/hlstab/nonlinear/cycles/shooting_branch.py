@@ -38,7 +38,7 @@ from .shooting_start import (
     shooting_options,
 )
 
-__all__ = ["SWITCH_TOLERANCE", "branches_from_samples", "hopf_branch_by_shooting", "plant_of",
+__all__ = ["STEP_SCALE", "SWITCH_TOLERANCE", "branches_from_samples", "hopf_branch_by_shooting", "plant_of",
            "shooting_problem", "switch_to_shooting"]
 
 #: relative distance in amplitude, period and mean gap within which the shooting orbit is
@@ -46,6 +46,12 @@ __all__ = ["SWITCH_TOLERANCE", "branches_from_samples", "hopf_branch_by_shooting
 #: 2e-5, 2e-7, 1.4e-7 near the Hopf point, less further out: the fit's 1e-5 moves the Hopf
 #: point by 4e-7 of Kd; docs/cycles-methods.md)
 SWITCH_TOLERANCE = 1e-3
+#: shooting's largest step is this times the configured ``max_step``: its unknowns (the fast
+#: solver's states in mm, 0.1 m/s, ...) move less along a branch per unit of scaled
+#: arclength than harmonic balance's; measured on the clipping branch at 1.3 c_cr, 20 kV/m:
+#: 30 points instead of 66 between the clamp onset and grazing, the special points the same
+#: to 0.6 V s/m, the predictor's residual still below 1e-4
+STEP_SCALE = 3.0
 
 
 def plant_of(sus: MagnetSuspension, guideway: Guideway, kp: float, kd: float, v: float) -> Plant:
@@ -87,7 +93,7 @@ def hopf_branch_by_shooting(problem: ShootingProblem, hopf: HopfPoints, index: i
     ell = float(hopf.ell[index])
     distance = abs(ell / dmu) * amplitude**2 if dmu != 0 and math.isfinite(ell / dmu) else 100.0
     return branch_from_hopf(problem, hopf, index, distance=max(distance, 1e-3),
-                            opts=shooting_options(opts))
+                            opts=shooting_options(opts, STEP_SCALE))
 
 
 def switch_to_shooting(branch: Branch, problem: ShootingProblem,
@@ -115,7 +121,7 @@ def switch_to_shooting(branch: Branch, problem: ShootingProblem,
             f"harmonic balance (relative distances {far} > {SWITCH_TOLERANCE:g}): the branch "
             "stops here"))
     cont = shooting_continuation(problem, shooting_options(
-        replace(opts, max_points=max(2, opts.max_points - len(branch.points) + 1))))
+        replace(opts, max_points=max(2, opts.max_points - len(branch.points) + 1)), STEP_SCALE))
     t0 = np.zeros(y.size + 1)
     t0[-1] = 1.0 if last.tangent[-1] >= 0 else -1.0
     first = cont.point(np.concatenate([y, [last.p / cont.p_scale]]), t0)
@@ -137,7 +143,7 @@ def branches_from_samples(problem: ShootingProblem, p: float,
     gap, current, period = samples
     y, _ = correct(problem, guess_from_samples(problem, p, gap, current, period), p,
                    problem.options.tol, problem.options.max_iter)
-    cont = shooting_continuation(problem, shooting_options(opts))
+    cont = shooting_continuation(problem, shooting_options(opts, STEP_SCALE))
     z = np.concatenate([y, [p / cont.p_scale]])
     out = []
     for sign in (1.0, -1.0):

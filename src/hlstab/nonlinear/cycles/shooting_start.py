@@ -176,12 +176,15 @@ def orbit_from_trajectory(problem: ShootingProblem, trajectory: Trajectory,
     return problem.orbit(y, p), y
 
 
-def shooting_options(opts: ContinuationOptions | None = None) -> ContinuationOptions:
+def shooting_options(opts: ContinuationOptions | None = None,
+                     step_scale: float = 1.0) -> ContinuationOptions:
     """``opts`` (default `ContinuationOptions`) with what shooting needs: a corrector tolerance
-    of 1e-8 (the residual's floor is the integration accuracy, about 1e-10 scaled), the chord
-    corrector (one set of variational equations a point), the corner at a clamp onset."""
-    return replace(opts or ContinuationOptions(), tol=1e-8, reuse_jacobian=True, clamp_corner=True,
-                   easy_iterations=5)
+    of 1e-8 (the residual's floor is the integration accuracy, 1e-9 to 1e-8 scaled), the
+    quasi-Newton corrector (one set of variational equations a point), the corner at a clamp
+    onset; ``max_step`` times ``step_scale``."""
+    o = opts or ContinuationOptions()
+    return replace(o, tol=1e-8, reuse_jacobian=True, clamp_corner=True, easy_iterations=5,
+                   max_step=o.max_step * step_scale)
 
 
 def shooting_continuation(problem: ShootingProblem,
