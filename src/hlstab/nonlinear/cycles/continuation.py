@@ -42,10 +42,15 @@ change and **located** by bisection on the step from the earlier point:
   the monodromy jumps (the current-off saltation does not tend to the identity)
   and the clipping half-branch can leave in any direction, back along the
   smooth one included (a non-smooth fold), where no hyperplane orthogonal to
-  the old tangent meets it. The driver then restarts from the located onset
-  along the clipping half-branch's own tangent, the orientation in which a
-  short trial step clips more (never the smooth half it came from), and
-  records a ``fold`` at the onset when the parameter turns back there;
+  the old tangent meets it. When a step fails where the minimum current,
+  extrapolated along the branch, reaches 0 within it (or a step below
+  ``kink_step`` fails at an orbit whose minimum current is within 1e-4 of its
+  peak), or a step crosses the onset, the driver locates the onset (secant
+  steps on the minimum current), restarts from it along the clipping
+  half-branch's own tangent (the problem's ``clipping_jacobian``: the limit
+  from the clipping side), the orientation in which a short trial step clips
+  more (never the smooth half it came from), and records a ``fold`` at the
+  onset when the parameter turns back there;
 * ``grazing``: the minimum gap reaches 0; the branch ends there (beyond it the
   vehicle collides). A method whose orbits cannot have a negative gap
   (shooting: the collision is a terminal event) raises a `CorrectorError` with
@@ -243,7 +248,7 @@ class Continuation:
             if chord is not None and r_prev is not None:  # Broyden: the secant condition
                 chord += np.outer((r - r_prev) - chord @ dz, dz) / float(dz @ dz)
             r_prev = r
-            if norm > opts.divergence * prev and it > 2:
+            if norm > opts.divergence * prev and it > 2 and norm > 10 * opts.tol:
                 raise CorrectorError(f"the corrector diverges (residual {norm:.3g})")
             prev = norm
             if chord is not None:
@@ -349,7 +354,8 @@ class Continuation:
         """After a failed step from ``cur``: ``"restarted"`` (a corner at a clamp onset turned,
         its points appended), ``"ended"`` (grazing) or ``"halve"`` (module docstring)."""
         opts, n = self.opts, len(br.points)
-        if opts.clamp_corner and h < opts.kink_step and tried["corner"] != n and _near_onset(cur):
+        at_onset = self._ahead(br, h, "min_current") or (h < opts.kink_step and _near_onset(cur))
+        if opts.clamp_corner and tried["corner"] != n and at_onset and cur.orbit.min_current > 0:
             tried["corner"] = n  # the steps fail at the onset: a corner?
             try:
                 added = self._corner(br, cur, self._onset_ahead(br, cur), None, _current_eps(cur))
@@ -361,7 +367,7 @@ class Continuation:
                     progress(len(br.points) - 1, bp)
             if added:
                 return "restarted"
-        if getattr(exc, "collision", False) and tried["grazing"] != n and self._grazing_ahead(br, h):
+        if getattr(exc, "collision", False) and tried["grazing"] != n and self._ahead(br, h, "min_gap"):
             tried["grazing"] = n
             if self._graze(br, cur, h):
                 return "ended"
@@ -395,15 +401,17 @@ class Continuation:
             best = self.point(zb, best.tangent)
         return best
 
-    def _grazing_ahead(self, br: Branch, h: float) -> bool:
-        """The minimum gap, extrapolated along the last two points, reaches 0 within ``h``."""
+    def _ahead(self, br: Branch, h: float, name: str) -> bool:
+        """The orbit's ``name`` (``min_gap``, ``min_current``), extrapolated along the last two
+        points, reaches 0 within the step ``h`` (grazing, a clamp onset ahead)."""
         if len(br.points) < 2:
             return False
         a, b = br.points[-2], br.points[-1]
         ds = float(np.linalg.norm(_z(b.y, b.p, self.p_scale) - _z(a.y, a.p, self.p_scale)))
         if ds == 0:
             return False
-        return b.orbit.min_gap + h * (b.orbit.min_gap - a.orbit.min_gap) / ds <= 0
+        va, vb = getattr(a.orbit, name), getattr(b.orbit, name)
+        return bool(vb > 0 and vb + h * (vb - va) / ds <= 0)
 
     def _graze(self, br: Branch, cur: BranchPoint, h: float) -> bool:
         """Bisection on the step from ``cur`` (whose step ``h`` collides) for the last orbit
