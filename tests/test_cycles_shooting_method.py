@@ -166,3 +166,34 @@ def test_the_atlas_settles_on_the_stable_clipping_branch(auto_branch) -> None:  
         c["amplitude"][i], rel=2e-3)
     assert float(np.asarray(res.figures["period"]).reshape(-1)[0]) == pytest.approx(
         c["period"][i], rel=2e-3)
+
+
+def test_the_switch_refuses_another_cycle(published_model) -> None:  # type: ignore[no-untyped-def]
+    """The switch checks that shooting converged to harmonic balance's cycle: handed the
+    cycle of Kd = 40 kV s/m as the last point of a branch at Kd = 41 (where the cycle is 5 %
+    larger), shooting corrects to the cycle of 41.0 and the branch stops there, failed,
+    with the distances in its message, keeping its points; handed the right one it goes on."""
+    from hlstab.nonlinear.cycles.continuation import Branch, BranchPoint, ContinuationOptions
+    from hlstab.nonlinear.cycles.harmonic import HarmonicBalance
+    from hlstab.nonlinear.cycles.shooting_branch import shooting_problem, switch_to_shooting
+    from hlstab.nonlinear.cycles.shooting_start import correct
+
+    sus, gw, v = published_model.suspension, published_model.guideway, published_model.speed(1.3)
+    hb = HarmonicBalance(sus, gw, kp=KP, kd=40e3, v=v, parameter="kd", harmonics=12,
+                         omega_ref=71.9)
+    yh, _ = correct(hb, hb.guess(2.2e-3, 71.9, KP, 40e3), 40e3, tol=1e-12)
+    o = hb.orbit(yh, 40e3)
+    assert o.current_off_fraction == 0 and o.stability == "unstable"
+    tangent = np.zeros(yh.size + 1)
+    tangent[-1] = 1.0
+    sp = shooting_problem(sus, gw, KP, 40e3, v, "kd")
+    wrong = Branch(points=[BranchPoint(p=41.0e3, y=yh, tangent=tangent, orbit=o)], status="switch",
+                   message="the cycle starts to clip")
+    out = switch_to_shooting(wrong, sp, ContinuationOptions(max_points=3))
+    assert out.status == "failed" and "another cycle" in out.message and len(out.points) == 1
+    right = Branch(points=[BranchPoint(p=40e3, y=yh, tangent=tangent, orbit=o)], status="switch",
+                   message="the cycle starts to clip")
+    out = switch_to_shooting(right, sp, ContinuationOptions(max_points=2))
+    assert out.status == "max_points", out.message
+    assert [bp.orbit.method for bp in out.points] == ["shooting", "shooting"]
+    assert out.points[0].orbit.amplitude == pytest.approx(o.amplitude, rel=1e-4)
