@@ -21,7 +21,13 @@ current-off saltation erases the perturbation of ``q``).
 
 The orbit is integrated by ``solve_ivp`` (LSODA with the analytic Jacobian, as
 the fast solver; the fit's fast real poles make it stiff) segment by segment
-between the switching events, with dense output.  The variational equations
+between the switching events, with dense output; a dip of the current below 0
+shorter than one integrator step (just past a clamp onset), which the events do
+not see, is found on the dense output and made a switch
+(`ShootingSystem.missed_switch`). At a clamp onset itself (the current touching
+0) `ShootingProblem.clipping_jacobian` gives the Jacobian's limit from the
+clipping side, which the continuation needs to turn the corner there
+(`hlstab.nonlinear.cycles.continuation`).  The variational equations
 are then integrated along it by the fourth-order Magnus method
 (`ShootingSystem.variational`: exponential, so stiffness costs no stability;
 all steps of a segment in one batch).  The unknowns and equations are scaled
