@@ -21,7 +21,7 @@ from hlstab.model.guideway import MAX_BRANCH_POINTS, Beam, LumpedGuideway, Rigid
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "hlstab"
 #: class checks of the beam outside model/ in files other helpers own -> owner
-PENDING = {"nonlinear/kernel.py": "no owner in issue 19 (the beam's time-domain kernel)"}
+PENDING: dict[str, str] = {}  # file -> why it still checks the class (none left)
 
 
 def beam_class_checks() -> dict[str, int]:

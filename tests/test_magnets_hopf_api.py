@@ -22,7 +22,7 @@ PAIR = ["-6 m", "6 m"]
 
 def test_line_of_two_modules() -> None:
     r = hlstab.hopf_points(None, v_ratio=1.3, Kp="20 kV/m", magnets=PAIR)
-    model = build_model(config_from_dict({"vehicle": {"magnets": PAIR}}))
+    model = build_model(config_from_dict({"vehicle": {"magnets": PAIR}}), several_magnets=True)
     char = model.magnet_array().characteristic(model.speed(1.3))
     ref = array_hopf_on_line(char, kp=20e3)
     assert len(r) == len(ref) >= 2 and r.magnets == (-6.0, 6.0)
@@ -40,7 +40,7 @@ def test_along_speed_of_two_modules() -> None:
     r = hlstab.hopf_points(None, Kp="20 kV/m", Kd="40 kV*s/m", v_range=(1.3, 1.36),
                            magnets=PAIR)
     assert len(r) == 1 and 1.3 < r.v_ratio[0] < 1.36 and r.others[0] >= 0
-    model = build_model(config_from_dict({"vehicle": {"magnets": PAIR}}))
+    model = build_model(config_from_dict({"vehicle": {"magnets": PAIR}}), several_magnets=True)
     char = model.magnet_array().characteristic(float(r.points.v[0]))
     assert char.relative_residual(np.array([1j * r.points.omega[0]]), 20e3, 40e3)[0] < 1e-9
 

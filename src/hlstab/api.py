@@ -289,7 +289,7 @@ def hopf_points(config: Config | str | Path | Mapping[str, Any] | None = None, *
     cfg = with_overrides(config, overrides, _HOPF_SECTIONS)
     kp = None if Kp is None else _gain("Kp", Kp, "V/m")
     kd = None if Kd is None else _gain("Kd", Kd, "V*s/m")
-    model = build_model(cfg)
+    model = build_model(cfg, several_magnets=True)
     try:
         m = MagnetOnGuideway.from_model(model, 0.0)
     except NotApplicableError as exc:

@@ -567,9 +567,11 @@ def kernel_weights(guideway: Guideway, v: float, h: float, n: int) -> Convolutio
         raise TypeError(f"no time-domain kernel for guideway type {type(guideway).__name__}")
     rational = guideway.rational_receptance()
     if rational is None:
-        if not isinstance(guideway, Beam):  # the modal kernel of section 5 is the beam's
+        if guideway.wave_model() is None:  # the modal kernel of section 5 needs the waves
             raise TypeError(f"no time-domain kernel for guideway type {type(guideway).__name__}")
-        return beam_weights(guideway, v, h, n)
+        # a guideway with a wave model and no rational receptance is the beam of section 5
+        # (its EI, rho, k_d, c_d define the kernel's scales): the capability, not the class
+        return beam_weights(cast(Beam, guideway), v, h, n)
     if not np.any(rational[0]):
         z = np.zeros(n)
         return ConvolutionWeights(h=h, W=z, P=z.copy(), dW=z.copy(), dP=z.copy(), complete=True,

@@ -72,7 +72,7 @@ def _run(config: Config, solver: str | None) -> SimulationResult:
     solver = solver or sim.solver
     check_simulation(solver, sim.duration, sim.output_step, sim.time_step, source="",
                      magnets=config.vehicle.n_magnets)  # before any work
-    model = build_model(config)
+    model = build_model(config, several_magnets=True)
     if model.interface != "ems":
         raise SimulationError(
             f"[suspension] kind = {model.interface!r}: hlstab simulate models the PD-controlled "

@@ -54,12 +54,11 @@ def pair_weights(guideway: Any, positions: Float, v: float, h: float, n: int) ->
     """`PairWeights` of ``guideway`` (a model guideway) for magnets at ``positions`` (m): the
     beam's cross kernels by `hlstab.nonlinear.kernel.cross_weights` (one per distinct
     offset), one shared kernel for a guideway that is one point (lumped, rigid)."""
-    from ...model.guideway import Beam
     from ..kernel import cross_weights, kernel_weights
 
     x = np.asarray(positions, dtype=float)
     X = x[:, None] - x[None, :]
-    if isinstance(guideway, Beam):
+    if guideway.has_cuts:  # waves along the guideway (the beam): one kernel per offset
         xs, inv = np.unique(X, return_inverse=True)
         ws = cross_weights(guideway, v, xs, h, n)
         inv = inv.reshape(X.shape)
