@@ -1,6 +1,7 @@
 """``hlstab simulate`` with several magnets (docs/model.md section 14): the simulation file
 with a ``magnet`` dim, its reader's refusals, the summary, CSV, xarray and chart; the
-collision naming the magnet in both solvers; the atlas refusing N > 1 before any work.
+collision naming the magnet in both solvers; the atlas refusing a continuation of N > 1
+before any work.
 
 References: the steady deflection under each magnet from the exact static cross receptance
 (`hlstab.model.cross.cross_receptance` at s = 0); the reference solver for the collision of
@@ -141,11 +142,12 @@ def test_collision_names_the_magnet_in_both_solvers(tmp_path):
     assert fast.attrs["stop_time"] == pytest.approx(ref.attrs["stop_time"], abs=5e-4)
 
 
-def test_atlas_refuses_several_magnets_before_any_work(tmp_path):
+def test_atlas_refuses_a_continuation_of_several_magnets_before_any_work(tmp_path):
+    """The atlas runs several magnets (tests/test_magnets_atlas.py) but not as a continuation."""
     cfg = tmp_path / "a.toml"
-    cfg.write_text(PAIR)
-    cli_user_error("atlas", (cfg, "-o", tmp_path / "a.h5"), "[vehicle] magnets",
-                   "N-magnet atlas not implemented")
+    cfg.write_text(PAIR + '\n[atlas]\ncontinuation = "Kd"\n')
+    cli_user_error("atlas", (cfg, "-o", tmp_path / "a.h5"), "[atlas] continuation",
+                   "not implemented for 2 magnets")
     assert not (tmp_path / "a.h5").exists()
 
 

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from ..errors import UserError
 from ..nonlinear.outcomes import FIGURES, OUTCOMES
-from .atlas_file import FIT_DATASETS, LEGACY_DIMS, read_atlas, write_atlas
+from .atlas_file import FAILED_TEXT, FIT_DATASETS, LEGACY_DIMS, MAGNET_TEXT, read_atlas, write_atlas
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -68,6 +68,10 @@ def assemble_atlas(config: Config, plan: AtlasPlan, load: Callable[[int], dict[s
     shape = outer_shape + ((2,) if plan.continuation else ()) + plan.inner_shape
     data: dict[str, NDArray] = {"outcome": np.zeros(shape, np.int8)}
     data.update({name: np.full(shape, np.nan) for name, _, _ in FIGURES})
+    several = getattr(plan, "n_magnets", 1) > 1
+    if several:  # the magnet of each event and the failed runs (docs/magnets-simulation.md)
+        data["magnet"] = np.full(shape, -1, np.int8)
+        data["failed"] = np.zeros(shape, np.int8)
     gd = (plan.axis("Kd").values.size, plan.axis("Kp").values.size)
     stab: dict[str, NDArray] = {"n_unstable": np.zeros(outer_shape + gd, np.int8),
                                 "spectral_abscissa": np.full(outer_shape + gd, np.nan),
@@ -96,7 +100,11 @@ def assemble_atlas(config: Config, plan: AtlasPlan, load: Callable[[int], dict[s
     fit_arrays = {name: np.array([fit[key] for fit in fits], dtype=np.float64).reshape(outer_shape)
                   for name, key in FIT_KEYS.items()}
     attrs = {**provenance(config, "atlas"), **_root_attributes(config, plan, model, dims)}
+    magnets = {name: data.pop(name) for name in ("magnet", "failed") if name in data}
+    if several:
+        attrs.update(_layout_attributes(model))
     return AtlasResult(axes=axes, dims=dims, outcome=data.pop("outcome"), figures=data,
+                       magnet=magnets.get("magnet"), failed=magnets.get("failed"),
                        n_unstable=stab["n_unstable"], spectral_abscissa=stab["spectral_abscissa"],
                        kp_min=stab["kp_min"], boundaries=boundaries, attrs=attrs,
                        criticality=crit, ell=ell, fits=fit_arrays, axis_meta=meta)
@@ -107,19 +115,33 @@ def _root_attributes(config: Config, plan: AtlasPlan, model: Any, dims: tuple[st
     import json
 
     s0 = plan.settings
+    several = getattr(plan, "n_magnets", 1) > 1
+    kp_min = (float(np.max(model.array_steady_state(0.0).Kp_min)) if several
+              else model.suspension.R * model.suspension.b)
+    solver = ("the N-magnet fast solver (LSODA on the common-pole matrix fit, "
+              "hlstab.nonlinear.batch_array), one run per point" if several
+              else "batched ETDRK4 on the state-space guideway (hlstab.nonlinear.batch)")
     return {
         "c_cr": model.critical_speed, "R": model.suspension.R,
-        "Kp_min": model.suspension.R * model.suspension.b, "axes": ",".join(dims),
+        "Kp_min": kp_min, "axes": ",".join(dims),
         "continuation": plan.continuation or "", "duration": s0.duration,
         "output_step": s0.output_step, "settle_tolerance": s0.settle_tolerance,
         "voltage_limit": plan.voltage_limit if plan.voltage_limit is not None else math.nan,
         "max_gap": s0.max_gap if s0.max_gap is not None else 20.0 * config.magnet.gap,
         "early_stop": bool(s0.early_stop), "time_step": s0.output_step / s0.steps_per_output,
-        "solver": "batched ETDRK4 on the state-space guideway (hlstab.nonlinear.batch)",
+        "solver": solver,
         "attribute_units": json.dumps({"c_cr": "m/s", "R": "ohm", "Kp_min": "V/m", "duration": "s",
                                        "output_step": "s", "voltage_limit": "V", "max_gap": "m",
                                        "time_step": "s", "settle_tolerance": "1"}),
     }
+
+
+def _layout_attributes(model: Any) -> dict[str, Any]:
+    """The layout of several magnets as root attributes (as in simulation files)."""
+    layout = model.layout
+    return {"n_magnets": int(layout.n), "magnet_positions": np.asarray(layout.positions, dtype=float),
+            "body": str(layout.body),
+            "J": float(layout.J) if getattr(layout, "J", None) is not None else math.nan}
 
 
 def _fill_slice(data: dict[str, NDArray], plan: AtlasPlan, load: Callable[[int], dict[str, NDArray]],
@@ -175,6 +197,20 @@ class AtlasResult:
     axis_meta: dict[str, tuple[str, str]] = field(default_factory=dict)
     #: the outcome names, by code (``outcome == k`` is ``outcome_names[k]``)
     outcome_names: tuple[str, ...] = OUTCOMES
+    #: several magnets: the index of the magnet that collided or was lost (-1 where none)
+    magnet: NDArray[np.int8] | None = None
+    #: several magnets: 1 where the point's integration failed (outcome ``unsettled``)
+    failed: NDArray[np.int8] | None = None
+
+    @property
+    def n_magnets(self) -> int:
+        """The number of magnets of the vehicle (1 for a file of one magnet)."""
+        return int(self.attrs.get("n_magnets", 1))
+
+    @property
+    def magnet_positions(self) -> NDArray[np.float64]:
+        """The magnets' positions along the vehicle (m, ahead positive)."""
+        return np.atleast_1d(np.asarray(self.attrs.get("magnet_positions", [0.0]), dtype=float))
 
     @classmethod
     def from_hdf5(cls, path: str | Path) -> AtlasResult:
@@ -233,6 +269,11 @@ class AtlasResult:
         used = [self._used(d) for d in self.outer_dims if d != "v_ratio"]
         if "R" not in self.axes:
             used.insert(0, f"R = {float(self.attrs.get('R', math.nan)):g} ohm")
+        if self.n_magnets > 1:
+            at = ", ".join(f"{x:g}" for x in self.magnet_positions)
+            failed = int(np.sum(self.failed)) if self.failed is not None else 0
+            used.insert(0, f"{self.n_magnets} magnets ({self.attrs.get('body', '')}) at {at} m"
+                        + (f"; {failed} runs failed (unsettled)" if failed else ""))
         return f"atlas {shape}: {shares}{cont}; {'; '.join(used)}"
 
     def __repr__(self) -> str:
@@ -255,13 +296,18 @@ class AtlasResult:
             "flag_meanings": " ".join(self.outcome_names), "units": "1"})}
         data.update({name: (self.dims, self.figures[name], {"units": units, "description": desc})
                      for name, units, desc in FIGURES})
+        if self.magnet is not None:
+            data["magnet"] = (self.dims, self.magnet, {"units": "1", "description": MAGNET_TEXT})
+        if self.failed is not None:
+            data["failed"] = (self.dims, self.failed, {"units": "1", "description": FAILED_TEXT})
         data["n_unstable"] = (sdims, self.n_unstable, {"units": "1", "marginal_value": -1})
         data["spectral_abscissa"] = (sdims, self.spectral_abscissa, {"units": "1/s"})
         data["kp_min"] = (self.outer_dims, self.kp_min, {"units": "V/m"})
         for name, units, desc in FIT_DATASETS:
             if name in self.fits:
                 data[name] = (self.outer_dims, self.fits[name], {"units": units, "description": desc})
-        keep = ["c_cr", "continuation", "hlstab_version", "created"]
+        keep = ["c_cr", "continuation", "hlstab_version", "created", "n_magnets",
+                "magnet_positions", "body", "J"]
         if "R" not in self.axes:  # else R and Kp_min are those of each slice (kp_min)
             keep += ["R", "Kp_min"]
         return xr.Dataset(data, coords=coords, attrs={k: self.attrs[k] for k in keep if k in self.attrs})

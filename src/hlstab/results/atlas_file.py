@@ -32,7 +32,8 @@ from numpy.typing import NDArray
 from ..errors import UserError
 from ..nonlinear.outcomes import FIGURES, OUTCOMES
 
-__all__ = ["FIT_DATASETS", "GAIN_DIMS", "LEGACY_DIMS", "read_atlas", "write_atlas"]
+__all__ = ["FAILED_TEXT", "FIT_DATASETS", "GAIN_DIMS", "LEGACY_DIMS", "MAGNET_TEXT", "read_atlas",
+           "write_atlas"]
 
 #: the gain dims of the file (the sweep's spelling) and the spelling of older atlas files
 GAIN_DIMS = ("kd", "kp")
@@ -45,6 +46,10 @@ FIT_DATASETS = (("fit_states", "1", "states of the guideway fit"),
 NUMBER_ATTRS = ("c_cr", "R", "Kp_min")
 PROVENANCE_ATTRS = ("hlstab_version", "kind", "config")
 INNER = ("gap_offset", "velocity_offset", "kd", "kp")
+#: several magnets: the per-point datasets and the layout's root attributes
+MAGNET_TEXT = "index (from 0) of the magnet that collided or was lost; -1 where none"
+FAILED_TEXT = "1 where the point's integration failed (outcome unsettled, figures NaN)"
+BODIES = ("modules", "rigid")
 DIRECTIONS = ("up", "down")
 
 
@@ -170,8 +175,10 @@ def _read(c: _Check) -> dict[str, Any]:
     outer_shape = tuple(axes[d].size for d in outer)
     fits = {name: c.dataset(f"atlas/{name}", outer_shape).astype(np.float64)
             for name, _, _ in FIT_DATASETS if name in at}
+    magnet, failed = _read_magnets(c, attrs, outcome)
     c.members(at, set(file_dims) | {"outcome"} | {n for n, _, _ in FIGURES}
-              | {n for n, _, _ in FIT_DATASETS}, "/atlas")
+              | {n for n, _, _ in FIT_DATASETS} | ({"magnet", "failed"} if magnet is not None else set()),
+              "/atlas")
     gains = outer_shape + (axes["kd"].size, axes["kp"].size)
     n_unstable = c.dataset("stability/n_unstable", gains, kind="iu")
     if np.any((n_unstable < -1) | (n_unstable > 127)):
@@ -186,7 +193,41 @@ def _read(c: _Check) -> dict[str, Any]:
     return {"axes": axes, "dims": dims, "outcome": outcome.astype(np.int8), "figures": figures,
             "n_unstable": n_unstable.astype(np.int8), "spectral_abscissa": sa.astype(np.float64),
             "kp_min": kp_min, "boundaries": boundaries, "attrs": attrs, "criticality": crit,
-            "ell": ell, "fits": fits, "axis_meta": meta}
+            "ell": ell, "fits": fits, "axis_meta": meta, "magnet": magnet, "failed": failed}
+
+
+def _read_magnets(c: _Check, attrs: dict[str, Any], outcome: NDArray[Any]) -> tuple[Any, Any]:
+    """The layout of several magnets (root attributes) and the per-point ``magnet`` and
+    ``failed`` datasets, checked against each other and the outcomes; ``(None, None)`` for
+    one magnet."""
+    if "n_magnets" not in attrs:
+        for name in ("magnet", "failed"):
+            if f"atlas/{name}" in c.f:
+                raise c.fail(f"/atlas/{name} without the attribute 'n_magnets'")
+        return None, None
+    n = c.number(c.f, "n_magnets")
+    if n != int(n) or n < 2:
+        raise c.fail(f"attribute 'n_magnets' is {n:g}: not an integer >= 2")
+    n = int(n)
+    pos = np.atleast_1d(np.asarray(c.attr(c.f, "magnet_positions"), dtype=float))
+    if pos.shape != (n,) or not np.all(np.isfinite(pos)):
+        raise c.fail(f"attribute 'magnet_positions' holds {pos.size} values, not {n} finite ones")
+    body = str(c.attr(c.f, "body"))
+    if body not in BODIES:
+        raise c.fail(f"attribute 'body' is {body!r}: not 'modules' or 'rigid'")
+    c.attr(c.f, "J")
+    magnet = c.dataset("atlas/magnet", outcome.shape, kind="iu").astype(np.int8)
+    failed = c.dataset("atlas/failed", outcome.shape, kind="iu").astype(np.int8)
+    if np.any((magnet < -1) | (magnet >= n)):
+        raise c.fail(f"/atlas/magnet holds indices outside -1..{n - 1}")
+    if np.any((failed != 0) & (failed != 1)):
+        raise c.fail("/atlas/failed holds values other than 0 and 1")
+    event = (outcome == OUTCOMES.index("collision")) | (outcome == OUTCOMES.index("lost"))
+    if np.any(event != (magnet >= 0)):
+        raise c.fail("/atlas/magnet does not name a magnet exactly where a run collided or was lost")
+    if np.any((failed == 1) & (outcome != OUTCOMES.index("unsettled"))):
+        raise c.fail("/atlas/failed marks a run whose outcome is not 'unsettled'")
+    return magnet, failed
 
 
 def _read_boundaries(c: _Check, bd: Any, n_slices: int) -> tuple[list[Any], list[Any], list[Any]]:
@@ -282,6 +323,11 @@ def write_atlas(res: Any, path: Any) -> None:
         for name, units, desc in FIGURES:
             written.append((write_dataset(at, name, res.figures[name], DatasetMeta(units, dims, desc),
                                           chunks=chunks), dims, "atlas"))
+        for name, text in (("magnet", MAGNET_TEXT), ("failed", FAILED_TEXT)):
+            values = getattr(res, name, None)
+            if values is not None:
+                written.append((write_dataset(at, name, np.asarray(values, dtype=np.int8),
+                                              DatasetMeta("1", dims, text), chunks=chunks), dims, "atlas"))
         for name, units, desc in FIT_DATASETS:
             if name in res.fits:
                 written.append((write_dataset(at, name, res.fits[name],

@@ -51,6 +51,9 @@ __all__ = ["AtlasPlan", "plan_atlas", "run_atlas"]
 PARTS_FORMAT = 1
 #: points integrated together in one part (bounds a worker's memory: ~12 bytes per sample)
 PIECE_POINTS = 256
+#: points per part with several magnets (one whole fast-solver run each: about 0.5 s of wall
+#: time per simulated second for two magnets, so a part stays minutes, not hours)
+ARRAY_PIECE_POINTS = 8
 DIRECTIONS = ("up", "down")
 
 
@@ -66,6 +69,8 @@ class AtlasPlan:
     voltage_limit: float | None
     fit_band: float | None
     fit_tolerance: float
+    #: magnets of the vehicle (several: `hlstab.runs.atlas_array`)
+    n_magnets: int = 1
 
     @property
     def outer_shape(self) -> tuple[int, ...]:
@@ -84,8 +89,13 @@ class AtlasPlan:
         return int(np.prod(self.inner_shape))
 
     @property
+    def piece(self) -> int:
+        """Points per part (`PIECE_POINTS`; `ARRAY_PIECE_POINTS` with several magnets)."""
+        return PIECE_POINTS if self.n_magnets == 1 else ARRAY_PIECE_POINTS
+
+    @property
     def n_pieces(self) -> int:
-        return 1 if self.continuation else -(-self.n_inner // PIECE_POINTS)
+        return 1 if self.continuation else -(-self.n_inner // self.piece)
 
     @property
     def parts_per_slice(self) -> int:
@@ -108,9 +118,11 @@ class AtlasPlan:
 def plan_atlas(config: Config, source: str = "<config>") -> AtlasPlan:
     """The axes and settings of ``config``'s atlas (bad combinations: `UserError`)."""
     at, sim = config.atlas, config.simulation
-    if config.vehicle.n_magnets > 1:  # refused before any work (docs/magnets-simulation.md)
-        raise ConfigError("the atlas handles one magnet; N-magnet atlas not implemented",
-                          source=source, section="vehicle", field="magnets")
+    n_magnets = config.vehicle.n_magnets
+    if n_magnets > 1 and at.continuation:  # refused before any work (docs/magnets-simulation.md)
+        raise ConfigError(f"a continuation is not implemented for {n_magnets} magnets (one "
+                          "magnet only); remove it or use one magnet",
+                          source=source, section="atlas", field="continuation")
     if config.suspension.kind != "ems":
         raise UserError(f"{source}: [suspension] kind = {config.suspension.kind!r}: hlstab atlas "
                         "models the PD-controlled electromagnet (kind = 'ems') only")
@@ -147,7 +159,8 @@ def plan_atlas(config: Config, source: str = "<config>") -> AtlasPlan:
     return AtlasPlan(tuple(outer), inner, at.continuation, settings,
                      at.voltage_limit if at.voltage_limit is not None else sim.voltage_limit,
                      at.fit_band if at.fit_band is not None else sim.fit_band,
-                     at.fit_tolerance if at.fit_tolerance is not None else sim.fit_tolerance)
+                     at.fit_tolerance if at.fit_tolerance is not None else sim.fit_tolerance,
+                     n_magnets)
 
 
 # --------------------------------------------------------------------------- per-part work
@@ -170,6 +183,10 @@ def slice_fit(config: Config, plan: AtlasPlan, s: int) -> Any:
     """The guideway fit of slice ``s`` (one per speed and parameter set, shared by its points)."""
     from ..nonlinear.rational import state_space_guideway
 
+    if plan.n_magnets > 1:
+        from .atlas_array import array_slice_fit
+
+        return array_slice_fit(config, plan, s)
     v_ratio, params = plan.point(s)
     model = _slice_model(config, params)
     plant = _plant(config, plan, s)
@@ -183,6 +200,10 @@ def _stability_part(config: Config, plan: AtlasPlan, s: int) -> dict[str, NDArra
     from ..linear.counting import GainPlane
     from ..linear.plane import evaluate_slice
 
+    if plan.n_magnets > 1:
+        from .atlas_array import array_stability_part
+
+        return array_stability_part(config, plan, s)
     v_ratio, params = plan.point(s)
     res = evaluate_slice(_slice_model(config, params), v_ratio,
                          GainPlane(plan.axis("Kp").values, plan.axis("Kd").values),
@@ -203,6 +224,10 @@ def _result_arrays(res: Any) -> dict[str, NDArray]:
 
 
 def _points_part(config: Config, plan: AtlasPlan, s: int, k: int, ss: Any) -> dict[str, NDArray]:
+    if plan.n_magnets > 1:
+        from .atlas_array import array_points_part
+
+        return array_points_part(config, plan, s, k, ss)
     grid = plan.inner_grid()
     sl = slice(k * PIECE_POINTS, min(plan.n_inner, (k + 1) * PIECE_POINTS))
     res = simulate_batch(_plant(config, plan, s), ss,
@@ -280,6 +305,8 @@ def _run_part(config: Config, part: int, ss: Any) -> tuple[int, dict[str, NDArra
 
 def atlas_digest(config: Config) -> str:
     text = config.to_toml() + f"\nkind=atlas\nformat={PARTS_FORMAT}\npiece={PIECE_POINTS}\n"
+    if config.vehicle.n_magnets > 1:  # one magnet's digest as before (its parts resume)
+        text += f"array_piece={ARRAY_PIECE_POINTS}\n"
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -386,16 +413,22 @@ def stored_fit(config: Config, plan: AtlasPlan, parts: DriverParts,
     """The guideway of slice ``s`` and its fit summary: fitted once (in the driver) and kept
     as a driver part (`fit_index`), so a resumed run integrates on the same fit."""
     from ..nonlinear.rational import StateSpaceGuideway
+    from .atlas_array import fit_model, fit_part
 
     d = parts.get(fit_index(plan, s))
     if d is None:
         fit = slice_fit(config, plan, s)
-        d = {"poles": fit.model.poles, "residues": fit.model.residues,
-             "n_states": np.array(float(fit.n_states)), "max_rel_error": np.array(fit.max_rel_error),
-             "omega_max": np.array(fit.omega_max)}
+        if plan.n_magnets > 1:
+            d = fit_part(fit)
+        else:
+            d = {"poles": fit.model.poles, "residues": fit.model.residues,
+                 "n_states": np.array(float(fit.n_states)),
+                 "max_rel_error": np.array(fit.max_rel_error), "omega_max": np.array(fit.omega_max)}
         parts.put(fit_index(plan, s), d)
-    return (StateSpaceGuideway.from_poles(d["poles"], d["residues"]),
-            {k: float(d[k]) for k in FIT_KEYS})
+    summary = {k: float(d[k]) for k in FIT_KEYS}
+    if plan.n_magnets > 1:
+        return fit_model(d), summary
+    return StateSpaceGuideway.from_poles(d["poles"], d["residues"]), summary
 
 
 def fit_summary(config: Config, plan: AtlasPlan, load: Callable[[int], dict[str, NDArray]],

@@ -190,8 +190,12 @@ def check_atlas(plan: Any, workers: int, source: str = "<config>",
                         "point is beyond any memory; shorten duration or raise output_step")
     from .atlas import PIECE_POINTS
 
-    est = estimate_atlas(plan, workers, PIECE_POINTS)
+    magnets = getattr(plan, "n_magnets", 1)
+    est = (estimate_atlas(plan, workers, PIECE_POINTS) if magnets == 1
+           else estimate_array_atlas(plan, workers))
     what = f"{plan.n_slices * plan.n_inner:,} points of {int(samples):,} samples"
+    if magnets > 1:
+        what += f" with {magnets} magnets"
     _refuse_memory(est, source, ("[atlas] duration, output_step, Kp, Kd",
                                  f"{what} on {max(1, workers)} worker(s)",
                                  "shorten duration, raise output_step, use fewer workers or "
@@ -234,3 +238,33 @@ def check_simulation(solver: str, duration: float, output_step: float, time_step
     _refuse_memory(est, source, (keys, what, fix))
     _refuse_time(est, source, (keys, what, fix), None)
     return est
+
+
+#: wall seconds per simulated second of one point of an atlas of ``N`` magnets, over ``N^2``:
+#: the ``N``-magnet fast solver on two magnets (64 fit states, 0.5 c_cr) took 0.23-0.62 s
+#: per simulated second (measured on the 2-core project machine under load), its work
+#: grows with the fit's states (about 32 per magnet) and the Jacobian's size
+ARRAY_SECONDS_PER_SIM_SECOND = 0.18
+#: wall seconds of one slice's matrix fit per magnet (1.4-5.3 s measured for 2-3 magnets)
+ARRAY_FIT_SECONDS = 3.0
+#: wall seconds per gain pair of the ``N``-magnet certified count (about 1 ms)
+ARRAY_LINEAR_PER_POINT = 1e-3
+
+
+def estimate_array_atlas(plan: Any, workers: int) -> Estimate:
+    """The `Estimate` of the atlas ``plan`` of ``plan.n_magnets > 1`` magnets
+    (`hlstab.runs.atlas_array`: one whole fast-solver run per point, no early stop)."""
+    st = plan.settings
+    n = int(plan.n_magnets)
+    samples = int(st.duration / st.output_step)
+    gains = plan.axis("Kp").values.size * plan.axis("Kd").values.size
+    points = plan.n_slices * plan.n_inner
+    work = WORKER_BASE + (samples + 1) * n * FAST_BYTES_PER_SAMPLE + gains * BYTES_PER_POINT_EIG
+    stored = points * (ATLAS_STORED_PER_POINT + 2)
+    seconds = (points * st.duration * ARRAY_SECONDS_PER_SIM_SECOND * n * n
+               + plan.n_slices * (ARRAY_FIT_SECONDS * n + gains * ARRAY_LINEAR_PER_POINT))
+    parallel = max(1, min(workers, plan.n_slices * plan.parts_per_slice))
+    main = WORKER_BASE + 2 * stored
+    if workers <= 1:
+        return Estimate(0, 0, main + work, stored, seconds)
+    return Estimate(work, workers, main, stored, seconds / parallel)
