@@ -10,7 +10,8 @@ and down, with the linear Hopf points of that line.
 Draws what it is handed: an atlas result read through the attributes of
 `hlstab.results.atlas.AtlasResult` (``dims``, ``axes``, ``outer_dims``, ``outcome``,
 ``outcome_names``, ``figures``, ``n_unstable``, ``spectral_abscissa``, ``kp_min``,
-``boundaries``, ``criticality``, ``ell``, ``continuation``, ``continued_dim``); builds a
+``boundaries``, ``criticality``, ``ell``, ``continuation``, ``continued_dim``, and with
+several magnets ``n_magnets`` and ``magnet``); builds a
 ``matplotlib.figure.Figure`` (no pyplot).
 """
 
@@ -105,6 +106,7 @@ def _map_panel(ax: Any, res: Any, s: int, at: dict[str, float] | None) -> Any:
     if np.isfinite(uns).any():
         ax.pcolor(*ext, np.ma.masked_invalid(uns), hatch="///", facecolor="none",
                   edgecolor="0.4", linewidth=0)
+    _mark_magnets(ax, res, s, at, (kp, kd))
     sl = _slice(res, s, at)
     draw_boundary(ax, sl.boundary, sl.criticality)
     ax.axvline(sl.kp_min / 1e3, color="k", ls="--", lw=1.0, label="Kp = Kp_min")
@@ -116,10 +118,34 @@ def _map_panel(ax: Any, res: Any, s: int, at: dict[str, float] | None) -> Any:
     return mesh
 
 
+#: most cells of an outcome map whose collision magnet is written in (beyond: too small to read)
+MARKED_CELLS = 400
+
+
+def _mark_magnets(ax: Any, res: Any, s: int, at: dict[str, float] | None,
+                  gains: tuple[np.ndarray, np.ndarray]) -> None:
+    """Several magnets: the number (from 1) of the magnet that collided or was lost, in its
+    cell (maps of at most `MARKED_CELLS` cells)."""
+    magnet = getattr(res, "magnet", None)
+    if magnet is None:
+        return
+    m = _select(res, magnet, s, at)
+    if m.size > MARKED_CELLS:
+        return
+    kp, kd = gains
+    for j, i in zip(*np.nonzero(m >= 0), strict=True):
+        ax.text(kp[i], kd[j], str(int(m[j, i]) + 1), ha="center", va="center", fontsize=7,
+                color="white")
+
+
 def _title(res: Any, s: int, at: dict[str, float] | None) -> str:
-    """``v = 1.3 c_cr`` and the value of every other outer axis of the slice drawn."""
+    """``v = 1.3 c_cr`` and the value of every other outer axis of the slice drawn (and the
+    number of magnets where there are several)."""
     idx = _index(res, s, at)
     parts = [f"v = {res.axes['v_ratio'][s]:.3g} c_cr"]
+    n = int(getattr(res, "n_magnets", 1))
+    if n > 1:
+        parts.insert(0, f"{n} magnets (digits: the one that collided or was lost)")
     parts += [f"{d} = {res.axes[d][idx[d]]:.4g}" for d in res.outer_dims if d != "v_ratio"]
     return ", ".join(parts)
 
