@@ -270,3 +270,14 @@ fit_band = "1700 rad/s"
     assert res.outcome.ravel()[0] == OUTCOME_CODES[name]
     k = int(sim.info["verdict_magnet"])
     assert res.figures["min_gap"].ravel()[0] == pytest.approx(sim.trajectory.gap[:, k].min(), rel=1e-9)
+
+
+@pytest.mark.slow
+def test_a_dask_cluster_gives_the_same_bits(pair: tuple[Path, Path], tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    cfg, out = pair
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        d = run_atlas(load_config(cfg), tmp_path / "d.h5", backend="dask",
+                      scheduler=cluster.scheduler_address)
+    assert_same_bits(out, d)

@@ -40,7 +40,9 @@ def atlas(  # noqa: PLR0913 - typer declares one parameter per command-line opti
     stores per point the outcome, the limit cycle's amplitude, period, mean and minimum
     gap, maximum force and current-off share, the collision time and impact speed, plus
     the linear verdicts and boundaries on the same grid. With [atlas] continuation = "Kd"
-    the axis runs as a chain up and down (hysteresis).
+    the axis runs as a chain up and down (hysteresis). A [vehicle] of several magnets runs
+    each point with the N-magnet fast solver (the worst magnet's outcome, and which magnet
+    collided); no continuation then.
     """
     from ..runs.atlas import ATLAS_BACKENDS, run_atlas
 

@@ -187,17 +187,22 @@ def _edges(c: np.ndarray) -> np.ndarray:
     return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
 
 
-def _legend(fig: Any) -> None:
+def _legend(fig: Any, criticality: bool = True) -> None:
+    """The legend of the outcome maps; ``criticality``: the boundaries are drawn by Hopf
+    criticality (else, several magnets, one black line whose criticality is not computed)."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
+    lines = ([Line2D([], [], color="k", label="boundary, super-critical Hopf"),
+              Line2D([], [], color="#d62728", ls="--", label="boundary, sub-critical Hopf"),
+              Line2D([], [], color="0.55", ls=":", label="boundary, criticality undetermined")]
+             if criticality else
+             [Line2D([], [], color="k", lw=1.2, label="boundary (criticality not computed)")])
     handles = [Patch(facecolor="white", edgecolor="k", label="decays"),
                Patch(facecolor="#41b6c4", label="limit cycle"),
                Patch(facecolor=COLLISION, label="collision"), Patch(facecolor=LOST, label="lost"),
                Patch(facecolor="white", edgecolor="0.4", hatch="///", label="unsettled"),
-               Line2D([], [], color="k", label="boundary, super-critical Hopf"),
-               Line2D([], [], color="#d62728", ls="--", label="boundary, sub-critical Hopf"),
-               Line2D([], [], color="0.55", ls=":", label="boundary, criticality undetermined"),
+               *lines,
                Line2D([], [], color="k", ls="--", lw=1.0, label="Kp = Kp_min")]
     fig.legend(handles=handles, loc="outside lower center", ncol=3, frameon=False)
 
@@ -309,7 +314,7 @@ def plot_atlas(res: Any, speeds: list[float] | None = None,
         axs.flat[k].set_visible(False)
     if mesh is not None:
         fig.colorbar(mesh, ax=list(axs.flat[: len(idx)]), label="limit-cycle amplitude (mm)")
-    _legend(fig)
+    _legend(fig, any(c is not None for c in res.criticality) or int(getattr(res, "n_magnets", 1)) == 1)
     return fig
 
 

@@ -241,9 +241,10 @@ def check_simulation(solver: str, duration: float, output_step: float, time_step
 
 
 #: wall seconds per simulated second of one point of an atlas of ``N`` magnets, over ``N^2``:
-#: the ``N``-magnet fast solver on two magnets (64 fit states, 0.5 c_cr) took 0.23-0.62 s
-#: per simulated second (measured on the 2-core project machine under load), its work
-#: grows with the fit's states (about 32 per magnet) and the Jacobian's size
+#: the ``N``-magnet fast solver on two magnets (64 fit states) took 0.23-0.62 s per simulated
+#: second at 0.5 c_cr, and a 12 x 12 atlas of 2 s runs at 1.3 c_cr 0.64 s per point and
+#: simulated second (measured on the 2-core project machine under load); its work grows
+#: with the fit's states (about 32 per magnet) and the Jacobian's size
 ARRAY_SECONDS_PER_SIM_SECOND = 0.18
 #: wall seconds of one slice's matrix fit per magnet (1.4-5.3 s measured for 2-3 magnets)
 ARRAY_FIT_SECONDS = 3.0
