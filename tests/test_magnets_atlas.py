@@ -281,3 +281,27 @@ def test_a_dask_cluster_gives_the_same_bits(pair: tuple[Path, Path], tmp_path: P
         d = run_atlas(load_config(cfg), tmp_path / "d.h5", backend="dask",
                       scheduler=cluster.scheduler_address)
     assert_same_bits(out, d)
+
+
+def test_a_failed_integration_is_reported_not_guessed(tmp_path: Path,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    """A point whose solver fails (here: made to fail at Kp = 40 kV/m) is ``failed`` with the
+    outcome ``unsettled`` and NaN figures; the other points are what they were."""
+    import hlstab.nonlinear.solvers.array_fast as af
+    from hlstab.nonlinear.plant import SimulationError
+
+    real = af.simulate_array_fast
+
+    def failing(plant, *args, **kwargs):
+        if plant.Kp == 40000.0:
+            raise SimulationError("the integrator stalled", parameter="atol")
+        return real(plant, *args, **kwargs)
+
+    monkeypatch.setattr(af, "simulate_array_fast", failing)
+    cfg = loads(RIGID + '\n[atlas]\nv_ratio = 0.5\nKp = [6000.0, 40000.0]\nKd = [30000.0]\n'
+                'duration = "0.3 s"\n')
+    res = AtlasResult.from_hdf5(run_atlas(cfg, tmp_path / "f.h5"))
+    assert res.failed is not None and res.failed.ravel().tolist() == [0, 1]
+    assert res.outcome.ravel()[1] == OUTCOME_CODES["unsettled"]
+    assert np.isnan(res.figures["stop_time"].ravel()[1]) and np.isfinite(res.figures["stop_time"].ravel()[0])
+    assert "1 run failed (unsettled)" in res.summary()

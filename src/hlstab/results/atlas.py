@@ -273,7 +273,8 @@ class AtlasResult:
             at = ", ".join(f"{x:g}" for x in self.magnet_positions)
             failed = int(np.sum(self.failed)) if self.failed is not None else 0
             used.insert(0, f"{self.n_magnets} magnets ({self.attrs.get('body', '')}) at {at} m"
-                        + (f"; {failed} runs failed (unsettled)" if failed else ""))
+                        + (f"; {failed} run{'s' if failed > 1 else ''} failed (unsettled)" if failed
+                           else ""))
         return f"atlas {shape}: {shares}{cont}; {'; '.join(used)}"
 
     def __repr__(self) -> str:
