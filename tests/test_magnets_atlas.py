@@ -95,6 +95,7 @@ def test_every_point_says_what_hlstab_simulate_says(pair: tuple[Path, Path]) -> 
     res = AtlasResult.from_hdf5(out)
     assert res.n_magnets == 2 and list(res.magnet_positions) == [-8.0, 4.0]
     assert res.attrs["body"] == "rigid"
+    assert not res.attrs["early_stop"] and np.isnan(res.attrs["time_step"]) and res.attrs["rtol"] > 0
     assert res.magnet is not None and res.failed is not None and not res.failed.any()
     kp, kd, g0 = res.axes["kp"], res.axes["kd"], res.axes["gap_offset"]
     seen = set()
@@ -189,6 +190,14 @@ duration = "30 s"
     cli_user_error("atlas", (cfg, "-o", tmp_path / "big.h5", "--jobs", "2"), "[atlas] Kp, Kd, duration",
                    "with 2 magnets", "would take up to about")
     assert not (tmp_path / "big.h5").exists() and not (tmp_path / "big.h5.parts").exists()
+
+
+def test_settings_of_the_batched_integrator_are_refused_for_several_magnets(tmp_path: Path) -> None:
+    cfg = tmp_path / "s.toml"
+    cfg.write_text(ATLAS + "steps_per_output = 4\n", encoding="utf-8")
+    cli_user_error("atlas", (cfg, "-o", tmp_path / "s.h5"), "[atlas] steps_per_output",
+                   "rtol and atol")
+    assert not (tmp_path / "s.h5").exists()
 
 
 def test_one_magnet_files_have_no_magnet_datasets(tmp_path: Path) -> None:

@@ -121,6 +121,9 @@ def _root_attributes(config: Config, plan: AtlasPlan, model: Any, dims: tuple[st
     solver = ("the N-magnet fast solver (LSODA on the common-pole matrix fit, "
               "hlstab.nonlinear.batch_array), one run per point" if several
               else "batched ETDRK4 on the state-space guideway (hlstab.nonlinear.batch)")
+    # several magnets: the fast solver's tolerances instead of a fixed step, no early stop
+    extra = ({"time_step": math.nan, "early_stop": False, "rtol": config.simulation.rtol,
+              "atol": config.simulation.atol} if several else {})
     return {
         "c_cr": model.critical_speed, "R": model.suspension.R,
         "Kp_min": kp_min, "axes": ",".join(dims),
@@ -132,7 +135,9 @@ def _root_attributes(config: Config, plan: AtlasPlan, model: Any, dims: tuple[st
         "solver": solver,
         "attribute_units": json.dumps({"c_cr": "m/s", "R": "ohm", "Kp_min": "V/m", "duration": "s",
                                        "output_step": "s", "voltage_limit": "V", "max_gap": "m",
-                                       "time_step": "s", "settle_tolerance": "1"}),
+                                       "time_step": "s", "settle_tolerance": "1",
+                                       **({"atol": "m"} if several else {})}),
+        **extra,
     }
 
 

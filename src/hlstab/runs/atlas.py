@@ -123,6 +123,10 @@ def plan_atlas(config: Config, source: str = "<config>") -> AtlasPlan:
         raise ConfigError(f"a continuation is not implemented for {n_magnets} magnets (one "
                           "magnet only); remove it or use one magnet",
                           source=source, section="atlas", field="continuation")
+    if n_magnets > 1 and at.steps_per_output != 1:
+        raise ConfigError(f"applies to the one-magnet batched integrator; with {n_magnets} magnets "
+                          "each point runs the fast solver, whose accuracy [simulation] rtol and "
+                          "atol set", source=source, section="atlas", field="steps_per_output")
     if config.suspension.kind != "ems":
         raise UserError(f"{source}: [suspension] kind = {config.suspension.kind!r}: hlstab atlas "
                         "models the PD-controlled electromagnet (kind = 'ems') only")
