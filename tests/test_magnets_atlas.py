@@ -258,27 +258,42 @@ def test_summary_xarray_and_chart_name_the_magnets(pair: tuple[Path, Path], tmp_
 
 
 def test_the_beam_fit_is_shared_and_kept(tmp_path: Path) -> None:
-    """On the beam: the slice's matrix fit (a driver part, rebuilt from its realisation)
-    gives the simulation's own result at the same band, to rounding."""
+    """On the beam at 1.3 c_cr, two modules 12.5 m apart: the slice's matrix fit (a driver
+    part, rebuilt from its realisation) gives the simulation's own run at the same band, to
+    rounding: the front magnet (2, at 6.25 m) collides at the same time."""
     base = """
 [vehicle]
-magnets = ["-6 m", "6 m"]
+magnets = ["-6.25 m", "6.25 m"]
 
 [simulation]
-v_ratio = 0.5
-duration = "0.2 s"
+v_ratio = 1.3
+duration = "1.4 s"
 gap_offset = "1 mm"
-fit_band = "1700 rad/s"
+fit_band = "3000 rad/s"
 """
-    cfg = loads(base + "\n[atlas]\nv_ratio = 0.5\nKp = [40000.0]\nKd = [30000.0]\n")
+    cfg = loads(base + "\n[atlas]\nv_ratio = 1.3\nKp = [30000.0]\nKd = [5000.0]\n")
     res = AtlasResult.from_hdf5(run_atlas(cfg, tmp_path / "beam.h5"))
-    sim = run_simulation(loads(base + '\n[control]\nKp = "40 kV/m"\nKd = "30 kV*s/m"\n'))
+    sim = run_simulation(loads(base + '\n[control]\nKp = "30 kV/m"\nKd = "5 kV*s/m"\n'))
     assert res.fits["fit_states"][0] == sim.fit.n_states
     assert res.fits["fit_max_rel_error"][0] == pytest.approx(sim.fit.max_rel_error, rel=1e-9)
-    name = single_outcome(sim.cycle.outcome, sim.trajectory.stop)
-    assert res.outcome.ravel()[0] == OUTCOME_CODES[name]
-    k = int(sim.info["verdict_magnet"])
-    assert res.figures["min_gap"].ravel()[0] == pytest.approx(sim.trajectory.gap[:, k].min(), rel=1e-9)
+    assert sim.trajectory.stop == "collision" and sim.trajectory.stop_magnet == 1
+    assert res.outcome.ravel()[0] == OUTCOME_CODES["collision"]
+    assert res.magnet is not None and res.magnet.ravel()[0] == 1
+    assert res.figures["collision_time"].ravel()[0] == pytest.approx(sim.trajectory.stop_time, rel=1e-9)
+
+
+def test_a_duration_whose_last_sample_rounds_past_it_runs() -> None:
+    """1.4 s at 1 ms: 1400 x 1e-3 = 1.4000000000000001 > 1.4 made the fast solvers' output
+    times leave their span (scipy refused them); one magnet and two."""
+    from hlstab.nonlinear.plant import output_times
+
+    t = output_times(1.4, 1e-3)
+    assert t.size == 1401 and t[-1] == 1.4 and np.all(np.diff(t) > 0)
+    assert np.array_equal(output_times(2.0, 1e-3), 1e-3 * np.arange(2001))  # unchanged
+    for layout in ("", '[vehicle]\nmagnets = ["-6 m", "6 m"]\n'):
+        res = run_simulation(loads(layout + '[guideway]\nmodel = "lumped"\n[simulation]\n'
+                                   'duration = "1.4 s"\ngap_offset = "1 mm"\n'))
+        assert res.trajectory.time[-1] == 1.4
 
 
 @pytest.mark.slow

@@ -208,9 +208,11 @@ class Trajectory:
 
 
 def output_times(duration: float, step: float) -> Float:
-    """The sample times ``0, step, 2 step, ... <= duration`` shared by both solvers."""
+    """The sample times ``0, step, 2 step, ... <= duration`` shared by both solvers; a last
+    sample rounded past ``duration`` (``1400 x 1e-3 = 1.4000000000000001``) is ``duration``
+    (the integrators refuse output times beyond their span; nothing else changes)."""
     n = int(math.floor(duration / step * (1 + 1e-12)))
-    return step * np.arange(n + 1, dtype=np.float64)
+    return np.minimum(step * np.arange(n + 1, dtype=np.float64), duration)
 
 
 def resolve_max_gap(plant: Plant, max_gap: float | None) -> float:
