@@ -315,3 +315,17 @@ def test_boundary_samples_are_a_quarter_cell_apart_in_the_chart(two: tuple[Confi
         both = inside[1:] & inside[:-1]
         step = np.maximum(np.abs(np.diff(b.kp)) / hp, np.abs(np.diff(b.kd)) / hd)[both]
         assert step.size > 20 and step.max() <= 0.25 + 1e-12
+
+
+def test_a_count_the_located_zeros_contradict_is_redone_by_the_verdict() -> None:
+    from hlstab.linear.array_plane import plane_eigenvalues
+    from hlstab.linear.numerics import Numerics
+
+    cfg = config_from_dict({"vehicle": {"magnets": ["-2.5 m", "2.5 m"]}})
+    model = build_model(cfg, several_magnets=True)
+    char = ArrayCharacteristic(model.magnet_array(), model.array_steady_state(0.5))
+    kp, kd = np.array([40e3]), np.array([30e3, 60e3])
+    wrong = np.zeros((2, 1), dtype=np.int8)  # the first point has two unstable zeros
+    eig, counts = plane_eigenvalues(char, kp, kd, Numerics(), wrong)
+    assert counts.tolist() == [[2], [0]]
+    assert (eig[0, 0].real > 0).sum() == 2 and not (eig[1, 0].real > 0).any()

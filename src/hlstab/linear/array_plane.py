@@ -10,8 +10,8 @@
   ``[Kp, Kd, omega]`` of all curves in one ``(n, 3)`` array, NaN rows between pieces and
   between curves, and ``curve`` (one int8 per row: which root ``0..N-1``; -1 on the NaN
   rows) so that a chart can style the curve families.
-* The eigenvalues (`plane_eigenvalues`): the zeros of ``chi_N`` at every grid point by
-  `hlstab.linear.magnets.array_eigenvalues`, told the count; where the located
+* The eigenvalues (`plane_eigenvalues`): the zeros of ``chi_N`` at every grid point
+  (`locate_plane`: `hlstab.linear.magnets.array_eigenvalues`, told the count); where the located
   right-half-plane zeros disagree with the count the point is redone by
   `hlstab.linear.magnets.array_verdict` (the count resampled beside the located zeros,
   the deflated search, marginal where they still disagree), so that every counted unstable
@@ -23,9 +23,9 @@ The Hopf criticality along the curves (section 11) is not computed for ``N > 1``
 (the slice has no ``boundary_ell``/``boundary_criticality``/``bautin``): it comes from the
 N-magnet Hopf module once that is on main.
 
-`count_plane` and `plane_eigenvalues` are the only call sites of the per-point functions,
-so that a faster plane-wide entry (the row-crossing count, eigenvalues continued across
-the grid) is a one-line switch there.
+`count_plane` and `locate_plane` are the only call sites of the per-point functions, so
+that a faster plane-wide entry (the row-crossing count, eigenvalues continued across the
+grid) is a one-line switch in each.
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ from .counting import MARGINAL, GainPlane
 from .magnets import array_eigenvalues, array_verdict, boundary_curves
 from .numerics import Numerics
 
-__all__ = ["ArraySlice", "array_boundary", "count_plane", "evaluate_array_slice",
+__all__ = ["ArraySlice", "array_boundary", "count_plane", "evaluate_array_slice", "locate_plane",
            "plane_eigenvalues"]
 
 Float = NDArray[np.float64]
@@ -77,31 +77,45 @@ def count_plane(char: ArrayCharacteristic, kp: Float, kd: Float, numerics: Numer
     return np.asarray(count_array(char, KP, KD, numerics).n_unstable, dtype=np.int8)
 
 
+def locate_plane(
+    char: ArrayCharacteristic, kp: Float, kd: Float, numerics: Numerics, n_unstable: NDArray[np.int8],
+) -> Complex:
+    """Zeros of ``chi_N`` at every grid point, ``(kd.size, kp.size, modes)`` NaN-padded (each
+    point's sorted by imaginary then real part), told the counts: `array_eigenvalues` one
+    point at a time (about 30-50 ms a point on the project machine)."""
+    nkd, nkp = n_unstable.shape
+    found = [array_eigenvalues(char, float(kp[j]), float(kd[i]), max(int(n_unstable[i, j]), 0),
+                               numerics)[0]
+             for i in range(nkd) for j in range(nkp)]  # no grid batch of the Newton yet
+    return _padded(found, (nkd, nkp))
+
+
+def _padded(found: list[Complex], shape: tuple[int, int]) -> Complex:
+    modes = max(1, max(r.size for r in found))
+    out = np.full((len(found), modes), np.nan + 0j)
+    for flat, roots in enumerate(found):
+        out[flat, : roots.size] = roots
+    return out.reshape(*shape, modes)
+
+
 def plane_eigenvalues(
     char: ArrayCharacteristic, kp: Float, kd: Float, numerics: Numerics, n_unstable: NDArray[np.int8],
 ) -> tuple[Complex, NDArray[np.int8]]:
-    """Zeros of ``chi_N`` at every grid point, ``(kd.size, kp.size, modes)`` NaN-padded (each
-    point's sorted by imaginary then real part), and the counts, revised where the located
-    zeros showed the count wrong (module docstring; ``MARGINAL`` where they still disagree).
-
-    One point at a time (about 30-50 ms a point on the project machine)."""
-    nkd, nkp = n_unstable.shape
+    """The zeros of every grid point (`locate_plane`) and the counts, revised where the
+    located right-half-plane zeros disagree with a count that is not marginal: there the
+    point is redone by `array_verdict` (its count resampled beside the located zeros, the
+    deflated search; ``MARGINAL`` where they still disagree)."""
+    eig = locate_plane(char, kp, kd, numerics, n_unstable)
     counts = n_unstable.copy()
-    found: list[Complex] = []
-    for flat in range(nkd * nkp):  # per point: the several-magnet Newton has no grid batch yet
-        i, j = divmod(flat, nkp)
-        n = int(counts[i, j])
-        roots, _ = array_eigenvalues(char, float(kp[j]), float(kd[i]), max(n, 0), numerics)
-        located = int(np.sum(roots.real > 0))
-        if n != MARGINAL and located != n:
-            verdict = array_verdict(char, float(kp[j]), float(kd[i]), numerics)
-            roots, counts[i, j] = verdict.eigenvalues, verdict.n_unstable
-        found.append(roots)
-    modes = max(1, max(r.size for r in found))
-    out = np.full((nkd * nkp, modes), np.nan + 0j)
-    for flat, roots in enumerate(found):
-        out[flat, : roots.size] = roots
-    return out.reshape(nkd, nkp, modes), counts
+    located = np.sum(np.isfinite(eig) & (eig.real > 0), axis=-1)
+    redo = np.argwhere((counts != MARGINAL) & (located != counts))
+    if redo.size == 0:
+        return eig, counts
+    found = [eig[i, j][np.isfinite(eig[i, j])] for i in range(eig.shape[0]) for j in range(eig.shape[1])]
+    for i, j in redo.tolist():  # the few points whose zeros contradict their count
+        verdict = array_verdict(char, float(kp[j]), float(kd[i]), numerics)
+        found[i * eig.shape[1] + j], counts[i, j] = verdict.eigenvalues, verdict.n_unstable
+    return _padded(found, counts.shape), counts
 
 
 def _sampled_curves(char: ArrayCharacteristic, plane: GainPlane, numerics: Numerics,
