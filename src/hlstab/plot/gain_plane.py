@@ -134,10 +134,10 @@ def _verdict_panel(ax: Axes, data: SweepData, i: int) -> bool:
     marg = n < 0
     mark_marginal(ax, data, marg)
     b = data.boundaries.get(i)
-    if b is not None and "curve" in b.extra:  # several magnets: one style per curve
-        draw_boundary_by_curve(ax, data, b)
-    elif b is not None and "criticality" in b.extra:  # Hopf criticality (issue 10)
+    if b is not None and "criticality" in b.extra:  # Hopf criticality (issue 10) first
         draw_boundary_by_criticality(ax, data, b)
+    elif b is not None and "curve" in b.extra:  # several magnets: one style per curve
+        draw_boundary_by_curve(ax, data, b)
     elif b is not None:
         draw_boundary(ax, data, b, color="black", lw=1.0, zorder=3)
     return bool(marg.any())
