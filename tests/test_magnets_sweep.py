@@ -329,3 +329,19 @@ def test_a_count_the_located_zeros_contradict_is_redone_by_the_verdict() -> None
     eig, counts = plane_eigenvalues(char, kp, kd, Numerics(), wrong)
     assert counts.tolist() == [[2], [0]]
     assert (eig[0, 0].real > 0).sum() == 2 and not (eig[1, 0].real > 0).any()
+
+
+def test_a_boundary_with_hopf_criticality_is_drawn_by_criticality(two: tuple[Config, Path]) -> None:
+    from dataclasses import replace
+
+    from hlstab.results.sweep import Variable
+
+    _, path = two
+    res = SweepResult.from_hdf5(path)
+    b = res.boundaries[0]
+    crit = np.where(np.isnan(b.kp), 0, -1).astype(np.int8)  # super-critical everywhere
+    marked = replace(b, extra={**b.extra, "criticality": Variable(crit, "1", ("sample",))})
+    fig = replace(res, boundaries={**res.boundaries, 0: marked}).plot()
+    ax = next(a for a in fig.axes if a.get_label() == f"v_ratio={res.v_ratio[0]:.12g}")
+    gids = {ln.get_gid() for ln in ax.get_lines()}
+    assert "boundary" in gids and not {"boundary-0", "boundary-1"} & gids
