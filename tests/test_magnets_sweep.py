@@ -123,6 +123,8 @@ def test_per_magnet_steady_state_and_layout_in_the_file(two: tuple[Config, Path]
     assert res.layout_text() == "magnets: 2 modules at -2.5 m, 2.5 m"
     assert "magnets: 2 modules" in res.summary()
     assert "magnets = [-2.5, 2.5]" in res.config_text  # provenance: the resolved config
+    with h5py.File(path) as f:  # the file says what several magnets do not have yet
+        assert "no Hopf criticality" in f["boundaries"].attrs["description"]
     model = build_model(cfg, several_magnets=True)
     for i, v in enumerate(res.v_ratio):
         ss = model.magnet_array().steady_state(model.speed(v))

@@ -20,8 +20,8 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
 
     from ..config.schema import Config
 
-__all__ = ["CURVE_DESCRIPTION", "MAGNET_DATASETS", "MagnetLayout", "check_magnets", "curve_variables",
-           "layout_attributes"]
+__all__ = ["CURVE_DESCRIPTION", "MAGNET_DATASETS", "MagnetLayout", "boundaries_note", "check_magnets",
+           "curve_variables", "layout_attributes"]
 
 Float = NDArray[np.float64]
 
@@ -55,6 +55,17 @@ def layout_attributes(config: Config) -> dict[str, Any]:
         "body": vehicle.body,
         "J": float("nan") if vehicle.J is None else float(vehicle.J),
     }
+
+
+def boundaries_note(res: Any) -> str:
+    """What the /boundaries description adds for several magnets (``""`` for one): the curve
+    index, and that the Hopf criticality is absent where no curve carries it."""
+    if res.n_magnets == 1:
+        return ""
+    note = f"; {res.n_magnets} magnets: the curve index of each row in curve"
+    if not any("criticality" in b.extra for b in res.boundaries.values()):
+        note += "; no Hopf criticality along the curves (not computed for several magnets yet)"
+    return note
 
 
 def _fail(path: Path, problem: str) -> UserError:

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from ..errors import UserError
 from .hdf5 import coordinate, decoded, dims_of, read_array, required_attr, text_attr
 from .io import DatasetMeta, read_kind, write_dataset
-from .sweep_magnets import check_magnets
+from .sweep_magnets import boundaries_note, check_magnets
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from .sweep import SweepResult
@@ -309,7 +309,7 @@ def _write_boundaries(f: h5py.File, res: SweepResult) -> None:
     from . import sweep as S
 
     bgroup = f.create_group("boundaries")
-    bgroup.attrs["description"] = S.BOUNDARIES_DESCRIPTION
+    bgroup.attrs["description"] = S.BOUNDARIES_DESCRIPTION + boundaries_note(res)
     units = {"kp": res.p.units, "kd": res.d.units, "omega": "rad/s"}
     for i in range(res.n_slices):
         b = res.boundaries.get(i)
