@@ -123,6 +123,8 @@ def test_per_magnet_steady_state_and_layout_in_the_file(two: tuple[Config, Path]
     assert res.layout_text() == "magnets: 2 modules at -2.5 m, 2.5 m"
     assert "magnets: 2 modules" in res.summary()
     assert "magnets = [-2.5, 2.5]" in res.config_text  # provenance: the resolved config
+    with h5py.File(path) as f:  # the file says what several magnets do not have yet
+        assert "no Hopf criticality" in f["boundaries"].attrs["description"]
     model = build_model(cfg, several_magnets=True)
     for i, v in enumerate(res.v_ratio):
         ss = model.magnet_array().steady_state(model.speed(v))
@@ -315,3 +317,33 @@ def test_boundary_samples_are_a_quarter_cell_apart_in_the_chart(two: tuple[Confi
         both = inside[1:] & inside[:-1]
         step = np.maximum(np.abs(np.diff(b.kp)) / hp, np.abs(np.diff(b.kd)) / hd)[both]
         assert step.size > 20 and step.max() <= 0.25 + 1e-12
+
+
+def test_a_count_the_located_zeros_contradict_is_redone_by_the_verdict() -> None:
+    from hlstab.linear.array_plane import plane_eigenvalues
+    from hlstab.linear.numerics import Numerics
+
+    cfg = config_from_dict({"vehicle": {"magnets": ["-2.5 m", "2.5 m"]}})
+    model = build_model(cfg, several_magnets=True)
+    char = ArrayCharacteristic(model.magnet_array(), model.array_steady_state(0.5))
+    kp, kd = np.array([40e3]), np.array([30e3, 60e3])
+    wrong = np.zeros((2, 1), dtype=np.int8)  # the first point has two unstable zeros
+    eig, counts = plane_eigenvalues(char, kp, kd, Numerics(), wrong)
+    assert counts.tolist() == [[2], [0]]
+    assert (eig[0, 0].real > 0).sum() == 2 and not (eig[1, 0].real > 0).any()
+
+
+def test_a_boundary_with_hopf_criticality_is_drawn_by_criticality(two: tuple[Config, Path]) -> None:
+    from dataclasses import replace
+
+    from hlstab.results.sweep import Variable
+
+    _, path = two
+    res = SweepResult.from_hdf5(path)
+    b = res.boundaries[0]
+    crit = np.where(np.isnan(b.kp), 0, -1).astype(np.int8)  # super-critical everywhere
+    marked = replace(b, extra={**b.extra, "criticality": Variable(crit, "1", ("sample",))})
+    fig = replace(res, boundaries={**res.boundaries, 0: marked}).plot()
+    ax = next(a for a in fig.axes if a.get_label() == f"v_ratio={res.v_ratio[0]:.12g}")
+    gids = {ln.get_gid() for ln in ax.get_lines()}
+    assert "boundary" in gids and not {"boundary-0", "boundary-1"} & gids
