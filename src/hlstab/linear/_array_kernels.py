@@ -34,6 +34,8 @@ _jit = njit(cache=True, error_model="numpy", nogil=True)
 
 #: relative step tolerance at a multiple zero (located to about sqrt(eps) = 1.5e-8 only)
 MULTIPLE_TOL = 1e-7
+#: a wavenumber this close to the real axis (relative) decides its sheet afresh
+SHEET_MARGIN = 1e-9
 #: plain Newton steps after a multiple-zero convergence (`_polish_simple`)
 POLISH_STEPS = 8
 
@@ -43,14 +45,12 @@ def _receptance_matrix(s: complex, sheet: Pack, arr: Pack, out: np.ndarray,
                        derivative: bool) -> None:
     """``G(x_n - x_m, s)`` into ``out[0]`` (and ``dG/ds`` into ``out[1]``) by residues
     (`hlstab.model.cross.cross_receptance_and_derivative`) over the wavenumbers ``sheet =
-    (kappa, upper)``."""
-    kappa, upper = sheet
+    (kappa, upper, tmp)`` (``tmp`` a (3, 4) scratch)."""
+    kappa, upper, tmp = sheet
     prm, offsets = arr[0], arr[1]
     EI, rho, c_d, v = prm[0], prm[1], prm[3], prm[4]
     n = offsets.shape[0]
-    inv = np.empty(4, dtype=np.complex128)
-    dk = np.empty(4, dtype=np.complex128)
-    dkk = np.empty(4, dtype=np.complex128)
+    inv, dk, dkk = tmp[0], tmp[1], tmp[2]
     D_ks = -2j * rho * v
     for j in range(4):
         k = kappa[j]
@@ -148,7 +148,6 @@ def _lu_det(A: np.ndarray) -> complex:
 def _det_and_ratio(A: np.ndarray, dA: np.ndarray) -> tuple[complex, complex]:
     """``det A`` and ``tr(A^-1 dA)`` (``A`` and ``dA`` overwritten)."""
     n = A.shape[0]
-    perm = np.arange(n)
     det = 1.0 + 0j
     for k in range(n):
         p = k
@@ -168,9 +167,6 @@ def _det_and_ratio(A: np.ndarray, dA: np.ndarray) -> tuple[complex, complex]:
                 t = dA[k, c]
                 dA[k, c] = dA[p, c]
                 dA[p, c] = t
-            q = perm[k]
-            perm[k] = perm[p]
-            perm[p] = q
             det = -det
         piv = A[k, k]
         det *= piv
@@ -198,12 +194,12 @@ def _chi_and_ratio(s: complex, gains: tuple[float, float], arr: Pack,
                    scratch: Pack) -> tuple[complex, complex]:
     """``chi`` and ``chi'/chi`` at ``s`` on the continuation (``ws[0]`` tracked to ``s``)."""
     p, d = gains
-    ws, upper, work = scratch
+    ws, upper, work = scratch[0], scratch[1], scratch[2]
     prm, bvec, kpm, scal = arr[0], arr[4], arr[5], arr[6]
     n = bvec.shape[0]
     track_wavenumbers(s, prm, ws)
     G = work[4:6]
-    _receptance_matrix(s, (ws[0], upper), arr, G, True)
+    _receptance_matrix(s, (ws[0], upper, ws[3:6]), arr, G, True)
     _pieces(s, G, arr, work, True)
     A = work[6]
     dA = work[7]
@@ -225,16 +221,26 @@ def _sheet_residual(s: complex, gains: tuple[float, float], arr: Pack, scratch: 
     ws, work = scratch[0], scratch[2]
     prm, bvec, kpm, scal = arr[0], arr[4], arr[5], arr[6]
     n = bvec.shape[0]
-    fresh_wavenumbers(s, prm, ws[1])
-    upper = np.empty(4, dtype=np.bool_)
+    # the wavenumbers tracked to s (accurate to round-off), fresh ones only where one lies
+    # within SHEET_MARGIN of the real axis (`._kernels`' rule): the sheet's labels
+    track_wavenumbers(s, prm, ws)
+    near = False
+    for j in range(4):
+        if abs(ws[0, j].imag) <= SHEET_MARGIN * cmag(ws[0, j]):
+            near = True
+    if near:
+        fresh_wavenumbers(s, prm, ws[1])
+    else:
+        for j in range(4):
+            ws[1, j] = ws[0, j]
+    upper = scratch[3]
     for j in range(4):
         upper[j] = ws[1, j].imag > 0
     G = work[4:6]
-    _receptance_matrix(s, (ws[1], upper), arr, G, False)
+    _receptance_matrix(s, (ws[1], upper, ws[3:6]), arr, G, False)
     _pieces(s, G, arr, work, False)
     A = work[6]
-    kk = np.empty(n, dtype=np.complex128)
-    kabs = np.empty(n)
+    kk, kabs = scratch[4], scratch[5]
     for c in range(n):
         kk[c] = bvec[c] * (p - kpm[c] + d * s)
         kabs[c] = bvec[c] * (abs(p) + kpm[c] + abs(d) * cmag(s))
@@ -385,10 +391,11 @@ def solve_points(seeds: np.ndarray, known: np.ndarray, gains: tuple[np.ndarray, 
     n = arr[4].shape[0]
     out = np.full((npt, 2 * k), np.nan + 0j)
     buf = np.empty(kk + 2 * k, dtype=np.complex128)
-    ws = np.empty((3, 4), dtype=np.complex128)
+    ws = np.empty((6, 4), dtype=np.complex128)
     upper = np.empty(4, dtype=np.bool_)
     work = np.empty((8, n, n), dtype=np.complex128)
-    scratch = (ws, upper, work)
+    scratch = (ws, upper, work, np.empty(4, dtype=np.bool_), np.empty(n, dtype=np.complex128),
+               np.empty(n))
     for i in range(npt):
         nb = 0
         for q in range(kk):
@@ -443,11 +450,11 @@ def _chi_physical(s: complex, gains: tuple[float, float], arr: Pack, scratch: Pa
     prm, bvec, kpm, scal = arr[0], arr[4], arr[5], arr[6]
     n = bvec.shape[0]
     fresh_wavenumbers(s, prm, ws[1])
-    upper = np.empty(4, dtype=np.bool_)
+    upper = scratch[3]
     for j in range(4):
         upper[j] = ws[1, j].imag > 0
     G = work[4:6]
-    _receptance_matrix(s, (ws[1], upper), arr, G, False)
+    _receptance_matrix(s, (ws[1], upper, ws[3:6]), arr, G, False)
     _pieces(s, G, arr, work, False)
     A = work[6]
     for c in range(n):
@@ -465,9 +472,10 @@ def windings(roots: np.ndarray, radius: np.ndarray, gains: tuple[np.ndarray, np.
     step reaches ``pi/4`` (not resolved)."""
     kp, kd = gains
     n = arr[4].shape[0]
-    ws = np.empty((3, 4), dtype=np.complex128)
+    ws = np.empty((6, 4), dtype=np.complex128)
     work = np.empty((8, n, n), dtype=np.complex128)
-    scratch = (ws, np.empty(4, dtype=np.bool_), work)
+    scratch = (ws, np.empty(4, dtype=np.bool_), work, np.empty(4, dtype=np.bool_),
+               np.empty(n, dtype=np.complex128), np.empty(n))
     out = np.zeros(roots.shape[0], dtype=np.int64)
     for i in range(roots.shape[0]):
         first = 0j

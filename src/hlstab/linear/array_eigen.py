@@ -42,7 +42,7 @@ Control = tuple[float, float, float, float]
 #: stride of the coarse grid of the robust search
 COARSE_STEP = 4
 #: Newton iteration limit from a neighbour's or the coarse node's root
-NEIGHBOUR_MAXITER = 12
+NEIGHBOUR_MAXITER = 8
 #: the most points of a plane given the point search (`array_eigenvalues`, tens of ms each)
 #: where the plane search located fewer zeros in ``Re s > 0`` than counted; the rest keep
 #: what was located (``located_unstable`` below the count says so)
