@@ -443,18 +443,23 @@ def solve_points(seeds: np.ndarray, known: np.ndarray, gains: tuple[np.ndarray, 
 
 
 @_jit
-def _chi_physical(s: complex, gains: tuple[float, float], arr: Pack, scratch: Pack) -> complex:
-    """``chi`` at ``s`` on the physical sheet (fresh wavenumbers labelled by ``Im kappa > 0``)."""
+def _chi_near(s: complex, gains: tuple[float, float], arr: Pack, scratch: Pack,
+              first: bool) -> complex:
+    """``chi`` at ``s`` on the physical sheet: at the ``first`` point fresh wavenumbers
+    labelled by ``Im kappa > 0``, then those tracked from the last point (``ws[0]``) with the
+    same labels (points a tiny distance apart: the continuation is the sheet unless a cut
+    passes between them)."""
     p, d = gains
     ws, work = scratch[0], scratch[2]
     prm, bvec, kpm, scal = arr[0], arr[4], arr[5], arr[6]
     n = bvec.shape[0]
-    fresh_wavenumbers(s, prm, ws[1])
     upper = scratch[3]
-    for j in range(4):
-        upper[j] = ws[1, j].imag > 0
+    if first:
+        fresh_labelled(s, prm, ws[0], upper)
+    else:
+        track_wavenumbers(s, prm, ws)
     G = work[4:6]
-    _receptance_matrix(s, (ws[1], upper, ws[3:6]), arr, G, False)
+    _receptance_matrix(s, (ws[0], upper, ws[3:6]), arr, G, False)
     _pieces(s, G, arr, work, False)
     A = work[6]
     for c in range(n):
@@ -485,7 +490,7 @@ def windings(roots: np.ndarray, radius: np.ndarray, gains: tuple[np.ndarray, np.
         for q in range(points + 1):
             t = 2.0 * np.pi * (q % points) / points
             z = roots[i] + radius[i] * complex(np.cos(t), np.sin(t))
-            chi = _chi_physical(z, (kp[i], kd[i]), arr, scratch) if q < points else first
+            chi = _chi_near(z, (kp[i], kd[i]), arr, scratch, q == 0) if q < points else first
             if q == 0:
                 first = chi
             else:
