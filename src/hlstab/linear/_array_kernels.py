@@ -26,7 +26,7 @@ from numba import njit
 
 from ._kernels import cdiv, cisfinite, cmag, fresh_labelled, fresh_wavenumbers, track_wavenumbers
 
-__all__ = ["solve_points", "windings"]
+__all__ = ["sensitivities", "solve_points", "windings"]
 
 Pack = tuple[Any, ...]
 
@@ -501,3 +501,47 @@ def windings(roots: np.ndarray, radius: np.ndarray, gains: tuple[np.ndarray, np.
             last = chi
         out[i] = round(total / (2.0 * np.pi)) if resolved else 0
     return out
+
+
+@_jit
+def sensitivities(roots: np.ndarray, gains: tuple[np.ndarray, np.ndarray],
+                  arr: Pack) -> tuple[np.ndarray, np.ndarray]:
+    """``ds/dKp`` and ``ds/dKd`` of each zero ``roots[i]`` of ``chi`` (physical sheet) at the
+    gains ``(kp[i], kd[i])``: ``-tr(A^-1 dA/dK) / tr(A^-1 dA/ds)`` (the implicit function;
+    both traces grow like ``1 / (s - root)`` near a simple zero, their ratio does not). NaN
+    for non-finite roots."""
+    kp, kd = gains
+    bvec, kpm = arr[4], arr[5]
+    n = bvec.shape[0]
+    npt = roots.shape[0]
+    dp = np.full(npt, np.nan + 0j)
+    dd = np.full(npt, np.nan + 0j)
+    ws = np.empty((6, 4), dtype=np.complex128)
+    upper = np.empty(4, dtype=np.bool_)
+    work = np.empty((8, n, n), dtype=np.complex128)
+    A = np.empty((n, n), dtype=np.complex128)
+    D = np.empty((n, n), dtype=np.complex128)
+    for i in range(npt):
+        s = roots[i]
+        if not cisfinite(s):
+            continue
+        fresh_labelled(s, arr[0], ws[0], upper)
+        G = work[4:6]
+        _receptance_matrix(s, (ws[0], upper, ws[3:6]), arr, G, True)
+        _pieces(s, G, arr, work, True)
+        traces = np.empty(3, dtype=np.complex128)
+        for which in range(3):
+            for c in range(n):
+                k = bvec[c] * (kp[i] - kpm[c] + kd[i] * s)
+                for r in range(n):
+                    A[r, c] = work[0, r, c] + work[1, r, c] * k
+                    if which == 0:
+                        D[r, c] = work[2, r, c] + work[3, r, c] * k + work[1, r, c] * bvec[c] * kd[i]
+                    elif which == 1:
+                        D[r, c] = work[1, r, c] * bvec[c]
+                    else:
+                        D[r, c] = work[1, r, c] * bvec[c] * s
+            _, traces[which] = _det_and_ratio(A, D)
+        dp[i] = -cdiv(traces[1], traces[0])
+        dd[i] = -cdiv(traces[2], traces[0])
+    return dp, dd

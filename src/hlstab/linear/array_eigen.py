@@ -99,7 +99,7 @@ def array_eigenvalues_plane(
     node = (near_j[:, None] * ci.size + near_i[None, :]).ravel()
     kp_f, kd_f = KP.ravel(), KD.ravel()
     coarse = _distinct(coarse)  # multiple zeros are one seed (their copies come last)
-    start = _upper(coarse[node])
+    start = _upper(_predict(arr, coarse, (ckp.ravel(), ckd.ravel()), node, (kp_f, kd_f)))
     found = _solve(arr, start, None, (kp_f, kd_f), nb)
     short = np.isfinite(found).sum(axis=1) < np.isfinite(coarse[node]).sum(axis=1)
     rows = np.nonzero(short)[0]
@@ -118,6 +118,29 @@ def _state_roots(char: ArrayCharacteristic, kp: ArrayLike, kd: ArrayLike) -> Com
     """The eigenvalues of the state matrices at the gains (the seeds; exact on a rational
     guideway)."""
     return np.asarray(np.linalg.eigvals(state_matrix(char, kp, kd)), dtype=np.complex128)
+
+
+def _predict(
+    arr: tuple[NDArray, ...], coarse: Complex, at: tuple[Float, Float], node: NDArray[np.intp],
+    to: tuple[Float, Float],
+) -> Complex:
+    """The coarse roots moved to the fine points to first order in the gains (``ds/dK``,
+    `._array_kernels.sensitivities`): Newton then needs about two steps instead of four.
+    Real roots stay real; a prediction that is not finite falls back to the root itself."""
+    from ._array_kernels import sensitivities
+
+    flat = coarse.ravel()
+    kp_c = np.repeat(at[0], coarse.shape[1])
+    kd_c = np.repeat(at[1], coarse.shape[1])
+    with interruptible():
+        dp, dd = sensitivities(np.ascontiguousarray(flat), (kp_c, kd_c), arr)
+    dp, dd = dp.reshape(coarse.shape), dd.reshape(coarse.shape)
+    real = np.isfinite(coarse) & (coarse.imag == 0)
+    dp = np.where(real, dp.real + 0j, dp)
+    dd = np.where(real, dd.real + 0j, dd)
+    step = (dp[node] * (to[0] - at[0][node])[:, None] + dd[node] * (to[1] - at[1][node])[:, None])
+    pred = coarse[node] + step
+    return np.where(np.isfinite(pred), pred, coarse[node])
 
 
 def _pack(char: ArrayCharacteristic) -> tuple[NDArray, ...]:
