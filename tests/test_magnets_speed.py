@@ -93,8 +93,12 @@ def test_one_magnet_through_the_array_path_equals_the_single_magnet_engine() -> 
 def test_boundary_rows_are_zeros_of_chi_on_the_axis(name: str, v_ratio: float) -> None:
     ch = beam_char(LAYOUTS[name], v_ratio)
     kp, kd = np.linspace(0.0, 6e4, 21), np.linspace(0.0, 1e5, 21)
-    b = count_array_plane(ch, kp, kd).boundary
+    pc = count_array_plane(ch, kp, kd)
+    b = pc.boundary
     assert b.ndim == 2 and b.shape[1] == 3
+    assert pc.boundary_curve.shape == (b.shape[0],)
+    assert np.array_equal(pc.boundary_curve < 0, np.isnan(b[:, 0]))
+    assert set(np.unique(pc.boundary_curve[pc.boundary_curve >= 0])) == set(range(ch.n))
     rows = b[np.isfinite(b).all(axis=1)]
     inside = rows[(rows[:, 0] > 0) & (rows[:, 0] < 6e4) & (rows[:, 1] > 0) & (rows[:, 1] < 1e5)]
     assert inside.shape[0] > 50

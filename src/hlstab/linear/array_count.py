@@ -210,14 +210,16 @@ class ArrayPlaneCount:
     """Counts on a gain plane at one speed (`count_array_plane`).
 
     ``n_unstable`` (nkd, nkp) int8, ``MARGINAL`` (-1) where marginal; ``boundary`` (n, 3)
-    rows ``[Kp, Kd, omega]`` of the ``N`` curves near the chart, pieces split by NaN rows;
-    ``curves`` the labelled sampling; ``crossing_omega`` the refined frequencies where a
+    rows ``[Kp, Kd, omega]`` of the ``N`` curves near the chart, pieces split by NaN rows,
+    ``boundary_curve`` the curve of each row (``0 .. N-1``, -1 on the NaN rows); ``curves``
+    the labelled sampling; ``crossing_omega`` the refined frequencies where a
     curve crosses a grid row (seeds of the eigenvalue search); ``fallback`` the points
     counted one by one (`count_array`); ``residual`` the distance of each raw count from
     an integer."""
 
     n_unstable: NDArray[np.int8]
     boundary: Float
+    boundary_curve: NDArray[np.int8]
     curves: CurveSampling
     crossing_omega: Float
     fallback: int
@@ -284,7 +286,8 @@ def count_array_plane(
         out[fallback] = count_array(char, KP2[fallback], KD2[fallback], num).n_unstable
     elif n_fb:
         out[fallback] = MARGINAL
-    return ArrayPlaneCount(n_unstable=out, boundary=_boundary(cs, plane), curves=cs,
+    boundary, curve = _boundary(cs, plane)
+    return ArrayPlaneCount(n_unstable=out, boundary=boundary, boundary_curve=curve, curves=cs,
                            crossing_omega=np.concatenate(crossings),
                            fallback=n_fb if n_fb <= MAX_FALLBACK else 0, residual=residual)
 
@@ -393,16 +396,21 @@ def _refine_crossings(
     return w_star, z_star, spread
 
 
-def _boundary(cs: CurveSampling, plane: GainPlane) -> Float:
-    """The ``N`` curves near the chart as ``[Kp, Kd, omega]`` rows, pieces split by NaN."""
-    pieces = []
+def _boundary(cs: CurveSampling, plane: GainPlane) -> tuple[Float, NDArray[np.int8]]:
+    """The ``N`` curves near the chart as ``[Kp, Kd, omega]`` rows, pieces split by NaN,
+    and the curve of each row (-1 on the NaN rows)."""
+    out: list[Float] = []
+    index: list[NDArray[np.int8]] = []
     for r in range(cs.zeta.shape[1]):
         ok = np.isfinite(cs.kp[:, r])
-        pieces.append(boundary_pieces(cs.kp[ok, r], cs.kd[ok, r], cs.omega[ok], plane))
-    out: list[Float] = []
-    for p in pieces:
-        if p.size:
-            if out:
-                out.append(np.full((1, 3), np.nan))
-            out.append(p)
-    return np.concatenate(out) if out else np.zeros((0, 3))
+        piece = boundary_pieces(cs.kp[ok, r], cs.kd[ok, r], cs.omega[ok], plane)
+        if not piece.size:
+            continue
+        if out:
+            out.append(np.full((1, 3), np.nan))
+            index.append(np.array([-1], dtype=np.int8))
+        out.append(piece)
+        index.append(np.where(np.isnan(piece[:, 0]), -1, r).astype(np.int8))
+    if not out:
+        return np.zeros((0, 3)), np.zeros(0, dtype=np.int8)
+    return np.concatenate(out), np.concatenate(index)
