@@ -12,6 +12,7 @@ from hlstab.config.schema import Config
 from hlstab.linear.array_count import count_array, count_array_plane
 from hlstab.linear.array_eigen import array_eigenvalues_plane, located_unstable
 from hlstab.linear.counting import MARGINAL, GainPlane, count_gain_plane
+from hlstab.linear.eigenvalues import eigenvalues_gain_plane
 from hlstab.linear.magnets import Layout, array_eigenvalues, magnet_array
 from hlstab.model.bridge import build_model
 from hlstab.model.guideway import LumpedGuideway
@@ -163,3 +164,23 @@ def test_plane_eigenvalues_on_a_lumped_guideway_are_the_exact_roots() -> None:
     res = ch.relative_residual(eig[fin], np.broadcast_to(KP[..., None], eig.shape)[fin],
                                np.broadcast_to(KD[..., None], eig.shape)[fin])
     assert res.max() < 1e-9
+
+
+def test_one_magnet_plane_eigenvalues_are_the_single_magnet_engines() -> None:
+    """N = 1 through the array path: every zero the single magnet's plane search locates
+    (vehicle modes and the sheet's further zeros) is located, to 1e-9."""
+    kp, kd = np.linspace(0.0, 6e4, 9), np.linspace(0.0, 1e5, 7)
+    plane = GainPlane(kp, kd)
+    for v_ratio in (0.5, 1.3):
+        ch = beam_char(Layout((0.0,)), v_ratio)
+        count = count_array_plane(ch, kp, kd)
+        eig = array_eigenvalues_plane(ch, kp, kd, None, count.n_unstable)
+        single = MODEL.characteristic(v_ratio)
+        ref_count = count_gain_plane(single, plane)
+        ref, _ = eigenvalues_gain_plane(single, plane, n_unstable=ref_count.n_unstable, count=ref_count)
+        np.testing.assert_array_equal(located_unstable(eig), located_unstable(ref))
+        for j in range(kd.size):
+            for i in range(kp.size):
+                got = eig[j, i][np.isfinite(eig[j, i])]
+                for z in ref[j, i][np.isfinite(ref[j, i])]:
+                    assert np.min(np.abs(got - z)) <= 1e-9 * abs(z), (v_ratio, kp[i], kd[j], z, got)

@@ -41,6 +41,8 @@ Control = tuple[float, float, float, float]
 
 #: stride of the coarse grid of the robust search
 COARSE_STEP = 4
+#: Newton iteration limit from a seed beside a branch point (the single magnet's)
+BRANCH_MAXITER = 30.0
 #: Newton iteration limit from a neighbour's or the coarse node's root
 NEIGHBOUR_MAXITER = 8
 #: the most points of a plane given the point search (`array_eigenvalues`, tens of ms each)
@@ -239,7 +241,28 @@ def _robust(
     kp, kd = gains
     seeds = _upper(_state_roots(char, kp, kd))
     found = _solve(arr, seeds, None, gains, control)
+    # points short of the vehicle modes: seeds beside the branch points (zeros near the start
+    # of a cut are hard to reach from far away), as the single magnet's search does
+    short = np.nonzero(np.isfinite(found).sum(axis=1) < char.order)[0]
+    bps = _branch_seeds(char, 4.0 * float(np.nanmax(np.abs(seeds))) + 10.0)
+    if short.size and bps.size:
+        more = _solve(arr, np.broadcast_to(bps, (short.size, bps.size)), found[short],
+                      (kp[short], kd[short]), (control[0], BRANCH_MAXITER, control[2], 0.0))
+        found = _widen(found, short, more)
     return _from_neighbours(arr, found, gains, nb, shape)
+
+
+def _branch_seeds(char: ArrayCharacteristic, reach: float) -> Complex:
+    """Seeds beside the beam's branch points in ``Im s > 0`` with ``|s| < reach`` (the
+    single magnet's, `hlstab.linear.eigenvalues`)."""
+    gw = cast(BeamCross, char.array.guideway)
+    if char.v == 0:
+        return np.empty(0, dtype=np.complex128)
+    bp = np.asarray(gw.beam.branch_points(char.v), dtype=np.complex128)
+    bp = bp[(bp.imag > 0) & (np.abs(bp) < reach)]
+    offsets = np.array([d * np.exp(1j * th) for d in (1.5, 4.0)
+                        for th in (0.0, -np.pi / 4, -np.pi / 2, np.pi / 4)])
+    return np.asarray((bp[:, None] + offsets[None, :]).ravel(), dtype=np.complex128)
 
 
 def _from_neighbours(
