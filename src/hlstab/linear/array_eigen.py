@@ -43,6 +43,8 @@ Control = tuple[float, float, float, float]
 COARSE_STEP = 4
 #: Newton iteration limit from a seed beside a branch point (the single magnet's)
 BRANCH_MAXITER = 30.0
+#: the branch-point seeds run on every this-th line of the coarse grid
+BRANCH_STRIDE = 4
 #: Newton iteration limit from a neighbour's or the coarse node's root
 NEIGHBOUR_MAXITER = 8
 #: the most points of a plane given the point search (`array_eigenvalues`, tens of ms each)
@@ -181,7 +183,12 @@ def _compact(roots: Complex) -> Complex:
 
 
 def _coarse(n: int) -> NDArray[np.intp]:
-    idx = np.arange(0, n, COARSE_STEP)
+    return _every(n, COARSE_STEP)
+
+
+def _every(n: int, step: int) -> NDArray[np.intp]:
+    """Every ``step``-th index of ``n`` and the last."""
+    idx = np.arange(0, n, step)
     return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
 
 
@@ -242,8 +249,12 @@ def _robust(
     seeds = _upper(_state_roots(char, kp, kd))
     found = _solve(arr, seeds, None, gains, control)
     # points short of the vehicle modes: seeds beside the branch points (zeros near the start
-    # of a cut are hard to reach from far away), as the single magnet's search does
-    short = np.nonzero(np.isfinite(found).sum(axis=1) < char.order)[0]
+    # of a cut are hard to reach from far away), as the single magnet's search does, on every
+    # BRANCH_STRIDE-th coarse line (the neighbour passes carry what they find)
+    nj, ni = shape
+    sparse = np.zeros((nj, ni), dtype=bool)
+    sparse[_every(nj, BRANCH_STRIDE)[:, None], _every(ni, BRANCH_STRIDE)[None, :]] = True
+    short = np.nonzero((np.isfinite(found).sum(axis=1) < char.order) & sparse.ravel())[0]
     bps = _branch_seeds(char, 4.0 * float(np.nanmax(np.abs(seeds))) + 10.0)
     if short.size and bps.size:
         more = _solve(arr, np.broadcast_to(bps, (short.size, bps.size)), found[short],
