@@ -111,7 +111,9 @@ def array_eigenvalues_plane(
         seeds = _upper(_state_roots(char, kp_f[rows], kd_f[rows]))
         more = _solve(arr, seeds, found[rows], (kp_f[rows], kd_f[rows]), nb_seeds)
         found = _widen(found, rows, more)
-    found = _from_neighbours(arr, found, (kp_f, kd_f), nb, (kd.size, kp.size))
+    # one pass on the full grid (its points start next to roots already; a second pass found
+    # next to nothing on the chart set)
+    found = _from_neighbours(arr, found, (kp_f, kd_f), nb, (kd.size, kp.size, 1))
     eig = _sort(found).reshape(kd.size, kp.size, -1)
     if n_unstable is not None:
         eig = _complete(char, eig, (KP, KD), np.asarray(n_unstable), num)
@@ -260,7 +262,7 @@ def _robust(
         more = _solve(arr, np.broadcast_to(bps, (short.size, bps.size)), found[short],
                       (kp[short], kd[short]), (control[0], BRANCH_MAXITER, control[2], 0.0))
         found = _widen(found, short, more)
-    return _from_neighbours(arr, found, gains, nb, shape)
+    return _from_neighbours(arr, found, gains, nb, (*shape, 3))
 
 
 def _branch_seeds(char: ArrayCharacteristic, reach: float) -> Complex:
@@ -278,17 +280,16 @@ def _branch_seeds(char: ArrayCharacteristic, reach: float) -> Complex:
 
 def _from_neighbours(
     arr: tuple[NDArray, ...], found: Complex, gains: tuple[Float, Float],
-    nb: Control, shape: tuple[int, int],
+    nb: Control, grid: tuple[int, int, int],
 ) -> Complex:
-    """Roots carried from grid neighbours (three passes over the four directions) to the
-    points of the grid ``shape`` that have fewer than a neighbour."""
+    """Roots carried from grid neighbours (``grid = (rows, columns, passes)``, each pass over
+    the four directions) to the points that have fewer than a neighbour."""
     kp, kd = gains
-    nj, ni = shape
-    for _ in range(3):
+    nj, ni, passes = grid
+    for _ in range(passes):
         before = int(np.isfinite(found).sum())
         for axis, shift in ((0, 1), (0, -1), (1, 1), (1, -1)):
-            grid = found.reshape(nj, ni, -1)
-            rolled = np.roll(grid, shift, axis=axis)
+            rolled = np.roll(found.reshape(nj, ni, -1), shift, axis=axis)
             edge = [slice(None)] * 3
             edge[axis] = 0 if shift == 1 else -1  # type: ignore[call-overload]
             rolled[tuple(edge)] = np.nan
