@@ -303,9 +303,10 @@ def _from_neighbours(
     return found
 
 
-#: points on the small circle of the multiplicity test (a winding of up to 3 keeps every
-#: phase step below pi/4 when no other zero is near)
-CIRCLE = 32
+#: points on the small circle of the multiplicity test: a double zero (two identical
+#: magnets) turns the phase by 0.63 rad a step, below the pi/4 the test needs; a triple one
+#: is not resolved (multiplicity 1: the point search then runs there)
+CIRCLE = 20
 
 
 def _repeat_multiple(
