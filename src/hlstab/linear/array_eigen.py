@@ -41,8 +41,12 @@ Control = tuple[float, float, float, float]
 
 #: stride of the coarse grid of the robust search
 COARSE_STEP = 4
+#: Newton iteration limit from a seed beside a branch point (the single magnet's)
+BRANCH_MAXITER = 30.0
+#: the branch-point seeds run on every this-th line of the coarse grid
+BRANCH_STRIDE = 4
 #: Newton iteration limit from a neighbour's or the coarse node's root
-NEIGHBOUR_MAXITER = 12
+NEIGHBOUR_MAXITER = 8
 #: the most points of a plane given the point search (`array_eigenvalues`, tens of ms each)
 #: where the plane search located fewer zeros in ``Re s > 0`` than counted; the rest keep
 #: what was located (``located_unstable`` below the count says so)
@@ -99,7 +103,7 @@ def array_eigenvalues_plane(
     node = (near_j[:, None] * ci.size + near_i[None, :]).ravel()
     kp_f, kd_f = KP.ravel(), KD.ravel()
     coarse = _distinct(coarse)  # multiple zeros are one seed (their copies come last)
-    start = _upper(coarse[node])
+    start = _upper(_predict(arr, coarse, (ckp.ravel(), ckd.ravel()), node, (kp_f, kd_f)))
     found = _solve(arr, start, None, (kp_f, kd_f), nb)
     short = np.isfinite(found).sum(axis=1) < np.isfinite(coarse[node]).sum(axis=1)
     rows = np.nonzero(short)[0]
@@ -107,7 +111,9 @@ def array_eigenvalues_plane(
         seeds = _upper(_state_roots(char, kp_f[rows], kd_f[rows]))
         more = _solve(arr, seeds, found[rows], (kp_f[rows], kd_f[rows]), nb_seeds)
         found = _widen(found, rows, more)
-    found = _from_neighbours(arr, found, (kp_f, kd_f), nb, (kd.size, kp.size))
+    # one pass on the full grid (its points start next to roots already; a second pass found
+    # next to nothing on the chart set)
+    found = _from_neighbours(arr, found, (kp_f, kd_f), nb, (kd.size, kp.size, 1))
     eig = _sort(found).reshape(kd.size, kp.size, -1)
     if n_unstable is not None:
         eig = _complete(char, eig, (KP, KD), np.asarray(n_unstable), num)
@@ -118,6 +124,29 @@ def _state_roots(char: ArrayCharacteristic, kp: ArrayLike, kd: ArrayLike) -> Com
     """The eigenvalues of the state matrices at the gains (the seeds; exact on a rational
     guideway)."""
     return np.asarray(np.linalg.eigvals(state_matrix(char, kp, kd)), dtype=np.complex128)
+
+
+def _predict(
+    arr: tuple[NDArray, ...], coarse: Complex, at: tuple[Float, Float], node: NDArray[np.intp],
+    to: tuple[Float, Float],
+) -> Complex:
+    """The coarse roots moved to the fine points to first order in the gains (``ds/dK``,
+    `._array_kernels.sensitivities`): Newton then needs about two steps instead of four.
+    Real roots stay real; a prediction that is not finite falls back to the root itself."""
+    from ._array_kernels import sensitivities
+
+    flat = coarse.ravel()
+    kp_c = np.repeat(at[0], coarse.shape[1])
+    kd_c = np.repeat(at[1], coarse.shape[1])
+    with interruptible():
+        dp, dd = sensitivities(np.ascontiguousarray(flat), (kp_c, kd_c), arr)
+    dp, dd = dp.reshape(coarse.shape), dd.reshape(coarse.shape)
+    real = np.isfinite(coarse) & (coarse.imag == 0)
+    dp = np.where(real, dp.real + 0j, dp)
+    dd = np.where(real, dd.real + 0j, dd)
+    step = (dp[node] * (to[0] - at[0][node])[:, None] + dd[node] * (to[1] - at[1][node])[:, None])
+    pred = coarse[node] + step
+    return np.where(np.isfinite(pred), pred, coarse[node])
 
 
 def _pack(char: ArrayCharacteristic) -> tuple[NDArray, ...]:
@@ -156,7 +185,12 @@ def _compact(roots: Complex) -> Complex:
 
 
 def _coarse(n: int) -> NDArray[np.intp]:
-    idx = np.arange(0, n, COARSE_STEP)
+    return _every(n, COARSE_STEP)
+
+
+def _every(n: int, step: int) -> NDArray[np.intp]:
+    """Every ``step``-th index of ``n`` and the last."""
+    idx = np.arange(0, n, step)
     return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
 
 
@@ -216,22 +250,46 @@ def _robust(
     kp, kd = gains
     seeds = _upper(_state_roots(char, kp, kd))
     found = _solve(arr, seeds, None, gains, control)
-    return _from_neighbours(arr, found, gains, nb, shape)
+    # points short of the vehicle modes: seeds beside the branch points (zeros near the start
+    # of a cut are hard to reach from far away), as the single magnet's search does, on every
+    # BRANCH_STRIDE-th coarse line (the neighbour passes carry what they find)
+    nj, ni = shape
+    sparse = np.zeros((nj, ni), dtype=bool)
+    sparse[_every(nj, BRANCH_STRIDE)[:, None], _every(ni, BRANCH_STRIDE)[None, :]] = True
+    short = np.nonzero((np.isfinite(found).sum(axis=1) < char.order) & sparse.ravel())[0]
+    bps = _branch_seeds(char, 4.0 * float(np.nanmax(np.abs(seeds))) + 10.0)
+    if short.size and bps.size:
+        more = _solve(arr, np.broadcast_to(bps, (short.size, bps.size)), found[short],
+                      (kp[short], kd[short]), (control[0], BRANCH_MAXITER, control[2], 0.0))
+        found = _widen(found, short, more)
+    return _from_neighbours(arr, found, gains, nb, (*shape, 3))
+
+
+def _branch_seeds(char: ArrayCharacteristic, reach: float) -> Complex:
+    """Seeds beside the beam's branch points in ``Im s > 0`` with ``|s| < reach`` (the
+    single magnet's, `hlstab.linear.eigenvalues`)."""
+    gw = cast(BeamCross, char.array.guideway)
+    if char.v == 0:
+        return np.empty(0, dtype=np.complex128)
+    bp = np.asarray(gw.beam.branch_points(char.v), dtype=np.complex128)
+    bp = bp[(bp.imag > 0) & (np.abs(bp) < reach)]
+    offsets = np.array([d * np.exp(1j * th) for d in (1.5, 4.0)
+                        for th in (0.0, -np.pi / 4, -np.pi / 2, np.pi / 4)])
+    return np.asarray((bp[:, None] + offsets[None, :]).ravel(), dtype=np.complex128)
 
 
 def _from_neighbours(
     arr: tuple[NDArray, ...], found: Complex, gains: tuple[Float, Float],
-    nb: Control, shape: tuple[int, int],
+    nb: Control, grid: tuple[int, int, int],
 ) -> Complex:
-    """Roots carried from grid neighbours (three passes over the four directions) to the
-    points of the grid ``shape`` that have fewer than a neighbour."""
+    """Roots carried from grid neighbours (``grid = (rows, columns, passes)``, each pass over
+    the four directions) to the points that have fewer than a neighbour."""
     kp, kd = gains
-    nj, ni = shape
-    for _ in range(3):
+    nj, ni, passes = grid
+    for _ in range(passes):
         before = int(np.isfinite(found).sum())
         for axis, shift in ((0, 1), (0, -1), (1, 1), (1, -1)):
-            grid = found.reshape(nj, ni, -1)
-            rolled = np.roll(grid, shift, axis=axis)
+            rolled = np.roll(found.reshape(nj, ni, -1), shift, axis=axis)
             edge = [slice(None)] * 3
             edge[axis] = 0 if shift == 1 else -1  # type: ignore[call-overload]
             rolled[tuple(edge)] = np.nan
@@ -245,9 +303,10 @@ def _from_neighbours(
     return found
 
 
-#: points on the small circle of the multiplicity test (a winding of up to 3 keeps every
-#: phase step below pi/4 when no other zero is near)
-CIRCLE = 32
+#: points on the small circle of the multiplicity test: a double zero (two identical
+#: magnets) turns the phase by 0.63 rad a step, below the pi/4 the test needs; a triple one
+#: is not resolved (multiplicity 1: the point search then runs there)
+CIRCLE = 20
 
 
 def _repeat_multiple(
