@@ -103,13 +103,26 @@ def plot(  # noqa: PLR0913 - typer declares one parameter per command-line optio
             show_default=False,
         ),
     ] = None,
+    atlas: Annotated[
+        Path | None,
+        typer.Option(
+            "--atlas",
+            metavar="ATLAS.h5",
+            help=("Cycles files: draw the settled cycles of this `hlstab atlas` file on the "
+                  "bifurcation diagram (its points on the branch's line: same speed and fixed "
+                  "gain, every offset that ends in a limit cycle)."),
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
     """Chart a result file; the chart follows the file's kind.
 
     Gain-plane sweep: stability charts per speed (or overlaid boundaries).
     Sweep over guideway_model: the models compared, one axes per speed.
     Speed sweep at one gain pair: eigenvalues versus v/c_cr. Simulation: time
-    histories and a phase portrait. --axes X,Y: n_unstable over any two axes.
+    histories and a phase portrait. Cycles: the bifurcation diagram, the multipliers and
+    one period of the orbit at --at branch=B --at point=K (default: the first branch's
+    last point), with --atlas the settled cycles of an atlas on top. --axes X,Y: n_unstable over any two axes.
     Plotting only reads the file.
     """
     from ..plot.options import OptionError
@@ -119,10 +132,13 @@ def plot(  # noqa: PLR0913 - typer declares one parameter per command-line optio
         fail(f"{results}: is a directory, not a result file")
     if output is not None and same_file(output, results):
         fail(f"{output}: the output would overwrite the result file")
+    for flag, given in (("--cycles", cycles), ("--atlas", atlas)):
+        if given is not None and same_file(output or results.with_suffix(".png"), given):
+            fail(f"{flag} {given}: the chart would overwrite this input")
 
     try:
         out = plot_file(results, output, speeds=speeds, layout=layout, field=field, axes=axes,
-                        at=at, cycles=cycles)
+                        at=at, cycles=cycles, atlas=atlas)
     except OptionError as exc:  # the library names the parameter; the CLI names its flag
         raise UserError(exc.cli_message()) from None
     typer.echo(f"wrote {out}")

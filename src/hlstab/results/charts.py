@@ -19,8 +19,9 @@ from ..plot.style import SAVE_DPI, style
 from .files import write_safely
 from .io import read_kind
 
-__all__ = ["FORMATS", "basin_chart", "build_figure", "chart_format", "default_output", "fold_points_of",
-           "folds_of", "overlay_folds", "plot_file", "save_chart"]
+__all__ = ["FORMATS", "atlas_cycles_on_line", "basin_chart", "build_figure", "chart_format",
+           "cycles_chart", "default_output", "fold_points_of", "folds_of", "overlay_folds",
+           "plot_file", "save_chart"]
 
 FORMATS = ("png", "pdf", "svg")
 
@@ -34,6 +35,12 @@ def build_figure(path: str | Path, **options: Any) -> Figure:
     if cycles is not None and kind not in ("basin", "sweep"):
         raise OptionError(f"{opt('cycles')} applies to gain-plane sweeps and basin files (their "
                           f"maps), not to a {kind} file")
+    atlas = options.pop("atlas", None)
+    if kind == "cycles":  # bifurcation diagram, multipliers, one orbit (plot/cycles.py)
+        return cycles_chart(path, options, atlas)
+    if atlas is not None:
+        raise OptionError(f"{opt('atlas')} applies to cycles files (their bifurcation diagram), "
+                          f"not to a {kind} file")
     if kind == "atlas":  # outcome maps and bifurcation diagrams (plot/atlas.py)
         from ..plot.atlas import atlas_figure
 
@@ -71,6 +78,78 @@ def build_figure(path: str | Path, **options: Any) -> Figure:
         folds, lines = folds_of(cycles)
         overlay_folds(fig, folds, cycles, lines)
     return fig
+
+
+def cycles_chart(path: Path, options: dict[str, Any], atlas: str | Path | None = None) -> Figure:
+    """A cycles file's chart (`hlstab.plot.cycles.cycles_figure`): ``at`` may fix ``branch``
+    and ``point`` (the orbit drawn, indices into the file's branches and that branch's
+    points); ``atlas``, an `hlstab atlas` file, adds its settled cycles on the branch's line
+    (`atlas_cycles_on_line`)."""
+    from .cycles import CyclesResult
+
+    for name, value in options.items():
+        if name != "at" and value not in (None, False, "", []):
+            raise OptionError(f"{opt(name)} applies to sweeps and atlas files, not to a cycles "
+                              f"file (a cycles file takes {opt('at')} branch=B point=K and "
+                              f"{opt('atlas')})")
+    res = CyclesResult.from_hdf5(path)
+    at = parse_at(options.get("at"))
+    picks: dict[str, int] = {}
+    for name, value in at.items():
+        if name not in ("branch", "point"):
+            raise OptionError(f"{opt('at')}: a cycles file takes branch=B and point=K, not {name}")
+        try:
+            picks[name] = int(str(value))
+        except ValueError:
+            raise OptionError(f"{opt('at')}: {name} must be an integer index, got {value!r}") from None
+    branch = picks.get("branch", 0)
+    if not 0 <= branch < max(len(res.branches), 1):
+        raise OptionError(f"{opt('at')}: branch={branch}: {path} has {len(res.branches)} branches "
+                          f"(0 to {len(res.branches) - 1})")
+    point = picks.get("point")
+    if point is not None and res.branches and not 0 <= point < len(res.branches[branch]):
+        raise OptionError(f"{opt('at')}: point={point}: branch {branch} of {path} has "
+                          f"{len(res.branches[branch])} points (0 to {len(res.branches[branch]) - 1})")
+    extra = None if atlas is None else atlas_cycles_on_line(res, atlas)
+    figure: Figure = res.plot(branch=branch, point=point, atlas=extra)
+    return figure
+
+
+def atlas_cycles_on_line(res: Any, atlas: str | Path) -> dict[str, Any]:
+    """The settled cycles of the atlas file ``atlas`` on the line of the cycles result ``res``:
+    its points at the fixed values of ``res.fixed`` (``v_ratio``, ``kp`` or ``kd``; within
+    1e-6 relative of an axis value, or the axis absent because the atlas fixed it there) that
+    end in a limit cycle, over every other axis (offsets, directions), as
+    ``{dim, "amplitude", "min_gap"}`` (SI); an `OptionError` when the atlas does not have
+    the line or no point of it settles on a cycle."""
+    import numpy as np
+
+    from .atlas import AtlasResult
+
+    table = AtlasResult.from_hdf5(atlas)
+    ds = table.to_xarray()
+    dim = res.dim
+    if dim not in ds.dims:
+        raise OptionError(f"{opt('atlas')}: {atlas} has no {dim} axis (the branch's parameter)")
+    for name, value in res.fixed.items():
+        if name not in ds.coords:
+            raise OptionError(f"{opt('atlas')}: {atlas} has no {name} axis (fixed on the branch)")
+        values = np.atleast_1d(np.asarray(ds[name].values, dtype=float))
+        hit = np.flatnonzero(np.abs(values - value) <= 1e-6 * max(abs(value), 1.0))
+        if hit.size == 0:
+            raise OptionError(f"{opt('atlas')}: {atlas} has no {name} = {value:g} (the branch's "
+                              f"line); its values: {', '.join(f'{x:g}' for x in values)}")
+        if name in ds.dims:
+            ds = ds.isel({name: int(hit[0])})
+    keep = (ds["outcome"].values == table.outcome_names.index("limit_cycle")) & np.isfinite(
+        ds["amplitude"].values)
+    if not keep.any():
+        raise OptionError(f"{opt('atlas')}: no point of {atlas} on the branch's line settles on "
+                          "a limit cycle")
+    x = np.broadcast_to(ds[dim].values.reshape([-1 if d == dim else 1 for d in ds["outcome"].dims]),
+                        keep.shape)
+    return {dim: x[keep], "amplitude": ds["amplitude"].values[keep],
+            "min_gap": ds["min_gap"].values[keep]}
 
 
 def fold_points_of(cycles: str | Path) -> Any:
