@@ -86,7 +86,8 @@ def plot(  # noqa: PLR0913 - typer declares one parameter per command-line optio
             help=(
                 "Fix an axis of a sweep at its nearest grid value (SI, as in the file: "
                 "'kp=20e3', 'guideway_model=beam'); repeat for several. With --axes: every "
-                "axis not charted that has several values."
+                "axis not charted that has several values. Cycles files: branch=B, point=K "
+                "(the orbit drawn)."
             ),
             show_default=False,
         ),
