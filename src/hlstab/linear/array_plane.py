@@ -1,8 +1,9 @@
 """The gain plane of several magnets at one speed (docs/model.md sections 7 and 14): what
 `hlstab.linear.plane.evaluate_slice` computes for a model of ``N > 1`` magnets.
 
-* The count: the certified argument-principle count of ``chi_N`` at every grid point
-  (`count_plane`, through `hlstab.linear.array_count.count_array`; about 1 ms a point).
+* The count: certified, from the ``N`` zeta-root curves with the single magnet's row
+  crossings per curve, the argument principle where they do not settle a point
+  (`count_plane`, through `hlstab.linear.array_count.count_array_plane`).
 * The boundary: the ``N`` D-decomposition curves of `hlstab.linear.magnets.boundary_curves`
   (the roots of a degree-``N`` polynomial in ``zeta = Kp + i omega Kd``), sampled in
   ``omega`` until consecutive samples near the chart are at most ``curve_resolution`` grid
@@ -11,7 +12,8 @@
   between curves, and ``curve`` (one int8 per row: which root ``0..N-1``; -1 on the NaN
   rows) so that a chart can style the curve families.
 * The eigenvalues (`plane_eigenvalues`): the zeros of ``chi_N`` at every grid point
-  (`locate_plane`: `hlstab.linear.magnets.array_eigenvalues`, told the count); where the located
+  (`locate_plane`: `hlstab.linear.array_eigen.array_eigenvalues_plane`, continued across
+  the grid and told the count); where the located
   right-half-plane zeros disagree with the count the point is redone by
   `hlstab.linear.magnets.array_verdict` (the count resampled beside the located zeros,
   the deflated search, marginal where they still disagree), so that every counted unstable
@@ -23,9 +25,7 @@ The Hopf criticality along the curves (section 11) is not computed for ``N > 1``
 (the slice has no ``boundary_ell``/``boundary_criticality``/``bautin``): it comes from the
 N-magnet Hopf module once that is on main.
 
-`count_plane` and `locate_plane` are the only call sites of the per-point functions, so
-that a faster plane-wide entry (the row-crossing count, eigenvalues continued across the
-grid) is a one-line switch in each.
+`count_plane` and `locate_plane` are the only call sites of the plane-wide entries.
 """
 
 from __future__ import annotations
@@ -38,10 +38,11 @@ from numpy.typing import NDArray
 from ..model.bridge import Model
 from ..model.guideway import MAX_BRANCH_POINTS
 from ..model.magnets import ArrayCharacteristic
-from .array_count import count_array
+from .array_count import count_array_plane
+from .array_eigen import array_eigenvalues_plane
 from .boundaries import boundary_pieces
 from .counting import MARGINAL, GainPlane
-from .magnets import array_eigenvalues, array_verdict, boundary_curves
+from .magnets import array_verdict, boundary_curves
 from .numerics import Numerics
 
 __all__ = ["ArraySlice", "array_boundary", "count_plane", "evaluate_array_slice", "locate_plane",
@@ -72,22 +73,19 @@ class ArraySlice:
 
 def count_plane(char: ArrayCharacteristic, kp: Float, kd: Float, numerics: Numerics) -> NDArray[np.int8]:
     """Certified counts on the grid ``kp`` x ``kd``, shape ``(kd.size, kp.size)``, ``MARGINAL``
-    where marginal: the batched argument principle at every point (`count_array`)."""
-    KP, KD = np.meshgrid(kp, kd)
-    return np.asarray(count_array(char, KP, KD, numerics).n_unstable, dtype=np.int8)
+    where marginal: from the ``N`` zeta-root curves, the single magnet's row crossings per
+    curve, points the curves do not settle counted by the argument principle
+    (`hlstab.linear.array_count.count_array_plane`)."""
+    return np.asarray(count_array_plane(char, kp, kd, numerics).n_unstable, dtype=np.int8)
 
 
 def locate_plane(
     char: ArrayCharacteristic, kp: Float, kd: Float, numerics: Numerics, n_unstable: NDArray[np.int8],
 ) -> Complex:
-    """Zeros of ``chi_N`` at every grid point, ``(kd.size, kp.size, modes)`` NaN-padded (each
-    point's sorted by imaginary then real part), told the counts: `array_eigenvalues` one
-    point at a time (about 30-50 ms a point on the project machine)."""
-    nkd, nkp = n_unstable.shape
-    found = [array_eigenvalues(char, float(kp[j]), float(kd[i]), max(int(n_unstable[i, j]), 0),
-                               numerics)[0]
-             for i in range(nkd) for j in range(nkp)]  # no grid batch of the Newton yet
-    return _padded(found, (nkd, nkp))
+    """Zeros of ``chi_N`` at every grid point, ``(kd.size, kp.size, modes)`` NaN-padded, told
+    the counts: continued across the grid from a coarse search
+    (`hlstab.linear.array_eigen.array_eigenvalues_plane`)."""
+    return array_eigenvalues_plane(char, kp, kd, numerics, n_unstable)
 
 
 def _padded(found: list[Complex], shape: tuple[int, int]) -> Complex:

@@ -110,7 +110,7 @@ class Model:
 
 #: what `build_model` says to a caller that handles one magnet about a vehicle of several
 ONE_MAGNET_ONLY = ("this computation handles one magnet; the vehicle has {n} (several magnets: "
-                   "hlstab sweep, info and plot)")
+                   "hlstab info, sweep, hopf, simulate, atlas and plot)")
 
 
 def build_model(config: Config, several_magnets: bool = False) -> Model:
