@@ -44,7 +44,7 @@ def test_json_keys_and_the_curve(files: dict[str, Path]) -> None:
     assert 3 <= len(pts) <= 8
     for p in pts:
         assert {"kp", "kd", "amplitude", "period", "v_ratio", "kd_hopf", "turns", "method"} <= set(p)
-        assert p["turns"] and p["method"] == "turning" and p["v_ratio"] == pytest.approx(1.3)
+        assert p["turns"] and p["method"] == "onset" and p["v_ratio"] == pytest.approx(1.3)
         # the band: the fold lies 5-6 kV s/m above the Hopf boundary at 1.3 c_cr
         assert 5e3 < p["kd"] - p["kd_hopf"] < 6.5e3
     # it starts at the branch's own located fold

@@ -36,15 +36,17 @@ FOLD_FIELDS: tuple[tuple[str, str, str], ...] = (
     ("period", "s", "period of the cycle at the fold"),
     ("min_gap", "m", "smallest gap of the cycle at the fold"),
     ("clipped", "1", "grid points of the period where the clamp holds the current at 0"),
-    ("turn_before", "V*s/m", "Kd of the branch's neighbour before the fold, minus the fold's"),
-    ("turn_after", "V*s/m", "Kd of the branch's neighbour after the fold, minus the fold's"),
+    ("turn_before", "V*s/m", "Kd of the branch's neighbour before the fold, minus the fold's (onset: "
+     "of the smooth half-branch's, to first order)"),
+    ("turn_after", "V*s/m", "Kd of the branch's neighbour after the fold, minus the fold's (onset: "
+     "of the clipping half-branch's, to first order)"),
     ("residual", "1", "final residual of the corrector (the fold condition included)"),
 )
 #: how a fold curve ends (`hlstab.nonlinear.cycles.fold_curve`)
 FOLD_ENDS = ("bounds", "max_points", "clamp_onset", "grazing", "not_a_fold", "failed")
-#: how its points are computed: the minimally augmented system (smooth cycles) or the
-#: turning-point tracker (clipping cycles)
-FOLD_METHODS = ("augmented", "turning")
+#: how its points are computed: the minimally augmented system (smooth cycles), the
+#: turning-point tracker (clipping cycles) or the clamp-onset system (a fold at the onset)
+FOLD_METHODS = ("augmented", "turning", "onset")
 
 
 def _num(x: float) -> float | None:
@@ -99,7 +101,8 @@ def write_fold_curve(group: Any, curve: FoldCurveData) -> None:
     for name, unit, description in FOLD_FIELDS:
         write_dataset(group, name, curve.columns[name], DatasetMeta(unit, ("fold_point",), description))
     write_dataset(group, "method", np.array(curve.method, dtype=h5py.string_dtype()),
-                  DatasetMeta("1", ("fold_point",), "augmented (smooth cycle) or turning (clipping)"))
+                  DatasetMeta("1", ("fold_point",),
+                              "augmented (smooth cycle), turning (clipping) or onset (at the clamp onset)"))
 
 
 def read_fold_curve(group: Any) -> FoldCurveData:

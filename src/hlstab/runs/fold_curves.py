@@ -1,12 +1,16 @@
 """The fold curves of a cycles result (docs/model.md section 13): `add_fold_curves`, behind
 ``hlstab cycles --fold-curve`` and ``hlstab.cycles(..., fold_curve=True)``.
 
-From the first fold of every branch of a result along ``Kd`` the fold is followed in ``Kp``
-(`hlstab.nonlinear.cycles.fold_track`): to both sides, or towards ``to`` only. The start is
-the branch point just before the fold, rebuilt from the file's one period of the gap and
-the current (so any method's branch can start a curve) and corrected by harmonic balance
-at its ``Kd``. Budgets are checked before any work (at most `MAX_FOLD_POINTS` points a
-direction).
+Where a branch of a result along ``Kd`` turns at its clamp onset (a non-smooth fold, the
+case of the sub-critical boundaries: docs/cycles.md) the fold curve is the clamp-onset
+curve (`hlstab.nonlinear.cycles.onset_curve`: exact up to spectral convergence, each
+point's turn checked); where the branch's first fold comes before its onset (a smooth
+fold) or after it (the branch goes through the onset) the fold itself is followed in ``Kp``
+(`hlstab.nonlinear.cycles.fold_track`). Either way to both sides, or towards ``to`` only.
+The start is the branch point just before the onset or the fold, rebuilt from the file's
+one period of the gap and the current (so any method's branch can start a curve) and
+corrected by harmonic balance at its ``Kd``. Budgets are checked before any work (at most
+`MAX_FOLD_POINTS` points a direction).
 """
 
 from __future__ import annotations
@@ -67,8 +71,10 @@ def fold_curve_data(curve: ContinuedFold, c_cr: float, branch: int, direction: i
                          message=curve.message, branch=branch, direction=direction)
 
 
-def _start(model: Any, result: CyclesResult, b: Any, fold: dict[str, Any]) -> tuple[Any, Any, float]:
-    """The balance along Kd and the corrected branch point just before ``fold``."""
+def _start(model: Any, result: CyclesResult, b: Any, fold: dict[str, Any],
+           clamp: bool = True) -> tuple[Any, Any, float]:
+    """The balance along Kd (``clamp``: with the current clamp) and the corrected branch
+    point just before the special point ``fold``."""
     from ..nonlinear.cycles.continuation import Continuation, ContinuationOptions
     from ..nonlinear.cycles.harmonic import HarmonicBalance
     from ..nonlinear.cycles.start import coefficients_from_samples
@@ -78,7 +84,7 @@ def _start(model: Any, result: CyclesResult, b: Any, fold: dict[str, Any]) -> tu
     hb = HarmonicBalance(model.suspension, model.guideway, kp=float(b.columns["kp"][j]), kd=kd,
                          v=float(b.columns["v_ratio"][j]) * result.c_cr, parameter="kd",
                          harmonics=result.harmonics if result.harmonics >= 2 else 12,
-                         omega_ref=2 * np.pi / period)
+                         omega_ref=2 * np.pi / period, clamp=clamp)
     y = coefficients_from_samples(hb, b.orbit_gap[j], b.orbit_current[j], period)
     ps = hb.p_scale
     e_p = np.zeros(y.size + 1)
@@ -86,6 +92,24 @@ def _start(model: Any, result: CyclesResult, b: Any, fold: dict[str, Any]) -> tu
     cont = Continuation(hb, ps, ContinuationOptions(max_iter=60, divergence=1e6, tol=1e-10))
     z, _ = cont.correct(np.concatenate([y, [kd / ps]]), e_p)
     return hb, z[:-1], float(z[-1]) * ps
+
+
+def _onset_curves(model: Any, result: CyclesResult, start: tuple[Any, dict[str, Any]],
+                  directions: tuple[float, ...], opts: Any) -> list[ContinuedFold] | None:
+    """The onset curves from the branch's clamp onset (`hlstab.nonlinear.cycles.onset_curve`)
+    where the branch turns there; None where it goes through (or the onset does not
+    correct): the fold, if any, is then followed from the branch's own ``fold``."""
+    from ..nonlinear.cycles.continuation import CorrectorError
+    from ..nonlinear.cycles.onset_curve import continue_onset, onset_start
+
+    try:
+        hb, y, kd = _start(model, result, *start, clamp=False)
+        system, first, _ = onset_start(hb, y, kd, opts)
+    except (CorrectorError, np.linalg.LinAlgError, ValueError):
+        return None
+    if not first.turns:
+        return None
+    return [continue_onset(system, first, d, opts) for d in directions]
 
 
 def add_fold_curves(cfg: Config, result: CyclesResult, to: float | None = None,
@@ -98,6 +122,7 @@ def add_fold_curves(cfg: Config, result: CyclesResult, to: float | None = None,
     from ..nonlinear.cycles.continuation import CorrectorError
     from ..nonlinear.cycles.fold_curve import ContinuedFold, FoldCurveOptions
     from ..nonlinear.cycles.fold_track import fold_curves
+    from ..nonlinear.cycles.onset_curve import OnsetCurveOptions
 
     if result.parameter != "kd":
         raise UserError(f"fold_curve: needs branches along Kd (got along {result.dim})")
@@ -112,20 +137,31 @@ def add_fold_curves(cfg: Config, result: CyclesResult, to: float | None = None,
     base = FoldCurveOptions()
     opts = replace(base, continuation=replace(base.continuation, max_points=max_points,
                                               p_min=lo, p_max=hi))
+    onset_opts = OnsetCurveOptions(continuation=replace(
+        OnsetCurveOptions().continuation, max_points=max_points, p_min=lo, p_max=hi))
     out = []
     for i, b in enumerate(result.branches):
-        folds = [s for s in b.special if s["kind"] == "fold"]
-        if not folds or len(b) == 0:
+        first = next((s for s in b.special if s["kind"] in ("fold", "clamp_onset")), None)
+        if first is None or len(b) == 0:
             continue
-        fold = folds[0]
-        s_fold = 1.0 if fold["kd"] >= b.columns["kd"][int(np.clip(fold["index"], 0, len(b) - 1))] else -1.0
-        try:
-            hb, y, kd = _start(model, result, b, fold)
-            curves = fold_curves(hb, (y, kd), s_fold, directions, opts)
-        except (CorrectorError, np.linalg.LinAlgError, ValueError) as exc:
-            curves = [ContinuedFold(v=float(b.columns["v_ratio"][0]) * result.c_cr, status="failed",
-                                    message=f"no fold next to the branch's fold at Kd = "
-                                    f"{fold['kd']:.6g} V s/m: {exc}") for _ in directions]
+        curves = None
+        if first["kind"] == "clamp_onset":  # a fold at the onset: the onset curve
+            curves = _onset_curves(model, result, (b, first), directions, onset_opts)
+        folds = [s for s in b.special if s["kind"] == "fold"]
+        if curves is None and folds:  # a smooth fold, or one of clipping cycles past the onset
+            fold = folds[0]
+            j = int(np.clip(fold["index"], 0, len(b) - 1))
+            s_fold = 1.0 if fold["kd"] >= b.columns["kd"][j] else -1.0
+            try:
+                hb, y, kd = _start(model, result, b, fold)
+                curves = fold_curves(hb, (y, kd), s_fold, directions, opts)
+            except (CorrectorError, np.linalg.LinAlgError, ValueError) as exc:
+                curves = [ContinuedFold(v=float(b.columns["v_ratio"][0]) * result.c_cr,
+                                        status="failed", message=f"no fold next to the branch's "
+                                        f"fold at Kd = {fold['kd']:.6g} V s/m: {exc}")
+                          for _ in directions]
+        if curves is None:
+            continue
         m = MagnetOnGuideway(model.suspension, model.guideway, float(b.columns["v_ratio"][0]) * result.c_cr)
         out += [fold_curve_data(c, result.c_cr, i, int(d), m)
                 for c, d in zip(curves, directions, strict=True)]
