@@ -28,8 +28,10 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     (tmp / "b.toml").write_text(BASIN)
     code, _, err = cli_invoke("basin", tmp / "b.toml", "-o", tmp / "b.h5", "--jobs", "1")
     assert code == 0, err
-    hlstab.cycles(v_ratio=1.3, kp="20 kV/m", along="Kd", to="60 kV*s/m", path=tmp / "c13.h5")
-    hlstab.cycles(v_ratio=0.5, kp="20 kV/m", along="Kd", to="0 kV*s/m", path=tmp / "c05.h5")
+    hlstab.cycles(v_ratio=1.3, kp="20 kV/m", along="Kd", to="60 kV*s/m", method="harmonic_balance",
+                  path=tmp / "c13.h5")
+    hlstab.cycles(v_ratio=0.5, kp="20 kV/m", along="Kd", to="0 kV*s/m", method="harmonic_balance",
+                  path=tmp / "c05.h5")
     hlstab.stability_map(v_ratio=[0.5, 1.3], Kp={"start": 0, "stop": "60 kV/m", "num": 21},
                          Kd={"start": 0, "stop": "100 kV*s/m", "num": 21}, path=tmp / "s.h5")
     return {"basin": tmp / "b.h5", "c13": tmp / "c13.h5", "c05": tmp / "c05.h5", "sweep": tmp / "s.h5",
@@ -44,7 +46,7 @@ def test_the_fold_of_the_file_is_on_the_map(files: dict[str, Path]) -> None:
     assert folds.shape[1] == 3 and folds.shape[0] >= 1
     v, kp, kd = folds[0]
     # the fold of the sub-critical branch at 1.3 c_cr, Kp = 20 kV/m lies above the Hopf point
-    # (36.41 kV s/m) where the unstable branch turns (about 42.1 kV s/m, docs/cycles.md)
+    # (36.41 kV s/m) where the unstable branch turns (at its clamp onset, 42.04 kV s/m, docs/cycles.md)
     assert v == pytest.approx(1.3) and kp == pytest.approx(20e3)
     assert 38e3 < kd < 46e3
     fig = build_figure(files["basin"], cycles=files["c13"])
