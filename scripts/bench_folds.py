@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
 """Benchmark of the fold curve of cycles (docs/model.md section 13,
-`hlstab.nonlinear.cycles.fold_track`): 50 points of the fold curve at 1.3 c_cr, followed in
-Kp from the fold of the Kp = 20 kV/m branch (12 harmonics), against a baseline measured in
+`hlstab.nonlinear.cycles.onset_curve`, `.fold_track`): 50 points of the fold curve at
+1.3 c_cr from the Kp = 20 kV/m branch (12 harmonics), by the clamp-onset curve (what
+``--fold-curve`` computes there) and by the harmonic-balance clipping-fold tracker, against
+a baseline measured in
 the same run: one sampled fold (`hlstab.nonlinear.cycles.folds.fold_curve`, a whole branch
 from the Hopf point along Kd, its fold located), which is what each point of the sampled
 curve costs. Prints the machine and its load (the box is shared: figures are under load).
@@ -25,6 +27,7 @@ from hlstab.nonlinear.cycles.continuation import ContinuationOptions
 from hlstab.nonlinear.cycles.fold_curve import FoldCurveOptions
 from hlstab.nonlinear.cycles.fold_track import fold_curves
 from hlstab.nonlinear.cycles.folds import fold_curve
+from hlstab.nonlinear.cycles.onset_curve import OnsetCurveOptions, continue_onset, onset_start
 from hlstab.results.io import machine_description
 
 
@@ -64,6 +67,24 @@ def main() -> None:
     print(f"  target: 50 points in < 120 s on 2 cores: {scaled:.1f} s for 50, "
           f"{'met' if scaled < 120 else 'NOT met'}; a tracked point / a sampled fold: "
           f"{wall / max(n, 1) / base:.3f}")
+
+    # the fold curve --fold-curve computes here: the clamp-onset curve (the branch turns there)
+    onset = next(s for s in hbr.branch.special if s.kind == "clamp_onset")
+    bo = hbr.branch.points[max(onset.index - 1, 0)]
+    oo = OnsetCurveOptions()
+    oo = replace(oo, continuation=replace(oo.continuation, max_points=args.points, p_min=1e3, p_max=1e6))
+    t0 = time.perf_counter()
+    system, first, margin = onset_start(replace(hbr.problem, kp=2e4), bo.y, bo.p, oo)
+    on_curve = continue_onset(system, first, 1.0, oo)
+    wall = time.perf_counter() - t0
+    n = len(on_curve.points)
+    print(f"onset curve (Kp up): {n} points in {wall:.2f} s ({1e3 * wall / max(n, 1):.1f} ms a point, "
+          f"turn margin {margin:.3g} at the start), Kd {on_curve.points[0].kd:.2f}.."
+          f"{on_curve.points[-1].kd:.1f} V s/m, end: {on_curve.status}; the tracked HB fold at its "
+          f"start lies {curve.points[0].kd - on_curve.points[0].kd:.1f} V s/m above")
+    scaled = wall * 50 / max(n, 1)
+    print(f"  target: 50 points in < 120 s on 2 cores: {scaled:.1f} s for 50, "
+          f"{'met' if scaled < 120 else 'NOT met'}")
 
 
 if __name__ == "__main__":
