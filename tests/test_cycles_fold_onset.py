@@ -175,3 +175,43 @@ def test_the_harmonic_balance_clipping_fold_lies_above_by_its_truncation_gap(set
         o, continuation=replace(o.continuation, max_points=2, p_max=3e4)))
     gap = track.points[0].kd - setup["first"].kd
     assert 50.0 < gap < 200.0, gap  # measured 121 V s/m
+
+
+def test_where_the_smooth_fold_meets_the_onset_both_curves_end(setup: Any) -> None:
+    """0.5 c_cr, Kp = 20 kV/m: the super-critical branch folds smoothly (a minimum of Kd) 2 V
+    s/m before its clamp onset and turns again at the onset (a maximum). Continued in Kp, the
+    onset curve ends where its margin has a pole (det J = 0: the smooth fold reaches the onset)
+    at the Kp where the smooth fold's own curve (the minimally augmented system of the balance
+    without the clamp, an independent method) has its smallest current cross 0."""
+    import hlstab
+    from hlstab.nonlinear.cycles.fold_curve import FoldCurveOptions
+    from hlstab.nonlinear.cycles.fold_track import fold_curves
+    from hlstab.runs.fold_curves import _start
+
+    res = hlstab.cycles(v_ratio=0.5, kp="20 kV/m", along="Kd", harmonics=8, max_points=60,
+                        method="harmonic_balance", to="12 kV*s/m")
+    b = res.branches[0]
+    kinds = [s["kind"] for s in b.special]
+    assert kinds[:3] == ["hopf", "fold", "clamp_onset"], kinds
+    onset, fold = b.special[2], b.special[1]
+    assert 0 < onset["kd"] - fold["kd"] < 10.0  # measured 1.9 V s/m
+    model = setup["model"]
+    hb, y, kd = _start(model, res, b, onset, clamp=False)
+    system, first, margin = onset_start(hb, y, kd)
+    assert margin < 0 and first.turns and max(first.turn) < 0
+    o = OnsetCurveOptions()
+    o = replace(o, continuation=replace(o.continuation, p_min=1.5e4, p_max=3e4, max_points=30))
+    hbf, yf, kdf = _start(model, res, b, fold, clamp=False)
+    fo = FoldCurveOptions()
+    smooth = fold_curves(hbf, (yf, kdf), -1.0, opts=replace(
+        fo, continuation=replace(fo.continuation, max_points=12, p_min=1.5e4, p_max=3e4)))
+    for d, sc in zip((1.0, -1.0), smooth, strict=True):
+        c = continue_onset(system, first, d, o)
+        assert c.status == "not_a_fold" and "passes through the onset" in c.message, c.message
+        end = float(c.message.split("at Kp = ")[1].split(" V/m")[0])
+        kp = np.array([p.kp for p in sc.points])
+        cur = np.array([p.orbit.min_current for p in sc.points])
+        j = int(np.argmax(cur < 0))
+        assert j > 0 and all(p.method == "augmented" for p in sc.points)
+        cross = kp[j - 1] + (kp[j] - kp[j - 1]) * cur[j - 1] / (cur[j - 1] - cur[j])
+        assert abs(cross - end) < 30.0, (cross, end)  # measured 3 V/m (24272 vs 24275 V/m)

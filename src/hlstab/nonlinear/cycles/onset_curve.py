@@ -36,9 +36,13 @@ on the same side in ``Kd`` (the branch turns at the onset) exactly when ``m < 0`
 later: `hlstab.nonlinear.cycles.fold_track`). Each point reports the ``Kd`` offsets of
 the two half-branches' first-order neighbours at ``|phi| = turn_depth`` (``turn``: both of
 one sign where it turns), and ``m``; the curve ends (``"not_a_fold"``) before the first
-point where ``m`` changes sign, with ``m`` and the ``Kp`` bracket in its message: it never
-jumps onto a later fold. Shooting's corner (the clipping-side monodromy) confirms the
-turn independently (tests). Pure physics on arrays: no config objects.
+point where ``m`` changes sign, located by bisection, with the ``Kp`` bracket in its
+message: it never jumps onto a later fold. ``m`` changes sign through 0 (the clipping
+half-branch is vertical in ``Kd`` there: beyond, the branch goes through the onset) or
+through a pole (``det J = 0``: the smooth branch's own fold passes through the onset, as
+at 0.5 c_cr, where the smooth fold 2 V s/m before the onset and the onset's turn both end
+at Kp = 19.07 and 24.27 kV/m); the message says which. Shooting's corner (the
+clipping-side monodromy) confirms the turn independently (tests). Pure physics on arrays: no config objects.
 """
 
 from __future__ import annotations
@@ -193,14 +197,25 @@ def _point(system: OnsetSystem, x: Float, kp: float, tangent: Float,
                      residual=res, method="onset"), margin
 
 
+def _det_sign(system: OnsetSystem, x: Float, kp: float) -> float:
+    """The sign of ``det J`` of the smooth balance at ``x`` (a change: its own fold)."""
+    system.hb.kp = kp
+    y, kd = system.split(x)
+    return float(np.linalg.slogdet(system.hb.jacobian(y, kd)[0])[0])
+
+
 def _margin_zero(system: OnsetSystem, cont: Continuation, start: tuple[FoldPoint, Float], h: float,
-                 opts: OnsetCurveOptions) -> tuple[float, float]:
-    """``(Kp, Kd)`` where the turn margin is 0 within the step ``h`` from ``start = (point,
-    z)`` (bisection on the step; the point's own margin is negative: it turns)."""
+                 opts: OnsetCurveOptions) -> tuple[float, float, bool]:
+    """``(Kp, Kd)`` where the turn margin changes sign within the step ``h`` from ``start =
+    (point, z)`` (bisection on the step; the point's own margin is negative: it turns), and
+    whether it does so through a pole (``det J`` changes sign: the smooth branch's own fold
+    meets the onset there) rather than through 0."""
     cur, zc = start
     lo, hi = 0.0, h
     kp, kd = cur.kp, cur.kd
     ps = cont.p_scale
+    det0 = _det_sign(system, cur.x, cur.kp)
+    pole = False
     for _ in range(30):
         mid = 0.5 * (lo + hi)
         z, _ = cont.correct(zc + mid * cur.tangent, cur.tangent)
@@ -209,8 +224,8 @@ def _margin_zero(system: OnsetSystem, cont: Continuation, start: tuple[FoldPoint
         if system.turn(x, kp, opts.turn_depth)[0] < 0:
             lo = mid
         else:
-            hi = mid
-    return kp, kd
+            hi, pole = mid, _det_sign(system, x, kp) != det0
+    return kp, kd, pole
 
 
 def onset_start(hb: HarmonicBalance, y: Float, kd: float,
@@ -280,12 +295,16 @@ def continue_onset(system: OnsetSystem, first: FoldPoint, direction: float,
                 f"{kp:.6g} V/m")
             return curve
         if not new.turns:
-            kp0, kd0 = _margin_zero(system, cont, (cur, zc), h, opts)
+            kp0, kd0, pole = _margin_zero(system, cont, (cur, zc), h, opts)
+            why = ("the smooth branch's own fold passes through the onset there (det J changes "
+                   "sign): beyond, the onset is not a turn (a smooth fold, if any, is one of "
+                   "the minimally augmented system)" if pole else
+                   "beyond, it goes through the onset and clips, a fold, if any, lies on "
+                   "clipping cycles")
             curve.status, curve.message = "not_a_fold", (
                 f"the branch stops turning at its clamp onset at Kp = {kp0:.6g} V/m, Kd = "
-                f"{kd0:.6g} V s/m (turn margin 0, located between Kp = {cur.kp:.6g} and "
-                f"{kp:.6g} V/m; {margin:.3g} at the latter): beyond, it goes through the onset "
-                "and clips, a fold, if any, lies on clipping cycles")
+                f"{kd0:.6g} V s/m (turn margin {'infinite' if pole else '0'}, located between "
+                f"Kp = {cur.kp:.6g} and {kp:.6g} V/m; {margin:.3g} at the latter): {why}")
             return curve
         curve.points.append(new)
         if progress is not None:
