@@ -7,6 +7,8 @@
 * `.hill` - Floquet multipliers by Hill's method;
 * `.fold_curve` / `.fold_track` - the fold of cycles followed in ``Kp`` (minimally
   augmented system on smooth cycles, turning-point tracker on clipping ones);
+* `.onset_curve` - the fold at the clamp onset (a non-smooth fold) continued in ``Kp``,
+  with the turn margin that decides it is one;
 * `.folds` - the fold sampled, one branch per ``Kp``;
 * `.shooting` - shooting on the state-space guideway (time domain).
 """
