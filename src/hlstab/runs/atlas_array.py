@@ -9,8 +9,8 @@ The same plan, parts and engine as one magnet; per slice (speed and parameter se
   unless ``fit_band`` is given; made once in the driver and kept as a driver part
   (`fit_part` / `fit_model`), shared by every point of the slice;
 * the **linear part**: the certified count of ``chi_N`` on the slice's gain plane
-  (`hlstab.linear.array_count.count_array`), the D-decomposition curves
-  (`hlstab.linear.magnets.boundary_curves`, NaN rows between the ``N`` curves) and the
+  and the ``N`` D-decomposition curves clipped to the chart, as the sweep computes them
+  (`hlstab.linear.array_plane.evaluate_array_slice`), and the
   largest ``Kp_min,n``; the spectral abscissa is not located (NaN);
 * the **points**: pieces of `hlstab.runs.atlas.ARRAY_PIECE_POINTS`, each run by
   `hlstab.nonlinear.batch_array.simulate_array_batch` (one whole ``N``-magnet fast-solver run
@@ -29,17 +29,15 @@ if TYPE_CHECKING:
     from ..nonlinear.array_plant import ArrayPlant
     from ..nonlinear.array_rational import MatrixFit, StateSpaceArray
 
-__all__ = ["BOUNDARY_OMEGA", "array_plant", "array_points_part", "array_slice_fit",
+__all__ = ["array_plant", "array_points_part", "array_slice_fit",
            "array_stability_part", "fit_model", "fit_part"]
-
-#: frequencies (rad/s) of the D-decomposition curves of a slice: 0.1 ... 3000, log-spaced
-BOUNDARY_OMEGA = np.geomspace(0.1, 3000.0, 1200)
 
 
 def _model(config: Config, params: dict[str, float]) -> Any:
     from ..model.bridge import build_model
 
-    return build_model(config.with_parameters(params) if params else config)  # type: ignore[arg-type]
+    return build_model(config.with_parameters(params) if params else config,  # type: ignore[arg-type]
+                       several_magnets=True)
 
 
 def array_plant(config: Config, plan: Any, s: int) -> ArrayPlant:
@@ -89,25 +87,20 @@ def fit_model(d: dict[str, NDArray]) -> StateSpaceArray:
 
 
 def array_stability_part(config: Config, plan: Any, s: int) -> dict[str, NDArray]:
-    """The linear part of slice ``s`` (module docstring), in the arrays of one magnet's."""
-    from ..linear.array_count import count_array
-    from ..linear.magnets import boundary_curves
+    """The linear part of slice ``s`` (module docstring), in the arrays of one magnet's: the
+    slice of `hlstab.linear.array_plane.evaluate_array_slice` (the sweep's own), verdicts
+    only."""
+    from ..linear.array_plane import evaluate_array_slice
+    from ..linear.counting import GainPlane
 
     v_ratio, params = plan.point(s)
     model = _model(config, params)
-    char = model.magnet_array().characteristic(model.speed(v_ratio))
     kp, kd = plan.axis("Kp").values, plan.axis("Kd").values
-    KP, KD = np.meshgrid(kp, kd)
-    count = count_array(char, KP, KD, config.numerics.to_numerics())
-    ckp, ckd = boundary_curves(char, BOUNDARY_OMEGA)
-    rows = []
-    for j in range(ckp.shape[1]):
-        rows.append(np.column_stack([ckp[:, j], ckd[:, j], BOUNDARY_OMEGA]))
-        rows.append(np.full((1, 3), np.nan))
-    boundary = np.concatenate(rows[:-1]) if rows else np.zeros((0, 3))
-    return {"n_unstable": np.asarray(count.n_unstable, dtype=np.int8), "boundary": boundary,
-            "kp_min": np.array(float(np.max(char.steady.Kp_min))),
-            "spectral_abscissa": np.full(KP.shape, np.nan)}
+    arrays, _ = evaluate_array_slice(model, v_ratio, GainPlane(kp, kd),
+                                     config.numerics.to_numerics(), verdicts_only=True)
+    return {"n_unstable": np.asarray(arrays["n_unstable"], dtype=np.int8),
+            "boundary": arrays["boundary"], "kp_min": arrays["kp_min"],
+            "spectral_abscissa": np.full((kd.size, kp.size), np.nan)}
 
 
 def array_points_part(config: Config, plan: Any, s: int, k: int,
