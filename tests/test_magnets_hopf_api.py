@@ -12,10 +12,9 @@ import numpy as np
 from clihelp import cli_invoke
 
 import hlstab
-from hlstab.config.schema import Config
+from hlstab.config.schema import config_from_dict
 from hlstab.linear.array_count import count_array
 from hlstab.linear.array_hopf import array_hopf_on_line
-from hlstab.linear.magnets import Layout, magnet_array
 from hlstab.model.bridge import build_model
 
 PAIR = ["-6 m", "6 m"]
@@ -23,9 +22,8 @@ PAIR = ["-6 m", "6 m"]
 
 def test_line_of_two_modules() -> None:
     r = hlstab.hopf_points(None, v_ratio=1.3, Kp="20 kV/m", magnets=PAIR)
-    model = build_model(Config())
-    arr = magnet_array(model, Layout((-6.0, 6.0)))
-    char = arr.characteristic(model.speed(1.3))
+    model = build_model(config_from_dict({"vehicle": {"magnets": PAIR}}))
+    char = model.magnet_array().characteristic(model.speed(1.3))
     ref = array_hopf_on_line(char, kp=20e3)
     assert len(r) == len(ref) >= 2 and r.magnets == (-6.0, 6.0)
     np.testing.assert_array_equal(r.points.omega, ref.points.omega)
@@ -35,15 +33,15 @@ def test_line_of_two_modules() -> None:
         step = -np.sign(r.points.dmu_dkd[k]) * 1e-6 * r.points.kd[k]
         n = int(count_array(char, 20e3, r.points.kd[k] + step).n_unstable)
         assert r.others[k] == n
-    assert r.kp_min == float(np.max(char.steady.Kp_min))
+    assert r.kp_min == float(np.max(model.array_steady_state(1.3).Kp_min))
 
 
 def test_along_speed_of_two_modules() -> None:
     r = hlstab.hopf_points(None, Kp="20 kV/m", Kd="40 kV*s/m", v_range=(1.3, 1.36),
                            magnets=PAIR)
     assert len(r) == 1 and 1.3 < r.v_ratio[0] < 1.36 and r.others[0] >= 0
-    arr = magnet_array(build_model(Config()), Layout((-6.0, 6.0)))
-    char = arr.characteristic(float(r.points.v[0]))
+    model = build_model(config_from_dict({"vehicle": {"magnets": PAIR}}))
+    char = model.magnet_array().characteristic(float(r.points.v[0]))
     assert char.relative_residual(np.array([1j * r.points.omega[0]]), 20e3, 40e3)[0] < 1e-9
 
 

@@ -281,12 +281,13 @@ def hopf_points(config: Config | str | Path | Mapping[str, Any] | None = None, *
     amplitude and each point's gap pattern (``gap_shape``).  Raises `ParameterError`.
     """
     from .linear.hopf import MagnetOnGuideway, NotApplicableError
+    from .model.bridge import build_model
     from .results.io import override_text, provenance
 
     cfg = with_overrides(config, overrides, _HOPF_SECTIONS)
     kp = None if Kp is None else _gain("Kp", Kp, "V/m")
     kd = None if Kd is None else _gain("Kd", Kd, "V*s/m")
-    model = _model_of_magnets(cfg)
+    model = build_model(cfg)
     try:
         m = MagnetOnGuideway.from_model(model, 0.0)
     except NotApplicableError as exc:
@@ -357,20 +358,6 @@ def _hopf_along_speed(m: Any, c_cr: float, span: tuple[float, float], gains: tup
     return HopfResult(query="speed", points=pts, v_ratio=pts.v / c_cr,
                       fixed={"kp": gains[0], "kd": gains[1]}, speed_range=span,
                       n_other_unstable=others, **common)
-
-
-def _model_of_magnets(cfg: Config) -> Any:
-    """The model of ``cfg`` with its layout of magnets (one or several: `hopf_points`
-    handles both).  ``several_magnets=True`` where `hlstab.model.bridge.build_model` asks its
-    caller to say so (a bridge without that keyword builds every layout)."""
-    import inspect
-
-    from .model.bridge import build_model
-
-    several: dict[str, Any] = {"several_magnets": True}
-    if "several_magnets" in inspect.signature(build_model).parameters:
-        return build_model(cfg, **several)
-    return build_model(cfg)
 
 
 def _hopf_array_line(char: Any, v_ratio: float, gains: tuple[float | None, float | None],
