@@ -181,7 +181,9 @@ def simulate(config: Config | str | Path | Mapping[str, Any] | None = None, *,
     """The nonlinear time history of ``config``'s [simulation] case (overrides such as
     ``v_ratio=1.3``, ``Kd="20 kV*s/m"``, ``duration="2 s"``), as a
     `SimulationResult` (``.plot()``, ``.to_hdf5(path)``,
-    ``.to_xarray()``, ``.summary()``)."""
+    ``.to_xarray()``, ``.summary()``).  A vehicle of several magnets (``[vehicle] magnets``,
+    or ``magnets=["-6 m", "6 m"], body="rigid", J="91800 kg*m^2"``) gives series over
+    ``(time, magnet)`` and ``.positions`` (docs/model.md section 14)."""
     if solver is not None and solver not in ("fast", "reference"):
         raise ParameterError(f"solver: must be 'fast' or 'reference', got {solver!r}")
     cfg = with_overrides(config, overrides, _SIMULATE_SECTIONS)
@@ -287,7 +289,7 @@ def hopf_points(config: Config | str | Path | Mapping[str, Any] | None = None, *
     cfg = with_overrides(config, overrides, _HOPF_SECTIONS)
     kp = None if Kp is None else _gain("Kp", Kp, "V/m")
     kd = None if Kd is None else _gain("Kd", Kd, "V*s/m")
-    model = build_model(cfg)
+    model = build_model(cfg, several_magnets=True)
     try:
         m = MagnetOnGuideway.from_model(model, 0.0)
     except NotApplicableError as exc:
@@ -450,19 +452,28 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
            along: str | None = None, v_ratio: float | None = None, kp: float | str | None = None,
            kd: float | str | None = None, start: str | None = None, to: float | str | None = None,
            harmonics: int | None = None, max_points: int | None = None,
-           path: str | Path | None = None) -> Any:
-    """Branches of periodic orbits (harmonic balance with the exact receptance, Floquet
-    multipliers by Hill's method) from every Hopf point on a line: ``along="Kd"`` at fixed
+           path: str | Path | None = None, method: str | None = None,
+           fold_curve: bool = False, fold_to: float | str | None = None,
+           fold_points: int = 50) -> Any:
+    """Branches of periodic orbits from every Hopf point on a line: ``along="Kd"`` at fixed
     ``v_ratio`` and ``kp``, ``"Kp"`` at fixed ``kd``, ``"v_ratio"`` at fixed gains; or,
     with ``start="cycle"``, from the cycle `simulate` settles on at the point, both ways.
     Gains in SI or with units (``kp="20 kV/m"``); ``to`` ends the branches there. What is
     not given comes from the config: ``[cycles]``, the speed from ``[cycles]`` or
-    ``[simulation]`` ``v_ratio``, the gains from ``[control]``.
+    ``[simulation]`` ``v_ratio``, the gains from ``[control]``. ``method``: ``"auto"``
+    (default: harmonic balance with the exact receptance and Hill's multipliers while the
+    cycle is smooth, shooting with saltation matrices from the clamp onset on),
+    ``"harmonic_balance"`` or ``"shooting"`` (along ``Kp`` or ``Kd`` only); each point
+    records the method that made it.
     Returns a `hlstab.results.cycles.CyclesResult` (``.summary()``, ``.to_dict()``,
     ``.plot()``, ``.to_hdf5(path)``); with ``path`` it is also written there (the file
     ``hlstab cycles -o`` writes), as `stability_map` and `atlas` do::
 
         res = hlstab.cycles(v_ratio=1.3, kp="20 kV/m", along="Kd", to="60 kV*s/m")
+
+    ``fold_curve=True`` (along ``Kd``) also follows the first fold of every branch in
+    ``Kp`` (`hlstab.runs.fold_curves`): to both sides, or towards ``fold_to`` (V/m or with
+    units), at most ``fold_points`` points a direction (``res.fold_curves``).
     """
     from .config.units import UnitError, to_si
     from .runs.cycles import ALONG, CyclesQuery, compute_cycles
@@ -482,12 +493,21 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
     to_unit = {"kd": "V*s/m", "kp": "V/m", "v": "1"}[ALONG[along]]
     q = CyclesQuery.from_config(cfg, along=along, start=start, to=si("to", to, to_unit),
                                 v_ratio=v_ratio, kp=si("kp", kp, "V/m"), kd=si("kd", kd, "V*s/m"),
-                                harmonics=harmonics, max_points=max_points)
+                                harmonics=harmonics, max_points=max_points, method=method)
+    fold_to_si = si("fold_to", fold_to, "V/m")
+    if fold_curve and ALONG[along] != "kd":
+        raise ParameterError(f"fold_curve: needs along='Kd', got {along!r}")
+    from .runs.fold_curves import MAX_FOLD_POINTS, add_fold_curves
+
+    if fold_curve and not 2 <= fold_points <= MAX_FOLD_POINTS:
+        raise ParameterError(f"fold_points: must be in [2, {MAX_FOLD_POINTS}], got {fold_points}")
     try:
         q.check()
         if q.start == "cycle":  # the settled cycle of a simulation at the point
             q = settled_cycle(cfg, q)
         result = compute_cycles(cfg, q)
+        if fold_curve:  # the fold curves in (Kp, Kd) from the branches' folds
+            result = add_fold_curves(cfg, result, fold_to_si, fold_points)
     except UserError as exc:
         raise ParameterError(str(exc)) from None
     if path is not None:

@@ -58,6 +58,11 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     to: Annotated[str | None, typer.Option("--to", metavar="VALUE", show_default=False,
                                            help="End the branches where the parameter passes this "
                                            "value (units as for --kp/--kd, v/c_cr for v_ratio).")] = None,
+    method: Annotated[str | None, typer.Option(
+        "--method", metavar="auto|harmonic_balance|shooting", show_default=False,
+        help="Periodic-orbit method: auto (harmonic balance while the cycle is smooth, shooting "
+        "from the clamp onset on), harmonic_balance, or shooting (along Kp or Kd only). "
+        "Default [cycles] method: auto.")] = None,
     harmonics: Annotated[int | None, typer.Option("--harmonics", show_default=False,
                                                   help="Harmonics of the balance (default "
                                                   "[cycles] harmonics: 12).")] = None,
@@ -68,13 +73,25 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
                                                 help="Also write the result file (HDF5, kind "
                                                 "'cycles').")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object in SI units.")] = False,
+    # ---- the fold curve (its own block: --fold-curve, --fold-to, --fold-points) ----
+    fold_curve: Annotated[bool, typer.Option(
+        "--fold-curve", help="Along Kd: also follow the first fold of every branch in Kp (the "
+        "fold curve in the gain plane, where the bistable band ends); stored in the file.")] = False,
+    fold_to: Annotated[str | None, typer.Option(
+        "--fold-to", metavar="VALUE", show_default=False,
+        help="End the fold curve at this Kp (one direction; default: both, within "
+        "[Kp_min, 4 Kp]).")] = None,
+    fold_points: Annotated[int, typer.Option(
+        "--fold-points", help="Fold-curve points a direction at most.")] = 50,
 ) -> None:
     """Periodic orbits, stable and unstable, continued from the Hopf points of a line.
 
     --along Kd at the speed and Kp (flags, else [cycles]/[simulation] v_ratio and
-    [control] Kp), --along Kp at Kd, --along v_ratio at both gains. Harmonic balance
-    with the exact receptance, the current clamp as a complementarity, Floquet
-    multipliers by Hill's method. Per point: the parameter, amplitude, period, minimum
+    [control] Kp), --along Kp at Kd, --along v_ratio at both gains. --method auto
+    (default): harmonic balance with the exact receptance (Floquet multipliers by Hill's
+    method) while the cycle is smooth, shooting on the fast solver's ODE (saltation
+    matrices at the clamp, multipliers from the monodromy) from the clamp onset on;
+    each point records its method. Per point: the parameter, amplitude, period, minimum
     gap, share of the period with I = 0, stability and the largest multipliers; special
     points: hopf, fold, period_doubling, neimark_sacker, clamp_onset, grazing.
     """
@@ -82,15 +99,8 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     from ..results.io import check_output_path
     from ..runs.cycles import ALONG, CyclesQuery, compute_cycles
 
-    if along is not None and (along not in ALONG or along in ("kp", "kd")):
-        fail(f"--along: must be 'Kd', 'Kp' or 'v_ratio', got {along!r}")
-    if start is not None and start not in ("hopf", "cycle"):
-        fail(f"--from: must be 'hopf' or 'cycle', got {start!r}")
-    if v_ratio is not None and not 0 <= v_ratio <= 5:
-        fail(f"--v-ratio: must be in [0, 5], got {v_ratio:g}")
-    for flag, value, hi in (("--harmonics", harmonics, 80), ("--max-points", max_points, 5000)):
-        if value is not None and not 2 <= value <= hi:
-            fail(f"{flag}: must be in [2, {hi}], got {value}")
+    _check_flags(along, start, method, v_ratio, harmonics, max_points)
+    fold_to_si = _fold_options(fold_curve, fold_to, fold_points, along)
     kp_si, kd_si = _value("--kp", kp, "V/m"), _value("--kd", kd, "V*s/m")
     if output is not None:
         refuse_same_file("-o", output, [("config file", config)])
@@ -99,9 +109,15 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     along = along or cfg.cycles.along
     start = start or cfg.cycles.start
     p = ALONG[along]
+    if (method or cfg.cycles.method) == "shooting" and p == "v":
+        fail("--method: shooting continues along Kp or Kd only (the rational fit changes with the "
+             "speed): use --method auto or harmonic_balance with --along v_ratio")
+    if fold_curve and p != "kd":  # the fold-curve block: along Kd only ([cycles] along)
+        fail(f"--fold-curve: needs --along Kd, got {along!r} from {source}")
     to_si = None if to is None else _value("--to", to, {"kd": "V*s/m", "kp": "V/m", "v": ""}[p])
     q = CyclesQuery.from_config(cfg, along=along, start=start, to=to_si, v_ratio=v_ratio,
-                                kp=kp_si, kd=kd_si, harmonics=harmonics, max_points=max_points)
+                                kp=kp_si, kd=kd_si, harmonics=harmonics, max_points=max_points,
+                                method=method)
     try:
         q.check()
     except UserError as exc:
@@ -116,6 +132,10 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
 
                 q = settled_cycle(cfg, q)
             result = compute_cycles(cfg, q)
+            if fold_curve:
+                from ..runs.fold_curves import add_fold_curves
+
+                result = add_fold_curves(cfg, result, fold_to_si, fold_points)
         except UserError as exc:
             raise UserError(f"{source}: {exc}") from None
         if output is not None:
@@ -123,3 +143,37 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     typer.echo(result.to_json() if as_json else result.summary())
     if output is not None and not as_json:
         typer.echo(f"wrote {output}")
+
+
+def _check_flags(along: str | None, start: str | None, method: str | None,  # noqa: PLR0913
+                 v_ratio: float | None, harmonics: int | None, max_points: int | None) -> None:
+    """The one-line refusals of the plain flags, before the config is read."""
+    from ..runs.cycles import ALONG, METHODS
+
+    if along is not None and (along not in ALONG or along in ("kp", "kd")):
+        fail(f"--along: must be 'Kd', 'Kp' or 'v_ratio', got {along!r}")
+    if start is not None and start not in ("hopf", "cycle"):
+        fail(f"--from: must be 'hopf' or 'cycle', got {start!r}")
+    if method is not None and method not in METHODS:
+        fail(f"--method: must be one of {', '.join(METHODS)}, got {method!r}")
+    if v_ratio is not None and not 0 <= v_ratio <= 5:
+        fail(f"--v-ratio: must be in [0, 5], got {v_ratio:g}")
+    for flag, value, hi in (("--harmonics", harmonics, 80), ("--max-points", max_points, 5000)):
+        if value is not None and not 2 <= value <= hi:
+            fail(f"{flag}: must be in [2, {hi}], got {value}")
+
+
+def _fold_options(fold_curve: bool, fold_to: str | None, fold_points: int,
+                  along: str | None) -> float | None:
+    """The fold-curve block's checks (before any work); ``--fold-to`` in V/m."""
+    from ..runs.fold_curves import MAX_FOLD_POINTS
+
+    if not fold_curve:
+        if fold_to is not None:
+            fail("--fold-to: needs --fold-curve")
+        return None
+    if along is not None and along != "Kd":
+        fail(f"--fold-curve: needs --along Kd, got {along!r}")
+    if not 2 <= fold_points <= MAX_FOLD_POINTS:
+        fail(f"--fold-points: must be in [2, {MAX_FOLD_POINTS}], got {fold_points}")
+    return _value("--fold-to", fold_to, "V/m")

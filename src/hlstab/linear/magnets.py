@@ -15,7 +15,8 @@
 * The Python API: a `Layout` (positions, body, ``J``) on a `hlstab.model.Model`
   (`magnet_array`; both live in the model layer, `hlstab.model.magnets` and
   `hlstab.model.bridge`, and are re-exported here), `magnet_array_verdict` (count,
-  eigenvalues, marginal, unlocated) and `magnet_array_gain_plane` (batched counts on a grid).
+  eigenvalues, marginal, unlocated) and `magnet_array_gain_plane` (the count of a grid
+  from the boundary curves, `hlstab.linear.array_count.count_array_plane`).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import ParameterError
 from ..model.bridge import Model, magnet_array
 from ..model.magnets import ArrayCharacteristic, Layout
-from .array_count import ArrayCount, count_array
+from .array_count import ArrayCount, count_array, count_array_plane
 from .counting import MARGINAL
 from .numerics import Numerics
 
@@ -49,6 +50,7 @@ __all__ = [
     "multiplicities",
     "refine_array_roots",
     "seed_roots",
+    "state_matrix",
 ]
 
 Float = NDArray[np.float64]
@@ -137,10 +139,15 @@ def _merge(found: list[complex], new: Complex) -> list[complex]:
 
 
 def seed_roots(char: ArrayCharacteristic, Kp: float, Kd: float) -> Complex:
-    """The seeds of the vehicle modes: the eigenvalues of the state matrix of the linear
-    model on a rational guideway, the same steady state.  Where ``G_nm = G0hat`` is rational
-    (lumped, rigid guideway) these are the exact zeros of ``chi``; for the beam they are
-    those of the rigid guideway (``G = 0``).
+    """The seeds of the vehicle modes: the eigenvalues of `state_matrix`."""
+    return np.asarray(np.linalg.eigvals(state_matrix(char, Kp, Kd)), dtype=np.complex128)
+
+
+def state_matrix(char: ArrayCharacteristic, Kp: ArrayLike, Kd: ArrayLike) -> Float:
+    """The state matrix of the linear model on a rational guideway, the same steady state,
+    shape ``broadcast(Kp, Kd) + (size, size)`` (affine in the gains).  Where ``G_nm =
+    G0hat`` is rational (lumped, rigid guideway) its eigenvalues are the exact zeros of
+    ``chi``; for the beam they are those of the rigid guideway (``G = 0``).
 
     States: the body coordinates ``q`` and ``q'`` (``u = B q``), the force perturbations
     ``F_n``, and the guideway's controllable realisation ``x`` of ``w = -G0hat sum F``:
@@ -168,21 +175,29 @@ def seed_roots(char: ArrayCharacteristic, Kp: float, Kd: float) -> Complex:
         Dg = float((Cg @ Bg)[0, 0])  # w' = Cg Ag x + Dg f (0 for relative degree 2)
     m = Ag.shape[0]
     ones = np.ones((n, 1))
-    bp = st.b * (Kp - st.Kp_min)
-    bd = st.b * Kd
     size = 2 * r + n + m
-    A = np.zeros((size, size))
     iq, iv, iF, ix = slice(0, r), slice(r, 2 * r), slice(2 * r, 2 * r + n), slice(2 * r + n, size)
-    A[iq, iv] = np.eye(r)
-    A[iv, iF] = wb[:, None] * B.T
-    A[iF, iq] = -bp[:, None] * B
-    A[iF, iv] = -bd[:, None] * B
-    A[iF, iF] = -arr.a * np.eye(n) - Dg * bd[:, None] * ones.T
-    if m:
-        A[iF, ix] = bp[:, None] * Cg + bd[:, None] * (Cg @ Ag)
-        A[ix, iF] = -Bg @ ones.T
-        A[ix, ix] = Ag
-    return np.asarray(np.linalg.eigvals(A), dtype=np.complex128)
+
+    def build(kp: float, kd: float) -> Float:
+        bp = st.b * (kp - st.Kp_min)
+        bd = st.b * kd
+        A = np.zeros((size, size))
+        A[iq, iv] = np.eye(r)
+        A[iv, iF] = wb[:, None] * B.T
+        A[iF, iq] = -bp[:, None] * B
+        A[iF, iv] = -bd[:, None] * B
+        A[iF, iF] = -arr.a * np.eye(n) - Dg * bd[:, None] * ones.T
+        if m:
+            A[iF, ix] = bp[:, None] * Cg + bd[:, None] * (Cg @ Ag)
+            A[ix, iF] = -Bg @ ones.T
+            A[ix, ix] = Ag
+        return A
+
+    kp_a, kd_a = np.broadcast_arrays(np.asarray(Kp, dtype=float), np.asarray(Kd, dtype=float))
+    if kp_a.ndim == 0:
+        return build(float(kp_a), float(kd_a))
+    A0, Ap, Ad = build(0.0, 0.0), build(1.0, 0.0), build(0.0, 1.0)
+    return np.asarray(A0 + kp_a[..., None, None] * (Ap - A0) + kd_a[..., None, None] * (Ad - A0))
 
 
 def array_eigenvalues(
@@ -396,15 +411,18 @@ def beside_axis(roots: Complex) -> Float:
 def magnet_array_gain_plane(
     model: Model, layout: Layout, v_ratio: float, kp: ArrayLike, kd: ArrayLike,
 ) -> NDArray[np.int8]:
-    """Certified counts on the grid ``kp`` x ``kd`` (V/m, V s/m), shape ``(len(kd),
-    len(kp))``, ``MARGINAL`` (-1) where marginal: one batched evaluation (`count_array`).
-    Grids of more than ``MAX_PLANE_POINTS`` points are refused before any work (``kp``):
-    at about 1 ms a point they would take hours."""
+    """Certified counts on the grid ``kp`` x ``kd`` (V/m, V s/m, increasing), shape
+    ``(len(kd), len(kp))``, ``MARGINAL`` (-1) where marginal: the row crossings of the ``N``
+    boundary curves (`hlstab.linear.array_count.count_array_plane`), the argument principle
+    point by point only where the curves are not resolved.  Grids of more than
+    ``MAX_PLANE_POINTS`` points are refused before any work (``kp``)."""
     kp, kd = np.atleast_1d(np.asarray(kp, dtype=float)), np.atleast_1d(np.asarray(kd, dtype=float))
     if kp.size * kd.size > MAX_PLANE_POINTS:
         raise ParameterError("kp", f"{kp.size} x {kd.size} gain pairs exceed the "
-                             f"{MAX_PLANE_POINTS} a several-magnet plane may have (about 1 ms each)")
+                             f"{MAX_PLANE_POINTS} a several-magnet plane may have")
+    for name, axis in (("kp", kp), ("kd", kd)):
+        if axis.size > 1 and not np.all(np.diff(axis) > 0):
+            raise ParameterError(name, "the gains of a plane must increase")
     char = magnet_array(model, layout).characteristic(model.speed(v_ratio))
-    KP, KD = np.meshgrid(kp, kd)
-    return count_array(char, KP, KD).n_unstable
+    return count_array_plane(char, kp, kd).n_unstable
 

@@ -19,6 +19,13 @@ release; every dataset has ``units``, ``dims`` and ``description``):
   datasets (`SweepResult.extra`) are kept as they are;
 * ``/boundaries/<i>/{kp,kd,omega}``: the D-decomposition curve of slice ``i`` (NaN
   rows separate pieces), with further per-sample arrays (`Boundary.extra`).
+
+Several magnets (docs/model.md section 14; nothing of this in a file of one magnet, which
+is unchanged): the root attributes ``n_magnets``, ``magnet_positions`` (m), ``body`` and
+``J`` (kg m^2, NaN for modules); ``/stability/magnet`` (the magnet index, a dimension
+scale) and per slice and magnet ``magnet_kp_min`` (V/m; ``kp_min`` is their largest),
+``magnet_force`` (N), ``magnet_current`` (A); ``/boundaries/<i>/curve``: which of the
+``N`` curves each row is on (-1 on the NaN rows).
 """
 
 from __future__ import annotations
@@ -34,6 +41,7 @@ from numpy.typing import NDArray
 
 from ..errors import UserError
 from .hdf5 import text_attr
+from .sweep_magnets import MAGNET_DATASETS, MagnetLayout, curve_variables, layout_attributes
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import h5py
@@ -49,7 +57,7 @@ Float = NDArray[np.float64]
 
 #: datasets of /stability that `SweepResult` holds in named fields
 KNOWN_DATASETS = {"n_unstable", "branch_points", "kp_min", "eigenvalues", "spectral_abscissa",
-          "n_located_unstable", "branch", "mode"}
+          "n_located_unstable", "branch", "mode", "magnet"}
 N_DESCRIPTION = "number of eigenvalues with Re s > 0 (argument principle); -1 = marginal"
 BP_DESCRIPTION = "s where the dispersion quartic has a double root (not eigenvalues; NaN: none)"
 KPMIN_DESCRIPTION = "the omega = 0 boundary: Kp_min = R I_ss / gap (0 for a contact spring)"
@@ -61,6 +69,7 @@ BOUNDARIES_DESCRIPTION = (
     "D-decomposition curves chi(i omega) = 0 per slice (flat index over the outer axes, "
     "C order); NaN rows separate pieces; the line at kp_min (omega = 0) is not included"
 )
+
 
 
 @dataclass(frozen=True)
@@ -159,6 +168,7 @@ class SliceStack:
         self.spectral_abscissa = None if verdicts_only else np.empty(plane)
         self.n_located = None if verdicts_only else np.empty(plane, np.int8)
         self.boundaries: dict[int, Boundary] = {}
+        self.magnets: dict[str, Float] = {}  # several magnets: (slices, N) per dataset
 
     def __contains__(self, i: int) -> bool:
         return i in self.boundaries
@@ -201,7 +211,13 @@ class SliceStack:
         gattrs["kp_min"] = s.kp_min
         b = np.asarray(s.boundary, dtype=float)
         self.boundaries[i] = Boundary(float(gattrs["v_ratio"]), float(s.kp_min), b[:, 0],
-                                      b[:, 1], b[:, 2], gattrs, extra=_hopf_variables(s))
+                                      b[:, 1], b[:, 2], gattrs,
+                                      extra={**_hopf_variables(s), **curve_variables(s, Variable)})
+        for name, _, _ in MAGNET_DATASETS:
+            value = getattr(s, name, None)
+            if value is not None:
+                per = self.magnets.setdefault(name, np.full((self.n_slices, np.size(value)), np.nan))
+                per[i] = value
 
     def result(self, attrs: Mapping[str, Any]) -> SweepResult:
         """The `SweepResult` of every slice (``attrs``: the root attributes)."""
@@ -211,16 +227,20 @@ class SliceStack:
         eig = self.eigenvalues
         if not self.verdicts_only and eig is None:
             eig = self._slots(1)
+        shape = tuple(ax.size for ax in self.outer)
+        dims = (*(ax.name for ax in self.outer), "magnet")
+        extra = {name: Variable(self.magnets[name].reshape(shape + (-1,)), units, dims, desc)
+                 for name, units, desc in MAGNET_DATASETS if name in self.magnets}
         return SweepResult(
             outer=self.outer, p=self.p, d=self.d, n_unstable=self.n_unstable, attrs=dict(attrs),
             kp_min=self.kp_min, branch_points=self.branch_points, eigenvalues=eig,
             spectral_abscissa=self.spectral_abscissa, n_located_unstable=self.n_located,
-            boundaries=dict(sorted(self.boundaries.items())),
+            boundaries=dict(sorted(self.boundaries.items())), extra=extra,
         )
 
 
 @dataclass(frozen=True)
-class SweepResult:
+class SweepResult(MagnetLayout):
     """A stability sweep in SI units (see the module docstring for the layout).
 
     ``outer`` are the outer axes (``v_ratio`` first), ``p`` the gain-plane columns
@@ -416,6 +436,7 @@ class SweepResult:
     def Kp_min(self) -> float:
         return float(self.attrs["Kp_min"])
 
+
     @property
     def interface(self) -> str:
         return str(self.attrs.get("interface", "ems"))
@@ -513,6 +534,8 @@ class SweepResult:
         shown = {k: v for k, v in self.overrides.items() if k.lower() not in dims}
         if shown:
             text += "; overrides " + ", ".join(f"{k} = {v}" for k, v in shown.items())
+        if self.n_magnets > 1:
+            text += f"; {self.layout_text()}"
         return text
 
     def plot(self, **options: Any) -> Figure:
@@ -576,6 +599,7 @@ def sweep_attributes(config: Config, dims: Sequence[str], physics: Mapping[str, 
         "guideway_model": ",".join(models),
         "interface": config.suspension.kind,
         "axes": ",".join(dims),
+        **layout_attributes(config),  # several magnets only: a file of one magnet is unchanged
     }
 
 

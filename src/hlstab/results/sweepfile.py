@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from ..errors import UserError
 from .hdf5 import coordinate, decoded, dims_of, read_array, required_attr, text_attr
 from .io import DatasetMeta, read_kind, write_dataset
+from .sweep_magnets import boundaries_note, check_magnets
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from .sweep import SweepResult
@@ -92,7 +93,8 @@ def _read_axes(f: h5py.File, path: Path) -> tuple[list[Any], Any, Any]:
     return [axes[a] for a in outer], axes[p_name], axes[d_name]
 
 
-def _read_boundaries(f: h5py.File, wanted: Sequence[int], v: NDArray[Any]) -> dict[int, Any]:
+def _read_boundaries(f: h5py.File, wanted: Sequence[int], v: NDArray[Any],
+                     n_magnets: int = 1) -> dict[int, Any]:
     from .sweep import Boundary
 
     out: dict[int, Any] = {}
@@ -114,10 +116,17 @@ def _read_boundaries(f: h5py.File, wanted: Sequence[int], v: NDArray[Any]) -> di
             sizes.add(g[name].shape[0])
         if len(sizes) != 1:
             raise _fail(path, f"/{key}: kp, kd and omega have different lengths")
+        size = sizes.pop()
         if "criticality" in g:
             crit = np.asarray(g["criticality"][()])
-            if crit.shape != (sizes.pop(),) or not np.isin(crit, (-1, 0, 1)).all():
+            if crit.shape != (size,) or not np.isin(crit, (-1, 0, 1)).all():
                 raise _fail(path, f"/{key}/criticality: one code -1, 0 or 1 per sample expected")
+        if "curve" in g or n_magnets > 1:
+            curve = np.asarray(g["curve"][()]) if "curve" in g else None
+            if (curve is None or curve.shape != (size,) or curve.dtype.kind not in "iu"
+                    or (size and (curve.min() < -1 or curve.max() >= n_magnets))):
+                raise _fail(path, f"/{key}/curve: one curve index -1..{n_magnets - 1} per sample "
+                            "expected")
         attrs = {k: decoded(val) for k, val in g.attrs.items()}
         extra = {name: _variable(ds) for name, ds in g.items()
                  if name not in _BOUNDARY_CURVE and isinstance(ds, h5py.Dataset)}
@@ -185,7 +194,7 @@ def read_sweep_file(cls: type[SweepResult], path: Path, eigenvalues: bool | None
         v = np.asarray(outer[0].values, dtype=float)[
             np.unravel_index(np.arange(n_slices), outer_shape)[0]]
         wanted = range(n_slices) if boundaries is None else boundaries
-        bounds = _read_boundaries(f, wanted, v)
+        bounds = _read_boundaries(f, wanted, v, check_magnets(f, path, outer_shape))
         stored = len(f["boundaries"]) if "boundaries" in f else 0
         complete = len(bounds) == stored and (ev is not None or "eigenvalues" not in st)
     return cls(
@@ -239,6 +248,13 @@ def write_sweep_file(res: SweepResult, path: Path) -> None:
                                  DatasetMeta("1", ("branch",), "branch point index"))
         bp_scale.make_scale("branch")
         scales["branch"] = bp_scale
+        n_magnet = [var.data.shape[-1] for var in res.extra.values() if "magnet" in var.dims]
+        if n_magnet:  # several magnets: the magnet index as a dimension scale
+            m_scale = write_dataset(st, "magnet", np.arange(n_magnet[0]),
+                                    DatasetMeta("1", ("magnet",), "magnet index (the order of "
+                                                "the magnet_positions attribute)"))
+            m_scale.make_scale("magnet")
+            scales["magnet"] = m_scale
         n_ds = write_dataset(st, "n_unstable", res.grid(res.n_unstable).astype(np.int8),
                              DatasetMeta("1", dims3, S.N_DESCRIPTION), chunks=one + (nkd, nkp))
         n_ds.attrs["marginal_value"] = -1
@@ -293,7 +309,7 @@ def _write_boundaries(f: h5py.File, res: SweepResult) -> None:
     from . import sweep as S
 
     bgroup = f.create_group("boundaries")
-    bgroup.attrs["description"] = S.BOUNDARIES_DESCRIPTION
+    bgroup.attrs["description"] = S.BOUNDARIES_DESCRIPTION + boundaries_note(res)
     units = {"kp": res.p.units, "kd": res.d.units, "omega": "rad/s"}
     for i in range(res.n_slices):
         b = res.boundaries.get(i)

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["MAX_WALL_SECONDS", "Estimate", "available_memory", "check_atlas", "check_simulation",
-           "format_bytes", "format_seconds"]
+           "check_time", "format_bytes", "format_seconds"]
 
 BYTES_PER_POINT_EIG = 4096
 BYTES_PER_POINT_VERDICTS = 256
@@ -154,6 +154,13 @@ def _refuse_time(est: Estimate, source: str, words: tuple[str, str, str],
         notify(f"{why}: up to about {format_seconds(est.seconds)} (estimate)")
 
 
+def check_time(est: Estimate, source: str, words: tuple[str, str, str],
+               notify: Callable[[str], None] | None = None) -> None:
+    """Refuse (one line) ``est`` if its wall time exceeds `MAX_WALL_SECONDS`, announce it
+    through ``notify`` above `NOTE_SECONDS`; ``words`` = (config keys, what, how to fix)."""
+    _refuse_time(est, source, words, notify)
+
+
 def estimate_atlas(plan: Any, workers: int, piece: int) -> Estimate:
     """The `Estimate` of the atlas ``plan`` (`hlstab.runs.atlas.AtlasPlan`) on ``workers``
     local workers with pieces of ``piece`` points."""
@@ -190,8 +197,12 @@ def check_atlas(plan: Any, workers: int, source: str = "<config>",
                         "point is beyond any memory; shorten duration or raise output_step")
     from .atlas import PIECE_POINTS
 
-    est = estimate_atlas(plan, workers, PIECE_POINTS)
+    magnets = getattr(plan, "n_magnets", 1)
+    est = (estimate_atlas(plan, workers, PIECE_POINTS) if magnets == 1
+           else estimate_array_atlas(plan, workers))
     what = f"{plan.n_slices * plan.n_inner:,} points of {int(samples):,} samples"
+    if magnets > 1:
+        what += f" with {magnets} magnets"
     _refuse_memory(est, source, ("[atlas] duration, output_step, Kp, Kd",
                                  f"{what} on {max(1, workers)} worker(s)",
                                  "shorten duration, raise output_step, use fewer workers or "
@@ -210,24 +221,58 @@ REFERENCE_SECONDS_1E5 = 24.0
 FAST_BYTES_PER_SAMPLE = 400
 
 
-def check_simulation(solver: str, duration: float, output_step: float, time_step: float,
-                     source: str = "<config>") -> Estimate:
-    """Refuse (one line) a simulation whose memory or time would not fit."""
+def check_simulation(solver: str, duration: float, output_step: float, time_step: float,  # noqa: PLR0913
+                     source: str = "<config>", magnets: int = 1) -> Estimate:
+    """Refuse (one line) a simulation whose memory or time would not fit; ``magnets``
+    several magnets: memory per magnet, the reference solver's time per pair."""
     if not (duration > 0 and output_step > 0 and time_step > 0):
         return Estimate(0, 0, 0, 0)  # the solvers name the bad value
     if solver == "reference":
         steps = duration / min(time_step, output_step)
-        est = Estimate(0, 0, WORKER_BASE + int(min(steps, 1e15) * REFERENCE_BYTES_PER_STEP), 0,
-                       REFERENCE_SECONDS_1E5 * (steps / 1e5) ** 1.5)
+        est = Estimate(0, 0, WORKER_BASE + int(min(steps, 1e15) * REFERENCE_BYTES_PER_STEP
+                                               * magnets * magnets), 0,
+                       REFERENCE_SECONDS_1E5 * (steps / 1e5) ** 1.5 * magnets * magnets)
         what = f"the reference solver's {steps:.3g} steps"
         keys = "[simulation] time_step, duration"
         fix = "raise time_step, shorten duration, or use solver = 'fast'"
     else:
         samples = duration / output_step
-        est = Estimate(0, 0, WORKER_BASE + int(min(samples, 1e15) * FAST_BYTES_PER_SAMPLE), 0)
+        est = Estimate(0, 0, WORKER_BASE + int(min(samples, 1e15) * FAST_BYTES_PER_SAMPLE
+                                               * magnets), 0)
         what = f"{samples:.3g} output samples"
         keys = "[simulation] output_step, duration"
         fix = "raise output_step or shorten duration"
     _refuse_memory(est, source, (keys, what, fix))
     _refuse_time(est, source, (keys, what, fix), None)
     return est
+
+
+#: wall seconds per simulated second of one point of an atlas of ``N`` magnets, over ``N^2``:
+#: the ``N``-magnet fast solver on two magnets (64 fit states) took 0.23-0.62 s per simulated
+#: second at 0.5 c_cr, and a 12 x 12 atlas of 2 s runs at 1.3 c_cr 0.64 s per point and
+#: simulated second (measured on the 2-core project machine under load); its work grows
+#: with the fit's states (about 32 per magnet) and the Jacobian's size
+ARRAY_SECONDS_PER_SIM_SECOND = 0.18
+#: wall seconds of one slice's matrix fit per magnet (1.4-5.3 s measured for 2-3 magnets)
+ARRAY_FIT_SECONDS = 3.0
+#: wall seconds per gain pair of the ``N``-magnet certified count (about 1 ms)
+ARRAY_LINEAR_PER_POINT = 1e-3
+
+
+def estimate_array_atlas(plan: Any, workers: int) -> Estimate:
+    """The `Estimate` of the atlas ``plan`` of ``plan.n_magnets > 1`` magnets
+    (`hlstab.runs.atlas_array`: one whole fast-solver run per point, no early stop)."""
+    st = plan.settings
+    n = int(plan.n_magnets)
+    samples = int(st.duration / st.output_step)
+    gains = plan.axis("Kp").values.size * plan.axis("Kd").values.size
+    points = plan.n_slices * plan.n_inner
+    work = WORKER_BASE + (samples + 1) * n * FAST_BYTES_PER_SAMPLE + gains * BYTES_PER_POINT_EIG
+    stored = points * (ATLAS_STORED_PER_POINT + 2)
+    seconds = (points * st.duration * ARRAY_SECONDS_PER_SIM_SECOND * n * n
+               + plan.n_slices * (ARRAY_FIT_SECONDS * n + gains * ARRAY_LINEAR_PER_POINT))
+    parallel = max(1, min(workers, plan.n_slices * plan.parts_per_slice))
+    main = WORKER_BASE + 2 * stored
+    if workers <= 1:
+        return Estimate(0, 0, main + work, stored, seconds)
+    return Estimate(work, workers, main, stored, seconds / parallel)
