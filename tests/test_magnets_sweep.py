@@ -123,8 +123,20 @@ def test_per_magnet_steady_state_and_layout_in_the_file(two: tuple[Config, Path]
     assert res.layout_text() == "magnets: 2 modules at -2.5 m, 2.5 m"
     assert "magnets: 2 modules" in res.summary()
     assert "magnets = [-2.5, 2.5]" in res.config_text  # provenance: the resolved config
-    with h5py.File(path) as f:  # the file says what several magnets do not have yet
-        assert "no Hopf criticality" in f["boundaries"].attrs["description"]
+    with h5py.File(path) as f:  # the file says what the boundary rows carry
+        assert "curve index" in f["boundaries"].attrs["description"]
+    # the Hopf criticality along the rows is array_hopf's on the file's own rows
+    from hlstab.linear.array_hopf import array_boundary_criticality
+
+    model = build_model(cfg, several_magnets=True)
+
+    for i, v in enumerate(res.v_ratio):
+        b = res.boundaries[i]
+        ell, crit, _ = array_boundary_criticality(model.magnet_array(), model.speed(v),
+                                                  np.column_stack([b.kp, b.kd, b.omega]))
+        np.testing.assert_array_equal(b.extra["criticality"].data, crit)
+        np.testing.assert_array_equal(b.extra["ell"].data, ell)
+        assert {-1, 1} <= set(np.unique(crit).tolist())
     model = build_model(cfg, several_magnets=True)
     for i, v in enumerate(res.v_ratio):
         ss = model.magnet_array().steady_state(model.speed(v))
@@ -227,11 +239,13 @@ def test_the_dask_backend_gives_the_same_file(two: tuple[Config, Path], tmp_path
 
 
 def test_a_sweep_too_long_for_several_magnets_is_refused_before_it_starts() -> None:
-    cfg = config_from_dict({"vehicle": {"magnets": ["-6 m", "6 m"]}})  # the published grids
-    with pytest.raises(UserError, match=r"\[sweep\] Kp, Kd, v_ratio: .*with 2 magnets and eigenvalues "
-                       r"would take"):
-        compute_sweep(cfg)
-    # verdicts only (about 1.5 ms a point): started (here on a plane small enough to finish)
+    # 500 speeds x 201 x 201 gains, verdicts only: about 20 million points of 1.5 ms
+    cfg = config_from_dict({"vehicle": {"magnets": ["-6 m", "6 m"]},
+                            "sweep": {"v_ratio": {"start": 0.1, "stop": 2.0, "num": 500}}})
+    with pytest.raises(UserError, match=r"\[sweep\] Kp, Kd, v_ratio: 500 gain planes of 40,401 points "
+                       r"with 2 magnets would take"):
+        compute_sweep(cfg, verdicts_only=True)
+    # a plane small enough to finish is started
     small = config_from_dict({**TWO, "sweep": {**TWO["sweep"], "v_ratio": 0.5}})
     assert compute_sweep(small, verdicts_only=True).n_unstable.shape == (1, 3, 4)
 
@@ -333,17 +347,19 @@ def test_a_count_the_located_zeros_contradict_is_redone_by_the_verdict() -> None
     assert (eig[0, 0].real > 0).sum() == 2 and not (eig[1, 0].real > 0).any()
 
 
-def test_a_boundary_with_hopf_criticality_is_drawn_by_criticality(two: tuple[Config, Path]) -> None:
-    from dataclasses import replace
-
-    from hlstab.results.sweep import Variable
-
+def test_the_sub_critical_parts_of_the_curves_are_drawn_under_a_halo(two: tuple[Config, Path]) -> None:
     _, path = two
     res = SweepResult.from_hdf5(path)
-    b = res.boundaries[0]
-    crit = np.where(np.isnan(b.kp), 0, -1).astype(np.int8)  # super-critical everywhere
-    marked = replace(b, extra={**b.extra, "criticality": Variable(crit, "1", ("sample",))})
-    fig = replace(res, boundaries={**res.boundaries, 0: marked}).plot()
-    ax = next(a for a in fig.axes if a.get_label() == f"v_ratio={res.v_ratio[0]:.12g}")
-    gids = {ln.get_gid() for ln in ax.get_lines()}
-    assert "boundary" in gids and not {"boundary-0", "boundary-1"} & gids
+    fig = res.plot()
+    for i, v in enumerate(res.v_ratio):
+        ax = next(a for a in fig.axes if a.get_label() == f"v_ratio={v:.12g}")
+        b = res.boundaries[i]
+        crit = np.asarray(b.extra["criticality"].data)
+        halo = [ln for ln in ax.get_lines() if ln.get_gid() == "subcritical"]
+        inside = (b.kp >= res.kp[0]) & (b.kp <= res.kp[-1]) & (b.kd >= res.kd[0]) & (b.kd <= res.kd[-1])
+        assert bool(halo) == bool((crit[inside] == 1).any())
+        if halo:  # the halo runs over the sub-critical rows (kV units)
+            x = np.asarray(halo[0].get_xdata(), dtype=float)
+            assert np.isin(np.round(b.kp[inside & (crit == 1)] / 1e3, 9), np.round(x, 9)).all()
+    labels = {t.get_text() for t in fig.legends[0].get_texts()}
+    assert {"boundary 1 of 2", "boundary 2 of 2"} <= labels

@@ -198,7 +198,7 @@ def test_commands_of_one_magnet_refuse_several_instead_of_computing_one(tmp_path
         build_model(cfg)
     path = tmp_path / "two.toml"
     path.write_text('[vehicle]\nmagnets = ["-6 m", "6 m"]\n')
-    for command in ("simulate", "cycles", "atlas"):
+    for command in ("cycles", "basin"):
         out = tmp_path / f"{command}.h5"
         assert_user_error(*cli_invoke(command, path, "-o", out), "[vehicle] magnets: ",
                           "handles one magnet")

@@ -19,13 +19,17 @@
 * Per magnet: ``Kp_min,n`` (the slice's ``kp_min`` is the largest: below it some magnet
   is unstable at ``omega = 0``), the steady forces and currents.
 
-The Hopf criticality along the curves (section 11) is not computed for ``N > 1`` here
-(the slice has no ``boundary_ell``/``boundary_criticality``/``bautin``): it comes from the
-N-magnet Hopf module once that is on main.
+* The Hopf criticality along the curves (section 11 with the matrix null vectors of
+  ``chi_N``): `hlstab.linear.array_hopf.array_boundary_criticality` on the boundary rows,
+  the same ``(ell, criticality, bautin)`` as the single magnet's.
 
-`count_plane` and `locate_plane` are the only call sites of the per-point functions, so
-that a faster plane-wide entry (the row-crossing count, eigenvalues continued across the
-grid) is a one-line switch in each.
+The count stays the argument principle at every point: the plane-wide row-crossing count
+(`hlstab.linear.array_count.count_array_plane`) disagreed with it (and with the per-point
+verdict) at one point of configs/two-modules.toml's chart (0.5 c_cr, 7.5 kV/m, 4.17 kV s/m:
+0 against 2 unstable), so it is not used here until it agrees.
+
+`count_plane` and `locate_plane` are the one call site each of the count and of the
+eigenvalue search.
 """
 
 from __future__ import annotations
@@ -39,9 +43,11 @@ from ..model.bridge import Model
 from ..model.guideway import MAX_BRANCH_POINTS
 from ..model.magnets import ArrayCharacteristic
 from .array_count import count_array
+from .array_eigen import array_eigenvalues_plane
+from .array_hopf import array_boundary_criticality
 from .boundaries import boundary_pieces
 from .counting import MARGINAL, GainPlane
-from .magnets import array_eigenvalues, array_verdict, boundary_curves
+from .magnets import array_verdict, boundary_curves
 from .numerics import Numerics
 
 __all__ = ["ArraySlice", "array_boundary", "count_plane", "evaluate_array_slice", "locate_plane",
@@ -80,14 +86,11 @@ def count_plane(char: ArrayCharacteristic, kp: Float, kd: Float, numerics: Numer
 def locate_plane(
     char: ArrayCharacteristic, kp: Float, kd: Float, numerics: Numerics, n_unstable: NDArray[np.int8],
 ) -> Complex:
-    """Zeros of ``chi_N`` at every grid point, ``(kd.size, kp.size, modes)`` NaN-padded (each
-    point's sorted by imaginary then real part), told the counts: `array_eigenvalues` one
-    point at a time (about 30-50 ms a point on the project machine)."""
-    nkd, nkp = n_unstable.shape
-    found = [array_eigenvalues(char, float(kp[j]), float(kd[i]), max(int(n_unstable[i, j]), 0),
-                               numerics)[0]
-             for i in range(nkd) for j in range(nkp)]  # no grid batch of the Newton yet
-    return _padded(found, (nkd, nkp))
+    """Zeros of ``chi_N`` at every grid point, ``(kd.size, kp.size, modes)`` NaN-padded,
+    told the counts: `hlstab.linear.array_eigen.array_eigenvalues_plane` (continued across
+    the grid from coarse points; `hlstab.linear.magnets.array_eigenvalues` is the per-point
+    search it falls back on)."""
+    return array_eigenvalues_plane(char, kp, kd, numerics, n_unstable)
 
 
 def _padded(found: list[Complex], shape: tuple[int, int]) -> Complex:
@@ -180,6 +183,9 @@ def evaluate_array_slice(
     bp[: pts.size] = pts
     out: dict[str, NDArray] = {"boundary": boundary, "branch_points": bp,
                                "kp_min": np.array(float(np.max(steady.Kp_min)))}
+    # the Hopf criticality along the curves (docs/model.md sections 11 and 14)
+    out["boundary_ell"], out["boundary_criticality"], out["bautin"] = array_boundary_criticality(
+        char.array, char.v, boundary)
     if not verdicts_only:
         eig, counts = plane_eigenvalues(char, kp, kd, numerics, counts)
         out["eigenvalues"] = eig

@@ -109,8 +109,8 @@ class Model:
 
 
 #: what `build_model` says to a caller that handles one magnet about a vehicle of several
-ONE_MAGNET_ONLY = ("this computation handles one magnet; the vehicle has {n} (several magnets: "
-                   "hlstab sweep, info and plot)")
+ONE_MAGNET_ONLY = ("this computation handles one magnet; the vehicle has {n} (docs/magnets.md "
+                   "lists the commands that take several)")
 
 
 def build_model(config: Config, several_magnets: bool = False) -> Model:

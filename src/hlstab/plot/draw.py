@@ -190,6 +190,15 @@ def draw_boundary_by_curve(ax: Axes, data: SweepData, b: Any, **kw: Any) -> set[
         part = replace(b, kp=np.where(keep, b.kp, np.nan), kd=np.where(keep, b.kd, np.nan), extra={})
         draw_boundary(ax, data, part, zorder=3, gid=f"boundary-{j}", **{**curve_style(j), **kw})
         drawn.add(int(j))
+    if "criticality" in b.extra:  # the sub-critical parts under a halo, the Bautin points
+        crit = np.asarray(b.extra["criticality"].data, dtype=int)
+        sub = crit == 1
+        sub[1:] |= (crit[1:] != 1) & (crit[:-1] == 1) & (curve[1:] == curve[:-1])
+        if sub.any():
+            halo = replace(b, kp=np.where(sub, b.kp, np.nan), kd=np.where(sub, b.kd, np.nan), extra={})
+            draw_boundary(ax, data, halo, zorder=2, gid="subcritical", color=SUBCRITICAL, lw=5.0,
+                          alpha=0.35)
+        draw_bautin_points(ax, data, b)
     return drawn
 
 
@@ -219,6 +228,13 @@ def draw_boundary_by_criticality(ax: Axes, data: SweepData, b: Any) -> set[int]:
         part = replace(b, kp=kp, kd=kd, extra={})
         draw_boundary(ax, data, part, zorder=3, gid="boundary", **style)
         drawn.add(c)
+    if draw_bautin_points(ax, data, b):
+        drawn.add(2)
+    return drawn
+
+
+def draw_bautin_points(ax: Axes, data: SweepData, b: Any) -> bool:
+    """The boundary's Bautin points inside the chart (``gid = "bautin"``); True if any."""
     if "bautin_kp" in b.extra and b.extra["bautin_kp"].data.size:
         x = shown_axis(data.p).shown(b.extra["bautin_kp"].data)
         y = shown_axis(data.d).shown(b.extra["bautin_kd"].data)
@@ -229,8 +245,8 @@ def draw_boundary_by_criticality(ax: Axes, data: SweepData, b: Any) -> set[int]:
         if inside.any():
             ax.plot(x[inside], y[inside], "D", color="#d55e00", mec="black", mew=0.6, ms=4.5,
                     zorder=5, clip_on=True, gid="bautin")
-            drawn.add(2)
-    return drawn
+            return True
+    return False
 
 
 def param_text(data: SweepData, i: int) -> str:

@@ -20,6 +20,7 @@ from ..errors import UserError
 from .data import SweepData
 from .draw import (
     CRITICALITY_STYLE,
+    SUBCRITICAL,
     cell_edges,
     curve_style,
     draw_boundary,
@@ -134,10 +135,10 @@ def _verdict_panel(ax: Axes, data: SweepData, i: int) -> bool:
     marg = n < 0
     mark_marginal(ax, data, marg)
     b = data.boundaries.get(i)
-    if b is not None and "criticality" in b.extra:  # Hopf criticality (issue 10) first
+    if b is not None and "curve" in b.extra:  # several magnets: a style per curve, a halo
+        draw_boundary_by_curve(ax, data, b)      # on the sub-critical parts
+    elif b is not None and "criticality" in b.extra:  # Hopf criticality (issue 10)
         draw_boundary_by_criticality(ax, data, b)
-    elif b is not None and "curve" in b.extra:  # several magnets: one style per curve
-        draw_boundary_by_curve(ax, data, b)
     elif b is not None:
         draw_boundary(ax, data, b, color="black", lw=1.0, zorder=3)
     return bool(marg.any())
@@ -160,11 +161,18 @@ def layout_title(data: SweepData) -> str | None:
 
 def _curve_handles(fig: Figure, data: SweepData, **kw: Any) -> list[Any]:
     """Legend entries of the curves of several magnets drawn (found by their gid)."""
-    drawn = sorted({int(str(ln.get_gid())[len("boundary-"):]) for ax in fig.axes
-                    for ln in ax.get_lines() if str(ln.get_gid()).startswith("boundary-")})
+    gids = {str(ln.get_gid()) for ax in fig.axes for ln in ax.get_lines()}
+    drawn = sorted(int(g[len("boundary-"):]) for g in gids if g.startswith("boundary-"))
     n = data.n_magnets
-    return [Line2D([], [], label=f"boundary {j + 1} of {n}", **{**curve_style(j), **kw})
-            for j in drawn]
+    out: list[Any] = [Line2D([], [], label=f"boundary {j + 1} of {n}", **{**curve_style(j), **kw})
+                      for j in drawn]
+    if "subcritical" in gids:
+        out.append(Line2D([], [], color=SUBCRITICAL, lw=5.0, alpha=0.35,
+                          label="sub-critical Hopf (halo)"))
+    if "bautin" in gids:
+        out.append(Line2D([], [], color="#d55e00", marker="D", mec="black", mew=0.6, ms=4.5,
+                          ls="none", label="Bautin point"))
+    return out
 
 
 def _criticality_handles(fig: Figure) -> list[Any]:

@@ -245,10 +245,11 @@ def _backend(options: SweepOptions, plan: SweepPlan, magnets: int = 1) -> Iterat
 
 
 #: CPU seconds per grid point of a slice of two magnets, with eigenvalues and verdicts only
-#: (`hlstab.linear.array_plane`: the argument principle at every point, 0.8-1.5 ms, and the
-#: eigenvalues one point at a time, 30-50 ms; 2-core project machine under load); ``N``
-#: magnets cost about ``2^(N - 2)`` times as much (the expansion of chi in the gains)
-ARRAY_CPU_PER_POINT = {True: 50e-3, False: 1.5e-3}
+#: (`hlstab.linear.array_plane`: the argument principle at every point, 0.8-1.5 ms, the
+#: eigenvalues plane-wide and the Hopf criticality little besides: configs/two-modules.toml,
+#: 1250 points, 3.4 s; 2-core project machine under load); ``N`` magnets cost about
+#: ``2^(N - 2)`` times as much (the expansion of chi in the gains)
+ARRAY_CPU_PER_POINT = {True: 3e-3, False: 1.5e-3}
 
 
 def check_magnets(config: Config, plan: SweepPlan, options: SweepOptions, workers: int,
