@@ -132,7 +132,7 @@ def test_the_linear_part_is_the_certified_count(pair: tuple[Path, Path]) -> None
 
     cfg, out = pair
     res = AtlasResult.from_hdf5(out)
-    model = build_model(load_config(cfg))
+    model = build_model(load_config(cfg), several_magnets=True)
     counts = magnet_array_gain_plane(model, model.layout, 0.5, res.axes["kp"], res.axes["kd"])
     assert np.array_equal(res.n_unstable[0], counts)
     steady = model.array_steady_state(0.5)

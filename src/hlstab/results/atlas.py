@@ -61,7 +61,7 @@ def assemble_atlas(config: Config, plan: AtlasPlan, load: Callable[[int], dict[s
     from ..model.bridge import build_model
     from .io import provenance
 
-    model = build_model(config)
+    model = build_model(config, several_magnets=True)  # the atlas of several magnets too
     outer_shape = plan.outer_shape
     cont = ("direction",) if plan.continuation else ()
     dims = tuple(_dim(ax.name) for ax in plan.outer) + cont + tuple(_dim(ax.name) for ax in plan.inner)

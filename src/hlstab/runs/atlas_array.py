@@ -39,7 +39,8 @@ BOUNDARY_OMEGA = np.geomspace(0.1, 3000.0, 1200)
 def _model(config: Config, params: dict[str, float]) -> Any:
     from ..model.bridge import build_model
 
-    return build_model(config.with_parameters(params) if params else config)  # type: ignore[arg-type]
+    return build_model(config.with_parameters(params) if params else config,  # type: ignore[arg-type]
+                       several_magnets=True)
 
 
 def array_plant(config: Config, plan: Any, s: int) -> ArrayPlant:
