@@ -1,9 +1,8 @@
 """The gain plane of several magnets at one speed (docs/model.md sections 7 and 14): what
 `hlstab.linear.plane.evaluate_slice` computes for a model of ``N > 1`` magnets.
 
-* The count: certified, from the ``N`` zeta-root curves with the single magnet's row
-  crossings per curve, the argument principle where they do not settle a point
-  (`count_plane`, through `hlstab.linear.array_count.count_array_plane`).
+* The count: the certified argument-principle count of ``chi_N`` at every grid point
+  (`count_plane`, through `hlstab.linear.array_count.count_array`; about 1 ms a point).
 * The boundary: the ``N`` D-decomposition curves of `hlstab.linear.magnets.boundary_curves`
   (the roots of a degree-``N`` polynomial in ``zeta = Kp + i omega Kd``), sampled in
   ``omega`` until consecutive samples near the chart are at most ``curve_resolution`` grid
@@ -12,8 +11,7 @@
   between curves, and ``curve`` (one int8 per row: which root ``0..N-1``; -1 on the NaN
   rows) so that a chart can style the curve families.
 * The eigenvalues (`plane_eigenvalues`): the zeros of ``chi_N`` at every grid point
-  (`locate_plane`: `hlstab.linear.array_eigen.array_eigenvalues_plane`, continued across
-  the grid and told the count); where the located
+  (`locate_plane`: `hlstab.linear.magnets.array_eigenvalues`, told the count); where the located
   right-half-plane zeros disagree with the count the point is redone by
   `hlstab.linear.magnets.array_verdict` (the count resampled beside the located zeros,
   the deflated search, marginal where they still disagree), so that every counted unstable
@@ -21,11 +19,17 @@
 * Per magnet: ``Kp_min,n`` (the slice's ``kp_min`` is the largest: below it some magnet
   is unstable at ``omega = 0``), the steady forces and currents.
 
-The Hopf criticality along the curves (section 11) is not computed for ``N > 1`` here
-(the slice has no ``boundary_ell``/``boundary_criticality``/``bautin``): it comes from the
-N-magnet Hopf module once that is on main.
+* The Hopf criticality along the curves (section 11 with the matrix null vectors of
+  ``chi_N``): `hlstab.linear.array_hopf.array_boundary_criticality` on the boundary rows,
+  the same ``(ell, criticality, bautin)`` as the single magnet's.
 
-`count_plane` and `locate_plane` are the only call sites of the plane-wide entries.
+The count stays the argument principle at every point: the plane-wide row-crossing count
+(`hlstab.linear.array_count.count_array_plane`) disagreed with it (and with the per-point
+verdict) at one point of configs/two-modules.toml's chart (0.5 c_cr, 7.5 kV/m, 4.17 kV s/m:
+0 against 2 unstable), so it is not used here until it agrees.
+
+`count_plane` and `locate_plane` are the one call site each of the count and of the
+eigenvalue search.
 """
 
 from __future__ import annotations
@@ -38,8 +42,9 @@ from numpy.typing import NDArray
 from ..model.bridge import Model
 from ..model.guideway import MAX_BRANCH_POINTS
 from ..model.magnets import ArrayCharacteristic
-from .array_count import count_array_plane
+from .array_count import count_array
 from .array_eigen import array_eigenvalues_plane
+from .array_hopf import array_boundary_criticality
 from .boundaries import boundary_pieces
 from .counting import MARGINAL, GainPlane
 from .magnets import array_verdict, boundary_curves
@@ -73,18 +78,18 @@ class ArraySlice:
 
 def count_plane(char: ArrayCharacteristic, kp: Float, kd: Float, numerics: Numerics) -> NDArray[np.int8]:
     """Certified counts on the grid ``kp`` x ``kd``, shape ``(kd.size, kp.size)``, ``MARGINAL``
-    where marginal: from the ``N`` zeta-root curves, the single magnet's row crossings per
-    curve, points the curves do not settle counted by the argument principle
-    (`hlstab.linear.array_count.count_array_plane`)."""
-    return np.asarray(count_array_plane(char, kp, kd, numerics).n_unstable, dtype=np.int8)
+    where marginal: the batched argument principle at every point (`count_array`)."""
+    KP, KD = np.meshgrid(kp, kd)
+    return np.asarray(count_array(char, KP, KD, numerics).n_unstable, dtype=np.int8)
 
 
 def locate_plane(
     char: ArrayCharacteristic, kp: Float, kd: Float, numerics: Numerics, n_unstable: NDArray[np.int8],
 ) -> Complex:
-    """Zeros of ``chi_N`` at every grid point, ``(kd.size, kp.size, modes)`` NaN-padded, told
-    the counts: continued across the grid from a coarse search
-    (`hlstab.linear.array_eigen.array_eigenvalues_plane`)."""
+    """Zeros of ``chi_N`` at every grid point, ``(kd.size, kp.size, modes)`` NaN-padded,
+    told the counts: `hlstab.linear.array_eigen.array_eigenvalues_plane` (continued across
+    the grid from coarse points; `hlstab.linear.magnets.array_eigenvalues` is the per-point
+    search it falls back on)."""
     return array_eigenvalues_plane(char, kp, kd, numerics, n_unstable)
 
 
@@ -178,6 +183,9 @@ def evaluate_array_slice(
     bp[: pts.size] = pts
     out: dict[str, NDArray] = {"boundary": boundary, "branch_points": bp,
                                "kp_min": np.array(float(np.max(steady.Kp_min)))}
+    # the Hopf criticality along the curves (docs/model.md sections 11 and 14)
+    out["boundary_ell"], out["boundary_criticality"], out["bautin"] = array_boundary_criticality(
+        char.array, char.v, boundary)
     if not verdicts_only:
         eig, counts = plane_eigenvalues(char, kp, kd, numerics, counts)
         out["eigenvalues"] = eig
