@@ -10,7 +10,10 @@ times, on one core and in this process,
 * two magnets (two modules 5 m apart; a rigid 12 m pair): `count_array_plane` (the row
   crossings of the N boundary curves) and `array_eigenvalues_plane`;
 
-and prints the totals and their ratio to the single magnet's.  ``--check`` also counts a
+and prints the totals and their ratio to the single magnet's; then the same for what
+`hlstab sweep` runs per speed (`hlstab.linear.plane.evaluate_slice`: for several magnets
+the count certified by recounting every point beside a change of the curve count, and the
+Hopf criticality of the boundary, for both).  ``--check`` also counts a
 coarse sub-grid of every plane by the brute-force argument principle (`count_array`) and
 reports mismatches (0 expected), and checks that the located unstable eigenvalues equal
 the count.  ``--points`` adds the one-point verdicts of `magnet_array_verdict`::
@@ -39,6 +42,8 @@ from hlstab.linear.boundaries import boundary_pieces
 from hlstab.linear.counting import GainPlane, count_gain_plane
 from hlstab.linear.eigenvalues import eigenvalues_gain_plane, vehicle_eigenvalues
 from hlstab.linear.magnets import Layout, magnet_array, magnet_array_verdict
+from hlstab.linear.numerics import Numerics
+from hlstab.linear.plane import evaluate_slice
 from hlstab.model import build_model
 from hlstab.model.bridge import Model
 from hlstab.model.characteristic import Characteristic
@@ -98,6 +103,30 @@ def machine() -> str:
             f"Python {platform.python_version()}, numpy {np.__version__}")
 
 
+def sweep_slices(model: Model, layouts: dict[str, Layout], speeds: np.ndarray,
+                 plane: GainPlane) -> None:
+    """What hlstab sweep runs per speed (`evaluate_slice`): for several magnets the certified
+    count (curve crossings, every point beside a change recounted), the boundary, the
+    eigenvalues and the Hopf criticality; the same for one magnet."""
+    print("as hlstab sweep runs it (evaluate_slice: count, boundary, eigenvalues, criticality)")
+    numerics = Numerics()
+    t0 = time.process_time()
+    for v in speeds:
+        evaluate_slice(model, float(v), plane, numerics)
+    t_sweep1 = time.process_time() - t0
+    print(f"  {'one magnet':28s} {t_sweep1:8.2f} s CPU")
+    for name, layout in layouts.items():
+        veh: dict[str, object] = {"magnets": [f"{x} m" for x in layout.positions], "body": layout.body}
+        if layout.J is not None:
+            veh["J"] = layout.J
+        several = build_model(hlstab.load_config({"vehicle": veh}), several_magnets=True)
+        t0 = time.process_time()
+        for v in speeds:
+            evaluate_slice(several, float(v), plane, numerics)
+        t = time.process_time() - t0
+        print(f"  {name:28s} {t:8.2f} s CPU   ({t / t_sweep1:.2f} x one magnet)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--speeds", type=int, default=20, help="speeds of 0.1 .. 2.0 c_cr")
@@ -138,6 +167,7 @@ def main() -> None:
         if args.check:
             bad = sum(array_plane(model, layout, float(v), plane, args.check)[1] for v in speeds)
             print(f"  {'':28s} brute-force check every {args.check}th line: {bad} mismatches")
+    sweep_slices(model, layouts, speeds, plane)
     if args.points:
         one = {"N = 1": Layout((0.0,)), **layouts}
         for v_ratio, kp, kd in POINTS:

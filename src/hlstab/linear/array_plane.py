@@ -1,8 +1,8 @@
 """The gain plane of several magnets at one speed (docs/model.md sections 7 and 14): what
 `hlstab.linear.plane.evaluate_slice` computes for a model of ``N > 1`` magnets.
 
-* The count: the certified argument-principle count of ``chi_N`` at every grid point
-  (`count_plane`, through `hlstab.linear.array_count.count_array`; about 1 ms a point).
+* The count: certified, from the ``N`` zeta-root curves' row crossings, every point beside
+  a change of that count recounted by the argument principle (`count_plane`).
 * The boundary: the ``N`` D-decomposition curves of `hlstab.linear.magnets.boundary_curves`
   (the roots of a degree-``N`` polynomial in ``zeta = Kp + i omega Kd``), sampled in
   ``omega`` until consecutive samples near the chart are at most ``curve_resolution`` grid
@@ -23,11 +23,6 @@
   ``chi_N``): `hlstab.linear.array_hopf.array_boundary_criticality` on the boundary rows,
   the same ``(ell, criticality, bautin)`` as the single magnet's.
 
-The count stays the argument principle at every point: the plane-wide row-crossing count
-(`hlstab.linear.array_count.count_array_plane`) disagreed with it (and with the per-point
-verdict) at one point of configs/two-modules.toml's chart (0.5 c_cr, 7.5 kV/m, 4.17 kV s/m:
-0 against 2 unstable), so it is not used here until it agrees.
-
 `count_plane` and `locate_plane` are the one call site each of the count and of the
 eigenvalue search.
 """
@@ -42,7 +37,7 @@ from numpy.typing import NDArray
 from ..model.bridge import Model
 from ..model.guideway import MAX_BRANCH_POINTS
 from ..model.magnets import ArrayCharacteristic
-from .array_count import count_array
+from .array_count import count_array, count_array_plane
 from .array_eigen import array_eigenvalues_plane
 from .array_hopf import array_boundary_criticality
 from .boundaries import boundary_pieces
@@ -50,8 +45,8 @@ from .counting import MARGINAL, GainPlane
 from .magnets import array_verdict, boundary_curves
 from .numerics import Numerics
 
-__all__ = ["ArraySlice", "array_boundary", "count_plane", "evaluate_array_slice", "locate_plane",
-           "plane_eigenvalues"]
+__all__ = ["ArraySlice", "array_boundary", "beside_changes", "count_plane", "evaluate_array_slice",
+           "locate_plane", "plane_eigenvalues"]
 
 Float = NDArray[np.float64]
 Complex = NDArray[np.complex128]
@@ -78,9 +73,34 @@ class ArraySlice:
 
 def count_plane(char: ArrayCharacteristic, kp: Float, kd: Float, numerics: Numerics) -> NDArray[np.int8]:
     """Certified counts on the grid ``kp`` x ``kd``, shape ``(kd.size, kp.size)``, ``MARGINAL``
-    where marginal: the batched argument principle at every point (`count_array`)."""
-    KP, KD = np.meshgrid(kp, kd)
-    return np.asarray(count_array(char, KP, KD, numerics).n_unstable, dtype=np.int8)
+    where marginal: from the ``N`` zeta-root curves with the single magnet's row crossings
+    per curve (`hlstab.linear.array_count.count_array_plane`), then every point next to a
+    change of that count (and every marginal one) counted again by the argument principle
+    at the point (`count_array`), which decides.
+
+    The recount is what certifies: the curve count alone placed crossings of two curves a
+    few tens of V/m apart on the wrong side of a grid point (two modules 12.5 m apart, 0.5
+    c_cr, Kp 7.5 kV/m, Kd 4.17 kV s/m: 0 instead of 2; 25 m apart at 0.1 c_cr). A crossing
+    placed wrongly by less than a grid cell leaves the wrong point next to a change of the
+    curve count, so the points beside every change are the ones to recount."""
+    counts = np.asarray(count_array_plane(char, kp, kd, numerics).n_unstable, dtype=np.int8)
+    edge = beside_changes(counts)
+    if edge.any():
+        KP, KD = np.meshgrid(kp, kd)
+        counts[edge] = count_array(char, KP[edge], KD[edge], numerics).n_unstable
+    return counts
+
+
+def beside_changes(counts: NDArray[np.int8]) -> NDArray[np.bool_]:
+    """Grid points with a 4-neighbour of another count, and the marginal ones."""
+    edge = counts == MARGINAL
+    dv = counts[1:, :] != counts[:-1, :]
+    dh = counts[:, 1:] != counts[:, :-1]
+    edge[1:, :] |= dv
+    edge[:-1, :] |= dv
+    edge[:, 1:] |= dh
+    edge[:, :-1] |= dh
+    return edge
 
 
 def locate_plane(
