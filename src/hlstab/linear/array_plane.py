@@ -80,7 +80,7 @@ def count_plane(char: ArrayCharacteristic, kp: Float, kd: Float, numerics: Numer
 
     The recount is what certifies: the curve count alone placed crossings of two curves a
     few tens of V/m apart on the wrong side of a grid point (two modules 12.5 m apart, 0.5
-    c_cr, Kp 7.5 kV/m, Kd 4.17 kV s/m: 0 instead of 2; 25 m apart at 0.1 c_cr). A crossing
+    c_cr, Kp 7.5 kV/m, Kd 4.17 kV s/m: 0 instead of 2; 3 of 200,320 points of a scan). A crossing
     placed wrongly by less than a grid cell leaves the wrong point next to a change of the
     curve count, so the points beside every change are the ones to recount."""
     counts = np.asarray(count_array_plane(char, kp, kd, numerics).n_unstable, dtype=np.int8)
