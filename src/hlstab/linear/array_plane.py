@@ -1,17 +1,17 @@
 """The gain plane of several magnets at one speed (docs/model.md sections 7 and 14): what
 `hlstab.linear.plane.evaluate_slice` computes for a model of ``N > 1`` magnets.
 
-* The count: certified, from the ``N`` zeta-root curves' row crossings, every point beside
-  a change of that count recounted by the argument principle (`count_plane`).
-* The boundary: the ``N`` D-decomposition curves of `hlstab.linear.magnets.boundary_curves`
-  (the roots of a degree-``N`` polynomial in ``zeta = Kp + i omega Kd``), sampled in
-  ``omega`` until consecutive samples near the chart are at most ``curve_resolution`` grid
-  cells apart, clipped to the chart as the single magnet's (`boundary_pieces`): the rows
-  ``[Kp, Kd, omega]`` of all curves in one ``(n, 3)`` array, NaN rows between pieces and
-  between curves, and ``curve`` (one int8 per row: which root ``0..N-1``; -1 on the NaN
-  rows) so that a chart can style the curve families.
+* The count and the boundary from one sampling of the ``N`` D-decomposition curves (the
+  roots of a degree-``N`` polynomial in ``zeta = Kp + i omega Kd``,
+  `hlstab.linear.array_count.count_array_plane`): the count from their row crossings, every
+  point beside a change of that count recounted by the argument principle
+  (`count_and_boundary`); the boundary rows ``[Kp, Kd, omega]`` of all curves clipped to the
+  chart in one ``(n, 3)`` array, NaN rows between pieces and between curves, and ``curve``
+  (one int8 per row: which root ``0..N-1``; -1 on the NaN rows) so that a chart can style
+  the curve families.
 * The eigenvalues (`plane_eigenvalues`): the zeros of ``chi_N`` at every grid point
-  (`locate_plane`: `hlstab.linear.magnets.array_eigenvalues`, told the count); where the located
+  (`locate_plane`: `hlstab.linear.array_eigen.array_eigenvalues_plane`, told the count);
+  where the located
   right-half-plane zeros disagree with the count the point is redone by
   `hlstab.linear.magnets.array_verdict` (the count resampled beside the located zeros,
   the deflated search, marginal where they still disagree), so that every counted unstable
@@ -23,8 +23,8 @@
   ``chi_N``): `hlstab.linear.array_hopf.array_boundary_criticality` on the boundary rows,
   the same ``(ell, criticality, bautin)`` as the single magnet's.
 
-`count_plane` and `locate_plane` are the one call site each of the count and of the
-eigenvalue search.
+`count_and_boundary` and `locate_plane` are the one call site each of the count and of
+the eigenvalue search.
 """
 
 from __future__ import annotations
@@ -40,24 +40,16 @@ from ..model.magnets import ArrayCharacteristic
 from .array_count import count_array, count_array_plane
 from .array_eigen import array_eigenvalues_plane
 from .array_hopf import array_boundary_criticality
-from .boundaries import boundary_pieces
 from .counting import MARGINAL, GainPlane
-from .magnets import array_verdict, boundary_curves
+from .magnets import array_verdict
 from .numerics import Numerics
 
-__all__ = ["ArraySlice", "array_boundary", "beside_changes", "count_plane", "evaluate_array_slice",
+__all__ = ["ArraySlice", "beside_changes", "count_and_boundary", "count_plane", "evaluate_array_slice",
            "locate_plane", "plane_eigenvalues"]
 
 Float = NDArray[np.float64]
 Complex = NDArray[np.complex128]
 
-#: the initial frequency samples of the boundary (rad/s): the curves start at Kp_min,n
-#: (omega -> 0) and leave any chart long before 3e4 rad/s (Kd grows like omega^2 M / (N b))
-OMEGA_RANGE = (1e-3, 3e4)
-OMEGA_SAMPLES = 2001
-#: refinement rounds of the boundary sampling, and the most samples it may reach
-BOUNDARY_ROUNDS = 14
-BOUNDARY_MAX_SAMPLES = 200_000
 
 
 @dataclass
@@ -73,22 +65,32 @@ class ArraySlice:
 
 def count_plane(char: ArrayCharacteristic, kp: Float, kd: Float, numerics: Numerics) -> NDArray[np.int8]:
     """Certified counts on the grid ``kp`` x ``kd``, shape ``(kd.size, kp.size)``, ``MARGINAL``
-    where marginal: from the ``N`` zeta-root curves with the single magnet's row crossings
-    per curve (`hlstab.linear.array_count.count_array_plane`), then every point next to a
-    change of that count (and every marginal one) counted again by the argument principle
-    at the point (`count_array`), which decides.
+    where marginal (`count_and_boundary`)."""
+    return count_and_boundary(char, kp, kd, numerics)[0]
+
+
+def count_and_boundary(char: ArrayCharacteristic, kp: Float, kd: Float, numerics: Numerics,
+                       ) -> tuple[NDArray[np.int8], Float, NDArray[np.int8]]:
+    """The certified counts (``(kd.size, kp.size)``, ``MARGINAL`` where marginal), the
+    boundary rows ``[Kp, Kd, omega]`` clipped to the chart (NaN rows between pieces and
+    curves) and the curve of each row (-1 on the NaN rows), from one sampling of the ``N``
+    zeta-root curves: their row crossings per curve
+    (`hlstab.linear.array_count.count_array_plane`), then every point next to a change of
+    that count (and every marginal one) counted again by the argument principle at the
+    point (`count_array`), which decides.
 
     The recount is what certifies: the curve count alone placed crossings of two curves a
     few tens of V/m apart on the wrong side of a grid point (two modules 12.5 m apart, 0.5
-    c_cr, Kp 7.5 kV/m, Kd 4.17 kV s/m: 0 instead of 2; 3 of 200,320 points of a scan). A crossing
-    placed wrongly by less than a grid cell leaves the wrong point next to a change of the
-    curve count, so the points beside every change are the ones to recount."""
-    counts = np.asarray(count_array_plane(char, kp, kd, numerics).n_unstable, dtype=np.int8)
+    c_cr, Kp 7.5 kV/m, Kd 4.17 kV s/m: 0 instead of 2; 3 of 200,320 points of a scan). A
+    crossing placed wrongly by less than a grid cell leaves the wrong point next to a change
+    of the curve count, so the points beside every change are the ones to recount."""
+    plane = count_array_plane(char, kp, kd, numerics)
+    counts = np.asarray(plane.n_unstable, dtype=np.int8).copy()
     edge = beside_changes(counts)
     if edge.any():
         KP, KD = np.meshgrid(kp, kd)
         counts[edge] = count_array(char, KP[edge], KD[edge], numerics).n_unstable
-    return counts
+    return counts, plane.boundary, np.asarray(plane.boundary_curve, dtype=np.int8)
 
 
 def beside_changes(counts: NDArray[np.int8]) -> NDArray[np.bool_]:
@@ -141,51 +143,6 @@ def plane_eigenvalues(
     return _padded(found, counts.shape), counts
 
 
-def _sampled_curves(char: ArrayCharacteristic, plane: GainPlane, numerics: Numerics,
-                    ) -> tuple[Float, Float, Float]:
-    """``(omega, Kp, Kd)`` of the ``N`` curves (``Kp``, ``Kd``: ``(samples, N)``), refined
-    until the steps near the chart are at most ``curve_resolution`` cells."""
-    omega = np.geomspace(*OMEGA_RANGE, OMEGA_SAMPLES)
-    hp, hd = plane.scales(float(np.max(char.steady.Kp_min)))
-    lo_p, hi_p, lo_d, hi_d = plane.kp.min(), plane.kp.max(), plane.kd.min(), plane.kd.max()
-    wp, wd = max(hi_p - lo_p, abs(hi_p), 1.0), max(hi_d - lo_d, abs(hi_d), 1.0)
-    for _ in range(BOUNDARY_ROUNDS):
-        kp, kd = boundary_curves(char, omega)
-        with np.errstate(invalid="ignore"):
-            near = (kp > lo_p - wp) & (kp < hi_p + wp) & (kd > lo_d - wd) & (kd < hi_d + wd)
-            step = np.maximum(np.abs(np.diff(kp, axis=0)) / hp, np.abs(np.diff(kd, axis=0)) / hd)
-        coarse = ((near[1:] | near[:-1]) & ~(step <= numerics.curve_resolution)).any(axis=1)
-        if not coarse.any() or omega.size + coarse.sum() > BOUNDARY_MAX_SAMPLES:
-            break
-        mid = np.sqrt(omega[:-1][coarse] * omega[1:][coarse])
-        omega = np.sort(np.concatenate([omega, mid]))
-    return omega, kp, kd
-
-
-def array_boundary(char: ArrayCharacteristic, plane: GainPlane, numerics: Numerics,
-                   ) -> tuple[Float, NDArray[np.int8]]:
-    """The boundary rows ``[Kp, Kd, omega]`` (``(n, 3)``, NaN rows between pieces and curves)
-    and the curve index of each row (-1 on the NaN rows): module docstring."""
-    omega, kp, kd = _sampled_curves(char, plane, numerics)
-    rows: list[Float] = []
-    index: list[NDArray[np.int8]] = []
-    for j in range(kp.shape[1]):
-        ok = np.isfinite(kp[:, j]) & np.isfinite(kd[:, j])
-        piece = boundary_pieces(np.where(ok, kp[:, j], np.inf), np.where(ok, kd[:, j], np.inf),
-                                omega, plane)
-        piece = piece[~(np.isinf(piece).any(axis=1))] if piece.size else piece
-        if not piece.size:
-            continue
-        if rows:
-            rows.append(np.full((1, 3), np.nan))
-            index.append(np.array([-1], dtype=np.int8))
-        rows.append(piece)
-        index.append(np.where(np.isnan(piece[:, 0]), -1, j).astype(np.int8))
-    if not rows:
-        return np.zeros((0, 3)), np.zeros(0, dtype=np.int8)
-    return np.concatenate(rows), np.concatenate(index)
-
-
 def evaluate_array_slice(
     model: Model, v_ratio: float, plane: GainPlane, numerics: Numerics, verdicts_only: bool,
 ) -> tuple[dict[str, NDArray], ArraySlice]:
@@ -196,8 +153,7 @@ def evaluate_array_slice(
     steady = model.array_steady_state(v_ratio)
     char = ArrayCharacteristic(model.magnet_array(), steady)
     kp, kd = np.asarray(plane.kp, dtype=float), np.asarray(plane.kd, dtype=float)
-    counts = count_plane(char, kp, kd, numerics)
-    boundary, curve = array_boundary(char, plane, numerics)
+    counts, boundary, curve = count_and_boundary(char, kp, kd, numerics)
     bp = np.full(MAX_BRANCH_POINTS, np.nan + 0j)
     pts = model.guideway.branch_points(char.v)
     bp[: pts.size] = pts
