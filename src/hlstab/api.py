@@ -475,8 +475,9 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
     ``Kp`` (`hlstab.runs.fold_curves`): to both sides, or towards ``fold_to`` (V/m or with
     units), at most ``fold_points`` points a direction (``res.fold_curves``).
     """
+    from .config.parameters import SWEEPABLE, parameter
     from .config.units import UnitError, to_si
-    from .runs.cycles import ALONG, CyclesQuery, compute_cycles
+    from .runs.cycles import ALONG, AXES, CyclesQuery, compute_cycles
 
     def si(name: str, value: float | str | None, unit: str) -> float | None:
         if value is None:
@@ -488,14 +489,16 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
 
     cfg = load_config(config)
     along = along or cfg.cycles.along
-    if along not in ALONG:
-        raise ParameterError(f"along: must be 'Kd', 'Kp' or 'v_ratio', got {along!r}")
-    to_unit = {"kd": "V*s/m", "kp": "V/m", "v": "1"}[ALONG[along]]
+    if along not in ALONG and along not in AXES:
+        raise ParameterError(f"along: must be 'Kd', 'Kp', 'v_ratio' or a [sweep] axis "
+                             f"({', '.join(AXES)}), got {along!r}")
+    to_unit = ({"kd": "V*s/m", "kp": "V/m", "v": "1"}[ALONG[along]] if along in ALONG
+               else parameter(SWEEPABLE[along], along).unit)
     q = CyclesQuery.from_config(cfg, along=along, start=start, to=si("to", to, to_unit),
                                 v_ratio=v_ratio, kp=si("kp", kp, "V/m"), kd=si("kd", kd, "V*s/m"),
                                 harmonics=harmonics, max_points=max_points, method=method)
     fold_to_si = si("fold_to", fold_to, "V/m")
-    if fold_curve and ALONG[along] != "kd":
+    if fold_curve and ALONG.get(along) != "kd":
         raise ParameterError(f"fold_curve: needs along='Kd', got {along!r}")
     from .runs.fold_curves import MAX_FOLD_POINTS, add_fold_curves
 

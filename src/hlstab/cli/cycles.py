@@ -48,9 +48,11 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     kd: Annotated[str | None, typer.Option("--kd", metavar="VALUE", show_default=False,
                                            help="Kd, e.g. '40 kV*s/m' (a number is V s/m; "
                                            "default [control] Kd).")] = None,
-    along: Annotated[str | None, typer.Option("--along", metavar="Kd|Kp|v_ratio", show_default=False,
+    along: Annotated[str | None, typer.Option("--along", metavar="Kd|Kp|v_ratio|AXIS", show_default=False,
                                               help="The continued parameter (default [cycles] "
-                                              "along: Kd).")] = None,
+                                              "along: Kd); or a [sweep] physical axis (R, M, C, "
+                                              "gap, EI, ...) with --from cycle, by harmonic "
+                                              "balance.")] = None,
     start: Annotated[str | None, typer.Option(
         "--from", metavar="hopf|cycle", show_default=False,
         help="Start at the line's Hopf points, or at the cycle hlstab simulate settles on at "
@@ -95,9 +97,10 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     gap, share of the period with I = 0, stability and the largest multipliers; special
     points: hopf, fold, period_doubling, neimark_sacker, clamp_onset, grazing.
     """
+    from ..config.parameters import SWEEPABLE, parameter
     from ..results.files import output_lock, remove_stale_temporaries
     from ..results.io import check_output_path
-    from ..runs.cycles import ALONG, CyclesQuery, compute_cycles
+    from ..runs.cycles import ALONG, AXES, CyclesQuery, compute_cycles
 
     _check_flags(along, start, method, v_ratio, harmonics, max_points)
     fold_to_si = _fold_options(fold_curve, fold_to, fold_points, along)
@@ -108,13 +111,22 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     cfg, _, source = load(config)
     along = along or cfg.cycles.along
     start = start or cfg.cycles.start
-    p = ALONG[along]
+    if along in AXES:
+        if start != "cycle":
+            fail(f"--from: along {along} a branch starts from a settled cycle only (--from cycle): "
+                 "no Hopf points along a physical parameter yet")
+        if (method or cfg.cycles.method) == "shooting":
+            fail(f"--method: shooting continues along Kp or Kd only: use --method auto or "
+                 f"harmonic_balance with --along {along}")
+    p = ALONG.get(along, along)
     if (method or cfg.cycles.method) == "shooting" and p == "v":
         fail("--method: shooting continues along Kp or Kd only (the rational fit changes with the "
              "speed): use --method auto or harmonic_balance with --along v_ratio")
     if fold_curve and p != "kd":  # the fold-curve block: along Kd only ([cycles] along)
         fail(f"--fold-curve: needs --along Kd, got {along!r} from {source}")
-    to_si = None if to is None else _value("--to", to, {"kd": "V*s/m", "kp": "V/m", "v": ""}[p])
+    to_unit = ({"kd": "V*s/m", "kp": "V/m", "v": ""}[p] if along in ALONG
+               else parameter(SWEEPABLE[along], along).unit)
+    to_si = None if to is None else _value("--to", to, to_unit)
     q = CyclesQuery.from_config(cfg, along=along, start=start, to=to_si, v_ratio=v_ratio,
                                 kp=kp_si, kd=kd_si, harmonics=harmonics, max_points=max_points,
                                 method=method)
@@ -148,10 +160,11 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
 def _check_flags(along: str | None, start: str | None, method: str | None,  # noqa: PLR0913
                  v_ratio: float | None, harmonics: int | None, max_points: int | None) -> None:
     """The one-line refusals of the plain flags, before the config is read."""
-    from ..runs.cycles import ALONG, METHODS
+    from ..runs.cycles import ALONG, AXES, METHODS
 
-    if along is not None and (along not in ALONG or along in ("kp", "kd")):
-        fail(f"--along: must be 'Kd', 'Kp' or 'v_ratio', got {along!r}")
+    if along is not None and (along not in ALONG or along in ("kp", "kd")) and along not in AXES:
+        fail(f"--along: must be 'Kd', 'Kp', 'v_ratio' or a [sweep] axis ({', '.join(AXES)}), "
+             f"got {along!r}")
     if start is not None and start not in ("hopf", "cycle"):
         fail(f"--from: must be 'hopf' or 'cycle', got {start!r}")
     if method is not None and method not in METHODS:

@@ -20,9 +20,23 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-__all__ = ["AXIS_LABELS", "cycles_figure", "fold_overlay", "fold_panels"]
+__all__ = ["AXIS_LABELS", "axis_label", "cycles_figure", "fold_overlay", "fold_panels"]
 
 AXIS_LABELS = {"kd": ("Kd [kV s/m]", 1e-3), "kp": ("Kp [kV/m]", 1e-3), "v_ratio": ("v / c_cr", 1.0)}
+
+
+def axis_label(dim: str) -> tuple[str, float]:
+    """The label and the factor from SI of the continued parameter (a gain, the speed or a
+    physical [sweep] axis from the parameter table)."""
+    from ..config.parameters import find
+
+    if dim in AXIS_LABELS:
+        return AXIS_LABELS[dim]
+    row = find(dim)
+    unit = (row.user_unit or row.unit).replace("*", " ") if row is not None else ""
+    return (f"{dim} [{unit}]" if unit not in ("", "1") else dim), (row.user_factor if row else 1.0)
+
+
 #: line style by stability (1 stable, 0 unstable, -1 marginal: not decided by the multipliers)
 LINES = {1: "-", 0: "--", -1: ":"}
 MARKERS = {"hopf": ("o", "black"), "fold": ("s", "tab:red"), "period_doubling": ("D", "tab:purple"),
@@ -41,7 +55,7 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 def _diagram(ax: Any, res: Any, key: str, label: str, atlas: dict[str, Any] | None) -> None:
     dim = res.dim
-    xl, xs = AXIS_LABELS[dim]
+    xl, xs = axis_label(dim)
     for i, b in enumerate(res.branches):
         x = b.columns[dim] * xs
         y = b.columns[key] * 1e3
@@ -96,7 +110,7 @@ def cycles_figure(res: Any, branch: int = 0, point: int | None = None,
     b = res.branches[min(branch, len(res.branches) - 1)]
     k = len(b) - 1 if point is None else int(np.clip(point, 0, len(b) - 1))
     dim = res.dim
-    xl, xs = AXIS_LABELS[dim]
+    xl, xs = axis_label(dim)
     for a in axs[:, 0]:
         a.axvline(b.columns[dim][k] * xs, color="0.6", lw=0.8, ls=":")
     mu = b.multipliers[k][np.isfinite(b.multipliers[k])]

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from ..config.parameters import find
 from ..errors import UserError
 from .fold_curves import FOLD_FIELDS, FoldCurveData, read_fold_curve, write_fold_curve
 
@@ -63,6 +64,23 @@ PARAMETER_DIMS = {"kp": "kp", "kd": "kd", "v": "v_ratio"}
 _METHOD_TAGS = {"harmonic_balance": "HB", "shooting": "shoot"}
 
 
+def axis_unit(name: str) -> tuple[str, str]:
+    """SI unit and description of a physical continuation axis (the parameter table)."""
+    row = find(name)
+    return (row.unit, row.description) if row is not None else ("1", name)
+
+
+def _shown(dim: str) -> tuple[str, float]:
+    """The unit a summary shows the continued parameter in, and the factor from SI."""
+    fixed = {"kp": ("kV/m", 1e-3), "kd": ("kV s/m", 1e-3), "v_ratio": ("v/c_cr", 1.0)}
+    if dim in fixed:
+        return fixed[dim]
+    row = find(dim)
+    if row is None:
+        return "", 1.0
+    return (row.user_unit or row.unit).replace("*", " "), row.user_factor
+
+
 def _num(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
@@ -90,10 +108,17 @@ class BranchData:
     def __len__(self) -> int:
         return int(self.stability.size)
 
+    @property
+    def axes(self) -> list[str]:
+        """The columns besides `POINT_FIELDS` (a physical continuation axis, SI)."""
+        names = {n for n, _, _ in POINT_FIELDS}
+        return [k for k in self.columns if k not in names]
+
     def records(self) -> list[dict[str, Any]]:
         out = []
         for k in range(len(self)):
-            rec: dict[str, Any] = {name: _num(float(self.columns[name][k])) for name, _, _ in POINT_FIELDS}
+            rec: dict[str, Any] = {name: _num(float(self.columns[name][k])) for name in self.axes}
+            rec.update({name: _num(float(self.columns[name][k])) for name, _, _ in POINT_FIELDS})
             st = int(self.stability[k])
             rec["stable"] = None if st < 0 else bool(st)
             rec["stability"] = STABILITY_NAMES[st]
@@ -125,7 +150,7 @@ class CyclesResult:
     @property
     def dim(self) -> str:
         """The file's name of the continued parameter (``kp``, ``kd`` or ``v_ratio``)."""
-        return PARAMETER_DIMS[self.parameter]
+        return PARAMETER_DIMS.get(self.parameter, self.parameter)
 
     def __repr__(self) -> str:
         n = sum(len(b) for b in self.branches)
@@ -185,7 +210,7 @@ class CyclesResult:
 
     def summary(self) -> str:
         """The text ``hlstab cycles`` prints: per branch its points and special points."""
-        unit, scale = {"kp": ("kV/m", 1e-3), "kd": ("kV s/m", 1e-3), "v_ratio": ("v/c_cr", 1.0)}[self.dim]
+        unit, scale = _shown(self.dim)
         lines = [f"periodic orbits along {self.dim} ({self.method}, {self.harmonics} harmonics); "
                  f"R = {self.R:g} ohm, c_cr = {self.c_cr:.2f} m/s"]
         for i, b in enumerate(self.branches):
@@ -246,6 +271,10 @@ class CyclesResult:
 
         data: dict[str, Any] = {name: ("point", cat(name), {"units": u, "description": d})
                                 for name, u, d in POINT_FIELDS}
+        if self.branches:
+            for name in self.branches[0].axes:
+                u, d = axis_unit(name)
+                data[name] = ("point", cat(name), {"units": u, "description": d})
         data["branch"] = ("point", np.repeat(np.arange(len(n_b)), n_b), {"units": "1"})
         if self.branches:
             data["stability"] = ("point", np.concatenate([b.stability for b in self.branches]),
@@ -302,6 +331,12 @@ class CyclesResult:
                                     "origin": b.origin})
                     for name, u, d in POINT_FIELDS:
                         write_dataset(g, name, b.columns[name], DatasetMeta(u, ("point",), d))
+                    for name in b.axes:
+                        u, d = axis_unit(name)
+                        write_dataset(g, name, b.columns[name], DatasetMeta(u, ("point",), d))
+                        write_dataset(g, f"special_{name}", np.array([s[name] for s in b.special],
+                                                                     dtype=float),
+                                      DatasetMeta(u, ("special",), f"special point: {name}"))
                     write_dataset(g, "stability", b.stability,
                                   DatasetMeta("1", ("point",), "1 stable, 0 unstable, -1 marginal"))
                     write_dataset(g, "n_unstable", b.n_unstable, DatasetMeta(
@@ -347,7 +382,8 @@ class CyclesResult:
             with h5py.File(path, "r") as f:
                 a = f.attrs
                 prov = {k: str(a[k]) for k in ("hlstab_version", "kind", "created", "config") if k in a}
-                branches = [_read_branch(f[f"branch_{i}"]) for i in range(int(a["n_branches"]))]
+                axes = [] if str(a["parameter"]) in PARAMETER_DIMS else [str(a["parameter"])]
+                branches = [_read_branch(f[f"branch_{i}"], axes) for i in range(int(a["n_branches"]))]
                 folds = [read_fold_curve(f[f"fold_curve_{i}"])
                          for i in range(int(a.get("n_fold_curves", 0)))]
                 return cls(parameter=str(a["parameter"]), branches=branches, c_cr=float(a["c_cr"]),
@@ -358,12 +394,14 @@ class CyclesResult:
             raise UserError(f"{path}: damaged cycles file ({exc})") from None
 
 
-def _read_branch(g: Any) -> BranchData:
-    cols = {name: np.asarray(g[name][()], dtype=float) for name, _, _ in POINT_FIELDS}
+def _read_branch(g: Any, axes: list[str]) -> BranchData:
+    cols = {name: np.asarray(g[name][()], dtype=float) for name in axes}
+    cols.update({name: np.asarray(g[name][()], dtype=float) for name, _, _ in POINT_FIELDS})
     kinds = [k.decode() if isinstance(k, bytes) else str(k) for k in g["special_kind"][()]]
     special = []
     for j, kind in enumerate(kinds):
         rec: dict[str, Any] = {"kind": kind, "index": int(g["special_index"][j])}
+        rec.update({name: float(g[f"special_{name}"][j]) for name in axes})
         rec.update({name: float(g[f"special_{name}"][j]) for name, _ in SPECIAL_FIELDS})
         special.append(rec)
     return BranchData(

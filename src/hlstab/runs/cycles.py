@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..config.parameters import SWEEPABLE, parameter
 from ..errors import UserError
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
@@ -29,11 +30,15 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
     from ..nonlinear.cycles.branches import HopfBranch
     from ..results.cycles import BranchData, CyclesResult
 
-__all__ = ["ALONG", "MAX_HARMONICS", "MAX_POINTS", "METHODS", "CyclesQuery", "branch_data",
+__all__ = ["ALONG", "AXES", "MAX_HARMONICS", "MAX_POINTS", "METHODS", "CyclesQuery", "branch_data",
            "compute_cycles"]
 
 #: the continuation parameter by its user name
 ALONG = {"Kd": "kd", "Kp": "kp", "v_ratio": "v", "kd": "kd", "kp": "kp"}
+#: the physical parameters a branch may be continued in (the [sweep] axes; `ParameterBalance`)
+AXES = tuple(SWEEPABLE)
+#: the lumped guideway's parameters (continued only with [guideway] model = "lumped")
+LUMPED = ("m_g", "k_g", "c_g")
 #: the periodic-orbit methods (`hlstab.nonlinear.cycles.branches.METHODS`)
 METHODS = ("auto", "harmonic_balance", "shooting")
 MAX_HARMONICS = 80
@@ -84,18 +89,26 @@ class CyclesQuery:
 
     def check(self) -> None:
         """`UserError` naming the parameter for a query that cannot run."""
-        if self.along not in ALONG:
-            raise UserError(f"along: must be 'Kd', 'Kp' or 'v_ratio', got {self.along!r}")
+        if self.along not in ALONG and self.along not in AXES:
+            raise UserError(f"along: must be 'Kd', 'Kp', 'v_ratio' or a [sweep] axis "
+                            f"({', '.join(AXES)}), got {self.along!r}")
         if self.start not in ("hopf", "cycle"):
             raise UserError(f"from: must be 'hopf' or 'cycle', got {self.start!r}")
         if self.method not in METHODS:
             raise UserError(f"method: must be one of {', '.join(METHODS)}, got {self.method!r}")
-        p = ALONG[self.along]
+        if self.along in AXES:
+            if self.start != "cycle":
+                raise UserError(f"from: along {self.along} a branch starts from a settled cycle "
+                                "only (from 'cycle'): no Hopf points along a physical parameter yet")
+            if self.method == "shooting":
+                raise UserError(f"method: shooting continues in Kp or Kd only: use method 'auto' "
+                                f"or 'harmonic_balance' along {self.along}")
+        p = ALONG.get(self.along, "physical")
         if self.method == "shooting" and p == "v":
             raise UserError("method: shooting continues in Kp or Kd only (the rational fit changes "
                             "with the speed): use method 'auto' or 'harmonic_balance' along v_ratio")
         need: tuple[str, ...] = {"kd": ("v_ratio", "kp"), "kp": ("v_ratio", "kd"),
-                                 "v": ("kp", "kd")}[p]
+                                 "v": ("kp", "kd")}.get(p, ())
         if self.start == "cycle":
             need = ("v_ratio", "kp", "kd")
         for name in need:
@@ -111,8 +124,10 @@ class CyclesQuery:
             raise UserError("step: need amplitude > 0 and 0 < step <= max_step")
 
 
-def branch_data(hb: HopfBranch, c_cr: float, origin: str = "hopf") -> BranchData:
-    """The arrays of one continued branch (`hlstab.results.cycles.BranchData`)."""
+def branch_data(hb: HopfBranch, c_cr: float, origin: str = "hopf", axis: str | None = None,
+                v_ratio: float | None = None) -> BranchData:
+    """The arrays of one continued branch (`hlstab.results.cycles.BranchData`); along a
+    physical ``axis`` (held speed ratio ``v_ratio``) also the column ``axis``."""
     from ..results.cycles import BranchData
 
     br, hb_pts, j = hb.branch, hb.hopf, hb.index
@@ -149,6 +164,12 @@ def branch_data(hb: HopfBranch, c_cr: float, origin: str = "hopf") -> BranchData
                         "amplitude": s.amplitude, "period": s.period})
     hopf = {"v_ratio": float(hb_pts.v[j]) / c_cr, "kp": float(hb_pts.kp[j]),
             "kd": float(hb_pts.kd[j]), "omega": float(hb_pts.omega[j]), "ell": float(hb_pts.ell[j])}
+    if axis is not None and v_ratio is not None:  # the speed ratio is held, c_cr moves with p
+        cols[axis] = np.array([bp.p for bp in pts], dtype=float)
+        cols["v_ratio"][:] = v_ratio
+        for rec, s in zip(special, br.special, strict=True):
+            rec[axis], rec["v_ratio"] = float(s.p), v_ratio
+        hopf[axis] = float(getattr(prob, "p0", np.nan))
     return BranchData(columns=cols, stability=stab, n_unstable=nun, residual=res, multipliers=mult,
                       orbit_gap=og, orbit_current=oc, orbit_force=of, special=special,
                       status=br.status, message=br.message, hopf=hopf, origin=origin,
@@ -207,6 +228,62 @@ def _from_cycle(model: Any, q: CyclesQuery, bq: Any, opts: Any) -> list[HopfBran
     return [HopfBranch(branch=b, hopf=start, index=0, problem=problem) for b in brs]
 
 
+def _along_axis(cfg: Config, q: CyclesQuery, opts: Any) -> list[HopfBranch]:
+    """Both branches through the settled cycle of ``q.samples``, continued in the physical
+    parameter ``q.along`` by harmonic balance (`ParameterBalance`)."""
+    from dataclasses import replace
+
+    from ..linear.hopf import HopfPoints
+    from ..model.bridge import build_model
+    from ..nonlinear.cycles.branches import HopfBranch
+    from ..nonlinear.cycles.continuation import Branch, CorrectorError
+    from ..nonlinear.cycles.parameter import ParameterBalance
+    from ..nonlinear.cycles.start import branches_from_cycle, coefficients_from_samples
+
+    name = q.along
+    row = parameter(SWEEPABLE[name], name)
+    p0 = getattr(getattr(cfg, row.section), name)
+    if name in LUMPED and cfg.guideway.model != "lumped":
+        raise UserError(f"along: {name} acts only with [guideway] model = 'lumped', got "
+                        f"{cfg.guideway.model!r}")
+    if p0 is None or p0 == 0:
+        raise UserError(f"along: {name} must be set and nonzero at the start to be continued, "
+                        f"got {p0}")
+    if q.samples is None:
+        raise UserError("from: 'cycle' needs a settled simulation cycle")
+    assert q.kp is not None and q.kd is not None and q.v_ratio is not None  # q.check()
+    v_ratio = float(q.v_ratio)
+
+    def model_at(p: float) -> Any:
+        m = build_model(cfg.with_parameters({name: p}))
+        return m.suspension, m.guideway, m.speed(v_ratio)
+
+    gap, current, period = q.samples
+    lo, hi = row.valid.low, row.valid.high
+    if q.to is not None:
+        lo, hi = max(lo, min(p0, q.to)), min(hi, max(p0, q.to))
+    opts = replace(opts, p_min=lo, p_max=hi)
+    pb = ParameterBalance(model_at, float(p0), float(q.kp), float(q.kd), harmonics=q.harmonics,
+                          omega_ref=2 * np.pi / period)
+    try:
+        brs = branches_from_cycle(pb, float(p0), coefficients_from_samples(pb, gap, current, period),
+                                  opts)
+    except (CorrectorError, np.linalg.LinAlgError, ValueError) as exc:
+        brs = [Branch(status="failed", message=f"the simulated cycle does not correct: {exc}")]
+    if q.method == "auto":
+        for b in brs:
+            if any(bp.orbit.current_off_fraction > 0 for bp in b.points):
+                b.message += (f"; its clipping points by harmonic balance (shooting does not "
+                              f"continue in {name}): their multipliers are not certified")
+    z, zc = np.zeros(1), np.zeros(1, dtype=np.complex128)
+    v = model_at(float(p0))[2]
+    start = HopfPoints(kp=np.array([float(q.kp)]), kd=np.array([float(q.kd)]),
+                       omega=np.array([2 * np.pi / period]), v=np.array([v]), c1=zc,
+                       ell=np.full(1, np.nan), dlam_dkp=zc, dlam_dkd=zc, lambda_real=z,
+                       criticality=np.zeros(1, np.int8))
+    return [HopfBranch(branch=b, hopf=start, index=0, problem=pb) for b in brs]
+
+
 def compute_cycles(cfg: Config, q: CyclesQuery,
                    progress: Callable[[int, int], None] | None = None) -> CyclesResult:
     """Every branch of cycles from the Hopf points of the query's line (module docstring)."""
@@ -224,13 +301,21 @@ def compute_cycles(cfg: Config, q: CyclesQuery,
     except ValueError as exc:
         raise UserError(f"suspension kind: {exc}") from None
     c_cr = model.critical_speed
+    opts = ContinuationOptions(max_points=q.max_points, step=q.step, max_step=q.max_step)
+    if q.along in AXES:
+        found = _along_axis(cfg, q, opts)
+        fixed = {"v_ratio": float(q.v_ratio or 0.0), "kp": float(q.kp or 0.0), "kd": float(q.kd or 0.0)}
+        return CyclesResult(
+            parameter=q.along, branches=[branch_data(b, c_cr, "cycle", q.along, q.v_ratio)
+                                         for b in found],
+            c_cr=c_cr, R=model.suspension.R, kp_min=model.suspension.Kp_min, method=q.method,
+            harmonics=q.harmonics, fixed=fixed, provenance=provenance(cfg, "cycles"))
     p = ALONG[q.along]
     to = None if q.to is None else (q.to * c_cr if p == "v" else q.to)
     bq = BranchQuery(parameter=p, kp=q.kp or 0.0, kd=q.kd or 0.0, v=model.speed(q.v_ratio or 0.0),
                      to=to, harmonics=q.harmonics, amplitude=q.amplitude,
                      speeds=(model.speed(0.05), model.speed(2.0)), method=q.method,
                      fit_tolerance=cfg.simulation.fit_tolerance, fit_band=cfg.simulation.fit_band)
-    opts = ContinuationOptions(max_points=q.max_points, step=q.step, max_step=q.max_step)
     if q.start == "cycle":
         found = _from_cycle(model, q, bq, opts)
     else:

@@ -28,6 +28,7 @@ from ...model.guideway import Guideway
 from ...model.suspension import MagnetSuspension
 from .continuation import Branch, ContinuationOptions
 from .harmonic import HarmonicBalance
+from .parameter import ParameterBalance
 from .shooting import ShootingProblem
 from .shooting_branch import hopf_branch_by_shooting, shooting_problem, switch_to_shooting
 from .start import HopfStart, branch_from_hopf
@@ -67,7 +68,7 @@ class HopfBranch:
     branch: Branch
     hopf: HopfPoints
     index: int
-    problem: HarmonicBalance | ShootingProblem  # its ``gains(p)`` map the parameter
+    problem: HarmonicBalance | ShootingProblem | ParameterBalance  # its ``gains(p)`` map the parameter
 
 
 def hopf_points_along(sus: MagnetSuspension, guideway: Guideway, q: BranchQuery) -> HopfPoints:

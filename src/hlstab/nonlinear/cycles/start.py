@@ -17,6 +17,7 @@ import numpy as np
 
 from .continuation import Branch, Continuation, ContinuationOptions, SpecialPoint
 from .harmonic import HarmonicBalance
+from .parameter import ParameterBalance
 
 __all__ = ["HopfStart", "branch_from_hopf", "hopf_prediction"]
 
@@ -53,7 +54,7 @@ def branch_from_hopf(hb: HarmonicBalance, start: HopfStart,
     return cont.run(first, special=[hopf])
 
 
-def coefficients_from_samples(hb: HarmonicBalance, gap: np.ndarray, current: np.ndarray,
+def coefficients_from_samples(hb: HarmonicBalance | ParameterBalance, gap: np.ndarray, current: np.ndarray,
                               period: float) -> np.ndarray:
     """The unknowns ``y`` of one period of samples (uniform in time, endpoint excluded) of
     the gap and the current, the time origin shifted so that ``Im Delta_1 = 0``."""
@@ -73,7 +74,7 @@ def coefficients_from_samples(hb: HarmonicBalance, gap: np.ndarray, current: np.
     return hb.pack(real(G), real(Q), 2 * np.pi / period)
 
 
-def branches_from_cycle(hb: HarmonicBalance, p: float, y_guess: np.ndarray,
+def branches_from_cycle(hb: HarmonicBalance | ParameterBalance, p: float, y_guess: np.ndarray,
                         opts: ContinuationOptions | None = None) -> list[Branch]:
     """The cycle corrected at ``p`` from ``y_guess`` (for example a settled simulation's last
     period, `coefficients_from_samples`) and continued both ways (two branches)."""
