@@ -111,3 +111,18 @@ def test_api_refusals_name_the_parameter() -> None:
         hlstab.cycles(along="EI", start="cycle", method="shooting", **GAINS)
     with pytest.raises(ParameterError, match="^along: must be"):
         hlstab.cycles(along="duration", **GAINS)
+
+
+def test_the_cycles_section_takes_an_axis(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    from hlstab.errors import UserError
+    from hlstab.runs.cycles import CyclesQuery
+
+    cfg = load_config({"cycles": {"along": "EI"}})
+    q = CyclesQuery.from_config(cfg)
+    assert q.along == "EI"
+    with pytest.raises(UserError, match="^from: along EI"):
+        q.check()
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[cycles]\nalong = "duration"\n')
+    code, _, err = cli("cycles", str(bad))
+    assert code == 2 and "[cycles] along" in err and len(err.strip().splitlines()) == 1, err

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
+from .parameters import SWEEPABLE
 from .schema import Section
 
 __all__ = ["CyclesConfig"]
@@ -21,8 +22,9 @@ class CyclesConfig(Section):
     the harmonic balance's and the continuation's numerics."""
 
     section_name = "cycles"
-    along: Literal["Kd", "Kp", "v_ratio"] = Field(
-        default="Kd", description="the continued parameter: 'Kd', 'Kp' or 'v_ratio'")
+    along: str = Field(
+        default="Kd", description="the continued parameter: 'Kd', 'Kp', 'v_ratio', or a physical "
+        "[sweep] axis ('R', 'M', 'gap', 'EI', ...; start = 'cycle', harmonic balance only)")
     start: Literal["hopf", "cycle"] = Field(
         default="hopf", description="'hopf': a branch from every Hopf point of the line; 'cycle': "
         "from the cycle hlstab simulate settles on at the point, both ways")
@@ -43,3 +45,11 @@ class CyclesConfig(Section):
                             "(scaled arclength)")
     amplitude: float = Field(default=1e-4, gt=0, lt=0.01, description="gap amplitude (m, a "
                              "number) of the first cycle next to a Hopf point")
+
+    @field_validator("along")
+    @classmethod
+    def _known_axis(cls, value: str) -> str:
+        if value not in ("Kd", "Kp", "v_ratio") and value not in SWEEPABLE:
+            raise ValueError(f"must be 'Kd', 'Kp', 'v_ratio' or a [sweep] axis "
+                             f"({', '.join(SWEEPABLE)}), got {value!r}")
+        return value
