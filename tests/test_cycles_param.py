@@ -111,6 +111,11 @@ def test_api_refusals_name_the_parameter() -> None:
         hlstab.cycles(along="EI", start="cycle", method="shooting", **GAINS)
     with pytest.raises(ParameterError, match="^along: must be"):
         hlstab.cycles(along="duration", **GAINS)
+    # refused before the simulation that would start the branch
+    with pytest.raises(ParameterError, match="^along: m_g acts only with"):
+        hlstab.cycles(along="m_g", start="cycle", **GAINS)
+    with pytest.raises(ParameterError, match="^along: c_d must be set and nonzero"):
+        hlstab.cycles({"guideway": {"c_d": 0.0}}, along="c_d", start="cycle", **GAINS)
 
 
 def test_the_cycles_section_takes_an_axis(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]

@@ -505,7 +505,7 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
     if fold_curve and not 2 <= fold_points <= MAX_FOLD_POINTS:
         raise ParameterError(f"fold_points: must be in [2, {MAX_FOLD_POINTS}], got {fold_points}")
     try:
-        q.check()
+        q.check(cfg)
         if q.start == "cycle":  # the settled cycle of a simulation at the point
             q = settled_cycle(cfg, q)
         result = compute_cycles(cfg, q)

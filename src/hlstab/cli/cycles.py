@@ -131,7 +131,7 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
                                 kp=kp_si, kd=kd_si, harmonics=harmonics, max_points=max_points,
                                 method=method)
     try:
-        q.check()
+        q.check(cfg)
     except UserError as exc:
         raise UserError(f"{source}: {exc}") from None
     with contextlib.ExitStack() as stack:

@@ -30,8 +30,8 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
     from ..nonlinear.cycles.branches import HopfBranch
     from ..results.cycles import BranchData, CyclesResult
 
-__all__ = ["ALONG", "AXES", "MAX_HARMONICS", "MAX_POINTS", "METHODS", "CyclesQuery", "branch_data",
-           "compute_cycles"]
+__all__ = ["ALONG", "AXES", "MAX_HARMONICS", "MAX_POINTS", "METHODS", "CyclesQuery", "axis_start",
+           "branch_data", "compute_cycles"]
 
 #: the continuation parameter by its user name
 ALONG = {"Kd": "kd", "Kp": "kp", "v_ratio": "v", "kd": "kd", "kp": "kp"}
@@ -87,8 +87,9 @@ class CyclesQuery:
             step=cc.step, max_step=cc.max_step, amplitude=cc.amplitude,
             method=method or cc.method)
 
-    def check(self) -> None:
-        """`UserError` naming the parameter for a query that cannot run."""
+    def check(self, cfg: Config | None = None) -> None:
+        """`UserError` naming the parameter for a query that cannot run (with ``cfg`` also
+        whether a physical axis can be continued from its value there: `axis_start`)."""
         if self.along not in ALONG and self.along not in AXES:
             raise UserError(f"along: must be 'Kd', 'Kp', 'v_ratio' or a [sweep] axis "
                             f"({', '.join(AXES)}), got {self.along!r}")
@@ -97,12 +98,7 @@ class CyclesQuery:
         if self.method not in METHODS:
             raise UserError(f"method: must be one of {', '.join(METHODS)}, got {self.method!r}")
         if self.along in AXES:
-            if self.start != "cycle":
-                raise UserError(f"from: along {self.along} a branch starts from a settled cycle "
-                                "only (from 'cycle'): no Hopf points along a physical parameter yet")
-            if self.method == "shooting":
-                raise UserError(f"method: shooting continues in Kp or Kd only: use method 'auto' "
-                                f"or 'harmonic_balance' along {self.along}")
+            self.check_axis(cfg)
         p = ALONG.get(self.along, "physical")
         if self.method == "shooting" and p == "v":
             raise UserError("method: shooting continues in Kp or Kd only (the rational fit changes "
@@ -122,6 +118,17 @@ class CyclesQuery:
             raise UserError(f"max_points: must be in [2, {MAX_POINTS}], got {self.max_points}")
         if not (self.amplitude > 0 and self.step > 0 and self.max_step >= self.step):
             raise UserError("step: need amplitude > 0 and 0 < step <= max_step")
+
+    def check_axis(self, cfg: Config | None) -> None:
+        """The refusals along a physical axis (from a settled cycle, by harmonic balance)."""
+        if self.start != "cycle":
+            raise UserError(f"from: along {self.along} a branch starts from a settled cycle "
+                            "only (from 'cycle'): no Hopf points along a physical parameter yet")
+        if self.method == "shooting":
+            raise UserError(f"method: shooting continues in Kp or Kd only: use method 'auto' "
+                            f"or 'harmonic_balance' along {self.along}")
+        if cfg is not None:
+            axis_start(cfg, self.along)
 
 
 def branch_data(hb: HopfBranch, c_cr: float, origin: str = "hopf", axis: str | None = None,
@@ -228,6 +235,20 @@ def _from_cycle(model: Any, q: CyclesQuery, bq: Any, opts: Any) -> list[HopfBran
     return [HopfBranch(branch=b, hopf=start, index=0, problem=problem) for b in brs]
 
 
+def axis_start(cfg: Config, name: str) -> float:
+    """The value (SI) a branch along the physical axis ``name`` starts from; a `UserError`
+    where it cannot be continued (a lumped-guideway parameter of another guideway model, or
+    a value that is unset or 0: the continuation's scale is the start's value)."""
+    p0 = getattr(getattr(cfg, SWEEPABLE[name]), name)
+    if name in LUMPED and cfg.guideway.model != "lumped":
+        raise UserError(f"along: {name} acts only with [guideway] model = 'lumped', got "
+                        f"{cfg.guideway.model!r}")
+    if p0 is None or p0 == 0:
+        raise UserError(f"along: {name} must be set and nonzero at the start to be continued, "
+                        f"got {p0}")
+    return float(p0)
+
+
 def _along_axis(cfg: Config, q: CyclesQuery, opts: Any) -> list[HopfBranch]:
     """Both branches through the settled cycle of ``q.samples``, continued in the physical
     parameter ``q.along`` by harmonic balance (`ParameterBalance`)."""
@@ -242,13 +263,7 @@ def _along_axis(cfg: Config, q: CyclesQuery, opts: Any) -> list[HopfBranch]:
 
     name = q.along
     row = parameter(SWEEPABLE[name], name)
-    p0 = getattr(getattr(cfg, row.section), name)
-    if name in LUMPED and cfg.guideway.model != "lumped":
-        raise UserError(f"along: {name} acts only with [guideway] model = 'lumped', got "
-                        f"{cfg.guideway.model!r}")
-    if p0 is None or p0 == 0:
-        raise UserError(f"along: {name} must be set and nonzero at the start to be continued, "
-                        f"got {p0}")
+    p0 = axis_start(cfg, name)
     if q.samples is None:
         raise UserError("from: 'cycle' needs a settled simulation cycle")
     assert q.kp is not None and q.kd is not None and q.v_ratio is not None  # q.check()
