@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from hlstab.config.schema import Config
+from hlstab.errors import ParameterError
 from hlstab.linear.array_count import count_array, count_array_plane
 from hlstab.linear.array_eigen import array_eigenvalues_plane, located_unstable
 from hlstab.linear.counting import MARGINAL, GainPlane, count_gain_plane
@@ -184,3 +185,10 @@ def test_one_magnet_plane_eigenvalues_are_the_single_magnet_engines() -> None:
                 got = eig[j, i][np.isfinite(eig[j, i])]
                 for z in ref[j, i][np.isfinite(ref[j, i])]:
                     assert np.min(np.abs(got - z)) <= 1e-9 * abs(z), (v_ratio, kp[i], kd[j], z, got)
+
+
+def test_a_plane_of_unsorted_gains_is_refused() -> None:
+    ch = beam_char(LAYOUTS["modules 5 m"], 0.5)
+    with pytest.raises(ParameterError) as err:
+        count_array_plane(ch, np.array([3e4, 1e4]), np.array([1e4, 2e4]))
+    assert err.value.parameter == "kp"

@@ -246,6 +246,9 @@ def count_array_plane(
     num = numerics or Numerics()
     kp = np.atleast_1d(np.asarray(kp, dtype=float))
     kd = np.atleast_1d(np.asarray(kd, dtype=float))
+    for name, axis in (("kp", kp), ("kd", kd)):
+        if axis.ndim != 1 or not np.all(np.isfinite(axis)) or np.any(np.diff(axis) <= 0):
+            raise ParameterError(name, "the gains of a plane must be finite and increasing")
     plane = GainPlane(kp, kd)
     kpm = char.steady.Kp_min
     hp, hd = plane.scales(float(kpm.max()))
