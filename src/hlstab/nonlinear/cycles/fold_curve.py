@@ -61,7 +61,8 @@ from .continuation import Continuation, ContinuationOptions, CorrectorError
 from .harmonic import HarmonicBalance
 from .orbit import PeriodicOrbit
 
-__all__ = ["FoldCurveOptions", "FoldPoint", "FoldSystem", "ContinuedFold", "continue_fold",
+__all__ = ["FoldCurveOptions", "FoldPoint", "FoldSystem", "ContinuedFold", "GainPlaneSystem",
+           "continue_fold",
            "clipped_points", "clips", "fold_start", "not_a_fold",
            "turn_offsets"]
 
@@ -69,12 +70,32 @@ Float = NDArray[np.float64]
 
 
 @dataclass
-class FoldSystem:
-    """The minimally augmented fold system (module docstring) as a `CycleProblem` in
-    ``p = Kp`` (V/m) with unknowns ``x = (y, Kd / kd_scale)``; ``hb`` continues ``"kd"``
-    (its ``kp`` is set to the ``p`` of every call)."""
+class GainPlaneSystem:
+    """What the two curves in the gain plane share (the fold system here, the onset system
+    of `hlstab.nonlinear.cycles.onset_curve`): a `CycleProblem` in ``p = Kp`` (V/m) with
+    unknowns ``x = (y, Kd / kd_scale)`` over a balance ``hb`` along ``"kd"`` whose ``kp``
+    is set to the ``p`` of every call."""
 
     hb: HarmonicBalance
+
+    @property
+    def kd_scale(self) -> float:
+        return self.hb.p_scale
+
+    def split(self, x: Float) -> tuple[Float, float]:
+        return x[:-1], float(x[-1]) * self.kd_scale
+
+    def orbit(self, x: Float, p: float) -> PeriodicOrbit:
+        """The cycle at the curve point (no multipliers: neither curve needs them)."""
+        self.hb.kp = p
+        y, kd = self.split(x)
+        return self.hb.orbit(y, kd, multipliers=False)
+
+
+@dataclass
+class FoldSystem(GainPlaneSystem):
+    """The minimally augmented fold system (module docstring) on `GainPlaneSystem`."""
+
     b: Float
     c: Float
     eps: float = 1e-7
@@ -83,13 +104,6 @@ class FoldSystem:
         if self.hb.parameter != "kd":
             raise ValueError(f"parameter: the fold system needs a balance along 'kd', got "
                              f"{self.hb.parameter!r}")
-
-    @property
-    def kd_scale(self) -> float:
-        return self.hb.p_scale
-
-    def split(self, x: Float) -> tuple[Float, float]:
-        return x[:-1], float(x[-1]) * self.kd_scale
 
     def bordered(self, J: Float) -> tuple[float, Float, Float]:
         """``g`` and the right and left vectors ``v``, ``w`` of the bordered solves."""
@@ -144,12 +158,6 @@ class FoldSystem:
         J, _ = self.hb.jacobian(y, kd)
         v = self.bordered(J)[1]
         return v / np.linalg.norm(v)
-
-    def orbit(self, x: Float, p: float) -> PeriodicOrbit:
-        """The cycle at the fold (no multipliers: the fold is located without them)."""
-        self.hb.kp = p
-        y, kd = self.split(x)
-        return self.hb.orbit(y, kd, multipliers=False)
 
 
 @dataclass(frozen=True)

@@ -54,9 +54,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .continuation import Continuation, ContinuationOptions, CorrectorError
-from .fold_curve import ContinuedFold, FoldPoint
+from .fold_curve import ContinuedFold, FoldPoint, GainPlaneSystem
 from .harmonic import HarmonicBalance
-from .orbit import PeriodicOrbit
 
 __all__ = ["OnsetCurveOptions", "OnsetSystem", "continue_onset", "onset_start"]
 
@@ -64,24 +63,16 @@ Float = NDArray[np.float64]
 
 
 @dataclass
-class OnsetSystem:
-    """The clamp-onset system (module docstring) as a `CycleProblem` in ``p = Kp`` (V/m)
-    with unknowns ``x = (y, Kd / kd_scale)``; ``hb`` is a smooth balance (``clamp=False``)
-    along ``"kd"`` whose ``kp`` is set to the ``p`` of every call."""
+class OnsetSystem(GainPlaneSystem):
+    """The clamp-onset system (module docstring) on
+    `hlstab.nonlinear.cycles.fold_curve.GainPlaneSystem`; ``hb`` is a smooth balance
+    (``clamp=False``)."""
 
-    hb: HarmonicBalance
     newton: int = 8
 
     def __post_init__(self) -> None:
         if self.hb.parameter != "kd" or self.hb.clamp:
             raise ValueError("hb: the onset system needs a smooth balance (clamp=False) along 'kd'")
-
-    @property
-    def kd_scale(self) -> float:
-        return self.hb.p_scale
-
-    def split(self, x: Float) -> tuple[Float, float]:
-        return x[:-1], float(x[-1]) * self.kd_scale
 
     def _q(self, y: Float) -> Float:
         m = self.hb.basis.size
@@ -169,11 +160,6 @@ class OnsetSystem:
             return margin, (np.nan, np.nan)
         return margin, (depth / slope, -depth * margin / slope)
 
-    def orbit(self, x: Float, p: float) -> PeriodicOrbit:
-        """The cycle at the onset (no multipliers: the turn is decided by the margin)."""
-        self.hb.kp = p
-        y, kd = self.split(x)
-        return self.hb.orbit(y, kd, multipliers=False)
 
 
 @dataclass(frozen=True)
