@@ -255,3 +255,39 @@ def test_a_dead_worker_ends_the_run_with_one_line_and_the_resume_command(tmp_pat
     assert res.returncode == 0, res.stderr
     with h5py.File(out) as f:
         assert np.all(f["stability/n_unstable"][...] >= 0)
+
+
+class _Broken(RuntimeError):
+    """What a process pool raises once one of its workers died."""
+
+
+class _BreaksAtSubmit:
+    """A thread pool that raises ``_Broken`` from its ``n``-th submission, as loky's does when
+    a worker died between one slice's result and the next submission."""
+
+    def __init__(self, n: int) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.pool, self.n, self.calls = ThreadPoolExecutor(max_workers=1), n, 0
+
+    def submit(self, *args: object) -> object:
+        self.calls += 1
+        if self.calls >= self.n:
+            raise _Broken("A worker process managed by the executor was unexpectedly terminated. "
+                          "The exit codes of the workers are {SIGKILL(-9)}")
+        return self.pool.submit(*args)  # type: ignore[arg-type]
+
+    def shutdown(self, **options: object) -> None:
+        self.pool.shutdown(wait=True)
+
+
+@pytest.mark.parametrize("n", [2, 3])  # while starting, and after a slice's result
+def test_a_pool_broken_at_submission_is_a_lost_worker_not_a_traceback(n: int) -> None:
+    from hlstab.runs.backends import WorkerLost, drive_executor
+
+    def compute(context: object, i: int, seed: object) -> tuple[dict[str, np.ndarray], None]:
+        return {"i": np.array(i)}, None
+
+    segments = [([i], None) for i in range(4)]
+    with pytest.raises(WorkerLost, match=r"a worker process died \(SIGKILL\(-9\)\)"):
+        list(drive_executor(_BreaksAtSubmit(n), (compute, None), segments, 1, (_Broken,)))

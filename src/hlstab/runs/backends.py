@@ -44,7 +44,7 @@ from ..errors import ParameterError, UserError
 from .pages import worker_env
 
 __all__ = ["BACKENDS", "Backend", "Compute", "Deferred", "Segment", "WorkerLost", "check_jobs",
-           "dask_client", "execute", "progress_bar"]
+           "dask_client", "drive_executor", "execute", "progress_bar"]
 
 BACKENDS = ("loky", "threads", "dask")
 Arrays = dict[str, NDArray]
@@ -152,11 +152,12 @@ def execute(compute: Compute, context: Any, segments: Sequence[Segment],
         yield from _run_loky(compute, context, segments, backend.jobs)
 
 
-def _drive(executor: Any, work: tuple[Compute, Any], segments: Sequence[Segment], jobs: int,
-           lost: tuple[type[BaseException], ...] = ()) -> Iterator[tuple[int, Arrays]]:
+def drive_executor(executor: Any, work: tuple[Compute, Any], segments: Sequence[Segment],
+                   jobs: int, lost: tuple[type[BaseException], ...] = ()) -> Iterator[tuple[int, Arrays]]:
     """Run the chains of ``work = (compute, context)`` on a ``concurrent.futures`` executor of
     ``jobs`` workers (two slices in flight per worker); ``lost`` are the executor's
-    dead-worker exceptions."""
+    dead-worker exceptions, turned into `WorkerLost` wherever the executor raises them: from
+    a slice's result, or from the next submission once a worker died in between."""
     from concurrent.futures import FIRST_COMPLETED, wait
 
     compute, context = work
@@ -165,7 +166,11 @@ def _drive(executor: Any, work: tuple[Compute, Any], segments: Sequence[Segment]
     clean = False
     try:
         def submit(i: int, rest: list[int], seed: Any) -> None:
-            running[executor.submit(compute, context, i, seed)] = (i, rest)
+            try:  # a worker that died since the last result breaks the executor at submit
+                fut = executor.submit(compute, context, i, seed)
+            except lost as exc:
+                raise WorkerLost(_worker_lost_reason(exc)) from None
+            running[fut] = (i, rest)
 
         while len(running) < 2 * jobs and (seg := chains.start()) is not None:
             submit(seg[0][0], seg[0][1:], seg[1])
@@ -202,7 +207,7 @@ def _run_loky(compute: Compute, context: Any, segments: Sequence[Segment],
     env.update(worker_env())  # no transparent-hugepage advice (.pages)
     executor = ProcessPoolExecutor(max_workers=jobs, initializer=_start_watchdog,
                                    initargs=(os.getpid(),), env=env)
-    yield from _drive(executor, (compute, context), segments, jobs,
+    yield from drive_executor(executor, (compute, context), segments, jobs,
                       (TerminatedWorkerError, BrokenProcessPool))
 
 
@@ -211,7 +216,7 @@ def _run_threads(compute: Compute, context: Any, segments: Sequence[Segment],
     from concurrent.futures import ThreadPoolExecutor
 
     executor = ThreadPoolExecutor(max_workers=jobs, thread_name_prefix="hlstab-worker")
-    yield from _drive(executor, (compute, context), segments, jobs)
+    yield from drive_executor(executor, (compute, context), segments, jobs)
 
 
 def _worker_lost_reason(exc: BaseException) -> str:
