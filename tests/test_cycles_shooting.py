@@ -69,6 +69,11 @@ def published(model):
     return {"plant": plant, "run": run, "problem": problem, "y": y, "orbit": orbit}
 
 
+def lsoda(system: ShootingSystem) -> ShootingSystem:
+    """The same system with LSODA's flow (the direct runs: independent of shooting's grid)."""
+    return ShootingSystem(system.plant, system.fast.guideway, ShootingOptions(method="LSODA"))
+
+
 def scaled_fd(system: ShootingSystem, x0, T, on, j):
     """Central difference of phi_T along state j (step 1e-4 x the state's scale)."""
     d = np.zeros(system.size)
@@ -162,14 +167,18 @@ def test_saltation_closed_forms_on_the_published_orbit(published) -> None:
         saltation_matrix(np.array([1.0, 0.0]), np.array([0.0, 1.0]), np.array([0.0, 1.0]))
 
 
+@pytest.mark.parametrize("method", ["LSODA", "ETD4"])
 @pytest.mark.parametrize("kind", ["off", "on"])
-def test_monodromy_across_a_switch_matches_finite_differences(published, kind, monkeypatch) -> None:
+def test_monodromy_across_a_switch_matches_finite_differences(published, kind, method,
+                                                              monkeypatch) -> None:
     """Over 10 ms around a switch, d phi / d x0 from the variational equations with the
     saltation matrix equals central differences of the flow; without the saltation matrix
-    it does not (for the current-off switch, where S != I)."""
+    it does not (for the current-off switch, where S != I).  Both flows: LSODA with Magnus
+    steps, and the compiled grid flow (its derivative against differences of its own map:
+    the saltation applied at the event located inside a step)."""
     problem, fl, te = _event_state(published, kind)
     p = published["plant"].Kd
-    options = ShootingOptions(rtol=1e-12, atol=1e-15, steps_per_period=2000)
+    options = ShootingOptions(rtol=1e-12, atol=1e-15, steps_per_period=2000, method=method)
     sysm = ShootingSystem(problem.system(p).plant, problem.guideway, options)
     X, on = fl.sample(np.array([te - 5e-3]))
     x0, mode = X[:, 0], bool(on[0])
@@ -253,7 +262,7 @@ def test_multiplier_predicts_the_growth_of_a_perturbation(published) -> None:
     lam, vec = np.linalg.eig(fl.monodromy * (s[None, :] / s[:, None]))
     v = np.real(vec[:, np.argmin(np.abs(lam - mu))])
     x_start = x0 + 1e-4 * v / np.linalg.norm(v) * s
-    sysm = problem.system(p)
+    sysm = lsoda(problem.system(p))  # the direct integration independent of the grid flow
     x = x_start
     dev = [np.linalg.norm((x - x0) / s)]
     for _ in range(8):
@@ -308,7 +317,7 @@ def test_unstable_cycle_is_the_basin_edge(hopf) -> None:
     orbit = problem.orbit(y, p)
     assert orbit.n_unstable == 1 and 1.01 < abs(orbit.multipliers[0]) < 1.05
     x_c, T = problem.split(y)
-    sysm = problem.system(p)
+    sysm = lsoda(problem.system(p))  # the direct runs independent of the grid flow
     assert np.all(np.linalg.eigvals(sysm.fast.linearisation()).real < 0)  # equilibrium stable
     duration = 90 * T
     times = np.linspace(duration - 2 * T, duration, 400)
@@ -342,7 +351,7 @@ def test_direct_integration_from_a_state_is_simulate_fast(model, fit) -> None:
     plant = Plant.from_model(model, 2e4, 2e4, V_RATIO)
     initial = InitialState(gap_offset=1e-3)
     run = simulate_fast(plant, fit.model, initial, 6.0)
-    sysm = ShootingSystem(plant, fit.model)
+    sysm = ShootingSystem(plant, fit.model, ShootingOptions(method="LSODA"))
     x0, on = sysm.fast.initial_state(initial)
     fl = sysm.flow(x0, 6.0, on, False)
     X, modes = fl.sample(run.time)

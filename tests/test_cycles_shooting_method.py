@@ -115,7 +115,10 @@ def test_clipping_multipliers_predict_the_growth_of_a_perturbation(auto_branch, 
     w, vec = np.linalg.eig(fl.monodromy * (s[None, :] / s[:, None]))
     e = np.real(vec[:, int(np.argmin(np.abs(w - mu[k])))])
     x0, period = sp.split(y)
-    sysm = sp.system(kd)
+    # the direct integration by LSODA (independent of shooting's compiled grid flow)
+    from hlstab.nonlinear.cycles.shooting import ShootingOptions, ShootingSystem
+
+    sysm = ShootingSystem(sp.system(kd).plant, sp.guideway, ShootingOptions(method="LSODA"))
     x = x0 + 1e-4 * e * s / np.linalg.norm(e)
     dev = [np.linalg.norm((x - x0) / s)]
     for _ in range(6):

@@ -54,6 +54,7 @@ from numpy.typing import NDArray
 from ..plant import Plant, SimulationError, resolve_max_gap
 from ..solvers.fast import FastSystem
 from .continuation import CorrectorError
+from .etd_flow import ETD_METHOD, ModalForm, etd_applies, etd_flow, packed
 from .magnus import expm_batch, ordered_product
 from .orbit import UNIT_CIRCLE_TOL, PeriodicOrbit
 from .saltation import saltation_jump, saltation_matrix
@@ -102,10 +103,14 @@ class NoOrbitError(ShootingError, CorrectorError):
 class ShootingOptions:
     """Settings of shooting (SI).
 
-    ``rtol``, ``atol``: the integrator's tolerances (``atol`` on displacements, m,
-    scaled for the other states as in the fast solver); ``method``: the
-    ``solve_ivp`` method (stiff: ``LSODA``, ``Radau``, ``BDF``); ``steps_per_period``: the
-    Magnus steps of the variational equations per period (`ShootingSystem.variational`);
+    ``method``: ``"ETD4"`` (the default) the compiled fixed-grid flow of
+    `hlstab.nonlinear.cycles.etd_flow`, ``grid`` steps over the integrated time ``T`` (at
+    least ``T / grid_step``: a long direct run keeps its resolution), the monodromy the
+    exact derivative of that map; it needs no voltage limit (with one the flow falls back to
+    LSODA). Else a ``solve_ivp`` method (stiff: ``LSODA``, ``Radau``, ``BDF``) with
+    ``rtol``, ``atol``: its tolerances (``atol`` on displacements, m, scaled for the other
+    states as in the fast solver) and the variational equations by Magnus steps,
+    ``steps_per_period`` a period (`ShootingSystem.variational`);
     ``samples``: the orbit's time grid; ``tol``: Newton's
     bound on the scaled residual; ``max_iter``: Newton iterations; ``max_gap``:
     the gap at which an orbit counts as lost (``None``: 20 x the nominal gap).
@@ -113,8 +118,10 @@ class ShootingOptions:
 
     rtol: float = 1e-10
     atol: float = 1e-13
-    method: str = "LSODA"
+    method: str = "ETD4"
     steps_per_period: int = 300
+    grid: int = 1024
+    grid_step: float = 2e-4
     samples: int = 512
     tol: float = 1e-8
     max_iter: int = 25
@@ -140,6 +147,9 @@ class Flight:
     #: times of zero-length off-intervals (the current touching 0): the variational equations
     #: apply the current-off saltation there (the clipping side's limit, `clipping_side`)
     touches: list[float] = field(default_factory=list)
+    #: ``x0`` of a flight of the compiled grid flow (`etd_flow`; None for LSODA's): its
+    #: variational equations are the same flow again with the derivative carried
+    start: Float | None = None
 
     def sample(self, times: Float) -> tuple[Float, NDArray[np.bool_]]:
         """States (``N x len(times)``) and modes at ``times`` (in ``[0, T]``), from the dense output."""
@@ -166,6 +176,10 @@ class ShootingSystem:
         self.options = options or ShootingOptions()
         self.size = self.fast.size
         self.max_gap = resolve_max_gap(plant, self.options.max_gap)
+        self.modal = ModalForm.of(guideway) if self.options.method == ETD_METHOD else None
+        if self.modal is not None:
+            self.modal_arrays = (self.modal.p, self.modal.bz, self.modal.c)
+            self.packed = packed(self)
 
     # ---------------------------------------------------------------- the field
     def field(self, x: Float, on: bool) -> Float:
@@ -273,14 +287,17 @@ class ShootingSystem:
 
         if not (math.isfinite(T) and T > 0):
             raise NoOrbitError(f"period = {T!r}: must be a finite number > 0")
+        if etd_applies(self):
+            return etd_flow(self, x0, T, on, variational)
         fs, opts = self.fast, self.options
+        method = "LSODA" if opts.method == ETD_METHOD else opts.method  # the grid does not apply
         atol = self.tolerances()
         ev_on, ev_off = self._events()
         y = np.array(x0, dtype=float)
         flight = Flight(state=y, on=on, monodromy=None, sensitivity=None)
         t0, mode, tiny = 0.0, on, 0
         while True:
-            sol = solve_ivp(fs.rhs, (t0, T), y, method=opts.method, events=ev_on if mode else ev_off,
+            sol = solve_ivp(fs.rhs, (t0, T), y, method=method, events=ev_on if mode else ev_off,
                             rtol=opts.rtol, atol=atol, jac=fs.jac, dense_output=True, args=(mode,))
             if sol.status == -1:
                 raise NoOrbitError(f"the integrator failed at t = {t0:.6g} s: {sol.message}")
@@ -343,7 +360,7 @@ class ShootingSystem:
         t0, t1, mode, sol = flight.segments[i]
         segs = flight.segments[:i] + [(t0, tm, mode, sol), (tm, t1, mode, sol)] + flight.segments[i + 1:]
         return Flight(state=flight.state, on=flight.on, monodromy=None, sensitivity=None,
-                      switches=list(flight.switches), segments=segs, touches=[tm])
+                      switches=list(flight.switches), segments=segs, touches=[tm], start=flight.start)
 
     def missed_switch(self, sol: Any, t0: float) -> float | None:
         """The first time in the segment ``sol`` (mode on, from ``t0``) where the current
@@ -388,6 +405,10 @@ class ShootingSystem:
         """
         N, fs = self.size, self.fast
         T = flight.segments[-1][1]
+        if flight.start is not None:  # the compiled flow: again, with its derivative
+            again = etd_flow(self, flight.start, T, flight.segments[0][2], True, tuple(flight.touches))
+            assert again.monodromy is not None and again.sensitivity is not None
+            return again.monodromy, again.sensitivity
         h_max = T / self.options.steps_per_period
         c = math.sqrt(3.0) / 6.0
         W = np.eye(N + 2)
