@@ -95,7 +95,7 @@ def test_file_and_json_carry_the_axis(along_r, tmp_path: Path) -> None:  # type:
 
 
 @pytest.mark.parametrize(("args", "word"), [
-    (("--along", "R"), "--from: along R a branch starts from a settled cycle only"),
+    (("--along", "R"), "--to: needed with --along R --from hopf"),
     (("--along", "M", "--from", "cycle", "--method", "shooting"), "--method: shooting"),
     (("--along", "J"), "--along: must be"),
 ])
@@ -105,7 +105,7 @@ def test_refusals_are_one_line(cli, args, word) -> None:  # type: ignore[no-unty
 
 
 def test_api_refusals_name_the_parameter() -> None:
-    with pytest.raises(ParameterError, match="^from: along R"):
+    with pytest.raises(ParameterError, match="^to: needed along R from a Hopf point"):
         hlstab.cycles(along="R", **GAINS)
     with pytest.raises(ParameterError, match="^method: shooting"):
         hlstab.cycles(along="EI", start="cycle", method="shooting", **GAINS)
@@ -125,7 +125,7 @@ def test_the_cycles_section_takes_an_axis(cli, tmp_path: Path) -> None:  # type:
     cfg = load_config({"cycles": {"along": "EI"}})
     q = CyclesQuery.from_config(cfg)
     assert q.along == "EI"
-    with pytest.raises(UserError, match="^from: along EI"):
+    with pytest.raises(UserError, match="^to: needed along EI from a Hopf point"):
         q.check()
     bad = tmp_path / "bad.toml"
     bad.write_text('[cycles]\nalong = "duration"\n')

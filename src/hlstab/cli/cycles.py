@@ -51,15 +51,19 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     along: Annotated[str | None, typer.Option("--along", metavar="Kd|Kp|v_ratio|AXIS", show_default=False,
                                               help="The continued parameter (default [cycles] "
                                               "along: Kd); or a [sweep] physical axis (R, M, C, "
-                                              "gap, EI, ...) with --from cycle, by harmonic "
-                                              "balance.")] = None,
+                                              "gap, EI, ...) at both gains, by harmonic balance "
+                                              "(--from hopf: the Hopf points between the "
+                                              "config's value and --to).")] = None,
     start: Annotated[str | None, typer.Option(
         "--from", metavar="hopf|cycle", show_default=False,
         help="Start at the line's Hopf points, or at the cycle hlstab simulate settles on at "
         "the point (two branches, both ways). Default [cycles] start: hopf.")] = None,
     to: Annotated[str | None, typer.Option("--to", metavar="VALUE", show_default=False,
                                            help="End the branches where the parameter passes this "
-                                           "value (units as for --kp/--kd, v/c_cr for v_ratio).")] = None,
+                                           "value (units as for --kp/--kd, v/c_cr for v_ratio; "
+                                           "along a physical axis its unit, e.g. '7 ohm': with "
+                                           "--from hopf needed, the far end of the range "
+                                           "scanned for Hopf points).")] = None,
     method: Annotated[str | None, typer.Option(
         "--method", metavar="auto|harmonic_balance|shooting", show_default=False,
         help="Periodic-orbit method: auto (harmonic balance while the cycle is smooth, shooting "
@@ -89,7 +93,9 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     """Periodic orbits, stable and unstable, continued from the Hopf points of a line.
 
     --along Kd at the speed and Kp (flags, else [cycles]/[simulation] v_ratio and
-    [control] Kp), --along Kp at Kd, --along v_ratio at both gains. --method auto
+    [control] Kp), --along Kp at Kd, --along v_ratio at both gains, --along a
+    physical [sweep] axis (R, M, gap, EI, ...) at both gains and the speed ratio
+    (from the Hopf points between the config's value and --to, or --from cycle). --method auto
     (default): harmonic balance with the exact receptance (Floquet multipliers by Hill's
     method) while the cycle is smooth, shooting on the fast solver's ODE (saltation
     matrices at the clamp, multipliers from the monodromy) from the clamp onset on;
@@ -112,9 +118,10 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     along = along or cfg.cycles.along
     start = start or cfg.cycles.start
     if along in AXES:
-        if start != "cycle":
-            fail(f"--from: along {along} a branch starts from a settled cycle only (--from cycle): "
-                 "no Hopf points along a physical parameter yet")
+        if start == "hopf" and to is None and cfg.cycles.to is None:
+            fail(f"--to: needed with --along {along} --from hopf: the far end of the range "
+                 f"scanned for Hopf points (it starts at the config's {along}), e.g. --to "
+                 f"'{_example_to(cfg, along)}'")
         if (method or cfg.cycles.method) == "shooting":
             fail(f"--method: shooting continues along Kp or Kd only: use --method auto or "
                  f"harmonic_balance with --along {along}")
@@ -127,6 +134,10 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     to_unit = ({"kd": "V*s/m", "kp": "V/m", "v": ""}[p] if along in ALONG
                else parameter(SWEEPABLE[along], along).unit)
     to_si = None if to is None else _value("--to", to, to_unit)
+    if to_si is not None and along in AXES:
+        problem = parameter(SWEEPABLE[along], along).range_problem(to_si)
+        if problem is not None:
+            fail(f"--to: {problem}")
     q = CyclesQuery.from_config(cfg, along=along, start=start, to=to_si, v_ratio=v_ratio,
                                 kp=kp_si, kd=kd_si, harmonics=harmonics, max_points=max_points,
                                 method=method)
@@ -155,6 +166,15 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     typer.echo(result.to_json() if as_json else result.summary())
     if output is not None and not as_json:
         typer.echo(f"wrote {output}")
+
+
+def _example_to(cfg: object, along: str) -> str:
+    """Twice the config's value of the axis ``along``, in its SI unit (a ``--to`` example)."""
+    from ..config.parameters import SWEEPABLE, parameter
+
+    row = parameter(SWEEPABLE[along], along)
+    value = getattr(getattr(cfg, SWEEPABLE[along]), along, None)
+    return f"{2 * value:g} {row.unit}" if isinstance(value, float) and value else f"VALUE {row.unit}"
 
 
 def _check_flags(along: str | None, start: str | None, method: str | None,  # noqa: PLR0913

@@ -9,6 +9,14 @@ not reliable; docs/cycles-methods.md says why), ``harmonic_balance`` or ``shooti
 state dimension, changes with the speed). Each branch point records the method that made
 it.
 
+Along a physical [sweep] axis (``R``, ``M``, ``gap``, ``EI`` ...: harmonic balance on
+`hlstab.nonlinear.cycles.parameter.ParameterBalance`, the speed ratio held) a branch
+starts from a settled cycle (``start = "cycle"``, both ways) or from every Hopf point of
+the gains between the config's value and ``to`` (``start = "hopf"``: ``to`` needed,
+`hlstab.linear.parameter_hopf`; the branches stay in that range, and no Hopf point there is
+a `UserError` naming ``to``). ``auto`` is harmonic balance throughout there, its clipping
+points flagged as not certified.
+
 Budgets are checked before any work: the harmonics (``2 <= N <= MAX_HARMONICS``: the
 Hill matrices are ``2(2N+1)`` square, batched over the contour) and the points per
 branch (``<= MAX_POINTS``).
@@ -48,7 +56,7 @@ N_PHASE = 128
 
 @dataclass(frozen=True)
 class CyclesQuery:
-    """What to continue (SI): ``along`` (``"Kd"``, ``"Kp"`` or ``"v_ratio"``), the fixed
+    """What to continue (SI): ``along`` (``"Kd"``, ``"Kp"``, ``"v_ratio"`` or a [sweep] axis), the fixed
     ``v_ratio``/``kp``/``kd`` (the continued one may be None), ``start`` (``"hopf"``),
     the far end ``to`` (None: no bound) and the numerics. ``start = "cycle"`` needs
     ``samples``: one settled period of a simulation at the query's point, ``(gap,
@@ -120,21 +128,34 @@ class CyclesQuery:
             raise UserError("step: need amplitude > 0 and 0 < step <= max_step")
 
     def check_axis(self, cfg: Config | None) -> None:
-        """The refusals along a physical axis (from a settled cycle, by harmonic balance)."""
-        if self.start != "cycle":
-            raise UserError(f"from: along {self.along} a branch starts from a settled cycle "
-                            "only (from 'cycle'): no Hopf points along a physical parameter yet")
+        """The refusals along a physical axis (harmonic balance only; from a Hopf point the
+        far end ``to`` of the scanned range is needed; with ``cfg`` also the start's value
+        and ``to`` in the parameter's valid range)."""
         if self.method == "shooting":
             raise UserError(f"method: shooting continues in Kp or Kd only: use method 'auto' "
                             f"or 'harmonic_balance' along {self.along}")
-        if cfg is not None:
-            axis_start(cfg, self.along)
+        if self.start == "hopf" and self.to is None:
+            raise UserError(f"to: needed along {self.along} from a Hopf point: the far end of "
+                            f"the range scanned for Hopf points (it starts at the config's "
+                            f"{self.along})")
+        if cfg is None:
+            return
+        p0 = axis_start(cfg, self.along)
+        if self.to is not None:
+            row = parameter(SWEEPABLE[self.along], self.along)
+            problem = row.range_problem(self.to)
+            if problem is not None:
+                raise UserError(f"to: {problem}")
+            if self.start == "hopf" and self.to == p0:
+                raise UserError(f"to: must differ from the config's {self.along} = {p0:g} "
+                                f"{row.unit} (the range scanned for Hopf points is between them)")
 
 
-def branch_data(hb: HopfBranch, c_cr: float, origin: str = "hopf", axis: str | None = None,
-                v_ratio: float | None = None) -> BranchData:
+def branch_data(hb: HopfBranch, c_cr: float, origin: str = "hopf", axis: str | None = None,  # noqa: PLR0913
+                v_ratio: float | None = None, hopf_extra: dict[str, float] | None = None) -> BranchData:
     """The arrays of one continued branch (`hlstab.results.cycles.BranchData`); along a
-    physical ``axis`` (held speed ratio ``v_ratio``) also the column ``axis``."""
+    physical ``axis`` (held speed ratio ``v_ratio``) also the column ``axis``; ``hopf_extra``
+    adds entries to the branch's ``hopf`` record (``dmu_dp``, ``slope`` along an axis)."""
     from ..results.cycles import BranchData
 
     br, hb_pts, j = hb.branch, hb.hopf, hb.index
@@ -176,7 +197,8 @@ def branch_data(hb: HopfBranch, c_cr: float, origin: str = "hopf", axis: str | N
         cols["v_ratio"][:] = v_ratio
         for rec, s in zip(special, br.special, strict=True):
             rec[axis], rec["v_ratio"] = float(s.p), v_ratio
-        hopf[axis] = float(getattr(prob, "p0", np.nan))
+        hopf[axis], hopf["v_ratio"] = float(getattr(prob, "p0", np.nan)), v_ratio
+    hopf.update(hopf_extra or {})
     return BranchData(columns=cols, stability=stab, n_unstable=nun, residual=res, multipliers=mult,
                       orbit_gap=og, orbit_current=oc, orbit_force=of, special=special,
                       status=br.status, message=br.message, hopf=hopf, origin=origin,
@@ -255,7 +277,6 @@ def _along_axis(cfg: Config, q: CyclesQuery, opts: Any) -> list[HopfBranch]:
     from dataclasses import replace
 
     from ..linear.hopf import HopfPoints
-    from ..model.bridge import build_model
     from ..nonlinear.cycles.branches import HopfBranch
     from ..nonlinear.cycles.continuation import Branch, CorrectorError
     from ..nonlinear.cycles.parameter import ParameterBalance
@@ -269,10 +290,7 @@ def _along_axis(cfg: Config, q: CyclesQuery, opts: Any) -> list[HopfBranch]:
     assert q.kp is not None and q.kd is not None and q.v_ratio is not None  # q.check()
     v_ratio = float(q.v_ratio)
 
-    def model_at(p: float) -> Any:
-        m = build_model(cfg.with_parameters({name: p}))
-        return m.suspension, m.guideway, m.speed(v_ratio)
-
+    model_at = axis_model(cfg, name, v_ratio)
     gap, current, period = q.samples
     lo, hi = row.valid.low, row.valid.high
     if q.to is not None:
@@ -286,10 +304,7 @@ def _along_axis(cfg: Config, q: CyclesQuery, opts: Any) -> list[HopfBranch]:
     except (CorrectorError, np.linalg.LinAlgError, ValueError) as exc:
         brs = [Branch(status="failed", message=f"the simulated cycle does not correct: {exc}")]
     if q.method == "auto":
-        for b in brs:
-            if any(bp.orbit.current_off_fraction > 0 for bp in b.points):
-                b.message += (f"; its clipping points by harmonic balance (shooting does not "
-                              f"continue in {name}): their multipliers are not certified")
+        _note_clipping(brs, name)
     z, zc = np.zeros(1), np.zeros(1, dtype=np.complex128)
     v = model_at(float(p0))[2]
     start = HopfPoints(kp=np.array([float(q.kp)]), kd=np.array([float(q.kd)]),
@@ -297,6 +312,71 @@ def _along_axis(cfg: Config, q: CyclesQuery, opts: Any) -> list[HopfBranch]:
                        ell=np.full(1, np.nan), dlam_dkp=zc, dlam_dkd=zc, lambda_real=z,
                        criticality=np.zeros(1, np.int8))
     return [HopfBranch(branch=b, hopf=start, index=0, problem=pb) for b in brs]
+
+
+def axis_model(cfg: Config, name: str, v_ratio: float) -> Callable[[float], Any]:
+    """``p -> (suspension, guideway, v)``: the config's model with the physical parameter
+    ``name`` at ``p`` (SI), at the speed ``v_ratio`` times that model's critical speed."""
+    from ..model.bridge import build_model
+
+    def model_at(p: float) -> Any:
+        m = build_model(cfg.with_parameters({name: p}))
+        return m.suspension, m.guideway, m.speed(v_ratio)
+
+    return model_at
+
+
+def _note_clipping(brs: list[Any], name: str) -> None:
+    for b in brs:
+        if any(bp.orbit.current_off_fraction > 0 for bp in b.points):
+            b.message += (f"; its clipping points by harmonic balance (shooting does not "
+                          f"continue in {name}): their multipliers are not certified")
+
+
+def _hopf_along_axis(cfg: Config, q: CyclesQuery, opts: Any, c_cr: float,
+                     progress: Callable[[int, int], None] | None = None) -> list[BranchData]:
+    """A branch from every Hopf point of the gains along the physical parameter ``q.along``
+    between the config's value and ``q.to`` (`hlstab.linear.parameter_hopf`), by harmonic
+    balance on `ParameterBalance`; the branches stay in that range. A `UserError` naming
+    ``to`` where the range holds no Hopf point."""
+    from dataclasses import replace
+
+    from ..linear.hopf import MagnetOnGuideway
+    from ..linear.parameter_hopf import hopf_along_parameter
+    from ..nonlinear.cycles.branches import parameter_hopf_branches
+
+    name = q.along
+    row = parameter(SWEEPABLE[name], name)
+    p_cfg = axis_start(cfg, name)
+    if q.to is None or q.kp is None or q.kd is None or q.v_ratio is None:
+        raise UserError(f"to: needed along {name} from a Hopf point")  # q.check_axis() says so
+    kp, kd, v_ratio = float(q.kp), float(q.kd), float(q.v_ratio)
+    lo, hi = min(p_cfg, q.to), max(p_cfg, q.to)
+    model_at = axis_model(cfg, name, v_ratio)
+
+    def magnet_at(p: float) -> MagnetOnGuideway:
+        return MagnetOnGuideway(*model_at(p))
+
+    found = hopf_along_parameter(magnet_at, kp, kd, lo, hi, name=name, unit=row.unit)
+    notes = "".join(f"; {n}" for n in found.notes)
+    if len(found) == 0:
+        c = found.counts
+        counted = (f"is {c[0]} all along" if np.all(c == c[0]) else
+                   f"goes {' -> '.join(str(int(x)) for x in c[np.r_[True, c[1:] != c[:-1]]])}")
+        raise UserError(f"to: no Hopf point along {name} between {lo:g} and {hi:g} {row.unit} "
+                        f"at Kp = {kp * 1e-3:g} kV/m, Kd = {kd * 1e-3:g} kV s/m, v/c_cr = "
+                        f"{v_ratio:g} (the unstable count {counted} over {c.size} values{notes})")
+    brs = parameter_hopf_branches(model_at, found, kp, kd, harmonics=q.harmonics,
+                                  amplitude=q.amplitude, opts=replace(opts, p_min=lo, p_max=hi),
+                                  progress=progress)
+    if q.method == "auto":
+        _note_clipping([b.branch for b in brs], name)
+    out = []
+    for j, b in enumerate(brs):
+        b.branch.message += notes
+        extra = {"dmu_dp": float(found.dmu_dp[j]), "slope": float(found.slope[j])}
+        out.append(branch_data(b, c_cr, "hopf", name, v_ratio, extra))
+    return out
 
 
 def compute_cycles(cfg: Config, q: CyclesQuery,
@@ -318,11 +398,11 @@ def compute_cycles(cfg: Config, q: CyclesQuery,
     c_cr = model.critical_speed
     opts = ContinuationOptions(max_points=q.max_points, step=q.step, max_step=q.max_step)
     if q.along in AXES:
-        found = _along_axis(cfg, q, opts)
+        data = (_hopf_along_axis(cfg, q, opts, c_cr, progress) if q.start == "hopf" else
+                [branch_data(b, c_cr, "cycle", q.along, q.v_ratio) for b in _along_axis(cfg, q, opts)])
         fixed = {"v_ratio": float(q.v_ratio or 0.0), "kp": float(q.kp or 0.0), "kd": float(q.kd or 0.0)}
         return CyclesResult(
-            parameter=q.along, branches=[branch_data(b, c_cr, "cycle", q.along, q.v_ratio)
-                                         for b in found],
+            parameter=q.along, branches=data,
             c_cr=c_cr, R=model.suspension.R, kp_min=model.suspension.Kp_min, method=q.method,
             harmonics=q.harmonics, fixed=fixed, provenance=provenance(cfg, "cycles"))
     p = ALONG[q.along]

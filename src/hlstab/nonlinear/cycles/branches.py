@@ -13,6 +13,10 @@ each, into the side where the normal form puts the cycle, by the query's ``metho
   speed, where shooting does not continue, harmonic balance throughout (its clipping
   points then marginal, and the branch's message says so).
 
+`parameter_hopf_branches` does the same along a physical parameter (a [sweep] axis) from
+the Hopf points `hlstab.linear.parameter_hopf.hopf_along_parameter` located there, by
+harmonic balance on `ParameterBalance` (its reference value the Hopf point's).
+
 Pure physics on arrays: no config objects.
 """
 
@@ -24,16 +28,18 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ...linear.hopf import HopfPoints, MagnetOnGuideway, hopf_on_line, speed_crossings
+from ...linear.parameter_hopf import ParameterHopfPoints
 from ...model.guideway import Guideway
 from ...model.suspension import MagnetSuspension
 from .continuation import Branch, ContinuationOptions
 from .harmonic import HarmonicBalance
-from .parameter import ParameterBalance
+from .parameter import ModelAt, ParameterBalance
 from .shooting import ShootingProblem
 from .shooting_branch import hopf_branch_by_shooting, shooting_problem, switch_to_shooting
 from .start import HopfStart, branch_from_hopf
 
-__all__ = ["METHODS", "BranchQuery", "HopfBranch", "hopf_branches", "hopf_points_along"]
+__all__ = ["METHODS", "BranchQuery", "HopfBranch", "hopf_branches", "hopf_points_along",
+           "parameter_hopf_branches"]
 
 #: the periodic-orbit methods of a branch (module docstring)
 METHODS = ("auto", "harmonic_balance", "shooting")
@@ -151,3 +157,30 @@ def _one_branch(sus: MagnetSuspension, guideway: Guideway, q: BranchQuery,  # no
         br.message += ("; its clipping points by harmonic balance (shooting does not continue "
                        "in speed): their multipliers are not certified")
     return hb, br
+
+
+def parameter_hopf_branches(model_at: ModelAt, found: ParameterHopfPoints, kp: float,  # noqa: PLR0913
+                            kd: float, harmonics: int = 12, amplitude: float = 1e-4,
+                            opts: ContinuationOptions | None = None,
+                            progress: Callable[[int, int], None] | None = None) -> list[HopfBranch]:
+    """One branch of cycles from each Hopf point ``found`` along a physical parameter
+    (``model_at(p) -> (suspension, guideway, v)``; the gains ``kp``, ``kd`` fixed), by
+    harmonic balance on `ParameterBalance` with the reference at the Hopf point, started
+    into the side of the normal form's slope ``dp/d(A^2) = -ell / (dmu/dp)``."""
+    opts = opts or ContinuationOptions()
+    out: list[HopfBranch] = []
+    slopes = found.slope
+    for j in range(len(found)):
+        p0, omega0 = float(found.p[j]), float(found.points.omega[j])
+        slope = float(slopes[j]) if np.isfinite(slopes[j]) else None
+        try:
+            pb = ParameterBalance(model_at, p0, kp, kd, harmonics=harmonics, omega_ref=omega0)
+            br = branch_from_hopf(pb, HopfStart(p0, omega0, slope, amplitude), opts)
+        except (RuntimeError, np.linalg.LinAlgError, ValueError) as exc:
+            pb = ParameterBalance(model_at, p0, kp, kd, harmonics=harmonics, omega_ref=omega0)
+            br = Branch(status="failed", message=f"no first cycle next to the Hopf point "
+                        f"p = {p0:.6g}: {exc}")
+        out.append(HopfBranch(branch=br, hopf=found.points, index=j, problem=pb))
+        if progress is not None:
+            progress(j + 1, len(found))
+    return out

@@ -26,7 +26,7 @@ from .harmonic import HarmonicBalance
 from .hill import HillCoefficients
 from .orbit import PeriodicOrbit
 
-__all__ = ["ParameterBalance"]
+__all__ = ["ModelAt", "ParameterBalance"]
 
 Float = NDArray[np.float64]
 #: ``p -> (suspension, guideway, speed v in m/s)`` of the model at parameter value ``p``
@@ -97,6 +97,12 @@ class ParameterBalance:
 
     def pack(self, gap: Float, q: Float, omega: float) -> Float:
         return self.reference.pack(gap, q, omega)
+
+    def guess(self, amplitude: float, omega: float, kp: float, kd: float) -> Float:
+        """The linear Hopf mode of gap amplitude ``amplitude`` about the **reference**
+        model's equilibrium (reference-scaled; `HarmonicBalance.guess`): at a branch from a
+        Hopf point the reference is the Hopf point's model, so this is its mode."""
+        return self.reference.guess(amplitude, omega, kp, kd)
 
     # ---- CycleProblem
     def active_set(self, y: Float, p: float) -> NDArray[np.bool_]:

@@ -6,7 +6,8 @@ the prediction is the linear Hopf mode of that amplitude there, and it is
 corrected on the hyperplane orthogonal to the chord from the Hopf point
 (amplitude 0), which keeps the corrector off the equilibrium. Without a slope
 (for example along the speed) the prediction sits at ``p0`` and the corrector
-finds the parameter.
+finds the parameter. A `ParameterBalance` (a physical parameter, its reference value
+the Hopf point's) starts the same way: its ``guess`` is the reference model's mode.
 """
 
 from __future__ import annotations
@@ -33,7 +34,8 @@ class HopfStart:
     amplitude: float = 1e-4
 
 
-def hopf_prediction(hb: HarmonicBalance, start: HopfStart) -> tuple[np.ndarray, np.ndarray]:
+def hopf_prediction(hb: HarmonicBalance | ParameterBalance,
+                    start: HopfStart) -> tuple[np.ndarray, np.ndarray]:
     """``z0`` (the Hopf point, amplitude 0) and ``z1`` (the predicted cycle)."""
     p0, slope, amplitude = start.p0, start.slope, start.amplitude
     p1 = p0 + (slope * amplitude**2 if slope is not None and np.isfinite(slope) else 0.0)
@@ -44,7 +46,7 @@ def hopf_prediction(hb: HarmonicBalance, start: HopfStart) -> tuple[np.ndarray, 
     return np.concatenate([y0, [p0 / ps]]), np.concatenate([y1, [p1 / ps]])
 
 
-def branch_from_hopf(hb: HarmonicBalance, start: HopfStart,
+def branch_from_hopf(hb: HarmonicBalance | ParameterBalance, start: HopfStart,
                      opts: ContinuationOptions | None = None) -> Branch:
     """The branch of cycles born at the Hopf point of ``start`` (module docstring)."""
     cont = Continuation(hb, hb.p_scale, opts or ContinuationOptions())
