@@ -5,12 +5,15 @@ from __future__ import annotations
 
 import contextlib
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from ..errors import UserError
 from .app import ConfigArg, app, fail, load, refuse_same_file, user_errors
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from ..config.schema import Config
 
 __all__ = ["cycles"]
 
@@ -103,10 +106,9 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     gap, share of the period with I = 0, stability and the largest multipliers; special
     points: hopf, fold, period_doubling, neimark_sacker, clamp_onset, grazing.
     """
-    from ..config.parameters import SWEEPABLE, parameter
     from ..results.files import output_lock, remove_stale_temporaries
     from ..results.io import check_output_path
-    from ..runs.cycles import ALONG, AXES, CyclesQuery, compute_cycles
+    from ..runs.cycles import ALONG, CyclesQuery, compute_cycles
 
     _check_flags(along, start, method, v_ratio, harmonics, max_points)
     fold_to_si = _fold_options(fold_curve, fold_to, fold_points, along)
@@ -117,27 +119,11 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
     cfg, _, source = load(config)
     along = along or cfg.cycles.along
     start = start or cfg.cycles.start
-    if along in AXES:
-        if start == "hopf" and to is None and cfg.cycles.to is None:
-            fail(f"--to: needed with --along {along} --from hopf: the far end of the range "
-                 f"scanned for Hopf points (it starts at the config's {along}), e.g. --to "
-                 f"'{_example_to(cfg, along)}'")
-        if (method or cfg.cycles.method) == "shooting":
-            fail(f"--method: shooting continues along Kp or Kd only: use --method auto or "
-                 f"harmonic_balance with --along {along}")
+    method = method or cfg.cycles.method
+    to_si = _axis_and_to(cfg, along, start, method, to)
     p = ALONG.get(along, along)
-    if (method or cfg.cycles.method) == "shooting" and p == "v":
-        fail("--method: shooting continues along Kp or Kd only (the rational fit changes with the "
-             "speed): use --method auto or harmonic_balance with --along v_ratio")
     if fold_curve and p != "kd":  # the fold-curve block: along Kd only ([cycles] along)
         fail(f"--fold-curve: needs --along Kd, got {along!r} from {source}")
-    to_unit = ({"kd": "V*s/m", "kp": "V/m", "v": ""}[p] if along in ALONG
-               else parameter(SWEEPABLE[along], along).unit)
-    to_si = None if to is None else _value("--to", to, to_unit)
-    if to_si is not None and along in AXES:
-        problem = parameter(SWEEPABLE[along], along).range_problem(to_si)
-        if problem is not None:
-            fail(f"--to: {problem}")
     q = CyclesQuery.from_config(cfg, along=along, start=start, to=to_si, v_ratio=v_ratio,
                                 kp=kp_si, kd=kd_si, harmonics=harmonics, max_points=max_points,
                                 method=method)
@@ -168,7 +154,35 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
         typer.echo(f"wrote {output}")
 
 
-def _example_to(cfg: object, along: str) -> str:
+def _axis_and_to(cfg: Config, along: str, start: str, method: str, to: str | None) -> float | None:
+    """The refusals that need the config (the method along an axis, ``--to`` along a
+    physical one) and ``--to`` in SI."""
+    from ..config.parameters import SWEEPABLE, parameter
+    from ..runs.cycles import ALONG, AXES
+
+    if along in AXES:
+        if start == "hopf" and to is None and cfg.cycles.to is None:
+            fail(f"--to: needed with --along {along} --from hopf: the far end of the range "
+                 f"scanned for Hopf points (it starts at the config's {along}), e.g. --to "
+                 f"'{_example_to(cfg, along)}'")
+        if method == "shooting":
+            fail(f"--method: shooting continues along Kp or Kd only: use --method auto or "
+                 f"harmonic_balance with --along {along}")
+    p = ALONG.get(along, along)
+    if method == "shooting" and p == "v":
+        fail("--method: shooting continues along Kp or Kd only (the rational fit changes with the "
+             "speed): use --method auto or harmonic_balance with --along v_ratio")
+    if along not in AXES:
+        return None if to is None else _value("--to", to, {"kd": "V*s/m", "kp": "V/m", "v": ""}[p])
+    row = parameter(SWEEPABLE[along], along)
+    to_si = None if to is None else _value("--to", to, row.unit)
+    problem = None if to_si is None else row.range_problem(to_si)
+    if problem is not None:
+        fail(f"--to: {problem}")
+    return to_si
+
+
+def _example_to(cfg: Config, along: str) -> str:
     """Twice the config's value of the axis ``along``, in its SI unit (a ``--to`` example)."""
     from ..config.parameters import SWEEPABLE, parameter
 

@@ -42,7 +42,7 @@ from .counting import MARGINAL, GainPlane, count_gain_plane
 from .hopf import UNDETERMINED, HopfPoints, MagnetOnGuideway, hopf_points
 from .numerics import illinois_log
 
-__all__ = ["MAX_SCAN", "MIN_SCAN", "ParameterHopfPoints", "crossing_eigenvalue",
+__all__ = ["MAX_SCAN", "MIN_SCAN", "ParameterHopfPoints", "crossing_eigenvalue", "explain_counts",
            "hopf_along_parameter", "level_crossings", "scan_grid"]
 
 Float = NDArray[np.float64]
@@ -225,15 +225,17 @@ def hopf_along_parameter(magnet_at: MagnetAt, kp: float, kd: float, lo: float,  
                                "kd": np.full(len(parts), float(kd))})
     p = np.array([x[1] for x in found], dtype=float)
     dmu_dp = np.array(dmu, dtype=float)
-    notes += _explain(grid, counts, p, dmu_dp, [m.characteristic().p_offset for m in magnets],
-                      kp, at)
+    kp_min = [m.characteristic().p_offset for m in magnets]
+    notes += explain_counts(grid, counts, p, dmu_dp, kp_min, kp, at)
     return ParameterHopfPoints(p=p, points=points, dmu_dp=dmu_dp, grid=grid, counts=counts,
                                notes=tuple(notes))
 
 
-def _explain(grid: Float, counts: NDArray[np.int64], p: Float, dmu_dp: Float,  # noqa: PLR0913
-             kp_min: list[float], kp: float, at: Callable[[float], str]) -> list[str]:
-    """The notes on the count changes that the Hopf points ``p`` do not explain."""
+def explain_counts(grid: Float, counts: NDArray[np.int64], p: Float, dmu_dp: Float,  # noqa: PLR0913
+                   kp_min: list[float], kp: float, at: Callable[[float], str]) -> list[str]:
+    """The notes on the count changes along ``grid`` (``counts``, ``-1`` unsettled) that the
+    Hopf points ``p`` (their ``dmu_dp``) and the real roots through 0 (``Kp_min`` at the grid
+    values passing ``kp``) do not explain; ``at(p)`` words a parameter value."""
     notes = []
     bad = np.nonzero(counts == MARGINAL)[0]
     if bad.size:
