@@ -24,7 +24,7 @@ class CyclesConfig(Section):
     section_name = "cycles"
     along: str = Field(
         default="Kd", description="the continued parameter: 'Kd', 'Kp', 'v_ratio', or a physical "
-        "[sweep] axis ('R', 'M', 'gap', 'EI', ...; start = 'cycle', harmonic balance only)")
+        "[sweep] axis ('R', 'M', 'gap', 'EI', ...; harmonic balance only)")
     start: Literal["hopf", "cycle"] = Field(
         default="hopf", description="'hopf': a branch from every Hopf point of the line; 'cycle': "
         "from the cycle hlstab simulate settles on at the point, both ways")
@@ -32,7 +32,9 @@ class CyclesConfig(Section):
                                   "line of fixed speed (none: [simulation] v_ratio)",
                                   json_schema_extra={"unit": "1"})
     to: float | None = Field(default=None, description="end the branches where the parameter "
-                             "passes this value (SI; v / c_cr along v_ratio; none: no bound)")
+                             "passes this value (SI; v / c_cr along v_ratio; none: no bound); "
+                             "along a physical axis from 'hopf' needed: the Hopf points are "
+                             "looked for between the axis's value and this")
     method: Literal["auto", "harmonic_balance", "shooting"] = Field(
         default="auto", description="periodic-orbit method: 'auto' (harmonic balance while the "
         "cycle is smooth, shooting from the clamp onset on), 'harmonic_balance' (the exact "
