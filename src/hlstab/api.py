@@ -465,6 +465,13 @@ def cycles(config: Config | str | Path | Mapping[str, Any] | None = None, *,  # 
     cycle is smooth, shooting with saltation matrices from the clamp onset on),
     ``"harmonic_balance"`` or ``"shooting"`` (along ``Kp`` or ``Kd`` only); each point
     records the method that made it.
+    ``along`` may also be a physical [sweep] axis (``"R"``, ``"M"``, ``"gap"``, ``"EI"`` ...)
+    at both gains and ``v_ratio``, by harmonic balance: from a settled cycle, or from every
+    Hopf point between the config's value and ``to`` (needed then, in the axis's unit, e.g.
+    ``to="7 ohm"``; no Hopf point there is a `ParameterError` naming ``to``)::
+
+        res = hlstab.cycles(v_ratio=1.3, kp="20 kV/m", kd="36 kV*s/m", along="R", to="7 ohm")
+
     Returns a `hlstab.results.cycles.CyclesResult` (``.summary()``, ``.to_dict()``,
     ``.plot()``, ``.to_hdf5(path)``); with ``path`` it is also written there (the file
     ``hlstab cycles -o`` writes), as `stability_map` and `atlas` do::
