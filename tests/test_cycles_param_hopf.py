@@ -72,6 +72,16 @@ def test_a_real_root_through_zero_is_noted_not_a_hopf_point() -> None:
     assert "not a Hopf point" in found.notes[0]
 
 
+def test_a_crossing_that_does_not_solve_is_noted_not_dropped(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    from hlstab.linear import parameter_hopf
+
+    monkeypatch.setattr(parameter_hopf, "SOLVE_TOL", 0.0)  # no solve is accepted
+    found = hopf_along_parameter(magnet_at("R", 1.3), KP, 3.6e4, 5.0, 6.5, name="R", unit="ohm")
+    assert len(found) == 0 and len(found.notes) == 2
+    assert "a Hopf crossing between R = 5.9" in found.notes[0] and "did not solve" in found.notes[0]
+    assert "the unstable count goes from 2 to 0 between R = 5.9" in found.notes[1]
+
+
 def test_count_changes_the_points_do_not_explain_are_noted() -> None:
     grid = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
 

@@ -12,7 +12,7 @@ example a fixed ``v / c_cr`` of the model at ``p``). On a grid of ``p`` over the
 2. a crossing whose ``g`` changes sign between neighbouring grid values (matched by the
    nearest ``log omega``) brackets a Hopf point, solved from ``chi(i omega; p) = 0``
    (``Kp_b = kp``, ``Kd_b = kd``: two real equations) in ``(log p, log omega)`` to a
-   relative residual below 1e-12 and checked to lie in its bracket;
+   relative residual below 1e-12 and checked to lie in its bracket (else a note);
 3. at each point ``p0``: ``ell`` and the criticality of section 11 by
    `hlstab.linear.hopf.hopf_points` on the model at ``p0``, and ``dmu/dp`` as the central
    difference of the real part of the crossing eigenvalue, which Newton's method on
@@ -139,7 +139,8 @@ def _counts(magnets: list[MagnetOnGuideway], kp: float, kd: float) -> NDArray[np
 def _solve(magnet_at: MagnetAt, gains: tuple[float, float], guess: tuple[float, float],
            bracket: tuple[float, float], log_p: bool) -> tuple[float, float] | None:
     """``(p, omega)`` with ``Kp_b = kp``, ``Kd_b = kd`` near ``guess = (p, omega)``; None
-    unless the residual is below ``SOLVE_TOL`` and ``p`` in the bracket (widened by half)."""
+    unless the residual is below ``SOLVE_TOL`` and ``p`` in the bracket (the sign change of
+    ``g`` is there: a root outside it is another crossing)."""
     from scipy.optimize import root as solve
 
     kp, kd = gains
@@ -157,9 +158,9 @@ def _solve(magnet_at: MagnetAt, gains: tuple[float, float], guess: tuple[float, 
     x0 = np.array([np.log(guess[0]) if log_p else guess[0], np.log(guess[1])])
     sol = solve(residual, x0, method="hybr", tol=1e-15)
     p, lo, hi = p_of(sol.x[0]), *bracket
-    span = hi - lo
+    slack = 1e-9 * max(abs(lo), abs(hi))
     if not (np.all(np.isfinite(sol.x)) and np.all(np.abs(residual(sol.x)) < SOLVE_TOL)
-            and lo - 0.5 * span <= p <= hi + 0.5 * span):
+            and lo - slack <= p <= hi + slack):
         return None
     return p, float(np.exp(sol.x[1]))
 
