@@ -197,3 +197,15 @@ def test_api_no_hopf_point_names_to() -> None:
         hlstab.cycles(along="gap", start="hopf", v_ratio=1.3, kp=KP, kd=3.6e4, to="16 mm")
     with pytest.raises(ParameterError, match="^to: must be between"):
         hlstab.cycles(along="gap", start="hopf", v_ratio=1.3, kp=KP, kd=3.6e4, to="2 m")
+
+
+def test_auto_stays_with_harmonic_balance_and_flags_the_clipping_points() -> None:
+    # the super-critical stable cycle at 0.5 c_cr grows as R falls and starts to clip near 2.4 ohm
+    res = hlstab.cycles(along="R", start="hopf", v_ratio=0.5, kp=KP, kd=SUPER[1], to="2.3 ohm",
+                        harmonics=4, max_points=40)
+    (b,) = res.branches
+    assert b.methods == ["harmonic_balance"] * len(b)
+    assert b.status == "bounds" and b.columns["current_off_fraction"][-1] > 0
+    onset = [s for s in b.special if s["kind"] == "clamp_onset"]
+    assert len(onset) == 1 and 2.3 < onset[0]["R"] < b.hopf["R"]
+    assert "their multipliers are not certified" in b.message
