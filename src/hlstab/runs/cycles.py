@@ -389,7 +389,7 @@ def compute_cycles(cfg: Config, q: CyclesQuery,
     from ..results.cycles import CyclesResult
     from ..results.io import provenance
 
-    q.check()
+    q.check(cfg)
     model = build_model(cfg)
     try:
         require_magnet(model.interface)
