@@ -28,8 +28,13 @@ SUB = (1.3, 3.6e4, (5.0, 6.5))
 SUPER = (0.5, 1.55e4, (4.0, 5.0))
 
 
-def magnet_at(name: str, v_ratio: float) -> Callable[[float], MagnetOnGuideway]:
-    cfg = load_config(None)
+#: a lumped guideway on which, along m_g, a pair of crossings with Kd = 16 kV s/m vanishes
+#: (near 161.7 t, where Kd_b's extremum passes the row) next to the Hopf point (148 t)
+LUMPED = {"guideway": {"model": "lumped", "k_g": 2e8, "m_g": 5000.0, "c_g": 1e5}}
+
+
+def magnet_at(name: str, v_ratio: float, config: dict | None = None) -> Callable[[float], MagnetOnGuideway]:  # type: ignore[type-arg]
+    cfg = load_config(config)
 
     def at(p: float) -> MagnetOnGuideway:
         m = build_model(cfg.with_parameters({name: p}))
@@ -38,10 +43,13 @@ def magnet_at(name: str, v_ratio: float) -> Callable[[float], MagnetOnGuideway]:
     return at
 
 
-@pytest.mark.parametrize(("name", "case"), [("R", SUB), ("R", SUPER), ("EI", (1.3, 3.6e4, (1e10, 1e11)))])
-def test_the_hopf_point_is_on_the_kd_boundary_there(name, case) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize(("name", "case", "config"), [
+    ("R", SUB, None), ("R", SUPER, None), ("EI", (1.3, 3.6e4, (1e10, 1e11)), None),
+    ("m_g", (0.0, 1.6e4, (1.3e5, 1.7e5)), LUMPED),
+])
+def test_the_hopf_point_is_on_the_kd_boundary_there(name, case, config) -> None:  # type: ignore[no-untyped-def]
     v_ratio, kd, (lo, hi) = case
-    at = magnet_at(name, v_ratio)
+    at = magnet_at(name, v_ratio, config)
     found = hopf_along_parameter(at, KP, kd, lo, hi, name=name)
     assert len(found) == 1 and found.notes == ()
     p0, w0 = float(found.p[0]), float(found.points.omega[0])

@@ -9,10 +9,10 @@ example a fixed ``v / c_cr`` of the model at ``p``). On a grid of ``p`` over the
    (`hlstab.linear.counting.count_gain_plane` on the one-point plane, the count the
    sweep uses) and the frequencies ``omega_j`` where the D-decomposition curve crosses
    the row ``Kd = kd``, with ``g_j = Kp_b(omega_j) - kp`` there (`level_crossings`);
-2. a crossing whose ``g`` changes sign between neighbouring grid values (matched by the
-   nearest ``log omega``) brackets a Hopf point, solved from ``chi(i omega; p) = 0``
-   (``Kp_b = kp``, ``Kd_b = kd``: two real equations) in ``(log p, log omega)`` to a
-   relative residual below 1e-12 and checked to lie in its bracket (else a note);
+2. a crossing whose ``g`` changes sign between neighbouring grid values (matched as the
+   mutually nearest in ``log omega``, within 0.2) brackets a Hopf point, solved from
+   ``chi(i omega; p) = 0`` (``Kp_b = kp``, ``Kd_b = kd``: two real equations) in
+   ``(log p, log omega)`` to a relative residual below 1e-12 and checked to lie in its bracket (else a note);
 3. at each point ``p0``: ``ell`` and the criticality of section 11 by
    `hlstab.linear.hopf.hopf_points` on the model at ``p0``, and ``dmu/dp`` as the central
    difference of the real part of the crossing eigenvalue, which Newton's method on
@@ -52,6 +52,8 @@ MagnetAt = Callable[[float], MagnetOnGuideway]
 MIN_SCAN, MAX_SCAN, SCAN_RATIO = 33, 2001, 1.02
 #: relative step of the central difference ``dmu/dp``
 DP_STEP = 1e-5
+#: a crossing moves by less than this in ``log omega`` between neighbouring grid values
+MATCH_LOG_OMEGA = 0.2
 #: the crossing solve's residual (relative to the gains) to accept it
 SOLVE_TOL = 1e-12
 _OMEGA = np.geomspace(1e-3, 1e7, 3001)
@@ -174,15 +176,20 @@ def _dmu_dp(magnet_at: MagnetAt, kp: float, kd: float, p0: float, omega0: float)
 
 
 def _brackets(grid: Float, crossings: list[tuple[Float, Float]]) -> list[tuple[int, float, float]]:
-    """``(k, p guess, omega guess)`` for each sign change of ``g`` between grid ``k-1``, ``k``."""
+    """``(k, p guess, omega guess)`` for each sign change of ``g`` between grid ``k-1``, ``k``
+    of one crossing: matched as mutually nearest in ``log omega``, within ``MATCH_LOG_OMEGA``
+    (a pair of crossings that vanishes where ``Kd_b``'s extremum passes ``kd`` matches
+    nothing; a genuine crossing missed so leaves its count change unexplained: a note)."""
     out = []
     for k in range(1, grid.size):
         (w0, g0), (w1, g1) = crossings[k - 1], crossings[k]
         if not (w0.size and w1.size):
             continue
-        for wo, go in zip(w0, g0, strict=True):
+        for n, (wo, go) in enumerate(zip(w0, g0, strict=True)):
             i = int(np.argmin(np.abs(np.log(w1 / wo))))
-            if abs(np.log(w1[i] / wo)) > 0.5 or np.sign(g1[i]) == np.sign(go):
+            mutual = int(np.argmin(np.abs(np.log(w0 / w1[i])))) == n
+            if (not mutual or abs(np.log(w1[i] / wo)) > MATCH_LOG_OMEGA
+                    or np.sign(g1[i]) == np.sign(go)):
                 continue
             t = go / (go - g1[i])
             out.append((k, float(grid[k - 1] + t * (grid[k] - grid[k - 1])),
