@@ -80,6 +80,13 @@ def test_a_real_root_through_zero_is_noted_not_a_hopf_point() -> None:
     assert "not a Hopf point" in found.notes[0]
 
 
+def test_a_pole_of_the_curve_is_not_a_hopf_point() -> None:
+    # at 1.3 c_cr, 20/20 kV the crossing near 294 rad/s has Kp_b - Kp through infinity (from
+    # -1.3e11 to +9.7e11 V/m) between rho = 98.3 and 98.5 kg/m: no root, the count stays 2
+    found = hopf_along_parameter(magnet_at("rho", 1.3), KP, 2e4, 90.0, 110.0, name="rho")
+    assert len(found) == 0 and found.notes == () and np.all(found.counts == 2)
+
+
 def test_a_crossing_that_does_not_solve_is_noted_not_dropped(monkeypatch) -> None:  # type: ignore[no-untyped-def]
     from hlstab.linear import parameter_hopf
 

@@ -10,9 +10,10 @@ example a fixed ``v / c_cr`` of the model at ``p``). On a grid of ``p`` over the
    sweep uses) and the frequencies ``omega_j`` where the D-decomposition curve crosses
    the row ``Kd = kd``, with ``g_j = Kp_b(omega_j) - kp`` there (`level_crossings`);
 2. a crossing whose ``g`` changes sign between neighbouring grid values (matched as the
-   mutually nearest in ``log omega``, within 0.2) brackets a Hopf point, solved from
-   ``chi(i omega; p) = 0`` (``Kp_b = kp``, ``Kd_b = kd``: two real equations) in
-   ``(log p, log omega)`` to a relative residual below 1e-12 and checked to lie in its bracket (else a note);
+   mutually nearest in ``log omega``, within 0.2; not through a pole of ``Kp_b``) brackets
+   a Hopf point, solved from ``chi(i omega; p) = 0`` (``Kp_b = kp``, ``Kd_b = kd``: two
+   real equations) in ``(log p, log omega)`` to a relative residual below 1e-12 and
+   checked to lie in its bracket (else a note);
 3. at each point ``p0``: ``ell`` and the criticality of section 11 by
    `hlstab.linear.hopf.hopf_points` on the model at ``p0``, and ``dmu/dp`` as the central
    difference of the real part of the crossing eigenvalue, which Newton's method on
@@ -54,6 +55,9 @@ MIN_SCAN, MAX_SCAN, SCAN_RATIO = 33, 2001, 1.02
 DP_STEP = 1e-5
 #: a crossing moves by less than this in ``log omega`` between neighbouring grid values
 MATCH_LOG_OMEGA = 0.2
+#: a sign change of ``g = Kp_b - kp`` with ``|g|`` above this many gain scales on both sides
+#: is a pole of ``Kp_b`` (through infinity), not a Hopf point
+POLE = 1e3
 #: the crossing solve's residual (relative to the gains) to accept it
 SOLVE_TOL = 1e-12
 _OMEGA = np.geomspace(1e-3, 1e7, 3001)
@@ -175,11 +179,14 @@ def _dmu_dp(magnet_at: MagnetAt, kp: float, kd: float, p0: float, omega0: float)
     return float((lam[0].real - lam[1].real) / (2 * h))
 
 
-def _brackets(grid: Float, crossings: list[tuple[Float, Float]]) -> list[tuple[int, float, float]]:
+def _brackets(grid: Float, crossings: list[tuple[Float, Float]],
+              scale: float) -> list[tuple[int, float, float]]:
     """``(k, p guess, omega guess)`` for each sign change of ``g`` between grid ``k-1``, ``k``
     of one crossing: matched as mutually nearest in ``log omega``, within ``MATCH_LOG_OMEGA``
     (a pair of crossings that vanishes where ``Kd_b``'s extremum passes ``kd`` matches
-    nothing; a genuine crossing missed so leaves its count change unexplained: a note)."""
+    nothing), and not through infinity (``|g| > POLE * scale`` on both sides: the curve's
+    ``Kp_b`` has a pole there, where ``B(i omega) = 0``). A genuine crossing missed so
+    leaves its count change unexplained: a note."""
     out = []
     for k in range(1, grid.size):
         (w0, g0), (w1, g1) = crossings[k - 1], crossings[k]
@@ -189,7 +196,7 @@ def _brackets(grid: Float, crossings: list[tuple[Float, Float]]) -> list[tuple[i
             i = int(np.argmin(np.abs(np.log(w1 / wo))))
             mutual = int(np.argmin(np.abs(np.log(w0 / w1[i])))) == n
             if (not mutual or abs(np.log(w1[i] / wo)) > MATCH_LOG_OMEGA
-                    or np.sign(g1[i]) == np.sign(go)):
+                    or np.sign(g1[i]) == np.sign(go) or min(abs(go), abs(g1[i])) > POLE * scale):
                 continue
             t = go / (go - g1[i])
             out.append((k, float(grid[k - 1] + t * (grid[k] - grid[k - 1])),
@@ -213,7 +220,8 @@ def hopf_along_parameter(magnet_at: MagnetAt, kp: float, kd: float, lo: float,  
         return f"{name} = {p:.6g}{' ' + unit if unit else ''}"
 
     found: list[tuple[int, float, float]] = []
-    for k, pg, wg in _brackets(grid, crossings):
+    scale = max(abs(kp), max(abs(m.suspension.Kp_min) for m in magnets))
+    for k, pg, wg in _brackets(grid, crossings, scale):
         sol = _solve(magnet_at, (kp, kd), (pg, wg), (float(grid[k - 1]), float(grid[k])), log_p)
         if sol is None:
             notes.append(f"a Hopf crossing between {at(grid[k - 1])} and {at(grid[k])} "
