@@ -70,8 +70,10 @@ def published(model):
 
 
 def lsoda(system: ShootingSystem) -> ShootingSystem:
-    """The same system with LSODA's flow (the direct runs: independent of shooting's grid)."""
-    return ShootingSystem(system.plant, system.fast.guideway, ShootingOptions(method="LSODA"))
+    """The same system with LSODA's flow at rtol 1e-12 (the direct runs: independent of
+    shooting's grid flow, and the orbit periodic for it to 1e-10 rather than 1e-8)."""
+    return ShootingSystem(system.plant, system.fast.guideway,
+                          ShootingOptions(method="LSODA", rtol=1e-12, atol=1e-15))
 
 
 def scaled_fd(system: ShootingSystem, x0, T, on, j):
