@@ -319,7 +319,9 @@ def test_unstable_cycle_is_the_basin_edge(hopf) -> None:
     orbit = problem.orbit(y, p)
     assert orbit.n_unstable == 1 and 1.01 < abs(orbit.multipliers[0]) < 1.05
     x_c, T = problem.split(y)
-    sysm = lsoda(problem.system(p))  # the direct runs independent of the grid flow
+    # the direct runs by LSODA, independent of the grid flow (the 90-period runs at shooting's
+    # old rtol 1e-10: they need the sign of the deviation's growth only)
+    sysm = ShootingSystem(problem.system(p).plant, problem.guideway, ShootingOptions(method="LSODA"))
     assert np.all(np.linalg.eigvals(sysm.fast.linearisation()).real < 0)  # equilibrium stable
     duration = 90 * T
     times = np.linspace(duration - 2 * T, duration, 400)
@@ -337,6 +339,7 @@ def test_unstable_cycle_is_the_basin_edge(hopf) -> None:
     v = np.real(vec[:, k])
     x = x_c + 1e-4 * v / np.linalg.norm(v) * s
     dev = [np.linalg.norm((x - x_c) / s)]
+    sysm = lsoda(sysm)
     for _ in range(8):
         x = sysm.flow(x, T, True, False).state
         dev.append(np.linalg.norm((x - x_c) / s))
