@@ -42,6 +42,9 @@ A0 = np.array([[0.0, 0.0, 0.0, 0.0, 0.0],
                [0.0, 0.5, 0.5, 0.0, 0.0],
                [0.25, 0.125, 0.125, 0.0, 0.0]])
 B0 = np.array([1.0 / 6.0, 0.0, 0.0, 1.0 / 6.0, 2.0 / 3.0])
+#: fast-math flags of the derivative's loops over its columns (as `hlstab.nonlinear.batch_kernel`:
+#: reassociation lets them vectorise; no flag that assumes finite values)
+FAST: set[str] = {"reassoc", "contract", "nsz", "arcp"}
 # events returned by advance
 EV_NONE, EV_CURRENT, EV_VOLTAGE, EV_COLLISION, EV_LOST = 0, 1, 2, 3, 4
 
@@ -208,11 +211,12 @@ def finish(io, coef, h, on, GK):  # type: ignore[no-untyped-def]
 
 @numba.njit(cache=True)
 def new_work(m, K):  # type: ignore[no-untyped-def]
-    """Scratch of `step`: ``(s, base, G, Kr, Js, dG, dK, zcol, mcol, zout, mout)``."""
+    """Scratch of `step`: ``(s, base, G, Kr, Js, -, -, zcol, -, zout, mout, (TB, dG, dK))``
+    (the last for the derivative's ``K`` columns)."""
     return (np.empty((1, 5)), np.empty((2, 3)), np.empty(STAGES), np.empty((STAGES, 3)),
             np.empty((STAGES, 4, 7)), np.empty(STAGES), np.empty((STAGES, 3)),
             np.empty((m, 1), dtype=np.complex128), np.empty(3), np.empty(m, dtype=np.complex128),
-            np.empty(3))
+            np.empty(3), (np.empty((6, K)), np.empty((STAGES, K)), np.empty((STAGES, 3, K))))
 
 
 @numba.njit(cache=True)
@@ -240,41 +244,83 @@ def step(io, on, prm, coef, ht):  # type: ignore[no-untyped-def]
         G[i] = f
     finish((zeta, mag, zo, mo), coef, h, on, (G, Kr))
     if tangent:
-        for k in range(Tz.shape[1]):
-            tangent_column(st, out, k, coef, (h, on, work))
+        tw = work[11]
+        tangent_bases(Tz, coef, tw[0])
+        tangent_stages(Tm, coef, (h, Js, tw))
+        tangent_finish(st, out, coef, (h, on, (tw[1], tw[2])))
 
 
-@numba.njit(cache=True, inline="always")
-def tangent_column(st, out, k, coef, how):  # type: ignore[no-untyped-def]
-    """Column ``k`` of the step's derivative (forward mode through the stages of `step`, whose
-    stage Jacobians ``work[4]`` it uses; ``how = (h, on, work)``)."""
-    h, on, work = how
+@numba.njit(cache=True, fastmath=FAST)
+def tangent_bases(Tz, coef, TB):  # type: ignore[no-untyped-def]
+    """``TB[r, k] = Re c e^{c_r z}.Tz[:, k]`` and ``TB[3 + r, k]`` the same with ``c p``: the node
+    sums of every column of the modes' derivative (columns innermost: contiguous)."""
+    cCE, cCPE = coef[3], coef[4]
+    m, K = Tz.shape
+    TB[:, :] = 0.0
+    for j in range(m):
+        row = Tz[j]
+        for r in range(3):
+            ar, ai = cCE[r, j].real, cCE[r, j].imag
+            br, bi = cCPE[r, j].real, cCPE[r, j].imag
+            for k in range(K):
+                tr, ti = row[k].real, row[k].imag
+                TB[r, k] += ar * tr - ai * ti
+                TB[3 + r, k] += br * tr - bi * ti
+
+
+@numba.njit(cache=True, fastmath=FAST)
+def tangent_stages(Tm, coef, how):  # type: ignore[no-untyped-def]
+    """The stages' force and rate derivatives ``dG`` (``5 x K``), ``dK`` (``5 x 3 x K``) of every
+    column (forward mode through the stages of `step` with its stage Jacobians ``Js``; the
+    gains' columns ``K - 2``, ``K - 1``); ``how = (h, Js, (TB, dG, dK))``."""
+    h, Js, tw = how
+    TB, dG, dK = tw
+    SA, SAp = coef[5], coef[6]
+    K = Tm.shape[1]
+    for i in range(STAGES):
+        r = NODE[i]
+        J = Js[i]
+        for k in range(K):
+            w, wp = TB[r, k], TB[3 + r, k]
+            s2, s3, s4 = Tm[0, k], Tm[1, k], Tm[2, k]
+            for j in range(i):
+                g = dG[j, k]
+                w += g * SA[i, j]
+                wp += g * SAp[i, j]
+                a = h * A0[i, j]
+                s2 += a * dK[j, 0, k]
+                s3 += a * dK[j, 1, k]
+                s4 += a * dK[j, 2, k]
+            for o in range(3):
+                dK[i, o, k] = J[o, 0] * w + J[o, 1] * wp + J[o, 2] * s2 + J[o, 3] * s3 + J[o, 4] * s4
+            dG[i, k] = J[3, 0] * w + J[3, 1] * wp + J[3, 2] * s2 + J[3, 3] * s3 + J[3, 4] * s4
+        for o in range(3):
+            dK[i, o, K - 2] += J[o, 5]
+            dK[i, o, K - 1] += J[o, 6]
+        dG[i, K - 2] += J[3, 5]
+        dG[i, K - 1] += J[3, 6]
+
+
+@numba.njit(cache=True, fastmath=FAST)
+def tangent_finish(st, out, coef, how):  # type: ignore[no-untyped-def]
+    """The step's derivative from the stages' (`tangent_stages`): ``how = (h, on, (dG, dK))``."""
+    h, on, dd = how
+    dG, dK = dd
     _, _, Tz, Tm = st
     _, _, Tzo, Tmo = out
-    s, base, Js, dG, dK = work[0], work[1], work[4], work[5], work[6]
-    mcol, zout, mout = work[8], work[9], work[10]
-    SA, SAp = coef[5], coef[6]
-    K = Tz.shape[1]
-    base_sums(Tz, k, coef, base)
-    gk = 1.0 if k == K - 2 else 0.0
-    gd = 1.0 if k == K - 1 else 0.0
+    cB, cE = coef[1], coef[2]
+    m, K = Tz.shape
+    for j in range(m):
+        e, b0, b3, b4 = cE[2, j], cB[0, j], cB[3, j], cB[4, j]
+        for k in range(K):
+            Tzo[j, k] = e * Tz[j, k] + b0 * dG[0, k] + b3 * dG[3, k] + b4 * dG[4, k]
     for r in range(3):
-        mcol[r] = Tm[r, k]
-    hg = (h, dG, dK, SA, SAp)
-    for i in range(STAGES):
-        stage_input(i, base, mcol, hg, work)
-        J = Js[i]
-        x = s[0]
-        for o in range(4):
-            acc = (J[o, 0] * x[0] + J[o, 1] * x[1] + J[o, 2] * x[2] + J[o, 3] * x[3]
-                   + J[o, 4] * x[4] + J[o, 5] * gk + J[o, 6] * gd)
-            if o < 3:
-                dK[i, o] = acc
-            else:
-                dG[i] = acc
-    finish((Tz[:, k], mcol, zout, mout), coef, h, on, (dG, dK))
-    Tzo[:, k] = zout
-    Tmo[:, k] = mout
+        held = r == 2 and not on
+        for k in range(K):
+            acc = 0.0
+            for i in range(STAGES):
+                acc += B0[i] * dK[i, r, k]
+            Tmo[r, k] = Tm[r, k] if held else Tm[r, k] + h * acc
 
 
 @numba.njit(cache=True, inline="always")
@@ -349,10 +395,12 @@ def dip(st, trial, prm, modal, hw):  # type: ignore[no-untyped-def]
     their rates is smallest if the step's own state is below 0 there, else 0 (``hw = (hs,
     work, coef)``, ``coef`` the step's tables)."""
     hs, work, coef = hw
-    zeta, mag = st[0], st[1]
-    r0 = current_rate(zeta, mag, prm, coef)
+    mag = st[1]
+    r0 = work[3][0, 2]  # q' at the start: the first stage's rate (the step just taken)
+    if r0 >= 0.0:
+        return 0.0
     r1 = current_rate(trial[0], trial[1], prm, coef)
-    if not r0 < 0.0 < r1:
+    if r1 <= 0.0:
         return 0.0
     q0 = prm[P_B] + mag[2]
     q1 = prm[P_B] + trial[1][2]
