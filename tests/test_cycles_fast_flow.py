@@ -191,3 +191,8 @@ def test_modal_form_and_where_the_grid_flow_applies(smooth) -> None:  # type: ig
     limited = ShootingSystem(replace(smooth["plant"], U_max=300.0), gw)
     x0, T = smooth["problem"].split(smooth["y"])
     assert limited.flow(x0, T, True, False).start is None  # LSODA's flight
+    from hlstab.nonlinear.cycles.shooting import ShootingError
+
+    with pytest.raises(ShootingError, match="steps") as err:  # refused before any work
+        ShootingSystem(smooth["plant"], gw).flow(x0, 1e3, True, False)
+    assert isinstance(err.value, ValueError) and err.value.parameter == "T"

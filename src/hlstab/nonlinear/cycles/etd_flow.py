@@ -46,6 +46,8 @@ Complex = NDArray[np.complex128]
 #: the derivative's first step: substeps from ``|p| h = SUB_START`` for the fastest mode,
 #: growing by ``SUB_RATIO`` (module docstring: the initial layer of a perturbed fast mode)
 SUB_START, SUB_RATIO = 0.02, 1.1
+#: the most grid steps one flow takes (its dense output: about 350 bytes a step)
+MAX_STEPS = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -197,7 +199,14 @@ class GridRun:
         assert modal is not None
         self.system, self.modal, self.x0, self.variational = system, modal, x0, variational
         opts, n, N = system.options, system.fast.n, system.size
-        self.h = h = T / max(opts.grid, math.ceil(T / opts.grid_step * (1.0 - 1e-12)))
+        steps = max(opts.grid, math.ceil(T / opts.grid_step * (1.0 - 1e-12)))
+        if steps > MAX_STEPS:
+            from .shooting import ShootingError
+
+            raise ShootingError(f"T = {T:.6g} s: the grid flow would take {steps} steps (at most "
+                                f"{MAX_STEPS}, its dense output kept in memory): integrate shorter "
+                                "spans", parameter="T")
+        self.h = h = T / steps
         p, bz, c = system.modal_arrays
         self.full = ek.coefficients(p, bz, c, h)
         # the first steps in substeps growing by SUB_RATIO from |p| sub = SUB_START (fastest mode)
