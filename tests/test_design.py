@@ -101,13 +101,18 @@ def test_cli_json_and_chart(tmp_path: Path, designed: Any) -> None:
     cfg = tmp_path / "d.toml"
     cfg.write_text(TEXT)
     code, stdout, err = cli_invoke("design", cfg, "--disturbance", "2 mm", "--decay-margin", "0.3",
-                                   "--json", "-o", tmp_path / "d.png")
+                                   "--json", "-o", tmp_path / "d.h5", "--chart", tmp_path / "d.png")
     assert code == 0, err
     d = json.loads(stdout)
     assert d["recommended"] == designed.to_dict()["recommended"]
     for key in ("worst_critical_offset", "binding_v_ratio", "worst_decay_rate", "n_qualifying"):
         assert key in d
     assert (tmp_path / "d.png").stat().st_size > 5_000
+    import hlstab
+
+    back = hlstab.open_result(tmp_path / "d.h5")  # the file says what the JSON says
+    assert json.loads(json.dumps(back.to_dict(), allow_nan=True).replace("Infinity", "null")) == d
+    assert not (tmp_path / "d.h5.parts").exists()
 
 
 @pytest.mark.parametrize(("args", "words"), [

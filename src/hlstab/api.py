@@ -34,10 +34,10 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
     from .config.schema import Config
     from .results.atlas import AtlasResult
     from .results.basin import BasinResult
+    from .results.design import DesignResult
     from .results.hopf import HopfResult
     from .results.simulation import SimulationResult
     from .results.sweep import SweepResult
-    from .runs.design import DesignResult
 
 __all__ = ["ParameterError", "atlas", "basin", "cycles", "design", "eigenvalues", "hopf_points",
            "load_config", "open_result", "simulate", "stability_map"]
@@ -570,15 +570,20 @@ def basin(config: Config | str | Path | Mapping[str, Any] | None = None, *,
         raise ParameterError(str(exc)) from None
 
 
-def design(config: Config | str | Path | Mapping[str, Any] | None = None, *,
+def design(  # noqa: PLR0913 - keyword options of the command, as in hlstab design
+        config: Config | str | Path | Mapping[str, Any] | None = None, *,
            disturbance: float | str, decay_margin: float | str = 0.5, jobs: int = 1,
+           path: str | Path | None = None, resume: bool = False,
            **overrides: Any) -> DesignResult:
     """The gain design over ``config``'s [sweep] speeds and gain grid (overrides of [sweep]
     and [basin] keys such as ``v_ratio={"start": 0.1, "stop": 2.0, "num": 20}``,
     ``duration="10 s"``): the pairs linearly stable with a decay rate above
     ``decay_margin`` (1/s) at every speed whose critical offsets exceed ``disturbance``
     (m, or a string with units: ``"3 mm"``) at every speed, and the recommended pair, as a
-    `hlstab.runs.design.DesignResult` (``.to_dict()``, ``.summary()``, ``.plot()``)."""
+    `hlstab.results.design.DesignResult` (``.to_dict()``, ``.summary()``, ``.plot()``,
+    ``.to_xarray()``, ``.to_hdf5()``).  With ``path`` (``.h5``) the file ``hlstab design``
+    writes, its finished speeds kept in ``path.parts/`` while it runs (``resume=True``
+    continues an interrupted design bit-identically); without, in memory only."""
     from .config.units import to_si
     from .runs.design import run_design
 
@@ -588,12 +593,15 @@ def design(config: Config | str | Path | Mapping[str, Any] | None = None, *,
         dist, margin = to_si(disturbance, "m"), to_si(decay_margin, "1/s")
     except ValueError as exc:
         raise ParameterError(f"disturbance / decay_margin: {exc}") from None
+    if path is not None and Path(path).suffix.lower() not in (".h5", ".hdf5"):
+        raise ParameterError(f"path: {path}: a design file is HDF5 (.h5); a chart: .plot(output)")
     sweep_keys = {k: v for k, v in overrides.items() if k in ("v_ratio", "Kp", "Kd")}
     cfg = with_overrides(config, sweep_keys, _SWEEP_SECTIONS)
     cfg = with_overrides(cfg, {k: v for k, v in overrides.items() if k not in sweep_keys},
                          _BASIN_SECTIONS)
     try:
-        return run_design(cfg, float(dist), float(margin), jobs=jobs)
+        return run_design(cfg, float(dist), float(margin), path, jobs=jobs, resume=resume,
+                          overrides=overrides)
     except UserError as exc:
         message = str(exc).replace("--disturbance", "disturbance").replace("--decay-margin",
                                                                              "decay_margin")

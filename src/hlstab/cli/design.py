@@ -10,7 +10,7 @@ from typing import Annotated, Any
 
 import typer
 
-from .app import ConfigArg, app, fail, load, refuse_same_file, user_errors
+from .app import ConfigArg, app, fail, load, long_run, refuse_same_file, user_errors
 
 __all__ = ["design"]
 
@@ -26,20 +26,29 @@ def design(  # noqa: PLR0913 - typer declares one parameter per command-line opt
         "--decay-margin", help="Required linear decay rate at every speed (1/s): spectral abscissa "
         "below minus this.")] = "0.5",
     as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON (SI).")] = False,
-    output: Annotated[Path, typer.Option("-o", "--output", help="Chart of the region (.png, .pdf, .svg).")]
-    = Path("design.png"),
+    output: Annotated[Path, typer.Option(
+        "-o", "--output", help="Result file (HDF5, kind 'design'; chart it with hlstab plot), or "
+        "a chart only (.png, .pdf, .svg).")] = Path("design.h5"),
+    chart: Annotated[Path | None, typer.Option(
+        "--chart", help="Also write the chart of the region (.png, .pdf, .svg).", metavar="FILE",
+        show_default=False)] = None,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="Parallel workers (-1: all cores).")] = -1,
+    resume: Annotated[bool, typer.Option(
+        "--resume", help="Continue an interrupted design into the same output (same config, "
+        "disturbance and margin).")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")] = False,
 ) -> None:
     """Gains linearly stable with a decay margin at every [sweep] speed whose smaller critical
     offset is at least the disturbance at every speed; the recommended pair (largest
     worst-case critical offset, ties to the larger worst-case decay rate) and its binding
     speed. Critical offsets are computed only where the linear test passes ([basin] run
-    settings and search). Exit 1 when no pair qualifies (the failing requirement is named).
+    settings and search). Finished speeds are kept in OUT.parts/ while it runs (--resume
+    after Ctrl-C, a kill or a full disk). Exit 1 when no pair qualifies (the failing
+    requirement is named; the file is still written).
     """
     from ..config.units import UnitError, to_si
-    from ..results.files import check_output_path, sigterm_as_interrupt
-    from ..runs.design import run_design
+    from ..results.files import check_output_path
+    from ..runs.design import CHART_SUFFIXES, RESULT_SUFFIXES, run_design
 
     if not disturbance:
         fail("--disturbance: required, e.g. --disturbance '3 mm'")
@@ -53,28 +62,29 @@ def design(  # noqa: PLR0913 - typer declares one parameter per command-line opt
         fail(f"--decay-margin: {exc}")
     if jobs == 0 or jobs < -1:
         fail(f"--jobs: must be a positive number of workers or -1 (all cores), got {jobs}")
-    if output.suffix.lower().lstrip(".") not in ("png", "pdf", "svg"):
-        fail(f"-o {output}: the chart must be .png, .pdf or .svg")
     refuse_same_file("-o", output, [("config", config)])
+    if output.suffix.lower() not in RESULT_SUFFIXES + CHART_SUFFIXES:
+        fail(f"-o {output}: must be a result file (.h5) or a chart (.png, .pdf, .svg)")
+    if chart is not None:
+        if chart.suffix.lower() not in CHART_SUFFIXES:
+            fail(f"--chart {chart}: the chart must be .png, .pdf or .svg")
+        refuse_same_file("--chart", chart, [("output (-o)", output), ("config", config)])
     check_output_path(output)
     cfg, _, source = load(config)
-    try:
-        with sigterm_as_interrupt():
-            res = run_design(cfg, float(dist), margin, jobs=jobs, quiet=quiet or as_json,
-                             source=source)
-    except KeyboardInterrupt:
-        typer.echo("hlstab: interrupted", err=True)
-        raise typer.Exit(130) from None
-    from ..results.files import atomic_output
-
-    fig = res.plot()
-    with atomic_output(output) as tmp:
-        fig.savefig(tmp, format=output.suffix.lower().lstrip("."))
+    command: list[str | Path] = ["hlstab", "design", *([config] if config else []),
+                                 "--disturbance", disturbance, "--decay-margin", decay_margin,
+                                 "-o", output]
+    if chart is not None:
+        command += ["--chart", chart]
+    with long_run(command, output):
+        res = run_design(cfg, float(dist), margin, output, jobs=jobs, quiet=quiet or as_json,
+                         source=source, resume=resume,
+                         inputs={"the config file": config} if config else {}, chart=chart)
     if as_json:
         typer.echo(json.dumps(_finite(res.to_dict()), indent=2, allow_nan=False))
     else:
         typer.echo(res.summary())
-        typer.echo(f"wrote {output}")
+        typer.echo(f"wrote {output}" + (f" and {chart}" if chart else ""))
     if res.recommended is None:
         raise typer.Exit(1)
 

@@ -40,7 +40,7 @@ __all__ = [
     "write_provenance",
 ]
 
-KINDS = ("sweep", "simulation", "atlas", "hopf", "cycles", "basin")
+KINDS = ("sweep", "simulation", "atlas", "hopf", "cycles", "basin", "design")
 
 
 def _installed_version(name: str) -> str:

@@ -31,6 +31,7 @@ RESULT_KINDS: dict[str, str] = {
     "cycles": "hlstab.results.cycles:CyclesResult",
     "hopf": "hlstab.results.hopf:HopfResult",
     "basin": "hlstab.results.basin:BasinResult",
+    "design": "hlstab.results.design:DesignResult",
 }
 
 

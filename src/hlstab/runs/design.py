@@ -17,13 +17,30 @@ The recommended pair has the largest worst-case (over the speeds) critical offse
 within the bisection's tolerance tie, and ties go to the larger worst-case decay rate.
 The run settings and the search (``tolerance``, ``max_offset``, ``scan_steps``) are
 ``[basin]``'s.
+
+**Files, parts and resume.**  With an output ``OUT`` (``OUT.h5``: the result file,
+`hlstab.results.design.DesignResult`; ``.png``/``.pdf``/``.svg``: the chart only) the
+design holds ``OUT``'s lock for its whole length (a second run is refused at once), refuses
+an output that is one of its inputs, and keeps its work in the parts store ``OUT.parts/``
+(`hlstab.runs.store.PartsStore`, ``kind = "design"``, the digest of the resolved config,
+the disturbance and the margin): the linear arrays of every speed (parts ``LINEAR_PART +
+s``) and the critical offsets of every finished speed (part ``s``), each with its checksum,
+saved as soon as it is computed; the speed being computed is an ordinary `run_basin` into
+``OUT.parts/speed-NNN.h5``, with its own parts in ``OUT.parts/speed-NNN.h5.parts/``.  With
+``resume=True`` an interrupted design continues from its finished speeds and from the
+interrupted speed's finished parts, bit-identically (every input of a speed -- its linear
+arrays, the mask of pairs still qualifying -- comes from the stored parts); a store of a
+design with other settings is refused in one line, before any work.  Without ``resume`` an
+interrupted design's parts are discarded with a one-line note.  The output is written
+atomically (`hlstab.results.files.write_safely`) and the store removed after success.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 import tempfile
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, TypedDict, Unpack
 
@@ -32,117 +49,52 @@ from numpy.typing import NDArray
 
 from ..config.schema import Config
 from ..errors import UserError
+from ..results.design import DesignResult
 from .basin import linear_slice, plan_basin, run_basin
+from .engine import default_notify
+from .store import DamagedPart, PartsStore, parts_dir
 
-__all__ = ["DesignOptions", "DesignResult", "run_design", "speed_config"]
+__all__ = ["CHART_SUFFIXES", "LINEAR_PART", "RESULT_SUFFIXES", "DesignOptions", "DesignResult",
+           "design_digest", "run_design", "speed_config"]
 
 Float = NDArray[np.float64]
+Arrays = dict[str, NDArray]
 #: simulations (one point, one direction, one offset, the whole run) above which a design
 #: is refused before it starts
 MAX_RUNS = 2_000_000
-
-
-@dataclass
-class DesignResult:
-    """The gain design over ``v_ratio``: per pair (``Kd x Kp``) whether it passes the linear
-    test at every speed (``linear_ok``) and all requirements (``region``), its worst-case
-    decay rate (1/s) and critical offset (m; NaN where not computed, an upper bound where it
-    failed), the recommended pair (SI) or the first requirement that fails (``failure``)."""
-
-    v_ratio: Float
-    kp: Float
-    kd: Float
-    disturbance: float
-    decay_margin: float
-    linear_ok: NDArray[np.bool_]
-    region: NDArray[np.bool_]
-    worst_decay_rate: Float
-    worst_critical: Float
-    critical: dict[str, Float] = field(default_factory=dict)  # (speed, Kd, Kp) per direction
-    decay_rate: Float | None = None  # (speed, Kd, Kp)
-    recommended: tuple[int, int] | None = None  # (Kd index, Kp index)
-    failure: dict[str, Any] | None = None
-    tolerance: float = math.nan
-
-    def _pair(self) -> tuple[float, float] | None:
-        if self.recommended is None:
-            return None
-        j, i = self.recommended
-        return float(self.kp[i]), float(self.kd[j])
-
-    def to_dict(self) -> dict[str, Any]:
-        """The JSON of ``hlstab design --json`` (SI; ``null`` for +inf offsets, with
-        ``"beyond_max_offset": true``)."""
-        def num(x: float) -> float | None:
-            return None if not math.isfinite(x) else float(x)
-
-        out: dict[str, Any] = {
-            "disturbance": self.disturbance, "decay_margin": self.decay_margin,
-            "v_ratio": [round(float(v), 12) for v in self.v_ratio],
-            "n_pairs": int(self.linear_ok.size), "n_linear_pass": int(self.linear_ok.sum()),
-            "n_qualifying": int(self.region.sum()), "tolerance": self.tolerance,
-            "recommended": None, "failure": self.failure,
-        }
-        pair = self._pair()
-        if pair is not None and self.recommended is not None:
-            j, i = self.recommended
-            crit = np.fmin(self.critical["closing"][:, j, i], self.critical["opening"][:, j, i])
-            s = int(np.argmin(np.where(np.isnan(crit), np.inf, crit)))
-            worst = float(self.worst_critical[j, i])
-            side = ("closing" if self.critical["closing"][s, j, i] <= self.critical["opening"][s, j, i]
-                    else "opening")
-            out.update({
-                "recommended": {"kp": pair[0], "kd": pair[1]},
-                "worst_critical_offset": num(worst), "beyond_max_offset": bool(np.isposinf(worst)),
-                "binding_v_ratio": round(float(self.v_ratio[s]), 12), "binding_direction": side,
-                "worst_decay_rate": float(self.worst_decay_rate[j, i]),
-                "critical_closing": [num(float(x)) for x in self.critical["closing"][:, j, i]],
-                "critical_opening": [num(float(x)) for x in self.critical["opening"][:, j, i]],
-                "decay_rate": ([float(x) for x in self.decay_rate[:, j, i]]
-                               if self.decay_rate is not None else None),
-            })
-        return out
-
-    def summary(self) -> str:
-        """A few lines: the recommended pair and its worst case, or the failing requirement."""
-        head = (f"design over {self.v_ratio.size} speeds ({self.v_ratio.min():g}-{self.v_ratio.max():g} "
-                f"c_cr), {self.linear_ok.size} gain pairs: {int(self.linear_ok.sum())} pass the "
-                f"linear test (decay rate > {self.decay_margin:g} 1/s at every speed), "
-                f"{int(self.region.sum())} also keep the critical offset above "
-                f"{self.disturbance * 1e3:g} mm")
-        if self.failure is not None:
-            return f"{head}\nno pair qualifies: {self.failure['message']}"
-        d = self.to_dict()
-        rec = d["recommended"]
-        worst = ("beyond max_offset" if d["beyond_max_offset"]
-                 else f"{d['worst_critical_offset'] * 1e3:.2f} mm")
-        return (f"{head}\nrecommended Kp = {rec['kp'] / 1e3:.4g} kV/m, Kd = {rec['kd'] / 1e3:.4g} "
-                f"kV s/m: worst-case critical offset {worst} ({d['binding_direction']} at "
-                f"v = {d['binding_v_ratio']:g} c_cr), worst-case decay rate "
-                f"{d['worst_decay_rate']:.3g} 1/s")
-
-    def plot(self, output: str | Path | None = None) -> Any:
-        """The region (hatched) over the worst-case critical offset, the recommended pair marked."""
-        from ..plot.basin import design_figure
-
-        fig = design_figure((self.kp, self.kd), self.region, self.worst_critical, self._pair(),
-                            f"{self.v_ratio.min():g}-{self.v_ratio.max():g} c_cr "
-                            f"({self.v_ratio.size} speeds): decay rate > {self.decay_margin:g} 1/s, "
-                            f"critical offset > {self.disturbance * 1e3:g} mm (hatched)")
-        if output is not None:
-            fig.savefig(output)
-        return fig
+#: the part index of speed ``s``'s linear arrays is ``LINEAR_PART + s`` (speed ``s``'s
+#: critical offsets: part ``s``)
+LINEAR_PART = 1_000_000
+#: the layout of the design's parts (a change makes older stores unresumable)
+PARTS_FORMAT = 1
+RESULT_SUFFIXES = (".h5", ".hdf5")
+CHART_SUFFIXES = (".png", ".pdf", ".svg")
 
 
 class DesignOptions(TypedDict, total=False):
     """Keyword options of `run_design`: ``jobs``, ``quiet``, ``source`` (the config's name
-    in messages), ``keep`` (a directory for the per-speed basin files; default: a
-    temporary one)."""
+    in messages), ``resume`` (continue the interrupted design of the same output),
+    ``notify`` (one-line notes), ``inputs`` (``{"the config file": path}``: files the
+    outputs must not be), ``overrides`` (recorded in the provenance) and ``chart`` (a
+    chart file written besides the output)."""
 
     jobs: int
     quiet: bool
     source: str
-    keep: Path | str
+    resume: bool
+    notify: Callable[[str], None]
+    inputs: Mapping[str, Path | str | None]
+    overrides: Mapping[str, Any]
+    chart: Path | str | None
+
+
+def design_digest(config: Config, disturbance: float, decay_margin: float) -> str:
+    """The identity of a design (a resume must match it): the resolved config (its
+    [sweep] speeds and gains, [basin] run settings and physics), the disturbance and the
+    margin."""
+    text = (config.to_toml() + f"\nkind=design\nformat={PARTS_FORMAT}\n"
+            f"disturbance={float(disturbance)!r}\ndecay_margin={float(decay_margin)!r}\n")
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def speed_config(config: Config, v: float) -> Config:
@@ -166,11 +118,76 @@ def _linear_failure(ok: NDArray[np.bool_], v: Float, margin: float) -> dict[str,
 
 
 def run_design(config: Config, disturbance: float, decay_margin: float = 0.5,
-               **options: Unpack[DesignOptions]) -> DesignResult:
+               path: Path | str | None = None, **options: Unpack[DesignOptions]) -> DesignResult:
     """The gain design of ``config`` (see the module docstring); ``disturbance`` (m, > 0)
-    and ``decay_margin`` (1/s, >= 0).  `UserError` for unusable input, and for a design
-    that would need more than `MAX_RUNS` simulations (before any is run)."""
+    and ``decay_margin`` (1/s, >= 0).  With ``path`` the result is written there (a result
+    file by the suffix ``.h5``/``.hdf5``, a chart by ``.png``/``.pdf``/``.svg``) through the
+    parts store ``path.parts/`` (``resume=True`` continues an interrupted design); without,
+    the work is done in a temporary directory and the result returned only.  `UserError`
+    for unusable input, and for a design that would need more than `MAX_RUNS` simulations
+    (before any is run)."""
+    from ..results.files import check_not_input, check_output_path, output_lock, remove_stale_temporaries
+
     source = options.get("source", "<config>")
+    plans = _check(config, disturbance, decay_margin, source)
+    digest = design_digest(config, disturbance, decay_margin)
+    notify = options.get("notify", default_notify)
+    if path is None:
+        if options.get("resume"):
+            raise UserError("resume: needs the output path of the interrupted design")
+        with tempfile.TemporaryDirectory() as tmp:
+            store = PartsStore(Path(tmp) / "design.h5", "design", digest)
+            done = store.open(False, source, notify)
+            res = _compute(config, (disturbance, decay_margin), plans, (store, done), options)
+        res.attrs = _provenance(config, options)
+        return res
+    path = check_output_path(Path(path))
+    if path.suffix.lower() not in RESULT_SUFFIXES + CHART_SUFFIXES:
+        raise UserError(f"{path}: the output must be a result file (.h5) or a chart (.png, .pdf, "
+                        ".svg)")
+    inputs = {k: None if v is None else Path(v) for k, v in (options.get("inputs") or {}).items()}
+    check_not_input(path, inputs)
+    given = options.get("chart")
+    chart = None if given is None else check_output_path(Path(given))
+    if chart is not None:
+        if chart.suffix.lower() not in CHART_SUFFIXES:
+            raise UserError(f"{chart}: the chart must be .png, .pdf or .svg")
+        check_not_input(chart, {**inputs, "the design's output": path})
+    with output_lock(path, "design", run=True):
+        remove_stale_temporaries(path)
+        store = PartsStore(path, "design", digest)
+        if options.get("resume"):
+            _check_resume(store, source)
+        done = store.open(bool(options.get("resume", False)), source, notify)
+        res = _compute(config, (disturbance, decay_margin), plans, (store, done), options)
+        res.attrs = _provenance(config, options)
+        _write(res, path, chart)
+        store.remove()
+    return res
+
+
+def _check_resume(store: PartsStore, source: str) -> None:
+    """Refuse, in one line and before any work, to resume a design of this output that was
+    started with other settings (the store's own checks follow in `PartsStore.open`)."""
+    import json
+
+    from .store import MANIFEST, STORE_FORMAT
+
+    try:
+        manifest = json.loads((store.dir / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return
+    if (isinstance(manifest, dict) and manifest.get("tool") == "hlstab"
+            and manifest.get("kind") == "design" and manifest.get("output") == store.output.name
+            and manifest.get("format") == STORE_FORMAT and manifest.get("digest") != store.digest):
+        raise UserError(f"{source}: --resume: the interrupted design in {store.dir} was started "
+                        "with other settings (the config, --disturbance or --decay-margin); "
+                        "nothing was changed (run it with those, or without --resume to start "
+                        "again)")
+
+
+def _check(config: Config, disturbance: float, decay_margin: float, source: str) -> list[Any]:
+    """The per-speed basin plans, after refusing unusable input (one line each)."""
     if not (math.isfinite(disturbance) and disturbance > 0):
         raise UserError(f"--disturbance: must be a positive length, got {disturbance:g} m")
     if not (math.isfinite(decay_margin) and decay_margin >= 0):
@@ -182,27 +199,70 @@ def run_design(config: Config, disturbance: float, decay_margin: float = 0.5,
                             "hlstab design runs over the speeds and gains only; give one value "
                             "in its own section instead of a grid")
     v = config.sweep.v_ratio.array
-    kp, kd = config.sweep.Kp.array, config.sweep.Kd.array
     plans = [plan_basin(speed_config(config, float(x)), source) for x in v]
     top = min(p.max_offset if p.max_offset is not None else 0.9 * config.magnet.gap for p in plans)
     if disturbance >= top:
         raise UserError(f"--disturbance: {disturbance * 1e3:g} mm is not below [basin] max_offset "
                         f"({top * 1e3:g} mm)")
-    # 1. the linear test at every speed
-    lins = [linear_slice(speed_config(config, float(x)), p, 0) for x, p in zip(v, plans, strict=True)]
+    return plans
+
+
+def _provenance(config: Config, options: DesignOptions) -> dict[str, Any]:
+    from ..results.io import provenance
+
+    return dict(provenance(config, "design", options.get("overrides")))
+
+
+def _write(res: DesignResult, path: Path, chart: Path | None) -> None:
+    """The outputs of a design: the result file or the chart at ``path``, and ``chart``."""
+    from ..results.charts import save_chart
+    from ..results.files import hdf5_image, write_safely
+
+    if path.suffix.lower() in RESULT_SUFFIXES:
+        write_safely(path, hdf5_image(res.fill))
+        res.path = path
+    else:
+        save_chart(res.plot(), path, None)
+    if chart is not None:
+        save_chart(res.plot(), chart, res.path)
+
+
+def _stored(store: PartsStore, done: set[int], i: int) -> Arrays | None:
+    """Part ``i`` of the store if it is finished and intact, else ``None``."""
+    if i not in done:
+        return None
+    try:
+        return store.load(i)
+    except DamagedPart:
+        done.discard(i)
+        return None
+
+
+def _compute(config: Config, required: tuple[float, float], plans: list[Any],
+             parts: tuple[PartsStore, set[int]], options: DesignOptions) -> DesignResult:
+    """The design from the store's finished parts and the speeds still to do."""
+    disturbance, decay_margin = required
+    store, done = parts
+    source = options.get("source", "<config>")
+    v = config.sweep.v_ratio.array
+    kp, kd = config.sweep.Kp.array, config.sweep.Kd.array
+    lins = _linear_step(config, plans, store, done)
     rate = np.stack([-lin["spectral_abscissa"] for lin in lins])
     ok_s = np.stack([(lin["n_unstable"] == 0) for lin in lins]) & (rate > decay_margin)
     linear_ok = ok_s.all(axis=0)
     shape = linear_ok.shape
     nan = np.full((v.size, *shape), np.nan)
     crit = {"closing": nan.copy(), "opening": nan.copy()}
+    outcome = {d: np.full((v.size, *shape), -1, np.int8) for d in crit}
     res = DesignResult(v, kp, kd, disturbance, decay_margin, linear_ok, np.zeros(shape, bool),
                        np.where(linear_ok, rate.min(axis=0), np.nan), np.full(shape, np.nan),
-                       crit, rate, tolerance=plans[0].tolerance)
+                       crit, rate, tolerance=plans[0].tolerance, outcome=outcome,
+                       n_unstable=np.stack([lin["n_unstable"] for lin in lins]).astype(np.int8))
     if not linear_ok.any():
         res.failure = _linear_failure(ok_s, v, decay_margin)
         return res
     p0 = plans[0]
+    top = min(p.max_offset if p.max_offset is not None else 0.9 * config.magnet.gap for p in plans)
     per_run = 2 * (p0.scan_steps + 1 + math.ceil(math.log2(max(top / p0.tolerance, 2.0))))
     n_runs = int(linear_ok.sum()) * v.size * per_run
     if n_runs > MAX_RUNS:
@@ -211,31 +271,30 @@ def run_design(config: Config, disturbance: float, decay_margin: float = 0.5,
                         f"the limit is {MAX_RUNS:,}: coarsen the gain grid or narrow it")
     # 2. the critical offsets, speed by speed, of the pairs still qualifying
     alive = linear_ok.copy()
-    with tempfile.TemporaryDirectory() as tmp:
-        where = Path(options["keep"]) if "keep" in options else Path(tmp)
-        for s, x in enumerate(v):
-            if not alive.any():
-                break
-            from ..results.basin import BasinResult
-
-            mask = alive.copy()
-            path = run_basin(speed_config(config, float(x)), where / f"basin-{s:02d}.h5",
-                             jobs=options.get("jobs", 1), quiet=options.get("quiet", True),
-                             source=source, select=_fixed(mask),
-                             select_key=np.packbits(mask).tobytes().hex(), linear=[lins[s]],
-                             screen=disturbance)
-            b = BasinResult.from_hdf5(path)
-            for d in crit:
-                crit[d][s] = np.where(mask, b.arrays[f"critical_{d}"][0], np.nan)
-            smaller = np.fmin(crit["closing"][s], crit["opening"][s])
-            # the run from the disturbance itself must return: a value equal to it is the
-            # screen's rung, from which the run failed
-            alive &= smaller > disturbance
-            if not alive.any():
-                res.failure = {"requirement": "disturbance", "v_ratio": round(float(x), 12), "message": (
-                    f"of the {int(linear_ok.sum())} pairs that pass the linear test, none keeps the "
-                    f"critical offset above {disturbance * 1e3:g} mm at every speed: the last ones "
-                    f"fail at v = {x:g} c_cr")}
+    for s, x in enumerate(v):
+        if not alive.any():
+            break
+        mask = alive.copy()
+        part = _stored(store, done, s)
+        if part is not None and not np.array_equal(part["mask"].astype(bool), mask):
+            part = None  # (cannot happen with an intact store: the parts before it made it)
+        if part is None:
+            part = _speed(config, (s, float(x), disturbance), (mask, lins[s]), store.dir, options)
+            store.save(s, part)
+            done.add(s)
+            _remove_speed_file(store.dir, s)
+        for d in crit:
+            crit[d][s] = part[f"critical_{d}"]
+            outcome[d][s] = part[f"outcome_{d}"]
+        smaller = np.fmin(crit["closing"][s], crit["opening"][s])
+        # the run from the disturbance itself must return: a value equal to it is the
+        # screen's rung, from which the run failed
+        alive &= smaller > disturbance
+        if not alive.any():
+            res.failure = {"requirement": "disturbance", "v_ratio": round(float(x), 12), "message": (
+                f"of the {int(linear_ok.sum())} pairs that pass the linear test, none keeps the "
+                f"critical offset above {disturbance * 1e3:g} mm at every speed: the last ones "
+                f"fail at v = {x:g} c_cr")}
     smaller_all = np.fmin(crit["closing"], crit["opening"])
     res.worst_critical = np.where(linear_ok, np.min(np.where(np.isnan(smaller_all), np.inf,
                                                              smaller_all), axis=0), np.nan)
@@ -244,6 +303,68 @@ def run_design(config: Config, disturbance: float, decay_margin: float = 0.5,
     if alive.any():
         res.recommended = _recommend(res)
     return res
+
+
+def _linear_step(config: Config, plans: list[Any], store: PartsStore, done: set[int]) -> list[Arrays]:
+    """The linear arrays of every speed (`linear_slice`), each kept as the part
+    ``LINEAR_PART + s`` (a resumed design uses the stored ones)."""
+    lins = []
+    for s, (x, p) in enumerate(zip(config.sweep.v_ratio.array, plans, strict=True)):
+        lin = _stored(store, done, LINEAR_PART + s)
+        if lin is None:
+            lin = linear_slice(speed_config(config, float(x)), p, 0)
+            store.save(LINEAR_PART + s, lin)
+            done.add(LINEAR_PART + s)
+        lins.append(lin)
+    return lins
+
+
+def speed_file(work: Path, s: int) -> Path:
+    """The basin file of speed ``s`` in the work directory ``work`` (while it runs)."""
+    return work / f"speed-{s:03d}.h5"
+
+
+def _remove_speed_file(work: Path, s: int) -> None:
+    import shutil
+
+    speed_file(work, s).unlink(missing_ok=True)
+    shutil.rmtree(parts_dir(speed_file(work, s)), ignore_errors=True)
+
+
+def _speed(config: Config, speed: tuple[int, float, float],
+           selection: tuple[NDArray[np.bool_], Arrays], work: Path, options: DesignOptions) -> Arrays:
+    """The critical offsets at speed ``speed = (index, v_ratio, disturbance)`` of the pairs
+    of ``selection = (mask, linear arrays)`` (NaN and -1 elsewhere): a `run_basin` into the
+    work directory, resumed from its parts when an earlier run left them; a finished basin
+    file left there is used if it holds exactly these pairs."""
+    from ..results.basin import BasinResult
+
+    s, x, disturbance = speed
+    mask, lin = selection
+    out = speed_file(work, s)
+    searched = mask & (lin["n_unstable"] == 0)
+    b: BasinResult | None = None
+    if out.is_file():  # finished, but its part not saved yet when the design stopped
+        try:
+            b = BasinResult.from_hdf5(out)
+        except UserError:
+            b = None
+        if b is not None and not np.array_equal(b.arrays["outcome_closing"][0] >= 0, searched):
+            b = None
+        if b is None:
+            out.unlink()
+    if b is None:
+        run_basin(speed_config(config, x), out, jobs=options.get("jobs", 1),
+                  quiet=options.get("quiet", True), source=options.get("source", "<config>"),
+                  select=_fixed(mask), select_key=np.packbits(mask).tobytes().hex(), linear=[lin],
+                  screen=disturbance, resume=parts_dir(out).is_dir(),
+                  notify=options.get("notify", default_notify))
+        b = BasinResult.from_hdf5(out)
+    part: Arrays = {"mask": mask.astype(np.uint8)}
+    for d in ("closing", "opening"):
+        part[f"critical_{d}"] = np.where(mask, b.arrays[f"critical_{d}"][0], np.nan)
+        part[f"outcome_{d}"] = np.where(mask, b.arrays[f"outcome_{d}"][0], -1).astype(np.int8)
+    return part
 
 
 def _fixed(mask: NDArray[np.bool_]) -> Any:
