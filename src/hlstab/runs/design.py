@@ -54,7 +54,7 @@ from .basin import linear_slice, plan_basin, run_basin
 from .engine import default_notify
 from .store import DamagedPart, PartsStore, parts_dir
 
-__all__ = ["CHART_SUFFIXES", "LINEAR_PART", "RESULT_SUFFIXES", "DesignOptions", "DesignResult",
+__all__ = ["CHART_SUFFIXES", "LINEAR_PART", "RESULT_SUFFIXES", "DesignOptions",
            "design_digest", "run_design", "speed_config"]
 
 Float = NDArray[np.float64]
@@ -278,6 +278,10 @@ def _compute(config: Config, required: tuple[float, float], plans: list[Any],
         part = _stored(store, done, s)
         if part is not None and not np.array_equal(part["mask"].astype(bool), mask):
             part = None  # (cannot happen with an intact store: the parts before it made it)
+        if not options.get("quiet", True):
+            options.get("notify", default_notify)(
+                f"design: speed {s + 1}/{v.size} (v = {x:g} c_cr): {int(mask.sum())} pairs still "
+                f"qualify{' (finished before the interruption)' if part is not None else ''}")
         if part is None:
             part = _speed(config, (s, float(x), disturbance), (mask, lins[s]), store.dir, options)
             store.save(s, part)
