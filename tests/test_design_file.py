@@ -7,6 +7,10 @@ new options' bad input (one line, exit 2, nothing written)."""
 from __future__ import annotations
 
 import shutil
+import signal
+import subprocess
+import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -138,6 +142,33 @@ def test_interrupted_design_resumes_bit_identically(reference: Path, tmp_path: P
     assert len(calls) == 3, calls  # the 2nd speed's 3 unfinished parts, nothing else
     assert not store.exists() and out.is_file()
     _same(hlstab.open_result(out), hlstab.open_result(reference))
+
+
+def test_resume_after_sigkill_is_bit_identical(tmp_path: Path) -> None:
+    """A real kill (no clean-up runs) once the first speed is saved, resumed with --jobs 2:
+    the same file as an uninterrupted in-process run."""
+    from hlstab.runs.design import run_design
+
+    cfg = tmp_path / "d.toml"
+    cfg.write_text(TEXT)
+    out = tmp_path / "k.h5"
+    proc = subprocess.Popen([sys.executable, "-m", "hlstab", "design", str(cfg), *ARGS, "-o", str(out)])
+    first = tmp_path / "k.h5.parts" / "part-0000000.npz"
+    deadline = time.monotonic() + 300
+    while not first.exists():
+        assert proc.poll() is None, "the design finished before it could be killed"
+        assert time.monotonic() < deadline, "no speed finished"
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not out.exists() and first.exists()
+    res = subprocess.run([sys.executable, "-m", "hlstab", "design", str(cfg), *ARGS[:4], "--jobs",
+                          "2", "-q", "-o", str(out), "--resume"], capture_output=True, text=True,
+                         timeout=600)
+    assert res.returncode == 0, res.stderr
+    assert not (tmp_path / "k.h5.parts").exists()
+    fresh = run_design(_cfg(), 2e-3, 0.3, tmp_path / "fresh.h5", jobs=1)
+    _same(hlstab.open_result(out), fresh)
 
 
 def test_existing_output_and_stale_store_without_resume(tmp_path: Path) -> None:
