@@ -132,11 +132,18 @@ def test_bad_inputs(tmp_path: Path, args: tuple[str, ...], words: tuple[str, ...
     assert out.read_bytes() == b"keep"
 
 
-def test_python_api(designed: Any) -> None:
+def test_python_api(designed: Any, tmp_path: Path) -> None:
     import hlstab
 
-    res = hlstab.design(_cfg(), disturbance="2 mm", decay_margin=0.3)
+    # an override equal to the config's value: the same design, recorded in the provenance
+    res = hlstab.design(_cfg(), disturbance="2 mm", decay_margin=0.3, duration="10 s",
+                        path=tmp_path / "api.h5")
     assert res.to_dict()["recommended"] == designed.to_dict()["recommended"]
+    back = hlstab.open_result(tmp_path / "api.h5")
+    assert back.to_dict() == res.to_dict() and res.path == tmp_path / "api.h5"
+    assert json.loads(back.attrs["overrides"]) == {"duration": "10 s"}
+    with pytest.raises(ValueError, match="path"):
+        hlstab.design(_cfg(), disturbance="2 mm", path=tmp_path / "x.png")
     with pytest.raises(ValueError, match="disturbance"):
         hlstab.design(_cfg(), disturbance="-2 mm")
     with pytest.raises(ValueError, match="disturbance"):

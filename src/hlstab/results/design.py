@@ -221,6 +221,8 @@ class DesignResult:
         """Write the HDF5 layout of the module docstring into ``target`` (a path or buffer)."""
         import h5py
 
+        from ..nonlinear.basin import NOT_COMPUTED
+        from ..nonlinear.batch import OUTCOMES
         from .io import DatasetMeta, write_dataset
 
         with h5py.File(target, "w") as f:
@@ -252,9 +254,6 @@ class DesignResult:
                 for name, (units, kind, desc) in table.items():
                     ds = write_dataset(g, name, arrays[name], DatasetMeta(units, dims, desc))
                     if name.startswith("outcome_"):
-                        from ..nonlinear.basin import NOT_COMPUTED
-                        from ..nonlinear.batch import OUTCOMES
-
                         ds.attrs["flag_values"] = np.arange(NOT_COMPUTED, len(OUTCOMES), dtype=np.int8)
                         ds.attrs["flag_meanings"] = "not_computed " + " ".join(OUTCOMES)
                     elif kind == "b":

@@ -33,6 +33,13 @@ arrays, the mask of pairs still qualifying -- comes from the stored parts); a st
 design with other settings is refused in one line, before any work.  Without ``resume`` an
 interrupted design's parts are discarded with a one-line note.  The output is written
 atomically (`hlstab.results.files.write_safely`) and the store removed after success.
+
+Why the design is not itself one `hlstab.runs.engine.PartsRun`: its speeds form one
+chain whose every link (the pairs still qualifying) depends on the one before, and each
+link fans out over the backend as a basin run of its own (`run_with_parts`, with its
+watchdog, progress and parts); so the design drives the engine speed by speed and uses the
+engine's pieces -- the lock, the parts store with its manifest, digest and checksums, the
+atomic writer -- for its own level.
 """
 
 from __future__ import annotations
