@@ -144,6 +144,44 @@ def test_interrupted_design_resumes_bit_identically(reference: Path, tmp_path: P
     _same(hlstab.open_result(out), hlstab.open_result(reference))
 
 
+def test_damaged_parts_are_recomputed_on_resume(reference: Path, tmp_path: Path,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    """A finished speed's part and a linear part damaged on disk between the interruption
+    and the resume: both are recomputed (and said so), the rest is used, the file is the
+    uninterrupted one."""
+    import hlstab.runs.basin as basin
+    from hlstab.runs.design import LINEAR_PART, run_design
+
+    monkeypatch.setattr(basin, "PIECE_POINTS", PIECE)
+    real = basin.compute_piece
+    calls: list[int] = []
+    stop_at = [6]
+
+    def piece(job: Any, index: int, seed: Any) -> Any:
+        calls.append(index)
+        if len(calls) == stop_at[0]:
+            raise KeyboardInterrupt
+        return real(job, index, seed)
+
+    monkeypatch.setattr(basin, "compute_piece", piece)
+    out = tmp_path / "d.h5"
+    with pytest.raises(KeyboardInterrupt):
+        run_design(_cfg(), 2e-3, 0.3, out, jobs=1)
+    store = tmp_path / "d.h5.parts"
+    (store / "part-0000000.npz").write_bytes(b"")  # speed 0's offsets
+    lin = store / f"part-{LINEAR_PART + 1:07d}.npz"  # speed 1's linear arrays
+    lin.write_bytes(lin.read_bytes()[:-7] + b"garbage")
+    notes: list[str] = []
+    calls.clear()
+    stop_at[0] = 0
+    res = run_design(_cfg(), 2e-3, 0.3, out, jobs=1, resume=True, notify=notes.append)
+    assert len(calls) == 4 + 3, calls  # speed 0 again, the rest of speed 1
+    assert any("2 damaged parts" in n and "empty file" in n and "checksum mismatch" in n
+               for n in notes), notes
+    _same(res, hlstab.open_result(reference))
+    _same(hlstab.open_result(out), res)
+
+
 def test_resume_after_sigkill_is_bit_identical(tmp_path: Path) -> None:
     """A real kill (no clean-up runs) once the first speed is saved, resumed with --jobs 2:
     the same file as an uninterrupted in-process run."""
