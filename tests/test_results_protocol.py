@@ -46,6 +46,15 @@ def test_every_kind_has_the_protocol(kind: str) -> None:
     assert missing == expected, (kind, missing, "update PENDING_METHODS if fixed")
 
 
+@pytest.mark.parametrize("kind", sorted(RESULT_KINDS))
+def test_every_kind_is_exported_by_the_package(kind: str) -> None:
+    """``hlstab.<Kind>Result`` is the registered class, and it is in ``hlstab.__all__`` (a
+    user reads any file with ``hlstab.open_result`` and names its class from the package)."""
+    cls = result_class(kind)
+    assert cls.__name__ in hlstab.__all__, cls.__name__
+    assert getattr(hlstab, cls.__name__) is cls
+
+
 @pytest.mark.parametrize("kind", ["sweep", "simulation", "hopf"])
 def test_round_trip_repr_and_xarray(kind: str, files: dict[str, Path], tmp_path: Path) -> None:
     import xarray as xr

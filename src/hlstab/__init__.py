@@ -42,6 +42,8 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
     from .config.schema import Config
     from .results.atlas import AtlasResult
     from .results.basin import BasinResult
+    from .results.cycles import CyclesResult
+    from .results.design import DesignResult
     from .results.hopf import HopfResult
     from .results.simulation import SimulationResult
     from .results.sweep import SweepResult
@@ -65,11 +67,14 @@ _LAZY = {
     "basin": ("hlstab.api", "basin"),  # issue 21: critical disturbances
     "design": ("hlstab.api", "design"),  # issue 21: gain design
     "BasinResult": ("hlstab.results.basin", "BasinResult"),
+    "CyclesResult": ("hlstab.results.cycles", "CyclesResult"),
+    "DesignResult": ("hlstab.results.design", "DesignResult"),
 }
 
-__all__ = ["AtlasResult", "BasinResult", "Config", "HopfResult", "ParameterError", "SimulationResult",
-           "SweepResult", "__version__", "atlas", "basin", "cycles", "design", "eigenvalues", "hopf_points",
-           "load_config", "open_result", "simulate", "stability_map"]
+__all__ = ["AtlasResult", "BasinResult", "Config", "CyclesResult", "DesignResult", "HopfResult",
+           "ParameterError", "SimulationResult", "SweepResult", "__version__", "atlas", "basin",
+           "cycles", "design", "eigenvalues", "hopf_points", "load_config", "open_result", "simulate",
+           "stability_map"]
 
 
 def __getattr__(name: str) -> Any:

@@ -18,8 +18,8 @@ __all__ = ["plot"]
 def plot(  # noqa: PLR0913 - typer declares one parameter per command-line option
     results: Annotated[
         Path,
-        typer.Argument(help="An hlstab result file (sweep or simulation).", show_default=False,
-                       metavar="RESULTS"),
+        typer.Argument(help="An hlstab result file of any kind (sweep, simulation, atlas, hopf, "
+                       "cycles, basin, design).", show_default=False, metavar="RESULTS"),
     ],
     output: Annotated[
         Path | None,
