@@ -45,11 +45,13 @@ B0 = np.array([1.0 / 6.0, 0.0, 0.0, 1.0 / 6.0, 2.0 / 3.0])
 #: fast-math flags of the derivative's loops over its columns (as `hlstab.nonlinear.batch_kernel`:
 #: reassociation lets them vectorise; no flag that assumes finite values)
 FAST: set[str] = {"reassoc", "contract", "nsz", "arcp"}
+#: a run-time False (a literal False or True passed to a kernel compiles it once more)
+NO = np.zeros(1, dtype=np.bool_)
 # events returned by advance
 EV_NONE, EV_CURRENT, EV_VOLTAGE, EV_COLLISION, EV_LOST = 0, 1, 2, 3, 4
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def phi123(z):  # type: ignore[no-untyped-def]
     """``phi_1, phi_2, phi_3`` of the complex ``z``: below ``|z| = 1/2`` the series of ``phi_3``
     (16 terms: below 1e-17 of it) and ``phi_k = z phi_{k+1} + 1/k!``; else from ``e^z``."""
@@ -120,7 +122,7 @@ def coefficients(p, bz, c, h):  # type: ignore[no-untyped-def]
     return cA, cB, cE, cCE, cCPE, SA, SAp
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def rates(s, on, prm, jac):  # type: ignore[no-untyped-def]
     """``(z', u'', (q - b)', f)`` at the stage ``s = (w, wp, z, u', q - b)`` (``w = C x``, ``wp
     = C A x``), and their derivatives into ``jac`` (4 x 7: the five inputs, then ``Kp``,
@@ -155,7 +157,7 @@ def rates(s, on, prm, jac):  # type: ignore[no-untyped-def]
     return v, -f / prm[P_M], de, f
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def base_sums(Z, k, coef, out):  # type: ignore[no-untyped-def]
     """``out[0, r] = Re c e^{c_r z}.Z[:, k]`` and ``out[1, r]`` the same with ``c p`` (the three
     nodes ``r``) for the column ``k`` of the modes ``Z`` (``m x K``)."""
@@ -170,7 +172,7 @@ def base_sums(Z, k, coef, out):  # type: ignore[no-untyped-def]
         out[1, r] = b
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def stage_input(i, base, mag0, hg, work):  # type: ignore[no-untyped-def]
     """The input ``s = (w, wp, z, u', q - b)`` of stage ``i`` into ``work[0]`` from the node sums
     ``base``, the start ``mag0`` and the earlier stages' forces and rates (``hg = (h, G, Kr,
@@ -190,7 +192,7 @@ def stage_input(i, base, mag0, hg, work):  # type: ignore[no-untyped-def]
     s[0], s[1], s[2], s[3], s[4] = w, wp, s2, s3, s4
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def finish(io, coef, h, on, GK):  # type: ignore[no-untyped-def]
     """The result of the step from the stages' forces ``G`` and rates ``Kr`` (``GK``):
     ``zo = E zeta + sum_i cB_i G_i``, ``mo = mag + h sum_i b_i(0) K_i`` (``q`` held with the
@@ -256,7 +258,9 @@ def tangent_bases(Tz, coef, TB):  # type: ignore[no-untyped-def]
     sums of every column of the modes' derivative (columns innermost: contiguous)."""
     cCE, cCPE = coef[3], coef[4]
     m, K = Tz.shape
-    TB[:, :] = 0.0
+    for r in range(6):
+        for k in range(K):
+            TB[r, k] = 0.0
     for j in range(m):
         row = Tz[j]
         for r in range(3):
@@ -323,7 +327,7 @@ def tangent_finish(st, out, coef, how):  # type: ignore[no-untyped-def]
             Tmo[r, k] = Tm[r, k] if held else Tm[r, k] + h * acc
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def observe(zeta, mag, prm, coef):  # type: ignore[no-untyped-def]
     """Gap, the current's ``q = I / gap`` and the voltage with the current off (before any
     limit) of a state."""
@@ -339,15 +343,17 @@ def observe(zeta, mag, prm, coef):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def current_rate(zeta, mag, prm, coef):  # type: ignore[no-untyped-def]
-    """``q'`` of a state with the current on."""
+def current_rate(zeta, mag, on, prm, coef):  # type: ignore[no-untyped-def]
+    """``q'`` of a state in mode ``on`` (a run-time bool, never a literal: each literal would
+    compile the callees once more)."""
     _, _, _, w, wp = observe(zeta, mag, prm, coef)
-    s = np.array([w, wp, mag[0], mag[1], mag[2]])
-    _, _, de, _ = rates(s, True, prm, np.empty((4, 7)))
+    s = np.empty(5)
+    s[0], s[1], s[2], s[3], s[4] = w, wp, mag[0], mag[1], mag[2]
+    _, _, de, _ = rates(s, on, prm, np.empty((4, 7)))
     return de
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def event_value(kind, zeta, mag, prm, coef):  # type: ignore[no-untyped-def]
     """The event function of ``kind`` (negative before the event, >= 0 at and after it)."""
     D, q, U_off, _, _ = observe(zeta, mag, prm, coef)
@@ -360,7 +366,7 @@ def event_value(kind, zeta, mag, prm, coef):  # type: ignore[no-untyped-def]
     return U_off
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def first_event(zeta, mag, on, prm, coef):  # type: ignore[no-untyped-def]
     """The event whose function is >= 0 at the end of a step (none: ``EV_NONE``)."""
     D, q, U_off, _, _ = observe(zeta, mag, prm, coef)
@@ -377,15 +383,16 @@ def first_event(zeta, mag, on, prm, coef):  # type: ignore[no-untyped-def]
 
 @numba.njit(cache=True)
 def partial(st, on, prm, modal, hw):  # type: ignore[no-untyped-def]
-    """The state ``(zeta, mag)`` after a step of length ``hw[0]`` from ``st`` without the tangent
-    (into the scratch ``hw[1]`` of `new_work`)."""
+    """The state ``(zeta, mag)`` after a step of length ``hw[0]`` from ``st`` without the tangent:
+    the scratch arrays ``work[9]``, ``work[10]`` of ``hw[1]`` (`new_work`), overwritten by the
+    next call."""
     he, work = hw
     p, bz, c = modal
     zt, mt = work[9], work[10]
     dummy = (st[2], st[3], st[2], st[3])
     step(((st[0], st[1], st[2], st[3]), (zt, mt, dummy[2], dummy[3])), on, prm,
-         coefficients(p, bz, c, he), (he, False, work))
-    return zt.copy(), mt.copy()
+         coefficients(p, bz, c, he), (he, NO[0], work))
+    return zt, mt
 
 
 @numba.njit(cache=True)
@@ -393,13 +400,13 @@ def dip(st, trial, prm, modal, hw):  # type: ignore[no-untyped-def]
     """A dip of the current below 0 and back inside a step of length ``hw[0]`` (mode on) from
     ``st`` to ``trial = (zeta, mag)``: the step fraction where the cubic through the ends and
     their rates is smallest if the step's own state is below 0 there, else 0 (``hw = (hs,
-    work, coef)``, ``coef`` the step's tables)."""
-    hs, work, coef = hw
+    work, coef, on)``, ``coef`` the step's tables)."""
+    hs, work, coef, on = hw
     mag = st[1]
     r0 = work[3][0, 2]  # q' at the start: the first stage's rate (the step just taken)
     if r0 >= 0.0:
         return 0.0
-    r1 = current_rate(trial[0], trial[1], prm, coef)
+    r1 = current_rate(trial[0], trial[1], on, prm, coef)
     if r1 <= 0.0:
         return 0.0
     q0 = prm[P_B] + mag[2]
@@ -408,13 +415,14 @@ def dip(st, trial, prm, modal, hw):  # type: ignore[no-untyped-def]
     qmin = min(q0, q1)
     for ii in range(1, 32):
         th = ii / 32.0
-        qq = ((1 + 2 * th) * (1 - th) ** 2 * q0 + th * (1 - th) ** 2 * hs * r0
+        u2 = (1 - th) * (1 - th)
+        qq = ((1 + 2 * th) * u2 * q0 + th * u2 * hs * r0
               + th * th * (3 - 2 * th) * q1 + th * th * (th - 1) * hs * r1)
         if qq < qmin:
             qmin, best = qq, th
     if qmin >= 0.25 * min(q0, q1):
         return 0.0
-    _, mt = partial(st, True, prm, modal, (best * hs, work))
+    _, mt = partial(st, on, prm, modal, (best * hs, work))
     return best if prm[P_B] + mt[2] < 0.0 else 0.0
 
 
@@ -454,7 +462,7 @@ def locate(ev, st, on, prm, modal_hw):  # type: ignore[no-untyped-def]
     return hi if ev != EV_CURRENT else 0.5 * (lo + hi)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def next_time(t, span, sub):  # type: ignore[no-untyped-def]
     """The end of the step from ``t`` (``span = (t_end, h)``): the next grid time ``k h`` or
     ``t_end``, or within the first steps ``t + sub``."""
@@ -469,16 +477,35 @@ def next_time(t, span, sub):  # type: ignore[no-untyped-def]
     return t1
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def record(rec, t, zeta, mag):  # type: ignore[no-untyped-def]
     """A step's start into ``rec = (times, zetas, mags, count)``."""
     rt, rz, rm, count = rec
     i = count[0]
     if i < rt.size:
         rt[i] = t
-        rz[i, :] = zeta
-        rm[i, :] = mag
+        for j in range(zeta.size):
+            rz[i, j] = zeta[j]
+        for j in range(3):
+            rm[i, j] = mag[j]
         count[0] = i + 1
+
+
+@numba.njit(cache=True)
+def copy_state(src, dst, tangent):  # type: ignore[no-untyped-def]
+    """``dst = src`` for the states ``(zeta, mag, Tz, Tm)`` (the derivative with ``tangent``)."""
+    for j in range(src[0].size):
+        dst[0][j] = src[0][j]
+    for j in range(3):
+        dst[1][j] = src[1][j]
+    if tangent:  # loops, not slice assignments (whose broadcasting checks cost seconds to compile)
+        Tz, Tm, Tzs, Tms = dst[2], dst[3], src[2], src[3]
+        for j in range(Tz.shape[0]):
+            for k in range(Tz.shape[1]):
+                Tz[j, k] = Tzs[j, k]
+        for j in range(3):
+            for k in range(Tm.shape[1]):
+                Tm[j, k] = Tms[j, k]
 
 
 @numba.njit(cache=True)
@@ -506,20 +533,29 @@ def advance(st, on, prm, modal, plan):  # type: ignore[no-untyped-def]
         ev = first_event(out[0], out[1], on, prm, coef)
         theta_hi = 1.0
         if ev == EV_NONE and on:
-            theta_hi = dip(st, (out[0], out[1]), prm, modal, (hs, work, coef))
+            theta_hi = dip(st, (out[0], out[1]), prm, modal, (hs, work, coef, on))
             ev = EV_CURRENT if theta_hi > 0.0 else EV_NONE
         if ev != EV_NONE:
             hs *= locate(ev, st, on, prm, (modal, hs, theta_hi, work))
             step((st, out), on, prm, coefficients(modal[0], modal[1], modal[2], hs), (hs, tangent, work))
-        zeta[:] = out[0]
-        mag[:] = out[1]
-        if tangent:
-            Tz[:, :] = out[2]
-            Tm[:, :] = out[3]
+        copy_state(out, st, tangent)
         if ev != EV_NONE:
             return ev, t + hs
         t = t1
     return EV_NONE, t_end
+
+
+@numba.njit(cache=True)
+def last_at_or_before(rt, n, t):  # type: ignore[no-untyped-def]
+    """The last index ``i < n`` with ``rt[i] <= t`` (0 if none): bisection on the sorted times."""
+    lo, hi = 0, n
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if rt[mid] <= t:
+            lo = mid
+        else:
+            hi = mid
+    return lo
 
 
 @numba.njit(cache=True)
@@ -532,18 +568,18 @@ def evaluate(times, on, prm, modal, rec):  # type: ignore[no-untyped-def]
     k = times.size
     outz = np.empty((k, m), dtype=np.complex128)
     outm = np.empty((k, 3))
-    work = new_work(m, 1)
     dz = np.empty((m, 1), dtype=np.complex128)
+    work = new_work(m, dz.shape[1])
     dm = np.empty((3, 1))
     for ii in range(k):
         t = times[ii]
-        i = max(np.searchsorted(rt[:n], t, side="right") - 1, 0)
+        i = last_at_or_before(rt, n, t)
         hs = t - rt[i]
-        if hs <= 0.0:
-            outz[ii, :] = rz[i]
-            outm[ii, :] = rm[i]
-            continue
-        zt, mt = partial((rz[i].copy(), rm[i].copy(), dz, dm), on, prm, modal, (hs, work))
-        outz[ii, :] = zt
-        outm[ii, :] = mt
+        zt, mt = rz[i], rm[i]
+        if hs > 0.0:
+            zt, mt = partial((rz[i], rm[i], dz, dm), on, prm, modal, (hs, work))
+        for j in range(m):
+            outz[ii, j] = zt[j]
+        for j in range(3):
+            outm[ii, j] = mt[j]
     return outz, outm
