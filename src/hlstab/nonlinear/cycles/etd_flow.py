@@ -1,6 +1,7 @@
-"""Shooting's compiled flow: the fast solver's equations on a fixed grid of ETDRK4 steps with
-the exact derivative of the discrete flow (docs/model.md section 13; the kernel is
-`hlstab.nonlinear.cycles.etd_kernel`, its docstring states the scheme).
+"""Shooting's compiled flow: the fast solver's equations on a fixed grid of exponential
+Runge-Kutta steps (stiff order 4) with the exact derivative of the discrete flow (docs/model.md
+section 13; the kernel is `hlstab.nonlinear.cycles.etd_kernel`, its docstring states the
+scheme).
 
 Why (docs/cycles-methods.md, speed): LSODA at ``rtol`` 1e-10 takes about 550 steps a period
 through ``solve_ivp``'s Python loop (about 0.1 ms a step), and the variational equations then
@@ -11,9 +12,14 @@ smooth function of ``T``), compiled; the monodromy and the parameter sensitivity
 derivative of that same map (forward mode through the stages), so Newton's Jacobian is exact
 for the residual it solves, and the residual has no integration noise (its floor is rounding).
 Events are located inside the step on the step's own fraction, and the saltation matrices of
-`hlstab.nonlinear.cycles.saltation` are applied there (`ShootingSystem.saltation`).
+`hlstab.nonlinear.cycles.saltation` are applied there (`ShootingSystem.saltation`).  The
+first steps from ``t = 0`` are substeps growing by ``SUB_RATIO`` from ``|p| h = SUB_START``
+for the fastest mode: a perturbation of a fast mode at the start decays within a fraction of a
+grid step, and without them the derivative gets that initial layer's effect on the magnet
+wrong (the monodromy's column of the -1.2e5 1/s mode off by 0.6 of its norm; with them 6e-7).
 
-The orbit then differs from the exact flow's by the scheme's error, ``O(h^4)``: measured in
+The orbit then differs from the exact flow's by the scheme's error (``O(h^4)``; 1.9e-9 of the
+scaled state over a period at 1024 steps, LSODA at ``rtol`` 1e-10: 1.5e-8): measured in
 `tests/test_cycles_fast_flow.py` and docs/cycles-methods.md.  Only for the clamp ``I >= 0``:
 with a voltage limit (a kink of the field inside the steps) `ShootingSystem.flow` keeps LSODA.
 """

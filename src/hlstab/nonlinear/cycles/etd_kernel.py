@@ -5,20 +5,30 @@ The fast solver's equations (`hlstab.nonlinear.solvers.fast.FastSystem`) with th
 complex modal form: a real pole's state ``x_k`` is ``zeta = x_k``, a conjugate pair's block
 ``[[s, w], [-w, s]]`` on ``(x_k, x_k+1)`` is ``zeta = x_k - i x_k+1`` with ``zeta' = (s + i w)
 zeta + b f``; ``C x = Re(c . zeta)``, ``C A x = Re(c p . zeta)``.  The magnet states
-``mag = (z, u', q - b)``.  One step is ETDRK4 (Cox & Matthews, as `hlstab.nonlinear.batch_kernel`):
-the modes' linear part exactly, the magnet by the classical fourth-order stages.
+``mag = (z, u', q - b)``.  One step is Hochbruck and Ostermann's five-stage exponential
+Runge-Kutta method of stiff order 4 (`coefficients` states its weights): the modes' linear
+part exactly, the force through the stages' ``phi``-function weights, the magnet by the same
+method's stages at ``z = 0`` (classical order 4).  Not the ETDRK4 of
+`hlstab.nonlinear.batch_kernel`: its stiff order is 2, measured here as an error ~``h^2``
+while the fit's moderately fast poles are under-resolved (docs/cycles-methods.md).
 
 With ``tangent`` the step also carries the derivative of its result with respect to the start
 and the gains (``K`` columns: ``Tz`` complex ``m x K``, ``Tm`` real ``3 x K``), the exact
-derivative of the discrete step (forward mode through the stages), so Newton's Jacobian and
-the monodromy are those of the map that the residual evaluates.
+derivative of the discrete step (forward mode through the stages, all columns at once), so
+Newton's Jacobian and the monodromy are those of the map that the residual evaluates.
 
 `advance` steps on the grid ``t_k = k h`` from ``t0`` (off the grid after an event: a short
-first step to the next grid time) to ``t_end`` and stops at the first event inside a step:
-the current reaching 0 (also a dip below 0 and back within one step, found from the cubic
-through the step's ends and their rates), the voltage turning positive with the current off,
-collision, loss.  The event time is bisected on the step's own fraction (the step evaluated
-with a shorter length) and the step re-taken up to it, with its tangent.
+first step to the next grid time; from ``t = 0`` first in growing substeps that resolve the
+initial layer of a perturbed fast mode) to ``t_end`` and stops at the first event inside a
+step: the current reaching 0 (also a dip below 0 and back within one step, found from the
+cubic through the step's ends and their rates and confirmed by the step itself), the voltage
+turning positive with the current off, collision, loss.  The event time is found by the
+Illinois method on the step's own fraction (the step evaluated with a shorter length,
+`locate`) and the step re-taken up to it, with its tangent.
+
+Compile time (about 24 s of CPU into an empty cache): no literal ``True``/``False`` or integer
+is passed to a kernel (each literal compiles the callee once more) and no slice assignment is
+used (their broadcasting checks cost seconds to compile): loops instead.
 """
 
 from __future__ import annotations

@@ -19,16 +19,21 @@ switches off and on again.  The Floquet multipliers are the eigenvalues of
 accuracy, and on a clipping cycle one multiplier is 0 to rounding (the
 current-off saltation erases the perturbation of ``q``).
 
-The orbit is integrated by ``solve_ivp`` (LSODA with the analytic Jacobian, as
-the fast solver; the fit's fast real poles make it stiff) segment by segment
-between the switching events, with dense output; a dip of the current below 0
-shorter than one integrator step (just past a clamp onset), which the events do
-not see, is found on the dense output and made a switch
-(`ShootingSystem.missed_switch`). At a clamp onset itself (the current touching
-0) `ShootingProblem.clipping_jacobian` gives the Jacobian's limit from the
+The orbit and its variational equations are integrated by the compiled grid
+flow of `hlstab.nonlinear.cycles.etd_flow` (the default ``method="ETD4"``: an
+exponential Runge-Kutta method of stiff order 4 on 1024 steps a period, the
+fit's modes exact, the events located inside the steps; the monodromy is the
+exact derivative of that map).  With a voltage limit, or ``method="LSODA"``,
+by ``solve_ivp`` (LSODA with the analytic Jacobian, as the fast solver; the
+fit's fast real poles make it stiff) segment by segment between the switching
+events, with dense output; a dip of the current below 0 shorter than one
+integrator step (just past a clamp onset), which the events do not see, is
+found on the dense output and made a switch (`ShootingSystem.missed_switch`).
+At a clamp onset itself (the current touching 0)
+`ShootingProblem.clipping_jacobian` gives the Jacobian's limit from the
 clipping side, which the continuation needs to turn the corner there
-(`hlstab.nonlinear.cycles.continuation`).  The variational equations
-are then integrated along it by the fourth-order Magnus method
+(`hlstab.nonlinear.cycles.continuation`).  With LSODA the variational
+equations are then integrated along it by the fourth-order Magnus method
 (`ShootingSystem.variational`: exponential, so stiffness costs no stability;
 all steps of a segment in one batch).  The unknowns and equations are scaled
 (`ShootingProblem.scale`): displacements in mm, the velocity in 0.1 m/s, ``q``
@@ -394,7 +399,9 @@ class ShootingSystem:
     def variational(self, flight: Flight) -> tuple[Float, Float]:
         """Monodromy (``N x N``) and parameter sensitivity (``N x 2``) along ``flight``.
 
-        On each segment the augmented variational equation ``W' = J_aug(x(t)) W`` is
+        A flight of the compiled grid flow (``flight.start`` set) is flown again from its
+        start with the derivative carried (`etd_flow`; its touches honoured): the same map.
+        For LSODA's: on each segment the augmented variational equation ``W' = J_aug(x(t)) W`` is
         integrated by the fourth-order Magnus method on uniform steps of at most
         ``period / steps_per_period``, split where the voltage limit starts or stops acting
         (`limit_kinks`) (``Omega = h/2 (J1 + J2) + sqrt(3)/12 h^2 [J2, J1]`` at
