@@ -71,6 +71,22 @@ def test_plane_count_equals_the_brute_force_count_on_the_beam(name: str, v_ratio
     assert fast.n_unstable.shape == (kd.size, kp.size) and fast.n_unstable.dtype == np.int8
 
 
+def test_two_curves_crossing_a_row_between_two_samples_are_refined_on_their_own_curves() -> None:
+    """Two modules 12.5 m apart, 0.5 c_cr, 25 x 25 gains: both curves cross the row Kd =
+    4.17 kV s/m between the same two samples, 45 V/m apart, about Kp = 7.5 kV/m. Refined
+    along the plain interpolation of the samples both crossings landed on one curve (the
+    point between them counted 0 instead of 2); refined about the mean root, the curve count
+    alone (no point counted one by one) equals the argument principle on those rows."""
+    ch = beam_char(Layout((-6.25, 6.25)), 0.5)
+    kp, kd = np.linspace(0.0, 6e4, 25), np.linspace(0.0, 1e5, 25)
+    fast = count_array_plane(ch, kp, kd)
+    assert fast.fallback == 0
+    KP, KD = np.meshgrid(kp, kd[:4])
+    ref = count_array(ch, KP, KD).n_unstable
+    assert ref[1, 3] == 2 and np.all(ref >= 0)
+    assert np.array_equal(fast.n_unstable[:4], ref)
+
+
 @pytest.mark.parametrize("body", ["modules", "rigid"])
 def test_plane_count_equals_the_brute_force_count_on_a_lumped_guideway(body: str) -> None:
     """Modules on one lumped mass have a double curve at every frequency (the anti-phase

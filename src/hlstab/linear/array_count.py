@@ -238,8 +238,13 @@ def count_array_plane(
     ``pi`` by the side of the crossing.  Points within ``marginal_rtol`` (or the merge spread
     of a multiple root) of a crossing or of ``Kp_min,n``, a non-integer count, or a phase at
     the end of the samples more than ``pi/4`` from ``s^order`` are marginal; points on rows
-    that an unresolved segment touches are counted by `count_array` (at most
-    ``MAX_FALLBACK``, otherwise marginal)."""
+    that an unresolved segment touches, in a box about roots whose labels may be confused,
+    or beside a crossing whose curve is not certain (`_ambiguity`) are counted by
+    `count_array` (at most ``MAX_FALLBACK``, otherwise marginal).
+
+    Each crossing is refined following its root about the mean of the roots (as the labels
+    were matched): following the plain interpolation of the segment's ends once put two
+    curves 45 V/m apart, crossing a row between the same two samples, on one curve."""
     if not char.array.guideway.poles_stable:
         raise ParameterError("guideway", "the count needs every pole of the guideway's "
                              "receptance in Re s < 0 (a damped lumped guideway)")
@@ -262,11 +267,13 @@ def count_array_plane(
     n0_total = np.zeros((kd.size, kp.size))
     q_end = np.ones((kd.size, kp.size), dtype=np.complex128)
     crossings = []
+    uncertain = np.zeros((kd.size, kp.size), dtype=bool)
     for r in range(char.n):
         part = _curve_phase(char, cs, r, (kp, kd, tol))
         dq += part.dq
         n0_total += part.n0
         marginal |= part.marginal
+        uncertain |= part.uncertain
         q_end *= part.q_end
         crossings.append(part.omega)
     w_end = cs.omega[-1]
@@ -282,7 +289,7 @@ def count_array_plane(
     rows = np.zeros(kd.size, dtype=bool)
     for lo, hi in cs.unresolved:
         rows |= (kd >= lo) & (kd <= hi)
-    fallback = rows[:, None] | _in_boxes(cs.fuzzy, kp, kd)
+    fallback = rows[:, None] | _in_boxes(cs.fuzzy, kp, kd) | uncertain
     n_fb = int(fallback.sum())
     if n_fb and n_fb <= MAX_FALLBACK:
         KP2, KD2 = np.meshgrid(kp, kd)
@@ -318,6 +325,7 @@ class _CurvePhase:
     n0: Float  # arg q_r(0) / pi (0 or 1)
     q_end: Complex  # q_r at the last sample
     marginal: NDArray[np.bool_]
+    uncertain: NDArray[np.bool_]  # beside a crossing that may be on another curve
     omega: Float  # refined crossing frequencies
 
 
@@ -335,22 +343,24 @@ def _curve_phase(
     rows, segs = np.nonzero(above[:, :-1] != above[:, 1:])
     nrow = levels.size
     if rows.size:
-        w_star, z_star, spread = _refine_crossings(char, (rows, segs), levels, (cs, r))
+        w_star, z_star, spread, ambiguity = _refine_crossings(char, (rows, segs), levels, (cs, r))
         kp_star = z_star.real
     else:
-        w_star = kp_star = spread = np.empty(0)
+        w_star = kp_star = spread = ambiguity = np.empty(0)
     counts = np.bincount(rows, minlength=nrow)
     max_c = int(counts.max()) if rows.size else 0
     start = np.concatenate([[0], np.cumsum(counts)[:-1]])
     n = np.where(KP > kpr[0], 0, 1) * np.ones((nrow, 1), dtype=int)
     n0 = n.copy()
     marginal = np.zeros(n.shape, dtype=bool)
+    uncertain = np.zeros(n.shape, dtype=bool)
     sigma = np.where(above[:, 0], 1, -1)[:, None] * np.ones_like(n)
     for k in range(max_c):
         has = counts > k
         idx = np.where(has, start + k, 0)
         pk = np.where(has, kp_star[idx], np.nan)[:, None]
         sk = np.where(has, spread[idx], 0.0)[:, None]
+        ak = np.where(has, ambiguity[idx], -1.0)[:, None]
         sig_after = np.where(above[np.arange(nrow), np.minimum(segs[idx] + 1, omega.size - 1)], 1, -1)
         r_pos = KP > pk
         even = n % 2 == 0
@@ -359,34 +369,39 @@ def _curve_phase(
         n = np.where(h, upd, n)
         sigma = np.where(h, sig_after[:, None], sigma)
         marginal |= h & (np.abs(KP - pk) <= tol + 10.0 * sk)
+        uncertain |= h & (np.abs(KP - pk) <= ak + tol)
     wm = omega[-1]
     q_end = (KP - kpr[-1]) + 1j * wm * (levels[:, None] - kdr[-1])
     theta = np.angle(q_end)
     odd = n % 2 == 1
     final = n * np.pi + theta + np.where(odd, np.where(sigma > 0, -np.pi, np.pi), 0.0)
     return _CurvePhase(dq=final - n0 * np.pi, n0=n0.astype(float), q_end=q_end,
-                       marginal=marginal, omega=w_star)
+                       marginal=marginal, uncertain=uncertain, omega=w_star)
 
 
 def _refine_crossings(
     char: ArrayCharacteristic, where: tuple[NDArray[np.intp], NDArray[np.intp]], levels: Float,
     curve: tuple[CurveSampling, int],
-) -> tuple[Float, Complex, Float]:
+) -> tuple[Float, Complex, Float, Float]:
     """Solve ``Kd_r(omega) = level`` in each crossed segment (Illinois in ``log omega``,
     `illinois_log`), following root ``r`` as the root nearest to the log-linear
-    interpolation of the segment's ends; the frequencies, ``zeta_r`` and its spread there."""
+    interpolation of the segment's ends, both about their sample's mean root; the
+    frequencies, ``zeta_r``, its spread there and the ambiguity of each (`_ambiguity`)."""
     rows, segs = where
     cs, r = curve
     lo, hi = cs.omega[segs], cs.omega[segs + 1]
-    z_lo, z_hi = cs.zeta[segs, r], cs.zeta[segs + 1, r]
+    # about the mean of the sample's roots, as the labels were matched (`label_tracks`):
+    # the motion the roots share does not confuse two curves that run close together
+    c_lo, c_hi = cs.zeta[segs, r] - _centre(cs.zeta[segs]), cs.zeta[segs + 1, r] - _centre(cs.zeta[segs + 1])
     lev = levels[rows]
     ulo, uhi = np.log(lo), np.log(hi)
 
     def follow(w: Float, which: NDArray[np.intp]) -> tuple[Complex, Float]:
         t = (np.log(w) - ulo[which]) / (uhi[which] - ulo[which])
-        ref = z_lo[which] + t * (z_hi[which] - z_lo[which])
+        ref = c_lo[which] + t * (c_hi[which] - c_lo[which])
         z, _, spread = zeta_roots(char, w)
-        pick = np.argmin(np.where(np.isfinite(z), np.abs(z - ref[:, None]), np.inf), axis=1)
+        dist = np.abs(z - _centre(z)[:, None] - ref[:, None])
+        pick = np.argmin(np.where(np.isfinite(z), dist, np.inf), axis=1)
         take = np.arange(w.size)
         return z[take, pick], spread[take, pick]
 
@@ -396,7 +411,41 @@ def _refine_crossings(
 
     w_star = illinois_log(g, (lo, hi), (cs.kd[segs, r] - lev, cs.kd[segs + 1, r] - lev))
     z_star, spread = follow(w_star, np.arange(rows.size))
-    return w_star, z_star, spread
+    motion = np.abs(cs.kp[segs + 1, r] - cs.kp[segs, r])
+    return w_star, z_star, spread, _ambiguity(char, w_star, z_star, (ulo, uhi, c_lo, c_hi, motion))
+
+
+def _ambiguity(
+    char: ArrayCharacteristic, w: Float, z_star: Complex,
+    segment: tuple[Float, Float, Complex, Complex, Float],
+) -> Float:
+    """Per crossing, the half-width in ``Kp`` within which a grid point's side of it is not
+    certain (-1 where it is): the crossing is on its curve for sure where the followed
+    root, about the sample's mean, is nearer to the interpolated reference than a third of
+    its distance to every other root not equal to it (the labels' own rule,
+    `label_tracks`); elsewhere any root within reach (4 times that distance) could have
+    been the one, and the points within the spread of those roots' ``Kp``, the segment's
+    motion in ``Kp`` and 3 times the distance are counted by the argument principle."""
+    ulo, uhi, c_lo, c_hi, motion = segment
+    t = (np.log(w) - ulo) / (uhi - ulo)
+    ref = c_lo + t * (c_hi - c_lo)
+    z, _, _ = zeta_roots(char, w)
+    zc = z - _centre(z)[:, None]
+    pc = z_star - _centre(z)
+    d = np.abs(pc - ref)
+    sep = np.abs(zc - pc[:, None])
+    sep = np.where(np.isfinite(sep) & (sep > 0), sep, np.inf)
+    sure = 3.0 * d < sep.min(axis=1)
+    reach = np.isfinite(z) & (np.abs(zc - ref[:, None]) <= 4.0 * d[:, None])
+    with np.errstate(invalid="ignore"):
+        width = np.where(reach, np.abs(z.real - z_star.real[:, None]), 0.0).max(axis=1)
+    return np.where(sure, -1.0, width + motion + 3.0 * d)
+
+
+def _centre(z: Complex) -> Complex:
+    """The mean of each row's finite roots (0 where none)."""
+    fin = np.isfinite(z)
+    return np.where(fin, z, 0.0).sum(axis=1) / np.maximum(fin.sum(axis=1), 1)
 
 
 def _boundary(cs: CurveSampling, plane: GainPlane) -> tuple[Float, NDArray[np.int8]]:

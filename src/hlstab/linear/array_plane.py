@@ -3,9 +3,10 @@
 
 * The count and the boundary from one sampling of the ``N`` D-decomposition curves (the
   roots of a degree-``N`` polynomial in ``zeta = Kp + i omega Kd``,
-  `hlstab.linear.array_count.count_array_plane`): the count from their row crossings, every
-  point beside a change of that count recounted by the argument principle
-  (`count_and_boundary`); the boundary rows ``[Kp, Kd, omega]`` of all curves clipped to the
+  `hlstab.linear.array_count.count_array_plane`): the count from their row crossings
+  (certified: each crossing refined on its own curve, or the points beside it counted by
+  the argument principle), the marginal points recounted by the argument principle at the
+  point (`count_and_boundary`); the boundary rows ``[Kp, Kd, omega]`` of all curves clipped to the
   chart in one ``(n, 3)`` array, NaN rows between pieces and between curves, and ``curve``
   (one int8 per row: which root ``0..N-1``; -1 on the NaN rows) so that a chart can style
   the curve families.
@@ -75,26 +76,29 @@ def count_and_boundary(char: ArrayCharacteristic, kp: Float, kd: Float, numerics
     boundary rows ``[Kp, Kd, omega]`` clipped to the chart (NaN rows between pieces and
     curves) and the curve of each row (-1 on the NaN rows), from one sampling of the ``N``
     zeta-root curves: their row crossings per curve
-    (`hlstab.linear.array_count.count_array_plane`), then every point next to a change of
-    that count (and every marginal one) counted again by the argument principle at the
-    point (`count_array`), which decides.
+    (`hlstab.linear.array_count.count_array_plane`, certified: docs/model.md section 14),
+    then every marginal point counted again by the argument principle at the point
+    (`count_array`), which decides.
 
-    The recount is what certifies: the curve count alone placed crossings of two curves a
-    few tens of V/m apart on the wrong side of a grid point (two modules 12.5 m apart, 0.5
-    c_cr, Kp 7.5 kV/m, Kd 4.17 kV s/m: 0 instead of 2; 3 of 200,320 points of a scan). A
-    crossing placed wrongly by less than a grid cell leaves the wrong point next to a change
-    of the curve count, so the points beside every change are the ones to recount."""
+    Until the crossings were refined about the mean root (as the curves are labelled), two
+    curves a few tens of V/m apart crossing a row between the same two samples could both
+    be refined onto one curve (two modules 12.5 m apart, 0.5 c_cr, Kp 7.5 kV/m, Kd 4.17 kV
+    s/m: 0 instead of 2), and every point beside a change of the count (`beside_changes`)
+    was recounted; now a crossing whose curve is not certain has the points beside it
+    counted by the argument principle inside `count_array_plane`."""
     plane = count_array_plane(char, kp, kd, numerics)
     counts = np.asarray(plane.n_unstable, dtype=np.int8).copy()
-    edge = beside_changes(counts)
-    if edge.any():
+    redo = counts == MARGINAL
+    if redo.any():
         KP, KD = np.meshgrid(kp, kd)
-        counts[edge] = count_array(char, KP[edge], KD[edge], numerics).n_unstable
+        counts[redo] = count_array(char, KP[redo], KD[redo], numerics).n_unstable
     return counts, plane.boundary, np.asarray(plane.boundary_curve, dtype=np.int8)
 
 
 def beside_changes(counts: NDArray[np.int8]) -> NDArray[np.bool_]:
-    """Grid points with a 4-neighbour of another count, and the marginal ones."""
+    """Grid points with a 4-neighbour of another count, and the marginal ones (what the
+    sweep recounted before the crossings were certain: `scripts/bench_magnets.py --check`
+    counts them by the argument principle too)."""
     edge = counts == MARGINAL
     dv = counts[1:, :] != counts[:-1, :]
     dh = counts[:, 1:] != counts[:, :-1]
