@@ -328,14 +328,13 @@ def _ratio(z: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
 @_jit
 def _polish_simple(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
                    setup: Pack) -> complex:
-    """After a multiple-zero convergence at ``s``: plain Newton from ``s`` (a simple zero
-    there: it converges), else from the two zeros of the quadratic model ``A ((z - c)^2 -
-    h^2)`` of two close simple zeros fitted to the log-derivative at ``s`` and ``s + eta``
-    (Newton from their midpoint jumps away); ``s`` itself where neither converges (a
-    multiple zero)."""
-    z = _plain(s, gains, deflate, arr, setup)
-    if cisfinite(z):
-        return z
+    """After a multiple-zero convergence at ``s``: plain Newton (`_plain`) from the first
+    zero ``c + h`` of the quadratic model ``A ((z - c)^2 - h^2)`` of two close simple zeros,
+    fitted to the log-derivative at ``s`` and ``s + eta`` (Newton from their midpoint jumps
+    away; from ``s`` it creeps towards one of them at half a step a step), else from ``s``
+    (a simple zero there), else from ``c - h``; ``s`` itself where none converges (a
+    multiple zero).  The model first: from ``s`` two zeros 1e-6 apart cost 8 creeping steps
+    that fail, then the model anyway."""
     scratch = setup[1]
     eta = 1e-6 * (cmag(s) + 1e-3)
     _, r0 = _ratio(s, gains, deflate, arr, scratch)
@@ -344,11 +343,17 @@ def _polish_simple(s: complex, gains: tuple[float, float], deflate: Pack, arr: P
     d = cdiv(2.0 * eta - r1 * eta * eta, den)
     h = np.sqrt(d * d - 2.0 * cdiv(d, r0))
     c = s - d
-    for start in (c + h, c - h):
-        if cisfinite(start):
-            z = _plain(start, gains, deflate, arr, setup)
-            if cisfinite(z):
-                return z
+    if cisfinite(c + h):
+        z = _plain(c + h, gains, deflate, arr, setup)
+        if cisfinite(z):
+            return z
+    z = _plain(s, gains, deflate, arr, setup)
+    if cisfinite(z):
+        return z
+    if cisfinite(c - h):
+        z = _plain(c - h, gains, deflate, arr, setup)
+        if cisfinite(z):
+            return z
     return s
 
 
