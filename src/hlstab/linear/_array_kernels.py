@@ -56,8 +56,13 @@ def _receptance_matrix(s: complex, sheet: Pack, arr: Pack, out: np.ndarray,
         k = kappa[j]
         dD = 4.0 * EI * k * k * k - 2.0 * rho * v * v * k - 1j * v * (2.0 * rho * s + c_d)
         inv[j] = cdiv(1.0, dD)
-        dk[j] = -(2.0 * rho * (s - 1j * k * v) + c_d) * inv[j]
-        dkk[j] = 12.0 * EI * k * k - 2.0 * rho * v * v
+        if derivative:
+            # d/ds of exp(i kappa x) / D_kappa = exp(i kappa x) (x dk[j] + dkk[j]) with these
+            # two per-root factors (the kappa_s and D_kappa,kappa terms gathered)
+            kappa_s = -(2.0 * rho * (s - 1j * k * v) + c_d) * inv[j]
+            inv2 = inv[j] * inv[j]
+            dk[j] = 1j * inv[j] * kappa_s
+            dkk[j] = -(12.0 * EI * k * k - 2.0 * rho * v * v) * inv2 * kappa_s - D_ks * inv2
     for a in range(n):
         for c in range(n):
             x = offsets[a, c]
@@ -70,8 +75,7 @@ def _receptance_matrix(s: complex, sheet: Pack, arr: Pack, out: np.ndarray,
                 ex = np.exp(1j * kappa[j] * x) if x != 0 else 1.0 + 0j
                 g += ex * inv[j]
                 if derivative:
-                    dg += ex * ((1j * x * inv[j] - dkk[j] * inv[j] * inv[j]) * dk[j]
-                                - D_ks * inv[j] * inv[j])
+                    dg += ex * (x * dk[j] + dkk[j])
             sign = 1j if ahead else -1j
             out[0, a, c] = sign * g
             if derivative:
@@ -115,8 +119,11 @@ def _pieces(s: complex, G: np.ndarray, arr: Pack, work: np.ndarray, derivative: 
 @_jit
 def _lu_det(A: np.ndarray) -> complex:
     """``det A`` by LU with partial pivoting, ``A`` overwritten by its factors (the row
-    swaps applied); the pivot order into ``A``'s last use is not needed."""
+    swaps applied; ``2 x 2``: the closed form, ``A`` kept); the pivot order into ``A``'s
+    last use is not needed."""
     n = A.shape[0]
+    if n == 2:  # two magnets, the common case: the closed form (A is not needed after)
+        return A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
     det = 1.0 + 0j
     for k in range(n):
         p = k
@@ -146,8 +153,15 @@ def _lu_det(A: np.ndarray) -> complex:
 
 @_jit
 def _det_and_ratio(A: np.ndarray, dA: np.ndarray) -> tuple[complex, complex]:
-    """``det A`` and ``tr(A^-1 dA)`` (``A`` and ``dA`` overwritten)."""
+    """``det A`` and ``tr(A^-1 dA)`` (``A`` and ``dA`` overwritten; for ``2 x 2`` the closed
+    forms ``det`` and ``tr(adj(A) dA) / det``, not overwritten)."""
     n = A.shape[0]
+    if n == 2:
+        det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+        if det == 0:
+            return 0j, complex(np.nan, np.nan)
+        adj_tr = A[1, 1] * dA[0, 0] - A[0, 1] * dA[1, 0] - A[1, 0] * dA[0, 1] + A[0, 0] * dA[1, 1]
+        return det, cdiv(adj_tr, det)
     det = 1.0 + 0j
     for k in range(n):
         p = k
