@@ -12,11 +12,13 @@ times, on one core and in this process,
 
 and prints the totals and their ratio to the single magnet's; then the same for what
 `hlstab sweep` runs per speed (`hlstab.linear.plane.evaluate_slice`: for several magnets
-the count certified by recounting every point beside a change of the curve count, and the
-Hopf criticality of the boundary, for both).  ``--check`` also counts a
-coarse sub-grid of every plane by the brute-force argument principle (`count_array`) and
-reports mismatches (0 expected), and checks that the located unstable eigenvalues equal
-the count.  ``--points`` adds the one-point verdicts of `magnet_array_verdict`::
+the certified curve count with its marginal points recounted, and the Hopf criticality of
+the boundary, for both).  ``--check`` also counts the points of every ``check``-th grid
+line in both gains and every point beside a change of the count (where a crossing put on
+the wrong curve would show: `beside_changes`) by the brute-force argument principle
+(`count_array`) and reports mismatches (0 expected); every line checks that the located
+unstable eigenvalues equal the count.  ``--points`` adds the one-point verdicts of
+`magnet_array_verdict`::
 
     python scripts/bench_magnets.py [--speeds 20] [--grid 201] [--check] [--points]
 
@@ -38,6 +40,7 @@ import numpy as np
 import hlstab
 from hlstab.linear.array_count import count_array, count_array_plane
 from hlstab.linear.array_eigen import array_eigenvalues_plane, located_unstable
+from hlstab.linear.array_plane import beside_changes
 from hlstab.linear.boundaries import boundary_pieces
 from hlstab.linear.counting import GainPlane, count_gain_plane
 from hlstab.linear.eigenvalues import eigenvalues_gain_plane, vehicle_eigenvalues
@@ -65,7 +68,8 @@ def array_plane(model: Model, layout: Layout, v_ratio: float, plane: GainPlane,
                 check: int) -> tuple[int, int]:
     """The several-magnet chart of one speed; returns (points whose located unstable
     eigenvalues differ from a certain count, mismatches against the brute-force count on
-    every ``check``-th grid line, 0 without)."""
+    points of every ``check``-th grid line in both gains and beside every change of the
+    count, 0 without)."""
     char = magnet_array(model, layout).characteristic(model.speed(v_ratio))
     cnt = count_array_plane(char, plane.kp, plane.kd)
     eig = array_eigenvalues_plane(char, plane.kp, plane.kd, None, cnt.n_unstable)
@@ -73,7 +77,9 @@ def array_plane(model: Model, layout: Layout, v_ratio: float, plane: GainPlane,
     differ = int(np.sum(located_unstable(eig)[ok] != cnt.n_unstable[ok]))
     bad = 0
     if check:
-        sub = (slice(None, None, check), slice(None, None, check))
+        sub = np.zeros(cnt.n_unstable.shape, dtype=bool)
+        sub[::check, ::check] = True
+        sub |= beside_changes(cnt.n_unstable)
         KP, KD = np.meshgrid(plane.kp, plane.kd)
         ref = count_array(char, KP[sub], KD[sub]).n_unstable
         both = (ref >= 0) & (cnt.n_unstable[sub] >= 0)
@@ -106,8 +112,8 @@ def machine() -> str:
 def sweep_slices(model: Model, layouts: dict[str, Layout], speeds: np.ndarray,
                  plane: GainPlane) -> None:
     """What hlstab sweep runs per speed (`evaluate_slice`): for several magnets the certified
-    count (curve crossings, every point beside a change recounted), the boundary, the
-    eigenvalues and the Hopf criticality; the same for one magnet."""
+    count (curve crossings, the marginal points recounted), the boundary, the eigenvalues
+    and the Hopf criticality; the same for one magnet."""
     print("as hlstab sweep runs it (evaluate_slice: count, boundary, eigenvalues, criticality)")
     numerics = Numerics()
     t0 = time.process_time()
@@ -166,7 +172,8 @@ def main() -> None:
               f"located != count at {differ} points)")
         if args.check:
             bad = sum(array_plane(model, layout, float(v), plane, args.check)[1] for v in speeds)
-            print(f"  {'':28s} brute-force check every {args.check}th line: {bad} mismatches")
+            print(f"  {'':28s} brute-force check (every {args.check}th line in both gains, every "
+                  f"point beside a change): {bad} mismatches")
     sweep_slices(model, layouts, speeds, plane)
     if args.points:
         one = {"N = 1": Layout((0.0,)), **layouts}

@@ -289,6 +289,9 @@ def _newton(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
     # MULTIPLE_TOL there
     mult = 1.0
     last_ratio = np.nan
+    # the last point evaluated and its log-derivative (the polish's first model point)
+    s_last = complex(np.nan, np.nan)
+    r_last = complex(np.nan, np.nan)
     for _ in range(maxiter):
         chi, ratio = _chi_and_ratio(s, gains, arr, scratch)
         for q in range(nk):
@@ -305,7 +308,7 @@ def _newton(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
                     mult = float(round(1.0 / (1.0 - r)))
             elif r > 0.9:  # two simple zeros close together: the multiplied step landed
                 # between them, where Newton jumps away; the quadratic model splits them
-                z = _polish_simple(s, gains, deflate, arr, setup)
+                z = _polish_simple((s, ratio, s), gains, deflate, arr, setup)
                 return z, cisfinite(z)
             last_ratio = r
         step = step * mult
@@ -317,12 +320,15 @@ def _newton(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
         scale = (tol if mult == 1.0 else max(tol, MULTIPLE_TOL)) * max(abs_s, 1e-3)
         small = size <= scale or (size <= 1e-3 * previous and size * size <= 0.1 * scale * previous)
         previous = raw
+        s_last, r_last = s, ratio
         s = s - step
         if (small or chi == 0) and mult > 1.0 and cisfinite(s):
             # converged as a multiple zero: plain Newton steps from there tell two close
             # simple zeros (it converges to one of them) from a multiple one (it creeps:
             # the multiplied result stands)
-            return _polish_simple(s, gains, deflate, arr, setup), True
+            if cmag(s - s_last) <= 1e-6 * (cmag(s) + 1e-3):  # the model at the last point
+                return _polish_simple((s_last, r_last, s), gains, deflate, arr, setup), True
+            return _polish_simple((s, complex(np.nan, np.nan), s), gains, deflate, arr, setup), True
         if small or not cisfinite(s) or chi == 0:
             return s, cisfinite(s)
     return s, False
@@ -340,18 +346,22 @@ def _ratio(z: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
 
 
 @_jit
-def _polish_simple(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
-                   setup: Pack) -> complex:
-    """After a multiple-zero convergence at ``s``: plain Newton (`_plain`) from the first
-    zero ``c + h`` of the quadratic model ``A ((z - c)^2 - h^2)`` of two close simple zeros,
-    fitted to the log-derivative at ``s`` and ``s + eta`` (Newton from their midpoint jumps
-    away; from ``s`` it creeps towards one of them at half a step a step), else from ``s``
-    (a simple zero there), else from ``c - h``; ``s`` itself where none converges (a
-    multiple zero).  The model first: from ``s`` two zeros 1e-6 apart cost 8 creeping steps
-    that fail, then the model anyway."""
+def _polish_simple(start: tuple[complex, complex, complex], gains: tuple[float, float], deflate: Pack,
+                   arr: Pack, setup: Pack) -> complex:
+    """After a multiple-zero convergence at ``best`` (``start = (s, r, best)``: ``s`` a
+    point within 1e-6 of it, ``r`` the deflated log-derivative there if Newton evaluated it,
+    else NaN): plain Newton (`_plain`) from the first zero ``c + h`` of the quadratic model
+    ``A ((z - c)^2 - h^2)`` of two close simple zeros, fitted to the log-derivative at ``s``
+    and ``s + eta`` (Newton from their midpoint jumps away; from ``best`` it creeps towards
+    one of them at half a step a step), else from ``best`` (a simple zero there), else from
+    ``c - h``; ``best`` itself where none converges (a multiple zero).  The model first:
+    from ``best`` two zeros 1e-6 apart cost 8 creeping steps that fail, then the model
+    anyway."""
+    s, r0, best = start
     scratch = setup[1]
     eta = 1e-6 * (cmag(s) + 1e-3)
-    _, r0 = _ratio(s, gains, deflate, arr, scratch)
+    if not cisfinite(r0):
+        _, r0 = _ratio(s, gains, deflate, arr, scratch)
     _, r1 = _ratio(s + eta, gains, deflate, arr, scratch)
     den = 2.0 * r1 * eta + 2.0 * cdiv(r1, r0) - 2.0
     d = cdiv(2.0 * eta - r1 * eta * eta, den)
@@ -361,14 +371,14 @@ def _polish_simple(s: complex, gains: tuple[float, float], deflate: Pack, arr: P
         z = _plain(c + h, gains, deflate, arr, setup)
         if cisfinite(z):
             return z
-    z = _plain(s, gains, deflate, arr, setup)
+    z = _plain(best, gains, deflate, arr, setup)
     if cisfinite(z):
         return z
     if cisfinite(c - h):
         z = _plain(c - h, gains, deflate, arr, setup)
         if cisfinite(z):
             return z
-    return s
+    return best
 
 
 @_jit
