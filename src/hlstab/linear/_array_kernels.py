@@ -254,13 +254,27 @@ def _sheet_residual(s: complex, gains: tuple[float, float], arr: Pack, scratch: 
     _receptance_matrix(s, (ws[1], upper, ws[3:6]), arr, G, False)
     _pieces(s, G, arr, work, False)
     A = work[6]
-    kk, kabs = scratch[4], scratch[5]
+    kk = scratch[4]
     for c in range(n):
         kk[c] = bvec[c] * (p - kpm[c] + d * s)
-        kabs[c] = bvec[c] * (abs(p) + kpm[c] + abs(d) * cmag(s))
         for i in range(n):
             A[i, c] = work[0, i, c] + work[1, i, c] * kk[c]
     chi = scal[2] * _lu_det(A)
+    scale = _term_scale(s, gains, arr, scratch)
+    return cmag(chi) / scale if scale > 0 else np.inf
+
+
+@_jit
+def _term_scale(s: complex, gains: tuple[float, float], arr: Pack, scratch: Pack) -> float:
+    """``sum_T |c_T| prod_{n in T} b_n (|Kp| + Kp_min,n + |Kd s|)`` from the pieces ``P``,
+    ``R`` at ``s`` in ``work[0:2]`` (``work[6]`` overwritten): the size of ``chi``'s terms."""
+    p, d = gains
+    work, kabs = scratch[2], scratch[5]
+    bvec, kpm, scal = arr[4], arr[5], arr[6]
+    n = bvec.shape[0]
+    A = work[6]
+    for c in range(n):
+        kabs[c] = bvec[c] * (abs(p) + kpm[c] + abs(d) * cmag(s))
     scale = 0.0
     for t in range(2 ** n):
         prod = 1.0
@@ -271,14 +285,32 @@ def _sheet_residual(s: complex, gains: tuple[float, float], arr: Pack, scratch: 
             for i in range(n):
                 A[i, c] = work[1, i, c] if use_r else work[0, i, c]
         scale += cmag(_lu_det(A)) * abs(scal[2]) * prod
-    return cmag(chi) / scale if scale > 0 else np.inf
+    return scale
+
+
+@_jit
+def _on_sheet(scratch: Pack) -> bool:
+    """The wavenumbers tracked to the last point (``ws[0]``) carry the physical sheet's
+    labels there: each in ``Im kappa > 0`` exactly where it was at the seed, none within
+    ``SHEET_MARGIN`` of the real axis (`_sheet_residual`'s rule): ``chi`` of the
+    continuation is then ``chi`` of the sheet."""
+    ws, upper = scratch[0], scratch[1]
+    for j in range(4):
+        k = ws[0, j]
+        if abs(k.imag) <= SHEET_MARGIN * cmag(k) or (k.imag > 0) != upper[j]:
+            return False
+    return True
 
 
 @_jit
 def _newton(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
-            setup: Pack) -> tuple[complex, bool]:
+            setup: Pack) -> tuple[complex, bool, float]:
     """Newton on the continuation of ``chi`` from ``s`` (wavenumbers and labels set up in
-    ``scratch``), deflating ``known[:nk]``; the single magnet's step rule (`._kernels`)."""
+    ``scratch``), deflating ``known[:nk]``; the single magnet's step rule (`._kernels`).
+    Returns the zero, whether it converged and, for a plain Newton convergence whose last
+    point evaluated lies on the physical sheet (`_on_sheet`), the relative residual
+    ``|chi| / term scale`` at that point (NaN otherwise): the last step only moved closer to
+    the zero, so it bounds the residual at the zero and spares `_sheet_residual`."""
     known, nk = deflate
     control, scratch = setup
     tol, maxiter = control[0], int(control[1])
@@ -309,7 +341,7 @@ def _newton(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
             elif r > 0.9:  # two simple zeros close together: the multiplied step landed
                 # between them, where Newton jumps away; the quadratic model splits them
                 z = _polish_simple((s, ratio, s), gains, deflate, arr, setup)
-                return z, cisfinite(z)
+                return z, cisfinite(z), np.nan
             last_ratio = r
         step = step * mult
         limit = 0.3 * (abs_s + 10.0)
@@ -327,11 +359,15 @@ def _newton(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
             # simple zeros (it converges to one of them) from a multiple one (it creeps:
             # the multiplied result stands)
             if cmag(s - s_last) <= 1e-6 * (cmag(s) + 1e-3):  # the model at the last point
-                return _polish_simple((s_last, r_last, s), gains, deflate, arr, setup), True
-            return _polish_simple((s, complex(np.nan, np.nan), s), gains, deflate, arr, setup), True
+                return _polish_simple((s_last, r_last, s), gains, deflate, arr, setup), True, np.nan
+            return (_polish_simple((s, complex(np.nan, np.nan), s), gains, deflate, arr, setup),
+                    True, np.nan)
+        if small and chi != 0 and cisfinite(s) and _on_sheet(scratch):
+            scale = _term_scale(s_last, gains, arr, scratch)
+            return s, True, cmag(chi) / scale if scale > 0 else np.inf
         if small or not cisfinite(s) or chi == 0:
-            return s, cisfinite(s)
-    return s, False
+            return s, cisfinite(s), np.nan
+    return s, False, np.nan
 
 
 @_jit
@@ -445,7 +481,7 @@ def solve_points(seeds: np.ndarray, known: np.ndarray, gains: tuple[np.ndarray, 
             if s0.imag == 0 and control[3]:  # off the axis: a pair of zeros may lie close to it
                 s0 = complex(s0.real, 1e-4 * (abs(s0.real) + 1e-3))
             fresh_labelled(s0, arr[0], ws[0], upper)
-            s, ok = _newton(s0, (kp[i], kd[i]), (buf, nb), arr, (control, scratch))
+            s, ok, res = _newton(s0, (kp[i], kd[i]), (buf, nb), arr, (control, scratch))
             if not ok:
                 continue
             near = np.inf
@@ -453,7 +489,8 @@ def solve_points(seeds: np.ndarray, known: np.ndarray, gains: tuple[np.ndarray, 
                 near = min(near, cmag(s - buf[q]) / (cmag(s) + 1e-9))
             if near < 1e-7:
                 continue
-            if not _sheet_residual(s, (kp[i], kd[i]), arr, scratch) <= zero_residual:
+            if not (res <= zero_residual
+                    or _sheet_residual(s, (kp[i], kd[i]), arr, scratch) <= zero_residual):
                 continue
             if abs(s.imag) <= 1e-9 * cmag(s):
                 s = complex(s.real, 0.0)
