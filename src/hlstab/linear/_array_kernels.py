@@ -442,6 +442,32 @@ def _plain(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
 
 
 @_jit
+def _seed_wavenumbers(s0: complex, prm: np.ndarray, column: Pack, scratch: Pack) -> None:
+    """The wavenumbers at the seed ``s0`` into ``ws[0]`` and their labels (``Im kappa > 0``)
+    into ``upper``: tracked from those of the last seed of its column (``column = (last,
+    have, j)``: the previous point's, next to it on a grid; `track_wavenumbers` solves
+    afresh where the roots moved too far) where there is one, solved afresh
+    (`fresh_labelled`) where there is not or where a root lies within ``SHEET_MARGIN`` of
+    the real axis (its label then is the fresh solve's); stored as the column's last."""
+    last, have, j = column
+    ws, upper = scratch[0], scratch[1]
+    fresh = not have[j]
+    if not fresh:
+        for q in range(4):
+            ws[0, q] = last[j, q]
+        track_wavenumbers(s0, prm, ws)
+        for q in range(4):
+            upper[q] = ws[0, q].imag > 0
+            if abs(ws[0, q].imag) <= SHEET_MARGIN * cmag(ws[0, q]):
+                fresh = True
+    if fresh:
+        fresh_labelled(s0, prm, ws[0], upper)
+    for q in range(4):
+        last[j, q] = ws[0, q]
+    have[j] = True
+
+
+@_jit
 def solve_points(seeds: np.ndarray, known: np.ndarray, gains: tuple[np.ndarray, np.ndarray],
                  arr: Pack, control: Pack) -> np.ndarray:
     """Zeros of ``chi`` at every point ``i`` (gains ``Kp - 0 = kp[i]``, ``kd[i]``: user gains,
@@ -455,6 +481,10 @@ def solve_points(seeds: np.ndarray, known: np.ndarray, gains: tuple[np.ndarray, 
     kk = known.shape[1]
     n = arr[4].shape[0]
     out = np.full((npt, 2 * k), np.nan + 0j)
+    # the wavenumbers at the last seed of each column (the previous point's: next to this
+    # point's seed on a grid), tracked to the new seed instead of a fresh quartic solve
+    last = np.empty((k, 4), dtype=np.complex128)
+    have = np.zeros(k, dtype=np.bool_)
     buf = np.empty(kk + 2 * k, dtype=np.complex128)
     ws = np.empty((6, 4), dtype=np.complex128)
     upper = np.empty(4, dtype=np.bool_)
@@ -480,7 +510,7 @@ def solve_points(seeds: np.ndarray, known: np.ndarray, gains: tuple[np.ndarray, 
                     break
             if s0.imag == 0 and control[3]:  # off the axis: a pair of zeros may lie close to it
                 s0 = complex(s0.real, 1e-4 * (abs(s0.real) + 1e-3))
-            fresh_labelled(s0, arr[0], ws[0], upper)
+            _seed_wavenumbers(s0, arr[0], (last, have, j), scratch)
             s, ok, res = _newton(s0, (kp[i], kd[i]), (buf, nb), arr, (control, scratch))
             if not ok:
                 continue
