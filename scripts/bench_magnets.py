@@ -172,7 +172,7 @@ def main() -> None:
               f"located != count at {differ} points)")
         if args.check:
             bad = sum(array_plane(model, layout, float(v), plane, args.check)[1] for v in speeds)
-            print(f"  {'':28s} brute-force check (every {args.check}th line in both gains, every "
+            print(f"  {'':28s} brute-force check (every {args.check}th point in both gains, every "
                   f"point beside a change): {bad} mismatches")
     sweep_slices(model, layouts, speeds, plane)
     if args.points:

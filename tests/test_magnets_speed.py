@@ -208,3 +208,36 @@ def test_a_plane_of_unsorted_gains_is_refused() -> None:
     with pytest.raises(ParameterError) as err:
         count_array_plane(ch, np.array([3e4, 1e4]), np.array([1e4, 2e4]))
     assert err.value.parameter == "kp"
+
+
+def test_the_multiplicity_probe_agrees_with_the_winding_on_the_circle() -> None:
+    """Two modules 5 m apart at 0.5 and 1.7 c_cr: every located zero in Re s > 0 of a
+    coarse plane, its probe (rho chi'/chi at r + rho, one evaluation) against the winding
+    number of chi on the circle of radius rho (20 samples), rho as the search takes it:
+    every zero the probe skips (within PROBE_SIMPLE of 1) winds once, every double one (the
+    coil zeros of two identical modules) is wound and its probe is 2; most simple ones are
+    skipped."""
+    from hlstab.linear._array_kernels import probes, windings
+    from hlstab.linear.array_eigen import CIRCLE, PROBE_SIMPLE, kernel_pack
+
+    kinds = set()
+    for v_ratio in (0.5, 1.7):
+        ch = beam_char(LAYOUTS["modules 5 m"], v_ratio)
+        kp, kd = np.linspace(2e3, 6e4, 7), np.linspace(1e3, 1e5, 6)
+        eig = array_eigenvalues_plane(ch, kp, kd)
+        KP, KD = np.meshgrid(kp, kd)
+        jj, ii, kk = np.nonzero(np.isfinite(eig) & (eig.real > 0))
+        r = eig[jj, ii, kk]
+        others = np.abs(eig[jj, ii] - r[:, None])
+        others = np.where(np.isfinite(others) & (others > 0), others, np.inf).min(axis=1)
+        radius = np.minimum(1e-6 * (np.abs(r) + 1.0), others / 3.0)
+        gains = (np.ascontiguousarray(KP[jj, ii]), np.ascontiguousarray(KD[jj, ii]))
+        pack = kernel_pack(ch)
+        probe = probes(np.ascontiguousarray(r), radius, gains, pack)
+        wind = windings(np.ascontiguousarray(r), radius, gains, pack, CIRCLE)
+        skip = np.abs(probe - 1.0) < PROBE_SIMPLE
+        assert np.all(wind >= 1) and np.all(wind[skip] == 1)
+        assert np.allclose(probe[wind == 2], 2.0, atol=0.05)
+        assert skip.sum() >= 0.8 * np.sum(wind == 1)
+        kinds |= set(wind.tolist())
+    assert kinds == {1, 2}

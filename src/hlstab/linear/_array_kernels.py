@@ -26,7 +26,7 @@ from numba import njit
 
 from ._kernels import cdiv, cisfinite, cmag, fresh_labelled, fresh_wavenumbers, track_wavenumbers
 
-__all__ = ["sensitivities", "solve_points", "windings"]
+__all__ = ["probes", "sensitivities", "solve_points", "windings"]
 
 Pack = tuple[Any, ...]
 
@@ -563,6 +563,29 @@ def _chi_near(s: complex, gains: tuple[float, float], arr: Pack, scratch: Pack,
         for i in range(n):
             A[i, c] = work[0, i, c] + work[1, i, c] * k
     return scal[2] * _lu_det(A)
+
+
+@_jit
+def probes(roots: np.ndarray, radius: np.ndarray, gains: tuple[np.ndarray, np.ndarray],
+           arr: Pack) -> np.ndarray:
+    """``radius[i] chi'/chi`` (physical sheet) at ``roots[i] + radius[i]`` at the gains
+    ``(kp[i], kd[i])``: close to the number of zeros within ``radius[i]`` of ``roots[i]``
+    where the others are farther (about 1 beside a simple zero; a second zero within the
+    radius moves it by more than 1/2), one evaluation instead of a winding's circle."""
+    kp, kd = gains
+    n = arr[4].shape[0]
+    ws = np.empty((6, 4), dtype=np.complex128)
+    upper = np.empty(4, dtype=np.bool_)
+    work = np.empty((8, n, n), dtype=np.complex128)
+    scratch = (ws, upper, work, np.empty(4, dtype=np.bool_), np.empty(n, dtype=np.complex128),
+               np.empty(n))
+    out = np.full(roots.shape[0], np.nan + 0j)
+    for i in range(roots.shape[0]):
+        z = roots[i] + radius[i]
+        fresh_labelled(z, arr[0], ws[0], upper)
+        _, ratio = _chi_and_ratio(z, (kp[i], kd[i]), arr, scratch)
+        out[i] = radius[i] * ratio
+    return out
 
 
 @_jit

@@ -32,7 +32,8 @@ from ..model.magnets import ArrayCharacteristic
 from .magnets import array_eigenvalues, state_matrix
 from .numerics import Numerics
 
-__all__ = ["COARSE_STEP", "MAX_POINT_SEARCHES", "array_eigenvalues_plane", "located_unstable"]
+__all__ = ["CIRCLE", "COARSE_STEP", "MAX_POINT_SEARCHES", "PROBE_SIMPLE", "array_eigenvalues_plane",
+           "kernel_pack", "located_unstable"]
 
 Float = NDArray[np.float64]
 Complex = NDArray[np.complex128]
@@ -85,7 +86,7 @@ def array_eigenvalues_plane(
         roots = _state_roots(char, KP, KD)
         roots = np.where(np.abs(roots.imag) <= 1e-12 * np.abs(roots), roots.real + 0j, roots)
         return _sort(roots)
-    arr = _pack(char)
+    arr = kernel_pack(char)
     # seeds of the rigid guideway (moved off the real axis) and roots of neighbours (not)
     control = (float(num.newton_tol), float(num.newton_maxiter), ZERO_RESIDUAL, 1.0)
     nb = (float(num.newton_tol), float(NEIGHBOUR_MAXITER), ZERO_RESIDUAL, 0.0)
@@ -149,8 +150,8 @@ def _predict(
     return np.where(np.isfinite(pred), pred, coarse[node])
 
 
-def _pack(char: ArrayCharacteristic) -> tuple[NDArray, ...]:
-    """The kernels' ``arr`` pack (`._array_kernels`)."""
+def kernel_pack(char: ArrayCharacteristic) -> tuple[NDArray, ...]:
+    """The kernels' ``arr`` pack of ``char`` on the beam (`._array_kernels` module docstring)."""
     gw = cast(BeamCross, char.array.guideway)  # the only guideway with cuts
     prm = gw.beam.kernel_parameters(char.v)
     st = char.steady
@@ -307,6 +308,13 @@ def _from_neighbours(
 #: magnets) turns the phase by 0.63 rad a step, below the pi/4 the test needs; a triple one
 #: is not resolved (multiplicity 1: the point search then runs there)
 CIRCLE = 20
+#: a zero whose probe (`._array_kernels.probes`: ``rho chi'/chi`` at ``r + rho``) is within
+#: this of 1 is taken as simple and not wound: a second zero within ``rho`` adds more than
+#: 1/2 to the probe, a zero beyond ``3 rho`` (the radius is at most a third of the distance
+#: to the nearest located root) at most 1/2.  A search decision, not a certificate: a
+#: multiple zero taken as simple leaves fewer zeros located than counted, and the point
+#: search of `_complete` takes the point up
+PROBE_SIMPLE = 0.25
 
 
 def _repeat_multiple(
@@ -315,8 +323,9 @@ def _repeat_multiple(
     """The located zeros in ``Re s > 0`` at the points ``where`` repeated by their
     multiplicity: the winding number of ``chi`` on a circle of radius ``1e-6 (|r| + 1)`` (at
     most a third of the distance to the point's nearest other root) about each, where every
-    phase step is below ``pi/4`` (`hlstab.linear.magnets.multiplicities`, batched).  Identical
-    magnets have double zeros that Newton finds once."""
+    phase step is below ``pi/4`` (`hlstab.linear.magnets.multiplicities`, batched), for the
+    zeros whose probe is not that of a simple zero (``PROBE_SIMPLE``).  Identical magnets
+    have double zeros that Newton finds once."""
     KP, KD = grid
     jj, ii = np.nonzero(where)
     roots = eig[jj, ii]  # (P, modes)
@@ -328,12 +337,19 @@ def _repeat_multiple(
         return eig
     r = roots[p, k]
     radius = np.minimum(1e-6 * (np.abs(r) + 1.0), dist[p, k].min(axis=1) / 3.0)
-    from ._array_kernels import windings
+    from ._array_kernels import probes, windings
 
+    at = (np.ascontiguousarray(KP[jj[p], ii[p]]), np.ascontiguousarray(KD[jj[p], ii[p]]))
+    pack = kernel_pack(char)
     with interruptible():
-        wind = windings(np.ascontiguousarray(r), np.ascontiguousarray(radius),
-                        (np.ascontiguousarray(KP[jj[p], ii[p]]), np.ascontiguousarray(KD[jj[p], ii[p]])),
-                        _pack(char), CIRCLE)
+        probe = probes(np.ascontiguousarray(r), np.ascontiguousarray(radius), at, pack)
+    # a probe within PROBE_SIMPLE of 1: a simple zero; the others are wound
+    wind = np.ones(r.size, dtype=np.int64)
+    test = np.nonzero(~(np.abs(probe - 1.0) < PROBE_SIMPLE))[0]
+    if test.size:
+        with interruptible():
+            wind[test] = windings(np.ascontiguousarray(r[test]), np.ascontiguousarray(radius[test]),
+                                  (at[0][test], at[1][test]), pack, CIRCLE)
     mult = np.where(wind >= 1, wind, 1)
     extra = np.zeros(roots.shape[0], dtype=int)
     np.add.at(extra, p, mult - 1)
