@@ -71,6 +71,22 @@ def test_plane_count_equals_the_brute_force_count_on_the_beam(name: str, v_ratio
     assert fast.n_unstable.shape == (kd.size, kp.size) and fast.n_unstable.dtype == np.int8
 
 
+def test_two_curves_crossing_a_row_between_two_samples_are_refined_on_their_own_curves() -> None:
+    """Two modules 12.5 m apart, 0.5 c_cr, 25 x 25 gains: both curves cross the row Kd =
+    4.17 kV s/m between the same two samples, 45 V/m apart, about Kp = 7.5 kV/m. Refined
+    along the plain interpolation of the samples both crossings landed on one curve (the
+    point between them counted 0 instead of 2); refined about the mean root, the curve count
+    alone (no point counted one by one) equals the argument principle on those rows."""
+    ch = beam_char(Layout((-6.25, 6.25)), 0.5)
+    kp, kd = np.linspace(0.0, 6e4, 25), np.linspace(0.0, 1e5, 25)
+    fast = count_array_plane(ch, kp, kd)
+    assert fast.fallback == 0
+    KP, KD = np.meshgrid(kp, kd[:4])
+    ref = count_array(ch, KP, KD).n_unstable
+    assert ref[1, 3] == 2 and np.all(ref >= 0)
+    assert np.array_equal(fast.n_unstable[:4], ref)
+
+
 @pytest.mark.parametrize("body", ["modules", "rigid"])
 def test_plane_count_equals_the_brute_force_count_on_a_lumped_guideway(body: str) -> None:
     """Modules on one lumped mass have a double curve at every frequency (the anti-phase
@@ -192,3 +208,36 @@ def test_a_plane_of_unsorted_gains_is_refused() -> None:
     with pytest.raises(ParameterError) as err:
         count_array_plane(ch, np.array([3e4, 1e4]), np.array([1e4, 2e4]))
     assert err.value.parameter == "kp"
+
+
+def test_the_multiplicity_probe_agrees_with_the_winding_on_the_circle() -> None:
+    """Two modules 5 m apart at 0.5 and 1.7 c_cr: every located zero in Re s > 0 of a
+    coarse plane, its probe (rho chi'/chi at r + rho, one evaluation) against the winding
+    number of chi on the circle of radius rho (20 samples), rho as the search takes it:
+    every zero the probe skips (within PROBE_SIMPLE of 1) winds once, every double one (the
+    coil zeros of two identical modules) is wound and its probe is 2; most simple ones are
+    skipped."""
+    from hlstab.linear._array_kernels import probes, windings
+    from hlstab.linear.array_eigen import CIRCLE, PROBE_SIMPLE, kernel_pack
+
+    kinds = set()
+    for v_ratio in (0.5, 1.7):
+        ch = beam_char(LAYOUTS["modules 5 m"], v_ratio)
+        kp, kd = np.linspace(2e3, 6e4, 7), np.linspace(1e3, 1e5, 6)
+        eig = array_eigenvalues_plane(ch, kp, kd)
+        KP, KD = np.meshgrid(kp, kd)
+        jj, ii, kk = np.nonzero(np.isfinite(eig) & (eig.real > 0))
+        r = eig[jj, ii, kk]
+        others = np.abs(eig[jj, ii] - r[:, None])
+        others = np.where(np.isfinite(others) & (others > 0), others, np.inf).min(axis=1)
+        radius = np.minimum(1e-6 * (np.abs(r) + 1.0), others / 3.0)
+        gains = (np.ascontiguousarray(KP[jj, ii]), np.ascontiguousarray(KD[jj, ii]))
+        pack = kernel_pack(ch)
+        probe = probes(np.ascontiguousarray(r), radius, gains, pack)
+        wind = windings(np.ascontiguousarray(r), radius, gains, pack, CIRCLE)
+        skip = np.abs(probe - 1.0) < PROBE_SIMPLE
+        assert np.all(wind >= 1) and np.all(wind[skip] == 1)
+        assert np.allclose(probe[wind == 2], 2.0, atol=0.05)
+        assert skip.sum() >= 0.8 * np.sum(wind == 1)
+        kinds |= set(wind.tolist())
+    assert kinds == {1, 2}

@@ -26,7 +26,7 @@ from numba import njit
 
 from ._kernels import cdiv, cisfinite, cmag, fresh_labelled, fresh_wavenumbers, track_wavenumbers
 
-__all__ = ["sensitivities", "solve_points", "windings"]
+__all__ = ["probes", "sensitivities", "solve_points", "windings"]
 
 Pack = tuple[Any, ...]
 
@@ -56,8 +56,13 @@ def _receptance_matrix(s: complex, sheet: Pack, arr: Pack, out: np.ndarray,
         k = kappa[j]
         dD = 4.0 * EI * k * k * k - 2.0 * rho * v * v * k - 1j * v * (2.0 * rho * s + c_d)
         inv[j] = cdiv(1.0, dD)
-        dk[j] = -(2.0 * rho * (s - 1j * k * v) + c_d) * inv[j]
-        dkk[j] = 12.0 * EI * k * k - 2.0 * rho * v * v
+        if derivative:
+            # d/ds of exp(i kappa x) / D_kappa = exp(i kappa x) (x dk[j] + dkk[j]) with these
+            # two per-root factors (the kappa_s and D_kappa,kappa terms gathered)
+            kappa_s = -(2.0 * rho * (s - 1j * k * v) + c_d) * inv[j]
+            inv2 = inv[j] * inv[j]
+            dk[j] = 1j * inv[j] * kappa_s
+            dkk[j] = -(12.0 * EI * k * k - 2.0 * rho * v * v) * inv2 * kappa_s - D_ks * inv2
     for a in range(n):
         for c in range(n):
             x = offsets[a, c]
@@ -70,8 +75,7 @@ def _receptance_matrix(s: complex, sheet: Pack, arr: Pack, out: np.ndarray,
                 ex = np.exp(1j * kappa[j] * x) if x != 0 else 1.0 + 0j
                 g += ex * inv[j]
                 if derivative:
-                    dg += ex * ((1j * x * inv[j] - dkk[j] * inv[j] * inv[j]) * dk[j]
-                                - D_ks * inv[j] * inv[j])
+                    dg += ex * (x * dk[j] + dkk[j])
             sign = 1j if ahead else -1j
             out[0, a, c] = sign * g
             if derivative:
@@ -115,8 +119,11 @@ def _pieces(s: complex, G: np.ndarray, arr: Pack, work: np.ndarray, derivative: 
 @_jit
 def _lu_det(A: np.ndarray) -> complex:
     """``det A`` by LU with partial pivoting, ``A`` overwritten by its factors (the row
-    swaps applied); the pivot order into ``A``'s last use is not needed."""
+    swaps applied; ``2 x 2``: the closed form, ``A`` kept); the pivot order into ``A``'s
+    last use is not needed."""
     n = A.shape[0]
+    if n == 2:  # two magnets, the common case: the closed form (A is not needed after)
+        return A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
     det = 1.0 + 0j
     for k in range(n):
         p = k
@@ -146,8 +153,15 @@ def _lu_det(A: np.ndarray) -> complex:
 
 @_jit
 def _det_and_ratio(A: np.ndarray, dA: np.ndarray) -> tuple[complex, complex]:
-    """``det A`` and ``tr(A^-1 dA)`` (``A`` and ``dA`` overwritten)."""
+    """``det A`` and ``tr(A^-1 dA)`` (``A`` and ``dA`` overwritten; for ``2 x 2`` the closed
+    forms ``det`` and ``tr(adj(A) dA) / det``, not overwritten)."""
     n = A.shape[0]
+    if n == 2:
+        det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+        if det == 0:
+            return 0j, complex(np.nan, np.nan)
+        adj_tr = A[1, 1] * dA[0, 0] - A[0, 1] * dA[1, 0] - A[1, 0] * dA[0, 1] + A[0, 0] * dA[1, 1]
+        return det, cdiv(adj_tr, det)
     det = 1.0 + 0j
     for k in range(n):
         p = k
@@ -240,13 +254,27 @@ def _sheet_residual(s: complex, gains: tuple[float, float], arr: Pack, scratch: 
     _receptance_matrix(s, (ws[1], upper, ws[3:6]), arr, G, False)
     _pieces(s, G, arr, work, False)
     A = work[6]
-    kk, kabs = scratch[4], scratch[5]
+    kk = scratch[4]
     for c in range(n):
         kk[c] = bvec[c] * (p - kpm[c] + d * s)
-        kabs[c] = bvec[c] * (abs(p) + kpm[c] + abs(d) * cmag(s))
         for i in range(n):
             A[i, c] = work[0, i, c] + work[1, i, c] * kk[c]
     chi = scal[2] * _lu_det(A)
+    scale = _term_scale(s, gains, arr, scratch)
+    return cmag(chi) / scale if scale > 0 else np.inf
+
+
+@_jit
+def _term_scale(s: complex, gains: tuple[float, float], arr: Pack, scratch: Pack) -> float:
+    """``sum_T |c_T| prod_{n in T} b_n (|Kp| + Kp_min,n + |Kd s|)`` from the pieces ``P``,
+    ``R`` at ``s`` in ``work[0:2]`` (``work[6]`` overwritten): the size of ``chi``'s terms."""
+    p, d = gains
+    work, kabs = scratch[2], scratch[5]
+    bvec, kpm, scal = arr[4], arr[5], arr[6]
+    n = bvec.shape[0]
+    A = work[6]
+    for c in range(n):
+        kabs[c] = bvec[c] * (abs(p) + kpm[c] + abs(d) * cmag(s))
     scale = 0.0
     for t in range(2 ** n):
         prod = 1.0
@@ -257,14 +285,32 @@ def _sheet_residual(s: complex, gains: tuple[float, float], arr: Pack, scratch: 
             for i in range(n):
                 A[i, c] = work[1, i, c] if use_r else work[0, i, c]
         scale += cmag(_lu_det(A)) * abs(scal[2]) * prod
-    return cmag(chi) / scale if scale > 0 else np.inf
+    return scale
+
+
+@_jit
+def _on_sheet(scratch: Pack) -> bool:
+    """The wavenumbers tracked to the last point (``ws[0]``) carry the physical sheet's
+    labels there: each in ``Im kappa > 0`` exactly where it was at the seed, none within
+    ``SHEET_MARGIN`` of the real axis (`_sheet_residual`'s rule): ``chi`` of the
+    continuation is then ``chi`` of the sheet."""
+    ws, upper = scratch[0], scratch[1]
+    for j in range(4):
+        k = ws[0, j]
+        if abs(k.imag) <= SHEET_MARGIN * cmag(k) or (k.imag > 0) != upper[j]:
+            return False
+    return True
 
 
 @_jit
 def _newton(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
-            setup: Pack) -> tuple[complex, bool]:
+            setup: Pack) -> tuple[complex, bool, float]:
     """Newton on the continuation of ``chi`` from ``s`` (wavenumbers and labels set up in
-    ``scratch``), deflating ``known[:nk]``; the single magnet's step rule (`._kernels`)."""
+    ``scratch``), deflating ``known[:nk]``; the single magnet's step rule (`._kernels`).
+    Returns the zero, whether it converged and, for a plain Newton convergence whose last
+    point evaluated lies on the physical sheet (`_on_sheet`), the relative residual
+    ``|chi| / term scale`` at that point (NaN otherwise): the last step only moved closer to
+    the zero, so it bounds the residual at the zero and spares `_sheet_residual`."""
     known, nk = deflate
     control, scratch = setup
     tol, maxiter = control[0], int(control[1])
@@ -275,6 +321,9 @@ def _newton(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
     # MULTIPLE_TOL there
     mult = 1.0
     last_ratio = np.nan
+    # the last point evaluated and its log-derivative (the polish's first model point)
+    s_last = complex(np.nan, np.nan)
+    r_last = complex(np.nan, np.nan)
     for _ in range(maxiter):
         chi, ratio = _chi_and_ratio(s, gains, arr, scratch)
         for q in range(nk):
@@ -291,8 +340,8 @@ def _newton(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
                     mult = float(round(1.0 / (1.0 - r)))
             elif r > 0.9:  # two simple zeros close together: the multiplied step landed
                 # between them, where Newton jumps away; the quadratic model splits them
-                z = _polish_simple(s, gains, deflate, arr, setup)
-                return z, cisfinite(z)
+                z = _polish_simple((s, ratio, s), gains, deflate, arr, setup)
+                return z, cisfinite(z), np.nan
             last_ratio = r
         step = step * mult
         limit = 0.3 * (abs_s + 10.0)
@@ -303,15 +352,22 @@ def _newton(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
         scale = (tol if mult == 1.0 else max(tol, MULTIPLE_TOL)) * max(abs_s, 1e-3)
         small = size <= scale or (size <= 1e-3 * previous and size * size <= 0.1 * scale * previous)
         previous = raw
+        s_last, r_last = s, ratio
         s = s - step
         if (small or chi == 0) and mult > 1.0 and cisfinite(s):
             # converged as a multiple zero: plain Newton steps from there tell two close
             # simple zeros (it converges to one of them) from a multiple one (it creeps:
             # the multiplied result stands)
-            return _polish_simple(s, gains, deflate, arr, setup), True
+            if cmag(s - s_last) <= 1e-6 * (cmag(s) + 1e-3):  # the model at the last point
+                return _polish_simple((s_last, r_last, s), gains, deflate, arr, setup), True, np.nan
+            return (_polish_simple((s, complex(np.nan, np.nan), s), gains, deflate, arr, setup),
+                    True, np.nan)
+        if small and chi != 0 and cisfinite(s) and _on_sheet(scratch):
+            scale = _term_scale(s_last, gains, arr, scratch)
+            return s, True, cmag(chi) / scale if scale > 0 else np.inf
         if small or not cisfinite(s) or chi == 0:
-            return s, cisfinite(s)
-    return s, False
+            return s, cisfinite(s), np.nan
+    return s, False, np.nan
 
 
 @_jit
@@ -326,30 +382,39 @@ def _ratio(z: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
 
 
 @_jit
-def _polish_simple(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
-                   setup: Pack) -> complex:
-    """After a multiple-zero convergence at ``s``: plain Newton from ``s`` (a simple zero
-    there: it converges), else from the two zeros of the quadratic model ``A ((z - c)^2 -
-    h^2)`` of two close simple zeros fitted to the log-derivative at ``s`` and ``s + eta``
-    (Newton from their midpoint jumps away); ``s`` itself where neither converges (a
-    multiple zero)."""
-    z = _plain(s, gains, deflate, arr, setup)
-    if cisfinite(z):
-        return z
+def _polish_simple(start: tuple[complex, complex, complex], gains: tuple[float, float], deflate: Pack,
+                   arr: Pack, setup: Pack) -> complex:
+    """After a multiple-zero convergence at ``best`` (``start = (s, r, best)``: ``s`` a
+    point within 1e-6 of it, ``r`` the deflated log-derivative there if Newton evaluated it,
+    else NaN): plain Newton (`_plain`) from the first zero ``c + h`` of the quadratic model
+    ``A ((z - c)^2 - h^2)`` of two close simple zeros, fitted to the log-derivative at ``s``
+    and ``s + eta`` (Newton from their midpoint jumps away; from ``best`` it creeps towards
+    one of them at half a step a step), else from ``best`` (a simple zero there), else from
+    ``c - h``; ``best`` itself where none converges (a multiple zero).  The model first:
+    from ``best`` two zeros 1e-6 apart cost 8 creeping steps that fail, then the model
+    anyway."""
+    s, r0, best = start
     scratch = setup[1]
     eta = 1e-6 * (cmag(s) + 1e-3)
-    _, r0 = _ratio(s, gains, deflate, arr, scratch)
+    if not cisfinite(r0):
+        _, r0 = _ratio(s, gains, deflate, arr, scratch)
     _, r1 = _ratio(s + eta, gains, deflate, arr, scratch)
     den = 2.0 * r1 * eta + 2.0 * cdiv(r1, r0) - 2.0
     d = cdiv(2.0 * eta - r1 * eta * eta, den)
     h = np.sqrt(d * d - 2.0 * cdiv(d, r0))
     c = s - d
-    for start in (c + h, c - h):
-        if cisfinite(start):
-            z = _plain(start, gains, deflate, arr, setup)
-            if cisfinite(z):
-                return z
-    return s
+    if cisfinite(c + h):
+        z = _plain(c + h, gains, deflate, arr, setup)
+        if cisfinite(z):
+            return z
+    z = _plain(best, gains, deflate, arr, setup)
+    if cisfinite(z):
+        return z
+    if cisfinite(c - h):
+        z = _plain(c - h, gains, deflate, arr, setup)
+        if cisfinite(z):
+            return z
+    return best
 
 
 @_jit
@@ -377,6 +442,32 @@ def _plain(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
 
 
 @_jit
+def _seed_wavenumbers(s0: complex, prm: np.ndarray, column: Pack, scratch: Pack) -> None:
+    """The wavenumbers at the seed ``s0`` into ``ws[0]`` and their labels (``Im kappa > 0``)
+    into ``upper``: tracked from those of the last seed of its column (``column = (last,
+    have, j)``: the previous point's, next to it on a grid; `track_wavenumbers` solves
+    afresh where the roots moved too far) where there is one, solved afresh
+    (`fresh_labelled`) where there is not or where a root lies within ``SHEET_MARGIN`` of
+    the real axis (its label then is the fresh solve's); stored as the column's last."""
+    last, have, j = column
+    ws, upper = scratch[0], scratch[1]
+    fresh = not have[j]
+    if not fresh:
+        for q in range(4):
+            ws[0, q] = last[j, q]
+        track_wavenumbers(s0, prm, ws)
+        for q in range(4):
+            upper[q] = ws[0, q].imag > 0
+            if abs(ws[0, q].imag) <= SHEET_MARGIN * cmag(ws[0, q]):
+                fresh = True
+    if fresh:
+        fresh_labelled(s0, prm, ws[0], upper)
+    for q in range(4):
+        last[j, q] = ws[0, q]
+    have[j] = True
+
+
+@_jit
 def solve_points(seeds: np.ndarray, known: np.ndarray, gains: tuple[np.ndarray, np.ndarray],
                  arr: Pack, control: Pack) -> np.ndarray:
     """Zeros of ``chi`` at every point ``i`` (gains ``Kp - 0 = kp[i]``, ``kd[i]``: user gains,
@@ -390,6 +481,10 @@ def solve_points(seeds: np.ndarray, known: np.ndarray, gains: tuple[np.ndarray, 
     kk = known.shape[1]
     n = arr[4].shape[0]
     out = np.full((npt, 2 * k), np.nan + 0j)
+    # the wavenumbers at the last seed of each column (the previous point's: next to this
+    # point's seed on a grid), tracked to the new seed instead of a fresh quartic solve
+    last = np.empty((k, 4), dtype=np.complex128)
+    have = np.zeros(k, dtype=np.bool_)
     buf = np.empty(kk + 2 * k, dtype=np.complex128)
     ws = np.empty((6, 4), dtype=np.complex128)
     upper = np.empty(4, dtype=np.bool_)
@@ -415,8 +510,8 @@ def solve_points(seeds: np.ndarray, known: np.ndarray, gains: tuple[np.ndarray, 
                     break
             if s0.imag == 0 and control[3]:  # off the axis: a pair of zeros may lie close to it
                 s0 = complex(s0.real, 1e-4 * (abs(s0.real) + 1e-3))
-            fresh_labelled(s0, arr[0], ws[0], upper)
-            s, ok = _newton(s0, (kp[i], kd[i]), (buf, nb), arr, (control, scratch))
+            _seed_wavenumbers(s0, arr[0], (last, have, j), scratch)
+            s, ok, res = _newton(s0, (kp[i], kd[i]), (buf, nb), arr, (control, scratch))
             if not ok:
                 continue
             near = np.inf
@@ -424,7 +519,8 @@ def solve_points(seeds: np.ndarray, known: np.ndarray, gains: tuple[np.ndarray, 
                 near = min(near, cmag(s - buf[q]) / (cmag(s) + 1e-9))
             if near < 1e-7:
                 continue
-            if not _sheet_residual(s, (kp[i], kd[i]), arr, scratch) <= zero_residual:
+            if not (res <= zero_residual
+                    or _sheet_residual(s, (kp[i], kd[i]), arr, scratch) <= zero_residual):
                 continue
             if abs(s.imag) <= 1e-9 * cmag(s):
                 s = complex(s.real, 0.0)
@@ -467,6 +563,29 @@ def _chi_near(s: complex, gains: tuple[float, float], arr: Pack, scratch: Pack,
         for i in range(n):
             A[i, c] = work[0, i, c] + work[1, i, c] * k
     return scal[2] * _lu_det(A)
+
+
+@_jit
+def probes(roots: np.ndarray, radius: np.ndarray, gains: tuple[np.ndarray, np.ndarray],
+           arr: Pack) -> np.ndarray:
+    """``radius[i] chi'/chi`` (physical sheet) at ``roots[i] + radius[i]`` at the gains
+    ``(kp[i], kd[i])``: close to the number of zeros within ``radius[i]`` of ``roots[i]``
+    where the others are farther (about 1 beside a simple zero; a second zero within the
+    radius moves it by more than 1/2), one evaluation instead of a winding's circle."""
+    kp, kd = gains
+    n = arr[4].shape[0]
+    ws = np.empty((6, 4), dtype=np.complex128)
+    upper = np.empty(4, dtype=np.bool_)
+    work = np.empty((8, n, n), dtype=np.complex128)
+    scratch = (ws, upper, work, np.empty(4, dtype=np.bool_), np.empty(n, dtype=np.complex128),
+               np.empty(n))
+    out = np.full(roots.shape[0], np.nan + 0j)
+    for i in range(roots.shape[0]):
+        z = roots[i] + radius[i]
+        fresh_labelled(z, arr[0], ws[0], upper)
+        _, ratio = _chi_and_ratio(z, (kp[i], kd[i]), arr, scratch)
+        out[i] = radius[i] * ratio
+    return out
 
 
 @_jit
