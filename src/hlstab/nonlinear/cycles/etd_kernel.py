@@ -26,9 +26,11 @@ turning positive with the current off, collision, loss.  The event time is found
 Illinois method on the step's own fraction (the step evaluated with a shorter length,
 `locate`) and the step re-taken up to it, with its tangent.
 
-Compile time (about 24 s of CPU into an empty cache): no literal ``True``/``False`` or integer
+Compile time (22-24 s of CPU into an empty cache): no literal ``True``/``False`` or integer
 is passed to a kernel (each literal compiles the callee once more) and no slice assignment is
-used (their broadcasting checks cost seconds to compile): loops instead.
+used (their broadcasting checks cost seconds to compile): loops instead; ``error_model="numpy"``
+(no zero-division checks: no division here can be by zero but the secant's, which `locate`
+guards by its bracket).
 """
 
 from __future__ import annotations
@@ -61,7 +63,7 @@ NO = np.zeros(1, dtype=np.bool_)
 EV_NONE, EV_CURRENT, EV_VOLTAGE, EV_COLLISION, EV_LOST = 0, 1, 2, 3, 4
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def phi123(z):  # type: ignore[no-untyped-def]
     """``phi_1, phi_2, phi_3`` of the complex ``z``: below ``|z| = 1/2`` the series of ``phi_3``
     (16 terms: below 1e-17 of it) and ``phi_k = z phi_{k+1} + 1/k!``; else from ``e^z``."""
@@ -79,7 +81,7 @@ def phi123(z):  # type: ignore[no-untyped-def]
     return (ez - 1.0) / z, (ez - 1.0 - z) / (z * z), (ez - 1.0 - z - 0.5 * z * z) / (z * z * z)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def coefficients(p, bz, c, h):  # type: ignore[no-untyped-def]
     """The tables of one step of length ``h`` (``z = p h`` per mode, ``phi_k`` of
     `phi123`, ``phi_k'`` at ``z / 2``):
@@ -132,7 +134,7 @@ def coefficients(p, bz, c, h):  # type: ignore[no-untyped-def]
     return cA, cB, cE, cCE, cCPE, SA, SAp
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def rates(s, on, prm, jac):  # type: ignore[no-untyped-def]
     """``(z', u'', (q - b)', f)`` at the stage ``s = (w, wp, z, u', q - b)`` (``w = C x``, ``wp
     = C A x``), and their derivatives into ``jac`` (4 x 7: the five inputs, then ``Kp``,
@@ -167,7 +169,7 @@ def rates(s, on, prm, jac):  # type: ignore[no-untyped-def]
     return v, -f / prm[P_M], de, f
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def base_sums(Z, k, coef, out):  # type: ignore[no-untyped-def]
     """``out[0, r] = Re c e^{c_r z}.Z[:, k]`` and ``out[1, r]`` the same with ``c p`` (the three
     nodes ``r``) for the column ``k`` of the modes ``Z`` (``m x K``)."""
@@ -182,7 +184,7 @@ def base_sums(Z, k, coef, out):  # type: ignore[no-untyped-def]
         out[1, r] = b
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def stage_input(i, base, mag0, hg, work):  # type: ignore[no-untyped-def]
     """The input ``s = (w, wp, z, u', q - b)`` of stage ``i`` into ``work[0]`` from the node sums
     ``base``, the start ``mag0`` and the earlier stages' forces and rates (``hg = (h, G, Kr,
@@ -202,7 +204,7 @@ def stage_input(i, base, mag0, hg, work):  # type: ignore[no-untyped-def]
     s[0], s[1], s[2], s[3], s[4] = w, wp, s2, s3, s4
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def finish(io, coef, h, on, GK):  # type: ignore[no-untyped-def]
     """The result of the step from the stages' forces ``G`` and rates ``Kr`` (``GK``):
     ``zo = E zeta + sum_i cB_i G_i``, ``mo = mag + h sum_i b_i(0) K_i`` (``q`` held with the
@@ -221,7 +223,7 @@ def finish(io, coef, h, on, GK):  # type: ignore[no-untyped-def]
         mo[2] = mag[2]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def new_work(m, K):  # type: ignore[no-untyped-def]
     """Scratch of `step`: ``(s, base, G, Kr, Js, -, -, zcol, -, zout, mout, (TB, dG, dK))``
     (the last for the derivative's ``K`` columns)."""
@@ -231,7 +233,7 @@ def new_work(m, K):  # type: ignore[no-untyped-def]
             np.empty(3), (np.empty((6, K)), np.empty((STAGES, K)), np.empty((STAGES, 3, K))))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def step(io, on, prm, coef, ht):  # type: ignore[no-untyped-def]
     """One step of length ``h`` (module docstring), ``ht = (h, tangent, work)`` (``work`` of
     `new_work`).  ``io = (st, out)``: the start ``st = (zeta, mag, Tz, Tm)`` and the result's
@@ -262,7 +264,7 @@ def step(io, on, prm, coef, ht):  # type: ignore[no-untyped-def]
         tangent_finish(st, out, coef, (h, on, (tw[1], tw[2])))
 
 
-@numba.njit(cache=True, fastmath=FAST)
+@numba.njit(cache=True, fastmath=FAST, error_model="numpy")
 def tangent_bases(Tz, coef, TB):  # type: ignore[no-untyped-def]
     """``TB[r, k] = Re c e^{c_r z}.Tz[:, k]`` and ``TB[3 + r, k]`` the same with ``c p``: the node
     sums of every column of the modes' derivative (columns innermost: contiguous)."""
@@ -282,7 +284,7 @@ def tangent_bases(Tz, coef, TB):  # type: ignore[no-untyped-def]
                 TB[3 + r, k] += br * tr - bi * ti
 
 
-@numba.njit(cache=True, fastmath=FAST)
+@numba.njit(cache=True, fastmath=FAST, error_model="numpy")
 def tangent_stages(Tm, coef, how):  # type: ignore[no-untyped-def]
     """The stages' force and rate derivatives ``dG`` (``5 x K``), ``dK`` (``5 x 3 x K``) of every
     column (forward mode through the stages of `step` with its stage Jacobians ``Js``; the
@@ -315,7 +317,7 @@ def tangent_stages(Tm, coef, how):  # type: ignore[no-untyped-def]
         dG[i, K - 1] += J[3, 6]
 
 
-@numba.njit(cache=True, fastmath=FAST)
+@numba.njit(cache=True, fastmath=FAST, error_model="numpy")
 def tangent_finish(st, out, coef, how):  # type: ignore[no-untyped-def]
     """The step's derivative from the stages' (`tangent_stages`): ``how = (h, on, (dG, dK))``."""
     h, on, dd = how
@@ -337,7 +339,7 @@ def tangent_finish(st, out, coef, how):  # type: ignore[no-untyped-def]
             Tmo[r, k] = Tm[r, k] if held else Tm[r, k] + h * acc
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def observe(zeta, mag, prm, coef):  # type: ignore[no-untyped-def]
     """Gap, the current's ``q = I / gap`` and the voltage with the current off (before any
     limit) of a state."""
@@ -352,7 +354,7 @@ def observe(zeta, mag, prm, coef):  # type: ignore[no-untyped-def]
     return D, prm[P_B] + mag[2], U_off, w, wp
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def current_rate(zeta, mag, on, prm, coef):  # type: ignore[no-untyped-def]
     """``q'`` of a state in mode ``on`` (a run-time bool, never a literal: each literal would
     compile the callees once more)."""
@@ -363,7 +365,7 @@ def current_rate(zeta, mag, on, prm, coef):  # type: ignore[no-untyped-def]
     return de
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def event_value(kind, zeta, mag, prm, coef):  # type: ignore[no-untyped-def]
     """The event function of ``kind`` (negative before the event, >= 0 at and after it)."""
     D, q, U_off, _, _ = observe(zeta, mag, prm, coef)
@@ -376,7 +378,7 @@ def event_value(kind, zeta, mag, prm, coef):  # type: ignore[no-untyped-def]
     return U_off
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def first_event(zeta, mag, on, prm, coef):  # type: ignore[no-untyped-def]
     """The event whose function is >= 0 at the end of a step (none: ``EV_NONE``)."""
     D, q, U_off, _, _ = observe(zeta, mag, prm, coef)
@@ -391,7 +393,7 @@ def first_event(zeta, mag, on, prm, coef):  # type: ignore[no-untyped-def]
     return EV_NONE
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def partial(st, on, prm, modal, hw):  # type: ignore[no-untyped-def]
     """The state ``(zeta, mag)`` after a step of length ``hw[0]`` from ``st`` without the tangent:
     the scratch arrays ``work[9]``, ``work[10]`` of ``hw[1]`` (`new_work`), overwritten by the
@@ -405,7 +407,7 @@ def partial(st, on, prm, modal, hw):  # type: ignore[no-untyped-def]
     return zt, mt
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def dip(st, trial, prm, modal, hw):  # type: ignore[no-untyped-def]
     """A dip of the current below 0 and back inside a step of length ``hw[0]`` (mode on) from
     ``st`` to ``trial = (zeta, mag)``: the step fraction where the cubic through the ends and
@@ -436,7 +438,7 @@ def dip(st, trial, prm, modal, hw):  # type: ignore[no-untyped-def]
     return best if prm[P_B] + mt[2] < 0.0 else 0.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def locate(ev, st, on, prm, modal_hw):  # type: ignore[no-untyped-def]
     """The fraction of the step (``modal_hw = (modal, hs, theta_hi, work)``) at which the event
     ``ev`` happens, below ``theta_hi``: the Illinois method on the step's own fraction
@@ -472,7 +474,7 @@ def locate(ev, st, on, prm, modal_hw):  # type: ignore[no-untyped-def]
     return hi if ev != EV_CURRENT else 0.5 * (lo + hi)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def next_time(t, span, sub):  # type: ignore[no-untyped-def]
     """The end of the step from ``t`` (``span = (t_end, h)``): the next grid time ``k h`` or
     ``t_end``, or within the first steps ``t + sub``."""
@@ -487,7 +489,7 @@ def next_time(t, span, sub):  # type: ignore[no-untyped-def]
     return t1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def record(rec, t, zeta, mag):  # type: ignore[no-untyped-def]
     """A step's start into ``rec = (times, zetas, mags, count)``."""
     rt, rz, rm, count = rec
@@ -501,7 +503,7 @@ def record(rec, t, zeta, mag):  # type: ignore[no-untyped-def]
         count[0] = i + 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def copy_state(src, dst, tangent):  # type: ignore[no-untyped-def]
     """``dst = src`` for the states ``(zeta, mag, Tz, Tm)`` (the derivative with ``tangent``)."""
     for j in range(src[0].size):
@@ -518,7 +520,7 @@ def copy_state(src, dst, tangent):  # type: ignore[no-untyped-def]
                 Tm[j, k] = Tms[j, k]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def advance(st, on, prm, modal, plan):  # type: ignore[no-untyped-def]
     """Step ``st = (zeta, mag, Tz, Tm)`` (updated in place) on the grid ``k h`` from ``t0`` to
     ``t_end``, stopping at the first event (module docstring); ``plan = (full, t_span,
@@ -555,7 +557,7 @@ def advance(st, on, prm, modal, plan):  # type: ignore[no-untyped-def]
     return EV_NONE, t_end
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def last_at_or_before(rt, n, t):  # type: ignore[no-untyped-def]
     """The last index ``i < n`` with ``rt[i] <= t`` (0 if none): bisection on the sorted times."""
     lo, hi = 0, n
@@ -568,7 +570,7 @@ def last_at_or_before(rt, n, t):  # type: ignore[no-untyped-def]
     return lo
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def evaluate(times, on, prm, modal, rec):  # type: ignore[no-untyped-def]
     """The states at ``times`` (inside the recorded steps ``rec = (times, zetas, mags, count)``
     of one segment of mode ``on``): each from the start of its step, by the step itself with
