@@ -209,3 +209,36 @@ def test_fold_is_where_the_branch_turns(model) -> None:  # type: ignore[no-untyp
                     (ContinuationOptions(max_points=80, step=0.05, max_step=0.2), 8, 6e4))
     j = int(np.argmin(np.abs(fc.kd_hopf - 36.41e3)))
     assert fc.status[j] == "fold" and abs(fc.kd[j] - fold["kd"]) < 1.0
+
+
+def test_a_branch_ends_exactly_on_its_bound(model) -> None:  # type: ignore[no-untyped-def]
+    """With ``p_max`` (the user's ``--to``) the last point is the orbit at the bound itself,
+    not the first step past it: it solves the balance at ``p = p_max`` and lies between its
+    two neighbours of the same branch continued further (the unstable branch at 1.3 c_cr
+    grows monotonically in Kd here)."""
+    from hlstab.nonlinear.cycles.start import branch_from_hopf
+
+    m = MagnetOnGuideway.from_model(model, 1.3)
+    pt = _hopf(m, 36.41e3)
+    kd0 = float(pt.kd[0])
+    hb = HarmonicBalance(model.suspension, model.guideway, kp=KP, kd=kd0, v=m.v,
+                         parameter="kd", harmonics=8, omega_ref=float(pt.omega[0]))
+    start = HopfStart(kd0, float(pt.omega[0]), -float(pt.ell[0]) / float(pt.dmu_dkd[0]), 1e-4)
+    bound = 38.0e3
+    br = branch_from_hopf(hb, start, ContinuationOptions(p_min=kd0, p_max=bound, max_points=60))
+    assert br.status == "bounds", br.message
+    assert "reached the end" in br.message
+    last = br.points[-1]
+    assert abs(last.p - bound) < 1e-9 * bound
+    assert all(kd0 <= bp.p <= bound for bp in br.points)
+    assert float(np.max(np.abs(hb.residual(last.y, bound)))) < 1e-9
+    further = branch_from_hopf(hb, start, ContinuationOptions(p_min=kd0, p_max=39.0e3,
+                                                              max_points=60))
+    ps = np.array([bp.p for bp in further.points])
+    amps = np.array([bp.orbit.amplitude for bp in further.points])
+    j = int(np.searchsorted(ps, bound))
+    assert ps[j - 1] < bound < ps[j]
+    assert amps[j - 1] < last.orbit.amplitude < amps[j]
+    # and by the interpolation of its neighbours, to the branch's curvature
+    interp = float(np.interp(bound, ps[j - 1:j + 1], amps[j - 1:j + 1]))
+    assert abs(last.orbit.amplitude / interp - 1) < 2e-2

@@ -62,8 +62,8 @@ def cycles(  # noqa: PLR0913 - typer declares one parameter per command-line opt
         help="Start at the line's Hopf points, or at the cycle hlstab simulate settles on at "
         "the point (two branches, both ways). Default [cycles] start: hopf.")] = None,
     to: Annotated[str | None, typer.Option("--to", metavar="VALUE", show_default=False,
-                                           help="End the branches where the parameter passes this "
-                                           "value (units as for --kp/--kd, v/c_cr for v_ratio; "
+                                           help="End the branches on this value (the last point "
+                                           "is the orbit there; units as for --kp/--kd, v/c_cr for v_ratio; "
                                            "along a physical axis its unit, e.g. '7 ohm': with "
                                            "--from hopf needed, the far end of the range "
                                            "scanned for Hopf points).")] = None,

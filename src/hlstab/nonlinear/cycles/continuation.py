@@ -319,8 +319,7 @@ class Continuation:
             last = added[-1]
             p, o = last.p, last.orbit
             if not (opts.p_min <= p <= opts.p_max):
-                br.status = "bounds"
-                br.message = f"parameter {p:.6g} left [{opts.p_min:g}, {opts.p_max:g}]"
+                self.end_at_bound(br, len(br.points) - len(added))
                 return br
             if o.amplitude < 0.5 * a_start and o.amplitude < cur.orbit.amplitude:
                 br.special.append(SpecialPoint("hopf", p, 0.0, o.period, len(br.points) - 1, None))
@@ -332,6 +331,37 @@ class Continuation:
                 h = min(1.5 * h, opts.max_step)
         br.status, br.message = "max_points", f"{opts.max_points} points"
         return br
+
+    def end_at_bound(self, br: Branch, first_new: int) -> None:
+        """End ``br``, whose points from ``first_new`` on were just added and whose last one
+        lies outside ``[p_min, p_max]``, on the bound it crossed: the points (and special
+        points) past the bound are dropped and the orbit at the bound itself is corrected
+        with the parameter held there (the corrector's hyperplane ``p = bound``), from the
+        chord between the last point inside and the first outside. Status ``bounds``; if
+        that correction fails the first point outside is kept and the message says so."""
+        opts, ps = self.opts, self.p_scale
+        k = next(i for i in range(max(first_new, 1), len(br.points))
+                 if not (opts.p_min <= br.points[i].p <= opts.p_max))
+        inside, outside = br.points[k - 1], br.points[k]
+        bound = opts.p_max if outside.p > opts.p_max else opts.p_min
+        br.status = "bounds"
+        z0, z1 = _z(inside.y, inside.p, ps), _z(outside.y, outside.p, ps)
+        frac = (bound - inside.p) / (outside.p - inside.p)
+        e_p = np.zeros(z0.size)
+        e_p[-1] = 1.0
+        try:
+            z, _ = self.correct(z0 + frac * (z1 - z0), e_p)
+            end = self.point(z, inside.tangent)
+        except (CorrectorError, np.linalg.LinAlgError) as exc:
+            del br.points[k + 1:]
+            br.message = (f"parameter {outside.p:.6g} left [{opts.p_min:g}, {opts.p_max:g}]; "
+                          f"the orbit at the bound {bound:.6g} did not correct: {exc}")
+            return
+        del br.points[k:]
+        br.special = [sp for sp in br.special if sp.index < k - 1 or
+                      (sp.index == k - 1 and opts.p_min <= sp.p <= opts.p_max)]
+        br.points.append(end)
+        br.message = f"reached the end of [{opts.p_min:g}, {opts.p_max:g}] at {bound:.6g}"
 
     def _step(self, cur: BranchPoint, h: float, a_start: float) -> tuple[BranchPoint, int]:
         """One predictor-corrector step of length ``h`` from ``cur`` and its iterations; a
