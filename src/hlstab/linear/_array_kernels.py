@@ -38,6 +38,8 @@ MULTIPLE_TOL = 1e-7
 SHEET_MARGIN = 1e-9
 #: plain Newton steps after a multiple-zero convergence (`_polish_simple`)
 POLISH_STEPS = 8
+#: a first step ratio within this of 1/2, close to the zero, is taken as a double zero
+EARLY_DOUBLE = 0.05
 
 
 @_jit
@@ -338,6 +340,11 @@ def _newton(s: complex, gains: tuple[float, float], deflate: Pack, arr: Pack,
             if mult == 1.0:
                 if 0.3 < r < 0.85 and 0.3 < last_ratio < 0.85 and abs(r - last_ratio) < 0.1:
                     mult = float(round(1.0 / (1.0 - r)))
+                elif abs(r - 0.5) < EARLY_DOUBLE and raw <= 1e-2 * abs_s:
+                    # a step half the last one, close in: a double zero (or two close
+                    # zeros) from the first ratio (a simple zero overshot by the doubled
+                    # step gives a ratio near 1 next, and the polish below)
+                    mult = 2.0
             elif r > 0.9:  # two simple zeros close together: the multiplied step landed
                 # between them, where Newton jumps away; the quadratic model splits them
                 z = _polish_simple((s, ratio, s), gains, deflate, arr, setup)
