@@ -20,7 +20,7 @@ the wrong curve would show: `beside_changes`) by the brute-force argument princi
 unstable eigenvalues equal the count.  ``--points`` adds the one-point verdicts of
 `magnet_array_verdict`::
 
-    python scripts/bench_magnets.py [--speeds 20] [--grid 201] [--check] [--points]
+    python scripts/bench_magnets.py [--speeds 20] [--grid 201] [--check] [--points] [--rounds 1]
 
 Timings depend on the machine and its load: compare lines of one run only.
 """
@@ -110,27 +110,31 @@ def machine() -> str:
 
 
 def sweep_slices(model: Model, layouts: dict[str, Layout], speeds: np.ndarray,
-                 plane: GainPlane) -> None:
+                 plane: GainPlane, rounds: int = 1) -> None:
     """What hlstab sweep runs per speed (`evaluate_slice`): for several magnets the certified
     count (curve crossings, the marginal points recounted), the boundary, the eigenvalues
-    and the Hopf criticality; the same for one magnet."""
-    print("as hlstab sweep runs it (evaluate_slice: count, boundary, eigenvalues, criticality)")
+    and the Hopf criticality; the same for one magnet.  With ``rounds > 1`` the models take
+    turns that many times and each prints its least CPU time (a busy neighbour core only
+    ever adds time; taking turns spreads a change of load over all of them)."""
+    print("as hlstab sweep runs it (evaluate_slice: count, boundary, eigenvalues, criticality)"
+          + (f", least of {rounds} rounds" if rounds > 1 else ""))
     numerics = Numerics()
-    t0 = time.process_time()
-    for v in speeds:
-        evaluate_slice(model, float(v), plane, numerics)
-    t_sweep1 = time.process_time() - t0
-    print(f"  {'one magnet':28s} {t_sweep1:8.2f} s CPU")
+    models = {"one magnet": model}
     for name, layout in layouts.items():
         veh: dict[str, object] = {"magnets": [f"{x} m" for x in layout.positions], "body": layout.body}
         if layout.J is not None:
             veh["J"] = layout.J
-        several = build_model(hlstab.load_config({"vehicle": veh}), several_magnets=True)
-        t0 = time.process_time()
-        for v in speeds:
-            evaluate_slice(several, float(v), plane, numerics)
-        t = time.process_time() - t0
-        print(f"  {name:28s} {t:8.2f} s CPU   ({t / t_sweep1:.2f} x one magnet)")
+        models[name] = build_model(hlstab.load_config({"vehicle": veh}), several_magnets=True)
+    best = dict.fromkeys(models, np.inf)
+    for _ in range(rounds):
+        for name, m in models.items():
+            t0 = time.process_time()
+            for v in speeds:
+                evaluate_slice(m, float(v), plane, numerics)
+            best[name] = min(best[name], time.process_time() - t0)
+    for name, t in best.items():
+        ratio = "" if name == "one magnet" else f"   ({t / best['one magnet']:.2f} x one magnet)"
+        print(f"  {name:28s} {t:8.2f} s CPU{ratio}")
 
 
 def main() -> None:
@@ -140,6 +144,8 @@ def main() -> None:
     parser.add_argument("--check", type=int, nargs="?", const=20, default=0,
                         help="brute-force count on every N-th grid line (default 20)")
     parser.add_argument("--points", action="store_true", help="also the one-point verdicts")
+    parser.add_argument("--rounds", type=int, default=1,
+                        help="the sweep lines' models take turns this many times (least time)")
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
     print(machine())
@@ -174,7 +180,7 @@ def main() -> None:
             bad = sum(array_plane(model, layout, float(v), plane, args.check)[1] for v in speeds)
             print(f"  {'':28s} brute-force check (every {args.check}th point in both gains, every "
                   f"point beside a change): {bad} mismatches")
-    sweep_slices(model, layouts, speeds, plane)
+    sweep_slices(model, layouts, speeds, plane, args.rounds)
     if args.points:
         one = {"N = 1": Layout((0.0,)), **layouts}
         for v_ratio, kp, kd in POINTS:

@@ -1,7 +1,8 @@
 """The several-magnet plane count of the sweep (`hlstab.linear.array_plane.count_plane`): the
-zeta-root curves' row crossings, then every point beside a change recounted by the argument
-principle. Checked against the argument principle at every point (`count_array`), on the
-grid where the curve count alone was wrong (docs/model.md section 14)."""
+zeta-root curves' row crossings (each crossing refined on its own curve), the marginal points
+recounted by the argument principle. Checked against the argument principle at every point
+(`count_array`), on the grid where the curve count alone was once wrong (docs/model.md
+section 14)."""
 
 from __future__ import annotations
 
