@@ -351,7 +351,34 @@ class Interrupted(KeyboardInterrupt):
         self.signum = int(signum)
 
 
+#: packages whose frames must not be unwound by a signal: numba compiles through llvmlite's
+#: ctypes callbacks, where an exception is "ignored" and LLVM goes on with a half-set
+#: buffer (a SIGINT in a fresh numba cache ended a run with a segmentation fault, not 130)
+_COMPILER_DIRS = (f"{os.sep}llvmlite{os.sep}", f"{os.sep}numba{os.sep}")
+#: seconds after which a signal deferred out of the compiler is delivered again
+DEFER_SIGNAL = 0.05
+
+
+def in_compiler(frame: FrameType | None) -> bool:
+    """Whether ``frame`` or a caller of it runs numba's or llvmlite's code."""
+    while frame is not None:
+        if any(d in frame.f_code.co_filename for d in _COMPILER_DIRS):
+            return True
+        frame = frame.f_back
+    return False
+
+
 def _raise_interrupted(signum: int, frame: FrameType | None) -> None:
+    """Raise `Interrupted`, unless the signal came in while numba compiles: then the same
+    signal is sent again `DEFER_SIGNAL` seconds later (a timer thread), until it lands
+    outside the compiler (a compile takes seconds at most)."""
+    if in_compiler(frame):
+        import threading
+
+        timer = threading.Timer(DEFER_SIGNAL, os.kill, (os.getpid(), signum))
+        timer.daemon = True
+        timer.start()
+        return
     raise Interrupted(signum)
 
 
