@@ -97,17 +97,15 @@ def test_file_reads_back_into_the_same_result(reference: Path, tmp_path: Path) -
     assert (tmp_path / "chart.png").stat().st_size > 5_000
 
 
-def test_interrupted_design_resumes_bit_identically(reference: Path, tmp_path: Path,
-                                                    monkeypatch: pytest.MonkeyPatch) -> None:
-    """Interrupted in the 2nd part of the 2nd speed (Ctrl-C inside the run), refused with
-    other settings, resumed: only the 3 parts still to do are computed and the file equals
-    the uninterrupted one."""
+def _interrupt_at_part(monkeypatch: pytest.MonkeyPatch, at: int) -> tuple[list[int], list[int]]:
+    """Basin parts of `PIECE` points whose ``at``-th computation raises KeyboardInterrupt (a
+    Ctrl-C inside the run); the part indices computed and the mutable stop (0: never)."""
     import hlstab.runs.basin as basin
 
     monkeypatch.setattr(basin, "PIECE_POINTS", PIECE)
     real = basin.compute_piece
     calls: list[int] = []
-    stop_at = [6]
+    stop_at = [at]
 
     def piece(job: Any, index: int, seed: Any) -> Any:
         calls.append(index)
@@ -116,6 +114,15 @@ def test_interrupted_design_resumes_bit_identically(reference: Path, tmp_path: P
         return real(job, index, seed)
 
     monkeypatch.setattr(basin, "compute_piece", piece)
+    return calls, stop_at
+
+
+def test_interrupted_design_resumes_bit_identically(reference: Path, tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """Interrupted in the 2nd part of the 2nd speed (Ctrl-C inside the run), refused with
+    other settings, resumed: only the 3 parts still to do are computed and the file equals
+    the uninterrupted one."""
+    calls, stop_at = _interrupt_at_part(monkeypatch, 6)
     cfg = tmp_path / "d.toml"
     cfg.write_text(TEXT)
     out = tmp_path / "d.h5"
@@ -149,21 +156,9 @@ def test_damaged_parts_are_recomputed_on_resume(reference: Path, tmp_path: Path,
     """A finished speed's part and a linear part damaged on disk between the interruption
     and the resume: both are recomputed (and said so), the rest is used, the file is the
     uninterrupted one."""
-    import hlstab.runs.basin as basin
     from hlstab.runs.design import LINEAR_PART, run_design
 
-    monkeypatch.setattr(basin, "PIECE_POINTS", PIECE)
-    real = basin.compute_piece
-    calls: list[int] = []
-    stop_at = [6]
-
-    def piece(job: Any, index: int, seed: Any) -> Any:
-        calls.append(index)
-        if len(calls) == stop_at[0]:
-            raise KeyboardInterrupt
-        return real(job, index, seed)
-
-    monkeypatch.setattr(basin, "compute_piece", piece)
+    calls, stop_at = _interrupt_at_part(monkeypatch, 6)
     out = tmp_path / "d.h5"
     with pytest.raises(KeyboardInterrupt):
         run_design(_cfg(), 2e-3, 0.3, out, jobs=1)
