@@ -146,6 +146,27 @@ def test_the_linear_part_is_the_certified_count(pair: tuple[Path, Path]) -> None
     assert sorted(first) == pytest.approx(sorted(steady.Kp_min), rel=1e-3)
 
 
+def test_the_boundary_carries_the_hopf_criticality_of_the_sweep(pair: tuple[Path, Path]) -> None:
+    """The atlas keeps the N-magnet boundary's criticality and ``ell`` (it used to compute
+    them and drop them): equal to the array Hopf code on the stored boundary rows."""
+    from hlstab.linear.array_hopf import array_boundary_criticality
+    from hlstab.model.bridge import build_model
+    from hlstab.model.magnets import ArrayCharacteristic
+
+    cfg, out = pair
+    res = AtlasResult.from_hdf5(out)
+    assert res.criticality[0] is not None and res.ell[0] is not None
+    b = res.boundaries[0]
+    assert res.criticality[0].shape == (b.shape[0],)
+    model = build_model(load_config(cfg), several_magnets=True)
+    char = ArrayCharacteristic(model.magnet_array(), model.array_steady_state(0.5))
+    ell, crit, _ = array_boundary_criticality(char.array, char.v, b)
+    assert np.array_equal(res.criticality[0], crit)
+    fin = np.isfinite(ell)
+    assert fin.any() and np.array_equal(fin, np.isfinite(res.ell[0]))
+    assert np.allclose(res.ell[0][fin], ell[fin], rtol=1e-12)
+
+
 def test_jobs_2_gives_the_same_bits(pair: tuple[Path, Path], tmp_path: Path) -> None:
     cfg, out = pair
     two = run_atlas(load_config(cfg), tmp_path / "two.h5", jobs=2)

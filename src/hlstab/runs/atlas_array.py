@@ -89,7 +89,7 @@ def fit_model(d: dict[str, NDArray]) -> StateSpaceArray:
 def array_stability_part(config: Config, plan: Any, s: int) -> dict[str, NDArray]:
     """The linear part of slice ``s`` (module docstring), in the arrays of one magnet's: the
     slice of `hlstab.linear.array_plane.evaluate_array_slice` (the sweep's own), verdicts
-    only."""
+    only, with the Hopf criticality of the boundary (drawn as the single magnet's is)."""
     from ..linear.array_plane import evaluate_array_slice
     from ..linear.counting import GainPlane
 
@@ -100,6 +100,8 @@ def array_stability_part(config: Config, plan: Any, s: int) -> dict[str, NDArray
                                      config.numerics.to_numerics(), verdicts_only=True)
     return {"n_unstable": np.asarray(arrays["n_unstable"], dtype=np.int8),
             "boundary": arrays["boundary"], "kp_min": arrays["kp_min"],
+            "boundary_ell": arrays["boundary_ell"],
+            "boundary_criticality": arrays["boundary_criticality"],
             "spectral_abscissa": np.full((kd.size, kp.size), np.nan)}
 
 
