@@ -291,3 +291,32 @@ def test_a_pool_broken_at_submission_is_a_lost_worker_not_a_traceback(n: int) ->
     segments = [([i], None) for i in range(4)]
     with pytest.raises(WorkerLost, match=r"a worker process died \(SIGKILL\(-9\)\)"):
         list(drive_executor(_BreaksAtSubmit(n), (compute, None), segments, 1, (_Broken,)))
+
+
+def test_a_pool_broken_after_an_interrupt_is_the_interrupt() -> None:
+    """A Ctrl-C in a terminal reaches the workers too: a pool that breaks once this process
+    has received the signal ends the run as interrupted (130, the resume line), not as a
+    lost worker (exit 1)."""
+    import signal
+
+    from hlstab.results.files import Interrupted, interrupt_received, interruptible
+    from hlstab.runs.backends import drive_executor
+
+    def compute(context: object, i: int, seed: object) -> tuple[dict[str, np.ndarray], None]:
+        return {"i": np.array(i)}, None
+
+    class _SignalThenBreak(_BreaksAtSubmit):
+        def submit(self, *args: object) -> object:
+            if self.calls + 1 >= self.n:  # the signal lands (and is handled) just before
+                try:
+                    signal.raise_signal(signal.SIGTERM)
+                except Interrupted:
+                    pass  # swallowed inside the pool's own code, as a lock or queue could
+            return super().submit(*args)
+
+    segments = [([i], None) for i in range(4)]
+    with interruptible():
+        with pytest.raises(Interrupted) as info:
+            list(drive_executor(_SignalThenBreak(3), (compute, None), segments, 1, (_Broken,)))
+        assert info.value.signum == signal.SIGTERM and interrupt_received() == signal.SIGTERM
+    assert interrupt_received() is None  # outside the block: nothing pending

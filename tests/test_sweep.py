@@ -211,8 +211,8 @@ def test_ctrl_c_leaves_a_resumable_sweep_and_says_how(tmp_path: Path, jobs: list
     _wait_for_parts(tmp_path / "r.h5.parts", 2, proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130
-    assert "--resume" in err and "Traceback" not in err
+    assert proc.returncode == 130, err
+    assert "--resume" in err and "Traceback" not in err, err
     assert not out.exists() and (tmp_path / "r.h5.parts").is_dir()
     res = hlstab("sweep", str(cfg), "-o", str(out), "--resume", "--quiet")
     assert res.returncode == 0 and out.exists()
@@ -230,7 +230,7 @@ def test_sigterm_shuts_the_workers_down_and_leaves_a_resumable_sweep(tmp_path: P
     _wait_for_parts(tmp_path / "r.h5.parts", 1, proc)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 143 and "--resume" in err and "Traceback" not in err
+    assert proc.returncode == 143 and "--resume" in err and "Traceback" not in err, err
     # no worker of the sweep's process group survives it
     deadline = time.monotonic() + 20
     while time.monotonic() < deadline:

@@ -169,7 +169,7 @@ def drive_executor(executor: Any, work: tuple[Compute, Any], segments: Sequence[
             try:  # a worker that died since the last result breaks the executor at submit
                 fut = executor.submit(compute, context, i, seed)
             except lost as exc:
-                raise WorkerLost(_worker_lost_reason(exc)) from None
+                raise _lost_or_interrupted(exc) from None
             running[fut] = (i, rest)
 
         while len(running) < 2 * jobs and (seg := chains.start()) is not None:
@@ -181,7 +181,7 @@ def drive_executor(executor: Any, work: tuple[Compute, Any], segments: Sequence[
                 try:
                     arrays, seed = fut.result()
                 except lost as exc:
-                    raise WorkerLost(_worker_lost_reason(exc)) from None
+                    raise _lost_or_interrupted(exc) from None
                 yield i, arrays
                 if rest:
                     submit(rest[0], rest[1:], seed)
@@ -195,6 +195,15 @@ def drive_executor(executor: Any, work: tuple[Compute, Any], segments: Sequence[
             executor.shutdown(wait=clean, kill_workers=not clean)
         else:  # threads cannot be killed: a running slice finishes, queued ones are dropped
             executor.shutdown(wait=clean, cancel_futures=True)
+
+
+def _lost_or_interrupted(exc: BaseException) -> BaseException:
+    """`WorkerLost` for a dead worker, or the interruption if a signal came first (the
+    workers of a Ctrl-C'd terminal die with this process's run: `interrupt_received`)."""
+    from ..results.files import Interrupted, interrupt_received
+
+    signum = interrupt_received()
+    return Interrupted(signum) if signum is not None else WorkerLost(_worker_lost_reason(exc))
 
 
 def _run_loky(compute: Compute, context: Any, segments: Sequence[Segment],
