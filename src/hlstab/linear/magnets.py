@@ -31,6 +31,7 @@ from ..errors import ParameterError
 from ..model.bridge import Model, magnet_array
 from ..model.magnets import ArrayCharacteristic, Layout
 from .array_count import ArrayCount, count_array, count_array_plane
+from .array_curves import zeta_polynomial
 from .counting import MARGINAL
 from .numerics import Numerics
 
@@ -283,16 +284,7 @@ def boundary_curves(char: ArrayCharacteristic, omega: ArrayLike) -> tuple[Float,
     omega = np.asarray(omega, dtype=float)
     w = omega.ravel()
     n = char.n
-    c = char.coefficients(1j * w)  # (m, 2^N)
-    polys = np.zeros((2**n, n + 1), dtype=np.complex128)  # ascending powers of zeta
-    for t in range(2**n):
-        poly = np.array([1.0 + 0j])
-        for j in range(n):
-            if (t >> j) & 1:
-                b, m = char.steady.b[j], char.steady.Kp_min[j]
-                poly = np.polynomial.polynomial.polymul(poly, [-b * m, b])
-        polys[t, : poly.size] = poly
-    coef = c @ polys  # (m, N + 1), ascending
+    coef = zeta_polynomial(char, w)  # (m, N + 1), ascending powers of zeta
     lead = coef[:, -1]
     with np.errstate(divide="ignore", invalid="ignore"):
         monic = coef[:, :-1] / lead[:, None]
