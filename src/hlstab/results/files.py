@@ -368,8 +368,8 @@ def in_compiler(frame: FrameType | None) -> bool:
     return False
 
 
-#: the signals received inside the innermost `interruptible` block, in order
-_RECEIVED: list[int] = []
+#: the first signal received inside the innermost `interruptible` block (None: none yet)
+_received: int | None = None
 
 
 def interrupt_received() -> int | None:
@@ -377,14 +377,16 @@ def interrupt_received() -> int | None:
     A worker pool that breaks after one was received broke because of it (a Ctrl-C in a
     terminal reaches the workers too, and they may die before this process's handler
     runs): the run was interrupted, not a worker lost."""
-    return _RECEIVED[0] if _RECEIVED else None
+    return _received
 
 
 def _raise_interrupted(signum: int, frame: FrameType | None) -> None:
     """Raise `Interrupted`, unless the signal came in while numba compiles: then the same
     signal is sent again `DEFER_SIGNAL` seconds later (a timer thread), until it lands
     outside the compiler (a compile takes seconds at most)."""
-    _RECEIVED.append(int(signum))
+    global _received
+    if _received is None:  # a deferred signal comes back: it is still the first
+        _received = int(signum)
     if in_compiler(frame):
         import threading
 
@@ -401,8 +403,8 @@ def interruptible(signals: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM)) ->
     the parts store and the workers are cleaned up as on Ctrl-C); the previous handlers
     are restored afterwards.  Outside the main thread signals are left alone."""
     previous: dict[int, Any] = {}
-    received = list(_RECEIVED)
-    _RECEIVED.clear()
+    global _received
+    outer, _received = _received, None
     try:
         for sig in signals:
             previous[sig] = signal.signal(sig, _raise_interrupted)
@@ -413,7 +415,7 @@ def interruptible(signals: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM)) ->
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        _RECEIVED[:] = received  # the enclosing block's (an inner one's ended with it)
+        _received = outer  # the enclosing block's (an inner one's ended with it)
 
 
 def sigterm_as_interrupt() -> contextlib.AbstractContextManager[None]:
