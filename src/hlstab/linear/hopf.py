@@ -67,6 +67,7 @@ __all__ = [
     "hopf_on_curve",
     "hopf_on_line",
     "hopf_points",
+    "level_crossings",
     "require_magnet",
     "speed_crossings",
 ]
@@ -387,8 +388,10 @@ def hopf_on_line(m: MagnetOnGuideway, kp: float | None = None, kd: float | None 
     return pts
 
 
-def _level_crossings(char: Characteristic, kp: float, kd: float, w: Float) -> tuple[Float, Float]:
-    """Frequencies where ``Kd_b = kd`` (refined) and ``g = Kp_b - kp`` there, at one speed."""
+def level_crossings(char: Characteristic, kp: float, kd: float, w: Float) -> tuple[Float, Float]:
+    """Frequencies (rad/s) where the curve's ``Kd_b`` equals ``kd`` (root-refined on the grid
+    ``w``) and ``g = Kp_b - kp`` there: the row ``Kd = kd`` of one model, whose sign changes
+    of ``g`` between neighbouring models (speeds, parameter values) bracket Hopf points."""
     def f(x: Float) -> Float:
         return char.boundary(x)[1] - kd
 
@@ -415,7 +418,7 @@ def speed_crossings(m: MagnetOnGuideway, speeds: ArrayLike, kp: float, kd: float
     found: list[tuple[float, float]] = []
     prev: tuple[Float, Float] | None = None
     for k, v in enumerate(speeds):
-        cur = _level_crossings(m.at_speed(float(v)).characteristic(), kp, kd, w)
+        cur = level_crossings(m.at_speed(float(v)).characteristic(), kp, kd, w)
         if prev is not None and prev[0].size and cur[0].size:
             for wo, go in zip(*prev, strict=True):
                 i = int(np.argmin(np.abs(np.log(cur[0] / wo))))

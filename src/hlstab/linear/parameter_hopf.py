@@ -40,8 +40,7 @@ from numpy.typing import NDArray
 
 from ..model.characteristic import Characteristic
 from .counting import MARGINAL, GainPlane, count_gain_plane
-from .hopf import UNDETERMINED, HopfPoints, MagnetOnGuideway, hopf_points
-from .numerics import illinois_log
+from .hopf import UNDETERMINED, HopfPoints, MagnetOnGuideway, hopf_points, level_crossings
 
 __all__ = ["MAX_SCAN", "MIN_SCAN", "ParameterHopfPoints", "crossing_eigenvalue", "explain_counts",
            "hopf_along_parameter", "level_crossings", "scan_grid"]
@@ -102,21 +101,6 @@ def scan_grid(lo: float, hi: float) -> Float:
         return np.linspace(lo, hi, MIN_SCAN)
     n = int(np.clip(np.ceil(np.log(hi / lo) / np.log(SCAN_RATIO)) + 1, MIN_SCAN, MAX_SCAN))
     return np.geomspace(lo, hi, n)
-
-
-def level_crossings(char: Characteristic, kp: float, kd: float,
-                    omega: Float = _OMEGA) -> tuple[Float, Float]:
-    """Frequencies (rad/s) where the curve's ``Kd_b`` equals ``kd`` (root-refined on the
-    grid ``omega``) and ``g = Kp_b - kp`` there."""
-    def f(w: Float) -> Float:
-        return char.boundary(w)[1] - kd
-
-    fw = f(omega)
-    j = np.nonzero(np.isfinite(fw[:-1]) & np.isfinite(fw[1:]) & (np.sign(fw[:-1]) != np.sign(fw[1:])))[0]
-    if j.size == 0:
-        return np.zeros(0), np.zeros(0)
-    root = illinois_log(lambda w, _which: f(w), (omega[j], omega[j + 1]), (fw[j], fw[j + 1]))
-    return root, char.boundary(root)[0] - kp
 
 
 def crossing_eigenvalue(char: Characteristic, kp: float, kd: float, s0: complex,
@@ -212,7 +196,7 @@ def hopf_along_parameter(magnet_at: MagnetAt, kp: float, kd: float, lo: float,  
     grid = scan_grid(lo, hi)
     log_p = bool(grid[0] > 0)
     magnets = [magnet_at(float(p)) for p in grid]  # one model per grid value
-    crossings = [level_crossings(m.characteristic(), kp, kd) for m in magnets]
+    crossings = [level_crossings(m.characteristic(), kp, kd, _OMEGA) for m in magnets]
     counts = _counts(magnets, kp, kd)
     notes: list[str] = []
 
