@@ -388,7 +388,7 @@ def read_design_file(path: Path) -> DesignResult:
     the field)."""
     import h5py
 
-    from .hdf5 import decoded
+    from .hdf5 import root_attributes
     from .io import read_kind
 
     path = Path(path)
@@ -396,10 +396,7 @@ def read_design_file(path: Path) -> DesignResult:
     if kind != "design":
         raise _fail(path, f"a {kind} file, not a design file")
     with h5py.File(path, "r") as f:
-        attrs = {key: decoded(value) for key, value in f.attrs.items()}
-        missing = [name for name in ROOT_ATTRIBUTES if name not in attrs]
-        if missing:
-            raise _fail(path, f"incomplete hlstab result: attribute {missing[0]!r} missing on /")
+        attrs = root_attributes(f, ROOT_ATTRIBUTES, path)
         extra = sorted(set(f.keys()) - {"design"})
         if extra:
             raise _fail(path, f"unexpected /{extra[0]} in a design file")

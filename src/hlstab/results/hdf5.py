@@ -31,6 +31,14 @@ def required_attr(obj: h5py.File | h5py.Group | h5py.Dataset, name: str, path: P
     return decoded(obj.attrs[name])
 
 
+def root_attributes(f: h5py.File, required: Sequence[str], path: Path) -> dict[str, Any]:
+    """Every root attribute of ``f`` (decoded), or a `UserError` naming the first of
+    ``required`` that is missing (as `required_attr`)."""
+    for name in required:
+        required_attr(f, name, path)
+    return {key: decoded(value) for key, value in f.attrs.items()}
+
+
 def text_attr(obj: h5py.File | h5py.Group | h5py.Dataset, name: str, default: str) -> str:
     return str(decoded(obj.attrs.get(name, default)))
 

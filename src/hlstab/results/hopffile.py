@@ -160,7 +160,7 @@ def read_hopf_file(path: Path) -> HopfResult:
     import h5py
 
     from ..linear.hopf import HopfPoints
-    from .hdf5 import decoded
+    from .hdf5 import root_attributes
     from .hopf import QUERIES, HopfResult
     from .io import read_kind
 
@@ -168,10 +168,7 @@ def read_hopf_file(path: Path) -> HopfResult:
     if kind != "hopf":
         raise _fail(path, f"a {kind} file, not a Hopf file")
     with h5py.File(path, "r") as f:
-        attrs = {key: decoded(value) for key, value in f.attrs.items()}
-        missing = [name for name in ROOT_ATTRIBUTES if name not in attrs]
-        if missing:
-            raise _fail(path, f"incomplete hlstab result: attribute {missing[0]!r} missing on /")
+        attrs = root_attributes(f, ROOT_ATTRIBUTES, path)
         arrays = _read_datasets(path, f)
     query = str(attrs["query"])
     if query not in QUERIES:
