@@ -162,7 +162,7 @@ def etd_flow(system: ShootingSystem, x0: Float, T: float, on: bool, variational:
     (at least ``T / grid_step``; module docstring), with the monodromy and the parameter
     sensitivity if ``variational``; ``touches``: times of zero-length off-intervals (the
     current-off saltation ``I - e_q e_q^T`` applied there: `ShootingSystem.clipping_side`)."""
-    from .shooting import Flight, NoOrbitError
+    from .shooting import Flight, count_tiny_segments, stop_error
 
     run = GridRun(system, np.asarray(x0, dtype=float), T, variational)
     flight = Flight(state=run.x0, on=on, monodromy=None, sensitivity=None, touches=list(touches),
@@ -180,15 +180,11 @@ def etd_flow(system: ShootingSystem, x0: Float, T: float, on: bool, variational:
             t0 = t_end
             continue
         if ev in (ek.EV_COLLISION, ek.EV_LOST):
-            what = "the gap closes (collision)" if ev == ek.EV_COLLISION else "the vehicle is lost"
-            raise NoOrbitError(f"{what} at t = {te:.6g} s of the period {T:.6g} s: no periodic "
-                               "orbit through this guess", collision=ev == ek.EV_COLLISION)
+            raise stop_error(ev == ek.EV_COLLISION, te, T)
         if run.switch(mode):  # else: touches zero with U >= 0, no switch
             flight.switches.append((te, "off" if mode else "on"))
             mode = not mode
-        tiny = tiny + 1 if te - t0 < 1e-9 else 0
-        if tiny > 50:
-            raise NoOrbitError(f"the current switches on and off without end at t = {te:.6g} s")
+        tiny = count_tiny_segments(tiny, t0, te)
         t0 = te
     flight.state, flight.on = state_of(system, run.zeta, run.mag), mode
     if variational:

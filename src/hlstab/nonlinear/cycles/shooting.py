@@ -78,8 +78,10 @@ __all__ = [
     "ShootingOptions",
     "ShootingProblem",
     "ShootingSystem",
+    "count_tiny_segments",
     "off_intervals",
     "state_scale",
+    "stop_error",
 ]
 
 Float = NDArray[np.float64]
@@ -102,6 +104,24 @@ class NoOrbitError(ShootingError, CorrectorError):
     def __init__(self, message: str, collision: bool = False) -> None:
         super().__init__(message)
         self.collision = collision
+
+
+def stop_error(collision: bool, te: float, T: float) -> NoOrbitError:
+    """The `NoOrbitError` of a flight that collides (or, not ``collision``, loses the
+    vehicle) at ``te`` of the period ``T``: both flows (LSODA's and the grid's) say it so."""
+    what = "the gap closes (collision)" if collision else "the vehicle is lost"
+    return NoOrbitError(f"{what} at t = {te:.6g} s of the period {T:.6g} s: no periodic "
+                        "orbit through this guess", collision=collision)
+
+
+def count_tiny_segments(tiny: int, t0: float, te: float) -> int:
+    """``tiny`` (the run of segments shorter than 1e-9 s) after the segment ``[t0, te]``; a
+    `NoOrbitError` once the current has switched on and off more than 50 times in a row
+    without time passing (both flows)."""
+    tiny = tiny + 1 if te - t0 < 1e-9 else 0
+    if tiny > 50:
+        raise NoOrbitError(f"the current switches on and off without end at t = {te:.6g} s")
+    return tiny
 
 
 @dataclass(frozen=True)
@@ -322,16 +342,12 @@ class ShootingSystem:
             te, y = float(sol.t_events[k][0]), np.array(sol.y_events[k][0], dtype=float)
             flight.segments.append((t0, te, mode, sol.sol))
             if k > 0:
-                what = "the gap closes (collision)" if k == 1 else "the vehicle is lost"
-                raise NoOrbitError(f"{what} at t = {te:.6g} s of the period {T:.6g} s: no periodic "
-                                    "orbit through this guess", collision=k == 1)
+                raise stop_error(k == 1, te, T)
             y[fs.iq] = -self.plant.b  # the current sits exactly at zero at a switch
             if not (mode and fs.voltage_off(y) >= 0):  # else: touches zero with U >= 0, no switch
                 flight.switches.append((te, "off" if mode else "on"))
                 mode = not mode
-            tiny = tiny + 1 if te - t0 < 1e-9 else 0
-            if tiny > 50:
-                raise NoOrbitError(f"the current switches on and off without end at t = {te:.6g} s")
+            tiny = count_tiny_segments(tiny, t0, te)
             t0 = te
         flight.state, flight.on = y, mode
         if variational:
