@@ -242,3 +242,27 @@ def test_a_branch_ends_exactly_on_its_bound(model) -> None:  # type: ignore[no-u
     # and by the interpolation of its neighbours, to the branch's curvature
     interp = float(np.interp(bound, ps[j - 1:j + 1], amps[j - 1:j + 1]))
     assert abs(last.orbit.amplitude / interp - 1) < 2e-2
+
+
+def test_a_bound_before_the_first_cycle_ends_the_branch_on_it(model) -> None:  # type: ignore[no-untyped-def]
+    """A bound closer to the Hopf point than the first predicted cycle: the branch is the one
+    orbit at the bound (its amplitude the normal form's there), not a first point past it."""
+    from hlstab.nonlinear.cycles.start import branch_from_hopf
+
+    m = MagnetOnGuideway.from_model(model, 1.3)
+    pt = _hopf(m, 36.41e3)
+    kd0 = float(pt.kd[0])
+    hb = HarmonicBalance(model.suspension, model.guideway, kp=KP, kd=kd0, v=m.v,
+                         parameter="kd", harmonics=8, omega_ref=float(pt.omega[0]))
+    slope = -float(pt.ell[0]) / float(pt.dmu_dkd[0])
+    assert slope * 1e-8 > 2.0  # the first cycle (0.1 mm) lies more than 2 V s/m past kd0
+    bound = kd0 + 1.0
+    br = branch_from_hopf(hb, HopfStart(kd0, float(pt.omega[0]), slope, 1e-4),
+                          ContinuationOptions(p_min=kd0, p_max=bound))
+    assert br.status == "bounds" and len(br.points) == 1, (br.status, br.message)
+    last = br.points[0]
+    assert abs(last.p - bound) < 1e-9 * bound
+    assert float(np.max(np.abs(hb.residual(last.y, bound)))) < 1e-9
+    predicted = float(pt.amplitude(dkd=bound - kd0)[0])
+    assert abs(last.orbit.amplitude / predicted - 1) < 0.03, (last.orbit.amplitude, predicted)
+    assert [sp.kind for sp in br.special] == ["hopf"]

@@ -284,6 +284,9 @@ class Continuation:
         h = opts.step
         a_start = first.orbit.amplitude
         tried = {"corner": -1, "grazing": -1}  # the points from which these were last looked for
+        if not (opts.p_min <= first.p <= opts.p_max):  # the first cycle already lies past a bound
+            self.end_at_bound(br, 0)
+            return br
         while len(br.points) < opts.max_points:
             cur = br.points[-1]
             try:
@@ -319,7 +322,7 @@ class Continuation:
             last = added[-1]
             p, o = last.p, last.orbit
             if not (opts.p_min <= p <= opts.p_max):
-                self.end_at_bound(br, len(br.points) - len(added))
+                self.end_at_bound(br, len(br.points) - len(added))  # >= 1
                 return br
             if o.amplitude < 0.5 * a_start and o.amplitude < cur.orbit.amplitude:
                 br.special.append(SpecialPoint("hopf", p, 0.0, o.period, len(br.points) - 1, None))
@@ -337,21 +340,30 @@ class Continuation:
         lies outside ``[p_min, p_max]``, on the bound it crossed: the points (and special
         points) past the bound are dropped and the orbit at the bound itself is corrected
         with the parameter held there (the corrector's hyperplane ``p = bound``), from the
-        chord between the last point inside and the first outside. Status ``bounds``; if
-        that correction fails the first point outside is kept and the message says so."""
+        chord between the last point inside and the first outside (``first_new = 0``: the
+        first point itself lies outside, and is the prediction with ``p`` moved to the
+        bound). Status ``bounds``; if that correction fails the first point outside is
+        kept and the message says so."""
         opts, ps = self.opts, self.p_scale
-        k = next(i for i in range(max(first_new, 1), len(br.points))
+        k = next(i for i in range(first_new, len(br.points))
                  if not (opts.p_min <= br.points[i].p <= opts.p_max))
-        inside, outside = br.points[k - 1], br.points[k]
+        outside = br.points[k]
         bound = opts.p_max if outside.p > opts.p_max else opts.p_min
         br.status = "bounds"
-        z0, z1 = _z(inside.y, inside.p, ps), _z(outside.y, outside.p, ps)
-        frac = (bound - inside.p) / (outside.p - inside.p)
-        e_p = np.zeros(z0.size)
+        z1 = _z(outside.y, outside.p, ps)
+        if k == 0:
+            pred, previous = z1.copy(), outside.tangent
+            pred[-1] = bound / ps
+        else:
+            inside = br.points[k - 1]
+            z0 = _z(inside.y, inside.p, ps)
+            pred = z0 + (bound - inside.p) / (outside.p - inside.p) * (z1 - z0)
+            previous = inside.tangent
+        e_p = np.zeros(z1.size)
         e_p[-1] = 1.0
         try:
-            z, _ = self.correct(z0 + frac * (z1 - z0), e_p)
-            end = self.point(z, inside.tangent)
+            z, _ = self.correct(pred, e_p)
+            end = self.point(z, previous)
         except (CorrectorError, np.linalg.LinAlgError) as exc:
             del br.points[k + 1:]
             br.message = (f"parameter {outside.p:.6g} left [{opts.p_min:g}, {opts.p_max:g}]; "
@@ -359,7 +371,7 @@ class Continuation:
             return
         del br.points[k:]
         br.special = [sp for sp in br.special if sp.index < k - 1 or
-                      (sp.index == k - 1 and opts.p_min <= sp.p <= opts.p_max)]
+                      (sp.index <= max(k - 1, 0) and opts.p_min <= sp.p <= opts.p_max)]
         br.points.append(end)
         br.message = f"reached the end of [{opts.p_min:g}, {opts.p_max:g}] at {bound:.6g}"
 
